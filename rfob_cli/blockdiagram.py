@@ -1,0 +1,167 @@
+"""State-space model of the whole force loop, assembled block by block.
+
+This is the independent route to the closed-loop poles: it knows nothing of
+eq. (7)-(10) or (28).  It writes each block of Figs. 1, 3 and 4 as its own
+equations and lets linear algebra close the loop:
+
+* plant: ``M_m x'' = K_F I - F_load`` with ``F_load = D_env x' + K_env x``
+  (eq. (6), in contact, ``x_env = 0``);
+* velocity measurement: ideal (``v_m = x'``) or the pseudo-derivative
+  ``v_m = g_v s / (s + g_v) x``;
+* DOB (Fig. 1): ``F_dis_hat = g_D / (s + g_D) (K_Fn I + g_D M_mn v_m)
+  - g_D M_mn v_m``;
+* RFOB (Fig. 3): ``F_load_hat = g_R / (s + g_R) (K_F_hat I + g_R M_hat v_m)
+  - g_R M_hat v_m`` (friction is zero in the linear model);
+* force controller (Fig. 4): ``a_des = C_f (F_ref - F_load_hat)``,
+  ``I = (M_mn a_des + F_dis_hat) / K_Fn``.
+
+Each signal is a row vector over ``[states..., F_ref]``; the current ``I``
+is an explicit function of the states (no algebraic loop), so the model is
+``x' = A x + B F_ref``, ``F_load_hat = C x + D F_ref``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class LoopParameters:
+    """Physical and controller parameters of the force loop (SI units).
+
+    Attributes
+    ----------
+    mass, thrust : float
+        True motor mass ``M_m`` [kg] and thrust coefficient ``K_F`` [N/A].
+    nominal_mass, nominal_thrust : float
+        DOB nominal values ``M_mn`` [kg], ``K_Fn`` [N/A].
+    identified_mass, identified_thrust : float
+        RFOB identified values ``M_hat`` [kg], ``K_F_hat`` [N/A].
+    g_dob, g_rfob : float
+        Observer cut-off frequencies [rad/s].
+    c_f : float
+        Force gain ``C_f`` [1/kg].
+    d_env, k_env : float
+        Environment damping [N s/m] and stiffness [N/m].
+    gv : float or None
+        Velocity-filter cut-off [rad/s]; None for ideal velocity.
+    """
+
+    mass: float
+    thrust: float
+    nominal_mass: float
+    nominal_thrust: float
+    identified_mass: float
+    identified_thrust: float
+    g_dob: float
+    g_rfob: float
+    c_f: float
+    d_env: float
+    k_env: float
+    gv: float | None = None
+
+    @property
+    def alpha(self) -> float:
+        """``alpha = M_mn K_F / (M_m K_Fn)`` (eq. (1))."""
+        return self.nominal_mass * self.thrust / (self.mass * self.nominal_thrust)
+
+    @property
+    def beta(self) -> float:
+        """``beta = M_mn K_F_hat / (M_hat K_Fn)`` (Sec. III)."""
+        return self.nominal_mass * self.identified_thrust / (
+            self.identified_mass * self.nominal_thrust
+        )
+
+
+@dataclass(frozen=True)
+class StateSpace:
+    """Continuous-time model ``x' = A x + B u``, ``y = C x + D u``.
+
+    ``u`` is ``F_ref`` [N] and ``y`` is ``F_load_hat`` [N].
+    """
+
+    A: np.ndarray
+    B: np.ndarray
+    C: np.ndarray
+    D: np.ndarray
+    states: tuple[str, ...]
+
+    def poles(self) -> np.ndarray:
+        """Eigenvalues of ``A``, sorted by real then imaginary part."""
+        eig = np.linalg.eigvals(self.A)
+        return eig[np.lexsort((eig.imag, eig.real))]
+
+
+def force_loop(params: LoopParameters, *, drop_unregulated_position: bool = True) -> StateSpace:
+    """Assemble the closed force loop of Fig. 4 from its blocks.
+
+    Parameters
+    ----------
+    params : LoopParameters
+        Plant, observers, controller and environment.
+    drop_unregulated_position : bool, optional
+        With ``k_env == 0`` nothing depends on the position ``x``, whose mode
+        sits at ``s = 0`` and is neither regulated nor seen by the force.
+        When True (default) that state is left out.
+
+    Returns
+    -------
+    StateSpace
+        States ``x, v, [v_m], q_dob, q_rfob`` where ``v_m`` is the
+        filtered velocity (only with a finite ``gv``).
+    """
+    p = params
+    names = ["v", "q_dob", "q_rfob"]
+    keep_x = not (drop_unregulated_position and p.k_env == 0.0)
+    if keep_x:
+        names.insert(0, "x")
+    if p.gv is not None:
+        names.insert(names.index("v") + 1, "v_m")
+    n = len(names)
+    idx = {name: i for i, name in enumerate(names)}
+
+    def state(name: str) -> np.ndarray:
+        row = np.zeros(n + 1)
+        row[idx[name]] = 1.0
+        return row
+
+    zero = np.zeros(n + 1)
+    ref = np.zeros(n + 1)
+    ref[n] = 1.0
+
+    x = state("x") if keep_x else zero
+    v = state("v")
+    # Velocity measurement: v_m' = g_v (v - v_m), i.e. v_m = g_v s / (s + g_v) x.
+    v_m = state("v_m") if p.gv is not None else v
+    q_dob = state("q_dob")
+    q_rfob = state("q_rfob")
+
+    f_dis_hat = q_dob - p.g_dob * p.nominal_mass * v_m
+    f_load_hat = q_rfob - p.g_rfob * p.identified_mass * v_m
+    a_des = p.c_f * (ref - f_load_hat)
+    current = (p.nominal_mass * a_des + f_dis_hat) / p.nominal_thrust
+    f_load = p.d_env * v + p.k_env * x
+
+    deriv = {
+        "x": v,
+        "v": (p.thrust * current - f_load) / p.mass,
+        "v_m": p.gv * (v - v_m) if p.gv is not None else None,
+        "q_dob": p.g_dob * (p.nominal_thrust * current + p.g_dob * p.nominal_mass * v_m - q_dob),
+        "q_rfob": p.g_rfob
+        * (p.identified_thrust * current + p.g_rfob * p.identified_mass * v_m - q_rfob),
+    }
+    rows = np.array([deriv[name] for name in names])
+    return StateSpace(
+        A=rows[:, :n],
+        B=rows[:, n:],
+        C=f_load_hat[np.newaxis, :n],
+        D=f_load_hat[np.newaxis, n:],
+        states=tuple(names),
+    )
+
+
+def dc_gain(ss: StateSpace) -> float:
+    """Steady-state gain ``F_load_hat / F_ref`` = ``D - C A^-1 B``."""
+    return float((ss.D - ss.C @ np.linalg.solve(ss.A, ss.B))[0, 0])

@@ -1,0 +1,297 @@
+"""Check a given design against the paper's constraints (``rfob check-bounds``).
+
+Unlike :func:`rfob_cli.design.design`, nothing is designed here: the user
+gives ``alpha g`` (or ``alpha`` and ``g_DOB``), ``g_RFOB``, ``C_f`` and
+``beta``, and every constraint is evaluated for that loop:
+
+* (5) on ``alpha g_DOB``;
+* the environment's band (16), (23) or (35), evaluated on the designed
+  model eq. (28) with this ``alpha g_DOB`` and ``C_f``: its poles are
+  factored as ``(s + p)(s^2 + 2 xi w_n s + w_n^2)`` and the band's middle
+  term ``2 xi w_n (+ p)`` is formed from them;
+* ``alpha <= beta`` (Sec. III);
+* stability of the loop *as given* (eq. (7)-(8): ``g_DOB != g_RFOB`` and
+  ``alpha != beta`` allowed): Routh-Hurwitz on its characteristic
+  polynomial; the poles reported are the eigenvalues of the loop assembled
+  block by block (:mod:`rfob_cli.blockdiagram`).
+
+Plant convention (NOTES.md): ``K_Fn = K_F_hat = K_F``, so ``M_mn = alpha
+M_m`` and ``M_hat = M_mn / beta``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from rfob_cli import constraints as cons
+from rfob_cli.blockdiagram import LoopParameters, force_loop
+from rfob_cli.constraints import Constraint
+from rfob_cli.design import Design, Env
+from rfob_cli.loop import eq8_polynomial, eq28_polynomial, routh_hurwitz, sorted_roots
+from rfob_cli.validation import ParameterError, positive
+
+
+@dataclass(frozen=True)
+class CheckInputs:
+    """Validated inputs of :func:`check_bounds` (SI units)."""
+
+    env: Env
+    mass: float
+    thrust: float
+    gv: float
+    d_env: float | None
+    k_env: float | None
+    alpha: float
+    g_dob: float
+    g_rfob: float
+    c_f: float
+    beta: float
+
+    @property
+    def alpha_g(self) -> float:
+        """``alpha g_DOB`` [rad/s]."""
+        return self.alpha * self.g_dob
+
+
+@dataclass(frozen=True)
+class BoundsCheck:
+    """Result of :func:`check_bounds`; same fields as :class:`Design`.
+
+    ``xi``, ``wn``, ``k``, ``p`` and ``eta`` are those of the loop's poles
+    when the loop is eq. (28) (``alpha == beta`` and ``g_DOB == g_RFOB``),
+    None otherwise.  ``feasible`` is True when every check passes.
+    """
+
+    env: Env
+    inputs: CheckInputs
+    feasible: bool
+    alpha_g: float
+    alpha: float
+    beta: float
+    g_dob: float
+    g_rfob: float
+    nominal_mass: float
+    identified_mass: float
+    c_f: float
+    xi: float | None
+    wn: float | None
+    k: float | None
+    p: float | None
+    eta: float | None
+    gamma: None
+    poles: tuple[complex, ...]
+    stable: bool
+    poles_with_velocity_filter: tuple[complex, ...]
+    stable_with_velocity_filter: bool
+    choices: tuple[()]
+    constraints: tuple[Constraint, ...]
+    reason: str | None
+    warnings: tuple[str, ...]
+
+
+def make_check_inputs(
+    env: Env | str = Env.STIFF_DAMPING,
+    *,
+    mass: float = 0.025,
+    thrust: float = 0.5,
+    gv: float = 1000.0,
+    d_env: float = 2.0,
+    k_env: float = 6500.0,
+    c_f: float | None = None,
+    alpha_g: float | None = None,
+    alpha: float | None = None,
+    g_dob: float | None = None,
+    g_rfob: float | None = None,
+    beta: float | None = None,
+) -> CheckInputs:
+    """Validate and complete the inputs of :func:`check_bounds`.
+
+    ``alpha g`` comes from ``alpha_g``, or from ``alpha * g_dob``; given
+    ``alpha_g`` alone, ``alpha`` defaults to 1.  ``g_rfob`` defaults to
+    ``g_dob`` and ``beta`` to ``alpha`` (perfect identification).
+
+    Raises
+    ------
+    ParameterError
+        Missing, contradictory or out-of-range values.
+    """
+    try:
+        env = Env(env)
+    except ValueError:
+        allowed = ", ".join(e.value for e in Env)
+        raise ParameterError("env", f"must be one of {allowed}, got {env!r}") from None
+    mass = positive("mass", mass, "kg")
+    thrust = positive("thrust", thrust, "N/A")
+    gv = positive("gv", gv, "rad/s")
+    d = positive("d_env", d_env, "N s/m") if env is not Env.STIFF else None
+    k = positive("k_env", k_env, "N/m") if env is not Env.DAMPING else None
+    if c_f is None:
+        raise ParameterError("c_f", "is required: the force gain C_f [1/kg] of the design to check")
+    c_f = positive("c_f", c_f, "1/kg")
+    if alpha is not None:
+        alpha = positive("alpha", alpha)
+    if g_dob is not None:
+        g_dob = positive("g_dob", g_dob, "rad/s")
+    if alpha_g is not None:
+        alpha_g = positive("alpha_g", alpha_g, "rad/s")
+        if g_dob is not None and alpha is not None:
+            if not math.isclose(alpha * g_dob, alpha_g, rel_tol=1e-9):
+                raise ParameterError(
+                    "alpha_g",
+                    f"{alpha_g:g} contradicts --alpha {alpha:g} x --g-dob {g_dob:g} = {alpha * g_dob:g}; "
+                    "give --alpha-g, or --alpha with --g-dob",
+                )
+        elif g_dob is not None:
+            alpha = alpha_g / g_dob
+        else:
+            alpha = 1.0 if alpha is None else alpha
+            g_dob = alpha_g / alpha
+    elif g_dob is None:
+        raise ParameterError("alpha_g", "is required: give --alpha-g, or --alpha with --g-dob")
+    alpha = 1.0 if alpha is None else alpha
+    g_rfob = g_dob if g_rfob is None else positive("g_rfob", g_rfob, "rad/s")
+    beta = alpha if beta is None else positive("beta", beta)
+    return CheckInputs(env, mass, thrust, gv, d, k, alpha, g_dob, g_rfob, c_f, beta)
+
+
+def inputs_from_design(design: Design) -> CheckInputs:
+    """The check-bounds inputs that describe a feasible :class:`Design`."""
+    if not design.feasible or design.g_dob is None or design.c_f is None:
+        raise ParameterError("design", "is not feasible: there is nothing to check")
+    i = design.inputs
+    return CheckInputs(
+        design.env, i.mass, i.thrust, i.gv, i.d_env, i.k_env,
+        design.alpha, design.g_dob, design.g_rfob or design.g_dob, design.c_f, design.beta,
+    )
+
+
+def factor_cubic_poles(poles: np.ndarray) -> tuple[float, float, float]:
+    """Write three poles as ``(s + p)(s^2 + 2 xi w_n s + w_n^2)``.
+
+    With a complex pair, ``p`` is minus the real pole.  With three real
+    poles, ``p`` is the one nearest the origin (the paper's slow real pole)
+    and the other two form the pair (``xi >= 1``).
+
+    Returns
+    -------
+    p, xi, wn : float
+    """
+    poles = np.asarray(poles)
+    real_idx = int(np.argmin(np.abs(poles.imag)))
+    if np.all(np.abs(poles.imag) <= 1e-12 * np.max(np.abs(poles))):
+        real_idx = int(np.argmin(np.abs(poles.real)))
+    p = -float(poles[real_idx].real)
+    pair = np.delete(poles, real_idx)
+    xi, wn = factor_pair(pair)
+    return p, xi, wn
+
+
+def factor_pair(pair: np.ndarray) -> tuple[float, float]:
+    """``xi`` and ``w_n`` of ``(s - r1)(s - r2) = s^2 + 2 xi w_n s + w_n^2``."""
+    two_xi_wn = -float(np.sum(pair).real)
+    wn2 = float(np.prod(pair).real)
+    wn = math.sqrt(wn2) if wn2 > 0 else math.nan
+    return two_xi_wn / (2.0 * wn), wn
+
+
+def check_bounds(inp: CheckInputs) -> BoundsCheck:
+    """Evaluate (5), (16)/(23)/(35), ``alpha <= beta`` and stability.
+
+    Parameters
+    ----------
+    inp : CheckInputs
+        From :func:`make_check_inputs` or :func:`inputs_from_design`.
+
+    Returns
+    -------
+    BoundsCheck
+        ``feasible`` is True when every check passes.
+    """
+    d = inp.d_env or 0.0
+    k_env = inp.k_env or 0.0
+    nominal_mass = inp.alpha * inp.mass
+    identified_mass = nominal_mass / inp.beta
+    loop = LoopParameters(
+        mass=inp.mass,
+        thrust=inp.thrust,
+        nominal_mass=nominal_mass,
+        nominal_thrust=inp.thrust,
+        identified_mass=identified_mass,
+        identified_thrust=inp.thrust,
+        g_dob=inp.g_dob,
+        g_rfob=inp.g_rfob,
+        c_f=inp.c_f,
+        d_env=d,
+        k_env=k_env,
+    )
+    # The designed model eq. (28), for the environment's band.
+    model_poles = sorted_roots(eq28_polynomial(inp.mass, inp.alpha_g, inp.c_f, d, k_env))
+    if inp.env is Env.DAMPING:
+        xi, wn = factor_pair(model_poles)
+        p = k = eta = None
+        band = cons.damping_band(2.0 * xi * wn, inp.mass, d, inp.gv)
+    else:
+        p, xi, wn = factor_cubic_poles(model_poles)
+        w0 = math.sqrt(k_env / inp.mass)
+        k = wn / w0
+        eta = p / (xi * wn)
+        if inp.env is Env.STIFF:
+            band = cons.stiff_band(2.0 * xi * wn + p, inp.gv)
+        else:
+            band = cons.stiff_damping_band((2.0 + eta) * xi * k * w0, inp.mass, d, inp.gv)
+
+    coeffs = eq8_polynomial(**{f: getattr(loop, f) for f in _EQ8_FIELDS})
+    routh = routh_hurwitz(coeffs)
+    poles = force_loop(loop).poles()
+    findings = (
+        cons.dob_bandwidth(inp.alpha_g, inp.gv),
+        band,
+        cons.identification(inp.alpha, inp.beta),
+        cons.stability(float(np.max(poles.real)), routh.stable, "eq. (8), the loop as given"),
+    )
+    loop_gv = LoopParameters(**{**loop.__dict__, "gv": inp.gv})
+    poles_gv = force_loop(loop_gv).poles()
+    stable_gv = bool(np.all(poles_gv.real < 0.0))
+    is_eq28 = inp.alpha == inp.beta and inp.g_dob == inp.g_rfob
+    warnings = []
+    if routh.stable and not stable_gv:
+        warnings.append(
+            f"stable with ideal velocity, but unstable with the velocity filter g_v = {inp.gv:g} rad/s"
+        )
+    failed = [c.id for c in findings if not c.ok]
+    return BoundsCheck(
+        env=inp.env,
+        inputs=inp,
+        feasible=not failed,
+        alpha_g=inp.alpha_g,
+        alpha=inp.alpha,
+        beta=inp.beta,
+        g_dob=inp.g_dob,
+        g_rfob=inp.g_rfob,
+        nominal_mass=nominal_mass,
+        identified_mass=identified_mass,
+        c_f=inp.c_f,
+        xi=xi if is_eq28 else None,
+        wn=wn if is_eq28 else None,
+        k=k if is_eq28 else None,
+        p=p if is_eq28 else None,
+        eta=eta if is_eq28 else None,
+        gamma=None,
+        poles=tuple(complex(z) for z in poles),
+        stable=routh.stable,
+        poles_with_velocity_filter=tuple(complex(z) for z in poles_gv),
+        stable_with_velocity_filter=stable_gv,
+        choices=(),
+        constraints=findings,
+        reason=("failed: " + ", ".join(failed)) if failed else None,
+        warnings=tuple(warnings),
+    )
+
+
+_EQ8_FIELDS = (
+    "mass", "thrust", "nominal_mass", "nominal_thrust", "identified_mass",
+    "identified_thrust", "g_dob", "g_rfob", "c_f", "d_env", "k_env",
+)

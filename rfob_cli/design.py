@@ -1,0 +1,840 @@
+"""Design of the RFOB-based force loop, Sec. IV of the paper.
+
+Only the product ``alpha g`` (``g = g_DOB = g_RFOB``) and ``C_f`` are
+designed; ``alpha`` (the user's ``--alpha``, default 1 as in Fig. 8) splits
+``alpha g`` into ``g`` and fixes the nominal mass ``M_mn = alpha M_m K_Fn /
+K_F`` (with ``K_Fn = K_F``).  The RFOB is designed with perfect
+identification, ``beta = alpha`` (NOTES.md, "Conventions").
+
+Three environments, each with the paper's procedure:
+
+* damping (IV-A, eqs. (11)-(16)): ``w_n = gamma/(2 xi) (g_v/2 + D/M)``,
+  ``alpha g`` from (14), ``C_f`` from (15);
+* stiff (IV-B, eqs. (17)-(27)): ``k`` from (26), ``w_n = k sqrt(K/M)``,
+  ``p`` from (24), ``alpha g`` from (21), ``C_f`` from (22);
+* stiff and damping (IV-C, eqs. (28)-(39), (A1)-(A7)): ``k`` a root of
+  (A3) (Rule A) or of the equality form of (39) (Rule B), ``w_n =
+  k sqrt(K/M)``, ``p``, ``alpha g``, ``C_f`` from (29)-(31).
+
+Where the paper leaves a choice, the rule applied is recorded in
+:attr:`Design.choices`.  Every constraint is evaluated exactly (e.g. (35),
+not its approximation (37)).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from enum import Enum
+
+import numpy as np
+
+from rfob_cli import constraints as cons
+from rfob_cli.blockdiagram import LoopParameters, force_loop
+from rfob_cli.constraints import BOUND_RTOL, Constraint
+from rfob_cli.cubic import real_roots
+from rfob_cli.loop import eq28_polynomial, routh_hurwitz, sorted_roots
+from rfob_cli.validation import ParameterError, in_range, interval_text, positive
+
+DEFAULT_XI_DAMPING = 0.707
+"""Damping design: xi at the lower end of the paper's 0.707 <= xi <= 1."""
+
+DEFAULT_GAMMA = 1.0
+"""Damping design: gamma = 1 puts alpha g on the bound (5), as Fig. 8."""
+
+DEFAULT_ETA = 0.1
+"""Stiff designs: eta* = 0.1, the paper's example of a small eta."""
+
+XI_SEARCH_MIN = 1e-6
+"""Smallest xi searched by the stiff-and-damping design."""
+
+_XI_GRID = np.geomspace(XI_SEARCH_MIN, 1.0, 481)
+_ETA_GRID = np.geomspace(1e-4, 1e4, 161)
+
+
+class Env(str, Enum):
+    """Environment model of Sec. IV."""
+
+    DAMPING = "damping"
+    STIFF = "stiff"
+    STIFF_DAMPING = "stiff-damping"
+
+
+@dataclass(frozen=True)
+class DesignInputs:
+    """Validated inputs of a design (SI units).
+
+    ``d_env`` is None for the stiff environment and ``k_env`` is None for
+    the damping environment: those models do not have that term.
+    ``xi``, ``eta`` and ``gamma`` are None unless the user fixed them.
+    """
+
+    env: Env
+    mass: float
+    thrust: float
+    gv: float
+    d_env: float | None
+    k_env: float | None
+    alpha: float = 1.0
+    xi: float | None = None
+    eta: float | None = None
+    gamma: float | None = None
+
+
+@dataclass(frozen=True)
+class Choice:
+    """A value the paper leaves free, and the rule that fixed it."""
+
+    parameter: str
+    value: float
+    rule: str
+
+
+@dataclass(frozen=True)
+class Design:
+    """Result of :func:`design`.
+
+    Attributes
+    ----------
+    env : Env
+        Environment model.
+    inputs : DesignInputs
+        The validated inputs.
+    feasible : bool
+        True when a design meeting every constraint was found.
+    alpha_g : float or None
+        ``alpha g`` [rad/s].
+    alpha, beta : float
+        Nominal-inertia ratio and its identified counterpart (``beta =
+        alpha``: perfect identification).
+    g_dob, g_rfob : float or None
+        Observer cut-offs ``g = alpha g / alpha`` [rad/s].
+    nominal_mass : float or None
+        ``M_mn = alpha M_m`` [kg] (``K_Fn = K_F``).
+    c_f : float or None
+        Force gain [1/kg].
+    xi, wn : float or None
+        Damping ratio and natural frequency [rad/s] of the complex pair.
+    k, p, eta : float or None
+        ``k = w_n / sqrt(K/M)``, real pole ``p`` [rad/s], ``eta = p / (xi
+        w_n)``; None for the damping environment.
+    gamma : float or None
+        Damping design's ``gamma``; None otherwise.
+    poles : tuple of complex
+        Closed-loop poles of eq. (28) (eq. (12) for damping) [rad/s].
+    cancelled_poles : tuple of complex
+        Modes of the full loop that cancel in ``F_ref -> F_load_hat``: one
+        at ``-g`` (both observers), and ``0`` (position) for damping.
+    stable : bool
+        Routh-Hurwitz verdict on the characteristic polynomial.
+    poles_with_velocity_filter : tuple of complex
+        Poles of the full loop with the velocity filter ``g_v`` in it.
+    stable_with_velocity_filter : bool
+        Whether all of those lie in the open left half plane.
+    choices : tuple of Choice
+        Rules applied where the paper leaves a choice.
+    constraints : tuple of Constraint
+        (5), the environment's band, ``alpha <= beta`` and stability.
+    reason : str or None
+        Why no feasible design exists (when ``feasible`` is False).
+    warnings : tuple of str
+        Findings a designer should read (light damping, ...).
+    """
+
+    env: Env
+    inputs: DesignInputs
+    feasible: bool
+    alpha_g: float | None
+    alpha: float
+    beta: float
+    g_dob: float | None
+    g_rfob: float | None
+    nominal_mass: float | None
+    c_f: float | None
+    xi: float | None
+    wn: float | None
+    k: float | None
+    p: float | None
+    eta: float | None
+    gamma: float | None
+    poles: tuple[complex, ...]
+    cancelled_poles: tuple[complex, ...]
+    stable: bool
+    poles_with_velocity_filter: tuple[complex, ...]
+    stable_with_velocity_filter: bool
+    choices: tuple[Choice, ...]
+    constraints: tuple[Constraint, ...]
+    reason: str | None = None
+    warnings: tuple[str, ...] = field(default_factory=tuple)
+
+
+# --------------------------------------------------------------------------
+# inputs
+
+
+def make_inputs(
+    env: Env | str = Env.STIFF_DAMPING,
+    *,
+    mass: float = 0.025,
+    thrust: float = 0.5,
+    gv: float = 1000.0,
+    d_env: float = 2.0,
+    k_env: float = 6500.0,
+    alpha: float = 1.0,
+    xi: float | None = None,
+    eta: float | None = None,
+    gamma: float | None = None,
+) -> DesignInputs:
+    """Validate design inputs (defaults: Table I, Fig. 7) in one place.
+
+    Raises
+    ------
+    ParameterError
+        A value is zero, negative, NaN or infinite, ``xi`` is outside
+        ``(0, 1]``, or a free parameter does not belong to ``env``.
+    """
+    try:
+        env = Env(env)
+    except ValueError:
+        allowed = ", ".join(e.value for e in Env)
+        raise ParameterError("env", f"must be one of {allowed}, got {env!r}") from None
+    mass = positive("mass", mass, "kg")
+    thrust = positive("thrust", thrust, "N/A")
+    gv = positive("gv", gv, "rad/s")
+    alpha = positive("alpha", alpha)
+    d = positive("d_env", d_env, "N s/m") if env is not Env.STIFF else None
+    k = positive("k_env", k_env, "N/m") if env is not Env.DAMPING else None
+    if xi is not None:
+        xi = in_range("xi", xi, 0.0, 1.0)
+    if eta is not None:
+        if env is Env.DAMPING:
+            raise ParameterError("eta", "applies to the stiff environments only (eq. (24), (33))")
+        eta = positive("eta", eta)
+    if gamma is not None:
+        if env is not Env.DAMPING:
+            raise ParameterError("gamma", "applies to the damping environment only (Sec. IV-A)")
+        gamma = positive("gamma", gamma)
+    return DesignInputs(env, mass, thrust, gv, d, k, alpha, xi, eta, gamma)
+
+
+# --------------------------------------------------------------------------
+# the three procedures: each returns (alpha_g, c_f, xi, wn, k, p, eta, gamma, choices)
+
+
+@dataclass(frozen=True)
+class _Core:
+    alpha_g: float
+    c_f: float
+    xi: float
+    wn: float
+    k: float | None
+    p: float | None
+    eta: float | None
+    gamma: float | None
+    choices: tuple[Choice, ...]
+
+
+def damping_design(mass: float, gv: float, d_env: float, xi: float, gamma: float) -> tuple[float, float, float]:
+    """Damping environment, Sec. IV-A.
+
+    Returns
+    -------
+    wn, alpha_g, c_f : float
+        ``w_n = gamma/(2 xi) (g_v/2 + D/M)``, ``alpha g`` of eq. (14) and
+        ``C_f`` of eq. (15).
+    """
+    wn = gamma / (2.0 * xi) * (gv / 2.0 + d_env / mass)
+    alpha_g = 2.0 * xi * wn - d_env / mass  # (14)
+    c_f = wn**2 / (alpha_g * d_env)  # (15)
+    return wn, alpha_g, c_f
+
+
+def gamma_lower_bound(mass: float, gv: float, d_env: float) -> float:
+    """Sec. IV-A: ``gamma > 2 D / (M g_v + 2 D)`` keeps ``alpha g > 0``."""
+    return 2.0 * d_env / (mass * gv + 2.0 * d_env)
+
+
+def _damping(inp: DesignInputs) -> _Core:
+    assert inp.d_env is not None
+    choices = []
+    xi = inp.xi
+    if xi is None:
+        xi = DEFAULT_XI_DAMPING
+        choices.append(Choice("xi", xi, "default 0.707, the lower end of the paper's 0.707 <= xi <= 1"))
+    else:
+        choices.append(Choice("xi", xi, "given"))
+    g_low = gamma_lower_bound(inp.mass, inp.gv, inp.d_env)
+    gamma = inp.gamma
+    if gamma is None:
+        gamma = DEFAULT_GAMMA
+        choices.append(Choice("gamma", gamma, "default 1: alpha*g on the bound (5), alpha*g = g_v/2 (Fig. 8)"))
+    else:
+        if not g_low < gamma <= 1.0:
+            raise ParameterError(
+                "gamma",
+                f"must be in {interval_text(g_low, 1.0, False, True)} at these inputs "
+                f"(2D/(M g_v + 2D) < gamma <= 1 keeps (16)), got {gamma:.6g}",
+            )
+        choices.append(Choice("gamma", gamma, "given"))
+    wn, alpha_g, c_f = damping_design(inp.mass, inp.gv, inp.d_env, xi, gamma)
+    return _Core(alpha_g, c_f, xi, wn, None, None, None, gamma, tuple(choices))
+
+
+def stiff_design(mass: float, gv: float, k_env: float, xi: float, eta: float) -> tuple[float, float, float, float, float]:
+    """Stiff environment, Sec. IV-B.
+
+    Returns
+    -------
+    k, wn, p, alpha_g, c_f : float
+        ``k`` of eq. (26), ``w_n = k sqrt(K/M)``, ``p`` of eq. (24),
+        ``alpha g`` of eq. (21), ``C_f`` of eq. (22).
+    """
+    k = 1.0 / math.sqrt(1.0 + 2.0 * eta * xi**2)  # (26)
+    wn = k * math.sqrt(k_env / mass)
+    p = eta * xi * wn  # (24)
+    alpha_g = 2.0 * xi * wn + p  # (21)
+    c_f = wn**2 * p / (alpha_g * k_env)  # (22)
+    return k, wn, p, alpha_g, c_f
+
+
+def stiff_xi_max(mass: float, gv: float, k_env: float, eta: float) -> float:
+    """Largest xi meeting (23) at a given eta (Sec. IV-B, the xi rule).
+
+    ``xi^2 <= M g_v^2 / (4 K (2+eta)^2 - 2 eta M g_v^2)`` when the
+    denominator is positive; otherwise any xi (returns ``inf``).
+    """
+    den = 4.0 * k_env * (2.0 + eta) ** 2 - 2.0 * eta * mass * gv**2
+    if den <= 0.0:
+        return math.inf
+    return math.sqrt(mass * gv**2 / den)
+
+
+def stiff_eta_interval(mass: float, gv: float, k_env: float, xi: float) -> tuple[float, float] | None:
+    """Admissible eta > 0 at a given xi from the quadratic (27).
+
+    ``eta^2 + (4 - 2R) eta + 4 - R/xi^2 <= 0`` with ``R = M g_v^2/(4K)``
+    (NOTES.md, note 5).
+
+    Returns
+    -------
+    (low, high) or None
+        ``eta`` must satisfy ``low < eta <= high`` when ``low == 0`` (eta =
+        0 gives p = 0) and ``low <= eta <= high`` otherwise; None when no
+        eta > 0 exists.
+    """
+    r = mass * gv**2 / (4.0 * k_env)
+    disc = (r - 2.0) ** 2 - 4.0 + r / xi**2
+    if disc < 0.0:
+        return None
+    root = math.sqrt(disc)
+    low, high = r - 2.0 - root, r - 2.0 + root
+    if high <= 0.0:
+        return None
+    return max(low, 0.0), high
+
+
+def _round_down_3sf(x: float) -> float:
+    if x >= 1.0:
+        return 1.0
+    exponent = math.floor(math.log10(x)) - 2
+    # Through a decimal string so that 0.477 prints as 0.477, not 0.47700000000000004.
+    return float(f"{math.floor(x / 10.0**exponent)}e{exponent}")
+
+
+def _stiff(inp: DesignInputs) -> _Core:
+    assert inp.k_env is not None
+    m, gv, kk = inp.mass, inp.gv, inp.k_env
+    choices: list[Choice] = []
+    xi, eta = inp.xi, inp.eta
+
+    def xi_range_text(e: float) -> str:
+        return interval_text(0.0, min(1.0, stiff_xi_max(m, gv, kk, e)), False, True)
+
+    def eta_range_text(x: float) -> str:
+        iv = stiff_eta_interval(m, gv, kk, x)
+        if iv is None:
+            return "none (no eta > 0 meets (23) at this xi)"
+        return interval_text(iv[0], iv[1], iv[0] > 0.0, True)
+
+    if xi is not None and eta is not None:
+        if xi > stiff_xi_max(m, gv, kk, eta) * (1.0 + BOUND_RTOL):
+            raise ParameterError(
+                "xi",
+                f"{xi:.6g} with --eta {eta:.6g} violates (23) alpha*g <= g_v/2: at eta = "
+                f"{eta:.6g} xi must be in {xi_range_text(eta)}; at xi = {xi:.6g} eta must be in "
+                f"{eta_range_text(xi)}",
+            )
+        choices += [Choice("xi", xi, "given"), Choice("eta", eta, "given")]
+    elif eta is not None:
+        xi_max = stiff_xi_max(m, gv, kk, eta)
+        xi = 1.0 if xi_max >= 1.0 else _round_down_3sf(xi_max)
+        choices += [
+            Choice("eta", eta, "given"),
+            Choice("xi", xi, _XI_RULE_STIFF),
+        ]
+    elif xi is not None:
+        choices.append(Choice("xi", xi, "given"))
+        if xi <= stiff_xi_max(m, gv, kk, DEFAULT_ETA) * (1.0 + BOUND_RTOL):
+            eta = DEFAULT_ETA
+            choices.append(Choice("eta", eta, _ETA_RULE_DEFAULT))
+        else:
+            iv = stiff_eta_interval(m, gv, kk, xi)
+            if iv is None:
+                raise ParameterError(
+                    "xi",
+                    f"no eta > 0 meets (23) at xi = {xi:.6g}; admissible xi at these inputs: "
+                    f"{_stiff_xi_any_text(m, gv, kk)}",
+                )
+            eta = iv[0] if iv[0] > 0.0 else iv[1]
+            choices.append(
+                Choice(
+                    "eta",
+                    eta,
+                    "Rule B: eta* = 0.1 violates (23) at this xi; eta on the bound of (27) "
+                    "nearest k = 1 (alpha*g = g_v/2)",
+                )
+            )
+    else:
+        eta = DEFAULT_ETA
+        xi_max = stiff_xi_max(m, gv, kk, eta)
+        xi = 1.0 if xi_max >= 1.0 else _round_down_3sf(xi_max)
+        choices += [Choice("eta", eta, _ETA_RULE_DEFAULT), Choice("xi", xi, _XI_RULE_STIFF)]
+    k, wn, p, alpha_g, c_f = stiff_design(m, gv, kk, xi, eta)
+    return _Core(alpha_g, c_f, xi, wn, k, p, eta, None, tuple(choices))
+
+
+def _stiff_xi_any_text(m: float, gv: float, kk: float) -> str:
+    # Paper's conditions i/ii: with R = M g_v^2 / (4K), eta > 0 exists for
+    # any xi if R >= 4, for xi <= 1/sqrt(4-R) if 2 <= R < 4, and for
+    # xi < sqrt(R)/2 if R < 2.
+    r = m * gv**2 / (4.0 * kk)
+    if r >= 4.0:
+        return "(0, 1]"
+    if r >= 2.0:
+        return interval_text(0.0, min(1.0, 1.0 / math.sqrt(4.0 - r)), False, True)
+    return interval_text(0.0, min(1.0, math.sqrt(r) / 2.0), False, r >= 4.0)
+
+
+_ETA_RULE_DEFAULT = "default eta* = 0.1, small to suppress the low-damping poles (Sec. IV-B/C)"
+_XI_RULE_STIFF = (
+    "largest xi <= 1 meeting (23) at this eta (Sec. IV-B xi rule), rounded down to 3 "
+    "significant figures"
+)
+
+
+# --------------------------------------------------------------------------
+# stiff and damping: vectorised candidates over xi
+
+
+@dataclass(frozen=True)
+class _SdEnv:
+    mass: float
+    gv: float
+    d_env: float
+    k_env: float
+
+    @property
+    def w0(self) -> float:
+        return math.sqrt(self.k_env / self.mass)
+
+    @property
+    def delta(self) -> float:
+        # delta = (D/M) / sqrt(K/M) = D / sqrt(K M), eq. (39)
+        return self.d_env / math.sqrt(self.k_env * self.mass)
+
+    @property
+    def d_over_m(self) -> float:
+        return self.d_env / self.mass
+
+    @property
+    def theta(self) -> float:
+        # vartheta of eq. (39)
+        return (self.gv / 2.0 + self.d_over_m) / self.w0
+
+    @property
+    def xi_minus(self) -> float:
+        return self.d_over_m / (2.0 * self.w0)  # (37)
+
+    @property
+    def xi_plus(self) -> float:
+        return (self.gv / 2.0 + self.d_over_m) / (2.0 * self.w0)  # (37)
+
+
+def eta_of_k(k: np.ndarray, xi: np.ndarray, psi: np.ndarray) -> np.ndarray:
+    """eq. (36): ``eta = (1 - k^2) / (2 xi^2 (1 - psi k) k^2)``."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return (1.0 - k**2) / (2.0 * xi**2 * (1.0 - psi * k) * k**2)
+
+
+def _pick_k(
+    e: _SdEnv, xi: np.ndarray, u_roots: np.ndarray, eta: np.ndarray | None
+) -> tuple[np.ndarray, np.ndarray]:
+    """From roots ``u = 1/k`` keep the admissible ones, pick k nearest 1.
+
+    Admissible: ``k > 0``; stability (34); ``eta > 0`` (from (36) when
+    ``eta`` is None); and (35) evaluated exactly.
+    Returns ``(k, eta)`` arrays with NaN where no root is admissible.
+    """
+    xi_c = xi[:, None]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        k = np.where(u_roots > 0.0, 1.0 / u_roots, np.nan)
+    psi = e.delta / (2.0 * xi_c)  # psi of eq. (33)
+    eta_k = eta_of_k(k, xi_c, psi) if eta is None else np.broadcast_to(eta[:, None], k.shape)
+    with np.errstate(invalid="ignore"):
+        stable = ((k < 1.0) & (psi * k < 1.0)) | ((k > 1.0) & (psi * k > 1.0))  # (34)
+        mid = (2.0 + eta_k) * xi_c * k * e.w0  # (35)
+        # (35) as 0 < mid - D/M <= g_v/2, i.e. on alpha g of (30): the same
+        # tolerance as (5), however large D/M is.
+        alpha_g = mid - e.d_over_m
+        half = e.gv / 2.0
+        ok = (
+            stable
+            & (eta_k > 0.0)
+            & np.isfinite(eta_k)
+            & (alpha_g > 0.0)
+            & (alpha_g <= half + BOUND_RTOL * half)
+        )
+    dist = np.where(ok, np.abs(k - 1.0), np.inf)
+    best = np.argmin(dist, axis=1)
+    rows = np.arange(k.shape[0])
+    found = np.isfinite(dist[rows, best])
+    k_best = np.where(found, k[rows, best], np.nan)
+    eta_best = np.where(found, eta_k[rows, best], np.nan)
+    return k_best, eta_best
+
+
+def rule_a_k(e: _SdEnv, xi: np.ndarray, eta: float) -> np.ndarray:
+    """Rule A: ``k`` from (A3) at fixed ``eta = eta*``, nearest 1, admissible.
+
+    (A3) ``2 eta xi^2 psi k^3 - (1 + 2 eta xi^2) k^2 + 1 = 0`` is solved in
+    ``u = 1/k``: ``u^3 - (1 + 2 eta xi^2) u + eta xi delta = 0`` (monic,
+    well conditioned as ``D -> 0``, where it gives (26)).
+    """
+    xi = np.atleast_1d(np.asarray(xi, float))
+    u = real_roots(0.0, -(1.0 + 2.0 * eta * xi**2), eta * xi * e.delta)
+    k, _ = _pick_k(e, xi, u, np.full(xi.shape, eta))
+    return k
+
+
+def rule_b_k(e: _SdEnv, xi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Rule B: ``k`` with the upper bound of (35) met with equality (39).
+
+    The first cubic of (39), ``4 xi^2 psi k^3 + (1 - 4 xi^2 - 2 xi psi
+    vartheta) k^2 + 2 xi vartheta k - 1 = 0``, in ``u = 1/k``:
+    ``u^3 - 2 xi vartheta u^2 - (1 - 4 xi^2 - delta vartheta) u - 2 xi delta
+    = 0``.  ``eta`` follows from (36).  Returns ``(k, eta)``.
+    """
+    xi = np.atleast_1d(np.asarray(xi, float))
+    u = real_roots(-2.0 * xi * e.theta, -(1.0 - 4.0 * xi**2 - e.delta * e.theta), -2.0 * xi * e.delta)
+    return _pick_k(e, xi, u, None)
+
+
+def _largest_admissible_xi(ok_at) -> float | None:
+    """Largest xi in [XI_SEARCH_MIN, 1] with ``ok_at(xi)``: grid, then bisection."""
+    mask = ok_at(_XI_GRID)
+    if not mask.any():
+        return None
+    i = int(np.flatnonzero(mask)[-1])
+    if i == _XI_GRID.size - 1:
+        return 1.0
+    lo, hi = float(_XI_GRID[i]), float(_XI_GRID[i + 1])
+    for _ in range(60):
+        mid = 0.5 * (lo + hi)
+        if ok_at(np.array([mid]))[0]:
+            lo = mid
+        else:
+            hi = mid
+        if hi - lo <= 1e-12 * hi:
+            break
+    rounded = _round_down_3sf(lo)
+    return rounded if ok_at(np.array([rounded]))[0] else lo
+
+
+def _intervals_text(ok_at, grid: np.ndarray) -> str:
+    """Admissible set of a parameter, as interval text.
+
+    Scanned on ``grid``; each edge is refined by bisection against the
+    neighbouring grid point, so the interval ends are accurate to ~1e-6
+    relative (a set narrower than the grid spacing can be missed).
+    """
+    mask = ok_at(grid)
+    if not mask.any():
+        return "none"
+
+    def edge(inside: float, outside: float) -> float:
+        for _ in range(40):
+            mid = 0.5 * (inside + outside)
+            if ok_at(np.array([mid]))[0]:
+                inside = mid
+            else:
+                outside = mid
+        return inside
+
+    parts = []
+    idx = np.flatnonzero(mask)
+    runs = np.split(idx, np.flatnonzero(np.diff(idx) > 1) + 1)
+    for run in runs[:4]:
+        i, j = int(run[0]), int(run[-1])
+        hi = grid[j] if j == grid.size - 1 else edge(grid[j], grid[j + 1])
+        if i == 0:
+            parts.append(f"(0, {hi:.6g}]")
+        else:
+            parts.append(f"[{edge(grid[i], grid[i - 1]):.6g}, {hi:.6g}]")
+    return " U ".join(parts) + (" U ..." if len(runs) > 4 else "")
+
+
+def _stiff_damping(inp: DesignInputs) -> _Core | str:
+    assert inp.d_env is not None and inp.k_env is not None
+    e = _SdEnv(inp.mass, inp.gv, inp.d_env, inp.k_env)
+    xi, eta = inp.xi, inp.eta
+
+    def ok_a(eta_value: float):
+        return lambda x: np.isfinite(rule_a_k(e, x, eta_value))
+
+    def ok_b(x):
+        return np.isfinite(rule_b_k(e, x)[0])
+
+    def ok_any(x):
+        return ok_a(DEFAULT_ETA)(x) | ok_b(x)
+
+    rule_a_text = "Rule A: eta fixed, k the root of (A3) nearest 1 meeting (34) and (35)"
+    rule_b_text = (
+        "Rule B: (35) upper bound met with equality (alpha*g = g_v/2), k the root of (39) "
+        "nearest 1 meeting (34), eta from (36)"
+    )
+    xi_rule_a = "largest xi <= 1 meeting (35) exactly under Rule A, rounded down to 3 significant figures"
+    xi_rule_b = "largest xi <= 1 meeting (35) under Rule B, rounded down to 3 significant figures"
+    choices: list[Choice] = []
+
+    if xi is not None and eta is not None:
+        k = rule_a_k(e, np.array([xi]), eta)[0]
+        if not np.isfinite(k):
+            raise ParameterError(
+                "xi",
+                f"{xi:.6g} with --eta {eta:.6g} has no root k of (A3) meeting (34) and (35); "
+                f"at eta = {eta:.6g} xi must be in {_intervals_text(ok_a(eta), _XI_GRID)}; at xi = "
+                f"{xi:.6g} eta must be in "
+                f"{_intervals_text(lambda g: np.isfinite(np.array([rule_a_k(e, np.array([xi]), v)[0] for v in g])), _ETA_GRID)}",
+            )
+        choices += [Choice("xi", xi, "given"), Choice("eta", eta, "given"), Choice("k", float(k), rule_a_text)]
+    elif eta is not None:
+        xi = _largest_admissible_xi(ok_a(eta))
+        if xi is None:
+            def eta_ok(g):
+                return np.array([ok_a(v)(_XI_GRID).any() for v in g])
+
+            raise ParameterError(
+                "eta",
+                f"no xi in (0, 1] meets (35) at eta = {eta:.6g}; eta values for which some xi does: "
+                f"{_intervals_text(eta_ok, _ETA_GRID)}",
+            )
+        k = rule_a_k(e, np.array([xi]), eta)[0]
+        choices += [Choice("eta", eta, "given"), Choice("xi", xi, xi_rule_a), Choice("k", float(k), rule_a_text)]
+    elif xi is not None:
+        choices.append(Choice("xi", xi, "given"))
+        k = rule_a_k(e, np.array([xi]), DEFAULT_ETA)[0]
+        if np.isfinite(k):
+            eta = DEFAULT_ETA
+            choices += [Choice("eta", eta, _ETA_RULE_DEFAULT), Choice("k", float(k), rule_a_text)]
+        else:
+            kb, eb = rule_b_k(e, np.array([xi]))
+            if not np.isfinite(kb[0]):
+                raise ParameterError(
+                    "xi",
+                    f"no eta > 0 meets (35) at xi = {xi:.6g}; admissible xi at these inputs: "
+                    f"{_intervals_text(ok_any, _XI_GRID)}",
+                )
+            k, eta = float(kb[0]), float(eb[0])
+            choices += [Choice("eta", eta, "eta* = 0.1 violates (35) at this xi; " + rule_b_text),
+                        Choice("k", k, rule_b_text)]
+    else:
+        # The paper's two branches (Sec. IV-C): xi+ < 1 -> Rule A with eta*;
+        # xi+ >= 1 -> xi = 1 and Rule B.  Each falls back on the other.
+        attempts = [("A", None), ("B", None)] if e.xi_plus < 1.0 else [("B", 1.0), ("B", None), ("A", None)]
+        found = None
+        for rule, fixed_xi in attempts:
+            if rule == "A":
+                x = _largest_admissible_xi(ok_a(DEFAULT_ETA))
+                if x is not None:
+                    found = (x, DEFAULT_ETA, rule_a_k(e, np.array([x]), DEFAULT_ETA)[0], xi_rule_a, rule_a_text)
+                    break
+            else:
+                x = fixed_xi if fixed_xi is not None and ok_b(np.array([fixed_xi]))[0] else None
+                if fixed_xi is None:
+                    x = _largest_admissible_xi(ok_b)
+                if x is not None:
+                    kb, eb = rule_b_k(e, np.array([x]))
+                    why = "xi = 1 (Sec. IV-C, branch xi+ >= 1)" if fixed_xi else xi_rule_b
+                    found = (x, float(eb[0]), float(kb[0]), why, rule_b_text)
+                    break
+        if found is None:
+            return (
+                f"no xi in [{XI_SEARCH_MIN:g}, 1] and eta > 0 meets (35): it needs D/M = "
+                f"{e.d_over_m:.6g} < (2+eta) xi k sqrt(K/M) <= g_v/2 + D/M = {e.gv / 2 + e.d_over_m:.6g} "
+                f"rad/s with sqrt(K/M) = {e.w0:.6g} rad/s; a larger --gv widens the band, or model "
+                f"the environment as --env damping or --env stiff"
+            )
+        xi, eta, k, xi_why, k_why = found
+        eta_why = _ETA_RULE_DEFAULT if k_why is rule_a_text else "from (36) under " + k_why
+        choices += [Choice("xi", xi, xi_why), Choice("eta", eta, eta_why), Choice("k", float(k), k_why)]
+
+    wn, p, alpha_g, c_f = stiff_damping_design(e.mass, e.d_env, e.k_env, xi, k)
+    return _Core(alpha_g, c_f, xi, wn, float(k), p, float(eta), None, tuple(choices))
+
+
+def stiff_damping_design(mass: float, d_env: float, k_env: float, xi: float, k: float) -> tuple[float, float, float, float]:
+    """Stiff and damping environment, Sec. IV-C, given ``xi`` and ``k``.
+
+    Returns
+    -------
+    wn, p, alpha_g, c_f : float
+        ``w_n = k sqrt(K/M)``, ``p`` of eq. (29), ``alpha g`` of eq. (30),
+        ``C_f`` of eq. (31).
+    """
+    wn = k * math.sqrt(k_env / mass)
+    p = (k_env**2 - wn**2 * mass * k_env) / (2.0 * xi * mass * wn * k_env - wn**2 * mass * d_env)  # (29)
+    alpha_g = 2.0 * xi * wn + p - d_env / mass  # (30)
+    c_f = wn**2 * p / (alpha_g * k_env)  # (31)
+    return wn, p, alpha_g, c_f
+
+
+# --------------------------------------------------------------------------
+# assembly
+
+
+def design(inputs: DesignInputs) -> Design:
+    """Design ``alpha g``, ``g``, ``M_mn`` and ``C_f`` for the environment.
+
+    Parameters
+    ----------
+    inputs : DesignInputs
+        From :func:`make_inputs`.
+
+    Returns
+    -------
+    Design
+        ``feasible`` False (with ``reason``) when no design meets the
+        constraints at these inputs.
+
+    Raises
+    ------
+    ParameterError
+        A user-given ``xi``, ``eta`` or ``gamma`` makes the design
+        infeasible; the message states the admissible range.
+    """
+    inp = inputs
+    if inp.env is Env.DAMPING:
+        core: _Core | str = _damping(inp)
+    elif inp.env is Env.STIFF:
+        core = _stiff(inp)
+    else:
+        core = _stiff_damping(inp)
+    if isinstance(core, str):
+        return _infeasible(inp, core)
+
+    d = inp.d_env or 0.0
+    k_env = inp.k_env or 0.0
+    coeffs = eq28_polynomial(inp.mass, core.alpha_g, core.c_f, d, k_env)
+    poles = sorted_roots(coeffs)
+    routh = routh_hurwitz(coeffs)
+    g = core.alpha_g / inp.alpha
+    nominal_mass = inp.alpha * inp.mass  # K_Fn = K_F
+
+    findings = [cons.dob_bandwidth(core.alpha_g, inp.gv)]
+    if inp.env is Env.DAMPING:
+        findings.append(cons.damping_band(2.0 * core.xi * core.wn, inp.mass, d, inp.gv))
+    elif inp.env is Env.STIFF:
+        assert core.p is not None
+        findings.append(cons.stiff_band(2.0 * core.xi * core.wn + core.p, inp.gv))
+    else:
+        assert core.eta is not None and core.k is not None
+        w0 = math.sqrt(k_env / inp.mass)
+        findings.append(
+            cons.stiff_damping_band((2.0 + core.eta) * core.xi * core.k * w0, inp.mass, d, inp.gv)
+        )
+    findings.append(cons.identification(inp.alpha, inp.alpha))
+    findings.append(cons.stability(float(np.max(poles.real)), routh.stable, "eq. (28)"))
+
+    loop = LoopParameters(
+        mass=inp.mass,
+        thrust=inp.thrust,
+        nominal_mass=nominal_mass,
+        nominal_thrust=inp.thrust,
+        identified_mass=inp.mass,
+        identified_thrust=inp.thrust,
+        g_dob=g,
+        g_rfob=g,
+        c_f=core.c_f,
+        d_env=d,
+        k_env=k_env,
+        gv=inp.gv,
+    )
+    poles_gv = force_loop(loop).poles()
+    stable_gv = bool(np.all(poles_gv.real < 0.0))
+    cancelled = (complex(-g),) + ((0j,) if inp.env is Env.DAMPING else ())
+
+    warnings = []
+    if core.xi < 0.1:
+        warnings.append(f"xi = {core.xi:.3g}: the complex pole pair is very lightly damped")
+    if not stable_gv:
+        warnings.append(
+            f"with the velocity filter g_v = {inp.gv:g} rad/s in the loop the design is unstable "
+            "(eq. (28) assumes ideal velocity)"
+        )
+    feasible = all(c.ok for c in findings)
+    return Design(
+        env=inp.env,
+        inputs=inp,
+        feasible=feasible,
+        alpha_g=core.alpha_g,
+        alpha=inp.alpha,
+        beta=inp.alpha,
+        g_dob=g,
+        g_rfob=g,
+        nominal_mass=nominal_mass,
+        c_f=core.c_f,
+        xi=core.xi,
+        wn=core.wn,
+        k=core.k,
+        p=core.p,
+        eta=core.eta,
+        gamma=core.gamma,
+        poles=tuple(complex(z) for z in poles),
+        cancelled_poles=cancelled,
+        stable=routh.stable,
+        poles_with_velocity_filter=tuple(complex(z) for z in poles_gv),
+        stable_with_velocity_filter=stable_gv,
+        choices=core.choices,
+        constraints=tuple(findings),
+        reason=None if feasible else "constraints not met: " + ", ".join(c.id for c in findings if not c.ok),
+        warnings=tuple(warnings),
+    )
+
+
+def _infeasible(inp: DesignInputs, reason: str) -> Design:
+    return Design(
+        env=inp.env,
+        inputs=inp,
+        feasible=False,
+        alpha_g=None,
+        alpha=inp.alpha,
+        beta=inp.alpha,
+        g_dob=None,
+        g_rfob=None,
+        nominal_mass=None,
+        c_f=None,
+        xi=None,
+        wn=None,
+        k=None,
+        p=None,
+        eta=None,
+        gamma=None,
+        poles=(),
+        cancelled_poles=(),
+        stable=False,
+        poles_with_velocity_filter=(),
+        stable_with_velocity_filter=False,
+        choices=(),
+        constraints=(),
+        reason=reason,
+    )

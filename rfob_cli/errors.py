@@ -1,0 +1,25 @@
+"""Exception hierarchy of rfob.
+
+Domain modules raise these; only :mod:`rfob_cli.cli` maps them to exit codes
+and messages.  Invalid input is an exception; an unmet design constraint is
+a finding in a report, never an exception.
+"""
+
+
+class RfobError(Exception):
+    """Base class of every error rfob raises on purpose."""
+
+
+class InvalidInputError(RfobError, ValueError):
+    """A parameter is out of its allowed range (zero, negative, NaN, ...).
+
+    The message names the option, the offending value and the allowed range.
+    """
+
+
+class ConfigError(InvalidInputError):
+    """A configuration or design file is unreadable, malformed or mismatched."""
+
+
+class DataError(InvalidInputError):
+    """A data file (log, profile) is malformed: missing column, bad cell, ..."""

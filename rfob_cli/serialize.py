@@ -1,0 +1,59 @@
+"""JSON serialisation of result dataclasses.
+
+The JSON of ``rfob design --json`` and ``rfob check-bounds --json`` is the
+faithful serialisation of :class:`~rfob_cli.design.Design` and
+:class:`~rfob_cli.check.BoundsCheck`: every field, with complex numbers as
+``[re, im]``, enums as their value, non-finite floats as null, and each
+constraint with its computed ``margin``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import enum
+import json
+import math
+from typing import Any
+
+from rfob_cli import __version__
+from rfob_cli.constraints import Constraint
+
+SCHEMA_VERSION = 1
+
+
+def to_jsonable(obj: Any) -> Any:
+    """Convert a result object to plain JSON types (recursively)."""
+    if isinstance(obj, Constraint):
+        data = {f.name: to_jsonable(getattr(obj, f.name)) for f in dataclasses.fields(obj)}
+        data["margin"] = to_jsonable(obj.margin)
+        return data
+    if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
+        return {f.name: to_jsonable(getattr(obj, f.name)) for f in dataclasses.fields(obj)}
+    if isinstance(obj, enum.Enum):
+        return obj.value
+    if isinstance(obj, bool) or obj is None or isinstance(obj, str):
+        return obj
+    if isinstance(obj, complex):
+        return [to_jsonable(obj.real), to_jsonable(obj.imag)]
+    if isinstance(obj, (list, tuple)):
+        return [to_jsonable(x) for x in obj]
+    if isinstance(obj, dict):
+        return {str(k): to_jsonable(v) for k, v in obj.items()}
+    if hasattr(obj, "tolist"):  # numpy scalars and arrays
+        return to_jsonable(obj.tolist())
+    if isinstance(obj, int):
+        return obj
+    if isinstance(obj, float):
+        return obj if math.isfinite(obj) else None
+    raise TypeError(f"cannot serialise {type(obj).__name__}")
+
+
+def result_document(kind: str, result: Any) -> dict[str, Any]:
+    """The JSON document of a result: ``kind``, versions, then its fields."""
+    return {"kind": kind, "schema_version": SCHEMA_VERSION, "rfob_version": __version__,
+            **to_jsonable(result)}
+
+
+def dumps(document: dict[str, Any]) -> str:
+    """Serialise a document as strict JSON (no NaN/Infinity)."""
+    return json.dumps(document, indent=2, allow_nan=False)

@@ -1,0 +1,421 @@
+"""Low-level sampled-data loop of the DOB/RFOB force controller.
+
+Two implementations of one and the same loop (paper Figs. 1, 3, 4):
+
+* the C kernel ``rfob_cli/_simkernel.c``, compiled to
+  ``rfob_cli/_simkernel<EXT_SUFFIX>`` and loaded with :mod:`ctypes` (no Python
+  C-API; ctypes releases the GIL during the call, so batches can run on
+  several threads);
+* :func:`run_loop_python`, a line-by-line pure-Python copy, used as fallback
+  when the shared object is absent and as an independent check.
+
+Both take a flat parameter vector (see :data:`PARAM_NAMES`) and a state
+vector (:data:`STATE_NAMES`) so that one step of the loop can be linearised
+numerically.  The physical meaning, discretisations and limits are documented
+in :mod:`rfob_cli.simulation`; this module only moves numbers.
+
+Only ``ctypes``, ``math`` and ``numpy`` are imported (start-up time matters).
+"""
+
+from __future__ import annotations
+
+import ctypes
+import importlib.machinery
+import math
+import os
+from pathlib import Path
+
+import numpy as np
+
+__all__ = [
+    "PARAM_NAMES",
+    "STATE_NAMES",
+    "OUTPUT_NAMES",
+    "REASONS",
+    "KernelRun",
+    "kernel_available",
+    "kernel_path",
+    "run_loop",
+    "run_loop_python",
+]
+
+#: Layout of the parameter vector (order is the C enum of _simkernel.c).
+PARAM_NAMES = (
+    "M", "KF", "kv_frc", "kc_frc", "inv_vs",
+    "K_env", "D_env", "x_env", "unilateral",
+    "M_mn", "K_Fn", "M_hat", "K_F_hat",
+    "g_D", "g_R", "e_D", "e_R",
+    "ideal_v", "e_v", "Ts",
+    "C_f", "kv_hat", "kc_hat", "inv_vs_hat",
+    "I_max", "K_P", "K_V", "x_target", "quant",
+    "substeps", "impact_samples",
+    "x_bound", "v_bound", "I_bound", "F_bound",
+)
+_P = {name: i for i, name in enumerate(PARAM_NAMES)}
+
+#: Layout of the state vector: plant position and velocity, previous measured
+#: position, filtered velocity, DOB and RFOB filter states, mode (0 approach
+#: under position control, 1 force control).
+STATE_NAMES = ("x", "v", "y_prev", "v_hat", "q_dob", "q_rfob", "mode")
+
+#: Recorded channels, one value per controller sample.
+OUTPUT_NAMES = ("t", "x", "v", "F_ref", "F_load", "F_load_hat", "F_dis_hat",
+                "I", "v_hat")
+
+#: Divergence reason codes of the kernel (0: none).
+REASONS = {
+    0: None,
+    1: "position",
+    2: "velocity",
+    3: "current",
+    4: "F_load_hat",
+    5: "F_dis_hat",
+    6: "F_load",
+}
+
+_N_INFO = 7
+#: 2**-28: below it tanh(z) rounds to z (see smooth_sign in _simkernel.c).
+_TANH_LINEAR = 3.7252902984619141e-09
+
+
+class KernelRun:
+    """Raw result of one kernel call (plain attributes, no validation).
+
+    Attributes
+    ----------
+    outputs : dict of str to ndarray
+        Recorded channels (:data:`OUTPUT_NAMES` subset), truncated to
+        ``n_done`` samples.
+    state : ndarray
+        Final state vector.
+    n_done : int
+        Samples completed (``< n`` only when the run diverged).
+    k_contact : int
+        Sample of the switch to force control (-1: never).
+    reason : int
+        Divergence code (:data:`REASONS`).
+    impact_force : float
+        Peak true environment force (sub-step resolution) within
+        ``impact_samples`` samples after the contact sample.
+    impact_k : int
+        Sample during which that peak occurred (-1: none).
+    bad_value : float
+        Value of the signal that crossed its bound.
+    nonfinite : bool
+        Whether that value was inf/NaN.
+    backend : str
+        ``"c"`` or ``"python"``.
+    """
+
+    __slots__ = ("outputs", "state", "n_done", "k_contact", "reason",
+                 "impact_force", "impact_k", "bad_value", "nonfinite",
+                 "backend")
+
+    def __init__(self, outputs, state, info, backend):
+        self.outputs = outputs
+        self.state = state
+        self.n_done = int(info[0])
+        self.k_contact = int(info[1])
+        self.reason = int(info[2])
+        self.impact_force = float(info[3])
+        self.impact_k = int(info[4])
+        self.bad_value = float(info[5])
+        self.nonfinite = bool(info[6])
+        self.backend = backend
+
+
+# --------------------------------------------------------------------------
+# loading the shared object
+# --------------------------------------------------------------------------
+
+_LIB = None
+_LIB_PATH: Path | None = None
+_LOAD_TRIED = False
+
+
+def _candidates() -> list[Path]:
+    here = Path(__file__).resolve().parent
+    found: list[Path] = []
+    env = os.environ.get("RFOB_SIMKERNEL")
+    if env:
+        found.append(Path(env))
+    for suffix in importlib.machinery.EXTENSION_SUFFIXES:
+        found.append(here / f"_simkernel{suffix}")
+    found.extend(sorted(here.glob("_simkernel*.so")))
+    found.extend(sorted(here.glob("_simkernel*.pyd")))
+    return found
+
+
+def _load():
+    global _LIB, _LIB_PATH, _LOAD_TRIED
+    if _LOAD_TRIED:
+        return _LIB
+    _LOAD_TRIED = True
+    if os.environ.get("RFOB_NO_SIMKERNEL"):
+        return None
+    for path in _candidates():
+        if not path.is_file():
+            continue
+        try:
+            lib = ctypes.CDLL(str(path))
+            fn = lib.rfob_run
+            ver = lib.rfob_kernel_version
+        except (OSError, AttributeError):
+            continue
+        ver.restype = ctypes.c_int
+        ver.argtypes = []
+        if ver() < 1 or lib.rfob_param_count() != len(PARAM_NAMES):
+            continue
+        fn.restype = ctypes.c_long
+        fn.argtypes = [
+            ctypes.c_void_p,  # p
+            ctypes.c_void_p,  # state
+            ctypes.c_long,    # n
+            ctypes.c_void_p,  # ref
+            ctypes.c_void_p,  # noise
+            ctypes.c_void_p,  # outs (double **)
+            ctypes.c_void_p,  # info
+        ]
+        _LIB, _LIB_PATH = lib, path
+        return lib
+    return None
+
+
+def kernel_available() -> bool:
+    """Whether the compiled C kernel was found and loaded."""
+    return _load() is not None
+
+
+def kernel_path() -> Path | None:
+    """Path of the loaded shared object, or ``None``."""
+    _load()
+    return _LIB_PATH
+
+
+# --------------------------------------------------------------------------
+# entry points
+# --------------------------------------------------------------------------
+
+def _prepare(params, state, n, ref, noise):
+    p = np.ascontiguousarray(params, dtype=np.float64)
+    if p.shape != (len(PARAM_NAMES),):
+        raise ValueError(f"params must have {len(PARAM_NAMES)} entries")
+    s = np.array(state, dtype=np.float64).reshape(-1)
+    if s.shape != (len(STATE_NAMES),):
+        raise ValueError(f"state must have {len(STATE_NAMES)} entries")
+    n = int(n)
+    r = np.ascontiguousarray(ref, dtype=np.float64)
+    if r.shape != (n,):
+        raise ValueError("ref must have n entries")
+    if noise is not None:
+        noise = np.ascontiguousarray(noise, dtype=np.float64)
+        if noise.shape != (n,):
+            raise ValueError("noise must have n entries")
+    return p, s, n, r, noise
+
+
+def run_loop(params, state, n, ref, noise=None, record=OUTPUT_NAMES,
+             backend="auto") -> KernelRun:
+    """Run ``n`` controller samples of the loop.
+
+    Parameters
+    ----------
+    params : array_like, shape (len(PARAM_NAMES),)
+        Flat parameter vector, see :data:`PARAM_NAMES`.
+    state : array_like, shape (len(STATE_NAMES),)
+        Initial state (copied; the final state is returned).
+    n : int
+        Number of controller samples.
+    ref : array_like, shape (n,)
+        Force reference, indexed from the contact sample (``ref[k - k_c]``).
+    noise : array_like, shape (n,), optional
+        Additive measurement noise on the position (m).
+    record : sequence of str
+        Channels to record (others are not stored, which saves memory in
+        batches).
+    backend : {"auto", "c", "python"}
+        ``"auto"`` uses the C kernel when present, else Python.
+
+    Returns
+    -------
+    KernelRun
+    """
+    if backend not in ("auto", "c", "python"):
+        raise ValueError("backend must be 'auto', 'c' or 'python'")
+    lib = _load() if backend != "python" else None
+    if backend == "c" and lib is None:
+        raise RuntimeError("C simulation kernel not available")
+    if lib is None:
+        return run_loop_python(params, state, n, ref, noise, record)
+    p, s, n, r, noise = _prepare(params, state, n, ref, noise)
+    bufs = {}
+    ptrs = (ctypes.c_void_p * len(OUTPUT_NAMES))()
+    for i, name in enumerate(OUTPUT_NAMES):
+        if name in record:
+            buf = np.empty(n, dtype=np.float64)
+            bufs[name] = buf
+            ptrs[i] = buf.ctypes.data
+        else:
+            ptrs[i] = None
+    info = np.zeros(_N_INFO, dtype=np.float64)
+    lib.rfob_run(
+        p.ctypes.data, s.ctypes.data, n, r.ctypes.data,
+        None if noise is None else noise.ctypes.data,
+        ctypes.addressof(ptrs), info.ctypes.data,
+    )
+    k = int(info[0])
+    outputs = {name: buf[:k] for name, buf in bufs.items()}
+    return KernelRun(outputs, s, info, "c")
+
+
+def run_loop_python(params, state, n, ref, noise=None,
+                    record=OUTPUT_NAMES) -> KernelRun:
+    """Pure-Python copy of ``rfob_run`` in ``_simkernel.c`` (same order of
+    floating-point operations, so both agree to rounding).
+
+    Same parameters and result as :func:`run_loop`.
+    """
+    p, s, n, r, noise = _prepare(params, state, n, ref, noise)
+    P = [float(v) for v in p]
+    M, KF = P[_P["M"]], P[_P["KF"]]
+    kvf, kcf, ivs = P[_P["kv_frc"]], P[_P["kc_frc"]], P[_P["inv_vs"]]
+    K, D, xenv = P[_P["K_env"]], P[_P["D_env"]], P[_P["x_env"]]
+    uni = P[_P["unilateral"]] != 0.0
+    Mmn, KFn, Mh, KFh = P[_P["M_mn"]], P[_P["K_Fn"]], P[_P["M_hat"]], \
+        P[_P["K_F_hat"]]
+    gD, gR, eD, eR = P[_P["g_D"]], P[_P["g_R"]], P[_P["e_D"]], P[_P["e_R"]]
+    ideal = P[_P["ideal_v"]] != 0.0
+    ev, Ts = P[_P["e_v"]], P[_P["Ts"]]
+    invTs = 1.0 / Ts
+    Cf, kvh, kch, ivsh = P[_P["C_f"]], P[_P["kv_hat"]], P[_P["kc_hat"]], \
+        P[_P["inv_vs_hat"]]
+    Imax, KP, KVp = P[_P["I_max"]], P[_P["K_P"]], P[_P["K_V"]]
+    xt, q = P[_P["x_target"]], P[_P["quant"]]
+    N = int(P[_P["substeps"]])
+    W = int(P[_P["impact_samples"]])
+    XB, VB, IB, FB = P[_P["x_bound"]], P[_P["v_bound"]], P[_P["I_bound"]], \
+        P[_P["F_bound"]]
+    h = Ts / float(N)
+    hM = h / M
+    gDM, gRM = gD * Mmn, gR * Mh
+    cD, cR, cv = 1.0 - eD, 1.0 - eR, 1.0 - ev
+    fric = kcf != 0.0
+    fric_hat = kch != 0.0
+    floor, fabs = math.floor, math.fabs
+    _tanh = math.tanh
+
+    def tanh(z):  # smooth_sign() of _simkernel.c
+        return z if fabs(z) < _TANH_LINEAR else _tanh(z)
+
+    refl = r.tolist()
+    noisel = None if noise is None else noise.tolist()
+
+    rec = {name: [] for name in OUTPUT_NAMES if name in record}
+    oT, oX, oV, oR = (rec.get(nm) for nm in ("t", "x", "v", "F_ref"))
+    oL, oH, oD, oI, oW = (rec.get(nm) for nm in
+                          ("F_load", "F_load_hat", "F_dis_hat", "I", "v_hat"))
+
+    x, v, yp, vh, qD, qR = (float(c) for c in s[:6])
+    mode = s[6] != 0.0
+    kc = 0 if mode else -1
+    impact, impact_k = 0.0, -1
+    reason, nonfinite, bad = 0, False, 0.0
+
+    def env_force(x, v):
+        if uni:
+            if x < xenv:
+                return 0.0
+            f = D * v + K * (x - xenv)
+            return f if f > 0.0 else 0.0
+        return D * v + K * (x - xenv)
+
+    k = 0
+    while k < n:
+        y = x
+        if q > 0.0:
+            y = floor(x / q + 0.5) * q
+        if noisel is not None:
+            y += noisel[k]
+        if ideal:
+            vh = v
+        else:
+            vh = ev * vh + cv * ((y - yp) * invTs)
+        yp = y
+        Fdis = qD - gDM * vh
+        Ffh = kvh * vh
+        if fric_hat:
+            Ffh += kch * tanh(vh * ivsh)
+        Fhat = qR - gRM * vh - Ffh
+        if not mode and x >= xenv:
+            mode = True
+            kc = k
+        if mode:
+            fr = refl[k - kc]
+            ades = Cf * (fr - Fhat)
+        else:
+            fr = 0.0
+            ades = KP * (xt - y) - KVp * vh
+        I = (Mmn * ades + Fdis) / KFn
+        if I > Imax:
+            I = Imax
+        elif I < -Imax:
+            I = -Imax
+        qD = eD * qD + cD * (KFn * I + gDM * vh)
+        qR = eR * qR + cR * (KFh * I + gRM * vh)
+        Fl = env_force(x, v)
+        if oT is not None:
+            oT.append(float(k) * Ts)
+        if oX is not None:
+            oX.append(x)
+        if oV is not None:
+            oV.append(v)
+        if oR is not None:
+            oR.append(fr)
+        if oL is not None:
+            oL.append(Fl)
+        if oH is not None:
+            oH.append(Fhat)
+        if oD is not None:
+            oD.append(Fdis)
+        if oI is not None:
+            oI.append(I)
+        if oW is not None:
+            oW.append(vh)
+        u = KF * I
+        in_window = kc >= 0 and k - kc < W
+        for _ in range(N):
+            fl = env_force(x, v)
+            ff = kvf * v
+            if fric:
+                ff += kcf * tanh(v * ivs)
+            if in_window and fl > impact:
+                impact = fl
+                impact_k = k
+            v = v + hM * (u - fl - ff)
+            x = x + h * v
+        if not fabs(x) <= XB:
+            reason, bad = 1, x
+        elif not fabs(v) <= VB:
+            reason, bad = 2, v
+        elif not fabs(I) <= IB:
+            reason, bad = 3, I
+        elif not fabs(Fhat) <= FB:
+            reason, bad = 4, Fhat
+        elif not fabs(Fdis) <= FB:
+            reason, bad = 5, Fdis
+        elif not fabs(Fl) <= FB:
+            reason, bad = 6, Fl
+        k += 1
+        if reason:
+            nonfinite = not math.isfinite(bad)
+            break
+    state_out = np.array([x, v, yp, vh, qD, qR, 1.0 if mode else 0.0])
+    info = [k, kc, reason, impact, impact_k, bad, float(nonfinite)]
+    outputs = {name: np.array(vals, dtype=np.float64)
+               for name, vals in rec.items()}
+    return KernelRun(outputs, state_out, info, "python")
+
+
+def param_index(name: str) -> int:
+    """Index of ``name`` in the parameter vector."""
+    return _P[name]

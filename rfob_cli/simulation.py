@@ -1,0 +1,1234 @@
+"""Sampled-data simulation of DOB/RFOB robust force control.
+
+Simulates the loop of Fig. 4 of Sariyildiz & Ohnishi (2014): a DOB inner
+loop (Fig. 1), a RFOB (Fig. 3) and the proportional force controller
+``a_des = C_f (F_ref - F_hat_load)`` (NOTES, "Conventions"), on a true plant
+and environment that may differ from the values the controller assumes, and
+compares the result with the designed closed-loop model of eq. (28).
+
+Model and discretisation choices
+--------------------------------
+Plant (eq. (40), friction eq. (41))::
+
+    M x'' = K_F I - F_load - F_frc,   F_frc = k_vsc v + k_clmb tanh(v / v_s)
+
+``tanh(v/v_s)`` is the smooth approximation of the Coulomb term of eq. (41);
+``v_s`` (``Plant.coulomb_smoothing_m_per_s``, default 1e-3 m/s) is the
+velocity at which 76 % of ``k_clmb`` is reached.
+
+Environment (eq. (6), ``x_env`` fixed, ``x_env' = 0``)::
+
+    F_load = D v + K (x - x_env)
+
+``contact="unilateral"`` (default): the force acts only for
+``x >= x_env`` and is clamped to ``>= 0`` (a wall pushes, it never pulls,
+even while the damper would pull on the way out).  ``contact="bilateral"``:
+the linear spring-damper always acts (a probe glued to the environment); this
+is the setting in which eq. (28) holds exactly.
+
+Time base: the controller runs every ``Ts`` (default 1e-4 s, Table II);
+current is held constant over a sample (zero-order hold); the plant is
+integrated with ``N`` (default 10) sub-steps ``h = Ts/N`` of semi-implicit
+(symplectic) Euler ``v += h a(x, v); x += h v``.  Its global error is first
+order in ``h``: for the reference design (M = 0.025 kg, K = 6500 N/m,
+D = 2 N s/m, ``sqrt(K/M) h = 5.1e-3``, with a 1 mm approach, unilateral
+contact and Coulomb friction 0.05 N) the traces of a 0.3 s, 1 N step run with
+N = 10 differ from an N = 1000 run by at most 3e-4 N in the true force and
+1e-4 N in ``F_load_hat`` (bound asserted: 1e-3 N and 3e-4 N), and the
+difference scales like 1/N
+(``tests/test_simulation.py::test_integrator_error_bound``).
+
+Measurement: position ``y = Q(x) + n``, ``Q`` rounding to the encoder
+resolution (0: off), ``n`` seeded Gaussian noise (0: off).  Velocity is the
+pseudo-derivative ``g_v s/(s + g_v)`` of ``y``, discretised with the
+triangle-hold (ramp-invariant) equivalent::
+
+    v_hat[k] = e_v v_hat[k-1] + (1 - e_v) (y[k] - y[k-1]) / Ts,
+    e_v = exp(-g_v Ts)
+
+which is exact for a position that is linear between samples and tends to
+the backward difference as ``g_v -> inf``.  ``velocity_cutoff_rad_s=inf``
+bypasses the filter: ``v_hat`` is the true sampled velocity ("ideal velocity
+measurement" of eq. (1)).
+
+Observers, each a first-order low-pass ``g/(s + g)`` discretised exactly for
+a piecewise-constant input (ZOH)::
+
+    q[k+1] = exp(-g Ts) q[k] + (1 - exp(-g Ts)) u[k]
+
+DOB (Fig. 1): ``u = K_Fn I + g_D M_mn v_hat``,
+``F_dis_hat = q_D - g_D M_mn v_hat``.
+RFOB (Fig. 3): ``u = K_F_hat I + g_R M_hat v_hat``,
+``F_load_hat = q_R - g_R M_hat v_hat - F_frc_hat(v_hat)`` with
+``F_frc_hat`` the controller's friction model (same form as the plant's), so
+``alpha = M_mn K_F/(M K_Fn)`` and ``beta = M_mn K_F_hat/(M_hat K_Fn)`` (eq.
+(8)) can differ, and ``g_RFOB`` may differ from ``g_DOB``.
+
+Controller: ``I = (M_mn a_des + F_dis_hat)/K_Fn`` (Fig. 1), optionally
+saturated to ``|I| <= I_max``; the observers see the saturated current.
+
+Approach and contact: with ``initial_gap_m > 0`` the plant starts at rest at
+``x_env - gap`` under position control (Table II gains ``K_P = 1200``,
+``K_V = 90``) towards ``x_target = x_env + approach_overtravel_m`` (default
+1 mm past the wall, so that contact is reached with nonzero speed).  The
+switch to force control happens at the first controller sample with
+``x >= x_env`` (an ideal contact detector) and is permanent; the force
+reference is then played from its start (``F_ref[k - k_contact]``).  The
+impact force is the peak true environment force, sampled at sub-step
+resolution, during ``impact_window_s`` (default 10 ms, about five quarter
+periods of the reference design's contact resonance) after that sample.
+With ``initial_gap_m = 0`` the run starts in contact and in force control.
+
+Divergence: after each sample the kernel checks ``|x| <= x_bound``
+(1e3 m), ``|v| <= v_bound`` (1e6 m/s), ``|I| <= I_bound`` (1e9 A) and
+``|F_load_hat|, |F_dis_hat|, |F_load| <= F_bound``
+(``1e6 * max(1 N, max |F_ref|)``); a failed or non-finite check stops the
+run, which is reported with time, signal, value and an estimated
+exponential growth rate.  The kernel is C (or plain Python floats), so no
+numpy overflow warning can occur.
+
+Input limits (validated in :func:`simulate`, raising
+:class:`~rfob_cli.errors.InvalidInputError`):
+
+* ``g Ts <= 0.5`` for ``g`` in g_DOB, g_RFOB and (finite) g_v: the observers
+  are exact for a held input, but the loop they close is designed in
+  continuous time; beyond half a radian per sample the sampled loop is no
+  longer a faithful image of the design (0.1 for Table I: g_v = 1000 rad/s,
+  Ts = 0.1 ms).
+* ``omega h <= 0.2`` for each plant rate ``omega`` in ``sqrt(K/M)``,
+  ``(D + k_vsc)/M`` and ``k_clmb/(v_s M)`` (slope of the smoothed Coulomb
+  term): semi-implicit Euler is stable for ``omega h < 2`` but its error is
+  ``O(omega h)``; 0.2 keeps the force error at a few per cent in the worst
+  case and far below that at the defaults.
+* ``Ts < duration``, ``1 <= N <= 100000``, ``duration / Ts <= 1e8``.
+"""
+
+from __future__ import annotations
+
+import math
+import time as _time
+from dataclasses import dataclass, field, replace
+from typing import Optional
+
+import numpy as np
+
+from rfob_cli import simkernel
+from rfob_cli.errors import InvalidInputError
+from rfob_cli.stepinfo import StepInfo, step_info
+
+__all__ = [
+    "Plant",
+    "Environment",
+    "Controller",
+    "Reference",
+    "Sensor",
+    "SimulationSettings",
+    "Divergence",
+    "SimulationResult",
+    "ClosedLoopModel",
+    "ValidationTolerance",
+    "ValidationReport",
+    "simulate",
+    "validate",
+    "kernel_parameters",
+    "model_response",
+    "load_profile_csv",
+    "MAX_G_TS",
+    "MAX_OMEGA_H",
+]
+
+#: Largest allowed ``g * Ts`` for g_DOB, g_RFOB and finite g_v.
+MAX_G_TS = 0.5
+#: Largest allowed plant rate times sub-step, ``omega * Ts / N``.
+MAX_OMEGA_H = 0.2
+_MAX_SAMPLES = 100_000_000
+
+
+# --------------------------------------------------------------------------
+# configuration dataclasses
+# --------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class Plant:
+    """True linear-motor plant (eq. (40), friction eq. (41)).
+
+    Attributes
+    ----------
+    mass_kg : float
+        ``M_m`` (> 0).
+    thrust_coefficient_n_per_a : float
+        ``K_F`` (> 0).
+    viscous_friction_n_s_per_m : float
+        ``k_vsc`` (>= 0).
+    coulomb_friction_n : float
+        ``k_clmb`` (>= 0).
+    coulomb_smoothing_m_per_s : float
+        ``v_s`` of ``k_clmb tanh(v/v_s)`` (> 0).
+    """
+
+    mass_kg: float
+    thrust_coefficient_n_per_a: float
+    viscous_friction_n_s_per_m: float = 0.0
+    coulomb_friction_n: float = 0.0
+    coulomb_smoothing_m_per_s: float = 1e-3
+
+
+@dataclass(frozen=True)
+class Environment:
+    """Spring-damper environment of eq. (6).
+
+    Attributes
+    ----------
+    stiffness_n_per_m : float
+        ``K_env`` (>= 0).
+    damping_n_s_per_m : float
+        ``D_env`` (>= 0).
+    position_m : float
+        ``x_env``, the wall position at rest.
+    contact : {"unilateral", "bilateral"}
+        Unilateral: force only for ``x >= x_env`` and clamped to ``>= 0``.
+        Bilateral: linear spring-damper everywhere.
+    """
+
+    stiffness_n_per_m: float
+    damping_n_s_per_m: float = 0.0
+    position_m: float = 0.0
+    contact: str = "unilateral"
+
+
+@dataclass(frozen=True)
+class Controller:
+    """What the controller assumes and its gains (Figs. 1, 3, 4).
+
+    Attributes
+    ----------
+    nominal_mass_kg, nominal_thrust_n_per_a : float
+        ``M_mn``, ``K_Fn`` of the DOB.
+    identified_mass_kg, identified_thrust_n_per_a : float
+        ``M_hat``, ``K_F_hat`` of the RFOB.
+    dob_cutoff_rad_s, rfob_cutoff_rad_s : float
+        ``g_DOB``, ``g_RFOB``.
+    force_gain_per_kg : float
+        ``C_f`` (1/kg).
+    velocity_cutoff_rad_s : float
+        ``g_v``; ``math.inf`` means ideal velocity measurement.
+    viscous_friction_hat_n_s_per_m, coulomb_friction_hat_n : float
+        The RFOB's friction model ``F_frc_hat``.
+    coulomb_smoothing_hat_m_per_s : float
+        Its smoothing velocity.
+    current_limit_a : float
+        ``I_max`` (``inf``: no saturation).
+    position_kp_per_s2, position_kv_per_s : float
+        Approach position controller ``a_des = K_P (x_t - x) - K_V v``
+        (Table II: 1200, 90).
+    """
+
+    nominal_mass_kg: float
+    nominal_thrust_n_per_a: float
+    identified_mass_kg: float
+    identified_thrust_n_per_a: float
+    dob_cutoff_rad_s: float
+    rfob_cutoff_rad_s: float
+    force_gain_per_kg: float
+    velocity_cutoff_rad_s: float = 1000.0
+    viscous_friction_hat_n_s_per_m: float = 0.0
+    coulomb_friction_hat_n: float = 0.0
+    coulomb_smoothing_hat_m_per_s: float = 1e-3
+    current_limit_a: float = math.inf
+    position_kp_per_s2: float = 1200.0
+    position_kv_per_s: float = 90.0
+
+    @classmethod
+    def from_design(cls, plant: Plant, *, alpha: float, g_rad_s: float,
+                    force_gain_per_kg: float, beta: Optional[float] = None,
+                    rfob_cutoff_rad_s: Optional[float] = None,
+                    velocity_cutoff_rad_s: float = 1000.0,
+                    nominal_thrust_n_per_a: Optional[float] = None,
+                    identified_thrust_n_per_a: Optional[float] = None,
+                    **kwargs) -> "Controller":
+        """Controller from the paper's design quantities.
+
+        ``M_mn = alpha M K_Fn / K_F`` (definition of alpha, eq. (1)) and
+        ``M_hat = M_mn K_F_hat / (beta K_Fn)`` (definition of beta, eq. (8));
+        ``beta`` defaults to ``alpha`` (perfect identification, NOTES),
+        ``K_Fn`` and ``K_F_hat`` to the true ``K_F``, ``g_RFOB`` to
+        ``g_DOB = g_rad_s``.
+        """
+        kf = plant.thrust_coefficient_n_per_a
+        kfn = kf if nominal_thrust_n_per_a is None else nominal_thrust_n_per_a
+        kfh = (kf if identified_thrust_n_per_a is None
+               else identified_thrust_n_per_a)
+        beta = alpha if beta is None else beta
+        mmn = alpha * plant.mass_kg * kfn / kf
+        mhat = mmn * kfh / (beta * kfn)
+        return cls(
+            nominal_mass_kg=mmn, nominal_thrust_n_per_a=kfn,
+            identified_mass_kg=mhat, identified_thrust_n_per_a=kfh,
+            dob_cutoff_rad_s=g_rad_s,
+            rfob_cutoff_rad_s=g_rad_s if rfob_cutoff_rad_s is None
+            else rfob_cutoff_rad_s,
+            force_gain_per_kg=force_gain_per_kg,
+            velocity_cutoff_rad_s=velocity_cutoff_rad_s, **kwargs)
+
+    def alpha(self, plant: Plant) -> float:
+        """``alpha = M_mn K_F / (M K_Fn)`` (eq. (1))."""
+        return (self.nominal_mass_kg * plant.thrust_coefficient_n_per_a
+                / (plant.mass_kg * self.nominal_thrust_n_per_a))
+
+    def beta(self) -> float:
+        """``beta = M_mn K_F_hat / (M_hat K_Fn)`` (eq. (8))."""
+        return (self.nominal_mass_kg * self.identified_thrust_n_per_a
+                / (self.identified_mass_kg * self.nominal_thrust_n_per_a))
+
+
+_REF_KINDS = ("step", "ramp", "square", "profile")
+
+
+@dataclass(frozen=True)
+class Reference:
+    """Force reference ``F_ref(tau)``, ``tau`` = time since contact.
+
+    Attributes
+    ----------
+    kind : {"step", "ramp", "square", "profile"}
+        step: ``A`` for ``tau >= delay``; ramp: ``A min(1, tau/ramp_time)``
+        (a saturated ramp, so it settles); square: ``A`` for the first half
+        of each ``period``, 0 for the second; profile: linear interpolation
+        of ``(profile_time_s, profile_force_n)``, held at the end values.
+    amplitude_n : float
+        ``A`` (default 1 N; nonzero).
+    ramp_time_s, period_s, delay_s : float
+        Shape parameters (delay shifts every kind but profile).
+    profile_time_s, profile_force_n : tuple of float
+        User profile (increasing times).
+    """
+
+    kind: str = "step"
+    amplitude_n: float = 1.0
+    ramp_time_s: float = 0.05
+    period_s: float = 0.2
+    delay_s: float = 0.0
+    profile_time_s: tuple = ()
+    profile_force_n: tuple = ()
+
+    def sample(self, tau: np.ndarray) -> np.ndarray:
+        """Values at times ``tau`` (s since the start of force control)."""
+        tau = np.asarray(tau, dtype=np.float64)
+        a = float(self.amplitude_n)
+        if self.kind == "profile":
+            pt = np.asarray(self.profile_time_s, dtype=np.float64)
+            pf = np.asarray(self.profile_force_n, dtype=np.float64)
+            return np.interp(tau, pt, pf)
+        s = tau - self.delay_s
+        if self.kind == "step":
+            return np.where(s >= 0.0, a, 0.0)
+        if self.kind == "ramp":
+            return a * np.clip(s / self.ramp_time_s, 0.0, 1.0)
+        # square: high for the first half period, starting at s = 0
+        phase = np.mod(s, self.period_s)
+        return np.where((s >= 0.0) & (phase < 0.5 * self.period_s), a, 0.0)
+
+    def final_value(self) -> float:
+        """Value the reference settles to (last profile value for profile)."""
+        if self.kind == "profile":
+            return float(self.profile_force_n[-1])
+        if self.kind == "square":
+            return math.nan
+        return float(self.amplitude_n)
+
+    def scale(self) -> float:
+        """``max |F_ref|``: the force scale of tolerances."""
+        if self.kind == "profile":
+            return float(np.max(np.abs(self.profile_force_n)))
+        return abs(float(self.amplitude_n))
+
+
+@dataclass(frozen=True)
+class Sensor:
+    """Position measurement.
+
+    Attributes
+    ----------
+    encoder_resolution_m : float
+        Quantisation step (0: off).
+    noise_std_m : float
+        Standard deviation of additive Gaussian noise (0: off).
+    seed : int
+        Seed of ``numpy.random.default_rng`` for the noise.
+    """
+
+    encoder_resolution_m: float = 0.0
+    noise_std_m: float = 0.0
+    seed: int = 0
+
+
+@dataclass(frozen=True)
+class SimulationSettings:
+    """Time base, approach and divergence bounds.
+
+    Attributes
+    ----------
+    duration_s : float
+        Simulated time (> Ts).
+    sample_time_s : float
+        Controller period ``Ts`` (Table II: 0.1 ms).
+    substeps : int
+        Plant sub-steps per sample ``N``.
+    initial_gap_m : float
+        Initial distance to the wall (0: start in contact).
+    approach_overtravel_m : float
+        Position target of the approach, past the wall (> 0).
+    impact_window_s : float
+        Window after contact in which the impact force is taken.
+    position_bound_m, velocity_bound_m_s, current_bound_a : float
+        Divergence bounds.
+    force_bound_n : float or None
+        Divergence bound on forces; ``None``: ``1e6 max(1, max|F_ref|)``.
+    """
+
+    duration_s: float = 1.0
+    sample_time_s: float = 1e-4
+    substeps: int = 10
+    initial_gap_m: float = 0.0
+    approach_overtravel_m: float = 1e-3
+    impact_window_s: float = 0.01
+    position_bound_m: float = 1e3
+    velocity_bound_m_s: float = 1e6
+    current_bound_a: float = 1e9
+    force_bound_n: Optional[float] = None
+
+    @property
+    def n_samples(self) -> int:
+        """Number of controller samples, ``round(duration / Ts)``."""
+        return int(round(self.duration_s / self.sample_time_s))
+
+
+@dataclass(frozen=True)
+class Divergence:
+    """How and when a run was stopped as unstable.
+
+    Attributes
+    ----------
+    time_s : float
+        Time of the sample at which a bound was crossed.
+    signal : str
+        ``position``, ``velocity``, ``current``, ``F_load_hat``,
+        ``F_dis_hat`` or ``F_load``.
+    value : float
+        Its value then (may be inf/nan).
+    bound : float
+        The bound crossed.
+    nonfinite : bool
+        Whether the value was inf/NaN.
+    growth_rate_per_s : float
+        Estimated exponential growth rate of ``|signal|`` (fit of the log of
+        its running maximum over the last six decades of growth; ``nan``
+        when not estimable).
+    """
+
+    time_s: float
+    signal: str
+    value: float
+    bound: float
+    nonfinite: bool
+    growth_rate_per_s: float
+
+    @property
+    def message(self) -> str:
+        """One-line human-readable description."""
+        how = "became non-finite" if self.nonfinite else \
+            f"reached {self.value:.3g} (bound {self.bound:.3g})"
+        gr = ("" if not math.isfinite(self.growth_rate_per_s) else
+              f", growing at about {self.growth_rate_per_s:.3g} 1/s")
+        return f"diverged at t = {self.time_s:.6g} s: {self.signal} {how}{gr}"
+
+
+@dataclass(frozen=True, eq=False)
+class SimulationResult:
+    """Traces and events of one run; arrays have one entry per sample.
+
+    Attributes
+    ----------
+    time_s, position_m, velocity_m_s, velocity_hat_m_s : ndarray
+        ``t``, true ``x``, true ``v``, measured ``v_hat``.
+    force_ref_n, force_load_n, force_load_hat_n, force_dis_hat_n : ndarray
+        ``F_ref`` (0 before contact), true ``F_load``, RFOB estimate,
+        DOB estimate.
+    current_a : ndarray
+        Applied (saturated) current ``I``.
+    contact_index : int
+        Sample of the switch to force control (-1: never).
+    contact_time_s : float
+        Its time (nan: never).
+    impact_force_n : float
+        Peak true force within ``impact_window_s`` after contact (nan: no
+        contact).
+    divergence : Divergence or None
+    plant, environment, controller, reference, sensor, settings
+        The inputs.
+    backend : str
+        ``"c"`` or ``"python"``.
+    wall_time_s : float
+        Time spent in the loop.
+    """
+
+    time_s: np.ndarray
+    position_m: np.ndarray
+    velocity_m_s: np.ndarray
+    velocity_hat_m_s: np.ndarray
+    force_ref_n: np.ndarray
+    force_load_n: np.ndarray
+    force_load_hat_n: np.ndarray
+    force_dis_hat_n: np.ndarray
+    current_a: np.ndarray
+    contact_index: int
+    contact_time_s: float
+    impact_force_n: float
+    divergence: Optional[Divergence]
+    plant: Plant
+    environment: Environment
+    controller: Controller
+    reference: Reference
+    sensor: Sensor
+    settings: SimulationSettings
+    backend: str
+    wall_time_s: float
+
+    @property
+    def diverged(self) -> bool:
+        """Whether the run was stopped as unstable."""
+        return self.divergence is not None
+
+
+# --------------------------------------------------------------------------
+# validation of inputs (the one place)
+# --------------------------------------------------------------------------
+
+def _fail(name, value, allowed):
+    raise InvalidInputError(f"{name} = {value!r} is invalid: allowed {allowed}")
+
+
+def _num(name, value, *, lo=None, lo_open=False, hi=None, hi_open=False,
+         allow_inf=False):
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        _fail(name, value, "a real number")
+    if math.isnan(v) or (math.isinf(v) and not allow_inf):
+        _fail(name, value, "a finite number" if not allow_inf
+              else "a number (not NaN)")
+    if lo is not None and (v < lo or (lo_open and v == lo)):
+        _fail(name, value, f"{'>' if lo_open else '>='} {lo:g}")
+    if hi is not None and (v > hi or (hi_open and v == hi)):
+        _fail(name, value, f"{'<' if hi_open else '<='} {hi:g}")
+    return v
+
+
+def _validate(plant, env, ctrl, ref, sensor, st):
+    for t, typ in ((plant, Plant), (env, Environment), (ctrl, Controller),
+                   (ref, Reference), (sensor, Sensor),
+                   (st, SimulationSettings)):
+        if not isinstance(t, typ):
+            raise InvalidInputError(
+                f"expected a {typ.__name__}, got {type(t).__name__}")
+    m = _num("plant.mass_kg", plant.mass_kg, lo=0, lo_open=True)
+    _num("plant.thrust_coefficient_n_per_a",
+         plant.thrust_coefficient_n_per_a, lo=0, lo_open=True)
+    kv = _num("plant.viscous_friction_n_s_per_m",
+              plant.viscous_friction_n_s_per_m, lo=0)
+    kc = _num("plant.coulomb_friction_n", plant.coulomb_friction_n, lo=0)
+    vs = _num("plant.coulomb_smoothing_m_per_s",
+              plant.coulomb_smoothing_m_per_s, lo=0, lo_open=True)
+    k = _num("environment.stiffness_n_per_m", env.stiffness_n_per_m, lo=0)
+    d = _num("environment.damping_n_s_per_m", env.damping_n_s_per_m, lo=0)
+    _num("environment.position_m", env.position_m)
+    if env.contact not in ("unilateral", "bilateral"):
+        _fail("environment.contact", env.contact,
+              "'unilateral' or 'bilateral'")
+    for name in ("nominal_mass_kg", "nominal_thrust_n_per_a",
+                 "identified_mass_kg", "identified_thrust_n_per_a",
+                 "dob_cutoff_rad_s", "rfob_cutoff_rad_s",
+                 "force_gain_per_kg", "coulomb_smoothing_hat_m_per_s"):
+        _num(f"controller.{name}", getattr(ctrl, name), lo=0, lo_open=True)
+    _num("controller.velocity_cutoff_rad_s", ctrl.velocity_cutoff_rad_s,
+         lo=0, lo_open=True, allow_inf=True)
+    _num("controller.current_limit_a", ctrl.current_limit_a, lo=0,
+         lo_open=True, allow_inf=True)
+    for name in ("viscous_friction_hat_n_s_per_m", "coulomb_friction_hat_n",
+                 "position_kp_per_s2", "position_kv_per_s"):
+        _num(f"controller.{name}", getattr(ctrl, name), lo=0)
+
+    dur = _num("settings.duration_s", st.duration_s, lo=0, lo_open=True)
+    ts = _num("settings.sample_time_s", st.sample_time_s, lo=0, lo_open=True)
+    if ts >= dur:
+        _fail("settings.sample_time_s", st.sample_time_s,
+              f"< settings.duration_s = {dur:g}")
+    if dur / ts > _MAX_SAMPLES:
+        _fail("settings.duration_s", st.duration_s,
+              f"<= {_MAX_SAMPLES:g} samples of Ts = {ts:g} s")
+    if isinstance(st.substeps, bool) or not isinstance(
+            st.substeps, (int, np.integer)) or not 1 <= st.substeps <= 100000:
+        _fail("settings.substeps", st.substeps, "an integer in [1, 100000]")
+    _num("settings.initial_gap_m", st.initial_gap_m, lo=0)
+    _num("settings.approach_overtravel_m", st.approach_overtravel_m, lo=0,
+         lo_open=True)
+    _num("settings.impact_window_s", st.impact_window_s, lo=0)
+    for name in ("position_bound_m", "velocity_bound_m_s", "current_bound_a"):
+        _num(f"settings.{name}", getattr(st, name), lo=0, lo_open=True,
+             allow_inf=True)
+    if st.force_bound_n is not None:
+        _num("settings.force_bound_n", st.force_bound_n, lo=0, lo_open=True,
+             allow_inf=True)
+
+    # sampling limits
+    for name, g in (("controller.dob_cutoff_rad_s", ctrl.dob_cutoff_rad_s),
+                    ("controller.rfob_cutoff_rad_s", ctrl.rfob_cutoff_rad_s),
+                    ("controller.velocity_cutoff_rad_s",
+                     ctrl.velocity_cutoff_rad_s)):
+        if math.isfinite(g) and g * ts > MAX_G_TS:
+            _fail(name, g, f"<= {MAX_G_TS:g}/Ts = {MAX_G_TS / ts:g} rad/s "
+                  f"(g Ts <= {MAX_G_TS:g} with Ts = {ts:g} s; reduce "
+                  "settings.sample_time_s)")
+    h = ts / st.substeps
+    rates = (("environment.stiffness_n_per_m", k, math.sqrt(k / m),
+              "sqrt(K/M)"),
+             ("environment.damping_n_s_per_m", d, (d + kv) / m,
+              "(D + k_vsc)/M"),
+             ("plant.coulomb_friction_n", kc, kc / (vs * m),
+              "k_clmb/(v_s M)"))
+    for name, val, w, what in rates:
+        if w * h > MAX_OMEGA_H:
+            _fail(name, val, f"{what} * Ts/N <= {MAX_OMEGA_H:g} (now "
+                  f"{w * h:.3g}; increase settings.substeps or reduce "
+                  "settings.sample_time_s)")
+
+    # reference
+    if ref.kind not in _REF_KINDS:
+        _fail("reference.kind", ref.kind, f"one of {_REF_KINDS}")
+    if ref.kind == "profile":
+        pt = np.asarray(ref.profile_time_s, dtype=np.float64)
+        pf = np.asarray(ref.profile_force_n, dtype=np.float64)
+        if pt.ndim != 1 or pt.size < 1 or pt.shape != pf.shape:
+            _fail("reference.profile_time_s", f"<{pt.size} values>",
+                  "as many times as forces, at least one")
+        if not (np.all(np.isfinite(pt)) and np.all(np.isfinite(pf))):
+            _fail("reference.profile_force_n", "<non-finite entry>",
+                  "finite numbers")
+        if pt.size > 1 and not np.all(np.diff(pt) > 0):
+            _fail("reference.profile_time_s", "<not increasing>",
+                  "strictly increasing times")
+        if not np.any(pf != 0):
+            _fail("reference.profile_force_n", "<all zero>",
+                  "at least one nonzero force")
+    else:
+        a = _num("reference.amplitude_n", ref.amplitude_n)
+        if a == 0:
+            _fail("reference.amplitude_n", ref.amplitude_n, "nonzero")
+        _num("reference.delay_s", ref.delay_s, lo=0)
+        if ref.kind == "ramp":
+            _num("reference.ramp_time_s", ref.ramp_time_s, lo=0, lo_open=True)
+        if ref.kind == "square":
+            p = _num("reference.period_s", ref.period_s, lo=0, lo_open=True)
+            if p < 2 * ts:
+                _fail("reference.period_s", ref.period_s,
+                      f">= 2 Ts = {2 * ts:g} s")
+    _num("sensor.encoder_resolution_m", sensor.encoder_resolution_m, lo=0)
+    _num("sensor.noise_std_m", sensor.noise_std_m, lo=0)
+    if isinstance(sensor.seed, bool) or not isinstance(
+            sensor.seed, (int, np.integer)) or sensor.seed < 0:
+        _fail("sensor.seed", sensor.seed, "an integer >= 0")
+
+
+# --------------------------------------------------------------------------
+# simulation
+# --------------------------------------------------------------------------
+
+def kernel_parameters(plant: Plant, env: Environment, ctrl: Controller,
+                      settings: SimulationSettings, ref_scale: float = 1.0,
+                      sensor: Sensor = Sensor()) -> np.ndarray:
+    """Flat parameter vector of :mod:`rfob_cli.simkernel` (no validation)."""
+    ts = float(settings.sample_time_s)
+    gv = float(ctrl.velocity_cutoff_rad_s)
+    ideal = not math.isfinite(gv)
+    fb = settings.force_bound_n
+    if fb is None:
+        fb = 1e6 * max(1.0, abs(ref_scale))
+    vals = {
+        "M": plant.mass_kg, "KF": plant.thrust_coefficient_n_per_a,
+        "kv_frc": plant.viscous_friction_n_s_per_m,
+        "kc_frc": plant.coulomb_friction_n,
+        "inv_vs": 1.0 / plant.coulomb_smoothing_m_per_s,
+        "K_env": env.stiffness_n_per_m, "D_env": env.damping_n_s_per_m,
+        "x_env": env.position_m,
+        "unilateral": 1.0 if env.contact == "unilateral" else 0.0,
+        "M_mn": ctrl.nominal_mass_kg, "K_Fn": ctrl.nominal_thrust_n_per_a,
+        "M_hat": ctrl.identified_mass_kg,
+        "K_F_hat": ctrl.identified_thrust_n_per_a,
+        "g_D": ctrl.dob_cutoff_rad_s, "g_R": ctrl.rfob_cutoff_rad_s,
+        "e_D": math.exp(-ctrl.dob_cutoff_rad_s * ts),
+        "e_R": math.exp(-ctrl.rfob_cutoff_rad_s * ts),
+        "ideal_v": 1.0 if ideal else 0.0,
+        "e_v": 0.0 if ideal else math.exp(-gv * ts),
+        "Ts": ts, "C_f": ctrl.force_gain_per_kg,
+        "kv_hat": ctrl.viscous_friction_hat_n_s_per_m,
+        "kc_hat": ctrl.coulomb_friction_hat_n,
+        "inv_vs_hat": 1.0 / ctrl.coulomb_smoothing_hat_m_per_s,
+        "I_max": ctrl.current_limit_a,
+        "K_P": ctrl.position_kp_per_s2, "K_V": ctrl.position_kv_per_s,
+        "x_target": env.position_m + settings.approach_overtravel_m,
+        "quant": sensor.encoder_resolution_m,
+        "substeps": float(settings.substeps),
+        "impact_samples": float(int(round(settings.impact_window_s / ts))),
+        "x_bound": settings.position_bound_m,
+        "v_bound": settings.velocity_bound_m_s,
+        "I_bound": settings.current_bound_a, "F_bound": fb,
+    }
+    return np.array([float(vals[nm]) for nm in simkernel.PARAM_NAMES])
+
+
+def initial_state(env: Environment, settings: SimulationSettings
+                  ) -> np.ndarray:
+    """Plant at rest at ``x_env - gap``, filters at rest; force control
+    from the start when the gap is 0."""
+    x0 = env.position_m - settings.initial_gap_m
+    mode = 1.0 if settings.initial_gap_m == 0 else 0.0
+    return np.array([x0, 0.0, x0, 0.0, 0.0, 0.0, mode])
+
+
+_SIGNAL_TRACE = {"position": "x", "velocity": "v", "current": "I",
+                 "F_load_hat": "F_load_hat", "F_dis_hat": "F_dis_hat",
+                 "F_load": "F_load"}
+
+
+def _growth_rate(t, s):
+    """Exponential growth rate of |s| from the log of its running maximum
+    over (at most) its last six decades of growth."""
+    a = np.abs(np.asarray(s, dtype=np.float64))
+    a = a[np.isfinite(a)]
+    if a.size < 3:
+        return math.nan
+    tt = t[:a.size]
+    env = np.maximum.accumulate(a)
+    top = env[-1]
+    if not top > 0:
+        return math.nan
+    idx = np.flatnonzero(env >= top * 1e-6)
+    i0 = int(idx[0])
+    if tt[-1] - tt[i0] <= 0 or env[i0] <= 0:
+        return math.nan
+    with np.errstate(all="ignore"):
+        return float(math.log(top / env[i0]) / (tt[-1] - tt[i0]))
+
+
+def simulate(plant: Plant, environment: Environment, controller: Controller,
+             reference: Optional[Reference] = None,
+             settings: Optional[SimulationSettings] = None,
+             sensor: Optional[Sensor] = None, *,
+             backend: str = "auto") -> SimulationResult:
+    """Simulate the sampled DOB/RFOB force-control loop of Fig. 4.
+
+    Parameters
+    ----------
+    plant, environment : Plant, Environment
+        The true system (eqs. (6), (40), (41)).
+    controller : Controller
+        What the controller assumes, and its gains.
+    reference : Reference, optional
+        Force reference (default: 1 N step at contact).
+    settings : SimulationSettings, optional
+        Time base, approach, bounds (defaults: 1 s, Ts = 0.1 ms, N = 10,
+        start in contact).
+    sensor : Sensor, optional
+        Quantisation and noise (default: ideal).
+    backend : {"auto", "c", "python"}
+        Loop implementation (``auto``: C if compiled, else Python).
+
+    Returns
+    -------
+    SimulationResult
+
+    Raises
+    ------
+    InvalidInputError
+        A parameter is out of range (see the module docstring for limits).
+    """
+    reference = Reference() if reference is None else reference
+    settings = SimulationSettings() if settings is None else settings
+    sensor = Sensor() if sensor is None else sensor
+    _validate(plant, environment, controller, reference, sensor, settings)
+    if backend not in ("auto", "c", "python"):
+        _fail("backend", backend, "'auto', 'c' or 'python'")
+    ts = settings.sample_time_s
+    n = settings.n_samples
+    params = kernel_parameters(plant, environment, controller, settings,
+                               reference.scale(), sensor)
+    ref = reference.sample(np.arange(n) * ts)
+    noise = None
+    if sensor.noise_std_m > 0:
+        noise = np.random.default_rng(sensor.seed).standard_normal(n)
+        noise *= sensor.noise_std_m
+    t0 = _time.perf_counter()
+    run = simkernel.run_loop(params, initial_state(environment, settings), n,
+                             ref, noise, backend=backend)
+    wall = _time.perf_counter() - t0
+    return _result_from_run(run, params, plant, environment, controller,
+                            reference, sensor, settings, wall)
+
+
+def _result_from_run(run, params, plant, env, ctrl, ref, sensor, st, wall):
+    o = run.outputs
+    ts = st.sample_time_s
+    div = None
+    if run.reason:
+        signal = simkernel.REASONS[run.reason]
+        bound = params[simkernel.param_index(
+            {"position": "x_bound", "velocity": "v_bound",
+             "current": "I_bound"}.get(signal, "F_bound"))]
+        tr = o.get(_SIGNAL_TRACE[signal])
+        if signal in ("position", "velocity"):
+            # the recorded traces hold the state at the start of each
+            # sample; append the offending end-of-sample value
+            tr = np.append(tr, run.bad_value)
+            tt = np.arange(tr.size) * ts
+        else:
+            tt = o["t"]
+        gr = _growth_rate(tt, tr) if tr is not None else math.nan
+        k_bad = run.n_done if signal in ("position", "velocity") \
+            else run.n_done - 1
+        div = Divergence(time_s=k_bad * ts, signal=signal,
+                         value=run.bad_value, bound=float(bound),
+                         nonfinite=run.nonfinite, growth_rate_per_s=gr)
+    kc = run.k_contact
+    return SimulationResult(
+        time_s=o["t"], position_m=o["x"], velocity_m_s=o["v"],
+        velocity_hat_m_s=o["v_hat"], force_ref_n=o["F_ref"],
+        force_load_n=o["F_load"], force_load_hat_n=o["F_load_hat"],
+        force_dis_hat_n=o["F_dis_hat"], current_a=o["I"],
+        contact_index=kc, contact_time_s=kc * ts if kc >= 0 else math.nan,
+        impact_force_n=run.impact_force if kc >= 0 else math.nan,
+        divergence=div, plant=plant, environment=env, controller=ctrl,
+        reference=ref, sensor=sensor, settings=st, backend=run.backend,
+        wall_time_s=wall)
+
+
+# --------------------------------------------------------------------------
+# designed closed-loop model, eq. (28)
+# --------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class ClosedLoopModel:
+    """Designed closed loop ``F_hat_load / F_ref`` of eq. (28), with the
+    ``M_m`` factor of the numerator restored (NOTES, misprint 1)::
+
+        C_f M alpha g (D s + K)
+        ----------------------------------------------------------------
+        M s^3 + (M alpha g + D) s^2 + (C_f M alpha g D + K) s + C_f M alpha g K
+
+    DC gain 1 whenever ``K > 0`` (for ``K = 0`` it reduces to eq. (12)).
+
+    Attributes
+    ----------
+    mass_kg, alpha_g_rad_s, force_gain_per_kg : float
+        ``M_m``, ``alpha g``, ``C_f``.
+    damping_n_s_per_m, stiffness_n_per_m : float
+        ``D_env``, ``K_env``.
+    """
+
+    mass_kg: float
+    alpha_g_rad_s: float
+    force_gain_per_kg: float
+    damping_n_s_per_m: float
+    stiffness_n_per_m: float
+
+    @classmethod
+    def from_loop(cls, plant: Plant, environment: Environment,
+                  controller: Controller) -> "ClosedLoopModel":
+        """Model with the loop's values, ``alpha g = alpha g_DOB``."""
+        return cls(plant.mass_kg,
+                   controller.alpha(plant) * controller.dob_cutoff_rad_s,
+                   controller.force_gain_per_kg,
+                   environment.damping_n_s_per_m,
+                   environment.stiffness_n_per_m)
+
+    def _monic(self):
+        m, ag, cf = self.mass_kg, self.alpha_g_rad_s, self.force_gain_per_kg
+        d, k = self.damping_n_s_per_m, self.stiffness_n_per_m
+        den = np.array([1.0, ag + d / m, k / m + cf * ag * d, cf * ag * k])
+        num = np.array([cf * ag * d, cf * ag * k])
+        return num, den
+
+    def numerator(self) -> np.ndarray:
+        """Numerator coefficients (descending powers), eq. (28)."""
+        return self._monic()[0] * self.mass_kg
+
+    def denominator(self) -> np.ndarray:
+        """Denominator coefficients (descending powers), eq. (28)."""
+        return self._monic()[1] * self.mass_kg
+
+    def poles(self) -> np.ndarray:
+        """Closed-loop poles (rad/s)."""
+        return np.roots(self._monic()[1])
+
+    def state_space(self):
+        """Controllable-canonical ``(A, B, C)`` (strictly proper, D = 0)."""
+        num, den = self._monic()
+        a = np.zeros((3, 3))
+        a[0, 1] = a[1, 2] = 1.0
+        a[2, :] = -den[:0:-1]
+        b = np.array([0.0, 0.0, 1.0])
+        c = np.array([num[1], num[0], 0.0])
+        return a, b, c
+
+    def response(self, f_ref, sample_time_s: float) -> np.ndarray:
+        """Output at the sample instants for ``f_ref`` held over each
+        sample (exact ZOH discretisation), zero initial state."""
+        return model_response(self, f_ref, sample_time_s)
+
+
+def _expm(a: np.ndarray) -> np.ndarray:
+    """Matrix exponential of a small matrix: scaling and squaring of a
+    20-term Taylor series (numpy only; relative accuracy ~1e-15 for the
+    well-scaled 4x4 matrices used here)."""
+    nrm = float(np.max(np.sum(np.abs(a), axis=1)))
+    s = max(0, int(math.ceil(math.log2(nrm / 0.25))) if nrm > 0.25 else 0)
+    x = a / (2.0 ** s)
+    term = np.eye(a.shape[0])
+    out = term.copy()
+    for i in range(1, 21):
+        term = term @ x / i
+        out = out + term
+    for _ in range(s):
+        out = out @ out
+    return out
+
+
+def _discretise(model: ClosedLoopModel, ts: float):
+    a, b, c = model.state_space()
+    aug = np.zeros((4, 4))
+    aug[:3, :3] = a * ts
+    aug[:3, 3] = b * ts
+    e = _expm(aug)
+    return e[:3, :3], e[:3, 3], c
+
+
+def model_response(model: ClosedLoopModel, f_ref, sample_time_s: float
+                   ) -> np.ndarray:
+    """Sampled response of eq. (28) to a held input, numpy only.
+
+    With distinct poles ``p_i`` (the normal case) the model is written in
+    partial fractions ``G(s) = sum r_i / (s - p_i)``, ``r_i = N(p_i)/D'(p_i)``
+    and each mode is discretised exactly for a held input (ZOH):
+    ``z[k+1] = lam z[k] + (lam - 1)/p u[k]``, ``lam = exp(p Ts)``,
+    ``y[k] = sum r_i z_i[k]``.  The recursions are evaluated in closed form,
+    ``z[j] = lam^j (z0 + sum_{m<j} lam^(-m-1) g u[m])``, by cumulative sums
+    over chunks short enough that ``|lam|^(-L) <= 1e8`` (no overflow,
+    rounding ~1e-8 eps relative).  Near-repeated poles (separation below
+    1e-6 of their size) fall back to the ZOH-discretised canonical state
+    space (matrix exponential by scaling and squaring) and a direct
+    recursion.
+    """
+    u = np.asarray(f_ref, dtype=np.float64).reshape(-1)
+    n = u.size
+    ts = float(sample_time_s)
+    num, den = model._monic()
+    poles = np.roots(den)
+    sep = min(abs(poles[i] - poles[j]) for i in range(3)
+              for j in range(i + 1, 3))
+    if not sep > 1e-6 * max(1.0, float(np.max(np.abs(poles)))):
+        phi, gam, c = _discretise(model, ts)
+        y = np.empty(n)
+        xs = np.zeros(3)
+        for k in range(n):
+            y[k] = c @ xs
+            xs = phi @ xs + gam * u[k]
+        return y
+    res = np.polyval(num, poles) / np.polyval(np.polyder(den), poles)
+    lam = np.exp(poles * ts)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        g = np.where(poles == 0, ts, np.expm1(poles * ts) / poles)
+    cm = res
+    rate = float(np.max(np.abs(poles.real))) * ts
+    L = n if rate == 0 else max(1, min(n, int(math.log(1e8) / rate)))
+    y = np.empty(n)
+    z0 = np.zeros(3, dtype=complex)
+    j = np.arange(L + 1)
+    pw_full = np.exp(poles[None, :] * (j[:, None] * ts))        # lam^j
+    ipw_full = np.exp(-poles[None, :] * (j[1:, None] * ts))     # lam^-(m+1)
+    for start in range(0, n, L):
+        ln = min(L, n - start)
+        w = ipw_full[:ln] * (g[None, :] * u[start:start + ln, None])
+        cs = np.empty((ln, 3), dtype=complex)
+        cs[0] = 0.0
+        if ln > 1:
+            np.cumsum(w[:ln - 1], axis=0, out=cs[1:])
+        z = pw_full[:ln] * (z0[None, :] + cs)
+        y[start:start + ln] = (z @ cm).real
+        z0 = pw_full[ln] * (z0 + cs[ln - 1] + w[ln - 1])
+    del lam
+    return y
+
+
+# --------------------------------------------------------------------------
+# validation against the model
+# --------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class ValidationTolerance:
+    """Acceptance limits of :func:`validate`, as fractions of ``max|F_ref|``.
+
+    Defaults: RMS deviation from the eq. (28) response <= 5 %, maximum
+    deviation <= 20 % (loose enough for the impact transient of an approach
+    and for the hidden modes at ``s = -g`` that a finite ``g_v`` excites),
+    steady-state error <= 2 % (the 2 % settling band), and the response must
+    have settled (stayed in the band) over at least the last 10 % of the
+    force-control window.  The deviation limits apply to the RFOB estimate
+    ``F_load_hat``, the output eq. (28) describes.  The true force is held
+    to the steady-state and settling criteria only: even in the ideal case
+    (alpha = beta, g_DOB = g_RFOB = g, ideal velocity) ``F_load_hat =
+    g/(s+g) F_load``, so the true force's transient legitimately leads the
+    model (by ~7 % of the step for the reference design) and includes the
+    impact of an approach; its deviations are reported, not judged.
+    The sampled loop of the reference design with ideal velocity meets the
+    model to ~61 Ts x the step (0.6 % at Ts = 0.1 ms), far inside these.
+    """
+
+    rms_fraction: float = 0.05
+    max_fraction: float = 0.20
+    steady_state_fraction: float = 0.02
+    settling_band: float = 0.02
+    settled_tail_fraction: float = 0.10
+
+
+@dataclass(frozen=True, eq=False)
+class ValidationReport:
+    """Simulated force (estimate and true) against the eq. (28) model.
+
+    Attributes
+    ----------
+    validated : bool
+        All criteria met.
+    reasons : tuple of str
+        Why not (empty when validated).
+    model : ClosedLoopModel
+    model_poles : ndarray
+    time_s : ndarray
+        Time since contact of the compared samples.
+    model_force_n : ndarray
+        Model response on those samples.
+    estimate_info, true_info, model_info : StepInfo or None
+        Step metrics of ``F_load_hat``, ``F_load`` and the model (None for
+        square references or a diverged run).
+    rms_deviation_estimate_n, max_deviation_estimate_n : float
+    rms_deviation_true_n, max_deviation_true_n : float
+        Deviations from the model over the force-control window.
+    steady_state_error_n : float
+        ``F_ref_final - mean(F_load_hat over the last 5 %)``.
+    force_scale_n : float
+        ``max|F_ref|``, the scale of the tolerances.
+    tolerance : ValidationTolerance
+    divergence : Divergence or None
+    """
+
+    validated: bool
+    reasons: tuple
+    model: ClosedLoopModel
+    model_poles: np.ndarray
+    time_s: np.ndarray
+    model_force_n: np.ndarray
+    estimate_info: Optional[StepInfo]
+    true_info: Optional[StepInfo]
+    model_info: Optional[StepInfo]
+    rms_deviation_estimate_n: float
+    max_deviation_estimate_n: float
+    rms_deviation_true_n: float
+    max_deviation_true_n: float
+    steady_state_error_n: float
+    force_scale_n: float
+    tolerance: ValidationTolerance
+    divergence: Optional[Divergence]
+
+
+def validate(result: SimulationResult,
+             model: Optional[ClosedLoopModel] = None,
+             tolerance: Optional[ValidationTolerance] = None
+             ) -> ValidationReport:
+    """Compare a run with the designed closed-loop model of eq. (28).
+
+    Parameters
+    ----------
+    result : SimulationResult
+    model : ClosedLoopModel, optional
+        The design's model; default :meth:`ClosedLoopModel.from_loop` of the
+        run's own plant, environment and controller.
+    tolerance : ValidationTolerance, optional
+
+    Returns
+    -------
+    ValidationReport
+        Not validated when the run diverged, never reached contact, the
+        model is unstable, a deviation exceeds its tolerance, the steady-state
+        error is too large or the response does not settle.
+    """
+    if model is None:
+        model = ClosedLoopModel.from_loop(result.plant, result.environment,
+                                          result.controller)
+    tol = ValidationTolerance() if tolerance is None else tolerance
+    return _validate_against(result, model, tol, None)
+
+
+def _validate_against(result, model, tol, ym_full, cache=None):
+    """:func:`validate` with an optional precomputed model response
+    ``ym_full`` to the reference played from contact, and a ``cache`` dict
+    for the model's poles and step metrics (batches: one model, many runs).
+    """
+    if cache is None:
+        cache = {}
+    poles = cache.get("poles")
+    if poles is None:
+        poles = cache["poles"] = model.poles()
+    reasons = []
+    scale = result.reference.scale()
+    nan = math.nan
+    empty = np.empty(0)
+    if not np.all(poles.real < 0):
+        reasons.append("designed model (28) is not stable: poles "
+                       + ", ".join(f"{p:.4g}" for p in poles))
+    if result.diverged:
+        reasons.append("unstable: " + result.divergence.message)
+    kc = result.contact_index
+    if kc < 0:
+        reasons.append("no contact: force control never started")
+    if result.diverged or kc < 0:
+        return ValidationReport(False, tuple(reasons), model, poles, empty,
+                                empty, None, None, None, nan, nan, nan, nan,
+                                nan, scale, tol, result.divergence)
+    ts = result.settings.sample_time_s
+    fr = result.force_ref_n[kc:]
+    fh = result.force_load_hat_n[kc:]
+    ft = result.force_load_n[kc:]
+    tau = np.arange(fr.size) * ts
+    if ym_full is None:
+        ym = model_response(model, fr, ts)
+    else:
+        ym = ym_full[:fr.size]
+    dh, dt = fh - ym, ft - ym
+    rms_h, max_h = float(np.sqrt(np.mean(dh * dh))), float(np.max(np.abs(dh)))
+    rms_t, max_t = float(np.sqrt(np.mean(dt * dt))), float(np.max(np.abs(dt)))
+    for what, val, lim in (("RMS deviation of F_load_hat", rms_h,
+                            tol.rms_fraction),
+                           ("max deviation of F_load_hat", max_h,
+                            tol.max_fraction)):
+        if not val <= lim * scale:
+            reasons.append(f"deviates from model (28): {what} = {val:.3g} N "
+                           f"> {lim:g} x {scale:.3g} N")
+    final = result.reference.final_value()
+    info_h = info_t = info_m = None
+    sse = nan
+    if math.isfinite(final):
+        tail = max(1, int(0.05 * fh.size))
+        sse = float(final - np.mean(fh[-tail:]))
+        kw = dict(initial_value=0.0, final_value=final, reference=final,
+                  settling_threshold=tol.settling_band,
+                  settled_tail_fraction=tol.settled_tail_fraction)
+        info_h = step_info(tau, fh, **kw)
+        info_t = step_info(tau, ft, **kw)
+        key = ("info", ym.size)
+        info_m = cache.get(key)
+        if info_m is None:
+            info_m = cache[key] = step_info(tau, ym, **kw)
+        if not abs(sse) <= tol.steady_state_fraction * scale:
+            reasons.append(f"steady-state error {sse:.3g} N exceeds "
+                           f"{tol.steady_state_fraction:g} x {scale:.3g} N")
+        sse_t = float(final - np.mean(ft[-tail:]))
+        if not abs(sse_t) <= tol.steady_state_fraction * scale:
+            reasons.append(f"steady-state error of the true force "
+                           f"{sse_t:.3g} N exceeds "
+                           f"{tol.steady_state_fraction:g} x {scale:.3g} N")
+        for what, info in (("F_load_hat", info_h), ("true F_load", info_t)):
+            if not info.settled:
+                reasons.append(
+                    f"does not settle: {what} not within "
+                    f"{100 * tol.settling_band:g} % of {final:g} N over the "
+                    f"last {100 * tol.settled_tail_fraction:g} % of the run")
+    return ValidationReport(not reasons, tuple(reasons), model, poles, tau, ym,
+                            info_h, info_t, info_m, rms_h, max_h, rms_t, max_t,
+                            sse, scale, tol, None)
+
+
+# --------------------------------------------------------------------------
+# profile CSV
+# --------------------------------------------------------------------------
+
+def load_profile_csv(path) -> Reference:
+    """Read a force profile ``time_s, force_n`` from a CSV file.
+
+    Accepted: comma (or semicolon / whitespace) separated, two numeric
+    columns; an optional header line whose cells are not numbers; blank lines
+    and lines starting with ``#`` ignored.  Times must be finite, >= 0 and
+    strictly increasing; forces finite, not all zero.
+
+    Returns
+    -------
+    Reference
+        ``kind="profile"``.
+
+    Raises
+    ------
+    rfob_cli.errors.DataError
+        Unreadable file, wrong number of columns, non-numeric or non-finite
+        cell, non-increasing time; the message gives file, line and column.
+    """
+    from rfob_cli.errors import DataError
+
+    try:
+        with open(path, encoding="utf-8-sig") as fh:
+            lines = fh.read().splitlines()
+    except (OSError, UnicodeDecodeError) as exc:
+        raise DataError(f"{path}: cannot read profile: {exc}") from None
+    times, forces = [], []
+    header_done = False
+    cols = ("time_s", "force_n")
+    for lineno, raw in enumerate(lines, start=1):
+        line = raw.strip()
+        if not line or line.startswith("#"):
+            continue
+        sep = "," if "," in line else (";" if ";" in line else None)
+        cells = [c.strip() for c in line.split(sep)]
+        if len(cells) != 2:
+            raise DataError(f"{path}: line {lineno}: expected 2 columns "
+                            f"(time_s, force_n), found {len(cells)}")
+        vals = []
+        bad = None
+        for col, cell in enumerate(cells, start=1):
+            try:
+                vals.append(float(cell))
+            except ValueError:
+                bad = (col, cell)
+                break
+        if bad is not None:
+            if not header_done and not times:
+                header_done = True   # a header line
+                continue
+            raise DataError(f"{path}: line {lineno}, column {bad[0]} "
+                            f"({cols[bad[0] - 1]}): {bad[1]!r} is not a "
+                            "number")
+        header_done = True
+        for col, val in enumerate(vals, start=1):
+            if not math.isfinite(val):
+                raise DataError(f"{path}: line {lineno}, column {col} "
+                                f"({cols[col - 1]}): {val!r} is not finite")
+        if vals[0] < 0:
+            raise DataError(f"{path}: line {lineno}, column 1 (time_s): "
+                            f"{vals[0]!r} is negative")
+        if times and not vals[0] > times[-1]:
+            raise DataError(f"{path}: line {lineno}, column 1 (time_s): "
+                            f"{vals[0]!r} does not increase (previous "
+                            f"{times[-1]!r})")
+        times.append(vals[0])
+        forces.append(vals[1])
+    if not times:
+        raise DataError(f"{path}: no data rows (expected time_s, force_n)")
+    if not any(f != 0 for f in forces):
+        raise DataError(f"{path}: column 2 (force_n): all forces are zero")
+    return Reference(kind="profile", profile_time_s=tuple(times),
+                     profile_force_n=tuple(forces))

@@ -1,0 +1,102 @@
+"""Input validation in one place (as scipy's ``_valid_inputs``).
+
+Every public computation validates its inputs through these helpers, so that
+each bad value gets one message naming the parameter, the value and the
+allowed range.  :class:`~rfob_cli.errors.InvalidInputError` carries the
+parameter name so the CLI can print the option that was wrong.
+"""
+
+from __future__ import annotations
+
+import math
+
+from rfob_cli.errors import InvalidInputError
+
+
+class ParameterError(InvalidInputError):
+    """An :class:`InvalidInputError` that knows which parameter was wrong."""
+
+    def __init__(self, parameter: str, message: str) -> None:
+        super().__init__(f"{parameter}: {message}")
+        self.parameter = parameter
+        self.detail = message
+
+
+def _as_float(parameter: str, value: object) -> float:
+    if isinstance(value, bool):
+        raise ParameterError(parameter, f"expected a number, got {value!r}")
+    try:
+        number = float(value)  # type: ignore[arg-type]
+    except (TypeError, ValueError):
+        raise ParameterError(parameter, f"expected a number, got {value!r}") from None
+    if math.isnan(number) or math.isinf(number):
+        raise ParameterError(parameter, f"must be a finite number, got {number!r}")
+    return number
+
+
+def positive(parameter: str, value: object, unit: str = "") -> float:
+    """Return ``value`` as a float if it is finite and > 0, else raise.
+
+    Parameters
+    ----------
+    parameter : str
+        Name used in the message (e.g. ``"mass"``).
+    value : object
+        The value to check.
+    unit : str, optional
+        Unit shown in the allowed range, e.g. ``"kg"``.
+    """
+    number = _as_float(parameter, value)
+    if number <= 0.0:
+        suffix = f" {unit}" if unit else ""
+        raise ParameterError(
+            parameter, f"must be a finite number > 0{suffix}, got {number:g}"
+        )
+    return number
+
+
+def in_range(
+    parameter: str,
+    value: object,
+    lower: float,
+    upper: float,
+    *,
+    lower_inclusive: bool = False,
+    upper_inclusive: bool = True,
+    unit: str = "",
+    why: str = "",
+) -> float:
+    """Return ``value`` as a float if it lies in the stated interval.
+
+    The message states the interval in interval notation, e.g. ``(0, 1]``.
+    """
+    number = _as_float(parameter, value)
+    low_ok = number >= lower if lower_inclusive else number > lower
+    high_ok = number <= upper if upper_inclusive else number < upper
+    if not (low_ok and high_ok):
+        raise ParameterError(
+            parameter,
+            f"must be in {interval_text(lower, upper, lower_inclusive, upper_inclusive, unit)}"
+            f"{' ' + why if why else ''}, got {number:.6g}",
+        )
+    return number
+
+
+def interval_text(
+    lower: float,
+    upper: float,
+    lower_inclusive: bool,
+    upper_inclusive: bool,
+    unit: str = "",
+) -> str:
+    """Format an interval such as ``(0, 0.4775]``."""
+    left = "[" if lower_inclusive else "("
+    right = "]" if upper_inclusive else ")"
+    suffix = f" {unit}" if unit else ""
+    return f"{left}{_fmt(lower)}, {_fmt(upper)}{right}{suffix}"
+
+
+def _fmt(x: float) -> str:
+    if math.isinf(x):
+        return "inf" if x > 0 else "-inf"
+    return f"{x:.6g}"

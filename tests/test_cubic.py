@@ -1,0 +1,40 @@
+import numpy as np
+from hypothesis import given, settings, strategies as st
+from numpy.testing import assert_allclose
+
+from rfob_cli.cubic import discriminant, real_roots
+
+
+def test_known_roots():
+    # (u - 1)(u - 2)(u + 3) = u^3 - 7u + 6
+    assert_allclose(real_roots(0.0, -7.0, 6.0), [-3.0, 1.0, 2.0], rtol=1e-13)
+
+
+def test_single_real_root_marks_others_nan():
+    # u^3 + u + 1 has one real root near -0.6823
+    r = real_roots(0.0, 1.0, 1.0)
+    assert_allclose(r[0], -0.6823278038280193, rtol=1e-13)
+    assert np.isnan(r[1:]).all()
+
+
+def test_discriminant_matches_corrected_A1():
+    # Discriminant of (u - a)(u - b)(u - c) is ((a-b)(a-c)(b-c))^2 for a3 = 1.
+    a, b, c = 0.5, -1.25, 3.0
+    c2, c1, c0 = -(a + b + c), a * b + a * c + b * c, -a * b * c
+    assert_allclose(discriminant(c2, c1, c0), ((a - b) * (a - c) * (b - c)) ** 2, rtol=1e-12)
+
+
+@settings(max_examples=300, deadline=None)
+@given(
+    st.floats(-1e3, 1e3), st.floats(-1e3, 1e3), st.floats(-1e3, 1e3),
+)
+def test_real_roots_agree_with_numpy_roots(c2, c1, c0):
+    ours = real_roots(c2, c1, c0)
+    ref = np.roots([1.0, c2, c1, c0])
+    scale = 1.0 + np.max(np.abs(ref))
+    for u in ours[np.isfinite(ours)]:
+        # every root we report is a root (residual small relative to scale)
+        assert np.min(np.abs(ref - u)) <= 1e-6 * scale
+    n_real_ref = int(np.sum(np.abs(ref.imag) <= 1e-9 * scale))
+    if abs(discriminant(c2, c1, c0)) > 1e-6 * scale**6:  # away from a double root
+        assert np.isfinite(ours).sum() == n_real_ref

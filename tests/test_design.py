@@ -1,0 +1,286 @@
+import math
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings, strategies as st
+from numpy.testing import assert_allclose
+
+from rfob_cli.blockdiagram import LoopParameters, force_loop
+from rfob_cli.check import factor_cubic_poles, factor_pair
+from rfob_cli.design import (
+    Env, _SdEnv, design, make_inputs, rule_b_k, stiff_eta_interval, stiff_xi_max,
+)
+from rfob_cli.errors import InvalidInputError
+from rfob_cli.validation import ParameterError
+from tests.conftest import match_poles, match_poles_bounded
+
+# NOTES.md quotes 5 significant figures.
+RTOL_NOTES = 5e-5
+
+
+# ---------------------------------------------------------------- reference cases
+
+
+def test_notes_damping_case():
+    d = design(make_inputs("damping", mass=0.025, gv=1000, d_env=2, xi=0.707, gamma=1))
+    assert_allclose(d.alpha_g, 500.0, rtol=1e-12)  # = g_v / 2, bound (5) met with equality
+    assert_allclose(d.wn, 410.18, rtol=RTOL_NOTES)
+    assert_allclose(d.c_f, 168.25, rtol=RTOL_NOTES)
+    match_poles(d.poles, [-290.0 + 290.09j, -290.0 - 290.09j], rtol=RTOL_NOTES, atol=0)
+    assert d.k is None and d.p is None and d.eta is None
+    assert d.feasible
+
+
+def test_notes_stiff_case():
+    assert_allclose(stiff_xi_max(0.025, 1000, 6500, 0.1), 0.4775, rtol=1e-4)
+    d = design(make_inputs("stiff", mass=0.025, gv=1000, k_env=6500, xi=0.477, eta=0.1))
+    assert_allclose([d.k, d.wn, d.p, d.alpha_g, d.c_f], [0.9780, 498.68, 23.787, 499.53, 1.8219],
+                    rtol=RTOL_NOTES)
+    assert d.feasible
+
+
+def test_notes_stiff_damping_case():
+    d = design(make_inputs("stiff-damping", mass=0.025, gv=1000, d_env=2, k_env=6500, xi=0.4, eta=0.1))
+    assert_allclose([d.k, d.wn, d.p, d.alpha_g, d.c_f], [0.98733, 503.45, 20.138, 342.90, 2.2901],
+                    rtol=RTOL_NOTES)
+    match_poles(d.poles, [-20.14, -201.38 + 461.42j, -201.38 - 461.42j], rtol=2e-4, atol=0)
+
+
+def test_notes_note4_xi_plus_violates_exact_35():
+    # (37) is an approximation: at xi = xi+ with eta = 0.1, (35) fails.
+    e = _SdEnv(0.025, 1000.0, 2.0, 6500.0)
+    with pytest.raises(ParameterError, match=r"\(35\)"):
+        design(make_inputs("stiff-damping", xi=e.xi_plus, eta=0.1))
+
+
+def test_defaults_are_table_I_and_feasible():
+    for env in Env:
+        d = design(make_inputs(env))
+        assert d.feasible and d.stable, env
+        assert d.inputs.mass == 0.025 and d.inputs.thrust == 0.5 and d.inputs.gv == 1000.0
+        assert all(c.ok for c in d.constraints)
+
+
+def test_default_stiff_rule_matches_notes_xi():
+    # Largest admissible xi (0.47747...) rounded down to 3 s.f. -> 0.477, as NOTES.md uses.
+    d = design(make_inputs("stiff"))
+    assert d.xi == 0.477 and d.eta == 0.1
+    assert any(c.parameter == "xi" and "largest" in c.rule for c in d.choices)
+
+
+def test_default_stiff_damping_is_largest_admissible_xi():
+    d = design(make_inputs("stiff-damping"))
+    assert d.eta == 0.1
+    # the next 3-s.f. step up violates (35) (or has no admissible root)
+    with pytest.raises(ParameterError):
+        design(make_inputs("stiff-damping", xi=d.xi + 0.002, eta=0.1))
+
+
+def test_alpha_splits_alpha_g():
+    d1 = design(make_inputs("stiff-damping", alpha=1))
+    d2 = design(make_inputs("stiff-damping", alpha=2))
+    assert_allclose(d2.alpha_g, d1.alpha_g, rtol=1e-12)
+    assert_allclose(d2.g_dob, d1.alpha_g / 2, rtol=1e-12)
+    assert_allclose(d2.nominal_mass, 2 * 0.025, rtol=1e-12)
+    assert d2.beta == d2.alpha == 2
+
+
+# ---------------------------------------------------------------- independent checks
+
+
+def _full_loop(d, gv=None, keep_position=True):
+    i = d.inputs
+    return force_loop(
+        LoopParameters(
+            mass=i.mass, thrust=i.thrust, nominal_mass=d.nominal_mass, nominal_thrust=i.thrust,
+            identified_mass=d.nominal_mass / d.beta, identified_thrust=i.thrust,
+            g_dob=d.g_dob, g_rfob=d.g_rfob, c_f=d.c_f, d_env=i.d_env or 0.0, k_env=i.k_env or 0.0, gv=gv,
+        ),
+        drop_unregulated_position=not keep_position,
+    )
+
+
+def _strip(poles, value, count, tol):
+    poles = list(poles)
+    for _ in range(count):
+        j = int(np.argmin([abs(z - value) for z in poles]))
+        assert abs(poles[j] - value) <= tol, (poles, value)
+        poles.pop(j)
+    return np.array(poles)
+
+
+def assert_design_independently_correct(d):
+    """Block-diagram poles and constraint verdicts recomputed from definitions."""
+    i = d.inputs
+    m, gv = i.mass, i.gv
+    dd = i.d_env or 0.0
+    ss = _full_loop(d)
+    # The full loop = designed poles + cancelled modes (-g; 0 for damping),
+    # each within the first-order error bound of its eigenvalue.
+    match_poles_bounded(list(d.poles) + list(d.cancelled_poles), ss.A)
+    eig = ss.poles()
+    scale = max(np.max(np.abs(eig)), 1.0)
+    rest = np.array(d.poles)  # now known to be eigenvalues of the block diagram
+    # The band's middle term is the sum of the pole magnitudes (Vieta), whatever
+    # the factorisation: 2 xi w_n (damping) or 2 xi w_n + p (stiff).
+    mid = -float(np.sum(rest).real)
+    lower, upper = dd / m, gv / 2 + dd / m
+    if d.env is Env.STIFF:
+        lower = 0.0
+        upper = gv / 2
+    if d.env is Env.DAMPING:
+        xi, wn = factor_pair(rest)
+        assert_allclose([xi, wn], [d.xi, d.wn], rtol=1e-6)
+    elif np.max(np.abs(rest.imag)) > 1e-6 * scale:
+        # with a complex pair the factorisation is unique
+        p, xi, wn = factor_cubic_poles(rest)
+        assert_allclose([p, xi, wn], [d.p, d.xi, d.wn], rtol=1e-6)
+    assert lower < mid <= upper * (1 + 1e-9)
+    assert d.alpha_g <= gv / 2 * (1 + 1e-9)  # (5)
+    assert d.alpha_g > 0 and d.c_f > 0
+    assert np.all(rest.real < 0)
+    # reported verdicts agree with the recomputation
+    assert all(c.ok for c in d.constraints)
+    assert d.stable
+
+
+@pytest.mark.parametrize("env", list(Env))
+def test_default_design_against_block_diagram(env):
+    assert_design_independently_correct(design(make_inputs(env)))
+
+
+def test_p_from_29_equals_eta_xi_wn():
+    # (29) and (33): the root k of (A3) makes p = eta xi w_n.
+    d = design(make_inputs("stiff-damping", xi=0.3, eta=0.2))
+    assert_allclose(d.p, d.eta * d.xi * d.wn, rtol=1e-9)
+
+
+def test_rule_b_meets_35_upper_bound_with_equality():
+    # D/M large enough that xi+ >= 1: the paper's branch xi = 1, (39).
+    inp = make_inputs("stiff-damping", mass=0.025, gv=1000, d_env=20, k_env=100)
+    d = design(inp)
+    e = _SdEnv(0.025, 1000, 20, 100)
+    assert e.xi_plus >= 1
+    assert d.xi == 1.0
+    assert_allclose(d.alpha_g, 500.0, rtol=1e-9)
+    k, _ = rule_b_k(e, np.array([1.0]))
+    assert_allclose(d.k, k[0], rtol=1e-12)
+    assert any("Rule B" in c.rule for c in d.choices)
+    assert_design_independently_correct(d)
+
+
+# ---------------------------------------------------------------- paper's case rules
+
+
+@pytest.mark.parametrize("k_env", [100.0, 1000.0, 6500.0, 2e4, 1e5, 1e6])
+@pytest.mark.parametrize("xi", [0.05, 0.2, 0.4, 0.6, 0.8, 1.0])
+def test_stiff_eta_interval_against_conditions_i_ii(k_env, xi):
+    # NOTES note 5: solving (27) directly; the paper's case rules i/ii as tests.
+    m, gv = 0.025, 1000.0
+    ratio = m * gv**2 / k_env
+    iv = stiff_eta_interval(m, gv, k_env, xi)
+    if ratio >= 16:
+        expect = True  # i: xi can take any value
+    else:
+        xi_real = 2 * math.sqrt(k_env) / math.sqrt(16 * k_env - m * gv**2)
+        xi_pos = 0.5 * math.sqrt(m * gv**2 / (4 * k_env))
+        expect = xi <= xi_real and xi < xi_pos if ratio < 8 else xi <= xi_real
+    assert (iv is not None) == expect
+    if iv is not None:
+        lo, hi = iv
+        for eta in np.linspace(max(lo, 1e-9), hi, 7):
+            # the interval of (27) is exactly where (23) holds
+            d_ok = (2 + eta) * xi / math.sqrt(1 + 2 * eta * xi**2) * math.sqrt(k_env / m) <= gv / 2 * (1 + 1e-9)
+            assert d_ok
+
+
+# ---------------------------------------------------------------- bad input
+
+
+@pytest.mark.parametrize(
+    "kwargs, pattern",
+    [
+        (dict(mass=0), r"mass: must be a finite number > 0 kg, got 0"),
+        (dict(mass=-1), r"mass: .*> 0"),
+        (dict(gv=float("nan")), r"gv: must be a finite number"),
+        (dict(k_env=float("inf")), r"k_env: must be a finite number"),
+        (dict(d_env=-2), r"d_env: .*> 0"),
+        (dict(thrust="abc"), r"thrust: expected a number"),
+        (dict(alpha=0), r"alpha"),
+        (dict(xi=0), r"xi: must be in \(0, 1\]"),
+        (dict(xi=1.5), r"xi: must be in \(0, 1\]"),
+        (dict(eta=-0.1), r"eta: .*> 0"),
+        (dict(gamma=0.5), r"gamma: applies to the damping environment only"),
+    ],
+)
+def test_bad_inputs(kwargs, pattern):
+    with pytest.raises(ParameterError, match=pattern):
+        design(make_inputs("stiff-damping", **kwargs))
+
+
+def test_unknown_env():
+    with pytest.raises(InvalidInputError, match=r"env: must be one of damping, stiff, stiff-damping"):
+        make_inputs("spring")
+
+
+def test_eta_on_damping_is_rejected():
+    with pytest.raises(ParameterError, match="eta: applies to the stiff environments"):
+        make_inputs("damping", eta=0.1)
+
+
+def test_gamma_out_of_admissible_range_states_range():
+    with pytest.raises(ParameterError, match=r"gamma: must be in \(0\.137931, 1\] at these inputs"):
+        design(make_inputs("damping", gamma=0.1))
+
+
+def test_stiff_xi_too_large_states_both_ranges():
+    with pytest.raises(ParameterError, match=r"xi must be in \(0, 0\.47747\d*\]"):
+        design(make_inputs("stiff", xi=0.9, eta=0.1))
+
+
+def test_stiff_damping_given_xi_infeasible_states_range():
+    with pytest.raises(ParameterError, match=r"admissible xi at these inputs: \(0, 0\.5687"):
+        design(make_inputs("stiff-damping", xi=0.9))
+
+
+def test_stiff_given_xi_above_eta_star_falls_back_to_rule_b():
+    # xi = 0.485 > xi_max(0.1) = 0.4775, but below sqrt(R)/2 = 0.4903 (condition ii),
+    # so some eta meets (23) at this xi.
+    d = design(make_inputs("stiff", xi=0.485))
+    assert d.feasible and d.eta != 0.1
+    assert_allclose(d.alpha_g, 500.0, rtol=1e-9)
+    assert_design_independently_correct(d)
+
+
+# ---------------------------------------------------------------- properties
+
+wide = dict(
+    mass=st.floats(1e-3, 10),
+    gv=st.floats(100, 1e4),
+    k_env=st.floats(1, 1e7),
+    d_env=st.floats(1e-3, 1e3),
+    alpha=st.floats(0.1, 10),
+)
+
+
+@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(env=st.sampled_from(list(Env)), **wide)
+def test_every_design_is_feasible_and_correct_or_explained(env, mass, gv, k_env, d_env, alpha):
+    d = design(make_inputs(env, mass=mass, gv=gv, k_env=k_env, d_env=d_env, alpha=alpha))
+    if d.feasible:
+        assert_design_independently_correct(d)
+    else:
+        assert d.reason and "(35)" in d.reason
+
+
+@settings(max_examples=100, deadline=None)
+@given(xi=st.floats(0.01, 1.0), eta=st.floats(1e-3, 10.0), **wide)
+def test_user_parameters_give_a_correct_design_or_a_range(xi, eta, mass, gv, k_env, d_env, alpha):
+    for env in (Env.STIFF, Env.STIFF_DAMPING):
+        try:
+            d = design(make_inputs(env, mass=mass, gv=gv, k_env=k_env, d_env=d_env, alpha=alpha, xi=xi, eta=eta))
+        except ParameterError as exc:
+            assert "must be in" in str(exc)
+            continue
+        assert d.feasible
+        assert_design_independently_correct(d)

@@ -1,0 +1,108 @@
+import numpy as np
+import pytest
+from hypothesis import given, settings, strategies as st
+from numpy.testing import assert_allclose
+
+from rfob_cli.blockdiagram import LoopParameters, force_loop
+from rfob_cli.loop import eq8_polynomial, eq28_polynomial, routh_hurwitz, sorted_roots
+from tests.conftest import match_poles
+
+
+def test_routh_known_cases():
+    assert routh_hurwitz([1, 3, 3, 1]).stable  # (s+1)^3
+    r = routh_hurwitz([1, 1, 1, 5])  # two RHP roots
+    assert not r.stable and r.sign_changes == 2
+    assert not routh_hurwitz([1, 0, 1]).stable  # roots on the imaginary axis
+    assert not routh_hurwitz([1, -1]).stable
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.lists(st.floats(-10, 10).filter(lambda x: abs(x) > 1e-3), min_size=1, max_size=5))
+def test_routh_agrees_with_roots(real_parts):
+    # Build a polynomial from known roots (real, well separated from the axis).
+    coeffs = np.poly(real_parts)
+    assert routh_hurwitz(coeffs).stable == all(r < 0 for r in real_parts)
+
+
+def test_eq28_reference_poles_from_notes():
+    # NOTES.md, stiff and damping: poles -20.14, -201.38 +- 461.42j (5 s.f.)
+    poles = sorted_roots(eq28_polynomial(0.025, 342.90, 2.2901, 2.0, 6500.0))
+    match_poles(poles, [-20.14, -201.38 + 461.42j, -201.38 - 461.42j], rtol=2e-4, atol=0.0)
+
+
+def test_eq28_dc_gain_is_one():
+    # NOTES misprint 1: numerator C_f M alpha g (D s + K) -> DC gain 1.
+    m, ag, cf, d, k = 0.025, 342.9, 2.2901, 2.0, 6500.0
+    den = eq28_polynomial(m, ag, cf, d, k)
+    assert_allclose((cf * ag * k) / den[-1], 1.0, rtol=1e-15)
+
+
+loop_params = st.builds(
+    dict,
+    mass=st.floats(1e-3, 10),
+    thrust=st.floats(0.05, 50),
+    alpha=st.floats(0.2, 5),
+    beta=st.floats(0.2, 5),
+    g_dob=st.floats(10, 5000),
+    g_rfob=st.floats(10, 5000),
+    c_f=st.floats(1e-3, 1e3),
+    d_env=st.floats(0.0, 1e3),
+    k_env=st.floats(1.0, 1e7),
+)
+
+
+def _loop(p, **extra):
+    nominal_mass = p["alpha"] * p["mass"]
+    return LoopParameters(
+        mass=p["mass"], thrust=p["thrust"], nominal_mass=nominal_mass, nominal_thrust=p["thrust"],
+        identified_mass=nominal_mass / p["beta"], identified_thrust=p["thrust"],
+        g_dob=p["g_dob"], g_rfob=p["g_rfob"], c_f=p["c_f"], d_env=p["d_env"], k_env=p["k_env"], **extra,
+    )
+
+
+@settings(max_examples=300, deadline=None)
+@given(loop_params)
+def test_eq8_roots_equal_block_diagram_eigenvalues(p):
+    loop = _loop(p)
+    coeffs = eq8_polynomial(**{k: v for k, v in loop.__dict__.items() if k != "gv"})
+    eig = force_loop(loop).poles()
+    scale = np.max(np.abs(eig))
+    match_poles(eig, np.roots(coeffs), rtol=1e-6, atol=1e-7 * scale)
+
+
+@settings(max_examples=200, deadline=None)
+@given(loop_params)
+def test_matched_loop_is_eq28_times_hidden_mode(p):
+    # alpha = beta and g_DOB = g_RFOB = g: eq. (8) = eq. (28) x (s + g).
+    p = {**p, "beta": p["alpha"], "g_rfob": p["g_dob"]}
+    loop = _loop(p)
+    alpha_g = p["alpha"] * p["g_dob"]
+    cubic = eq28_polynomial(p["mass"], alpha_g, p["c_f"], p["d_env"], p["k_env"])
+    expected = np.polymul(cubic, [1.0, p["g_dob"]])
+    got = eq8_polynomial(**{k: v for k, v in loop.__dict__.items() if k != "gv"})
+    assert_allclose(got, expected, rtol=1e-9, atol=1e-12 * np.max(np.abs(expected)))
+
+
+def test_damping_environment_drops_origin_root():
+    # K = 0: the s = 0 position mode is left out of both polynomials.
+    cubic = eq28_polynomial(0.025, 500.0, 168.25, 2.0, 0.0)
+    assert cubic.size == 3
+    match_poles(np.roots(cubic), [-290.0 + 290.09j, -290.0 - 290.09j], rtol=1e-4, atol=0)
+
+
+def test_alpha_greater_than_beta_gives_rhp_zero_coefficient():
+    # Sec. III: beta < alpha makes the s^2 coefficient of phi(s) negative.
+    m, kf = 3.02, 0.5
+    mn = 4 * m
+    m_hat = mn / 2  # beta = 2 < alpha = 4
+    assert m * kf - m_hat * kf < 0
+
+
+@pytest.mark.parametrize("gv", [None, 1000.0])
+def test_block_diagram_dc_gain_is_one(gv):
+    # Zero steady-state error (pole at the origin of eq. (8)-(10)).
+    from rfob_cli.blockdiagram import dc_gain
+
+    loop = _loop(dict(mass=0.025, thrust=0.5, alpha=1, beta=1, g_dob=342.9, g_rfob=342.9,
+                      c_f=2.2901, d_env=2.0, k_env=6500.0), gv=gv)
+    assert_allclose(dc_gain(force_loop(loop)), 1.0, rtol=1e-12)

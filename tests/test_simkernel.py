@@ -1,0 +1,172 @@
+"""The C kernel and its pure-Python reference copy run the same loop."""
+
+import ctypes
+import importlib.machinery
+import math
+import warnings
+
+import numpy as np
+import pytest
+from numpy.testing import assert_allclose
+
+from rfob_cli import simkernel
+from rfob_cli.simulation import (Controller, Environment, Plant, Reference,
+                                 Sensor, SimulationSettings, initial_state,
+                                 kernel_parameters, simulate)
+
+needs_c = pytest.mark.skipif(not simkernel.kernel_available(),
+                             reason="C kernel _simkernel*.so not compiled")
+
+PLANT = Plant(0.025, 0.5, viscous_friction_n_s_per_m=0.1,
+              coulomb_friction_n=0.05)
+CTRL = Controller.from_design(PLANT, alpha=1.0, g_rad_s=342.90,
+                              force_gain_per_kg=2.2901,
+                              velocity_cutoff_rad_s=1000.0,
+                              viscous_friction_hat_n_s_per_m=0.08,
+                              coulomb_friction_hat_n=0.04)
+
+
+def _compare(a, b, rtol=1e-12):
+    assert a.n_done == b.n_done
+    assert a.k_contact == b.k_contact
+    assert a.reason == b.reason
+    assert_allclose(a.impact_force, b.impact_force, rtol=rtol, atol=1e-300)
+    for name in simkernel.OUTPUT_NAMES:
+        x, y = a.outputs[name], b.outputs[name]
+        scale = max(1.0, float(np.max(np.abs(y)))) if y.size else 1.0
+        assert_allclose(x, y, rtol=rtol, atol=rtol * scale, err_msg=name)
+    assert_allclose(a.state, b.state, rtol=rtol, atol=1e-15)
+
+
+def _params(plant=PLANT, env=Environment(6500.0, 2.0), ctrl=CTRL,
+            settings=SimulationSettings(duration_s=0.2, initial_gap_m=1e-3),
+            sensor=Sensor()):
+    return (kernel_parameters(plant, env, ctrl, settings, 1.0, sensor),
+            initial_state(env, settings), settings.n_samples)
+
+
+@needs_c
+def test_library_layout_matches_python():
+    lib = ctypes.CDLL(str(simkernel.kernel_path()))
+    assert lib.rfob_kernel_version() >= 1
+    assert lib.rfob_param_count() == len(simkernel.PARAM_NAMES)
+    assert lib.rfob_state_count() == len(simkernel.STATE_NAMES)
+    assert lib.rfob_output_count() == len(simkernel.OUTPUT_NAMES)
+
+
+@needs_c
+def test_loader_finds_extension_suffix_name_in_package_dir():
+    path = simkernel.kernel_path()
+    assert path.parent.name == "rfob_cli"
+    assert any(path.name == f"_simkernel{s}"
+               for s in importlib.machinery.EXTENSION_SUFFIXES) or \
+        path.name.startswith("_simkernel")
+
+
+@needs_c
+@pytest.mark.parametrize("case", ["approach_friction", "quantised_noisy",
+                                  "saturated", "ideal_velocity",
+                                  "bilateral_square"])
+def test_c_equals_python_reference(case):
+    env = Environment(6500.0, 2.0)
+    ctrl = CTRL
+    sensor = Sensor()
+    st = SimulationSettings(duration_s=0.15, initial_gap_m=1e-3)
+    ref = np.ones(st.n_samples)
+    noise = None
+    if case == "quantised_noisy":
+        sensor = Sensor(encoder_resolution_m=1e-7, noise_std_m=2e-8, seed=3)
+        noise = np.random.default_rng(3).standard_normal(st.n_samples) * 2e-8
+    elif case == "saturated":
+        from dataclasses import replace
+        ctrl = replace(CTRL, current_limit_a=0.6)
+    elif case == "ideal_velocity":
+        from dataclasses import replace
+        ctrl = replace(CTRL, velocity_cutoff_rad_s=math.inf)
+    elif case == "bilateral_square":
+        env = Environment(6500.0, 2.0, contact="bilateral")
+        st = SimulationSettings(duration_s=0.15)
+        ref = Reference("square", period_s=0.04).sample(
+            np.arange(st.n_samples) * st.sample_time_s)
+    p, s0, n = _params(env=env, ctrl=ctrl, settings=st, sensor=sensor)
+    c = simkernel.run_loop(p, s0, n, ref, noise, backend="c")
+    py = simkernel.run_loop_python(p, s0, n, ref, noise)
+    assert c.backend == "c" and py.backend == "python"
+    _compare(c, py)
+
+
+@needs_c
+def test_c_equals_python_on_divergence():
+    plant = Plant(3.02, 0.5)
+    env = Environment(3e5, 1000.0, contact="bilateral")
+    ctrl = Controller.from_design(plant, alpha=4.0, beta=2.0, g_rad_s=500.0,
+                                  force_gain_per_kg=0.625)
+    st = SimulationSettings(duration_s=1.0)
+    p, s0, n = _params(plant, env, ctrl, st)
+    ref = np.ones(n)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        c = simkernel.run_loop(p, s0, n, ref, backend="c")
+        py = simkernel.run_loop_python(p, s0, n, ref)
+    assert c.reason != 0 and c.n_done < n
+    # an exponentially growing solution amplifies rounding differences, so
+    # compare where it is still moderate
+    assert c.n_done == py.n_done and c.reason == py.reason
+    k = int(0.8 * c.n_done)
+    for name in ("F_load_hat", "x", "I"):
+        a, b = c.outputs[name][:k], py.outputs[name][:k]
+        assert_allclose(a, b, rtol=1e-9, atol=1e-9 * np.max(np.abs(b)))
+
+
+def test_python_backend_used_when_requested():
+    p, s0, n = _params(settings=SimulationSettings(duration_s=0.01,
+                                                   initial_gap_m=1e-3))
+    run = simkernel.run_loop(p, s0, n, np.ones(n), backend="python")
+    assert run.backend == "python"
+    assert run.outputs["t"].shape == (n,)
+
+
+@needs_c
+def test_unrecorded_channels_are_skipped_and_results_unchanged():
+    p, s0, n = _params()
+    full = simkernel.run_loop(p, s0, n, np.ones(n))
+    part = simkernel.run_loop(p, s0, n, np.ones(n), record=("F_load_hat",))
+    assert set(part.outputs) == {"F_load_hat"}
+    assert_allclose(part.outputs["F_load_hat"], full.outputs["F_load_hat"],
+                    rtol=0, atol=0)
+
+
+@needs_c
+def test_state_continuation_equals_one_long_run():
+    """Two calls chained through the returned state equal one call."""
+    env = Environment(6500.0, 2.0, contact="bilateral")
+    st = SimulationSettings(duration_s=0.1)
+    p, s0, n = _params(env=env, settings=st)
+    ref = np.ones(n)
+    one = simkernel.run_loop(p, s0, n, ref)
+    a = simkernel.run_loop(p, s0, n // 2, ref[: n // 2])
+    b = simkernel.run_loop(p, a.state, n - n // 2, ref[n // 2:])
+    assert_allclose(np.concatenate([a.outputs["F_load_hat"],
+                                    b.outputs["F_load_hat"]]),
+                    one.outputs["F_load_hat"], rtol=0, atol=0)
+
+
+def test_bad_array_shapes_raise():
+    p, s0, n = _params()
+    with pytest.raises(ValueError, match="ref"):
+        simkernel.run_loop_python(p, s0, n, np.ones(n - 1))
+    with pytest.raises(ValueError, match="params"):
+        simkernel.run_loop_python(p[:-1], s0, n, np.ones(n))
+
+
+@needs_c
+def test_simulate_backends_agree():
+    st = SimulationSettings(duration_s=0.1, initial_gap_m=1e-3)
+    a = simulate(PLANT, Environment(6500.0, 2.0), CTRL, settings=st,
+                 backend="c")
+    b = simulate(PLANT, Environment(6500.0, 2.0), CTRL, settings=st,
+                 backend="python")
+    assert_allclose(a.force_load_hat_n, b.force_load_hat_n, rtol=1e-12,
+                    atol=1e-12)
+    assert a.contact_index == b.contact_index
+    assert_allclose(a.impact_force_n, b.impact_force_n, rtol=1e-12)

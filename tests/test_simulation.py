@@ -1,0 +1,521 @@
+"""Sampled-data simulation against the paper's models (eqs. (1)-(10), (28))."""
+
+import math
+import subprocess
+import sys
+import warnings
+from dataclasses import replace
+
+import numpy as np
+import pytest
+from numpy.testing import assert_allclose
+
+from rfob_cli import simkernel
+from rfob_cli.errors import DataError, InvalidInputError
+from rfob_cli.montecarlo import MonteCarloSpec, monte_carlo
+from rfob_cli.simulation import (ClosedLoopModel, Controller, Environment,
+                                 Plant, Reference, Sensor, SimulationSettings,
+                                 initial_state, kernel_parameters,
+                                 load_profile_csv, model_response, simulate,
+                                 validate)
+
+# Reference design (NOTES, "Checked numbers", stiff and damping):
+# M = 0.025 kg, K_F = 0.5, K = 6500 N/m, D = 2 N s/m, alpha = 1,
+# alpha g = 342.90 rad/s, C_f = 2.2901 1/kg, poles -20.14, -201.38 +- 461.42j
+M, KF, K, D = 0.025, 0.5, 6500.0, 2.0
+AG, CF = 342.90, 2.2901
+PLANT = Plant(M, KF)
+ENV_BI = Environment(K, D, contact="bilateral")
+IDEAL = Controller.from_design(PLANT, alpha=1.0, g_rad_s=AG,
+                               force_gain_per_kg=CF,
+                               velocity_cutoff_rad_s=math.inf)
+GV1000 = replace(IDEAL, velocity_cutoff_rad_s=1000.0)
+
+# alpha > beta case (paper Fig. 11c): M = 3.02 kg, alpha = 4 (M_mn = 12.08),
+# g = 500, C_f = 0.625, g_v = 1000, hard environment K = 3e5, D = 1000.
+HEAVY = Plant(3.02, 0.5)
+HARD = Environment(3e5, 1000.0, contact="bilateral")
+
+
+def heavy_ctrl(beta):
+    return Controller.from_design(HEAVY, alpha=4.0, beta=beta, g_rad_s=500.0,
+                                  force_gain_per_kg=0.625,
+                                  velocity_cutoff_rad_s=1000.0)
+
+
+def analytic_step_28(t, m=M, ag=AG, cf=CF, d=D, k=K):
+    """Continuous step response of eq. (28) by partial fractions (with the
+    M factor of NOTES misprint 1): y = 1 + sum N(p)/(p D'(p)) e^(p t)."""
+    num = np.array([cf * m * ag * d, cf * m * ag * k])
+    den = np.array([m, m * ag + d, cf * m * ag * d + k, cf * m * ag * k])
+    poles = np.roots(den)
+    dden = np.polyder(den)
+    y = np.full(t.shape, np.polyval(num, 0) / np.polyval(den, 0),
+                dtype=complex)
+    for p in poles:
+        y += np.polyval(num, p) / (p * np.polyval(dden, p)) * np.exp(p * t)
+    return y.real, poles
+
+
+def linearised_step(plant, env, ctrl, st):
+    """Discrete-time state matrix of one controller sample, by central
+    finite differences of one kernel step (independent of any model)."""
+    p = kernel_parameters(plant, env, ctrl, st)
+    s0 = np.zeros(7)
+    s0[6] = 1.0                    # force-control mode
+    n = 6
+    phi = np.zeros((n, n))
+    for j in range(n):
+        h = 1e-6
+        sp, sm = s0.copy(), s0.copy()
+        sp[j] += h
+        sm[j] -= h
+        a = simkernel.run_loop(p, sp, 1, np.zeros(1), record=())
+        b = simkernel.run_loop(p, sm, 1, np.zeros(1), record=())
+        phi[:, j] = (a.state[:n] - b.state[:n]) / (2 * h)
+    return phi
+
+
+def continuous_loop_eigs(plant, env, ctrl):
+    """Eigenvalues of the continuous-time loop of Fig. 4 with the velocity
+    filter g_v/(s+g_v) on v: states x, v, v_hat, q_DOB, q_RFOB."""
+    m, kf = plant.mass_kg, plant.thrust_coefficient_n_per_a
+    mmn, kfn = ctrl.nominal_mass_kg, ctrl.nominal_thrust_n_per_a
+    mh, kfh = ctrl.identified_mass_kg, ctrl.identified_thrust_n_per_a
+    gd, gr, gv = ctrl.dob_cutoff_rad_s, ctrl.rfob_cutoff_rad_s, \
+        ctrl.velocity_cutoff_rad_s
+    cf = ctrl.force_gain_per_kg
+    k, d = env.stiffness_n_per_m, env.damping_n_s_per_m
+    # I = (M_mn C_f (0 - (q_R - g_R M_hat v_hat)) + q_D - g_D M_mn v_hat)/K_Fn
+    a_i = np.array([0, 0, (mmn * cf * gr * mh - gd * mmn) / kfn, 1 / kfn,
+                    -mmn * cf / kfn])
+    a = np.zeros((5, 5))
+    a[0, 1] = 1
+    a[1] = kf * a_i / m
+    a[1, 0] -= k / m
+    a[1, 1] -= d / m
+    a[2, 1], a[2, 2] = gv, -gv
+    a[3] = gd * kfn * a_i
+    a[3, 2] += gd * gd * mmn
+    a[3, 3] -= gd
+    a[4] = gr * kfh * a_i
+    a[4, 2] += gr * gr * mh
+    a[4, 4] -= gr
+    return np.linalg.eigvals(a)
+
+
+# --------------------------------------------------------------------------
+# the closed-loop model itself
+# --------------------------------------------------------------------------
+
+def test_model_poles_are_the_checked_numbers():
+    model = ClosedLoopModel.from_loop(PLANT, ENV_BI, IDEAL)
+    poles = np.sort_complex(model.poles())
+    assert_allclose(poles, [-201.38 - 461.42j, -201.38 + 461.42j, -20.14],
+                    atol=0.01)
+    assert_allclose(np.polyval(model.numerator(), 0)
+                    / np.polyval(model.denominator(), 0), 1.0, rtol=1e-15)
+
+
+def test_model_response_equals_partial_fractions():
+    ts = 1e-4
+    n = 5000
+    model = ClosedLoopModel(M, AG, CF, D, K)
+    y = model_response(model, np.ones(n), ts)
+    ya, _ = analytic_step_28(np.arange(n) * ts)
+    # a held step is a true step: ZOH discretisation is exact
+    assert_allclose(y, ya, rtol=0, atol=1e-12)
+
+
+def test_model_response_is_linear_and_causal():
+    ts = 1e-4
+    model = ClosedLoopModel(M, AG, CF, D, K)
+    u = Reference("square", period_s=0.02).sample(np.arange(4000) * ts)
+    y = model_response(model, u, ts)
+    y2 = model_response(model, 2.5 * u, ts)
+    assert_allclose(y2, 2.5 * y, rtol=1e-12, atol=1e-14)
+    assert y[0] == 0.0
+    # superposition of shifted steps
+    steps = np.flatnonzero(np.diff(np.concatenate([[0.0], u])))
+    ya = np.zeros_like(y)
+    for k0 in steps:
+        sign = 1.0 if u[k0] > 0 else -1.0
+        t = np.clip(np.arange(u.size) - k0, 0, None) * ts
+        ya += sign * np.where(np.arange(u.size) >= k0,
+                              analytic_step_28(t)[0], 0.0)
+    assert_allclose(y, ya, rtol=0, atol=1e-10)
+
+
+def test_model_import_does_not_pull_scipy():
+    code = ("import sys, rfob_cli.simulation, rfob_cli.montecarlo, "
+            "rfob_cli.stepinfo; print('scipy' in sys.modules)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True,
+                         text=True, check=True)
+    assert out.stdout.strip() == "False"
+
+
+# --------------------------------------------------------------------------
+# simulated loop vs eq. (28)
+# --------------------------------------------------------------------------
+
+def test_ideal_velocity_matches_eq28_step_response():
+    """alpha = beta = 1, g_DOB = g_RFOB, ideal velocity, no friction,
+    bilateral contact from t = 0: F_load_hat is the step response of (28)
+    up to the sampling effect, which is O(Ts): measured max deviation
+    0.061 Ts/s (6.1e-4 N at Ts = 10 us); tolerance 1e-3 N."""
+    st = SimulationSettings(duration_s=0.3, sample_time_s=1e-5, substeps=10)
+    r = simulate(PLANT, ENV_BI, IDEAL, settings=st)
+    assert not r.diverged
+    ya, _ = analytic_step_28(r.time_s)
+    assert_allclose(r.force_load_hat_n, ya, rtol=0, atol=1e-3)
+    rep = validate(r)
+    assert rep.validated, rep.reasons
+    assert rep.max_deviation_estimate_n < 1e-3
+
+
+def test_ideal_velocity_deviation_is_first_order_in_ts():
+    errs = []
+    for ts in (1e-4, 1e-5):
+        st = SimulationSettings(duration_s=0.3, sample_time_s=ts)
+        r = simulate(PLANT, ENV_BI, IDEAL, settings=st)
+        errs.append(np.max(np.abs(r.force_load_hat_n
+                                  - analytic_step_28(r.time_s)[0])))
+    assert 8.0 < errs[0] / errs[1] < 12.0
+
+
+def test_hidden_modes_and_eq28_poles_in_discrete_loop():
+    """With ideal velocity, the sampled loop's eigenvalues are exp(p Ts) for
+    the three poles of (28) plus the hidden modes at s = -g (NOTES), up to
+    the O(Ts) sampling effect."""
+    st = SimulationSettings(sample_time_s=1e-5)
+    phi = linearised_step(PLANT, ENV_BI, IDEAL, st)
+    lam = np.linalg.eigvals(phi)
+    lam = lam[np.abs(lam) > 1e-9]        # y_prev, v_hat unused: lam = 0
+    s = np.log(lam.astype(complex)) / st.sample_time_s
+    _, poles = analytic_step_28(np.zeros(1))
+    for p in list(poles) + [-AG]:
+        assert np.min(np.abs(s - p)) / abs(p) < 0.02, (p, s)
+
+
+def test_finite_gv_discrete_poles_predict_simulated_decay():
+    st = SimulationSettings(duration_s=1.0)
+    phi = linearised_step(PLANT, ENV_BI, GV1000, st)
+    lam = np.linalg.eigvals(phi)
+    rho = np.max(np.abs(lam))
+    sigma = math.log(rho) / st.sample_time_s      # slowest decay rate
+    # the loop with g_v = 1000 keeps a slow real pole near -20.14 of (28)
+    assert -22.0 < sigma < -18.0
+    r = simulate(PLANT, ENV_BI, GV1000, settings=st)
+    e = np.abs(r.force_load_hat_n - 1.0)
+    sel = (r.time_s > 0.3) & (r.time_s < 0.8)
+    slope = np.polyfit(r.time_s[sel], np.log(e[sel]), 1)[0]
+    assert_allclose(slope, sigma, rtol=1e-3)
+    # and the true force converges at the same rate
+    et = np.abs(r.force_load_n - 1.0)
+    slope_t = np.polyfit(r.time_s[sel], np.log(et[sel]), 1)[0]
+    assert_allclose(slope_t, sigma, rtol=1e-3)
+
+
+def test_integrator_error_bound():
+    """N = 10 semi-implicit Euler vs an N = 1000 reference (approach,
+    unilateral contact, Coulomb friction): <= 1e-3 N in the true force,
+    <= 3e-4 N in F_load_hat for a 1 N step, and first order in h."""
+    plant = Plant(M, KF, viscous_friction_n_s_per_m=0.1,
+                  coulomb_friction_n=0.05)
+    ctrl = Controller.from_design(plant, alpha=1.0, g_rad_s=AG,
+                                  force_gain_per_kg=CF)
+    env = Environment(K, D)
+    runs = {n: simulate(plant, env, ctrl, settings=SimulationSettings(
+        duration_s=0.3, substeps=n, initial_gap_m=1e-3))
+        for n in (1, 10, 1000)}
+    ref = runs[1000]
+    err = {}
+    for n in (1, 10):
+        r = runs[n]
+        assert r.contact_index == ref.contact_index
+        err[n] = (np.max(np.abs(r.force_load_n - ref.force_load_n)),
+                  np.max(np.abs(r.force_load_hat_n - ref.force_load_hat_n)))
+    assert err[10][0] <= 1e-3 and err[10][1] <= 3e-4
+    assert 5.0 < err[1][0] / err[10][0] < 20.0
+
+
+# --------------------------------------------------------------------------
+# steady state, stability, divergence
+# --------------------------------------------------------------------------
+
+def test_zero_steady_state_error_with_approach_and_friction():
+    plant = Plant(M, KF, viscous_friction_n_s_per_m=0.1,
+                  coulomb_friction_n=0.05)
+    ctrl = Controller.from_design(plant, alpha=1.0, g_rad_s=AG,
+                                  force_gain_per_kg=CF,
+                                  velocity_cutoff_rad_s=1000.0)
+    st = SimulationSettings(duration_s=1.5, initial_gap_m=1e-3)
+    r = simulate(plant, Environment(K, D), ctrl, settings=st)
+    assert not r.diverged
+    assert r.contact_index > 0
+    assert_allclose(r.force_load_hat_n[-1], 1.0, atol=1e-6)
+    assert_allclose(r.force_load_n[-1], 1.0, atol=1e-6)
+    rep = validate(r)
+    assert rep.validated, rep.reasons
+    assert abs(rep.steady_state_error_n) < 1e-6
+    assert rep.estimate_info.settled
+
+
+def test_alpha_equal_beta_stable_alpha_greater_beta_unstable():
+    """Paper Sec. III / Fig. 11c: with alpha = 4, beta = alpha keeps the
+    loop stable, beta = 2 < alpha destabilises it (right half plane zero of
+    eq. (8)).  Confirmed by three routes: continuous-time eigenvalues of the
+    loop, eigenvalues of the linearised sampled loop, and simulation."""
+    st = SimulationSettings(duration_s=1.0)
+    ev_ok = continuous_loop_eigs(HEAVY, HARD, heavy_ctrl(4.0))
+    ev_bad = continuous_loop_eigs(HEAVY, HARD, heavy_ctrl(2.0))
+    assert np.max(ev_ok.real) < -100 and np.max(ev_bad.real) > 100
+    rho_ok = np.max(np.abs(np.linalg.eigvals(
+        linearised_step(HEAVY, HARD, heavy_ctrl(4.0), st))))
+    rho_bad = np.max(np.abs(np.linalg.eigvals(
+        linearised_step(HEAVY, HARD, heavy_ctrl(2.0), st))))
+    assert rho_ok < 0.99 and rho_bad > 1.01
+    assert_allclose(heavy_ctrl(2.0).alpha(HEAVY), 4.0, rtol=1e-12)
+    assert_allclose(heavy_ctrl(2.0).beta(), 2.0, rtol=1e-12)
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")     # no overflow or other warnings
+        ok = simulate(HEAVY, HARD, heavy_ctrl(4.0), settings=st)
+        bad = simulate(HEAVY, HARD, heavy_ctrl(2.0), settings=st)
+        rep_bad = validate(bad)
+    assert not ok.diverged
+    assert_allclose(ok.force_load_hat_n[-1], 1.0, atol=1e-3)
+    assert bad.diverged
+    div = bad.divergence
+    assert 0 < div.time_s < 1.0
+    assert div.signal in simkernel.REASONS.values()
+    assert abs(div.value) > div.bound or div.nonfinite
+    # growth rate estimated from the trace ~ the discrete-time prediction
+    sigma = math.log(rho_bad) / st.sample_time_s
+    assert_allclose(div.growth_rate_per_s, sigma, rtol=0.15)
+    assert "diverged at t =" in div.message
+    assert not rep_bad.validated
+    assert any(r.startswith("unstable") for r in rep_bad.reasons)
+    assert bad.time_s.size < st.n_samples
+    assert np.all(np.isfinite(bad.force_load_hat_n))
+
+
+def test_divergence_reports_nonfinite_without_warnings():
+    """A loop that overflows within one sample is stopped on the first
+    non-finite value, with no numpy warning."""
+    plant = Plant(M, KF)
+    ctrl = replace(IDEAL, force_gain_per_kg=1e6)    # absurd gain
+    st = SimulationSettings(duration_s=0.5, force_bound_n=math.inf,
+                            position_bound_m=math.inf,
+                            velocity_bound_m_s=math.inf,
+                            current_bound_a=math.inf)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        r = simulate(plant, ENV_BI, ctrl, settings=st)
+        rep = validate(r)
+    assert r.diverged and r.divergence.nonfinite
+    assert not rep.validated
+
+
+# --------------------------------------------------------------------------
+# approach, contact, impact, sensors, references
+# --------------------------------------------------------------------------
+
+def test_approach_contact_and_impact_force():
+    ctrl = GV1000
+    env = Environment(K, D)
+    st = SimulationSettings(duration_s=0.5, initial_gap_m=1e-3)
+    r = simulate(PLANT, env, ctrl, settings=st)
+    kc = r.contact_index
+    assert kc > 0
+    assert r.position_m[kc] >= 0.0 > r.position_m[kc - 1]
+    assert np.all(r.force_ref_n[:kc] == 0) and np.all(r.force_ref_n[kc:] == 1)
+    assert np.all(r.force_load_n >= 0)                 # unilateral wall
+    assert np.all(r.force_load_n[:kc] == 0)
+    w = int(round(st.impact_window_s / st.sample_time_s))
+    assert r.impact_force_n >= np.max(r.force_load_n[kc:kc + w])
+    assert r.impact_force_n > 0
+
+
+def test_starts_in_contact_without_gap():
+    r = simulate(PLANT, ENV_BI, GV1000,
+                 settings=SimulationSettings(duration_s=0.05))
+    assert r.contact_index == 0 and r.contact_time_s == 0.0
+
+
+def test_current_saturation():
+    ctrl = replace(GV1000, current_limit_a=0.5)
+    r = simulate(PLANT, Environment(K, D), ctrl, settings=SimulationSettings(
+        duration_s=0.3, initial_gap_m=1e-3))
+    assert np.max(np.abs(r.current_a)) <= 0.5
+    assert np.any(np.abs(r.current_a) == 0.5)
+
+
+def test_noise_is_seeded_and_quantisation_applies():
+    sensor = Sensor(encoder_resolution_m=1e-7, noise_std_m=1e-8, seed=7)
+    st = SimulationSettings(duration_s=0.1)
+    a = simulate(PLANT, ENV_BI, GV1000, settings=st, sensor=sensor)
+    b = simulate(PLANT, ENV_BI, GV1000, settings=st, sensor=sensor)
+    c = simulate(PLANT, ENV_BI, GV1000, settings=st,
+                 sensor=replace(sensor, seed=8))
+    assert_allclose(a.force_load_hat_n, b.force_load_hat_n, rtol=0, atol=0)
+    assert np.max(np.abs(a.force_load_hat_n - c.force_load_hat_n)) > 0
+    clean = simulate(PLANT, ENV_BI, GV1000, settings=st)
+    assert np.max(np.abs(a.velocity_hat_m_s - clean.velocity_hat_m_s)) > 0
+
+
+@pytest.mark.parametrize("ref", [
+    Reference("ramp", amplitude_n=2.0, ramp_time_s=0.05),
+    Reference("square", amplitude_n=1.0, period_s=0.2),
+    Reference("step", amplitude_n=-0.5, delay_s=0.01),
+    Reference("profile", profile_time_s=(0.0, 0.1, 0.2),
+              profile_force_n=(0.0, 1.0, 1.0)),
+])
+def test_references_follow_model(ref):
+    st = SimulationSettings(duration_s=0.6, sample_time_s=1e-4)
+    r = simulate(PLANT, ENV_BI, IDEAL, reference=ref, settings=st)
+    rep = validate(r)
+    assert rep.validated, rep.reasons
+    assert rep.rms_deviation_estimate_n < 0.01 * ref.scale()
+    assert_allclose(r.force_ref_n, ref.sample(r.time_s), rtol=0, atol=0)
+
+
+def test_validation_flags_deviation_beyond_tolerance():
+    # beta != alpha with a mild error: stable, but not eq. (28) any more
+    ctrl = Controller.from_design(PLANT, alpha=1.0, beta=0.7, g_rad_s=AG,
+                                  force_gain_per_kg=CF,
+                                  velocity_cutoff_rad_s=math.inf)
+    r = simulate(PLANT, ENV_BI, ctrl,
+                 settings=SimulationSettings(duration_s=0.5))
+    rep = validate(r, ClosedLoopModel(M, AG, CF, D, K))
+    assert not r.diverged
+    assert not rep.validated
+    assert any("deviates from model (28)" in s for s in rep.reasons)
+
+
+# --------------------------------------------------------------------------
+# Monte Carlo
+# --------------------------------------------------------------------------
+
+def test_monte_carlo_seeded_and_worker_independent():
+    spec = MonteCarloSpec(n_runs=12, seed=5, mass_tolerance=0.2,
+                          stiffness_range_n_per_m=(3000.0, 20000.0))
+    st = SimulationSettings(duration_s=0.3)
+    a = monte_carlo(PLANT, Environment(K, D), GV1000, spec, settings=st,
+                    workers=1)
+    b = monte_carlo(PLANT, Environment(K, D), GV1000, spec, settings=st,
+                    workers=2)
+    assert_allclose(a.mass_kg, b.mass_kg, rtol=0, atol=0)
+    assert_allclose(a.overshoot_percent, b.overshoot_percent, rtol=0, atol=0)
+    assert np.all(a.validated == b.validated)
+    assert np.all((a.stiffness_n_per_m >= 3000) & (a.stiffness_n_per_m
+                                                   <= 20000))
+    assert np.all(np.abs(a.mass_kg / M - 1) <= 0.2)
+    assert a.n_runs == 12 and a.samples_simulated == 12 * st.n_samples
+    w = a.worst_case
+    assert w.overshoot_percent == np.nanmax(a.overshoot_percent)
+    assert w.plant.mass_kg == a.mass_kg[w.index]
+
+
+def test_monte_carlo_reports_unstable_cases():
+    # identified mass too large (beta < alpha) only in part of the range
+    spec = MonteCarloSpec(n_runs=8, seed=1, mass_tolerance=0.0,
+                          stiffness_range_n_per_m=(1e4, 3e5))
+    st = SimulationSettings(duration_s=0.5)
+    res = monte_carlo(HEAVY, HARD, heavy_ctrl(2.0), spec, settings=st,
+                      model=ClosedLoopModel.from_loop(HEAVY, HARD,
+                                                      heavy_ctrl(4.0)))
+    assert res.n_diverged >= 1
+    assert res.worst_overshoot_percent == math.inf
+    assert res.worst_case.diverged
+    assert res.fraction_validated < 1
+
+
+# --------------------------------------------------------------------------
+# input validation
+# --------------------------------------------------------------------------
+
+@pytest.mark.parametrize("kwargs, match", [
+    (dict(settings=SimulationSettings(duration_s=0.0)),
+     r"settings\.duration_s = 0\.0 .*> 0"),
+    (dict(settings=SimulationSettings(duration_s=1e-4, sample_time_s=1e-4)),
+     r"settings\.sample_time_s .*< settings\.duration_s"),
+    (dict(settings=SimulationSettings(sample_time_s=2e-3)),
+     r"controller\.dob_cutoff_rad_s = 342\.9 .*g Ts <= 0\.5"),
+    (dict(settings=SimulationSettings(substeps=0)),
+     r"settings\.substeps = 0 .*integer in \[1, 100000\]"),
+    (dict(plant=Plant(-1.0, 0.5)), r"plant\.mass_kg = -1\.0 .*> 0"),
+    (dict(plant=Plant(float("nan"), 0.5)), r"plant\.mass_kg = nan"),
+    (dict(environment=Environment(K, D, contact="glued")),
+     r"environment\.contact = 'glued'"),
+    (dict(environment=Environment(1e9, D)),
+     r"environment\.stiffness_n_per_m = 1000000000\.0 .*sqrt\(K/M\) \* Ts/N <= 0\.2"),
+    (dict(controller=replace(GV1000, velocity_cutoff_rad_s=1e5)),
+     r"controller\.velocity_cutoff_rad_s = 100000\.0 .*= 5000 rad/s"),
+    (dict(controller=replace(GV1000, force_gain_per_kg=0.0)),
+     r"controller\.force_gain_per_kg = 0\.0 .*> 0"),
+    (dict(reference=Reference(amplitude_n=0.0)),
+     r"reference\.amplitude_n = 0\.0 .*nonzero"),
+    (dict(reference=Reference("sine")), r"reference\.kind = 'sine'"),
+    (dict(reference=Reference("profile", profile_time_s=(0.0, 0.0),
+                              profile_force_n=(1.0, 1.0))),
+     r"reference\.profile_time_s .*strictly increasing"),
+    (dict(sensor=Sensor(noise_std_m=-1.0)), r"sensor\.noise_std_m = -1\.0"),
+])
+def test_bad_inputs_raise(kwargs, match):
+    args = dict(plant=PLANT, environment=Environment(K, D),
+                controller=GV1000)
+    args.update(kwargs)
+    with pytest.raises(InvalidInputError, match=match):
+        simulate(**args)
+
+
+def test_bad_monte_carlo_spec_raises():
+    with pytest.raises(InvalidInputError, match=r"monte_carlo\.n_runs = 0"):
+        monte_carlo(PLANT, Environment(K, D), GV1000,
+                    MonteCarloSpec(n_runs=0))
+    with pytest.raises(InvalidInputError,
+                       match=r"monte_carlo\.stiffness_range_n_per_m"):
+        monte_carlo(PLANT, Environment(K, D), GV1000,
+                    MonteCarloSpec(stiffness_range_n_per_m=(0.0, 1e4)))
+    with pytest.raises(InvalidInputError, match=r"monte_carlo run \d+: "):
+        monte_carlo(PLANT, Environment(K, D), GV1000,
+                    MonteCarloSpec(n_runs=4,
+                                   stiffness_range_n_per_m=(1e4, 1e10)))
+
+
+# --------------------------------------------------------------------------
+# profile CSV
+# --------------------------------------------------------------------------
+
+def test_load_profile_csv_good(tmp_path):
+    f = tmp_path / "p.csv"
+    f.write_text("time_s,force_n\n# comment\n0,0\n0.1,1.5\n\n0.2,1.5\n")
+    ref = load_profile_csv(f)
+    assert ref.kind == "profile"
+    assert ref.profile_time_s == (0.0, 0.1, 0.2)
+    assert ref.profile_force_n == (0.0, 1.5, 1.5)
+    r = simulate(PLANT, ENV_BI, IDEAL, reference=ref,
+                 settings=SimulationSettings(duration_s=0.05))
+    assert_allclose(r.force_ref_n[250], 1.5 * 0.025 / 0.1, rtol=1e-12)
+
+
+@pytest.mark.parametrize("text, match", [
+    ("t,f\n0,0\n0.1,abc\n", r"line 3, column 2 \(force_n\): 'abc'"),
+    ("0,0\n0.1\n", r"line 2: expected 2 columns"),
+    ("0,0\n0.1,1\n0.1,2\n", r"line 3, column 1 \(time_s\).*does not increase"),
+    ("0,0\n0.1,nan\n", r"line 2, column 2 \(force_n\).*not finite"),
+    ("time,force\n", r"no data rows"),
+    ("0,0\n1,0\n", r"all forces are zero"),
+    ("-1,0\n1,1\n", r"line 1, column 1 \(time_s\).*negative"),
+])
+def test_load_profile_csv_bad(tmp_path, text, match):
+    f = tmp_path / "bad.csv"
+    f.write_text(text)
+    with pytest.raises(DataError, match=match):
+        load_profile_csv(f)
+
+
+def test_load_profile_csv_missing_file(tmp_path):
+    with pytest.raises(DataError, match="cannot read profile"):
+        load_profile_csv(tmp_path / "nope.csv")
