@@ -12,7 +12,7 @@ from rfob_cli.design import (
 )
 from rfob_cli.errors import InvalidInputError
 from rfob_cli.validation import ParameterError
-from tests.conftest import match_poles, match_poles_bounded
+from helpers import match_poles, match_poles_bounded
 
 # NOTES.md quotes 5 significant figures.
 RTOL_NOTES = 5e-5

@@ -5,7 +5,7 @@ from numpy.testing import assert_allclose
 
 from rfob_cli.blockdiagram import LoopParameters, force_loop
 from rfob_cli.loop import eq8_polynomial, eq28_polynomial, routh_hurwitz, sorted_roots
-from tests.conftest import match_poles
+from helpers import match_poles
 
 
 def test_routh_known_cases():

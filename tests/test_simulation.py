@@ -381,10 +381,9 @@ def test_references_follow_model(ref):
 
 
 def test_validation_flags_deviation_beyond_tolerance():
-    # beta != alpha with a mild error: stable, but not eq. (28) any more
-    ctrl = Controller.from_design(PLANT, alpha=1.0, beta=0.7, g_rad_s=AG,
-                                  force_gain_per_kg=CF,
-                                  velocity_cutoff_rad_s=math.inf)
+    # the implemented force gain is twice the designed one: stable, but the
+    # response is no longer the designed eq. (28)
+    ctrl = replace(IDEAL, force_gain_per_kg=2 * CF)
     r = simulate(PLANT, ENV_BI, ctrl,
                  settings=SimulationSettings(duration_s=0.5))
     rep = validate(r, ClosedLoopModel(M, AG, CF, D, K))

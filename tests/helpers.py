@@ -1,4 +1,4 @@
-"""Shared test helpers."""
+"""Shared test helpers (imported by the test modules; tests/ is on sys.path)."""
 
 import numpy as np
 

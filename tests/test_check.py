@@ -1,0 +1,83 @@
+import numpy as np
+import pytest
+from numpy.testing import assert_allclose
+
+from rfob_cli.check import check_bounds, inputs_from_design, make_check_inputs
+from rfob_cli.design import Env, design, make_inputs
+from rfob_cli.loop import eq8_polynomial
+from rfob_cli.validation import ParameterError
+from helpers import match_poles
+
+
+def _by_id(result):
+    return {c.id: c for c in result.constraints}
+
+
+def test_fig11b_violates_5_as_the_paper_says():
+    # M = 3.02 kg, g_v = 1000, alpha = beta = 2, g = 500, C_f = 1.25: alpha g = 1000 > 500.
+    r = check_bounds(make_check_inputs(mass=3.02, alpha=2, g_dob=500, c_f=1.25))
+    c = _by_id(r)
+    assert not c["5"].ok and c["5"].value == 1000.0 and c["5"].upper == 500.0
+    assert c["alpha<=beta"].ok
+    assert not r.feasible
+
+
+def test_fig11c_violates_alpha_le_beta():
+    r = check_bounds(make_check_inputs(mass=3.02, alpha=4, beta=2, g_dob=500, c_f=0.625))
+    c = _by_id(r)
+    assert not c["alpha<=beta"].ok and c["alpha<=beta"].value == 4 and c["alpha<=beta"].upper == 2
+    assert r.xi is None  # the loop is eq. (8), not (28)
+
+
+@pytest.mark.parametrize("env", list(Env))
+def test_check_bounds_on_a_design_passes(env):
+    d = design(make_inputs(env))
+    r = check_bounds(inputs_from_design(d))
+    assert r.feasible, [(c.id, c.ok) for c in r.constraints]
+    # the loop as given has the designed poles plus the hidden -g mode
+    match_poles(r.poles, list(d.poles) + [-d.g_dob], rtol=1e-6, atol=1e-6)
+    if env is not Env.DAMPING:
+        assert_allclose([r.xi, r.wn, r.p, r.k, r.eta], [d.xi, d.wn, d.p, d.k, d.eta], rtol=1e-6)
+
+
+def test_band_value_recomputed_from_definition():
+    # (35) middle term = 2 xi w_n + p from the poles = alpha g + D/M (Vieta on eq. (28)).
+    r = check_bounds(make_check_inputs(alpha_g=342.90, c_f=2.2901))
+    c = _by_id(r)["35"]
+    assert_allclose(c.value, 342.90 + 2 / 0.025, rtol=1e-9)
+    assert_allclose(c.value, 2 * r.xi * r.wn + r.p, rtol=1e-9)
+    assert c.lower == 80.0 and c.upper == 580.0 and c.ok
+
+
+def test_stability_verdict_matches_eq8_roots():
+    # alpha > beta destabilises (Sec. III, Fig. 7b), independently via roots of eq. (8)
+    for beta in (4.0, 2.0, 1.0):
+        inp = make_check_inputs(mass=3.02, alpha=2, beta=beta, g_dob=100, g_rfob=1000, c_f=1.25, k_env=6500)
+        r = check_bounds(inp)
+        m_n = 2 * 3.02
+        roots = np.roots(eq8_polynomial(mass=3.02, thrust=0.5, nominal_mass=m_n, nominal_thrust=0.5,
+                                        identified_mass=m_n / beta, identified_thrust=0.5, g_dob=100,
+                                        g_rfob=1000, c_f=1.25, d_env=2.0, k_env=6500.0))
+        assert r.stable == bool(np.all(roots.real < 0))
+        assert _by_id(r)["stability"].ok == r.stable
+
+
+def test_alpha_from_alpha_g_and_g_dob():
+    r = check_bounds(make_check_inputs(alpha_g=400, g_dob=200, c_f=1))
+    assert r.alpha == 2 and r.g_rfob == 200 and r.beta == 2
+
+
+@pytest.mark.parametrize(
+    "kwargs, pattern",
+    [
+        (dict(alpha_g=400), r"c_f: is required"),
+        (dict(c_f=1.0), r"alpha_g: is required: give --alpha-g, or --alpha with --g-dob"),
+        (dict(c_f=1.0, alpha_g=400, alpha=1, g_dob=300), r"alpha_g: 400 contradicts"),
+        (dict(c_f=-1.0, alpha_g=400), r"c_f: must be a finite number > 0"),
+        (dict(c_f=1.0, alpha_g=400, beta=float("nan")), r"beta: must be a finite number"),
+        (dict(c_f=1.0, alpha_g=400, g_rfob=0), r"g_rfob: must be a finite number > 0"),
+    ],
+)
+def test_bad_inputs(kwargs, pattern):
+    with pytest.raises(ParameterError, match=pattern):
+        make_check_inputs(**kwargs)

@@ -1,0 +1,127 @@
+import json
+import shutil
+import subprocess
+import sys
+
+import pytest
+from typer.testing import CliRunner
+
+from rfob_cli.cli import app
+
+runner = CliRunner()
+
+
+def run(*args):
+    return runner.invoke(app, list(args))
+
+
+def run_main(*args):
+    """Through the console-script entry point (one-line usage errors)."""
+    return subprocess.run([sys.executable, "-m", "rfob_cli", *args], capture_output=True, text=True)
+
+
+def test_design_defaults_table():
+    r = run("design")
+    assert r.exit_code == 0, r.output
+    for text in ("alpha*g", "499.11", "C_f", "2.0986", "(35)", "pass", "feasible"):
+        assert text in r.output
+
+
+def test_design_json_schema():
+    r = run("design", "--json")
+    assert r.exit_code == 0
+    doc = json.loads(r.stdout)  # one JSON object, nothing else
+    for key in ("env", "inputs", "alpha_g", "g_dob", "g_rfob", "nominal_mass", "c_f", "xi", "wn",
+                "k", "p", "eta", "poles", "stable", "feasible", "choices", "constraints"):
+        assert key in doc, key
+    assert doc["env"] == "stiff-damping" and doc["feasible"] and doc["stable"]
+    assert all(len(p) == 2 for p in doc["poles"])
+    assert {c["id"] for c in doc["constraints"]} == {"5", "35", "alpha<=beta", "stability"}
+    for c in doc["constraints"]:
+        assert {"ok", "value", "lower", "upper"} <= set(c)
+
+
+def test_damping_json_has_null_k_p():
+    doc = json.loads(run("design", "--env", "damping", "--json").stdout)
+    assert doc["k"] is None and doc["p"] is None and doc["eta"] is None
+    assert doc["alpha_g"] == pytest.approx(500.0, rel=1e-12)
+
+
+@pytest.mark.parametrize("args, pattern", [
+    (["design", "--mass", "-1"], "--mass: must be a finite number > 0 kg, got -1"),
+    (["design", "--mass", "0"], "--mass: must be a finite number > 0 kg"),
+    (["design", "--gv", "nan"], "--gv: must be a finite number, got nan"),
+    (["design", "--k-env", "inf"], "--k-env: must be a finite number, got inf"),
+    (["design", "--env", "spring"], "--env: must be one of damping, stiff, stiff-damping"),
+    (["design", "--xi", "1.5"], r"--xi: must be in (0, 1]"),
+    (["design", "--xi", "0.9"], "admissible xi at these inputs: (0, 0.568737]"),
+    (["design", "--env", "stiff", "--gamma", "0.5"], "--gamma: applies to the damping environment only"),
+    (["check-bounds", "--alpha-g", "400"], "--c-f: is required"),
+    (["check-bounds", "--c-f", "1"], "--alpha-g: is required"),
+])
+def test_bad_input_one_line_exit_2(args, pattern):
+    r = run(*args)
+    assert r.exit_code == 2
+    assert pattern in r.stderr
+    assert r.stderr.count("\n") == 1 and "Traceback" not in r.stderr
+    assert r.stdout == ""
+
+
+def test_usage_errors_via_entry_point_are_one_line():
+    for args in (["design", "--mass", "abc"], ["design", "--bogus"]):
+        r = run_main(*args)
+        assert r.returncode == 2
+        assert r.stderr.startswith("rfob: error:") and r.stderr.count("\n") == 1, r.stderr
+        assert "Traceback" not in r.stderr
+
+
+def test_config_file_and_flag_override(tmp_path):
+    cfg = tmp_path / "axis.toml"
+    cfg.write_text('env = "stiff"\nmass = 0.05\nk-env = 1e4\n')
+    doc = json.loads(run("design", "--config", str(cfg), "--json").stdout)
+    assert doc["env"] == "stiff" and doc["inputs"]["mass"] == 0.05 and doc["inputs"]["k_env"] == 1e4
+    doc = json.loads(run("design", "--config", str(cfg), "--mass", "0.1", "--json").stdout)
+    assert doc["inputs"]["mass"] == 0.1
+
+
+def test_config_unknown_key(tmp_path):
+    cfg = tmp_path / "bad.toml"
+    cfg.write_text("colour = 1\n")
+    r = run("design", "--config", str(cfg))
+    assert r.exit_code == 2 and "unknown key 'colour'" in r.stderr
+
+
+def test_check_bounds_exit_codes():
+    ok = run("check-bounds", "--alpha-g", "342.9", "--c-f", "2.2901")
+    assert ok.exit_code == 0, ok.output
+    fail = run("check-bounds", "--mass", "3.02", "--alpha", "2", "--g-dob", "500", "--c-f", "1.25")
+    assert fail.exit_code == 1 and "FAIL" in fail.output
+    doc = json.loads(run("check-bounds", "--mass", "3.02", "--alpha", "4", "--beta", "2", "--g-dob",
+                         "500", "--c-f", "0.625", "--json").stdout)
+    ids = {c["id"]: c["ok"] for c in doc["constraints"]}
+    assert ids["alpha<=beta"] is False and ids["5"] is False
+    assert doc["k"] is None and doc["choices"] == []
+
+
+def test_check_bounds_passes_on_design_json_output():
+    d = json.loads(run("design", "--json").stdout)
+    r = run("check-bounds", "--alpha", str(d["alpha"]), "--g-dob", repr(d["g_dob"]), "--c-f", repr(d["c_f"]))
+    assert r.exit_code == 0, r.output
+
+
+def test_help_lists_units_and_defaults():
+    r = run("design", "--help")
+    assert r.exit_code == 0
+    for text in ("--mass", "[kg]", "--gv", "[rad/s]", "--d-env", "--k-env", "--xi", "--eta", "--gamma",
+                 "--config", "--json", "[default: 0.025]"):
+        assert text in r.output, text
+    assert run("check-bounds", "--help").exit_code == 0
+
+
+def test_python_m_and_installed_script():
+    script = shutil.which("rfob")
+    assert script, "the rfob console script is not installed: run `pip install .` first"
+    r = subprocess.run([script, "design", "--json"], capture_output=True, text=True)
+    assert r.returncode == 0 and json.loads(r.stdout)["feasible"]
+    r2 = run_main("design", "--json")
+    assert r2.returncode == 0 and json.loads(r2.stdout) == json.loads(r.stdout)
