@@ -92,10 +92,10 @@ def _merge(
     given: dict[str, Any], config: Optional[Path], allowed: set[str], defaults: set[str]
 ) -> dict[str, Any]:
     """Flags override the config file, which overrides the built-in defaults."""
-    from rfob_cli.config import load_config
-
     merged = {k: v for k, v in DEFAULTS.items() if k in defaults}
     if config is not None:
+        from rfob_cli.config import load_config  # tomllib only when asked for
+
         merged.update(load_config(config, allowed))
     merged.update({k: v for k, v in given.items() if v is not None})
     return merged
@@ -120,7 +120,7 @@ def _emit(kind: str, result: Any, as_json: bool, title: str) -> None:
 
     from rfob_cli.render import render_result
 
-    render_result(Console(), result, title=title)
+    render_result(Console(emoji=False), result, title=title)
 
 
 _DESIGN_KEYS = {"env", "mass", "thrust", "gv", "d_env", "k_env", "alpha", "xi", "eta", "gamma"}

@@ -538,14 +538,13 @@ def _largest_admissible_xi(ok_at) -> float | None:
     if i == _XI_GRID.size - 1:
         return 1.0
     lo, hi = float(_XI_GRID[i]), float(_XI_GRID[i + 1])
-    for _ in range(60):
-        mid = 0.5 * (lo + hi)
-        if ok_at(np.array([mid]))[0]:
-            lo = mid
-        else:
-            hi = mid
-        if hi - lo <= 1e-12 * hi:
-            break
+    # Batched bisection: 64 sub-intervals a pass (one vectorised solve each),
+    # until the bracket is below 1e-12 relative (about 6 passes).
+    while hi - lo > 1e-12 * hi:
+        points = np.linspace(lo, hi, 65)
+        inside = ok_at(points[1:-1])
+        last = int(np.flatnonzero(inside)[-1]) + 1 if inside.any() else 0
+        lo, hi = float(points[last]), float(points[last + 1])
     rounded = _round_down_3sf(lo)
     return rounded if ok_at(np.array([rounded]))[0] else lo
 

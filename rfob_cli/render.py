@@ -56,48 +56,47 @@ def fmt(value: Any) -> str:
     return str(value)
 
 
-def _inputs_table(inputs: Any) -> Table:
-    table = Table(title="Inputs", title_justify="left", show_header=False, box=None, pad_edge=False)
-    table.add_column("name", style="bold")
-    table.add_column("value", justify="right")
-    table.add_column("unit", style="dim")
+def _key_values(console: Console, title: str, rows: list[tuple[str, str, str]]) -> None:
+    # Plain aligned lines: a rich Table per block costs ~10 ms each to lay out.
+    console.print(f"[bold]{title}[/bold]", highlight=False)
+    width = max(len(r[0]) for r in rows)
+    vwidth = max(len(r[1]) for r in rows)
+    for name, value, unit in rows:
+        console.print(f"  {name:<{width}}  {value:>{vwidth}}  [dim]{unit}[/dim]", highlight=False)
+
+
+def _input_rows(inputs: Any) -> list[tuple[str, str, str]]:
+    rows = []
     for name, value in inputs.__dict__.items():
         if value is None:
             continue
         shown = value.value if hasattr(value, "value") else value
-        table.add_row(name, fmt(shown), _INPUT_UNITS.get(name, ""))
-    return table
+        rows.append((name, fmt(shown), _INPUT_UNITS.get(name, "")))
+    return rows
 
 
-def _design_table(result: Any, title: str) -> Table:
-    table = Table(title=title, title_justify="left", show_header=False, box=None, pad_edge=False)
-    table.add_column("name", style="bold")
-    table.add_column("value", justify="right")
-    table.add_column("unit", style="dim")
+def _design_rows(result: Any) -> list[tuple[str, str, str]]:
+    rows = []
     for field, label, unit in _DESIGN_ROWS:
         if not hasattr(result, field):
             continue
         value = getattr(result, field)
         if value is None and field in ("gamma", "identified_mass"):
             continue
-        table.add_row(label, fmt(value), unit)
-    return table
+        rows.append((label, fmt(value), unit))
+    return rows
 
 
-def _poles_table(result: Any) -> Table:
-    table = Table(title="Closed-loop poles [rad/s]", title_justify="left", box=None, pad_edge=False)
-    table.add_column("model")
-    table.add_column("poles")
-    table.add_row("ideal velocity", ", ".join(fmt(z) for z in result.poles))
+def _pole_rows(result: Any) -> list[tuple[str, str, str]]:
+    rows = [("ideal velocity", ", ".join(fmt(z) for z in result.poles), "")]
     extra = getattr(result, "cancelled_poles", ())
     if extra:
-        table.add_row("cancelled modes", ", ".join(fmt(z) for z in extra))
+        rows.append(("cancelled modes", ", ".join(fmt(z) for z in extra), ""))
     if result.poles_with_velocity_filter:
-        table.add_row(
-            f"with g_v filter ({'stable' if result.stable_with_velocity_filter else 'UNSTABLE'})",
-            ", ".join(fmt(z) for z in result.poles_with_velocity_filter),
-        )
-    return table
+        verdict = "stable" if result.stable_with_velocity_filter else "UNSTABLE"
+        rows.append((f"with g_v filter ({verdict})",
+                     ", ".join(fmt(z) for z in result.poles_with_velocity_filter), ""))
+    return [(n, v, u) for n, v, u in rows]
 
 
 def constraints_table(items: tuple[Constraint, ...]) -> Table:
@@ -127,20 +126,22 @@ def constraints_table(items: tuple[Constraint, ...]) -> Table:
 
 def render_result(console: Console, result: Any, *, title: str) -> None:
     """Print a design or a bounds check."""
-    console.print(_inputs_table(result.inputs))
-    console.print()
+    _key_values(console, "Inputs", _input_rows(result.inputs))
     if result.alpha_g is not None:
-        console.print(_design_table(result, title))
         console.print()
-        console.print(_poles_table(result))
+        _key_values(console, title, _design_rows(result))
         console.print()
+        console.print("[bold]Closed-loop poles[/bold] [dim]rad/s[/dim]", highlight=False)
+        for name, value, _ in _pole_rows(result):
+            console.print(f"  {name}: {value}", highlight=False)
     if result.constraints:
+        console.print()
         console.print(constraints_table(result.constraints))
     for choice in getattr(result, "choices", ()):
-        console.print(f"[dim]choice[/dim] {choice.parameter} = {fmt(choice.value)}: {choice.rule}")
+        console.print(f"[dim]choice[/dim] {choice.parameter} = {fmt(choice.value)}: {choice.rule}", highlight=False)
     for warning in result.warnings:
-        console.print(f"[yellow]warning[/yellow] {warning}")
+        console.print(f"[yellow]warning[/yellow] {warning}", highlight=False)
     if result.feasible:
         console.print("[bold green]feasible: every constraint is met[/bold green]")
     else:
-        console.print(f"[bold red]not feasible[/bold red]: {result.reason}")
+        console.print(f"[bold red]not feasible[/bold red]: {result.reason}", highlight=False)
