@@ -46,7 +46,9 @@ DEFAULT_ETA = 0.1
 """Stiff designs: eta* = 0.1, the paper's example of a small eta."""
 
 XI_SEARCH_MIN = 1e-6
-"""Smallest xi searched by the stiff-and-damping design."""
+"""Smallest xi a design may have.  Below it the loop is an undamped
+oscillator in all but name, and the design is reported infeasible (exit
+code 1) with the g_v that would make ``xi = XI_SEARCH_MIN`` admissible."""
 
 _XI_GRID = np.geomspace(XI_SEARCH_MIN, 1.0, 481)
 _ETA_GRID = np.geomspace(1e-4, 1e4, 161)
@@ -341,7 +343,7 @@ def _round_down_3sf(x: float) -> float:
     return float(f"{math.floor(x / 10.0**exponent)}e{exponent}")
 
 
-def _stiff(inp: DesignInputs) -> _Core:
+def _stiff(inp: DesignInputs) -> _Core | str:
     assert inp.k_env is not None
     m, gv, kk = inp.mass, inp.gv, inp.k_env
     choices: list[Choice] = []
@@ -367,6 +369,8 @@ def _stiff(inp: DesignInputs) -> _Core:
         choices += [Choice("xi", xi, "given"), Choice("eta", eta, "given")]
     elif eta is not None:
         xi_max = stiff_xi_max(m, gv, kk, eta)
+        if xi_max < XI_SEARCH_MIN:
+            return _too_stiff_reason(m, gv, kk, 0.0, eta)
         xi = 1.0 if xi_max >= 1.0 else _round_down_3sf(xi_max)
         choices += [
             Choice("eta", eta, "given"),
@@ -397,6 +401,8 @@ def _stiff(inp: DesignInputs) -> _Core:
     else:
         eta = DEFAULT_ETA
         xi_max = stiff_xi_max(m, gv, kk, eta)
+        if xi_max < XI_SEARCH_MIN:
+            return _too_stiff_reason(m, gv, kk, 0.0, eta)
         xi = 1.0 if xi_max >= 1.0 else _round_down_3sf(xi_max)
         choices += [Choice("eta", eta, _ETA_RULE_DEFAULT), Choice("xi", xi, _XI_RULE_STIFF)]
     k, wn, p, alpha_g, c_f = stiff_design(m, gv, kk, xi, eta)
@@ -413,6 +419,28 @@ def _stiff_xi_any_text(m: float, gv: float, kk: float) -> str:
     if r >= 2.0:
         return interval_text(0.0, min(1.0, 1.0 / math.sqrt(4.0 - r)), False, True)
     return interval_text(0.0, min(1.0, math.sqrt(r) / 2.0), False, r >= 4.0)
+
+
+def _too_stiff_reason(m: float, gv: float, kk: float, d: float, eta: float) -> str:
+    """Why no xi >= XI_SEARCH_MIN works, and the g_v that would admit one.
+
+    With ``k ~ 1`` the band (23)/(35) needs ``(2 + eta) xi sqrt(K/M) - D/M
+    <= g_v/2``; at ``xi = XI_SEARCH_MIN`` that is ``g_v >= 2 ((2 + eta)
+    XI_SEARCH_MIN sqrt(K/M) - D/M)``.
+    """
+    w0 = math.sqrt(kk / m)
+    eq = "(35)" if d > 0.0 else "(23)"
+    need = 2.0 * ((2.0 + eta) * XI_SEARCH_MIN * w0 - d / m)
+    hint = (
+        f"about --gv {need:.3g} or more would admit xi = {XI_SEARCH_MIN:g}"
+        if need > gv
+        else "the band is met only by roots of the cubics that do not satisfy (34)"
+    )
+    return (
+        f"no xi in [{XI_SEARCH_MIN:g}, 1] meets {eq} (0 < alpha*g <= g_v/2 = {gv / 2:.6g} rad/s) "
+        f"with sqrt(K/M) = {w0:.6g} rad/s and D/M = {d / m:.6g} rad/s: the environment is too stiff "
+        f"for this velocity filter; {hint}"
+    )
 
 
 _ETA_RULE_DEFAULT = "default eta* = 0.1, small to suppress the low-damping poles (Sec. IV-B/C)"
@@ -667,12 +695,7 @@ def _stiff_damping(inp: DesignInputs) -> _Core | str:
                     found = (x, float(eb[0]), float(kb[0]), why, rule_b_text)
                     break
         if found is None:
-            return (
-                f"no xi in [{XI_SEARCH_MIN:g}, 1] and eta > 0 meets (35): it needs D/M = "
-                f"{e.d_over_m:.6g} < (2+eta) xi k sqrt(K/M) <= g_v/2 + D/M = {e.gv / 2 + e.d_over_m:.6g} "
-                f"rad/s with sqrt(K/M) = {e.w0:.6g} rad/s; a larger --gv widens the band, or model "
-                f"the environment as --env damping or --env stiff"
-            )
+            return _too_stiff_reason(e.mass, e.gv, e.k_env, e.d_env, DEFAULT_ETA)
         xi, eta, k, xi_why, k_why = found
         eta_why = _ETA_RULE_DEFAULT if k_why is rule_a_text else "from (36) under " + k_why
         choices += [Choice("xi", xi, xi_why), Choice("eta", eta, eta_why), Choice("k", float(k), k_why)]

@@ -125,3 +125,12 @@ def test_python_m_and_installed_script():
     assert r.returncode == 0 and json.loads(r.stdout)["feasible"]
     r2 = run_main("design", "--json")
     assert r2.returncode == 0 and json.loads(r2.stdout) == json.loads(r.stdout)
+
+
+def test_infeasible_design_exit_1_with_reason():
+    args = ["design", "--k-env", "1e12", "--mass", "1e-3", "--gv", "100", "--d-env", "1e-3"]
+    r = run(*args)
+    assert r.exit_code == 1
+    assert "too stiff" in r.stderr and "--gv" in r.stderr
+    doc = json.loads(run(*args, "--json").stdout)
+    assert doc["feasible"] is False and doc["alpha_g"] is None and "too stiff" in doc["reason"]

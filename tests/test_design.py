@@ -284,3 +284,15 @@ def test_user_parameters_give_a_correct_design_or_a_range(xi, eta, mass, gv, k_e
             continue
         assert d.feasible
         assert_design_independently_correct(d)
+
+
+@pytest.mark.parametrize("env", [Env.STIFF, Env.STIFF_DAMPING])
+def test_too_stiff_is_infeasible_with_a_gv_hint_that_works(env):
+    kw = dict(mass=1e-3, gv=100.0, k_env=1e12, d_env=1e-3)
+    d = design(make_inputs(env, **kw))
+    assert not d.feasible and d.alpha_g is None and d.constraints == ()
+    assert "too stiff" in d.reason
+    need = float(d.reason.split("about --gv ")[1].split()[0])
+    d2 = design(make_inputs(env, **{**kw, "gv": need * 1.05}))
+    assert d2.feasible and d2.xi >= 1e-6
+    assert_design_independently_correct(d2)
