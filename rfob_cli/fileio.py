@@ -1,0 +1,78 @@
+"""Atomic file output: a failed write leaves no half-written file.
+
+Every file rfob writes (CSV traces, PNG plots, JSON) goes through
+:func:`atomic_write`: the content is written to a temporary file in the
+target's directory, flushed and fsynced, then moved over the target with
+:func:`os.replace` (atomic on POSIX and Windows).  On any error the
+temporary file is removed and the target is left as it was.
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from pathlib import Path
+from typing import IO, Callable
+
+from rfob_cli.errors import RfobError
+
+
+class OutputError(RfobError):
+    """An output file could not be written (directory missing, no permission...)."""
+
+
+def atomic_write(path: Path | str, write: Callable[[IO[bytes]], None]) -> Path:
+    """Write a file atomically.
+
+    Parameters
+    ----------
+    path : Path or str
+        Target file.
+    write : callable
+        Called with a binary file object open on the temporary file.
+
+    Returns
+    -------
+    Path
+        The target path.
+
+    Raises
+    ------
+    OutputError
+        The directory does not exist or is not writable, or ``write``
+        failed with an OSError; the target is untouched.
+    """
+    target = Path(path)
+    directory = target.parent if str(target.parent) else Path(".")
+    if not directory.is_dir():
+        raise OutputError(f"{target}: directory {directory} does not exist")
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=directory)
+    except OSError as exc:
+        raise OutputError(f"{target}: cannot write in {directory}: {exc.strerror or exc}") from None
+    try:
+        with os.fdopen(fd, "wb") as handle:
+            write(handle)
+            handle.flush()
+            os.fsync(handle.fileno())
+        os.replace(tmp, target)
+    except OSError as exc:
+        _remove(tmp)
+        raise OutputError(f"{target}: write failed: {exc.strerror or exc}") from None
+    except BaseException:
+        _remove(tmp)
+        raise
+    return target
+
+
+def atomic_write_text(path: Path | str, text: str) -> Path:
+    """:func:`atomic_write` for UTF-8 text."""
+    data = text.encode("utf-8")
+    return atomic_write(path, lambda handle: handle.write(data))
+
+
+def _remove(tmp: str) -> None:
+    try:
+        os.unlink(tmp)
+    except OSError:
+        pass
