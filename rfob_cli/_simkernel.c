@@ -47,7 +47,7 @@
 #pragma GCC optimize("fp-contract=off")
 #endif
 
-#define RFOB_KERNEL_VERSION 1
+#define RFOB_KERNEL_VERSION 2
 
 /* parameter vector layout (must match simkernel.py) */
 enum {
@@ -103,6 +103,212 @@ static inline double env_force(double x, double v, double xenv, double K,
     return D * v + K * (x - xenv);
 }
 
+/* One run: parameters unpacked once, state, per-sample scratch. */
+typedef struct {
+    double M, KF, kvf, kcf, ivs, K, D, xenv;
+    double Mmn, KFn, Mh, KFh, gD, gR, eD, eR;
+    double ev, Ts, invTs, Cf, kvh, kch, ivsh, Imax, KP, KVp, xt, q;
+    double XB, VB, IB, FB, h, hM, gDM, gRM, cD, cR, cv;
+    long N, W;
+    int uni, ideal, fric, fric_hat;
+    const double *ref, *noise;
+    double *o[O_COUNT];
+    /* state */
+    double x, v, yp, vh, qD, qR;
+    int mode;
+    long kc;
+    double impact;
+    long impact_k;
+    /* per sample */
+    double u, I, Fhat, Fdis, Fl;
+    int in_window;
+    /* outcome */
+    int reason, nonfinite;
+    double bad;
+    long ndone;
+} run_t;
+
+static void run_init(run_t *r, const double *p, const double *state,
+                     const double *ref, const double *noise, double **outs)
+{
+    int i;
+    r->M = p[P_M]; r->KF = p[P_KF];
+    r->kvf = p[P_KV_FRC]; r->kcf = p[P_KC_FRC]; r->ivs = p[P_INV_VS];
+    r->K = p[P_KENV]; r->D = p[P_DENV]; r->xenv = p[P_XENV];
+    r->uni = p[P_UNILATERAL] != 0.0;
+    r->Mmn = p[P_MMN]; r->KFn = p[P_KFN]; r->Mh = p[P_MHAT];
+    r->KFh = p[P_KFHAT];
+    r->gD = p[P_GD]; r->gR = p[P_GR]; r->eD = p[P_ED]; r->eR = p[P_ER];
+    r->ideal = p[P_IDEAL_V] != 0.0;
+    r->ev = p[P_EV]; r->Ts = p[P_TS]; r->invTs = 1.0 / p[P_TS];
+    r->Cf = p[P_CF]; r->kvh = p[P_KV_HAT]; r->kch = p[P_KC_HAT];
+    r->ivsh = p[P_INV_VS_HAT];
+    r->Imax = p[P_IMAX]; r->KP = p[P_KP]; r->KVp = p[P_KVPOS];
+    r->xt = p[P_XTARGET]; r->q = p[P_QUANT];
+    r->N = (long)p[P_SUBSTEPS];
+    r->W = (long)p[P_IMPACT_SAMPLES];
+    r->XB = p[P_XBOUND]; r->VB = p[P_VBOUND]; r->IB = p[P_IBOUND];
+    r->FB = p[P_FBOUND];
+    r->h = r->Ts / (double)r->N;
+    r->hM = r->h / r->M;
+    r->gDM = r->gD * r->Mmn; r->gRM = r->gR * r->Mh;
+    r->cD = 1.0 - r->eD; r->cR = 1.0 - r->eR; r->cv = 1.0 - r->ev;
+    r->fric = r->kcf != 0.0;
+    r->fric_hat = r->kch != 0.0;
+    r->ref = ref; r->noise = noise;
+    for (i = 0; i < O_COUNT; ++i) r->o[i] = outs ? outs[i] : NULL;
+    r->x = state[S_X]; r->v = state[S_V]; r->yp = state[S_YPREV];
+    r->vh = state[S_VH]; r->qD = state[S_QD]; r->qR = state[S_QR];
+    r->mode = state[S_MODE] != 0.0;
+    r->kc = r->mode ? 0 : -1;
+    r->impact = 0.0;
+    r->impact_k = -1;
+    r->reason = 0; r->nonfinite = 0; r->bad = 0.0; r->ndone = 0;
+}
+
+/* steps 1-6 of sample k and the record */
+static inline void run_pre(run_t *r, long k)
+{
+    /* 1. measurement */
+    double y = r->x;
+    if (r->q > 0.0) y = floor(r->x / r->q + 0.5) * r->q;
+    if (r->noise) y += r->noise[k];
+    /* 2. velocity */
+    double vh;
+    if (r->ideal) {
+        vh = r->v;
+    } else {
+        vh = r->ev * r->vh + r->cv * ((y - r->yp) * r->invTs);
+    }
+    r->vh = vh;
+    r->yp = y;
+    /* 3. observers */
+    double Fdis = r->qD - r->gDM * vh;
+    double Ffh = r->kvh * vh;
+    if (r->fric_hat) Ffh += r->kch * smooth_sign(vh * r->ivsh);
+    double Fhat = r->qR - r->gRM * vh - Ffh;
+    /* 4. mode and desired acceleration */
+    if (!r->mode && r->x >= r->xenv) {
+        r->mode = 1;
+        r->kc = k;
+    }
+    double fr = 0.0, ades;
+    if (r->mode) {
+        fr = r->ref[k - r->kc];
+        ades = r->Cf * (fr - Fhat);
+    } else {
+        ades = r->KP * (r->xt - y) - r->KVp * vh;
+    }
+    /* 5. current */
+    double I = (r->Mmn * ades + Fdis) / r->KFn;
+    if (I > r->Imax) I = r->Imax;
+    else if (I < -r->Imax) I = -r->Imax;
+    /* 6. observer states */
+    r->qD = r->eD * r->qD + r->cD * (r->KFn * I + r->gDM * vh);
+    r->qR = r->eR * r->qR + r->cR * (r->KFh * I + r->gRM * vh);
+    /* record */
+    double Fl = env_force(r->x, r->v, r->xenv, r->K, r->D, r->uni);
+    if (r->o[O_T]) r->o[O_T][k] = (double)k * r->Ts;
+    if (r->o[O_X]) r->o[O_X][k] = r->x;
+    if (r->o[O_V]) r->o[O_V][k] = r->v;
+    if (r->o[O_FREF]) r->o[O_FREF][k] = fr;
+    if (r->o[O_FLOAD]) r->o[O_FLOAD][k] = Fl;
+    if (r->o[O_FHAT]) r->o[O_FHAT][k] = Fhat;
+    if (r->o[O_FDIS]) r->o[O_FDIS][k] = Fdis;
+    if (r->o[O_I]) r->o[O_I][k] = I;
+    if (r->o[O_VHAT]) r->o[O_VHAT][k] = vh;
+    r->I = I; r->Fhat = Fhat; r->Fdis = Fdis; r->Fl = Fl;
+    r->u = r->KF * I;
+    r->in_window = (r->kc >= 0) && (k - r->kc < r->W);
+}
+
+/* 7. one plant sub-step on locals x, v, imp, impk (no stores to memory,
+ * so two runs can be interleaved for instruction-level parallelism) */
+#define RFOB_SUBSTEP(R, x, v, imp, impk, k) do {                          \
+        double fl_ = env_force(x, v, (R)->xenv, (R)->K, (R)->D, (R)->uni); \
+        double ff_ = (R)->kvf * v;                                        \
+        if ((R)->fric) ff_ += (R)->kcf * smooth_sign(v * (R)->ivs);       \
+        if ((R)->in_window && fl_ > imp) { imp = fl_; impk = (k); }        \
+        v = v + (R)->hM * ((R)->u - fl_ - ff_);                           \
+        x = x + (R)->h * v;                                               \
+    } while (0)
+
+static inline void run_plant(run_t *r, long k)
+{
+    double x = r->x, v = r->v, imp = r->impact;
+    long impk = r->impact_k, j;
+    for (j = 0; j < r->N; ++j) RFOB_SUBSTEP(r, x, v, imp, impk, k);
+    r->x = x; r->v = v; r->impact = imp; r->impact_k = impk;
+}
+
+static inline void run_plant2(run_t *a, run_t *b, long k)
+{
+    double xa = a->x, va = a->v, ia = a->impact;
+    double xb = b->x, vb = b->v, ib = b->impact;
+    long ka = a->impact_k, kb = b->impact_k, j;
+    for (j = 0; j < a->N; ++j) {
+        RFOB_SUBSTEP(a, xa, va, ia, ka, k);
+        RFOB_SUBSTEP(b, xb, vb, ib, kb, k);
+    }
+    a->x = xa; a->v = va; a->impact = ia; a->impact_k = ka;
+    b->x = xb; b->v = vb; b->impact = ib; b->impact_k = kb;
+}
+
+/* 8. divergence check after sample k; returns the reason (0: none) */
+static inline int run_post(run_t *r, long k)
+{
+    int reason = 0;
+    double bad = 0.0;
+    if (!(fabs(r->x) <= r->XB)) { reason = 1; bad = r->x; }
+    else if (!(fabs(r->v) <= r->VB)) { reason = 2; bad = r->v; }
+    else if (!(fabs(r->I) <= r->IB)) { reason = 3; bad = r->I; }
+    else if (!(fabs(r->Fhat) <= r->FB)) { reason = 4; bad = r->Fhat; }
+    else if (!(fabs(r->Fdis) <= r->FB)) { reason = 5; bad = r->Fdis; }
+    else if (!(fabs(r->Fl) <= r->FB)) { reason = 6; bad = r->Fl; }
+    r->ndone = k + 1;
+    if (reason) {
+        r->reason = reason;
+        r->bad = bad;
+        r->nonfinite = !isfinite(bad);
+    }
+    return reason;
+}
+
+static void run_span(run_t *r, long k0, long n)
+{
+    long k;
+    for (k = k0; k < n; ++k) {
+        run_pre(r, k);
+        run_plant(r, k);
+        if (run_post(r, k)) break;
+    }
+}
+
+static void run_finish(const run_t *r, double *state, double *info)
+{
+    state[S_X] = r->x; state[S_V] = r->v; state[S_YPREV] = r->yp;
+    state[S_VH] = r->vh; state[S_QD] = r->qD; state[S_QR] = r->qR;
+    state[S_MODE] = r->mode ? 1.0 : 0.0;
+    if (info) {
+        info[I_NDONE] = (double)r->ndone;
+        info[I_KCONTACT] = (double)r->kc;
+        info[I_REASON] = (double)r->reason;
+        info[I_IMPACT] = r->impact;
+        info[I_IMPACT_K] = (double)r->impact_k;
+        info[I_VALUE] = r->bad;
+        info[I_NONFINITE] = (double)r->nonfinite;
+    }
+}
+
+#ifdef RFOB_HAVE_MXCSR
+#define RFOB_FTZ_ON  const unsigned int csr_ = _mm_getcsr(); \
+                     _mm_setcsr(csr_ | 0x8040u)  /* FTZ | DAZ */
+#define RFOB_FTZ_OFF _mm_setcsr(csr_)
+#else
+#define RFOB_FTZ_ON  do { } while (0)
+#define RFOB_FTZ_OFF do { } while (0)
+#endif
+
 /*
  * Run n controller samples.
  *   p     : parameters (P_COUNT doubles)
@@ -116,138 +322,71 @@ static inline double env_force(double x, double v, double xenv, double K,
 long rfob_run(const double *p, double *state, long n, const double *ref,
               const double *noise, double **outs, double *info)
 {
-    const double M = p[P_M], KF = p[P_KF];
-    const double kvf = p[P_KV_FRC], kcf = p[P_KC_FRC], ivs = p[P_INV_VS];
-    const double K = p[P_KENV], D = p[P_DENV], xenv = p[P_XENV];
-    const int uni = p[P_UNILATERAL] != 0.0;
-    const double Mmn = p[P_MMN], KFn = p[P_KFN], Mh = p[P_MHAT];
-    const double KFh = p[P_KFHAT];
-    const double gD = p[P_GD], gR = p[P_GR], eD = p[P_ED], eR = p[P_ER];
-    const int ideal = p[P_IDEAL_V] != 0.0;
-    const double ev = p[P_EV], Ts = p[P_TS], invTs = 1.0 / p[P_TS];
-    const double Cf = p[P_CF], kvh = p[P_KV_HAT], kch = p[P_KC_HAT];
-    const double ivsh = p[P_INV_VS_HAT];
-    const double Imax = p[P_IMAX], KP = p[P_KP], KVp = p[P_KVPOS];
-    const double xt = p[P_XTARGET], q = p[P_QUANT];
-    const long N = (long)p[P_SUBSTEPS];
-    const long W = (long)p[P_IMPACT_SAMPLES];
-    const double XB = p[P_XBOUND], VB = p[P_VBOUND], IB = p[P_IBOUND];
-    const double FB = p[P_FBOUND];
-    const double h = Ts / (double)N;
-    const double hM = h / M;
-    const double gDM = gD * Mmn, gRM = gR * Mh;
-    const double cD = 1.0 - eD, cR = 1.0 - eR, cv = 1.0 - ev;
-    const int fric = kcf != 0.0;
-    const int fric_hat = kch != 0.0;
-
-    double *oT = outs ? outs[O_T] : NULL, *oX = outs ? outs[O_X] : NULL;
-    double *oV = outs ? outs[O_V] : NULL, *oR = outs ? outs[O_FREF] : NULL;
-    double *oL = outs ? outs[O_FLOAD] : NULL, *oH = outs ? outs[O_FHAT] : NULL;
-    double *oD = outs ? outs[O_FDIS] : NULL, *oI = outs ? outs[O_I] : NULL;
-    double *oW = outs ? outs[O_VHAT] : NULL;
-
-    double x = state[S_X], v = state[S_V], yp = state[S_YPREV];
-    double vh = state[S_VH], qD = state[S_QD], qR = state[S_QR];
-    int mode = state[S_MODE] != 0.0;
-    long kc = mode ? 0 : -1;
-    double impact = 0.0;
-    long impact_k = -1;
-    long k;
-    int reason = 0, nonfinite = 0;
-    double bad = 0.0;
-#ifdef RFOB_HAVE_MXCSR
-    const unsigned int csr = _mm_getcsr();
-    _mm_setcsr(csr | 0x8040u);   /* FTZ (bit 15) | DAZ (bit 6) */
-#endif
-
-    for (k = 0; k < n; ++k) {
-        /* 1. measurement */
-        double y = x;
-        if (q > 0.0) y = floor(x / q + 0.5) * q;
-        if (noise) y += noise[k];
-        /* 2. velocity */
-        if (ideal) {
-            vh = v;
-        } else {
-            vh = ev * vh + cv * ((y - yp) * invTs);
-        }
-        yp = y;
-        /* 3. observers */
-        double Fdis = qD - gDM * vh;
-        double Ffh = kvh * vh;
-        if (fric_hat) Ffh += kch * smooth_sign(vh * ivsh);
-        double Fhat = qR - gRM * vh - Ffh;
-        /* 4. mode and desired acceleration */
-        if (!mode && x >= xenv) {
-            mode = 1;
-            kc = k;
-        }
-        double fr = 0.0, ades;
-        if (mode) {
-            fr = ref[k - kc];
-            ades = Cf * (fr - Fhat);
-        } else {
-            ades = KP * (xt - y) - KVp * vh;
-        }
-        /* 5. current */
-        double I = (Mmn * ades + Fdis) / KFn;
-        if (I > Imax) I = Imax;
-        else if (I < -Imax) I = -Imax;
-        /* 6. observer states */
-        qD = eD * qD + cD * (KFn * I + gDM * vh);
-        qR = eR * qR + cR * (KFh * I + gRM * vh);
-        /* record */
-        double Fl = env_force(x, v, xenv, K, D, uni);
-        if (oT) oT[k] = (double)k * Ts;
-        if (oX) oX[k] = x;
-        if (oV) oV[k] = v;
-        if (oR) oR[k] = fr;
-        if (oL) oL[k] = Fl;
-        if (oH) oH[k] = Fhat;
-        if (oD) oD[k] = Fdis;
-        if (oI) oI[k] = I;
-        if (oW) oW[k] = vh;
-        /* 7. plant */
-        const double u = KF * I;
-        const int in_window = (kc >= 0) && (k - kc < W);
-        long j;
-        for (j = 0; j < N; ++j) {
-            double fl = env_force(x, v, xenv, K, D, uni);
-            double ff = kvf * v;
-            if (fric) ff += kcf * smooth_sign(v * ivs);
-            if (in_window && fl > impact) {
-                impact = fl;
-                impact_k = k;
-            }
-            v = v + hM * (u - fl - ff);
-            x = x + h * v;
-        }
-        /* 8. divergence */
-        if (!(fabs(x) <= XB)) { reason = 1; bad = x; }
-        else if (!(fabs(v) <= VB)) { reason = 2; bad = v; }
-        else if (!(fabs(I) <= IB)) { reason = 3; bad = I; }
-        else if (!(fabs(Fhat) <= FB)) { reason = 4; bad = Fhat; }
-        else if (!(fabs(Fdis) <= FB)) { reason = 5; bad = Fdis; }
-        else if (!(fabs(Fl) <= FB)) { reason = 6; bad = Fl; }
-        if (reason) {
-            nonfinite = !isfinite(bad);
-            ++k;
-            break;
-        }
-    }
-#ifdef RFOB_HAVE_MXCSR
-    _mm_setcsr(csr);
-#endif
-    state[S_X] = x; state[S_V] = v; state[S_YPREV] = yp; state[S_VH] = vh;
-    state[S_QD] = qD; state[S_QR] = qR; state[S_MODE] = mode ? 1.0 : 0.0;
-    if (info) {
-        info[I_NDONE] = (double)k;
-        info[I_KCONTACT] = (double)kc;
-        info[I_REASON] = (double)reason;
-        info[I_IMPACT] = impact;
-        info[I_IMPACT_K] = (double)impact_k;
-        info[I_VALUE] = bad;
-        info[I_NONFINITE] = (double)nonfinite;
-    }
-    return k;
+    run_t r;
+    RFOB_FTZ_ON;
+    run_init(&r, p, state, ref, noise, outs);
+    run_span(&r, 0, n);
+    run_finish(&r, state, info);
+    RFOB_FTZ_OFF;
+    return r.ndone;
 }
+
+/*
+ * Run m independent runs of n samples sharing one reference.
+ *   P     : m x P_COUNT parameters       S    : m x S_COUNT states (in/out)
+ *   noise : m x n, or NULL               outs : m x O_COUNT pointers
+ *   info  : m x I_COUNT
+ * Runs are advanced two at a time in lock-step (their plant sub-steps
+ * interleaved: the loop is latency-bound, two independent dependency chains
+ * nearly double the throughput of a core).  Each run's arithmetic is exactly
+ * that of rfob_run, so results are bit-identical to m single calls.
+ * Returns the total number of samples completed.
+ */
+long rfob_run_batch(long m, const double *P, double *S, long n,
+                    const double *ref, const double *noise, double **outs,
+                    double *info)
+{
+    long i, total = 0;
+    RFOB_FTZ_ON;
+    for (i = 0; i + 1 < m; i += 2) {
+        run_t a, b;
+        long k;
+        run_init(&a, P + i * P_COUNT, S + i * S_COUNT, ref,
+                 noise ? noise + i * n : NULL, outs + i * O_COUNT);
+        run_init(&b, P + (i + 1) * P_COUNT, S + (i + 1) * S_COUNT, ref,
+                 noise ? noise + (i + 1) * n : NULL, outs + (i + 1) * O_COUNT);
+        if (a.N == b.N) {
+            for (k = 0; k < n; ++k) {
+                run_pre(&a, k);
+                run_pre(&b, k);
+                run_plant2(&a, &b, k);
+                int ra = run_post(&a, k);
+                int rb = run_post(&b, k);
+                if (ra || rb) { ++k; break; }
+            }
+        } else {
+            k = 0;
+        }
+        if (!a.reason && k < n) run_span(&a, k, n);
+        if (!b.reason && k < n) run_span(&b, k, n);
+        run_finish(&a, S + i * S_COUNT, info + i * I_COUNT);
+        run_finish(&b, S + (i + 1) * S_COUNT, info + (i + 1) * I_COUNT);
+        total += a.ndone + b.ndone;
+    }
+    if (i < m) {
+        run_t a;
+        run_init(&a, P + i * P_COUNT, S + i * S_COUNT, ref,
+                 noise ? noise + i * n : NULL, outs + i * O_COUNT);
+        run_span(&a, 0, n);
+        run_finish(&a, S + i * S_COUNT, info + i * I_COUNT);
+        total += a.ndone;
+    }
+    RFOB_FTZ_OFF;
+    return total;
+}
+
+#ifdef _WIN32
+/* setuptools links extension modules with /EXPORT:PyInit__simkernel; the
+ * library is loaded with ctypes, never imported. */
+__declspec(dllexport) void *PyInit__simkernel(void) { return NULL; }
+#endif

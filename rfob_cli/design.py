@@ -796,6 +796,10 @@ def design(inputs: DesignInputs) -> Design:
     cancelled = (complex(-g),) + ((0j,) if inp.env is Env.DAMPING else ())
 
     warnings = []
+    if inp.env is Env.DAMPING and core.xi < DEFAULT_XI_DAMPING:
+        warnings.append(
+            f"xi = {core.xi:.3g} is below the paper's 0.707 <= xi <= 1 for the damping design (Sec. IV-A)"
+        )
     if core.xi < 0.1:
         warnings.append(f"xi = {core.xi:.3g}: the complex pole pair is very lightly damped")
     if not stable_gv:

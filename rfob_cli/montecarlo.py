@@ -16,7 +16,6 @@ from __future__ import annotations
 import math
 import os
 import time as _time
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, replace
 from typing import Optional
 
@@ -137,6 +136,26 @@ class MonteCarloResult:
     wall_time_s: float
     model: ClosedLoopModel
     spec: MonteCarloSpec
+
+    def summary(self) -> dict:
+        """Plain scalars (for JSON / tables)."""
+        w = self.worst_case
+        return {
+            "n_runs": self.n_runs, "n_validated": self.n_validated,
+            "n_diverged": self.n_diverged,
+            "fraction_validated": self.fraction_validated,
+            "worst_overshoot_percent": self.worst_overshoot_percent,
+            "worst_case": {
+                "index": w.index, "mass_kg": w.plant.mass_kg,
+                "thrust_n_per_a": w.plant.thrust_coefficient_n_per_a,
+                "coulomb_n": w.plant.coulomb_friction_n,
+                "stiffness_n_per_m": w.environment.stiffness_n_per_m,
+                "damping_n_s_per_m": w.environment.damping_n_s_per_m,
+                "validated": w.validated, "diverged": w.diverged,
+                "reasons": list(w.reasons)},
+            "samples_simulated": self.samples_simulated,
+            "workers": self.workers, "wall_time_s": self.wall_time_s,
+        }
 
 
 def _check_spec(spec: MonteCarloSpec):
@@ -273,39 +292,45 @@ def monte_carlo(plant: Plant, environment: Environment,
     reasons = [()] * n_runs
     samples = np.zeros(n_runs, dtype=np.int64)
 
-    def one(i):
-        p = kernel_parameters(plants[i], envs[i], controller, settings,
-                              reference.scale(), sensor)
-        noise = None
+    runs_per_call = max(2, min(16, int(4e7 // (
+        len(simkernel.OUTPUT_NAMES) * 8 * max(n, 1)))))
+
+    def chunk(idx):
+        idx = [int(i) for i in idx]
+        P = np.stack([kernel_parameters(plants[i], envs[i], controller,
+                                        settings, reference.scale(), sensor)
+                      for i in idx])
+        S = np.tile(s0, (len(idx), 1))
+        noises = None
         if sensor.noise_std_m > 0:
-            noise = np.random.default_rng(sensor.seed + i).standard_normal(n)
-            noise *= sensor.noise_std_m
-        run = simkernel.run_loop(p, s0, n, ref, noise, backend=backend)
-        res = _result_from_run(run, p, plants[i], envs[i], controller,
-                               reference, sensor, settings, 0.0)
-        rep = _validate_against(res, model, tol, ym_full, cache)
-        validated[i] = rep.validated
-        diverged[i] = res.diverged
-        samples[i] = run.n_done
-        impact[i] = res.impact_force_n
-        rms[i] = rep.rms_deviation_estimate_n
-        if res.diverged:
-            over[i] = math.inf
-        elif rep.estimate_info is not None:
-            over[i] = rep.estimate_info.overshoot_percent
-        reasons[i] = rep.reasons
+            noises = np.stack([
+                np.random.default_rng(sensor.seed + i).standard_normal(n)
+                * sensor.noise_std_m for i in idx])
+        runs = simkernel.run_batch(P, S, n, ref, noises, backend=backend)
+        for row, (i, run) in enumerate(zip(idx, runs)):
+            res = _result_from_run(run, P[row], plants[i], envs[i],
+                                   controller, reference, sensor, settings,
+                                   0.0)
+            rep = _validate_against(res, model, tol, ym_full, cache)
+            validated[i] = rep.validated
+            diverged[i] = res.diverged
+            samples[i] = run.n_done
+            impact[i] = res.impact_force_n
+            rms[i] = rep.rms_deviation_estimate_n
+            if res.diverged:
+                over[i] = math.inf
+            elif rep.estimate_info is not None:
+                over[i] = rep.estimate_info.overshoot_percent
+            reasons[i] = rep.reasons
 
     t0 = _time.perf_counter()
-    if workers == 1 or n_runs == 1:
-        for i in range(n_runs):
-            one(i)
+    n_chunks = -(-n_runs // runs_per_call)
+    chunks = np.array_split(np.arange(n_runs), n_chunks)
+    if workers == 1 or n_chunks == 1:
+        for c in chunks:
+            chunk(c)
     else:
-        # contiguous chunks keep the per-task overhead negligible
-        chunks = np.array_split(np.arange(n_runs), min(n_runs, workers * 8))
-
-        def chunk(idx):
-            for i in idx:
-                one(int(i))
+        from concurrent.futures import ThreadPoolExecutor
 
         with ThreadPoolExecutor(max_workers=workers) as pool:
             list(pool.map(chunk, chunks))

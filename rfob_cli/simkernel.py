@@ -9,6 +9,14 @@ Two implementations of one and the same loop (paper Figs. 1, 3, 4):
 * :func:`run_loop_python`, a line-by-line pure-Python copy, used as fallback
   when the shared object is absent and as an independent check.
 
+:func:`run_batch` runs many loops in one C call (two at a time in
+lock-step, bit-identical to single runs).
+
+Measured (2-core Xeon, gcc -O2): one 15 s run at Ts = 0.1 ms with 10
+sub-steps and Coulomb friction takes ~0.03 s through ctypes, 1.1-1.3x a
+standalone C ``main`` timing the same function; the Python copy takes
+~0.7-0.8 s (25-33x).  See ``benchmarks/bench_simulate.py``.
+
 Both take a flat parameter vector (see :data:`PARAM_NAMES`) and a state
 vector (:data:`STATE_NAMES`) so that one step of the loop can be linearised
 numerically.  The physical meaning, discretisations and limits are documented
@@ -37,6 +45,7 @@ __all__ = [
     "kernel_path",
     "run_loop",
     "run_loop_python",
+    "run_batch",
 ]
 
 #: Layout of the parameter vector (order is the C enum of _simkernel.c).
@@ -164,7 +173,7 @@ def _load():
             continue
         ver.restype = ctypes.c_int
         ver.argtypes = []
-        if ver() < 1 or lib.rfob_param_count() != len(PARAM_NAMES):
+        if ver() < 2 or lib.rfob_param_count() != len(PARAM_NAMES):
             continue
         fn.restype = ctypes.c_long
         fn.argtypes = [
@@ -176,6 +185,19 @@ def _load():
             ctypes.c_void_p,  # outs (double **)
             ctypes.c_void_p,  # info
         ]
+        batch = getattr(lib, "rfob_run_batch", None)
+        if batch is not None:
+            batch.restype = ctypes.c_long
+            batch.argtypes = [
+                ctypes.c_long,    # m
+                ctypes.c_void_p,  # P (m x P_COUNT)
+                ctypes.c_void_p,  # S (m x S_COUNT)
+                ctypes.c_long,    # n
+                ctypes.c_void_p,  # ref (n)
+                ctypes.c_void_p,  # noise (m x n) or NULL
+                ctypes.c_void_p,  # outs (m x O_COUNT double *)
+                ctypes.c_void_p,  # info (m x I_COUNT)
+            ]
         _LIB, _LIB_PATH = lib, path
         return lib
     return None
@@ -268,6 +290,77 @@ def run_loop(params, state, n, ref, noise=None, record=OUTPUT_NAMES,
     return KernelRun(outputs, s, info, "c")
 
 
+def run_batch(params, states, n, ref, noises=None, record=OUTPUT_NAMES,
+              backend="auto") -> list:
+    """Run ``m`` independent loops of ``n`` samples sharing one reference.
+
+    Parameters
+    ----------
+    params : array_like, shape (m, len(PARAM_NAMES))
+    states : array_like, shape (m, len(STATE_NAMES))
+    n : int
+    ref : array_like, shape (n,)
+    noises : array_like, shape (m, n), optional
+    record, backend
+        As for :func:`run_loop`.
+
+    Returns
+    -------
+    list of KernelRun
+        Bit-identical to ``m`` calls of :func:`run_loop`; the C kernel
+        advances the runs two at a time with their plant sub-steps
+        interleaved (``rfob_run_batch``), which nearly doubles the throughput
+        of one core on this latency-bound loop.  The call releases the GIL.
+    """
+    if backend not in ("auto", "c", "python"):
+        raise ValueError("backend must be 'auto', 'c' or 'python'")
+    P = np.ascontiguousarray(params, dtype=np.float64)
+    S = np.array(states, dtype=np.float64)
+    if P.ndim != 2 or P.shape[1] != len(PARAM_NAMES):
+        raise ValueError(f"params must have shape (m, {len(PARAM_NAMES)})")
+    m = P.shape[0]
+    if S.shape != (m, len(STATE_NAMES)):
+        raise ValueError(f"states must have shape ({m}, {len(STATE_NAMES)})")
+    n = int(n)
+    r = np.ascontiguousarray(ref, dtype=np.float64)
+    if r.shape != (n,):
+        raise ValueError("ref must have n entries")
+    if noises is not None:
+        noises = np.ascontiguousarray(noises, dtype=np.float64)
+        if noises.shape != (m, n):
+            raise ValueError(f"noises must have shape ({m}, {n})")
+    lib = _load() if backend != "python" else None
+    if backend == "c" and lib is None:
+        raise RuntimeError("C simulation kernel not available")
+    if lib is None or getattr(lib, "rfob_run_batch", None) is None:
+        return [run_loop(P[i], S[i], n, r,
+                         None if noises is None else noises[i], record,
+                         backend="python" if lib is None else "c")
+                for i in range(m)]
+    n_out = len(OUTPUT_NAMES)
+    names = [nm for nm in OUTPUT_NAMES if nm in record]
+    buf = np.empty((m, len(names), n), dtype=np.float64)
+    ptrs = (ctypes.c_void_p * (m * n_out))()
+    for i in range(m):
+        j = 0
+        for c, name in enumerate(OUTPUT_NAMES):
+            if name in record:
+                ptrs[i * n_out + c] = buf[i, j].ctypes.data
+                j += 1
+            else:
+                ptrs[i * n_out + c] = None
+    info = np.zeros((m, _N_INFO), dtype=np.float64)
+    lib.rfob_run_batch(m, P.ctypes.data, S.ctypes.data, n, r.ctypes.data,
+                       None if noises is None else noises.ctypes.data,
+                       ctypes.addressof(ptrs), info.ctypes.data)
+    out = []
+    for i in range(m):
+        k = int(info[i, 0])
+        outputs = {name: buf[i, j, :k] for j, name in enumerate(names)}
+        out.append(KernelRun(outputs, S[i].copy(), info[i], "c"))
+    return out
+
+
 def run_loop_python(params, state, n, ref, noise=None,
                     record=OUTPUT_NAMES) -> KernelRun:
     """Pure-Python copy of ``rfob_run`` in ``_simkernel.c`` (same order of
@@ -329,6 +422,7 @@ def run_loop_python(params, state, n, ref, noise=None,
             return f if f > 0.0 else 0.0
         return D * v + K * (x - xenv)
 
+    substeps = range(N)
     k = 0
     while k < n:
         y = x
@@ -383,11 +477,21 @@ def run_loop_python(params, state, n, ref, noise=None,
             oW.append(vh)
         u = KF * I
         in_window = kc >= 0 and k - kc < W
-        for _ in range(N):
-            fl = env_force(x, v)
+        for _ in substeps:
+            # env_force() inlined (same operations, fewer Python calls)
+            if uni:
+                if x < xenv:
+                    fl = 0.0
+                else:
+                    fl = D * v + K * (x - xenv)
+                    if not fl > 0.0:
+                        fl = 0.0
+            else:
+                fl = D * v + K * (x - xenv)
             ff = kvf * v
             if fric:
-                ff += kcf * tanh(v * ivs)
+                z = v * ivs
+                ff += kcf * (z if fabs(z) < _TANH_LINEAR else _tanh(z))
             if in_window and fl > impact:
                 impact = fl
                 impact_k = k

@@ -60,7 +60,9 @@ DOB (Fig. 1): ``u = K_Fn I + g_D M_mn v_hat``,
 ``F_dis_hat = q_D - g_D M_mn v_hat``.
 RFOB (Fig. 3): ``u = K_F_hat I + g_R M_hat v_hat``,
 ``F_load_hat = q_R - g_R M_hat v_hat - F_frc_hat(v_hat)`` with
-``F_frc_hat`` the controller's friction model (same form as the plant's), so
+``F_frc_hat`` the controller's friction model (same form as the plant's),
+subtracted after the low-pass filter (as specified for this tool; with the
+default ``F_frc_hat = 0`` the placement does not matter), so
 ``alpha = M_mn K_F/(M K_Fn)`` and ``beta = M_mn K_F_hat/(M_hat K_Fn)`` (eq.
 (8)) can differ, and ``g_RFOB`` may differ from ``g_DOB``.
 
@@ -76,8 +78,17 @@ switch to force control happens at the first controller sample with
 reference is then played from its start (``F_ref[k - k_contact]``).  The
 impact force is the peak true environment force, sampled at sub-step
 resolution, during ``impact_window_s`` (default 10 ms, about five quarter
-periods of the reference design's contact resonance) after that sample.
-With ``initial_gap_m = 0`` the run starts in contact and in force control.
+periods of the reference design's contact resonance) from the start of that
+sample (the sub-steps of the previous sample, during which the wall was
+first touched, are not included: the force there is below
+``K * v * Ts``).  With ``initial_gap_m = 0`` the run starts in contact and
+in force control.
+
+Implementation: the loop runs in the C kernel ``_simkernel.c`` (ctypes,
+GIL released) or, when it is not compiled, in the line-by-line Python copy
+:func:`rfob_cli.simkernel.run_loop_python` (about 30x slower); both agree to
+~1e-12 relative.  Batches (:mod:`rfob_cli.montecarlo`) advance two runs in
+lock-step per thread.
 
 Divergence: after each sample the kernel checks ``|x| <= x_bound``
 (1e3 m), ``|v| <= v_bound`` (1e6 m/s), ``|I| <= I_bound`` (1e9 A) and
@@ -107,7 +118,7 @@ from __future__ import annotations
 
 import math
 import time as _time
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass
 from typing import Optional
 
 import numpy as np
@@ -131,6 +142,7 @@ __all__ = [
     "simulate",
     "validate",
     "kernel_parameters",
+    "initial_state",
     "model_response",
     "load_profile_csv",
     "MAX_G_TS",
@@ -498,6 +510,30 @@ class SimulationResult:
     def diverged(self) -> bool:
         """Whether the run was stopped as unstable."""
         return self.divergence is not None
+
+    def summary(self) -> dict:
+        """Plain scalars (for JSON / tables): events, final values, alpha
+        and beta; floats may be nan (e.g. no contact)."""
+        d = self.divergence
+        return {
+            "backend": self.backend,
+            "samples": int(self.time_s.size),
+            "duration_s": float(self.time_s.size
+                                * self.settings.sample_time_s),
+            "alpha": self.controller.alpha(self.plant),
+            "beta": self.controller.beta(),
+            "contact_time_s": self.contact_time_s,
+            "impact_force_n": self.impact_force_n,
+            "final_force_load_n": float(self.force_load_n[-1]),
+            "final_force_load_hat_n": float(self.force_load_hat_n[-1]),
+            "diverged": d is not None,
+            "divergence": None if d is None else {
+                "time_s": d.time_s, "signal": d.signal, "value": d.value,
+                "bound": d.bound, "nonfinite": d.nonfinite,
+                "growth_rate_per_s": d.growth_rate_per_s,
+                "message": d.message},
+            "wall_time_s": self.wall_time_s,
+        }
 
 
 # --------------------------------------------------------------------------
@@ -1046,6 +1082,27 @@ class ValidationReport:
     force_scale_n: float
     tolerance: ValidationTolerance
     divergence: Optional[Divergence]
+
+    def summary(self) -> dict:
+        """Plain scalars (for JSON / tables); metrics use the python-control
+        names (:meth:`StepInfo.as_dict`)."""
+        return {
+            "validated": self.validated,
+            "reasons": list(self.reasons),
+            "model_poles": [complex(p) for p in self.model_poles],
+            "rms_deviation_estimate_n": self.rms_deviation_estimate_n,
+            "max_deviation_estimate_n": self.max_deviation_estimate_n,
+            "rms_deviation_true_n": self.rms_deviation_true_n,
+            "max_deviation_true_n": self.max_deviation_true_n,
+            "steady_state_error_n": self.steady_state_error_n,
+            "force_scale_n": self.force_scale_n,
+            "estimate": None if self.estimate_info is None
+            else self.estimate_info.as_dict(),
+            "true": None if self.true_info is None
+            else self.true_info.as_dict(),
+            "model": None if self.model_info is None
+            else self.model_info.as_dict(),
+        }
 
 
 def validate(result: SimulationResult,

@@ -296,3 +296,9 @@ def test_too_stiff_is_infeasible_with_a_gv_hint_that_works(env):
     d2 = design(make_inputs(env, **{**kw, "gv": need * 1.05}))
     assert d2.feasible and d2.xi >= 1e-6
     assert_design_independently_correct(d2)
+
+
+def test_damping_xi_below_recommendation_warns():
+    d = design(make_inputs("damping", xi=0.5))
+    assert d.feasible and any("0.707" in w for w in d.warnings)
+    assert not design(make_inputs("damping")).warnings

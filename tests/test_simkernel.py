@@ -1,12 +1,15 @@
 """The C kernel and its pure-Python reference copy run the same loop."""
 
 import ctypes
+from dataclasses import replace
 import importlib.machinery
 import math
 import warnings
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from numpy.testing import assert_allclose
 
 from rfob_cli import simkernel
@@ -170,3 +173,96 @@ def test_simulate_backends_agree():
                     atol=1e-12)
     assert a.contact_index == b.contact_index
     assert_allclose(a.impact_force_n, b.impact_force_n, rtol=1e-12)
+
+
+@needs_c
+@pytest.mark.parametrize("m", [1, 2, 5])
+def test_batch_is_bit_identical_to_single_runs(m):
+    """rfob_run_batch interleaves runs in pairs; each run's arithmetic is
+    that of rfob_run, including a partner that diverges mid-way."""
+    st = SimulationSettings(duration_s=0.3)
+    env = Environment(3e5, 1000.0, contact="bilateral")
+    heavy = Plant(3.02, 0.5, coulomb_friction_n=0.2)
+    rows, states = [], []
+    for i in range(m):
+        beta = 2.0 if i % 3 == 1 else 4.0        # run 1 diverges
+        ctrl = Controller.from_design(heavy, alpha=4.0, beta=beta,
+                                      g_rad_s=500.0, force_gain_per_kg=0.625)
+        plant = replace(heavy, mass_kg=3.02 * (1 + 0.05 * i))
+        rows.append(kernel_parameters(plant, env, ctrl, st))
+        states.append(initial_state(env, st))
+    n = st.n_samples
+    ref = np.ones(n)
+    noises = np.random.default_rng(0).standard_normal((m, n)) * 1e-9
+    batch = simkernel.run_batch(np.array(rows), np.array(states), n, ref,
+                                noises)
+    for i in range(m):
+        one = simkernel.run_loop(rows[i], states[i], n, ref, noises[i])
+        assert batch[i].n_done == one.n_done
+        assert batch[i].reason == one.reason
+        assert batch[i].impact_force == one.impact_force
+        for name in simkernel.OUTPUT_NAMES:
+            assert np.array_equal(batch[i].outputs[name], one.outputs[name])
+        assert np.array_equal(batch[i].state, one.state)
+    if m >= 2:
+        assert batch[1].reason != 0 and batch[0].reason == 0
+
+
+def test_batch_python_fallback_matches():
+    st = SimulationSettings(duration_s=0.02, initial_gap_m=1e-4)
+    p, s0, n = _params(settings=st)
+    runs = simkernel.run_batch(np.array([p, p]), np.array([s0, s0]), n,
+                               np.ones(n), backend="python")
+    assert [r.backend for r in runs] == ["python", "python"]
+    assert np.array_equal(runs[0].outputs["F_load_hat"],
+                          runs[1].outputs["F_load_hat"])
+
+
+@needs_c
+@settings(max_examples=30, deadline=None)
+@given(mass=st.floats(0.01, 5.0), k_env=st.floats(100.0, 1e5),
+       d_env=st.floats(0.0, 50.0), alpha=st.floats(0.3, 3.0),
+       beta=st.floats(0.3, 3.0), g=st.floats(50.0, 2000.0),
+       cf=st.floats(0.1, 20.0), coulomb=st.floats(0.0, 0.5),
+       gap=st.sampled_from([0.0, 1e-4]),
+       contact=st.sampled_from(["unilateral", "bilateral"]))
+def test_c_equals_python_random_designs(mass, k_env, d_env, alpha, beta, g,
+                                        cf, coulomb, gap, contact):
+    plant = Plant(mass, 0.5, viscous_friction_n_s_per_m=0.05,
+                  coulomb_friction_n=coulomb)
+    env = Environment(k_env, d_env, contact=contact)
+    ctrl = Controller.from_design(plant, alpha=alpha, beta=beta, g_rad_s=g,
+                                  force_gain_per_kg=cf,
+                                  velocity_cutoff_rad_s=2000.0,
+                                  coulomb_friction_hat_n=0.5 * coulomb)
+    sim_st = SimulationSettings(duration_s=0.02, initial_gap_m=gap,
+                                substeps=20)
+    p, s0, n = _params(plant, env, ctrl, sim_st)
+    ref = np.ones(n)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        c = simkernel.run_loop(p, s0, n, ref, backend="c")
+        py = simkernel.run_loop_python(p, s0, n, ref)
+    assert c.n_done == py.n_done and c.reason == py.reason
+    if c.reason == 0:
+        _compare(c, py, rtol=1e-10)
+
+
+def test_fallback_without_compiled_kernel():
+    """RFOB_NO_SIMKERNEL=1 hides the shared object: simulate() still runs,
+    on the pure-Python loop."""
+    import os
+    import subprocess
+    import sys
+    code = ("from rfob_cli import simkernel; "
+            "from rfob_cli.simulation import *; "
+            "p = Plant(0.025, 0.5); "
+            "c = Controller.from_design(p, alpha=1.0, g_rad_s=342.9, "
+            "force_gain_per_kg=2.2901); "
+            "r = simulate(p, Environment(6500.0, 2.0), c, "
+            "settings=SimulationSettings(duration_s=0.01)); "
+            "print(simkernel.kernel_available(), r.backend)")
+    env = dict(os.environ, RFOB_NO_SIMKERNEL="1")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True,
+                         text=True, env=env, check=True)
+    assert out.stdout.split() == ["False", "python"]

@@ -15,9 +15,8 @@ from rfob_cli.errors import DataError, InvalidInputError
 from rfob_cli.montecarlo import MonteCarloSpec, monte_carlo
 from rfob_cli.simulation import (ClosedLoopModel, Controller, Environment,
                                  Plant, Reference, Sensor, SimulationSettings,
-                                 initial_state, kernel_parameters,
-                                 load_profile_csv, model_response, simulate,
-                                 validate)
+                                 kernel_parameters, load_profile_csv,
+                                 model_response, simulate, validate)
 
 # Reference design (NOTES, "Checked numbers", stiff and damping):
 # M = 0.025 kg, K_F = 0.5, K = 6500 N/m, D = 2 N s/m, alpha = 1,
@@ -518,3 +517,23 @@ def test_load_profile_csv_bad(tmp_path, text, match):
 def test_load_profile_csv_missing_file(tmp_path):
     with pytest.raises(DataError, match="cannot read profile"):
         load_profile_csv(tmp_path / "nope.csv")
+
+
+def test_summaries_are_plain_scalars():
+    import json
+    r = simulate(PLANT, Environment(K, D), GV1000, settings=SimulationSettings(
+        duration_s=0.3, initial_gap_m=1e-3))
+    s = r.summary()
+    assert s["alpha"] == pytest.approx(1.0) and s["beta"] == pytest.approx(1.0)
+    assert s["contact_time_s"] > 0 and not s["diverged"]
+    v = validate(r).summary()
+    json.dumps({k: val for k, val in v.items() if k != "model_poles"})
+    assert set(v["estimate"]) >= {"RiseTime", "Overshoot", "SettlingTime"}
+    bad = simulate(HEAVY, HARD, heavy_ctrl(2.0),
+                   settings=SimulationSettings(duration_s=1.0)).summary()
+    assert bad["diverged"] and bad["divergence"]["signal"]
+    mc = monte_carlo(PLANT, Environment(K, D), GV1000,
+                     MonteCarloSpec(n_runs=3), settings=SimulationSettings(
+                         duration_s=0.2)).summary()
+    json.dumps(mc)
+    assert mc["n_runs"] == 3
