@@ -17,12 +17,13 @@ import math
 import os
 import time as _time
 from dataclasses import dataclass, replace
-from typing import Optional
+from typing import Callable, Optional
 
 import numpy as np
 
 from rfob_cli import simkernel
 from rfob_cli.errors import InvalidInputError
+from rfob_cli.validation import ParameterError
 from rfob_cli.simulation import (
     ClosedLoopModel, Controller, Environment, Plant, Reference, Sensor,
     SimulationSettings, ValidationTolerance, _result_from_run, _validate,
@@ -160,8 +161,7 @@ class MonteCarloResult:
 
 def _check_spec(spec: MonteCarloSpec):
     def fail(name, value, allowed):
-        raise InvalidInputError(
-            f"monte_carlo.{name} = {value!r} is invalid: allowed {allowed}")
+        raise ParameterError(f"monte_carlo.{name}", f"{value!r} is invalid: allowed {allowed}")
 
     if isinstance(spec.n_runs, bool) or not isinstance(
             spec.n_runs, (int, np.integer)) or not 1 <= spec.n_runs <= 10**7:
@@ -219,7 +219,9 @@ def monte_carlo(plant: Plant, environment: Environment,
                 model: Optional[ClosedLoopModel] = None,
                 tolerance: Optional[ValidationTolerance] = None,
                 workers: Optional[int] = None,
-                backend: str = "auto") -> MonteCarloResult:
+                backend: str = "auto",
+                progress: Optional[Callable[[int], None]] = None
+                ) -> MonteCarloResult:
     """Simulate ``spec.n_runs`` drawn systems under one controller.
 
     Parameters
@@ -238,6 +240,9 @@ def monte_carlo(plant: Plant, environment: Environment,
     workers : int, optional
         Threads (default ``min(2, os.cpu_count())``; 1: serial).
     backend : {"auto", "c", "python"}
+    progress : callable, optional
+        Called with the number of runs just finished, after each chunk
+        (from the worker threads); for a progress bar.
 
     Returns
     -------
@@ -322,6 +327,8 @@ def monte_carlo(plant: Plant, environment: Environment,
             elif rep.estimate_info is not None:
                 over[i] = rep.estimate_info.overshoot_percent
             reasons[i] = rep.reasons
+        if progress is not None:
+            progress(len(idx))
 
     t0 = _time.perf_counter()
     n_chunks = -(-n_runs // runs_per_call)

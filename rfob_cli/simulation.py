@@ -125,6 +125,7 @@ import numpy as np
 
 from rfob_cli import simkernel
 from rfob_cli.errors import InvalidInputError
+from rfob_cli.validation import ParameterError
 from rfob_cli.stepinfo import StepInfo, step_info
 
 __all__ = [
@@ -541,7 +542,8 @@ class SimulationResult:
 # --------------------------------------------------------------------------
 
 def _fail(name, value, allowed):
-    raise InvalidInputError(f"{name} = {value!r} is invalid: allowed {allowed}")
+    # ParameterError carries the field name so the CLI can name its option.
+    raise ParameterError(name, f"{value!r} is invalid: allowed {allowed}")
 
 
 def _num(name, value, *, lo=None, lo_open=False, hi=None, hi_open=False,

@@ -435,30 +435,30 @@ def test_monte_carlo_reports_unstable_cases():
 
 @pytest.mark.parametrize("kwargs, match", [
     (dict(settings=SimulationSettings(duration_s=0.0)),
-     r"settings\.duration_s = 0\.0 .*> 0"),
+     r"settings\.duration_s: 0\.0 .*> 0"),
     (dict(settings=SimulationSettings(duration_s=1e-4, sample_time_s=1e-4)),
-     r"settings\.sample_time_s .*< settings\.duration_s"),
+     r"settings\.sample_time_s: .*< settings\.duration_s"),
     (dict(settings=SimulationSettings(sample_time_s=2e-3)),
-     r"controller\.dob_cutoff_rad_s = 342\.9 .*g Ts <= 0\.5"),
+     r"controller\.dob_cutoff_rad_s: 342\.9 .*g Ts <= 0\.5"),
     (dict(settings=SimulationSettings(substeps=0)),
-     r"settings\.substeps = 0 .*integer in \[1, 100000\]"),
-    (dict(plant=Plant(-1.0, 0.5)), r"plant\.mass_kg = -1\.0 .*> 0"),
-    (dict(plant=Plant(float("nan"), 0.5)), r"plant\.mass_kg = nan"),
+     r"settings\.substeps: 0 .*integer in \[1, 100000\]"),
+    (dict(plant=Plant(-1.0, 0.5)), r"plant\.mass_kg: -1\.0 .*> 0"),
+    (dict(plant=Plant(float("nan"), 0.5)), r"plant\.mass_kg: nan"),
     (dict(environment=Environment(K, D, contact="glued")),
-     r"environment\.contact = 'glued'"),
+     r"environment\.contact: 'glued'"),
     (dict(environment=Environment(1e9, D)),
-     r"environment\.stiffness_n_per_m = 1000000000\.0 .*sqrt\(K/M\) \* Ts/N <= 0\.2"),
+     r"environment\.stiffness_n_per_m: 1000000000\.0 .*sqrt\(K/M\) \* Ts/N <= 0\.2"),
     (dict(controller=replace(GV1000, velocity_cutoff_rad_s=1e5)),
-     r"controller\.velocity_cutoff_rad_s = 100000\.0 .*= 5000 rad/s"),
+     r"controller\.velocity_cutoff_rad_s: 100000\.0 .*= 5000 rad/s"),
     (dict(controller=replace(GV1000, force_gain_per_kg=0.0)),
-     r"controller\.force_gain_per_kg = 0\.0 .*> 0"),
+     r"controller\.force_gain_per_kg: 0\.0 .*> 0"),
     (dict(reference=Reference(amplitude_n=0.0)),
-     r"reference\.amplitude_n = 0\.0 .*nonzero"),
-    (dict(reference=Reference("sine")), r"reference\.kind = 'sine'"),
+     r"reference\.amplitude_n: 0\.0 .*nonzero"),
+    (dict(reference=Reference("sine")), r"reference\.kind: 'sine'"),
     (dict(reference=Reference("profile", profile_time_s=(0.0, 0.0),
                               profile_force_n=(1.0, 1.0))),
-     r"reference\.profile_time_s .*strictly increasing"),
-    (dict(sensor=Sensor(noise_std_m=-1.0)), r"sensor\.noise_std_m = -1\.0"),
+     r"reference\.profile_time_s: .*strictly increasing"),
+    (dict(sensor=Sensor(noise_std_m=-1.0)), r"sensor\.noise_std_m: -1\.0"),
 ])
 def test_bad_inputs_raise(kwargs, match):
     args = dict(plant=PLANT, environment=Environment(K, D),
@@ -469,7 +469,7 @@ def test_bad_inputs_raise(kwargs, match):
 
 
 def test_bad_monte_carlo_spec_raises():
-    with pytest.raises(InvalidInputError, match=r"monte_carlo\.n_runs = 0"):
+    with pytest.raises(InvalidInputError, match=r"monte_carlo\.n_runs: 0"):
         monte_carlo(PLANT, Environment(K, D), GV1000,
                     MonteCarloSpec(n_runs=0))
     with pytest.raises(InvalidInputError,
