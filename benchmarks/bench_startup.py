@@ -1,9 +1,11 @@
 """Whole-process wall time of `rfob design` / `rfob check-bounds` against
-`python -c "import typer, rich, numpy"` measured in the same run.
+`python -c "import typer, rich, numpy"` measured in the same run, and of
+`rfob simulate` with no options.
 
 Run:  python benchmarks/bench_startup.py [--repeat 21]
 
-Prints the median of each and the ratio (issue 2 target: <= 1.5x).  Both
+Prints the median of each and the ratio (targets: design and check-bounds
+<= 1.5x the baseline; simulate <= 0.4 s).  Both
 commands run in the same interpreter (sys.executable), interleaved so that
 drift of the machine affects them alike.
 """
@@ -35,6 +37,7 @@ def main() -> None:
         "rfob design": launcher + ["design"],
         "rfob design --json": launcher + ["design", "--json"],
         "rfob check-bounds": launcher + ["check-bounds", "--alpha-g", "499.1", "--c-f", "2.1"],
+        "rfob simulate (target: <= 0.4 s absolute)": launcher + ["simulate"],
     }
     for cmd in cases.values():  # warm the file cache
         wall(cmd)

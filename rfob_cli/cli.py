@@ -222,10 +222,322 @@ def check_bounds(
     _run(body)
 
 
+# ---------------------------------------------------------------------------
+# simulate
+
+# Field names of the simulation dataclasses -> the options that set them, so
+# that an error names what the user typed.
+_SIM_OPTIONS = {
+    "settings.duration_s": "--duration",
+    "settings.sample_time_s": "--ts",
+    "settings.substeps": "--substeps",
+    "settings.initial_gap_m": "--gap",
+    "plant.mass_kg": "--true-mass",
+    "plant.thrust_coefficient_n_per_a": "--true-thrust",
+    "plant.viscous_friction_n_s_per_m": "--viscous",
+    "plant.coulomb_friction_n": "--coulomb",
+    "environment.stiffness_n_per_m": "--true-k-env",
+    "environment.damping_n_s_per_m": "--true-d-env",
+    "environment.contact": "--contact",
+    "controller.dob_cutoff_rad_s": "g_DOB (--alpha/design)",
+    "controller.rfob_cutoff_rad_s": "--g-rfob",
+    "controller.velocity_cutoff_rad_s": "--gv",
+    "controller.current_limit_a": "--current-limit",
+    "controller.viscous_friction_hat_n_s_per_m": "--viscous-hat",
+    "controller.coulomb_friction_hat_n": "--coulomb-hat",
+    "controller.position_kp_per_s2": "--kp",
+    "controller.position_kv_per_s": "--kv",
+    "reference.kind": "--reference",
+    "reference.amplitude_n": "--amplitude",
+    "reference.ramp_time_s": "--ramp-time",
+    "reference.period_s": "--period",
+    "sensor.encoder_resolution_m": "--encoder-resolution",
+    "sensor.noise_std_m": "--noise-std",
+    "sensor.seed": "--seed",
+    "monte_carlo.n_runs": "--runs",
+    "monte_carlo.mass_tolerance": "--mass-tol",
+    "monte_carlo.thrust_tolerance": "--thrust-tol",
+    "monte_carlo.stiffness_range_n_per_m": "--k-env-range",
+    "monte_carlo.damping_range_n_s_per_m": "--d-env-range",
+}
+
+
+def _sim_error_text(exc: RfobError) -> str:
+    parameter = getattr(exc, "parameter", None)
+    text = _error_text(exc) if parameter is not None and "." not in parameter else str(exc)
+    # Longest names first so that e.g. settings.duration_s is not split.
+    for field in sorted(_SIM_OPTIONS, key=len, reverse=True):
+        text = text.replace(field, _SIM_OPTIONS[field])
+    return text
+
+
+def _parse_range(option: str, text: Optional[str]) -> Optional[tuple[float, float]]:
+    if text is None:
+        return None
+    from rfob_cli.validation import ParameterError
+
+    parts = text.split(":")
+    try:
+        if len(parts) != 2:
+            raise ValueError
+        return float(parts[0]), float(parts[1])
+    except ValueError:
+        raise ParameterError(option, f"expected LO:HI (e.g. 1e3:1e5), got {text!r}") from None
+
+
+_SIM_DESIGN_KEYS = _DESIGN_KEYS | {"beta", "g_rfob"}
+
+
+@app.command()
+def simulate(
+    design_file: Annotated[
+        Optional[Path],
+        typer.Option("--design", help="JSON written by `rfob design --json`; else the design is computed from the options below."),
+    ] = None,
+    env: EnvOpt = None,
+    mass: MassOpt = None,
+    thrust: ThrustOpt = None,
+    gv: GvOpt = None,
+    d_env: DEnvOpt = None,
+    k_env: KEnvOpt = None,
+    alpha: Annotated[Optional[float], typer.Option("--alpha", help="alpha for the design. [default: 1]")] = None,
+    xi: Annotated[Optional[float], typer.Option("--xi", help="xi for the design.")] = None,
+    eta: Annotated[Optional[float], typer.Option("--eta", help="eta for the design.")] = None,
+    gamma: Annotated[Optional[float], typer.Option("--gamma", help="gamma for the design.")] = None,
+    config: ConfigOpt = None,
+    beta: Annotated[
+        Optional[float],
+        typer.Option("--beta", help="RFOB beta = M_mn K_F_hat/(M_hat K_Fn) (identification error). [default: alpha]"),
+    ] = None,
+    g_rfob: Annotated[Optional[float], typer.Option("--g-rfob", help="RFOB cut-off [rad/s]. [default: g_DOB]")] = None,
+    duration: Annotated[float, typer.Option("--duration", help="Simulated time [s].")] = 0.5,
+    ts: Annotated[float, typer.Option("--ts", help="Controller sample time Ts [s].")] = 1e-4,
+    substeps: Annotated[int, typer.Option("--substeps", help="Plant sub-steps per sample (semi-implicit Euler).")] = 10,
+    reference: Annotated[
+        str, typer.Option("--reference", help="Force reference: step, ramp, square or profile (with --profile).")
+    ] = "step",
+    amplitude: Annotated[float, typer.Option("--amplitude", help="Reference amplitude [N].")] = 1.0,
+    ramp_time: Annotated[float, typer.Option("--ramp-time", help="Ramp rise time [s].")] = 0.05,
+    period: Annotated[float, typer.Option("--period", help="Square-wave period [s].")] = 0.2,
+    profile: Annotated[
+        Optional[Path], typer.Option("--profile", help="CSV with columns t [s], F_ref [N] (implies --reference profile).")
+    ] = None,
+    true_mass: Annotated[Optional[float], typer.Option("--true-mass", help="True motor mass [kg]. [default: --mass]")] = None,
+    true_thrust: Annotated[Optional[float], typer.Option("--true-thrust", help="True K_F [N/A]. [default: --thrust]")] = None,
+    true_d_env: Annotated[Optional[float], typer.Option("--true-d-env", help="True D_env [N s/m]. [default: design's]")] = None,
+    true_k_env: Annotated[Optional[float], typer.Option("--true-k-env", help="True K_env [N/m]. [default: design's]")] = None,
+    viscous: Annotated[float, typer.Option("--viscous", help="True viscous friction k_vsc [N s/m] (eq. (41)).")] = 0.0,
+    coulomb: Annotated[float, typer.Option("--coulomb", help="True Coulomb friction k_clmb [N] (eq. (41), tanh-smoothed).")] = 0.0,
+    viscous_hat: Annotated[float, typer.Option("--viscous-hat", help="RFOB's identified viscous friction [N s/m].")] = 0.0,
+    coulomb_hat: Annotated[float, typer.Option("--coulomb-hat", help="RFOB's identified Coulomb friction [N].")] = 0.0,
+    noise_std: Annotated[float, typer.Option("--noise-std", help="Position measurement noise, std [m].")] = 0.0,
+    encoder_resolution: Annotated[float, typer.Option("--encoder-resolution", help="Encoder resolution [m] (0: off).")] = 0.0,
+    seed: Annotated[int, typer.Option("--seed", help="Seed of noise and Monte Carlo draws.")] = 0,
+    current_limit: Annotated[Optional[float], typer.Option("--current-limit", help="Current saturation |I| <= I_max [A].")] = None,
+    gap: Annotated[float, typer.Option("--gap", help="Initial gap to the wall [m]: approach under position control first.")] = 0.0,
+    kp: Annotated[float, typer.Option("--kp", help="Approach position gain K_P [1/s^2] (Table II).")] = 1200.0,
+    kv: Annotated[float, typer.Option("--kv", help="Approach velocity gain K_V [1/s] (Table II).")] = 90.0,
+    contact: Annotated[str, typer.Option("--contact", help="unilateral (wall pushes only) or bilateral.")] = "unilateral",
+    ideal_velocity: Annotated[bool, typer.Option("--ideal-velocity", help="Bypass the g_v velocity filter.")] = False,
+    runs: Annotated[Optional[int], typer.Option("--runs", help="Monte Carlo: number of drawn systems.")] = None,
+    mass_tol: Annotated[float, typer.Option("--mass-tol", help="Monte Carlo: true mass uniform in M (1 +- tol).")] = 0.0,
+    thrust_tol: Annotated[float, typer.Option("--thrust-tol", help="Monte Carlo: true K_F uniform in K_F (1 +- tol).")] = 0.0,
+    k_env_range: Annotated[Optional[str], typer.Option("--k-env-range", help="Monte Carlo: K_env log-uniform in LO:HI [N/m].")] = None,
+    d_env_range: Annotated[Optional[str], typer.Option("--d-env-range", help="Monte Carlo: D_env uniform in LO:HI [N s/m].")] = None,
+    csv: Annotated[Optional[Path], typer.Option("--csv", help="Write the traces to this CSV file.")] = None,
+    plot: Annotated[Optional[Path], typer.Option("--plot", help="Write force tracking and current to this PNG (needs rfob[plot]).")] = None,
+    as_json: JsonOpt = False,
+) -> None:
+    """Simulate the sampled force loop and validate the design against eq. (28).
+
+    Exit code 0: validated (every Monte Carlo run validated); 1: not validated; 2: bad input.
+    """
+    given = dict(env=env, mass=mass, thrust=thrust, gv=gv, d_env=d_env, k_env=k_env,
+                 alpha=alpha, xi=xi, eta=eta, gamma=gamma)
+
+    def body() -> int:
+        import math
+
+        from rfob_cli import simulation as sim
+        from rfob_cli.design_io import from_design, read_design_file
+
+        if design_file is not None:
+            if any(v is not None for v in given.values()) or config is not None:
+                _fail("--design: give the design file or the design options, not both")
+            loop = read_design_file(design_file)
+        else:
+            from rfob_cli.design import design as run_design, make_inputs
+
+            params = _merge(given, config, _DESIGN_KEYS, _DESIGN_KEYS)
+            designed = run_design(make_inputs(params.pop("env"), **params))
+            if not designed.feasible:
+                typer.echo(f"rfob: no feasible design to simulate: {designed.reason}", err=True)
+                return EXIT_FINDING
+            loop = from_design(designed)
+        from rfob_cli.validation import positive
+
+        nominal = sim.Plant(loop.mass, loop.thrust)
+        plant = sim.Plant(
+            mass_kg=loop.mass if true_mass is None else positive("true_mass", true_mass, "kg"),
+            thrust_coefficient_n_per_a=loop.thrust if true_thrust is None else positive("true_thrust", true_thrust, "N/A"),
+            viscous_friction_n_s_per_m=viscous,
+            coulomb_friction_n=coulomb,
+        )
+        environment = sim.Environment(
+            stiffness_n_per_m=loop.k_env if true_k_env is None else true_k_env,
+            damping_n_s_per_m=loop.d_env if true_d_env is None else true_d_env,
+            contact=contact,
+        )
+        controller = sim.Controller.from_design(
+            nominal,
+            alpha=loop.alpha,
+            g_rad_s=loop.g_dob,
+            force_gain_per_kg=loop.c_f,
+            beta=loop.beta if beta is None else positive("beta", beta),
+            rfob_cutoff_rad_s=loop.g_rfob if g_rfob is None else positive("g_rfob", g_rfob, "rad/s"),
+            velocity_cutoff_rad_s=math.inf if ideal_velocity else loop.gv,
+            viscous_friction_hat_n_s_per_m=viscous_hat,
+            coulomb_friction_hat_n=coulomb_hat,
+            current_limit_a=math.inf if current_limit is None else current_limit,
+            position_kp_per_s2=kp,
+            position_kv_per_s=kv,
+        )
+        if profile is not None:
+            ref = sim.load_profile_csv(profile)
+        else:
+            ref = sim.Reference(kind=reference, amplitude_n=amplitude, ramp_time_s=ramp_time, period_s=period)
+        sensor = sim.Sensor(encoder_resolution_m=encoder_resolution, noise_std_m=noise_std, seed=seed)
+        settings = sim.SimulationSettings(duration_s=duration, sample_time_s=ts, substeps=substeps, initial_gap_m=gap)
+        # Validation is against the *designed* model, whatever the true plant.
+        model = sim.ClosedLoopModel(loop.mass, loop.alpha_g, loop.c_f, loop.d_env, loop.k_env)
+        if runs is not None:
+            return _simulate_batch(sim, loop, plant, environment, controller, ref, settings, sensor, model)
+        result = sim.simulate(plant, environment, controller, ref, settings, sensor)
+        report = sim.validate(result, model)
+        if csv is not None:
+            _write_traces(csv, result, report)
+        if plot is not None:
+            from rfob_cli.simulation_plots import plot_simulation
+
+            plot_simulation(result, report, plot)
+        if as_json:
+            from rfob_cli.serialize import dumps, simulation_document
+
+            sys.stdout.write(dumps(simulation_document(loop, result, report)) + "\n")
+        else:
+            from rich.console import Console
+
+            from rfob_cli.render import render_simulation
+
+            render_simulation(Console(emoji=False), loop, result, report)
+        return EXIT_OK if report.validated else EXIT_FINDING
+
+    def _simulate_batch(sim, loop, plant, environment, controller, ref, settings, sensor, model) -> int:
+        from rfob_cli.montecarlo import MonteCarloSpec, monte_carlo
+
+        spec = MonteCarloSpec(
+            n_runs=runs, seed=seed, mass_tolerance=mass_tol, thrust_tolerance=thrust_tol,
+            stiffness_range_n_per_m=_parse_range("k_env_range", k_env_range),
+            damping_range_n_s_per_m=_parse_range("d_env_range", d_env_range),
+        )
+        if csv is not None or plot is not None:
+            _fail("--csv and --plot write one run's traces; they do not combine with --runs")
+        with _progress(runs, runs * settings.duration_s / settings.sample_time_s) as advance:
+            batch = monte_carlo(plant, environment, controller, spec, ref, settings, sensor,
+                                model=model, progress=advance)
+        if as_json:
+            from rfob_cli.serialize import batch_document, dumps
+
+            sys.stdout.write(dumps(batch_document(loop, batch)) + "\n")
+        else:
+            from rich.console import Console
+
+            from rfob_cli.render import render_batch
+
+            render_batch(Console(emoji=False), loop, batch)
+        return EXIT_OK if batch.n_validated == batch.n_runs else EXIT_FINDING
+
+    try:
+        code = body()
+    except RfobError as exc:
+        _fail(_sim_error_text(exc))
+    raise typer.Exit(code)
+
+
+def _write_traces(path: Path, result: Any, report: Any) -> None:
+    import numpy as np
+
+    from rfob_cli.fileio import atomic_write
+
+    model = np.full(result.time_s.shape, np.nan)
+    if report.model_force_n is not None:
+        model[: report.model_force_n.size] = report.model_force_n[: model.size]
+    columns = {
+        "t": result.time_s, "x": result.position_m, "v": result.velocity_m_s,
+        "F_ref": result.force_ref_n, "F_load": result.force_load_n,
+        "F_load_hat": result.force_load_hat_n, "F_dis_hat": result.force_dis_hat_n,
+        "I": result.current_a, "v_hat": result.velocity_hat_m_s, "F_model": model,
+    }
+    data = np.column_stack(list(columns.values()))
+    header = ",".join(columns)
+    atomic_write(path, lambda handle: np.savetxt(handle, data, delimiter=",", header=header,
+                                                 comments="", fmt="%.10g"))
+
+
+class _progress:
+    """A rich progress bar on stderr for long batches, only on a terminal."""
+
+    def __init__(self, total: int, samples: float) -> None:
+        # ~5 M samples a second on one core: show a bar beyond about a second.
+        self.enabled = sys.stderr.isatty() and samples > 5e6
+        self.total = total
+        self.bar: Any = None
+
+    def __enter__(self) -> Callable[[int], None] | None:
+        if not self.enabled:
+            return None
+        from rich.console import Console
+        from rich.progress import Progress
+
+        self.bar = Progress(console=Console(stderr=True), transient=True)
+        self.bar.start()
+        task = self.bar.add_task("simulating", total=self.total)
+        return lambda n: self.bar.advance(task, n)
+
+    def __exit__(self, *exc: object) -> None:
+        if self.bar is not None:
+            self.bar.stop()
+
+
+def _single_command_app(argv: list[str]) -> tuple[typer.Typer, list[str], str] | None:
+    """A Typer app holding only the command being run.
+
+    Typer converts every registered command's signature into click options
+    when it starts; building just the one that runs saves that start-up
+    time (about 12 ms here for the full app).  ``rfob``, ``rfob --help`` and
+    unknown commands use the full app.
+    """
+    if not argv or argv[0].startswith("-"):
+        return None
+    for info in app.registered_commands:
+        name = info.name or info.callback.__name__.replace("_", "-")  # type: ignore[union-attr]
+        if name == argv[0]:
+            sub = typer.Typer(add_completion=False, rich_markup_mode=None, pretty_exceptions_enable=False)
+            sub.command(name=name, help=info.help)(info.callback)  # type: ignore[arg-type]
+            return sub, argv[1:], f"rfob {name}"
+    return None
+
+
 def main() -> None:
     """Console-script entry point: usage errors become one line and exit 2."""
+    argv = sys.argv[1:]
+    single = _single_command_app(argv)
     try:
-        code = app(standalone_mode=False)
+        if single is not None:
+            sub, args, prog = single
+            code = sub(args=args, prog_name=prog, standalone_mode=False)
+        else:
+            code = app(args=argv, prog_name="rfob", standalone_mode=False)
     except typer.Exit as exc:
         sys.exit(exc.exit_code)
     except typer.Abort:

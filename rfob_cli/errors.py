@@ -23,3 +23,7 @@ class ConfigError(InvalidInputError):
 
 class DataError(InvalidInputError):
     """A data file (log, profile) is malformed: missing column, bad cell, ..."""
+
+
+class MissingExtraError(RfobError):
+    """An optional extra (e.g. matplotlib for ``--plot``) is not installed."""

@@ -51,6 +51,8 @@ def atomic_write(path: Path | str, write: Callable[[IO[bytes]], None]) -> Path:
     except OSError as exc:
         raise OutputError(f"{target}: cannot write in {directory}: {exc.strerror or exc}") from None
     try:
+        # mkstemp creates the file 0600; give it the mode a plain open() would.
+        os.chmod(tmp, 0o666 & ~_umask())
         with os.fdopen(fd, "wb") as handle:
             write(handle)
             handle.flush()
@@ -69,6 +71,12 @@ def atomic_write_text(path: Path | str, text: str) -> Path:
     """:func:`atomic_write` for UTF-8 text."""
     data = text.encode("utf-8")
     return atomic_write(path, lambda handle: handle.write(data))
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
 
 
 def _remove(tmp: str) -> None:

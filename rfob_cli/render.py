@@ -145,3 +145,80 @@ def render_result(console: Console, result: Any, *, title: str) -> None:
         console.print("[bold green]feasible: every constraint is met[/bold green]")
     else:
         console.print(f"[bold red]not feasible[/bold red]: {result.reason}", highlight=False)
+
+
+def _metric_table(report: Any) -> Table:
+    table = Table(title="Force step response", title_justify="left")
+    table.add_column("metric")
+    table.add_column("F_load_hat (RFOB)", justify="right")
+    table.add_column("F_load (true)", justify="right")
+    table.add_column("eq. (28) model", justify="right")
+    infos = (report.estimate_info, report.true_info, report.model_info)
+    rows = (
+        ("RiseTime (s)", "rise_time_s"),
+        ("SettlingTime (s)", "settling_time_s"),
+        ("Overshoot (%)", "overshoot_percent"),
+        ("Peak (N)", "peak"),
+        ("PeakTime (s)", "peak_time_s"),
+        ("SteadyStateValue (N)", "steady_state_value"),
+        ("SteadyStateError (N)", "steady_state_error"),
+    )
+    for label, field in rows:
+        table.add_row(label, *(fmt(getattr(i, field)) if i is not None else "-" for i in infos))
+    return table
+
+
+def render_simulation(console: Console, loop: Any, result: Any, report: Any) -> None:
+    """Print a simulation run and its validation."""
+    c = result.controller
+    _key_values(console, f"Design ({loop.source})", [
+        ("alpha, beta", f"{c.alpha(result.plant):.4g}, {c.beta():.4g}", ""),
+        ("g_DOB, g_RFOB", f"{c.dob_cutoff_rad_s:.5g}, {c.rfob_cutoff_rad_s:.5g}", "rad/s"),
+        ("C_f", fmt(c.force_gain_per_kg), "1/kg"),
+        ("g_v", fmt(c.velocity_cutoff_rad_s), "rad/s"),
+    ])
+    console.print()
+    st = result.settings
+    _key_values(console, "True plant and run", [
+        ("M_m, K_F", f"{result.plant.mass_kg:.5g}, {result.plant.thrust_coefficient_n_per_a:.5g}", "kg, N/A"),
+        ("K_env, D_env", f"{result.environment.stiffness_n_per_m:.5g}, {result.environment.damping_n_s_per_m:.5g}", "N/m, N s/m"),
+        ("duration, Ts, sub-steps", f"{st.duration_s:g}, {st.sample_time_s:g}, {st.substeps}", "s, s, -"),
+        ("reference", f"{result.reference.kind} {fmt(result.reference.amplitude_n)}", "N"),
+        ("kernel", result.backend, ""),
+    ])
+    console.print()
+    if result.divergence is not None:
+        console.print(f"[bold red]diverged[/bold red]: {result.divergence.message}", highlight=False)
+    else:
+        console.print(_metric_table(report))
+        _key_values(console, "Deviation from the eq. (28) model", [
+            ("RMS, max (F_load_hat)", f"{report.rms_deviation_estimate_n:.4g}, {report.max_deviation_estimate_n:.4g}", "N"),
+            ("RMS, max (F_load)", f"{report.rms_deviation_true_n:.4g}, {report.max_deviation_true_n:.4g}", "N"),
+        ])
+        if result.contact_time_s == result.contact_time_s and result.settings.initial_gap_m > 0:
+            console.print(f"contact at {result.contact_time_s:.4g} s, impact force {result.impact_force_n:.4g} N",
+                          highlight=False)
+    if report.validated:
+        console.print("[bold green]validated[/bold green]: the sampled loop follows the design")
+    else:
+        console.print("[bold red]not validated[/bold red]: " + "; ".join(report.reasons), highlight=False)
+
+
+def render_batch(console: Console, loop: Any, batch: Any) -> None:
+    """Print a Monte Carlo summary."""
+    w = batch.worst_case
+    _key_values(console, f"Monte Carlo ({batch.n_runs} runs, seed {batch.spec.seed})", [
+        ("validated", f"{batch.n_validated} ({batch.fraction_validated:.1%})", ""),
+        ("diverged", str(batch.n_diverged), ""),
+        ("worst overshoot", fmt(batch.worst_overshoot_percent), "%"),
+        ("worst case: run", str(w.index), ""),
+        ("worst case: M_m, K_F", f"{w.plant.mass_kg:.5g}, {w.plant.thrust_coefficient_n_per_a:.5g}", "kg, N/A"),
+        ("worst case: K_env, D_env", f"{w.environment.stiffness_n_per_m:.5g}, {w.environment.damping_n_s_per_m:.5g}", "N/m, N s/m"),
+        ("samples, wall time", f"{batch.samples_simulated:.3g}, {batch.wall_time_s:.3g}", "-, s"),
+    ])
+    if w.reasons:
+        console.print("worst case: " + "; ".join(w.reasons), highlight=False)
+    if batch.n_validated == batch.n_runs:
+        console.print("[bold green]every run validated[/bold green]")
+    else:
+        console.print(f"[bold red]{batch.n_runs - batch.n_validated} run(s) not validated[/bold red]")

@@ -57,3 +57,55 @@ def result_document(kind: str, result: Any) -> dict[str, Any]:
 def dumps(document: dict[str, Any]) -> str:
     """Serialise a document as strict JSON (no NaN/Infinity)."""
     return json.dumps(document, indent=2, allow_nan=False)
+
+
+def simulation_document(loop: Any, result: Any, report: Any) -> dict[str, Any]:
+    """JSON of ``rfob simulate``: verdict, metrics, the design and the settings.
+
+    Traces are not included (``--csv`` writes them).
+    """
+    return {
+        "kind": "simulate",
+        "schema_version": SCHEMA_VERSION,
+        "rfob_version": __version__,
+        "validated": bool(report.validated),
+        "reasons": list(report.reasons),
+        "metrics": to_jsonable(report.summary()),
+        "tolerance": to_jsonable(report.tolerance),
+        "run": to_jsonable(result.summary()),
+        "design": to_jsonable(loop),
+        "plant": to_jsonable(result.plant),
+        "environment": to_jsonable(result.environment),
+        "controller": to_jsonable(result.controller),
+        "reference": to_jsonable(_reference(result.reference)),
+        "sensor": to_jsonable(result.sensor),
+        "settings": to_jsonable(result.settings),
+    }
+
+
+def batch_document(loop: Any, batch: Any) -> dict[str, Any]:
+    """JSON of ``rfob simulate --runs N``: the Monte Carlo summary."""
+    worst = batch.worst_case
+    return {
+        "kind": "simulate-batch",
+        "schema_version": SCHEMA_VERSION,
+        "rfob_version": __version__,
+        "validated": bool(batch.n_validated == batch.n_runs),
+        "n_runs": batch.n_runs,
+        "n_validated": batch.n_validated,
+        "n_diverged": batch.n_diverged,
+        "fraction_validated": batch.fraction_validated,
+        "worst_overshoot_percent": to_jsonable(batch.worst_overshoot_percent),
+        "worst_case": to_jsonable(worst),
+        "spec": to_jsonable(batch.spec),
+        "samples_simulated": batch.samples_simulated,
+        "wall_time_s": batch.wall_time_s,
+        "design": to_jsonable(loop),
+    }
+
+
+def _reference(ref: Any) -> Any:
+    # A long CSV profile is summarised, not copied into the JSON.
+    if getattr(ref, "kind", None) == "profile":
+        return {"kind": "profile", "points": len(ref.profile_time_s)}
+    return ref

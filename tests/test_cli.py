@@ -134,3 +134,104 @@ def test_infeasible_design_exit_1_with_reason():
     assert "too stiff" in r.stderr and "--gv" in r.stderr
     doc = json.loads(run(*args, "--json").stdout)
     assert doc["feasible"] is False and doc["alpha_g"] is None and "too stiff" in doc["reason"]
+
+
+# ------------------------------------------------------------------ simulate
+
+
+def test_simulate_defaults_validated():
+    r = run("simulate")
+    assert r.exit_code == 0, r.output
+    for text in ("RiseTime", "SettlingTime", "Overshoot", "eq. (28) model", "validated"):
+        assert text in r.output
+
+
+def test_simulate_json_and_design_file_round_trip(tmp_path):
+    design_json = tmp_path / "d.json"
+    design_json.write_text(run("design", "--env", "stiff", "--json").stdout)
+    r = run("simulate", "--design", str(design_json), "--json")
+    assert r.exit_code == 0, r.output
+    doc = json.loads(r.stdout)
+    assert doc["kind"] == "simulate" and doc["validated"] is True and doc["reasons"] == []
+    assert doc["design"]["env"] == "stiff" and doc["design"]["source"] == str(design_json)
+    for key in ("RiseTime", "SettlingTime", "Overshoot", "Peak", "SteadyStateError"):
+        assert key in doc["metrics"]["estimate"]
+    assert doc["settings"]["sample_time_s"] == 1e-4 and doc["run"]["diverged"] is False
+    d = json.loads(design_json.read_text())
+    assert doc["controller"]["force_gain_per_kg"] == d["c_f"]
+
+
+def test_simulate_alpha_greater_than_beta_diverges_exit_1():
+    # Sec. III / Fig. 7b: beta < alpha can destabilise what beta = alpha keeps stable.
+    args = ["simulate", "--k-env", "1000", "--d-env", "20", "--json"]
+    stable = run(*args)
+    assert stable.exit_code == 0, stable.output
+    r = run(*args, "--beta", "0.1")
+    doc = json.loads(r.stdout)
+    assert r.exit_code == 1 and doc["validated"] is False
+    assert doc["run"]["diverged"] is True and "unstable" in " ".join(doc["reasons"])
+    # check-bounds agrees: the loop as given is unstable
+    design = json.loads(run("design", "--k-env", "1000", "--d-env", "20", "--json").stdout)
+    chk = run("check-bounds", "--k-env", "1000", "--d-env", "20", "--alpha-g", repr(design["alpha_g"]),
+              "--c-f", repr(design["c_f"]), "--beta", "0.1", "--json")
+    assert chk.exit_code == 1 and json.loads(chk.stdout)["stable"] is False
+
+
+def test_simulate_csv_and_plot(tmp_path):
+    pytest.importorskip("matplotlib")
+    csv_path, png = tmp_path / "run.csv", tmp_path / "run.png"
+    r = run("simulate", "--duration", "0.2", "--csv", str(csv_path), "--plot", str(png))
+    assert r.exit_code == 0, r.output
+    lines = csv_path.read_text().splitlines()
+    assert lines[0] == "t,x,v,F_ref,F_load,F_load_hat,F_dis_hat,I,v_hat,F_model"
+    assert len(lines) == 1 + 2000
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_simulate_monte_carlo():
+    r = run("simulate", "--runs", "40", "--mass-tol", "0.2", "--k-env-range", "1e3:1e5", "--duration", "0.3",
+            "--seed", "3", "--json")
+    doc = json.loads(r.stdout)
+    assert doc["kind"] == "simulate-batch" and doc["n_runs"] == 40
+    assert r.exit_code == (0 if doc["n_validated"] == 40 else 1)
+    assert 0.0 <= doc["fraction_validated"] <= 1.0
+    assert {"plant", "environment"} <= set(doc["worst_case"])
+
+
+@pytest.mark.parametrize("args, pattern", [
+    (["simulate", "--duration", "0"], "--duration: 0.0 is invalid: allowed > 0"),
+    (["simulate", "--duration", "-1"], "--duration: -1.0 is invalid"),
+    (["simulate", "--ts", "0.6", "--duration", "0.5"], "--ts: 0.6 is invalid: allowed < --duration"),
+    (["simulate", "--ts", "1e-3"], "--gv: 1000.0 is invalid: allowed <= 0.5/Ts = 500 rad/s"),
+    (["simulate", "--reference", "sine"], "--reference: 'sine' is invalid"),
+    (["simulate", "--true-mass", "-1"], "--true-mass: must be a finite number > 0 kg"),
+    (["simulate", "--design", "/nonexistent/d.json"], "--design /nonexistent/d.json: cannot read"),
+    (["simulate", "--runs", "0"], "--runs: 0 is invalid"),
+    (["simulate", "--runs", "5", "--k-env-range", "1e3-1e5"], "--k-env-range: expected LO:HI"),
+    (["simulate", "--runs", "5", "--csv", "x.csv"], "--csv and --plot write one run's traces"),
+    (["simulate", "--csv", "/nonexistent/dir/x.csv"], "directory /nonexistent/dir does not exist"),
+])
+def test_simulate_bad_input(args, pattern):
+    r = run(*args)
+    assert r.exit_code == 2, r.output
+    assert pattern in r.stderr, r.stderr
+    assert r.stderr.count("\n") == 1 and "Traceback" not in r.stderr
+
+
+def test_simulate_bad_design_file(tmp_path):
+    f = tmp_path / "d.json"
+    f.write_text('{"kind": "design", "feasible": true, "env": "stiff"}')
+    r = run("simulate", "--design", str(f))
+    assert r.exit_code == 2 and "field inputs is missing" in r.stderr
+
+
+def test_simulate_profile_csv(tmp_path):
+    prof = tmp_path / "p.csv"
+    prof.write_text("t,F_ref\n0,0\n0.05,1\n0.3,1\n")
+    r = run("simulate", "--profile", str(prof), "--duration", "0.3", "--json")
+    assert r.exit_code in (0, 1)
+    assert json.loads(r.stdout)["reference"]["kind"] == "profile"
+    bad = tmp_path / "bad.csv"
+    bad.write_text("time,force\n0,abc\n")
+    r = run("simulate", "--profile", str(bad))
+    assert r.exit_code == 2 and "bad.csv" in r.stderr

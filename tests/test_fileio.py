@@ -30,3 +30,11 @@ def test_failed_write_leaves_target_and_no_temp(tmp_path):
 def test_missing_directory(tmp_path):
     with pytest.raises(OutputError, match="does not exist"):
         atomic_write_text(tmp_path / "nope" / "x.csv", "a")
+
+
+def test_file_mode_follows_umask(tmp_path):
+    f = tmp_path / "out.csv"
+    atomic_write_text(f, "a\n")
+    mask = os.umask(0)
+    os.umask(mask)
+    assert (f.stat().st_mode & 0o777) == (0o666 & ~mask)
