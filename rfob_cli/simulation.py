@@ -904,8 +904,15 @@ class ClosedLoopModel:
         return self._monic()[1] * self.mass_kg
 
     def poles(self) -> np.ndarray:
-        """Closed-loop poles (rad/s)."""
-        return np.roots(self._monic()[1])
+        """Closed-loop poles (rad/s) of ``F_hat_load / F_ref``.
+
+        With ``K = 0`` the root ``s = 0`` of the cubic cancels the zero of
+        ``D s`` (the unregulated position mode) and is left out: the force
+        loop is eq. (12)."""
+        den = self._monic()[1]
+        if self.stiffness_n_per_m == 0.0:
+            den = den[:-1]
+        return np.roots(den)
 
     def state_space(self):
         """Controllable-canonical ``(A, B, C)`` (strictly proper, D = 0)."""

@@ -537,3 +537,20 @@ def test_summaries_are_plain_scalars():
                          duration_s=0.2)).summary()
     json.dumps(mc)
     assert mc["n_runs"] == 3
+
+
+def test_damping_environment_model_drops_cancelled_origin_pole():
+    # Sec. IV-A design (K = 0): eq. (12) is second order; the s = 0 root of the
+    # cubic cancels with the zero of D s and must not fail the stability check.
+    from rfob_cli.design import design, make_inputs
+
+    d = design(make_inputs("damping"))
+    plant = Plant(0.025, 0.5)
+    env = Environment(stiffness_n_per_m=0.0, damping_n_s_per_m=2.0, contact="bilateral")
+    ctrl = Controller.from_design(plant, alpha=1.0, g_rad_s=d.g_dob, force_gain_per_kg=d.c_f,
+                                  velocity_cutoff_rad_s=math.inf)
+    model = ClosedLoopModel(0.025, d.alpha_g, d.c_f, 2.0, 0.0)
+    assert_allclose(np.sort_complex(model.poles()), np.sort_complex(np.array(d.poles)), rtol=1e-12)
+    res = simulate(plant, env, ctrl, Reference(), SimulationSettings(duration_s=0.1, sample_time_s=1e-5))
+    rep = validate(res, model)
+    assert rep.validated, rep.reasons
