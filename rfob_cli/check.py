@@ -31,7 +31,7 @@ from rfob_cli.blockdiagram import LoopParameters, force_loop
 from rfob_cli.constraints import Constraint
 from rfob_cli.design import Design, Env
 from rfob_cli.loop import eq8_polynomial, eq28_polynomial, routh_hurwitz, sorted_roots
-from rfob_cli.validation import ParameterError, positive
+from rfob_cli.validation import ParameterError, limited
 
 
 @dataclass(frozen=True)
@@ -123,20 +123,20 @@ def make_check_inputs(
     except ValueError:
         allowed = ", ".join(e.value for e in Env)
         raise ParameterError("env", f"must be one of {allowed}, got {env!r}") from None
-    mass = positive("mass", mass, "kg")
-    thrust = positive("thrust", thrust, "N/A")
-    gv = positive("gv", gv, "rad/s")
-    d = positive("d_env", d_env, "N s/m") if env is not Env.STIFF else None
-    k = positive("k_env", k_env, "N/m") if env is not Env.DAMPING else None
+    mass = limited("mass", mass)
+    thrust = limited("thrust", thrust)
+    gv = limited("gv", gv)
+    d = limited("d_env", d_env) if env is not Env.STIFF else None
+    k = limited("k_env", k_env) if env is not Env.DAMPING else None
     if c_f is None:
         raise ParameterError("c_f", "is required: the force gain C_f [1/kg] of the design to check")
-    c_f = positive("c_f", c_f, "1/kg")
+    c_f = limited("c_f", c_f)
     if alpha is not None:
-        alpha = positive("alpha", alpha)
+        alpha = limited("alpha", alpha)
     if g_dob is not None:
-        g_dob = positive("g_dob", g_dob, "rad/s")
+        g_dob = limited("g_dob", g_dob)
     if alpha_g is not None:
-        alpha_g = positive("alpha_g", alpha_g, "rad/s")
+        alpha_g = limited("alpha_g", alpha_g)
         if g_dob is not None and alpha is not None:
             if not math.isclose(alpha * g_dob, alpha_g, rel_tol=1e-9):
                 raise ParameterError(
@@ -152,8 +152,8 @@ def make_check_inputs(
     elif g_dob is None:
         raise ParameterError("alpha_g", "is required: give --alpha-g, or --alpha with --g-dob")
     alpha = 1.0 if alpha is None else alpha
-    g_rfob = g_dob if g_rfob is None else positive("g_rfob", g_rfob, "rad/s")
-    beta = alpha if beta is None else positive("beta", beta)
+    g_rfob = g_dob if g_rfob is None else limited("g_rfob", g_rfob)
+    beta = alpha if beta is None else limited("beta", beta)
     return CheckInputs(env, mass, thrust, gv, d, k, alpha, g_dob, g_rfob, c_f, beta)
 
 

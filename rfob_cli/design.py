@@ -34,7 +34,7 @@ from rfob_cli.blockdiagram import LoopParameters, force_loop
 from rfob_cli.constraints import BOUND_RTOL, Constraint
 from rfob_cli.cubic import real_roots
 from rfob_cli.loop import eq28_polynomial, routh_hurwitz, sorted_roots
-from rfob_cli.validation import ParameterError, in_range, interval_text, positive
+from rfob_cli.validation import ParameterError, in_range, interval_text, limited
 
 DEFAULT_XI_DAMPING = 0.707
 """Damping design: xi at the lower end of the paper's 0.707 <= xi <= 1."""
@@ -200,22 +200,22 @@ def make_inputs(
     except ValueError:
         allowed = ", ".join(e.value for e in Env)
         raise ParameterError("env", f"must be one of {allowed}, got {env!r}") from None
-    mass = positive("mass", mass, "kg")
-    thrust = positive("thrust", thrust, "N/A")
-    gv = positive("gv", gv, "rad/s")
-    alpha = positive("alpha", alpha)
-    d = positive("d_env", d_env, "N s/m") if env is not Env.STIFF else None
-    k = positive("k_env", k_env, "N/m") if env is not Env.DAMPING else None
+    mass = limited("mass", mass)
+    thrust = limited("thrust", thrust)
+    gv = limited("gv", gv)
+    alpha = limited("alpha", alpha)
+    d = limited("d_env", d_env) if env is not Env.STIFF else None
+    k = limited("k_env", k_env) if env is not Env.DAMPING else None
     if xi is not None:
         xi = in_range("xi", xi, 0.0, 1.0)
     if eta is not None:
         if env is Env.DAMPING:
             raise ParameterError("eta", "applies to the stiff environments only (eq. (24), (33))")
-        eta = positive("eta", eta)
+        eta = limited("eta", eta)
     if gamma is not None:
         if env is not Env.DAMPING:
             raise ParameterError("gamma", "applies to the damping environment only (Sec. IV-A)")
-        gamma = positive("gamma", gamma)
+        gamma = limited("gamma", gamma)
     return DesignInputs(env, mass, thrust, gv, d, k, alpha, xi, eta, gamma)
 
 
@@ -246,7 +246,9 @@ def damping_design(mass: float, gv: float, d_env: float, xi: float, gamma: float
         ``C_f`` of eq. (15).
     """
     wn = gamma / (2.0 * xi) * (gv / 2.0 + d_env / mass)
-    alpha_g = 2.0 * xi * wn - d_env / mass  # (14)
+    # (14), alpha g = 2 xi w_n - D/M, with w_n substituted: exact at gamma = 1
+    # (alpha g = g_v/2) even when D/M >> g_v.
+    alpha_g = gamma * gv / 2.0 - (1.0 - gamma) * d_env / mass
     c_f = wn**2 / (alpha_g * d_env)  # (15)
     return wn, alpha_g, c_f
 
@@ -510,10 +512,9 @@ def _pick_k(
     eta_k = eta_of_k(k, xi_c, psi) if eta is None else np.broadcast_to(eta[:, None], k.shape)
     with np.errstate(invalid="ignore"):
         stable = ((k < 1.0) & (psi * k < 1.0)) | ((k > 1.0) & (psi * k > 1.0))  # (34)
-        mid = (2.0 + eta_k) * xi_c * k * e.w0  # (35)
-        # (35) as 0 < mid - D/M <= g_v/2, i.e. on alpha g of (30): the same
+        # (35) as 0 < alpha g <= g_v/2 with alpha g of (30): the same
         # tolerance as (5), however large D/M is.
-        alpha_g = mid - e.d_over_m
+        alpha_g = sd_alpha_g(eta_k, xi_c, k, e.w0, e.d_over_m)
         half = e.gv / 2.0
         ok = (
             stable
@@ -700,24 +701,40 @@ def _stiff_damping(inp: DesignInputs) -> _Core | str:
         eta_why = _ETA_RULE_DEFAULT if k_why is rule_a_text else "from (36) under " + k_why
         choices += [Choice("xi", xi, xi_why), Choice("eta", eta, eta_why), Choice("k", float(k), k_why)]
 
-    wn, p, alpha_g, c_f = stiff_damping_design(e.mass, e.d_env, e.k_env, xi, k)
+    wn, p, alpha_g, c_f = stiff_damping_design(e.mass, e.d_env, e.k_env, xi, k, eta)
     return _Core(alpha_g, c_f, xi, wn, float(k), p, float(eta), None, tuple(choices))
 
 
-def stiff_damping_design(mass: float, d_env: float, k_env: float, xi: float, k: float) -> tuple[float, float, float, float]:
-    """Stiff and damping environment, Sec. IV-C, given ``xi`` and ``k``.
+def stiff_damping_design(
+    mass: float, d_env: float, k_env: float, xi: float, k: float, eta: float
+) -> tuple[float, float, float, float]:
+    """Stiff and damping environment, Sec. IV-C, given ``xi``, ``k``, ``eta``.
 
     Returns
     -------
     wn, p, alpha_g, c_f : float
-        ``w_n = k sqrt(K/M)``, ``p`` of eq. (29), ``alpha g`` of eq. (30),
-        ``C_f`` of eq. (31).
+        ``w_n = k sqrt(K/M)``; ``p = eta xi w_n``, which is (29) for the
+        ``k`` that solves (36) at this ``eta`` (eq. (33); computed this way
+        because (29) cancels catastrophically as ``k -> 1``); ``alpha g`` of
+        (30), ``2 xi w_n + p - D/M``; ``C_f`` of (31).  The tests check that
+        (29) gives the same ``p``.
     """
-    wn = k * math.sqrt(k_env / mass)
-    p = (k_env**2 - wn**2 * mass * k_env) / (2.0 * xi * mass * wn * k_env - wn**2 * mass * d_env)  # (29)
-    alpha_g = 2.0 * xi * wn + p - d_env / mass  # (30)
+    w0 = math.sqrt(k_env / mass)
+    wn = k * w0
+    p = eta * xi * wn  # (33), = (29)
+    alpha_g = float(sd_alpha_g(eta, xi, k, w0, d_env / mass))  # (30)
     c_f = wn**2 * p / (alpha_g * k_env)  # (31)
     return wn, p, alpha_g, c_f
+
+
+def sd_alpha_g(eta, xi, k, w0, d_over_m):
+    """eq. (30), ``alpha g = 2 xi w_n + p - D/M = (2 + eta) xi k sqrt(K/M) - D/M``.
+
+    One expression for the search and the final design, so that the
+    admissibility test and the reported (5) see the same rounding (with
+    ``D/M >> g_v`` the difference cancels most digits).
+    """
+    return (2.0 + eta) * xi * k * w0 - d_over_m
 
 
 # --------------------------------------------------------------------------

@@ -55,6 +55,46 @@ def positive(parameter: str, value: object, unit: str = "") -> float:
     return number
 
 
+# Ranges over which the design and check computations are tested (property
+# tests sample them log-uniformly): wide enough for any linear-motor axis,
+# narrow enough that nothing over- or underflows in float64 and that the
+# bands (16)/(35), of width g_v/2 above D/M, stay wider than the rounding of
+# D/M (D/M <= 1e10 rad/s against g_v/2 >= 0.5 rad/s).
+LIMITS: dict[str, tuple[float, float, str]] = {
+    "mass": (1e-4, 1e4, "kg"),
+    "thrust": (1e-6, 1e6, "N/A"),
+    "gv": (1.0, 1e7, "rad/s"),
+    "d_env": (1e-6, 1e6, "N s/m"),
+    "k_env": (1e-3, 1e10, "N/m"),
+    "alpha": (1e-3, 1e3, ""),
+    "beta": (1e-3, 1e3, ""),
+    "eta": (1e-6, 1e6, ""),
+    "gamma": (1e-12, 1.0, ""),
+    "alpha_g": (1e-6, 1e10, "rad/s"),
+    "g_dob": (1e-6, 1e10, "rad/s"),
+    "g_rfob": (1e-6, 1e10, "rad/s"),
+    "c_f": (1e-12, 1e12, "1/kg"),
+}
+
+
+def limited(parameter: str, value: object) -> float:
+    """Return ``value`` if it is finite and inside ``LIMITS[parameter]``.
+
+    Zero and negative values get the "> 0" message; values outside the
+    tested range name the range that works.
+    """
+    low, high, unit = LIMITS[parameter]
+    number = positive(parameter, value, unit)
+    if not low <= number <= high:
+        suffix = f" {unit}" if unit else ""
+        raise ParameterError(
+            parameter,
+            f"must be in [{low:g}, {high:g}]{suffix} (the range rfob's numerics are tested on), "
+            f"got {number:g}",
+        )
+    return number
+
+
 def in_range(
     parameter: str,
     value: object,

@@ -81,3 +81,36 @@ def test_alpha_from_alpha_g_and_g_dob():
 def test_bad_inputs(kwargs, pattern):
     with pytest.raises(ParameterError, match=pattern):
         make_check_inputs(**kwargs)
+
+
+def _log_uniform(name):
+    import math
+
+    from hypothesis import strategies as st
+
+    from rfob_cli.validation import LIMITS
+
+    low, high, _ = LIMITS[name]
+    return st.floats(math.log10(low), math.log10(high)).map(lambda e: 10.0**e)
+
+
+from hypothesis import HealthCheck, given, settings, strategies as st  # noqa: E402
+
+
+@settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(
+    env=st.sampled_from(list(Env)), mass=_log_uniform("mass"), gv=_log_uniform("gv"),
+    d_env=_log_uniform("d_env"), k_env=_log_uniform("k_env"), alpha=_log_uniform("alpha"),
+    beta=_log_uniform("beta"), g_dob=_log_uniform("g_dob"), g_rfob=_log_uniform("g_rfob"),
+    c_f=_log_uniform("c_f"),
+)
+def test_whole_tested_range_never_warns_or_crashes(env, mass, gv, d_env, k_env, alpha, beta, g_dob, g_rfob, c_f):
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        r = check_bounds(make_check_inputs(env, mass=mass, gv=gv, d_env=d_env, k_env=k_env, alpha=alpha,
+                                           beta=beta, g_dob=g_dob, g_rfob=g_rfob, c_f=c_f))
+    assert r.feasible == all(c.ok for c in r.constraints)
+    assert _by_id(r)["alpha<=beta"].ok == (alpha <= beta)
+    assert _by_id(r)["5"].ok == (alpha * g_dob <= gv / 2 * (1 + 1e-9))

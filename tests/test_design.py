@@ -1,4 +1,5 @@
 import math
+import os
 
 import numpy as np
 import pytest
@@ -131,8 +132,9 @@ def assert_design_independently_correct(d):
     if d.env is Env.DAMPING:
         xi, wn = factor_pair(rest)
         assert_allclose([xi, wn], [d.xi, d.wn], rtol=1e-6)
-    elif np.max(np.abs(rest.imag)) > 1e-6 * scale:
-        # with a complex pair the factorisation is unique
+    elif np.max(np.abs(rest.imag)) > 1e-4 * scale:
+        # with a complex pair the factorisation is unique (an imaginary part
+        # at rounding level, ~eps^(1/3), is a triple real root: ambiguous)
         p, xi, wn = factor_cubic_poles(rest)
         assert_allclose([p, xi, wn], [d.p, d.xi, d.wn], rtol=1e-6)
     assert lower < mid <= upper * (1 + 1e-9)
@@ -149,10 +151,15 @@ def test_default_design_against_block_diagram(env):
     assert_design_independently_correct(design(make_inputs(env)))
 
 
-def test_p_from_29_equals_eta_xi_wn():
-    # (29) and (33): the root k of (A3) makes p = eta xi w_n.
-    d = design(make_inputs("stiff-damping", xi=0.3, eta=0.2))
-    assert_allclose(d.p, d.eta * d.xi * d.wn, rtol=1e-9)
+@pytest.mark.parametrize("xi, eta", [(0.3, 0.2), (0.4, 0.1), (0.1, 1.0), (0.5, 0.05)])
+def test_p_from_29_equals_eta_xi_wn(xi, eta):
+    # (29) and (33): the root k of (A3) makes (29) give p = eta xi w_n.
+    m, dd, kk = 0.025, 2.0, 6500.0
+    d = design(make_inputs("stiff-damping", xi=xi, eta=eta))
+    wn = d.wn
+    p29 = (kk**2 - wn**2 * m * kk) / (2 * xi * m * wn * kk - wn**2 * m * dd)
+    assert_allclose(d.p, p29, rtol=1e-9)
+    assert_allclose(d.alpha_g, 2 * xi * wn + p29 - dd / m, rtol=1e-9)  # (30)
 
 
 def test_rule_b_meets_35_upper_bound_with_equality():
@@ -302,3 +309,37 @@ def test_damping_xi_below_recommendation_warns():
     d = design(make_inputs("damping", xi=0.5))
     assert d.feasible and any("0.707" in w for w in d.warnings)
     assert not design(make_inputs("damping")).warnings
+
+
+def _log_uniform(name):
+    from rfob_cli.validation import LIMITS
+
+    low, high, _ = LIMITS[name]
+    return st.floats(math.log10(low), math.log10(high)).map(lambda e: 10.0**e)
+
+
+@settings(max_examples=int(os.environ.get("RFOB_HYPOTHESIS_EXAMPLES", "400")), deadline=None,
+          suppress_health_check=[HealthCheck.too_slow])
+@given(
+    env=st.sampled_from(list(Env)),
+    mass=_log_uniform("mass"), thrust=_log_uniform("thrust"), gv=_log_uniform("gv"),
+    d_env=_log_uniform("d_env"), k_env=_log_uniform("k_env"), alpha=_log_uniform("alpha"),
+)
+def test_whole_tested_range_never_warns_or_crashes(env, mass, thrust, gv, d_env, k_env, alpha):
+    # Every input inside LIMITS gives a design or an infeasibility answer,
+    # without an exception or a floating-point warning on the way.
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        d = design(make_inputs(env, mass=mass, thrust=thrust, gv=gv, d_env=d_env, k_env=k_env, alpha=alpha))
+    if d.feasible:
+        assert d.stable and all(c.ok for c in d.constraints)
+        assert 0 < d.alpha_g <= gv / 2 * (1 + 1e-9)
+    else:
+        assert "too stiff" in d.reason
+
+
+def test_out_of_tested_range_names_the_range():
+    with pytest.raises(ParameterError, match=r"d_env: must be in \[1e-06, 1e\+06\] N s/m"):
+        make_inputs(d_env=1e300)
