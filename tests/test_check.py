@@ -112,5 +112,5 @@ def test_whole_tested_range_never_warns_or_crashes(env, mass, gv, d_env, k_env, 
         r = check_bounds(make_check_inputs(env, mass=mass, gv=gv, d_env=d_env, k_env=k_env, alpha=alpha,
                                            beta=beta, g_dob=g_dob, g_rfob=g_rfob, c_f=c_f))
     assert r.feasible == all(c.ok for c in r.constraints)
-    assert _by_id(r)["alpha<=beta"].ok == (alpha <= beta)
+    assert _by_id(r)["alpha<=beta"].ok == (alpha <= beta * (1 + 1e-9))  # inclusive bound, BOUND_RTOL
     assert _by_id(r)["5"].ok == (alpha * g_dob <= gv / 2 * (1 + 1e-9))

@@ -128,7 +128,7 @@ def test_python_m_and_installed_script():
 
 
 def test_infeasible_design_exit_1_with_reason():
-    args = ["design", "--k-env", "1e12", "--mass", "1e-3", "--gv", "100", "--d-env", "1e-3"]
+    args = ["design", "--k-env", "1e10", "--mass", "1e-4", "--gv", "1", "--d-env", "1e-6"]
     r = run(*args)
     assert r.exit_code == 1
     assert "too stiff" in r.stderr and "--gv" in r.stderr

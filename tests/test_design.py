@@ -295,7 +295,7 @@ def test_user_parameters_give_a_correct_design_or_a_range(xi, eta, mass, gv, k_e
 
 @pytest.mark.parametrize("env", [Env.STIFF, Env.STIFF_DAMPING])
 def test_too_stiff_is_infeasible_with_a_gv_hint_that_works(env):
-    kw = dict(mass=1e-3, gv=100.0, k_env=1e12, d_env=1e-3)
+    kw = dict(mass=1e-4, gv=1.0, k_env=1e10, d_env=1e-6)
     d = design(make_inputs(env, **kw))
     assert not d.feasible and d.alpha_g is None and d.constraints == ()
     assert "too stiff" in d.reason
