@@ -464,24 +464,112 @@ def simulate(
     raise typer.Exit(code)
 
 
+# ---------------------------------------------------------------------------
+# identify
+
+
+@app.command()
+def identify(
+    log: Annotated[Path, typer.Argument(help="CSV log: columns t [s], x [m], current [A]; optional phase, force [N].")],
+    thrust: Annotated[float, typer.Option("--thrust", help="Nominal thrust coefficient K_Fn [N/A] (u = K_Fn I).")] = 0.5,
+    nominal_mass: Annotated[float, typer.Option("--nominal-mass", help="DOB nominal mass M_mn [kg] of the logged run.")] = 0.025,
+    gv: Annotated[float, typer.Option("--gv", help="Velocity-filter cut-off g_v [rad/s] (for the implied design).")] = 1000.0,
+    g_rfob: Annotated[float, typer.Option("--g-rfob", help="RFOB cut-off [rad/s] for the accuracy report.")] = 500.0,
+    forgetting: Annotated[float, typer.Option("--forgetting", help="RLS forgetting factor mu in (0, 1], both phases.")] = 0.9999,
+    projection: Annotated[
+        str, typer.Option("--projection", help="conditional (default), freeze (eq. (44) as printed), clip, or literal.")
+    ] = "conditional",
+    mass_bounds: Annotated[Optional[str], typer.Option("--mass-bounds", help="Projection bounds LO:HI of M_m [kg].")] = None,
+    viscous_bounds: Annotated[Optional[str], typer.Option("--viscous-bounds", help="Bounds LO:HI of k_vsc [N s/m].")] = None,
+    coulomb_bounds: Annotated[Optional[str], typer.Option("--coulomb-bounds", help="Bounds LO:HI of k_clmb [N].")] = None,
+    damping_bounds: Annotated[Optional[str], typer.Option("--damping-bounds", help="Bounds LO:HI of D_env [N s/m].")] = None,
+    stiffness_bounds: Annotated[Optional[str], typer.Option("--stiffness-bounds", help="Bounds LO:HI of K_env [N/m].")] = None,
+    contact_threshold: Annotated[
+        Optional[float], typer.Option("--contact-threshold", help="Force [N] above which a sample is in contact (no phase column).")
+    ] = None,
+    current_hold: Annotated[
+        str,
+        typer.Option("--current-hold", help="zoh: the logged current was held over each sample (a sampled controller); "
+                     "sampled: it is the instantaneous value at t."),
+    ] = "zoh",
+    alpha: Annotated[float, typer.Option("--alpha", help="alpha for the implied design.")] = 1.0,
+    run_design: Annotated[bool, typer.Option("--design", help="Run `rfob design` on the estimates.")] = False,
+    csv: Annotated[Optional[Path], typer.Option("--csv", help="Write the estimate traces to this CSV file.")] = None,
+    plot: Annotated[Optional[Path], typer.Option("--plot", help="Write estimate convergence (Fig. 5) to this PNG.")] = None,
+    as_json: JsonOpt = False,
+) -> None:
+    """Identify plant (free motion) and environment (contact) from a log, Sec. V.
+
+    Exit code 0: every estimate converged (and, with --design, a feasible design);
+    1: not converged or no feasible design; 2: bad input or malformed log.
+    """
+
+    def body() -> int:
+        from rfob_cli.identification import IdentificationOptions, identify as run_identify
+        from rfob_cli.logio import read_log
+
+        options = IdentificationOptions(
+            thrust_n_per_a=thrust, nominal_mass_kg=nominal_mass, gv_rad_s=gv, g_rfob_rad_s=g_rfob,
+            forgetting_free=forgetting, forgetting_contact=forgetting, projection=projection,
+            mass_bounds_kg=_parse_range("mass_bounds", mass_bounds),
+            viscous_bounds_n_s_per_m=_parse_range("viscous_bounds", viscous_bounds),
+            coulomb_bounds_n=_parse_range("coulomb_bounds", coulomb_bounds),
+            damping_bounds_n_s_per_m=_parse_range("damping_bounds", damping_bounds),
+            stiffness_bounds_n_per_m=_parse_range("stiffness_bounds", stiffness_bounds),
+            contact_threshold_n=contact_threshold, alpha=alpha, current_hold=current_hold,
+        )
+        result = run_identify(read_log(log), options)
+        designed = None
+        if run_design:
+            if result.design_inputs is None:
+                _fail("--design: the log gives no design inputs (see the warnings)", EXIT_FINDING)
+            from rfob_cli.design import design as do_design
+
+            designed = do_design(result.design_inputs)
+        if csv is not None:
+            from rfob_cli.logio import write_csv_atomic
+
+            write_csv_atomic(csv, result.traces)
+        if plot is not None:
+            from rfob_cli.identification_plots import plot_identification
+
+            plot_identification(result, plot)
+        if as_json:
+            from rfob_cli.serialize import dumps, identification_document
+
+            sys.stdout.write(dumps(identification_document(result, designed)) + "\n")
+        else:
+            from rich.console import Console
+
+            from rfob_cli.render import render_identification
+
+            render_identification(Console(emoji=False), result, designed)
+        ok = result.converged and (designed is None or designed.feasible)
+        return EXIT_OK if ok else EXIT_FINDING
+
+    _run(body)
+
+
 def _write_traces(path: Path, result: Any, report: Any) -> None:
+    """The run's traces, readable by `rfob identify` (I is the current, F_load
+    the true force a load cell would measure, phase 0 free / 1 contact)."""
     import numpy as np
 
-    from rfob_cli.fileio import atomic_write
+    from rfob_cli.logio import write_csv_atomic
 
-    model = np.full(result.time_s.shape, np.nan)
+    n = result.time_s.size
+    model = np.full(n, np.nan)
     if report.model_force_n is not None:
-        model[: report.model_force_n.size] = report.model_force_n[: model.size]
-    columns = {
+        model[: report.model_force_n.size] = report.model_force_n[:n]
+    phase = np.zeros(n)
+    if result.contact_index is not None and result.contact_index >= 0:
+        phase[result.contact_index:] = 1.0
+    write_csv_atomic(path, {
         "t": result.time_s, "x": result.position_m, "v": result.velocity_m_s,
         "F_ref": result.force_ref_n, "F_load": result.force_load_n,
         "F_load_hat": result.force_load_hat_n, "F_dis_hat": result.force_dis_hat_n,
-        "I": result.current_a, "v_hat": result.velocity_hat_m_s, "F_model": model,
-    }
-    data = np.column_stack(list(columns.values()))
-    header = ",".join(columns)
-    atomic_write(path, lambda handle: np.savetxt(handle, data, delimiter=",", header=header,
-                                                 comments="", fmt="%.10g"))
+        "I": result.current_a, "v_hat": result.velocity_hat_m_s, "F_model": model, "phase": phase,
+    })
 
 
 class _progress:

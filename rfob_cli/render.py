@@ -222,3 +222,42 @@ def render_batch(console: Console, loop: Any, batch: Any) -> None:
         console.print("[bold green]every run validated[/bold green]")
     else:
         console.print(f"[bold red]{batch.n_runs - batch.n_validated} run(s) not validated[/bold red]")
+
+
+def render_identification(console: Console, result: Any, design: Any = None) -> None:
+    """Print identified parameters, their convergence and the implied design."""
+    table = Table(title="Identified parameters (RLS with projection, eqs. (42)-(47))", title_justify="left")
+    for col, justify in (("phase", "left"), ("parameter", "left"), ("value", "right"), ("std. error", "right"),
+                         ("unit", "left"), ("converged at", "right"), ("bounds", "right")):
+        table.add_column(col, justify=justify)
+    for phase in (result.free, result.contact):
+        if phase is None:
+            continue
+        for p in phase.parameters:
+            when = f"{p.convergence_time_s:.4g} s" if p.converged else "[red]not converged[/red]"
+            bounds = f"[{p.lower_bound:.3g}, {p.upper_bound:.3g}]" + (" [yellow]at bound[/yellow]" if p.at_bound else "")
+            table.add_row(phase.phase, f"{p.name} {p.symbol}", f"{p.value:.6g}", f"{p.std_error:.2g}", p.unit,
+                          when, bounds)
+    console.print(table)
+    rows = [("samples free, contact", f"{result.free_samples}, {result.contact_samples}", ""),
+            ("phases from", result.phase_source, "")]
+    if result.rfob_error_rms_n is not None:
+        rows.append(("RFOB vs force sensor, RMS / max", f"{result.rfob_error_rms_n:.4g} / {result.rfob_error_max_n:.4g}", "N"))
+    _key_values(console, "Log", rows)
+    for warning in result.warnings:
+        console.print(f"[yellow]warning[/yellow] {warning}", highlight=False)
+    inp = result.design_inputs
+    if inp is not None:
+        console.print(
+            f"implied design inputs: --env {inp.env.value} --mass {inp.mass:.6g} --thrust {inp.thrust:.6g} "
+            f"--gv {inp.gv:.6g}" + (f" --d-env {inp.d_env:.6g}" if inp.d_env is not None else "")
+            + (f" --k-env {inp.k_env:.6g}" if inp.k_env is not None else ""),
+            highlight=False,
+        )
+    if design is not None:
+        console.print()
+        render_result(console, design, title=f"Design on the estimates ({design.env.value} environment)")
+    elif result.converged:
+        console.print("[bold green]every estimate converged[/bold green]")
+    else:
+        console.print("[bold red]not every estimate converged[/bold red]")

@@ -109,3 +109,16 @@ def _reference(ref: Any) -> Any:
     if getattr(ref, "kind", None) == "profile":
         return {"kind": "profile", "points": len(ref.profile_time_s)}
     return ref
+
+
+def identification_document(result: Any, design: Any = None) -> dict[str, Any]:
+    """JSON of ``rfob identify``: every field but the traces (``--csv``)."""
+    data = {f.name: to_jsonable(getattr(result, f.name)) for f in dataclasses.fields(result) if f.name != "traces"}
+    return {
+        "kind": "identify",
+        "schema_version": SCHEMA_VERSION,
+        "rfob_version": __version__,
+        "converged": bool(result.converged),
+        **data,
+        "design": None if design is None else to_jsonable(design),
+    }

@@ -44,3 +44,52 @@ def match_poles_bounded(expected, A, rtol=1e-9):
         inside = [j for j in remaining if abs(w[j] - z) <= bound[j] + rtol * abs(z)]
         assert inside, f"pole {z} not within bound of eigenvalues {w} (bounds {bound})"
         remaining.remove(min(inside, key=lambda j: abs(w[j] - z)))
+
+
+# ---------------------------------------------------------------- identification data
+
+# truth of the reference synthetic log (Table I plant plus friction)
+M, KVSC, KCLMB, FD = 0.025, 0.5, 0.05, 0.1
+D_ENV, K_ENV, X_ENV = 2.0, 6500.0, 0.002
+KF = 0.5
+VS = 1e-3
+TS = 1e-4
+
+
+def multisine(t, comps):
+    x = np.zeros_like(t)
+    v = np.zeros_like(t)
+    a = np.zeros_like(t)
+    for amp, f, ph in comps:
+        w = 2 * np.pi * f
+        x += amp * np.sin(w * t + ph)
+        v += amp * w * np.cos(w * t + ph)
+        a -= amp * w * w * np.sin(w * t + ph)
+    return x, v, a
+
+
+def synthetic_log(*, m=M, kvsc=KVSC, kclmb=KCLMB, fd=FD, d=D_ENV, k=K_ENV, kf=KF,
+                  t_free=2.0, t_contact=2.0, contact_first=False):
+    """Exact closed-form log: x(t) multisine, I(t) = (M x'' + F_frc + F_d +
+    F_load)/K_F sampled at t_k (``current_hold="sampled"``).
+
+    Free motion: 5 mm at 1 Hz, 1 mm at 3.7 Hz, 0.3 mm at 7.3 Hz (velocity
+    reverses ~20 times per second); contact: x_env + 0.1 mm + 0.1 mm at
+    11 Hz, 50 um at 37 Hz, 20 um at 83 Hz (F_load 0.8-3.1 N, always pushing).
+    """
+    n1 = int(round(t_free / TS))
+    n2 = int(round(t_contact / TS))
+    t = np.arange(n1 + n2) * TS
+    x1, v1, a1 = multisine(t, [(5e-3, 1.0, 0.3), (1e-3, 3.7, 1.1), (3e-4, 7.3, 2.0)])
+    x2, v2, a2 = multisine(t, [(1e-4, 11.0, 0.1), (5e-5, 37.0, 0.7), (2e-5, 83.0, 1.3)])
+    contact = t >= t_contact if contact_first else t >= t_free
+    if contact_first:
+        contact = t < t_contact
+    x = np.where(contact, X_ENV + 3e-4 + x2, x1)
+    v = np.where(contact, v2, v1)
+    a = np.where(contact, a2, a1)
+    f_load = np.where(contact, d * v + k * (x - X_ENV), 0.0)
+    force = m * a + kvsc * v + kclmb * np.tanh(v / VS) + fd + f_load
+    return t, x, force / kf, contact, f_load
+
+

@@ -1,4 +1,5 @@
 import json
+import re
 import shutil
 import subprocess
 import sys
@@ -183,7 +184,7 @@ def test_simulate_csv_and_plot(tmp_path):
     r = run("simulate", "--duration", "0.2", "--csv", str(csv_path), "--plot", str(png))
     assert r.exit_code == 0, r.output
     lines = csv_path.read_text().splitlines()
-    assert lines[0] == "t,x,v,F_ref,F_load,F_load_hat,F_dis_hat,I,v_hat,F_model"
+    assert lines[0] == "t,x,v,F_ref,F_load,F_load_hat,F_dis_hat,I,v_hat,F_model,phase"
     assert len(lines) == 1 + 2000
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
@@ -235,3 +236,82 @@ def test_simulate_profile_csv(tmp_path):
     bad.write_text("time,force\n0,abc\n")
     r = run("simulate", "--profile", str(bad))
     assert r.exit_code == 2 and "bad.csv" in r.stderr
+
+
+# ------------------------------------------------------------------ identify
+
+
+def _write_log(path, with_phase=True, with_force=True):
+    from helpers import synthetic_log
+
+    from rfob_cli.logio import write_csv_atomic
+
+    t, x, current, contact, f_load = synthetic_log()
+    cols = {"t": t, "x": x, "current": current}
+    if with_phase:
+        cols["phase"] = contact.astype(float)
+    if with_force:
+        cols["force"] = f_load
+    write_csv_atomic(path, cols)
+    return path
+
+
+def test_identify_recovers_truth_and_designs(tmp_path):
+    from helpers import D_ENV, K_ENV, KCLMB, KVSC, M
+
+    log = _write_log(tmp_path / "log.csv")
+    # u = K_Fn I with K_Fn = K_F = 0.5: estimates are the physical values.
+    # The closed-form log samples the current at t_k: --current-hold sampled.
+    r = run("identify", str(log), "--thrust", "0.5", "--current-hold", "sampled", "--design", "--json")
+    assert r.exit_code == 0, r.output
+    doc = json.loads(r.stdout)
+    assert doc["kind"] == "identify" and doc["converged"] is True
+    got = {p["name"]: p["value"] for ph in ("free", "contact") for p in doc[ph]["parameters"]}
+    truth = {"mass": M, "viscous_friction": KVSC, "coulomb_friction": KCLMB, "damping": D_ENV, "stiffness": K_ENV}
+    for name, value in truth.items():
+        assert got[name] == pytest.approx(value, rel=0.01), name
+    assert doc["design"]["feasible"] is True and doc["design"]["env"] == "stiff-damping"
+    assert doc["design"]["inputs"]["mass"] == pytest.approx(M, rel=0.01)
+
+
+def test_identify_table_csv_and_plot(tmp_path):
+    pytest.importorskip("matplotlib")
+    log = _write_log(tmp_path / "log.csv", with_phase=False)
+    traces, png = tmp_path / "est.csv", tmp_path / "est.png"
+    r = run("identify", str(log), "--current-hold", "sampled", "--csv", str(traces), "--plot", str(png))
+    assert r.exit_code == 0, r.output
+    assert "stiffness" in r.output and "converged" in r.output
+    header = traces.read_text().splitlines()[0].split(",")
+    assert {"t_s", "mass_kg", "stiffness_n_per_m"} <= set(header)
+    assert png.read_bytes()[:4] == b"\x89PNG"
+
+
+@pytest.mark.parametrize("content, pattern", [
+    ("t,x\n0,0\n", r"missing column"),
+    ("t,x,current\n" + "".join(f"{0.001 * i},0,0\n" for i in range(12)) + "0.012,0,abc\n", r"line 14"),
+    ("t,x,current\n" + "".join(f"{0.001 * (i % 5)},0,0\n" for i in range(20)), r"time"),
+    ("t,x,current\n0,0,0\n0.001,0,0\n", r"too few samples"),
+])
+def test_identify_bad_logs(tmp_path, content, pattern):
+    f = tmp_path / "bad.csv"
+    f.write_text(content)
+    r = run("identify", str(f))
+    assert r.exit_code == 2, r.output
+    assert re.search(pattern, r.stderr), r.stderr
+    assert r.stderr.count("\n") == 1 and "Traceback" not in r.stderr
+
+
+def test_identify_no_excitation_is_bad_input(tmp_path):
+    from rfob_cli.logio import write_csv_atomic
+
+    import numpy as np
+
+    t = np.arange(2000) * 1e-4
+    write_csv_atomic(tmp_path / "flat.csv", {"t": t, "x": np.zeros_like(t), "current": np.zeros_like(t)})
+    r = run("identify", str(tmp_path / "flat.csv"))
+    assert r.exit_code == 2 and "excitation" in r.stderr.lower() or "collinear" in r.stderr.lower(), r.stderr
+
+
+def test_identify_bad_option():
+    r = run("identify", "nonexistent.csv")
+    assert r.exit_code == 2 and "nonexistent.csv" in r.stderr

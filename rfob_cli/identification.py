@@ -1,0 +1,1568 @@
+"""Identification of the plant and the environment, Sec. V, eqs. (40)-(47).
+
+Two regressions, each solved by recursive least squares (RLS) with a
+forgetting factor and a projection onto a box of plausible values:
+
+* free motion, eq. (42): ``u_nc = rho_nc^T delta_nc`` with
+  ``u_nc = K_Fn I`` (``= M_mn a_des + F_dis_hat``, the DOB's current
+  command, Fig. 1), ``rho_nc = [x'', x', sigma(x'), 1]``,
+  ``delta_nc = [M_m, k_vsc, k_clmb, F_d]``;
+* contact, eq. (45): ``u_c = F_load_hat`` (the RFOB estimate computed with
+  the identified plant), ``rho_c = [x', x, 1]``,
+  ``delta_c = [D_env, K_env, F_d]``.
+
+Units of the estimates
+----------------------
+Eq. (40) reads ``K_F (M_mn a_des + F_dis_hat)/K_Fn = M_m x'' + F_frc +
+F_load``: the current is ``I = u_nc / K_Fn`` and the motor force is
+``K_F I``.  With ``u = K_Fn I`` the regression therefore identifies
+``(K_Fn/K_F) [M_m, k_vsc, k_clmb, F_d]`` and, through ``F_load_hat``,
+``(K_Fn/K_F) [D_env, K_env, F_d]``: every estimate is *in units of the
+nominal thrust coefficient*.  They equal the physical values when
+``K_Fn = K_F`` (the paper: "thrust coefficient can be identified
+precisely"); otherwise multiply by ``K_F/K_Fn``.  The design needs no
+conversion: ``M_mn = alpha M_m K_Fn/K_F`` (eq. (1)) is ``alpha`` times the
+identified mass, and the design depends on the environment only through
+``D/M`` and ``K/M``, which the common factor leaves unchanged.
+
+Signals and filters
+-------------------
+Rows follow the log's sample times ``t_k = t_0 + k Ts``.
+
+* Acceleration and velocity: central differences of the logged position,
+  ``x''_k = (x_{k+1} - 2 x_k + x_{k-1})/Ts^2`` and
+  ``x'_k = (x_{k+1} - x_{k-1})/(2 Ts)``; both refer to ``t_k`` with an error
+  ``O((omega Ts)^2)``.
+* Input: with ``current_hold="zoh"`` (a sampled controller's log, the
+  convention of :mod:`rfob_cli.simulation`: ``I_k`` is held from ``t_k`` to
+  ``t_{k+1}``) ``u_k = K_Fn (I_{k-1} + I_k)/2``: for a piecewise-constant
+  force the central second difference is *exactly* the mean of the
+  accelerations of the two intervals around ``t_k``, so this pairing has no
+  half-sample lag.  ``current_hold="sampled"`` (a continuous current sampled
+  at ``t_k``) uses ``u_k = K_Fn I_k``.
+* Coulomb regressor: ``sigma(x') = tanh(x'_w / v_s)`` (the smooth sign of
+  eq. (41), [22]; ``v_s`` = ``coulomb_smoothing_m_per_s``) with ``x'_w``
+  the Savitzky-Golay cubic derivative over ``+-m`` samples (``2 m Ts`` =
+  ``coulomb_velocity_window_s``, default 2 ms;
+  :func:`savgol_derivative_weights`): centred, hence without lag, far less
+  noisy than ``x'_k`` and flat to ``O((omega m Ts)^4)``.  Near a velocity
+  reversal the smooth sign is as sensitive to a velocity error as
+  ``1/v_s``, so both matter: position noise (0.1 um rms on the reference
+  log: k_vsc off by 2.8 % with the plain central difference, 0.07 % with
+  the default) and a non-flat response, which shifts the zero crossings of
+  a multi-frequency motion (a plain difference over 1 ms: D_env -0.7 %
+  noise-free; the default: < 0.01 %).
+* All channels -- ``u``, ``x''``, ``x'``, ``sigma``, ``x`` and the constant
+  regressor ``1`` -- then pass through the *same* causal
+  low-pass ``F(s) = (lambda/(s + lambda))^n`` (``lambda`` =
+  ``filter_cutoff_rad_s``, ``n`` = ``filter_order``; each section
+  discretised as ``y_k = e y_{k-1} + (1 - e) x_k``, ``e = exp(-lambda
+  Ts)``), started at rest at the beginning of every segment (a start at
+  steady state on the first sample would carry that sample's noise, e.g.
+  ``q/Ts^2`` of quantisation in ``x''``, through the whole transient).
+  Because the filter is linear and identical on
+  both sides (and so are its initial states), eqs. (42) and (45) hold
+  exactly for the filtered signals: filtering removes the noise that
+  differentiation amplifies without the bias that filtering only the
+  regressors (or only the output) would cause.  With position noise of
+  standard deviation ``s_x`` the filtered acceleration has noise standard
+  deviation ``sqrt(3/16 Ts lambda^5) s_x`` for ``n = 3`` (``n >= 3`` keeps
+  ``s^2 F(s)`` strictly proper).
+* The contact output is the RFOB estimate formed with the identification
+  filter in place of the RFOB's own low-pass: ``u_c = F[u] - F[rho_nc]^T
+  delta_nc`` with the final free-motion estimate (off-line: the same plant
+  for every contact sample).  It equals ``F[F_load]`` exactly when the
+  plant is identified exactly.  The RFOB as implemented (Fig. 3, cut-offs
+  ``g_RFOB`` and ``g_v``) is computed separately (:func:`rfob_estimate`) to
+  report its accuracy against a force sensor; regressing *its* output on
+  unfiltered ``[x', x, 1]`` would bias ``D`` and ``K`` by the phase lag of
+  ``g_RFOB/(s + g_RFOB)`` at the contact frequencies.
+
+Phases
+------
+``phase`` column when present; else contact where ``|force|`` (force
+column) or ``|F_load_hat|`` (RFOB with the nominal plant, then -- second
+pass -- with the plant identified on the first pass's free samples) exceeds
+``contact_threshold_n`` (default: see :func:`detect_contact`); runs shorter
+than ``min_phase_s`` are merged into their neighbours.  Samples within
+``transition_guard_s`` of each change of phase, on both sides (impact
+transients, Sec. V, Fig. 12a; a detector that lags -- the RFOB by about
+``1/g_RFOB`` -- would otherwise hand contact samples to the end of the free
+phase, where the forgetting-weighted final estimate is most sensitive), the
+first and the last sample are used by neither regression.
+Each phase's RLS runs over its own samples only, in time order; its
+estimate is held while the other phase runs.
+
+Projection, eqs. (44) and (47)
+------------------------------
+Read literally, ``Prj{.}(i) = 0`` whenever the *current* estimate
+``delta(i)`` is at or beyond a bound.  That reading (``projection=
+"literal"``, offered for comparison) has two defects: an update from inside
+the box may overshoot a bound (nothing stops it), and a component that is at
+or beyond a bound is frozen *for ever*, whatever the direction of later
+updates -- an estimate that starts on a bound (e.g. friction 0 with lower
+bound 0) is never updated, one that overshoots stays outside the box.
+
+The sound reading, used here, applies the condition to the *updated* value: the
+increment of component ``i`` is set to 0 when ``delta(t-1)(i) + K(i) e``
+would leave ``[min(i), max(i)]`` ("freeze only the updates that push out";
+an update back inside is accepted, so nothing sticks to a bound).  Two
+variants:
+
+* ``projection="freeze"``: eqs. (43)-(44) exactly as printed otherwise --
+  the other components keep their increments ``K e``.  These were computed
+  as if the frozen component had moved, so the estimate is left
+  inconsistent with the data by an amount that decays only with the
+  forgetting memory; after wild first updates this biases the result, by
+  an amount that depends on the data and on ``Gamma(0)`` (simulated test
+  log, 1 s of contact, ``initial_covariance = 100``: D_env +13 %, with
+  "clip" too; "conditional": -0.1 %).
+* ``projection="conditional"`` (default): freeze as above and re-solve the other
+  components given the frozen ones, ``delta_F = cand_F - R_FF^{-1} R_FA
+  (delta_A - cand_A)`` with ``R = Gamma(t)^{-1}`` -- the least-squares
+  update conditioned on the frozen components (projection onto
+  ``delta_A = delta_A(t-1)`` in the metric of ``Gamma(t)^{-1}``),
+  repeated while a re-solved component leaves the box.  The inconsistency
+  left behind then lies only along the frozen components' own information
+  and is negligible once they are well determined.
+
+``projection="clip"`` is the standard (Euclidean) projection onto the box,
+``delta(t) = clip(delta(t-1) + K e)``: the estimate moves *onto* the bound
+instead of staying at its previous value; like "freeze" it leaves the other
+components' increments unchanged.  ``projection="none"`` is plain RLS.
+Every variant but "literal" keeps every estimate inside the box.  As in
+eqs. (43), (46) the gain and the covariance are updated regardless of the
+projection.
+
+Fast exact recursion
+--------------------
+Without projection events, RLS with forgetting factor ``mu`` is exactly
+the information-form recursion ``R_t = mu R_{t-1} + rho rho^T``,
+``b_t = mu b_{t-1} + rho u``, ``delta_t = R_t^{-1} b_t`` (with ``R_{-1} =
+Gamma_0^{-1}``, ``b_{-1} = R_{-1} delta_0``); a projection at ``s`` changes
+``b_s`` to ``R_s delta_s`` and the difference decays as ``mu^(t-s)``.  The
+sums are first-order recursive filters evaluated with numpy in blocks
+(:func:`recursive_filter`), the small systems are solved batched
+(:func:`_spd_inverse`), candidate estimates are computed block-wise after
+the last event, and stretches of dense projection events are stepped
+sequentially with eq. (43) itself.  The result equals the sequential
+recursion (43)/(44) to rounding (``tests/test_identification.py``).
+Internally the regressors are centred and scaled (``Gamma_0`` =
+``initial_covariance`` times the identity in those normalised coordinates),
+which changes nothing in exact arithmetic but keeps ``R_t`` well conditioned.
+
+Accuracy
+--------
+Tested (``tests/test_identification.py``) on the reference closed-form log
+(Table I plant with ``k_vsc = 0.5 N s/m``, ``k_clmb = 0.05 N``, ``F_d =
+0.1 N``; 2 s of multisine free motion, 2 s of multisine contact with
+``K_env = 6500 N/m``, ``D_env = 2 N s/m``; ``Ts = 0.1 ms``; default
+options): noise-free, every estimate within 0.01 % of the truth; with
+0.1 um rms position noise and 0.1 um quantisation, within 0.5 % and within
+4 reported standard errors (10 seeds; observed worst 0.17 %, 3.0 se); with
+1 um and 1 um, within 5 % and 4 standard errors (observed worst 3.9 %
+for k_vsc).  On a log of :mod:`rfob_cli.simulation` (N = 100 sub-steps)
+within 0.2 %, the remainder being the simulator's integration error (with
+its default N = 10 the semi-implicit Euler shifts the apparent damping by
+about ``K h/2``: D_env -1.5 %).
+
+Convergence and uncertainty
+---------------------------
+"The parameters should be updated when they converge" (Sec. V).  A
+parameter's tolerance band is ``rtol * max(|delta_final|, scale)`` with
+``scale = RMS(u)/RMS(rho_i)`` (the change of the parameter that moves the
+predicted force by ``rtol`` of its RMS; it matters for parameters near 0)
+and ``rtol = convergence_rtol``.  Its convergence time is the first sample
+time after which the estimate stays inside the band around its final value
+until the phase ends; it is *converged* (trustworthy) when it has stayed
+there for at least ``convergence_hold_s``.  The uncertainty is the standard
+error of the final estimate from the forgetting-weighted least-squares
+problem: ``Cov = s^2 tau P R2 P`` with ``P = R^{-1}``,
+``R2 = sum mu^(2(t-k)) rho rho^T``, ``s^2`` the weighted residual variance
+(degrees of freedom corrected) and ``tau = 1 + 2 sum r(l)`` the integrated
+autocorrelation of the residuals (the filter correlates them), summed to
+the first zero crossing.  It describes the random error from noise, not a
+bias from an unmodelled effect.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from rfob_cli.errors import DataError
+from rfob_cli.logio import MotionLog
+from rfob_cli.validation import ParameterError, in_range, positive
+
+if TYPE_CHECKING:  # the design module is imported lazily (start-up time)
+    from rfob_cli.design import DesignInputs
+
+__all__ = [
+    "IdentificationOptions",
+    "ParameterEstimate",
+    "PhaseIdentification",
+    "IdentificationResult",
+    "RlsRun",
+    "identify",
+    "recursive_least_squares",
+    "recursive_filter",
+    "lowpass",
+    "rfob_estimate",
+    "detect_contact",
+    "convergence_times",
+    "savgol_derivative_weights",
+    "PROJECTIONS",
+    "FREE_PARAMETERS",
+    "CONTACT_PARAMETERS",
+    "MIN_PHASE_SAMPLES",
+    "MAX_CONDITION",
+]
+
+#: Projection variants (module docstring, "Projection").
+PROJECTIONS = ("conditional", "freeze", "clip", "none", "literal")
+
+#: (name, symbol, unit) of ``delta_nc``, eq. (42).
+FREE_PARAMETERS = (
+    ("mass", "M_m", "kg"),
+    ("viscous_friction", "k_vsc", "N s/m"),
+    ("coulomb_friction", "k_clmb", "N"),
+    ("disturbance", "F_d", "N"),
+)
+#: (name, symbol, unit) of ``delta_c``, eq. (45).
+CONTACT_PARAMETERS = (
+    ("damping", "D_env", "N s/m"),
+    ("stiffness", "K_env", "N/m"),
+    ("offset", "F_d", "N"),
+)
+
+#: Fewest usable samples of a phase that is identified.
+MIN_PHASE_SAMPLES = 100
+#: Largest condition number of a phase's normalised information matrix
+#: (regressors centred, unit RMS); beyond it the phase has no excitation.
+MAX_CONDITION = 1e12
+_QUIET = 24  # event-free sequential steps before returning to block mode
+
+
+# --------------------------------------------------------------------------
+# options
+
+
+def _bounds(name: str, value, unit: str):
+    if value is None:
+        return None
+    try:
+        lo, hi = value
+    except (TypeError, ValueError):
+        raise ParameterError(name, f"expected a pair (lower, upper), got {value!r}") from None
+    lo = float(lo)
+    hi = float(hi)
+    if math.isnan(lo) or math.isnan(hi) or not lo < hi:
+        raise ParameterError(name, f"must satisfy lower < upper{' [' + unit + ']' if unit else ''}, "
+                             f"got ({lo:g}, {hi:g})")
+    return (lo, hi)
+
+
+@dataclass(frozen=True)
+class IdentificationOptions:
+    """Options of :func:`identify` (SI units), validated on construction.
+
+    Attributes
+    ----------
+    thrust_n_per_a : float
+        Nominal thrust coefficient ``K_Fn`` [N/A] (Table I: 0.5); ``u = K_Fn I``.
+    nominal_mass_kg : float
+        ``M_mn`` [kg]: initial mass estimate, the RFOB's mass before
+        identification, the scale of the default bounds (Table I: 0.025).
+    gv_rad_s : float
+        Velocity-filter cut-off ``g_v`` [rad/s] of the RFOB (Table II: 1000);
+        also passed to the implied design.
+    g_rfob_rad_s : float
+        RFOB cut-off ``g_RFOB`` [rad/s] of the reported RFOB estimate (500, as
+        Sec. VI-B).
+    forgetting_free, forgetting_contact : float
+        ``mu_nc``, ``mu_c`` of eqs. (43), (46), in (0, 1]; memory
+        ``Ts/(1 - mu)`` (0.9999: 1 s at Ts = 0.1 ms).
+    projection : str
+        ``"conditional"`` (default), ``"freeze"``, ``"clip"``, ``"none"`` or
+        ``"literal"`` (module docstring, "Projection").
+    mass_bounds_kg, viscous_bounds_n_s_per_m, coulomb_bounds_n, disturbance_bounds_n :
+        Bounds ``(lower, upper)`` of ``delta_nc``; None: ``[0.1, 10] M_mn``,
+        ``[0, 10 M_mn g_v]``, ``[0, F_max]``, ``[-F_max, F_max]`` with
+        ``F_max = K_Fn max|I|`` (largest motor force in the log).
+    damping_bounds_n_s_per_m, stiffness_bounds_n_per_m, offset_bounds_n :
+        Bounds of ``delta_c``; None: ``[0, 10 M_mn g_v]``,
+        ``[0, 100 M_mn g_v^2]``, ``+-(F_max + D_max max|x'| + K_max max|x|)``.
+    initial_free, initial_contact : tuple of float or None
+        ``delta_nc(0)``, ``delta_c(0)``; None: ``(M_mn, 0, 0, 0)``,
+        ``(0, 0, 0)`` (clipped into the bounds).
+    initial_covariance : float
+        ``Gamma(0)`` in normalised coordinates (module docstring), > 0.
+    filter_cutoff_rad_s : float
+        ``lambda`` of the identification filter [rad/s] (default 200).
+    filter_order : int
+        ``n`` of the identification filter, 1..6 (default 3).
+    coulomb_smoothing_m_per_s : float
+        ``v_s`` of ``sigma(v) = tanh(v/v_s)`` [m/s] (1e-3, as the simulation).
+    coulomb_velocity_window_s : float or None
+        Span ``2 m Ts`` of the Savitzky-Golay derivative inside ``sigma`` [s]
+        (2 ms); None: ``2 Ts`` (``m = 1``, the plain central difference).
+    current_hold : str
+        ``"zoh"`` (default) or ``"sampled"`` (module docstring).
+    contact_threshold_n : float or None
+        Contact detection threshold [N] (no phase column); None: automatic.
+    min_phase_s : float
+        Shortest detected phase [s]; shorter runs are merged (10 ms).
+    transition_guard_s : float
+        Samples excluded after each phase change [s] (5 ms).
+    convergence_rtol : float
+        Relative tolerance band of the convergence test (0.01).
+    convergence_hold_s : float
+        Time an estimate must stay in its band to count as converged (0.1 s).
+    alpha : float
+        ``alpha`` of the implied design (:class:`rfob_cli.design.DesignInputs`).
+    """
+
+    thrust_n_per_a: float = 0.5
+    nominal_mass_kg: float = 0.025
+    gv_rad_s: float = 1000.0
+    g_rfob_rad_s: float = 500.0
+    forgetting_free: float = 0.9999
+    forgetting_contact: float = 0.9999
+    projection: str = "conditional"
+    mass_bounds_kg: tuple[float, float] | None = None
+    viscous_bounds_n_s_per_m: tuple[float, float] | None = None
+    coulomb_bounds_n: tuple[float, float] | None = None
+    disturbance_bounds_n: tuple[float, float] | None = None
+    damping_bounds_n_s_per_m: tuple[float, float] | None = None
+    stiffness_bounds_n_per_m: tuple[float, float] | None = None
+    offset_bounds_n: tuple[float, float] | None = None
+    initial_free: tuple[float, ...] | None = None
+    initial_contact: tuple[float, ...] | None = None
+    initial_covariance: float = 1e6
+    filter_cutoff_rad_s: float = 200.0
+    filter_order: int = 3
+    coulomb_smoothing_m_per_s: float = 1e-3
+    coulomb_velocity_window_s: float | None = 2e-3
+    current_hold: str = "zoh"
+    contact_threshold_n: float | None = None
+    min_phase_s: float = 0.01
+    transition_guard_s: float = 0.005
+    convergence_rtol: float = 0.01
+    convergence_hold_s: float = 0.1
+    alpha: float = 1.0
+
+    def __post_init__(self) -> None:
+        positive("thrust", self.thrust_n_per_a, "N/A")
+        positive("nominal_mass", self.nominal_mass_kg, "kg")
+        positive("gv", self.gv_rad_s, "rad/s")
+        positive("g_rfob", self.g_rfob_rad_s, "rad/s")
+        in_range("forgetting_free", self.forgetting_free, 0.0, 1.0)
+        in_range("forgetting_contact", self.forgetting_contact, 0.0, 1.0)
+        if self.projection not in PROJECTIONS:
+            raise ParameterError("projection", f"must be one of {', '.join(PROJECTIONS)}, "
+                                 f"got {self.projection!r}")
+        for nm, unit in (("mass_bounds_kg", "kg"), ("viscous_bounds_n_s_per_m", "N s/m"),
+                         ("coulomb_bounds_n", "N"), ("disturbance_bounds_n", "N"),
+                         ("damping_bounds_n_s_per_m", "N s/m"),
+                         ("stiffness_bounds_n_per_m", "N/m"), ("offset_bounds_n", "N")):
+            b = _bounds(nm.rsplit("_bounds", 1)[0] + "_bounds", getattr(self, nm), unit)
+            object.__setattr__(self, nm, b)
+        for nm, p in (("initial_free", 4), ("initial_contact", 3)):
+            v = getattr(self, nm)
+            if v is not None:
+                v = tuple(float(a) for a in v)
+                if len(v) != p or not all(math.isfinite(a) for a in v):
+                    raise ParameterError(nm, f"expected {p} finite numbers, got {getattr(self, nm)!r}")
+                object.__setattr__(self, nm, v)
+        positive("initial_covariance", self.initial_covariance)
+        positive("filter_cutoff", self.filter_cutoff_rad_s, "rad/s")
+        if isinstance(self.filter_order, bool) or self.filter_order not in range(1, 7):
+            raise ParameterError("filter_order", f"must be an integer in [1, 6], got {self.filter_order!r}")
+        positive("coulomb_smoothing", self.coulomb_smoothing_m_per_s, "m/s")
+        if self.coulomb_velocity_window_s is not None:
+            positive("coulomb_velocity_window", self.coulomb_velocity_window_s, "s")
+        if self.current_hold not in ("zoh", "sampled"):
+            raise ParameterError("current_hold", f"must be zoh or sampled, got {self.current_hold!r}")
+        if self.contact_threshold_n is not None:
+            positive("contact_threshold", self.contact_threshold_n, "N")
+        in_range("min_phase", self.min_phase_s, 0.0, math.inf, lower_inclusive=True, unit="s")
+        in_range("transition_guard", self.transition_guard_s, 0.0, math.inf,
+                 lower_inclusive=True, unit="s")
+        in_range("convergence_rtol", self.convergence_rtol, 0.0, 1.0, upper_inclusive=False)
+        in_range("convergence_hold", self.convergence_hold_s, 0.0, math.inf,
+                 lower_inclusive=True, unit="s")
+        positive("alpha", self.alpha)
+
+
+# --------------------------------------------------------------------------
+# results
+
+
+@dataclass(frozen=True)
+class ParameterEstimate:
+    """One identified parameter (SI units, see ``unit``).
+
+    Attributes
+    ----------
+    name, symbol, unit : str
+        E.g. ``"mass"``, ``"M_m"``, ``"kg"`` (:data:`FREE_PARAMETERS`,
+        :data:`CONTACT_PARAMETERS`).  Values are in units of the nominal
+        thrust coefficient (module docstring).
+    value : float
+        Final estimate.
+    std_error : float
+        Standard error (1 sigma) of ``value`` (module docstring).
+    converged : bool
+        Stayed in its tolerance band for ``convergence_hold_s``.
+    convergence_time_s : float
+        Log time from which it stays in the band (nan: never).
+    tolerance : float
+        Half-width of the band.
+    lower_bound, upper_bound : float
+        Projection box.
+    at_bound : bool
+        Final value on a bound.
+    projection_events : int
+        Samples at which the projection changed this component.
+    """
+
+    name: str
+    symbol: str
+    unit: str
+    value: float
+    std_error: float
+    converged: bool
+    convergence_time_s: float
+    tolerance: float
+    lower_bound: float
+    upper_bound: float
+    at_bound: bool
+    projection_events: int
+
+
+@dataclass(frozen=True)
+class PhaseIdentification:
+    """Result of one regression (free motion, eq. (42), or contact, eq. (45)).
+
+    Attributes
+    ----------
+    phase : str
+        ``"free"`` or ``"contact"``.
+    parameters : tuple of ParameterEstimate
+        In the order of :data:`FREE_PARAMETERS` / :data:`CONTACT_PARAMETERS`.
+    n_samples : int
+        Samples used.
+    start_time_s, end_time_s : float
+        First and last sample time used.
+    forgetting_factor : float
+        ``mu``.
+    residual_rms_n : float
+        RMS of the filtered equation error at the final estimate [N].
+    output_rms_n : float
+        RMS of the filtered output ``u`` [N].
+    condition_number : float
+        Of the normalised information matrix over the phase.
+    """
+
+    phase: str
+    parameters: tuple[ParameterEstimate, ...]
+    n_samples: int
+    start_time_s: float
+    end_time_s: float
+    forgetting_factor: float
+    residual_rms_n: float
+    output_rms_n: float
+    condition_number: float
+
+    def __getitem__(self, name: str) -> ParameterEstimate:
+        for p in self.parameters:
+            if p.name == name or p.symbol == name:
+                return p
+        raise KeyError(name)
+
+    @property
+    def values(self) -> np.ndarray:
+        """Final estimates as an array."""
+        return np.array([p.value for p in self.parameters])
+
+
+@dataclass(frozen=True, eq=False)
+class IdentificationResult:
+    """Result of :func:`identify`.
+
+    Attributes
+    ----------
+    free : PhaseIdentification or None
+        Plant, eq. (42) (None: no free-motion samples; the nominal plant
+        ``(M_mn, 0, 0, 0)`` is then used for the RFOB).
+    contact : PhaseIdentification or None
+        Environment, eq. (45) (None: no contact samples).
+    plant_used : tuple of float
+        ``(M_m, k_vsc, k_clmb, F_d)`` used by the RFOB [kg, N s/m, N, N].
+    phase_source : str
+        ``"column"``, ``"force"`` (force column above the threshold) or
+        ``"rfob"`` (RFOB estimate above the threshold).
+    contact_threshold_n : float or None
+        Threshold used for detection [N].
+    contact_samples, free_samples : int
+        Samples classified (before guards).
+    rfob_error_rms_n, rfob_error_max_n : float or None
+        RFOB estimate (Fig. 3, identified plant) minus force column over
+        contact samples [N]; None without a force column.
+    design_inputs : DesignInputs or None
+        Inputs of :func:`rfob_cli.design.design` implied by the estimates:
+        identified mass, ``K_Fn``, ``g_v``, ``alpha`` and the significant
+        environment terms (``D > 3 se`` and ``D/M > 1e-3 g_v``; ``K > 3 se``
+        and ``K/M > 1e-6 g_v^2``), which fix ``env``; None when no contact
+        phase was identified or neither term is significant.
+    sample_time_s : float
+        ``Ts`` of the log.
+    options : IdentificationOptions
+    traces : dict of str to ndarray
+        Per-sample columns for CSV export (one row per log row): ``t_s``,
+        ``contact`` (1/0), ``used`` (1 where a regression used the row),
+        ``force_load_hat_n`` (RFOB, Fig. 3), ``force_n`` (if logged), and the
+        running estimate of every parameter (``mass_kg``,
+        ``viscous_friction_n_s_per_m``, ``coulomb_friction_n``,
+        ``disturbance_n``, ``damping_n_s_per_m``, ``stiffness_n_per_m``,
+        ``offset_n``; nan before the phase's first sample).
+    warnings : tuple of str
+        Findings to read (not converged, at a bound, missing phase, ...).
+    """
+
+    free: PhaseIdentification | None
+    contact: PhaseIdentification | None
+    plant_used: tuple[float, float, float, float]
+    phase_source: str
+    contact_threshold_n: float | None
+    contact_samples: int
+    free_samples: int
+    rfob_error_rms_n: float | None
+    rfob_error_max_n: float | None
+    design_inputs: DesignInputs | None
+    sample_time_s: float
+    options: IdentificationOptions
+    traces: dict = field(repr=False)
+    warnings: tuple[str, ...] = ()
+
+    @property
+    def converged(self) -> bool:
+        """Every identified parameter converged."""
+        ps = [p for ph in (self.free, self.contact) if ph is not None for p in ph.parameters]
+        return bool(ps) and all(p.converged for p in ps)
+
+
+@dataclass(frozen=True, eq=False)
+class RlsRun:
+    """Trajectory of :func:`recursive_least_squares`.
+
+    Attributes
+    ----------
+    estimates : ndarray, shape (n, p)
+        ``delta(t)`` after each sample.
+    events : ndarray of bool, shape (n, p)
+        Where the projection changed a component.
+    covariance : ndarray, shape (p, p)
+        Final ``Gamma`` (eq. (43)) in the parameters' own coordinates.
+    initial_covariance : ndarray, shape (p, p)
+        ``Gamma(0)`` used (isotropic in normalised coordinates).
+    information : ndarray, shape (p, p)
+        Final ``R = Gamma^{-1}``.
+    information_squared : ndarray, shape (p, p)
+        Final ``sum mu^(2(t-k)) rho_k rho_k^T``.
+    sequential_steps : int
+        Samples stepped sequentially (dense projection events).
+    """
+
+    estimates: np.ndarray
+    events: np.ndarray
+    covariance: np.ndarray
+    initial_covariance: np.ndarray
+    information: np.ndarray
+    information_squared: np.ndarray
+    sequential_steps: int
+
+
+# --------------------------------------------------------------------------
+# filters
+
+
+def recursive_filter(x: np.ndarray, a: float, y_init=0.0) -> np.ndarray:
+    """``y_k = a y_{k-1} + x_k`` along axis 0, ``y_{-1} = y_init``.
+
+    Evaluated with numpy in blocks of ``L`` samples: inside a block
+    ``y = a^k cumsum(a^-k x)`` (``a^-L`` kept below ``e^500``), then the
+    block-end values are carried forward.  The rounding error is that of the
+    direct recursion times ``O(L eps)``.
+
+    Parameters
+    ----------
+    x : ndarray, shape (n, ...)
+    a : float
+        In [0, 1].
+    y_init : float or ndarray, shape x.shape[1:]
+
+    Returns
+    -------
+    ndarray, shape x.shape
+    """
+    x = np.asarray(x, dtype=np.float64)
+    if x.ndim == 1:
+        return _recursive_filter_last(x[None, :], a, np.atleast_1d(y_init))[0]
+    m = x.shape[1:]
+    xt = np.ascontiguousarray(x.reshape(x.shape[0], -1).T)
+    y0 = np.broadcast_to(np.asarray(y_init, dtype=np.float64), m).reshape(-1)
+    return _recursive_filter_last(xt, a, y0).T.reshape(x.shape)
+
+
+def _recursive_filter_last(x: np.ndarray, a: float, y0: np.ndarray) -> np.ndarray:
+    """:func:`recursive_filter` for ``x`` of shape (m, n), time last."""
+    m, n = x.shape
+    y0 = np.broadcast_to(np.asarray(y0, dtype=np.float64), (m,))
+    if n == 0 or a == 0.0:
+        return x.copy()
+    if a == 1.0:
+        return np.cumsum(x, axis=1) + y0[:, None]
+    la = -math.log(a)
+    L = int(max(1, min(n, 4096, 500.0 / la)))
+    nb = -(-n // L)
+    pad = nb * L - n
+    if pad:
+        x = np.concatenate([x, np.zeros((m, pad))], axis=1)
+    k = np.arange(L, dtype=np.float64)
+    up = np.exp(la * k)
+    down = np.exp(-la * k)
+    local = x.reshape(m, nb, L) * up
+    np.cumsum(local, axis=2, out=local)        # a^-k-weighted partial sums
+    ends = local[:, :, -1] * down[-1]          # block-local y at each block end
+    aL = math.exp(-la * L)
+    carry = np.empty((m, nb))
+    c = np.array(y0, dtype=np.float64)
+    for j in range(nb):
+        carry[:, j] = c
+        c = aL * c + ends[:, j]
+    local += (a * carry)[:, :, None]           # y = a^k (sum + a y_in)
+    local *= down
+    return local.reshape(m, nb * L)[:, :n]
+
+
+def lowpass(x: np.ndarray, cutoff_rad_s: float, sample_time_s: float, order: int,
+            *, at_rest: bool = False) -> np.ndarray:
+    """The identification filter ``(lambda/(s + lambda))^n`` along axis 0.
+
+    Each section is ``y_k = e y_{k-1} + (1 - e) x_k``, ``e = exp(-lambda
+    Ts)``, started at rest (``at_rest=True``: the identification, where a
+    steady-state start would carry the first sample's noise through the
+    whole filter transient) or at steady state on the first value of ``x``
+    (a constant then passes unchanged).
+    """
+    x = np.asarray(x, dtype=np.float64)
+    one = x.ndim == 1
+    xt = np.ascontiguousarray((x[:, None] if one else x.reshape(x.shape[0], -1)).T)
+    yt = _lowpass_last(xt, cutoff_rad_s, sample_time_s, order, at_rest)
+    return yt[0] if one else yt.T.reshape(x.shape)
+
+
+def _lowpass_last(xt: np.ndarray, cutoff_rad_s: float, sample_time_s: float, order: int,
+                  at_rest: bool = False):
+    e = math.exp(-cutoff_rad_s * sample_time_s)
+    y = xt
+    for _ in range(order):
+        y0 = 0.0 if at_rest or not y.shape[1] else y[:, 0]
+        y = _recursive_filter_last((1.0 - e) * y, e, y0)
+    return y
+
+
+# --------------------------------------------------------------------------
+# small SPD systems, batched (struct of arrays)
+
+
+def _spd_inverse(R: dict) -> dict:
+    """Inverses of many small SPD matrices by Cholesky, vectorised.
+
+    ``R[(i, j)]`` (``i >= j``) holds entry ``(i, j)`` of every matrix as an
+    array; the result has the same layout.  A few dozen array operations
+    for p <= 4 -- several times faster than ``numpy.linalg.inv`` on a stack.
+    """
+    p = max(i for i, _ in R) + 1
+    L = {}
+    for j in range(p):
+        sq = R[(j, j)].copy()
+        for k in range(j):
+            sq -= L[(j, k)] * L[(j, k)]
+        np.maximum(sq, 1e-300, out=sq)
+        ljj = np.sqrt(sq)
+        L[(j, j)] = ljj
+        inv = 1.0 / ljj
+        for i in range(j + 1, p):
+            v = R[(i, j)].copy()
+            for k in range(j):
+                v -= L[(i, k)] * L[(j, k)]
+            v *= inv
+            L[(i, j)] = v
+    M = {}  # L^-1, lower triangular
+    for i in range(p):
+        M[(i, i)] = 1.0 / L[(i, i)]
+        for j in range(i - 1, -1, -1):
+            v = L[(i, j)] * M[(j, j)]
+            for k in range(j + 1, i):
+                v += L[(i, k)] * M[(k, j)]
+            v *= -M[(i, i)]
+            M[(i, j)] = v
+    out = {}
+    for i in range(p):
+        for j in range(i + 1):
+            v = M[(i, i)] * M[(i, j)]
+            for k in range(i + 1, p):
+                v += M[(k, i)] * M[(k, j)]
+            out[(i, j)] = v
+    return out
+
+
+# --------------------------------------------------------------------------
+# RLS with projection
+
+
+def _conditional_freeze(prev: np.ndarray, cand: np.ndarray, lo: np.ndarray, hi: np.ndarray,
+                        R: np.ndarray):
+    """``"conditional"`` projection: freeze the components whose update would leave
+    the box and re-solve the others given the frozen ones.
+
+    ``delta_F = cand_F - R_FF^{-1} R_FA (delta_A - cand_A)`` minimises the
+    RLS cost ``(delta - cand)^T R (delta - cand)`` (``R = Gamma(t)^{-1}``)
+    over the free components ``F`` with the frozen ones ``A`` held at their
+    previous values; repeated while a re-solved component leaves the box.
+    """
+    p = cand.size
+    frozen = np.zeros(p, dtype=bool)
+    new = cand.copy()
+    for _ in range(p):
+        out = ~frozen & ((new < lo) | (new > hi))
+        if not out.any():
+            break
+        frozen |= out
+        new = cand.copy()
+        new[frozen] = prev[frozen]
+        free = ~frozen
+        if free.any():
+            rhs = R[np.ix_(free, frozen)] @ (prev[frozen] - cand[frozen])
+            new[free] = cand[free] - np.linalg.solve(R[np.ix_(free, free)], rhs)
+    return new, frozen
+
+
+def _conditional_freeze_py(prev: list, cand: list, lo: list, hi: list, R: list):
+    """:func:`_conditional_freeze` on Python floats (sequential steps)."""
+    p = len(cand)
+    frozen = [False] * p
+    new = list(cand)
+    for _ in range(p):
+        out = [i for i in range(p) if not frozen[i] and (new[i] < lo[i] or new[i] > hi[i])]
+        if not out:
+            break
+        for i in out:
+            frozen[i] = True
+        fixed = [i for i in range(p) if frozen[i]]
+        free = [i for i in range(p) if not frozen[i]]
+        new = list(cand)
+        for i in fixed:
+            new[i] = prev[i]
+        if free:
+            # solve R_FF d = R_FA (prev_A - cand_A); new_F = cand_F - d
+            m = len(free)
+            a = [[R[i][j] for j in free] for i in free]
+            b = [sum(R[i][k] * (prev[k] - cand[k]) for k in fixed) for i in free]
+            for c in range(m):  # Gaussian elimination (SPD: no pivoting)
+                piv = a[c][c]
+                for r in range(c + 1, m):
+                    f = a[r][c] / piv
+                    if f:
+                        row_r, row_c = a[r], a[c]
+                        for q in range(c, m):
+                            row_r[q] -= f * row_c[q]
+                        b[r] -= f * b[c]
+            d = [0.0] * m
+            for c in range(m - 1, -1, -1):
+                acc = b[c]
+                for q in range(c + 1, m):
+                    acc -= a[c][q] * d[q]
+                d[c] = acc / a[c][c]
+            for c, i in enumerate(free):
+                new[i] = cand[i] - d[c]
+    return new, frozen
+
+
+def _project(mode: str, prev: np.ndarray, cand: np.ndarray, lo: np.ndarray, hi: np.ndarray,
+             R: np.ndarray | None = None):
+    """One projection step; returns (new, changed mask)."""
+    if mode == "conditional":
+        return _conditional_freeze(prev, cand, lo, hi, R)
+    if mode == "freeze":
+        out = (cand < lo) | (cand > hi)
+        return np.where(out, prev, cand), out
+    if mode == "clip":
+        new = np.minimum(np.maximum(cand, lo), hi)
+        return new, new != cand
+    if mode == "literal":
+        frozen = (prev <= lo) | (prev >= hi)
+        return np.where(frozen, prev, cand), frozen & (cand != prev)
+    return cand, np.zeros(cand.shape, dtype=bool)
+
+
+def _event_rows(mode: str, prev_first: np.ndarray, cand: np.ndarray, lo, hi) -> np.ndarray:
+    """Rows of a block of candidates at which the projection acts (given
+    that it did not act before in the block)."""
+    if mode in ("conditional", "freeze", "clip"):
+        return np.flatnonzero(((cand < lo) | (cand > hi)).any(axis=1))
+    if mode == "literal":
+        prev = np.vstack([prev_first[None, :], cand[:-1]])
+        return np.flatnonzero(((prev <= lo) | (prev >= hi)).any(axis=1))
+    return np.empty(0, dtype=np.int64)
+
+
+def recursive_least_squares(regressors, outputs, *, forgetting: float, lower, upper,
+                            initial, projection: str = "conditional",
+                            initial_covariance: float = 1e6,
+                            constant_column: int | None = None) -> RlsRun:
+    """RLS with forgetting and projection, eqs. (43)-(44) / (46)-(47).
+
+    Parameters
+    ----------
+    regressors : ndarray, shape (n, p)
+        ``rho(t)`` row by row.
+    outputs : ndarray, shape (n,)
+        ``u(t)``.
+    forgetting : float
+        ``mu`` in (0, 1].
+    lower, upper : array_like, shape (p,)
+        The box ``delta_min <= delta <= delta_max``.
+    initial : array_like, shape (p,)
+        ``delta(0)``, inside the box.
+    projection : str
+        See the module docstring ("Projection").
+    initial_covariance : float
+        ``Gamma(0) = c T T^T`` with ``T`` the normalising transformation
+        (centring on column means, unit RMS); returned in the result.
+    constant_column : int or None
+        Index of a column that is identically 1 (used for centring).
+
+    Returns
+    -------
+    RlsRun
+        Equal, to rounding, to stepping eq. (43) sample by sample from
+        ``delta(0)``, ``Gamma(0)``.
+    """
+    rho = np.asarray(regressors, dtype=np.float64)
+    y = np.asarray(outputs, dtype=np.float64)
+    n, p = rho.shape
+    mu = float(forgetting)
+    lo = np.asarray(lower, dtype=np.float64)
+    hi = np.asarray(upper, dtype=np.float64)
+    theta0 = np.asarray(initial, dtype=np.float64)
+    # normalising coordinates: theta' = G theta, rho' = rho G^-1
+    G = np.eye(p)
+    mean = rho.mean(axis=0) if n else np.zeros(p)
+    for j in range(p):
+        if j == constant_column:
+            continue
+        c = mean[j] if constant_column is not None else 0.0
+        s = math.sqrt(float(np.mean((rho[:, j] - c) ** 2))) if n else 1.0
+        s = s if s > 0 else 1.0
+        G[j, j] = s
+        if constant_column is not None:
+            G[constant_column, j] = c
+    Gi = np.linalg.inv(G)
+    if n == 0:
+        P0 = Gi @ (np.eye(p) * float(initial_covariance)) @ Gi.T
+        return RlsRun(estimates=np.empty((0, p)), events=np.zeros((0, p), dtype=bool),
+                      covariance=P0, initial_covariance=P0, information=np.linalg.inv(P0),
+                      information_squared=np.zeros((p, p)), sequential_steps=0)
+    # time-last layout: every matrix entry is one contiguous array over t
+    rt = np.ascontiguousarray((rho @ Gi).T)                    # rho', (p, n)
+    pairs = [(i, j) for i in range(p) for j in range(i + 1)]
+    r_prior = 1.0 / float(initial_covariance)
+    prods = np.empty((len(pairs), n))
+    for k, (i, j) in enumerate(pairs):
+        np.multiply(rt[i], rt[j], out=prods[k])
+    Rf = _recursive_filter_last(prods, mu, np.array([r_prior if i == j else 0.0
+                                                     for i, j in pairs]))
+    Rd = {pr: Rf[k] for k, pr in enumerate(pairs)}
+    Pd = _spd_inverse(Rd)
+
+    def sym(d, i, j):
+        return d[(i, j)] if i >= j else d[(j, i)]
+
+    b0 = r_prior * (G @ theta0)
+    Bt = _recursive_filter_last(rt * y, mu, b0)                 # B', (p, n)
+    Wt = np.empty((p, n))                                       # unprojected, primed
+    for i in range(p):
+        acc = sym(Pd, i, 0) * Bt[0]
+        for j in range(1, p):
+            acc += sym(Pd, i, j) * Bt[j]
+        Wt[i] = acc
+    est = (Gi @ Wt).T.copy()
+    events = np.zeros((n, p), dtype=bool)
+    seq_steps = 0
+    def gains(t0, t1):
+        """Gains ``K_t = Gamma(t) rho(t)`` (theta coordinates), rows t0..t1-1."""
+        kp = np.empty((p, t1 - t0))
+        for i in range(p):
+            acc = sym(Pd, i, 0)[t0:t1] * rt[0, t0:t1]
+            for j in range(1, p):
+                acc += sym(Pd, i, j)[t0:t1] * rt[j, t0:t1]
+            kp[i] = acc
+        return (Gi @ kp).T
+
+    def mat(d, t):
+        return np.array([[sym(d, i, j)[t] for j in range(p)] for i in range(p)])
+
+    def info(t, t1=None):
+        """``R_t = Gamma(t)^{-1}`` in theta coordinates (rows t..t1-1 when
+        ``t1`` is given)."""
+        if t1 is None:
+            return G.T @ mat(Rd, t) @ G
+        stack = np.empty((t1 - t, p, p))
+        for i in range(p):
+            for j in range(p):
+                stack[:, i, j] = sym(Rd, i, j)[t:t1]
+        return np.einsum("ki,nkl,lj->nij", G, stack, G, optimize=False)
+
+    mode = projection
+    s = -1                      # last sample with a known estimate
+    theta_s = theta0.copy()
+    delta = np.zeros(p)         # b'_s - B'_s (zero at the prior)
+    block = 64
+    while mode != "none" and s < n - 1:
+        a0 = s + 1
+        a1 = min(n, a0 + block)
+        cand = est[a0:a1]       # unprojected estimates ...
+        if np.any(delta):       # ... plus the decaying effect of the last event
+            decay = mu ** np.arange(a0 - s, a1 - s, dtype=np.float64)
+            corr = np.empty((p, a1 - a0))
+            for i in range(p):
+                acc = sym(Pd, i, 0)[a0:a1] * delta[0]
+                for j in range(1, p):
+                    acc = acc + sym(Pd, i, j)[a0:a1] * delta[j]
+                corr[i] = acc * decay
+            cand = cand + (Gi @ corr).T
+        ev = _event_rows(mode, theta_s, cand, lo, hi)
+        if len(ev) == 0:
+            est[a0:a1] = cand
+            delta = delta * mu ** (a1 - 1 - s)
+            s = a1 - 1
+            theta_s = est[s]
+            block = min(2 * block, 1 << 16)
+            continue
+        e = a0 + int(ev[0])
+        est[a0:e] = cand[: e - a0]
+        prev = est[e - 1] if e > a0 else theta_s
+        new, chg = _project(mode, prev, cand[e - a0], lo, hi, info(e))
+        est[e] = new
+        events[e] = chg
+        # step sequentially while events are dense
+        t, steps = _sequential(mode, e + 1, est, events, gains, rho, y, lo, hi, info)
+        seq_steps += steps
+        s = t
+        theta_s = est[s].copy()
+        delta = mat(Rd, s) @ (G @ theta_s) - Bt[:, s]
+        block = 64
+    # final covariance and weighted second moment (theta coordinates)
+    k0 = _window_start(n, mu)
+    w2 = np.exp(2.0 * math.log(mu) * np.arange(n - 1 - k0, -1, -1.0)) if mu < 1 else 1.0
+    R2p = (rt[:, k0:] * w2) @ rt[:, k0:].T
+    P = Gi @ mat(Pd, n - 1) @ Gi.T
+    R = G.T @ mat(Rd, n - 1) @ G
+    R2 = G.T @ R2p @ G
+    P0 = Gi @ (np.eye(p) * float(initial_covariance)) @ Gi.T
+    return RlsRun(estimates=est, events=events, covariance=P, initial_covariance=P0,
+                  information=R, information_squared=R2, sequential_steps=seq_steps)
+
+
+def _window_start(n: int, mu: float) -> int:
+    """First sample whose forgetting weight ``mu^(n-1-k)`` exceeds e^-40."""
+    if mu >= 1.0:
+        return 0
+    return max(0, n - 1 - int(40.0 / -math.log(mu)))
+
+
+def _sequential(mode, start, est, events, gains, rho, y, lo, hi, info):
+    """Step eq. (43) from ``start`` until ``_QUIET`` event-free steps (or the
+    end); returns (last index stepped, number of steps)."""
+    n, p = est.shape
+    if start >= n:
+        return n - 1, 0
+    theta = est[start - 1].tolist()
+    lo_l = lo.tolist()
+    hi_l = hi.tolist()
+    quiet = 0
+    steps = 0
+    chunk = 64
+    t = start
+    rng = range(p)
+    while t < n:
+        t1 = min(n, t + chunk)
+        chunk = min(4 * chunk, 4096)
+        Kc = gains(t, t1).tolist()
+        rc = rho[t:t1].tolist()
+        yc = y[t:t1].tolist()
+        Rc = None
+        for j in range(t1 - t):
+            r = rc[j]
+            k = Kc[j]
+            err = yc[j]
+            for i in rng:
+                err -= r[i] * theta[i]
+            cand = [theta[i] + k[i] * err for i in rng]
+            ev = False
+            if mode == "conditional":
+                for i in rng:
+                    if cand[i] < lo_l[i] or cand[i] > hi_l[i]:
+                        ev = True
+                        break
+                if ev:
+                    if Rc is None:
+                        Rc = info(t, t1)
+                    cand, chg = _conditional_freeze_py(theta, cand, lo_l, hi_l,
+                                                       Rc[j].tolist())
+                    events[t + j] = chg
+            elif mode == "freeze":
+                for i in rng:
+                    if cand[i] < lo_l[i] or cand[i] > hi_l[i]:
+                        cand[i] = theta[i]
+                        events[t + j, i] = True
+                        ev = True
+            elif mode == "clip":
+                for i in rng:
+                    c = cand[i]
+                    if c < lo_l[i]:
+                        cand[i] = lo_l[i]
+                        events[t + j, i] = True
+                        ev = True
+                    elif c > hi_l[i]:
+                        cand[i] = hi_l[i]
+                        events[t + j, i] = True
+                        ev = True
+            elif mode == "literal":
+                for i in rng:
+                    if theta[i] <= lo_l[i] or theta[i] >= hi_l[i]:
+                        if cand[i] != theta[i]:
+                            events[t + j, i] = True
+                        cand[i] = theta[i]
+                        ev = True
+            theta = cand
+            est[t + j] = theta
+            steps += 1
+            if ev:
+                quiet = 0
+            else:
+                quiet += 1
+                if quiet >= _QUIET:
+                    return t + j, steps
+        t = t1
+    return n - 1, steps
+
+
+# --------------------------------------------------------------------------
+# convergence and uncertainty
+
+
+def convergence_times(time_s: np.ndarray, estimates: np.ndarray, tolerance: np.ndarray) -> np.ndarray:
+    """Time from which each column stays within ``tolerance`` of its final value.
+
+    Returns nan for a column whose last sample is outside its band (cannot
+    happen: the final value is inside) -- and the time of the first sample
+    when the estimate never leaves the band.
+    """
+    est = np.asarray(estimates)
+    out = np.abs(est - est[-1]) > np.asarray(tolerance)[None, :]
+    res = np.empty(est.shape[1])
+    for i in range(est.shape[1]):
+        bad = np.flatnonzero(out[:, i])
+        k = 0 if bad.size == 0 else int(bad[-1]) + 1
+        res[i] = time_s[k] if k < est.shape[0] else math.nan
+    return res
+
+
+def _standard_errors(run: RlsRun, rho: np.ndarray, y: np.ndarray, mu: float) -> tuple[np.ndarray, float]:
+    """Standard errors of the final estimate and the weighted residual RMS."""
+    k0 = _window_start(rho.shape[0], mu)
+    rho = rho[k0:]
+    y = y[k0:]
+    n, p = rho.shape
+    theta = run.estimates[-1]
+    res = y - rho @ theta
+    w = np.exp(math.log(mu) * np.arange(n - 1, -1, -1.0)) if mu < 1 else np.ones(n)
+    sw = w.sum()
+    sw2 = (w * w).sum()
+    n_eff = sw * sw / sw2
+    s2 = float((w * res * res).sum() / sw)
+    rms = math.sqrt(s2)
+    if n_eff > p + 1:
+        s2 *= n_eff / (n_eff - p)
+    # integrated autocorrelation of the residuals over the effective window
+    m = int(min(n, max(64, 4.0 * n_eff), 1 << 16))
+    r = res[-m:] - res[-m:].mean()
+    tau = 1.0
+    if m > 8 and np.any(r):
+        nfft = 1 << int(math.ceil(math.log2(2 * m)))
+        f = np.fft.rfft(r, nfft)
+        ac = np.fft.irfft(f * np.conj(f), nfft)[:m]
+        ac = ac / ac[0]
+        neg = np.flatnonzero(ac <= 0.0)
+        stop = int(neg[0]) if neg.size else m
+        tau = max(1.0, 1.0 + 2.0 * float(ac[1:stop].sum()))
+    cov = s2 * tau * (run.covariance @ run.information_squared @ run.covariance)
+    return np.sqrt(np.maximum(np.diag(cov), 0.0)), rms
+
+
+# --------------------------------------------------------------------------
+# RFOB (Fig. 3) and contact detection
+
+
+def rfob_estimate(time_s, position_m, current_a, *, thrust_n_per_a: float, mass_kg: float,
+                  viscous_friction_n_s_per_m: float = 0.0, coulomb_friction_n: float = 0.0,
+                  disturbance_n: float = 0.0, g_rfob_rad_s: float = 500.0,
+                  gv_rad_s: float = 1000.0, coulomb_smoothing_m_per_s: float = 1e-3) -> np.ndarray:
+    """RFOB estimate ``F_load_hat`` of Fig. 3 from a log, discretised as in
+    :mod:`rfob_cli.simulation`.
+
+    ``v_hat_k = e_v v_hat_{k-1} + (1 - e_v)(x_k - x_{k-1})/Ts``
+    (pseudo-derivative ``g_v s/(s + g_v)``), ``q_k = e_R q_{k-1} + (1 - e_R)
+    (K I_{k-1} + g_R M v_hat_{k-1})`` (ZOH low-pass ``g_R/(s + g_R)``) and
+    ``F_load_hat_k = q_k - g_R M v_hat_k - k_vsc v_hat_k - k_clmb tanh(v_hat_k/v_s)
+    - F_d``; filters start at rest (``v_hat = 0``, ``q`` at its steady state).
+    """
+    t = np.asarray(time_s, dtype=np.float64)
+    x = np.asarray(position_m, dtype=np.float64)
+    cur = np.asarray(current_a, dtype=np.float64)
+    n = t.size
+    ts = (t[-1] - t[0]) / (n - 1)
+    ev = math.exp(-gv_rad_s * ts)
+    er = math.exp(-g_rfob_rad_s * ts)
+    dx = np.empty(n)
+    dx[0] = 0.0
+    dx[1:] = np.diff(x) / ts
+    vh = recursive_filter((1.0 - ev) * dx, ev, 0.0)
+    uin = thrust_n_per_a * cur + g_rfob_rad_s * mass_kg * vh
+    q = np.empty(n)
+    q[0] = uin[0]
+    if n > 1:
+        q[1:] = recursive_filter((1.0 - er) * uin[:-1], er, uin[0])
+    frc = viscous_friction_n_s_per_m * vh + coulomb_friction_n * np.tanh(vh / coulomb_smoothing_m_per_s)
+    return q - g_rfob_rad_s * mass_kg * vh - frc - disturbance_n
+
+
+def _debounce(flag: np.ndarray, min_len: int) -> np.ndarray:
+    """Merge runs shorter than ``min_len`` into their neighbours."""
+    f = flag.copy()
+    if min_len <= 1 or f.size == 0:
+        return f
+    for _ in range(3):
+        change = np.flatnonzero(np.diff(f.astype(np.int8))) + 1
+        starts = np.concatenate([[0], change])
+        ends = np.concatenate([change, [f.size]])
+        short = (ends - starts) < min_len
+        if not short.any() or len(starts) == 1:
+            break
+        for a, b in zip(starts[short], ends[short]):
+            f[a:b] = ~f[a]
+    return f
+
+
+def detect_contact(signal: np.ndarray, threshold_n: float | None, min_samples: int) -> tuple[np.ndarray, float]:
+    """Contact where ``|signal| > threshold``.
+
+    Default threshold: 10 % of the 99.9th percentile of ``|signal|`` (a
+    contact force stands out of the free-motion level).  Runs shorter than
+    ``min_samples`` are merged into their neighbours.
+
+    Returns
+    -------
+    contact : ndarray of bool
+    threshold : float
+    """
+    a = np.abs(np.asarray(signal, dtype=np.float64))
+    thr = threshold_n if threshold_n is not None else 0.1 * float(np.percentile(a, 99.9))
+    if not thr > 0:
+        thr = math.inf
+    return _debounce(a > thr, min_samples), float(thr)
+
+
+# --------------------------------------------------------------------------
+# identify
+
+
+def _segments(mask: np.ndarray) -> list[tuple[int, int]]:
+    """Maximal runs ``[a, b)`` of True."""
+    m = np.concatenate([[False], mask, [False]]).astype(np.int8)
+    d = np.diff(m)
+    return list(zip(np.flatnonzero(d == 1).tolist(), np.flatnonzero(d == -1).tolist()))
+
+
+def savgol_derivative_weights(m: int) -> np.ndarray:
+    """Weights ``w_1..w_m`` of the Savitzky-Golay first derivative.
+
+    Least-squares cubic (quadratic for ``m = 1``) through ``2m + 1`` samples,
+    differentiated at the centre: ``x'_k Ts = sum_j w_j (x_{k+j} - x_{k-j})``.
+    Exact for cubics; the response is flat to ``O((omega m Ts)^4)`` (a plain
+    difference over the same span falls as ``(omega m Ts)^2/6``).
+    """
+    j = np.arange(-m, m + 1, dtype=np.float64)
+    order = min(3, 2 * m)
+    vander = np.vander(j, order + 1, increasing=True)
+    row = np.linalg.pinv(vander)[1]
+    return row[m + 1:]
+
+
+def _sigma_span(opt: IdentificationOptions, ts: float, n: int) -> int:
+    """Half-width ``m`` (samples) of the centred difference inside sigma."""
+    w = opt.coulomb_velocity_window_s
+    m = 1 if w is None else max(1, int(round(w / (2.0 * ts))))
+    return min(m, max(1, (n - 1) // 2))
+
+
+def _raw_channels(log: MotionLog, opt: IdentificationOptions):
+    """u, x'', x', sigma, x at every sample (invalid at the ends)."""
+    x = log.position_m
+    n = x.size
+    ts = log.sample_time_s
+    cur = log.current_a
+    u = np.empty(n)
+    if opt.current_hold == "zoh":
+        u[0] = cur[0]
+        u[1:] = 0.5 * (cur[1:] + cur[:-1])
+    else:
+        u[:] = cur
+    u *= opt.thrust_n_per_a
+    acc = np.zeros(n)
+    vel = np.zeros(n)
+    acc[1:-1] = (x[2:] - 2.0 * x[1:-1] + x[:-2]) / (ts * ts)
+    vel[1:-1] = (x[2:] - x[:-2]) / (2.0 * ts)
+    m = _sigma_span(opt, ts, n)
+    vw = vel.copy()
+    if n > 2 * m:
+        w = savgol_derivative_weights(m)
+        acc_v = np.zeros(n - 2 * m)
+        for j in range(1, m + 1):
+            acc_v += w[j - 1] * (x[m + j:n - m + j] - x[m - j:n - m - j])
+        vw[m:n - m] = acc_v / ts
+    for j in range(1, m):  # shrinking centred differences near the ends
+        if j < n - j:
+            vw[j] = (x[2 * j] - x[0]) / (2.0 * j * ts)
+            vw[n - 1 - j] = (x[n - 1] - x[n - 1 - 2 * j]) / (2.0 * j * ts)
+    sig = np.tanh(vw / opt.coulomb_smoothing_m_per_s)
+    return np.column_stack([u, acc, vel, sig, x, np.ones(n)])
+
+
+def _default_bounds(log: MotionLog, opt: IdentificationOptions):
+    mmn = opt.nominal_mass_kg
+    fmax = opt.thrust_n_per_a * float(np.max(np.abs(log.current_a)))
+    fmax = fmax if fmax > 0 else 1.0
+    ts = log.sample_time_s
+    free = [opt.mass_bounds_kg or (0.1 * mmn, 10.0 * mmn),
+            opt.viscous_bounds_n_s_per_m or (0.0, 10.0 * mmn * opt.gv_rad_s),
+            opt.coulomb_bounds_n or (0.0, fmax),
+            opt.disturbance_bounds_n or (-fmax, fmax)]
+    dmax = (opt.damping_bounds_n_s_per_m or (0.0, 10.0 * mmn * opt.gv_rad_s))
+    kmax = (opt.stiffness_bounds_n_per_m or (0.0, 100.0 * mmn * opt.gv_rad_s ** 2))
+    vmax = float(np.max(np.abs(np.diff(log.position_m)))) / ts
+    xmax = float(np.max(np.abs(log.position_m)))
+    off = fmax + max(abs(dmax[0]), abs(dmax[1])) * vmax + max(abs(kmax[0]), abs(kmax[1])) * xmax
+    contact = [dmax, kmax, opt.offset_bounds_n or (-off, off)]
+    return np.array(free, dtype=np.float64), np.array(contact, dtype=np.float64)
+
+
+def _phase_lines(log: MotionLog, idx: np.ndarray) -> str:
+    if idx.size == 0:
+        return "no rows"
+    return f"lines {int(log.line_numbers[idx[0]])}-{int(log.line_numbers[idx[-1]])}"
+
+
+def _check_excitation(log, phase, idx, phi, names, const_col):
+    """DataError when a phase's regressors carry no information."""
+    where = f"{log.source}: phase {phase} ({_phase_lines(log, idx)})"
+    xs = log.position_m[idx]
+    if float(np.ptp(xs)) == 0.0:
+        raise DataError(f"{where}: column x is constant: no excitation, nothing to identify")
+    c = phi.copy()
+    mean = c.mean(axis=0)
+    for j in range(c.shape[1]):
+        if j == const_col:
+            continue
+        c[:, j] -= mean[j]
+        s = math.sqrt(float(np.mean(c[:, j] ** 2)))
+        if s == 0.0:
+            raise DataError(f"{where}: regressor of {names[j]} is constant: no excitation "
+                            f"(column x)")
+        c[:, j] /= s
+    info = c.T @ c / c.shape[0]
+    w, v = np.linalg.eigh(info)
+    cond = float(w[-1] / w[0]) if w[0] > 0 else math.inf
+    if not cond <= MAX_CONDITION:
+        vec = np.abs(v[:, 0])
+        involved = [names[j] for j in range(len(names)) if vec[j] > 0.2]
+        raise DataError(f"{where}: no excitation: the regressors of {', '.join(involved)} are "
+                        f"collinear (condition number {cond:.3g} > {MAX_CONDITION:g}); "
+                        "excite the motion (column x)")
+    return cond
+
+
+def _phase_result(phase, spec, log, idx, run, rho, y, mu, lo, hi, opt, t_used, cond, warnings):
+    se, rms = _standard_errors(run, rho, y, mu)
+    final = run.estimates[-1]
+    y_rms = math.sqrt(float(np.mean(y * y)))
+    col_rms = np.sqrt(np.mean(rho * rho, axis=0))
+    with np.errstate(divide="ignore"):
+        scale = np.where(col_rms > 0, y_rms / np.where(col_rms > 0, col_rms, 1.0), 0.0)
+    tol = opt.convergence_rtol * np.maximum(np.abs(final), scale)
+    tconv = convergence_times(t_used, run.estimates, tol)
+    t_end = float(t_used[-1])
+    params = []
+    for i, (name, sym, unit) in enumerate(spec):
+        conv = bool(math.isfinite(tconv[i]) and t_end - tconv[i] >= opt.convergence_hold_s)
+        at_b = bool(final[i] <= lo[i] or final[i] >= hi[i])
+        params.append(ParameterEstimate(
+            name=name, symbol=sym, unit=unit, value=float(final[i]), std_error=float(se[i]),
+            converged=conv, convergence_time_s=float(tconv[i]) if conv else math.nan,
+            tolerance=float(tol[i]), lower_bound=float(lo[i]), upper_bound=float(hi[i]),
+            at_bound=at_b, projection_events=int(run.events[:, i].sum())))
+        if not conv:
+            warnings.append(f"{phase}: {sym} did not converge (band +-{tol[i]:.3g} {unit} "
+                            f"for {opt.convergence_hold_s:g} s)")
+        if at_b:
+            warnings.append(f"{phase}: {sym} = {final[i]:.6g} {unit} is on its bound "
+                            f"[{lo[i]:.6g}, {hi[i]:.6g}]")
+    return PhaseIdentification(phase=phase, parameters=tuple(params), n_samples=int(idx.size),
+                               start_time_s=float(t_used[0]), end_time_s=t_end,
+                               forgetting_factor=mu, residual_rms_n=rms, output_rms_n=y_rms,
+                               condition_number=cond)
+
+
+def identify(log: MotionLog, options: IdentificationOptions | None = None) -> IdentificationResult:
+    """Identify the plant (free motion) and the environment (contact).
+
+    Parameters
+    ----------
+    log : MotionLog
+        From :func:`rfob_cli.logio.read_log` or
+        :func:`rfob_cli.logio.log_from_arrays`.
+    options : IdentificationOptions, optional
+        Defaults: Table I/II values, see :class:`IdentificationOptions`.
+
+    Returns
+    -------
+    IdentificationResult
+
+    Raises
+    ------
+    DataError
+        A phase has fewer than :data:`MIN_PHASE_SAMPLES` usable samples or no
+        excitation (the message names the phase, its lines and the column).
+    ParameterError
+        An initial estimate lies outside its bounds.
+    """
+    opt = IdentificationOptions() if options is None else options
+    n = log.n_samples
+    ts = log.sample_time_s
+    t = log.time_s
+    warnings: list[str] = []
+    raw = _raw_channels(log, opt)
+    m_sigma = _sigma_span(opt, ts, n)
+    lo_f_hi, lo_c_hi = _default_bounds(log, opt)
+    min_len = max(1, int(round(opt.min_phase_s / ts)))
+    nominal = (opt.nominal_mass_kg, 0.0, 0.0, 0.0)
+
+    def rfob(plant):
+        return rfob_estimate(t, log.position_m, log.current_a, thrust_n_per_a=opt.thrust_n_per_a,
+                             mass_kg=plant[0], viscous_friction_n_s_per_m=plant[1],
+                             coulomb_friction_n=plant[2], disturbance_n=plant[3],
+                             g_rfob_rad_s=opt.g_rfob_rad_s, gv_rad_s=opt.gv_rad_s,
+                             coulomb_smoothing_m_per_s=opt.coulomb_smoothing_m_per_s)
+
+    threshold = None
+    if log.contact is not None:
+        contact = log.contact.astype(bool)
+        source = "column"
+    elif log.force_n is not None:
+        contact, threshold = detect_contact(log.force_n, opt.contact_threshold_n, min_len)
+        source = "force"
+    else:
+        contact, threshold = detect_contact(rfob(nominal), opt.contact_threshold_n, min_len)
+        source = "rfob"
+
+    def usable_masks(contact):
+        # a sample is unusable when its difference stencil (+-m) reaches
+        # into the other phase, or within the guard around a change
+        guard = np.zeros(n, dtype=bool)
+        change = np.flatnonzero(np.diff(contact.astype(np.int8))) + 1
+        g = max(m_sigma, int(round(opt.transition_guard_s / ts)))
+        for c in change:
+            guard[max(0, c - g):c + g] = True
+        ok = ~guard
+        ok[0] = ok[-1] = False
+        return ok & ~contact, ok & contact
+
+    def filtered(mask):
+        out = np.empty((n, raw.shape[1]))
+        segs = _segments(mask)
+        for a, b in segs:
+            out[a:b] = lowpass(raw[a:b], opt.filter_cutoff_rad_s, ts, opt.filter_order,
+                               at_rest=True)
+        return out, np.flatnonzero(mask)
+
+    def run_free(mask):
+        idx = np.flatnonzero(mask)
+        if idx.size == 0:
+            return None
+        if idx.size < MIN_PHASE_SAMPLES:
+            raise DataError(f"{log.source}: phase free ({_phase_lines(log, idx)}): too few samples: "
+                            f"{idx.size} usable, at least {MIN_PHASE_SAMPLES} needed")
+        f, idx = filtered(mask)
+        fs = f[idx]
+        phi = fs[:, [1, 2, 3, 5]]
+        yv = fs[:, 0]
+        cond = _check_excitation(log, "free", idx, phi, [s for _, s, _ in FREE_PARAMETERS], 3)
+        lo, hi = lo_f_hi[:, 0], lo_f_hi[:, 1]
+        th0 = np.array(opt.initial_free if opt.initial_free is not None else nominal)
+        if opt.initial_free is None:
+            th0 = np.minimum(np.maximum(th0, lo), hi)
+        elif np.any(th0 < lo) or np.any(th0 > hi):
+            raise ParameterError("initial_free", f"{tuple(th0)} is outside the bounds "
+                                 f"{[tuple(b) for b in lo_f_hi]}")
+        run = recursive_least_squares(phi, yv, forgetting=opt.forgetting_free, lower=lo, upper=hi,
+                                      initial=th0, projection=opt.projection,
+                                      initial_covariance=opt.initial_covariance,
+                                      constant_column=3)
+        return idx, f, phi, yv, run, cond
+
+    free_mask, contact_mask = usable_masks(contact)
+    fr = run_free(free_mask)
+    if source == "rfob" and fr is not None:
+        # second pass: detect again with the RFOB of the identified plant
+        plant1 = tuple(fr[4].estimates[-1])
+        sig2 = rfob(plant1)
+        thr2 = threshold
+        if opt.contact_threshold_n is None:
+            rms_free = math.sqrt(float(np.mean(sig2[free_mask] ** 2)))
+            thr2 = max(0.1 * float(np.percentile(np.abs(sig2), 99.9)), 10.0 * rms_free)
+        contact2, threshold = detect_contact(sig2, thr2, min_len)
+        if not np.array_equal(contact2, contact):
+            contact = contact2
+            free_mask, contact_mask = usable_masks(contact)
+            fr = run_free(free_mask)
+    traces: dict[str, np.ndarray] = {"t_s": t, "contact": contact.astype(np.float64)}
+    used = np.zeros(n)
+    free_res = None
+    if fr is None:
+        plant = nominal
+        warnings.append("no free-motion samples: the RFOB uses the nominal plant "
+                        f"(M = {opt.nominal_mass_kg:g} kg, no friction)")
+    else:
+        idx, _, phi, yv, run, cond = fr
+        free_res = _phase_result("free", FREE_PARAMETERS, log, idx, run, phi, yv,
+                                 opt.forgetting_free, lo_f_hi[:, 0], lo_f_hi[:, 1], opt,
+                                 t[idx], cond, warnings)
+        plant = tuple(float(v) for v in run.estimates[-1])
+        used[idx] = 1.0
+    _trace_into(traces, n, FREE_PARAMETERS, None if fr is None else (fr[0], fr[4].estimates))
+
+    contact_res = None
+    cidx = np.flatnonzero(contact_mask)
+    crun = None
+    if cidx.size:
+        if cidx.size < MIN_PHASE_SAMPLES:
+            raise DataError(f"{log.source}: phase contact ({_phase_lines(log, cidx)}): too few "
+                            f"samples: {cidx.size} usable, at least {MIN_PHASE_SAMPLES} needed")
+        fc, cidx = filtered(contact_mask)
+        fs = fc[cidx]
+        pl = np.asarray(plant)
+        yc = fs[:, 0] - fs[:, [1, 2, 3, 5]] @ pl
+        phic = fs[:, [2, 4, 5]]
+        cond = _check_excitation(log, "contact", cidx, phic,
+                                 [s for _, s, _ in CONTACT_PARAMETERS], 2)
+        lo, hi = lo_c_hi[:, 0], lo_c_hi[:, 1]
+        th0 = np.array(opt.initial_contact if opt.initial_contact is not None else (0.0, 0.0, 0.0))
+        if opt.initial_contact is None:
+            th0 = np.minimum(np.maximum(th0, lo), hi)
+        elif np.any(th0 < lo) or np.any(th0 > hi):
+            raise ParameterError("initial_contact", f"{tuple(th0)} is outside the bounds "
+                                 f"{[tuple(b) for b in lo_c_hi]}")
+        crun = recursive_least_squares(phic, yc, forgetting=opt.forgetting_contact, lower=lo,
+                                       upper=hi, initial=th0, projection=opt.projection,
+                                       initial_covariance=opt.initial_covariance,
+                                       constant_column=2)
+        contact_res = _phase_result("contact", CONTACT_PARAMETERS, log, cidx, crun, phic, yc,
+                                    opt.forgetting_contact, lo, hi, opt, t[cidx], cond, warnings)
+        used[cidx] = 1.0
+    else:
+        warnings.append("no contact samples: the environment is not identified")
+    _trace_into(traces, n, CONTACT_PARAMETERS, None if crun is None else (cidx, crun.estimates))
+    traces["used"] = used
+    fhat = rfob(plant)
+    traces["force_load_hat_n"] = fhat
+    err_rms = err_max = None
+    if log.force_n is not None:
+        traces["force_n"] = log.force_n
+        if contact.any():
+            d = fhat[contact] - log.force_n[contact]
+            err_rms = math.sqrt(float(np.mean(d * d)))
+            err_max = float(np.max(np.abs(d)))
+    design_inputs = _design_inputs(free_res, contact_res, plant, opt, warnings)
+    return IdentificationResult(
+        free=free_res, contact=contact_res, plant_used=tuple(float(v) for v in plant),
+        phase_source=source, contact_threshold_n=threshold,
+        contact_samples=int(contact.sum()), free_samples=int((~contact).sum()),
+        rfob_error_rms_n=err_rms, rfob_error_max_n=err_max, design_inputs=design_inputs,
+        sample_time_s=ts, options=opt, traces=traces, warnings=tuple(warnings))
+
+
+_TRACE_NAMES = {"mass": "mass_kg", "viscous_friction": "viscous_friction_n_s_per_m",
+                "coulomb_friction": "coulomb_friction_n", "disturbance": "disturbance_n",
+                "damping": "damping_n_s_per_m", "stiffness": "stiffness_n_per_m",
+                "offset": "offset_n"}
+
+
+def _trace_into(traces, n, spec, data):
+    """Running estimates held between a phase's samples (nan before)."""
+    for i, (name, _, _) in enumerate(spec):
+        col = np.full(n, math.nan)
+        if data is not None:
+            idx, est = data
+            pos = np.full(n, -1, dtype=np.int64)
+            pos[idx] = np.arange(idx.size)
+            np.maximum.accumulate(pos, out=pos)
+            ok = pos >= 0
+            col[ok] = est[pos[ok], i]
+        traces[_TRACE_NAMES[name]] = col
+
+
+def _design_inputs(free_res, contact_res, plant, opt, warnings):
+    """DesignInputs implied by the estimates (None when no environment)."""
+    if contact_res is None:
+        return None
+    d = contact_res["damping"]
+    k = contact_res["stiffness"]
+
+    mass = plant[0]
+    # significant: statistically (> 3 standard errors) and for the design
+    # (D/M and K/M are compared with g_v and g_v^2 in (16), (27), (35))
+    has_d = d.value > 3.0 * d.std_error and d.value > 1e-3 * abs(mass) * opt.gv_rad_s
+    has_k = k.value > 3.0 * k.std_error and k.value > 1e-6 * abs(mass) * opt.gv_rad_s ** 2
+    if not (has_d or has_k):
+        warnings.append("neither D_env nor K_env is significant: no design")
+        return None
+    env = "stiff-damping" if has_d and has_k else ("damping" if has_d else "stiff")
+    if not mass > 0:
+        warnings.append("identified mass is not positive: no design")
+        return None
+    from rfob_cli.design import make_inputs  # lazy: keep start-up light
+
+    kw = {}
+    if has_d:
+        kw["d_env"] = d.value
+    if has_k:
+        kw["k_env"] = k.value
+    return make_inputs(env, mass=mass, thrust=opt.thrust_n_per_a, gv=opt.gv_rad_s,
+                       alpha=opt.alpha, **kw)

@@ -1,0 +1,589 @@
+"""Identification of plant and environment, Sec. V, eqs. (40)-(47)."""
+
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+from numpy.testing import assert_allclose
+
+from rfob_cli.errors import DataError
+from rfob_cli.identification import (
+    CONTACT_PARAMETERS,
+    FREE_PARAMETERS,
+    IdentificationOptions,
+    _spd_inverse,
+    convergence_times,
+    detect_contact,
+    identify,
+    lowpass,
+    recursive_filter,
+    recursive_least_squares,
+    rfob_estimate,
+)
+from rfob_cli.logio import log_from_arrays, read_log, write_csv_atomic
+from rfob_cli.validation import ParameterError
+
+# --------------------------------------------------------------------------
+# data generators
+
+from helpers import D_ENV, FD, K_ENV, KCLMB, KF, KVSC, TS, VS, X_ENV, M, multisine, synthetic_log  # noqa: E402,F401
+
+
+def truth_vector(fd_contact=-K_ENV * X_ENV):
+    return np.array([M, KVSC, KCLMB, FD, D_ENV, K_ENV, fd_contact])
+
+
+def values(res):
+    return np.array([p.value for ph in (res.free, res.contact) for p in ph.parameters])
+
+
+def std_errors(res):
+    return np.array([p.std_error for ph in (res.free, res.contact) for p in ph.parameters])
+
+
+def assert_inside_bounds(res):
+    for ph, spec in ((res.free, FREE_PARAMETERS), (res.contact, CONTACT_PARAMETERS)):
+        names = {"mass": "mass_kg", "viscous_friction": "viscous_friction_n_s_per_m",
+                 "coulomb_friction": "coulomb_friction_n", "disturbance": "disturbance_n",
+                 "damping": "damping_n_s_per_m", "stiffness": "stiffness_n_per_m",
+                 "offset": "offset_n"}
+        for p, (name, _, _) in zip(ph.parameters, spec):
+            tr = res.traces[names[name]]
+            tr = tr[np.isfinite(tr)]
+            assert tr.size > 0
+            assert np.all(tr >= p.lower_bound) and np.all(tr <= p.upper_bound), name
+
+
+REF_OPT = IdentificationOptions(current_hold="sampled")
+
+
+@pytest.fixture(scope="module")
+def synthetic():
+    t, x, cur, contact, f_load = synthetic_log()
+    return log_from_arrays(t, x, cur, contact=contact, force_n=f_load)
+
+
+def simulated_log(substeps=100):
+    """Free motion then contact from :mod:`rfob_cli.simulation` (Table I plant
+    with k_vsc = 0.3 N s/m, k_clmb = 0.02 N).
+
+    Free motion: force control with no environment (K = D = 0, bilateral),
+    ``F_ref = M a_ref`` of a multisine position (4 mm at 1.3 Hz, 1 mm at 4.1 Hz,
+    0.3 mm at 9.7 Hz) -- the simulation has no position reference, so the DOB
+    loop is driven through the force loop.  Contact: the checked design
+    (alpha g = 342.9, C_f = 2.29) against K = 6500 N/m, D = 2 N s/m with a
+    multisine force reference.  Sampled-data: ZOH current.
+    """
+    from rfob_cli.simulation import (Controller, Environment, Plant, Reference,
+                                     SimulationSettings, simulate)
+
+    plant = Plant(M, KF, viscous_friction_n_s_per_m=0.3, coulomb_friction_n=0.02)
+    t1, t2 = 2.0, 1.0
+    tau = np.arange(int(round(t1 / TS)) + 1) * TS
+    comps = [(4e-3, 1.3), (1e-3, 4.1), (3e-4, 9.7)]
+    a_ref = sum(-A * (2 * np.pi * f) ** 2 * np.cos(2 * np.pi * f * tau) for A, f in comps)
+    free_ctrl = Controller.from_design(plant, alpha=1.0, g_rad_s=300.0, force_gain_per_kg=1.0 / M,
+                                       velocity_cutoff_rad_s=1000.0)
+    r1 = simulate(plant, Environment(0.0, 0.0, contact="bilateral"), free_ctrl,
+                  Reference(kind="profile", profile_time_s=tuple(tau),
+                            profile_force_n=tuple(M * a_ref)),
+                  SimulationSettings(duration_s=t1, sample_time_s=TS, substeps=substeps))
+    tau2 = np.arange(int(round(t2 / TS)) + 1) * TS
+    f_ref = (0.5 + 0.3 * np.sin(2 * np.pi * 3 * tau2) + 0.2 * np.sin(2 * np.pi * 17 * tau2 + 1)
+             + 0.1 * np.sin(2 * np.pi * 41 * tau2 + 2))
+    ctrl = Controller.from_design(plant, alpha=1.0, g_rad_s=342.9, force_gain_per_kg=2.29,
+                                  velocity_cutoff_rad_s=1000.0)
+    r2 = simulate(plant, Environment(K_ENV, D_ENV, contact="bilateral"), ctrl,
+                  Reference(kind="profile", profile_time_s=tuple(tau2),
+                            profile_force_n=tuple(f_ref)),
+                  SimulationSettings(duration_s=t2, sample_time_s=TS, substeps=substeps))
+    assert not r1.diverged and not r2.diverged
+    n1 = r1.time_s.size
+    return dict(
+        t=np.concatenate([r1.time_s, r2.time_s + n1 * TS]),
+        x=np.concatenate([r1.position_m, r2.position_m]),
+        current=np.concatenate([r1.current_a, r2.current_a]),
+        phase=np.concatenate([np.zeros(n1), np.ones(r2.time_s.size)]),
+        force=np.concatenate([r1.force_load_n, r2.force_load_n]),
+    )
+
+
+# --------------------------------------------------------------------------
+# reference implementation of eqs. (43)-(44), sample by sample
+
+
+def rls_sequential(rho, y, mu, gamma0, theta0, lo, hi, mode):
+    """Eq. (43) stepped literally, with the projection variants."""
+    n, p = rho.shape
+    gam = gamma0.copy()
+    th = theta0.copy()
+    out = np.empty((n, p))
+    for t in range(n):
+        r = rho[t]
+        gr = gam @ r
+        k = gr / (mu + r @ gr)
+        cand = th + k * (y[t] - r @ th)
+        gam = (gam - np.outer(k, gr)) / mu
+        if mode == "freeze":
+            new = np.where((cand < lo) | (cand > hi), th, cand)
+        elif mode == "clip":
+            new = np.clip(cand, lo, hi)
+        elif mode == "literal":
+            new = np.where((th <= lo) | (th >= hi), th, cand)
+        elif mode == "conditional":
+            info = np.linalg.inv(gam)
+            frozen = np.zeros(p, bool)
+            new = cand.copy()
+            for _ in range(p):
+                o = ~frozen & ((new < lo) | (new > hi))
+                if not o.any():
+                    break
+                frozen |= o
+                new = cand.copy()
+                new[frozen] = th[frozen]
+                f = ~frozen
+                if f.any():
+                    new[f] = cand[f] - np.linalg.solve(
+                        info[np.ix_(f, f)], info[np.ix_(f, frozen)] @ (th[frozen] - cand[frozen]))
+        else:
+            new = cand
+        th = new
+        out[t] = th
+    return out, gam
+
+
+def random_problem(n=2000, noise=0.01, seed=1):
+    rng = np.random.default_rng(seed)
+    rho = np.column_stack([10 * rng.normal(size=n), 0.05 * rng.normal(size=n),
+                           np.tanh(rng.normal(size=n)), np.ones(n)])
+    theta = np.array([0.025, 0.5, 0.05, 0.1])
+    return rho, rho @ theta + noise * rng.normal(size=n), theta
+
+
+# --------------------------------------------------------------------------
+# building blocks
+
+
+@pytest.mark.parametrize("a", [0.0, 0.5, math.exp(-0.5), math.exp(-0.02), 0.9999, 1.0])
+def test_recursive_filter_equals_direct_recursion(a):
+    rng = np.random.default_rng(0)
+    x = rng.normal(size=(9000, 3)) + 5.0
+    y0 = np.array([1.0, -2.0, 3.0])
+    ref = np.empty_like(x)
+    c = y0.copy()
+    for k in range(x.shape[0]):
+        c = a * c + x[k]
+        ref[k] = c
+    if a == 0.0:
+        ref = x
+    assert_allclose(recursive_filter(x, a, y0), ref, rtol=1e-11, atol=1e-11 * np.abs(ref).max())
+    assert_allclose(recursive_filter(x[:, 1], a, -2.0), ref[:, 1], rtol=1e-11,
+                    atol=1e-11 * np.abs(ref).max())
+
+
+def test_lowpass_passes_constants_and_starts_at_rest():
+    x = np.full(500, 3.0)
+    assert_allclose(lowpass(x, 200.0, TS, 3), x, rtol=1e-14)
+    y = lowpass(x, 200.0, TS, 1, at_rest=True)
+    k = np.arange(500)
+    assert_allclose(y, 3.0 * (1 - np.exp(-200.0 * TS * (k + 1))), rtol=1e-12)
+
+
+def test_spd_inverse_matches_numpy():
+    rng = np.random.default_rng(3)
+    for p in (3, 4):
+        a = rng.normal(size=(200, p, p))
+        r = a @ a.transpose(0, 2, 1) + 0.1 * np.eye(p)
+        d = {(i, j): r[:, i, j].copy() for i in range(p) for j in range(i + 1)}
+        inv = _spd_inverse(d)
+        ref = np.linalg.inv(r)
+        for (i, j), v in inv.items():
+            assert_allclose(v, ref[:, i, j], rtol=1e-9, atol=1e-9 * np.abs(ref).max())
+
+
+@pytest.mark.parametrize("mode", ["none", "conditional", "freeze", "clip", "literal"])
+def test_fast_rls_equals_sequential_eq43(mode):
+    # bounds active: k_clmb's truth 0.05 lies below its lower bound 0.06
+    rho, y, _ = random_problem()
+    lo = np.array([0.0025, 0.0, 0.06, -1.0])
+    hi = np.array([0.25, 2.5, 1.0, 1.0])
+    th0 = np.array([0.025, 0.01, 0.07, 0.0])
+    run = recursive_least_squares(rho, y, forgetting=0.999, lower=lo, upper=hi, initial=th0,
+                                  projection=mode, constant_column=3)
+    ref, gam = rls_sequential(rho, y, 0.999, run.initial_covariance, th0, lo, hi, mode)
+    scale = np.abs(ref).max(axis=0)
+    assert_allclose(run.estimates, ref, rtol=0, atol=1e-7 * scale.max())
+    assert np.all(np.abs(run.estimates - ref) <= 1e-7 * scale)
+    # (the covariance form of eq. (43) itself loses symmetry at ~1e-8)
+    assert_allclose(run.covariance, gam, rtol=1e-6, atol=1e-7 * np.abs(gam).max())
+    if mode != "none":
+        assert run.events[:, 2].sum() > 100
+
+
+def test_rls_without_projection_is_forgetting_weighted_least_squares():
+    rho, y, _ = random_problem(n=1500)
+    mu = 0.998
+    run = recursive_least_squares(rho, y, forgetting=mu, lower=-np.inf * np.ones(4),
+                                  upper=np.inf * np.ones(4), initial=np.zeros(4),
+                                  projection="none", constant_column=3)
+    r0 = np.linalg.inv(run.initial_covariance)
+    for t in (3, 50, 700, 1499):
+        w = mu ** (t - np.arange(t + 1))
+        R = mu ** (t + 1) * r0 + (rho[: t + 1] * w[:, None]).T @ rho[: t + 1]
+        b = (rho[: t + 1] * (w * y[: t + 1])[:, None]).sum(axis=0)
+        assert_allclose(run.estimates[t], np.linalg.solve(R, b), rtol=1e-7,
+                        atol=1e-9 * np.abs(run.estimates[t]).max())
+
+
+def test_literal_reading_of_eq44_freezes_for_ever():
+    # eq. (44) read on the *current* estimate: an update may overshoot the
+    # bound, after which the component never moves again
+    rho, y, _ = random_problem()
+    lo = np.array([0.0025, 0.0, 0.06, -1.0])
+    hi = np.array([0.25, 2.5, 1.0, 1.0])
+    run = recursive_least_squares(rho, y, forgetting=0.999, lower=lo, upper=hi,
+                                  initial=np.array([0.025, 0.01, 0.07, 0.0]),
+                                  projection="literal", constant_column=3)
+    kc = run.estimates[:, 2]
+    first = int(np.argmax(kc <= lo[2]))
+    assert kc[first] < lo[2]                      # left the box
+    assert np.all(kc[first:] == kc[first])        # and is stuck there
+    # an estimate that starts on its bound is never updated
+    run0 = recursive_least_squares(rho, y, forgetting=0.999, lower=np.array([0.0025, 0.0, 0.0, -1]),
+                                   upper=hi, initial=np.array([0.025, 0.0, 0.07, 0.0]),
+                                   projection="literal", constant_column=3)
+    assert np.all(run0.estimates[:, 1] == 0.0)
+    # the sound readings keep every estimate inside the box and follow the data
+    for mode in ("conditional", "freeze", "clip"):
+        r = recursive_least_squares(rho, y, forgetting=0.999, lower=lo, upper=hi,
+                                    initial=np.array([0.025, 0.01, 0.07, 0.0]),
+                                    projection=mode, constant_column=3)
+        assert np.all(r.estimates >= lo) and np.all(r.estimates <= hi)
+        assert_allclose(r.estimates[-1, [0, 1]], [0.025, 0.5], rtol=0.05)
+
+
+def test_clip_moves_onto_the_bound_freezes_keep_the_last_admissible_value():
+    rho, y, _ = random_problem()
+    lo = np.array([0.0025, 0.0, 0.06, -1.0])
+    hi = np.array([0.25, 2.5, 1.0, 1.0])
+    kw = dict(forgetting=0.999, lower=lo, upper=hi, initial=np.array([0.025, 0.01, 0.07, 0.0]),
+              constant_column=3)
+    clip = recursive_least_squares(rho, y, projection="clip", **kw)
+    paper = recursive_least_squares(rho, y, projection="conditional", **kw)
+    ev = clip.events[:, 2]
+    assert np.all(clip.estimates[ev, 2] == lo[2])
+    evp = paper.events[:, 2]
+    assert np.all(paper.estimates[evp, 2] > lo[2])
+    prev = np.concatenate([[0.07], paper.estimates[:-1, 2]])
+    assert np.all(paper.estimates[evp, 2] == prev[evp])
+
+
+def test_convergence_times():
+    t = np.arange(1000) * 1e-3
+    est = np.column_stack([1.0 + np.exp(-t / 0.1), np.full(1000, 2.0)])
+    tc = convergence_times(t, est, np.array([0.01, 0.01]))
+    # |e^(-t/0.1) - e^(-0.999/0.1)| <= 0.01  from  t = 0.1 ln(1/(0.01 + e^-9.99))
+    expected = 0.1 * math.log(1.0 / (0.01 + math.exp(-9.99)))
+    assert abs(tc[0] - expected) <= 1e-3
+    assert tc[1] == 0.0
+
+
+def test_rfob_estimate_of_a_free_motion_with_the_true_plant_is_small(synthetic):
+    # the RFOB of Fig. 3 with the true plant reads only its own dynamic error
+    log = synthetic
+    fhat = rfob_estimate(log.time_s, log.position_m, log.current_a, thrust_n_per_a=KF,
+                         mass_kg=M, viscous_friction_n_s_per_m=KVSC, coulomb_friction_n=KCLMB,
+                         disturbance_n=FD, g_rfob_rad_s=500.0, gv_rad_s=1000.0)
+    free = ~log.contact
+    free[:200] = False
+    assert np.sqrt(np.mean(fhat[free] ** 2)) < 0.02    # N, vs 0.1-0.2 N of motor force
+    contact = log.contact.copy()
+    contact[np.argmax(contact):np.argmax(contact) + 200] = False
+    err = fhat[contact] - log.force_n[contact]
+    # static part exact; the dynamic error is the lag of g_RFOB = 500 rad/s
+    # at the 83 Hz (521 rad/s) component of the contact force
+    assert abs(err.mean()) < 1e-3 * np.abs(log.force_n[contact]).mean()
+    assert np.sqrt(np.mean(err ** 2)) < 0.1 * np.sqrt(np.mean(log.force_n[contact] ** 2))
+
+
+# --------------------------------------------------------------------------
+# accuracy
+
+
+def test_noise_free_closed_form_log_within_one_percent(synthetic):
+    res = identify(synthetic, REF_OPT)
+    assert_allclose(values(res), truth_vector(), rtol=0.01)
+    # M, k_vsc, k_clmb, D_env, K_env: the 1 % of the issue, and much better
+    assert_allclose(values(res)[[0, 1, 2, 4, 5]], truth_vector()[[0, 1, 2, 4, 5]], rtol=0.01)
+    assert_allclose(values(res), truth_vector(), rtol=1e-4)
+    assert_inside_bounds(res)
+    assert res.converged
+    for ph in (res.free, res.contact):
+        for p in ph.parameters:
+            assert p.convergence_time_s - ph.start_time_s < 0.3, p
+
+
+@pytest.mark.parametrize("projection", ["conditional", "freeze", "clip", "none"])
+def test_noise_free_every_projection_within_one_percent(synthetic, projection):
+    res = identify(synthetic, replace(REF_OPT, projection=projection))
+    assert_allclose(values(res)[[0, 1, 2, 4, 5]], truth_vector()[[0, 1, 2, 4, 5]], rtol=0.01)
+    if projection != "none":
+        assert_inside_bounds(res)
+
+
+def test_projection_keeps_estimates_inside_narrow_bounds(synthetic):
+    # bounds that exclude the truth: every estimate stays in its box, the
+    # excluded ones end on (or next to) the bound
+    opt = replace(REF_OPT, coulomb_bounds_n=(0.06, 1.0), stiffness_bounds_n_per_m=(0.0, 6000.0))
+    for proj in ("conditional", "freeze", "clip"):
+        res = identify(synthetic, replace(opt, projection=proj))
+        assert_inside_bounds(res)
+        if proj == "clip":   # clip ends on the bound, the freezes where they were stopped
+            assert res.free["k_clmb"].value == 0.06 and res.free["k_clmb"].at_bound
+
+
+@pytest.fixture(scope="module")
+def simulated():
+    return simulated_log()
+
+
+def test_simulated_log_through_csv_within_one_percent(simulated, tmp_path):
+    # the tool's own formats fit together: simulation -> CSV -> read_log -> identify
+    path = tmp_path / "sim_log.csv"
+    write_csv_atomic(path, {"t": simulated["t"], "x": simulated["x"],
+                            "current": simulated["current"], "phase": simulated["phase"],
+                            "force": simulated["force"]}, fmt="%.17g")
+    log = read_log(path)
+    res = identify(log)          # defaults: ZOH current, conditional projection
+    v = values(res)
+    assert_allclose(v[[0, 1, 2, 4, 5]], [M, 0.3, 0.02, D_ENV, K_ENV], rtol=0.01)
+    assert abs(v[3]) < 1e-4 and abs(v[6]) < 1e-3          # no disturbance, x_env = 0
+    assert_inside_bounds(res)
+    assert res.converged
+    assert res.rfob_error_rms_n < 0.1 * np.sqrt(np.mean(log.force_n[log.contact] ** 2))
+    assert res.design_inputs is not None and res.design_inputs.env.value == "stiff-damping"
+    from rfob_cli.design import design
+    assert design(res.design_inputs).feasible
+
+
+def test_zoh_pairing_matters_on_a_sampled_data_log(simulated):
+    log = log_from_arrays(simulated["t"], simulated["x"], simulated["current"],
+                          contact=simulated["phase"] > 0)
+    zoh = values(identify(log))
+    sampled = values(identify(log, IdentificationOptions(current_hold="sampled")))
+    err_zoh = abs(zoh[1] - 0.3) / 0.3
+    err_sampled = abs(sampled[1] - 0.3) / 0.3
+    assert err_zoh < 0.002 < err_sampled        # half-sample lag of I_k -> viscous error
+
+
+def test_freeze_variant_leaves_a_bias_conditional_does_not(simulated):
+    log = log_from_arrays(simulated["t"], simulated["x"], simulated["current"],
+                          contact=simulated["phase"] > 0)
+    # (the size of the bias depends on how wild the first updates are: with
+    # the default initial_covariance this log happens to be unaffected)
+    cond = identify(log, IdentificationOptions(projection="conditional", initial_covariance=100.0))
+    freeze = identify(log, IdentificationOptions(projection="freeze", initial_covariance=100.0))
+    clip = identify(log, IdentificationOptions(projection="clip", initial_covariance=100.0))
+    assert abs(cond.contact["D_env"].value / D_ENV - 1) < 0.005
+    assert abs(freeze.contact["D_env"].value / D_ENV - 1) > 0.1
+    assert abs(clip.contact["D_env"].value / D_ENV - 1) > 0.1
+
+
+# documented bound (rfob_cli.identification, "Accuracy"): on the reference
+# log with position noise N and quantisation Q, every estimate within
+# REL of the truth and within 4 of its reported standard errors
+NOISE_CASES = [
+    # (noise m rms, quantisation m, relative bound, seeds)
+    (1e-7, 1e-7, 0.005, range(10)),
+    (1e-6, 1e-6, 0.05, range(4)),
+]
+
+
+@pytest.mark.parametrize("noise, quant, rel, seeds", NOISE_CASES)
+def test_noise_and_quantisation_error_bound_over_seeds(noise, quant, rel, seeds):
+    t, x, cur, contact, _ = synthetic_log()
+    truth = truth_vector()
+    worst = np.zeros(7)
+    worst_se = np.zeros(7)
+    for seed in seeds:
+        rng = np.random.default_rng(seed)
+        xm = quant * np.round((x + noise * rng.standard_normal(x.size)) / quant)
+        res = identify(log_from_arrays(t, xm, cur, contact=contact), REF_OPT)
+        err = np.abs(values(res) - truth)
+        worst = np.maximum(worst, err / np.abs(truth))
+        worst_se = np.maximum(worst_se, err / std_errors(res))
+        assert_inside_bounds(res)
+    assert np.all(worst <= rel), worst
+    assert np.all(worst_se <= 4.0), worst_se
+
+
+# --------------------------------------------------------------------------
+# phases, units, design, traces
+
+
+def test_contact_detected_from_force_column(synthetic):
+    log = log_from_arrays(synthetic.time_s, synthetic.position_m, synthetic.current_a,
+                          force_n=synthetic.force_n)
+    res = identify(log, REF_OPT)
+    assert res.phase_source == "force"
+    assert np.array_equal(res.traces["contact"] > 0, synthetic.contact)
+    assert_allclose(values(res)[[0, 1, 2, 4, 5]], truth_vector()[[0, 1, 2, 4, 5]], rtol=0.01)
+
+
+def test_contact_detected_from_rfob_estimate(synthetic):
+    log = log_from_arrays(synthetic.time_s, synthetic.position_m, synthetic.current_a)
+    res = identify(log, REF_OPT)
+    assert res.phase_source == "rfob"
+    detected = res.traces["contact"] > 0
+    mismatch = np.flatnonzero(detected != synthetic.contact)
+    assert mismatch.size <= 50        # a few ms around the switch
+    assert_allclose(values(res)[[0, 1, 2, 4, 5]], truth_vector()[[0, 1, 2, 4, 5]], rtol=0.01)
+
+
+def test_detect_contact_merges_short_runs():
+    sig = np.zeros(1000)
+    sig[500:] = 1.0
+    sig[100:103] = 1.0                  # a 3-sample blip
+    c, thr = detect_contact(sig, None, 10)
+    assert thr == pytest.approx(0.1)
+    assert not c[:500].any() and c[500:].all()
+
+
+def test_estimates_are_in_units_of_the_nominal_thrust():
+    # K_F = 0.6 but the controller assumes K_Fn = 0.5: every estimate is
+    # (K_Fn / K_F) times the physical value (eq. (40))
+    t, x, cur, contact, _ = synthetic_log(kf=0.6)
+    res = identify(log_from_arrays(t, x, cur, contact=contact), REF_OPT)
+    assert_allclose(values(res)[[0, 1, 2, 4, 5]], (0.5 / 0.6) * truth_vector()[[0, 1, 2, 4, 5]],
+                    rtol=0.01)
+    assert res.design_inputs.mass == pytest.approx(res.free["M_m"].value)
+    assert res.design_inputs.thrust == 0.5
+
+
+def test_design_inputs_follow_the_significant_terms():
+    t, x, cur, contact, _ = synthetic_log(d=0.0)
+    res = identify(log_from_arrays(t, x, cur, contact=contact), REF_OPT)
+    assert res.design_inputs.env.value == "stiff"
+    assert res.design_inputs.d_env is None
+    assert res.design_inputs.k_env == pytest.approx(K_ENV, rel=1e-3)
+    t, x, cur, contact, _ = synthetic_log(k=0.0, d=20.0)
+    res = identify(log_from_arrays(t, x, cur, contact=contact), REF_OPT)
+    assert res.design_inputs.env.value == "damping"
+    assert res.design_inputs.d_env == pytest.approx(20.0, rel=0.01)
+
+
+def test_traces_for_export(synthetic, tmp_path):
+    res = identify(synthetic, REF_OPT)
+    n = synthetic.n_samples
+    for name, col in res.traces.items():
+        assert col.shape == (n,), name
+    assert np.isnan(res.traces["damping_n_s_per_m"][: np.argmax(synthetic.contact)]).all()
+    assert res.traces["mass_kg"][-1] == res.free["M_m"].value   # held through contact
+    path = tmp_path / "traces.csv"
+    write_csv_atomic(path, res.traces)
+    back = np.genfromtxt(path, delimiter=",", names=True)
+    assert_allclose(back["stiffness_n_per_m"][-1], res.contact["K_env"].value, rtol=1e-9)
+
+
+def test_contact_first_and_missing_phases(synthetic):
+    t, x, cur, contact, _ = synthetic_log(contact_first=True)
+    res = identify(log_from_arrays(t, x, cur, contact=contact), REF_OPT)
+    assert_allclose(values(res)[[0, 1, 2, 4, 5]], truth_vector()[[0, 1, 2, 4, 5]], rtol=0.01)
+    free_only = log_from_arrays(t[contact == 0], x[contact == 0], cur[contact == 0],
+                                contact=np.zeros((contact == 0).sum(), bool))
+    res = identify(free_only, REF_OPT)
+    assert res.contact is None and res.design_inputs is None
+    assert any("no contact samples" in w for w in res.warnings)
+
+
+def test_alternating_phases_as_in_sec_vi_b():
+    # contact 0-1 s, free motion 1-3 s, contact 3-4 s (Fig. 10: force,
+    # position, force control); each RLS continues across its segments
+    t = np.arange(40000) * TS
+    x1, v1, a1 = multisine(t, [(5e-3, 1.0, 0.3), (1e-3, 3.7, 1.1), (3e-4, 7.3, 2.0)])
+    x2, v2, a2 = multisine(t, [(1e-4, 11.0, 0.1), (5e-5, 37.0, 0.7), (2e-5, 83.0, 1.3)])
+    c = (t < 1.0) | (t >= 3.0)
+    x = np.where(c, X_ENV + 3e-4 + x2, x1)
+    v = np.where(c, v2, v1)
+    a = np.where(c, a2, a1)
+    f_load = np.where(c, D_ENV * v + K_ENV * (x - X_ENV), 0.0)
+    cur = (M * a + KVSC * v + KCLMB * np.tanh(v / VS) + FD + f_load) / KF
+    for kw in (dict(contact=c), dict(force_n=f_load)):
+        res = identify(log_from_arrays(t, x, cur, **kw), REF_OPT)
+        assert_allclose(values(res), truth_vector(), rtol=1e-3)
+        assert res.converged
+        assert res.contact.start_time_s < 0.01 and res.contact.end_time_s > 3.99
+
+
+def test_short_phase_is_not_converged():
+    t, x, cur, contact, _ = synthetic_log(t_free=2.0, t_contact=0.05)
+    res = identify(log_from_arrays(t, x, cur, contact=contact), REF_OPT)
+    assert not res.contact["K_env"].converged
+    assert math.isnan(res.contact["K_env"].convergence_time_s)
+    assert any("did not converge" in w for w in res.warnings)
+
+
+# --------------------------------------------------------------------------
+# errors
+
+
+def test_phase_without_excitation_is_a_data_error():
+    t = np.arange(3000) * TS
+    x = np.full(3000, 0.01)
+    cur = np.full(3000, 0.2)
+    log = log_from_arrays(t, x, cur, contact=np.zeros(3000, bool))
+    with pytest.raises(DataError, match=r"phase free \(lines 2-2999\)"):
+        identify(log)
+    with pytest.raises(DataError, match=r"column x is constant: no excitation"):
+        identify(log)
+
+
+def test_collinear_regressors_are_a_data_error():
+    # constant velocity: x'' = 0 and sigma constant -> nothing to separate
+    t = np.arange(3000) * TS
+    x = 0.01 * t
+    log = log_from_arrays(t, x, np.full(3000, 0.2), contact=np.zeros(3000, bool))
+    with pytest.raises(DataError, match=r"phase free .*no excitation: the regressors of .*k_vsc, k_clmb.* are collinear"):
+        identify(log)
+
+
+def test_too_few_samples_in_a_phase_is_a_data_error(synthetic):
+    contact = synthetic.contact.copy()
+    contact[:] = False
+    contact[5000:5060] = True
+    log = log_from_arrays(synthetic.time_s, synthetic.position_m, synthetic.current_a,
+                          contact=contact)
+    with pytest.raises(DataError, match=r"phase contact \(lines? \d+-\d+\): too few samples"):
+        identify(log, replace(REF_OPT, transition_guard_s=0.0))
+
+
+@pytest.mark.parametrize("kw, match", [
+    (dict(forgetting_free=1.5), r"forgetting_free: must be in \(0, 1\]"),
+    (dict(forgetting_contact=0.0), r"forgetting_contact"),
+    (dict(projection="box"), r"projection: must be one of conditional, freeze, clip, none, literal"),
+    (dict(mass_bounds_kg=(1.0, 0.5)), r"mass_bounds: must satisfy lower < upper"),
+    (dict(thrust_n_per_a=-1.0), r"thrust: must be a finite number > 0 N/A"),
+    (dict(filter_order=0), r"filter_order"),
+    (dict(current_hold="foh"), r"current_hold"),
+    (dict(initial_free=(1.0, 2.0)), r"initial_free: expected 4 finite numbers"),
+])
+def test_bad_options_are_parameter_errors(kw, match):
+    with pytest.raises(ParameterError, match=match):
+        IdentificationOptions(**kw)
+
+
+def test_initial_estimate_outside_bounds_is_a_parameter_error(synthetic):
+    with pytest.raises(ParameterError, match=r"initial_free"):
+        identify(synthetic, replace(REF_OPT, initial_free=(1.0, 0.0, 0.0, 0.0)))
+
+
+def test_import_does_not_pull_scipy_or_the_design():
+    import subprocess
+    import sys
+
+    code = ("import sys, rfob_cli.identification, rfob_cli.logio; "
+            "print(any(m == 'scipy' or m.startswith('scipy.') for m in sys.modules), "
+            "'rfob_cli.design' in sys.modules)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.split() == ["False", "False"]
