@@ -16,16 +16,26 @@
  *      (triangle-hold / ramp-invariant equivalent of g_v s/(s + g_v):
  *       exact when y is piecewise linear between samples)
  *   3. observer outputs  F_dis_hat  = qD - gD Mmn vh                  (Fig. 1)
- *                        F_load_hat = qR - gR Mhat vh - F_frc_hat(vh) (Fig. 3)
+ *                        F_load_hat = qR - gR Mhat vh - F_frc_hat(vh) - F_d_hat
+ *                                                                      (Fig. 3)
+ *                        (F_d_hat: the RFOB's constant-disturbance estimate
+ *                        of eq. (42), e.g. gravity; version 3)
  *   4. mode              approach (position PD) until the first sample with
  *                        x >= x_env, then force control for good:
  *                        a_des = C_f (F_ref - F_load_hat)              (Fig. 4)
+ *                        approach: a_des = KP (x_t - y) - KV vh with
+ *                        x_t = xref[k] when a position-reference array is
+ *                        given (version 3), else the constant x_target
  *   5. current           I = (Mmn a_des + F_dis_hat) / KFn, |I| <= Imax
  *   6. observer states   exact ZOH of g/(s+g):
  *                        q <- e q + (1 - e) u, e = exp(-g Ts)
  *   7. plant             N sub-steps of semi-implicit (symplectic) Euler,
  *                        current held (ZOH):
- *                        M a = KF I - F_load(x, v) - kv v - kc tanh(v / vs)
+ *                        M a = (KF I + F_ext) - F_load(x, v) - kv v
+ *                              - kc tanh(v / vs)
+ *                        (F_ext: constant external force along +x, e.g.
+ *                        gravity M g on a vertical axis whose +x points
+ *                        down, towards the environment; version 3)
  *                        v <- v + h a ; x <- x + h v ;  h = Ts / N
  *   8. divergence check  (|.| <= bound is false for NaN too)
  *
@@ -47,7 +57,7 @@
 #pragma GCC optimize("fp-contract=off")
 #endif
 
-#define RFOB_KERNEL_VERSION 2
+#define RFOB_KERNEL_VERSION 3
 
 /* parameter vector layout (must match simkernel.py) */
 enum {
@@ -60,6 +70,7 @@ enum {
     P_IMAX, P_KP, P_KVPOS, P_XTARGET, P_QUANT,
     P_SUBSTEPS, P_IMPACT_SAMPLES,
     P_XBOUND, P_VBOUND, P_IBOUND, P_FBOUND,
+    P_FEXT, P_FDHAT,
     P_COUNT
 };
 
@@ -108,10 +119,11 @@ typedef struct {
     double M, KF, kvf, kcf, ivs, K, D, xenv;
     double Mmn, KFn, Mh, KFh, gD, gR, eD, eR;
     double ev, Ts, invTs, Cf, kvh, kch, ivsh, Imax, KP, KVp, xt, q;
+    double Fext, Fdh;
     double XB, VB, IB, FB, h, hM, gDM, gRM, cD, cR, cv;
     long N, W;
     int uni, ideal, fric, fric_hat;
-    const double *ref, *noise;
+    const double *ref, *noise, *xref;
     double *o[O_COUNT];
     /* state */
     double x, v, yp, vh, qD, qR;
@@ -129,7 +141,8 @@ typedef struct {
 } run_t;
 
 static void run_init(run_t *r, const double *p, const double *state,
-                     const double *ref, const double *noise, double **outs)
+                     const double *ref, const double *noise,
+                     const double *xref, double **outs)
 {
     int i;
     r->M = p[P_M]; r->KF = p[P_KF];
@@ -149,13 +162,14 @@ static void run_init(run_t *r, const double *p, const double *state,
     r->W = (long)p[P_IMPACT_SAMPLES];
     r->XB = p[P_XBOUND]; r->VB = p[P_VBOUND]; r->IB = p[P_IBOUND];
     r->FB = p[P_FBOUND];
+    r->Fext = p[P_FEXT]; r->Fdh = p[P_FDHAT];
     r->h = r->Ts / (double)r->N;
     r->hM = r->h / r->M;
     r->gDM = r->gD * r->Mmn; r->gRM = r->gR * r->Mh;
     r->cD = 1.0 - r->eD; r->cR = 1.0 - r->eR; r->cv = 1.0 - r->ev;
     r->fric = r->kcf != 0.0;
     r->fric_hat = r->kch != 0.0;
-    r->ref = ref; r->noise = noise;
+    r->ref = ref; r->noise = noise; r->xref = xref;
     for (i = 0; i < O_COUNT; ++i) r->o[i] = outs ? outs[i] : NULL;
     r->x = state[S_X]; r->v = state[S_V]; r->yp = state[S_YPREV];
     r->vh = state[S_VH]; r->qD = state[S_QD]; r->qR = state[S_QR];
@@ -186,7 +200,7 @@ static inline void run_pre(run_t *r, long k)
     double Fdis = r->qD - r->gDM * vh;
     double Ffh = r->kvh * vh;
     if (r->fric_hat) Ffh += r->kch * smooth_sign(vh * r->ivsh);
-    double Fhat = r->qR - r->gRM * vh - Ffh;
+    double Fhat = r->qR - r->gRM * vh - Ffh - r->Fdh;
     /* 4. mode and desired acceleration */
     if (!r->mode && r->x >= r->xenv) {
         r->mode = 1;
@@ -197,7 +211,8 @@ static inline void run_pre(run_t *r, long k)
         fr = r->ref[k - r->kc];
         ades = r->Cf * (fr - Fhat);
     } else {
-        ades = r->KP * (r->xt - y) - r->KVp * vh;
+        double xt = r->xref ? r->xref[k] : r->xt;
+        ades = r->KP * (xt - y) - r->KVp * vh;
     }
     /* 5. current */
     double I = (r->Mmn * ades + Fdis) / r->KFn;
@@ -218,7 +233,7 @@ static inline void run_pre(run_t *r, long k)
     if (r->o[O_I]) r->o[O_I][k] = I;
     if (r->o[O_VHAT]) r->o[O_VHAT][k] = vh;
     r->I = I; r->Fhat = Fhat; r->Fdis = Fdis; r->Fl = Fl;
-    r->u = r->KF * I;
+    r->u = r->KF * I + r->Fext;
     r->in_window = (r->kc >= 0) && (k - r->kc < r->W);
 }
 
@@ -315,16 +330,19 @@ static void run_finish(const run_t *r, double *state, double *info)
  *   state : S_COUNT doubles, initial state in, final state out
  *   ref   : n doubles, force reference indexed from the contact sample
  *   noise : n doubles added to the measured position, or NULL
+ *   xref  : n doubles, position reference of the approach mode (replaces
+ *           the constant x_target), or NULL
  *   outs  : O_COUNT pointers to n-double arrays, each may be NULL
  *   info  : I_COUNT doubles out
  * Returns the number of samples completed (== n unless diverged).
  */
 long rfob_run(const double *p, double *state, long n, const double *ref,
-              const double *noise, double **outs, double *info)
+              const double *noise, const double *xref, double **outs,
+              double *info)
 {
     run_t r;
     RFOB_FTZ_ON;
-    run_init(&r, p, state, ref, noise, outs);
+    run_init(&r, p, state, ref, noise, xref, outs);
     run_span(&r, 0, n);
     run_finish(&r, state, info);
     RFOB_FTZ_OFF;
@@ -335,6 +353,7 @@ long rfob_run(const double *p, double *state, long n, const double *ref,
  * Run m independent runs of n samples sharing one reference.
  *   P     : m x P_COUNT parameters       S    : m x S_COUNT states (in/out)
  *   noise : m x n, or NULL               outs : m x O_COUNT pointers
+ *   xref  : n (shared position reference), or NULL
  *   info  : m x I_COUNT
  * Runs are advanced two at a time in lock-step (their plant sub-steps
  * interleaved: the loop is latency-bound, two independent dependency chains
@@ -343,8 +362,8 @@ long rfob_run(const double *p, double *state, long n, const double *ref,
  * Returns the total number of samples completed.
  */
 long rfob_run_batch(long m, const double *P, double *S, long n,
-                    const double *ref, const double *noise, double **outs,
-                    double *info)
+                    const double *ref, const double *noise,
+                    const double *xref, double **outs, double *info)
 {
     long i, total = 0;
     RFOB_FTZ_ON;
@@ -352,9 +371,10 @@ long rfob_run_batch(long m, const double *P, double *S, long n,
         run_t a, b;
         long k;
         run_init(&a, P + i * P_COUNT, S + i * S_COUNT, ref,
-                 noise ? noise + i * n : NULL, outs + i * O_COUNT);
+                 noise ? noise + i * n : NULL, xref, outs + i * O_COUNT);
         run_init(&b, P + (i + 1) * P_COUNT, S + (i + 1) * S_COUNT, ref,
-                 noise ? noise + (i + 1) * n : NULL, outs + (i + 1) * O_COUNT);
+                 noise ? noise + (i + 1) * n : NULL, xref,
+                 outs + (i + 1) * O_COUNT);
         if (a.N == b.N) {
             for (k = 0; k < n; ++k) {
                 run_pre(&a, k);
@@ -376,7 +396,7 @@ long rfob_run_batch(long m, const double *P, double *S, long n,
     if (i < m) {
         run_t a;
         run_init(&a, P + i * P_COUNT, S + i * S_COUNT, ref,
-                 noise ? noise + i * n : NULL, outs + i * O_COUNT);
+                 noise ? noise + i * n : NULL, xref, outs + i * O_COUNT);
         run_span(&a, 0, n);
         run_finish(&a, S + i * S_COUNT, info + i * I_COUNT);
         total += a.ndone;

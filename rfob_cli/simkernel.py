@@ -59,7 +59,13 @@ PARAM_NAMES = (
     "I_max", "K_P", "K_V", "x_target", "quant",
     "substeps", "impact_samples",
     "x_bound", "v_bound", "I_bound", "F_bound",
+    "F_ext", "Fd_hat",
 )
+#: Kernel ABI version this module requires (``RFOB_KERNEL_VERSION``).
+#: Version 3 added ``F_ext`` (constant external force on the plant along
+#: +x), ``Fd_hat`` (constant-disturbance estimate subtracted in the RFOB)
+#: and the optional per-sample position reference ``position_ref``.
+KERNEL_VERSION = 3
 _P = {name: i for i, name in enumerate(PARAM_NAMES)}
 
 #: Layout of the state vector: plant position and velocity, previous measured
@@ -173,7 +179,8 @@ def _load():
             continue
         ver.restype = ctypes.c_int
         ver.argtypes = []
-        if ver() < 2 or lib.rfob_param_count() != len(PARAM_NAMES):
+        if ver() < KERNEL_VERSION or \
+                lib.rfob_param_count() != len(PARAM_NAMES):
             continue
         fn.restype = ctypes.c_long
         fn.argtypes = [
@@ -182,6 +189,7 @@ def _load():
             ctypes.c_long,    # n
             ctypes.c_void_p,  # ref
             ctypes.c_void_p,  # noise
+            ctypes.c_void_p,  # xref (position reference) or NULL
             ctypes.c_void_p,  # outs (double **)
             ctypes.c_void_p,  # info
         ]
@@ -195,6 +203,7 @@ def _load():
                 ctypes.c_long,    # n
                 ctypes.c_void_p,  # ref (n)
                 ctypes.c_void_p,  # noise (m x n) or NULL
+                ctypes.c_void_p,  # xref (n) or NULL
                 ctypes.c_void_p,  # outs (m x O_COUNT double *)
                 ctypes.c_void_p,  # info (m x I_COUNT)
             ]
@@ -218,6 +227,15 @@ def kernel_path() -> Path | None:
 # entry points
 # --------------------------------------------------------------------------
 
+def _position_ref(xref, n):
+    if xref is None:
+        return None
+    xr = np.ascontiguousarray(xref, dtype=np.float64)
+    if xr.shape != (n,):
+        raise ValueError("position_ref must have n entries")
+    return xr
+
+
 def _prepare(params, state, n, ref, noise):
     p = np.ascontiguousarray(params, dtype=np.float64)
     if p.shape != (len(PARAM_NAMES),):
@@ -237,7 +255,7 @@ def _prepare(params, state, n, ref, noise):
 
 
 def run_loop(params, state, n, ref, noise=None, record=OUTPUT_NAMES,
-             backend="auto") -> KernelRun:
+             backend="auto", position_ref=None) -> KernelRun:
     """Run ``n`` controller samples of the loop.
 
     Parameters
@@ -257,6 +275,10 @@ def run_loop(params, state, n, ref, noise=None, record=OUTPUT_NAMES,
         batches).
     backend : {"auto", "c", "python"}
         ``"auto"`` uses the C kernel when present, else Python.
+    position_ref : array_like, shape (n,), optional
+        Position reference ``x_t[k]`` of the approach (position-control)
+        mode, replacing the constant ``x_target`` parameter (kernel
+        version 3); indexed like ``noise`` (sample ``k`` of this call).
 
     Returns
     -------
@@ -268,8 +290,10 @@ def run_loop(params, state, n, ref, noise=None, record=OUTPUT_NAMES,
     if backend == "c" and lib is None:
         raise RuntimeError("C simulation kernel not available")
     if lib is None:
-        return run_loop_python(params, state, n, ref, noise, record)
+        return run_loop_python(params, state, n, ref, noise, record,
+                               position_ref=position_ref)
     p, s, n, r, noise = _prepare(params, state, n, ref, noise)
+    xr = _position_ref(position_ref, n)
     bufs = {}
     ptrs = (ctypes.c_void_p * len(OUTPUT_NAMES))()
     for i, name in enumerate(OUTPUT_NAMES):
@@ -283,6 +307,7 @@ def run_loop(params, state, n, ref, noise=None, record=OUTPUT_NAMES,
     lib.rfob_run(
         p.ctypes.data, s.ctypes.data, n, r.ctypes.data,
         None if noise is None else noise.ctypes.data,
+        None if xr is None else xr.ctypes.data,
         ctypes.addressof(ptrs), info.ctypes.data,
     )
     k = int(info[0])
@@ -291,7 +316,7 @@ def run_loop(params, state, n, ref, noise=None, record=OUTPUT_NAMES,
 
 
 def run_batch(params, states, n, ref, noises=None, record=OUTPUT_NAMES,
-              backend="auto") -> list:
+              backend="auto", position_ref=None) -> list:
     """Run ``m`` independent loops of ``n`` samples sharing one reference.
 
     Parameters
@@ -301,8 +326,8 @@ def run_batch(params, states, n, ref, noises=None, record=OUTPUT_NAMES,
     n : int
     ref : array_like, shape (n,)
     noises : array_like, shape (m, n), optional
-    record, backend
-        As for :func:`run_loop`.
+    record, backend, position_ref
+        As for :func:`run_loop` (``position_ref`` shared by all runs).
 
     Returns
     -------
@@ -329,13 +354,15 @@ def run_batch(params, states, n, ref, noises=None, record=OUTPUT_NAMES,
         noises = np.ascontiguousarray(noises, dtype=np.float64)
         if noises.shape != (m, n):
             raise ValueError(f"noises must have shape ({m}, {n})")
+    xr = _position_ref(position_ref, n)
     lib = _load() if backend != "python" else None
     if backend == "c" and lib is None:
         raise RuntimeError("C simulation kernel not available")
     if lib is None or getattr(lib, "rfob_run_batch", None) is None:
         return [run_loop(P[i], S[i], n, r,
                          None if noises is None else noises[i], record,
-                         backend="python" if lib is None else "c")
+                         backend="python" if lib is None else "c",
+                         position_ref=xr)
                 for i in range(m)]
     n_out = len(OUTPUT_NAMES)
     names = [nm for nm in OUTPUT_NAMES if nm in record]
@@ -352,6 +379,7 @@ def run_batch(params, states, n, ref, noises=None, record=OUTPUT_NAMES,
     info = np.zeros((m, _N_INFO), dtype=np.float64)
     lib.rfob_run_batch(m, P.ctypes.data, S.ctypes.data, n, r.ctypes.data,
                        None if noises is None else noises.ctypes.data,
+                       None if xr is None else xr.ctypes.data,
                        ctypes.addressof(ptrs), info.ctypes.data)
     out = []
     for i in range(m):
@@ -362,13 +390,15 @@ def run_batch(params, states, n, ref, noises=None, record=OUTPUT_NAMES,
 
 
 def run_loop_python(params, state, n, ref, noise=None,
-                    record=OUTPUT_NAMES) -> KernelRun:
+                    record=OUTPUT_NAMES, position_ref=None) -> KernelRun:
     """Pure-Python copy of ``rfob_run`` in ``_simkernel.c`` (same order of
     floating-point operations, so both agree to rounding).
 
     Same parameters and result as :func:`run_loop`.
     """
     p, s, n, r, noise = _prepare(params, state, n, ref, noise)
+    xr = _position_ref(position_ref, n)
+    xrl = None if xr is None else xr.tolist()
     P = [float(v) for v in p]
     M, KF = P[_P["M"]], P[_P["KF"]]
     kvf, kcf, ivs = P[_P["kv_frc"]], P[_P["kc_frc"]], P[_P["inv_vs"]]
@@ -388,6 +418,7 @@ def run_loop_python(params, state, n, ref, noise=None,
     W = int(P[_P["impact_samples"]])
     XB, VB, IB, FB = P[_P["x_bound"]], P[_P["v_bound"]], P[_P["I_bound"]], \
         P[_P["F_bound"]]
+    Fext, Fdh = P[_P["F_ext"]], P[_P["Fd_hat"]]
     h = Ts / float(N)
     hM = h / M
     gDM, gRM = gD * Mmn, gR * Mh
@@ -439,7 +470,7 @@ def run_loop_python(params, state, n, ref, noise=None,
         Ffh = kvh * vh
         if fric_hat:
             Ffh += kch * tanh(vh * ivsh)
-        Fhat = qR - gRM * vh - Ffh
+        Fhat = qR - gRM * vh - Ffh - Fdh
         if not mode and x >= xenv:
             mode = True
             kc = k
@@ -448,7 +479,8 @@ def run_loop_python(params, state, n, ref, noise=None,
             ades = Cf * (fr - Fhat)
         else:
             fr = 0.0
-            ades = KP * (xt - y) - KVp * vh
+            xtk = xt if xrl is None else xrl[k]
+            ades = KP * (xtk - y) - KVp * vh
         I = (Mmn * ades + Fdis) / KFn
         if I > Imax:
             I = Imax
@@ -475,7 +507,7 @@ def run_loop_python(params, state, n, ref, noise=None,
             oI.append(I)
         if oW is not None:
             oW.append(vh)
-        u = KF * I
+        u = KF * I + Fext
         in_window = kc >= 0 and k - kc < W
         for _ in substeps:
             # env_force() inlined (same operations, fewer Python calls)

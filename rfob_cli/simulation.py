@@ -10,7 +10,14 @@ Model and discretisation choices
 --------------------------------
 Plant (eq. (40), friction eq. (41))::
 
-    M x'' = K_F I - F_load - F_frc,   F_frc = k_vsc v + k_clmb tanh(v / v_s)
+    M x'' = K_F I + F_ext - F_load - F_frc,
+    F_frc = k_vsc v + k_clmb tanh(v / v_s)
+
+``F_ext`` (``Plant.external_force_n``, default 0) is a constant external
+force along ``+x``: for a vertical axis whose ``+x`` points *down*, towards
+the environment (Fig. 10), gravity is ``F_ext = +M g``.  The identification
+of eq. (42) then sees ``F_d = -F_ext``; the RFOB may subtract an estimate
+of it, ``Controller.disturbance_hat_n`` (``F_d_hat``, default 0, see below).
 
 ``tanh(v/v_s)`` is the smooth approximation of the Coulomb term of eq. (41);
 ``v_s`` (``Plant.coulomb_smoothing_m_per_s``, default 1e-3 m/s) is the
@@ -59,7 +66,8 @@ a piecewise-constant input (ZOH)::
 DOB (Fig. 1): ``u = K_Fn I + g_D M_mn v_hat``,
 ``F_dis_hat = q_D - g_D M_mn v_hat``.
 RFOB (Fig. 3): ``u = K_F_hat I + g_R M_hat v_hat``,
-``F_load_hat = q_R - g_R M_hat v_hat - F_frc_hat(v_hat)`` with
+``F_load_hat = q_R - g_R M_hat v_hat - F_frc_hat(v_hat) - F_d_hat`` with
+``F_d_hat`` the identified constant disturbance of eq. (42) and
 ``F_frc_hat`` the controller's friction model (same form as the plant's),
 subtracted after the low-pass filter (as specified for this tool; with the
 default ``F_frc_hat = 0`` the placement does not matter), so
@@ -72,7 +80,10 @@ saturated to ``|I| <= I_max``; the observers see the saturated current.
 Approach and contact: with ``initial_gap_m > 0`` the plant starts at rest at
 ``x_env - gap`` under position control (Table II gains ``K_P = 1200``,
 ``K_V = 90``) towards ``x_target = x_env + approach_overtravel_m`` (default
-1 mm past the wall, so that contact is reached with nonzero speed).  The
+1 mm past the wall, so that contact is reached with nonzero speed), or
+towards a per-sample position reference ``x_t[k]`` when one is given
+(``simulate(..., position_reference=...)``: e.g. an excitation motion in
+free space before the approach, :mod:`rfob_cli.adaptive`).  The
 switch to force control happens at the first controller sample with
 ``x >= x_env`` (an ideal contact detector) and is permanent; the force
 reference is then played from its start (``F_ref[k - k_contact]``).  The
@@ -177,6 +188,10 @@ class Plant:
         ``k_clmb`` (>= 0).
     coulomb_smoothing_m_per_s : float
         ``v_s`` of ``k_clmb tanh(v/v_s)`` (> 0).
+    external_force_n : float
+        ``F_ext``: constant external force along ``+x`` (finite; gravity
+        ``+M g`` for a vertical axis whose ``+x`` points down, towards the
+        environment).
     """
 
     mass_kg: float
@@ -184,6 +199,7 @@ class Plant:
     viscous_friction_n_s_per_m: float = 0.0
     coulomb_friction_n: float = 0.0
     coulomb_smoothing_m_per_s: float = 1e-3
+    external_force_n: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -234,6 +250,9 @@ class Controller:
     position_kp_per_s2, position_kv_per_s : float
         Approach position controller ``a_des = K_P (x_t - x) - K_V v``
         (Table II: 1200, 90).
+    disturbance_hat_n : float
+        ``F_d_hat``: constant disturbance of eq. (42) subtracted in the
+        RFOB (finite; e.g. ``-M_hat g`` for gravity, see :class:`Plant`).
     """
 
     nominal_mass_kg: float
@@ -250,6 +269,7 @@ class Controller:
     current_limit_a: float = math.inf
     position_kp_per_s2: float = 1200.0
     position_kv_per_s: float = 90.0
+    disturbance_hat_n: float = 0.0
 
     @classmethod
     def from_design(cls, plant: Plant, *, alpha: float, g_rad_s: float,
@@ -577,6 +597,7 @@ def _validate(plant, env, ctrl, ref, sensor, st):
     kc = _num("plant.coulomb_friction_n", plant.coulomb_friction_n, lo=0)
     vs = _num("plant.coulomb_smoothing_m_per_s",
               plant.coulomb_smoothing_m_per_s, lo=0, lo_open=True)
+    _num("plant.external_force_n", plant.external_force_n)
     k = _num("environment.stiffness_n_per_m", env.stiffness_n_per_m, lo=0)
     d = _num("environment.damping_n_s_per_m", env.damping_n_s_per_m, lo=0)
     _num("environment.position_m", env.position_m)
@@ -595,6 +616,7 @@ def _validate(plant, env, ctrl, ref, sensor, st):
     for name in ("viscous_friction_hat_n_s_per_m", "coulomb_friction_hat_n",
                  "position_kp_per_s2", "position_kv_per_s"):
         _num(f"controller.{name}", getattr(ctrl, name), lo=0)
+    _num("controller.disturbance_hat_n", ctrl.disturbance_hat_n)
 
     dur = _num("settings.duration_s", st.duration_s, lo=0, lo_open=True)
     ts = _num("settings.sample_time_s", st.sample_time_s, lo=0, lo_open=True)
@@ -720,6 +742,8 @@ def kernel_parameters(plant: Plant, env: Environment, ctrl: Controller,
         "x_bound": settings.position_bound_m,
         "v_bound": settings.velocity_bound_m_s,
         "I_bound": settings.current_bound_a, "F_bound": fb,
+        "F_ext": plant.external_force_n,
+        "Fd_hat": ctrl.disturbance_hat_n,
     }
     return np.array([float(vals[nm]) for nm in simkernel.PARAM_NAMES])
 
@@ -762,7 +786,8 @@ def simulate(plant: Plant, environment: Environment, controller: Controller,
              reference: Optional[Reference] = None,
              settings: Optional[SimulationSettings] = None,
              sensor: Optional[Sensor] = None, *,
-             backend: str = "auto") -> SimulationResult:
+             backend: str = "auto",
+             position_reference=None) -> SimulationResult:
     """Simulate the sampled DOB/RFOB force-control loop of Fig. 4.
 
     Parameters
@@ -780,6 +805,10 @@ def simulate(plant: Plant, environment: Environment, controller: Controller,
         Quantisation and noise (default: ideal).
     backend : {"auto", "c", "python"}
         Loop implementation (``auto``: C if compiled, else Python).
+    position_reference : array_like, shape (n_samples,), optional
+        Position reference ``x_t[k]`` (m) of the approach mode, one value
+        per controller sample, replacing the constant target
+        ``x_env + approach_overtravel_m`` (finite values).
 
     Returns
     -------
@@ -800,6 +829,15 @@ def simulate(plant: Plant, environment: Environment, controller: Controller,
     n = settings.n_samples
     params = kernel_parameters(plant, environment, controller, settings,
                                reference.scale(), sensor)
+    xref = None
+    if position_reference is not None:
+        xref = np.asarray(position_reference, dtype=np.float64).reshape(-1)
+        if xref.shape != (n,):
+            _fail("position_reference", f"<{xref.size} values>",
+                  f"one value per sample ({n})")
+        if not np.all(np.isfinite(xref)):
+            _fail("position_reference", "<non-finite entry>",
+                  "finite numbers")
     ref = reference.sample(np.arange(n) * ts)
     noise = None
     if sensor.noise_std_m > 0:
@@ -807,7 +845,7 @@ def simulate(plant: Plant, environment: Environment, controller: Controller,
         noise *= sensor.noise_std_m
     t0 = _time.perf_counter()
     run = simkernel.run_loop(params, initial_state(environment, settings), n,
-                             ref, noise, backend=backend)
+                             ref, noise, backend=backend, position_ref=xref)
     wall = _time.perf_counter() - t0
     return _result_from_run(run, params, plant, environment, controller,
                             reference, sensor, settings, wall)
