@@ -465,6 +465,238 @@ def simulate(
 
 
 # ---------------------------------------------------------------------------
+# analysis: stability, sensitivity, sweep
+
+
+def _floats(option: str, text: str) -> list[float]:
+    """A comma-separated list of numbers (``100,250,500``)."""
+    from rfob_cli.validation import ParameterError
+
+    try:
+        values = [float(part) for part in text.split(",") if part.strip()]
+    except ValueError:
+        raise ParameterError(option, f"expected numbers separated by commas, got {text!r}") from None
+    if not values:
+        raise ParameterError(option, f"expected at least one number, got {text!r}")
+    return values
+
+
+@app.command()
+def stability(
+    env: EnvOpt = None,
+    mass: MassOpt = None,
+    thrust: ThrustOpt = None,
+    gv: GvOpt = None,
+    d_env: DEnvOpt = None,
+    k_env: KEnvOpt = None,
+    alpha: Annotated[Optional[float], typer.Option("--alpha", help="Nominal-inertia ratio alpha. [default: 1]")] = None,
+    beta: Annotated[Optional[float], typer.Option("--beta", help="Identified-inertia ratio beta. [default: alpha]")] = None,
+    g_dob: Annotated[
+        Optional[float], typer.Option("--g-dob", help="DOB cut-off [rad/s]. [default: the `rfob design` loop]")
+    ] = None,
+    g_rfob: Annotated[Optional[float], typer.Option("--g-rfob", help="RFOB cut-off [rad/s]. [default: g_DOB]")] = None,
+    c_f: Annotated[
+        Optional[float], typer.Option("--c-f", help="Force gain [1/kg] for the gain margin. [default: the design's]")
+    ] = None,
+    ideal_velocity: Annotated[
+        bool, typer.Option("--ideal-velocity", help="Leave the velocity filter out: the paper's eqs. (8)-(10).")
+    ] = False,
+    vary: Annotated[
+        Optional[str],
+        typer.Option("--vary", help="Locus against alpha, beta, g-rfob, g-dob, k-env or d-env (at fixed C_f)."),
+    ] = None,
+    vary_range: Annotated[
+        Optional[str], typer.Option("--range", help="LO:HI of the varied parameter (log-spaced). [default: x0.1 to x10]")
+    ] = None,
+    points: Annotated[int, typer.Option("--points", help="Points of the locus.")] = 200,
+    plot: Annotated[Optional[Path], typer.Option("--plot", help="Write the root locus to this PNG.")] = None,
+    as_json: JsonOpt = False,
+) -> None:
+    """Critical force gain, gain margin, RHP zeros and root loci of the loop as given (Sec. III).
+
+    Exit code 0: the loop is stable at the given (or designed) C_f; 1: unstable; 2: bad input.
+    """
+
+    def body() -> int:
+        import numpy as np
+
+        from rfob_cli import stability as stab
+
+        params = _merge(dict(env=env, mass=mass, thrust=thrust, gv=gv, d_env=d_env, k_env=k_env),
+                        None, _DESIGN_KEYS, _DESIGN_KEYS - {"alpha"})
+        a = 1.0 if alpha is None else alpha
+        if g_dob is None:
+            from rfob_cli.design import design as run_design, make_inputs
+
+            designed = run_design(make_inputs(params["env"], **{k: v for k, v in params.items() if k != "env"}, alpha=a))
+            if not designed.feasible:
+                _fail(f"--g-dob: not given and no feasible design to take it from: {designed.reason}", EXIT_FINDING)
+            base = stab.loop_inputs_from_design(designed, ideal_velocity=ideal_velocity)
+            inp = stab.make_loop_inputs(
+                params["env"], **{k: v for k, v in params.items() if k != "env"}, alpha=a, beta=beta,
+                g_dob=base.g_dob, g_rfob=g_rfob, c_f=base.c_f if c_f is None else c_f,
+                ideal_velocity=ideal_velocity,
+            )
+        else:
+            inp = stab.make_loop_inputs(
+                params["env"], **{k: v for k, v in params.items() if k != "env"}, alpha=a, beta=beta,
+                g_dob=g_dob, g_rfob=g_rfob, c_f=c_f, ideal_velocity=ideal_velocity,
+            )
+        report = stab.analyze_stability(inp)
+        locus = None
+        if vary is not None:
+            name = vary.replace("-", "_")
+            center = getattr(inp, name, None)
+            lohi = _parse_range("range", vary_range)
+            if lohi is None:
+                if not center:
+                    _fail(f"--vary {vary}: give --range LO:HI")
+                lohi = (center / 10.0, center * 10.0)
+            locus = stab.parameter_locus(inp, name, np.geomspace(lohi[0], lohi[1], points))
+        if plot is not None:
+            from rfob_cli import plotting
+
+            if locus is not None:
+                plotting.plot_parameter_locus(locus, plot, report=report)
+            else:
+                plotting.plot_root_locus(report, plot)
+        if as_json:
+            from rfob_cli.serialize import dumps, result_document, to_jsonable
+
+            doc = result_document("stability", report)
+            doc["parameter_locus"] = None if locus is None else to_jsonable(locus)
+            sys.stdout.write(dumps(doc) + "\n")
+        else:
+            from rich.console import Console
+
+            from rfob_cli.render import render_stability
+
+            render_stability(Console(emoji=False), report, locus)
+        return EXIT_FINDING if report.stable is False else EXIT_OK
+
+    _run(body)
+
+
+@app.command()
+def sensitivity(
+    alpha: Annotated[float, typer.Option("--alpha", help="Nominal-inertia ratio alpha.")] = 1.0,
+    g_dob: Annotated[
+        str, typer.Option("--g-dob", help="DOB cut-off [rad/s]; a comma-separated list draws several (Fig. 2).")
+    ] = "500",
+    gv: Annotated[float, typer.Option("--gv", help="Velocity-filter cut-off g_v [rad/s].")] = 1000.0,
+    ideal_velocity: Annotated[bool, typer.Option("--ideal-velocity", help="g_v infinite: eq. (1).")] = False,
+    plot: Annotated[Optional[Path], typer.Option("--plot", help="Write the Bode magnitude plot (Fig. 2) to this PNG.")] = None,
+    as_json: JsonOpt = False,
+) -> None:
+    """DOB sensitivity and co-sensitivity, eqs. (2)-(5): peaks, bandwidth, xi, bound (5).
+
+    Exit code 0: (5) holds for every g_DOB given; 1: it does not; 2: bad input.
+    """
+
+    def body() -> int:
+        from rfob_cli.sensitivity import sensitivity_family
+
+        values = [alpha * g for g in _floats("g_dob", g_dob)]
+        results = sensitivity_family(values, alpha=alpha, gv=None if ideal_velocity else gv)
+        if plot is not None:
+            from rfob_cli.plotting import plot_sensitivity
+
+            plot_sensitivity(results, plot)
+        if as_json:
+            from rfob_cli.serialize import SCHEMA_VERSION, dumps, to_jsonable
+            from rfob_cli import __version__
+
+            summaries = [{k: v for k, v in to_jsonable(r).items()
+                          if k not in ("frequencies", "sensitivity_db", "cosensitivity_db")} for r in results]
+            sys.stdout.write(dumps({"kind": "sensitivity", "schema_version": SCHEMA_VERSION,
+                                    "rfob_version": __version__, "results": summaries}) + "\n")
+        else:
+            from rich.console import Console
+
+            from rfob_cli.render import render_sensitivity
+
+            render_sensitivity(Console(emoji=False), results)
+        return EXIT_OK if all(r.bound_5_holds for r in results) else EXIT_FINDING
+
+    _run(body)
+
+
+@app.command()
+def sweep(
+    env: EnvOpt = None,
+    k_env: Annotated[
+        Optional[str], typer.Option("--k-env", help="K_env [N/m]: LO:HI to sweep (log-spaced), or one value held fixed.")
+    ] = None,
+    d_env: Annotated[
+        Optional[str], typer.Option("--d-env", help="D_env [N s/m]: LO:HI to sweep (log-spaced), or one value held fixed.")
+    ] = None,
+    points: Annotated[int, typer.Option("--points", help="Number of environments.")] = 200,
+    mass: MassOpt = None,
+    thrust: ThrustOpt = None,
+    gv: GvOpt = None,
+    alpha: Annotated[float, typer.Option("--alpha", help="alpha splitting alpha*g into g.")] = 1.0,
+    xi: Annotated[Optional[float], typer.Option("--xi", help="Fixed xi (else the design rule at each point).")] = None,
+    eta: Annotated[Optional[float], typer.Option("--eta", help="Fixed eta.")] = None,
+    gamma: Annotated[Optional[float], typer.Option("--gamma", help="Fixed gamma (damping).")] = None,
+    velocity_filter: Annotated[
+        bool, typer.Option("--velocity-filter", help="Also the full-loop poles with g_v (slow for big sweeps).")
+    ] = False,
+    csv: Annotated[Optional[Path], typer.Option("--csv", help="Write one row per environment to this CSV.")] = None,
+    plot: Annotated[Optional[Path], typer.Option("--plot", help="Write design parameters and poles against the environment (Fig. 8).")] = None,
+    as_json: JsonOpt = False,
+) -> None:
+    """The design of `rfob design` over a range of environments (Fig. 8), vectorised.
+
+    Exit code 0: every point feasible; 1: some point infeasible; 2: bad input.
+    """
+
+    def body() -> int:
+        import numpy as np
+
+        from rfob_cli import sweep as sw
+
+        environment = env or DEFAULTS["env"]
+        k_range = _parse_range("k_env", k_env) if k_env and ":" in k_env else None
+        d_range = _parse_range("d_env", d_env) if d_env and ":" in d_env else None
+        if k_range and d_range:
+            _fail("--k-env and --d-env: sweep one of them (LO:HI), hold the other at one value")
+        if d_range is not None or (k_range is None and environment == "damping"):
+            variable, lohi = "d_env", d_range or (1e-3, 1e3)
+        else:
+            variable, lohi = "k_env", k_range or (10.0, 1e6)
+        if isinstance(points, bool) or not 1 <= points <= 10_000_000:
+            _fail(f"--points: must be an integer in [1, 1e7], got {points}")
+        values = sw.env_range(lohi[0], lohi[1], points, parameter=variable)
+        fixed = {}
+        if k_env is not None and k_range is None:
+            fixed["k_env"] = _floats("k_env", k_env)[0]
+        if d_env is not None and d_range is None:
+            fixed["d_env"] = _floats("d_env", d_env)[0]
+        plant = {k: v for k, v in dict(mass=mass, thrust=thrust, gv=gv).items() if v is not None}
+        result = sw.sweep(environment, values, variable=variable, **plant, **fixed, alpha=alpha, xi=xi,
+                          eta=eta, gamma=gamma, velocity_filter=velocity_filter)
+        if csv is not None:
+            sw.write_csv(result, csv)
+        if plot is not None:
+            from rfob_cli.plotting import plot_sweep
+
+            plot_sweep(result, plot)
+        if as_json:
+            from rfob_cli.serialize import dumps, result_document
+
+            sys.stdout.write(dumps(result_document("sweep", result)) + "\n")
+        else:
+            from rich.console import Console
+
+            from rfob_cli.render import render_sweep
+
+            render_sweep(Console(emoji=False), result)
+        return EXIT_OK if bool(np.all(result.feasible)) else EXIT_FINDING
+
+    _run(body)
+
+
+# ---------------------------------------------------------------------------
 # identify
 
 

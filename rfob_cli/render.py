@@ -61,8 +61,13 @@ def _key_values(console: Console, title: str, rows: list[tuple[str, str, str]]) 
     console.print(f"[bold]{title}[/bold]", highlight=False)
     width = max(len(r[0]) for r in rows)
     vwidth = max(len(r[1]) for r in rows)
+    # Numbers line up on the right; long values (pole lists) read better left.
+    align = ">" if vwidth <= 24 else "<"
     for name, value, unit in rows:
-        console.print(f"  {name:<{width}}  {value:>{vwidth}}  [dim]{unit}[/dim]", highlight=False)
+        if align == "<":
+            console.print(f"  {name:<{width}}  {value}  [dim]{unit}[/dim]", highlight=False)
+        else:
+            console.print(f"  {name:<{width}}  {value:>{vwidth}}  [dim]{unit}[/dim]", highlight=False)
 
 
 def _input_rows(inputs: Any) -> list[tuple[str, str, str]]:
@@ -261,3 +266,89 @@ def render_identification(console: Console, result: Any, design: Any = None) -> 
         console.print("[bold green]every estimate converged[/bold green]")
     else:
         console.print("[bold red]not every estimate converged[/bold red]")
+
+
+def _zeros_text(zeros: Any) -> str:
+    return ", ".join(fmt(complex(z)) for z in zeros) if zeros else "none"
+
+
+def render_stability(console: Console, report: Any, locus: Any = None) -> None:
+    """Print the stability analysis of a loop."""
+    i = report.inputs
+    _key_values(console, f"Loop ({report.model})", [
+        ("env", i.env.value, ""),
+        ("alpha, beta", f"{i.alpha:.4g}, {i.beta:.4g}", ""),
+        ("g_DOB, g_RFOB", f"{i.g_dob:.5g}, {i.g_rfob:.5g}", "rad/s"),
+        ("M_m, g_v", f"{i.mass:.5g}, {i.gv:.5g}", "kg, rad/s"),
+        ("K_env, D_env", f"{i.k_env:.5g}, {i.d_env:.5g}", "N/m, N s/m"),
+    ])
+    console.print()
+    crit = "stable for every C_f > 0" if report.critical_c_f is None else f"{report.critical_c_f:.6g}"
+    rows = [("critical C_f", crit, "" if report.critical_c_f is None else "1/kg"),
+            ("open-loop relative degree", str(report.relative_degree), ""),
+            ("RHP zeros", _zeros_text(report.rhp_zeros), "rad/s"),
+            ("RHP zeros from", ", ".join(report.rhp_zero_causes) or "-", "")]
+    if report.critical.crossing_frequency is not None:
+        rows.insert(1, ("imaginary-axis crossing", f"{report.critical.crossing_frequency:.5g}", "rad/s"))
+    if report.c_f is not None:
+        gm = "inf" if report.gain_margin == float("inf") else f"{report.gain_margin:.4g} ({report.gain_margin_db:.3g} dB)"
+        rows += [("C_f", f"{report.c_f:.6g}", "1/kg"), ("gain margin", gm, ""),
+                 ("poles at C_f", ", ".join(fmt(complex(z)) for z in report.poles), "rad/s")]
+    _key_values(console, "Stability", rows)
+    if locus is not None:
+        mr = locus.max_real_part
+        import numpy as np
+
+        stable = np.asarray(mr) < 0
+        console.print(
+            f"locus over {locus.parameter} {fmt(float(locus.values[0]))}..{fmt(float(locus.values[-1]))} {locus.unit}: "
+            f"stable at {int(stable.sum())} of {stable.size} points", highlight=False)
+    if report.stable is None:
+        console.print("no C_f given: only the critical gain is reported")
+    elif report.stable:
+        console.print("[bold green]stable at this C_f[/bold green]")
+    else:
+        console.print("[bold red]unstable at this C_f[/bold red]")
+
+
+def render_sensitivity(console: Console, results: Any) -> None:
+    """Print DOB sensitivity peaks, one row per alpha*g_DOB."""
+    table = Table(title="DOB sensitivity and co-sensitivity (eqs. (2)-(5))", title_justify="left")
+    for col in ("alpha*g_DOB (rad/s)", "xi (4)", "S peak (dB) @ rad/s", "T peak (dB) @ rad/s",
+                "T bandwidth (rad/s)", "(5)"):
+        table.add_column(col, justify="right")
+    for r in results:
+        table.add_row(
+            fmt(r.alpha_g), fmt(r.xi),
+            f"{r.sensitivity_peak_db:.3g} @ {fmt(r.sensitivity_peak_frequency)}",
+            f"{r.cosensitivity_peak_db:.3g} @ {fmt(r.cosensitivity_peak_frequency)}",
+            fmt(r.cosensitivity_bandwidth),
+            "[green]holds[/green]" if r.bound_5_holds else "[red]violated[/red]",
+        )
+    console.print(table)
+
+
+def render_sweep(console: Console, result: Any) -> None:
+    """Print a sweep: a few rows spread over the range and the counts."""
+    import numpy as np
+
+    values = result.values
+    n = values.size
+    table = Table(title=f"Sweep of {result.variable} ({result.env.value} environment, {n} points)",
+                  title_justify="left")
+    for col in (result.variable, "feasible", "alpha*g", "C_f", "xi", "w_n", "p", "eta"):
+        table.add_column(col, justify="right")
+    for j in sorted(set(np.linspace(0, n - 1, min(n, 11)).astype(int).tolist())):
+        table.add_row(fmt(float(values[j])), "yes" if result.feasible[j] else "[red]no[/red]",
+                      *(_cell(getattr(result, f), j) for f in ("alpha_g", "c_f", "xi", "wn", "p", "eta")))
+    console.print(table)
+    nf = int(np.sum(result.feasible))
+    console.print(f"{nf} of {n} points feasible" + ("" if nf == n else " [red](see --json/--csv for which)[/red]"),
+                  highlight=False)
+
+
+def _cell(column: Any, j: int) -> str:
+    if column is None:
+        return "-"
+    value = float(column[j])
+    return "-" if value != value else fmt(value)

@@ -315,3 +315,75 @@ def test_identify_no_excitation_is_bad_input(tmp_path):
 def test_identify_bad_option():
     r = run("identify", "nonexistent.csv")
     assert r.exit_code == 2 and "nonexistent.csv" in r.stderr
+
+
+# ------------------------------------------------------------------ analysis
+
+
+def test_stability_defaults_to_the_design_loop():
+    doc = json.loads(run("stability", "--json").stdout)
+    design = json.loads(run("design", "--json").stdout)
+    assert doc["kind"] == "stability" and doc["c_f"] == pytest.approx(design["c_f"], rel=1e-12)
+    assert doc["inputs"]["g_dob"] == pytest.approx(design["g_dob"], rel=1e-12)
+    assert doc["gain_margin"] == pytest.approx(doc["critical_c_f"] / doc["c_f"], rel=1e-12)
+    assert doc["stable"] is True and doc["model"].startswith("velocity filter")
+
+
+def test_stability_alpha_greater_than_beta_reports_rhp_zero_cause():
+    r = run("stability", "--ideal-velocity", "--alpha", "1", "--beta", "0.5", "--g-dob", "100",
+            "--g-rfob", "1000", "--c-f", "20", "--json")
+    doc = json.loads(r.stdout)
+    assert doc["rhp_zero_causes"] == ["alpha > beta"] and doc["rhp_zeros"]
+    assert doc["critical_c_f"] < 20 and doc["stable"] is False and r.exit_code == 1
+
+
+def test_stability_parameter_locus_and_plot(tmp_path):
+    pytest.importorskip("matplotlib")
+    png = tmp_path / "locus.png"
+    r = run("stability", "--vary", "k-env", "--range", "1e3:1e5", "--points", "30", "--plot", str(png), "--json")
+    assert r.exit_code == 0, r.output
+    doc = json.loads(r.stdout)
+    assert doc["parameter_locus"]["parameter"] == "k_env" and len(doc["parameter_locus"]["values"]) == 30
+    assert png.read_bytes()[:4] == b"\x89PNG"
+
+
+def test_sensitivity_list_and_exit_code(tmp_path):
+    r = run("sensitivity", "--g-dob", "250,500", "--json")
+    assert r.exit_code == 0
+    res = json.loads(r.stdout)["results"]
+    assert [x["alpha_g"] for x in res] == [250.0, 500.0]
+    assert res[1]["xi"] == pytest.approx(2 ** -0.5, rel=1e-12)  # eq. (4) at alpha g = g_v/2
+    r = run("sensitivity", "--g-dob", "1000")
+    assert r.exit_code == 1 and "violated" in r.output
+
+
+def test_sweep_damping_alpha_g_is_gv_over_2_and_csv(tmp_path):
+    out = tmp_path / "sweep.csv"
+    r = run("sweep", "--env", "damping", "--d-env", "1e-2:1e2", "--points", "25", "--csv", str(out), "--json")
+    assert r.exit_code == 0, r.output
+    doc = json.loads(r.stdout)
+    assert all(a == pytest.approx(500.0, rel=1e-12) for a in doc["alpha_g"])  # Fig. 8
+    assert len(out.read_text().splitlines()) == 26
+
+
+def test_sweep_matches_design_at_a_point():
+    doc = json.loads(run("sweep", "--k-env", "6500:6500", "--points", "1", "--json").stdout)
+    design = json.loads(run("design", "--json").stdout)
+    assert doc["alpha_g"][0] == pytest.approx(design["alpha_g"], rel=1e-9)
+    assert doc["c_f"][0] == pytest.approx(design["c_f"], rel=1e-9)
+
+
+@pytest.mark.parametrize("args, pattern", [
+    (["stability", "--g-dob", "-1"], "--g-dob: must be a finite number > 0"),
+    (["stability", "--vary", "mass"], "--vary: must be one of"),
+    (["sensitivity", "--g-dob", "a,b"], "--g-dob: expected numbers separated by commas"),
+    (["sensitivity", "--alpha", "0"], "--alpha"),
+    (["sweep", "--k-env", "10:x"], "--k-env: expected LO:HI"),
+    (["sweep", "--k-env", "1:10", "--d-env", "1:10"], "sweep one of them"),
+    (["sweep", "--points", "0"], "--points"),
+])
+def test_analysis_bad_input(args, pattern):
+    r = run(*args)
+    assert r.exit_code == 2, r.output
+    assert pattern in r.stderr, r.stderr
+    assert r.stderr.count("\n") == 1 and "Traceback" not in r.stderr

@@ -1,0 +1,972 @@
+"""The design of ``rfob design`` over a range of environments, vectorised (Fig. 8).
+
+:func:`sweep` evaluates :func:`rfob_cli.design.design` at every environment
+of a range of ``K_env`` or ``D_env`` (the other inputs fixed) with numpy
+arrays instead of a Python loop, and returns the same numbers: ``alpha g``,
+``C_f``, ``xi``, ``w_n``, ``k``, ``p``, ``eta``, ``gamma``, the poles of eq.
+(28) (eq. (12) for damping), Routh-Hurwitz stability and feasibility.  The
+scalar :func:`~rfob_cli.design.design` stays the reference: a point the fast
+path cannot settle (listed in :attr:`SweepResult.fallback`) is computed by
+it, and tests compare the two on random samples.
+
+Fast paths
+----------
+* damping (IV-A) and stiff (IV-B): closed forms, (14)-(15), (21)-(27).
+* stiff and damping (IV-C), Rule A (``eta`` fixed, ``xi`` the largest
+  admissible, rounded down to 3 significant figures).  On the curve of (A3)
+  put ``z = xi k``; then (A3) reads ``2 eta z^2 - eta delta k^2 z + k^2 - 1 =
+  0``, so ``k^2 = (1 - 2 eta z^2)/(1 - eta delta z)`` and
+
+      xi^2 = h(z) = z^2 (1 - eta delta z) / (1 - 2 eta z^2),
+
+  while (35) is ``delta/(2+eta) < z <= vartheta/(2+eta) = c`` (``mid = (2+eta)
+  w_0 z``).  On this curve (34) holds automatically (``k < 1`` iff ``z >
+  delta/2`` iff ``psi k < 1``), so the admissible ``xi`` form the image of an
+  interval of ``z`` under ``sqrt(h)``: at ``z = c`` the closed form of the
+  brief, ``xi^2 = c^2 (1 - eta delta c)/(1 - 2 eta c^2)``.  ``h' = 0`` reduces
+  to ``2 eta^2 delta z^3 - 3 eta delta z + 2 = 0``, whose minimum over ``z >
+  0`` is ``2 (1 - sqrt(eta delta^2 / 2))`` (at ``z = 1/sqrt(2 eta)``): for
+  ``eta delta^2 < 2``, ``h`` increases on both branches and the top of the
+  admissible set is ``h(c)``; for ``eta delta^2 > 2`` the branch ``z <
+  1/(eta delta)`` has an interior maximum (a double root of (A3)) and the
+  branch ``z > 1/sqrt(2 eta)`` an interior minimum, both found in closed form
+  (trigonometric solution of that cubic).  The result reproduces
+  ``_largest_admissible_xi`` (grid of 481 ``xi``, bisection, 3-s.f. rounding)
+  whenever the top component of the admissible set contains a grid point
+  and the edge is not within 1e-9 of a 3-s.f. value; otherwise the point
+  falls back to the scalar design.  ``k`` is then the root of (A3) nearest 1
+  (trigonometric cubic and a Newton step; same roots as :func:`rfob_cli.cubic.real_roots`).
+* stiff and damping, Rule B at ``xi = 1`` (the paper's branch ``xi+ >= 1``):
+  one cubic of (39) per point.
+
+Everything else (Rule B with a searched ``xi``, Rule A as the second
+attempt) and every point where a root lies within ~1e-11 of an
+admissibility threshold, a cubic is within 1e-9 of a double root, or ``xi``
+is within 1e-9 of a 3-s.f. step, falls back to the scalar design.  On the
+default ranges at Table I (``K_env`` or ``D_env`` in ``[10, 1e6]``, 10^6
+log-spaced points) 4 ``K_env`` points fall back (``K_env ~ 40 N/m``, where
+``psi k -> 1`` makes (36) 0/0) and no ``D_env`` point; the Monte Carlo
+comparison in the tests bounds the rate elsewhere.
+
+Performance: the arrays are processed in chunks of 8192 points so that the
+temporaries stay in cache (about 2x faster than whole-array operations at
+10^6 points); the cubics are solved in closed form (trigonometric /
+Cardano) with one guarded Newton step, about 10x faster than the batched
+companion-matrix eigenvalues of :func:`rfob_cli.cubic.real_roots`.
+
+Poles are returned in closed form, ``-p`` and ``-xi w_n +- j w_n sqrt(1 -
+xi^2)``, the exact roots of eq. (28) by construction of (29)-(31); the scalar
+design computes them with :func:`numpy.roots`, which agrees to ~1e-12 except
+at the double root ``xi = 1`` (e.g. Rule B), where ``numpy.roots`` itself is
+only ~1e-8 accurate.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import math
+import os
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from rfob_cli import design as dsg
+from rfob_cli.constraints import BOUND_RTOL
+from rfob_cli.design import DEFAULT_ETA, DEFAULT_GAMMA, DEFAULT_XI_DAMPING, Env, make_inputs
+from rfob_cli.validation import LIMITS, ParameterError
+
+SWEEP_VARIABLES = ("k_env", "d_env")
+MAX_SWEEP_POINTS = 10_000_000
+
+# status codes
+FEASIBLE = 0
+CONSTRAINT_FAILED = 1
+NO_DESIGN = 2
+INADMISSIBLE_PARAMETER = 3
+STATUS_TEXT = {
+    FEASIBLE: "feasible: every constraint is met",
+    CONSTRAINT_FAILED: "a constraint of the design is not met",
+    NO_DESIGN: "no xi and eta meet (35) at this environment",
+    INADMISSIBLE_PARAMETER: "a given xi, eta or gamma is not admissible at this environment",
+}
+
+# rule codes
+RULE_NONE = 0
+RULE_DAMPING = 1
+RULE_STIFF = 2
+RULE_A = 3
+RULE_B = 4
+RULE_TEXT = {
+    RULE_NONE: "no design",
+    RULE_DAMPING: "Sec. IV-A: w_n from gamma, alpha*g (14), C_f (15)",
+    RULE_STIFF: "Sec. IV-B: k (26), p (24), alpha*g (21), C_f (22)",
+    RULE_A: "Sec. IV-C Rule A: eta fixed, k the root of (A3) nearest 1",
+    RULE_B: "Sec. IV-C Rule B: (35) upper bound met with equality, k from (39), eta from (36)",
+}
+
+_UNITS = {"k_env": "N/m", "d_env": "N s/m"}
+_FIELDS = ("alpha_g", "c_f", "xi", "wn", "k", "p", "eta", "gamma")
+_CHUNK = 8192
+
+
+def env_range(lo: float = 10.0, hi: float = 1e6, n: int = 100, *, parameter: str = "k_env") -> np.ndarray:
+    """``n`` log-spaced environment values from ``lo`` to ``hi`` (Fig. 8 axis).
+
+    Raises
+    ------
+    ParameterError
+        ``lo``/``hi`` not finite and > 0, ``lo > hi``, or ``n`` outside
+        ``[1, MAX_SWEEP_POINTS]``.
+    """
+    unit = _UNITS.get(parameter, "")
+    lo = float(check_values(f"{parameter}_min", lo, limits=parameter)[0])
+    hi = float(check_values(f"{parameter}_max", hi, limits=parameter)[0])
+    if lo > hi:
+        raise ParameterError(f"{parameter}_min", f"must be <= {parameter}_max = {hi:g} {unit}, got {lo:g}")
+    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or not 1 <= n <= MAX_SWEEP_POINTS:
+        raise ParameterError("points", f"must be an integer in [1, {MAX_SWEEP_POINTS}], got {n!r}")
+    return np.geomspace(lo, hi, int(n))
+
+
+def check_values(name: str, values, *, limits: str | None = None, max_size: int = MAX_SWEEP_POINTS) -> np.ndarray:
+    """Validate an array of parameter values against ``LIMITS[limits or name]``.
+
+    Returns the values as a 1-D float array.
+
+    Raises
+    ------
+    ParameterError
+        Empty, too long, not numeric, or a value not finite, <= 0 or outside
+        the tested range (the message names the first offending value).
+    """
+    try:
+        v = np.atleast_1d(np.asarray(values, dtype=float)).ravel()
+    except (TypeError, ValueError):
+        raise ParameterError(name, f"expected numbers, got {values!r}") from None
+    if v.size == 0 or v.size > max_size:
+        raise ParameterError(name, f"must have 1..{max_size} values, got {v.size}")
+    low, high, unit = LIMITS[limits or name]
+    suffix = f" {unit}" if unit else ""
+    bad = ~(np.isfinite(v) & (v > 0.0))
+    if bad.any():
+        raise ParameterError(name, f"must be finite numbers > 0{suffix}, got {v[bad][0]:g}")
+    out = (v < low) | (v > high)
+    if out.any():
+        raise ParameterError(
+            name, f"must be in [{low:g}, {high:g}]{suffix} (the range rfob's numerics are tested on), got {v[out][0]:g}"
+        )
+    return v
+
+
+@dataclass(frozen=True)
+class SweepResult:
+    """:func:`sweep` result: one entry per environment (arrays of shape ``(n,)``).
+
+    Attributes
+    ----------
+    env : Env
+        Environment model.
+    variable : str
+        ``"k_env"`` or ``"d_env"``: the swept input.
+    inputs : DesignInputs
+        The fixed inputs (the swept field holds the first value).
+    k_env, d_env : numpy.ndarray
+        Environment stiffness [N/m] and damping [N s/m] (NaN where the model
+        has no such term).
+    status : numpy.ndarray of int8
+        :data:`STATUS_TEXT` code (0 feasible).
+    feasible : numpy.ndarray of bool
+        Every constraint of :func:`~rfob_cli.design.design` met.
+    rule : numpy.ndarray of int8
+        :data:`RULE_TEXT` code of the procedure used.
+    alpha_g, g_dob, c_f, xi, wn, k, p, eta, gamma : numpy.ndarray
+        As :class:`~rfob_cli.design.Design` (``alpha g`` [rad/s], ``g =
+        g_DOB = g_RFOB`` [rad/s], ``C_f`` [1/kg], ``w_n`` [rad/s], ``p``
+        [rad/s]); NaN where not applicable or no design.
+    poles : numpy.ndarray of complex
+        Shape ``(n, 3)``: poles of eq. (28) [rad/s], each row sorted by real
+        then imaginary part; eq. (12) has two (third column NaN).
+    stable : numpy.ndarray of bool
+        Routh-Hurwitz verdict on eq. (28).
+    fallback : numpy.ndarray of int
+        Indices computed by the scalar design (the fast path could not
+        settle them).
+    poles_with_velocity_filter : numpy.ndarray or None
+        With ``velocity_filter=True``: poles of the full loop with ``g_v``
+        (:func:`rfob_cli.blockdiagram.force_loop`), shape ``(n, 6)``
+        (NaN-padded).
+    stable_with_velocity_filter : numpy.ndarray or None
+        All of those in the open left half plane.
+    """
+
+    env: Env
+    variable: str
+    inputs: dsg.DesignInputs
+    k_env: np.ndarray
+    d_env: np.ndarray
+    status: np.ndarray
+    feasible: np.ndarray
+    rule: np.ndarray
+    alpha_g: np.ndarray
+    g_dob: np.ndarray
+    c_f: np.ndarray
+    xi: np.ndarray
+    wn: np.ndarray
+    k: np.ndarray
+    p: np.ndarray
+    eta: np.ndarray
+    gamma: np.ndarray
+    poles: np.ndarray
+    stable: np.ndarray
+    fallback: np.ndarray
+    poles_with_velocity_filter: np.ndarray | None = None
+    stable_with_velocity_filter: np.ndarray | None = None
+    legend: dict = field(default_factory=lambda: {"status": STATUS_TEXT, "rule": RULE_TEXT})
+
+    @property
+    def values(self) -> np.ndarray:
+        """The swept variable's values."""
+        return getattr(self, self.variable)
+
+    @property
+    def n_fallback(self) -> int:
+        """Number of points computed by the scalar design."""
+        return int(self.fallback.size)
+
+    def columns(self) -> dict[str, np.ndarray]:
+        """Flat columns for a table (complex poles split into re/im)."""
+        cols = {
+            "k_env": self.k_env, "d_env": self.d_env, "status": self.status,
+            "feasible": self.feasible, "rule": self.rule, "alpha_g": self.alpha_g,
+            "g_dob": self.g_dob, "c_f": self.c_f, "xi": self.xi, "wn": self.wn, "k": self.k,
+            "p": self.p, "eta": self.eta, "gamma": self.gamma, "stable": self.stable,
+        }
+        for j in range(self.poles.shape[1]):
+            cols[f"pole{j + 1}_re"] = self.poles[:, j].real
+            cols[f"pole{j + 1}_im"] = self.poles[:, j].imag
+        if self.stable_with_velocity_filter is not None:
+            cols["stable_with_velocity_filter"] = self.stable_with_velocity_filter
+        return cols
+
+
+def write_csv(result: SweepResult, path: str | os.PathLike) -> None:
+    """Write :meth:`SweepResult.columns` as CSV, atomically.
+
+    Through :func:`rfob_cli.fileio.atomic_write` (temporary file in the same
+    directory, then :func:`os.replace`).  Floats are written with ``repr``
+    (round-trip exact), NaN as an empty cell, booleans as 0/1.
+    """
+    from rfob_cli.fileio import atomic_write_text
+
+    cols = result.columns()
+    text_cols = []
+    for a in cols.values():
+        a = np.asarray(a)
+        if a.dtype == bool or np.issubdtype(a.dtype, np.integer):
+            text_cols.append([str(int(v)) for v in a])
+        else:
+            text_cols.append(["" if v != v or v in (math.inf, -math.inf) else repr(v) for v in a.tolist()])
+    buf = io.StringIO()
+    writer = csv.writer(buf, lineterminator="\n")
+    writer.writerow(list(cols))
+    writer.writerows(zip(*text_cols))
+    atomic_write_text(path, buf.getvalue())
+
+
+# --------------------------------------------------------------------------
+# vectorised helpers
+
+
+def _round_down_3sf(x: np.ndarray) -> np.ndarray:
+    """Vectorised :func:`rfob_cli.design._round_down_3sf` (same result)."""
+    out = np.ones_like(x)
+    small = x < 1.0
+    xs = x[small]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        e = np.floor(np.log10(xs)) - 2.0
+        q = xs / np.power(10.0, e)
+        m = np.floor(q)
+        val = m / np.power(10.0, -e)  # exact m / exact 10^-e: correctly rounded m*10^e
+        frac = q - m
+    unsure = ~((m >= 100.0) & (m <= 999.0) & (frac > 1e-6) & (frac < 1.0 - 1e-6))
+    if unsure.any():
+        idx = np.flatnonzero(unsure)
+        val[idx] = [dsg._round_down_3sf(float(v)) for v in xs[idx]]
+    out[small] = val
+    return out
+
+
+def _cubic_roots(c2, c1, c0) -> tuple[np.ndarray, np.ndarray]:
+    """Real roots of ``u^3 + c2 u^2 + c1 u + c0`` as :func:`rfob_cli.cubic.real_roots`.
+
+    Same realness rule (discriminant (A1) >= 0: three real roots, else one),
+    closed-form roots (trigonometric / Cardano) polished with a guarded
+    Newton step.  Returns ``(roots (n, 3), near_double)``: roots NaN-padded
+    and *not* sorted; ``near_double`` flags rows where the discriminant's
+    sign is within rounding (1e-12 of its terms) or two real roots agree to
+    1e-6 -- there the two methods may disagree.
+    """
+    # (A1) with a3 = 1; products instead of powers (faster).  Where it is
+    # too small for its sign to be certain, ``near_double`` flags the row.
+    c2c1 = c2 * c1
+    disc = 18.0 * c2c1 * c0 - 4.0 * (c2 * c2 * c2) * c0 + c2c1 * c2c1 - 4.0 * (c1 * c1 * c1) - 27.0 * (c0 * c0)
+    three = disc >= 0.0
+    sh = c2 / 3.0
+    pp = c1 - c2 * sh  # depressed: t^3 + pp t + qq, u = t - c2/3
+    qq = (2.0 * sh * sh - c1) * sh + c0
+    n = c2.shape[0]
+    roots = np.full((n, 3), np.nan)
+    i3 = np.flatnonzero(three)
+    i1 = np.flatnonzero(~three)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        if i3.size:
+            p3, q3, s3 = pp[i3], qq[i3], sh[i3]
+            mm = 2.0 * np.sqrt(np.maximum(-p3, 0.0) / 3.0)
+            arg = np.clip(np.where(mm > 0, 3.0 * q3 / (p3 * mm), 0.0), -1.0, 1.0)
+            th = np.arccos(arg) / 3.0
+            roots[i3, 0] = mm * np.cos(th) - s3
+            roots[i3, 1] = mm * np.cos(th - 2.0 * np.pi / 3.0) - s3
+            roots[i3, 2] = mm * np.cos(th + 2.0 * np.pi / 3.0) - s3
+        if i1.size:
+            p1, q1 = pp[i1], qq[i1]
+            r = np.sqrt(np.maximum(q1 * q1 / 4.0 + p1 * p1 * p1 / 27.0, 0.0))
+            a = -np.sign(q1) * np.cbrt(np.abs(q1) / 2.0 + r)
+            a = np.where(a == 0.0, np.cbrt(-q1), a)
+            roots[i1, 0] = np.where(a != 0.0, a - p1 / (3.0 * a), 0.0) - sh[i1]
+    roots = _newton(roots, c2[:, None], c1[:, None], c0[:, None])
+    terms = (np.abs(18.0 * c2c1 * c0) + np.abs(4.0 * (c2 * c2 * c2) * c0) + c2c1 * c2c1
+             + np.abs(4.0 * (c1 * c1 * c1)) + 27.0 * (c0 * c0))
+    return roots, (np.abs(disc) <= 1e-12 * terms) | _close_roots(roots)
+
+
+def _close_roots(roots: np.ndarray) -> np.ndarray:
+    """Rows with two real roots within 1e-6 relative (a near-double root)."""
+    close = np.zeros(roots.shape[0], bool)
+    with np.errstate(invalid="ignore"):
+        for i in range(roots.shape[1]):
+            for j in range(i + 1, roots.shape[1]):
+                a, b = roots[:, i], roots[:, j]
+                close |= np.abs(a - b) <= 1e-6 * np.maximum(np.abs(a), np.abs(b))
+    return close
+
+
+def _newton(u, b2, b1, b0):
+    """One guarded Newton step (kept only where ``|f|`` does not grow).
+
+    The closed-form roots are accurate to a few ulps away from double roots
+    (which are flagged), so one step reaches the accuracy of the two steps
+    :func:`rfob_cli.cubic.real_roots` takes after its eigenvalues.
+    """
+    with np.errstate(divide="ignore", invalid="ignore"):
+        fu = ((u + b2) * u + b1) * u + b0
+        dp = (3.0 * u + 2.0 * b2) * u + b1
+        trial = u - fu / dp
+        ft = ((trial + b2) * trial + b1) * trial + b0
+        return np.where(np.abs(ft) <= np.abs(fu), trial, u)
+
+
+def _rule_a_roots(xi: np.ndarray, eta: float, delta: np.ndarray):
+    """Positive roots of (A3) in ``u = 1/k``: ``u^3 - a u + b``, ``a = 1 + 2 eta xi^2``, ``b = eta xi delta``.
+
+    With ``b > 0`` the third root is negative, so only two matter.
+    Returns ``(u (n, 2), near_double)``.
+    """
+    c1 = -(1.0 + 2.0 * eta * xi**2)
+    c0 = eta * xi * delta
+    disc = -4.0 * (c1 * c1 * c1) - 27.0 * (c0 * c0)  # (A1) with a3 = 1, a2 = 0
+    u = np.full((xi.size, 2), np.nan)
+    i3 = np.flatnonzero(disc >= 0.0)
+    if i3.size:
+        a, b = -c1[i3], c0[i3]
+        mm = 2.0 * np.sqrt(a / 3.0)
+        th = np.arccos(np.clip(-3.0 * b / (a * mm), -1.0, 1.0)) / 3.0
+        u[i3, 0] = mm * np.cos(th)
+        u[i3, 1] = mm * np.cos(th - 2.0 * np.pi / 3.0)
+    u = _newton(u, 0.0, c1[:, None], c0[:, None])
+    near_double = (np.abs(disc) <= 1e-12 * (np.abs(4.0 * (c1 * c1 * c1)) + 27.0 * (c0 * c0))) | _close_roots(u)
+    return u, near_double
+
+
+@dataclass
+class _Env:
+    """Per-point environment quantities of :class:`rfob_cli.design._SdEnv`."""
+
+    mass: float
+    gv: float
+    d: np.ndarray
+    k: np.ndarray
+
+    def __post_init__(self):
+        self.w0 = np.sqrt(self.k / self.mass)
+        self.delta = self.d / np.sqrt(self.k * self.mass)
+        self.d_over_m = self.d / self.mass
+        self.theta = (self.gv / 2.0 + self.d_over_m) / self.w0
+        self.xi_plus = (self.gv / 2.0 + self.d_over_m) / (2.0 * self.w0)
+
+    def take(self, idx: np.ndarray) -> "_Env":
+        return _Env(self.mass, self.gv, self.d[idx], self.k[idx])
+
+
+def _pick(e: _Env, xi: np.ndarray, u: np.ndarray, eta: float | None):
+    """Vectorised ``_pick_k``: returns ``(k, eta, ambiguous)``.
+
+    ``u`` holds candidate roots ``1/k`` (NaN where none), shape ``(n, r)``;
+    ``eta`` is fixed (Rule A) or None (from (36), Rule B).  ``ambiguous``
+    flags rows where a root lies so close to an admissibility threshold
+    that rounding may decide differently from the scalar design.
+    """
+    xi_c = xi[:, None]
+    half = e.gv / 2.0
+    upper = half + BOUND_RTOL * half
+    with np.errstate(divide="ignore", invalid="ignore"):
+        k = np.where(u > 0.0, 1.0 / u, np.nan)
+        psi = (e.delta / (2.0 * xi))[:, None]
+        psik = psi * k
+        stable = ((k < 1.0) & (psik < 1.0)) | ((k > 1.0) & (psik > 1.0))
+        if eta is None:
+            eta_k = dsg.eta_of_k(k, xi_c, psi)
+            mid = (2.0 + eta_k) * xi_c * k * e.w0[:, None]
+        else:
+            eta_k = None
+            mid = ((2.0 + eta) * xi)[:, None] * k * e.w0[:, None]
+        alpha_g = mid - e.d_over_m[:, None]
+        ok = stable & (alpha_g > 0.0) & (alpha_g <= upper)
+        if eta is None:
+            ok &= (eta_k > 0.0) & np.isfinite(eta_k)
+        scale = (e.d_over_m + half)[:, None]
+        amb = (
+            (np.abs(alpha_g - upper) <= 1e-11 * half)
+            | (np.abs(alpha_g) <= 1e-11 * scale)
+            | (np.abs(k - 1.0) <= 1e-11)
+            | (np.abs(psik - 1.0) <= 1e-11)
+        )
+        if eta is None:
+            # Rule B meets the bound with equality; a value this far from it
+            # means eta of (36) is ill-conditioned (k near 1).
+            dev = np.abs(alpha_g / half - 1.0)
+            amb |= stable & (dev > 1e-10) & (dev < 1e-6)
+    dist = np.where(ok, np.abs(k - 1.0), np.inf)
+    best = np.argmin(dist, axis=1)[:, None]
+    found = np.isfinite(np.take_along_axis(dist, best, axis=1)[:, 0])
+    k_best = np.where(found, np.take_along_axis(k, best, axis=1)[:, 0], np.nan)
+    if eta is None:
+        eta_best = np.where(found, np.take_along_axis(eta_k, best, axis=1)[:, 0], np.nan)
+    else:
+        eta_best = np.where(found, eta, np.nan)
+    return k_best, eta_best, amb.any(axis=1)
+
+
+def _rule_a(e: _Env, xi: np.ndarray, eta: float):
+    """Vectorised :func:`rfob_cli.design.rule_a_k`: ``(k, ambiguous)``."""
+    u, near = _rule_a_roots(xi, eta, e.delta)
+    k, _, amb = _pick(e, xi, u, eta)
+    return k, amb | near
+
+
+def _rule_b(e: _Env, xi: np.ndarray):
+    """Vectorised :func:`rfob_cli.design.rule_b_k`: ``(k, eta, ambiguous)``."""
+    c2 = -2.0 * xi * e.theta
+    u, near = _cubic_roots(c2, -(1.0 - 4.0 * xi**2 - e.delta * e.theta), -2.0 * xi * e.delta)
+    k, eta, amb = _pick(e, xi, u, None)
+    return k, eta, amb | near
+
+
+_GRID = dsg._XI_GRID
+_H_MIN = float(_GRID[0]) ** 2
+
+
+def _largest_xi_rule_a(e: _Env, eta: float):
+    """Vectorised ``_largest_admissible_xi(ok_a(eta))`` (see module docstring).
+
+    Returns ``(xi, none, unsure)``: ``xi`` (NaN where none or unsure),
+    ``none`` where no admissible xi exists in the grid's range, ``unsure``
+    where the scalar design must decide.
+    """
+    n = e.d.size
+    delta = e.delta
+    half = e.gv / 2.0
+    w0 = e.w0
+    zl = delta / (2.0 + eta)
+    zc = (half + BOUND_RTOL * half + e.d_over_m) / ((2.0 + eta) * w0)
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        z_a = 1.0 / (eta * delta)  # h = 0
+        z_b = 1.0 / math.sqrt(2.0 * eta)  # h = inf
+
+        def h(z):
+            return z * z * (1.0 - eta * delta * z) / (1.0 - 2.0 * eta * z * z)
+
+        g = eta * delta * delta
+        large = g > 2.0
+        unsure = np.abs(g - 2.0) <= 1e-6
+        # critical points (case L): z^3 - 3/(2 eta) z + 1/(eta^2 delta) = 0
+        th = np.arccos(np.clip(-z_a / z_b, -1.0, 1.0)) / 3.0
+        mcr = 2.0 * z_b
+        z1 = mcr * np.cos(th - 2.0 * np.pi / 3.0)
+        z2 = mcr * np.cos(th)
+
+        # component 1: branch z < min(z_a, z_b), z in (zl, zc]
+        top1 = np.minimum(zc, np.where(large, z_a, z_b))
+        has1 = zl < top1
+        # upper end value / lower end value in h-space
+        h_zl = h(zl)
+        h_top1 = np.where(top1 == zc, h(zc), np.where(large, 0.0, np.inf))
+        # case S: increasing -> (h(zl), h(top1)]; case L: rise to z1 then fall
+        z1_in = large & (z1 > zl) & (z1 < top1)
+        hi1 = np.where(large, np.where(z1_in, h(z1), np.maximum(h_zl, h_top1)), h_top1)
+        lo1 = np.where(large, np.minimum(h_zl, h_top1), h_zl)
+        unsure |= large & has1 & ((np.abs(z1 - zl) <= 1e-7 * z1) | (np.abs(z1 - zc) <= 1e-7 * z1))
+
+        # component 2: branch z > max(z_a, z_b), z in (.., zc]
+        bot2 = np.maximum(zl, np.where(large, z_b, z_a))
+        has2 = bot2 < zc
+        h_bot2 = np.where(bot2 == zl, h_zl, np.where(large, np.inf, 0.0))
+        h_zc = h(zc)
+        z2_in = large & (z2 > bot2) & (z2 < zc)
+        hi2 = np.where(large, np.maximum(h_bot2, h_zc), h_zc)
+        lo2 = np.where(large, np.where(z2_in, h(z2), np.minimum(h_bot2, h_zc)), h_bot2)
+        unsure |= large & has2 & ((np.abs(z2 - zc) <= 1e-7 * z2) | (np.abs(z2 - zl) <= 1e-7 * z2))
+        unsure |= (np.abs(zc - z_a) <= 1e-9 * zc) | (np.abs(zc - z_b) <= 1e-9 * zc)
+        unsure |= (np.abs(zl - z_a) <= 1e-9 * zl) | (np.abs(zl - z_b) <= 1e-9 * zl)
+
+    lo1 = np.where(has1, lo1, np.nan)
+    hi1 = np.where(has1, hi1, np.nan)
+    lo2 = np.where(has2, lo2, np.nan)
+    hi2 = np.where(has2, hi2, np.nan)
+    # edge cases at xi = 1
+    for lo, hi in ((lo1, hi1), (lo2, hi2)):
+        unsure |= (np.abs(hi - 1.0) <= 1e-9) | (np.abs(lo - 1.0) <= 1e-9)
+    one_in = ((lo1 < 1.0) & (hi1 > 1.0)) | ((lo2 < 1.0) & (hi2 > 1.0))
+    # components below 1 (those above 1 have no grid point)
+    below1 = has1 & (hi1 < 1.0)
+    below2 = has2 & (hi2 < 1.0)
+    # the top component, merging overlapping ones
+    top_hi = np.where(below1 & below2, np.maximum(hi1, hi2), np.where(below1, hi1, np.where(below2, hi2, np.nan)))
+    top_lo = np.where(below1 & below2, np.where(hi1 >= hi2, lo1, lo2), np.where(below1, lo1, lo2))
+    other_hi = np.where(below1 & below2, np.where(hi1 >= hi2, hi2, hi1), np.nan)
+    other_lo = np.where(below1 & below2, np.where(hi1 >= hi2, lo2, lo1), np.nan)
+    overlap = other_hi >= top_lo
+    top_lo = np.where(overlap, np.minimum(top_lo, other_lo), top_lo)
+    unsure |= np.abs(other_hi - top_lo) <= 1e-9 * np.abs(top_lo)
+
+    xi_e = np.sqrt(top_hi)
+    xi_lo = np.sqrt(np.maximum(top_lo, 0.0))
+    # grid point inside the top component
+    gi = np.searchsorted(_GRID, xi_e, side="right") - 1
+    gi_ok = gi >= 0
+    g_pt = _GRID[np.clip(gi, 0, _GRID.size - 1)]
+    has_grid = gi_ok & (g_pt > xi_lo * (1.0 + 1e-9)) & (g_pt < xi_e * (1.0 - 1e-9))
+    with np.errstate(invalid="ignore"):
+        none = ~one_in & (~(below1 | below2) | (np.nan_to_num(top_hi, nan=-1.0) < _H_MIN * (1.0 - 1e-9)))
+    cand = ~one_in & ~none
+    unsure |= cand & ~has_grid
+    # rounding
+    xi_r = np.full(n, np.nan)
+    ci = np.flatnonzero(cand & has_grid & ~unsure)
+    if ci.size:
+        r = _round_down_3sf(xi_e[ci])
+        close = (xi_e[ci] - r) <= 1e-9 * xi_e[ci]
+        inside = r > xi_lo[ci] * (1.0 + 1e-9)
+        bad = close | ~inside
+        unsure[ci[bad]] = True
+        xi_r[ci] = np.where(bad, np.nan, r)
+    xi_r[one_in & ~unsure] = 1.0
+    none = none & ~unsure
+    xi_r[none | unsure] = np.nan
+    return xi_r, none, unsure
+
+
+# --------------------------------------------------------------------------
+# the sweep
+
+
+def _routh_cubic(a1, a2, a3):
+    """Vectorised :func:`rfob_cli.loop.routh_hurwitz` for ``s^3 + a1 s^2 + a2 s + a3``.
+
+    Same first column (``1, a1, (a1 a2 - a3)/a1, a3``) and the same
+    relative-1e-12 zero test, for finite coefficients.
+    """
+    with np.errstate(divide="ignore", invalid="ignore"):
+        left = a1 * a2
+        v2 = (left - a3) / a1
+        thr2 = 1e-12 * (np.abs(left) + np.abs(a3)) / np.abs(a1)
+        v3 = (v2 * a3) / v2
+        thr3 = 1e-12 * np.abs(v2 * a3) / np.abs(v2)
+        return (a1 > 0.0) & (v2 > thr2) & (v3 > thr3)
+
+
+def _routh_quadratic(a1, a2):
+    """As :func:`_routh_cubic` for ``s^2 + a1 s + a2``."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        left = a1 * a2
+        v = left / a1
+        return (a1 > 0.0) & (v > 1e-12 * np.abs(left) / np.abs(a1))
+
+
+def _upper_ok(value, upper):
+    return value <= upper + BOUND_RTOL * np.abs(upper)
+
+
+def _pair(xi, wn):
+    re = -xi * wn
+    im = wn * np.sqrt(np.maximum(1.0 - xi * xi, 0.0))
+    return re - 1j * im, re + 1j * im
+
+
+def _three_poles(real: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """``[real, lo, hi]`` sorted by real then imaginary part (``lo = conj(hi)``)."""
+    re = lo.real
+    first = real < re
+    last = real > re
+    out = np.empty((real.size, 3), complex)
+    out[:, 0] = np.where(first, real, lo)
+    out[:, 1] = np.where(first, lo, np.where(last, hi, real))
+    out[:, 2] = np.where(last, real, hi)
+    return out
+
+
+def sweep(
+    env: Env | str = Env.STIFF_DAMPING,
+    values=None,
+    *,
+    variable: str | None = None,
+    mass: float = 0.025,
+    thrust: float = 0.5,
+    gv: float = 1000.0,
+    d_env: float = 2.0,
+    k_env: float = 6500.0,
+    alpha: float = 1.0,
+    xi: float | None = None,
+    eta: float | None = None,
+    gamma: float | None = None,
+    velocity_filter: bool = False,
+) -> SweepResult:
+    """The design of :func:`rfob_cli.design.design` at each environment.
+
+    Parameters
+    ----------
+    env : Env or str
+        Environment model.
+    values : array_like, optional
+        Values of the swept variable (each finite and > 0); default
+        ``env_range()`` (100 points, 10..1e6).
+    variable : {"k_env", "d_env"}, optional
+        The swept input; default ``k_env``, ``d_env`` for the damping
+        environment.  The other keeps its fixed value.
+    mass, thrust, gv, d_env, k_env, alpha, xi, eta, gamma
+        As :func:`rfob_cli.design.make_inputs` (fixed over the sweep).
+    velocity_filter : bool
+        Also compute the full-loop poles with ``g_v`` (one 6x6 eigenproblem
+        per point: slow for large sweeps).
+
+    Returns
+    -------
+    SweepResult
+
+    Raises
+    ------
+    ParameterError
+        Invalid fixed input, variable or values.  A given ``xi``/``eta``/
+        ``gamma`` that is inadmissible at some environment is reported per
+        point (status 3), not raised.
+    """
+    try:
+        env = Env(env)
+    except ValueError:
+        allowed = ", ".join(e.value for e in Env)
+        raise ParameterError("env", f"must be one of {allowed}, got {env!r}") from None
+    if variable is None:
+        variable = "d_env" if env is Env.DAMPING else "k_env"
+    if variable not in SWEEP_VARIABLES:
+        raise ParameterError("variable", f"must be one of {', '.join(SWEEP_VARIABLES)}, got {variable!r}")
+    if variable == "d_env" and env is Env.STIFF:
+        raise ParameterError("variable", "the stiff environment has no d_env to sweep; use k_env")
+    if variable == "k_env" and env is Env.DAMPING:
+        raise ParameterError("variable", "the damping environment has no k_env to sweep; use d_env")
+    if values is None:
+        values = env_range(parameter=variable)
+    v = check_values(variable, values, max_size=MAX_SWEEP_POINTS)
+    fixed = dict(mass=mass, thrust=thrust, gv=gv, d_env=d_env, k_env=k_env, alpha=alpha, xi=xi, eta=eta, gamma=gamma)
+    fixed[variable] = float(v[0])
+    base = make_inputs(env, **fixed)  # validates every fixed input
+    n = v.size
+    kk = v if variable == "k_env" else np.full(n, base.k_env if base.k_env is not None else np.nan)
+    dd = v if variable == "d_env" else np.full(n, base.d_env if base.d_env is not None else np.nan)
+    out = {name: np.full(n, np.nan) for name in _FIELDS}
+    status = np.full(n, FEASIBLE, dtype=np.int8)
+    rule = np.full(n, RULE_NONE, dtype=np.int8)
+    unsure = np.zeros(n, bool)
+    poles = np.full((n, 3), np.nan + 0j)
+    stable = np.zeros(n, bool)
+    feas = np.zeros(n, bool)
+    # Chunks small enough for the arrays to stay in cache (about 2x faster
+    # than whole-array operations at n = 1e6).
+    for lo in range(0, n, _CHUNK):
+        sl = slice(lo, min(n, lo + _CHUNK))
+        _compute(env, base, kk[sl], dd[sl], {name: out[name][sl] for name in _FIELDS},
+                 status[sl], rule[sl], unsure[sl], poles[sl], stable[sl], feas[sl])
+
+    # --- fallback: the scalar design
+    fb = np.flatnonzero(unsure)
+    for i in fb:
+        kw = dict(fixed)
+        kw[variable] = float(v[i])
+        try:
+            d = dsg.design(make_inputs(env, **kw))
+        except ParameterError:
+            status[i] = INADMISSIBLE_PARAMETER
+            rule[i] = RULE_NONE
+            continue
+        if d.alpha_g is None:
+            status[i] = NO_DESIGN
+            rule[i] = RULE_NONE
+            continue
+        for name in out:
+            val = getattr(d, name)
+            out[name][i] = np.nan if val is None else val
+        rule[i] = _rule_of(d)
+        pl = np.full(3, np.nan + 0j)
+        pl[: len(d.poles)] = d.poles
+        poles[i] = pl
+        stable[i] = d.stable
+        feas[i] = d.feasible
+        status[i] = FEASIBLE if d.feasible else CONSTRAINT_FAILED
+
+    for name in out:
+        out[name][status >= NO_DESIGN] = np.nan
+    g_dob = out["alpha_g"] / base.alpha
+
+    pv_gv = st_gv = None
+    if velocity_filter:
+        pv_gv, st_gv = _velocity_filter_poles(base, kk, dd, out, status)
+
+    return SweepResult(
+        env=env, variable=variable, inputs=base,
+        k_env=kk if env is not Env.DAMPING else np.full(n, np.nan),
+        d_env=dd if env is not Env.STIFF else np.full(n, np.nan),
+        status=status, feasible=feas, rule=rule, g_dob=g_dob, poles=poles, stable=stable,
+        fallback=fb, poles_with_velocity_filter=pv_gv, stable_with_velocity_filter=st_gv,
+        **out,
+    )
+
+
+def _compute(env: Env, base, kk: np.ndarray, dd: np.ndarray, out: dict, status, rule, unsure, poles, stable, feas) -> None:
+    """The fast path on one chunk: design, poles, stability, constraints.
+
+    Writes into the given views (pre-filled with NaN / 0 / False).
+    """
+    n = kk.size
+    m, g = base.mass, base.gv
+    half = g / 2.0
+
+    if env is Env.DAMPING:
+        xi_v = base.xi if base.xi is not None else DEFAULT_XI_DAMPING
+        gam = base.gamma if base.gamma is not None else DEFAULT_GAMMA
+        okp = np.ones(n, bool)
+        if base.gamma is not None:
+            g_low = 2.0 * dd / (m * g + 2.0 * dd)
+            okp = (g_low < gam) & (gam <= 1.0)
+            status[~okp] = INADMISSIBLE_PARAMETER
+        wn, ag, cf = dsg.damping_design(m, g, dd, xi_v, gam)  # array-safe
+        sel = okp
+        out["wn"][sel], out["alpha_g"][sel], out["c_f"][sel] = wn[sel], ag[sel], cf[sel]
+        out["xi"][sel], out["gamma"][sel] = xi_v, gam
+        rule[sel] = RULE_DAMPING
+    elif env is Env.STIFF:
+        _stiff_vec(base, kk, out, status, rule)
+    else:
+        unsure[:] = _stiff_damping_vec(base, kk, dd, out, status, rule)
+
+    # --- poles, stability, constraints (fast-path points)
+    ok = (status == FEASIBLE) & ~unsure
+    idx = np.flatnonzero(ok)
+    if idx.size:
+        ag, cf, xv, wn = out["alpha_g"][idx], out["c_f"][idx], out["xi"][idx], out["wn"][idx]
+        d_i = np.nan_to_num(dd[idx], nan=0.0) if env is not Env.STIFF else np.zeros(idx.size)
+        k_i = kk[idx] if env is not Env.DAMPING else np.zeros(idx.size)
+        a1 = ag + d_i / m
+        lo_p, hi_p = _pair(xv, wn)
+        if env is Env.DAMPING:
+            a2 = cf * ag * d_i
+            st = _routh_quadratic(a1, a2)
+            pl = np.stack([lo_p, hi_p, np.full(idx.size, np.nan + 0j)], axis=1)
+            band_val = 2.0 * xv * wn
+            band_ok = (band_val > d_i / m) & _upper_ok(band_val, g / 2.0 + d_i / m)
+        else:
+            a2 = k_i / m + cf * ag * d_i
+            a3 = cf * ag * k_i
+            st = _routh_cubic(a1, a2, a3)
+            pv = out["p"][idx]
+            pl = _three_poles(-pv, lo_p, hi_p)
+            if env is Env.STIFF:
+                band_val = 2.0 * xv * wn + pv
+                band_ok = (band_val > 0.0) & _upper_ok(band_val, g / 2.0)
+            else:
+                w0 = np.sqrt(k_i / m)
+                band_val = (2.0 + out["eta"][idx]) * xv * out["k"][idx] * w0
+                band_ok = (band_val > d_i / m) & _upper_ok(band_val, g / 2.0 + d_i / m)
+        f5 = _upper_ok(ag, np.full(idx.size, half))
+        fe = f5 & band_ok & st  # alpha <= beta holds: beta = alpha
+        poles[idx] = pl
+        stable[idx] = st
+        feas[idx] = fe
+        status[idx] = np.where(fe, FEASIBLE, CONSTRAINT_FAILED)
+
+
+
+def _rule_of(d) -> int:
+    if d.env is Env.DAMPING:
+        return RULE_DAMPING
+    if d.env is Env.STIFF:
+        return RULE_STIFF
+    k_choice = next((c for c in d.choices if c.parameter == "k"), None)
+    if k_choice is not None and k_choice.rule.startswith("Rule B"):
+        return RULE_B
+    return RULE_A
+
+
+def _stiff_vec(base, kk, out, status, rule) -> None:
+    m, g = base.mass, base.gv
+    n = kk.size
+
+    def xi_max(eta):
+        den = 4.0 * kk * (2.0 + eta) ** 2 - 2.0 * eta * m * g**2
+        with np.errstate(divide="ignore", invalid="ignore"):
+            return np.where(den <= 0.0, np.inf, np.sqrt(m * g**2 / den))
+
+    ok = np.ones(n, bool)
+    if base.xi is not None and base.eta is not None:
+        eta = np.full(n, base.eta)
+        xi = np.full(n, base.xi)
+        ok = ~(base.xi > xi_max(base.eta) * (1.0 + BOUND_RTOL))
+    elif base.xi is not None:
+        xi = np.full(n, base.xi)
+        use_default = base.xi <= xi_max(DEFAULT_ETA) * (1.0 + BOUND_RTOL)
+        # (27): eta^2 + (4 - 2R) eta + 4 - R/xi^2 <= 0
+        r = m * g**2 / (4.0 * kk)
+        disc = (r - 2.0) ** 2 - 4.0 + r / base.xi**2
+        with np.errstate(invalid="ignore"):
+            root = np.sqrt(disc)
+        lo, hi = r - 2.0 - root, r - 2.0 + root
+        exists = (disc >= 0.0) & (hi > 0.0)
+        lo = np.maximum(lo, 0.0)
+        eta_b = np.where(lo > 0.0, lo, hi)
+        eta = np.where(use_default, DEFAULT_ETA, eta_b)
+        ok = use_default | exists
+    else:
+        e_val = base.eta if base.eta is not None else DEFAULT_ETA
+        eta = np.full(n, e_val)
+        xm = xi_max(e_val)
+        xi = np.where(xm >= 1.0, 1.0, np.nan)
+        sm = (xm < 1.0) & (xm >= dsg.XI_SEARCH_MIN)
+        xi[sm] = _round_down_3sf(xm[sm])
+        too_stiff = xm < dsg.XI_SEARCH_MIN
+        status[too_stiff] = NO_DESIGN
+        ok = ~too_stiff
+    status[~ok & (status == FEASIBLE)] = INADMISSIBLE_PARAMETER
+    k = 1.0 / np.sqrt(1.0 + 2.0 * eta * xi**2)
+    wn = k * np.sqrt(kk / m)
+    p = eta * xi * wn
+    ag = 2.0 * xi * wn + p
+    cf = wn**2 * p / (ag * kk)
+    for name, val in (("k", k), ("wn", wn), ("p", p), ("alpha_g", ag), ("c_f", cf), ("xi", xi), ("eta", eta)):
+        out[name][ok] = val[ok]
+    rule[ok] = RULE_STIFF
+
+
+def _stiff_damping_vec(base, kk, dd, out, status, rule) -> np.ndarray:
+    n = kk.size
+    e = _Env(base.mass, base.gv, dd, kk)
+    unsure = np.zeros(n, bool)
+    xi = np.full(n, np.nan)
+    k = np.full(n, np.nan)
+    eta = np.full(n, np.nan)
+    code = np.full(n, RULE_A, dtype=np.int8)
+    bad = np.zeros(n, bool)
+    if base.xi is not None and base.eta is not None:
+        xi[:] = base.xi
+        eta[:] = base.eta
+        k, amb = _rule_a(e, xi, base.eta)
+        unsure |= amb
+        bad = ~np.isfinite(k)
+    elif base.eta is not None:
+        xr, none, uns = _largest_xi_rule_a(e, base.eta)
+        unsure |= uns
+        bad = none
+        sel = np.flatnonzero(np.isfinite(xr))
+        if sel.size:
+            ks, amb = _rule_a(e.take(sel), xr[sel], base.eta)
+            k[sel] = ks
+            xi[sel] = xr[sel]
+            eta[sel] = base.eta
+            unsure[sel] |= amb | ~np.isfinite(ks)
+    elif base.xi is not None:
+        xi[:] = base.xi
+        ka, amb = _rule_a(e, xi, DEFAULT_ETA)
+        unsure |= amb
+        k[:] = ka
+        eta[:] = DEFAULT_ETA
+        nb = np.flatnonzero(~np.isfinite(ka))
+        if nb.size:
+            kb, eb, ambb = _rule_b(e.take(nb), xi[nb])
+            k[nb], eta[nb] = kb, eb
+            code[nb] = RULE_B
+            unsure[nb] |= ambb
+            bad[nb] = ~np.isfinite(kb)
+    else:
+        a_pts = np.flatnonzero(e.xi_plus < 1.0)
+        b_pts = np.flatnonzero(~(e.xi_plus < 1.0))
+        if a_pts.size:
+            ea = e.take(a_pts)
+            xr, none, uns = _largest_xi_rule_a(ea, DEFAULT_ETA)
+            uns = uns | none  # Rule A failed: Rule B next -> scalar
+            sel = np.flatnonzero(np.isfinite(xr) & ~uns)
+            if sel.size:
+                ks, amb = _rule_a(ea.take(sel), xr[sel], DEFAULT_ETA)
+                idx = a_pts[sel]
+                k[idx], xi[idx], eta[idx] = ks, xr[sel], DEFAULT_ETA
+                uns[sel] |= amb | ~np.isfinite(ks)
+            unsure[a_pts] |= uns
+        if b_pts.size:
+            eb_env = e.take(b_pts)
+            x1 = np.ones(b_pts.size)
+            kb, etab, amb = _rule_b(eb_env, x1)
+            k[b_pts], eta[b_pts], xi[b_pts] = kb, etab, 1.0
+            code[b_pts] = RULE_B
+            unsure[b_pts] |= amb | ~np.isfinite(kb)  # xi = 1 fails: searched Rule B -> scalar
+    status[bad & ~unsure] = INADMISSIBLE_PARAMETER
+    good = np.flatnonzero(~bad & ~unsure)
+    # stiff_damping_design, vectorised
+    mass = base.mass
+    kg, xg, dg, kv = k[good], xi[good], dd[good], kk[good]
+    eg = eta[good]
+    # dsg.stiff_damping_design, vectorised (same expressions)
+    w0 = np.sqrt(kv / mass)
+    wn = kg * w0
+    p = eg * xg * wn  # (33), = (29)
+    ag = dsg.sd_alpha_g(eg, xg, kg, w0, dg / mass)  # (30)
+    cf = wn**2 * p / (ag * kv)  # (31)
+    for name, val in (("k", kg), ("wn", wn), ("p", p), ("alpha_g", ag), ("c_f", cf), ("xi", xg), ("eta", eg)):
+        out[name][good] = val
+    rule[good] = code[good]
+    return unsure
+
+
+def _velocity_filter_poles(base, kk, dd, out, status):
+    from rfob_cli.blockdiagram import LoopParameters, force_loop
+
+    n = kk.size
+    poles = np.full((n, 6), np.nan + 0j)
+    stable = np.zeros(n, bool)
+    m, t = base.mass, base.thrust
+    for i in np.flatnonzero((status <= CONSTRAINT_FAILED) & np.isfinite(out["alpha_g"])):
+        gg = out["alpha_g"][i] / base.alpha
+        lp = LoopParameters(
+            mass=m, thrust=t, nominal_mass=base.alpha * m, nominal_thrust=t,
+            identified_mass=m, identified_thrust=t, g_dob=gg, g_rfob=gg, c_f=out["c_f"][i],
+            d_env=0.0 if np.isnan(dd[i]) else dd[i], k_env=0.0 if np.isnan(kk[i]) else kk[i], gv=base.gv,
+        )
+        pl = force_loop(lp).poles()
+        poles[i, : pl.size] = pl
+        stable[i] = bool(np.all(pl.real < 0.0))
+    return poles, stable

@@ -1,0 +1,234 @@
+import csv
+import math
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings, strategies as st
+from numpy.testing import assert_allclose
+
+import rfob_cli.design as dsg
+from rfob_cli import sweep as sw
+from rfob_cli.design import design, make_inputs
+from rfob_cli.sweep import env_range, sweep, write_csv
+from rfob_cli.validation import LIMITS, ParameterError
+from helpers import match_poles
+
+RTOL = 1e-9
+FIELDS = ("alpha_g", "g_dob", "c_f", "xi", "wn", "k", "p", "eta", "gamma")
+
+
+def _assert_point_equals_design(r, i, env, variable, value, fixed):
+    kw = {**fixed, variable: float(value)}
+    try:
+        d = design(make_inputs(env, **kw))
+    except ParameterError:
+        assert r.status[i] == sw.INADMISSIBLE_PARAMETER, (value, r.status[i])
+        return
+    if d.alpha_g is None:
+        assert r.status[i] == sw.NO_DESIGN, value
+        assert np.isnan(r.alpha_g[i])
+        return
+    for name in FIELDS:
+        expected = getattr(d, name)
+        got = r.__getattribute__(name)[i]
+        if expected is None:
+            assert np.isnan(got), (name, value)
+        else:
+            assert_allclose(got, expected, rtol=RTOL, err_msg=f"{name} at {variable} = {value!r} {fixed}")
+    assert bool(r.feasible[i]) == d.feasible, value
+    assert bool(r.stable[i]) == d.stable, value
+    # Poles: compared through the polynomial they are the roots of (well
+    # conditioned), since numpy.roots in design() places the double root at
+    # xi = 1 only to ~1e-8.
+    got = r.poles[i][np.isfinite(r.poles[i])]
+    assert got.size == len(d.poles)
+    c_got, c_exp = np.poly(got).real, np.poly(np.array(d.poles)).real
+    assert_allclose(c_got, c_exp, rtol=1e-9, atol=1e-12 * np.max(np.abs(c_exp)))
+    # and as values, up to numpy.roots' error at multiple roots (xi = 1 and
+    # p = w_n give a triple root: eps**(1/3) ~ 6e-6 relative)
+    match_poles(got, d.poles, rtol=5e-5, atol=0)
+    assert r.rule[i] == sw._rule_of(d)
+
+
+def _sample(variable, n, rng, lo_exp=-1.0, hi_exp=7.0):
+    """Log-uniform values inside LIMITS[variable] (the range inputs are validated to)."""
+    low, high, _ = LIMITS[variable]
+    lo, hi = max(lo_exp, math.log10(low)), min(hi_exp, math.log10(high))
+    return 10.0 ** rng.uniform(lo, hi, n)
+
+
+# (env, variable, fixed inputs, exponent range of the swept values)
+CASES = [
+    ("damping", "d_env", {}),
+    ("damping", "d_env", {"xi": 0.8, "gamma": 0.5}),
+    ("damping", "d_env", {"gamma": 0.01}),  # inadmissible at large D: status 3
+    ("stiff", "k_env", {}),
+    ("stiff", "k_env", {"eta": 0.5}),
+    ("stiff", "k_env", {"xi": 0.9}),
+    ("stiff", "k_env", {"xi": 0.3, "eta": 0.2}),
+    ("stiff-damping", "k_env", {}),
+    ("stiff-damping", "d_env", {}),
+    ("stiff-damping", "k_env", {"eta": 0.3}, (1.5, 7.0)),
+    ("stiff-damping", "d_env", {"eta": 1.0}, (-6.0, 1.2)),
+    ("stiff-damping", "k_env", {"xi": 0.5}),
+    ("stiff-damping", "k_env", {"xi": 0.5, "eta": 0.2}, (0.5, 4.0)),
+]
+
+
+@pytest.mark.parametrize("case", CASES, ids=lambda c: f"{c[0]}-{c[1]}-{c[2]}")
+def test_vectorised_equals_scalar_design_on_random_samples(case):
+    env, variable, fixed = case[:3]
+    rng = np.random.default_rng(sum(map(ord, repr(case))))
+    values = _sample(variable, 40, rng, *(case[3] if len(case) > 3 else (-1.0, 7.0)))
+    r = sweep(env, values, variable=variable, **fixed)
+    for i, v in enumerate(values):
+        _assert_point_equals_design(r, i, env, variable, v, fixed)
+
+
+log_u = lambda lo, hi: st.floats(lo, hi).map(lambda e: 10.0 ** e)  # noqa: E731
+
+
+@settings(max_examples=20, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(mass=log_u(-3, 1), gv=log_u(2, 4), other=log_u(-1, 3), env=st.sampled_from(["stiff", "stiff-damping", "damping"]),
+       seed=st.integers(0, 2**31))
+def test_vectorised_equals_scalar_design_property(mass, gv, other, env, seed):
+    variable = "d_env" if env == "damping" else "k_env"
+    fixed = {"mass": mass, "gv": gv, "d_env": other if variable == "k_env" else 2.0}
+    values = _sample(variable, 6, np.random.default_rng(seed), 0.0, 7.0)
+    r = sweep(env, values, variable=variable, **fixed)
+    for i, v in enumerate(values):
+        _assert_point_equals_design(r, i, env, variable, v, fixed)
+
+
+def test_inadmissible_given_parameter_is_reported_per_point():
+    # eta = 1 admits no xi at D_env >= ~30 N s/m: design() raises, the sweep says status 3
+    values = np.array([1.0, 50.0, 300.0])
+    r = sweep("stiff-damping", values, variable="d_env", eta=1.0)
+    assert list(r.status) == [sw.FEASIBLE, sw.INADMISSIBLE_PARAMETER, sw.INADMISSIBLE_PARAMETER]
+    for i, v in enumerate(values):
+        _assert_point_equals_design(r, i, "stiff-damping", "d_env", v, {"eta": 1.0})
+
+
+def test_fallback_points_are_the_scalar_design():
+    # K = 1000, D = 2 (M = 0.025, g_v = 1000): the Rule B cubic at xi = 1 is
+    # (u - 5)(u - 0.4)^2, a double root the fast path does not settle.
+    values = np.array([900.0, 1000.0, 1100.0])
+    r = sweep("stiff-damping", values)
+    assert list(r.fallback) == [1]
+    for i, v in enumerate(values):
+        _assert_point_equals_design(r, i, "stiff-damping", "k_env", v, {})
+
+
+def test_fallback_is_rare_on_the_default_ranges():
+    for env, variable in [("stiff-damping", "k_env"), ("stiff-damping", "d_env"), ("stiff", "k_env"), ("damping", "d_env")]:
+        r = sweep(env, env_range(10.0, 1e6, 20_000), variable=variable)
+        assert r.n_fallback <= 5, (env, variable, r.n_fallback)
+        assert r.feasible.all()
+
+
+def test_damping_sweep_puts_alpha_g_on_the_bound_5():
+    # Fig. 8: alpha = 1, gamma = 1 -> alpha g = g_v/2 for every D_env
+    r = sweep("damping", env_range(1e-2, 1e6, 200), variable="d_env", alpha=1.0)
+    assert_allclose(r.alpha_g, 500.0, rtol=1e-12)
+    assert_allclose(r.g_dob, 500.0, rtol=1e-12)
+    assert r.feasible.all()
+
+
+def test_stiff_damping_rule_a_closed_form_boundary():
+    # On the upper boundary of (35) under (A3): c = vartheta/(2+eta), k = c/xi,
+    # xi^2 = c^2 (1 - eta delta c)/(1 - 2 eta c^2).
+    eta = 0.1
+    for k_env, d_env in [(6500.0, 2.0), (20000.0, 5.0), (3000.0, 0.5)]:
+        e = dsg._SdEnv(0.025, 1000.0, d_env, k_env)
+        c = e.theta / (2 + eta)
+        xi = math.sqrt(c * c * (1 - eta * e.delta * c) / (1 - 2 * eta * c * c))
+        k = c / xi
+        psi = e.delta / (2 * xi)
+        assert abs(2 * eta * xi**2 * psi * k**3 - (1 + 2 * eta * xi**2) * k**2 + 1) <= 1e-12  # (A3)
+        assert_allclose((2 + eta) * xi * k * e.w0, e.gv / 2 + e.d_over_m, rtol=1e-13)  # (35) upper
+        # and design()'s largest admissible xi is this edge, rounded down to 3 s.f.
+        d = design(make_inputs("stiff-damping", k_env=k_env, d_env=d_env))
+        assert d.xi == dsg._round_down_3sf(xi)
+
+
+@settings(max_examples=200, deadline=None)
+@given(k_env=log_u(-1, 7), d_env=log_u(-3, 3), eta=log_u(-2, 0.5))
+def test_largest_admissible_xi_closed_form_equals_the_search(k_env, d_env, eta):
+    e_vec = sw._Env(0.025, 1000.0, np.array([d_env]), np.array([k_env]))
+    xi, none, unsure = sw._largest_xi_rule_a(e_vec, eta)
+    if unsure[0]:
+        return
+    e = dsg._SdEnv(0.025, 1000.0, d_env, k_env)
+    ref = dsg._largest_admissible_xi(lambda x: np.isfinite(dsg.rule_a_k(e, x, eta)))
+    if none[0]:
+        assert ref is None
+    else:
+        assert ref is not None and xi[0] == ref
+
+
+def test_largest_admissible_xi_unsure_is_rare():
+    rng = np.random.default_rng(5)
+    n = 20_000
+    k = 10 ** rng.uniform(-1, 7, n)
+    d = 10 ** rng.uniform(-3, 3, n)
+    _, _, unsure = sw._largest_xi_rule_a(sw._Env(0.025, 1000.0, d, k), 0.1)
+    assert unsure.mean() < 0.01
+
+
+def test_round_down_3sf_vectorised_equals_scalar():
+    rng = np.random.default_rng(3)
+    x = np.concatenate([10 ** rng.uniform(-6, 0, 20_000), [0.477, 0.1, 0.999999, 1e-6, 0.0999999999999, 0.4775]])
+    got = sw._round_down_3sf(x)
+    expected = np.array([dsg._round_down_3sf(float(v)) for v in x])
+    assert np.array_equal(got, expected)
+
+
+def test_velocity_filter_poles_equal_design():
+    values = np.array([100.0, 6500.0, 1e5])
+    r = sweep("stiff-damping", values, velocity_filter=True)
+    for i, v in enumerate(values):
+        d = design(make_inputs("stiff-damping", k_env=float(v)))
+        got = r.poles_with_velocity_filter[i]
+        match_poles(got[np.isfinite(got)], d.poles_with_velocity_filter, rtol=1e-9, atol=1e-9)
+        assert bool(r.stable_with_velocity_filter[i]) == d.stable_with_velocity_filter
+
+
+def test_write_csv(tmp_path):
+    r = sweep("stiff", env_range(100.0, 1e5, 5))
+    path = tmp_path / "sweep.csv"
+    write_csv(r, path)
+    rows = list(csv.DictReader(path.open()))
+    assert len(rows) == 5 and rows[0]["d_env"] == ""
+    assert_allclose([float(x["alpha_g"]) for x in rows], r.alpha_g, rtol=1e-15)
+    assert [int(x["feasible"]) for x in rows] == [1] * 5
+    assert [p.name for p in tmp_path.iterdir()] == ["sweep.csv"]  # no temporary left
+
+
+def test_env_range():
+    v = env_range(10.0, 1e6, 6)
+    assert_allclose(v, [1e1, 1e2, 1e3, 1e4, 1e5, 1e6], rtol=1e-12)
+    assert v[0] == 10.0 and v[-1] == 1e6
+    assert env_range(5.0, 5.0, 1).tolist() == [5.0]
+
+
+@pytest.mark.parametrize(
+    "call,match",
+    [
+        (lambda: sweep("stiff", [1.0], variable="d_env"), r"variable: the stiff environment has no d_env"),
+        (lambda: sweep("damping", [1.0], variable="k_env"), r"variable: the damping environment has no k_env"),
+        (lambda: sweep("stiff", [1.0], variable="mass"), r"variable: must be one of k_env, d_env"),
+        (lambda: sweep("stiff", [100.0, -1.0]), r"k_env: must be finite numbers > 0"),
+        (lambda: sweep("stiff", [100.0, float("nan")]), r"k_env: must be finite numbers > 0"),
+        (lambda: sweep("stiff", [1e20]), r"k_env: must be in \["),
+        (lambda: sweep("stiff", []), r"k_env: must have 1\.\."),
+        (lambda: sweep("stiff", [100.0], mass=0.0), r"mass: must be a finite number > 0"),
+        (lambda: sweep("stiff", [100.0], xi=1.5), r"xi: must be in \(0, 1\]"),
+        (lambda: sweep("rubber", [100.0]), r"env: must be one of"),
+        (lambda: env_range(1e3, 10.0, 5), r"k_env_min: must be <= k_env_max"),
+        (lambda: env_range(10.0, 1e3, 0), r"points: must be an integer"),
+        (lambda: env_range(-1.0, 1e3, 5), r"k_env_min: must be finite numbers > 0"),
+    ],
+)
+def test_bad_inputs(call, match):
+    with pytest.raises(ParameterError, match=match):
+        call()
