@@ -21,7 +21,8 @@
  *                        (F_d_hat: the RFOB's constant-disturbance estimate
  *                        of eq. (42), e.g. gravity; version 3)
  *   4. mode              approach (position PD) until the first sample with
- *                        x >= x_env, then force control for good:
+ *                        x >= x_env (and, with a position reference,
+ *                        xref[k] >= x_env), then force control for good:
  *                        a_des = C_f (F_ref - F_load_hat)              (Fig. 4)
  *                        approach: a_des = KP (x_t - y) - KV vh with
  *                        x_t = xref[k] when a position-reference array is
@@ -202,7 +203,11 @@ static inline void run_pre(run_t *r, long k)
     if (r->fric_hat) Ffh += r->kch * smooth_sign(vh * r->ivsh);
     double Fhat = r->qR - r->gRM * vh - Ffh - r->Fdh;
     /* 4. mode and desired acceleration */
-    if (!r->mode && r->x >= r->xenv) {
+    /* with a position reference the contact detector is armed only while
+     * the reference is at or past the wall (a commanded approach): a
+     * commanded retreat from contact stays in position control */
+    if (!r->mode && r->x >= r->xenv
+        && (!r->xref || r->xref[k] >= r->xenv)) {
         r->mode = 1;
         r->kc = k;
     }

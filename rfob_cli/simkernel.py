@@ -279,6 +279,10 @@ def run_loop(params, state, n, ref, noise=None, record=OUTPUT_NAMES,
         Position reference ``x_t[k]`` of the approach (position-control)
         mode, replacing the constant ``x_target`` parameter (kernel
         version 3); indexed like ``noise`` (sample ``k`` of this call).
+        With it, the switch to force control happens at the first sample
+        with ``x >= x_env`` *and* ``position_ref[k] >= x_env`` (a commanded
+        approach): a commanded retreat from contact stays in position
+        control.
 
     Returns
     -------
@@ -471,7 +475,7 @@ def run_loop_python(params, state, n, ref, noise=None,
         if fric_hat:
             Ffh += kch * tanh(vh * ivsh)
         Fhat = qR - gRM * vh - Ffh - Fdh
-        if not mode and x >= xenv:
+        if not mode and x >= xenv and (xrl is None or xrl[k] >= xenv):
             mode = True
             kc = k
         if mode:
