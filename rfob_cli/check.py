@@ -29,7 +29,7 @@ import numpy as np
 from rfob_cli import constraints as cons
 from rfob_cli.blockdiagram import LoopParameters, force_loop
 from rfob_cli.constraints import Constraint
-from rfob_cli.design import Design, Env
+from rfob_cli.design import Design, Env, plant_and_environment
 from rfob_cli.loop import eq8_polynomial, eq28_polynomial, routh_hurwitz, sorted_roots
 from rfob_cli.validation import ParameterError, limited
 
@@ -118,16 +118,7 @@ def make_check_inputs(
     ParameterError
         Missing, contradictory or out-of-range values.
     """
-    try:
-        env = Env(env)
-    except ValueError:
-        allowed = ", ".join(e.value for e in Env)
-        raise ParameterError("env", f"must be one of {allowed}, got {env!r}") from None
-    mass = limited("mass", mass)
-    thrust = limited("thrust", thrust)
-    gv = limited("gv", gv)
-    d = limited("d_env", d_env) if env is not Env.STIFF else None
-    k = limited("k_env", k_env) if env is not Env.DAMPING else None
+    env, mass, thrust, gv, d, k = plant_and_environment(env, mass, thrust, gv, d_env, k_env)
     if c_f is None:
         raise ParameterError("c_f", "is required: the force gain C_f [1/kg] of the design to check")
     c_f = limited("c_f", c_f)

@@ -195,17 +195,8 @@ def make_inputs(
         A value is zero, negative, NaN or infinite, ``xi`` is outside
         ``(0, 1]``, or a free parameter does not belong to ``env``.
     """
-    try:
-        env = Env(env)
-    except ValueError:
-        allowed = ", ".join(e.value for e in Env)
-        raise ParameterError("env", f"must be one of {allowed}, got {env!r}") from None
-    mass = limited("mass", mass)
-    thrust = limited("thrust", thrust)
-    gv = limited("gv", gv)
+    env, mass, thrust, gv, d, k = plant_and_environment(env, mass, thrust, gv, d_env, k_env)
     alpha = limited("alpha", alpha)
-    d = limited("d_env", d_env) if env is not Env.STIFF else None
-    k = limited("k_env", k_env) if env is not Env.DAMPING else None
     if xi is not None:
         xi = in_range("xi", xi, 0.0, 1.0)
     if eta is not None:
@@ -217,6 +208,35 @@ def make_inputs(
             raise ParameterError("gamma", "applies to the damping environment only (Sec. IV-A)")
         gamma = limited("gamma", gamma)
     return DesignInputs(env, mass, thrust, gv, d, k, alpha, xi, eta, gamma)
+
+
+def plant_and_environment(
+    env: Env | str, mass: object, thrust: object, gv: object, d_env: object, k_env: object
+) -> tuple[Env, float, float, float, float | None, float | None]:
+    """Validate the plant and environment inputs shared by every command.
+
+    Returns ``(env, mass, thrust, gv, d_env, k_env)`` with ``d_env`` None
+    for the stiff environment and ``k_env`` None for the damping one (the
+    model has no such term; the value given is not used).
+
+    Raises
+    ------
+    ParameterError
+        Unknown ``env``, or a value outside :data:`rfob_cli.validation.LIMITS`.
+    """
+    try:
+        env = Env(env)
+    except ValueError:
+        allowed = ", ".join(e.value for e in Env)
+        raise ParameterError("env", f"must be one of {allowed}, got {env!r}") from None
+    return (
+        env,
+        limited("mass", mass),
+        limited("thrust", thrust),
+        limited("gv", gv),
+        limited("d_env", d_env) if env is not Env.STIFF else None,
+        limited("k_env", k_env) if env is not Env.DAMPING else None,
+    )
 
 
 # --------------------------------------------------------------------------

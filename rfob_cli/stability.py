@@ -91,7 +91,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from rfob_cli.design import Env
+from rfob_cli.design import Env, plant_and_environment
 from rfob_cli.loop import routh_hurwitz
 from rfob_cli.validation import ParameterError, limited
 
@@ -187,16 +187,9 @@ def make_loop_inputs(
     ParameterError
         A value is missing, zero, negative, NaN or infinite.
     """
-    try:
-        env = Env(env)
-    except ValueError:
-        allowed = ", ".join(e.value for e in Env)
-        raise ParameterError("env", f"must be one of {allowed}, got {env!r}") from None
-    mass = limited("mass", mass)
-    thrust = limited("thrust", thrust)
-    gv = limited("gv", gv)
-    d = limited("d_env", d_env) if env is not Env.STIFF else 0.0
-    k = limited("k_env", k_env) if env is not Env.DAMPING else 0.0
+    env, mass, thrust, gv, d, k = plant_and_environment(env, mass, thrust, gv, d_env, k_env)
+    d = 0.0 if d is None else d
+    k = 0.0 if k is None else k
     alpha = limited("alpha", alpha)
     beta = alpha if beta is None else limited("beta", beta)
     if g_dob is None:
