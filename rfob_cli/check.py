@@ -185,7 +185,7 @@ def factor_pair(pair: np.ndarray) -> tuple[float, float]:
     two_xi_wn = -float(np.sum(pair).real)
     wn2 = float(np.prod(pair).real)
     wn = math.sqrt(wn2) if wn2 > 0 else math.nan
-    return two_xi_wn / (2.0 * wn), wn
+    return (two_xi_wn / (2.0 * wn) if wn > 0 else math.nan), wn
 
 
 def check_bounds(inp: CheckInputs) -> BoundsCheck:
@@ -228,7 +228,8 @@ def check_bounds(inp: CheckInputs) -> BoundsCheck:
         p, xi, wn = factor_cubic_poles(model_poles)
         w0 = math.sqrt(k_env / inp.mass)
         k = wn / w0
-        eta = p / (xi * wn)
+        # xi = 0 (a pole pair on the imaginary axis): eta is undefined.
+        eta = p / (xi * wn) if xi * wn != 0.0 else math.nan
         if inp.env is Env.STIFF:
             band = cons.stiff_band(2.0 * xi * wn + p, inp.gv)
         else:

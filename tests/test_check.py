@@ -1,3 +1,5 @@
+import os
+
 import numpy as np
 import pytest
 from numpy.testing import assert_allclose
@@ -97,7 +99,8 @@ def _log_uniform(name):
 from hypothesis import HealthCheck, given, settings, strategies as st  # noqa: E402
 
 
-@settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=int(os.environ.get("RFOB_HYPOTHESIS_EXAMPLES", "300")), deadline=None,
+          suppress_health_check=[HealthCheck.too_slow])
 @given(
     env=st.sampled_from(list(Env)), mass=_log_uniform("mass"), gv=_log_uniform("gv"),
     d_env=_log_uniform("d_env"), k_env=_log_uniform("k_env"), alpha=_log_uniform("alpha"),
@@ -105,6 +108,7 @@ from hypothesis import HealthCheck, given, settings, strategies as st  # noqa: E
     c_f=_log_uniform("c_f"),
 )
 def test_whole_tested_range_never_warns_or_crashes(env, mass, gv, d_env, k_env, alpha, beta, g_dob, g_rfob, c_f):
+    # The loop as given: sometimes unstable, sometimes marginal; never a crash.
     import warnings
 
     with warnings.catch_warnings():
@@ -114,3 +118,10 @@ def test_whole_tested_range_never_warns_or_crashes(env, mass, gv, d_env, k_env, 
     assert r.feasible == all(c.ok for c in r.constraints)
     assert _by_id(r)["alpha<=beta"].ok == (alpha <= beta * (1 + 1e-9))  # inclusive bound, BOUND_RTOL
     assert _by_id(r)["5"].ok == (alpha * g_dob <= gv / 2 * (1 + 1e-9))
+
+
+def test_marginal_pole_pair_does_not_crash():
+    # xi = 0 exactly (regression: eta = p / (xi w_n) divided by zero)
+    r = check_bounds(make_check_inputs("stiff", mass=1, gv=1, k_env=1, alpha_g=1e-5, c_f=1))
+    # s^3 + 1e-5 s^2 + s + 1e-5 = (s + 1e-5)(s^2 + 1): a pair exactly on the axis
+    assert abs(r.xi) < 1e-9 and r.eta != r.eta  # NaN, null in JSON
