@@ -235,21 +235,30 @@ def check_bounds(inp: CheckInputs) -> BoundsCheck:
         else:
             band = cons.stiff_damping_band((2.0 + eta) * xi * k * w0, inp.mass, d, inp.gv)
 
-    coeffs = eq8_polynomial(**{f: getattr(loop, f) for f in _EQ8_FIELDS})
+    is_eq28 = inp.alpha == inp.beta and inp.g_dob == inp.g_rfob
+    if is_eq28:
+        # eq. (8) is eq. (28) x (s + g): Routh on the cubic itself, whose
+        # coefficients are exact (the quartic's product loses digits).
+        coeffs = eq28_polynomial(inp.mass, inp.alpha_g, inp.c_f, d, k_env)
+    else:
+        coeffs = eq8_polynomial(**{f: getattr(loop, f) for f in _EQ8_FIELDS})
     routh = routh_hurwitz(coeffs)
     poles = force_loop(loop).poles()
+    scale = float(np.max(np.abs(poles)))
+    # A pole on the axis to within rounding is not stability, whatever sign
+    # the last Routh entry came out with.
+    stable = routh.stable and float(np.max(poles.real)) < -1e-9 * scale
     findings = (
         cons.dob_bandwidth(inp.alpha_g, inp.gv),
         band,
         cons.identification(inp.alpha, inp.beta),
-        cons.stability(float(np.max(poles.real)), routh.stable, "eq. (8), the loop as given"),
+        cons.stability(float(np.max(poles.real)), stable, "eq. (8), the loop as given"),
     )
     loop_gv = LoopParameters(**{**loop.__dict__, "gv": inp.gv})
     poles_gv = force_loop(loop_gv).poles()
     stable_gv = bool(np.all(poles_gv.real < 0.0))
-    is_eq28 = inp.alpha == inp.beta and inp.g_dob == inp.g_rfob
     warnings = []
-    if routh.stable and not stable_gv:
+    if stable and not stable_gv:
         warnings.append(
             f"stable with ideal velocity, but unstable with the velocity filter g_v = {inp.gv:g} rad/s"
         )
@@ -273,7 +282,7 @@ def check_bounds(inp: CheckInputs) -> BoundsCheck:
         eta=eta if is_eq28 else None,
         gamma=None,
         poles=tuple(complex(z) for z in poles),
-        stable=routh.stable,
+        stable=stable,
         poles_with_velocity_filter=tuple(complex(z) for z in poles_gv),
         stable_with_velocity_filter=stable_gv,
         choices=(),

@@ -98,6 +98,12 @@ def _merge(
 
         merged.update(load_config(config, allowed))
     merged.update({k: v for k, v in given.items() if v is not None})
+    # A flag the chosen model has no term for is a mistake, not a no-op.
+    env = merged.get("env")
+    if env == "damping" and given.get("k_env") is not None:
+        _fail("--k-env: the damping environment (Sec. IV-A) has no stiffness; use --env stiff-damping")
+    if env == "stiff" and given.get("d_env") is not None:
+        _fail("--d-env: the stiff environment (Sec. IV-B) has no damping; use --env stiff-damping")
     return merged
 
 
@@ -271,18 +277,24 @@ def _sim_error_text(exc: RfobError) -> str:
     return text
 
 
-def _parse_range(option: str, text: Optional[str]) -> Optional[tuple[float, float]]:
+def _parse_range(option: str, text: Optional[str], *, positive: bool = False) -> Optional[tuple[float, float]]:
+    """``LO:HI`` as two floats; with ``positive``, finite with 0 < LO <= HI."""
     if text is None:
         return None
+    import math
+
     from rfob_cli.validation import ParameterError
 
     parts = text.split(":")
     try:
         if len(parts) != 2:
             raise ValueError
-        return float(parts[0]), float(parts[1])
+        lo, hi = float(parts[0]), float(parts[1])
     except ValueError:
         raise ParameterError(option, f"expected LO:HI (e.g. 1e3:1e5), got {text!r}") from None
+    if positive and not (math.isfinite(lo) and math.isfinite(hi) and 0.0 < lo <= hi):
+        raise ParameterError(option, f"expected finite 0 < LO <= HI, got {text!r}")
+    return lo, hi
 
 
 _SIM_DESIGN_KEYS = _DESIGN_KEYS | {"beta", "g_rfob"}
@@ -546,11 +558,16 @@ def stability(
         locus = None
         if vary is not None:
             name = vary.replace("-", "_")
-            center = getattr(inp, name, None)
-            lohi = _parse_range("range", vary_range)
+            if name not in stab.LOCUS_PARAMETERS:
+                _fail(f"--vary: must be one of {', '.join(p.replace('_', '-') for p in stab.LOCUS_PARAMETERS)}, "
+                      f"got {vary!r}")
+            if isinstance(points, bool) or not 2 <= points <= 100_000:
+                _fail(f"--points: must be an integer in [2, 100000], got {points}")
+            lohi = _parse_range("range", vary_range, positive=True)
             if lohi is None:
+                center = getattr(inp, name)
                 if not center:
-                    _fail(f"--vary {vary}: give --range LO:HI")
+                    _fail(f"--vary {vary}: the loop has no {vary} here; give --range LO:HI")
                 lohi = (center / 10.0, center * 10.0)
             locus = stab.parameter_locus(inp, name, np.geomspace(lohi[0], lohi[1], points))
         if plot is not None:
@@ -595,8 +612,9 @@ def sensitivity(
 
     def body() -> int:
         from rfob_cli.sensitivity import sensitivity_family
+        from rfob_cli.validation import limited
 
-        values = [alpha * g for g in _floats("g_dob", g_dob)]
+        values = [limited("alpha", alpha) * limited("g_dob", g) for g in _floats("g_dob", g_dob)]
         results = sensitivity_family(values, alpha=alpha, gv=None if ideal_velocity else gv)
         if plot is not None:
             from rfob_cli.plotting import plot_sensitivity
@@ -656,11 +674,22 @@ def sweep(
         from rfob_cli import sweep as sw
 
         environment = env or DEFAULTS["env"]
-        k_range = _parse_range("k_env", k_env) if k_env and ":" in k_env else None
-        d_range = _parse_range("d_env", d_env) if d_env and ":" in d_env else None
+        k_range = _parse_range("k_env", k_env, positive=True) if k_env and ":" in k_env else None
+        d_range = _parse_range("d_env", d_env, positive=True) if d_env and ":" in d_env else None
         if k_range and d_range:
             _fail("--k-env and --d-env: sweep one of them (LO:HI), hold the other at one value")
-        if d_range is not None or (k_range is None and environment == "damping"):
+        k_fixed = k_env is not None and k_range is None
+        d_fixed = d_env is not None and d_range is None
+        if environment == "damping" and (k_env is not None):
+            _fail("--k-env: the damping environment has no stiffness; sweep --d-env LO:HI")
+        if environment == "stiff" and (d_env is not None):
+            _fail("--d-env: the stiff environment has no damping; sweep --k-env LO:HI")
+        if environment == "damping" and d_fixed:
+            _fail("--d-env: a single value leaves nothing to sweep; give LO:HI")
+        if environment == "stiff" and k_fixed:
+            _fail("--k-env: a single value leaves nothing to sweep; give LO:HI")
+        # stiff-damping: sweep K unless D is given as a range or K as one value
+        if environment == "damping" or d_range is not None or k_fixed:
             variable, lohi = "d_env", d_range or (1e-3, 1e3)
         else:
             variable, lohi = "k_env", k_range or (10.0, 1e6)
@@ -698,6 +727,29 @@ def sweep(
 
 # ---------------------------------------------------------------------------
 # identify
+
+# IdentificationOptions fields -> the identify options that set them.
+_IDENTIFY_OPTIONS = {
+    "thrust_n_per_a": "--thrust", "nominal_mass_kg": "--nominal-mass", "gv_rad_s": "--gv",
+    "g_rfob_rad_s": "--g-rfob", "forgetting_free": "--forgetting", "forgetting_contact": "--forgetting",
+    "projection": "--projection", "mass_bounds_kg": "--mass-bounds",
+    "viscous_bounds_n_s_per_m": "--viscous-bounds", "coulomb_bounds_n": "--coulomb-bounds",
+    "damping_bounds_n_s_per_m": "--damping-bounds", "stiffness_bounds_n_per_m": "--stiffness-bounds",
+    "contact_threshold_n": "--contact-threshold", "alpha": "--alpha", "current_hold": "--current-hold",
+}
+
+
+def _identification_options(**fields: Any) -> Any:
+    from rfob_cli.identification import IdentificationOptions
+    from rfob_cli.validation import ParameterError
+
+    try:
+        return IdentificationOptions(**fields)
+    except ParameterError as exc:
+        option = _IDENTIFY_OPTIONS.get(exc.parameter)
+        if option is None:
+            raise
+        raise ParameterError(option[2:].replace("-", "_"), exc.detail) from None
 
 
 @app.command()
@@ -737,10 +789,10 @@ def identify(
     """
 
     def body() -> int:
-        from rfob_cli.identification import IdentificationOptions, identify as run_identify
+        from rfob_cli.identification import identify as run_identify
         from rfob_cli.logio import read_log
 
-        options = IdentificationOptions(
+        options = _identification_options(
             thrust_n_per_a=thrust, nominal_mass_kg=nominal_mass, gv_rad_s=gv, g_rfob_rad_s=g_rfob,
             forgetting_free=forgetting, forgetting_contact=forgetting, projection=projection,
             mass_bounds_kg=_parse_range("mass_bounds", mass_bounds),

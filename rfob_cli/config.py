@@ -46,7 +46,16 @@ def load_config(path: Path, allowed: set[str]) -> dict[str, Any]:
         if name not in allowed:
             known = ", ".join(sorted(k.replace("_", "-") for k in allowed))
             raise ConfigError(f"--config: unknown key {key!r} in {path}; known keys: {known}")
-        if isinstance(value, (dict, list)):
-            raise ConfigError(f"--config: key {key!r} in {path} must be a single value, got {type(value).__name__}")
+        if name in out:
+            raise ConfigError(f"--config: key {key!r} in {path} is given twice (as - and _ spellings)")
+        if name in TEXT_KEYS:
+            if not isinstance(value, str):
+                raise ConfigError(f"--config: key {key!r} in {path} must be a string, got {value!r}")
+        elif isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ConfigError(f"--config: key {key!r} in {path} must be a number, got {value!r}")
         out[name] = value
     return out
+
+
+TEXT_KEYS = {"env"}
+"""Keys whose value is text; every other key is a number."""

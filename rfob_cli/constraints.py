@@ -12,8 +12,9 @@ exception.  Verdicts are evaluated from the definitions:
 
 An inclusive bound met with equality counts as met; to absorb rounding in
 a bound that the design meets with equality (e.g. ``alpha g = g_v/2`` for
-the damping design with gamma = 1), inclusive bounds are compared with a
-relative tolerance of :data:`BOUND_RTOL`.
+the damping design with gamma = 1), inclusive bounds get a slack of
+:data:`BOUND_RTOL` times the width of the band (``g_v/2`` for (16), (23)
+and (35); the bound for (5)) plus 8 ulp of the bounds' magnitude.
 """
 
 from __future__ import annotations
@@ -22,6 +23,8 @@ from dataclasses import dataclass
 
 BOUND_RTOL = 1e-9
 """Relative tolerance on inclusive bounds (a bound met with equality)."""
+
+_EPS = 2.220446049250313e-16
 
 
 @dataclass(frozen=True)
@@ -86,16 +89,19 @@ def evaluate(
 ) -> Constraint:
     """Evaluate ``lower (<|<=) value (<|<=) upper`` and return the finding."""
     ok = bool(value == value)  # NaN is never admissible
+    # Slack of an inclusive bound: BOUND_RTOL of the band's width (of the
+    # bound itself when one-sided), plus the rounding of the bounds' own
+    # magnitude (8 ulp), which matters when D/M >> g_v/2 in (16) and (35).
+    if lower is not None and upper is not None:
+        width = abs(upper - lower)
+    else:
+        width = abs(upper if upper is not None else lower)  # type: ignore[arg-type]
+    magnitude = max(abs(b) for b in (lower, upper) if b is not None)
+    slack = BOUND_RTOL * width + 8.0 * _EPS * magnitude
     if lower is not None:
-        if lower_inclusive:
-            ok = ok and value >= lower - BOUND_RTOL * abs(lower)
-        else:
-            ok = ok and value > lower
+        ok = ok and (value >= lower - slack if lower_inclusive else value > lower)
     if upper is not None:
-        if upper_inclusive:
-            ok = ok and value <= upper + BOUND_RTOL * abs(upper)
-        else:
-            ok = ok and value < upper
+        ok = ok and (value <= upper + slack if upper_inclusive else value < upper)
     return Constraint(
         id=id,
         description=description,

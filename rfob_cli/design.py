@@ -34,7 +34,7 @@ from rfob_cli.blockdiagram import LoopParameters, force_loop
 from rfob_cli.constraints import BOUND_RTOL, Constraint
 from rfob_cli.cubic import real_roots
 from rfob_cli.loop import eq28_polynomial, routh_hurwitz, sorted_roots
-from rfob_cli.validation import ParameterError, in_range, interval_text, limited
+from rfob_cli.validation import LIMITS, ParameterError, in_range, interval_text, limited
 
 DEFAULT_XI_DAMPING = 0.707
 """Damping design: xi at the lower end of the paper's 0.707 <= xi <= 1."""
@@ -199,6 +199,10 @@ def make_inputs(
     alpha = limited("alpha", alpha)
     if xi is not None:
         xi = in_range("xi", xi, 0.0, 1.0)
+        if xi < XI_SEARCH_MIN:
+            raise ParameterError(
+                "xi", f"must be in [{XI_SEARCH_MIN:g}, 1] (below it the loop is an undamped oscillator), got {xi:g}"
+            )
     if eta is not None:
         if env is Env.DAMPING:
             raise ParameterError("eta", "applies to the stiff environments only (eq. (24), (33))")
@@ -266,11 +270,18 @@ def damping_design(mass: float, gv: float, d_env: float, xi: float, gamma: float
         ``C_f`` of eq. (15).
     """
     wn = gamma / (2.0 * xi) * (gv / 2.0 + d_env / mass)
-    # (14), alpha g = 2 xi w_n - D/M, with w_n substituted: exact at gamma = 1
-    # (alpha g = g_v/2) even when D/M >> g_v.
-    alpha_g = gamma * gv / 2.0 - (1.0 - gamma) * d_env / mass
+    alpha_g = damping_alpha_g(mass, gv, d_env, gamma)
     c_f = wn**2 / (alpha_g * d_env)  # (15)
     return wn, alpha_g, c_f
+
+
+def damping_alpha_g(mass, gv, d_env, gamma):
+    """(14), ``alpha g = 2 xi w_n - D/M``, with ``w_n`` substituted.
+
+    ``gamma g_v/2 - (1 - gamma) D/M``: exact at ``gamma = 1`` (``alpha g =
+    g_v/2``) even when ``D/M >> g_v``.
+    """
+    return gamma * gv / 2.0 - (1.0 - gamma) * d_env / mass
 
 
 def gamma_lower_bound(mass: float, gv: float, d_env: float) -> float:
@@ -300,6 +311,13 @@ def _damping(inp: DesignInputs) -> _Core:
                 f"(2D/(M g_v + 2D) < gamma <= 1 keeps (16)), got {gamma:.6g}",
             )
         choices.append(Choice("gamma", gamma, "given"))
+    if not damping_alpha_g(inp.mass, inp.gv, inp.d_env, gamma) > 0.0:
+        # gamma within rounding of its lower bound: alpha g of (14) is lost.
+        raise ParameterError(
+            "gamma",
+            f"{gamma:.17g} leaves alpha*g <= 0 (rounding at the lower bound {g_low:.17g}); "
+            f"choose gamma in {interval_text(g_low, 1.0, False, True)} away from that bound",
+        )
     wn, alpha_g, c_f = damping_design(inp.mass, inp.gv, inp.d_env, xi, gamma)
     return _Core(alpha_g, c_f, xi, wn, None, None, None, gamma, tuple(choices))
 
@@ -839,6 +857,12 @@ def design(inputs: DesignInputs) -> Design:
         )
     if core.xi < 0.1:
         warnings.append(f"xi = {core.xi:.3g}: the complex pole pair is very lightly damped")
+    for name, value in (("c_f", core.c_f), ("alpha_g", core.alpha_g), ("g_dob", g)):
+        low, high, unit = LIMITS[name]
+        if not low <= value <= high:
+            warnings.append(
+                f"{name} = {value:.3g} {unit} is outside [{low:g}, {high:g}], the range check-bounds accepts"
+            )
     if not stable_gv:
         warnings.append(
             f"with the velocity filter g_v = {inp.gv:g} rad/s in the loop the design is unstable "

@@ -125,3 +125,12 @@ def test_marginal_pole_pair_does_not_crash():
     r = check_bounds(make_check_inputs("stiff", mass=1, gv=1, k_env=1, alpha_g=1e-5, c_f=1))
     # s^3 + 1e-5 s^2 + s + 1e-5 = (s + 1e-5)(s^2 + 1): a pair exactly on the axis
     assert abs(r.xi) < 1e-9 and r.eta != r.eta  # NaN, null in JSON
+    assert not r.stable and not _by_id(r)["stability"].ok and not r.feasible
+
+
+def test_band_35_is_not_met_by_rounding_when_d_over_m_is_large():
+    # D/M = 1e10 >> g_v/2 = 0.5: alpha g = 5 violates (35) (and (5)), whatever the rounding of D/M.
+    r = check_bounds(make_check_inputs(mass=1e-4, d_env=1e6, gv=1, alpha_g=5, c_f=1))
+    assert not _by_id(r)["35"].ok and not _by_id(r)["5"].ok
+    r = check_bounds(make_check_inputs("damping", mass=1e-4, d_env=1e6, gv=1, alpha_g=5, c_f=1))
+    assert not _by_id(r)["16"].ok

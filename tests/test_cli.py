@@ -309,7 +309,8 @@ def test_identify_no_excitation_is_bad_input(tmp_path):
     t = np.arange(2000) * 1e-4
     write_csv_atomic(tmp_path / "flat.csv", {"t": t, "x": np.zeros_like(t), "current": np.zeros_like(t)})
     r = run("identify", str(tmp_path / "flat.csv"))
-    assert r.exit_code == 2 and "excitation" in r.stderr.lower() or "collinear" in r.stderr.lower(), r.stderr
+    assert r.exit_code == 2, r.output
+    assert "excitation" in r.stderr.lower() or "collinear" in r.stderr.lower(), r.stderr
 
 
 def test_identify_bad_option():

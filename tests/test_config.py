@@ -15,7 +15,11 @@ def test_keys_normalised(tmp_path):
 @pytest.mark.parametrize("text, pattern", [
     ("mass = ", r"not valid TOML"),
     ("colour = 1", r"unknown key 'colour'.*known keys: env, k-env, mass"),
-    ("mass = [1, 2]", r"must be a single value"),
+    ("mass = [1, 2]", r"must be a number"),
+    ('mass = "0.03"', r"key 'mass' .* must be a number, got '0.03'"),
+    ("mass = true", r"must be a number, got True"),
+    ("env = 3", r"key 'env' .* must be a string"),
+    ("k-env = 1\nk_env = 2", r"given twice"),
 ])
 def test_bad_files(tmp_path, text, pattern):
     f = tmp_path / "c.toml"

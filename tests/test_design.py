@@ -193,12 +193,19 @@ def test_stiff_eta_interval_against_conditions_i_ii(k_env, xi):
         xi_pos = 0.5 * math.sqrt(m * gv**2 / (4 * k_env))
         expect = xi <= xi_real and xi < xi_pos if ratio < 8 else xi <= xi_real
     assert (iv is not None) == expect
+    def meets_23(eta):
+        # (23) with k of (26), from the definitions
+        return (2 + eta) * xi / math.sqrt(1 + 2 * eta * xi**2) * math.sqrt(k_env / m) <= gv / 2 * (1 + 1e-9)
+
     if iv is not None:
         lo, hi = iv
-        for eta in np.linspace(max(lo, 1e-9), hi, 7):
-            # the interval of (27) is exactly where (23) holds
-            d_ok = (2 + eta) * xi / math.sqrt(1 + 2 * eta * xi**2) * math.sqrt(k_env / m) <= gv / 2 * (1 + 1e-9)
-            assert d_ok
+        # the interval of (27) is exactly where (23) holds: inside yes, outside no
+        assert all(meets_23(eta) for eta in np.linspace(max(lo, 1e-9), hi, 7))
+        assert not meets_23(hi * 1.01)
+        if lo > 0:
+            assert not meets_23(lo * 0.99)
+    else:
+        assert not any(meets_23(eta) for eta in np.geomspace(1e-4, 1e4, 200))
 
 
 # ---------------------------------------------------------------- bad input

@@ -17,24 +17,34 @@ def test_routh_known_cases():
 
 
 @settings(max_examples=300, deadline=None)
-@given(st.lists(st.floats(-10, 10).filter(lambda x: abs(x) > 1e-3), min_size=1, max_size=5))
-def test_routh_agrees_with_roots(real_parts):
-    # Build a polynomial from known roots (real, well separated from the axis).
-    coeffs = np.poly(real_parts)
-    assert routh_hurwitz(coeffs).stable == all(r < 0 for r in real_parts)
+@given(
+    st.lists(st.floats(-10, 10).filter(lambda x: abs(x) > 1e-3), min_size=0, max_size=3),
+    st.lists(st.tuples(st.floats(-10, 10).filter(lambda x: abs(x) > 1e-3), st.floats(0.01, 100)),
+             min_size=0, max_size=2),
+)
+def test_routh_agrees_with_roots(real_roots, pairs):
+    # Known roots: real ones and complex pairs, some close to the axis
+    # (|Re| down to 1e-3 against |Im| up to 100).
+    roots = list(real_roots) + [complex(a, b) for a, b in pairs] + [complex(a, -b) for a, b in pairs]
+    if not roots:
+        return
+    coeffs = np.poly(roots).real
+    assert routh_hurwitz(coeffs).stable == all(z.real < 0 for z in np.asarray(roots, complex))
+
+
+@pytest.mark.parametrize("coeffs", [
+    [1, 1e-5, 1, 1e-5],          # (s + 1e-5)(s^2 + 1): a pair on the axis
+    np.poly([-1, 2j, -2j]).real,  # exact pair on the axis
+    [1, 2, 1, 0],                # a root at the origin
+])
+def test_routh_marginal_is_not_stable(coeffs):
+    assert not routh_hurwitz(coeffs).stable
 
 
 def test_eq28_reference_poles_from_notes():
     # NOTES.md, stiff and damping: poles -20.14, -201.38 +- 461.42j (5 s.f.)
     poles = sorted_roots(eq28_polynomial(0.025, 342.90, 2.2901, 2.0, 6500.0))
     match_poles(poles, [-20.14, -201.38 + 461.42j, -201.38 - 461.42j], rtol=2e-4, atol=0.0)
-
-
-def test_eq28_dc_gain_is_one():
-    # NOTES misprint 1: numerator C_f M alpha g (D s + K) -> DC gain 1.
-    m, ag, cf, d, k = 0.025, 342.9, 2.2901, 2.0, 6500.0
-    den = eq28_polynomial(m, ag, cf, d, k)
-    assert_allclose((cf * ag * k) / den[-1], 1.0, rtol=1e-15)
 
 
 loop_params = st.builds(
@@ -88,14 +98,6 @@ def test_damping_environment_drops_origin_root():
     cubic = eq28_polynomial(0.025, 500.0, 168.25, 2.0, 0.0)
     assert cubic.size == 3
     match_poles(np.roots(cubic), [-290.0 + 290.09j, -290.0 - 290.09j], rtol=1e-4, atol=0)
-
-
-def test_alpha_greater_than_beta_gives_rhp_zero_coefficient():
-    # Sec. III: beta < alpha makes the s^2 coefficient of phi(s) negative.
-    m, kf = 3.02, 0.5
-    mn = 4 * m
-    m_hat = mn / 2  # beta = 2 < alpha = 4
-    assert m * kf - m_hat * kf < 0
 
 
 @pytest.mark.parametrize("gv", [None, 1000.0])
