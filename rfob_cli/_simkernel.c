@@ -410,6 +410,52 @@ long rfob_run_batch(long m, const double *P, double *S, long n,
     return total;
 }
 
+/*
+ * Identification filter of rfob_cli.identification / rfob_cli.adaptive:
+ * `order` cascaded sections y_k = e y_{k-1} + ((1 - e) x_k), each started
+ * at rest (y_{-1} = 0), applied to every column of the row-major n x c
+ * array x; result in y (may alias x).  Same operations, in the same order,
+ * as the direct recursion (the numpy block evaluation of
+ * identification.lowpass agrees to ~1e-13 relative).
+ */
+void rfob_lowpass(const double *x, double *y, long n, long c, double e,
+                  int order)
+{
+    long i, j;
+    int s;
+    const double ce = 1.0 - e;
+    double acc[8 * 16];
+    if (y != x)
+        for (i = 0; i < n * c; ++i) y[i] = x[i];
+    if (order <= 8 && c <= 16) {
+        /* one pass over the rows, all sections and columns at once
+         * (cache-friendly; the same operations per element) */
+        for (i = 0; i < order * c; ++i) acc[i] = 0.0;
+        for (i = 0; i < n; ++i) {
+            double *row = y + i * c;
+            for (j = 0; j < c; ++j) {
+                double z = row[j];
+                for (s = 0; s < order; ++s) {
+                    double *a = acc + s * c + j;
+                    *a = e * *a + ce * z;
+                    z = *a;
+                }
+                row[j] = z;
+            }
+        }
+        return;
+    }
+    for (s = 0; s < order; ++s) {
+        for (j = 0; j < c; ++j) {
+            double a = 0.0;
+            for (i = 0; i < n; ++i) {
+                a = e * a + ce * y[i * c + j];
+                y[i * c + j] = a;
+            }
+        }
+    }
+}
+
 #ifdef _WIN32
 /* setuptools links extension modules with /EXPORT:PyInit__simkernel; the
  * library is loaded with ctypes, never imported. */

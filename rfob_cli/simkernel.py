@@ -12,6 +12,13 @@ Two implementations of one and the same loop (paper Figs. 1, 3, 4):
 :func:`run_batch` runs many loops in one C call (two at a time in
 lock-step, bit-identical to single runs).
 
+Kernel version 3 (:data:`KERNEL_VERSION`) added a constant external force
+on the plant (``F_ext``, e.g. gravity), a constant-disturbance estimate
+subtracted in the RFOB (``Fd_hat``) and an optional per-sample position
+reference for the position-control (approach) mode, used by
+:mod:`rfob_cli.adaptive` for excitation and approach; and
+:func:`lowpass_rows`, the identification filter as a C recursion.
+
 Measured (2-core Xeon, gcc -O2): one 15 s run at Ts = 0.1 ms with 10
 sub-steps and Coulomb friction takes ~0.03 s through ctypes, 1.1-1.3x a
 standalone C ``main`` timing the same function; the Python copy takes
@@ -46,6 +53,7 @@ __all__ = [
     "run_loop",
     "run_loop_python",
     "run_batch",
+    "lowpass_rows",
 ]
 
 #: Layout of the parameter vector (order is the C enum of _simkernel.c).
@@ -207,9 +215,37 @@ def _load():
                 ctypes.c_void_p,  # outs (m x O_COUNT double *)
                 ctypes.c_void_p,  # info (m x I_COUNT)
             ]
+        lp = getattr(lib, "rfob_lowpass", None)
+        if lp is not None:
+            lp.restype = None
+            lp.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_long,
+                           ctypes.c_long, ctypes.c_double, ctypes.c_int]
         _LIB, _LIB_PATH = lib, path
         return lib
     return None
+
+
+def lowpass_rows(x, cutoff_rad_s: float, sample_time_s: float, order: int,
+                 backend: str = "auto") -> np.ndarray:
+    """``order`` cascaded sections ``y_k = e y_{k-1} + (1 - e) x_k``
+    (``e = exp(-cutoff Ts)``), at rest, along axis 0 of ``x`` (shape (n,)
+    or (n, c)): the identification filter of
+    :func:`rfob_cli.identification.lowpass` (``at_rest=True``) as a direct
+    recursion, in C (``rfob_lowpass``) when the kernel is loaded.  The
+    Python fallback is :func:`rfob_cli.identification.lowpass` itself
+    (block evaluation, equal to ~1e-13 relative)."""
+    x = np.asarray(x, dtype=np.float64)
+    e = math.exp(-cutoff_rad_s * sample_time_s)
+    lib = _load() if backend != "python" else None
+    fn = getattr(lib, "rfob_lowpass", None) if lib is not None else None
+    if fn is None:
+        from rfob_cli.identification import lowpass
+        return lowpass(x, cutoff_rad_s, sample_time_s, order, at_rest=True)
+    y = np.array(x, dtype=np.float64, order="C", copy=True)
+    n = y.shape[0]
+    c = 1 if y.ndim == 1 else int(np.prod(y.shape[1:]))
+    fn(y.ctypes.data, y.ctypes.data, n, c, e, int(order))
+    return y
 
 
 def kernel_available() -> bool:

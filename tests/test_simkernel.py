@@ -266,3 +266,134 @@ def test_fallback_without_compiled_kernel():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True,
                          text=True, env=env, check=True)
     assert out.stdout.split() == ["False", "python"]
+
+
+# --------------------------------------------------------------------------
+# kernel version 3: position reference, external force, F_d_hat
+# --------------------------------------------------------------------------
+
+def _v3_case(gap=5e-3, fext=0.0, fdh=0.0, excite=True, n=3000, imax=5.0):
+    plant = Plant(3.02, 0.5, viscous_friction_n_s_per_m=4.0,
+                  coulomb_friction_n=1.0, external_force_n=fext)
+    ctrl = Controller.from_design(plant, alpha=2.0, g_rad_s=500.0,
+                                  force_gain_per_kg=1.25,
+                                  viscous_friction_hat_n_s_per_m=3.5,
+                                  coulomb_friction_hat_n=0.8,
+                                  current_limit_a=imax,
+                                  disturbance_hat_n=fdh)
+    env = Environment(2e4, 5.0)
+    st = SimulationSettings(duration_s=n * 1e-4, initial_gap_m=gap)
+    p, s0, n = _params(plant, env, ctrl, st,
+                       Sensor(encoder_resolution_m=1e-7))
+    t = np.arange(n) * 1e-4
+    # excitation away from the wall, then a 50 mm/s ramp through it
+    xr = -gap + np.minimum(np.maximum(t - 0.1, 0.0) * 0.05, gap + 1e-3)
+    if excite:
+        xr = xr + 1e-3 * np.sin(2 * np.pi * 7.0 * t) * (t < 0.1)
+    return p, s0, n, xr
+
+
+@needs_c
+def test_kernel_version_3_layout():
+    lib = ctypes.CDLL(str(simkernel.kernel_path()))
+    assert lib.rfob_kernel_version() >= simkernel.KERNEL_VERSION == 3
+    assert simkernel.PARAM_NAMES[-2:] == ("F_ext", "Fd_hat")
+
+
+@needs_c
+@pytest.mark.parametrize("fext, fdh", [(0.0, 0.0), (2.0, -1.9),
+                                       (-1.0, 0.7)])
+def test_c_equals_python_position_reference_and_forces(fext, fdh):
+    p, s0, n, xr = _v3_case(fext=fext, fdh=fdh, n=4000)
+    ref = np.full(n, 2.0)
+    noise = np.random.default_rng(1).standard_normal(n) * 3e-8
+    c = simkernel.run_loop(p, s0, n, ref, noise, backend="c",
+                           position_ref=xr)
+    py = simkernel.run_loop_python(p, s0, n, ref, noise, position_ref=xr)
+    assert c.k_contact > 0 and c.reason == 0
+    _compare(c, py)
+
+
+def test_position_reference_is_tracked_and_defaults_unchanged():
+    p, s0, n, xr = _v3_case(n=1000)
+    ref = np.ones(n)
+    # a constant reference equal to x_target reproduces the old kernel
+    xt = p[simkernel.param_index("x_target")]
+    a = simkernel.run_loop(p, s0, n, ref)
+    b = simkernel.run_loop(p, s0, n, ref, position_ref=np.full(n, xt))
+    for name in simkernel.OUTPUT_NAMES:
+        assert np.array_equal(a.outputs[name], b.outputs[name]), name
+    # an excitation is followed (PD, Table II gains): position moves
+    c = simkernel.run_loop(p, s0, n, ref, position_ref=xr)
+    assert c.k_contact == -1
+    assert np.ptp(c.outputs["x"][:1000]) > 3e-4
+
+
+def test_contact_detector_armed_only_when_reference_reaches_wall():
+    """Started in contact under position control with a retreating
+    reference, the loop stays in position control and leaves the wall."""
+    p, _, n, _ = _v3_case(n=2000)
+    s0 = np.array([5e-5, 0.0, 5e-5, 0.0, 0.0, 0.0, 0.0])
+    xr = np.full(n, -2e-3)
+    run = simkernel.run_loop(p, s0, n, np.ones(n), position_ref=xr)
+    assert run.k_contact == -1
+    assert run.outputs["x"][-1] < -1e-3
+    # with a reference past the wall the first sample switches
+    run2 = simkernel.run_loop(p, s0, n, np.ones(n),
+                              position_ref=np.full(n, 1e-3))
+    assert run2.k_contact == 0
+
+
+def test_external_force_and_disturbance_estimate_enter_as_documented():
+    """Held at rest in free space under position control, the DOB cancels
+    the external force (``K_F I = -F_ext``), the RFOB sees it as a
+    negative load (``F_load_hat = -F_ext`` up to the friction-model
+    mismatch) and ``F_d_hat`` is subtracted from it exactly (position
+    control does not use ``F_load_hat``, so both runs are the same)."""
+    fext = 5.0
+    runs = []
+    for fdh in (0.0, -fext):
+        p, _, n, _ = _v3_case(fext=fext, fdh=fdh, n=4000, imax=50.0)
+        s0 = np.array([-5e-3, 0.0, -5e-3, 0.0, 0.0, 0.0, 0.0])
+        run = simkernel.run_loop(p, s0, n, np.ones(n),
+                                 position_ref=np.full(n, -5e-3))
+        assert abs(run.outputs["x"][-1] + 5e-3) < 1e-6
+        assert_allclose(0.5 * np.mean(run.outputs["I"][-1000:]), -fext,
+                        atol=0.2)
+        runs.append(run)
+    assert_allclose(np.mean(runs[0].outputs["F_load_hat"][-1000:]), -fext,
+                    atol=0.2)
+    assert np.array_equal(runs[0].outputs["x"], runs[1].outputs["x"])
+    assert_allclose(runs[1].outputs["F_load_hat"]
+                    - runs[0].outputs["F_load_hat"], fext, rtol=0,
+                    atol=1e-12)
+
+
+@needs_c
+def test_batch_with_position_reference_matches_single_runs():
+    p, s0, n, xr = _v3_case(n=1500)
+    ref = np.ones(n)
+    batch = simkernel.run_batch(np.array([p, p, p]), np.array([s0] * 3), n,
+                                ref, position_ref=xr)
+    one = simkernel.run_loop(p, s0, n, ref, position_ref=xr)
+    for r in batch:
+        for name in simkernel.OUTPUT_NAMES:
+            assert np.array_equal(r.outputs[name], one.outputs[name])
+
+
+def test_position_reference_shape_checked():
+    p, s0, n, _ = _v3_case(n=100)
+    with pytest.raises(ValueError, match="position_ref"):
+        simkernel.run_loop_python(p, s0, n, np.ones(n),
+                                  position_ref=np.zeros(n - 1))
+
+
+@needs_c
+def test_lowpass_rows_equals_identification_lowpass():
+    from rfob_cli.identification import lowpass
+    x = np.random.default_rng(0).standard_normal((5000, 3))
+    a = simkernel.lowpass_rows(x, 200.0, 1e-4, 3)
+    b = lowpass(x, 200.0, 1e-4, 3, at_rest=True)
+    assert_allclose(a, b, rtol=1e-11, atol=1e-13)
+    c = simkernel.lowpass_rows(x, 200.0, 1e-4, 3, backend="python")
+    assert_allclose(c, b, rtol=0, atol=0)

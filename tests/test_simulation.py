@@ -554,3 +554,60 @@ def test_damping_environment_model_drops_cancelled_origin_pole():
     res = simulate(plant, env, ctrl, Reference(), SimulationSettings(duration_s=0.1, sample_time_s=1e-5))
     rep = validate(res, model)
     assert rep.validated, rep.reasons
+
+
+# --------------------------------------------------------------------------
+# position reference, external force, F_d_hat (kernel version 3)
+# --------------------------------------------------------------------------
+
+def test_position_reference_excitation_then_approach():
+    st = SimulationSettings(duration_s=0.4, initial_gap_m=2e-3)
+    n = st.n_samples
+    t = np.arange(n) * st.sample_time_s
+    xr = -2e-3 + 5e-4 * np.sin(2 * np.pi * 10 * t) * (t < 0.2) \
+        + np.clip(t - 0.2, 0.0, None) * 0.02
+    r = simulate(PLANT, Environment(K, D), GV1000, settings=st,
+                 position_reference=xr)
+    kc = r.contact_index
+    assert kc * st.sample_time_s > 0.2            # not before the approach
+    assert np.ptp(r.position_m[:2000]) > 2e-4     # the excitation moved it
+    # default (no reference) is unchanged: approach to x_env + 1 mm
+    d = simulate(PLANT, Environment(K, D), GV1000, settings=st)
+    e = simulate(PLANT, Environment(K, D), GV1000, settings=st,
+                 position_reference=np.full(n, 1e-3))
+    assert np.array_equal(d.force_load_hat_n, e.force_load_hat_n)
+
+
+def test_gravity_external_force_compensated_by_disturbance_estimate():
+    """Vertical axis (+x down): F_ext = M g pushes into the environment; an
+    RFOB with F_d_hat = -M g regulates the true force, without it the
+    force is off by M g."""
+    g = 9.80665
+    plant = Plant(0.81, 0.5, external_force_n=0.81 * g)
+    env = Environment(2000.0, 20.0)
+    base = Controller.from_design(plant, alpha=1.0, g_rad_s=500.0,
+                                  force_gain_per_kg=5.0)
+    st = SimulationSettings(duration_s=1.0)
+    ok = simulate(plant, env, replace(base, disturbance_hat_n=-0.81 * g),
+                  settings=st)
+    off = simulate(plant, env, base, settings=st)
+    assert_allclose(ok.force_load_n[-1], 1.0, atol=1e-3)
+    assert_allclose(off.force_load_n[-1], 1.0 + 0.81 * g, atol=1e-3)
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    (dict(plant=Plant(M, KF, external_force_n=math.inf)),
+     r"plant\.external_force_n: inf"),
+    (dict(controller=replace(GV1000, disturbance_hat_n=math.nan)),
+     r"controller\.disturbance_hat_n: nan"),
+    (dict(position_reference=np.zeros(3)),
+     r"position_reference: .*one value per sample"),
+    (dict(position_reference=np.full(10000, math.nan)),
+     r"position_reference: .*finite"),
+])
+def test_bad_v3_inputs_raise(kwargs, match):
+    args = dict(plant=PLANT, environment=Environment(K, D),
+                controller=GV1000)
+    args.update(kwargs)
+    with pytest.raises(InvalidInputError, match=match):
+        simulate(**args)
