@@ -268,13 +268,28 @@ _SIM_OPTIONS = {
 }
 
 
-def _sim_error_text(exc: RfobError) -> str:
+def _sim_error_text(exc: RfobError, overrides: Optional[dict[str, str]] = None) -> str:
     parameter = getattr(exc, "parameter", None)
-    text = _error_text(exc) if parameter is not None and "." not in parameter else str(exc)
+    options = {**_SIM_OPTIONS, **(overrides or {})}
+    if parameter in options:
+        text = f"{options[parameter]}: {exc.detail}"  # type: ignore[attr-defined]
+    elif parameter is not None and "." not in parameter:
+        text = _error_text(exc)
+    else:
+        text = str(exc)
     # Longest names first so that e.g. settings.duration_s is not split.
-    for field in sorted(_SIM_OPTIONS, key=len, reverse=True):
-        text = text.replace(field, _SIM_OPTIONS[field])
+    for field in sorted(options, key=len, reverse=True):
+        text = text.replace(field, options[field])
     return text
+
+
+# rfob adapt names the true environment --k-env / --d-env (there is no design input).
+_ADAPT_OPTIONS = {
+    "environment.stiffness_n_per_m": "--k-env",
+    "environment.damping_n_s_per_m": "--d-env",
+    "duration_s": "--duration",
+    "current_limit_a": "--current-limit",
+}
 
 
 def _parse_range(option: str, text: Optional[str], *, positive: bool = False) -> Optional[tuple[float, float]]:
@@ -474,6 +489,113 @@ def simulate(
     except RfobError as exc:
         _fail(_sim_error_text(exc))
     raise typer.Exit(code)
+
+
+# ---------------------------------------------------------------------------
+# adapt
+
+
+@app.command()
+def adapt(
+    scenario: Annotated[
+        str, typer.Option("--scenario", help="horizontal (Table II, Fig. 11b vs Fig. 12) or vertical (Fig. 10).")
+    ] = "horizontal",
+    duration: Annotated[Optional[float], typer.Option("--duration", help="Simulated time [s]. [default: 15]")] = None,
+    k_env: Annotated[Optional[float], typer.Option("--k-env", help="True environment stiffness [N/m].")] = None,
+    d_env: Annotated[Optional[float], typer.Option("--d-env", help="True environment damping [N s/m].")] = None,
+    current_limit: Annotated[
+        Optional[float], typer.Option("--current-limit", help="Current saturation [A] (bounds the fixed design's oscillation).")
+    ] = None,
+    noise_std: Annotated[Optional[float], typer.Option("--noise-std", help="Position noise std [m].")] = None,
+    encoder_resolution: Annotated[
+        Optional[float], typer.Option("--encoder-resolution", help="Encoder resolution [m].")
+    ] = None,
+    compare_fixed: Annotated[
+        bool, typer.Option("--compare/--no-compare", help="Also run the fixed design on the same scenario.")
+    ] = True,
+    csv: Annotated[Optional[Path], typer.Option("--csv", help="Write the adaptive run's traces and estimates to this CSV.")] = None,
+    plot: Annotated[Optional[Path], typer.Option("--plot", help="Write force (adaptive vs fixed) and applied gains to this PNG.")] = None,
+    as_json: JsonOpt = False,
+) -> None:
+    """Simulate the adaptive RFOB of Fig. 6: identify, re-design by Sec. IV, compare with the fixed design.
+
+    Exit code 0: the adaptive run settles (2 %) without diverging; 1: it does not; 2: bad input.
+    """
+
+    def body() -> int:
+        from dataclasses import replace
+
+        from rfob_cli import adaptive as ad
+
+        presets = {"horizontal": ad.scenario_horizontal, "vertical": ad.scenario_vertical}
+        if scenario not in presets:
+            _fail(f"--scenario: must be horizontal or vertical, got {scenario!r}")
+        sc = presets[scenario]()
+        changes: dict[str, Any] = {}
+        if duration is not None:
+            changes["duration_s"] = duration
+        if current_limit is not None:
+            changes["current_limit_a"] = current_limit
+        env = sc.environment
+        if k_env is not None:
+            env = replace(env, stiffness_n_per_m=k_env)
+        if d_env is not None:
+            env = replace(env, damping_n_s_per_m=d_env)
+        changes["environment"] = env
+        sensor = sc.sensor
+        if noise_std is not None:
+            sensor = replace(sensor, noise_std_m=noise_std)
+        if encoder_resolution is not None:
+            sensor = replace(sensor, encoder_resolution_m=encoder_resolution)
+        changes["sensor"] = sensor
+        sc = replace(sc, **changes)
+        samples = sc.duration_s / sc.sample_time_s
+        with _progress(100, samples * 8) as advance:
+            progress = None if advance is None else _fraction_progress(advance)
+            if compare_fixed:
+                adaptive, fixed, comparison = ad.run_comparison(sc, progress=progress)
+            else:
+                adaptive, fixed, comparison = ad.run_adaptive(sc, progress=progress), None, None
+        if csv is not None:
+            from rfob_cli.logio import write_csv_atomic
+
+            write_csv_atomic(csv, adaptive.columns(estimates=True))
+        if plot is not None:
+            from rfob_cli.adaptive_plots import plot_adaptive
+
+            plot_adaptive(adaptive, fixed, plot)
+        metrics = ad.response_metrics(adaptive) if comparison is None else comparison.adaptive
+        if as_json:
+            from rfob_cli.serialize import adaptive_document, dumps
+
+            sys.stdout.write(dumps(adaptive_document(adaptive, fixed, comparison, metrics)) + "\n")
+        else:
+            from rich.console import Console
+
+            from rfob_cli.render import render_adaptive
+
+            render_adaptive(Console(emoji=False), adaptive, fixed, comparison, metrics)
+        ok = metrics.settled and not adaptive.diverged
+        return EXIT_OK if ok else EXIT_FINDING
+
+    try:
+        code = body()
+    except RfobError as exc:
+        _fail(_sim_error_text(exc, _ADAPT_OPTIONS))
+    raise typer.Exit(code)
+
+
+def _fraction_progress(advance: Callable[[int], None]) -> Callable[[int, int], None]:
+    """Adapt a (done, total) callback to a bar of 100 steps."""
+    state = {"shown": 0}
+
+    def report(done: int, total: int) -> None:
+        step = int(100 * done / max(total, 1))
+        if step > state["shown"]:
+            advance(step - state["shown"])
+            state["shown"] = step
+
+    return report
 
 
 # ---------------------------------------------------------------------------

@@ -352,3 +352,52 @@ def _cell(column: Any, j: int) -> str:
         return "-"
     value = float(column[j])
     return "-" if value != value else fmt(value)
+
+
+def render_adaptive(console: Console, adaptive: Any, fixed: Any, comparison: Any, metrics: Any) -> None:
+    """Print the adaptive run: updates, final design, adaptive against fixed."""
+    sc = adaptive.scenario
+    _key_values(console, f"Scenario: {sc.name}", [
+        ("true M_m, K_F", f"{sc.plant.mass_kg:.5g}, {sc.plant.thrust_coefficient_n_per_a:.5g}", "kg, N/A"),
+        ("true K_env, D_env", f"{sc.environment.stiffness_n_per_m:.5g}, {sc.environment.damping_n_s_per_m:.5g}", "N/m, N s/m"),
+        ("initial alpha, g, C_f", f"{sc.alpha:.4g}, {sc.g_rad_s:.5g}, {sc.force_gain_per_kg:.5g}", "-, rad/s, 1/kg"),
+        ("duration, Ts, I_max", f"{sc.duration_s:g}, {sc.sample_time_s:g}, {sc.current_limit_a:g}", "s, s, A"),
+    ])
+    table = Table(title="Updates (no update during the contact transition)", title_justify="left")
+    for col in ("time (s)", "kind", "what was identified and applied"):
+        table.add_column(col)
+    for u in adaptive.updates:
+        table.add_row(f"{u.time_s:.4g}", u.kind, u.note or "")
+    console.print(table)
+    fin = adaptive.summary()["final"]
+    _key_values(console, "Final loop", [
+        ("alpha*g, g", f"{fin['alpha_g_rad_s']:.5g}, {fin['g_rad_s']:.5g}", "rad/s"),
+        ("C_f", f"{fin['force_gain_per_kg']:.5g}", "1/kg"),
+        ("M_mn, M_hat", f"{fin['nominal_mass_kg']:.5g}, {fin['identified_mass_kg']:.5g}", "kg"),
+    ])
+    cmp_table = Table(title="Force response from the last contact (true force)", title_justify="left")
+    cmp_table.add_column("metric")
+    cmp_table.add_column("adaptive", justify="right")
+    if comparison is not None:
+        cmp_table.add_column("fixed", justify="right")
+    rows = (("Overshoot (%) (incl. impact)", "overshoot_percent"), ("Peak (N)", "peak_force_n"),
+            ("Oscillation p-p, last 2 s (N)", "oscillation_amplitude_n"),
+            ("Envelope decay (1/s)", "oscillation_decay_per_s"), ("SettlingTime 2 % (s)", "settling_time_s"),
+            ("SteadyStateError (N)", "steady_state_error_n"))
+    def cell(m: Any, field: str) -> str:
+        if field == "settling_time_s" and not m.settled:
+            return "not settled"
+        return fmt(getattr(m, field))
+
+    for label, field in rows:
+        cells = [cell(metrics, field)]
+        if comparison is not None:
+            cells.append(cell(comparison.fixed, field))
+        cmp_table.add_row(label, *cells)
+    console.print(cmp_table)
+    if adaptive.diverged:
+        console.print(f"[bold red]adaptive run diverged[/bold red]: {adaptive.summary()['divergence']}", highlight=False)
+    elif metrics.settled:
+        console.print("[bold green]the adaptive run settles[/bold green]")
+    else:
+        console.print("[bold red]the adaptive run does not settle[/bold red]")

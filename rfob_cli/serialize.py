@@ -122,3 +122,18 @@ def identification_document(result: Any, design: Any = None) -> dict[str, Any]:
         **data,
         "design": None if design is None else to_jsonable(design),
     }
+
+
+def adaptive_document(adaptive: Any, fixed: Any, comparison: Any, metrics: Any) -> dict[str, Any]:
+    """JSON of ``rfob adapt``: updates, final design, metrics, comparison."""
+    return {
+        "kind": "adapt",
+        "schema_version": SCHEMA_VERSION,
+        "rfob_version": __version__,
+        "settled": bool(metrics.settled) and not adaptive.diverged,
+        "adaptive": to_jsonable(adaptive.summary()),
+        "final_design": None if adaptive.final_design is None else to_jsonable(adaptive.final_design),
+        "metrics": to_jsonable(metrics.as_dict()),
+        "fixed": None if fixed is None else to_jsonable(fixed.summary()),
+        "comparison": None if comparison is None else to_jsonable(comparison.as_dict()),
+    }

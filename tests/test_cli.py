@@ -388,3 +388,57 @@ def test_analysis_bad_input(args, pattern):
     assert r.exit_code == 2, r.output
     assert pattern in r.stderr, r.stderr
     assert r.stderr.count("\n") == 1 and "Traceback" not in r.stderr
+
+
+# ------------------------------------------------------------------ adapt
+
+
+def test_adapt_default_settles_and_beats_the_fixed_design(tmp_path):
+    r = run("adapt", "--json")
+    assert r.exit_code == 0, r.output
+    doc = json.loads(r.stdout)
+    assert doc["kind"] == "adapt" and doc["settled"] is True
+    kinds = [u["kind"] for u in doc["adaptive"]["updates"]]
+    assert kinds == ["plant", "environment"]
+    cmp = doc["comparison"]
+    assert cmp["adaptive"]["oscillation_amplitude_n"] < 0.01 * cmp["fixed"]["oscillation_amplitude_n"]
+    assert cmp["fixed"]["settled"] is False
+    # the final design is `rfob design` on the identified parameters (alpha = 2 as the scenario)
+    est = doc["adaptive"]["updates"][1]["estimates"]
+    ref = json.loads(run("design", "--mass", repr(doc["adaptive"]["updates"][0]["estimates"]["mass_kg"]),
+                         "--k-env", repr(est["stiffness_n_per_m"]), "--d-env", repr(est["damping_n_s_per_m"]),
+                         "--alpha", "2", "--json").stdout)
+    assert doc["adaptive"]["final"]["force_gain_per_kg"] == pytest.approx(ref["c_f"], rel=1e-6)
+    assert doc["adaptive"]["final"]["alpha_g_rad_s"] == pytest.approx(ref["alpha_g"], rel=1e-9)
+
+
+def test_adapt_table_csv_plot(tmp_path):
+    pytest.importorskip("matplotlib")
+    out, png = tmp_path / "a.csv", tmp_path / "a.png"
+    r = run("adapt", "--duration", "8", "--csv", str(out), "--plot", str(png))
+    assert r.exit_code in (0, 1), r.output
+    assert "Updates" in r.output and "adaptive" in r.output
+    header = out.read_text().splitlines()[0].split(",")
+    assert {"time_s", "force_load_n", "force_gain_per_kg", "mass_kg"} <= set(header)
+    assert png.read_bytes()[:4] == b"\x89PNG"
+
+
+def test_adapt_vertical_runs():
+    r = run("adapt", "--scenario", "vertical", "--no-compare", "--json")
+    assert r.exit_code in (0, 1), r.output
+    doc = json.loads(r.stdout)
+    assert doc["adaptive"]["scenario"] == "vertical" and doc["comparison"] is None
+    mass = [u for u in doc["adaptive"]["updates"] if u["kind"] == "plant"][0]["estimates"]["mass_kg"]
+    assert mass == pytest.approx(0.81, rel=0.01)
+
+
+@pytest.mark.parametrize("args, pattern", [
+    (["adapt", "--scenario", "diagonal"], "--scenario: must be horizontal or vertical"),
+    (["adapt", "--duration", "-1"], "--duration"),
+    (["adapt", "--k-env", "-5"], "--k-env"),
+])
+def test_adapt_bad_input(args, pattern):
+    r = run(*args)
+    assert r.exit_code == 2, r.output
+    assert pattern in r.stderr, r.stderr
+    assert r.stderr.count("\n") == 1 and "Traceback" not in r.stderr
