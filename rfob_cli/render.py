@@ -232,17 +232,16 @@ def render_batch(console: Console, loop: Any, batch: Any) -> None:
 def render_identification(console: Console, result: Any, design: Any = None) -> None:
     """Print identified parameters, their convergence and the implied design."""
     table = Table(title="Identified parameters (RLS with projection, eqs. (42)-(47))", title_justify="left")
-    for col, justify in (("phase", "left"), ("parameter", "left"), ("value", "right"), ("std. error", "right"),
-                         ("unit", "left"), ("converged at", "right"), ("bounds", "right")):
+    for col, justify in (("phase", "left"), ("param.", "left"), ("value", "right"), ("std. err.", "right"),
+                         ("unit", "left"), ("converged", "right"), ("bounds", "right")):
         table.add_column(col, justify=justify)
     for phase in (result.free, result.contact):
         if phase is None:
             continue
         for p in phase.parameters:
-            when = f"{p.convergence_time_s:.4g} s" if p.converged else "[red]not converged[/red]"
-            bounds = f"[{p.lower_bound:.3g}, {p.upper_bound:.3g}]" + (" [yellow]at bound[/yellow]" if p.at_bound else "")
-            table.add_row(phase.phase, f"{p.name} {p.symbol}", f"{p.value:.6g}", f"{p.std_error:.2g}", p.unit,
-                          when, bounds)
+            when = f"{p.convergence_time_s:.4g} s" if p.converged else "[red]no[/red]"
+            bounds = f"{p.lower_bound:.3g}..{p.upper_bound:.3g}" + (" [yellow]at bound[/yellow]" if p.at_bound else "")
+            table.add_row(phase.phase, p.symbol, f"{p.value:.6g}", f"{p.std_error:.2g}", p.unit, when, bounds)
     console.print(table)
     rows = [("samples free, contact", f"{result.free_samples}, {result.contact_samples}", ""),
             ("phases from", result.phase_source, "")]

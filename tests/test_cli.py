@@ -280,7 +280,7 @@ def test_identify_table_csv_and_plot(tmp_path):
     traces, png = tmp_path / "est.csv", tmp_path / "est.png"
     r = run("identify", str(log), "--current-hold", "sampled", "--csv", str(traces), "--plot", str(png))
     assert r.exit_code == 0, r.output
-    assert "stiffness" in r.output and "converged" in r.output
+    assert "K_env" in r.output and "every estimate converged" in r.output
     header = traces.read_text().splitlines()[0].split(",")
     assert {"t_s", "mass_kg", "stiffness_n_per_m"} <= set(header)
     assert png.read_bytes()[:4] == b"\x89PNG"
@@ -442,3 +442,20 @@ def test_adapt_bad_input(args, pattern):
     assert r.exit_code == 2, r.output
     assert pattern in r.stderr, r.stderr
     assert r.stderr.count("\n") == 1 and "Traceback" not in r.stderr
+
+
+def test_simulate_csv_reads_back_into_identify(tmp_path):
+    # The tool's own formats fit together: I is the current, F_load the force
+    # sensor, phase the contact flag.  An approach alone excites M and k_vsc
+    # but not the Coulomb term (the velocity never reverses): exit 1, said so.
+    log = tmp_path / "sim.csv"
+    r = run("simulate", "--gap", "5e-3", "--duration", "1", "--coulomb", "0.05", "--viscous", "0.5",
+            "--csv", str(log))
+    assert r.exit_code in (0, 1), r.output
+    r = run("identify", str(log), "--json")
+    doc = json.loads(r.stdout)
+    assert doc["phase_source"] == "column" and doc["rfob_error_rms_n"] is not None
+    free = {p["name"]: p for p in doc["free"]["parameters"]}
+    assert free["mass"]["value"] == pytest.approx(0.025, rel=0.01)
+    assert free["viscous_friction"]["value"] == pytest.approx(0.5, rel=0.01)
+    assert not free["coulomb_friction"]["converged"] and r.exit_code == 1
