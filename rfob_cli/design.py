@@ -26,6 +26,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 from enum import Enum
+from typing import NamedTuple
 
 import numpy as np
 
@@ -247,8 +248,9 @@ def plant_and_environment(
 # the three procedures: each returns (alpha_g, c_f, xi, wn, k, p, eta, gamma, choices)
 
 
-@dataclass(frozen=True)
-class _Core:
+class _Core(NamedTuple):
+    # internal: the numbers one procedure produced (a NamedTuple, cheaper to
+    # define at import than a dataclass; never returned to users)
     alpha_g: float
     c_f: float
     xi: float

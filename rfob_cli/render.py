@@ -58,16 +58,16 @@ def fmt(value: Any) -> str:
 
 def _key_values(console: Console, title: str, rows: list[tuple[str, str, str]]) -> None:
     # Plain aligned lines: a rich Table per block costs ~10 ms each to lay out.
-    console.print(f"[bold]{title}[/bold]", highlight=False)
     width = max(len(r[0]) for r in rows)
     vwidth = max(len(r[1]) for r in rows)
     # Numbers line up on the right; long values (pole lists) read better left.
     align = ">" if vwidth <= 24 else "<"
+    lines = [f"[bold]{title}[/bold]"]
     for name, value, unit in rows:
-        if align == "<":
-            console.print(f"  {name:<{width}}  {value}  [dim]{unit}[/dim]", highlight=False)
-        else:
-            console.print(f"  {name:<{width}}  {value:>{vwidth}}  [dim]{unit}[/dim]", highlight=False)
+        shown = value if align == "<" else f"{value:>{vwidth}}"
+        lines.append(f"  {name:<{width}}  {shown}  [dim]{unit}[/dim]")
+    # One print: each console.print call costs about a third of a millisecond.
+    console.print("\n".join(lines), highlight=False, soft_wrap=True)
 
 
 def _input_rows(inputs: Any) -> list[tuple[str, str, str]]:
@@ -136,20 +136,19 @@ def render_result(console: Console, result: Any, *, title: str) -> None:
         console.print()
         _key_values(console, title, _design_rows(result))
         console.print()
-        console.print("[bold]Closed-loop poles[/bold] [dim]rad/s[/dim]", highlight=False)
-        for name, value, _ in _pole_rows(result):
-            console.print(f"  {name}: {value}", highlight=False)
+        lines = ["[bold]Closed-loop poles[/bold] [dim]rad/s[/dim]"]
+        lines += [f"  {name}: {value}" for name, value, _ in _pole_rows(result)]
+        console.print("\n".join(lines), highlight=False, soft_wrap=True)
     if result.constraints:
         console.print()
         console.print(constraints_table(result.constraints))
-    for choice in getattr(result, "choices", ()):
-        console.print(f"[dim]choice[/dim] {choice.parameter} = {fmt(choice.value)}: {choice.rule}", highlight=False)
-    for warning in result.warnings:
-        console.print(f"[yellow]warning[/yellow] {warning}", highlight=False)
+    lines = [f"[dim]choice[/dim] {c.parameter} = {fmt(c.value)}: {c.rule}" for c in getattr(result, "choices", ())]
+    lines += [f"[yellow]warning[/yellow] {w}" for w in result.warnings]
     if result.feasible:
-        console.print("[bold green]feasible: every constraint is met[/bold green]")
+        lines.append("[bold green]feasible: every constraint is met[/bold green]")
     else:
-        console.print(f"[bold red]not feasible[/bold red]: {result.reason}", highlight=False)
+        lines.append(f"[bold red]not feasible[/bold red]: {result.reason}")
+    console.print("\n".join(lines), highlight=False, soft_wrap=True)
 
 
 def _metric_table(report: Any) -> Table:
@@ -193,7 +192,7 @@ def render_simulation(console: Console, loop: Any, result: Any, report: Any) -> 
     ])
     console.print()
     if result.divergence is not None:
-        console.print(f"[bold red]diverged[/bold red]: {result.divergence.message}", highlight=False)
+        console.print(f"[bold red]diverged[/bold red]: {result.divergence.message}", highlight=False, soft_wrap=True)
     else:
         console.print(_metric_table(report))
         _key_values(console, "Deviation from the eq. (28) model", [
@@ -202,11 +201,11 @@ def render_simulation(console: Console, loop: Any, result: Any, report: Any) -> 
         ])
         if result.contact_time_s == result.contact_time_s and result.settings.initial_gap_m > 0:
             console.print(f"contact at {result.contact_time_s:.4g} s, impact force {result.impact_force_n:.4g} N",
-                          highlight=False)
+                          highlight=False, soft_wrap=True)
     if report.validated:
         console.print("[bold green]validated[/bold green]: the sampled loop follows the design")
     else:
-        console.print("[bold red]not validated[/bold red]: " + "; ".join(report.reasons), highlight=False)
+        console.print("[bold red]not validated[/bold red]: " + "; ".join(report.reasons), highlight=False, soft_wrap=True)
 
 
 def render_batch(console: Console, loop: Any, batch: Any) -> None:
@@ -222,7 +221,7 @@ def render_batch(console: Console, loop: Any, batch: Any) -> None:
         ("samples, wall time", f"{batch.samples_simulated:.3g}, {batch.wall_time_s:.3g}", "-, s"),
     ])
     if w.reasons:
-        console.print("worst case: " + "; ".join(w.reasons), highlight=False)
+        console.print("worst case: " + "; ".join(w.reasons), highlight=False, soft_wrap=True)
     if batch.n_validated == batch.n_runs:
         console.print("[bold green]every run validated[/bold green]")
     else:
@@ -249,7 +248,7 @@ def render_identification(console: Console, result: Any, design: Any = None) -> 
         rows.append(("RFOB vs force sensor, RMS / max", f"{result.rfob_error_rms_n:.4g} / {result.rfob_error_max_n:.4g}", "N"))
     _key_values(console, "Log", rows)
     for warning in result.warnings:
-        console.print(f"[yellow]warning[/yellow] {warning}", highlight=False)
+        console.print(f"[yellow]warning[/yellow] {warning}", highlight=False, soft_wrap=True)
     inp = result.design_inputs
     if inp is not None:
         console.print(
@@ -301,7 +300,7 @@ def render_stability(console: Console, report: Any, locus: Any = None) -> None:
         stable = np.asarray(mr) < 0
         console.print(
             f"locus over {locus.parameter} {fmt(float(locus.values[0]))}..{fmt(float(locus.values[-1]))} {locus.unit}: "
-            f"stable at {int(stable.sum())} of {stable.size} points", highlight=False)
+            f"stable at {int(stable.sum())} of {stable.size} points", highlight=False, soft_wrap=True)
     if report.stable is None:
         console.print("no C_f given: only the critical gain is reported")
     elif report.stable:
@@ -343,7 +342,7 @@ def render_sweep(console: Console, result: Any) -> None:
     console.print(table)
     nf = int(np.sum(result.feasible))
     console.print(f"{nf} of {n} points feasible" + ("" if nf == n else " [red](see --json/--csv for which)[/red]"),
-                  highlight=False)
+                  highlight=False, soft_wrap=True)
 
 
 def _cell(column: Any, j: int) -> str:
@@ -395,7 +394,7 @@ def render_adaptive(console: Console, adaptive: Any, fixed: Any, comparison: Any
         cmp_table.add_row(label, *cells)
     console.print(cmp_table)
     if adaptive.diverged:
-        console.print(f"[bold red]adaptive run diverged[/bold red]: {adaptive.summary()['divergence']}", highlight=False)
+        console.print(f"[bold red]adaptive run diverged[/bold red]: {adaptive.summary()['divergence']}", highlight=False, soft_wrap=True)
     elif metrics.settled:
         console.print("[bold green]the adaptive run settles[/bold green]")
     else:
