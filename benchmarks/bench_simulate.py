@@ -104,7 +104,7 @@ int main(int argc, char **argv) {
         double s[S_COUNT];
         for (int i = 0; i < S_COUNT; ++i) s[i] = s0[i];
         double t0 = now();
-        rfob_run(p, s, n, ref, NULL, outs, info);
+        rfob_run(p, s, n, ref, NULL, NULL, outs, info);
         tt[r] = now() - t0;
         chk += outs[O_FHAT][n - 1];
     }
