@@ -7,7 +7,7 @@ from pathlib import Path
 from typing import Any
 
 from rfob_cli.fileio import atomic_write
-from rfob_cli.simulation_plots import pyplot
+from rfob_cli.plotting import pyplot
 
 
 def plot_adaptive(adaptive: Any, fixed: Any, path: Path | str) -> Path:

@@ -13,7 +13,7 @@ from typing import Any
 
 from rfob_cli.fileio import atomic_write
 from rfob_cli.identification import _TRACE_NAMES
-from rfob_cli.simulation_plots import pyplot
+from rfob_cli.plotting import pyplot
 
 
 def plot_identification(result: Any, path: Path | str) -> Path:

@@ -37,8 +37,12 @@ __all__ = [
 MISSING_MESSAGE = 'install the plot extra: pip install "rfob[plot]"'
 
 
-def _pyplot() -> Any:
-    """matplotlib.pyplot on the Agg backend, or :class:`MissingExtraError`."""
+def pyplot() -> Any:
+    """matplotlib.pyplot on the Agg backend, or :class:`MissingExtraError`.
+
+    The one place every plot module (analysis, simulation, identification,
+    adapt) gets matplotlib from.
+    """
     try:
         import matplotlib
     except ImportError:
@@ -74,7 +78,7 @@ def plot_sensitivity(results: "SensitivityResult | Sequence[SensitivityResult]",
     One line per result (e.g. several ``alpha g_DOB``), peaks marked.
     """
     res = [results] if not isinstance(results, (list, tuple)) else list(results)
-    plt = _pyplot()
+    plt = pyplot()
     fig, (ax_s, ax_c) = plt.subplots(2, 1, sharex=True, figsize=(8, 6.5), constrained_layout=True)
     for i, r in enumerate(res):
         color = f"C{i % 10}"
@@ -126,7 +130,7 @@ def plot_root_locus(
     ``c_f`` (filled squares), with the imaginary axis drawn.
     """
     reps = [reports] if not isinstance(reports, (list, tuple)) else list(reports)
-    plt = _pyplot()
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(8, 6.5), constrained_layout=True)
     for i, r in enumerate(reps):
         color = f"C{i % 10}"
@@ -171,7 +175,7 @@ def plot_parameter_locus(
     With ``report`` (the loop at its own parameter values) its poles are
     marked as filled squares.
     """
-    plt = _pyplot()
+    plt = pyplot()
     fig, (ax, ax_c) = plt.subplots(1, 2, figsize=(11, 5), constrained_layout=True,
                                    gridspec_kw={"width_ratios": [3, 2]})
     vals = np.repeat(locus.values, locus.poles.shape[1])
@@ -221,7 +225,7 @@ def plot_sweep(
     ``K_env`` axis), drawn as horizontal dashed lines.
     """
     res = [results] if not isinstance(results, (list, tuple)) else list(results)
-    plt = _pyplot()
+    plt = pyplot()
     fig, axes = plt.subplots(2, 2, sharex=True, figsize=(10, 7.5), constrained_layout=True)
     (a_ag, a_cf), (a_xi, a_po) = axes
     xlabels = set()

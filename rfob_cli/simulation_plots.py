@@ -11,22 +11,8 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-from rfob_cli.errors import MissingExtraError
 from rfob_cli.fileio import atomic_write
-
-
-def pyplot() -> Any:
-    """matplotlib.pyplot on the Agg backend, or a clear MissingExtraError."""
-    try:
-        import matplotlib
-    except ImportError:
-        raise MissingExtraError(
-            'plots need matplotlib: install the plot extra, pip install "rfob[plot]"'
-        ) from None
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
+from rfob_cli.plotting import pyplot
 
 
 def plot_simulation(result: Any, report: Any, path: Path | str) -> Path:
