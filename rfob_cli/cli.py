@@ -550,7 +550,7 @@ def adapt(
         changes["sensor"] = sensor
         sc = replace(sc, **changes)
         samples = sc.duration_s / sc.sample_time_s
-        with _progress(100, samples * 8) as advance:
+        with _progress(100, samples * 8, "adapting") as advance:
             progress = None if advance is None else _fraction_progress(advance)
             if compare_fixed:
                 adaptive, fixed, comparison = ad.run_comparison(sc, progress=progress)
@@ -824,8 +824,10 @@ def sweep(
         if d_env is not None and d_range is None:
             fixed["d_env"] = _floats("d_env", d_env)[0]
         plant = {k: v for k, v in dict(mass=mass, thrust=thrust, gv=gv).items() if v is not None}
-        result = sw.sweep(environment, values, variable=variable, **plant, **fixed, alpha=alpha, xi=xi,
-                          eta=eta, gamma=gamma, velocity_filter=velocity_filter)
+        # ~1.5 M points a second: a bar beyond about a second, on a terminal.
+        with _progress(points, points * 3.5, "designing") as advance:
+            result = sw.sweep(environment, values, variable=variable, **plant, **fixed, alpha=alpha, xi=xi,
+                              eta=eta, gamma=gamma, velocity_filter=velocity_filter, progress=advance)
         if csv is not None:
             sw.write_csv(result, csv)
         if plot is not None:
@@ -981,10 +983,11 @@ def _write_traces(path: Path, result: Any, report: Any) -> None:
 class _progress:
     """A rich progress bar on stderr for long batches, only on a terminal."""
 
-    def __init__(self, total: int, samples: float) -> None:
+    def __init__(self, total: int, samples: float, label: str = "simulating") -> None:
         # ~5 M samples a second on one core: show a bar beyond about a second.
         self.enabled = sys.stderr.isatty() and samples > 5e6
         self.total = total
+        self.label = label
         self.bar: Any = None
 
     def __enter__(self) -> Callable[[int], None] | None:
@@ -995,7 +998,7 @@ class _progress:
 
         self.bar = Progress(console=Console(stderr=True), transient=True)
         self.bar.start()
-        task = self.bar.add_task("simulating", total=self.total)
+        task = self.bar.add_task(self.label, total=self.total)
         return lambda n: self.bar.advance(task, n)
 
     def __exit__(self, *exc: object) -> None:

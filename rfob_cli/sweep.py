@@ -69,6 +69,8 @@ import math
 import os
 from dataclasses import dataclass, field
 
+from typing import Callable
+
 import numpy as np
 
 from rfob_cli import design as dsg
@@ -640,6 +642,7 @@ def sweep(
     eta: float | None = None,
     gamma: float | None = None,
     velocity_filter: bool = False,
+    progress: Callable[[int], None] | None = None,
 ) -> SweepResult:
     """The design of :func:`rfob_cli.design.design` at each environment.
 
@@ -658,6 +661,9 @@ def sweep(
     velocity_filter : bool
         Also compute the full-loop poles with ``g_v`` (one 6x6 eigenproblem
         per point: slow for large sweeps).
+    progress : callable, optional
+        Called with the number of points just designed, after each chunk
+        (for a progress bar).
 
     Returns
     -------
@@ -705,6 +711,8 @@ def sweep(
         sl = slice(lo, min(n, lo + _CHUNK))
         _compute(env, base, kk[sl], dd[sl], {name: out[name][sl] for name in _FIELDS},
                  status[sl], rule[sl], unsure[sl], poles[sl], stable[sl], feas[sl])
+        if progress is not None:
+            progress(sl.stop - sl.start)
 
     # --- fallback: the scalar design
     fb = np.flatnonzero(unsure)
