@@ -1406,13 +1406,17 @@ def run_adaptive(scenario: Optional[AdaptiveScenario] = None,
     ParameterError
         A scenario value is out of range.
     """
+    return _run(scenario, True, progress, backend, traces)
+
+
+def _run(scenario, adaptive, progress, backend, traces) -> AdaptiveResult:
     sc = scenario_horizontal() if scenario is None else scenario
     _validate(sc)
     if backend not in ("auto", "c", "python"):
         raise ParameterError("backend", f"{backend!r} is invalid: allowed "
                              "'auto', 'c' or 'python'")
     t0 = _time.perf_counter()
-    eng = _Engine(sc, True, backend)
+    eng = _Engine(sc, adaptive, backend)
     eng.run(progress)
     return eng.result(_time.perf_counter() - t0, traces)
 
@@ -1426,15 +1430,7 @@ def run_fixed(scenario: Optional[AdaptiveScenario] = None,
     initial ``g`` and ``C_f`` are kept.  Same parameters as
     :func:`run_adaptive`.
     """
-    sc = scenario_horizontal() if scenario is None else scenario
-    _validate(sc)
-    if backend not in ("auto", "c", "python"):
-        raise ParameterError("backend", f"{backend!r} is invalid: allowed "
-                             "'auto', 'c' or 'python'")
-    t0 = _time.perf_counter()
-    eng = _Engine(sc, False, backend)
-    eng.run(progress)
-    return eng.result(_time.perf_counter() - t0, traces)
+    return _run(scenario, False, progress, backend, traces)
 
 
 def run_comparison(scenario: Optional[AdaptiveScenario] = None,
