@@ -533,6 +533,10 @@ def adapt(
         sc = presets[scenario]()
         changes: dict[str, Any] = {}
         if duration is not None:
+            last = max(sc.release_times_s, default=0.0)
+            if 0.0 < duration <= last:
+                _fail(f"--duration: {duration:g} s ends before the {scenario} scenario's switch to position "
+                      f"control at {last:g} s; give more than {last:g} s")
             changes["duration_s"] = duration
         if current_limit is not None:
             changes["current_limit_a"] = current_limit

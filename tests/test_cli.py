@@ -459,3 +459,8 @@ def test_simulate_csv_reads_back_into_identify(tmp_path):
     assert free["mass"]["value"] == pytest.approx(0.025, rel=0.01)
     assert free["viscous_friction"]["value"] == pytest.approx(0.5, rel=0.01)
     assert not free["coulomb_friction"]["converged"] and r.exit_code == 1
+
+
+def test_adapt_duration_before_the_scenario_switch():
+    r = run("adapt", "--scenario", "vertical", "--duration", "3")
+    assert r.exit_code == 2 and "switch to position control at 5 s" in r.stderr
