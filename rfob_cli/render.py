@@ -367,11 +367,13 @@ def render_adaptive(console: Console, adaptive: Any, fixed: Any, comparison: Any
     for u in adaptive.updates:
         table.add_row(f"{u.time_s:.4g}", u.kind, u.note or "")
     console.print(table)
-    fin = adaptive.summary()["final"]
+    # From the final controller, not summary(): that computes the estimate
+    # traces (about 0.2 s) which the table does not show.
+    fc = adaptive.final_controller
     _key_values(console, "Final loop", [
-        ("alpha*g, g", f"{fin['alpha_g_rad_s']:.5g}, {fin['g_rad_s']:.5g}", "rad/s"),
-        ("C_f", f"{fin['force_gain_per_kg']:.5g}", "1/kg"),
-        ("M_mn, M_hat", f"{fin['nominal_mass_kg']:.5g}, {fin['identified_mass_kg']:.5g}", "kg"),
+        ("alpha*g, g", f"{sc.alpha * fc.dob_cutoff_rad_s:.5g}, {fc.dob_cutoff_rad_s:.5g}", "rad/s"),
+        ("C_f", f"{fc.force_gain_per_kg:.5g}", "1/kg"),
+        ("M_mn, M_hat", f"{fc.nominal_mass_kg:.5g}, {fc.identified_mass_kg:.5g}", "kg"),
     ])
     cmp_table = Table(title="Force response from the last contact (true force)", title_justify="left")
     cmp_table.add_column("metric")
@@ -394,7 +396,7 @@ def render_adaptive(console: Console, adaptive: Any, fixed: Any, comparison: Any
         cmp_table.add_row(label, *cells)
     console.print(cmp_table)
     if adaptive.diverged:
-        console.print(f"[bold red]adaptive run diverged[/bold red]: {adaptive.summary()['divergence']}", highlight=False, soft_wrap=True)
+        console.print(f"[bold red]adaptive run diverged[/bold red]: {adaptive.divergence_message}", highlight=False, soft_wrap=True)
     elif metrics.settled:
         console.print("[bold green]the adaptive run settles[/bold green]")
     else:
