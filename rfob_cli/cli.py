@@ -439,7 +439,10 @@ def simulate(
         model = sim.ClosedLoopModel(loop.mass, loop.alpha_g, loop.c_f, loop.d_env, loop.k_env)
         if runs is not None:
             return _simulate_batch(sim, loop, plant, environment, controller, ref, settings, sensor, model)
-        result = sim.simulate(plant, environment, controller, ref, settings, sensor)
+        result = _with_elapsed_bar(
+            settings.duration_s / settings.sample_time_s * substeps / 10,
+            lambda: sim.simulate(plant, environment, controller, ref, settings, sensor),
+        )
         report = sim.validate(result, model)
         if csv is not None:
             _write_traces(csv, result, report)
@@ -982,6 +985,44 @@ def _write_traces(path: Path, result: Any, report: Any) -> None:
         "F_load_hat": result.force_load_hat_n, "F_dis_hat": result.force_dis_hat_n,
         "I": result.current_a, "v_hat": result.velocity_hat_m_s, "F_model": model, "phase": phase,
     })
+
+
+def _with_elapsed_bar(samples: float, run: Callable[[], Any]) -> Any:
+    """Run one long simulation with a time-based progress bar (terminal only).
+
+    The kernel is a single C call that cannot report progress, so it runs in
+    a worker thread (ctypes releases the GIL) while the bar advances with the
+    time the run is expected to take (about 5 M samples a second at 10
+    sub-steps), held below 100 % until it is done.
+    """
+    expected = samples / 5e6
+    if not sys.stderr.isatty() or expected < 1.0:
+        return run()
+    import threading
+    import time
+
+    from rich.console import Console
+    from rich.progress import Progress
+
+    box: dict[str, Any] = {}
+
+    def target() -> None:
+        try:
+            box["result"] = run()
+        except BaseException as exc:  # re-raised in the main thread
+            box["error"] = exc
+
+    worker = threading.Thread(target=target, daemon=True)
+    start = time.perf_counter()
+    with Progress(console=Console(stderr=True), transient=True) as bar:
+        task = bar.add_task("simulating", total=100)
+        worker.start()
+        while worker.is_alive():
+            worker.join(0.1)
+            bar.update(task, completed=min(99.0, 100.0 * (time.perf_counter() - start) / expected))
+    if "error" in box:
+        raise box["error"]
+    return box["result"]
 
 
 class _progress:
