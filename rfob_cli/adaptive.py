@@ -130,7 +130,7 @@ environment (an aluminium box: ``K = 2e4 N/m``, ``D = 5 N s/m``);
 initial mass estimate 2.5 kg (no friction model); current limit 5 A
 (2.5 N, a small linear motor).  With the NOTES convention the Fig. 11(b)
 design (``alpha g = 1000``, ``C_f = 1.25``) is unstable in eq. (28) for
-``K > ~2.7e3 N/m`` and violates (5); the current limit turns the unstable
+``K > ~2.7e3 N/m`` at ``D = 2`` (~6.8e3 at the scenario's ``D = 5``) and violates (5); the current limit turns the unstable
 linear loop into a bounded oscillation (the rig's Fig. 11(b)).  Timing:
 4 s of multisine excitation 15 mm from the wall, a 10 mm/s approach (contact
 at about 5.6 s), a 2 N force step from contact, 15 s in all.

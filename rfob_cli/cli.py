@@ -431,6 +431,8 @@ def simulate(
         )
         if profile is not None:
             ref = sim.load_profile_csv(profile)
+        elif reference == "profile":
+            _fail("--reference profile: give the profile with --profile FILE.csv (columns t [s], F_ref [N])")
         else:
             ref = sim.Reference(kind=reference, amplitude_n=amplitude, ramp_time_s=ramp_time, period_s=period)
         sensor = sim.Sensor(encoder_resolution_m=encoder_resolution, noise_std_m=noise_std, seed=seed)
@@ -440,7 +442,7 @@ def simulate(
         if runs is not None:
             return _simulate_batch(sim, loop, plant, environment, controller, ref, settings, sensor, model)
         result = _with_elapsed_bar(
-            settings.duration_s / settings.sample_time_s * substeps / 10,
+            _samples(settings) * substeps / 10,
             lambda: sim.simulate(plant, environment, controller, ref, settings, sensor),
         )
         report = sim.validate(result, model)
@@ -472,7 +474,7 @@ def simulate(
         )
         if csv is not None or plot is not None:
             _fail("--csv and --plot write one run's traces; they do not combine with --runs")
-        with _progress(runs, runs * settings.duration_s / settings.sample_time_s) as advance:
+        with _progress(runs, runs * _samples(settings)) as advance:
             batch = monte_carlo(plant, environment, controller, spec, ref, settings, sensor,
                                 model=model, progress=advance)
         if as_json:
@@ -556,8 +558,7 @@ def adapt(
             sensor = replace(sensor, encoder_resolution_m=encoder_resolution)
         changes["sensor"] = sensor
         sc = replace(sc, **changes)
-        samples = sc.duration_s / sc.sample_time_s
-        with _progress(100, samples * 8, "adapting") as advance:
+        with _progress(100, _samples(sc) * 8, "adapting") as advance:
             progress = None if advance is None else _fraction_progress(advance)
             if compare_fixed:
                 adaptive, fixed, comparison = ad.run_comparison(sc, progress=progress)
@@ -744,6 +745,8 @@ def sensitivity(
         from rfob_cli.validation import limited
 
         values = [limited("alpha", alpha) * limited("g_dob", g) for g in _floats("g_dob", g_dob)]
+        if not ideal_velocity:
+            limited("gv", gv)
         results = sensitivity_family(values, alpha=alpha, gv=None if ideal_velocity else gv)
         if plot is not None:
             from rfob_cli.plotting import plot_sensitivity
@@ -922,6 +925,14 @@ def identify(
     def body() -> int:
         from rfob_cli.identification import identify as run_identify
         from rfob_cli.logio import read_log
+        from rfob_cli.validation import ParameterError, limited
+
+        for option, value, key in (("thrust", thrust, "thrust"), ("nominal_mass", nominal_mass, "mass"),
+                                   ("gv", gv, "gv"), ("g_rfob", g_rfob, "g_rfob")):
+            try:
+                limited(key, value)
+            except ParameterError as exc:
+                raise ParameterError(option, exc.detail) from None
 
         options = _identification_options(
             thrust_n_per_a=thrust, nominal_mass_kg=nominal_mass, gv_rad_s=gv, g_rfob_rad_s=g_rfob,
@@ -985,6 +996,15 @@ def _write_traces(path: Path, result: Any, report: Any) -> None:
         "F_load_hat": result.force_load_hat_n, "F_dis_hat": result.force_dis_hat_n,
         "I": result.current_a, "v_hat": result.velocity_hat_m_s, "F_model": model, "phase": phase,
     })
+
+
+def _samples(settings: Any) -> float:
+    """Samples a run will take, for sizing a progress bar; 0 for settings the
+    simulation will reject anyway (it validates them and names the option)."""
+    try:
+        return max(0.0, float(settings.duration_s) / float(settings.sample_time_s))
+    except (TypeError, ValueError, ZeroDivisionError):
+        return 0.0
 
 
 def _with_elapsed_bar(samples: float, run: Callable[[], Any]) -> Any:

@@ -865,6 +865,14 @@ def design(inputs: DesignInputs) -> Design:
             warnings.append(
                 f"{name} = {value:.3g} {unit} is outside [{low:g}, {high:g}], the range check-bounds accepts"
             )
+    pairs = [z for z in poles_gv if z.imag > 0]
+    if pairs and stable_gv:
+        xi_gv = min(-z.real / abs(z) for z in pairs)
+        if xi_gv < 0.8 * core.xi:
+            warnings.append(
+                f"with the velocity filter g_v = {inp.gv:g} rad/s in the loop the least-damped pole pair has "
+                f"xi = {xi_gv:.3g} (designed {core.xi:.3g}): expect more overshoot than eq. (28) predicts"
+            )
     if not stable_gv:
         warnings.append(
             f"with the velocity filter g_v = {inp.gv:g} rad/s in the loop the design is unstable "

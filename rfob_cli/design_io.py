@@ -18,6 +18,7 @@ from typing import Any
 
 from rfob_cli.design import Design, Env
 from rfob_cli.errors import ConfigError
+from rfob_cli.validation import ParameterError, limited
 
 
 @dataclass(frozen=True)
@@ -109,7 +110,11 @@ def read_design_file(path: Path) -> LoopDesign:
             return 0.0
         if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value <= 0:
             raise ConfigError(f"{where}: field {name} must be a finite number > 0, got {value!r}")
-        return float(value)
+        # The same tested ranges as the command-line options.
+        try:
+            return limited(key, value)
+        except ParameterError as exc:
+            raise ConfigError(f"{where}: field {name} {exc.detail}") from None
 
     return LoopDesign(
         env=env,

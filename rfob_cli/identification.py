@@ -749,7 +749,12 @@ def _conditional_freeze(prev: np.ndarray, cand: np.ndarray, lo: np.ndarray, hi: 
         free = ~frozen
         if free.any():
             rhs = R[np.ix_(free, frozen)] @ (prev[frozen] - cand[frozen])
-            new[free] = cand[free] - np.linalg.solve(R[np.ix_(free, free)], rhs)
+            try:
+                new[free] = cand[free] - np.linalg.solve(R[np.ix_(free, free)], rhs)
+            except np.linalg.LinAlgError:
+                # R_FF singular (information forgotten, e.g. a small forgetting
+                # factor): no coupling to re-solve with, plain freeze.
+                new[free] = cand[free]
     return new, frozen
 
 
@@ -774,8 +779,14 @@ def _conditional_freeze_py(prev: list, cand: list, lo: list, hi: list, R: list):
             m = len(free)
             a = [[R[i][j] for j in free] for i in free]
             b = [sum(R[i][k] * (prev[k] - cand[k]) for k in fixed) for i in free]
+            singular = False
             for c in range(m):  # Gaussian elimination (SPD: no pivoting)
                 piv = a[c][c]
+                if not piv > 0.0:
+                    # R_FF singular to working precision (information
+                    # forgotten): no coupling to re-solve with, plain freeze.
+                    singular = True
+                    break
                 for r in range(c + 1, m):
                     f = a[r][c] / piv
                     if f:
@@ -783,6 +794,8 @@ def _conditional_freeze_py(prev: list, cand: list, lo: list, hi: list, R: list):
                         for q in range(c, m):
                             row_r[q] -= f * row_c[q]
                         b[r] -= f * b[c]
+            if singular:
+                continue
             d = [0.0] * m
             for c in range(m - 1, -1, -1):
                 acc = b[c]

@@ -1234,12 +1234,12 @@ def _validate_against(result, model, tol, ym_full, cache=None):
         kw = dict(initial_value=0.0, final_value=final, reference=final,
                   settling_threshold=tol.settling_band,
                   settled_tail_fraction=tol.settled_tail_fraction)
-        info_h = step_info(tau, fh, **kw)
-        info_t = step_info(tau, ft, **kw)
+        info_h = _measured_final(step_info(tau, fh, **kw), fh, tail, final)
+        info_t = _measured_final(step_info(tau, ft, **kw), ft, tail, final)
         key = ("info", ym.size)
         info_m = cache.get(key)
         if info_m is None:
-            info_m = cache[key] = step_info(tau, ym, **kw)
+            info_m = cache[key] = _measured_final(step_info(tau, ym, **kw), ym, tail, final)
         if not abs(sse) <= tol.steady_state_fraction * scale:
             reasons.append(f"steady-state error {sse:.3g} N exceeds "
                            f"{tol.steady_state_fraction:g} x {scale:.3g} N")
@@ -1262,6 +1262,16 @@ def _validate_against(result, model, tol, ym_full, cache=None):
 # --------------------------------------------------------------------------
 # profile CSV
 # --------------------------------------------------------------------------
+
+def _measured_final(info: StepInfo, y: np.ndarray, tail: int, reference: float) -> StepInfo:
+    """Rise, settling and overshoot are measured against the reference (the
+    commanded force); the steady-state value is what the signal reached, the
+    mean of its last ``tail`` samples, and the error is reference minus it."""
+    from dataclasses import replace
+
+    value = float(np.mean(y[-tail:]))
+    return replace(info, steady_state_value=value, steady_state_error=reference - value)
+
 
 def load_profile_csv(path) -> Reference:
     """Read a force profile ``time_s, force_n`` from a CSV file.

@@ -314,8 +314,8 @@ def test_too_stiff_is_infeasible_with_a_gv_hint_that_works(env):
 
 def test_damping_xi_below_recommendation_warns():
     d = design(make_inputs("damping", xi=0.5))
-    assert d.feasible and any("0.707" in w for w in d.warnings)
-    assert not design(make_inputs("damping")).warnings
+    assert d.feasible and any("below the paper's 0.707" in w for w in d.warnings)
+    assert not any("below the paper's" in w for w in design(make_inputs("damping")).warnings)
 
 
 def _log_uniform(name):
@@ -350,3 +350,12 @@ def test_whole_tested_range_never_warns_or_crashes(env, mass, thrust, gv, d_env,
 def test_out_of_tested_range_names_the_range():
     with pytest.raises(ParameterError, match=r"d_env: must be in \[1e-06, 1e\+06\] N s/m"):
         make_inputs(d_env=1e300)
+
+
+def test_damping_design_warns_when_the_velocity_filter_lowers_damping():
+    # At alpha g = g_v/2 the filter turns the xi = 0.707 pair into about xi = 0.49.
+    d = design(make_inputs("damping"))
+    assert any("least-damped pole pair has xi = 0.491" in w for w in d.warnings)
+    # and the warning is a real finding: the full loop's pair, independently
+    pair = [z for z in d.poles_with_velocity_filter if z.imag > 0]
+    assert min(-z.real / abs(z) for z in pair) < 0.8 * d.xi
