@@ -465,3 +465,24 @@ def test_simulate_csv_reads_back_into_identify(tmp_path):
 def test_adapt_duration_before_the_scenario_switch():
     r = run("adapt", "--scenario", "vertical", "--duration", "3")
     assert r.exit_code == 2 and "switch to position control at 5 s" in r.stderr
+
+
+def test_review_regressions(tmp_path):
+    # small forgetting factor: R_FF singular in the conditional projection
+    log = _write_log(tmp_path / "log.csv")
+    r = run("identify", str(log), "--forgetting", "0.9", "--current-hold", "sampled", "--json")
+    assert r.exit_code in (0, 1) and json.loads(r.stdout)["kind"] == "identify"
+    # Ts = 0 is bad input, also with --runs
+    for extra in ([], ["--runs", "2"]):
+        r = run("simulate", "--ts", "0", *extra)
+        assert r.exit_code == 2 and "--ts: 0.0 is invalid: allowed > 0" in r.stderr
+    # a design file outside the tested ranges
+    doc = json.loads(run("design", "--json").stdout)
+    doc["c_f"] = 1e308
+    f = tmp_path / "d.json"
+    f.write_text(json.dumps(doc))
+    r = run("simulate", "--design", str(f))
+    assert r.exit_code == 2 and "field c_f must be in [1e-12, 1e+12]" in r.stderr
+    # --reference profile needs a file
+    r = run("simulate", "--reference", "profile")
+    assert r.exit_code == 2 and "--profile FILE.csv" in r.stderr
