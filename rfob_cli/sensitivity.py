@@ -36,6 +36,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from rfob_cli.constraints import dob_bandwidth
+
 from rfob_cli.validation import ParameterError, limited
 
 MAX_FREQUENCY_POINTS = 1_000_000
@@ -185,7 +187,7 @@ def dob_sensitivity(
         kappa=kappa,
         wn=wn,
         xi=xi,
-        bound_5_holds=bool(ag <= gv / 2.0),
+        bound_5_holds=dob_bandwidth(ag, gv).ok,  # the verdict of constraint (5) itself
         sensitivity_peak_db=float(_db(s_peak)),
         sensitivity_peak_frequency=wn * math.sqrt(y),
         cosensitivity_peak_db=float(_db(co_peak)),
