@@ -333,8 +333,9 @@ def stiff_design(mass: float, gv: float, k_env: float, xi: float, eta: float) ->
         ``k`` of eq. (26), ``w_n = k sqrt(K/M)``, ``p`` of eq. (24),
         ``alpha g`` of eq. (21), ``C_f`` of eq. (22).
     """
-    k = 1.0 / math.sqrt(1.0 + 2.0 * eta * xi**2)  # (26)
-    wn = k * math.sqrt(k_env / mass)
+    # numpy sqrt: the same function serves the scalar design and the sweep's arrays
+    k = 1.0 / np.sqrt(1.0 + 2.0 * eta * xi**2)  # (26)
+    wn = k * np.sqrt(k_env / mass)
     p = eta * xi * wn  # (24)
     alpha_g = 2.0 * xi * wn + p  # (21)
     c_f = wn**2 * p / (alpha_g * k_env)  # (22)
@@ -447,7 +448,7 @@ def _stiff(inp: DesignInputs) -> _Core | str:
             return _too_stiff_reason(m, gv, kk, 0.0, eta)
         xi = 1.0 if xi_max >= 1.0 else _round_down_3sf(xi_max)
         choices += [Choice("eta", eta, _ETA_RULE_DEFAULT), Choice("xi", xi, _XI_RULE_STIFF)]
-    k, wn, p, alpha_g, c_f = stiff_design(m, gv, kk, xi, eta)
+    k, wn, p, alpha_g, c_f = (float(v) for v in stiff_design(m, gv, kk, xi, eta))
     return _Core(alpha_g, c_f, xi, wn, k, p, eta, None, tuple(choices))
 
 
@@ -741,7 +742,7 @@ def _stiff_damping(inp: DesignInputs) -> _Core | str:
         eta_why = _ETA_RULE_DEFAULT if k_why is rule_a_text else "from (36) under " + k_why
         choices += [Choice("xi", xi, xi_why), Choice("eta", eta, eta_why), Choice("k", float(k), k_why)]
 
-    wn, p, alpha_g, c_f = stiff_damping_design(e.mass, e.d_env, e.k_env, xi, k, eta)
+    wn, p, alpha_g, c_f = (float(v) for v in stiff_damping_design(e.mass, e.d_env, e.k_env, xi, k, eta))
     return _Core(alpha_g, c_f, xi, wn, float(k), p, float(eta), None, tuple(choices))
 
 
@@ -759,10 +760,10 @@ def stiff_damping_design(
         (30), ``2 xi w_n + p - D/M``; ``C_f`` of (31).  The tests check that
         (29) gives the same ``p``.
     """
-    w0 = math.sqrt(k_env / mass)
+    w0 = np.sqrt(k_env / mass)  # numpy: serves the sweep's arrays too
     wn = k * w0
     p = eta * xi * wn  # (33), = (29)
-    alpha_g = float(sd_alpha_g(eta, xi, k, w0, d_env / mass))  # (30)
+    alpha_g = sd_alpha_g(eta, xi, k, w0, d_env / mass)  # (30)
     c_f = wn**2 * p / (alpha_g * k_env)  # (31)
     return wn, p, alpha_g, c_f
 

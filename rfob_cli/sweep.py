@@ -872,11 +872,7 @@ def _stiff_vec(base, kk, out, status, rule) -> None:
         status[too_stiff] = NO_DESIGN
         ok = ~too_stiff
     status[~ok & (status == FEASIBLE)] = INADMISSIBLE_PARAMETER
-    k = 1.0 / np.sqrt(1.0 + 2.0 * eta * xi**2)
-    wn = k * np.sqrt(kk / m)
-    p = eta * xi * wn
-    ag = 2.0 * xi * wn + p
-    cf = wn**2 * p / (ag * kk)
+    k, wn, p, ag, cf = dsg.stiff_design(m, base.gv, kk, xi, eta)
     for name, val in (("k", k), ("wn", wn), ("p", p), ("alpha_g", ag), ("c_f", cf), ("xi", xi), ("eta", eta)):
         out[name][ok] = val[ok]
     rule[ok] = RULE_STIFF
@@ -944,16 +940,8 @@ def _stiff_damping_vec(base, kk, dd, out, status, rule) -> np.ndarray:
             unsure[b_pts] |= amb | ~np.isfinite(kb)  # xi = 1 fails: searched Rule B -> scalar
     status[bad & ~unsure] = INADMISSIBLE_PARAMETER
     good = np.flatnonzero(~bad & ~unsure)
-    # stiff_damping_design, vectorised
-    mass = base.mass
-    kg, xg, dg, kv = k[good], xi[good], dd[good], kk[good]
-    eg = eta[good]
-    # dsg.stiff_damping_design, vectorised (same expressions)
-    w0 = np.sqrt(kv / mass)
-    wn = kg * w0
-    p = eg * xg * wn  # (33), = (29)
-    ag = dsg.sd_alpha_g(eg, xg, kg, w0, dg / mass)  # (30)
-    cf = wn**2 * p / (ag * kv)  # (31)
+    kg, xg, eg = k[good], xi[good], eta[good]
+    wn, p, ag, cf = dsg.stiff_damping_design(base.mass, dd[good], kk[good], xg, kg, eg)
     for name, val in (("k", kg), ("wn", wn), ("p", p), ("alpha_g", ag), ("c_f", cf), ("xi", xg), ("eta", eg)):
         out[name][good] = val
     rule[good] = code[good]
