@@ -2,10 +2,10 @@
 
 Run:  python benchmarks/bench_adapt.py [--repeat 5] [--no-process]
 
-The default scenario (:func:`rfob_cli.adaptive.scenario_horizontal`) is
+The default scenario (:func:`rfob_cli.adaptive.engine.scenario_horizontal`) is
 150,000 samples at Ts = 0.1 ms with 10 plant sub-steps, identification on
 every sample, an adaptive run and the fixed-design run for the comparison
-(:func:`rfob_cli.adaptive.run_comparison`; with and without the
+(:func:`rfob_cli.adaptive.engine.run_comparison`; with and without the
 per-sample estimate traces of both runs, which are computed lazily).
 
 Prints the median of ``--repeat`` in-process runs (after one warm-up, and
@@ -70,7 +70,7 @@ def main() -> None:
     print(f"kernel: {'C' if simkernel.kernel_available() else 'Python'}; "
           f"{a.time_s.size} samples; kernel calls {a.kernel_calls} + "
           f"{f.kernel_calls}")
-    print(f"import rfob_cli.adaptive        {t_imp:7.3f} s")
+    print(f"import rfob_cli.adaptive.engine        {t_imp:7.3f} s")
     print(f"run_comparison, first call      {cold:7.3f} s")
     for k, v in times.items():
         print(f"{k:<32}{statistics.median(v):7.3f} s (median of "
@@ -82,9 +82,9 @@ def main() -> None:
     if not args.no_process:
         r = max(1, min(args.repeat, 3))
         base = _process("import numpy", r)
-        whole = _process("from rfob_cli.adaptive import run_comparison; "
+        whole = _process("from rfob_cli.adaptive.engine import run_comparison; "
                          "run_comparison()", r)
-        whole_t = _process("from rfob_cli.adaptive import run_comparison; "
+        whole_t = _process("from rfob_cli.adaptive.engine import run_comparison; "
                            "a, f, c = run_comparison(); "
                            "a.estimates; f.estimates", r)
         print(f"process: python -c 'import numpy'         {base:7.3f} s")

@@ -46,8 +46,8 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 from rfob_cli import simkernel  # noqa: E402
-from rfob_cli.montecarlo import MonteCarloSpec, monte_carlo  # noqa: E402
-from rfob_cli.simulation import (  # noqa: E402
+from rfob_cli.simulation.montecarlo import MonteCarloSpec, monte_carlo  # noqa: E402
+from rfob_cli.simulation.run import (  # noqa: E402
     ClosedLoopModel, Controller, Environment, Plant, Reference,
     SimulationSettings, initial_state, kernel_parameters, model_response,
     simulate)

@@ -29,8 +29,8 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from rfob_cli.design import design, make_inputs  # noqa: E402
-from rfob_cli.sweep import env_range, sweep  # noqa: E402
+from rfob_cli.synthesis.rules import design, make_inputs  # noqa: E402
+from rfob_cli.synthesis.sweep import env_range, sweep  # noqa: E402
 
 CASES = (
     ("stiff-damping", "k_env"),

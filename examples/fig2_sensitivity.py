@@ -1,7 +1,7 @@
 """Fig. 2: sensitivity and co-sensitivity of the DOB for several alpha*g_DOB.
 
 Table I: g_v = 1000 rad/s, alpha = 1.  Prints eq. (4)'s xi, whether (5)
-holds, the peaks (closed forms of rfob_cli.sensitivity) and the
+holds, the peaks (closed forms of rfob_cli.analysis.sensitivity) and the
 co-sensitivity bandwidth; writes fig2_sensitivity.png.
 
     python examples/fig2_sensitivity.py [OUTPUT_DIR]
@@ -9,8 +9,8 @@ co-sensitivity bandwidth; writes fig2_sensitivity.png.
 
 from _common import output_path, table
 
-from rfob_cli.plotting import plot_sensitivity
-from rfob_cli.sensitivity import sensitivity_family
+from rfob_cli.plots.analysis import plot_sensitivity
+from rfob_cli.analysis.sensitivity import sensitivity_family
 
 ALPHA_G = [100.0, 250.0, 500.0, 750.0, 1000.0]  # rad/s; 500 = g_v/2, the bound (5)
 

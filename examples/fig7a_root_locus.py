@@ -13,8 +13,8 @@ loop; writes fig7a_root_locus.png.
 import numpy as np
 from _common import output_path, table
 
-from rfob_cli.plotting import plot_root_locus
-from rfob_cli.stability import analyze_stability, make_loop_inputs
+from rfob_cli.plots.analysis import plot_root_locus
+from rfob_cli.analysis.stability import analyze_stability, make_loop_inputs
 
 CASES = [  # (alpha, g_DOB, g_RFOB)
     (1.0, 500.0, 500.0),

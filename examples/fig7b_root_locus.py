@@ -12,8 +12,8 @@ fig7b_root_locus.png.
 import numpy as np
 from _common import output_path, table
 
-from rfob_cli.plotting import plot_root_locus
-from rfob_cli.stability import analyze_stability, make_loop_inputs
+from rfob_cli.plots.analysis import plot_root_locus
+from rfob_cli.analysis.stability import analyze_stability, make_loop_inputs
 
 ALPHA = 1.0
 BETAS = [0.5, 1.0, 2.0]

@@ -2,7 +2,7 @@
 
 Table I (M = 0.025 kg, g_v = 1000 rad/s), D_env = 2 N s/m; K_env 10..1e6
 N/m log-spaced.  The stiff and stiff-damping designs are swept
-(rfob_cli.sweep, vectorised); the damping design does not depend on K_env
+(rfob_cli.synthesis.sweep, vectorised); the damping design does not depend on K_env
 and is drawn as a line (alpha*g = g_v/2 = 500 rad/s, as the paper says).
 Prints the numbers at a few K_env; writes fig8_sweep.png.
 
@@ -12,9 +12,9 @@ Prints the numbers at a few K_env; writes fig8_sweep.png.
 import numpy as np
 from _common import output_path, table
 
-from rfob_cli.design import design, make_inputs
-from rfob_cli.plotting import plot_sweep
-from rfob_cli.sweep import env_range, sweep
+from rfob_cli.synthesis.rules import design, make_inputs
+from rfob_cli.plots.analysis import plot_sweep
+from rfob_cli.synthesis.sweep import env_range, sweep
 
 SHOW = [10.0, 100.0, 1e3, 6500.0, 1e4, 1e5, 1e6]
 

@@ -1,6 +1,6 @@
 """Exception hierarchy of rfob.
 
-Domain modules raise these; only :mod:`rfob_cli.cli` maps them to exit codes
+Domain modules raise these; only :mod:`rfob_cli.cli.app` maps them to exit codes
 and messages.  Invalid input is an exception; an unmet design constraint is
 a finding in a report, never an exception.
 """

@@ -7,17 +7,17 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-from rfob_cli import simkernel
-from rfob_cli.adaptive import (ESTIMATE_NAMES, Excitation, compare,
+from rfob_cli.simulation import kernel as simkernel
+from rfob_cli.adaptive.engine import (ESTIMATE_NAMES, Excitation, compare,
                                response_metrics, run_adaptive,
                                run_comparison, run_fixed,
                                scenario_horizontal, scenario_vertical)
-from rfob_cli.check import check_bounds, make_check_inputs
-from rfob_cli.design import design, make_inputs
-from rfob_cli.identification import (IdentificationOptions,
+from rfob_cli.analysis.check import check_bounds, make_check_inputs
+from rfob_cli.synthesis.rules import design, make_inputs
+from rfob_cli.identification.identify import (IdentificationOptions,
                                      savgol_derivative_weights)
-from rfob_cli.simulation import Environment, Plant, kernel_parameters
-from rfob_cli.validation import ParameterError
+from rfob_cli.simulation.run import Environment, Plant, kernel_parameters
+from rfob_cli.loop.validation import ParameterError
 
 
 @pytest.fixture(scope="module")
@@ -275,7 +275,7 @@ def _online(sc):
     sequential RLS (information form of eq. (43), conditional projection)
     as soon as its last measurement is in, the convergence test evaluated
     on every row, an update applied from the next sample.  Written from the
-    module docstring of rfob_cli.adaptive, not from its code."""
+    module docstring of rfob_cli.adaptive.engine, not from its code."""
     ts, n = sc.sample_time_s, sc.n_samples
     opt = sc.identification
     m = max(1, int(round(opt.coulomb_velocity_window_s / (2 * ts))))
@@ -570,7 +570,7 @@ def test_online_loop_with_projection_same_decisions(make):
 
 
 def test_noise_and_quantisation_run():
-    from rfob_cli.simulation import Sensor
+    from rfob_cli.simulation.run import Sensor
     sc = replace(_short_contact(), sensor=Sensor(encoder_resolution_m=1e-7,
                                                  noise_std_m=2e-8, seed=4))
     a = run_adaptive(sc)
@@ -587,7 +587,7 @@ def test_fallback_without_compiled_kernel():
     import sys
     code = ("import sys; sys.path.insert(0, 'tests'); "
             "from test_adaptive import _short_contact; "
-            "from rfob_cli.adaptive import run_adaptive; "
+            "from rfob_cli.adaptive.engine import run_adaptive; "
             "r = run_adaptive(_short_contact()); "
             "print(r.backend, [(u.kind, u.sample) for u in r.updates])")
     env = dict(os.environ, RFOB_NO_SIMKERNEL="1")

@@ -4,10 +4,10 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-from rfob_cli.check import check_bounds, inputs_from_design, make_check_inputs
-from rfob_cli.design import Env, design, make_inputs
-from rfob_cli.loop import eq8_polynomial
-from rfob_cli.validation import ParameterError
+from rfob_cli.analysis.check import check_bounds, inputs_from_design, make_check_inputs
+from rfob_cli.synthesis.rules import Env, design, make_inputs
+from rfob_cli.loop.polynomials import eq8_polynomial
+from rfob_cli.loop.validation import ParameterError
 from helpers import match_poles
 
 
@@ -90,7 +90,7 @@ def _log_uniform(name):
 
     from hypothesis import strategies as st
 
-    from rfob_cli.validation import LIMITS
+    from rfob_cli.loop.validation import LIMITS
 
     low, high, _ = LIMITS[name]
     return st.floats(math.log10(low), math.log10(high)).map(lambda e: 10.0**e)

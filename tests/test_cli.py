@@ -7,7 +7,7 @@ import sys
 import pytest
 from typer.testing import CliRunner
 
-from rfob_cli.cli import app
+from rfob_cli.cli.app import app
 
 runner = CliRunner()
 
@@ -245,7 +245,7 @@ def test_simulate_profile_csv(tmp_path):
 def _write_log(path, with_phase=True, with_force=True):
     from helpers import synthetic_log
 
-    from rfob_cli.logio import write_csv_atomic
+    from rfob_cli.identification.logs import write_csv_atomic
 
     t, x, current, contact, f_load = synthetic_log()
     cols = {"t": t, "x": x, "current": current}
@@ -303,7 +303,7 @@ def test_identify_bad_logs(tmp_path, content, pattern):
 
 
 def test_identify_no_excitation_is_bad_input(tmp_path):
-    from rfob_cli.logio import write_csv_atomic
+    from rfob_cli.identification.logs import write_csv_atomic
 
     import numpy as np
 

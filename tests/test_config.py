@@ -1,6 +1,6 @@
 import pytest
 
-from rfob_cli.config import load_config
+from rfob_cli.io.toml import load_config
 from rfob_cli.errors import ConfigError
 
 KEYS = {"mass", "k_env", "env"}

@@ -1,6 +1,6 @@
 import math
 
-from rfob_cli import constraints as cons
+from rfob_cli.loop import constraints as cons
 
 
 def test_inclusive_bound_met_with_equality_passes():

@@ -2,7 +2,7 @@ import numpy as np
 from hypothesis import given, settings, strategies as st
 from numpy.testing import assert_allclose
 
-from rfob_cli.cubic import discriminant, real_roots
+from rfob_cli.numerics.cubic import discriminant, real_roots
 
 
 def test_known_roots():

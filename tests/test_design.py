@@ -6,13 +6,13 @@ import pytest
 from hypothesis import HealthCheck, given, settings, strategies as st
 from numpy.testing import assert_allclose
 
-from rfob_cli.blockdiagram import LoopParameters, force_loop
-from rfob_cli.check import factor_cubic_poles, factor_pair
-from rfob_cli.design import (
+from rfob_cli.loop.blockdiagram import LoopParameters, force_loop
+from rfob_cli.analysis.check import factor_cubic_poles, factor_pair
+from rfob_cli.synthesis.rules import (
     Env, _SdEnv, design, make_inputs, rule_b_k, stiff_eta_interval, stiff_xi_max,
 )
 from rfob_cli.errors import InvalidInputError
-from rfob_cli.validation import ParameterError
+from rfob_cli.loop.validation import ParameterError
 from helpers import match_poles, match_poles_bounded
 
 # NOTES.md quotes 5 significant figures.
@@ -319,7 +319,7 @@ def test_damping_xi_below_recommendation_warns():
 
 
 def _log_uniform(name):
-    from rfob_cli.validation import LIMITS
+    from rfob_cli.loop.validation import LIMITS
 
     low, high, _ = LIMITS[name]
     return st.floats(math.log10(low), math.log10(high)).map(lambda e: 10.0**e)

@@ -3,10 +3,10 @@ import json
 import pytest
 from numpy.testing import assert_allclose
 
-from rfob_cli.design import design, make_inputs
-from rfob_cli.design_io import from_design, read_design_file
+from rfob_cli.synthesis.rules import design, make_inputs
+from rfob_cli.loop.document import from_design, read_design_file
 from rfob_cli.errors import ConfigError
-from rfob_cli.serialize import dumps, result_document
+from rfob_cli.io.document import dumps, result_document
 
 
 def _write(tmp_path, doc, name="d.json"):

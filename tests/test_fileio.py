@@ -2,7 +2,7 @@ import os
 
 import pytest
 
-from rfob_cli.fileio import OutputError, atomic_write, atomic_write_text
+from rfob_cli.io.files import OutputError, atomic_write, atomic_write_text
 
 
 def test_writes_and_replaces(tmp_path):

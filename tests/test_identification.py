@@ -8,7 +8,7 @@ import pytest
 from numpy.testing import assert_allclose
 
 from rfob_cli.errors import DataError
-from rfob_cli.identification import (
+from rfob_cli.identification.identify import (
     CONTACT_PARAMETERS,
     FREE_PARAMETERS,
     IdentificationOptions,
@@ -21,8 +21,8 @@ from rfob_cli.identification import (
     recursive_least_squares,
     rfob_estimate,
 )
-from rfob_cli.logio import log_from_arrays, read_log, write_csv_atomic
-from rfob_cli.validation import ParameterError
+from rfob_cli.identification.logs import log_from_arrays, read_log, write_csv_atomic
+from rfob_cli.loop.validation import ParameterError
 
 # --------------------------------------------------------------------------
 # data generators
@@ -65,7 +65,7 @@ def synthetic():
 
 
 def simulated_log(substeps=100):
-    """Free motion then contact from :mod:`rfob_cli.simulation` (Table I plant
+    """Free motion then contact from :mod:`rfob_cli.simulation.run` (Table I plant
     with k_vsc = 0.3 N s/m, k_clmb = 0.02 N).
 
     Free motion: force control with no environment (K = D = 0, bilateral),
@@ -75,7 +75,7 @@ def simulated_log(substeps=100):
     (alpha g = 342.9, C_f = 2.29) against K = 6500 N/m, D = 2 N s/m with a
     multisine force reference.  Sampled-data: ZOH current.
     """
-    from rfob_cli.simulation import (Controller, Environment, Plant, Reference,
+    from rfob_cli.simulation.run import (Controller, Environment, Plant, Reference,
                                      SimulationSettings, simulate)
 
     plant = Plant(M, KF, viscous_friction_n_s_per_m=0.3, coulomb_friction_n=0.02)
@@ -363,7 +363,7 @@ def test_simulated_log_through_csv_within_one_percent(simulated, tmp_path):
     assert res.converged
     assert res.rfob_error_rms_n < 0.1 * np.sqrt(np.mean(log.force_n[log.contact] ** 2))
     assert res.design_inputs is not None and res.design_inputs.env.value == "stiff-damping"
-    from rfob_cli.design import design
+    from rfob_cli.synthesis.rules import design
     assert design(res.design_inputs).feasible
 
 
@@ -390,7 +390,7 @@ def test_freeze_variant_leaves_a_bias_conditional_does_not(simulated):
     assert abs(clip.contact["D_env"].value / D_ENV - 1) > 0.1
 
 
-# documented bound (rfob_cli.identification, "Accuracy"): on the reference
+# documented bound (rfob_cli.identification.identify, "Accuracy"): on the reference
 # log with position noise N and quantisation Q, every estimate within
 # REL of the truth and within 4 of its reported standard errors
 NOISE_CASES = [
@@ -582,8 +582,8 @@ def test_import_does_not_pull_scipy_or_the_design():
     import subprocess
     import sys
 
-    code = ("import sys, rfob_cli.identification, rfob_cli.logio; "
+    code = ("import sys, rfob_cli.identification.identify, rfob_cli.identification.logs; "
             "print(any(m == 'scipy' or m.startswith('scipy.') for m in sys.modules), "
-            "'rfob_cli.design' in sys.modules)")
+            "'rfob_cli.synthesis.rules' in sys.modules)")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.split() == ["False", "False"]

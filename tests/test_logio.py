@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-from rfob_cli import logio
+from rfob_cli.identification import logs as logio
 from rfob_cli.errors import DataError
-from rfob_cli.logio import MIN_ROWS, log_from_arrays, read_log, write_csv_atomic
+from rfob_cli.identification.logs import MIN_ROWS, log_from_arrays, read_log, write_csv_atomic
 
 
 def rows(n=20, ts=1e-4, phase=False, force=False):
@@ -152,7 +152,7 @@ def test_write_csv_atomic_keeps_old_file_on_failure(tmp_path, monkeypatch):
         raise OSError("disk full")
 
     monkeypatch.setattr(np, "column_stack", boom)
-    from rfob_cli.fileio import OutputError
+    from rfob_cli.io.files import OutputError
 
     with pytest.raises(OutputError, match="disk full"):
         write_csv_atomic(path, {"a": [1.0, 2.0]})

@@ -3,8 +3,8 @@ import pytest
 from hypothesis import given, settings, strategies as st
 from numpy.testing import assert_allclose
 
-from rfob_cli.blockdiagram import LoopParameters, force_loop
-from rfob_cli.loop import eq8_polynomial, eq28_polynomial, routh_hurwitz, sorted_roots
+from rfob_cli.loop.blockdiagram import LoopParameters, force_loop
+from rfob_cli.loop.polynomials import eq8_polynomial, eq28_polynomial, routh_hurwitz, sorted_roots
 from helpers import match_poles
 
 
@@ -103,7 +103,7 @@ def test_damping_environment_drops_origin_root():
 @pytest.mark.parametrize("gv", [None, 1000.0])
 def test_block_diagram_dc_gain_is_one(gv):
     # Zero steady-state error (pole at the origin of eq. (8)-(10)).
-    from rfob_cli.blockdiagram import dc_gain
+    from rfob_cli.loop.blockdiagram import dc_gain
 
     loop = _loop(dict(mass=0.025, thrust=0.5, alpha=1, beta=1, g_dob=342.9, g_rfob=342.9,
                       c_f=2.2901, d_env=2.0, k_env=6500.0), gv=gv)

@@ -6,11 +6,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from rfob_cli import plotting
-from rfob_cli.design import design, make_inputs
-from rfob_cli.sensitivity import sensitivity_family
-from rfob_cli.stability import analyze_stability, make_loop_inputs, parameter_locus
-from rfob_cli.sweep import env_range, sweep
+from rfob_cli.plots import analysis as plotting
+from rfob_cli.synthesis.rules import design, make_inputs
+from rfob_cli.analysis.sensitivity import sensitivity_family
+from rfob_cli.analysis.stability import analyze_stability, make_loop_inputs, parameter_locus
+from rfob_cli.synthesis.sweep import env_range, sweep
 
 PNG = b"\x89PNG\r\n\x1a\n"
 ROOT = Path(__file__).resolve().parent.parent
@@ -26,7 +26,7 @@ def test_missing_matplotlib_raises_missing_extra(monkeypatch, tmp_path):
 
 def test_analysis_modules_import_neither_matplotlib_nor_scipy():
     code = (
-        "import sys; import rfob_cli.stability, rfob_cli.sensitivity, rfob_cli.sweep, rfob_cli.plotting; "
+        "import sys; import rfob_cli.analysis.stability, rfob_cli.analysis.sensitivity, rfob_cli.synthesis.sweep, rfob_cli.plots.analysis; "
         "bad = [m for m in ('matplotlib', 'scipy') if m in sys.modules]; print(bad); sys.exit(1 if bad else 0)"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)

@@ -5,8 +5,8 @@ import pytest
 from hypothesis import given, settings, strategies as st
 from numpy.testing import assert_allclose
 
-from rfob_cli.sensitivity import dob_sensitivity, sensitivity_family
-from rfob_cli.validation import ParameterError
+from rfob_cli.analysis.sensitivity import dob_sensitivity, sensitivity_family
+from rfob_cli.loop.validation import ParameterError
 
 log_u = lambda lo, hi: st.floats(lo, hi).map(lambda e: 10.0 ** e)  # noqa: E731
 

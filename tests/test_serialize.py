@@ -1,8 +1,8 @@
 import json
 import math
 
-from rfob_cli.design import design, make_inputs
-from rfob_cli.serialize import dumps, result_document, to_jsonable
+from rfob_cli.synthesis.rules import design, make_inputs
+from rfob_cli.io.document import dumps, result_document, to_jsonable
 
 
 def test_design_document_is_faithful():

@@ -12,8 +12,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from numpy.testing import assert_allclose
 
-from rfob_cli import simkernel
-from rfob_cli.simulation import (Controller, Environment, Plant, Reference,
+from rfob_cli.simulation import kernel as simkernel
+from rfob_cli.simulation.run import (Controller, Environment, Plant, Reference,
                                  Sensor, SimulationSettings, initial_state,
                                  kernel_parameters, simulate)
 
@@ -60,7 +60,7 @@ def test_library_layout_matches_python():
 @needs_c
 def test_loader_finds_extension_suffix_name_in_package_dir():
     path = simkernel.kernel_path()
-    assert path.parent.name == "rfob_cli"
+    assert path.parent.name == "simulation" and path.parent.parent.name == "rfob_cli"
     assert any(path.name == f"_simkernel{s}"
                for s in importlib.machinery.EXTENSION_SUFFIXES) or \
         path.name.startswith("_simkernel")
@@ -254,8 +254,8 @@ def test_fallback_without_compiled_kernel():
     import os
     import subprocess
     import sys
-    code = ("from rfob_cli import simkernel; "
-            "from rfob_cli.simulation import *; "
+    code = ("from rfob_cli.simulation import kernel as simkernel; "
+            "from rfob_cli.simulation.run import *; "
             "p = Plant(0.025, 0.5); "
             "c = Controller.from_design(p, alpha=1.0, g_rad_s=342.9, "
             "force_gain_per_kg=2.2901); "
@@ -390,7 +390,7 @@ def test_position_reference_shape_checked():
 
 @needs_c
 def test_lowpass_rows_equals_identification_lowpass():
-    from rfob_cli.identification import lowpass
+    from rfob_cli.identification.identify import lowpass
     x = np.random.default_rng(0).standard_normal((5000, 3))
     a = simkernel.lowpass_rows(x, 200.0, 1e-4, 3)
     b = lowpass(x, 200.0, 1e-4, 3, at_rest=True)

@@ -10,10 +10,10 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-from rfob_cli import simkernel
+from rfob_cli.simulation import kernel as simkernel
 from rfob_cli.errors import DataError, InvalidInputError
-from rfob_cli.montecarlo import MonteCarloSpec, monte_carlo
-from rfob_cli.simulation import (ClosedLoopModel, Controller, Environment,
+from rfob_cli.simulation.montecarlo import MonteCarloSpec, monte_carlo
+from rfob_cli.simulation.run import (ClosedLoopModel, Controller, Environment,
                                  Plant, Reference, Sensor, SimulationSettings,
                                  kernel_parameters, load_profile_csv,
                                  model_response, simulate, validate)
@@ -146,8 +146,8 @@ def test_model_response_is_linear_and_causal():
 
 
 def test_model_import_does_not_pull_scipy():
-    code = ("import sys, rfob_cli.simulation, rfob_cli.montecarlo, "
-            "rfob_cli.stepinfo; print('scipy' in sys.modules)")
+    code = ("import sys, rfob_cli.simulation.run, rfob_cli.simulation.montecarlo, "
+            "rfob_cli.numerics.stepinfo; print('scipy' in sys.modules)")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True,
                          text=True, check=True)
     assert out.stdout.strip() == "False"
@@ -542,7 +542,7 @@ def test_summaries_are_plain_scalars():
 def test_damping_environment_model_drops_cancelled_origin_pole():
     # Sec. IV-A design (K = 0): eq. (12) is second order; the s = 0 root of the
     # cubic cancels with the zero of D s and must not fail the stability check.
-    from rfob_cli.design import design, make_inputs
+    from rfob_cli.synthesis.rules import design, make_inputs
 
     d = design(make_inputs("damping"))
     plant = Plant(0.025, 0.5)

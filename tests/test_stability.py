@@ -5,13 +5,13 @@ import pytest
 from hypothesis import HealthCheck, given, settings, strategies as st
 from numpy.testing import assert_allclose
 
-from rfob_cli.blockdiagram import LoopParameters, force_loop
-from rfob_cli.design import design, make_inputs
-from rfob_cli.stability import (
+from rfob_cli.loop.blockdiagram import LoopParameters, force_loop
+from rfob_cli.synthesis.rules import design, make_inputs
+from rfob_cli.analysis.stability import (
     LOCUS_PARAMETERS, analyze_stability, characteristic_polynomial, critical_gain,
     loop_inputs_from_design, loop_polynomials, make_loop_inputs, parameter_locus, root_locus,
 )
-from rfob_cli.validation import ParameterError
+from rfob_cli.loop.validation import ParameterError
 from helpers import match_poles
 
 
@@ -90,7 +90,7 @@ def test_polynomial_matches_block_diagram_property(alpha, beta, g_dob, ratio, k_
 
 
 def test_ideal_velocity_polynomial_is_eq8():
-    from rfob_cli.loop import eq8_polynomial
+    from rfob_cli.loop.polynomials import eq8_polynomial
 
     inp = make_loop_inputs(alpha=1.5, beta=0.7, g_dob=120, g_rfob=800, ideal_velocity=True)
     p = characteristic_polynomial(inp, 3.0)

@@ -1,4 +1,4 @@
-"""Step metrics (rfob_cli.stepinfo) against closed-form responses."""
+"""Step metrics (rfob_cli.numerics.stepinfo) against closed-form responses."""
 
 import math
 
@@ -8,7 +8,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from numpy.testing import assert_allclose
 
-from rfob_cli.stepinfo import StepInfo, step_info
+from rfob_cli.numerics.stepinfo import StepInfo, step_info
 
 
 def first_order(tau=0.1, t_end=2.0, n=200_001):

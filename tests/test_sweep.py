@@ -6,11 +6,11 @@ import pytest
 from hypothesis import HealthCheck, given, settings, strategies as st
 from numpy.testing import assert_allclose
 
-import rfob_cli.design as dsg
-from rfob_cli import sweep as sw
-from rfob_cli.design import design, make_inputs
-from rfob_cli.sweep import env_range, sweep, write_csv
-from rfob_cli.validation import LIMITS, ParameterError
+import rfob_cli.synthesis.rules as dsg
+from rfob_cli.synthesis import sweep as sw
+from rfob_cli.synthesis.rules import design, make_inputs
+from rfob_cli.synthesis.sweep import env_range, sweep, write_csv
+from rfob_cli.loop.validation import LIMITS, ParameterError
 from helpers import match_poles
 
 RTOL = 1e-9

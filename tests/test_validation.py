@@ -3,7 +3,7 @@ import math
 import pytest
 
 from rfob_cli.errors import InvalidInputError, RfobError
-from rfob_cli.validation import ParameterError, in_range, interval_text, positive
+from rfob_cli.loop.validation import ParameterError, in_range, interval_text, positive
 
 
 def test_positive_accepts_numbers_and_numeric_strings():

@@ -1,7 +1,7 @@
 """Plots of a simulation (``rfob simulate --plot``): draws, never computes.
 
-Takes a :class:`~rfob_cli.simulation.SimulationResult` and its
-:class:`~rfob_cli.simulation.ValidationReport`.  matplotlib is the optional
+Takes a :class:`~rfob_cli.simulation.run.SimulationResult` and its
+:class:`~rfob_cli.simulation.run.ValidationReport`.  matplotlib is the optional
 extra ``plot`` and is imported only here, with the Agg backend; the figure
 is written atomically.
 """
@@ -11,8 +11,8 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-from rfob_cli.fileio import atomic_write
-from rfob_cli.plotting import pyplot
+from rfob_cli.io.files import atomic_write
+from rfob_cli.plots.analysis import pyplot
 
 
 def plot_simulation(result: Any, report: Any, path: Path | str) -> Path:

@@ -34,7 +34,7 @@ Rows follow the log's sample times ``t_k = t_0 + k Ts``.
   ``x'_k = (x_{k+1} - x_{k-1})/(2 Ts)``; both refer to ``t_k`` with an error
   ``O((omega Ts)^2)``.
 * Input: with ``current_hold="zoh"`` (a sampled controller's log, the
-  convention of :mod:`rfob_cli.simulation`: ``I_k`` is held from ``t_k`` to
+  convention of :mod:`rfob_cli.simulation.run`: ``I_k`` is held from ``t_k`` to
   ``t_{k+1}``) ``u_k = K_Fn (I_{k-1} + I_k)/2``: for a piecewise-constant
   force the central second difference is *exactly* the mean of the
   accelerations of the two intervals around ``t_k``, so this pairing has no
@@ -161,7 +161,7 @@ options): noise-free, every estimate within 0.01 % of the truth; with
 0.1 um rms position noise and 0.1 um quantisation, within 0.5 % and within
 4 reported standard errors (10 seeds; observed worst 0.17 %, 3.0 se); with
 1 um and 1 um, within 5 % and 4 standard errors (observed worst 3.9 %
-for k_vsc).  On a log of :mod:`rfob_cli.simulation` (N = 100 sub-steps)
+for k_vsc).  On a log of :mod:`rfob_cli.simulation.run` (N = 100 sub-steps)
 within 0.2 %, the remainder being the simulator's integration error (with
 its default N = 10 the semi-implicit Euler shifts the apparent damping by
 about ``K h/2``: D_env -1.5 %).
@@ -194,11 +194,11 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from rfob_cli.errors import DataError
-from rfob_cli.logio import MotionLog
-from rfob_cli.validation import ParameterError, in_range, positive
+from rfob_cli.identification.logs import MotionLog
+from rfob_cli.loop.validation import ParameterError, in_range, positive
 
 if TYPE_CHECKING:  # the design module is imported lazily (start-up time)
-    from rfob_cli.design import DesignInputs
+    from rfob_cli.synthesis.rules import DesignInputs
 
 __all__ = [
     "IdentificationOptions",
@@ -322,7 +322,7 @@ class IdentificationOptions:
     convergence_hold_s : float
         Time an estimate must stay in its band to count as converged (0.1 s).
     alpha : float
-        ``alpha`` of the implied design (:class:`rfob_cli.design.DesignInputs`).
+        ``alpha`` of the implied design (:class:`rfob_cli.synthesis.rules.DesignInputs`).
     """
 
     thrust_n_per_a: float = 0.5
@@ -513,7 +513,7 @@ class IdentificationResult:
         RFOB estimate (Fig. 3, identified plant) minus force column over
         contact samples [N]; None without a force column.
     design_inputs : DesignInputs or None
-        Inputs of :func:`rfob_cli.design.design` implied by the estimates:
+        Inputs of :func:`rfob_cli.synthesis.rules.design` implied by the estimates:
         identified mass, ``K_Fn``, ``g_v``, ``alpha`` and the significant
         environment terms (``D > 3 se`` and ``D/M > 1e-3 g_v``; ``K > 3 se``
         and ``K/M > 1e-6 g_v^2``), which fix ``env``; None when no contact
@@ -1139,7 +1139,7 @@ def rfob_estimate(time_s, position_m, current_a, *, thrust_n_per_a: float, mass_
                   disturbance_n: float = 0.0, g_rfob_rad_s: float = 500.0,
                   gv_rad_s: float = 1000.0, coulomb_smoothing_m_per_s: float = 1e-3) -> np.ndarray:
     """RFOB estimate ``F_load_hat`` of Fig. 3 from a log, discretised as in
-    :mod:`rfob_cli.simulation`.
+    :mod:`rfob_cli.simulation.run`.
 
     ``v_hat_k = e_v v_hat_{k-1} + (1 - e_v)(x_k - x_{k-1})/Ts``
     (pseudo-derivative ``g_v s/(s + g_v)``), ``q_k = e_R q_{k-1} + (1 - e_R)
@@ -1359,8 +1359,8 @@ def identify(log: MotionLog, options: IdentificationOptions | None = None) -> Id
     Parameters
     ----------
     log : MotionLog
-        From :func:`rfob_cli.logio.read_log` or
-        :func:`rfob_cli.logio.log_from_arrays`.
+        From :func:`rfob_cli.identification.logs.read_log` or
+        :func:`rfob_cli.identification.logs.log_from_arrays`.
     options : IdentificationOptions, optional
         Defaults: Table I/II values, see :class:`IdentificationOptions`.
 
@@ -1570,7 +1570,7 @@ def _design_inputs(free_res, contact_res, plant, opt, warnings):
     if not mass > 0:
         warnings.append("identified mass is not positive: no design")
         return None
-    from rfob_cli.design import make_inputs  # lazy: keep start-up light
+    from rfob_cli.synthesis.rules import make_inputs  # lazy: keep start-up light
 
     kw = {}
     if has_d:

@@ -20,7 +20,7 @@ and the closed-loop characteristic polynomial ``P(s) = D(s) + C_f N(s)``
 of eq. (8) (``M_hat beta = M_mn K_F_hat / K_Fn``); with ``alpha = beta`` it is
 eq. (9), and with ``g_D = g_R`` eq. (10).  With ``K_env = 0`` the common root
 ``s = 0`` (the unregulated position) is removed from both.  The block diagram
-of :mod:`rfob_cli.blockdiagram` is the independent check (tests).
+of :mod:`rfob_cli.loop.blockdiagram` is the independent check (tests).
 
 Critical gain
 -------------
@@ -91,9 +91,9 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from rfob_cli.design import Env, plant_and_environment
-from rfob_cli.loop import routh_hurwitz
-from rfob_cli.validation import ParameterError, limited
+from rfob_cli.synthesis.rules import Env, plant_and_environment
+from rfob_cli.loop.polynomials import routh_hurwitz
+from rfob_cli.loop.validation import ParameterError, limited
 
 LOCUS_PARAMETERS = ("alpha", "beta", "g_rfob", "g_dob", "k_env", "d_env")
 """Parameters :func:`parameter_locus` can vary (``C_f`` is :func:`root_locus`)."""
@@ -202,7 +202,7 @@ def make_loop_inputs(
 
 
 def loop_inputs_from_design(design, *, ideal_velocity: bool = False) -> LoopInputs:
-    """The loop of a feasible :class:`rfob_cli.design.Design` (its ``C_f`` included)."""
+    """The loop of a feasible :class:`rfob_cli.synthesis.rules.Design` (its ``C_f`` included)."""
     if not design.feasible or design.g_dob is None or design.c_f is None:
         raise ParameterError("design", "is not feasible: there is no loop to analyse")
     i = design.inputs
@@ -484,7 +484,7 @@ _UNITS = {"c_f": "1/kg", "alpha": "", "beta": "", "g_rfob": "rad/s", "g_dob": "r
 
 
 def _validated_values(parameter: str, values) -> np.ndarray:
-    from rfob_cli.sweep import check_values
+    from rfob_cli.synthesis.sweep import check_values
 
     return check_values(parameter, values, max_size=MAX_LOCUS_POINTS)
 

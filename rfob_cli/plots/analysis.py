@@ -1,8 +1,8 @@
 """Figures of the analysis (Fig. 2, Fig. 7, Fig. 8): draws, never computes.
 
-Every function takes result objects of :mod:`rfob_cli.sensitivity`,
-:mod:`rfob_cli.stability` or :mod:`rfob_cli.sweep` and writes one PNG
-atomically (:func:`rfob_cli.fileio.atomic_write`: temporary file in the same
+Every function takes result objects of :mod:`rfob_cli.analysis.sensitivity`,
+:mod:`rfob_cli.analysis.stability` or :mod:`rfob_cli.synthesis.sweep` and writes one PNG
+atomically (:func:`rfob_cli.io.files.atomic_write`: temporary file in the same
 directory, then :func:`os.replace`).  Imports are one way: this module
 imports the analysis modules, never the reverse.
 
@@ -19,12 +19,12 @@ from typing import TYPE_CHECKING, Any, Sequence
 import numpy as np
 
 from rfob_cli.errors import MissingExtraError
-from rfob_cli.fileio import atomic_write
+from rfob_cli.io.files import atomic_write
 
 if TYPE_CHECKING:  # pragma: no cover
-    from rfob_cli.sensitivity import SensitivityResult
-    from rfob_cli.stability import RootLocus, StabilityReport
-    from rfob_cli.sweep import SweepResult
+    from rfob_cli.analysis.sensitivity import SensitivityResult
+    from rfob_cli.analysis.stability import RootLocus, StabilityReport
+    from rfob_cli.synthesis.sweep import SweepResult
 
 __all__ = [
     "MissingExtraError",
@@ -220,7 +220,7 @@ def plot_sweep(
     closed-loop poles' real parts [rad/s]; one colour per result
     (environment model).  Infeasible points are left out.
 
-    ``references`` are single :class:`~rfob_cli.design.Design` results that
+    ``references`` are single :class:`~rfob_cli.synthesis.rules.Design` results that
     do not depend on the swept variable (e.g. the damping design on a
     ``K_env`` axis), drawn as horizontal dashed lines.
     """

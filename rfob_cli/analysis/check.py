@@ -1,6 +1,6 @@
 """Check a given design against the paper's constraints (``rfob check-bounds``).
 
-Unlike :func:`rfob_cli.design.design`, nothing is designed here: the user
+Unlike :func:`rfob_cli.synthesis.rules.design`, nothing is designed here: the user
 gives ``alpha g`` (or ``alpha`` and ``g_DOB``), ``g_RFOB``, ``C_f`` and
 ``beta``, and every constraint is evaluated for that loop:
 
@@ -13,7 +13,7 @@ gives ``alpha g`` (or ``alpha`` and ``g_DOB``), ``g_RFOB``, ``C_f`` and
 * stability of the loop *as given* (eq. (7)-(8): ``g_DOB != g_RFOB`` and
   ``alpha != beta`` allowed): Routh-Hurwitz on its characteristic
   polynomial; the poles reported are the eigenvalues of the loop assembled
-  block by block (:mod:`rfob_cli.blockdiagram`).
+  block by block (:mod:`rfob_cli.loop.blockdiagram`).
 
 Plant convention (NOTES.md): ``K_Fn = K_F_hat = K_F``, so ``M_mn = alpha
 M_m`` and ``M_hat = M_mn / beta``.
@@ -26,12 +26,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from rfob_cli import constraints as cons
-from rfob_cli.blockdiagram import LoopParameters, force_loop
-from rfob_cli.constraints import Constraint
-from rfob_cli.design import Design, Env, plant_and_environment
-from rfob_cli.loop import eq8_polynomial, eq28_polynomial, routh_hurwitz, sorted_roots
-from rfob_cli.validation import ParameterError, limited
+from rfob_cli.loop import constraints as cons
+from rfob_cli.loop.blockdiagram import LoopParameters, force_loop
+from rfob_cli.loop.constraints import Constraint
+from rfob_cli.synthesis.rules import Design, Env, plant_and_environment
+from rfob_cli.loop.polynomials import eq8_polynomial, eq28_polynomial, routh_hurwitz, sorted_roots
+from rfob_cli.loop.validation import ParameterError, limited
 
 
 @dataclass(frozen=True)

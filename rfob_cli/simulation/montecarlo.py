@@ -2,9 +2,9 @@
 
 The controller (its nominal and identified values and gains) is kept; the
 *true* plant and environment are drawn at random around the nominal ones,
-every run is simulated with :func:`rfob_cli.simulation.simulate`'s loop and
+every run is simulated with :func:`rfob_cli.simulation.run.simulate`'s loop and
 judged against the *designed* model of eq. (28) (built once from the nominal
-plant and environment) with :func:`rfob_cli.simulation.validate`'s criteria.
+plant and environment) with :func:`rfob_cli.simulation.run.validate`'s criteria.
 
 Runs are spread over threads: the C kernel is called through ctypes, which
 releases the GIL, so two threads use two cores.  The draws depend only on
@@ -21,10 +21,10 @@ from typing import Callable, Optional
 
 import numpy as np
 
-from rfob_cli import simkernel
+from rfob_cli.simulation import kernel as simkernel
 from rfob_cli.errors import InvalidInputError
-from rfob_cli.validation import ParameterError
-from rfob_cli.simulation import (
+from rfob_cli.loop.validation import ParameterError
+from rfob_cli.simulation.run import (
     ClosedLoopModel, Controller, Environment, Plant, Reference, Sensor,
     SimulationSettings, ValidationTolerance, _result_from_run, _validate,
     _validate_against, initial_state, kernel_parameters, model_response)
@@ -232,7 +232,7 @@ def monte_carlo(plant: Plant, environment: Environment,
         Kept fixed for every run.
     spec : MonteCarloSpec
     reference, settings, sensor
-        As for :func:`~rfob_cli.simulation.simulate` (sensor noise is
+        As for :func:`~rfob_cli.simulation.run.simulate` (sensor noise is
         re-seeded per run with ``sensor.seed + index``).
     model : ClosedLoopModel, optional
         Designed model; default from the nominal plant and environment.

@@ -8,7 +8,7 @@ column      unit    meaning
 ``t``       s       sample time, strictly increasing, uniform step
 ``x``       m       motor position sampled at ``t``
 ``current`` A       motor current (see ``current_hold`` in
-                    :class:`rfob_cli.identification.IdentificationOptions`)
+                    :class:`rfob_cli.identification.identify.IdentificationOptions`)
 ``phase``   --      optional: ``free`` or ``contact`` (also ``0``/``1``,
                     ``noncontact``/``non-contact``)
 ``force``   N       optional: force-sensor reading, used only to report
@@ -45,7 +45,7 @@ from pathlib import Path
 import numpy as np
 
 from rfob_cli.errors import DataError
-from rfob_cli.fileio import atomic_write
+from rfob_cli.io.files import atomic_write
 
 __all__ = [
     "MotionLog",
@@ -58,7 +58,7 @@ __all__ = [
 
 #: Fewest data rows a log may have (the central differences of the
 #: identification need neighbours, the RLS needs many more, see
-#: :data:`rfob_cli.identification.MIN_PHASE_SAMPLES`).
+#: :data:`rfob_cli.identification.identify.MIN_PHASE_SAMPLES`).
 MIN_ROWS = 10
 
 #: Largest allowed deviation of a time step from the median step, as a
@@ -100,7 +100,7 @@ class MotionLog:
     contact : ndarray of bool or None
         ``True`` where the ``phase`` column says ``contact``; ``None`` when
         the log has no ``phase`` column (contact is then detected, see
-        :func:`rfob_cli.identification.identify`).
+        :func:`rfob_cli.identification.identify.identify`).
     force_n : ndarray or None
         Force-sensor reading [N], when the log has a ``force`` column.
     sample_time_s : float
@@ -374,7 +374,7 @@ def write_csv_atomic(path: str | os.PathLike, columns: dict[str, np.ndarray],
         Columns of different lengths, no columns, or a name containing a
         comma or newline.
     OutputError
-        The file cannot be written (:func:`rfob_cli.fileio.atomic_write`:
+        The file cannot be written (:func:`rfob_cli.io.files.atomic_write`:
         the temporary file is removed, an existing file is left intact).
     """
     if not columns:

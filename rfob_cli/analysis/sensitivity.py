@@ -36,9 +36,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from rfob_cli.constraints import dob_bandwidth
+from rfob_cli.loop.constraints import dob_bandwidth
 
-from rfob_cli.validation import ParameterError, limited
+from rfob_cli.loop.validation import ParameterError, limited
 
 MAX_FREQUENCY_POINTS = 1_000_000
 

@@ -1,11 +1,11 @@
 """The design of ``rfob design`` over a range of environments, vectorised (Fig. 8).
 
-:func:`sweep` evaluates :func:`rfob_cli.design.design` at every environment
+:func:`sweep` evaluates :func:`rfob_cli.synthesis.rules.design` at every environment
 of a range of ``K_env`` or ``D_env`` (the other inputs fixed) with numpy
 arrays instead of a Python loop, and returns the same numbers: ``alpha g``,
 ``C_f``, ``xi``, ``w_n``, ``k``, ``p``, ``eta``, ``gamma``, the poles of eq.
 (28) (eq. (12) for damping), Routh-Hurwitz stability and feasibility.  The
-scalar :func:`~rfob_cli.design.design` stays the reference: a point the fast
+scalar :func:`~rfob_cli.synthesis.rules.design` stays the reference: a point the fast
 path cannot settle (listed in :attr:`SweepResult.fallback`) is computed by
 it, and tests compare the two on random samples.
 
@@ -35,7 +35,7 @@ Fast paths
   whenever the top component of the admissible set contains a grid point
   and the edge is not within 1e-9 of a 3-s.f. value; otherwise the point
   falls back to the scalar design.  ``k`` is then the root of (A3) nearest 1
-  (trigonometric cubic and a Newton step; same roots as :func:`rfob_cli.cubic.real_roots`).
+  (trigonometric cubic and a Newton step; same roots as :func:`rfob_cli.numerics.cubic.real_roots`).
 * stiff and damping, Rule B at ``xi = 1`` (the paper's branch ``xi+ >= 1``):
   one cubic of (39) per point.
 
@@ -52,7 +52,7 @@ Performance: the arrays are processed in chunks of 8192 points so that the
 temporaries stay in cache (about 2x faster than whole-array operations at
 10^6 points); the cubics are solved in closed form (trigonometric /
 Cardano) with one guarded Newton step, about 10x faster than the batched
-companion-matrix eigenvalues of :func:`rfob_cli.cubic.real_roots`.
+companion-matrix eigenvalues of :func:`rfob_cli.numerics.cubic.real_roots`.
 
 Poles are returned in closed form, ``-p`` and ``-xi w_n +- j w_n sqrt(1 -
 xi^2)``, the exact roots of eq. (28) by construction of (29)-(31); the scalar
@@ -73,10 +73,10 @@ from typing import Callable
 
 import numpy as np
 
-from rfob_cli import design as dsg
-from rfob_cli.constraints import BOUND_RTOL
-from rfob_cli.design import DEFAULT_ETA, DEFAULT_GAMMA, DEFAULT_XI_DAMPING, Env, make_inputs
-from rfob_cli.validation import LIMITS, ParameterError
+from rfob_cli.synthesis import rules as dsg
+from rfob_cli.loop.constraints import BOUND_RTOL
+from rfob_cli.synthesis.rules import DEFAULT_ETA, DEFAULT_GAMMA, DEFAULT_XI_DAMPING, Env, make_inputs
+from rfob_cli.loop.validation import LIMITS, ParameterError
 
 SWEEP_VARIABLES = ("k_env", "d_env")
 MAX_SWEEP_POINTS = 10_000_000
@@ -179,11 +179,11 @@ class SweepResult:
     status : numpy.ndarray of int8
         :data:`STATUS_TEXT` code (0 feasible).
     feasible : numpy.ndarray of bool
-        Every constraint of :func:`~rfob_cli.design.design` met.
+        Every constraint of :func:`~rfob_cli.synthesis.rules.design` met.
     rule : numpy.ndarray of int8
         :data:`RULE_TEXT` code of the procedure used.
     alpha_g, g_dob, c_f, xi, wn, k, p, eta, gamma : numpy.ndarray
-        As :class:`~rfob_cli.design.Design` (``alpha g`` [rad/s], ``g =
+        As :class:`~rfob_cli.synthesis.rules.Design` (``alpha g`` [rad/s], ``g =
         g_DOB = g_RFOB`` [rad/s], ``C_f`` [1/kg], ``w_n`` [rad/s], ``p``
         [rad/s]); NaN where not applicable or no design.
     poles : numpy.ndarray of complex
@@ -196,7 +196,7 @@ class SweepResult:
         settle them).
     poles_with_velocity_filter : numpy.ndarray or None
         With ``velocity_filter=True``: poles of the full loop with ``g_v``
-        (:func:`rfob_cli.blockdiagram.force_loop`), shape ``(n, 6)``
+        (:func:`rfob_cli.loop.blockdiagram.force_loop`), shape ``(n, 6)``
         (NaN-padded).
     stable_with_velocity_filter : numpy.ndarray or None
         All of those in the open left half plane.
@@ -255,11 +255,11 @@ class SweepResult:
 def write_csv(result: SweepResult, path: str | os.PathLike) -> None:
     """Write :meth:`SweepResult.columns` as CSV, atomically.
 
-    Through :func:`rfob_cli.fileio.atomic_write` (temporary file in the same
+    Through :func:`rfob_cli.io.files.atomic_write` (temporary file in the same
     directory, then :func:`os.replace`).  Floats are written with ``repr``
     (round-trip exact), NaN as an empty cell, booleans as 0/1.
     """
-    from rfob_cli.fileio import atomic_write_text
+    from rfob_cli.io.files import atomic_write_text
 
     cols = result.columns()
     text_cols = []
@@ -281,7 +281,7 @@ def write_csv(result: SweepResult, path: str | os.PathLike) -> None:
 
 
 def _round_down_3sf(x: np.ndarray) -> np.ndarray:
-    """Vectorised :func:`rfob_cli.design._round_down_3sf` (same result)."""
+    """Vectorised :func:`rfob_cli.synthesis.rules._round_down_3sf` (same result)."""
     out = np.ones_like(x)
     small = x < 1.0
     xs = x[small]
@@ -300,7 +300,7 @@ def _round_down_3sf(x: np.ndarray) -> np.ndarray:
 
 
 def _cubic_roots(c2, c1, c0) -> tuple[np.ndarray, np.ndarray]:
-    """Real roots of ``u^3 + c2 u^2 + c1 u + c0`` as :func:`rfob_cli.cubic.real_roots`.
+    """Real roots of ``u^3 + c2 u^2 + c1 u + c0`` as :func:`rfob_cli.numerics.cubic.real_roots`.
 
     Same realness rule (discriminant (A1) >= 0: three real roots, else one),
     closed-form roots (trigonometric / Cardano) polished with a guarded
@@ -358,7 +358,7 @@ def _newton(u, b2, b1, b0):
 
     The closed-form roots are accurate to a few ulps away from double roots
     (which are flagged), so one step reaches the accuracy of the two steps
-    :func:`rfob_cli.cubic.real_roots` takes after its eigenvalues.
+    :func:`rfob_cli.numerics.cubic.real_roots` takes after its eigenvalues.
     """
     with np.errstate(divide="ignore", invalid="ignore"):
         fu = ((u + b2) * u + b1) * u + b0
@@ -392,7 +392,7 @@ def _rule_a_roots(xi: np.ndarray, eta: float, delta: np.ndarray):
 
 @dataclass
 class _Env:
-    """Per-point environment quantities of :class:`rfob_cli.design._SdEnv`."""
+    """Per-point environment quantities of :class:`rfob_cli.synthesis.rules._SdEnv`."""
 
     mass: float
     gv: float
@@ -460,14 +460,14 @@ def _pick(e: _Env, xi: np.ndarray, u: np.ndarray, eta: float | None):
 
 
 def _rule_a(e: _Env, xi: np.ndarray, eta: float):
-    """Vectorised :func:`rfob_cli.design.rule_a_k`: ``(k, ambiguous)``."""
+    """Vectorised :func:`rfob_cli.synthesis.rules.rule_a_k`: ``(k, ambiguous)``."""
     u, near = _rule_a_roots(xi, eta, e.delta)
     k, _, amb = _pick(e, xi, u, eta)
     return k, amb | near
 
 
 def _rule_b(e: _Env, xi: np.ndarray):
-    """Vectorised :func:`rfob_cli.design.rule_b_k`: ``(k, eta, ambiguous)``."""
+    """Vectorised :func:`rfob_cli.synthesis.rules.rule_b_k`: ``(k, eta, ambiguous)``."""
     c2 = -2.0 * xi * e.theta
     u, near = _cubic_roots(c2, -(1.0 - 4.0 * xi**2 - e.delta * e.theta), -2.0 * xi * e.delta)
     k, eta, amb = _pick(e, xi, u, None)
@@ -583,7 +583,7 @@ def _largest_xi_rule_a(e: _Env, eta: float):
 
 
 def _routh_cubic(a1, a2, a3):
-    """Vectorised :func:`rfob_cli.loop.routh_hurwitz` for ``s^3 + a1 s^2 + a2 s + a3``.
+    """Vectorised :func:`rfob_cli.loop.polynomials.routh_hurwitz` for ``s^3 + a1 s^2 + a2 s + a3``.
 
     Same first column (``1, a1, (a1 a2 - a3)/a1, a3``) and the same
     relative-1e-12 zero test, for finite coefficients.
@@ -644,7 +644,7 @@ def sweep(
     velocity_filter: bool = False,
     progress: Callable[[int], None] | None = None,
 ) -> SweepResult:
-    """The design of :func:`rfob_cli.design.design` at each environment.
+    """The design of :func:`rfob_cli.synthesis.rules.design` at each environment.
 
     Parameters
     ----------
@@ -657,7 +657,7 @@ def sweep(
         The swept input; default ``k_env``, ``d_env`` for the damping
         environment.  The other keeps its fixed value.
     mass, thrust, gv, d_env, k_env, alpha, xi, eta, gamma
-        As :func:`rfob_cli.design.make_inputs` (fixed over the sweep).
+        As :func:`rfob_cli.synthesis.rules.make_inputs` (fixed over the sweep).
     velocity_filter : bool
         Also compute the full-loop poles with ``g_v`` (one 6x6 eigenproblem
         per point: slow for large sweeps).
@@ -949,7 +949,7 @@ def _stiff_damping_vec(base, kk, dd, out, status, rule) -> np.ndarray:
 
 
 def _velocity_filter_poles(base, kk, dd, out, status):
-    from rfob_cli.blockdiagram import LoopParameters, force_loop
+    from rfob_cli.loop.blockdiagram import LoopParameters, force_loop
 
     n = kk.size
     poles = np.full((n, 6), np.nan + 0j)

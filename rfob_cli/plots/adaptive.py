@@ -6,8 +6,8 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-from rfob_cli.fileio import atomic_write
-from rfob_cli.plotting import pyplot
+from rfob_cli.io.files import atomic_write
+from rfob_cli.plots.analysis import pyplot
 
 
 def plot_adaptive(adaptive: Any, fixed: Any, path: Path | str) -> Path:

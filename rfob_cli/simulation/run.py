@@ -83,7 +83,7 @@ Approach and contact: with ``initial_gap_m > 0`` the plant starts at rest at
 1 mm past the wall, so that contact is reached with nonzero speed), or
 towards a per-sample position reference ``x_t[k]`` when one is given
 (``simulate(..., position_reference=...)``: e.g. an excitation motion in
-free space before the approach, :mod:`rfob_cli.adaptive`).  The
+free space before the approach, :mod:`rfob_cli.adaptive.engine`).  The
 switch to force control happens at the first controller sample with
 ``x >= x_env`` (an ideal contact detector) and is permanent; the force
 reference is then played from its start (``F_ref[k - k_contact]``).  The
@@ -97,8 +97,8 @@ in force control.
 
 Implementation: the loop runs in the C kernel ``_simkernel.c`` (ctypes,
 GIL released) or, when it is not compiled, in the line-by-line Python copy
-:func:`rfob_cli.simkernel.run_loop_python` (about 30x slower); both agree to
-~1e-12 relative.  Batches (:mod:`rfob_cli.montecarlo`) advance two runs in
+:func:`rfob_cli.simulation.kernel.run_loop_python` (about 30x slower); both agree to
+~1e-12 relative.  Batches (:mod:`rfob_cli.simulation.montecarlo`) advance two runs in
 lock-step per thread.
 
 Divergence: after each sample the kernel checks ``|x| <= x_bound``
@@ -134,10 +134,10 @@ from typing import Optional
 
 import numpy as np
 
-from rfob_cli import simkernel
+from rfob_cli.simulation import kernel as simkernel
 from rfob_cli.errors import InvalidInputError
-from rfob_cli.validation import ParameterError
-from rfob_cli.stepinfo import StepInfo, step_info
+from rfob_cli.loop.validation import ParameterError
+from rfob_cli.numerics.stepinfo import StepInfo, step_info
 
 __all__ = [
     "Plant",
@@ -706,7 +706,7 @@ def _validate(plant, env, ctrl, ref, sensor, st):
 def kernel_parameters(plant: Plant, env: Environment, ctrl: Controller,
                       settings: SimulationSettings, ref_scale: float = 1.0,
                       sensor: Sensor = Sensor()) -> np.ndarray:
-    """Flat parameter vector of :mod:`rfob_cli.simkernel` (no validation)."""
+    """Flat parameter vector of :mod:`rfob_cli.simulation.kernel` (no validation)."""
     ts = float(settings.sample_time_s)
     gv = float(ctrl.velocity_cutoff_rad_s)
     ideal = not math.isfinite(gv)

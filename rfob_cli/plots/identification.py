@@ -2,7 +2,7 @@
 
 Estimate convergence against time, one panel per parameter, as the paper's
 Fig. 5, with each parameter's final value, tolerance band and convergence
-time marked.  Takes an :class:`~rfob_cli.identification.IdentificationResult`.
+time marked.  Takes an :class:`~rfob_cli.identification.identify.IdentificationResult`.
 """
 
 from __future__ import annotations
@@ -11,9 +11,9 @@ import math
 from pathlib import Path
 from typing import Any
 
-from rfob_cli.fileio import atomic_write
-from rfob_cli.identification import _TRACE_NAMES
-from rfob_cli.plotting import pyplot
+from rfob_cli.io.files import atomic_write
+from rfob_cli.identification.identify import _TRACE_NAMES
+from rfob_cli.plots.analysis import pyplot
 
 
 def plot_identification(result: Any, path: Path | str) -> Path:

@@ -1,8 +1,8 @@
 """JSON serialisation of result dataclasses.
 
 The JSON of ``rfob design --json`` and ``rfob check-bounds --json`` is the
-faithful serialisation of :class:`~rfob_cli.design.Design` and
-:class:`~rfob_cli.check.BoundsCheck`: every field, with complex numbers as
+faithful serialisation of :class:`~rfob_cli.synthesis.rules.Design` and
+:class:`~rfob_cli.analysis.check.BoundsCheck`: every field, with complex numbers as
 ``[re, im]``, enums as their value, non-finite floats as null, and each
 constraint with its computed ``margin``.
 """
@@ -16,7 +16,7 @@ import math
 from typing import Any
 
 from rfob_cli import __version__
-from rfob_cli.constraints import Constraint
+from rfob_cli.loop.constraints import Constraint
 
 SCHEMA_VERSION = 1
 

@@ -16,9 +16,9 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from rfob_cli.design import Design, Env
+from rfob_cli.synthesis.rules import Design, Env
 from rfob_cli.errors import ConfigError
-from rfob_cli.validation import ParameterError, limited
+from rfob_cli.loop.validation import ParameterError, limited
 
 
 @dataclass(frozen=True)

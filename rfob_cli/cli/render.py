@@ -1,7 +1,7 @@
 """Terminal rendering of results with rich (no computation here).
 
-Takes result objects (:class:`~rfob_cli.design.Design`,
-:class:`~rfob_cli.check.BoundsCheck`) and draws tables a person reads at a
+Takes result objects (:class:`~rfob_cli.synthesis.rules.Design`,
+:class:`~rfob_cli.analysis.check.BoundsCheck`) and draws tables a person reads at a
 glance: inputs, the design, poles, constraints with pass/fail and margin.
 """
 
@@ -13,7 +13,7 @@ from typing import Any
 from rich.console import Console
 from rich.table import Table
 
-from rfob_cli.constraints import Constraint
+from rfob_cli.loop.constraints import Constraint
 
 _DESIGN_ROWS = (
     ("alpha_g", "alpha*g", "rad/s"),

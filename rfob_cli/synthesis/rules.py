@@ -30,12 +30,12 @@ from typing import NamedTuple
 
 import numpy as np
 
-from rfob_cli import constraints as cons
-from rfob_cli.blockdiagram import LoopParameters, force_loop
-from rfob_cli.constraints import BOUND_RTOL, Constraint
-from rfob_cli.cubic import real_roots
-from rfob_cli.loop import eq28_polynomial, routh_hurwitz, sorted_roots
-from rfob_cli.validation import LIMITS, ParameterError, in_range, interval_text, limited
+from rfob_cli.loop import constraints as cons
+from rfob_cli.loop.blockdiagram import LoopParameters, force_loop
+from rfob_cli.loop.constraints import BOUND_RTOL, Constraint
+from rfob_cli.numerics.cubic import real_roots
+from rfob_cli.loop.polynomials import eq28_polynomial, routh_hurwitz, sorted_roots
+from rfob_cli.loop.validation import LIMITS, ParameterError, in_range, interval_text, limited
 
 DEFAULT_XI_DAMPING = 0.707
 """Damping design: xi at the lower end of the paper's 0.707 <= xi <= 1."""
@@ -227,7 +227,7 @@ def plant_and_environment(
     Raises
     ------
     ParameterError
-        Unknown ``env``, or a value outside :data:`rfob_cli.validation.LIMITS`.
+        Unknown ``env``, or a value outside :data:`rfob_cli.loop.validation.LIMITS`.
     """
     try:
         env = Env(env)

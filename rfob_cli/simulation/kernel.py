@@ -16,7 +16,7 @@ Kernel version 3 (:data:`KERNEL_VERSION`) added a constant external force
 on the plant (``F_ext``, e.g. gravity), a constant-disturbance estimate
 subtracted in the RFOB (``Fd_hat``) and an optional per-sample position
 reference for the position-control (approach) mode, used by
-:mod:`rfob_cli.adaptive` for excitation and approach; and
+:mod:`rfob_cli.adaptive.engine` for excitation and approach; and
 :func:`lowpass_rows`, the identification filter as a C recursion.
 
 Measured (2-core Xeon, gcc -O2): one 15 s run at Ts = 0.1 ms with 10
@@ -27,7 +27,7 @@ standalone C ``main`` timing the same function; the Python copy takes
 Both take a flat parameter vector (see :data:`PARAM_NAMES`) and a state
 vector (:data:`STATE_NAMES`) so that one step of the loop can be linearised
 numerically.  The physical meaning, discretisations and limits are documented
-in :mod:`rfob_cli.simulation`; this module only moves numbers.
+in :mod:`rfob_cli.simulation.run`; this module only moves numbers.
 
 Only ``ctypes``, ``math`` and ``numpy`` are imported (start-up time matters).
 """
@@ -230,16 +230,16 @@ def lowpass_rows(x, cutoff_rad_s: float, sample_time_s: float, order: int,
     """``order`` cascaded sections ``y_k = e y_{k-1} + (1 - e) x_k``
     (``e = exp(-cutoff Ts)``), at rest, along axis 0 of ``x`` (shape (n,)
     or (n, c)): the identification filter of
-    :func:`rfob_cli.identification.lowpass` (``at_rest=True``) as a direct
+    :func:`rfob_cli.identification.identify.lowpass` (``at_rest=True``) as a direct
     recursion, in C (``rfob_lowpass``) when the kernel is loaded.  The
-    Python fallback is :func:`rfob_cli.identification.lowpass` itself
+    Python fallback is :func:`rfob_cli.identification.identify.lowpass` itself
     (block evaluation, equal to ~1e-13 relative)."""
     x = np.asarray(x, dtype=np.float64)
     e = math.exp(-cutoff_rad_s * sample_time_s)
     lib = _load() if backend != "python" else None
     fn = getattr(lib, "rfob_lowpass", None) if lib is not None else None
     if fn is None:
-        from rfob_cli.identification import lowpass
+        from rfob_cli.identification.identify import lowpass
         return lowpass(x, cutoff_rad_s, sample_time_s, order, at_rest=True)
     y = np.array(x, dtype=np.float64, order="C", copy=True)
     n = y.shape[0]

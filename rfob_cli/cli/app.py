@@ -94,7 +94,7 @@ def _merge(
     """Flags override the config file, which overrides the built-in defaults."""
     merged = {k: v for k, v in DEFAULTS.items() if k in defaults}
     if config is not None:
-        from rfob_cli.config import load_config  # tomllib only when asked for
+        from rfob_cli.io.toml import load_config  # tomllib only when asked for
 
         merged.update(load_config(config, allowed))
     merged.update({k: v for k, v in given.items() if v is not None})
@@ -118,13 +118,13 @@ def _run(body: Callable[[], int]) -> None:
 
 def _emit(kind: str, result: Any, as_json: bool, title: str) -> None:
     if as_json:
-        from rfob_cli.serialize import dumps, result_document
+        from rfob_cli.io.document import dumps, result_document
 
         sys.stdout.write(dumps(result_document(kind, result)) + "\n")
         return
     from rich.console import Console
 
-    from rfob_cli.render import render_result
+    from rfob_cli.cli.render import render_result
 
     render_result(Console(emoji=False), result, title=title)
 
@@ -166,7 +166,7 @@ def design(
                  alpha=alpha, xi=xi, eta=eta, gamma=gamma)
 
     def body() -> int:
-        from rfob_cli.design import design as run_design, make_inputs
+        from rfob_cli.synthesis.rules import design as run_design, make_inputs
 
         params = _merge(given, config, _DESIGN_KEYS, _DESIGN_KEYS)
         result = run_design(make_inputs(params.pop("env"), **params))
@@ -217,7 +217,7 @@ def check_bounds(
                  alpha_g=alpha_g, g_dob=g_dob, g_rfob=g_rfob, c_f=c_f, beta=beta)
 
     def body() -> int:
-        from rfob_cli.check import check_bounds as run_check, make_check_inputs
+        from rfob_cli.analysis.check import check_bounds as run_check, make_check_inputs
 
         # No built-in alpha here: it may be implied by --alpha-g and --g-dob.
         params = _merge(given, config, _CHECK_KEYS, _CHECK_KEYS - {"alpha"})
@@ -298,7 +298,7 @@ def _parse_range(option: str, text: Optional[str], *, positive: bool = False) ->
         return None
     import math
 
-    from rfob_cli.validation import ParameterError
+    from rfob_cli.loop.validation import ParameterError
 
     parts = text.split(":")
     try:
@@ -385,15 +385,15 @@ def simulate(
     def body() -> int:
         import math
 
-        from rfob_cli import simulation as sim
-        from rfob_cli.design_io import from_design, read_design_file
+        from rfob_cli.simulation import run as sim
+        from rfob_cli.loop.document import from_design, read_design_file
 
         if design_file is not None:
             if any(v is not None for v in given.values()) or config is not None:
                 _fail("--design: give the design file or the design options, not both")
             loop = read_design_file(design_file)
         else:
-            from rfob_cli.design import design as run_design, make_inputs
+            from rfob_cli.synthesis.rules import design as run_design, make_inputs
 
             params = _merge(given, config, _DESIGN_KEYS, _DESIGN_KEYS)
             designed = run_design(make_inputs(params.pop("env"), **params))
@@ -401,7 +401,7 @@ def simulate(
                 typer.echo(f"rfob: no feasible design to simulate: {designed.reason}", err=True)
                 return EXIT_FINDING
             loop = from_design(designed)
-        from rfob_cli.validation import positive
+        from rfob_cli.loop.validation import positive
 
         nominal = sim.Plant(loop.mass, loop.thrust)
         plant = sim.Plant(
@@ -449,23 +449,23 @@ def simulate(
         if csv is not None:
             _write_traces(csv, result, report)
         if plot is not None:
-            from rfob_cli.simulation_plots import plot_simulation
+            from rfob_cli.plots.simulation import plot_simulation
 
             plot_simulation(result, report, plot)
         if as_json:
-            from rfob_cli.serialize import dumps, simulation_document
+            from rfob_cli.io.document import dumps, simulation_document
 
             sys.stdout.write(dumps(simulation_document(loop, result, report)) + "\n")
         else:
             from rich.console import Console
 
-            from rfob_cli.render import render_simulation
+            from rfob_cli.cli.render import render_simulation
 
             render_simulation(Console(emoji=False), loop, result, report)
         return EXIT_OK if report.validated else EXIT_FINDING
 
     def _simulate_batch(sim, loop, plant, environment, controller, ref, settings, sensor, model) -> int:
-        from rfob_cli.montecarlo import MonteCarloSpec, monte_carlo
+        from rfob_cli.simulation.montecarlo import MonteCarloSpec, monte_carlo
 
         spec = MonteCarloSpec(
             n_runs=runs, seed=seed, mass_tolerance=mass_tol, thrust_tolerance=thrust_tol,
@@ -478,13 +478,13 @@ def simulate(
             batch = monte_carlo(plant, environment, controller, spec, ref, settings, sensor,
                                 model=model, progress=advance)
         if as_json:
-            from rfob_cli.serialize import batch_document, dumps
+            from rfob_cli.io.document import batch_document, dumps
 
             sys.stdout.write(dumps(batch_document(loop, batch)) + "\n")
         else:
             from rich.console import Console
 
-            from rfob_cli.render import render_batch
+            from rfob_cli.cli.render import render_batch
 
             render_batch(Console(emoji=False), loop, batch)
         return EXIT_OK if batch.n_validated == batch.n_runs else EXIT_FINDING
@@ -530,7 +530,7 @@ def adapt(
     def body() -> int:
         from dataclasses import replace
 
-        from rfob_cli import adaptive as ad
+        from rfob_cli.adaptive import engine as ad
 
         presets = {"horizontal": ad.scenario_horizontal, "vertical": ad.scenario_vertical}
         if scenario not in presets:
@@ -565,22 +565,22 @@ def adapt(
             else:
                 adaptive, fixed, comparison = ad.run_adaptive(sc, progress=progress), None, None
         if csv is not None:
-            from rfob_cli.logio import write_csv_atomic
+            from rfob_cli.identification.logs import write_csv_atomic
 
             write_csv_atomic(csv, adaptive.columns(estimates=True))
         if plot is not None:
-            from rfob_cli.adaptive_plots import plot_adaptive
+            from rfob_cli.plots.adaptive import plot_adaptive
 
             plot_adaptive(adaptive, fixed, plot)
         metrics = ad.response_metrics(adaptive) if comparison is None else comparison.adaptive
         if as_json:
-            from rfob_cli.serialize import adaptive_document, dumps
+            from rfob_cli.io.document import adaptive_document, dumps
 
             sys.stdout.write(dumps(adaptive_document(adaptive, fixed, comparison, metrics)) + "\n")
         else:
             from rich.console import Console
 
-            from rfob_cli.render import render_adaptive
+            from rfob_cli.cli.render import render_adaptive
 
             render_adaptive(Console(emoji=False), adaptive, fixed, comparison, metrics)
         ok = metrics.settled and not adaptive.diverged
@@ -612,7 +612,7 @@ def _fraction_progress(advance: Callable[[int], None]) -> Callable[[int, int], N
 
 def _floats(option: str, text: str) -> list[float]:
     """A comma-separated list of numbers (``100,250,500``)."""
-    from rfob_cli.validation import ParameterError
+    from rfob_cli.loop.validation import ParameterError
 
     try:
         values = [float(part) for part in text.split(",") if part.strip()]
@@ -662,13 +662,13 @@ def stability(
     def body() -> int:
         import numpy as np
 
-        from rfob_cli import stability as stab
+        from rfob_cli.analysis import stability as stab
 
         params = _merge(dict(env=env, mass=mass, thrust=thrust, gv=gv, d_env=d_env, k_env=k_env),
                         None, _DESIGN_KEYS, _DESIGN_KEYS - {"alpha"})
         a = 1.0 if alpha is None else alpha
         if g_dob is None:
-            from rfob_cli.design import design as run_design, make_inputs
+            from rfob_cli.synthesis.rules import design as run_design, make_inputs
 
             designed = run_design(make_inputs(params["env"], **{k: v for k, v in params.items() if k != "env"}, alpha=a))
             if not designed.feasible:
@@ -701,14 +701,14 @@ def stability(
                 lohi = (center / 10.0, center * 10.0)
             locus = stab.parameter_locus(inp, name, np.geomspace(lohi[0], lohi[1], points))
         if plot is not None:
-            from rfob_cli import plotting
+            from rfob_cli.plots import analysis as plotting
 
             if locus is not None:
                 plotting.plot_parameter_locus(locus, plot, report=report)
             else:
                 plotting.plot_root_locus(report, plot)
         if as_json:
-            from rfob_cli.serialize import dumps, result_document, to_jsonable
+            from rfob_cli.io.document import dumps, result_document, to_jsonable
 
             doc = result_document("stability", report)
             doc["parameter_locus"] = None if locus is None else to_jsonable(locus)
@@ -716,7 +716,7 @@ def stability(
         else:
             from rich.console import Console
 
-            from rfob_cli.render import render_stability
+            from rfob_cli.cli.render import render_stability
 
             render_stability(Console(emoji=False), report, locus)
         return EXIT_FINDING if report.stable is False else EXIT_OK
@@ -741,19 +741,19 @@ def sensitivity(
     """
 
     def body() -> int:
-        from rfob_cli.sensitivity import sensitivity_family
-        from rfob_cli.validation import limited
+        from rfob_cli.analysis.sensitivity import sensitivity_family
+        from rfob_cli.loop.validation import limited
 
         values = [limited("alpha", alpha) * limited("g_dob", g) for g in _floats("g_dob", g_dob)]
         if not ideal_velocity:
             limited("gv", gv)
         results = sensitivity_family(values, alpha=alpha, gv=None if ideal_velocity else gv)
         if plot is not None:
-            from rfob_cli.plotting import plot_sensitivity
+            from rfob_cli.plots.analysis import plot_sensitivity
 
             plot_sensitivity(results, plot)
         if as_json:
-            from rfob_cli.serialize import SCHEMA_VERSION, dumps, to_jsonable
+            from rfob_cli.io.document import SCHEMA_VERSION, dumps, to_jsonable
             from rfob_cli import __version__
 
             summaries = [{k: v for k, v in to_jsonable(r).items()
@@ -763,7 +763,7 @@ def sensitivity(
         else:
             from rich.console import Console
 
-            from rfob_cli.render import render_sensitivity
+            from rfob_cli.cli.render import render_sensitivity
 
             render_sensitivity(Console(emoji=False), results)
         return EXIT_OK if all(r.bound_5_holds for r in results) else EXIT_FINDING
@@ -803,7 +803,7 @@ def sweep(
     def body() -> int:
         import numpy as np
 
-        from rfob_cli import sweep as sw
+        from rfob_cli.synthesis import sweep as sw
 
         environment = env or DEFAULTS["env"]
         k_range = _parse_range("k_env", k_env, positive=True) if k_env and ":" in k_env else None
@@ -841,17 +841,17 @@ def sweep(
         if csv is not None:
             sw.write_csv(result, csv)
         if plot is not None:
-            from rfob_cli.plotting import plot_sweep
+            from rfob_cli.plots.analysis import plot_sweep
 
             plot_sweep(result, plot)
         if as_json:
-            from rfob_cli.serialize import dumps, result_document
+            from rfob_cli.io.document import dumps, result_document
 
             sys.stdout.write(dumps(result_document("sweep", result)) + "\n")
         else:
             from rich.console import Console
 
-            from rfob_cli.render import render_sweep
+            from rfob_cli.cli.render import render_sweep
 
             render_sweep(Console(emoji=False), result)
         return EXIT_OK if bool(np.all(result.feasible)) else EXIT_FINDING
@@ -874,8 +874,8 @@ _IDENTIFY_OPTIONS = {
 
 
 def _identification_options(**fields: Any) -> Any:
-    from rfob_cli.identification import IdentificationOptions
-    from rfob_cli.validation import ParameterError
+    from rfob_cli.identification.identify import IdentificationOptions
+    from rfob_cli.loop.validation import ParameterError
 
     try:
         return IdentificationOptions(**fields)
@@ -923,9 +923,9 @@ def identify(
     """
 
     def body() -> int:
-        from rfob_cli.identification import identify as run_identify
-        from rfob_cli.logio import read_log
-        from rfob_cli.validation import ParameterError, limited
+        from rfob_cli.identification.identify import identify as run_identify
+        from rfob_cli.identification.logs import read_log
+        from rfob_cli.loop.validation import ParameterError, limited
 
         for option, value, key in (("thrust", thrust, "thrust"), ("nominal_mass", nominal_mass, "mass"),
                                    ("gv", gv, "gv"), ("g_rfob", g_rfob, "g_rfob")):
@@ -949,25 +949,25 @@ def identify(
         if run_design:
             if result.design_inputs is None:
                 _fail("--design: the log gives no design inputs (see the warnings)", EXIT_FINDING)
-            from rfob_cli.design import design as do_design
+            from rfob_cli.synthesis.rules import design as do_design
 
             designed = do_design(result.design_inputs)
         if csv is not None:
-            from rfob_cli.logio import write_csv_atomic
+            from rfob_cli.identification.logs import write_csv_atomic
 
             write_csv_atomic(csv, result.traces)
         if plot is not None:
-            from rfob_cli.identification_plots import plot_identification
+            from rfob_cli.plots.identification import plot_identification
 
             plot_identification(result, plot)
         if as_json:
-            from rfob_cli.serialize import dumps, identification_document
+            from rfob_cli.io.document import dumps, identification_document
 
             sys.stdout.write(dumps(identification_document(result, designed)) + "\n")
         else:
             from rich.console import Console
 
-            from rfob_cli.render import render_identification
+            from rfob_cli.cli.render import render_identification
 
             render_identification(Console(emoji=False), result, designed)
         ok = result.converged and (designed is None or designed.feasible)
@@ -981,7 +981,7 @@ def _write_traces(path: Path, result: Any, report: Any) -> None:
     the true force a load cell would measure, phase 0 free / 1 contact)."""
     import numpy as np
 
-    from rfob_cli.logio import write_csv_atomic
+    from rfob_cli.identification.logs import write_csv_atomic
 
     n = result.time_s.size
     model = np.full(n, np.nan)

@@ -1,7 +1,7 @@
 """Adaptive RFOB force control, Fig. 6: identify, then re-design by Sec. IV.
 
 The engine of ``rfob adapt``.  A scenario is simulated on the sampled loop
-of :mod:`rfob_cli.simulation` (C kernel, or its Python twin) while the
+of :mod:`rfob_cli.simulation.run` (C kernel, or its Python twin) while the
 identification of Sec. V runs on every sample:
 
 1. free motion under position control (Table II: ``K_P = 1200``,
@@ -31,14 +31,14 @@ Each kind of update happens at most once per free / contact episode.
 
 Identification, as run "online"
 -------------------------------
-The regressors are those of :mod:`rfob_cli.identification` (same
-definitions and options, :class:`~rfob_cli.identification.IdentificationOptions`):
+The regressors are those of :mod:`rfob_cli.identification.identify` (same
+definitions and options, :class:`~rfob_cli.identification.identify.IdentificationOptions`):
 ``u = K_Fn (I_{k-1} + I_k)/2`` (ZOH pairing), central differences of the
 *measured* position for ``x''`` and ``x'``, a Savitzky-Golay derivative
 over ``+-m`` samples inside ``sigma(x') = tanh(x'/v_s)``, every channel
 through the same low-pass ``(lambda/(s + lambda))^n`` started at rest at
 the start of every usable stretch, and the RLS is the helper's
-:func:`~rfob_cli.identification.recursive_least_squares` (projection
+:func:`~rfob_cli.identification.identify.recursive_least_squares` (projection
 ``"conditional"`` by default).  A row refers to sample ``k`` and needs the
 measurements up to ``k + m``: online, its estimate is available at sample
 ``k + m`` and a controller update computed from it is applied from sample
@@ -54,7 +54,7 @@ in contact (``y >= x_env``: a bounce leaves rows out; the ideal contact
 detector of the simulator).  Rows within ``transition_guard_s`` *after*
 the start of such a stretch are skipped (the stretch is only known to have
 started, not to be about to end: the guard is causal, unlike the two-sided
-guard of the off-line :func:`~rfob_cli.identification.identify`).  The
+guard of the off-line :func:`~rfob_cli.identification.identify.identify`).  The
 environment regression's output
 ``u_c = F[u] - F[rho_nc]^T delta_nc_applied`` uses the plant the
 controller applies in that episode (the RFOB's own plant).
@@ -165,14 +165,14 @@ from typing import Callable, Optional
 
 import numpy as np
 
-from rfob_cli import simkernel
-from rfob_cli.identification import (IdentificationOptions,
+from rfob_cli.simulation import kernel as simkernel
+from rfob_cli.identification.identify import (IdentificationOptions,
                                      recursive_least_squares,
                                      savgol_derivative_weights)
-from rfob_cli.simulation import (Controller, Environment, Plant, Reference,
+from rfob_cli.simulation.run import (Controller, Environment, Plant, Reference,
                                  Sensor, SimulationSettings,
                                  kernel_parameters)
-from rfob_cli.validation import ParameterError
+from rfob_cli.loop.validation import ParameterError
 
 __all__ = [
     "Excitation",
@@ -695,7 +695,7 @@ def _num(name, value, lo=None, lo_open=False, hi=None, allow_inf=False):
 
 
 def _validate(sc: AdaptiveScenario) -> None:
-    from rfob_cli import simulation as _sim
+    from rfob_cli.simulation import run as _sim
 
     if not isinstance(sc, AdaptiveScenario):
         raise ParameterError("scenario", f"expected an AdaptiveScenario, got "
@@ -770,7 +770,7 @@ def _sigma_half_width(opt: IdentificationOptions, ts: float) -> int:
 
 def _channels(y, cur, ts, kfn, m, vs):
     """Raw channels ``u, x'', x', sigma, x, 1`` per sample, as
-    :mod:`rfob_cli.identification` (rows ``m..n-1-m`` valid)."""
+    :mod:`rfob_cli.identification.identify` (rows ``m..n-1-m`` valid)."""
     n = y.size
     u = np.empty(n)
     u[0] = cur[0]
@@ -1168,7 +1168,7 @@ class _Engine:
                     f"N s/m, k_clmb = {kc:.4g} N, F_d = {fd:.4g} N")
             self._event("plant", k, krow, ests, None, note)
             return
-        from rfob_cli.design import design, make_inputs  # lazy (start-up)
+        from rfob_cli.synthesis.rules import design, make_inputs  # lazy (start-up)
 
         dd, kk, off = (float(v) for v in est)
         ests = {"damping_n_s_per_m": dd, "stiffness_n_per_m": kk,
@@ -1583,7 +1583,7 @@ def response_metrics(result: AdaptiveResult, *, late_window_s: float = 2.0,
 
     ``evaluate_from_s`` (after contact) skips the impact for the envelope.
     """
-    from rfob_cli.stepinfo import step_info
+    from rfob_cli.numerics.stepinfo import step_info
 
     ts = result.scenario.sample_time_s
     nan = math.nan
