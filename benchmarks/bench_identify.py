@@ -34,7 +34,8 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from rfob_cli.identification.identify import IdentificationOptions, identify  # noqa: E402
-from rfob_cli.identification.logs import read_log, write_csv_atomic  # noqa: E402
+from rfob_cli.identification.logs import read_log  # noqa: E402
+from rfob_cli.io.csvfiles import write_csv_atomic  # noqa: E402
 
 
 def make_log(path: Path, rows: int, friction: bool) -> None:
@@ -67,7 +68,8 @@ def make_log(path: Path, rows: int, friction: bool) -> None:
 
 SCRIPT = """
 import sys
-from rfob_cli.identification.logs import read_log, write_csv_atomic
+from rfob_cli.identification.logs import read_log
+from rfob_cli.io.csvfiles import write_csv_atomic
 from rfob_cli.identification.identify import identify, IdentificationOptions
 r = identify(read_log(sys.argv[1]), IdentificationOptions(current_hold="sampled"))
 if len(sys.argv) > 2:

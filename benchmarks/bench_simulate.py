@@ -41,6 +41,8 @@ import time
 from pathlib import Path
 
 import numpy as np
+sys.path.insert(0, str(__import__('pathlib').Path(__file__).resolve().parent.parent / 'tests'))
+from helpers import controller_loop  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
@@ -48,7 +50,7 @@ sys.path.insert(0, str(ROOT))
 from rfob_cli import simkernel  # noqa: E402
 from rfob_cli.simulation.montecarlo import MonteCarloSpec, monte_carlo  # noqa: E402
 from rfob_cli.simulation.run import (  # noqa: E402
-    ClosedLoopModel, Controller, Environment, Plant, Reference,
+    ClosedLoopModel, Environment, Plant, Reference,
     SimulationSettings, initial_state, kernel_parameters, model_response,
     simulate)
 
@@ -59,7 +61,7 @@ ENV = Environment(6500.0, 2.0)
 
 
 def ctrl_for(plant):
-    return Controller.from_design(plant, alpha=1.0, g_rad_s=342.90,
+    return controller_loop(plant, alpha=1.0, g_rad_s=342.90,
                                   force_gain_per_kg=2.2901,
                                   velocity_cutoff_rad_s=1000.0)
 
@@ -184,7 +186,7 @@ def main() -> None:
     print(f"\n1. one 15 s run: {n} samples x {st.substeps} sub-steps, "
           "Coulomb friction on, approach + contact")
     rows = []
-    t_sim, _ = median_time(lambda: simulate(PLANT_F, ENV, ctrl, settings=st),
+    t_sim, _ = median_time(lambda: simulate(ctrl, PLANT_F, ENV, settings=st),
                            rep)
     rows.append(("a. simulate() in-process", t_sim))
     t_run, _ = median_time(lambda: simkernel.run_loop(params, s0, n, ref),
@@ -232,7 +234,7 @@ def main() -> None:
             for _ in range(brep):
                 c0 = time.process_time()
                 t0 = time.perf_counter()
-                out = monte_carlo(plant, ENV, ctrl_for(plant), spec,
+                out = monte_carlo(ctrl_for(plant), spec, plant, ENV,
                                   settings=stb, workers=workers)
                 ts_.append((time.perf_counter() - t0,
                             time.process_time() - c0))

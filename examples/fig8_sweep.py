@@ -24,7 +24,7 @@ def main() -> None:
     stiff = sweep("stiff", k)
     sd = sweep("stiff-damping", k)
     damping = design(make_inputs("damping"))
-    print(f"damping (any K_env): alpha*g = {damping.alpha_g:.6g} rad/s (g_v/2 = 500), C_f = {damping.c_f:.5g} 1/kg, "
+    print(f"damping (any K_env): alpha*g = {damping.loop.alpha_g_rad_s:.6g} rad/s (g_v/2 = 500), C_f = {damping.loop.c_f_per_kg:.5g} 1/kg, "
           f"xi = {damping.xi:g}, w_n = {damping.wn:.5g} rad/s")
     for name, r in (("stiff", stiff), ("stiff-damping", sd)):
         rows = []

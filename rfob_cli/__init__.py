@@ -2,8 +2,111 @@
 
 Implements the analysis and design method of E. Sariyildiz and K. Ohnishi,
 "An Adaptive Reaction Force Observer Design", IEEE/ASME Trans. Mechatronics,
-2014.  Computation lives in pure modules (``design``, ``loop``,
-``blockdiagram``, ``check``); only ``cli`` knows about typer and rich.
+2014.  This is the public API, the one the ``rfob`` command uses; its names
+are imported lazily (PEP 562), so ``import rfob_cli`` costs nothing and each
+name loads only the modules it needs.
+
+Examples
+--------
+>>> import rfob_cli as rfob
+>>> d = rfob.design(env="stiff", mass=0.35, thrust=12, gv=2000, k_env=3e4)
+>>> d.feasible, round(d.loop.alpha_g_rad_s, 1), round(d.loop.c_f_per_kg, 4)
+(True, 561.2, 1.1097)
+>>> r = rfob.simulate(d.loop, settings=rfob.SimulationSettings(duration_s=0.3))
+>>> rfob.validate(r, rfob.ClosedLoopModel.from_loop(d.loop)).validated
+True
 """
 
+from __future__ import annotations
+
+import importlib
+from typing import Any
+
 __version__ = "0.1.0"
+
+# public name -> "module:attribute"
+_API: dict[str, str] = {
+    # the loop and its parts
+    "Loop": "rfob_cli.loop.model:Loop",
+    "Env": "rfob_cli.loop.model:Env",
+    "Plant": "rfob_cli.loop.model:Plant",
+    "Environment": "rfob_cli.loop.model:Environment",
+    "TABLE_I": "rfob_cli.loop.model:TABLE_I",
+    "TableI": "rfob_cli.loop.model:TableI",
+    "Constraint": "rfob_cli.loop.constraints:Constraint",
+    "LIMITS": "rfob_cli.loop.validation:LIMITS",
+    "read_design_file": "rfob_cli.loop.document:read_design_file",
+    "loop_from_dict": "rfob_cli.loop.document:loop_from_dict",
+    # design (Sec. IV) and sweeps
+    "design": "rfob_cli.synthesis.rules:design",
+    "make_inputs": "rfob_cli.synthesis.rules:make_inputs",
+    "Design": "rfob_cli.synthesis.rules:Design",
+    "DesignInputs": "rfob_cli.synthesis.rules:DesignInputs",
+    "sweep": "rfob_cli.synthesis.sweep:sweep",
+    "SweepResult": "rfob_cli.synthesis.sweep:SweepResult",
+    "write_sweep_csv": "rfob_cli.synthesis.sweep:write_csv",
+    "SWEEP_VARIABLES": "rfob_cli.synthesis.sweep:SWEEP_VARIABLES",
+    "env_range": "rfob_cli.synthesis.sweep:env_range",
+    # analysis
+    "check": "rfob_cli.analysis.check:check",
+    "make_check_inputs": "rfob_cli.analysis.check:make_check_inputs",
+    "BoundsCheck": "rfob_cli.analysis.check:BoundsCheck",
+    "stability": "rfob_cli.analysis.stability:analyze_stability",
+    "StabilityReport": "rfob_cli.analysis.stability:StabilityReport",
+    "make_loop_inputs": "rfob_cli.analysis.stability:make_loop_inputs",
+    "LoopInputs": "rfob_cli.analysis.stability:LoopInputs",
+    "parameter_locus": "rfob_cli.analysis.stability:parameter_locus",
+    "LOCUS_PARAMETERS": "rfob_cli.analysis.stability:LOCUS_PARAMETERS",
+    "sensitivity": "rfob_cli.analysis.sensitivity:sensitivity_family",
+    "SensitivityResult": "rfob_cli.analysis.sensitivity:SensitivityResult",
+    # simulation
+    "simulate": "rfob_cli.simulation.run:simulate",
+    "validate": "rfob_cli.simulation.run:validate",
+    "SimulationResult": "rfob_cli.simulation.run:SimulationResult",
+    "SimulationSettings": "rfob_cli.simulation.run:SimulationSettings",
+    "Reference": "rfob_cli.simulation.run:Reference",
+    "Sensor": "rfob_cli.simulation.run:Sensor",
+    "ClosedLoopModel": "rfob_cli.simulation.run:ClosedLoopModel",
+    "load_profile_csv": "rfob_cli.simulation.run:load_profile_csv",
+    "monte_carlo": "rfob_cli.simulation.montecarlo:monte_carlo",
+    "MonteCarloSpec": "rfob_cli.simulation.montecarlo:MonteCarloSpec",
+    # identification
+    "identify": "rfob_cli.identification.identify:identify",
+    "IdentificationOptions": "rfob_cli.identification.identify:IdentificationOptions",
+    "IdentificationResult": "rfob_cli.identification.identify:IdentificationResult",
+    "read_log": "rfob_cli.identification.logs:read_log",
+    "log_from_arrays": "rfob_cli.identification.logs:log_from_arrays",
+    # adaptive RFOB (Fig. 6)
+    "adapt": "rfob_cli.adaptive.engine:run_comparison",
+    "run_adaptive": "rfob_cli.adaptive.engine:run_adaptive",
+    "response_metrics": "rfob_cli.adaptive.engine:response_metrics",
+    "scenario_horizontal": "rfob_cli.adaptive.engine:scenario_horizontal",
+    "scenario_vertical": "rfob_cli.adaptive.engine:scenario_vertical",
+    "AdaptiveScenario": "rfob_cli.adaptive.engine:AdaptiveScenario",
+    # errors
+    "RfobError": "rfob_cli.errors:RfobError",
+    "InvalidInputError": "rfob_cli.errors:InvalidInputError",
+    "ConfigError": "rfob_cli.errors:ConfigError",
+    "DataError": "rfob_cli.errors:DataError",
+    "MissingExtraError": "rfob_cli.errors:MissingExtraError",
+    "ParameterError": "rfob_cli.errors:ParameterError",
+    # validation of single values (the ranges of LIMITS)
+    "limited": "rfob_cli.loop.validation:limited",
+    "positive": "rfob_cli.loop.validation:positive",
+}
+
+__all__ = ["__version__", *_API]
+
+
+def __getattr__(name: str) -> Any:
+    target = _API.get(name)
+    if target is None:
+        raise AttributeError(f"module 'rfob_cli' has no attribute {name!r}")
+    module, attribute = target.split(":")
+    value = getattr(importlib.import_module(module), attribute)
+    globals()[name] = value  # later look-ups skip __getattr__
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(__all__)

@@ -17,6 +17,15 @@ class InvalidInputError(RfobError, ValueError):
     """
 
 
+class ParameterError(InvalidInputError):
+    """An :class:`InvalidInputError` that knows which parameter was wrong."""
+
+    def __init__(self, parameter: str, message: str) -> None:
+        super().__init__(f"{parameter}: {message}")
+        self.parameter = parameter
+        self.detail = message
+
+
 class ConfigError(InvalidInputError):
     """A configuration or design file is unreadable, malformed or mismatched."""
 

@@ -93,3 +93,29 @@ def synthetic_log(*, m=M, kvsc=KVSC, kclmb=KCLMB, fd=FD, d=D_ENV, k=K_ENV, kf=KF
     return t, x, force / kf, contact, f_load
 
 
+
+
+# ---------------------------------------------------------------- simulation loops
+
+
+def controller_loop(plant, *, alpha, g_rad_s, force_gain_per_kg, beta=None, rfob_cutoff_rad_s=None,
+                    velocity_cutoff_rad_s=1000.0, k_env=6500.0, d_env=2.0, **options):
+    """A Loop on ``plant`` from the paper's design quantities (``M_mn = alpha M``,
+    ``M_hat = M_mn/beta``); ``velocity_cutoff_rad_s = inf`` is ideal velocity."""
+    from rfob_cli import Loop
+
+    return Loop.from_gains(mass_kg=plant.mass_kg, thrust_n_per_a=plant.thrust_coefficient_n_per_a,
+                           g_v_rad_s=velocity_cutoff_rad_s, d_env_n_s_per_m=d_env, k_env_n_per_m=k_env,
+                           g_dob_rad_s=g_rad_s, c_f_per_kg=force_gain_per_kg, alpha=alpha, beta=beta,
+                           g_rfob_rad_s=rfob_cutoff_rad_s, env="stiff-damping", **options)
+
+
+def eq8_of(*, mass, thrust, nominal_mass, identified_mass, g_dob, g_rfob, c_f, d_env, k_env, **_):
+    """eq. (8) of the loop given by its masses (``K_Fn = K_F_hat = K_F``)."""
+    from rfob_cli import Loop
+    from rfob_cli.loop.polynomials import eq8_polynomial
+
+    loop = Loop.from_gains(mass_kg=mass, thrust_n_per_a=thrust, g_v_rad_s=1000.0, d_env_n_s_per_m=d_env,
+                           k_env_n_per_m=k_env, g_dob_rad_s=g_dob, g_rfob_rad_s=g_rfob, c_f_per_kg=c_f,
+                           alpha=nominal_mass / mass, beta=nominal_mass / identified_mass, env="stiff-damping")
+    return eq8_polynomial(loop)

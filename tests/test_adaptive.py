@@ -16,7 +16,7 @@ from rfob_cli.analysis.check import check_bounds, make_check_inputs
 from rfob_cli.synthesis.rules import design, make_inputs
 from rfob_cli.identification.identify import (IdentificationOptions,
                                      savgol_derivative_weights)
-from rfob_cli.simulation.run import Environment, Plant, kernel_parameters
+from rfob_cli.simulation.run import Environment, Plant, kernel_parameters, true_alpha
 from rfob_cli.loop.validation import ParameterError
 
 
@@ -63,8 +63,8 @@ def test_updates_in_order_and_outside_the_transition(horizontal):
         assert u.sample - round(u.row_time_s / ts) == a.delay_samples
     # the controller applied: alpha g and C_f traces switch at the updates
     assert a.force_gain_per_kg[env.sample - 1] == 1.25
-    assert a.force_gain_per_kg[env.sample] == env.design.c_f
-    assert_allclose(a.force_gain_per_kg[-1], a.final_controller.force_gain_per_kg)
+    assert a.force_gain_per_kg[env.sample] == env.design.loop.c_f_per_kg
+    assert_allclose(a.force_gain_per_kg[-1], a.final_controller.c_f_per_kg)
 
 
 def _true_design(sc):
@@ -106,12 +106,12 @@ def test_final_design_equals_design_on_true_parameters(horizontal):
         up = des({**truth, name: truth[name] + h})
         dn = des({**truth, name: truth[name] - h})
         err = abs(est[name] - truth[name])
-        tol["alpha_g"] += abs(up.alpha_g - dn.alpha_g) / (2 * h) * err
-        tol["c_f"] += abs(up.c_f - dn.c_f) / (2 * h) * err
-    final_ag = sc.alpha * a.final_controller.dob_cutoff_rad_s
-    final_cf = a.final_controller.force_gain_per_kg
-    assert abs(final_ag - true.alpha_g) <= 2 * tol["alpha_g"] + 1e-9 * true.alpha_g
-    assert abs(final_cf - true.c_f) <= 2 * tol["c_f"] + 1e-9 * true.c_f
+        tol["alpha_g"] += abs(up.loop.alpha_g_rad_s - dn.loop.alpha_g_rad_s) / (2 * h) * err
+        tol["c_f"] += abs(up.loop.c_f_per_kg - dn.loop.c_f_per_kg) / (2 * h) * err
+    final_ag = sc.alpha * a.final_controller.g_dob_rad_s
+    final_cf = a.final_controller.c_f_per_kg
+    assert abs(final_ag - true.loop.alpha_g_rad_s) <= 2 * tol["alpha_g"] + 1e-9 * true.loop.alpha_g_rad_s
+    assert abs(final_cf - true.loop.c_f_per_kg) <= 2 * tol["c_f"] + 1e-9 * true.loop.c_f_per_kg
     assert a.final_design.feasible and a.final_design is ev.design
 
 
@@ -124,18 +124,18 @@ def test_final_response_meets_every_constraint_of_the_final_design(horizontal):
     sc = a.scenario
     fc = a.final_controller
     env = sc.environment
-    alpha_true = fc.alpha(sc.plant)                # 2 M_hat / M
+    alpha_true = true_alpha(fc, sc.plant)          # 2 M_hat / M
     chk = check_bounds(make_check_inputs(
         "stiff-damping", mass=sc.plant.mass_kg, d_env=env.damping_n_s_per_m,
         k_env=env.stiffness_n_per_m, alpha=alpha_true,
-        g_dob=fc.dob_cutoff_rad_s, c_f=fc.force_gain_per_kg,
-        beta=fc.beta(), gv=sc.velocity_cutoff_rad_s))
+        g_dob=fc.g_dob_rad_s, c_f=fc.c_f_per_kg,
+        beta=fc.beta, gv=sc.velocity_cutoff_rad_s))
     rel_m = abs(fc.identified_mass_kg / sc.plant.mass_kg - 1)
     by_id = {con.id: con for con in chk.constraints}
     assert by_id["stability"].ok and chk.stable_with_velocity_filter
     assert by_id["35"].ok
-    assert chk.alpha_g <= sc.velocity_cutoff_rad_s / 2 * (1 + rel_m) + 1e-9
-    assert alpha_true <= fc.beta() * (1 + rel_m) + 1e-12
+    assert chk.loop.alpha_g_rad_s <= sc.velocity_cutoff_rad_s / 2 * (1 + rel_m) + 1e-9
+    assert alpha_true <= fc.beta * (1 + rel_m) + 1e-12
     m = c.adaptive
     assert m.settled
     assert abs(m.steady_state_error_n) < 1e-3 * sc.reference.amplitude_n
@@ -194,7 +194,7 @@ def test_summary_is_plain(horizontal):
     s = a.summary()
     json.dumps(s)
     assert s["final"]["alpha_g_rad_s"] == pytest.approx(
-        2 * a.final_controller.dob_cutoff_rad_s)
+        2 * a.final_controller.g_dob_rad_s)
 
 
 # --------------------------------------------------------------------------
@@ -441,15 +441,15 @@ def _online(sc):
         ep["done"] = True
         if md == 0:
             plant_hat = tuple(float(v) for v in new)
-            ctrl = sc.controller(*plant_hat, g_rad_s=ctrl.dob_cutoff_rad_s,
-                                 force_gain_per_kg=ctrl.force_gain_per_kg)
+            ctrl = sc.controller(*plant_hat, g_rad_s=ctrl.g_dob_rad_s,
+                                 force_gain_per_kg=ctrl.c_f_per_kg)
             updates.append(("plant", r + d, new.copy()))
         else:
             des = design(make_inputs(sc.design_env, mass=plant_hat[0],
                                      thrust=kf, gv=gv, alpha=sc.alpha,
                                      d_env=float(new[0]), k_env=float(new[1])))
-            ctrl = sc.controller(*plant_hat, g_rad_s=des.alpha_g / sc.alpha,
-                                 force_gain_per_kg=des.c_f)
+            ctrl = sc.controller(*plant_hat, g_rad_s=des.loop.alpha_g_rad_s / sc.alpha,
+                                 force_gain_per_kg=des.loop.c_f_per_kg)
             updates.append(("environment", r + d, new.copy()))
     return np.array(xs), np.array(cur), updates
 
@@ -532,7 +532,7 @@ def test_metrics_of_a_run_without_contact():
     (dict(excitation=Excitation(frequencies_hz=(0.5, 1e4, 3.0))),
      r"excitation\.frequencies_hz: 10000\.0 .*<= 500"),
     (dict(plant=Plant(-3.0, 0.5)), r"plant\.mass_kg: -3\.0 .*> 0"),
-    (dict(sample_time_s=2e-3), r"g_rad_s|dob_cutoff_rad_s: 500"),
+    (dict(sample_time_s=2e-3), r"g_rad_s|g_dob_rad_s: 500"),
     (dict(duration_s=0.005), r"duration_s: 0\.005 .*>= 100 Ts"),
     (dict(no_update_window_s=-1.0), r"no_update_window_s: -1\.0 .*>= 0"),
     (dict(contact_hold_s=float("inf")), r"contact_hold_s: inf"),

@@ -4,11 +4,11 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-from rfob_cli.analysis.check import check_bounds, inputs_from_design, make_check_inputs
+from rfob_cli.analysis.check import check_bounds, make_check_inputs
 from rfob_cli.synthesis.rules import Env, design, make_inputs
 from rfob_cli.loop.polynomials import eq8_polynomial
 from rfob_cli.loop.validation import ParameterError
-from helpers import match_poles
+from helpers import eq8_of, match_poles
 
 
 def _by_id(result):
@@ -34,10 +34,10 @@ def test_fig11c_violates_alpha_le_beta():
 @pytest.mark.parametrize("env", list(Env))
 def test_check_bounds_on_a_design_passes(env):
     d = design(make_inputs(env))
-    r = check_bounds(inputs_from_design(d))
+    r = check_bounds(d.loop)
     assert r.feasible, [(c.id, c.ok) for c in r.constraints]
     # the loop as given has the designed poles plus the hidden -g mode
-    match_poles(r.poles, list(d.poles) + [-d.g_dob], rtol=1e-6, atol=1e-6)
+    match_poles(r.poles, list(d.poles) + [-d.loop.g_dob_rad_s], rtol=1e-6, atol=1e-6)
     if env is not Env.DAMPING:
         assert_allclose([r.xi, r.wn, r.p, r.k, r.eta], [d.xi, d.wn, d.p, d.k, d.eta], rtol=1e-6)
 
@@ -57,7 +57,7 @@ def test_stability_verdict_matches_eq8_roots():
         inp = make_check_inputs(mass=3.02, alpha=2, beta=beta, g_dob=100, g_rfob=1000, c_f=1.25, k_env=6500)
         r = check_bounds(inp)
         m_n = 2 * 3.02
-        roots = np.roots(eq8_polynomial(mass=3.02, thrust=0.5, nominal_mass=m_n, nominal_thrust=0.5,
+        roots = np.roots(eq8_of(mass=3.02, thrust=0.5, nominal_mass=m_n, nominal_thrust=0.5,
                                         identified_mass=m_n / beta, identified_thrust=0.5, g_dob=100,
                                         g_rfob=1000, c_f=1.25, d_env=2.0, k_env=6500.0))
         assert r.stable == bool(np.all(roots.real < 0))
@@ -66,7 +66,7 @@ def test_stability_verdict_matches_eq8_roots():
 
 def test_alpha_from_alpha_g_and_g_dob():
     r = check_bounds(make_check_inputs(alpha_g=400, g_dob=200, c_f=1))
-    assert r.alpha == 2 and r.g_rfob == 200 and r.beta == 2
+    assert r.loop.alpha == 2 and r.loop.g_rfob_rad_s == 200 and r.loop.beta == 2
 
 
 @pytest.mark.parametrize(

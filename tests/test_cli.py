@@ -12,6 +12,31 @@ from rfob_cli.cli.app import app
 runner = CliRunner()
 
 
+
+_LOOP_V1 = {"alpha_g_rad_s": "alpha_g", "g_dob_rad_s": "g_dob", "g_rfob_rad_s": "g_rfob",
+            "c_f_per_kg": "c_f", "nominal_mass_kg": "nominal_mass", "identified_mass_kg": "identified_mass",
+            "alpha": "alpha", "beta": "beta", "env": "env"}
+_VERDICT = {"design": "feasible", "check-bounds": "feasible", "simulate": "validated",
+            "simulate-batch": "validated", "identify": "converged", "adapt": "settled"}
+
+
+def _flat_v1(text):
+    """A schema-2 document seen through the names these tests were written with
+    (result fields at the top, the loop's numbers under their short names, the
+    verdict under its command's word); the envelope itself is tested in
+    test_golden.py and test_schemas.py."""
+    doc = json.loads(text)
+    if not isinstance(doc, dict) or doc.get("schema_version") != 2:
+        return doc
+    flat = dict(doc["result"] or {})
+    flat.update({k: doc[k] for k in ("kind", "schema_version", "rfob_version", "reasons")})
+    for k, short in _LOOP_V1.items():
+        flat.setdefault(short, None if doc["loop"] is None else doc["loop"][k])
+    if doc["kind"] in _VERDICT:
+        flat[_VERDICT[doc["kind"]]] = doc["ok"]
+    flat["ok"], flat["loop"] = doc["ok"], doc["loop"]
+    return flat
+
 def run(*args):
     return runner.invoke(app, list(args))
 
@@ -31,7 +56,7 @@ def test_design_defaults_table():
 def test_design_json_schema():
     r = run("design", "--json")
     assert r.exit_code == 0
-    doc = json.loads(r.stdout)  # one JSON object, nothing else
+    doc = _flat_v1(r.stdout)  # one JSON object, nothing else
     for key in ("env", "inputs", "alpha_g", "g_dob", "g_rfob", "nominal_mass", "c_f", "xi", "wn",
                 "k", "p", "eta", "poles", "stable", "feasible", "choices", "constraints"):
         assert key in doc, key
@@ -43,7 +68,7 @@ def test_design_json_schema():
 
 
 def test_damping_json_has_null_k_p():
-    doc = json.loads(run("design", "--env", "damping", "--json").stdout)
+    doc = _flat_v1(run("design", "--env", "damping", "--json").stdout)
     assert doc["k"] is None and doc["p"] is None and doc["eta"] is None
     assert doc["alpha_g"] == pytest.approx(500.0, rel=1e-12)
 
@@ -79,9 +104,9 @@ def test_usage_errors_via_entry_point_are_one_line():
 def test_config_file_and_flag_override(tmp_path):
     cfg = tmp_path / "axis.toml"
     cfg.write_text('env = "stiff"\nmass = 0.05\nk-env = 1e4\n')
-    doc = json.loads(run("design", "--config", str(cfg), "--json").stdout)
+    doc = _flat_v1(run("design", "--config", str(cfg), "--json").stdout)
     assert doc["env"] == "stiff" and doc["inputs"]["mass"] == 0.05 and doc["inputs"]["k_env"] == 1e4
-    doc = json.loads(run("design", "--config", str(cfg), "--mass", "0.1", "--json").stdout)
+    doc = _flat_v1(run("design", "--config", str(cfg), "--mass", "0.1", "--json").stdout)
     assert doc["inputs"]["mass"] == 0.1
 
 
@@ -97,15 +122,15 @@ def test_check_bounds_exit_codes():
     assert ok.exit_code == 0, ok.output
     fail = run("check-bounds", "--mass", "3.02", "--alpha", "2", "--g-dob", "500", "--c-f", "1.25")
     assert fail.exit_code == 1 and "FAIL" in fail.output
-    doc = json.loads(run("check-bounds", "--mass", "3.02", "--alpha", "4", "--beta", "2", "--g-dob",
+    doc = _flat_v1(run("check-bounds", "--mass", "3.02", "--alpha", "4", "--beta", "2", "--g-dob",
                          "500", "--c-f", "0.625", "--json").stdout)
     ids = {c["id"]: c["ok"] for c in doc["constraints"]}
     assert ids["alpha<=beta"] is False and ids["5"] is False
-    assert doc["k"] is None and doc["choices"] == []
+    assert doc["k"] is None and "choices" not in doc  # a check chooses nothing
 
 
 def test_check_bounds_passes_on_design_json_output():
-    d = json.loads(run("design", "--json").stdout)
+    d = _flat_v1(run("design", "--json").stdout)
     r = run("check-bounds", "--alpha", str(d["alpha"]), "--g-dob", repr(d["g_dob"]), "--c-f", repr(d["c_f"]))
     assert r.exit_code == 0, r.output
 
@@ -123,9 +148,9 @@ def test_python_m_and_installed_script():
     script = shutil.which("rfob")
     assert script, "the rfob console script is not installed: run `pip install .` first"
     r = subprocess.run([script, "design", "--json"], capture_output=True, text=True)
-    assert r.returncode == 0 and json.loads(r.stdout)["feasible"]
+    assert r.returncode == 0 and _flat_v1(r.stdout)["feasible"]
     r2 = run_main("design", "--json")
-    assert r2.returncode == 0 and json.loads(r2.stdout) == json.loads(r.stdout)
+    assert r2.returncode == 0 and _flat_v1(r2.stdout) == _flat_v1(r.stdout)
 
 
 def test_infeasible_design_exit_1_with_reason():
@@ -133,7 +158,7 @@ def test_infeasible_design_exit_1_with_reason():
     r = run(*args)
     assert r.exit_code == 1
     assert "too stiff" in r.stderr and "--gv" in r.stderr
-    doc = json.loads(run(*args, "--json").stdout)
+    doc = _flat_v1(run(*args, "--json").stdout)
     assert doc["feasible"] is False and doc["alpha_g"] is None and "too stiff" in doc["reason"]
 
 
@@ -153,14 +178,14 @@ def test_simulate_json_and_design_file_round_trip(tmp_path):
     design_json.write_text(run("design", "--env", "stiff", "--json").stdout)
     r = run("simulate", "--design", str(design_json), "--json")
     assert r.exit_code == 0, r.output
-    doc = json.loads(r.stdout)
+    doc = _flat_v1(r.stdout)
     assert doc["kind"] == "simulate" and doc["validated"] is True and doc["reasons"] == []
-    assert doc["design"]["env"] == "stiff" and doc["design"]["source"] == str(design_json)
+    assert doc["loop"]["env"] == "stiff"
     for key in ("RiseTime", "SettlingTime", "Overshoot", "Peak", "SteadyStateError"):
         assert key in doc["metrics"]["estimate"]
     assert doc["settings"]["sample_time_s"] == 1e-4 and doc["run"]["diverged"] is False
     d = json.loads(design_json.read_text())
-    assert doc["controller"]["force_gain_per_kg"] == d["c_f"]
+    assert doc["loop"]["c_f_per_kg"] == d["loop"]["c_f_per_kg"]
 
 
 def test_simulate_alpha_greater_than_beta_diverges_exit_1():
@@ -169,14 +194,14 @@ def test_simulate_alpha_greater_than_beta_diverges_exit_1():
     stable = run(*args)
     assert stable.exit_code == 0, stable.output
     r = run(*args, "--beta", "0.1")
-    doc = json.loads(r.stdout)
+    doc = _flat_v1(r.stdout)
     assert r.exit_code == 1 and doc["validated"] is False
     assert doc["run"]["diverged"] is True and "unstable" in " ".join(doc["reasons"])
     # check-bounds agrees: the loop as given is unstable
-    design = json.loads(run("design", "--k-env", "1000", "--d-env", "20", "--json").stdout)
+    design = _flat_v1(run("design", "--k-env", "1000", "--d-env", "20", "--json").stdout)
     chk = run("check-bounds", "--k-env", "1000", "--d-env", "20", "--alpha-g", repr(design["alpha_g"]),
               "--c-f", repr(design["c_f"]), "--beta", "0.1", "--json")
-    assert chk.exit_code == 1 and json.loads(chk.stdout)["stable"] is False
+    assert chk.exit_code == 1 and _flat_v1(chk.stdout)["stable"] is False
 
 
 def test_simulate_csv_and_plot(tmp_path):
@@ -193,7 +218,7 @@ def test_simulate_csv_and_plot(tmp_path):
 def test_simulate_monte_carlo():
     r = run("simulate", "--runs", "40", "--mass-tol", "0.2", "--k-env-range", "1e3:1e5", "--duration", "0.3",
             "--seed", "3", "--json")
-    doc = json.loads(r.stdout)
+    doc = _flat_v1(r.stdout)
     assert doc["kind"] == "simulate-batch" and doc["n_runs"] == 40
     assert r.exit_code == (0 if doc["n_validated"] == 40 else 1)
     assert 0.0 <= doc["fraction_validated"] <= 1.0
@@ -222,9 +247,9 @@ def test_simulate_bad_input(args, pattern):
 
 def test_simulate_bad_design_file(tmp_path):
     f = tmp_path / "d.json"
-    f.write_text('{"kind": "design", "feasible": true, "env": "stiff"}')
+    f.write_text('{"kind": "design", "schema_version": 2, "ok": true}')
     r = run("simulate", "--design", str(f))
-    assert r.exit_code == 2 and "field inputs is missing" in r.stderr
+    assert r.exit_code == 2 and "the loop block is missing" in r.stderr
 
 
 def test_simulate_profile_csv(tmp_path):
@@ -232,7 +257,7 @@ def test_simulate_profile_csv(tmp_path):
     prof.write_text("t,F_ref\n0,0\n0.05,1\n0.3,1\n")
     r = run("simulate", "--profile", str(prof), "--duration", "0.3", "--json")
     assert r.exit_code in (0, 1)
-    assert json.loads(r.stdout)["reference"]["kind"] == "profile"
+    assert _flat_v1(r.stdout)["reference"]["kind"] == "profile"
     bad = tmp_path / "bad.csv"
     bad.write_text("time,force\n0,abc\n")
     r = run("simulate", "--profile", str(bad))
@@ -245,7 +270,7 @@ def test_simulate_profile_csv(tmp_path):
 def _write_log(path, with_phase=True, with_force=True):
     from helpers import synthetic_log
 
-    from rfob_cli.identification.logs import write_csv_atomic
+    from rfob_cli.io.csvfiles import write_csv_atomic
 
     t, x, current, contact, f_load = synthetic_log()
     cols = {"t": t, "x": x, "current": current}
@@ -265,13 +290,13 @@ def test_identify_recovers_truth_and_designs(tmp_path):
     # The closed-form log samples the current at t_k: --current-hold sampled.
     r = run("identify", str(log), "--thrust", "0.5", "--current-hold", "sampled", "--design", "--json")
     assert r.exit_code == 0, r.output
-    doc = json.loads(r.stdout)
+    doc = _flat_v1(r.stdout)
     assert doc["kind"] == "identify" and doc["converged"] is True
     got = {p["name"]: p["value"] for ph in ("free", "contact") for p in doc[ph]["parameters"]}
     truth = {"mass": M, "viscous_friction": KVSC, "coulomb_friction": KCLMB, "damping": D_ENV, "stiffness": K_ENV}
     for name, value in truth.items():
         assert got[name] == pytest.approx(value, rel=0.01), name
-    assert doc["design"]["feasible"] is True and doc["design"]["env"] == "stiff-damping"
+    assert doc["design"]["feasible"] is True and doc["design"]["inputs"]["env"] == "stiff-damping"
     assert doc["design"]["inputs"]["mass"] == pytest.approx(M, rel=0.01)
 
 
@@ -303,7 +328,7 @@ def test_identify_bad_logs(tmp_path, content, pattern):
 
 
 def test_identify_no_excitation_is_bad_input(tmp_path):
-    from rfob_cli.identification.logs import write_csv_atomic
+    from rfob_cli.io.csvfiles import write_csv_atomic
 
     import numpy as np
 
@@ -323,10 +348,10 @@ def test_identify_bad_option():
 
 
 def test_stability_defaults_to_the_design_loop():
-    doc = json.loads(run("stability", "--json").stdout)
-    design = json.loads(run("design", "--json").stdout)
+    doc = _flat_v1(run("stability", "--json").stdout)
+    design = _flat_v1(run("design", "--json").stdout)
     assert doc["kind"] == "stability" and doc["c_f"] == pytest.approx(design["c_f"], rel=1e-12)
-    assert doc["inputs"]["g_dob"] == pytest.approx(design["g_dob"], rel=1e-12)
+    assert doc["loop"]["g_dob_rad_s"] == pytest.approx(design["g_dob"], rel=1e-12)
     assert doc["gain_margin"] == pytest.approx(doc["critical_c_f"] / doc["c_f"], rel=1e-12)
     assert doc["stable"] is True and doc["model"].startswith("velocity filter")
 
@@ -334,7 +359,7 @@ def test_stability_defaults_to_the_design_loop():
 def test_stability_alpha_greater_than_beta_reports_rhp_zero_cause():
     r = run("stability", "--ideal-velocity", "--alpha", "1", "--beta", "0.5", "--g-dob", "100",
             "--g-rfob", "1000", "--c-f", "20", "--json")
-    doc = json.loads(r.stdout)
+    doc = _flat_v1(r.stdout)
     assert doc["rhp_zero_causes"] == ["alpha > beta"] and doc["rhp_zeros"]
     assert doc["critical_c_f"] < 20 and doc["stable"] is False and r.exit_code == 1
 
@@ -344,7 +369,7 @@ def test_stability_parameter_locus_and_plot(tmp_path):
     png = tmp_path / "locus.png"
     r = run("stability", "--vary", "k-env", "--range", "1e3:1e5", "--points", "30", "--plot", str(png), "--json")
     assert r.exit_code == 0, r.output
-    doc = json.loads(r.stdout)
+    doc = _flat_v1(r.stdout)
     assert doc["parameter_locus"]["parameter"] == "k_env" and len(doc["parameter_locus"]["values"]) == 30
     assert png.read_bytes()[:4] == b"\x89PNG"
 
@@ -352,7 +377,7 @@ def test_stability_parameter_locus_and_plot(tmp_path):
 def test_sensitivity_list_and_exit_code(tmp_path):
     r = run("sensitivity", "--g-dob", "250,500", "--json")
     assert r.exit_code == 0
-    res = json.loads(r.stdout)["results"]
+    res = _flat_v1(r.stdout)["results"]
     assert [x["alpha_g"] for x in res] == [250.0, 500.0]
     assert res[1]["xi"] == pytest.approx(2 ** -0.5, rel=1e-12)  # eq. (4) at alpha g = g_v/2
     r = run("sensitivity", "--g-dob", "1000")
@@ -363,14 +388,14 @@ def test_sweep_damping_alpha_g_is_gv_over_2_and_csv(tmp_path):
     out = tmp_path / "sweep.csv"
     r = run("sweep", "--env", "damping", "--d-env", "1e-2:1e2", "--points", "25", "--csv", str(out), "--json")
     assert r.exit_code == 0, r.output
-    doc = json.loads(r.stdout)
+    doc = _flat_v1(r.stdout)
     assert all(a == pytest.approx(500.0, rel=1e-12) for a in doc["alpha_g"])  # Fig. 8
     assert len(out.read_text().splitlines()) == 26
 
 
 def test_sweep_matches_design_at_a_point():
-    doc = json.loads(run("sweep", "--k-env", "6500:6500", "--points", "1", "--json").stdout)
-    design = json.loads(run("design", "--json").stdout)
+    doc = _flat_v1(run("sweep", "--k-env", "6500:6500", "--points", "1", "--json").stdout)
+    design = _flat_v1(run("design", "--json").stdout)
     assert doc["alpha_g"][0] == pytest.approx(design["alpha_g"], rel=1e-9)
     assert doc["c_f"][0] == pytest.approx(design["c_f"], rel=1e-9)
 
@@ -397,7 +422,7 @@ def test_analysis_bad_input(args, pattern):
 def test_adapt_default_settles_and_beats_the_fixed_design(tmp_path):
     r = run("adapt", "--json")
     assert r.exit_code == 0, r.output
-    doc = json.loads(r.stdout)
+    doc = _flat_v1(r.stdout)
     assert doc["kind"] == "adapt" and doc["settled"] is True
     kinds = [u["kind"] for u in doc["adaptive"]["updates"]]
     assert kinds == ["plant", "environment"]
@@ -406,7 +431,7 @@ def test_adapt_default_settles_and_beats_the_fixed_design(tmp_path):
     assert cmp["fixed"]["settled"] is False
     # the final design is `rfob design` on the identified parameters (alpha = 2 as the scenario)
     est = doc["adaptive"]["updates"][1]["estimates"]
-    ref = json.loads(run("design", "--mass", repr(doc["adaptive"]["updates"][0]["estimates"]["mass_kg"]),
+    ref = _flat_v1(run("design", "--mass", repr(doc["adaptive"]["updates"][0]["estimates"]["mass_kg"]),
                          "--k-env", repr(est["stiffness_n_per_m"]), "--d-env", repr(est["damping_n_s_per_m"]),
                          "--alpha", "2", "--json").stdout)
     assert doc["adaptive"]["final"]["force_gain_per_kg"] == pytest.approx(ref["c_f"], rel=1e-6)
@@ -427,7 +452,7 @@ def test_adapt_table_csv_plot(tmp_path):
 def test_adapt_vertical_runs():
     r = run("adapt", "--scenario", "vertical", "--no-compare", "--json")
     assert r.exit_code in (0, 1), r.output
-    doc = json.loads(r.stdout)
+    doc = _flat_v1(r.stdout)
     assert doc["adaptive"]["scenario"] == "vertical" and doc["comparison"] is None
     mass = [u for u in doc["adaptive"]["updates"] if u["kind"] == "plant"][0]["estimates"]["mass_kg"]
     assert mass == pytest.approx(0.81, rel=0.01)
@@ -454,7 +479,7 @@ def test_simulate_csv_reads_back_into_identify(tmp_path):
             "--csv", str(log))
     assert r.exit_code in (0, 1), r.output
     r = run("identify", str(log), "--json")
-    doc = json.loads(r.stdout)
+    doc = _flat_v1(r.stdout)
     assert doc["phase_source"] == "column" and doc["rfob_error_rms_n"] is not None
     free = {p["name"]: p for p in doc["free"]["parameters"]}
     assert free["mass"]["value"] == pytest.approx(0.025, rel=0.01)
@@ -471,18 +496,18 @@ def test_review_regressions(tmp_path):
     # small forgetting factor: R_FF singular in the conditional projection
     log = _write_log(tmp_path / "log.csv")
     r = run("identify", str(log), "--forgetting", "0.9", "--current-hold", "sampled", "--json")
-    assert r.exit_code in (0, 1) and json.loads(r.stdout)["kind"] == "identify"
+    assert r.exit_code in (0, 1) and _flat_v1(r.stdout)["kind"] == "identify"
     # Ts = 0 is bad input, also with --runs
     for extra in ([], ["--runs", "2"]):
         r = run("simulate", "--ts", "0", *extra)
         assert r.exit_code == 2 and "--ts: 0.0 is invalid: allowed > 0" in r.stderr
     # a design file outside the tested ranges
     doc = json.loads(run("design", "--json").stdout)
-    doc["c_f"] = 1e308
+    doc["loop"]["c_f_per_kg"] = 1e308
     f = tmp_path / "d.json"
     f.write_text(json.dumps(doc))
     r = run("simulate", "--design", str(f))
-    assert r.exit_code == 2 and "field c_f must be in [1e-12, 1e+12]" in r.stderr
+    assert r.exit_code == 2 and "field c_f_per_kg must be in [1e-12, 1e+12]" in r.stderr
     # --reference profile needs a file
     r = run("simulate", "--reference", "profile")
     assert r.exit_code == 2 and "--profile FILE.csv" in r.stderr

@@ -6,7 +6,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings, strategies as st
 from numpy.testing import assert_allclose
 
-from rfob_cli.loop.blockdiagram import LoopParameters, force_loop
+from rfob_cli.loop.blockdiagram import force_loop
 from rfob_cli.analysis.check import factor_cubic_poles, factor_pair
 from rfob_cli.synthesis.rules import (
     Env, _SdEnv, design, make_inputs, rule_b_k, stiff_eta_interval, stiff_xi_max,
@@ -24,9 +24,9 @@ RTOL_NOTES = 5e-5
 
 def test_notes_damping_case():
     d = design(make_inputs("damping", mass=0.025, gv=1000, d_env=2, xi=0.707, gamma=1))
-    assert_allclose(d.alpha_g, 500.0, rtol=1e-12)  # = g_v / 2, bound (5) met with equality
+    assert_allclose(d.loop.alpha_g_rad_s, 500.0, rtol=1e-12)  # = g_v / 2, bound (5) met with equality
     assert_allclose(d.wn, 410.18, rtol=RTOL_NOTES)
-    assert_allclose(d.c_f, 168.25, rtol=RTOL_NOTES)
+    assert_allclose(d.loop.c_f_per_kg, 168.25, rtol=RTOL_NOTES)
     match_poles(d.poles, [-290.0 + 290.09j, -290.0 - 290.09j], rtol=RTOL_NOTES, atol=0)
     assert d.k is None and d.p is None and d.eta is None
     assert d.feasible
@@ -35,14 +35,14 @@ def test_notes_damping_case():
 def test_notes_stiff_case():
     assert_allclose(stiff_xi_max(0.025, 1000, 6500, 0.1), 0.4775, rtol=1e-4)
     d = design(make_inputs("stiff", mass=0.025, gv=1000, k_env=6500, xi=0.477, eta=0.1))
-    assert_allclose([d.k, d.wn, d.p, d.alpha_g, d.c_f], [0.9780, 498.68, 23.787, 499.53, 1.8219],
+    assert_allclose([d.k, d.wn, d.p, d.loop.alpha_g_rad_s, d.loop.c_f_per_kg], [0.9780, 498.68, 23.787, 499.53, 1.8219],
                     rtol=RTOL_NOTES)
     assert d.feasible
 
 
 def test_notes_stiff_damping_case():
     d = design(make_inputs("stiff-damping", mass=0.025, gv=1000, d_env=2, k_env=6500, xi=0.4, eta=0.1))
-    assert_allclose([d.k, d.wn, d.p, d.alpha_g, d.c_f], [0.98733, 503.45, 20.138, 342.90, 2.2901],
+    assert_allclose([d.k, d.wn, d.p, d.loop.alpha_g_rad_s, d.loop.c_f_per_kg], [0.98733, 503.45, 20.138, 342.90, 2.2901],
                     rtol=RTOL_NOTES)
     match_poles(d.poles, [-20.14, -201.38 + 461.42j, -201.38 - 461.42j], rtol=2e-4, atol=0)
 
@@ -80,25 +80,17 @@ def test_default_stiff_damping_is_largest_admissible_xi():
 def test_alpha_splits_alpha_g():
     d1 = design(make_inputs("stiff-damping", alpha=1))
     d2 = design(make_inputs("stiff-damping", alpha=2))
-    assert_allclose(d2.alpha_g, d1.alpha_g, rtol=1e-12)
-    assert_allclose(d2.g_dob, d1.alpha_g / 2, rtol=1e-12)
-    assert_allclose(d2.nominal_mass, 2 * 0.025, rtol=1e-12)
-    assert d2.beta == d2.alpha == 2
+    assert_allclose(d2.loop.alpha_g_rad_s, d1.loop.alpha_g_rad_s, rtol=1e-12)
+    assert_allclose(d2.loop.g_dob_rad_s, d1.loop.alpha_g_rad_s / 2, rtol=1e-12)
+    assert_allclose(d2.loop.nominal_mass_kg, 2 * 0.025, rtol=1e-12)
+    assert d2.loop.beta == d2.loop.alpha == 2
 
 
 # ---------------------------------------------------------------- independent checks
 
 
 def _full_loop(d, gv=None, keep_position=True):
-    i = d.inputs
-    return force_loop(
-        LoopParameters(
-            mass=i.mass, thrust=i.thrust, nominal_mass=d.nominal_mass, nominal_thrust=i.thrust,
-            identified_mass=d.nominal_mass / d.beta, identified_thrust=i.thrust,
-            g_dob=d.g_dob, g_rfob=d.g_rfob, c_f=d.c_f, d_env=i.d_env or 0.0, k_env=i.k_env or 0.0, gv=gv,
-        ),
-        drop_unregulated_position=not keep_position,
-    )
+    return force_loop(d.loop, ideal_velocity=gv is None, drop_unregulated_position=not keep_position)
 
 
 def _strip(poles, value, count, tol):
@@ -126,10 +118,10 @@ def assert_design_independently_correct(d):
     # the factorisation: 2 xi w_n (damping) or 2 xi w_n + p (stiff).
     mid = -float(np.sum(rest).real)
     lower, upper = dd / m, gv / 2 + dd / m
-    if d.env is Env.STIFF:
+    if d.inputs.env is Env.STIFF:
         lower = 0.0
         upper = gv / 2
-    if d.env is Env.DAMPING:
+    if d.inputs.env is Env.DAMPING:
         xi, wn = factor_pair(rest)
         assert_allclose([xi, wn], [d.xi, d.wn], rtol=1e-6)
     elif np.max(np.abs(rest.imag)) > 1e-4 * scale:
@@ -138,8 +130,8 @@ def assert_design_independently_correct(d):
         p, xi, wn = factor_cubic_poles(rest)
         assert_allclose([p, xi, wn], [d.p, d.xi, d.wn], rtol=1e-6)
     assert lower < mid <= upper * (1 + 1e-9)
-    assert d.alpha_g <= gv / 2 * (1 + 1e-9)  # (5)
-    assert d.alpha_g > 0 and d.c_f > 0
+    assert d.loop.alpha_g_rad_s <= gv / 2 * (1 + 1e-9)  # (5)
+    assert d.loop.alpha_g_rad_s > 0 and d.loop.c_f_per_kg > 0
     assert np.all(rest.real < 0)
     # reported verdicts agree with the recomputation
     assert all(c.ok for c in d.constraints)
@@ -159,7 +151,7 @@ def test_p_from_29_equals_eta_xi_wn(xi, eta):
     wn = d.wn
     p29 = (kk**2 - wn**2 * m * kk) / (2 * xi * m * wn * kk - wn**2 * m * dd)
     assert_allclose(d.p, p29, rtol=1e-9)
-    assert_allclose(d.alpha_g, 2 * xi * wn + p29 - dd / m, rtol=1e-9)  # (30)
+    assert_allclose(d.loop.alpha_g_rad_s, 2 * xi * wn + p29 - dd / m, rtol=1e-9)  # (30)
 
 
 def test_rule_b_meets_35_upper_bound_with_equality():
@@ -169,7 +161,7 @@ def test_rule_b_meets_35_upper_bound_with_equality():
     e = _SdEnv(0.025, 1000, 20, 100)
     assert e.xi_plus >= 1
     assert d.xi == 1.0
-    assert_allclose(d.alpha_g, 500.0, rtol=1e-9)
+    assert_allclose(d.loop.alpha_g_rad_s, 500.0, rtol=1e-9)
     k, _ = rule_b_k(e, np.array([1.0]))
     assert_allclose(d.k, k[0], rtol=1e-12)
     assert any("Rule B" in c.rule for c in d.choices)
@@ -262,7 +254,7 @@ def test_stiff_given_xi_above_eta_star_falls_back_to_rule_b():
     # so some eta meets (23) at this xi.
     d = design(make_inputs("stiff", xi=0.485))
     assert d.feasible and d.eta != 0.1
-    assert_allclose(d.alpha_g, 500.0, rtol=1e-9)
+    assert_allclose(d.loop.alpha_g_rad_s, 500.0, rtol=1e-9)
     assert_design_independently_correct(d)
 
 
@@ -304,7 +296,7 @@ def test_user_parameters_give_a_correct_design_or_a_range(xi, eta, mass, gv, k_e
 def test_too_stiff_is_infeasible_with_a_gv_hint_that_works(env):
     kw = dict(mass=1e-4, gv=1.0, k_env=1e10, d_env=1e-6)
     d = design(make_inputs(env, **kw))
-    assert not d.feasible and d.alpha_g is None and d.constraints == ()
+    assert not d.feasible and d.loop is None and d.constraints == ()
     assert "too stiff" in d.reason
     need = float(d.reason.split("about --gv ")[1].split()[0])
     d2 = design(make_inputs(env, **{**kw, "gv": need * 1.05}))
@@ -342,7 +334,7 @@ def test_whole_tested_range_never_warns_or_crashes(env, mass, thrust, gv, d_env,
         d = design(make_inputs(env, mass=mass, thrust=thrust, gv=gv, d_env=d_env, k_env=k_env, alpha=alpha))
     if d.feasible:
         assert d.stable and all(c.ok for c in d.constraints)
-        assert 0 < d.alpha_g <= gv / 2 * (1 + 1e-9)
+        assert 0 < d.loop.alpha_g_rad_s <= gv / 2 * (1 + 1e-9)
     else:
         assert "too stiff" in d.reason
 

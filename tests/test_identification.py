@@ -5,6 +5,7 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
+from helpers import controller_loop
 from numpy.testing import assert_allclose
 
 from rfob_cli.errors import DataError
@@ -21,7 +22,8 @@ from rfob_cli.identification.identify import (
     recursive_least_squares,
     rfob_estimate,
 )
-from rfob_cli.identification.logs import log_from_arrays, read_log, write_csv_atomic
+from rfob_cli.identification.logs import log_from_arrays, read_log
+from rfob_cli.io.csvfiles import write_csv_atomic
 from rfob_cli.loop.validation import ParameterError
 
 # --------------------------------------------------------------------------
@@ -75,7 +77,7 @@ def simulated_log(substeps=100):
     (alpha g = 342.9, C_f = 2.29) against K = 6500 N/m, D = 2 N s/m with a
     multisine force reference.  Sampled-data: ZOH current.
     """
-    from rfob_cli.simulation.run import (Controller, Environment, Plant, Reference,
+    from rfob_cli.simulation.run import (Environment, Plant, Reference,
                                      SimulationSettings, simulate)
 
     plant = Plant(M, KF, viscous_friction_n_s_per_m=0.3, coulomb_friction_n=0.02)
@@ -83,18 +85,18 @@ def simulated_log(substeps=100):
     tau = np.arange(int(round(t1 / TS)) + 1) * TS
     comps = [(4e-3, 1.3), (1e-3, 4.1), (3e-4, 9.7)]
     a_ref = sum(-A * (2 * np.pi * f) ** 2 * np.cos(2 * np.pi * f * tau) for A, f in comps)
-    free_ctrl = Controller.from_design(plant, alpha=1.0, g_rad_s=300.0, force_gain_per_kg=1.0 / M,
+    free_ctrl = controller_loop(plant, alpha=1.0, g_rad_s=300.0, force_gain_per_kg=1.0 / M,
                                        velocity_cutoff_rad_s=1000.0)
-    r1 = simulate(plant, Environment(0.0, 0.0, contact="bilateral"), free_ctrl,
+    r1 = simulate(free_ctrl, plant, Environment(0.0, 0.0, contact="bilateral"),
                   Reference(kind="profile", profile_time_s=tuple(tau),
                             profile_force_n=tuple(M * a_ref)),
                   SimulationSettings(duration_s=t1, sample_time_s=TS, substeps=substeps))
     tau2 = np.arange(int(round(t2 / TS)) + 1) * TS
     f_ref = (0.5 + 0.3 * np.sin(2 * np.pi * 3 * tau2) + 0.2 * np.sin(2 * np.pi * 17 * tau2 + 1)
              + 0.1 * np.sin(2 * np.pi * 41 * tau2 + 2))
-    ctrl = Controller.from_design(plant, alpha=1.0, g_rad_s=342.9, force_gain_per_kg=2.29,
+    ctrl = controller_loop(plant, alpha=1.0, g_rad_s=342.9, force_gain_per_kg=2.29,
                                   velocity_cutoff_rad_s=1000.0)
-    r2 = simulate(plant, Environment(K_ENV, D_ENV, contact="bilateral"), ctrl,
+    r2 = simulate(ctrl, plant, Environment(K_ENV, D_ENV, contact="bilateral"),
                   Reference(kind="profile", profile_time_s=tuple(tau2),
                             profile_force_n=tuple(f_ref)),
                   SimulationSettings(duration_s=t2, sample_time_s=TS, substeps=substeps))

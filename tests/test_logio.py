@@ -8,7 +8,8 @@ from numpy.testing import assert_allclose
 
 from rfob_cli.identification import logs as logio
 from rfob_cli.errors import DataError
-from rfob_cli.identification.logs import MIN_ROWS, log_from_arrays, read_log, write_csv_atomic
+from rfob_cli.identification.logs import MIN_ROWS, log_from_arrays, read_log
+from rfob_cli.io.csvfiles import write_csv_atomic
 
 
 def rows(n=20, ts=1e-4, phase=False, force=False):

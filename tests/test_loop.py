@@ -3,7 +3,8 @@ import pytest
 from hypothesis import given, settings, strategies as st
 from numpy.testing import assert_allclose
 
-from rfob_cli.loop.blockdiagram import LoopParameters, force_loop
+from rfob_cli import Loop
+from rfob_cli.loop.blockdiagram import force_loop
 from rfob_cli.loop.polynomials import eq8_polynomial, eq28_polynomial, routh_hurwitz, sorted_roots
 from helpers import match_poles
 
@@ -61,21 +62,19 @@ loop_params = st.builds(
 )
 
 
-def _loop(p, **extra):
-    nominal_mass = p["alpha"] * p["mass"]
-    return LoopParameters(
-        mass=p["mass"], thrust=p["thrust"], nominal_mass=nominal_mass, nominal_thrust=p["thrust"],
-        identified_mass=nominal_mass / p["beta"], identified_thrust=p["thrust"],
-        g_dob=p["g_dob"], g_rfob=p["g_rfob"], c_f=p["c_f"], d_env=p["d_env"], k_env=p["k_env"], **extra,
-    )
+def _loop(p, gv=None):
+    return Loop.from_gains(mass_kg=p["mass"], thrust_n_per_a=p["thrust"], g_v_rad_s=1000.0 if gv is None else gv,
+                           d_env_n_s_per_m=p["d_env"], k_env_n_per_m=p["k_env"], g_dob_rad_s=p["g_dob"],
+                           g_rfob_rad_s=p["g_rfob"], c_f_per_kg=p["c_f"], alpha=p["alpha"], beta=p["beta"],
+                           env="stiff-damping")
 
 
 @settings(max_examples=300, deadline=None)
 @given(loop_params)
 def test_eq8_roots_equal_block_diagram_eigenvalues(p):
     loop = _loop(p)
-    coeffs = eq8_polynomial(**{k: v for k, v in loop.__dict__.items() if k != "gv"})
-    eig = force_loop(loop).poles()
+    coeffs = eq8_polynomial(loop)
+    eig = force_loop(loop, ideal_velocity=True).poles()
     scale = np.max(np.abs(eig))
     match_poles(eig, np.roots(coeffs), rtol=1e-6, atol=1e-7 * scale)
 
@@ -89,7 +88,7 @@ def test_matched_loop_is_eq28_times_hidden_mode(p):
     alpha_g = p["alpha"] * p["g_dob"]
     cubic = eq28_polynomial(p["mass"], alpha_g, p["c_f"], p["d_env"], p["k_env"])
     expected = np.polymul(cubic, [1.0, p["g_dob"]])
-    got = eq8_polynomial(**{k: v for k, v in loop.__dict__.items() if k != "gv"})
+    got = eq8_polynomial(loop)
     assert_allclose(got, expected, rtol=1e-9, atol=1e-12 * np.max(np.abs(expected)))
 
 
@@ -107,4 +106,4 @@ def test_block_diagram_dc_gain_is_one(gv):
 
     loop = _loop(dict(mass=0.025, thrust=0.5, alpha=1, beta=1, g_dob=342.9, g_rfob=342.9,
                       c_f=2.2901, d_env=2.0, k_env=6500.0), gv=gv)
-    assert_allclose(dc_gain(force_loop(loop)), 1.0, rtol=1e-12)
+    assert_allclose(dc_gain(force_loop(loop, ideal_velocity=gv is None)), 1.0, rtol=1e-12)

@@ -8,12 +8,13 @@ import warnings
 
 import numpy as np
 import pytest
+from helpers import controller_loop
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from numpy.testing import assert_allclose
 
 from rfob_cli.simulation import kernel as simkernel
-from rfob_cli.simulation.run import (Controller, Environment, Plant, Reference,
+from rfob_cli.simulation.run import (Environment, Plant, Reference,
                                  Sensor, SimulationSettings, initial_state,
                                  kernel_parameters, simulate)
 
@@ -22,7 +23,7 @@ needs_c = pytest.mark.skipif(not simkernel.kernel_available(),
 
 PLANT = Plant(0.025, 0.5, viscous_friction_n_s_per_m=0.1,
               coulomb_friction_n=0.05)
-CTRL = Controller.from_design(PLANT, alpha=1.0, g_rad_s=342.90,
+CTRL = controller_loop(PLANT, alpha=1.0, g_rad_s=342.90,
                               force_gain_per_kg=2.2901,
                               velocity_cutoff_rad_s=1000.0,
                               viscous_friction_hat_n_s_per_m=0.08,
@@ -85,7 +86,7 @@ def test_c_equals_python_reference(case):
         ctrl = replace(CTRL, current_limit_a=0.6)
     elif case == "ideal_velocity":
         from dataclasses import replace
-        ctrl = replace(CTRL, velocity_cutoff_rad_s=math.inf)
+        ctrl = replace(CTRL, g_v_rad_s=math.inf)
     elif case == "bilateral_square":
         env = Environment(6500.0, 2.0, contact="bilateral")
         st = SimulationSettings(duration_s=0.15)
@@ -102,7 +103,7 @@ def test_c_equals_python_reference(case):
 def test_c_equals_python_on_divergence():
     plant = Plant(3.02, 0.5)
     env = Environment(3e5, 1000.0, contact="bilateral")
-    ctrl = Controller.from_design(plant, alpha=4.0, beta=2.0, g_rad_s=500.0,
+    ctrl = controller_loop(plant, alpha=4.0, beta=2.0, g_rad_s=500.0,
                                   force_gain_per_kg=0.625)
     st = SimulationSettings(duration_s=1.0)
     p, s0, n = _params(plant, env, ctrl, st)
@@ -165,9 +166,9 @@ def test_bad_array_shapes_raise():
 @needs_c
 def test_simulate_backends_agree():
     st = SimulationSettings(duration_s=0.1, initial_gap_m=1e-3)
-    a = simulate(PLANT, Environment(6500.0, 2.0), CTRL, settings=st,
+    a = simulate(CTRL, PLANT, Environment(6500.0, 2.0), settings=st,
                  backend="c")
-    b = simulate(PLANT, Environment(6500.0, 2.0), CTRL, settings=st,
+    b = simulate(CTRL, PLANT, Environment(6500.0, 2.0), settings=st,
                  backend="python")
     assert_allclose(a.force_load_hat_n, b.force_load_hat_n, rtol=1e-12,
                     atol=1e-12)
@@ -186,7 +187,7 @@ def test_batch_is_bit_identical_to_single_runs(m):
     rows, states = [], []
     for i in range(m):
         beta = 2.0 if i % 3 == 1 else 4.0        # run 1 diverges
-        ctrl = Controller.from_design(heavy, alpha=4.0, beta=beta,
+        ctrl = controller_loop(heavy, alpha=4.0, beta=beta,
                                       g_rad_s=500.0, force_gain_per_kg=0.625)
         plant = replace(heavy, mass_kg=3.02 * (1 + 0.05 * i))
         rows.append(kernel_parameters(plant, env, ctrl, st))
@@ -231,7 +232,7 @@ def test_c_equals_python_random_designs(mass, k_env, d_env, alpha, beta, g,
     plant = Plant(mass, 0.5, viscous_friction_n_s_per_m=0.05,
                   coulomb_friction_n=coulomb)
     env = Environment(k_env, d_env, contact=contact)
-    ctrl = Controller.from_design(plant, alpha=alpha, beta=beta, g_rad_s=g,
+    ctrl = controller_loop(plant, alpha=alpha, beta=beta, g_rad_s=g,
                                   force_gain_per_kg=cf,
                                   velocity_cutoff_rad_s=2000.0,
                                   coulomb_friction_hat_n=0.5 * coulomb)
@@ -257,9 +258,10 @@ def test_fallback_without_compiled_kernel():
     code = ("from rfob_cli.simulation import kernel as simkernel; "
             "from rfob_cli.simulation.run import *; "
             "p = Plant(0.025, 0.5); "
-            "c = Controller.from_design(p, alpha=1.0, g_rad_s=342.9, "
-            "force_gain_per_kg=2.2901); "
-            "r = simulate(p, Environment(6500.0, 2.0), c, "
+            "from rfob_cli import Loop; "
+            "c = Loop.from_gains(mass_kg=0.025, thrust_n_per_a=0.5, g_v_rad_s=1000.0, "
+            "d_env_n_s_per_m=2.0, k_env_n_per_m=6500.0, g_dob_rad_s=342.9, c_f_per_kg=2.2901); "
+            "r = simulate(c, p, Environment(6500.0, 2.0), "
             "settings=SimulationSettings(duration_s=0.01)); "
             "print(simkernel.kernel_available(), r.backend)")
     env = dict(os.environ, RFOB_NO_SIMKERNEL="1")
@@ -275,7 +277,7 @@ def test_fallback_without_compiled_kernel():
 def _v3_case(gap=5e-3, fext=0.0, fdh=0.0, excite=True, n=3000, imax=5.0):
     plant = Plant(3.02, 0.5, viscous_friction_n_s_per_m=4.0,
                   coulomb_friction_n=1.0, external_force_n=fext)
-    ctrl = Controller.from_design(plant, alpha=2.0, g_rad_s=500.0,
+    ctrl = controller_loop(plant, alpha=2.0, g_rad_s=500.0,
                                   force_gain_per_kg=1.25,
                                   viscous_friction_hat_n_s_per_m=3.5,
                                   coulomb_friction_hat_n=0.8,

@@ -8,12 +8,13 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
+from helpers import controller_loop
 from numpy.testing import assert_allclose
 
 from rfob_cli.simulation import kernel as simkernel
 from rfob_cli.errors import DataError, InvalidInputError
 from rfob_cli.simulation.montecarlo import MonteCarloSpec, monte_carlo
-from rfob_cli.simulation.run import (ClosedLoopModel, Controller, Environment,
+from rfob_cli.simulation.run import (true_alpha, ClosedLoopModel, Environment,
                                  Plant, Reference, Sensor, SimulationSettings,
                                  kernel_parameters, load_profile_csv,
                                  model_response, simulate, validate)
@@ -25,10 +26,10 @@ M, KF, K, D = 0.025, 0.5, 6500.0, 2.0
 AG, CF = 342.90, 2.2901
 PLANT = Plant(M, KF)
 ENV_BI = Environment(K, D, contact="bilateral")
-IDEAL = Controller.from_design(PLANT, alpha=1.0, g_rad_s=AG,
+IDEAL = controller_loop(PLANT, alpha=1.0, g_rad_s=AG,
                                force_gain_per_kg=CF,
                                velocity_cutoff_rad_s=math.inf)
-GV1000 = replace(IDEAL, velocity_cutoff_rad_s=1000.0)
+GV1000 = replace(IDEAL, g_v_rad_s=1000.0)
 
 # alpha > beta case (paper Fig. 11c): M = 3.02 kg, alpha = 4 (M_mn = 12.08),
 # g = 500, C_f = 0.625, g_v = 1000, hard environment K = 3e5, D = 1000.
@@ -37,7 +38,7 @@ HARD = Environment(3e5, 1000.0, contact="bilateral")
 
 
 def heavy_ctrl(beta):
-    return Controller.from_design(HEAVY, alpha=4.0, beta=beta, g_rad_s=500.0,
+    return controller_loop(HEAVY, alpha=4.0, beta=beta, g_rad_s=500.0,
                                   force_gain_per_kg=0.625,
                                   velocity_cutoff_rad_s=1000.0)
 
@@ -81,9 +82,9 @@ def continuous_loop_eigs(plant, env, ctrl):
     m, kf = plant.mass_kg, plant.thrust_coefficient_n_per_a
     mmn, kfn = ctrl.nominal_mass_kg, ctrl.nominal_thrust_n_per_a
     mh, kfh = ctrl.identified_mass_kg, ctrl.identified_thrust_n_per_a
-    gd, gr, gv = ctrl.dob_cutoff_rad_s, ctrl.rfob_cutoff_rad_s, \
-        ctrl.velocity_cutoff_rad_s
-    cf = ctrl.force_gain_per_kg
+    gd, gr, gv = ctrl.g_dob_rad_s, ctrl.g_rfob_rad_s, \
+        ctrl.g_v_rad_s
+    cf = ctrl.c_f_per_kg
     k, d = env.stiffness_n_per_m, env.damping_n_s_per_m
     # I = (M_mn C_f (0 - (q_R - g_R M_hat v_hat)) + q_D - g_D M_mn v_hat)/K_Fn
     a_i = np.array([0, 0, (mmn * cf * gr * mh - gd * mmn) / kfn, 1 / kfn,
@@ -108,7 +109,7 @@ def continuous_loop_eigs(plant, env, ctrl):
 # --------------------------------------------------------------------------
 
 def test_model_poles_are_the_checked_numbers():
-    model = ClosedLoopModel.from_loop(PLANT, ENV_BI, IDEAL)
+    model = ClosedLoopModel.from_loop(IDEAL, PLANT, ENV_BI)
     poles = np.sort_complex(model.poles())
     assert_allclose(poles, [-201.38 - 461.42j, -201.38 + 461.42j, -20.14],
                     atol=0.01)
@@ -163,7 +164,7 @@ def test_ideal_velocity_matches_eq28_step_response():
     up to the sampling effect, which is O(Ts): measured max deviation
     0.061 Ts/s (6.1e-4 N at Ts = 10 us); tolerance 1e-3 N."""
     st = SimulationSettings(duration_s=0.3, sample_time_s=1e-5, substeps=10)
-    r = simulate(PLANT, ENV_BI, IDEAL, settings=st)
+    r = simulate(IDEAL, PLANT, ENV_BI, settings=st)
     assert not r.diverged
     ya, _ = analytic_step_28(r.time_s)
     assert_allclose(r.force_load_hat_n, ya, rtol=0, atol=1e-3)
@@ -176,7 +177,7 @@ def test_ideal_velocity_deviation_is_first_order_in_ts():
     errs = []
     for ts in (1e-4, 1e-5):
         st = SimulationSettings(duration_s=0.3, sample_time_s=ts)
-        r = simulate(PLANT, ENV_BI, IDEAL, settings=st)
+        r = simulate(IDEAL, PLANT, ENV_BI, settings=st)
         errs.append(np.max(np.abs(r.force_load_hat_n
                                   - analytic_step_28(r.time_s)[0])))
     assert 8.0 < errs[0] / errs[1] < 12.0
@@ -204,7 +205,7 @@ def test_finite_gv_discrete_poles_predict_simulated_decay():
     sigma = math.log(rho) / st.sample_time_s      # slowest decay rate
     # the loop with g_v = 1000 keeps a slow real pole near -20.14 of (28)
     assert -22.0 < sigma < -18.0
-    r = simulate(PLANT, ENV_BI, GV1000, settings=st)
+    r = simulate(GV1000, PLANT, ENV_BI, settings=st)
     e = np.abs(r.force_load_hat_n - 1.0)
     sel = (r.time_s > 0.3) & (r.time_s < 0.8)
     slope = np.polyfit(r.time_s[sel], np.log(e[sel]), 1)[0]
@@ -221,10 +222,10 @@ def test_integrator_error_bound():
     <= 3e-4 N in F_load_hat for a 1 N step, and first order in h."""
     plant = Plant(M, KF, viscous_friction_n_s_per_m=0.1,
                   coulomb_friction_n=0.05)
-    ctrl = Controller.from_design(plant, alpha=1.0, g_rad_s=AG,
+    ctrl = controller_loop(plant, alpha=1.0, g_rad_s=AG,
                                   force_gain_per_kg=CF)
     env = Environment(K, D)
-    runs = {n: simulate(plant, env, ctrl, settings=SimulationSettings(
+    runs = {n: simulate(ctrl, plant, env, settings=SimulationSettings(
         duration_s=0.3, substeps=n, initial_gap_m=1e-3))
         for n in (1, 10, 1000)}
     ref = runs[1000]
@@ -245,11 +246,11 @@ def test_integrator_error_bound():
 def test_zero_steady_state_error_with_approach_and_friction():
     plant = Plant(M, KF, viscous_friction_n_s_per_m=0.1,
                   coulomb_friction_n=0.05)
-    ctrl = Controller.from_design(plant, alpha=1.0, g_rad_s=AG,
+    ctrl = controller_loop(plant, alpha=1.0, g_rad_s=AG,
                                   force_gain_per_kg=CF,
                                   velocity_cutoff_rad_s=1000.0)
     st = SimulationSettings(duration_s=1.5, initial_gap_m=1e-3)
-    r = simulate(plant, Environment(K, D), ctrl, settings=st)
+    r = simulate(ctrl, plant, Environment(K, D), settings=st)
     assert not r.diverged
     assert r.contact_index > 0
     assert_allclose(r.force_load_hat_n[-1], 1.0, atol=1e-6)
@@ -274,13 +275,13 @@ def test_alpha_equal_beta_stable_alpha_greater_beta_unstable():
     rho_bad = np.max(np.abs(np.linalg.eigvals(
         linearised_step(HEAVY, HARD, heavy_ctrl(2.0), st))))
     assert rho_ok < 0.99 and rho_bad > 1.01
-    assert_allclose(heavy_ctrl(2.0).alpha(HEAVY), 4.0, rtol=1e-12)
-    assert_allclose(heavy_ctrl(2.0).beta(), 2.0, rtol=1e-12)
+    assert_allclose(true_alpha(heavy_ctrl(2.0), HEAVY), 4.0, rtol=1e-12)
+    assert_allclose(heavy_ctrl(2.0).beta, 2.0, rtol=1e-12)
 
     with warnings.catch_warnings():
         warnings.simplefilter("error")     # no overflow or other warnings
-        ok = simulate(HEAVY, HARD, heavy_ctrl(4.0), settings=st)
-        bad = simulate(HEAVY, HARD, heavy_ctrl(2.0), settings=st)
+        ok = simulate(heavy_ctrl(4.0), HEAVY, HARD, settings=st)
+        bad = simulate(heavy_ctrl(2.0), HEAVY, HARD, settings=st)
         rep_bad = validate(bad)
     assert not ok.diverged
     assert_allclose(ok.force_load_hat_n[-1], 1.0, atol=1e-3)
@@ -303,14 +304,14 @@ def test_divergence_reports_nonfinite_without_warnings():
     """A loop that overflows within one sample is stopped on the first
     non-finite value, with no numpy warning."""
     plant = Plant(M, KF)
-    ctrl = replace(IDEAL, force_gain_per_kg=1e6)    # absurd gain
+    ctrl = replace(IDEAL, c_f_per_kg=1e6)    # absurd gain
     st = SimulationSettings(duration_s=0.5, force_bound_n=math.inf,
                             position_bound_m=math.inf,
                             velocity_bound_m_s=math.inf,
                             current_bound_a=math.inf)
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        r = simulate(plant, ENV_BI, ctrl, settings=st)
+        r = simulate(ctrl, plant, ENV_BI, settings=st)
         rep = validate(r)
     assert r.diverged and r.divergence.nonfinite
     assert not rep.validated
@@ -324,7 +325,7 @@ def test_approach_contact_and_impact_force():
     ctrl = GV1000
     env = Environment(K, D)
     st = SimulationSettings(duration_s=0.5, initial_gap_m=1e-3)
-    r = simulate(PLANT, env, ctrl, settings=st)
+    r = simulate(ctrl, PLANT, env, settings=st)
     kc = r.contact_index
     assert kc > 0
     assert r.position_m[kc] >= 0.0 > r.position_m[kc - 1]
@@ -337,14 +338,14 @@ def test_approach_contact_and_impact_force():
 
 
 def test_starts_in_contact_without_gap():
-    r = simulate(PLANT, ENV_BI, GV1000,
+    r = simulate(GV1000, PLANT, ENV_BI,
                  settings=SimulationSettings(duration_s=0.05))
     assert r.contact_index == 0 and r.contact_time_s == 0.0
 
 
 def test_current_saturation():
     ctrl = replace(GV1000, current_limit_a=0.5)
-    r = simulate(PLANT, Environment(K, D), ctrl, settings=SimulationSettings(
+    r = simulate(ctrl, PLANT, Environment(K, D), settings=SimulationSettings(
         duration_s=0.3, initial_gap_m=1e-3))
     assert np.max(np.abs(r.current_a)) <= 0.5
     assert np.any(np.abs(r.current_a) == 0.5)
@@ -353,13 +354,13 @@ def test_current_saturation():
 def test_noise_is_seeded_and_quantisation_applies():
     sensor = Sensor(encoder_resolution_m=1e-7, noise_std_m=1e-8, seed=7)
     st = SimulationSettings(duration_s=0.1)
-    a = simulate(PLANT, ENV_BI, GV1000, settings=st, sensor=sensor)
-    b = simulate(PLANT, ENV_BI, GV1000, settings=st, sensor=sensor)
-    c = simulate(PLANT, ENV_BI, GV1000, settings=st,
+    a = simulate(GV1000, PLANT, ENV_BI, settings=st, sensor=sensor)
+    b = simulate(GV1000, PLANT, ENV_BI, settings=st, sensor=sensor)
+    c = simulate(GV1000, PLANT, ENV_BI, settings=st,
                  sensor=replace(sensor, seed=8))
     assert_allclose(a.force_load_hat_n, b.force_load_hat_n, rtol=0, atol=0)
     assert np.max(np.abs(a.force_load_hat_n - c.force_load_hat_n)) > 0
-    clean = simulate(PLANT, ENV_BI, GV1000, settings=st)
+    clean = simulate(GV1000, PLANT, ENV_BI, settings=st)
     assert np.max(np.abs(a.velocity_hat_m_s - clean.velocity_hat_m_s)) > 0
 
 
@@ -372,7 +373,7 @@ def test_noise_is_seeded_and_quantisation_applies():
 ])
 def test_references_follow_model(ref):
     st = SimulationSettings(duration_s=0.6, sample_time_s=1e-4)
-    r = simulate(PLANT, ENV_BI, IDEAL, reference=ref, settings=st)
+    r = simulate(IDEAL, PLANT, ENV_BI, reference=ref, settings=st)
     rep = validate(r)
     assert rep.validated, rep.reasons
     assert rep.rms_deviation_estimate_n < 0.01 * ref.scale()
@@ -382,8 +383,8 @@ def test_references_follow_model(ref):
 def test_validation_flags_deviation_beyond_tolerance():
     # the implemented force gain is twice the designed one: stable, but the
     # response is no longer the designed eq. (28)
-    ctrl = replace(IDEAL, force_gain_per_kg=2 * CF)
-    r = simulate(PLANT, ENV_BI, ctrl,
+    ctrl = replace(IDEAL, c_f_per_kg=2 * CF)
+    r = simulate(ctrl, PLANT, ENV_BI,
                  settings=SimulationSettings(duration_s=0.5))
     rep = validate(r, ClosedLoopModel(M, AG, CF, D, K))
     assert not r.diverged
@@ -399,9 +400,9 @@ def test_monte_carlo_seeded_and_worker_independent():
     spec = MonteCarloSpec(n_runs=12, seed=5, mass_tolerance=0.2,
                           stiffness_range_n_per_m=(3000.0, 20000.0))
     st = SimulationSettings(duration_s=0.3)
-    a = monte_carlo(PLANT, Environment(K, D), GV1000, spec, settings=st,
+    a = monte_carlo(GV1000, spec, PLANT, Environment(K, D), settings=st,
                     workers=1)
-    b = monte_carlo(PLANT, Environment(K, D), GV1000, spec, settings=st,
+    b = monte_carlo(GV1000, spec, PLANT, Environment(K, D), settings=st,
                     workers=2)
     assert_allclose(a.mass_kg, b.mass_kg, rtol=0, atol=0)
     assert_allclose(a.overshoot_percent, b.overshoot_percent, rtol=0, atol=0)
@@ -420,9 +421,8 @@ def test_monte_carlo_reports_unstable_cases():
     spec = MonteCarloSpec(n_runs=8, seed=1, mass_tolerance=0.0,
                           stiffness_range_n_per_m=(1e4, 3e5))
     st = SimulationSettings(duration_s=0.5)
-    res = monte_carlo(HEAVY, HARD, heavy_ctrl(2.0), spec, settings=st,
-                      model=ClosedLoopModel.from_loop(HEAVY, HARD,
-                                                      heavy_ctrl(4.0)))
+    res = monte_carlo(heavy_ctrl(2.0), spec, HEAVY, HARD, settings=st,
+                      model=ClosedLoopModel.from_loop(heavy_ctrl(4.0), HEAVY, HARD))
     assert res.n_diverged >= 1
     assert res.worst_overshoot_percent == math.inf
     assert res.worst_case.diverged
@@ -439,7 +439,7 @@ def test_monte_carlo_reports_unstable_cases():
     (dict(settings=SimulationSettings(duration_s=1e-4, sample_time_s=1e-4)),
      r"settings\.sample_time_s: .*< settings\.duration_s"),
     (dict(settings=SimulationSettings(sample_time_s=2e-3)),
-     r"controller\.dob_cutoff_rad_s: 342\.9 .*g Ts <= 0\.5"),
+     r"loop\.g_dob_rad_s: 342\.9 .*g Ts <= 0\.5"),
     (dict(settings=SimulationSettings(substeps=0)),
      r"settings\.substeps: 0 .*integer in \[1, 100000\]"),
     (dict(plant=Plant(-1.0, 0.5)), r"plant\.mass_kg: -1\.0 .*> 0"),
@@ -448,10 +448,10 @@ def test_monte_carlo_reports_unstable_cases():
      r"environment\.contact: 'glued'"),
     (dict(environment=Environment(1e9, D)),
      r"environment\.stiffness_n_per_m: 1000000000\.0 .*sqrt\(K/M\) \* Ts/N <= 0\.2"),
-    (dict(controller=replace(GV1000, velocity_cutoff_rad_s=1e5)),
-     r"controller\.velocity_cutoff_rad_s: 100000\.0 .*= 5000 rad/s"),
-    (dict(controller=replace(GV1000, force_gain_per_kg=0.0)),
-     r"controller\.force_gain_per_kg: 0\.0 .*> 0"),
+    (dict(loop=replace(GV1000, g_v_rad_s=1e5)),
+     r"loop\.g_v_rad_s: 100000\.0 .*= 5000 rad/s"),
+    (dict(loop=replace(GV1000, c_f_per_kg=0.0)),
+     r"loop\.c_f_per_kg: 0\.0 .*> 0"),
     (dict(reference=Reference(amplitude_n=0.0)),
      r"reference\.amplitude_n: 0\.0 .*nonzero"),
     (dict(reference=Reference("sine")), r"reference\.kind: 'sine'"),
@@ -462,7 +462,7 @@ def test_monte_carlo_reports_unstable_cases():
 ])
 def test_bad_inputs_raise(kwargs, match):
     args = dict(plant=PLANT, environment=Environment(K, D),
-                controller=GV1000)
+                loop=GV1000)
     args.update(kwargs)
     with pytest.raises(InvalidInputError, match=match):
         simulate(**args)
@@ -470,16 +470,13 @@ def test_bad_inputs_raise(kwargs, match):
 
 def test_bad_monte_carlo_spec_raises():
     with pytest.raises(InvalidInputError, match=r"monte_carlo\.n_runs: 0"):
-        monte_carlo(PLANT, Environment(K, D), GV1000,
-                    MonteCarloSpec(n_runs=0))
+        monte_carlo(GV1000, MonteCarloSpec(n_runs=0), PLANT, Environment(K, D))
     with pytest.raises(InvalidInputError,
                        match=r"monte_carlo\.stiffness_range_n_per_m"):
-        monte_carlo(PLANT, Environment(K, D), GV1000,
-                    MonteCarloSpec(stiffness_range_n_per_m=(0.0, 1e4)))
+        monte_carlo(GV1000, MonteCarloSpec(stiffness_range_n_per_m=(0.0, 1e4)), PLANT, Environment(K, D))
     with pytest.raises(InvalidInputError, match=r"monte_carlo run \d+: "):
-        monte_carlo(PLANT, Environment(K, D), GV1000,
-                    MonteCarloSpec(n_runs=4,
-                                   stiffness_range_n_per_m=(1e4, 1e10)))
+        monte_carlo(GV1000, MonteCarloSpec(n_runs=4,
+                                   stiffness_range_n_per_m=(1e4, 1e10)), PLANT, Environment(K, D))
 
 
 # --------------------------------------------------------------------------
@@ -493,7 +490,7 @@ def test_load_profile_csv_good(tmp_path):
     assert ref.kind == "profile"
     assert ref.profile_time_s == (0.0, 0.1, 0.2)
     assert ref.profile_force_n == (0.0, 1.5, 1.5)
-    r = simulate(PLANT, ENV_BI, IDEAL, reference=ref,
+    r = simulate(IDEAL, PLANT, ENV_BI, reference=ref,
                  settings=SimulationSettings(duration_s=0.05))
     assert_allclose(r.force_ref_n[250], 1.5 * 0.025 / 0.1, rtol=1e-12)
 
@@ -521,7 +518,7 @@ def test_load_profile_csv_missing_file(tmp_path):
 
 def test_summaries_are_plain_scalars():
     import json
-    r = simulate(PLANT, Environment(K, D), GV1000, settings=SimulationSettings(
+    r = simulate(GV1000, PLANT, Environment(K, D), settings=SimulationSettings(
         duration_s=0.3, initial_gap_m=1e-3))
     s = r.summary()
     assert s["alpha"] == pytest.approx(1.0) and s["beta"] == pytest.approx(1.0)
@@ -529,11 +526,10 @@ def test_summaries_are_plain_scalars():
     v = validate(r).summary()
     json.dumps({k: val for k, val in v.items() if k != "model_poles"})
     assert set(v["estimate"]) >= {"RiseTime", "Overshoot", "SettlingTime"}
-    bad = simulate(HEAVY, HARD, heavy_ctrl(2.0),
+    bad = simulate(heavy_ctrl(2.0), HEAVY, HARD,
                    settings=SimulationSettings(duration_s=1.0)).summary()
     assert bad["diverged"] and bad["divergence"]["signal"]
-    mc = monte_carlo(PLANT, Environment(K, D), GV1000,
-                     MonteCarloSpec(n_runs=3), settings=SimulationSettings(
+    mc = monte_carlo(GV1000, MonteCarloSpec(n_runs=3), PLANT, Environment(K, D), settings=SimulationSettings(
                          duration_s=0.2)).summary()
     json.dumps(mc)
     assert mc["n_runs"] == 3
@@ -547,11 +543,11 @@ def test_damping_environment_model_drops_cancelled_origin_pole():
     d = design(make_inputs("damping"))
     plant = Plant(0.025, 0.5)
     env = Environment(stiffness_n_per_m=0.0, damping_n_s_per_m=2.0, contact="bilateral")
-    ctrl = Controller.from_design(plant, alpha=1.0, g_rad_s=d.g_dob, force_gain_per_kg=d.c_f,
+    ctrl = controller_loop(plant, alpha=1.0, g_rad_s=d.loop.g_dob_rad_s, force_gain_per_kg=d.loop.c_f_per_kg,
                                   velocity_cutoff_rad_s=math.inf)
-    model = ClosedLoopModel(0.025, d.alpha_g, d.c_f, 2.0, 0.0)
+    model = ClosedLoopModel(0.025, d.loop.alpha_g_rad_s, d.loop.c_f_per_kg, 2.0, 0.0)
     assert_allclose(np.sort_complex(model.poles()), np.sort_complex(np.array(d.poles)), rtol=1e-12)
-    res = simulate(plant, env, ctrl, Reference(), SimulationSettings(duration_s=0.1, sample_time_s=1e-5))
+    res = simulate(ctrl, plant, env, Reference(), SimulationSettings(duration_s=0.1, sample_time_s=1e-5))
     rep = validate(res, model)
     assert rep.validated, rep.reasons
 
@@ -566,14 +562,14 @@ def test_position_reference_excitation_then_approach():
     t = np.arange(n) * st.sample_time_s
     xr = -2e-3 + 5e-4 * np.sin(2 * np.pi * 10 * t) * (t < 0.2) \
         + np.clip(t - 0.2, 0.0, None) * 0.02
-    r = simulate(PLANT, Environment(K, D), GV1000, settings=st,
+    r = simulate(GV1000, PLANT, Environment(K, D), settings=st,
                  position_reference=xr)
     kc = r.contact_index
     assert kc * st.sample_time_s > 0.2            # not before the approach
     assert np.ptp(r.position_m[:2000]) > 2e-4     # the excitation moved it
     # default (no reference) is unchanged: approach to x_env + 1 mm
-    d = simulate(PLANT, Environment(K, D), GV1000, settings=st)
-    e = simulate(PLANT, Environment(K, D), GV1000, settings=st,
+    d = simulate(GV1000, PLANT, Environment(K, D), settings=st)
+    e = simulate(GV1000, PLANT, Environment(K, D), settings=st,
                  position_reference=np.full(n, 1e-3))
     assert np.array_equal(d.force_load_hat_n, e.force_load_hat_n)
 
@@ -585,12 +581,12 @@ def test_gravity_external_force_compensated_by_disturbance_estimate():
     g = 9.80665
     plant = Plant(0.81, 0.5, external_force_n=0.81 * g)
     env = Environment(2000.0, 20.0)
-    base = Controller.from_design(plant, alpha=1.0, g_rad_s=500.0,
+    base = controller_loop(plant, alpha=1.0, g_rad_s=500.0,
                                   force_gain_per_kg=5.0)
     st = SimulationSettings(duration_s=1.0)
-    ok = simulate(plant, env, replace(base, disturbance_hat_n=-0.81 * g),
+    ok = simulate(replace(base, disturbance_hat_n=-0.81 * g), plant, env,
                   settings=st)
-    off = simulate(plant, env, base, settings=st)
+    off = simulate(base, plant, env, settings=st)
     assert_allclose(ok.force_load_n[-1], 1.0, atol=1e-3)
     assert_allclose(off.force_load_n[-1], 1.0 + 0.81 * g, atol=1e-3)
 
@@ -598,8 +594,8 @@ def test_gravity_external_force_compensated_by_disturbance_estimate():
 @pytest.mark.parametrize("kwargs, match", [
     (dict(plant=Plant(M, KF, external_force_n=math.inf)),
      r"plant\.external_force_n: inf"),
-    (dict(controller=replace(GV1000, disturbance_hat_n=math.nan)),
-     r"controller\.disturbance_hat_n: nan"),
+    (dict(loop=replace(GV1000, disturbance_hat_n=math.nan)),
+     r"loop\.disturbance_hat_n: nan"),
     (dict(position_reference=np.zeros(3)),
      r"position_reference: .*one value per sample"),
     (dict(position_reference=np.full(10000, math.nan)),
@@ -607,7 +603,7 @@ def test_gravity_external_force_compensated_by_disturbance_estimate():
 ])
 def test_bad_v3_inputs_raise(kwargs, match):
     args = dict(plant=PLANT, environment=Environment(K, D),
-                controller=GV1000)
+                loop=GV1000)
     args.update(kwargs)
     with pytest.raises(InvalidInputError, match=match):
         simulate(**args)

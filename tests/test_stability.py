@@ -1,3 +1,4 @@
+from dataclasses import replace
 import math
 
 import numpy as np
@@ -5,24 +6,20 @@ import pytest
 from hypothesis import HealthCheck, given, settings, strategies as st
 from numpy.testing import assert_allclose
 
-from rfob_cli.loop.blockdiagram import LoopParameters, force_loop
+from rfob_cli.analysis.stability import LoopInputs
+from rfob_cli.loop.blockdiagram import force_loop
 from rfob_cli.synthesis.rules import design, make_inputs
 from rfob_cli.analysis.stability import (
     LOCUS_PARAMETERS, analyze_stability, characteristic_polynomial, critical_gain,
-    loop_inputs_from_design, loop_polynomials, make_loop_inputs, parameter_locus, root_locus,
+    loop_polynomials, make_loop_inputs, parameter_locus, root_locus,
 )
 from rfob_cli.loop.validation import ParameterError
-from helpers import match_poles
+from helpers import eq8_of, match_poles
 
 
 def _ss(inp, c_f):
     """The block-diagram model (independent of the polynomials)."""
-    return force_loop(LoopParameters(
-        mass=inp.mass, thrust=inp.thrust, nominal_mass=inp.nominal_mass, nominal_thrust=inp.thrust,
-        identified_mass=inp.identified_mass, identified_thrust=inp.thrust, g_dob=inp.g_dob,
-        g_rfob=inp.g_rfob, c_f=c_f, d_env=inp.d_env, k_env=inp.k_env,
-        gv=None if inp.ideal_velocity else inp.gv,
-    ))
+    return force_loop(replace(inp, c_f=c_f).to_loop(), ideal_velocity=inp.ideal_velocity)
 
 
 def _max_re(inp, c_f):
@@ -94,7 +91,7 @@ def test_ideal_velocity_polynomial_is_eq8():
 
     inp = make_loop_inputs(alpha=1.5, beta=0.7, g_dob=120, g_rfob=800, ideal_velocity=True)
     p = characteristic_polynomial(inp, 3.0)
-    q = eq8_polynomial(mass=inp.mass, thrust=inp.thrust, nominal_mass=inp.nominal_mass, nominal_thrust=inp.thrust,
+    q = eq8_of(mass=inp.mass, thrust=inp.thrust, nominal_mass=inp.nominal_mass, nominal_thrust=inp.thrust,
                        identified_mass=inp.identified_mass, identified_thrust=inp.thrust, g_dob=inp.g_dob,
                        g_rfob=inp.g_rfob, c_f=3.0, d_env=inp.d_env, k_env=inp.k_env)
     assert_allclose(p, q, rtol=1e-12)
@@ -147,15 +144,15 @@ def test_stiff_critical_gain_is_one_over_mass():
 
 def test_gain_margin_and_design_poles():
     d = design(make_inputs())
-    rep = analyze_stability(loop_inputs_from_design(d))
-    assert_allclose(rep.gain_margin, rep.critical_c_f / d.c_f, rtol=1e-14)
+    rep = analyze_stability(LoopInputs.of(d.loop))
+    assert_allclose(rep.gain_margin, rep.critical_c_f / d.loop.c_f_per_kg, rtol=1e-14)
     assert_allclose(rep.gain_margin_db, 20 * math.log10(rep.gain_margin), rtol=1e-14)
     assert rep.stable and rep.gain_margin > 1.0
     # with g_v the loop's poles are the design's poles_with_velocity_filter
     match_poles(rep.poles, d.poles_with_velocity_filter, rtol=1e-8, atol=1e-8)
     # ideal velocity: the design's eq. (28) poles plus the cancelled modes at -g
-    ideal = analyze_stability(loop_inputs_from_design(d, ideal_velocity=True))
-    match_poles(ideal.poles, list(d.poles) + [-d.g_dob], rtol=1e-6, atol=1e-6)
+    ideal = analyze_stability(LoopInputs.of(d.loop, ideal_velocity=True))
+    match_poles(ideal.poles, list(d.poles) + [-d.loop.g_dob_rad_s], rtol=1e-6, atol=1e-6)
 
 
 def test_gain_margin_infinite_when_always_stable():

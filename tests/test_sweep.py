@@ -24,12 +24,13 @@ def _assert_point_equals_design(r, i, env, variable, value, fixed):
     except ParameterError:
         assert r.status[i] == sw.INADMISSIBLE_PARAMETER, (value, r.status[i])
         return
-    if d.alpha_g is None:
+    if d.loop is None:
         assert r.status[i] == sw.NO_DESIGN, value
         assert np.isnan(r.alpha_g[i])
         return
     for name in FIELDS:
-        expected = getattr(d, name)
+        expected = getattr(d.loop, {'alpha_g': 'alpha_g_rad_s', 'g_dob': 'g_dob_rad_s', 'c_f': 'c_f_per_kg'}[name]) \
+            if name in ('alpha_g', 'g_dob', 'c_f') else getattr(d, name)
         got = r.__getattribute__(name)[i]
         if expected is None:
             assert np.isnan(got), (name, value)
@@ -198,7 +199,7 @@ def test_write_csv(tmp_path):
     path = tmp_path / "sweep.csv"
     write_csv(r, path)
     rows = list(csv.DictReader(path.open()))
-    assert len(rows) == 5 and rows[0]["d_env"] == ""
+    assert len(rows) == 5 and rows[0]["d_env"] == "nan"
     assert_allclose([float(x["alpha_g"]) for x in rows], r.alpha_g, rtol=1e-15)
     assert [int(x["feasible"]) for x in rows] == [1] * 5
     assert [p.name for p in tmp_path.iterdir()] == ["sweep.csv"]  # no temporary left

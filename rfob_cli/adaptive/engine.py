@@ -169,7 +169,8 @@ from rfob_cli.simulation import kernel as simkernel
 from rfob_cli.identification.identify import (IdentificationOptions,
                                      recursive_least_squares,
                                      savgol_derivative_weights)
-from rfob_cli.simulation.run import (Controller, Environment, Plant, Reference,
+from rfob_cli.loop.model import Env, Loop
+from rfob_cli.simulation.run import (Environment, Plant, Reference, true_alpha,
                                  Sensor, SimulationSettings,
                                  kernel_parameters)
 from rfob_cli.loop.validation import ParameterError
@@ -382,21 +383,26 @@ class AdaptiveScenario:
     def controller(self, mass_hat_kg: float, viscous_hat: float = 0.0,
                    coulomb_hat: float = 0.0, disturbance_hat: float = 0.0,
                    g_rad_s: Optional[float] = None,
-                   force_gain_per_kg: Optional[float] = None) -> Controller:
-        """Controller with identified plant ``mass_hat_kg`` etc.:
-        ``M_mn = alpha M_hat``, ``K_Fn = K_F_hat = K_F`` (``beta =
-        alpha``)."""
+                   force_gain_per_kg: Optional[float] = None,
+                   d_env: Optional[float] = None,
+                   k_env: Optional[float] = None) -> Loop:
+        """The loop with identified plant ``mass_hat_kg`` etc.:
+        ``M_m = M_hat``, ``M_mn = alpha M_hat``, ``K_Fn = K_F_hat = K_F``
+        (``beta = alpha``); the environment is the scenario's unless
+        given."""
         kf = self.plant.thrust_coefficient_n_per_a
         g = self.g_rad_s if g_rad_s is None else g_rad_s
-        return Controller(
-            nominal_mass_kg=self.alpha * mass_hat_kg,
-            nominal_thrust_n_per_a=kf,
-            identified_mass_kg=mass_hat_kg, identified_thrust_n_per_a=kf,
-            dob_cutoff_rad_s=g, rfob_cutoff_rad_s=g,
-            force_gain_per_kg=(self.force_gain_per_kg
-                               if force_gain_per_kg is None
-                               else force_gain_per_kg),
-            velocity_cutoff_rad_s=self.velocity_cutoff_rad_s,
+        env = self.environment
+        return Loop(
+            env=Env(self.design_env), mass_kg=mass_hat_kg, thrust_n_per_a=kf,
+            g_v_rad_s=self.velocity_cutoff_rad_s,
+            d_env_n_s_per_m=(env.damping_n_s_per_m if d_env is None else d_env),
+            k_env_n_per_m=(env.stiffness_n_per_m if k_env is None else k_env),
+            alpha=self.alpha, beta=self.alpha, g_dob_rad_s=g, g_rfob_rad_s=g,
+            c_f_per_kg=(self.force_gain_per_kg
+                        if force_gain_per_kg is None
+                        else force_gain_per_kg),
+            sample_time_s=self.sample_time_s,
             viscous_friction_hat_n_s_per_m=viscous_hat,
             coulomb_friction_hat_n=coulomb_hat,
             coulomb_smoothing_hat_m_per_s=(
@@ -406,7 +412,7 @@ class AdaptiveScenario:
             position_kv_per_s=self.position_kv_per_s,
             disturbance_hat_n=disturbance_hat)
 
-    def initial_controller(self) -> Controller:
+    def initial_controller(self) -> Loop:
         """Controller before any identification."""
         return self.controller(self.initial_mass_kg,
                                disturbance_hat=self.initial_disturbance_hat_n)
@@ -488,8 +494,8 @@ class UpdateEvent:
         a release); ``time_s - row_time_s`` is the online latency.
     estimates : dict
         The estimates used (eq. (42) or (45) names), SI units.
-    controller : Controller
-        The controller from ``sample`` on.
+    controller : Loop
+        The controller's loop from ``sample`` on.
     design : Design or None
         The Sec. IV design (environment updates).
     note : str
@@ -501,7 +507,7 @@ class UpdateEvent:
     time_s: float
     row_time_s: float
     estimates: dict
-    controller: Controller
+    controller: Loop
     design: object = None
     note: str = ""
 
@@ -557,7 +563,7 @@ class AdaptiveResult:
     episodes : tuple of Episode
     contact_samples : tuple of int
         Samples of each switch to force control.
-    final_controller : Controller
+    final_controller : Loop
     final_design : Design or None
         Last Sec. IV design applied.
     diverged : bool
@@ -586,7 +592,7 @@ class AdaptiveResult:
     updates: tuple = ()
     episodes: tuple = ()
     contact_samples: tuple = ()
-    final_controller: Optional[Controller] = None
+    final_controller: Optional[Loop] = None
     final_design: object = None
     diverged: bool = False
     divergence_message: str = ""
@@ -654,9 +660,9 @@ class AdaptiveResult:
                         for u in self.updates],
             "final": {
                 "alpha": sc.alpha,
-                "g_rad_s": fc.dob_cutoff_rad_s,
-                "alpha_g_rad_s": sc.alpha * fc.dob_cutoff_rad_s,
-                "force_gain_per_kg": fc.force_gain_per_kg,
+                "g_rad_s": fc.g_dob_rad_s,
+                "alpha_g_rad_s": sc.alpha * fc.g_dob_rad_s,
+                "force_gain_per_kg": fc.c_f_per_kg,
                 "nominal_mass_kg": fc.nominal_mass_kg,
                 "identified_mass_kg": fc.identified_mass_kg,
             },
@@ -751,8 +757,8 @@ def _validate(sc: AdaptiveScenario) -> None:
             _num("excitation.phases_rad", p)
     # plant, environment, controller, reference, sensor, settings: the
     # simulator's own checks (ParameterError naming the field)
-    _sim._validate(sc.plant, sc.environment, sc.initial_controller(),
-                   sc.reference, sc.sensor, sc.settings())
+    _sim.validate_inputs(sc.initial_controller(), sc.plant, sc.environment,
+                         sc.reference, sc.sensor, sc.settings())
     if sc.n_samples < 100:
         raise ParameterError("duration_s", f"{sc.duration_s!r} is invalid: "
                              f"allowed >= 100 Ts = {100 * sc.sample_time_s:g}"
@@ -1160,8 +1166,9 @@ class _Engine:
             self.plant_hat = (m, kv, kc, fd)
             self.plant_hist.append((k, self.plant_hat))
             c = self.ctrl
-            self.ctrl = sc.controller(m, kv, kc, fd, g_rad_s=c.dob_cutoff_rad_s,
-                                      force_gain_per_kg=c.force_gain_per_kg)
+            self.ctrl = sc.controller(m, kv, kc, fd, g_rad_s=c.g_dob_rad_s,
+                                      force_gain_per_kg=c.c_f_per_kg,
+                                      d_env=c.d_env_n_s_per_m, k_env=c.k_env_n_per_m)
             ests = {"mass_kg": m, "viscous_friction_n_s_per_m": kv,
                     "coulomb_friction_n": kc, "disturbance_n": fd}
             note = (f"plant identified: M = {m:.4g} kg, k_vsc = {kv:.4g} "
@@ -1193,12 +1200,14 @@ class _Engine:
             return
         p = self.plant_hat
         self.ctrl = sc.controller(p[0], p[1], p[2], p[3],
-                                  g_rad_s=d.alpha_g / sc.alpha,
-                                  force_gain_per_kg=d.c_f)
+                                  g_rad_s=d.loop.alpha_g_rad_s / sc.alpha,
+                                  force_gain_per_kg=d.loop.c_f_per_kg,
+                                  d_env=d.loop.d_env_n_s_per_m,
+                                  k_env=d.loop.k_env_n_per_m)
         self.design = d
         note = (f"re-design ({sc.design_env}): D = {dd:.4g} N s/m, K = "
-                f"{kk:.4g} N/m -> alpha g = {d.alpha_g:.4g} rad/s, g = "
-                f"{d.alpha_g / sc.alpha:.4g} rad/s, C_f = {d.c_f:.4g} 1/kg")
+                f"{kk:.4g} N/m -> alpha g = {d.loop.alpha_g_rad_s:.4g} rad/s, g = "
+                f"{d.loop.alpha_g_rad_s / sc.alpha:.4g} rad/s, C_f = {d.loop.c_f_per_kg:.4g} 1/kg")
         self._event("environment", k, krow, ests, d, note)
 
     def _event(self, kind, k, krow, ests, d, note):
@@ -1329,8 +1338,8 @@ class _Engine:
         hist = self.ctrl_hist + [(n, None)]
         for (a, c), (b, _) in zip(hist[:-1], hist[1:]):
             a, b = min(a, n), min(b, n)
-            ag[a:b] = c.alpha(sc.plant) * c.dob_cutoff_rad_s
-            cf[a:b] = c.force_gain_per_kg
+            ag[a:b] = true_alpha(c, sc.plant) * c.g_dob_rad_s
+            cf[a:b] = c.c_f_per_kg
         eps = tuple(Episode("force" if md else "position", s, e, s * ts,
                             e * ts) for md, s, e in self._episodes(mode))
         res = AdaptiveResult(

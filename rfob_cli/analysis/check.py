@@ -23,91 +23,86 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
 from rfob_cli.loop import constraints as cons
-from rfob_cli.loop.blockdiagram import LoopParameters, force_loop
+from rfob_cli.loop.blockdiagram import force_loop
 from rfob_cli.loop.constraints import Constraint
-from rfob_cli.synthesis.rules import Design, Env, plant_and_environment
+from rfob_cli.loop.model import TABLE_I, Env, Loop
+from rfob_cli.loop.validation import plant_and_environment
 from rfob_cli.loop.polynomials import eq8_polynomial, eq28_polynomial, routh_hurwitz, sorted_roots
 from rfob_cli.loop.validation import ParameterError, limited
 
 
 @dataclass(frozen=True)
-class CheckInputs:
-    """Validated inputs of :func:`check_bounds` (SI units)."""
-
-    env: Env
-    mass: float
-    thrust: float
-    gv: float
-    d_env: float | None
-    k_env: float | None
-    alpha: float
-    g_dob: float
-    g_rfob: float
-    c_f: float
-    beta: float
-
-    @property
-    def alpha_g(self) -> float:
-        """``alpha g_DOB`` [rad/s]."""
-        return self.alpha * self.g_dob
-
-
-@dataclass(frozen=True)
 class BoundsCheck:
-    """Result of :func:`check_bounds`; same fields as :class:`Design`.
+    """Result of :func:`check_bounds`: the paper's checks on a given loop.
 
-    ``xi``, ``wn``, ``k``, ``p`` and ``eta`` are those of the loop's poles
-    when the loop is eq. (28) (``alpha == beta`` and ``g_DOB == g_RFOB``),
-    None otherwise.  ``feasible`` is True when every check passes.
+    Attributes
+    ----------
+    loop : Loop
+        The loop checked.
+    feasible : bool
+        True when every check passes (the ``ok`` of the JSON document).
+    xi, wn, k, p, eta : float or None
+        Those of the loop's poles written as ``(s + p)(s^2 + 2 xi w_n s +
+        w_n^2)`` when the loop is eq. (28) (``alpha == beta`` and ``g_DOB
+        == g_RFOB``), None otherwise.
+    poles : tuple of complex
+        Eigenvalues of the loop as given (ideal velocity), assembled block
+        by block [rad/s].
+    stable : bool
+        Routh-Hurwitz on eq. (8) (eq. (28) when it applies), and no pole
+        within rounding of the imaginary axis.
+    poles_with_velocity_filter, stable_with_velocity_filter
+        The same loop with the pseudo-derivative ``g_v`` in it.
+    constraints : tuple of Constraint
+        (5), the environment's band, ``alpha <= beta`` and stability.
+    reason : str or None
+        The failed checks, when not ``feasible``.
+    warnings : tuple of str
+        Findings worth reading.
     """
 
-    env: Env
-    inputs: CheckInputs
+    loop: Loop
     feasible: bool
-    alpha_g: float
-    alpha: float
-    beta: float
-    g_dob: float
-    g_rfob: float
-    nominal_mass: float
-    identified_mass: float
-    c_f: float
     xi: float | None
     wn: float | None
     k: float | None
     p: float | None
     eta: float | None
-    gamma: None
     poles: tuple[complex, ...]
     stable: bool
     poles_with_velocity_filter: tuple[complex, ...]
     stable_with_velocity_filter: bool
-    choices: tuple[()]
     constraints: tuple[Constraint, ...]
     reason: str | None
     warnings: tuple[str, ...]
 
+    @property
+    def ok(self) -> bool:
+        """Every check passes."""
+        return self.feasible
+
 
 def make_check_inputs(
-    env: Env | str = Env.STIFF_DAMPING,
+    env: Env | str = TABLE_I.env,
     *,
-    mass: float = 0.025,
-    thrust: float = 0.5,
-    gv: float = 1000.0,
-    d_env: float = 2.0,
-    k_env: float = 6500.0,
+    mass: float = TABLE_I.mass_kg,
+    thrust: float = TABLE_I.thrust_n_per_a,
+    gv: float = TABLE_I.g_v_rad_s,
+    d_env: float = TABLE_I.d_env_n_s_per_m,
+    k_env: float = TABLE_I.k_env_n_per_m,
     c_f: float | None = None,
     alpha_g: float | None = None,
     alpha: float | None = None,
     g_dob: float | None = None,
     g_rfob: float | None = None,
     beta: float | None = None,
-) -> CheckInputs:
-    """Validate and complete the inputs of :func:`check_bounds`.
+) -> Loop:
+    """Validate and complete a loop given by its gains (``rfob check-bounds``).
 
     ``alpha g`` comes from ``alpha_g``, or from ``alpha * g_dob``; given
     ``alpha_g`` alone, ``alpha`` defaults to 1.  ``g_rfob`` defaults to
@@ -117,6 +112,13 @@ def make_check_inputs(
     ------
     ParameterError
         Missing, contradictory or out-of-range values.
+
+    Examples
+    --------
+    >>> from rfob_cli.analysis.check import make_check_inputs
+    >>> loop = make_check_inputs(alpha_g=342.9, c_f=2.2901)
+    >>> loop.g_dob_rad_s, loop.beta, loop.d_env_n_s_per_m
+    (342.9, 1.0, 2.0)
     """
     env, mass, thrust, gv, d, k = plant_and_environment(env, mass, thrust, gv, d_env, k_env)
     if c_f is None:
@@ -145,18 +147,9 @@ def make_check_inputs(
     alpha = 1.0 if alpha is None else alpha
     g_rfob = g_dob if g_rfob is None else limited("g_rfob", g_rfob)
     beta = alpha if beta is None else limited("beta", beta)
-    return CheckInputs(env, mass, thrust, gv, d, k, alpha, g_dob, g_rfob, c_f, beta)
-
-
-def inputs_from_design(design: Design) -> CheckInputs:
-    """The check-bounds inputs that describe a feasible :class:`Design`."""
-    if not design.feasible or design.g_dob is None or design.c_f is None:
-        raise ParameterError("design", "is not feasible: there is nothing to check")
-    i = design.inputs
-    return CheckInputs(
-        design.env, i.mass, i.thrust, i.gv, i.d_env, i.k_env,
-        design.alpha, design.g_dob, design.g_rfob or design.g_dob, design.c_f, design.beta,
-    )
+    return Loop(env=env, mass_kg=mass, thrust_n_per_a=thrust, g_v_rad_s=gv,
+                d_env_n_s_per_m=0.0 if d is None else d, k_env_n_per_m=0.0 if k is None else k,
+                alpha=alpha, beta=beta, g_dob_rad_s=g_dob, g_rfob_rad_s=g_rfob, c_f_per_kg=c_f)
 
 
 def factor_cubic_poles(poles: np.ndarray) -> tuple[float, float, float]:
@@ -188,36 +181,45 @@ def factor_pair(pair: np.ndarray) -> tuple[float, float]:
     return (two_xi_wn / (2.0 * wn) if wn > 0 else math.nan), wn
 
 
-def check_bounds(inp: CheckInputs) -> BoundsCheck:
+def check(loop: Loop | None = None, /, **gains: Any) -> BoundsCheck:
+    """Check a loop against the paper's constraints (``rfob check-bounds``).
+
+    Parameters
+    ----------
+    loop : Loop, optional
+        The loop; or give the keywords of :func:`make_check_inputs`.
+
+    Examples
+    --------
+    The paper's Fig. 11(b) design fails (5) and is unstable:
+
+    >>> from rfob_cli import check
+    >>> r = check(mass=3.02, alpha=2, g_dob=500, c_f=1.25)
+    >>> r.feasible, r.reason
+    (False, 'failed: 5, 35, stability')
+    """
+    if loop is None:
+        loop = make_check_inputs(**gains)
+    elif gains:
+        raise TypeError("check: give the loop or its gains, not both")
+    return check_bounds(loop)
+
+
+def check_bounds(loop: Loop) -> BoundsCheck:
     """Evaluate (5), (16)/(23)/(35), ``alpha <= beta`` and stability.
 
     Parameters
     ----------
-    inp : CheckInputs
-        From :func:`make_check_inputs` or :func:`inputs_from_design`.
+    loop : Loop
+        From :func:`make_check_inputs` or a design's ``loop``.
 
     Returns
     -------
     BoundsCheck
         ``feasible`` is True when every check passes.
     """
-    d = inp.d_env or 0.0
-    k_env = inp.k_env or 0.0
-    nominal_mass = inp.alpha * inp.mass
-    identified_mass = nominal_mass / inp.beta
-    loop = LoopParameters(
-        mass=inp.mass,
-        thrust=inp.thrust,
-        nominal_mass=nominal_mass,
-        nominal_thrust=inp.thrust,
-        identified_mass=identified_mass,
-        identified_thrust=inp.thrust,
-        g_dob=inp.g_dob,
-        g_rfob=inp.g_rfob,
-        c_f=inp.c_f,
-        d_env=d,
-        k_env=k_env,
-    )
+    inp = _Short.of(loop)
+    d, k_env = inp.d_env, inp.k_env
     # The designed model eq. (28), for the environment's band.
     model_poles = sorted_roots(eq28_polynomial(inp.mass, inp.alpha_g, inp.c_f, d, k_env))
     if inp.env is Env.DAMPING:
@@ -241,9 +243,9 @@ def check_bounds(inp: CheckInputs) -> BoundsCheck:
         # coefficients are exact (the quartic's product loses digits).
         coeffs = eq28_polynomial(inp.mass, inp.alpha_g, inp.c_f, d, k_env)
     else:
-        coeffs = eq8_polynomial(**{f: getattr(loop, f) for f in _EQ8_FIELDS})
+        coeffs = eq8_polynomial(loop)
     routh = routh_hurwitz(coeffs)
-    poles = force_loop(loop).poles()
+    poles = force_loop(loop, ideal_velocity=True).poles()
     scale = float(np.max(np.abs(poles)))
     # A pole on the axis to within rounding is not stability, whatever sign
     # the last Routh entry came out with.
@@ -254,8 +256,7 @@ def check_bounds(inp: CheckInputs) -> BoundsCheck:
         cons.identification(inp.alpha, inp.beta),
         cons.stability(float(np.max(poles.real)), stable, "eq. (8), the loop as given"),
     )
-    loop_gv = LoopParameters(**{**loop.__dict__, "gv": inp.gv})
-    poles_gv = force_loop(loop_gv).poles()
+    poles_gv = force_loop(loop).poles()
     stable_gv = bool(np.all(poles_gv.real < 0.0))
     warnings = []
     if stable and not stable_gv:
@@ -264,35 +265,40 @@ def check_bounds(inp: CheckInputs) -> BoundsCheck:
         )
     failed = [c.id for c in findings if not c.ok]
     return BoundsCheck(
-        env=inp.env,
-        inputs=inp,
+        loop=loop,
         feasible=not failed,
-        alpha_g=inp.alpha_g,
-        alpha=inp.alpha,
-        beta=inp.beta,
-        g_dob=inp.g_dob,
-        g_rfob=inp.g_rfob,
-        nominal_mass=nominal_mass,
-        identified_mass=identified_mass,
-        c_f=inp.c_f,
         xi=xi if is_eq28 else None,
         wn=wn if is_eq28 else None,
         k=k if is_eq28 else None,
         p=p if is_eq28 else None,
         eta=eta if is_eq28 else None,
-        gamma=None,
         poles=tuple(complex(z) for z in poles),
         stable=stable,
         poles_with_velocity_filter=tuple(complex(z) for z in poles_gv),
         stable_with_velocity_filter=stable_gv,
-        choices=(),
         constraints=findings,
         reason=("failed: " + ", ".join(failed)) if failed else None,
         warnings=tuple(warnings),
     )
 
 
-_EQ8_FIELDS = (
-    "mass", "thrust", "nominal_mass", "nominal_thrust", "identified_mass",
-    "identified_thrust", "g_dob", "g_rfob", "c_f", "d_env", "k_env",
-)
+@dataclass(frozen=True)
+class _Short:
+    # the loop under the short names of the paper's formulas
+    env: Env
+    mass: float
+    gv: float
+    d_env: float
+    k_env: float
+    alpha: float
+    beta: float
+    g_dob: float
+    g_rfob: float
+    c_f: float
+    alpha_g: float
+
+    @classmethod
+    def of(cls, loop: Loop) -> "_Short":
+        return cls(loop.env, loop.mass_kg, loop.g_v_rad_s, loop.d_env_n_s_per_m, loop.k_env_n_per_m,
+                   loop.alpha, loop.beta, loop.g_dob_rad_s, loop.g_rfob_rad_s, loop.c_f_per_kg,
+                   loop.alpha_g_rad_s)

@@ -91,7 +91,8 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from rfob_cli.synthesis.rules import Env, plant_and_environment
+from rfob_cli.loop.model import TABLE_I, Env, Loop
+from rfob_cli.loop.validation import plant_and_environment
 from rfob_cli.loop.polynomials import routh_hurwitz
 from rfob_cli.loop.validation import ParameterError, limited
 
@@ -112,9 +113,11 @@ polynomial counts as real."""
 
 @dataclass(frozen=True)
 class LoopInputs:
-    """Validated inputs of the stability analysis (SI units).
+    """The analysed loop under the short names of the analysis (SI units).
 
-    Plant convention (NOTES.md): ``K_Fn = K_F_hat = K_F``, so the nominal mass
+    A :class:`~rfob_cli.loop.model.Loop` (:meth:`of`) or a loop without a
+    design point (``c_f`` None: critical gain and loci only, from
+    :func:`make_loop_inputs`).  Plant convention (docs/paper-notes.md): ``K_Fn = K_F_hat = K_F``, so the nominal mass
     is ``M_mn = alpha M_m`` and the identified mass ``M_hat = M_mn / beta``.
 
     Attributes
@@ -150,6 +153,22 @@ class LoopInputs:
     c_f: float | None = None
     ideal_velocity: bool = False
 
+    @classmethod
+    def of(cls, loop: Loop, *, ideal_velocity: bool = False) -> "LoopInputs":
+        """The analysis view of a :class:`Loop`."""
+        return cls(loop.env, loop.mass_kg, loop.thrust_n_per_a, loop.g_v_rad_s, loop.d_env_n_s_per_m,
+                   loop.k_env_n_per_m, loop.alpha, loop.beta, loop.g_dob_rad_s, loop.g_rfob_rad_s,
+                   loop.c_f_per_kg, bool(ideal_velocity))
+
+    def to_loop(self) -> Loop | None:
+        """The :class:`Loop` analysed (None without ``c_f``)."""
+        if self.c_f is None:
+            return None
+        return Loop(env=self.env, mass_kg=self.mass, thrust_n_per_a=self.thrust, g_v_rad_s=self.gv,
+                    d_env_n_s_per_m=self.d_env, k_env_n_per_m=self.k_env, alpha=self.alpha,
+                    beta=self.beta, g_dob_rad_s=self.g_dob, g_rfob_rad_s=self.g_rfob,
+                    c_f_per_kg=self.c_f)
+
     @property
     def nominal_mass(self) -> float:
         """``M_mn = alpha M_m`` [kg]."""
@@ -162,14 +181,14 @@ class LoopInputs:
 
 
 def make_loop_inputs(
-    env: Env | str = Env.STIFF_DAMPING,
+    env: Env | str = TABLE_I.env,
     *,
-    mass: float = 0.025,
-    thrust: float = 0.5,
-    gv: float = 1000.0,
-    d_env: float = 2.0,
-    k_env: float = 6500.0,
-    alpha: float = 1.0,
+    mass: float = TABLE_I.mass_kg,
+    thrust: float = TABLE_I.thrust_n_per_a,
+    gv: float = TABLE_I.g_v_rad_s,
+    d_env: float = TABLE_I.d_env_n_s_per_m,
+    k_env: float = TABLE_I.k_env_n_per_m,
+    alpha: float = TABLE_I.alpha,
     beta: float | None = None,
     g_dob: float | None = None,
     g_rfob: float | None = None,
@@ -199,20 +218,6 @@ def make_loop_inputs(
     if c_f is not None:
         c_f = limited("c_f", c_f)
     return LoopInputs(env, mass, thrust, gv, d, k, alpha, beta, g_dob, g_rfob, c_f, bool(ideal_velocity))
-
-
-def loop_inputs_from_design(design, *, ideal_velocity: bool = False) -> LoopInputs:
-    """The loop of a feasible :class:`rfob_cli.synthesis.rules.Design` (its ``C_f`` included)."""
-    if not design.feasible or design.g_dob is None or design.c_f is None:
-        raise ParameterError("design", "is not feasible: there is no loop to analyse")
-    i = design.inputs
-    return make_loop_inputs(
-        design.env, mass=i.mass, thrust=i.thrust, gv=i.gv,
-        d_env=i.d_env if i.d_env is not None else 1.0,
-        k_env=i.k_env if i.k_env is not None else 1.0,
-        alpha=design.alpha, beta=design.beta, g_dob=design.g_dob,
-        g_rfob=design.g_rfob, c_f=design.c_f, ideal_velocity=ideal_velocity,
-    )
 
 
 # --------------------------------------------------------------------------
@@ -567,7 +572,11 @@ class StabilityReport:
     Attributes
     ----------
     inputs : LoopInputs
-        The loop analysed.
+        The loop analysed, under the analysis' names.
+    loop : Loop or None
+        The loop analysed (None when no ``C_f`` was given).
+    ideal_velocity : bool
+        The paper's eqs. (8)-(10) (no velocity filter) were analysed.
     model : str
         ``"ideal velocity, eq. (8)"`` or ``"velocity filter g_v"``.
     degree : int
@@ -605,6 +614,8 @@ class StabilityReport:
     """
 
     inputs: LoopInputs
+    loop: Loop | None
+    ideal_velocity: bool
     model: str
     degree: int
     relative_degree: int
@@ -627,16 +638,21 @@ def _rhp(z: np.ndarray) -> tuple[complex, ...]:
     return tuple(complex(x) for x in z if x.real > 1e-9 * max(abs(x), 1.0))
 
 
-def analyze_stability(inp: LoopInputs, c_f_values=None) -> StabilityReport:
+def analyze_stability(inp: "LoopInputs | Loop", c_f_values=None, *,
+                      ideal_velocity: bool = False) -> StabilityReport:
     """Critical gain, gain margin, zeros and the ``C_f`` root locus.
 
     Parameters
     ----------
-    inp : LoopInputs
-        The loop (``inp.c_f`` optional).
+    inp : Loop or LoopInputs
+        The loop (a :class:`LoopInputs` may leave ``c_f`` out).
+    ideal_velocity : bool, optional
+        With a :class:`Loop`: analyse the paper's ideal-velocity loop.
     c_f_values : array_like, optional
         ``C_f`` values of the locus; default :func:`gain_range`.
     """
+    if isinstance(inp, Loop):
+        inp = LoopInputs.of(inp, ideal_velocity=ideal_velocity)
     den, num = loop_polynomials(inp)
     nz = np.trim_zeros(num, "f")
     zeros = _roots(nz)
@@ -663,6 +679,8 @@ def analyze_stability(inp: LoopInputs, c_f_values=None) -> StabilityReport:
     locus = root_locus(inp, c_f_values)
     return StabilityReport(
         inputs=inp,
+        loop=inp.to_loop(),
+        ideal_velocity=inp.ideal_velocity,
         model="ideal velocity, eq. (8)" if inp.ideal_velocity else "velocity filter g_v",
         degree=den.size - 1,
         relative_degree=(den.size - 1) - (nz.size - 1),

@@ -118,9 +118,11 @@ def _run(body: Callable[[], int]) -> None:
 
 def _emit(kind: str, result: Any, as_json: bool, title: str) -> None:
     if as_json:
-        from rfob_cli.io.document import dumps, result_document
+        from rfob_cli.io.document import document, dumps
 
-        sys.stdout.write(dumps(result_document(kind, result)) + "\n")
+        doc = document(kind, ok=result.ok, reasons=[result.reason] if result.reason else [],
+                       loop=result.loop, result=result)
+        sys.stdout.write(dumps(doc) + "\n")
         return
     from rich.console import Console
 
@@ -166,11 +168,11 @@ def design(
                  alpha=alpha, xi=xi, eta=eta, gamma=gamma)
 
     def body() -> int:
-        from rfob_cli.synthesis.rules import design as run_design, make_inputs
+        import rfob_cli as api
 
         params = _merge(given, config, _DESIGN_KEYS, _DESIGN_KEYS)
-        result = run_design(make_inputs(params.pop("env"), **params))
-        _emit("design", result, as_json, f"Design ({result.env.value} environment)")
+        result = api.design(**params)
+        _emit("design", result, as_json, f"Design ({result.inputs.env.value} environment)")
         if not result.feasible and not as_json:
             typer.echo(f"rfob: no feasible design: {result.reason}", err=True)
         return EXIT_OK if result.feasible else EXIT_FINDING
@@ -217,12 +219,12 @@ def check_bounds(
                  alpha_g=alpha_g, g_dob=g_dob, g_rfob=g_rfob, c_f=c_f, beta=beta)
 
     def body() -> int:
-        from rfob_cli.analysis.check import check_bounds as run_check, make_check_inputs
+        import rfob_cli as api
 
         # No built-in alpha here: it may be implied by --alpha-g and --g-dob.
         params = _merge(given, config, _CHECK_KEYS, _CHECK_KEYS - {"alpha"})
-        result = run_check(make_check_inputs(params.pop("env"), **params))
-        _emit("check-bounds", result, as_json, f"Design as given ({result.env.value} environment)")
+        result = api.check(**params)
+        _emit("check-bounds", result, as_json, f"Design as given ({result.loop.env.value} environment)")
         return EXIT_OK if result.feasible else EXIT_FINDING
 
     _run(body)
@@ -245,14 +247,14 @@ _SIM_OPTIONS = {
     "environment.stiffness_n_per_m": "--true-k-env",
     "environment.damping_n_s_per_m": "--true-d-env",
     "environment.contact": "--contact",
-    "controller.dob_cutoff_rad_s": "g_DOB (--alpha/design)",
-    "controller.rfob_cutoff_rad_s": "--g-rfob",
-    "controller.velocity_cutoff_rad_s": "--gv",
-    "controller.current_limit_a": "--current-limit",
-    "controller.viscous_friction_hat_n_s_per_m": "--viscous-hat",
-    "controller.coulomb_friction_hat_n": "--coulomb-hat",
-    "controller.position_kp_per_s2": "--kp",
-    "controller.position_kv_per_s": "--kv",
+    "loop.g_dob_rad_s": "g_DOB (--alpha/design)",
+    "loop.g_rfob_rad_s": "--g-rfob",
+    "loop.g_v_rad_s": "--gv",
+    "loop.current_limit_a": "--current-limit",
+    "loop.viscous_friction_hat_n_s_per_m": "--viscous-hat",
+    "loop.coulomb_friction_hat_n": "--coulomb-hat",
+    "loop.position_kp_per_s2": "--kp",
+    "loop.position_kv_per_s": "--kv",
     "reference.kind": "--reference",
     "reference.amplitude_n": "--amplitude",
     "reference.ramp_time_s": "--ramp-time",
@@ -298,7 +300,7 @@ def _parse_range(option: str, text: Optional[str], *, positive: bool = False) ->
         return None
     import math
 
-    from rfob_cli.loop.validation import ParameterError
+    from rfob_cli.errors import ParameterError
 
     parts = text.split(":")
     try:
@@ -385,44 +387,39 @@ def simulate(
     def body() -> int:
         import math
 
-        from rfob_cli.simulation import run as sim
-        from rfob_cli.loop.document import from_design, read_design_file
+        from dataclasses import replace
+
+        import rfob_cli as api
 
         if design_file is not None:
             if any(v is not None for v in given.values()) or config is not None:
                 _fail("--design: give the design file or the design options, not both")
-            loop = read_design_file(design_file)
+            designed_loop = api.read_design_file(design_file)
         else:
-            from rfob_cli.synthesis.rules import design as run_design, make_inputs
-
             params = _merge(given, config, _DESIGN_KEYS, _DESIGN_KEYS)
-            designed = run_design(make_inputs(params.pop("env"), **params))
+            designed = api.design(**params)
             if not designed.feasible:
                 typer.echo(f"rfob: no feasible design to simulate: {designed.reason}", err=True)
                 return EXIT_FINDING
-            loop = from_design(designed)
-        from rfob_cli.loop.validation import positive
-
-        nominal = sim.Plant(loop.mass, loop.thrust)
-        plant = sim.Plant(
-            mass_kg=loop.mass if true_mass is None else positive("true_mass", true_mass, "kg"),
-            thrust_coefficient_n_per_a=loop.thrust if true_thrust is None else positive("true_thrust", true_thrust, "N/A"),
+            designed_loop = designed.loop
+        positive = api.positive
+        plant = api.Plant(
+            mass_kg=designed_loop.mass_kg if true_mass is None else positive("true_mass", true_mass, "kg"),
+            thrust_coefficient_n_per_a=designed_loop.thrust_n_per_a if true_thrust is None
+            else positive("true_thrust", true_thrust, "N/A"),
             viscous_friction_n_s_per_m=viscous,
             coulomb_friction_n=coulomb,
         )
-        environment = sim.Environment(
-            stiffness_n_per_m=loop.k_env if true_k_env is None else true_k_env,
-            damping_n_s_per_m=loop.d_env if true_d_env is None else true_d_env,
+        environment = api.Environment(
+            stiffness_n_per_m=designed_loop.k_env_n_per_m if true_k_env is None else true_k_env,
+            damping_n_s_per_m=designed_loop.d_env_n_s_per_m if true_d_env is None else true_d_env,
             contact=contact,
         )
-        controller = sim.Controller.from_design(
-            nominal,
-            alpha=loop.alpha,
-            g_rad_s=loop.g_dob,
-            force_gain_per_kg=loop.c_f,
-            beta=loop.beta if beta is None else positive("beta", beta),
-            rfob_cutoff_rad_s=loop.g_rfob if g_rfob is None else positive("g_rfob", g_rfob, "rad/s"),
-            velocity_cutoff_rad_s=math.inf if ideal_velocity else loop.gv,
+        loop = replace(
+            designed_loop,
+            beta=designed_loop.beta if beta is None else positive("beta", beta),
+            g_rfob_rad_s=designed_loop.g_rfob_rad_s if g_rfob is None else positive("g_rfob", g_rfob, "rad/s"),
+            sample_time_s=ts,
             viscous_friction_hat_n_s_per_m=viscous_hat,
             coulomb_friction_hat_n=coulomb_hat,
             current_limit_a=math.inf if current_limit is None else current_limit,
@@ -430,22 +427,22 @@ def simulate(
             position_kv_per_s=kv,
         )
         if profile is not None:
-            ref = sim.load_profile_csv(profile)
+            ref = api.load_profile_csv(profile)
         elif reference == "profile":
             _fail("--reference profile: give the profile with --profile FILE.csv (columns t [s], F_ref [N])")
         else:
-            ref = sim.Reference(kind=reference, amplitude_n=amplitude, ramp_time_s=ramp_time, period_s=period)
-        sensor = sim.Sensor(encoder_resolution_m=encoder_resolution, noise_std_m=noise_std, seed=seed)
-        settings = sim.SimulationSettings(duration_s=duration, sample_time_s=ts, substeps=substeps, initial_gap_m=gap)
+            ref = api.Reference(kind=reference, amplitude_n=amplitude, ramp_time_s=ramp_time, period_s=period)
+        sensor = api.Sensor(encoder_resolution_m=encoder_resolution, noise_std_m=noise_std, seed=seed)
+        settings = api.SimulationSettings(duration_s=duration, sample_time_s=ts, substeps=substeps, initial_gap_m=gap)
         # Validation is against the *designed* model, whatever the true plant.
-        model = sim.ClosedLoopModel(loop.mass, loop.alpha_g, loop.c_f, loop.d_env, loop.k_env)
+        model = api.ClosedLoopModel.from_loop(designed_loop)
         if runs is not None:
-            return _simulate_batch(sim, loop, plant, environment, controller, ref, settings, sensor, model)
+            return _simulate_batch(api, loop, plant, environment, ref, settings, sensor, model)
         result = _with_elapsed_bar(
             _samples(settings) * substeps / 10,
-            lambda: sim.simulate(plant, environment, controller, ref, settings, sensor),
+            lambda: api.simulate(loop, plant, environment, ref, settings, sensor, ideal_velocity=ideal_velocity),
         )
-        report = sim.validate(result, model)
+        report = api.validate(result, model)
         if csv is not None:
             _write_traces(csv, result, report)
         if plot is not None:
@@ -455,19 +452,18 @@ def simulate(
         if as_json:
             from rfob_cli.io.document import dumps, simulation_document
 
-            sys.stdout.write(dumps(simulation_document(loop, result, report)) + "\n")
+            sys.stdout.write(dumps(simulation_document(result, report)) + "\n")
         else:
             from rich.console import Console
 
             from rfob_cli.cli.render import render_simulation
 
-            render_simulation(Console(emoji=False), loop, result, report)
+            render_simulation(Console(emoji=False), "design" if design_file is None else str(design_file),
+                              result, report)
         return EXIT_OK if report.validated else EXIT_FINDING
 
-    def _simulate_batch(sim, loop, plant, environment, controller, ref, settings, sensor, model) -> int:
-        from rfob_cli.simulation.montecarlo import MonteCarloSpec, monte_carlo
-
-        spec = MonteCarloSpec(
+    def _simulate_batch(api, loop, plant, environment, ref, settings, sensor, model) -> int:
+        spec = api.MonteCarloSpec(
             n_runs=runs, seed=seed, mass_tolerance=mass_tol, thrust_tolerance=thrust_tol,
             stiffness_range_n_per_m=_parse_range("k_env_range", k_env_range),
             damping_range_n_s_per_m=_parse_range("d_env_range", d_env_range),
@@ -475,8 +471,8 @@ def simulate(
         if csv is not None or plot is not None:
             _fail("--csv and --plot write one run's traces; they do not combine with --runs")
         with _progress(runs, runs * _samples(settings)) as advance:
-            batch = monte_carlo(plant, environment, controller, spec, ref, settings, sensor,
-                                model=model, progress=advance)
+            batch = api.monte_carlo(loop, spec, plant, environment, ref, settings, sensor,
+                                    ideal_velocity=ideal_velocity, model=model, progress=advance)
         if as_json:
             from rfob_cli.io.document import batch_document, dumps
 
@@ -530,7 +526,7 @@ def adapt(
     def body() -> int:
         from dataclasses import replace
 
-        from rfob_cli.adaptive import engine as ad
+        import rfob_cli as ad
 
         presets = {"horizontal": ad.scenario_horizontal, "vertical": ad.scenario_vertical}
         if scenario not in presets:
@@ -561,11 +557,11 @@ def adapt(
         with _progress(100, _samples(sc) * 8, "adapting") as advance:
             progress = None if advance is None else _fraction_progress(advance)
             if compare_fixed:
-                adaptive, fixed, comparison = ad.run_comparison(sc, progress=progress)
+                adaptive, fixed, comparison = ad.adapt(sc, progress=progress)
             else:
                 adaptive, fixed, comparison = ad.run_adaptive(sc, progress=progress), None, None
         if csv is not None:
-            from rfob_cli.identification.logs import write_csv_atomic
+            from rfob_cli.io.csvfiles import write_csv_atomic
 
             write_csv_atomic(csv, adaptive.columns(estimates=True))
         if plot is not None:
@@ -612,7 +608,7 @@ def _fraction_progress(advance: Callable[[int], None]) -> Callable[[int, int], N
 
 def _floats(option: str, text: str) -> list[float]:
     """A comma-separated list of numbers (``100,250,500``)."""
-    from rfob_cli.loop.validation import ParameterError
+    from rfob_cli.errors import ParameterError
 
     try:
         values = [float(part) for part in text.split(",") if part.strip()]
@@ -662,21 +658,19 @@ def stability(
     def body() -> int:
         import numpy as np
 
-        from rfob_cli.analysis import stability as stab
+        import rfob_cli as stab
 
         params = _merge(dict(env=env, mass=mass, thrust=thrust, gv=gv, d_env=d_env, k_env=k_env),
                         None, _DESIGN_KEYS, _DESIGN_KEYS - {"alpha"})
         a = 1.0 if alpha is None else alpha
         if g_dob is None:
-            from rfob_cli.synthesis.rules import design as run_design, make_inputs
-
-            designed = run_design(make_inputs(params["env"], **{k: v for k, v in params.items() if k != "env"}, alpha=a))
+            designed = stab.design(**params, alpha=a)
             if not designed.feasible:
                 _fail(f"--g-dob: not given and no feasible design to take it from: {designed.reason}", EXIT_FINDING)
-            base = stab.loop_inputs_from_design(designed, ideal_velocity=ideal_velocity)
+            base = designed.loop
             inp = stab.make_loop_inputs(
                 params["env"], **{k: v for k, v in params.items() if k != "env"}, alpha=a, beta=beta,
-                g_dob=base.g_dob, g_rfob=g_rfob, c_f=base.c_f if c_f is None else c_f,
+                g_dob=base.g_dob_rad_s, g_rfob=g_rfob, c_f=base.c_f_per_kg if c_f is None else c_f,
                 ideal_velocity=ideal_velocity,
             )
         else:
@@ -684,7 +678,7 @@ def stability(
                 params["env"], **{k: v for k, v in params.items() if k != "env"}, alpha=a, beta=beta,
                 g_dob=g_dob, g_rfob=g_rfob, c_f=c_f, ideal_velocity=ideal_velocity,
             )
-        report = stab.analyze_stability(inp)
+        report = stab.stability(inp)
         locus = None
         if vary is not None:
             name = vary.replace("-", "_")
@@ -708,10 +702,13 @@ def stability(
             else:
                 plotting.plot_root_locus(report, plot)
         if as_json:
-            from rfob_cli.io.document import dumps, result_document, to_jsonable
+            from rfob_cli.io.document import document, dumps, to_jsonable
 
-            doc = result_document("stability", report)
-            doc["parameter_locus"] = None if locus is None else to_jsonable(locus)
+            data = to_jsonable(report, ("loop", "inputs"))
+            data["parameter_locus"] = None if locus is None else to_jsonable(locus)
+            doc = document("stability", ok=report.stable is not False,
+                           reasons=["unstable at the given C_f"] if report.stable is False else [],
+                           loop=report.loop, result=data)
             sys.stdout.write(dumps(doc) + "\n")
         else:
             from rich.console import Console
@@ -741,8 +738,8 @@ def sensitivity(
     """
 
     def body() -> int:
-        from rfob_cli.analysis.sensitivity import sensitivity_family
-        from rfob_cli.loop.validation import limited
+        from rfob_cli import limited
+        from rfob_cli import sensitivity as sensitivity_family
 
         values = [limited("alpha", alpha) * limited("g_dob", g) for g in _floats("g_dob", g_dob)]
         if not ideal_velocity:
@@ -753,13 +750,14 @@ def sensitivity(
 
             plot_sensitivity(results, plot)
         if as_json:
-            from rfob_cli.io.document import SCHEMA_VERSION, dumps, to_jsonable
-            from rfob_cli import __version__
+            from rfob_cli.io.document import document, dumps, to_jsonable
 
             summaries = [{k: v for k, v in to_jsonable(r).items()
                           if k not in ("frequencies", "sensitivity_db", "cosensitivity_db")} for r in results]
-            sys.stdout.write(dumps({"kind": "sensitivity", "schema_version": SCHEMA_VERSION,
-                                    "rfob_version": __version__, "results": summaries}) + "\n")
+            ok = all(r.bound_5_holds for r in results)
+            doc = document("sensitivity", ok=ok, reasons=[] if ok else ["bound (5) alpha g_DOB <= g_v/2 not met"],
+                           result={"results": summaries})
+            sys.stdout.write(dumps(doc) + "\n")
         else:
             from rich.console import Console
 
@@ -803,7 +801,7 @@ def sweep(
     def body() -> int:
         import numpy as np
 
-        from rfob_cli.synthesis import sweep as sw
+        import rfob_cli as sw
 
         environment = env or DEFAULTS["env"]
         k_range = _parse_range("k_env", k_env, positive=True) if k_env and ":" in k_env else None
@@ -839,15 +837,18 @@ def sweep(
             result = sw.sweep(environment, values, variable=variable, **plant, **fixed, alpha=alpha, xi=xi,
                               eta=eta, gamma=gamma, velocity_filter=velocity_filter, progress=advance)
         if csv is not None:
-            sw.write_csv(result, csv)
+            sw.write_sweep_csv(result, csv)
         if plot is not None:
             from rfob_cli.plots.analysis import plot_sweep
 
             plot_sweep(result, plot)
         if as_json:
-            from rfob_cli.io.document import dumps, result_document
+            from rfob_cli.io.document import document, dumps
 
-            sys.stdout.write(dumps(result_document("sweep", result)) + "\n")
+            ok = bool(all(result.feasible))
+            doc = document("sweep", ok=ok, reasons=[] if ok else ["some environments have no feasible design"],
+                           result=result)
+            sys.stdout.write(dumps(doc) + "\n")
         else:
             from rich.console import Console
 
@@ -874,8 +875,8 @@ _IDENTIFY_OPTIONS = {
 
 
 def _identification_options(**fields: Any) -> Any:
-    from rfob_cli.identification.identify import IdentificationOptions
-    from rfob_cli.loop.validation import ParameterError
+    from rfob_cli import IdentificationOptions
+    from rfob_cli.errors import ParameterError
 
     try:
         return IdentificationOptions(**fields)
@@ -923,9 +924,8 @@ def identify(
     """
 
     def body() -> int:
-        from rfob_cli.identification.identify import identify as run_identify
-        from rfob_cli.identification.logs import read_log
-        from rfob_cli.loop.validation import ParameterError, limited
+        from rfob_cli import ParameterError, limited, read_log
+        from rfob_cli import identify as run_identify
 
         for option, value, key in (("thrust", thrust, "thrust"), ("nominal_mass", nominal_mass, "mass"),
                                    ("gv", gv, "gv"), ("g_rfob", g_rfob, "g_rfob")):
@@ -949,11 +949,11 @@ def identify(
         if run_design:
             if result.design_inputs is None:
                 _fail("--design: the log gives no design inputs (see the warnings)", EXIT_FINDING)
-            from rfob_cli.synthesis.rules import design as do_design
+            from rfob_cli import design as do_design
 
             designed = do_design(result.design_inputs)
         if csv is not None:
-            from rfob_cli.identification.logs import write_csv_atomic
+            from rfob_cli.io.csvfiles import write_csv_atomic
 
             write_csv_atomic(csv, result.traces)
         if plot is not None:
@@ -981,7 +981,7 @@ def _write_traces(path: Path, result: Any, report: Any) -> None:
     the true force a load cell would measure, phase 0 free / 1 contact)."""
     import numpy as np
 
-    from rfob_cli.identification.logs import write_csv_atomic
+    from rfob_cli.io.csvfiles import write_csv_atomic
 
     n = result.time_s.size
     model = np.full(n, np.nan)

@@ -13,23 +13,31 @@ from typing import Any
 from rich.console import Console
 from rich.table import Table
 
-from rfob_cli.loop.constraints import Constraint
+from rfob_cli import Constraint
 
+# (where, field, label, unit): where "loop" reads the result's Loop
 _DESIGN_ROWS = (
-    ("alpha_g", "alpha*g", "rad/s"),
-    ("alpha", "alpha", ""),
-    ("beta", "beta", ""),
-    ("g_dob", "g_DOB", "rad/s"),
-    ("g_rfob", "g_RFOB", "rad/s"),
-    ("nominal_mass", "M_mn (nominal mass)", "kg"),
-    ("identified_mass", "M_hat (identified mass)", "kg"),
-    ("c_f", "C_f", "1/kg"),
-    ("xi", "xi", ""),
-    ("wn", "w_n", "rad/s"),
-    ("k", "k = w_n/sqrt(K/M)", ""),
-    ("p", "p", "rad/s"),
-    ("eta", "eta = p/(xi w_n)", ""),
-    ("gamma", "gamma", ""),
+    ("loop", "alpha_g_rad_s", "alpha*g", "rad/s"),
+    ("loop", "alpha", "alpha", ""),
+    ("loop", "beta", "beta", ""),
+    ("loop", "g_dob_rad_s", "g_DOB", "rad/s"),
+    ("loop", "g_rfob_rad_s", "g_RFOB", "rad/s"),
+    ("loop", "nominal_mass_kg", "M_mn (nominal mass)", "kg"),
+    ("check", "identified_mass_kg", "M_hat (identified mass)", "kg"),
+    ("loop", "c_f_per_kg", "C_f", "1/kg"),
+    ("result", "xi", "xi", ""),
+    ("result", "wn", "w_n", "rad/s"),
+    ("result", "k", "k = w_n/sqrt(K/M)", ""),
+    ("result", "p", "p", "rad/s"),
+    ("result", "eta", "eta = p/(xi w_n)", ""),
+    ("result", "gamma", "gamma", ""),
+)
+
+# check-bounds' inputs block: the loop's numbers under the option names
+_LOOP_INPUTS = (
+    ("env", "env"), ("mass", "mass_kg"), ("thrust", "thrust_n_per_a"), ("gv", "g_v_rad_s"),
+    ("d_env", "d_env_n_s_per_m"), ("k_env", "k_env_n_per_m"), ("alpha", "alpha"), ("g_dob", "g_dob_rad_s"),
+    ("g_rfob", "g_rfob_rad_s"), ("c_f", "c_f_per_kg"), ("beta", "beta"),
 )
 
 _INPUT_UNITS = {
@@ -80,13 +88,26 @@ def _input_rows(inputs: Any) -> list[tuple[str, str, str]]:
     return rows
 
 
+def _loop_input_rows(loop: Any) -> list[tuple[str, str, str]]:
+    rows = []
+    for name, field in _LOOP_INPUTS:
+        value = getattr(loop, field)
+        if (name == "d_env" and loop.env.value == "stiff") or (name == "k_env" and loop.env.value == "damping"):
+            continue
+        shown = value.value if hasattr(value, "value") else value
+        rows.append((name, fmt(shown), _INPUT_UNITS.get(name, "")))
+    return rows
+
+
 def _design_rows(result: Any) -> list[tuple[str, str, str]]:
     rows = []
-    for field, label, unit in _DESIGN_ROWS:
-        if not hasattr(result, field):
+    is_check = not hasattr(result, "inputs")
+    for where, field, label, unit in _DESIGN_ROWS:
+        if where == "check" and not is_check:
             continue
-        value = getattr(result, field)
-        if value is None and field in ("gamma", "identified_mass"):
+        source = result if where == "result" else result.loop
+        value = getattr(source, field, None)
+        if value is None and field == "gamma":
             continue
         rows.append((label, fmt(value), unit))
     return rows
@@ -131,8 +152,9 @@ def constraints_table(items: tuple[Constraint, ...]) -> Table:
 
 def render_result(console: Console, result: Any, *, title: str) -> None:
     """Print a design or a bounds check."""
-    _key_values(console, "Inputs", _input_rows(result.inputs))
-    if result.alpha_g is not None:
+    inputs = _input_rows(result.inputs) if hasattr(result, "inputs") else _loop_input_rows(result.loop)
+    _key_values(console, "Inputs", inputs)
+    if result.loop is not None:
         console.print()
         _key_values(console, title, _design_rows(result))
         console.print()
@@ -172,14 +194,15 @@ def _metric_table(report: Any) -> Table:
     return table
 
 
-def render_simulation(console: Console, loop: Any, result: Any, report: Any) -> None:
-    """Print a simulation run and its validation."""
-    c = result.controller
-    _key_values(console, f"Design ({loop.source})", [
-        ("alpha, beta", f"{c.alpha(result.plant):.4g}, {c.beta():.4g}", ""),
-        ("g_DOB, g_RFOB", f"{c.dob_cutoff_rad_s:.5g}, {c.rfob_cutoff_rad_s:.5g}", "rad/s"),
-        ("C_f", fmt(c.force_gain_per_kg), "1/kg"),
-        ("g_v", fmt(c.velocity_cutoff_rad_s), "rad/s"),
+def render_simulation(console: Console, source: str, result: Any, report: Any) -> None:
+    """Print a simulation run and its validation (``source``: where the design came from)."""
+    c = result.loop
+    alpha = result.summary()["alpha"]
+    _key_values(console, f"Design ({source})", [
+        ("alpha, beta", f"{alpha:.4g}, {c.beta:.4g}", ""),
+        ("g_DOB, g_RFOB", f"{c.g_dob_rad_s:.5g}, {c.g_rfob_rad_s:.5g}", "rad/s"),
+        ("C_f", fmt(c.c_f_per_kg), "1/kg"),
+        ("g_v", fmt(math.inf if result.ideal_velocity else c.g_v_rad_s), "rad/s"),
     ])
     console.print()
     st = result.settings
@@ -259,7 +282,7 @@ def render_identification(console: Console, result: Any, design: Any = None) -> 
         )
     if design is not None:
         console.print()
-        render_result(console, design, title=f"Design on the estimates ({design.env.value} environment)")
+        render_result(console, design, title=f"Design on the estimates ({design.inputs.env.value} environment)")
     elif result.converged:
         console.print("[bold green]every estimate converged[/bold green]")
     else:
@@ -371,8 +394,8 @@ def render_adaptive(console: Console, adaptive: Any, fixed: Any, comparison: Any
     # traces (about 0.2 s) which the table does not show.
     fc = adaptive.final_controller
     _key_values(console, "Final loop", [
-        ("alpha*g, g", f"{sc.alpha * fc.dob_cutoff_rad_s:.5g}, {fc.dob_cutoff_rad_s:.5g}", "rad/s"),
-        ("C_f", f"{fc.force_gain_per_kg:.5g}", "1/kg"),
+        ("alpha*g, g", f"{sc.alpha * fc.g_dob_rad_s:.5g}, {fc.g_dob_rad_s:.5g}", "rad/s"),
+        ("C_f", f"{fc.c_f_per_kg:.5g}", "1/kg"),
         ("M_mn, M_hat", f"{fc.nominal_mass_kg:.5g}, {fc.identified_mass_kg:.5g}", "kg"),
     ])
     cmp_table = Table(title="Force response from the last contact (true force)", title_justify="left")

@@ -1,10 +1,17 @@
-"""JSON serialisation of result dataclasses.
+"""The JSON document every command writes with ``--json`` (schema version 2).
 
-The JSON of ``rfob design --json`` and ``rfob check-bounds --json`` is the
-faithful serialisation of :class:`~rfob_cli.synthesis.rules.Design` and
-:class:`~rfob_cli.analysis.check.BoundsCheck`: every field, with complex numbers as
-``[re, im]``, enums as their value, non-finite floats as null, and each
-constraint with its computed ``margin``.
+One envelope for every command::
+
+    {"kind": ..., "schema_version": 2, "rfob_version": ...,
+     "ok": <the verdict the exit code follows>, "reasons": [...],
+     "loop": <the Loop block, or null>, "result": {...}}
+
+``result`` is the faithful serialisation of the command's result object:
+every dataclass field, complex numbers as ``[re, im]``, enums as their
+value, non-finite floats as null, objects with an ``as_dict()`` (the loop,
+constraints) as what it returns.  The published JSON Schema of each kind is
+in ``rfob_cli/schemas/``.  This module knows no domain type: it serialises
+by shape, so it sits below every domain package.
 """
 
 from __future__ import annotations
@@ -13,22 +20,36 @@ import dataclasses
 import enum
 import json
 import math
-from typing import Any
+from typing import Any, Iterable
 
-from rfob_cli import __version__
-from rfob_cli.loop.constraints import Constraint
+__all__ = ["SCHEMA_VERSION", "KINDS", "to_jsonable", "document", "dumps", "simulation_document",
+           "batch_document", "identification_document", "adaptive_document"]
 
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2
+
+KINDS = ("design", "check-bounds", "stability", "sensitivity", "sweep", "simulate",
+         "simulate-batch", "identify", "adapt")
+"""Every document kind; each has ``rfob_cli/schemas/<kind>.schema.json``."""
 
 
-def to_jsonable(obj: Any) -> Any:
-    """Convert a result object to plain JSON types (recursively)."""
-    if isinstance(obj, Constraint):
-        data = {f.name: to_jsonable(getattr(obj, f.name)) for f in dataclasses.fields(obj)}
-        data["margin"] = to_jsonable(obj.margin)
-        return data
+def _version() -> str:
+    from rfob_cli import __version__
+
+    return __version__
+
+
+def to_jsonable(obj: Any, exclude: Iterable[str] = ()) -> Any:
+    """Convert a result object to plain JSON types (recursively).
+
+    ``exclude`` names top-level dataclass fields to leave out (the loop,
+    which the envelope carries once).
+    """
+    skip = set(exclude)
+    if hasattr(obj, "as_dict") and not isinstance(obj, type) and callable(obj.as_dict):
+        return to_jsonable(obj.as_dict())
     if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
-        return {f.name: to_jsonable(getattr(obj, f.name)) for f in dataclasses.fields(obj)}
+        return {f.name: to_jsonable(getattr(obj, f.name)) for f in dataclasses.fields(obj)
+                if f.name not in skip}
     if isinstance(obj, enum.Enum):
         return obj.value
     if isinstance(obj, bool) or obj is None or isinstance(obj, str):
@@ -38,7 +59,7 @@ def to_jsonable(obj: Any) -> Any:
     if isinstance(obj, (list, tuple)):
         return [to_jsonable(x) for x in obj]
     if isinstance(obj, dict):
-        return {str(k): to_jsonable(v) for k, v in obj.items()}
+        return {str(k): to_jsonable(v) for k, v in obj.items() if k not in skip}
     if hasattr(obj, "tolist"):  # numpy scalars and arrays
         return to_jsonable(obj.tolist())
     if isinstance(obj, int):
@@ -48,60 +69,81 @@ def to_jsonable(obj: Any) -> Any:
     raise TypeError(f"cannot serialise {type(obj).__name__}")
 
 
-def result_document(kind: str, result: Any) -> dict[str, Any]:
-    """The JSON document of a result: ``kind``, versions, then its fields."""
-    return {"kind": kind, "schema_version": SCHEMA_VERSION, "rfob_version": __version__,
-            **to_jsonable(result)}
+def document(kind: str, *, ok: bool, reasons: Iterable[str] = (), loop: Any = None,
+             result: Any = None, exclude: Iterable[str] = ("loop",)) -> dict[str, Any]:
+    """The envelope of schema version 2 around one command's result.
 
+    Parameters
+    ----------
+    kind : str
+        One of :data:`KINDS`.
+    ok : bool
+        The verdict the exit code follows (0 when True).
+    reasons : iterable of str
+        Why not ``ok`` (empty when ``ok``).
+    loop : Loop or None
+        The loop involved; serialised once, here.
+    result : object
+        The result; its ``loop`` field (and any in ``exclude``) left out.
 
-def dumps(document: dict[str, Any]) -> str:
-    """Serialise a document as strict JSON (no NaN/Infinity)."""
-    return json.dumps(document, indent=2, allow_nan=False)
-
-
-def simulation_document(loop: Any, result: Any, report: Any) -> dict[str, Any]:
-    """JSON of ``rfob simulate``: verdict, metrics, the design and the settings.
-
-    Traces are not included (``--csv`` writes them).
+    Examples
+    --------
+    >>> doc = document("sensitivity", ok=True, result={"results": []})
+    >>> sorted(doc)
+    ['kind', 'loop', 'ok', 'reasons', 'result', 'rfob_version', 'schema_version']
     """
+    if kind not in KINDS:
+        raise ValueError(f"unknown document kind {kind!r}")
     return {
-        "kind": "simulate",
+        "kind": kind,
         "schema_version": SCHEMA_VERSION,
-        "rfob_version": __version__,
-        "validated": bool(report.validated),
-        "reasons": list(report.reasons),
-        "metrics": to_jsonable(report.summary()),
-        "tolerance": to_jsonable(report.tolerance),
-        "run": to_jsonable(result.summary()),
-        "design": to_jsonable(loop),
-        "plant": to_jsonable(result.plant),
-        "environment": to_jsonable(result.environment),
-        "controller": to_jsonable(result.controller),
-        "reference": to_jsonable(_reference(result.reference)),
-        "sensor": to_jsonable(result.sensor),
-        "settings": to_jsonable(result.settings),
+        "rfob_version": _version(),
+        "ok": bool(ok),
+        "reasons": [str(r) for r in reasons],
+        "loop": None if loop is None else to_jsonable(loop),
+        "result": to_jsonable(result, exclude),
     }
 
 
+def dumps(doc: dict[str, Any]) -> str:
+    """Serialise a document as strict JSON (no NaN/Infinity)."""
+    return json.dumps(doc, indent=2, allow_nan=False)
+
+
+def simulation_document(result: Any, report: Any) -> dict[str, Any]:
+    """``rfob simulate``: verdict, metrics, the run, the true system and the settings.
+
+    Traces are not included (``--csv`` writes them).
+    """
+    return document("simulate", ok=report.validated, reasons=report.reasons, loop=result.loop,
+                    result={
+                        "metrics": report.summary(),
+                        "tolerance": report.tolerance,
+                        "run": result.summary(),
+                        "ideal_velocity": result.ideal_velocity,
+                        "plant": result.plant,
+                        "environment": result.environment,
+                        "reference": _reference(result.reference),
+                        "sensor": result.sensor,
+                        "settings": result.settings,
+                    })
+
+
 def batch_document(loop: Any, batch: Any) -> dict[str, Any]:
-    """JSON of ``rfob simulate --runs N``: the Monte Carlo summary."""
-    worst = batch.worst_case
-    return {
-        "kind": "simulate-batch",
-        "schema_version": SCHEMA_VERSION,
-        "rfob_version": __version__,
-        "validated": bool(batch.n_validated == batch.n_runs),
+    """``rfob simulate --runs N``: the Monte Carlo summary."""
+    ok = batch.n_validated == batch.n_runs
+    reasons = [] if ok else [f"{batch.n_runs - batch.n_validated} of {batch.n_runs} runs do not follow the model"]
+    return document("simulate-batch", ok=ok, reasons=reasons, loop=loop, result={
         "n_runs": batch.n_runs,
         "n_validated": batch.n_validated,
         "n_diverged": batch.n_diverged,
         "fraction_validated": batch.fraction_validated,
-        "worst_overshoot_percent": to_jsonable(batch.worst_overshoot_percent),
-        "worst_case": to_jsonable(worst),
-        "spec": to_jsonable(batch.spec),
+        "worst_overshoot_percent": batch.worst_overshoot_percent,
+        "worst_case": batch.worst_case,
+        "spec": batch.spec,
         "samples_simulated": batch.samples_simulated,
         "wall_time_s": batch.wall_time_s,
-        "design": to_jsonable(loop),
-    }
+    })
 
 
 def _reference(ref: Any) -> Any:
@@ -112,28 +154,27 @@ def _reference(ref: Any) -> Any:
 
 
 def identification_document(result: Any, design: Any = None) -> dict[str, Any]:
-    """JSON of ``rfob identify``: every field but the traces (``--csv``)."""
-    data = {f.name: to_jsonable(getattr(result, f.name)) for f in dataclasses.fields(result) if f.name != "traces"}
-    return {
-        "kind": "identify",
-        "schema_version": SCHEMA_VERSION,
-        "rfob_version": __version__,
-        "converged": bool(result.converged),
-        **data,
-        "design": None if design is None else to_jsonable(design),
-    }
+    """``rfob identify``: every field but the traces (``--csv``), and the design on the estimates."""
+    data = {f.name: getattr(result, f.name) for f in dataclasses.fields(result) if f.name != "traces"}
+    data["design"] = None if design is None else to_jsonable(design, ("loop",))
+    reasons = [] if result.converged else ["not every estimate converged"]
+    return document("identify", ok=result.converged, reasons=reasons,
+                    loop=None if design is None else design.loop, result=data)
 
 
 def adaptive_document(adaptive: Any, fixed: Any, comparison: Any, metrics: Any) -> dict[str, Any]:
-    """JSON of ``rfob adapt``: updates, final design, metrics, comparison."""
-    return {
-        "kind": "adapt",
-        "schema_version": SCHEMA_VERSION,
-        "rfob_version": __version__,
-        "settled": bool(metrics.settled) and not adaptive.diverged,
-        "adaptive": to_jsonable(adaptive.summary()),
-        "final_design": None if adaptive.final_design is None else to_jsonable(adaptive.final_design),
-        "metrics": to_jsonable(metrics.as_dict()),
-        "fixed": None if fixed is None else to_jsonable(fixed.summary()),
-        "comparison": None if comparison is None else to_jsonable(comparison.as_dict()),
-    }
+    """``rfob adapt``: updates, final design and loop, metrics, comparison."""
+    ok = bool(metrics.settled) and not adaptive.diverged
+    reasons = []
+    if adaptive.diverged:
+        reasons.append("the adaptive run diverged")
+    elif not metrics.settled:
+        reasons.append("the adaptive run does not settle (2 % band)")
+    return document("adapt", ok=ok, reasons=reasons, loop=adaptive.final_controller, result={
+        "adaptive": adaptive.summary(),
+        "final_design": None if adaptive.final_design is None
+        else to_jsonable(adaptive.final_design, ("loop",)),
+        "metrics": metrics.as_dict(),
+        "fixed": None if fixed is None else fixed.summary(),
+        "comparison": None if comparison is None else comparison.as_dict(),
+    })

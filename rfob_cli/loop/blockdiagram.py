@@ -23,32 +23,19 @@ is an explicit function of the states (no algebraic loop), so the model is
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
+if TYPE_CHECKING:
+    from rfob_cli.loop.model import Loop
+
+__all__ = ["StateSpace", "force_loop", "dc_gain"]
+
 
 @dataclass(frozen=True)
-class LoopParameters:
-    """Physical and controller parameters of the force loop (SI units).
-
-    Attributes
-    ----------
-    mass, thrust : float
-        True motor mass ``M_m`` [kg] and thrust coefficient ``K_F`` [N/A].
-    nominal_mass, nominal_thrust : float
-        DOB nominal values ``M_mn`` [kg], ``K_Fn`` [N/A].
-    identified_mass, identified_thrust : float
-        RFOB identified values ``M_hat`` [kg], ``K_F_hat`` [N/A].
-    g_dob, g_rfob : float
-        Observer cut-off frequencies [rad/s].
-    c_f : float
-        Force gain ``C_f`` [1/kg].
-    d_env, k_env : float
-        Environment damping [N s/m] and stiffness [N/m].
-    gv : float or None
-        Velocity-filter cut-off [rad/s]; None for ideal velocity.
-    """
-
+class _Blocks:
+    # the loop's numbers under the short names of the block equations
     mass: float
     thrust: float
     nominal_mass: float
@@ -60,19 +47,14 @@ class LoopParameters:
     c_f: float
     d_env: float
     k_env: float
-    gv: float | None = None
+    gv: float | None
 
-    @property
-    def alpha(self) -> float:
-        """``alpha = M_mn K_F / (M_m K_Fn)`` (eq. (1))."""
-        return self.nominal_mass * self.thrust / (self.mass * self.nominal_thrust)
-
-    @property
-    def beta(self) -> float:
-        """``beta = M_mn K_F_hat / (M_hat K_Fn)`` (Sec. III)."""
-        return self.nominal_mass * self.identified_thrust / (
-            self.identified_mass * self.nominal_thrust
-        )
+    @classmethod
+    def of(cls, loop: "Loop", ideal_velocity: bool) -> "_Blocks":
+        return cls(loop.mass_kg, loop.thrust_n_per_a, loop.nominal_mass_kg, loop.nominal_thrust_n_per_a,
+                   loop.identified_mass_kg, loop.identified_thrust_n_per_a, loop.g_dob_rad_s,
+                   loop.g_rfob_rad_s, loop.c_f_per_kg, loop.d_env_n_s_per_m, loop.k_env_n_per_m,
+                   None if ideal_velocity else loop.g_v_rad_s)
 
 
 @dataclass(frozen=True)
@@ -94,13 +76,16 @@ class StateSpace:
         return eig[np.lexsort((eig.imag, eig.real))]
 
 
-def force_loop(params: LoopParameters, *, drop_unregulated_position: bool = True) -> StateSpace:
+def force_loop(loop: "Loop", *, ideal_velocity: bool = False,
+               drop_unregulated_position: bool = True) -> StateSpace:
     """Assemble the closed force loop of Fig. 4 from its blocks.
 
     Parameters
     ----------
-    params : LoopParameters
+    loop : rfob_cli.loop.model.Loop
         Plant, observers, controller and environment.
+    ideal_velocity : bool, optional
+        Ideal velocity ``v_m = x'`` instead of the pseudo-derivative ``g_v``.
     drop_unregulated_position : bool, optional
         With ``k_env == 0`` nothing depends on the position ``x``, whose mode
         sits at ``s = 0`` and is neither regulated nor seen by the force.
@@ -112,7 +97,7 @@ def force_loop(params: LoopParameters, *, drop_unregulated_position: bool = True
         States ``x, v, [v_m], q_dob, q_rfob`` where ``v_m`` is the
         filtered velocity (only with a finite ``gv``).
     """
-    p = params
+    p = _Blocks.of(loop, ideal_velocity)
     names = ["v", "q_dob", "q_rfob"]
     keep_x = not (drop_unregulated_position and p.k_env == 0.0)
     if keep_x:

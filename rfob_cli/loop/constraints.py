@@ -75,6 +75,12 @@ class Constraint:
             margins.append((self.value - self.lower) / abs(self.lower))
         return min(margins) if margins else None
 
+    def as_dict(self) -> dict:
+        """Every field and the computed ``margin`` (for JSON)."""
+        data = {f: getattr(self, f) for f in self.__dataclass_fields__}
+        data["margin"] = self.margin
+        return data
+
 
 def evaluate(
     id: str,

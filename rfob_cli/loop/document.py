@@ -1,132 +1,172 @@
-"""Reading back the JSON that ``rfob design --json`` (or ``check-bounds
---json``) wrote, for ``rfob simulate --design FILE``.
+"""Reading a loop back from a JSON document (``rfob simulate --design FILE``).
 
-Only what defines the loop is read: the plant and environment inputs and the
-controller numbers (``alpha``, ``beta``, ``g_DOB``, ``g_RFOB``, ``C_f``).
-Every field is checked (present, a finite number > 0 where it must be), so
-an edited, truncated or foreign file is a :class:`~rfob_cli.errors.ConfigError`
-naming the field, never a traceback.
+Every command's ``--json`` document carries the same ``loop`` block
+(:meth:`rfob_cli.loop.model.Loop.as_dict`); :func:`read_design_file` reads
+it back from a ``design`` or ``check-bounds`` document of schema version 2,
+or from the flat fields of a version-1 document.  Every field is checked
+(present, a finite number in its tested range), so an edited, truncated or
+foreign file is a :class:`~rfob_cli.errors.ConfigError` naming the file and
+the field, never a traceback.
 """
 
 from __future__ import annotations
 
 import json
 import math
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from rfob_cli.synthesis.rules import Design, Env
 from rfob_cli.errors import ConfigError
+from rfob_cli.loop.model import Env, Loop
 from rfob_cli.loop.validation import ParameterError, limited
 
+__all__ = ["read_design_file", "loop_from_dict", "MAX_DOCUMENT_BYTES"]
 
-@dataclass(frozen=True)
-class LoopDesign:
-    """The numbers that define a designed loop (SI units).
+MAX_DOCUMENT_BYTES = 16 * 1024 * 1024
+"""Largest design document read (a design is a few kB)."""
 
-    Attributes
-    ----------
-    env : Env
-        Environment model the design was made for.
-    mass, thrust, gv : float
-        ``M_m`` [kg], ``K_F`` [N/A], ``g_v`` [rad/s] the design assumed.
-    d_env, k_env : float
-        Environment the design assumed [N s/m], [N/m]; 0 where the model has
-        no such term.
-    alpha, beta : float
-        Nominal-inertia ratio and its identified counterpart.
-    g_dob, g_rfob : float
-        Observer cut-offs [rad/s].
-    c_f : float
-        Force gain [1/kg].
-    source : str
-        Where it came from (a file name, or ``"design"``).
-    """
-
-    env: Env
-    mass: float
-    thrust: float
-    gv: float
-    d_env: float
-    k_env: float
-    alpha: float
-    beta: float
-    g_dob: float
-    g_rfob: float
-    c_f: float
-    source: str = "design"
-
-    @property
-    def alpha_g(self) -> float:
-        """``alpha g_DOB`` [rad/s]."""
-        return self.alpha * self.g_dob
+# loop field -> the LIMITS entry that validates it (same ranges as the flags)
+_LIMITED = {
+    "mass_kg": "mass", "thrust_n_per_a": "thrust", "g_v_rad_s": "gv", "alpha": "alpha",
+    "beta": "beta", "g_dob_rad_s": "g_dob", "g_rfob_rad_s": "g_rfob", "c_f_per_kg": "c_f",
+}
 
 
-def from_design(design: Design) -> LoopDesign:
-    """The loop of a feasible :class:`Design`."""
-    if not design.feasible or design.g_dob is None or design.c_f is None:
-        raise ConfigError("design: not feasible, there is no loop to use")
-    i = design.inputs
-    return LoopDesign(
-        env=design.env, mass=i.mass, thrust=i.thrust, gv=i.gv, d_env=i.d_env or 0.0,
-        k_env=i.k_env or 0.0, alpha=design.alpha, beta=design.beta, g_dob=design.g_dob,
-        g_rfob=design.g_rfob or design.g_dob, c_f=design.c_f,
-    )
+def _number(where: str, data: dict[str, Any], key: str, *, label: str | None = None,
+            zero_ok: bool = False, limit: str | None = None, default: float | None = None,
+            infinite_ok: bool = False) -> float:
+    name = label or key
+    value = data.get(key, default)
+    if value is None and infinite_ok:
+        return math.inf  # JSON has no inf: null stands for "no limit"
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ConfigError(f"{where}: field {name} must be a number, got {value!r}")
+    try:
+        value = float(value)
+    except OverflowError:
+        raise ConfigError(f"{where}: field {name} is too large to be a float") from None
+    if not math.isfinite(value):
+        raise ConfigError(f"{where}: field {name} must be a finite number, got {value!r}")
+    if zero_ok and value == 0.0:
+        return 0.0
+    if limit is not None:
+        try:
+            return limited(limit, value)
+        except ParameterError as exc:
+            raise ConfigError(f"{where}: field {name} {exc.detail}") from None
+    if value < 0.0 or (value == 0.0 and not zero_ok):
+        raise ConfigError(f"{where}: field {name} must be a finite number > 0, got {value:g}")
+    return value
 
 
-def read_design_file(path: Path) -> LoopDesign:
-    """Read a design JSON file written by ``rfob design --json``.
+def loop_from_dict(data: Any, where: str = "loop") -> Loop:
+    """Validate a ``loop`` block (as :meth:`Loop.as_dict` writes it) into a :class:`Loop`.
+
+    Derived values in the block (``alpha_g_rad_s``, the masses) are ignored:
+    they are recomputed.
 
     Raises
     ------
     ConfigError
-        Unreadable file, not JSON, not a design document, an infeasible
-        design, or a missing or invalid field (named in the message).
+        A field is missing, not a number, or outside its tested range.
+
+    Examples
+    --------
+    >>> from rfob_cli import design
+    >>> from rfob_cli.loop.document import loop_from_dict
+    >>> loop = design().loop
+    >>> loop_from_dict(loop.as_dict()) == loop
+    True
     """
-    where = f"--design {path}"
+    if not isinstance(data, dict):
+        raise ConfigError(f"{where}: the loop block is missing or not an object")
     try:
-        doc = json.loads(Path(path).read_text(encoding="utf-8"))
-    except OSError as exc:
-        raise ConfigError(f"{where}: cannot read: {exc.strerror or exc}") from None
-    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise ConfigError(f"{where}: not a JSON file ({exc})") from None
-    if not isinstance(doc, dict) or doc.get("kind") not in ("design", "check-bounds"):
-        raise ConfigError(f"{where}: not written by `rfob design --json` (no \"kind\": \"design\")")
-    if doc.get("feasible") is not True:
-        raise ConfigError(f"{where}: the design is not feasible ({doc.get('reason')}); nothing to simulate")
+        env = Env(data.get("env"))
+    except ValueError:
+        raise ConfigError(
+            f"{where}: field env = {data.get('env')!r} is not damping, stiff or stiff-damping") from None
+    values: dict[str, Any] = {"env": env}
+    for key, limit in _LIMITED.items():
+        values[key] = _number(where, data, key, limit=limit)
+    values["d_env_n_s_per_m"] = _number(where, data, "d_env_n_s_per_m", zero_ok=env is Env.STIFF,
+                                        limit="d_env")
+    values["k_env_n_per_m"] = _number(where, data, "k_env_n_per_m", zero_ok=env is Env.DAMPING,
+                                      limit="k_env")
+    values["sample_time_s"] = _number(where, data, "sample_time_s", default=1e-4)
+    for key, default in (("viscous_friction_hat_n_s_per_m", 0.0), ("coulomb_friction_hat_n", 0.0)):
+        values[key] = _number(where, data, key, zero_ok=True, default=default)
+    values["coulomb_smoothing_hat_m_per_s"] = _number(where, data, "coulomb_smoothing_hat_m_per_s",
+                                                      default=1e-3)
+    dist = data.get("disturbance_hat_n", 0.0)
+    if isinstance(dist, bool) or not isinstance(dist, (int, float)) or not math.isfinite(float(dist)):
+        raise ConfigError(f"{where}: field disturbance_hat_n must be a finite number, got {dist!r}")
+    values["disturbance_hat_n"] = float(dist)
+    values["current_limit_a"] = _number(where, data, "current_limit_a", infinite_ok=True,
+                                        default=None)
+    values["position_kp_per_s2"] = _number(where, data, "position_kp_per_s2", default=1200.0)
+    values["position_kv_per_s"] = _number(where, data, "position_kv_per_s", default=90.0)
+    return Loop(**values)
+
+
+def _loop_v1(where: str, doc: dict[str, Any]) -> Loop:
+    # schema version 1: flat alpha, beta, g_dob, g_rfob, c_f and an inputs block
     try:
         env = Env(doc.get("env"))
     except ValueError:
-        raise ConfigError(f"{where}: field env = {doc.get('env')!r} is not damping, stiff or stiff-damping") from None
+        raise ConfigError(
+            f"{where}: field env = {doc.get('env')!r} is not damping, stiff or stiff-damping") from None
     inputs = doc.get("inputs")
     if not isinstance(inputs, dict):
         raise ConfigError(f"{where}: field inputs is missing")
-
-    def number(container: dict[str, Any], key: str, *, allow_null: bool = False, label: str = "") -> float:
-        value = container.get(key)
-        name = label or key
-        if value is None and allow_null:
-            return 0.0
-        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value <= 0:
-            raise ConfigError(f"{where}: field {name} must be a finite number > 0, got {value!r}")
-        # The same tested ranges as the command-line options.
-        try:
-            return limited(key, value)
-        except ParameterError as exc:
-            raise ConfigError(f"{where}: field {name} {exc.detail}") from None
-
-    return LoopDesign(
+    return Loop(
         env=env,
-        mass=number(inputs, "mass", label="inputs.mass"),
-        thrust=number(inputs, "thrust", label="inputs.thrust"),
-        gv=number(inputs, "gv", label="inputs.gv"),
-        d_env=number(inputs, "d_env", allow_null=env is Env.STIFF, label="inputs.d_env"),
-        k_env=number(inputs, "k_env", allow_null=env is Env.DAMPING, label="inputs.k_env"),
-        alpha=number(doc, "alpha"),
-        beta=number(doc, "beta"),
-        g_dob=number(doc, "g_dob"),
-        g_rfob=number(doc, "g_rfob"),
-        c_f=number(doc, "c_f"),
-        source=str(path),
+        mass_kg=_number(where, inputs, "mass", label="inputs.mass", limit="mass"),
+        thrust_n_per_a=_number(where, inputs, "thrust", label="inputs.thrust", limit="thrust"),
+        g_v_rad_s=_number(where, inputs, "gv", label="inputs.gv", limit="gv"),
+        d_env_n_s_per_m=0.0 if env is Env.STIFF and inputs.get("d_env") is None
+        else _number(where, inputs, "d_env", label="inputs.d_env", limit="d_env"),
+        k_env_n_per_m=0.0 if env is Env.DAMPING and inputs.get("k_env") is None
+        else _number(where, inputs, "k_env", label="inputs.k_env", limit="k_env"),
+        alpha=_number(where, doc, "alpha", limit="alpha"),
+        beta=_number(where, doc, "beta", limit="beta"),
+        g_dob_rad_s=_number(where, doc, "g_dob", limit="g_dob"),
+        g_rfob_rad_s=_number(where, doc, "g_rfob", limit="g_rfob"),
+        c_f_per_kg=_number(where, doc, "c_f", limit="c_f"),
     )
+
+
+def read_design_file(path: Path | str) -> Loop:
+    """The loop of a document written by ``rfob design --json`` or ``rfob check-bounds --json``.
+
+    Raises
+    ------
+    ConfigError
+        Unreadable, too large or not JSON; not a design document; an
+        unknown schema version; an infeasible design; a missing or invalid
+        field (named, with the file, in the message).
+    """
+    where = f"--design {path}"
+    try:
+        with open(path, "rb") as fh:
+            raw = fh.read(MAX_DOCUMENT_BYTES + 1)
+    except OSError as exc:
+        raise ConfigError(f"{where}: cannot read: {exc.strerror or exc}") from None
+    if len(raw) > MAX_DOCUMENT_BYTES:
+        raise ConfigError(f"{where}: larger than {MAX_DOCUMENT_BYTES // 2**20} MiB; not a design document")
+    try:
+        doc = json.loads(raw.decode("utf-8"))
+    except (UnicodeDecodeError, ValueError, RecursionError) as exc:
+        raise ConfigError(f"{where}: not a JSON file ({type(exc).__name__})") from None
+    if not isinstance(doc, dict) or doc.get("kind") not in ("design", "check-bounds"):
+        raise ConfigError(f"{where}: not written by `rfob design --json` (no \"kind\": \"design\")")
+    version = doc.get("schema_version")
+    if version == 2:
+        if doc.get("ok") is not True:
+            raise ConfigError(f"{where}: the design is not feasible ({'; '.join(map(str, doc.get('reasons') or []))});"
+                              " nothing to simulate")
+        return loop_from_dict(doc.get("loop"), f"{where}: loop")
+    if version == 1:
+        if doc.get("feasible") is not True:
+            raise ConfigError(f"{where}: the design is not feasible ({doc.get('reason')}); nothing to simulate")
+        return _loop_v1(where, doc)
+    raise ConfigError(f"{where}: schema_version {version!r} is not one this rfob reads (1 or 2)")

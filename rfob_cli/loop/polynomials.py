@@ -64,25 +64,15 @@ def eq28_polynomial(
     return _drop_origin_root(coeffs, k_env)
 
 
-def eq8_polynomial(
-    *,
-    mass: float,
-    thrust: float,
-    nominal_mass: float,
-    nominal_thrust: float,
-    identified_mass: float,
-    identified_thrust: float,
-    g_dob: float,
-    g_rfob: float,
-    c_f: float,
-    d_env: float,
-    k_env: float,
-) -> np.ndarray:
+def eq8_polynomial(loop) -> np.ndarray:
     """Monic characteristic polynomial ``1 + L_RFOB(s) = 0`` of eq. (7)-(8).
 
-    Parameters are the true plant (``mass`` [kg], ``thrust`` [N/A]), the
-    DOB's nominal values, the RFOB's identified values, the two observer
-    bandwidths [rad/s], the force gain [1/kg] and the environment.
+    Parameters
+    ----------
+    loop : rfob_cli.loop.model.Loop
+        The plant (``M_m``, ``K_F``), the DOB's nominal values, the RFOB's
+        identified values, the two observer bandwidths, the force gain and
+        the environment (ideal velocity).
 
     Returns
     -------
@@ -90,6 +80,11 @@ def eq8_polynomial(
         Quartic coefficients (cubic for ``k_env == 0``), highest power first,
         normalised to a leading coefficient of one.
     """
+    mass, thrust = loop.mass_kg, loop.thrust_n_per_a
+    nominal_mass, nominal_thrust = loop.nominal_mass_kg, loop.nominal_thrust_n_per_a
+    identified_mass, identified_thrust = loop.identified_mass_kg, loop.identified_thrust_n_per_a
+    g_dob, g_rfob, c_f = loop.g_dob_rad_s, loop.g_rfob_rad_s, loop.c_f_per_kg
+    d_env, k_env = loop.d_env_n_s_per_m, loop.k_env_n_per_m
     alpha = nominal_mass * thrust / (mass * nominal_thrust)
     # s (s + g_R) (M s^2 + (M alpha g_D + D) s + K)
     plant = np.polymul([1.0, g_rfob, 0.0], [mass, mass * alpha * g_dob + d_env, k_env])

@@ -10,16 +10,8 @@ from __future__ import annotations
 
 import math
 
-from rfob_cli.errors import InvalidInputError
-
-
-class ParameterError(InvalidInputError):
-    """An :class:`InvalidInputError` that knows which parameter was wrong."""
-
-    def __init__(self, parameter: str, message: str) -> None:
-        super().__init__(f"{parameter}: {message}")
-        self.parameter = parameter
-        self.detail = message
+from rfob_cli.errors import ParameterError
+from rfob_cli.loop.model import Env
 
 
 def _as_float(parameter: str, value: object) -> float:
@@ -140,3 +132,32 @@ def _fmt(x: float) -> str:
     if math.isinf(x):
         return "inf" if x > 0 else "-inf"
     return f"{x:.6g}"
+
+
+def plant_and_environment(
+    env: Env | str, mass: object, thrust: object, gv: object, d_env: object, k_env: object
+) -> tuple[Env, float, float, float, float | None, float | None]:
+    """Validate the plant and environment inputs shared by every command.
+
+    Returns ``(env, mass, thrust, gv, d_env, k_env)`` with ``d_env`` None
+    for the stiff environment and ``k_env`` None for the damping one (the
+    model has no such term; the value given is not used).
+
+    Raises
+    ------
+    ParameterError
+        Unknown ``env``, or a value outside :data:`rfob_cli.loop.validation.LIMITS`.
+    """
+    try:
+        env = Env(env)
+    except ValueError:
+        allowed = ", ".join(e.value for e in Env)
+        raise ParameterError("env", f"must be one of {allowed}, got {env!r}") from None
+    return (
+        env,
+        limited("mass", mass),
+        limited("thrust", thrust),
+        limited("gv", gv),
+        limited("d_env", d_env) if env is not Env.STIFF else None,
+        limited("k_env", k_env) if env is not Env.DAMPING else None,
+    )

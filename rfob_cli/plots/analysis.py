@@ -253,9 +253,9 @@ def plot_sweep(
                           label="Re(pole) >= 0 (unstable)")
     for j, d in enumerate(references, start=len(res)):
         color = f"C{j % 10}"
-        lab = f"{d.env.value} (independent of the swept variable)"
-        a_ag.axhline(d.alpha_g, color=color, lw=1.5, ls="--", label=lab)
-        a_cf.axhline(d.c_f, color=color, lw=1.5, ls="--", label=lab)
+        lab = f"{d.inputs.env.value} (independent of the swept variable)"
+        a_ag.axhline(d.loop.alpha_g_rad_s, color=color, lw=1.5, ls="--", label=lab)
+        a_cf.axhline(d.loop.c_f_per_kg, color=color, lw=1.5, ls="--", label=lab)
         a_xi.axhline(d.xi, color=color, lw=1.5, ls="--", label=f"xi, {lab}")
         for z in {round(-complex(z).real, 9) for z in d.poles}:
             if z > 0.0:

@@ -35,8 +35,8 @@ def plot_simulation(result: Any, report: Any, path: Path | str) -> Path:
         ax_f.plot(report.time_s, report.model_force_n, "--", lw=1.2, label="eq. (28) model")
     verdict = "validated" if report.validated else "NOT validated"
     ax_f.set_title(
-        f"alpha = {result.controller.alpha(result.plant):.3g}, beta = {result.controller.beta():.3g}, "
-        f"g_DOB = {result.controller.dob_cutoff_rad_s:.4g} rad/s, C_f = {result.controller.force_gain_per_kg:.4g} 1/kg: {verdict}"
+        f"alpha = {result.summary()['alpha']:.3g}, beta = {result.loop.beta:.3g}, "
+        f"g_DOB = {result.loop.g_dob_rad_s:.4g} rad/s, C_f = {result.loop.c_f_per_kg:.4g} 1/kg: {verdict}"
     )
     ax_f.set_ylabel("force [N]")
     ax_f.grid(True, alpha=0.3)

@@ -25,8 +25,8 @@ from rfob_cli.simulation import kernel as simkernel
 from rfob_cli.errors import InvalidInputError
 from rfob_cli.loop.validation import ParameterError
 from rfob_cli.simulation.run import (
-    ClosedLoopModel, Controller, Environment, Plant, Reference, Sensor,
-    SimulationSettings, ValidationTolerance, _result_from_run, _validate,
+    ClosedLoopModel, Environment, Loop, Plant, Reference, Sensor,
+    SimulationSettings, ValidationTolerance, result_from_run, _validate,
     _validate_against, initial_state, kernel_parameters, model_response)
 
 __all__ = ["MonteCarloSpec", "MonteCarloCase", "MonteCarloResult",
@@ -211,11 +211,13 @@ def _draw(spec, plant, env, rng):
     return m, kf, k, d, c
 
 
-def monte_carlo(plant: Plant, environment: Environment,
-                controller: Controller, spec: MonteCarloSpec,
+def monte_carlo(loop: Loop, spec: MonteCarloSpec,
+                plant: Optional[Plant] = None,
+                environment: Optional[Environment] = None,
                 reference: Optional[Reference] = None,
                 settings: Optional[SimulationSettings] = None,
                 sensor: Optional[Sensor] = None, *,
+                ideal_velocity: bool = False,
                 model: Optional[ClosedLoopModel] = None,
                 tolerance: Optional[ValidationTolerance] = None,
                 workers: Optional[int] = None,
@@ -226,11 +228,14 @@ def monte_carlo(plant: Plant, environment: Environment,
 
     Parameters
     ----------
-    plant, environment : Plant, Environment
-        Nominal true system; draws vary it as ``spec`` says.
-    controller : Controller
-        Kept fixed for every run.
+    loop : Loop
+        The controller, kept fixed for every run.
     spec : MonteCarloSpec
+    plant, environment : Plant, Environment, optional
+        Nominal true system (default: the loop's); draws vary it as
+        ``spec`` says.
+    ideal_velocity : bool, optional
+        As for :func:`~rfob_cli.simulation.run.simulate`.
     reference, settings, sensor
         As for :func:`~rfob_cli.simulation.run.simulate` (sensor noise is
         re-seeded per run with ``sensor.seed + index``).
@@ -254,12 +259,15 @@ def monte_carlo(plant: Plant, environment: Environment,
         Bad spec, or a drawn system outside the simulator's limits (message
         names the run and parameter).
     """
+    controller = loop
+    plant = loop.plant() if plant is None else plant
+    environment = loop.environment() if environment is None else environment
     reference = Reference() if reference is None else reference
-    settings = SimulationSettings() if settings is None else settings
+    settings = SimulationSettings(sample_time_s=loop.sample_time_s) if settings is None else settings
     sensor = Sensor() if sensor is None else sensor
     tol = ValidationTolerance() if tolerance is None else tolerance
     _check_spec(spec)
-    _validate(plant, environment, controller, reference, sensor, settings)
+    _validate(plant, environment, controller, reference, sensor, settings, ideal_velocity)
     if workers is None:
         workers = min(2, os.cpu_count() or 1)
     if isinstance(workers, bool) or not isinstance(workers, int) or \
@@ -267,7 +275,7 @@ def monte_carlo(plant: Plant, environment: Environment,
         raise InvalidInputError(
             f"workers = {workers!r} is invalid: allowed an integer >= 1")
     if model is None:
-        model = ClosedLoopModel.from_loop(plant, environment, controller)
+        model = ClosedLoopModel.from_loop(controller, plant, environment)
     rng = np.random.default_rng(spec.seed)
     m, kf, k, d, c = _draw(spec, plant, environment, rng)
     n_runs = spec.n_runs
@@ -279,7 +287,7 @@ def monte_carlo(plant: Plant, environment: Environment,
     for i in range(n_runs):
         try:
             _validate(plants[i], envs[i], controller, reference, sensor,
-                      settings)
+                      settings, ideal_velocity)
         except InvalidInputError as exc:
             raise InvalidInputError(f"monte_carlo run {i}: {exc}") from None
     ts = settings.sample_time_s
@@ -303,7 +311,8 @@ def monte_carlo(plant: Plant, environment: Environment,
     def chunk(idx):
         idx = [int(i) for i in idx]
         P = np.stack([kernel_parameters(plants[i], envs[i], controller,
-                                        settings, reference.scale(), sensor)
+                                        settings, reference.scale(), sensor,
+                                        ideal_velocity)
                       for i in idx])
         S = np.tile(s0, (len(idx), 1))
         noises = None
@@ -313,9 +322,9 @@ def monte_carlo(plant: Plant, environment: Environment,
                 * sensor.noise_std_m for i in idx])
         runs = simkernel.run_batch(P, S, n, ref, noises, backend=backend)
         for row, (i, run) in enumerate(zip(idx, runs)):
-            res = _result_from_run(run, P[row], plants[i], envs[i],
-                                   controller, reference, sensor, settings,
-                                   0.0)
+            res = result_from_run(run, P[row], plants[i], envs[i],
+                                  controller, reference, sensor, settings,
+                                  0.0, ideal_velocity)
             rep = _validate_against(res, model, tol, ym_full, cache)
             validated[i] = rep.validated
             diverged[i] = res.diverged

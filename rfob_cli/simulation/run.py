@@ -129,21 +129,23 @@ from __future__ import annotations
 
 import math
 import time as _time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Optional
 
 import numpy as np
 
 from rfob_cli.simulation import kernel as simkernel
 from rfob_cli.errors import InvalidInputError
+from rfob_cli.loop.model import Environment, Loop, Plant
 from rfob_cli.loop.validation import ParameterError
 from rfob_cli.numerics.stepinfo import StepInfo, step_info
 
 __all__ = [
     "Plant",
     "Environment",
-    "Controller",
     "Reference",
+    "true_alpha",
+    "result_from_run",
     "Sensor",
     "SimulationSettings",
     "Divergence",
@@ -152,6 +154,7 @@ __all__ = [
     "ValidationTolerance",
     "ValidationReport",
     "simulate",
+    "validate_inputs",
     "validate",
     "kernel_parameters",
     "initial_state",
@@ -171,148 +174,6 @@ _MAX_SAMPLES = 100_000_000
 # --------------------------------------------------------------------------
 # configuration dataclasses
 # --------------------------------------------------------------------------
-
-@dataclass(frozen=True)
-class Plant:
-    """True linear-motor plant (eq. (40), friction eq. (41)).
-
-    Attributes
-    ----------
-    mass_kg : float
-        ``M_m`` (> 0).
-    thrust_coefficient_n_per_a : float
-        ``K_F`` (> 0).
-    viscous_friction_n_s_per_m : float
-        ``k_vsc`` (>= 0).
-    coulomb_friction_n : float
-        ``k_clmb`` (>= 0).
-    coulomb_smoothing_m_per_s : float
-        ``v_s`` of ``k_clmb tanh(v/v_s)`` (> 0).
-    external_force_n : float
-        ``F_ext``: constant external force along ``+x`` (finite; gravity
-        ``+M g`` for a vertical axis whose ``+x`` points down, towards the
-        environment).
-    """
-
-    mass_kg: float
-    thrust_coefficient_n_per_a: float
-    viscous_friction_n_s_per_m: float = 0.0
-    coulomb_friction_n: float = 0.0
-    coulomb_smoothing_m_per_s: float = 1e-3
-    external_force_n: float = 0.0
-
-
-@dataclass(frozen=True)
-class Environment:
-    """Spring-damper environment of eq. (6).
-
-    Attributes
-    ----------
-    stiffness_n_per_m : float
-        ``K_env`` (>= 0).
-    damping_n_s_per_m : float
-        ``D_env`` (>= 0).
-    position_m : float
-        ``x_env``, the wall position at rest.
-    contact : {"unilateral", "bilateral"}
-        Unilateral: force only for ``x >= x_env`` and clamped to ``>= 0``.
-        Bilateral: linear spring-damper everywhere.
-    """
-
-    stiffness_n_per_m: float
-    damping_n_s_per_m: float = 0.0
-    position_m: float = 0.0
-    contact: str = "unilateral"
-
-
-@dataclass(frozen=True)
-class Controller:
-    """What the controller assumes and its gains (Figs. 1, 3, 4).
-
-    Attributes
-    ----------
-    nominal_mass_kg, nominal_thrust_n_per_a : float
-        ``M_mn``, ``K_Fn`` of the DOB.
-    identified_mass_kg, identified_thrust_n_per_a : float
-        ``M_hat``, ``K_F_hat`` of the RFOB.
-    dob_cutoff_rad_s, rfob_cutoff_rad_s : float
-        ``g_DOB``, ``g_RFOB``.
-    force_gain_per_kg : float
-        ``C_f`` (1/kg).
-    velocity_cutoff_rad_s : float
-        ``g_v``; ``math.inf`` means ideal velocity measurement.
-    viscous_friction_hat_n_s_per_m, coulomb_friction_hat_n : float
-        The RFOB's friction model ``F_frc_hat``.
-    coulomb_smoothing_hat_m_per_s : float
-        Its smoothing velocity.
-    current_limit_a : float
-        ``I_max`` (``inf``: no saturation).
-    position_kp_per_s2, position_kv_per_s : float
-        Approach position controller ``a_des = K_P (x_t - x) - K_V v``
-        (Table II: 1200, 90).
-    disturbance_hat_n : float
-        ``F_d_hat``: constant disturbance of eq. (42) subtracted in the
-        RFOB (finite; e.g. ``-M_hat g`` for gravity, see :class:`Plant`).
-    """
-
-    nominal_mass_kg: float
-    nominal_thrust_n_per_a: float
-    identified_mass_kg: float
-    identified_thrust_n_per_a: float
-    dob_cutoff_rad_s: float
-    rfob_cutoff_rad_s: float
-    force_gain_per_kg: float
-    velocity_cutoff_rad_s: float = 1000.0
-    viscous_friction_hat_n_s_per_m: float = 0.0
-    coulomb_friction_hat_n: float = 0.0
-    coulomb_smoothing_hat_m_per_s: float = 1e-3
-    current_limit_a: float = math.inf
-    position_kp_per_s2: float = 1200.0
-    position_kv_per_s: float = 90.0
-    disturbance_hat_n: float = 0.0
-
-    @classmethod
-    def from_design(cls, plant: Plant, *, alpha: float, g_rad_s: float,
-                    force_gain_per_kg: float, beta: Optional[float] = None,
-                    rfob_cutoff_rad_s: Optional[float] = None,
-                    velocity_cutoff_rad_s: float = 1000.0,
-                    nominal_thrust_n_per_a: Optional[float] = None,
-                    identified_thrust_n_per_a: Optional[float] = None,
-                    **kwargs) -> "Controller":
-        """Controller from the paper's design quantities.
-
-        ``M_mn = alpha M K_Fn / K_F`` (definition of alpha, eq. (1)) and
-        ``M_hat = M_mn K_F_hat / (beta K_Fn)`` (definition of beta, eq. (8));
-        ``beta`` defaults to ``alpha`` (perfect identification, NOTES),
-        ``K_Fn`` and ``K_F_hat`` to the true ``K_F``, ``g_RFOB`` to
-        ``g_DOB = g_rad_s``.
-        """
-        kf = plant.thrust_coefficient_n_per_a
-        kfn = kf if nominal_thrust_n_per_a is None else nominal_thrust_n_per_a
-        kfh = (kf if identified_thrust_n_per_a is None
-               else identified_thrust_n_per_a)
-        beta = alpha if beta is None else beta
-        mmn = alpha * plant.mass_kg * kfn / kf
-        mhat = mmn * kfh / (beta * kfn)
-        return cls(
-            nominal_mass_kg=mmn, nominal_thrust_n_per_a=kfn,
-            identified_mass_kg=mhat, identified_thrust_n_per_a=kfh,
-            dob_cutoff_rad_s=g_rad_s,
-            rfob_cutoff_rad_s=g_rad_s if rfob_cutoff_rad_s is None
-            else rfob_cutoff_rad_s,
-            force_gain_per_kg=force_gain_per_kg,
-            velocity_cutoff_rad_s=velocity_cutoff_rad_s, **kwargs)
-
-    def alpha(self, plant: Plant) -> float:
-        """``alpha = M_mn K_F / (M K_Fn)`` (eq. (1))."""
-        return (self.nominal_mass_kg * plant.thrust_coefficient_n_per_a
-                / (plant.mass_kg * self.nominal_thrust_n_per_a))
-
-    def beta(self) -> float:
-        """``beta = M_mn K_F_hat / (M_hat K_Fn)`` (eq. (8))."""
-        return (self.nominal_mass_kg * self.identified_thrust_n_per_a
-                / (self.identified_mass_kg * self.nominal_thrust_n_per_a))
-
 
 _REF_KINDS = ("step", "ramp", "square", "profile")
 
@@ -497,7 +358,13 @@ class SimulationResult:
         Peak true force within ``impact_window_s`` after contact (nan: no
         contact).
     divergence : Divergence or None
-    plant, environment, controller, reference, sensor, settings
+    plant, environment : Plant, Environment
+        The true system.
+    loop : Loop
+        The controller's loop (its ``sample_time_s`` the one simulated).
+    ideal_velocity : bool
+        Whether ``v_m = x'`` replaced the pseudo-derivative.
+    reference, sensor, settings
         The inputs.
     backend : str
         ``"c"`` or ``"python"``.
@@ -520,7 +387,8 @@ class SimulationResult:
     divergence: Optional[Divergence]
     plant: Plant
     environment: Environment
-    controller: Controller
+    loop: Loop
+    ideal_velocity: bool
     reference: Reference
     sensor: Sensor
     settings: SimulationSettings
@@ -541,8 +409,8 @@ class SimulationResult:
             "samples": int(self.time_s.size),
             "duration_s": float(self.time_s.size
                                 * self.settings.sample_time_s),
-            "alpha": self.controller.alpha(self.plant),
-            "beta": self.controller.beta(),
+            "alpha": true_alpha(self.loop, self.plant),
+            "beta": self.loop.beta,
             "contact_time_s": self.contact_time_s,
             "impact_force_n": self.impact_force_n,
             "final_force_load_n": float(self.force_load_n[-1]),
@@ -582,8 +450,26 @@ def _num(name, value, *, lo=None, lo_open=False, hi=None, hi_open=False,
     return v
 
 
-def _validate(plant, env, ctrl, ref, sensor, st):
-    for t, typ in ((plant, Plant), (env, Environment), (ctrl, Controller),
+def true_alpha(loop: Loop, plant: Plant) -> float:
+    """``alpha = M_mn K_F / (M_m K_Fn)`` of the loop on the true plant (eq. (1))."""
+    return (loop.nominal_mass_kg * plant.thrust_coefficient_n_per_a
+            / (plant.mass_kg * loop.nominal_thrust_n_per_a))
+
+
+def validate_inputs(loop: Loop, plant: Plant, environment: Environment, reference: Reference,
+                    sensor: Sensor, settings: SimulationSettings, ideal_velocity: bool = False) -> None:
+    """Check the inputs of :func:`simulate` without running it.
+
+    Raises
+    ------
+    InvalidInputError
+        The first value outside the simulator's limits, named.
+    """
+    _validate(plant, environment, loop, reference, sensor, settings, ideal_velocity)
+
+
+def _validate(plant, env, ctrl, ref, sensor, st, ideal_velocity=False):
+    for t, typ in ((plant, Plant), (env, Environment), (ctrl, Loop),
                    (ref, Reference), (sensor, Sensor),
                    (st, SimulationSettings)):
         if not isinstance(t, typ):
@@ -604,19 +490,17 @@ def _validate(plant, env, ctrl, ref, sensor, st):
     if env.contact not in ("unilateral", "bilateral"):
         _fail("environment.contact", env.contact,
               "'unilateral' or 'bilateral'")
-    for name in ("nominal_mass_kg", "nominal_thrust_n_per_a",
-                 "identified_mass_kg", "identified_thrust_n_per_a",
-                 "dob_cutoff_rad_s", "rfob_cutoff_rad_s",
-                 "force_gain_per_kg", "coulomb_smoothing_hat_m_per_s"):
-        _num(f"controller.{name}", getattr(ctrl, name), lo=0, lo_open=True)
-    _num("controller.velocity_cutoff_rad_s", ctrl.velocity_cutoff_rad_s,
-         lo=0, lo_open=True, allow_inf=True)
-    _num("controller.current_limit_a", ctrl.current_limit_a, lo=0,
+    for name in ("mass_kg", "thrust_n_per_a", "alpha", "beta",
+                 "g_dob_rad_s", "g_rfob_rad_s",
+                 "c_f_per_kg", "coulomb_smoothing_hat_m_per_s"):
+        _num(f"loop.{name}", getattr(ctrl, name), lo=0, lo_open=True)
+    gv = _num("loop.g_v_rad_s", ctrl.g_v_rad_s, lo=0, lo_open=True, allow_inf=True)
+    _num("loop.current_limit_a", ctrl.current_limit_a, lo=0,
          lo_open=True, allow_inf=True)
     for name in ("viscous_friction_hat_n_s_per_m", "coulomb_friction_hat_n",
                  "position_kp_per_s2", "position_kv_per_s"):
-        _num(f"controller.{name}", getattr(ctrl, name), lo=0)
-    _num("controller.disturbance_hat_n", ctrl.disturbance_hat_n)
+        _num(f"loop.{name}", getattr(ctrl, name), lo=0)
+    _num("loop.disturbance_hat_n", ctrl.disturbance_hat_n)
 
     dur = _num("settings.duration_s", st.duration_s, lo=0, lo_open=True)
     ts = _num("settings.sample_time_s", st.sample_time_s, lo=0, lo_open=True)
@@ -641,10 +525,9 @@ def _validate(plant, env, ctrl, ref, sensor, st):
              allow_inf=True)
 
     # sampling limits
-    for name, g in (("controller.dob_cutoff_rad_s", ctrl.dob_cutoff_rad_s),
-                    ("controller.rfob_cutoff_rad_s", ctrl.rfob_cutoff_rad_s),
-                    ("controller.velocity_cutoff_rad_s",
-                     ctrl.velocity_cutoff_rad_s)):
+    for name, g in (("loop.g_dob_rad_s", ctrl.g_dob_rad_s),
+                    ("loop.g_rfob_rad_s", ctrl.g_rfob_rad_s),
+                    ("loop.g_v_rad_s", math.inf if ideal_velocity else gv)):
         if math.isfinite(g) and g * ts > MAX_G_TS:
             _fail(name, g, f"<= {MAX_G_TS:g}/Ts = {MAX_G_TS / ts:g} rad/s "
                   f"(g Ts <= {MAX_G_TS:g} with Ts = {ts:g} s; reduce "
@@ -703,13 +586,16 @@ def _validate(plant, env, ctrl, ref, sensor, st):
 # simulation
 # --------------------------------------------------------------------------
 
-def kernel_parameters(plant: Plant, env: Environment, ctrl: Controller,
+def kernel_parameters(plant: Plant, env: Environment, ctrl: Loop,
                       settings: SimulationSettings, ref_scale: float = 1.0,
-                      sensor: Sensor = Sensor()) -> np.ndarray:
-    """Flat parameter vector of :mod:`rfob_cli.simulation.kernel` (no validation)."""
+                      sensor: Sensor = Sensor(), ideal_velocity: bool = False) -> np.ndarray:
+    """Flat parameter vector of :mod:`rfob_cli.simulation.kernel` (no validation).
+
+    The one place where a :class:`Loop` becomes the kernel's coefficients.
+    """
     ts = float(settings.sample_time_s)
-    gv = float(ctrl.velocity_cutoff_rad_s)
-    ideal = not math.isfinite(gv)
+    gv = float(ctrl.g_v_rad_s)
+    ideal = ideal_velocity or not math.isfinite(gv)
     fb = settings.force_bound_n
     if fb is None:
         fb = 1e6 * max(1.0, abs(ref_scale))
@@ -724,12 +610,12 @@ def kernel_parameters(plant: Plant, env: Environment, ctrl: Controller,
         "M_mn": ctrl.nominal_mass_kg, "K_Fn": ctrl.nominal_thrust_n_per_a,
         "M_hat": ctrl.identified_mass_kg,
         "K_F_hat": ctrl.identified_thrust_n_per_a,
-        "g_D": ctrl.dob_cutoff_rad_s, "g_R": ctrl.rfob_cutoff_rad_s,
-        "e_D": math.exp(-ctrl.dob_cutoff_rad_s * ts),
-        "e_R": math.exp(-ctrl.rfob_cutoff_rad_s * ts),
+        "g_D": ctrl.g_dob_rad_s, "g_R": ctrl.g_rfob_rad_s,
+        "e_D": math.exp(-ctrl.g_dob_rad_s * ts),
+        "e_R": math.exp(-ctrl.g_rfob_rad_s * ts),
         "ideal_v": 1.0 if ideal else 0.0,
         "e_v": 0.0 if ideal else math.exp(-gv * ts),
-        "Ts": ts, "C_f": ctrl.force_gain_per_kg,
+        "Ts": ts, "C_f": ctrl.c_f_per_kg,
         "kv_hat": ctrl.viscous_friction_hat_n_s_per_m,
         "kc_hat": ctrl.coulomb_friction_hat_n,
         "inv_vs_hat": 1.0 / ctrl.coulomb_smoothing_hat_m_per_s,
@@ -782,20 +668,25 @@ def _growth_rate(t, s):
         return float(math.log(top / env[i0]) / (tt[-1] - tt[i0]))
 
 
-def simulate(plant: Plant, environment: Environment, controller: Controller,
+def simulate(loop: Loop, plant: Optional[Plant] = None,
+             environment: Optional[Environment] = None,
              reference: Optional[Reference] = None,
              settings: Optional[SimulationSettings] = None,
              sensor: Optional[Sensor] = None, *,
+             ideal_velocity: bool = False,
              backend: str = "auto",
              position_reference=None) -> SimulationResult:
     """Simulate the sampled DOB/RFOB force-control loop of Fig. 4.
 
     Parameters
     ----------
-    plant, environment : Plant, Environment
-        The true system (eqs. (6), (40), (41)).
-    controller : Controller
+    loop : Loop
         What the controller assumes, and its gains.
+    plant, environment : Plant, Environment, optional
+        The true system (eqs. (6), (40), (41)); default: the loop's own
+        (:meth:`Loop.plant`, :meth:`Loop.environment`).
+    ideal_velocity : bool, optional
+        ``v_m = x'`` instead of the pseudo-derivative ``g_v``.
     reference : Reference, optional
         Force reference (default: 1 N step at contact).
     settings : SimulationSettings, optional
@@ -819,16 +710,19 @@ def simulate(plant: Plant, environment: Environment, controller: Controller,
     InvalidInputError
         A parameter is out of range (see the module docstring for limits).
     """
+    controller = loop
+    plant = loop.plant() if plant is None else plant
+    environment = loop.environment() if environment is None else environment
     reference = Reference() if reference is None else reference
-    settings = SimulationSettings() if settings is None else settings
+    settings = SimulationSettings(sample_time_s=loop.sample_time_s) if settings is None else settings
     sensor = Sensor() if sensor is None else sensor
-    _validate(plant, environment, controller, reference, sensor, settings)
+    _validate(plant, environment, controller, reference, sensor, settings, ideal_velocity)
     if backend not in ("auto", "c", "python"):
         _fail("backend", backend, "'auto', 'c' or 'python'")
     ts = settings.sample_time_s
     n = settings.n_samples
     params = kernel_parameters(plant, environment, controller, settings,
-                               reference.scale(), sensor)
+                               reference.scale(), sensor, ideal_velocity)
     xref = None
     if position_reference is not None:
         xref = np.asarray(position_reference, dtype=np.float64).reshape(-1)
@@ -847,11 +741,13 @@ def simulate(plant: Plant, environment: Environment, controller: Controller,
     run = simkernel.run_loop(params, initial_state(environment, settings), n,
                              ref, noise, backend=backend, position_ref=xref)
     wall = _time.perf_counter() - t0
-    return _result_from_run(run, params, plant, environment, controller,
-                            reference, sensor, settings, wall)
+    return result_from_run(run, params, plant, environment, controller,
+                           reference, sensor, settings, wall, ideal_velocity)
 
 
-def _result_from_run(run, params, plant, env, ctrl, ref, sensor, st, wall):
+def result_from_run(run, params, plant, env, ctrl, ref, sensor, st, wall,
+                    ideal_velocity=False) -> SimulationResult:
+    """A :class:`SimulationResult` from one kernel run (for batch runners)."""
     o = run.outputs
     ts = st.sample_time_s
     div = None
@@ -882,7 +778,8 @@ def _result_from_run(run, params, plant, env, ctrl, ref, sensor, st, wall):
         force_dis_hat_n=o["F_dis_hat"], current_a=o["I"],
         contact_index=kc, contact_time_s=kc * ts if kc >= 0 else math.nan,
         impact_force_n=run.impact_force if kc >= 0 else math.nan,
-        divergence=div, plant=plant, environment=env, controller=ctrl,
+        divergence=div, plant=plant, environment=env,
+        loop=replace(ctrl, sample_time_s=ts), ideal_velocity=bool(ideal_velocity),
         reference=ref, sensor=sensor, settings=st, backend=run.backend,
         wall_time_s=wall)
 
@@ -917,12 +814,16 @@ class ClosedLoopModel:
     stiffness_n_per_m: float
 
     @classmethod
-    def from_loop(cls, plant: Plant, environment: Environment,
-                  controller: Controller) -> "ClosedLoopModel":
-        """Model with the loop's values, ``alpha g = alpha g_DOB``."""
+    def from_loop(cls, loop: Loop, plant: Optional[Plant] = None,
+                  environment: Optional[Environment] = None) -> "ClosedLoopModel":
+        """Eq. (28) of a loop, on its design plant and environment by
+        default (``alpha g`` = the loop's ``alpha`` on that plant times
+        ``g_DOB``)."""
+        plant = loop.plant() if plant is None else plant
+        environment = loop.environment() if environment is None else environment
         return cls(plant.mass_kg,
-                   controller.alpha(plant) * controller.dob_cutoff_rad_s,
-                   controller.force_gain_per_kg,
+                   true_alpha(loop, plant) * loop.g_dob_rad_s,
+                   loop.c_f_per_kg,
                    environment.damping_n_s_per_m,
                    environment.stiffness_n_per_m)
 
@@ -1174,8 +1075,7 @@ def validate(result: SimulationResult,
         error is too large or the response does not settle.
     """
     if model is None:
-        model = ClosedLoopModel.from_loop(result.plant, result.environment,
-                                          result.controller)
+        model = ClosedLoopModel.from_loop(result.loop, result.plant, result.environment)
     tol = ValidationTolerance() if tolerance is None else tolerance
     return _validate_against(result, model, tol, None)
 

@@ -25,17 +25,17 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from enum import Enum
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 
 from rfob_cli.loop import constraints as cons
-from rfob_cli.loop.blockdiagram import LoopParameters, force_loop
+from rfob_cli.loop.blockdiagram import force_loop
 from rfob_cli.loop.constraints import BOUND_RTOL, Constraint
 from rfob_cli.numerics.cubic import real_roots
 from rfob_cli.loop.polynomials import eq28_polynomial, routh_hurwitz, sorted_roots
-from rfob_cli.loop.validation import LIMITS, ParameterError, in_range, interval_text, limited
+from rfob_cli.loop.model import TABLE_I, Env, Loop
+from rfob_cli.loop.validation import LIMITS, ParameterError, in_range, interval_text, limited, plant_and_environment
 
 DEFAULT_XI_DAMPING = 0.707
 """Damping design: xi at the lower end of the paper's 0.707 <= xi <= 1."""
@@ -53,14 +53,6 @@ code 1) with the g_v that would make ``xi = XI_SEARCH_MIN`` admissible."""
 
 _XI_GRID = np.geomspace(XI_SEARCH_MIN, 1.0, 481)
 _ETA_GRID = np.geomspace(1e-4, 1e4, 161)
-
-
-class Env(str, Enum):
-    """Environment model of Sec. IV."""
-
-    DAMPING = "damping"
-    STIFF = "stiff"
-    STIFF_DAMPING = "stiff-damping"
 
 
 @dataclass(frozen=True)
@@ -99,23 +91,14 @@ class Design:
 
     Attributes
     ----------
-    env : Env
-        Environment model.
     inputs : DesignInputs
         The validated inputs.
     feasible : bool
         True when a design meeting every constraint was found.
-    alpha_g : float or None
-        ``alpha g`` [rad/s].
-    alpha, beta : float
-        Nominal-inertia ratio and its identified counterpart (``beta =
-        alpha``: perfect identification).
-    g_dob, g_rfob : float or None
-        Observer cut-offs ``g = alpha g / alpha`` [rad/s].
-    nominal_mass : float or None
-        ``M_mn = alpha M_m`` [kg] (``K_Fn = K_F``).
-    c_f : float or None
-        Force gain [1/kg].
+    loop : Loop or None
+        The designed loop (``alpha g``, ``g_DOB = g_RFOB = alpha g / alpha``,
+        ``beta = alpha``: perfect identification, ``C_f``); None when no
+        design was found.
     xi, wn : float or None
         Damping ratio and natural frequency [rad/s] of the complex pair.
     k, p, eta : float or None
@@ -144,16 +127,9 @@ class Design:
         Findings a designer should read (light damping, ...).
     """
 
-    env: Env
     inputs: DesignInputs
     feasible: bool
-    alpha_g: float | None
-    alpha: float
-    beta: float
-    g_dob: float | None
-    g_rfob: float | None
-    nominal_mass: float | None
-    c_f: float | None
+    loop: Loop | None
     xi: float | None
     wn: float | None
     k: float | None
@@ -170,20 +146,25 @@ class Design:
     reason: str | None = None
     warnings: tuple[str, ...] = field(default_factory=tuple)
 
+    @property
+    def ok(self) -> bool:
+        """A design meeting every constraint was found."""
+        return self.feasible
+
 
 # --------------------------------------------------------------------------
 # inputs
 
 
 def make_inputs(
-    env: Env | str = Env.STIFF_DAMPING,
+    env: Env | str = TABLE_I.env,
     *,
-    mass: float = 0.025,
-    thrust: float = 0.5,
-    gv: float = 1000.0,
-    d_env: float = 2.0,
-    k_env: float = 6500.0,
-    alpha: float = 1.0,
+    mass: float = TABLE_I.mass_kg,
+    thrust: float = TABLE_I.thrust_n_per_a,
+    gv: float = TABLE_I.g_v_rad_s,
+    d_env: float = TABLE_I.d_env_n_s_per_m,
+    k_env: float = TABLE_I.k_env_n_per_m,
+    alpha: float = TABLE_I.alpha,
     xi: float | None = None,
     eta: float | None = None,
     gamma: float | None = None,
@@ -213,35 +194,6 @@ def make_inputs(
             raise ParameterError("gamma", "applies to the damping environment only (Sec. IV-A)")
         gamma = limited("gamma", gamma)
     return DesignInputs(env, mass, thrust, gv, d, k, alpha, xi, eta, gamma)
-
-
-def plant_and_environment(
-    env: Env | str, mass: object, thrust: object, gv: object, d_env: object, k_env: object
-) -> tuple[Env, float, float, float, float | None, float | None]:
-    """Validate the plant and environment inputs shared by every command.
-
-    Returns ``(env, mass, thrust, gv, d_env, k_env)`` with ``d_env`` None
-    for the stiff environment and ``k_env`` None for the damping one (the
-    model has no such term; the value given is not used).
-
-    Raises
-    ------
-    ParameterError
-        Unknown ``env``, or a value outside :data:`rfob_cli.loop.validation.LIMITS`.
-    """
-    try:
-        env = Env(env)
-    except ValueError:
-        allowed = ", ".join(e.value for e in Env)
-        raise ParameterError("env", f"must be one of {allowed}, got {env!r}") from None
-    return (
-        env,
-        limited("mass", mass),
-        limited("thrust", thrust),
-        limited("gv", gv),
-        limited("d_env", d_env) if env is not Env.STIFF else None,
-        limited("k_env", k_env) if env is not Env.DAMPING else None,
-    )
 
 
 # --------------------------------------------------------------------------
@@ -782,13 +734,15 @@ def sd_alpha_g(eta, xi, k, w0, d_over_m):
 # assembly
 
 
-def design(inputs: DesignInputs) -> Design:
-    """Design ``alpha g``, ``g``, ``M_mn`` and ``C_f`` for the environment.
+def design(inputs: DesignInputs | None = None, /, **options: Any) -> Design:
+    """Design ``alpha g``, ``g``, ``M_mn`` and ``C_f`` for the environment (Sec. IV).
 
     Parameters
     ----------
-    inputs : DesignInputs
-        From :func:`make_inputs`.
+    inputs : DesignInputs, optional
+        From :func:`make_inputs`; or give its keywords (``env``, ``mass``,
+        ``thrust``, ``gv``, ``d_env``, ``k_env``, ``alpha``, ``xi``,
+        ``eta``, ``gamma``; defaults: Table I, :data:`TABLE_I`).
 
     Returns
     -------
@@ -801,7 +755,20 @@ def design(inputs: DesignInputs) -> Design:
     ParameterError
         A user-given ``xi``, ``eta`` or ``gamma`` makes the design
         infeasible; the message states the admissible range.
+
+    Examples
+    --------
+    The stiff-and-damping reference case of docs/paper-notes.md:
+
+    >>> from rfob_cli import design
+    >>> d = design(xi=0.4, eta=0.1)
+    >>> round(d.loop.alpha_g_rad_s, 2), round(d.loop.c_f_per_kg, 4), round(d.k, 5)
+    (342.9, 2.2901, 0.98734)
     """
+    if inputs is None:
+        inputs = make_inputs(**options)
+    elif options:
+        raise TypeError("design: give the inputs or their keywords, not both")
     inp = inputs
     if inp.env is Env.DAMPING:
         core: _Core | str = _damping(inp)
@@ -818,7 +785,6 @@ def design(inputs: DesignInputs) -> Design:
     poles = sorted_roots(coeffs)
     routh = routh_hurwitz(coeffs)
     g = core.alpha_g / inp.alpha
-    nominal_mass = inp.alpha * inp.mass  # K_Fn = K_F
 
     findings = [cons.dob_bandwidth(core.alpha_g, inp.gv)]
     if inp.env is Env.DAMPING:
@@ -835,20 +801,9 @@ def design(inputs: DesignInputs) -> Design:
     findings.append(cons.identification(inp.alpha, inp.alpha))
     findings.append(cons.stability(float(np.max(poles.real)), routh.stable, "eq. (28)"))
 
-    loop = LoopParameters(
-        mass=inp.mass,
-        thrust=inp.thrust,
-        nominal_mass=nominal_mass,
-        nominal_thrust=inp.thrust,
-        identified_mass=inp.mass,
-        identified_thrust=inp.thrust,
-        g_dob=g,
-        g_rfob=g,
-        c_f=core.c_f,
-        d_env=d,
-        k_env=k_env,
-        gv=inp.gv,
-    )
+    loop = Loop(env=inp.env, mass_kg=inp.mass, thrust_n_per_a=inp.thrust, g_v_rad_s=inp.gv,
+                d_env_n_s_per_m=d, k_env_n_per_m=k_env, alpha=inp.alpha, beta=inp.alpha,
+                g_dob_rad_s=g, g_rfob_rad_s=g, c_f_per_kg=core.c_f)
     poles_gv = force_loop(loop).poles()
     stable_gv = bool(np.all(poles_gv.real < 0.0))
     cancelled = (complex(-g),) + ((0j,) if inp.env is Env.DAMPING else ())
@@ -881,16 +836,9 @@ def design(inputs: DesignInputs) -> Design:
         )
     feasible = all(c.ok for c in findings)
     return Design(
-        env=inp.env,
         inputs=inp,
         feasible=feasible,
-        alpha_g=core.alpha_g,
-        alpha=inp.alpha,
-        beta=inp.alpha,
-        g_dob=g,
-        g_rfob=g,
-        nominal_mass=nominal_mass,
-        c_f=core.c_f,
+        loop=loop,
         xi=core.xi,
         wn=core.wn,
         k=core.k,
@@ -911,16 +859,9 @@ def design(inputs: DesignInputs) -> Design:
 
 def _infeasible(inp: DesignInputs, reason: str) -> Design:
     return Design(
-        env=inp.env,
         inputs=inp,
         feasible=False,
-        alpha_g=None,
-        alpha=inp.alpha,
-        beta=inp.alpha,
-        g_dob=None,
-        g_rfob=None,
-        nominal_mass=None,
-        c_f=None,
+        loop=None,
         xi=None,
         wn=None,
         k=None,

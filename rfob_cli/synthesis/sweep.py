@@ -63,8 +63,6 @@ only ~1e-8 accurate.
 
 from __future__ import annotations
 
-import csv
-import io
 import math
 import os
 from dataclasses import dataclass, field
@@ -110,6 +108,8 @@ RULE_TEXT = {
 _UNITS = {"k_env": "N/m", "d_env": "N s/m"}
 _FIELDS = ("alpha_g", "c_f", "xi", "wn", "k", "p", "eta", "gamma")
 _CHUNK = 8192
+# sweep columns that are the designed loop's, by their Loop field
+_LOOP_FIELD = {"alpha_g": "alpha_g_rad_s", "c_f": "c_f_per_kg", "g_dob": "g_dob_rad_s"}
 
 
 def env_range(lo: float = 10.0, hi: float = 1e6, n: int = 100, *, parameter: str = "k_env") -> np.ndarray:
@@ -253,27 +253,12 @@ class SweepResult:
 
 
 def write_csv(result: SweepResult, path: str | os.PathLike) -> None:
-    """Write :meth:`SweepResult.columns` as CSV, atomically.
+    """Write :meth:`SweepResult.columns` as CSV, atomically, by the one CSV
+    convention (:func:`rfob_cli.io.csvfiles.write_csv_atomic`), with 17
+    significant digits: a design table reads back exactly (traces use 10)."""
+    from rfob_cli.io.csvfiles import ROUND_TRIP, write_csv_atomic
 
-    Through :func:`rfob_cli.io.files.atomic_write` (temporary file in the same
-    directory, then :func:`os.replace`).  Floats are written with ``repr``
-    (round-trip exact), NaN as an empty cell, booleans as 0/1.
-    """
-    from rfob_cli.io.files import atomic_write_text
-
-    cols = result.columns()
-    text_cols = []
-    for a in cols.values():
-        a = np.asarray(a)
-        if a.dtype == bool or np.issubdtype(a.dtype, np.integer):
-            text_cols.append([str(int(v)) for v in a])
-        else:
-            text_cols.append(["" if v != v or v in (math.inf, -math.inf) else repr(v) for v in a.tolist()])
-    buf = io.StringIO()
-    writer = csv.writer(buf, lineterminator="\n")
-    writer.writerow(list(cols))
-    writer.writerows(zip(*text_cols))
-    atomic_write_text(path, buf.getvalue())
+    write_csv_atomic(path, result.columns(), fmt=ROUND_TRIP)
 
 
 # --------------------------------------------------------------------------
@@ -725,12 +710,12 @@ def sweep(
             status[i] = INADMISSIBLE_PARAMETER
             rule[i] = RULE_NONE
             continue
-        if d.alpha_g is None:
+        if d.loop is None:
             status[i] = NO_DESIGN
             rule[i] = RULE_NONE
             continue
         for name in out:
-            val = getattr(d, name)
+            val = getattr(d.loop, _LOOP_FIELD[name]) if name in _LOOP_FIELD else getattr(d, name)
             out[name][i] = np.nan if val is None else val
         rule[i] = _rule_of(d)
         pl = np.full(3, np.nan + 0j)
@@ -823,9 +808,9 @@ def _compute(env: Env, base, kk: np.ndarray, dd: np.ndarray, out: dict, status, 
 
 
 def _rule_of(d) -> int:
-    if d.env is Env.DAMPING:
+    if d.inputs.env is Env.DAMPING:
         return RULE_DAMPING
-    if d.env is Env.STIFF:
+    if d.inputs.env is Env.STIFF:
         return RULE_STIFF
     k_choice = next((c for c in d.choices if c.parameter == "k"), None)
     if k_choice is not None and k_choice.rule.startswith("Rule B"):
@@ -949,7 +934,8 @@ def _stiff_damping_vec(base, kk, dd, out, status, rule) -> np.ndarray:
 
 
 def _velocity_filter_poles(base, kk, dd, out, status):
-    from rfob_cli.loop.blockdiagram import LoopParameters, force_loop
+    from rfob_cli.loop.blockdiagram import force_loop
+    from rfob_cli.loop.model import Loop
 
     n = kk.size
     poles = np.full((n, 6), np.nan + 0j)
@@ -957,11 +943,10 @@ def _velocity_filter_poles(base, kk, dd, out, status):
     m, t = base.mass, base.thrust
     for i in np.flatnonzero((status <= CONSTRAINT_FAILED) & np.isfinite(out["alpha_g"])):
         gg = out["alpha_g"][i] / base.alpha
-        lp = LoopParameters(
-            mass=m, thrust=t, nominal_mass=base.alpha * m, nominal_thrust=t,
-            identified_mass=m, identified_thrust=t, g_dob=gg, g_rfob=gg, c_f=out["c_f"][i],
-            d_env=0.0 if np.isnan(dd[i]) else dd[i], k_env=0.0 if np.isnan(kk[i]) else kk[i], gv=base.gv,
-        )
+        lp = Loop(env=base.env, mass_kg=m, thrust_n_per_a=t, g_v_rad_s=base.gv,
+                  d_env_n_s_per_m=0.0 if np.isnan(dd[i]) else dd[i],
+                  k_env_n_per_m=0.0 if np.isnan(kk[i]) else kk[i], alpha=base.alpha, beta=base.alpha,
+                  g_dob_rad_s=gg, g_rfob_rad_s=gg, c_f_per_kg=out["c_f"][i])
         pl = force_loop(lp).poles()
         poles[i, : pl.size] = pl
         stable[i] = bool(np.all(pl.real < 0.0))

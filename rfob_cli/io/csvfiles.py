@@ -1,0 +1,79 @@
+"""The one CSV writer of rfob: every command's ``--csv`` goes through it.
+
+Convention (README, "CSV"): a header of column names, then one row per
+sample, every cell ``%.10g`` (:data:`TRACE`; :data:`ROUND_TRIP`, 17
+significant digits, for tables that must read back exactly), ``nan`` for a
+missing value, booleans 0/1; written atomically (a temporary file beside
+the target, then :func:`os.replace`).
+"""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+
+from rfob_cli.errors import DataError
+from rfob_cli.io.files import atomic_write
+
+__all__ = ["write_csv_atomic", "TRACE", "ROUND_TRIP"]
+
+TRACE = "%.10g"
+"""Cell format of time traces: 10 significant digits."""
+
+ROUND_TRIP = "%.17g"
+"""Cell format that reads back to the same float64."""
+
+
+def write_csv_atomic(path: str | os.PathLike, columns: dict[str, np.ndarray],
+                     *, fmt: str = TRACE) -> None:
+    """Write equal-length columns as CSV, atomically.
+
+    The text goes to a temporary file in the destination directory, which
+    then replaces ``path`` with :func:`os.replace`, so a reader never sees a
+    half-written file and a failed write leaves an existing file intact.
+
+    Parameters
+    ----------
+    path : str or path-like
+        Destination.
+    columns : dict of str to array_like
+        Header name -> values (numeric; booleans are written as 0/1, NaN as
+        ``nan``).  All columns must have the same length.
+    fmt : str
+        ``printf`` format of every cell (default 10 significant digits).
+
+    Raises
+    ------
+    DataError
+        Columns of different lengths, no columns, or a name containing a
+        comma or newline.
+    OutputError
+        The file cannot be written (:func:`rfob_cli.io.files.atomic_write`:
+        the temporary file is removed, an existing file is left intact).
+    """
+    if not columns:
+        raise DataError(f"{path}: no columns to write")
+    names = list(columns)
+    for nm in names:
+        if any(ch in nm for ch in ",\n\r\""):
+            raise DataError(f"{path}: column name {nm!r} contains a comma, quote or newline")
+    arrays = [np.asarray(columns[nm], dtype=np.float64).ravel() for nm in names]
+    n = arrays[0].size
+    for nm, a in zip(names, arrays):
+        if a.size != n:
+            raise DataError(f"{path}: column {nm!r} has {a.size} values, "
+                            f"column {names[0]!r} has {n}")
+    header = (",".join(names) + "\n").encode("utf-8")
+
+    def write(handle) -> None:
+        handle.write(header)
+        if n:
+            table = np.column_stack(arrays)
+            row = ",".join([fmt] * len(names)) + "\n"
+            chunk = 8192
+            for a in range(0, n, chunk):  # one C-level % per chunk
+                block = table[a:a + chunk]
+                handle.write(((row * block.shape[0]) % tuple(block.ravel().tolist())).encode("utf-8"))
+
+    atomic_write(path, write)

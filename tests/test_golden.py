@@ -1,0 +1,186 @@
+"""Golden outputs: every command's JSON and CSV equal those of commit 311ccd9.
+
+The fixtures in ``tests/golden/v1`` were written by ``tests/golden/capture.py``
+before the restructuring (schema version 1).  Each case is run again with the
+installed ``rfob``; the version-1 document is mapped onto the version-2
+layout by the renames listed below (the envelope's ``ok``/``reasons``/
+``loop``/``result``, unit-suffixed loop fields) and every value is compared:
+numbers to ``rtol = 1e-9`` (``atol = 1e-12``), everything else exactly.  A
+value the mapping drops is listed in ``DROPPED`` with the reason.
+"""
+
+import csv
+import io
+import json
+import math
+import re
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+import pytest
+
+GOLDEN = Path(__file__).parent / "golden"
+sys.path.insert(0, str(GOLDEN))
+from cases import CASES, write_log  # noqa: E402
+from capture import thin_csv  # noqa: E402
+
+RTOL, ATOL = 1e-9, 1e-12
+
+# version-1 names of the loop -> version-2 loop fields
+LOOP_V1 = {
+    "env": "env", "alpha_g": "alpha_g_rad_s", "alpha": "alpha", "beta": "beta",
+    "g_dob": "g_dob_rad_s", "g_rfob": "g_rfob_rad_s", "nominal_mass": "nominal_mass_kg",
+    "identified_mass": "identified_mass_kg", "c_f": "c_f_per_kg",
+}
+INPUTS_V1 = {
+    "env": "env", "mass": "mass_kg", "thrust": "thrust_n_per_a", "gv": "g_v_rad_s",
+    "d_env": "d_env_n_s_per_m", "k_env": "k_env_n_per_m", "alpha": "alpha", "beta": "beta",
+    "g_dob": "g_dob_rad_s", "g_rfob": "g_rfob_rad_s", "c_f": "c_f_per_kg",
+}
+CONTROLLER_V1 = {
+    "nominal_mass_kg": "nominal_mass_kg", "nominal_thrust_n_per_a": "nominal_thrust_n_per_a",
+    "identified_mass_kg": "identified_mass_kg", "identified_thrust_n_per_a": "identified_thrust_n_per_a",
+    "dob_cutoff_rad_s": "g_dob_rad_s", "rfob_cutoff_rad_s": "g_rfob_rad_s",
+    "force_gain_per_kg": "c_f_per_kg", "velocity_cutoff_rad_s": "g_v_rad_s",
+}
+VERDICT_V1 = {"feasible", "validated", "converged", "settled"}
+DROPPED = {
+    "schema_version": "1 -> 2, by design",
+    "wall_time_s": "a timing",
+    "source": "where the design came from: printed, no longer part of the loop",
+    "check-bounds gamma, choices": "always null / empty for a check (nothing is chosen)",
+    "simulate design beta, g_rfob, g_dob, c_f, gv": "the design's, before --beta/--g-rfob; "
+                                                    "the loop block holds what ran (the controller's)",
+}
+
+
+def _flat(obj, prefix=""):
+    out = {}
+    if isinstance(obj, dict):
+        for k, v in obj.items():
+            out.update(_flat(v, f"{prefix}/{k}" if prefix else k))
+    elif isinstance(obj, list):
+        out[prefix + "#len"] = len(obj)
+        for i, v in enumerate(obj):
+            out.update(_flat(v, f"{prefix}[{i}]"))
+    else:
+        out[prefix] = obj
+    return out
+
+
+def _map_path(kind, path):
+    """The version-2 path of a version-1 path (None: dropped)."""
+    head, _, rest = path.partition("/")
+    leaf = path.rsplit("/", 1)[-1]
+    if leaf.startswith("wall_time_s") or path in ("schema_version",) or leaf == "source":
+        return None
+    if path in ("kind", "rfob_version"):
+        return path
+    if path in VERDICT_V1:
+        return "ok"
+    if kind in ("design", "check-bounds"):
+        if path == "reason":
+            return "result/reason"
+        if path in LOOP_V1:
+            return "loop/" + LOOP_V1[path]
+        if head == "inputs" and kind == "check-bounds":
+            return "loop/" + INPUTS_V1[rest]
+        if kind == "check-bounds" and head.split("[")[0].split("#")[0] in ("gamma", "choices"):
+            return None
+        return "result/" + path
+    if kind == "stability":
+        if head == "inputs":
+            return "result/ideal_velocity" if rest == "ideal_velocity" else "loop/" + INPUTS_V1[rest]
+        return "result/" + path
+    if kind in ("sensitivity", "sweep"):
+        return "result/" + path
+    if kind in ("simulate", "simulate-batch"):
+        if head.split("[")[0].split("#")[0] == "reasons":
+            return None  # compared below: the reasons list moved to the envelope unchanged
+        if head == "design":
+            if kind == "simulate" and rest in ("beta", "g_rfob", "g_dob", "c_f", "gv", "alpha_g"):
+                return None
+            return "loop/" + INPUTS_V1[rest]
+        if head == "controller":
+            return "loop/" + CONTROLLER_V1.get(rest, rest)
+        return "result/" + path
+    if kind == "identify":
+        if head == "design" and rest in LOOP_V1:
+            return "loop/" + LOOP_V1[rest]
+        return "result/" + path
+    if kind == "adapt":
+        if head == "final_design" and rest in LOOP_V1:
+            return "loop/" + LOOP_V1[rest]
+        return "result/" + path
+    raise AssertionError(f"unknown kind {kind}")
+
+
+def _equal(a, b):
+    if isinstance(a, bool) or isinstance(b, bool) or not isinstance(a, (int, float)) \
+            or not isinstance(b, (int, float)):
+        return a == b
+    return math.isclose(a, b, rel_tol=RTOL, abs_tol=ATOL)
+
+
+def _untmp(text):
+    return re.sub(r"/tmp/[\w.-]+", "{tmp}", text)
+
+
+def _run(argv, tmp):
+    args = [a.replace("{tmp}", tmp) for a in argv]
+    return subprocess.run(["rfob", *args], capture_output=True, text=True)
+
+
+def _compare_csv(old_text, new_text):
+    old = list(csv.reader(io.StringIO(old_text)))
+    new = list(csv.reader(io.StringIO(thin_csv(new_text))))
+    assert old[0] == new[0], "CSV header changed"
+    assert old[1] == new[1], "CSV row count changed"
+    assert len(old) == len(new)
+    for r, (ro, rn) in enumerate(zip(old[2:], new[2:])):
+        for name, a, b in zip(old[0], ro, rn):
+            fa = math.nan if a in ("", "nan") else float(a)
+            fb = math.nan if b in ("", "nan") else float(b)
+            if math.isnan(fa) or math.isnan(fb):
+                assert math.isnan(fa) and math.isnan(fb), (r, name, a, b)
+            else:
+                # cells are printed to 10 significant digits
+                assert math.isclose(fa, fb, rel_tol=2e-9, abs_tol=1e-12), (r, name, a, b)
+
+
+@pytest.mark.parametrize("name, argv, files", CASES, ids=[c[0] for c in CASES])
+def test_golden(name, argv, files):
+    want = json.loads((GOLDEN / "v1" / f"{name}.json").read_text())
+    with tempfile.TemporaryDirectory() as tmp:
+        write_log(Path(tmp) / "log.csv")
+        proc = _run(argv, tmp)
+        assert proc.returncode == want["exit_code"], proc.stderr
+        if want["stdout"] is None:  # a bad-input case: the same one-line message
+            assert proc.stdout.strip() == ""
+            assert _untmp(proc.stderr) == _untmp(want["stderr"])
+            return
+        doc = json.loads(proc.stdout)
+        assert doc["schema_version"] == 2
+        kind = want["stdout"]["kind"]
+        if "reasons" in want["stdout"]:
+            assert doc["reasons"] == want["stdout"]["reasons"]
+        new = _flat(doc)
+        old = _flat(want["stdout"])
+        missing, different = [], []
+        for path, value in old.items():
+            target = _map_path(kind, path)
+            if target is None:
+                continue
+            if target not in new:
+                # a null of version 1 whose object (e.g. the loop of an infeasible design) is null now
+                if value is None or (path.endswith("#len") and value == 0):
+                    continue
+                missing.append(path)
+            elif not _equal(value, new[target]):
+                different.append(f"{path} -> {target}: {value!r} != {new[target]!r}")
+        assert not missing, f"version-1 values with no version-2 place: {missing[:20]}"
+        assert not different, "values changed:\n" + "\n".join(different[:20])
+        for f in files:
+            _compare_csv((GOLDEN / "v1" / f"{name}.{f}").read_text(), (Path(tmp) / f).read_text())
