@@ -17,12 +17,11 @@ from rfob_cli.identification.identify import (
     convergence_times,
     detect_contact,
     identify,
-    lowpass,
-    recursive_filter,
     recursive_least_squares,
     rfob_estimate,
 )
 from rfob_cli.identification.logs import log_from_arrays, read_log
+from rfob_cli.numerics.filters import lowpass, recursive_filter
 from rfob_cli.io.csvfiles import write_csv_atomic
 from rfob_cli.loop.validation import ParameterError
 

@@ -392,7 +392,7 @@ def test_position_reference_shape_checked():
 
 @needs_c
 def test_lowpass_rows_equals_identification_lowpass():
-    from rfob_cli.identification.identify import lowpass
+    from rfob_cli.numerics.filters import lowpass
     x = np.random.default_rng(0).standard_normal((5000, 3))
     a = simkernel.lowpass_rows(x, 200.0, 1e-4, 3)
     b = lowpass(x, 200.0, 1e-4, 3, at_rest=True)

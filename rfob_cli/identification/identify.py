@@ -195,6 +195,7 @@ import numpy as np
 
 from rfob_cli.errors import DataError
 from rfob_cli.identification.logs import MotionLog
+from rfob_cli.numerics.filters import lowpass, lowpass_last, recursive_filter, recursive_filter_last
 from rfob_cli.loop.validation import ParameterError, in_range, positive
 
 if TYPE_CHECKING:  # the design module is imported lazily (start-up time)
@@ -208,8 +209,6 @@ __all__ = [
     "RlsRun",
     "identify",
     "recursive_least_squares",
-    "recursive_filter",
-    "lowpass",
     "rfob_estimate",
     "detect_contact",
     "convergence_times",
@@ -587,96 +586,6 @@ class RlsRun:
 
 
 # --------------------------------------------------------------------------
-# filters
-
-
-def recursive_filter(x: np.ndarray, a: float, y_init=0.0) -> np.ndarray:
-    """``y_k = a y_{k-1} + x_k`` along axis 0, ``y_{-1} = y_init``.
-
-    Evaluated with numpy in blocks of ``L`` samples: inside a block
-    ``y = a^k cumsum(a^-k x)`` (``a^-L`` kept below ``e^500``), then the
-    block-end values are carried forward.  The rounding error is that of the
-    direct recursion times ``O(L eps)``.
-
-    Parameters
-    ----------
-    x : ndarray, shape (n, ...)
-    a : float
-        In [0, 1].
-    y_init : float or ndarray, shape x.shape[1:]
-
-    Returns
-    -------
-    ndarray, shape x.shape
-    """
-    x = np.asarray(x, dtype=np.float64)
-    if x.ndim == 1:
-        return _recursive_filter_last(x[None, :], a, np.atleast_1d(y_init))[0]
-    m = x.shape[1:]
-    xt = np.ascontiguousarray(x.reshape(x.shape[0], -1).T)
-    y0 = np.broadcast_to(np.asarray(y_init, dtype=np.float64), m).reshape(-1)
-    return _recursive_filter_last(xt, a, y0).T.reshape(x.shape)
-
-
-def _recursive_filter_last(x: np.ndarray, a: float, y0: np.ndarray) -> np.ndarray:
-    """:func:`recursive_filter` for ``x`` of shape (m, n), time last."""
-    m, n = x.shape
-    y0 = np.broadcast_to(np.asarray(y0, dtype=np.float64), (m,))
-    if n == 0 or a == 0.0:
-        return x.copy()
-    if a == 1.0:
-        return np.cumsum(x, axis=1) + y0[:, None]
-    la = -math.log(a)
-    L = int(max(1, min(n, 4096, 500.0 / la)))
-    nb = -(-n // L)
-    pad = nb * L - n
-    if pad:
-        x = np.concatenate([x, np.zeros((m, pad))], axis=1)
-    k = np.arange(L, dtype=np.float64)
-    up = np.exp(la * k)
-    down = np.exp(-la * k)
-    local = x.reshape(m, nb, L) * up
-    np.cumsum(local, axis=2, out=local)        # a^-k-weighted partial sums
-    ends = local[:, :, -1] * down[-1]          # block-local y at each block end
-    aL = math.exp(-la * L)
-    carry = np.empty((m, nb))
-    c = np.array(y0, dtype=np.float64)
-    for j in range(nb):
-        carry[:, j] = c
-        c = aL * c + ends[:, j]
-    local += (a * carry)[:, :, None]           # y = a^k (sum + a y_in)
-    local *= down
-    return local.reshape(m, nb * L)[:, :n]
-
-
-def lowpass(x: np.ndarray, cutoff_rad_s: float, sample_time_s: float, order: int,
-            *, at_rest: bool = False) -> np.ndarray:
-    """The identification filter ``(lambda/(s + lambda))^n`` along axis 0.
-
-    Each section is ``y_k = e y_{k-1} + (1 - e) x_k``, ``e = exp(-lambda
-    Ts)``, started at rest (``at_rest=True``: the identification, where a
-    steady-state start would carry the first sample's noise through the
-    whole filter transient) or at steady state on the first value of ``x``
-    (a constant then passes unchanged).
-    """
-    x = np.asarray(x, dtype=np.float64)
-    one = x.ndim == 1
-    xt = np.ascontiguousarray((x[:, None] if one else x.reshape(x.shape[0], -1)).T)
-    yt = _lowpass_last(xt, cutoff_rad_s, sample_time_s, order, at_rest)
-    return yt[0] if one else yt.T.reshape(x.shape)
-
-
-def _lowpass_last(xt: np.ndarray, cutoff_rad_s: float, sample_time_s: float, order: int,
-                  at_rest: bool = False):
-    e = math.exp(-cutoff_rad_s * sample_time_s)
-    y = xt
-    for _ in range(order):
-        y0 = 0.0 if at_rest or not y.shape[1] else y[:, 0]
-        y = _recursive_filter_last((1.0 - e) * y, e, y0)
-    return y
-
-
-# --------------------------------------------------------------------------
 # small SPD systems, batched (struct of arrays)
 
 
@@ -899,7 +808,7 @@ def recursive_least_squares(regressors, outputs, *, forgetting: float, lower, up
     prods = np.empty((len(pairs), n))
     for k, (i, j) in enumerate(pairs):
         np.multiply(rt[i], rt[j], out=prods[k])
-    Rf = _recursive_filter_last(prods, mu, np.array([r_prior if i == j else 0.0
+    Rf = recursive_filter_last(prods, mu, np.array([r_prior if i == j else 0.0
                                                      for i, j in pairs]))
     Rd = {pr: Rf[k] for k, pr in enumerate(pairs)}
     Pd = _spd_inverse(Rd)
@@ -908,7 +817,7 @@ def recursive_least_squares(regressors, outputs, *, forgetting: float, lower, up
         return d[(i, j)] if i >= j else d[(j, i)]
 
     b0 = r_prior * (G @ theta0)
-    Bt = _recursive_filter_last(rt * y, mu, b0)                 # B', (p, n)
+    Bt = recursive_filter_last(rt * y, mu, b0)                 # B', (p, n)
     Wt = np.empty((p, n))                                       # unprojected, primed
     for i in range(p):
         acc = sym(Pd, i, 0) * Bt[0]
@@ -1531,7 +1440,7 @@ def identify(log: MotionLog, options: IdentificationOptions | None = None) -> Id
         sample_time_s=ts, options=opt, traces=traces, warnings=tuple(warnings))
 
 
-_TRACE_NAMES = {"mass": "mass_kg", "viscous_friction": "viscous_friction_n_s_per_m",
+TRACE_NAMES = {"mass": "mass_kg", "viscous_friction": "viscous_friction_n_s_per_m",
                 "coulomb_friction": "coulomb_friction_n", "disturbance": "disturbance_n",
                 "damping": "damping_n_s_per_m", "stiffness": "stiffness_n_per_m",
                 "offset": "offset_n"}
@@ -1548,7 +1457,7 @@ def _trace_into(traces, n, spec, data):
             np.maximum.accumulate(pos, out=pos)
             ok = pos >= 0
             col[ok] = est[pos[ok], i]
-        traces[_TRACE_NAMES[name]] = col
+        traces[TRACE_NAMES[name]] = col
 
 
 def _design_inputs(free_res, contact_res, plant, opt, warnings):

@@ -1,1 +1,6 @@
-"""plots."""
+"""Plots (matplotlib only here): they draw result objects and never compute.
+
+Submodules are imported on use; the public API is :mod:`rfob_cli`.
+"""
+
+__all__ = ["analysis", "simulation", "identification", "adaptive"]

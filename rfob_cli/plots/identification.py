@@ -12,7 +12,7 @@ from pathlib import Path
 from typing import Any
 
 from rfob_cli.io.files import atomic_write
-from rfob_cli.identification.identify import _TRACE_NAMES
+from rfob_cli.identification.identify import TRACE_NAMES
 from rfob_cli.plots.analysis import pyplot
 
 
@@ -27,7 +27,7 @@ def plot_identification(result: Any, path: Path | str) -> Path:
     fig, axes = plt.subplots(rows, 1, sharex=True, figsize=(8, 1.6 * rows + 1), constrained_layout=True,
                              squeeze=False)
     for ax, (phase, p) in zip(axes[:, 0], estimates):
-        trace = result.traces[_TRACE_NAMES[p.name]]
+        trace = result.traces[TRACE_NAMES[p.name]]
         x = t if t is not None else range(len(trace))
         ax.plot(x, trace, lw=1.0, label=f"{p.symbol} ({phase.phase})")
         ax.axhline(p.value, color="k", lw=0.6, ls=":")

@@ -416,7 +416,7 @@ long rfob_run_batch(long m, const double *P, double *S, long n,
  * at rest (y_{-1} = 0), applied to every column of the row-major n x c
  * array x; result in y (may alias x).  Same operations, in the same order,
  * as the direct recursion (the numpy block evaluation of
- * identification.lowpass agrees to ~1e-13 relative).
+ * numerics.filters.lowpass agrees to ~1e-13 relative).
  */
 void rfob_lowpass(const double *x, double *y, long n, long c, double e,
                   int order)

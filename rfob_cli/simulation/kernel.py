@@ -230,16 +230,16 @@ def lowpass_rows(x, cutoff_rad_s: float, sample_time_s: float, order: int,
     """``order`` cascaded sections ``y_k = e y_{k-1} + (1 - e) x_k``
     (``e = exp(-cutoff Ts)``), at rest, along axis 0 of ``x`` (shape (n,)
     or (n, c)): the identification filter of
-    :func:`rfob_cli.identification.identify.lowpass` (``at_rest=True``) as a direct
+    :func:`rfob_cli.numerics.filters.lowpass` (``at_rest=True``) as a direct
     recursion, in C (``rfob_lowpass``) when the kernel is loaded.  The
-    Python fallback is :func:`rfob_cli.identification.identify.lowpass` itself
+    Python fallback is :func:`rfob_cli.numerics.filters.lowpass` itself
     (block evaluation, equal to ~1e-13 relative)."""
     x = np.asarray(x, dtype=np.float64)
     e = math.exp(-cutoff_rad_s * sample_time_s)
     lib = _load() if backend != "python" else None
     fn = getattr(lib, "rfob_lowpass", None) if lib is not None else None
     if fn is None:
-        from rfob_cli.identification.identify import lowpass
+        from rfob_cli.numerics.filters import lowpass
         return lowpass(x, cutoff_rad_s, sample_time_s, order, at_rest=True)
     y = np.array(x, dtype=np.float64, order="C", copy=True)
     n = y.shape[0]
