@@ -6,7 +6,6 @@ from numpy.testing import assert_allclose
 
 from rfob_cli.analysis.check import check_bounds, make_check_inputs
 from rfob_cli.synthesis.rules import Env, design, make_inputs
-from rfob_cli.loop.polynomials import eq8_polynomial
 from rfob_cli.loop.validation import ParameterError
 from helpers import eq8_of, match_poles
 

@@ -87,8 +87,6 @@ def test_polynomial_matches_block_diagram_property(alpha, beta, g_dob, ratio, k_
 
 
 def test_ideal_velocity_polynomial_is_eq8():
-    from rfob_cli.loop.polynomials import eq8_polynomial
-
     inp = make_loop_inputs(alpha=1.5, beta=0.7, g_dob=120, g_rfob=800, ideal_velocity=True)
     p = characteristic_polynomial(inp, 3.0)
     q = eq8_of(mass=inp.mass, thrust=inp.thrust, nominal_mass=inp.nominal_mass, nominal_thrust=inp.thrust,

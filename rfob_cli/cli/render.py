@@ -78,25 +78,17 @@ def _key_values(console: Console, title: str, rows: list[tuple[str, str, str]]) 
     console.print("\n".join(lines), highlight=False, soft_wrap=True)
 
 
-def _input_rows(inputs: Any) -> list[tuple[str, str, str]]:
-    rows = []
-    for name, value in inputs.__dict__.items():
-        if value is None:
-            continue
-        shown = value.value if hasattr(value, "value") else value
-        rows.append((name, fmt(shown), _INPUT_UNITS.get(name, "")))
-    return rows
+def _input_rows(values: dict[str, Any]) -> list[tuple[str, str, str]]:
+    # option name -> value; None (a term the model does not have) is left out
+    return [(name, fmt(value.value if hasattr(value, "value") else value), _INPUT_UNITS.get(name, ""))
+            for name, value in values.items() if value is not None]
 
 
-def _loop_input_rows(loop: Any) -> list[tuple[str, str, str]]:
-    rows = []
-    for name, field in _LOOP_INPUTS:
-        value = getattr(loop, field)
-        if (name == "d_env" and loop.env.value == "stiff") or (name == "k_env" and loop.env.value == "damping"):
-            continue
-        shown = value.value if hasattr(value, "value") else value
-        rows.append((name, fmt(shown), _INPUT_UNITS.get(name, "")))
-    return rows
+def _loop_inputs(loop: Any) -> dict[str, Any]:
+    # check-bounds' inputs: the loop under the option names, without the
+    # environment term its model does not have
+    absent = {"stiff": "d_env", "damping": "k_env"}.get(loop.env.value)
+    return {name: getattr(loop, field) for name, field in _LOOP_INPUTS if name != absent}
 
 
 def _design_rows(result: Any) -> list[tuple[str, str, str]]:
@@ -152,8 +144,8 @@ def constraints_table(items: tuple[Constraint, ...]) -> Table:
 
 def render_result(console: Console, result: Any, *, title: str) -> None:
     """Print a design or a bounds check."""
-    inputs = _input_rows(result.inputs) if hasattr(result, "inputs") else _loop_input_rows(result.loop)
-    _key_values(console, "Inputs", inputs)
+    inputs = vars(result.inputs) if hasattr(result, "inputs") else _loop_inputs(result.loop)
+    _key_values(console, "Inputs", _input_rows(inputs))
     if result.loop is not None:
         console.print()
         _key_values(console, title, _design_rows(result))

@@ -195,7 +195,7 @@ import numpy as np
 
 from rfob_cli.errors import DataError
 from rfob_cli.identification.logs import MotionLog
-from rfob_cli.numerics.filters import lowpass, lowpass_last, recursive_filter, recursive_filter_last
+from rfob_cli.numerics.filters import lowpass, recursive_filter, recursive_filter_last
 from rfob_cli.loop.validation import ParameterError, in_range, positive
 
 if TYPE_CHECKING:  # the design module is imported lazily (start-up time)

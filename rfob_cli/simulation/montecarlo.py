@@ -26,7 +26,7 @@ from rfob_cli.errors import InvalidInputError
 from rfob_cli.loop.validation import ParameterError
 from rfob_cli.simulation.run import (
     ClosedLoopModel, Environment, Loop, Plant, Reference, Sensor,
-    SimulationSettings, ValidationTolerance, result_from_run, _validate,
+    SimulationSettings, ValidationTolerance, result_from_run, _defaults, _validate,
     _validate_against, initial_state, kernel_parameters, model_response)
 
 __all__ = ["MonteCarloSpec", "MonteCarloCase", "MonteCarloResult",
@@ -259,15 +259,11 @@ def monte_carlo(loop: Loop, spec: MonteCarloSpec,
         Bad spec, or a drawn system outside the simulator's limits (message
         names the run and parameter).
     """
-    controller = loop
-    plant = loop.plant() if plant is None else plant
-    environment = loop.environment() if environment is None else environment
-    reference = Reference() if reference is None else reference
-    settings = SimulationSettings(sample_time_s=loop.sample_time_s) if settings is None else settings
-    sensor = Sensor() if sensor is None else sensor
+    plant, environment, reference, settings, sensor = _defaults(
+        loop, plant, environment, reference, settings, sensor)
     tol = ValidationTolerance() if tolerance is None else tolerance
     _check_spec(spec)
-    _validate(plant, environment, controller, reference, sensor, settings, ideal_velocity)
+    _validate(plant, environment, loop, reference, sensor, settings, ideal_velocity)
     if workers is None:
         workers = min(2, os.cpu_count() or 1)
     if isinstance(workers, bool) or not isinstance(workers, int) or \
@@ -275,7 +271,7 @@ def monte_carlo(loop: Loop, spec: MonteCarloSpec,
         raise InvalidInputError(
             f"workers = {workers!r} is invalid: allowed an integer >= 1")
     if model is None:
-        model = ClosedLoopModel.from_loop(controller, plant, environment)
+        model = ClosedLoopModel.from_loop(loop, plant, environment)
     rng = np.random.default_rng(spec.seed)
     m, kf, k, d, c = _draw(spec, plant, environment, rng)
     n_runs = spec.n_runs
@@ -286,7 +282,7 @@ def monte_carlo(loop: Loop, spec: MonteCarloSpec,
                     damping_n_s_per_m=float(d[i])) for i in range(n_runs)]
     for i in range(n_runs):
         try:
-            _validate(plants[i], envs[i], controller, reference, sensor,
+            _validate(plants[i], envs[i], loop, reference, sensor,
                       settings, ideal_velocity)
         except InvalidInputError as exc:
             raise InvalidInputError(f"monte_carlo run {i}: {exc}") from None
@@ -310,7 +306,7 @@ def monte_carlo(loop: Loop, spec: MonteCarloSpec,
 
     def chunk(idx):
         idx = [int(i) for i in idx]
-        P = np.stack([kernel_parameters(plants[i], envs[i], controller,
+        P = np.stack([kernel_parameters(plants[i], envs[i], loop,
                                         settings, reference.scale(), sensor,
                                         ideal_velocity)
                       for i in idx])
@@ -323,7 +319,7 @@ def monte_carlo(loop: Loop, spec: MonteCarloSpec,
         runs = simkernel.run_batch(P, S, n, ref, noises, backend=backend)
         for row, (i, run) in enumerate(zip(idx, runs)):
             res = result_from_run(run, P[row], plants[i], envs[i],
-                                  controller, reference, sensor, settings,
+                                  loop, reference, sensor, settings,
                                   0.0, ideal_velocity)
             rep = _validate_against(res, model, tol, ym_full, cache)
             validated[i] = rep.validated

@@ -668,6 +668,15 @@ def _growth_rate(t, s):
         return float(math.log(top / env[i0]) / (tt[-1] - tt[i0]))
 
 
+def _defaults(loop, plant, environment, reference, settings, sensor):
+    # what simulate() and monte_carlo() take when an input is not given
+    return (loop.plant() if plant is None else plant,
+            loop.environment() if environment is None else environment,
+            Reference() if reference is None else reference,
+            SimulationSettings(sample_time_s=loop.sample_time_s) if settings is None else settings,
+            Sensor() if sensor is None else sensor)
+
+
 def simulate(loop: Loop, plant: Optional[Plant] = None,
              environment: Optional[Environment] = None,
              reference: Optional[Reference] = None,
@@ -710,18 +719,14 @@ def simulate(loop: Loop, plant: Optional[Plant] = None,
     InvalidInputError
         A parameter is out of range (see the module docstring for limits).
     """
-    controller = loop
-    plant = loop.plant() if plant is None else plant
-    environment = loop.environment() if environment is None else environment
-    reference = Reference() if reference is None else reference
-    settings = SimulationSettings(sample_time_s=loop.sample_time_s) if settings is None else settings
-    sensor = Sensor() if sensor is None else sensor
-    _validate(plant, environment, controller, reference, sensor, settings, ideal_velocity)
+    plant, environment, reference, settings, sensor = _defaults(
+        loop, plant, environment, reference, settings, sensor)
+    _validate(plant, environment, loop, reference, sensor, settings, ideal_velocity)
     if backend not in ("auto", "c", "python"):
         _fail("backend", backend, "'auto', 'c' or 'python'")
     ts = settings.sample_time_s
     n = settings.n_samples
-    params = kernel_parameters(plant, environment, controller, settings,
+    params = kernel_parameters(plant, environment, loop, settings,
                                reference.scale(), sensor, ideal_velocity)
     xref = None
     if position_reference is not None:
@@ -741,7 +746,7 @@ def simulate(loop: Loop, plant: Optional[Plant] = None,
     run = simkernel.run_loop(params, initial_state(environment, settings), n,
                              ref, noise, backend=backend, position_ref=xref)
     wall = _time.perf_counter() - t0
-    return result_from_run(run, params, plant, environment, controller,
+    return result_from_run(run, params, plant, environment, loop,
                            reference, sensor, settings, wall, ideal_velocity)
 
 

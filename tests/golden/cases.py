@@ -63,11 +63,9 @@ CASES = [
 
 
 def write_log(path):
-    """The log ``identify_sim`` reads: the suite's closed-form synthetic log."""
+    """The log ``identify_log`` reads: the suite's closed-form synthetic log."""
     import sys
     from pathlib import Path
-
-    import numpy as np
 
     sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
     from helpers import synthetic_log
