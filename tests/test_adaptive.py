@@ -604,6 +604,6 @@ def test_columns_for_csv(horizontal):
     cols = a.columns()
     n = a.time_s.size
     assert all(v.shape == (n,) for v in cols.values())
-    assert {"time_s", "force_load_n", "mode", "alpha_g_rad_s",
+    assert {"t_s", "force_load_n", "mode", "alpha_g_rad_s",
             "stiffness_n_per_m"} <= set(cols)
     assert "mass_kg" not in a.columns(estimates=False)

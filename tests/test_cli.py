@@ -210,7 +210,8 @@ def test_simulate_csv_and_plot(tmp_path):
     r = run("simulate", "--duration", "0.2", "--csv", str(csv_path), "--plot", str(png))
     assert r.exit_code == 0, r.output
     lines = csv_path.read_text().splitlines()
-    assert lines[0] == "t,x,v,F_ref,F_load,F_load_hat,F_dis_hat,I,v_hat,F_model,phase"
+    assert lines[0] == ("t_s,position_m,velocity_m_per_s,force_ref_n,force_load_n,force_load_hat_n,"
+                        "force_dis_hat_n,current_a,velocity_hat_m_per_s,force_model_n,phase")
     assert len(lines) == 1 + 2000
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
@@ -445,7 +446,7 @@ def test_adapt_table_csv_plot(tmp_path):
     assert r.exit_code in (0, 1), r.output
     assert "Updates" in r.output and "adaptive" in r.output
     header = out.read_text().splitlines()[0].split(",")
-    assert {"time_s", "force_load_n", "force_gain_per_kg", "mass_kg"} <= set(header)
+    assert {"t_s", "force_load_n", "c_f_per_kg", "mass_kg"} <= set(header)
     assert png.read_bytes()[:4] == b"\x89PNG"
 
 

@@ -54,6 +54,8 @@ DROPPED = {
     "simulate design beta, g_rfob, g_dob, c_f, gv": "the design's, before --beta/--g-rfob; "
                                                     "the loop block holds what ran (the controller's)",
 }
+# CSV: every column is kept; names follow CSV_V1 below; the sweep's NaN cell
+# is "nan" (was empty) and its numbers have 17 significant digits (were repr).
 
 
 def _flat(obj, prefix=""):
@@ -133,10 +135,25 @@ def _run(argv, tmp):
     return subprocess.run(["rfob", *args], capture_output=True, text=True)
 
 
+# version-1 CSV column -> the one CSV convention (names with SI units)
+CSV_V1 = {
+    # simulate
+    "t": "t_s", "x": "position_m", "v": "velocity_m_per_s", "F_ref": "force_ref_n", "F_load": "force_load_n",
+    "F_load_hat": "force_load_hat_n", "F_dis_hat": "force_dis_hat_n", "I": "current_a",
+    "v_hat": "velocity_hat_m_per_s", "F_model": "force_model_n",
+    # adapt
+    "time_s": "t_s", "force_gain_per_kg": "c_f_per_kg",
+    # sweep
+    "k_env": "k_env_n_per_m", "d_env": "d_env_n_s_per_m", "alpha_g": "alpha_g_rad_s", "g_dob": "g_dob_rad_s",
+    "c_f": "c_f_per_kg", "wn": "wn_rad_s", "p": "p_rad_s",
+    **{f"pole{j}_{part}": f"pole{j}_{part}_rad_s" for j in (1, 2, 3) for part in ("re", "im")},
+}
+
+
 def _compare_csv(old_text, new_text):
     old = list(csv.reader(io.StringIO(old_text)))
     new = list(csv.reader(io.StringIO(thin_csv(new_text))))
-    assert old[0] == new[0], "CSV header changed"
+    assert [CSV_V1.get(c, c) for c in old[0]] == new[0], "CSV header changed beyond the renames"
     assert old[1] == new[1], "CSV row count changed"
     assert len(old) == len(new)
     for r, (ro, rn) in enumerate(zip(old[2:], new[2:])):

@@ -199,8 +199,8 @@ def test_write_csv(tmp_path):
     path = tmp_path / "sweep.csv"
     write_csv(r, path)
     rows = list(csv.DictReader(path.open()))
-    assert len(rows) == 5 and rows[0]["d_env"] == "nan"
-    assert_allclose([float(x["alpha_g"]) for x in rows], r.alpha_g, rtol=1e-15)
+    assert len(rows) == 5 and rows[0]["d_env_n_s_per_m"] == "nan"
+    assert_allclose([float(x["alpha_g_rad_s"]) for x in rows], r.alpha_g, rtol=1e-15)
     assert [int(x["feasible"]) for x in rows] == [1] * 5
     assert [p.name for p in tmp_path.iterdir()] == ["sweep.csv"]  # no temporary left
 

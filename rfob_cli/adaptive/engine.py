@@ -621,14 +621,14 @@ class AdaptiveResult:
         ``alpha g`` and ``C_f``, and (``estimates=True``) the estimate
         traces."""
         cols = {
-            "time_s": self.time_s, "position_m": self.position_m,
+            "t_s": self.time_s, "position_m": self.position_m,
             "position_ref_m": self.position_ref_m,
             "force_ref_n": self.force_ref_n, "force_load_n": self.force_load_n,
             "force_load_hat_n": self.force_load_hat_n,
             "current_a": self.current_a,
             "mode": self.mode.astype(np.float64),
             "alpha_g_rad_s": self.alpha_g_rad_s,
-            "force_gain_per_kg": self.force_gain_per_kg,
+            "c_f_per_kg": self.force_gain_per_kg,
         }
         if estimates:
             cols.update(self.estimates)

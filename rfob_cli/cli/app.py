@@ -977,25 +977,10 @@ def identify(
 
 
 def _write_traces(path: Path, result: Any, report: Any) -> None:
-    """The run's traces, readable by `rfob identify` (I is the current, F_load
-    the true force a load cell would measure, phase 0 free / 1 contact)."""
-    import numpy as np
-
+    """The run's traces (:meth:`SimulationResult.columns`), readable by `rfob identify`."""
     from rfob_cli.io.csvfiles import write_csv_atomic
 
-    n = result.time_s.size
-    model = np.full(n, np.nan)
-    if report.model_force_n is not None:
-        model[: report.model_force_n.size] = report.model_force_n[:n]
-    phase = np.zeros(n)
-    if result.contact_index is not None and result.contact_index >= 0:
-        phase[result.contact_index:] = 1.0
-    write_csv_atomic(path, {
-        "t": result.time_s, "x": result.position_m, "v": result.velocity_m_s,
-        "F_ref": result.force_ref_n, "F_load": result.force_load_n,
-        "F_load_hat": result.force_load_hat_n, "F_dis_hat": result.force_dis_hat_n,
-        "I": result.current_a, "v_hat": result.velocity_hat_m_s, "F_model": model, "phase": phase,
-    })
+    write_csv_atomic(path, result.columns(report.model_force_n))
 
 
 def _samples(settings: Any) -> float:

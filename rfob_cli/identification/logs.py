@@ -73,9 +73,9 @@ _ALIASES = {
     "i_a": "current",
     "phase": "phase",
     "force": "force", "force_n": "force", "f": "force",
-    # `rfob simulate --csv` writes the true force as F_load (what a load
-    # cell measures) and the current as I.
-    "f_load": "force",
+    # `rfob simulate --csv` writes the true force as force_load_n (what a
+    # load cell measures); rfob 0.1.0 wrote F_load and I.
+    "force_load_n": "force", "f_load": "force",
 }
 _FREE_LABELS = ("free", "noncontact", "non-contact", "0")
 _CONTACT_LABELS = ("contact", "1")

@@ -400,6 +400,29 @@ class SimulationResult:
         """Whether the run was stopped as unstable."""
         return self.divergence is not None
 
+    def columns(self, model_force_n: Optional[np.ndarray] = None) -> dict:
+        """Per-sample columns (name with unit suffix -> array) for CSV.
+
+        ``force_load_n`` is the true force (what a load cell measures),
+        ``force_model_n`` the eq. (28) model from contact (nan before, and
+        without a model), ``phase`` 0 free / 1 contact: ``rfob identify``
+        reads the file back.
+        """
+        n = self.time_s.size
+        model = np.full(n, np.nan)
+        if model_force_n is not None:
+            model[: model_force_n.size] = model_force_n[:n]
+        phase = np.zeros(n)
+        if self.contact_index >= 0:
+            phase[self.contact_index:] = 1.0
+        return {
+            "t_s": self.time_s, "position_m": self.position_m, "velocity_m_per_s": self.velocity_m_s,
+            "force_ref_n": self.force_ref_n, "force_load_n": self.force_load_n,
+            "force_load_hat_n": self.force_load_hat_n, "force_dis_hat_n": self.force_dis_hat_n,
+            "current_a": self.current_a, "velocity_hat_m_per_s": self.velocity_hat_m_s,
+            "force_model_n": model, "phase": phase,
+        }
+
     def summary(self) -> dict:
         """Plain scalars (for JSON / tables): events, final values, alpha
         and beta; floats may be nan (e.g. no contact)."""

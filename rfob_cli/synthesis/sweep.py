@@ -237,16 +237,16 @@ class SweepResult:
         return int(self.fallback.size)
 
     def columns(self) -> dict[str, np.ndarray]:
-        """Flat columns for a table (complex poles split into re/im)."""
+        """Flat columns for a table (names with units; complex poles split into re/im)."""
         cols = {
-            "k_env": self.k_env, "d_env": self.d_env, "status": self.status,
-            "feasible": self.feasible, "rule": self.rule, "alpha_g": self.alpha_g,
-            "g_dob": self.g_dob, "c_f": self.c_f, "xi": self.xi, "wn": self.wn, "k": self.k,
-            "p": self.p, "eta": self.eta, "gamma": self.gamma, "stable": self.stable,
+            "k_env_n_per_m": self.k_env, "d_env_n_s_per_m": self.d_env, "status": self.status,
+            "feasible": self.feasible, "rule": self.rule, "alpha_g_rad_s": self.alpha_g,
+            "g_dob_rad_s": self.g_dob, "c_f_per_kg": self.c_f, "xi": self.xi, "wn_rad_s": self.wn,
+            "k": self.k, "p_rad_s": self.p, "eta": self.eta, "gamma": self.gamma, "stable": self.stable,
         }
         for j in range(self.poles.shape[1]):
-            cols[f"pole{j + 1}_re"] = self.poles[:, j].real
-            cols[f"pole{j + 1}_im"] = self.poles[:, j].imag
+            cols[f"pole{j + 1}_re_rad_s"] = self.poles[:, j].real
+            cols[f"pole{j + 1}_im_rad_s"] = self.poles[:, j].imag
         if self.stable_with_velocity_filter is not None:
             cols["stable_with_velocity_filter"] = self.stable_with_velocity_filter
         return cols
