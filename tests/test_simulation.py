@@ -607,3 +607,15 @@ def test_bad_v3_inputs_raise(kwargs, match):
     args.update(kwargs)
     with pytest.raises(InvalidInputError, match=match):
         simulate(**args)
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_model_matrix_exponential_equals_scipy(seed):
+    # the numpy-only expm of the eq. (28) model response against scipy's
+    # Pade expm, on matrices scaled as Ts * A of the models simulated
+    import scipy.linalg
+
+    from rfob_cli.simulation.run import _expm
+
+    a = np.random.default_rng(seed).standard_normal((4, 4)) * 10.0 ** (seed - 2)
+    assert_allclose(_expm(a), scipy.linalg.expm(a), rtol=1e-12, atol=1e-14)

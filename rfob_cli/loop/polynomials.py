@@ -31,6 +31,17 @@ from dataclasses import dataclass
 import numpy as np
 
 
+def eq28_coefficients(mass, alpha_g, c_f, d_env, k_env):
+    """``(a1, a2, a3)`` of the monic eq. (28) cubic ``s^3 + a1 s^2 + a2 s + a3``.
+
+    With the ``M_m`` factor of the numerator restored (docs/paper-notes.md,
+    misprint 1): ``a1 = alpha g + D/M``, ``a2 = K/M + C_f alpha g D``,
+    ``a3 = C_f alpha g K``; the numerator is ``C_f alpha g (D s + K)``.
+    Array-safe (the sweep evaluates it for many environments at once).
+    """
+    return (alpha_g + d_env / mass, k_env / mass + c_f * alpha_g * d_env, c_f * alpha_g * k_env)
+
+
 def eq28_polynomial(
     mass: float, alpha_g: float, c_f: float, d_env: float, k_env: float
 ) -> np.ndarray:
@@ -53,14 +64,7 @@ def eq28_polynomial(
         Coefficients, highest power first.  Cubic for ``k_env > 0``; for
         ``k_env == 0`` the quadratic of eq. (12) divided by ``M_m``.
     """
-    coeffs = np.array(
-        [
-            1.0,
-            alpha_g + d_env / mass,
-            k_env / mass + c_f * alpha_g * d_env,
-            c_f * alpha_g * k_env,
-        ]
-    )
+    coeffs = np.array([1.0, *eq28_coefficients(mass, alpha_g, c_f, d_env, k_env)])
     return _drop_origin_root(coeffs, k_env)
 
 

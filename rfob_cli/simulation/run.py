@@ -137,6 +137,7 @@ import numpy as np
 from rfob_cli.simulation import kernel as simkernel
 from rfob_cli.errors import InvalidInputError
 from rfob_cli.loop.model import Environment, Loop, Plant
+from rfob_cli.loop.polynomials import eq28_coefficients
 from rfob_cli.loop.validation import ParameterError
 from rfob_cli.numerics.stepinfo import StepInfo, step_info
 
@@ -858,7 +859,7 @@ class ClosedLoopModel:
     def _monic(self):
         m, ag, cf = self.mass_kg, self.alpha_g_rad_s, self.force_gain_per_kg
         d, k = self.damping_n_s_per_m, self.stiffness_n_per_m
-        den = np.array([1.0, ag + d / m, k / m + cf * ag * d, cf * ag * k])
+        den = np.array([1.0, *eq28_coefficients(m, ag, cf, d, k)])
         num = np.array([cf * ag * d, cf * ag * k])
         return num, den
 

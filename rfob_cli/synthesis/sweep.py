@@ -73,6 +73,7 @@ import numpy as np
 
 from rfob_cli.synthesis import rules as dsg
 from rfob_cli.loop.constraints import BOUND_RTOL
+from rfob_cli.loop.polynomials import eq28_coefficients
 from rfob_cli.synthesis.rules import DEFAULT_ETA, DEFAULT_GAMMA, DEFAULT_XI_DAMPING, Env, make_inputs
 from rfob_cli.loop.validation import LIMITS, ParameterError
 
@@ -777,17 +778,14 @@ def _compute(env: Env, base, kk: np.ndarray, dd: np.ndarray, out: dict, status, 
         ag, cf, xv, wn = out["alpha_g"][idx], out["c_f"][idx], out["xi"][idx], out["wn"][idx]
         d_i = np.nan_to_num(dd[idx], nan=0.0) if env is not Env.STIFF else np.zeros(idx.size)
         k_i = kk[idx] if env is not Env.DAMPING else np.zeros(idx.size)
-        a1 = ag + d_i / m
+        a1, a2, a3 = eq28_coefficients(m, ag, cf, d_i, k_i)  # k_i = 0: eq. (12) is s^2 + a1 s + a2
         lo_p, hi_p = _pair(xv, wn)
         if env is Env.DAMPING:
-            a2 = cf * ag * d_i
             st = _routh_quadratic(a1, a2)
             pl = np.stack([lo_p, hi_p, np.full(idx.size, np.nan + 0j)], axis=1)
             band_val = 2.0 * xv * wn
             band_ok = (band_val > d_i / m) & _upper_ok(band_val, g / 2.0 + d_i / m)
         else:
-            a2 = k_i / m + cf * ag * d_i
-            a3 = cf * ag * k_i
             st = _routh_cubic(a1, a2, a3)
             pv = out["p"][idx]
             pl = _three_poles(-pv, lo_p, hi_p)
