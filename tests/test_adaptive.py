@@ -14,8 +14,8 @@ from rfob_cli.adaptive.engine import (ESTIMATE_NAMES, Excitation, compare,
                                scenario_horizontal, scenario_vertical)
 from rfob_cli.analysis.check import check_bounds, make_check_inputs
 from rfob_cli.synthesis.rules import design, make_inputs
-from rfob_cli.identification.identify import (IdentificationOptions,
-                                     savgol_derivative_weights)
+from rfob_cli.identification.identify import IdentificationOptions
+from rfob_cli.identification.regressors import savgol_derivative_weights
 from rfob_cli.simulation.run import Environment, Plant, kernel_parameters, true_alpha
 from rfob_cli.loop.validation import ParameterError
 

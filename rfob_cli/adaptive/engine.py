@@ -167,8 +167,8 @@ import numpy as np
 
 from rfob_cli.simulation import kernel as simkernel
 from rfob_cli.identification.identify import (IdentificationOptions,
-                                     recursive_least_squares,
-                                     savgol_derivative_weights)
+                                              recursive_least_squares)
+from rfob_cli.identification.regressors import channels, sigma_half_width
 from rfob_cli.loop.model import Env, Loop
 from rfob_cli.simulation.run import (Environment, Plant, Reference, true_alpha,
                                  Sensor, SimulationSettings,
@@ -769,34 +769,6 @@ def _validate(sc: AdaptiveScenario) -> None:
 # identification rows
 # --------------------------------------------------------------------------
 
-def _sigma_half_width(opt: IdentificationOptions, ts: float) -> int:
-    w = opt.coulomb_velocity_window_s
-    return 1 if w is None else max(1, int(round(w / (2.0 * ts))))
-
-
-def _channels(y, cur, ts, kfn, m, vs):
-    """Raw channels ``u, x'', x', sigma, x, 1`` per sample, as
-    :mod:`rfob_cli.identification.identify` (rows ``m..n-1-m`` valid)."""
-    n = y.size
-    u = np.empty(n)
-    u[0] = cur[0]
-    u[1:] = 0.5 * (cur[1:] + cur[:-1])
-    u *= kfn
-    acc = np.zeros(n)
-    vel = np.zeros(n)
-    acc[1:-1] = (y[2:] - 2.0 * y[1:-1] + y[:-2]) / (ts * ts)
-    vel[1:-1] = (y[2:] - y[:-2]) / (2.0 * ts)
-    vw = vel.copy()
-    if n > 2 * m:
-        w = savgol_derivative_weights(m)
-        s = np.zeros(n - 2 * m)
-        for j in range(1, m + 1):
-            s += w[j - 1] * (y[m + j:n - m + j] - y[m - j:n - m - j])
-        vw[m:n - m] = s / ts
-    sig = np.tanh(vw / vs)
-    return np.column_stack([u, acc, vel, sig, y, np.ones(n)])
-
-
 def _usable_rows(flag, m, guard):
     """Rows whose stencil ``k-m..k+m`` is all ``flag`` and that lie at
     least ``guard`` samples after the start of their stretch (causal)."""
@@ -965,7 +937,7 @@ class _Engine:
                                if 0 < int(round(t / ts)) < n})
         opt = sc.identification
         self.opt = opt
-        self.m = _sigma_half_width(opt, ts)
+        self.m = sigma_half_width(opt.coulomb_velocity_window_s, ts)
         self.delay = self.m + 1
         self.guard = int(round(opt.transition_guard_s / ts))
         self.hold = max(1, int(round(opt.convergence_hold_s / ts)))
@@ -1083,7 +1055,7 @@ class _Engine:
         loc = np.flatnonzero(ok)
         if loc.size < 2:
             return None
-        raw = _channels(y, log["I"][s:e], self.ts, self.kfn, self.m,
+        raw = channels(y, log["I"][s:e], self.ts, self.kfn, self.m,
                         self.opt.coulomb_smoothing_m_per_s)
         f = _filtered(raw, loc, self.opt, self.ts)
         if md == 0:

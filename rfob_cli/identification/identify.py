@@ -44,7 +44,7 @@ Rows follow the log's sample times ``t_k = t_0 + k Ts``.
   eq. (41), [22]; ``v_s`` = ``coulomb_smoothing_m_per_s``) with ``x'_w``
   the Savitzky-Golay cubic derivative over ``+-m`` samples (``2 m Ts`` =
   ``coulomb_velocity_window_s``, default 2 ms;
-  :func:`savgol_derivative_weights`): centred, hence without lag, far less
+  :func:`~rfob_cli.identification.regressors.savgol_derivative_weights`): centred, hence without lag, far less
   noisy than ``x'_k`` and flat to ``O((omega m Ts)^4)``.  Near a velocity
   reversal the smooth sign is as sensitive to a velocity error as
   ``1/v_s``, so both matter: position noise (0.1 um rms on the reference
@@ -195,6 +195,7 @@ import numpy as np
 
 from rfob_cli.errors import DataError
 from rfob_cli.identification.logs import MotionLog
+from rfob_cli.identification.regressors import channels, sigma_half_width
 from rfob_cli.numerics.filters import lowpass, recursive_filter, recursive_filter_last
 from rfob_cli.loop.validation import ParameterError, in_range, positive
 
@@ -212,7 +213,6 @@ __all__ = [
     "rfob_estimate",
     "detect_contact",
     "convergence_times",
-    "savgol_derivative_weights",
     "PROJECTIONS",
     "FREE_PARAMETERS",
     "CONTACT_PARAMETERS",
@@ -1123,59 +1123,12 @@ def _segments(mask: np.ndarray) -> list[tuple[int, int]]:
     return list(zip(np.flatnonzero(d == 1).tolist(), np.flatnonzero(d == -1).tolist()))
 
 
-def savgol_derivative_weights(m: int) -> np.ndarray:
-    """Weights ``w_1..w_m`` of the Savitzky-Golay first derivative.
-
-    Least-squares cubic (quadratic for ``m = 1``) through ``2m + 1`` samples,
-    differentiated at the centre: ``x'_k Ts = sum_j w_j (x_{k+j} - x_{k-j})``.
-    Exact for cubics; the response is flat to ``O((omega m Ts)^4)`` (a plain
-    difference over the same span falls as ``(omega m Ts)^2/6``).
-    """
-    j = np.arange(-m, m + 1, dtype=np.float64)
-    order = min(3, 2 * m)
-    vander = np.vander(j, order + 1, increasing=True)
-    row = np.linalg.pinv(vander)[1]
-    return row[m + 1:]
-
-
-def _sigma_span(opt: IdentificationOptions, ts: float, n: int) -> int:
-    """Half-width ``m`` (samples) of the centred difference inside sigma."""
-    w = opt.coulomb_velocity_window_s
-    m = 1 if w is None else max(1, int(round(w / (2.0 * ts))))
-    return min(m, max(1, (n - 1) // 2))
-
-
 def _raw_channels(log: MotionLog, opt: IdentificationOptions):
     """u, x'', x', sigma, x at every sample (invalid at the ends)."""
-    x = log.position_m
-    n = x.size
     ts = log.sample_time_s
-    cur = log.current_a
-    u = np.empty(n)
-    if opt.current_hold == "zoh":
-        u[0] = cur[0]
-        u[1:] = 0.5 * (cur[1:] + cur[:-1])
-    else:
-        u[:] = cur
-    u *= opt.thrust_n_per_a
-    acc = np.zeros(n)
-    vel = np.zeros(n)
-    acc[1:-1] = (x[2:] - 2.0 * x[1:-1] + x[:-2]) / (ts * ts)
-    vel[1:-1] = (x[2:] - x[:-2]) / (2.0 * ts)
-    m = _sigma_span(opt, ts, n)
-    vw = vel.copy()
-    if n > 2 * m:
-        w = savgol_derivative_weights(m)
-        acc_v = np.zeros(n - 2 * m)
-        for j in range(1, m + 1):
-            acc_v += w[j - 1] * (x[m + j:n - m + j] - x[m - j:n - m - j])
-        vw[m:n - m] = acc_v / ts
-    for j in range(1, m):  # shrinking centred differences near the ends
-        if j < n - j:
-            vw[j] = (x[2 * j] - x[0]) / (2.0 * j * ts)
-            vw[n - 1 - j] = (x[n - 1] - x[n - 1 - 2 * j]) / (2.0 * j * ts)
-    sig = np.tanh(vw / opt.coulomb_smoothing_m_per_s)
-    return np.column_stack([u, acc, vel, sig, x, np.ones(n)])
+    m = sigma_half_width(opt.coulomb_velocity_window_s, ts, log.position_m.size)
+    return channels(log.position_m, log.current_a, ts, opt.thrust_n_per_a, m,
+                    opt.coulomb_smoothing_m_per_s, opt.current_hold)
 
 
 def _default_bounds(log: MotionLog, opt: IdentificationOptions):
@@ -1291,7 +1244,7 @@ def identify(log: MotionLog, options: IdentificationOptions | None = None) -> Id
     t = log.time_s
     warnings: list[str] = []
     raw = _raw_channels(log, opt)
-    m_sigma = _sigma_span(opt, ts, n)
+    m_sigma = sigma_half_width(opt.coulomb_velocity_window_s, ts, n)
     lo_f_hi, lo_c_hi = _default_bounds(log, opt)
     min_len = max(1, int(round(opt.min_phase_s / ts)))
     nominal = (opt.nominal_mass_kg, 0.0, 0.0, 0.0)
