@@ -28,3 +28,17 @@ def test_margin_relative_to_nearest_nonzero_bound():
 def test_stability_verdict_is_routh_not_value():
     c = cons.stability(-1.0, False, "x")
     assert not c.ok
+
+
+def test_within_slack_is_the_band_width_plus_rounding_of_the_bounds():
+    # (16)/(35) with D/M = 1e10 >> g_v/2 = 500: the slack of the upper bound
+    # is 1e-9 x 500 (the band) + 8 ulp of 1e10 (1.8e-5), not 1e-9 of 1e10 (10)
+    import numpy as np
+
+    from rfob_cli.loop.constraints import evaluate, within
+
+    lo, hi = 1e10, 1e10 + 500.0
+    values = np.array([hi + 1e-5, hi + 1.0, lo, lo + 1e-3, np.nan])
+    assert within(values, lo, hi).tolist() == [True, False, False, True, False]
+    # evaluate() gives the same verdicts (the sweep and design share the rule)
+    assert [evaluate("35", "", float(v), lower=lo, upper=hi).ok for v in values] == [True, False, False, True, False]

@@ -21,6 +21,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numpy as np
+
 BOUND_RTOL = 1e-9
 """Relative tolerance on inclusive bounds (a bound met with equality)."""
 
@@ -82,6 +84,29 @@ class Constraint:
         return data
 
 
+def within(value, lower=None, upper=None, *, lower_inclusive: bool = False, upper_inclusive: bool = True):
+    """``lower (<|<=) value (<|<=) upper``, element-wise (array-safe); NaN is never inside.
+
+    An inclusive bound has a slack of :data:`BOUND_RTOL` of the band's width
+    (of the bound itself when one-sided) plus the rounding of the bounds' own
+    magnitude (8 ulp), which matters when ``D/M >> g_v/2`` in (16) and (35).
+    The one rule for every verdict: :func:`evaluate` and the vectorised sweep.
+    """
+    value = np.asarray(value, dtype=np.float64)
+    if lower is not None and upper is not None:
+        width = np.abs(np.subtract(upper, lower))
+        magnitude = np.maximum(np.abs(lower), np.abs(upper))
+    else:
+        width = magnitude = np.abs(upper if upper is not None else lower)
+    slack = BOUND_RTOL * width + 8.0 * _EPS * magnitude
+    ok = value == value
+    if lower is not None:
+        ok = ok & ((value >= lower - slack) if lower_inclusive else (value > lower))
+    if upper is not None:
+        ok = ok & ((value <= upper + slack) if upper_inclusive else (value < upper))
+    return ok
+
+
 def evaluate(
     id: str,
     description: str,
@@ -94,20 +119,7 @@ def evaluate(
     unit: str = "",
 ) -> Constraint:
     """Evaluate ``lower (<|<=) value (<|<=) upper`` and return the finding."""
-    ok = bool(value == value)  # NaN is never admissible
-    # Slack of an inclusive bound: BOUND_RTOL of the band's width (of the
-    # bound itself when one-sided), plus the rounding of the bounds' own
-    # magnitude (8 ulp), which matters when D/M >> g_v/2 in (16) and (35).
-    if lower is not None and upper is not None:
-        width = abs(upper - lower)
-    else:
-        width = abs(upper if upper is not None else lower)  # type: ignore[arg-type]
-    magnitude = max(abs(b) for b in (lower, upper) if b is not None)
-    slack = BOUND_RTOL * width + 8.0 * _EPS * magnitude
-    if lower is not None:
-        ok = ok and (value >= lower - slack if lower_inclusive else value > lower)
-    if upper is not None:
-        ok = ok and (value <= upper + slack if upper_inclusive else value < upper)
+    ok = within(value, lower, upper, lower_inclusive=lower_inclusive, upper_inclusive=upper_inclusive)
     return Constraint(
         id=id,
         description=description,

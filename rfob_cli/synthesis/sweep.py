@@ -72,7 +72,7 @@ from typing import Callable
 import numpy as np
 
 from rfob_cli.synthesis import rules as dsg
-from rfob_cli.loop.constraints import BOUND_RTOL
+from rfob_cli.loop.constraints import BOUND_RTOL, within
 from rfob_cli.loop.polynomials import eq28_coefficients
 from rfob_cli.synthesis.rules import DEFAULT_ETA, DEFAULT_GAMMA, DEFAULT_XI_DAMPING, Env, make_inputs
 from rfob_cli.loop.validation import LIMITS, ParameterError
@@ -591,10 +591,6 @@ def _routh_quadratic(a1, a2):
         return (a1 > 0.0) & (v > 1e-12 * np.abs(left) / np.abs(a1))
 
 
-def _upper_ok(value, upper):
-    return value <= upper + BOUND_RTOL * np.abs(upper)
-
-
 def _pair(xi, wn):
     re = -xi * wn
     im = wn * np.sqrt(np.maximum(1.0 - xi * xi, 0.0))
@@ -784,19 +780,19 @@ def _compute(env: Env, base, kk: np.ndarray, dd: np.ndarray, out: dict, status, 
             st = _routh_quadratic(a1, a2)
             pl = np.stack([lo_p, hi_p, np.full(idx.size, np.nan + 0j)], axis=1)
             band_val = 2.0 * xv * wn
-            band_ok = (band_val > d_i / m) & _upper_ok(band_val, g / 2.0 + d_i / m)
+            band_ok = within(band_val, d_i / m, g / 2.0 + d_i / m)  # (16)
         else:
             st = _routh_cubic(a1, a2, a3)
             pv = out["p"][idx]
             pl = _three_poles(-pv, lo_p, hi_p)
             if env is Env.STIFF:
                 band_val = 2.0 * xv * wn + pv
-                band_ok = (band_val > 0.0) & _upper_ok(band_val, g / 2.0)
+                band_ok = within(band_val, 0.0, g / 2.0)  # (23)
             else:
                 w0 = np.sqrt(k_i / m)
                 band_val = (2.0 + out["eta"][idx]) * xv * out["k"][idx] * w0
-                band_ok = (band_val > d_i / m) & _upper_ok(band_val, g / 2.0 + d_i / m)
-        f5 = _upper_ok(ag, np.full(idx.size, half))
+                band_ok = within(band_val, d_i / m, g / 2.0 + d_i / m)  # (35)
+        f5 = within(ag, upper=half)  # (5)
         fe = f5 & band_ok & st  # alpha <= beta holds: beta = alpha
         poles[idx] = pl
         stable[idx] = st
