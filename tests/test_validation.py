@@ -35,3 +35,34 @@ def test_in_range_message_states_interval():
     with pytest.raises(ParameterError, match=r"xi: must be in \(0, 1\], got 1.5"):
         in_range("xi", 1.5, 0.0, 1.0)
     assert interval_text(0, math.inf, True, False) == "[0, inf)"
+
+
+@pytest.mark.parametrize("value, kwargs, match", [
+    (True, {}, r"x: True is invalid: allowed a number"),
+    ("abc", {}, r"x: 'abc' is invalid: allowed a real number"),
+    (float("nan"), {"allow_inf": True}, r"allowed a number \(not NaN\)"),
+    (float("inf"), {}, r"allowed a finite number"),
+    (0.0, {"lo": 0.0, "lo_open": True}, r"allowed > 0"),
+    (2.0, {"hi": 1.0}, r"allowed <= 1"),
+    (1.0, {"hi": 1.0, "hi_open": True}, r"allowed < 1"),
+])
+def test_number_names_the_field_and_the_allowed_range(value, kwargs, match):
+    from rfob_cli.loop.validation import number
+
+    with pytest.raises(ParameterError, match=match):
+        number("x", value, **kwargs)
+
+
+def test_number_accepts_its_range():
+    from rfob_cli.loop.validation import number
+
+    assert number("x", 1, lo=0.0, lo_open=True, hi=1.0) == 1.0
+    assert number("x", float("inf"), allow_inf=True) == float("inf")
+
+
+def test_simulation_fields_reject_booleans():
+    # the simulator's own validator took True for 1.0 before it shared number()
+    from rfob_cli import Reference, design, simulate
+
+    with pytest.raises(ParameterError, match=r"reference\.amplitude_n: True is invalid: allowed a number"):
+        simulate(design().loop, reference=Reference(amplitude_n=True))

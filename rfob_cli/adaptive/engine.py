@@ -174,6 +174,7 @@ from rfob_cli.simulation.run import (Environment, Plant, Reference, true_alpha,
                                  Sensor, SimulationSettings,
                                  kernel_parameters)
 from rfob_cli.loop.validation import ParameterError
+from rfob_cli.loop.validation import number
 
 __all__ = [
     "Excitation",
@@ -680,26 +681,6 @@ class AdaptiveResult:
 # validation
 # --------------------------------------------------------------------------
 
-def _num(name, value, lo=None, lo_open=False, hi=None, allow_inf=False):
-    if isinstance(value, bool):
-        raise ParameterError(name, f"{value!r} is invalid: allowed a number")
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise ParameterError(name, f"{value!r} is invalid: allowed a real "
-                             "number") from None
-    if math.isnan(v) or (math.isinf(v) and not allow_inf):
-        raise ParameterError(name, f"{value!r} is invalid: allowed a finite "
-                             "number")
-    if lo is not None and (v < lo or (lo_open and v == lo)):
-        raise ParameterError(name, f"{value!r} is invalid: allowed "
-                             f"{'>' if lo_open else '>='} {lo:g}")
-    if hi is not None and v > hi:
-        raise ParameterError(name, f"{value!r} is invalid: allowed "
-                             f"<= {hi:g}")
-    return v
-
-
 def _validate(sc: AdaptiveScenario) -> None:
     from rfob_cli.simulation import run as _sim
 
@@ -710,18 +691,18 @@ def _validate(sc: AdaptiveScenario) -> None:
         raise ParameterError("identification", "expected "
                              "IdentificationOptions, got "
                              f"{type(sc.identification).__name__}")
-    _num("initial_mass_kg", sc.initial_mass_kg, lo=0, lo_open=True)
-    _num("initial_disturbance_hat_n", sc.initial_disturbance_hat_n)
-    _num("alpha", sc.alpha, lo=0, lo_open=True)
-    _num("g_rad_s", sc.g_rad_s, lo=0, lo_open=True)
-    _num("force_gain_per_kg", sc.force_gain_per_kg, lo=0, lo_open=True)
-    _num("current_limit_a", sc.current_limit_a, lo=0, lo_open=True,
+    number("initial_mass_kg", sc.initial_mass_kg, lo=0, lo_open=True)
+    number("initial_disturbance_hat_n", sc.initial_disturbance_hat_n)
+    number("alpha", sc.alpha, lo=0, lo_open=True)
+    number("g_rad_s", sc.g_rad_s, lo=0, lo_open=True)
+    number("force_gain_per_kg", sc.force_gain_per_kg, lo=0, lo_open=True)
+    number("current_limit_a", sc.current_limit_a, lo=0, lo_open=True,
          allow_inf=True)
-    _num("initial_position_m", sc.initial_position_m, hi=0.0)
-    _num("min_identification_s", sc.min_identification_s, lo=0)
-    _num("no_update_window_s", sc.no_update_window_s, lo=0)
-    _num("excitation_condition_max", sc.excitation_condition_max, lo=1)
-    _num("contact_hold_s", sc.contact_hold_s, lo=0)
+    number("initial_position_m", sc.initial_position_m, hi=0.0)
+    number("min_identification_s", sc.min_identification_s, lo=0)
+    number("no_update_window_s", sc.no_update_window_s, lo=0)
+    number("excitation_condition_max", sc.excitation_condition_max, lo=1)
+    number("contact_hold_s", sc.contact_hold_s, lo=0)
     if sc.design_env not in ("stiff-damping", "stiff", "damping"):
         raise ParameterError("design_env", f"{sc.design_env!r} is invalid: "
                              "allowed 'stiff-damping', 'stiff' or 'damping'")
@@ -738,23 +719,23 @@ def _validate(sc: AdaptiveScenario) -> None:
         raise ParameterError("waypoints_time_s", "<not increasing> is "
                              "invalid: allowed strictly increasing times")
     for t in sc.release_times_s:
-        _num("release_times_s", t, lo=0, lo_open=True, hi=sc.duration_s)
+        number("release_times_s", t, lo=0, lo_open=True, hi=sc.duration_s)
     ex = sc.excitation
     if ex is not None:
-        _num("excitation.start_s", ex.start_s, lo=0)
-        d = _num("excitation.duration_s", ex.duration_s, lo=0, lo_open=True)
-        _num("excitation.fade_s", ex.fade_s, lo=0, hi=d / 2)
+        number("excitation.start_s", ex.start_s, lo=0)
+        d = number("excitation.duration_s", ex.duration_s, lo=0, lo_open=True)
+        number("excitation.fade_s", ex.fade_s, lo=0, hi=d / 2)
         if not (len(ex.amplitudes_m) == len(ex.frequencies_hz)
                 == len(ex.phases_rad)):
             raise ParameterError("excitation.amplitudes_m", "invalid: allowed"
                                  " as many amplitudes, frequencies and phases")
         for a in ex.amplitudes_m:
-            _num("excitation.amplitudes_m", a)
+            number("excitation.amplitudes_m", a)
         for f in ex.frequencies_hz:
-            _num("excitation.frequencies_hz", f, lo=0, lo_open=True,
+            number("excitation.frequencies_hz", f, lo=0, lo_open=True,
                  hi=0.05 / sc.sample_time_s)
         for p in ex.phases_rad:
-            _num("excitation.phases_rad", p)
+            number("excitation.phases_rad", p)
     # plant, environment, controller, reference, sensor, settings: the
     # simulator's own checks (ParameterError naming the field)
     _sim.validate_inputs(sc.initial_controller(), sc.plant, sc.environment,

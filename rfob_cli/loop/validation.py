@@ -9,6 +9,7 @@ parameter name so the CLI can print the option that was wrong.
 from __future__ import annotations
 
 import math
+from typing import NoReturn
 
 from rfob_cli.errors import ParameterError
 from rfob_cli.loop.model import Env
@@ -24,6 +25,34 @@ def _as_float(parameter: str, value: object) -> float:
     if math.isnan(number) or math.isinf(number):
         raise ParameterError(parameter, f"must be a finite number, got {number!r}")
     return number
+
+
+def invalid(parameter: str, value: object, allowed: str) -> NoReturn:
+    """Raise the ``name: value is invalid: allowed ...`` error of a field."""
+    raise ParameterError(parameter, f"{value!r} is invalid: allowed {allowed}")
+
+
+def number(parameter: str, value: object, *, lo: float | None = None, lo_open: bool = False,
+           hi: float | None = None, hi_open: bool = False, allow_inf: bool = False) -> float:
+    """``value`` as a float in ``[lo, hi]`` (ends open as asked), else :func:`invalid`.
+
+    Booleans are not numbers; NaN never passes; ``inf`` only with
+    ``allow_inf`` (e.g. "no current limit").  For fields of the simulation,
+    Monte Carlo and adaptive settings, named by their field.
+    """
+    if isinstance(value, bool):
+        invalid(parameter, value, "a number")
+    try:
+        v = float(value)  # type: ignore[arg-type]
+    except (TypeError, ValueError, OverflowError):
+        invalid(parameter, value, "a real number")
+    if math.isnan(v) or (math.isinf(v) and not allow_inf):
+        invalid(parameter, value, "a number (not NaN)" if allow_inf else "a finite number")
+    if lo is not None and (v < lo or (lo_open and v == lo)):
+        invalid(parameter, value, f"{'>' if lo_open else '>='} {lo:g}")
+    if hi is not None and (v > hi or (hi_open and v == hi)):
+        invalid(parameter, value, f"{'<' if hi_open else '<='} {hi:g}")
+    return v
 
 
 def positive(parameter: str, value: object, unit: str = "") -> float:

@@ -23,7 +23,7 @@ import numpy as np
 
 from rfob_cli.simulation import kernel as simkernel
 from rfob_cli.errors import InvalidInputError
-from rfob_cli.loop.validation import ParameterError
+from rfob_cli.loop.validation import invalid
 from rfob_cli.simulation.run import (
     ClosedLoopModel, Environment, Loop, Plant, Reference, Sensor,
     SimulationSettings, ValidationTolerance, result_from_run, _defaults, _validate,
@@ -161,7 +161,7 @@ class MonteCarloResult:
 
 def _check_spec(spec: MonteCarloSpec):
     def fail(name, value, allowed):
-        raise ParameterError(f"monte_carlo.{name}", f"{value!r} is invalid: allowed {allowed}")
+        invalid(f"monte_carlo.{name}", value, allowed)
 
     if isinstance(spec.n_runs, bool) or not isinstance(
             spec.n_runs, (int, np.integer)) or not 1 <= spec.n_runs <= 10**7:

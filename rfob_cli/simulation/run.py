@@ -138,7 +138,7 @@ from rfob_cli.simulation import kernel as simkernel
 from rfob_cli.errors import InvalidInputError
 from rfob_cli.loop.model import Environment, Loop, Plant
 from rfob_cli.loop.polynomials import eq28_coefficients
-from rfob_cli.loop.validation import ParameterError
+from rfob_cli.loop.validation import invalid, number
 from rfob_cli.numerics.stepinfo import StepInfo, step_info
 
 __all__ = [
@@ -453,27 +453,6 @@ class SimulationResult:
 # validation of inputs (the one place)
 # --------------------------------------------------------------------------
 
-def _fail(name, value, allowed):
-    # ParameterError carries the field name so the CLI can name its option.
-    raise ParameterError(name, f"{value!r} is invalid: allowed {allowed}")
-
-
-def _num(name, value, *, lo=None, lo_open=False, hi=None, hi_open=False,
-         allow_inf=False):
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        _fail(name, value, "a real number")
-    if math.isnan(v) or (math.isinf(v) and not allow_inf):
-        _fail(name, value, "a finite number" if not allow_inf
-              else "a number (not NaN)")
-    if lo is not None and (v < lo or (lo_open and v == lo)):
-        _fail(name, value, f"{'>' if lo_open else '>='} {lo:g}")
-    if hi is not None and (v > hi or (hi_open and v == hi)):
-        _fail(name, value, f"{'<' if hi_open else '<='} {hi:g}")
-    return v
-
-
 def true_alpha(loop: Loop, plant: Plant) -> float:
     """``alpha = M_mn K_F / (M_m K_Fn)`` of the loop on the true plant (eq. (1))."""
     return (loop.nominal_mass_kg * plant.thrust_coefficient_n_per_a
@@ -499,53 +478,53 @@ def _validate(plant, env, ctrl, ref, sensor, st, ideal_velocity=False):
         if not isinstance(t, typ):
             raise InvalidInputError(
                 f"expected a {typ.__name__}, got {type(t).__name__}")
-    m = _num("plant.mass_kg", plant.mass_kg, lo=0, lo_open=True)
-    _num("plant.thrust_coefficient_n_per_a",
+    m = number("plant.mass_kg", plant.mass_kg, lo=0, lo_open=True)
+    number("plant.thrust_coefficient_n_per_a",
          plant.thrust_coefficient_n_per_a, lo=0, lo_open=True)
-    kv = _num("plant.viscous_friction_n_s_per_m",
+    kv = number("plant.viscous_friction_n_s_per_m",
               plant.viscous_friction_n_s_per_m, lo=0)
-    kc = _num("plant.coulomb_friction_n", plant.coulomb_friction_n, lo=0)
-    vs = _num("plant.coulomb_smoothing_m_per_s",
+    kc = number("plant.coulomb_friction_n", plant.coulomb_friction_n, lo=0)
+    vs = number("plant.coulomb_smoothing_m_per_s",
               plant.coulomb_smoothing_m_per_s, lo=0, lo_open=True)
-    _num("plant.external_force_n", plant.external_force_n)
-    k = _num("environment.stiffness_n_per_m", env.stiffness_n_per_m, lo=0)
-    d = _num("environment.damping_n_s_per_m", env.damping_n_s_per_m, lo=0)
-    _num("environment.position_m", env.position_m)
+    number("plant.external_force_n", plant.external_force_n)
+    k = number("environment.stiffness_n_per_m", env.stiffness_n_per_m, lo=0)
+    d = number("environment.damping_n_s_per_m", env.damping_n_s_per_m, lo=0)
+    number("environment.position_m", env.position_m)
     if env.contact not in ("unilateral", "bilateral"):
-        _fail("environment.contact", env.contact,
+        invalid("environment.contact", env.contact,
               "'unilateral' or 'bilateral'")
     for name in ("mass_kg", "thrust_n_per_a", "alpha", "beta",
                  "g_dob_rad_s", "g_rfob_rad_s",
                  "c_f_per_kg", "coulomb_smoothing_hat_m_per_s"):
-        _num(f"loop.{name}", getattr(ctrl, name), lo=0, lo_open=True)
-    gv = _num("loop.g_v_rad_s", ctrl.g_v_rad_s, lo=0, lo_open=True, allow_inf=True)
-    _num("loop.current_limit_a", ctrl.current_limit_a, lo=0,
+        number(f"loop.{name}", getattr(ctrl, name), lo=0, lo_open=True)
+    gv = number("loop.g_v_rad_s", ctrl.g_v_rad_s, lo=0, lo_open=True, allow_inf=True)
+    number("loop.current_limit_a", ctrl.current_limit_a, lo=0,
          lo_open=True, allow_inf=True)
     for name in ("viscous_friction_hat_n_s_per_m", "coulomb_friction_hat_n",
                  "position_kp_per_s2", "position_kv_per_s"):
-        _num(f"loop.{name}", getattr(ctrl, name), lo=0)
-    _num("loop.disturbance_hat_n", ctrl.disturbance_hat_n)
+        number(f"loop.{name}", getattr(ctrl, name), lo=0)
+    number("loop.disturbance_hat_n", ctrl.disturbance_hat_n)
 
-    dur = _num("settings.duration_s", st.duration_s, lo=0, lo_open=True)
-    ts = _num("settings.sample_time_s", st.sample_time_s, lo=0, lo_open=True)
+    dur = number("settings.duration_s", st.duration_s, lo=0, lo_open=True)
+    ts = number("settings.sample_time_s", st.sample_time_s, lo=0, lo_open=True)
     if ts >= dur:
-        _fail("settings.sample_time_s", st.sample_time_s,
+        invalid("settings.sample_time_s", st.sample_time_s,
               f"< settings.duration_s = {dur:g}")
     if dur / ts > _MAX_SAMPLES:
-        _fail("settings.duration_s", st.duration_s,
+        invalid("settings.duration_s", st.duration_s,
               f"<= {_MAX_SAMPLES:g} samples of Ts = {ts:g} s")
     if isinstance(st.substeps, bool) or not isinstance(
             st.substeps, (int, np.integer)) or not 1 <= st.substeps <= 100000:
-        _fail("settings.substeps", st.substeps, "an integer in [1, 100000]")
-    _num("settings.initial_gap_m", st.initial_gap_m, lo=0)
-    _num("settings.approach_overtravel_m", st.approach_overtravel_m, lo=0,
+        invalid("settings.substeps", st.substeps, "an integer in [1, 100000]")
+    number("settings.initial_gap_m", st.initial_gap_m, lo=0)
+    number("settings.approach_overtravel_m", st.approach_overtravel_m, lo=0,
          lo_open=True)
-    _num("settings.impact_window_s", st.impact_window_s, lo=0)
+    number("settings.impact_window_s", st.impact_window_s, lo=0)
     for name in ("position_bound_m", "velocity_bound_m_s", "current_bound_a"):
-        _num(f"settings.{name}", getattr(st, name), lo=0, lo_open=True,
+        number(f"settings.{name}", getattr(st, name), lo=0, lo_open=True,
              allow_inf=True)
     if st.force_bound_n is not None:
-        _num("settings.force_bound_n", st.force_bound_n, lo=0, lo_open=True,
+        number("settings.force_bound_n", st.force_bound_n, lo=0, lo_open=True,
              allow_inf=True)
 
     # sampling limits
@@ -553,7 +532,7 @@ def _validate(plant, env, ctrl, ref, sensor, st, ideal_velocity=False):
                     ("loop.g_rfob_rad_s", ctrl.g_rfob_rad_s),
                     ("loop.g_v_rad_s", math.inf if ideal_velocity else gv)):
         if math.isfinite(g) and g * ts > MAX_G_TS:
-            _fail(name, g, f"<= {MAX_G_TS:g}/Ts = {MAX_G_TS / ts:g} rad/s "
+            invalid(name, g, f"<= {MAX_G_TS:g}/Ts = {MAX_G_TS / ts:g} rad/s "
                   f"(g Ts <= {MAX_G_TS:g} with Ts = {ts:g} s; reduce "
                   "settings.sample_time_s)")
     h = ts / st.substeps
@@ -565,45 +544,45 @@ def _validate(plant, env, ctrl, ref, sensor, st, ideal_velocity=False):
               "k_clmb/(v_s M)"))
     for name, val, w, what in rates:
         if w * h > MAX_OMEGA_H:
-            _fail(name, val, f"{what} * Ts/N <= {MAX_OMEGA_H:g} (now "
+            invalid(name, val, f"{what} * Ts/N <= {MAX_OMEGA_H:g} (now "
                   f"{w * h:.3g}; increase settings.substeps or reduce "
                   "settings.sample_time_s)")
 
     # reference
     if ref.kind not in _REF_KINDS:
-        _fail("reference.kind", ref.kind, f"one of {_REF_KINDS}")
+        invalid("reference.kind", ref.kind, f"one of {_REF_KINDS}")
     if ref.kind == "profile":
         pt = np.asarray(ref.profile_time_s, dtype=np.float64)
         pf = np.asarray(ref.profile_force_n, dtype=np.float64)
         if pt.ndim != 1 or pt.size < 1 or pt.shape != pf.shape:
-            _fail("reference.profile_time_s", f"<{pt.size} values>",
+            invalid("reference.profile_time_s", f"<{pt.size} values>",
                   "as many times as forces, at least one")
         if not (np.all(np.isfinite(pt)) and np.all(np.isfinite(pf))):
-            _fail("reference.profile_force_n", "<non-finite entry>",
+            invalid("reference.profile_force_n", "<non-finite entry>",
                   "finite numbers")
         if pt.size > 1 and not np.all(np.diff(pt) > 0):
-            _fail("reference.profile_time_s", "<not increasing>",
+            invalid("reference.profile_time_s", "<not increasing>",
                   "strictly increasing times")
         if not np.any(pf != 0):
-            _fail("reference.profile_force_n", "<all zero>",
+            invalid("reference.profile_force_n", "<all zero>",
                   "at least one nonzero force")
     else:
-        a = _num("reference.amplitude_n", ref.amplitude_n)
+        a = number("reference.amplitude_n", ref.amplitude_n)
         if a == 0:
-            _fail("reference.amplitude_n", ref.amplitude_n, "nonzero")
-        _num("reference.delay_s", ref.delay_s, lo=0)
+            invalid("reference.amplitude_n", ref.amplitude_n, "nonzero")
+        number("reference.delay_s", ref.delay_s, lo=0)
         if ref.kind == "ramp":
-            _num("reference.ramp_time_s", ref.ramp_time_s, lo=0, lo_open=True)
+            number("reference.ramp_time_s", ref.ramp_time_s, lo=0, lo_open=True)
         if ref.kind == "square":
-            p = _num("reference.period_s", ref.period_s, lo=0, lo_open=True)
+            p = number("reference.period_s", ref.period_s, lo=0, lo_open=True)
             if p < 2 * ts:
-                _fail("reference.period_s", ref.period_s,
+                invalid("reference.period_s", ref.period_s,
                       f">= 2 Ts = {2 * ts:g} s")
-    _num("sensor.encoder_resolution_m", sensor.encoder_resolution_m, lo=0)
-    _num("sensor.noise_std_m", sensor.noise_std_m, lo=0)
+    number("sensor.encoder_resolution_m", sensor.encoder_resolution_m, lo=0)
+    number("sensor.noise_std_m", sensor.noise_std_m, lo=0)
     if isinstance(sensor.seed, bool) or not isinstance(
             sensor.seed, (int, np.integer)) or sensor.seed < 0:
-        _fail("sensor.seed", sensor.seed, "an integer >= 0")
+        invalid("sensor.seed", sensor.seed, "an integer >= 0")
 
 
 # --------------------------------------------------------------------------
@@ -747,7 +726,7 @@ def simulate(loop: Loop, plant: Optional[Plant] = None,
         loop, plant, environment, reference, settings, sensor)
     _validate(plant, environment, loop, reference, sensor, settings, ideal_velocity)
     if backend not in ("auto", "c", "python"):
-        _fail("backend", backend, "'auto', 'c' or 'python'")
+        invalid("backend", backend, "'auto', 'c' or 'python'")
     ts = settings.sample_time_s
     n = settings.n_samples
     params = kernel_parameters(plant, environment, loop, settings,
@@ -756,10 +735,10 @@ def simulate(loop: Loop, plant: Optional[Plant] = None,
     if position_reference is not None:
         xref = np.asarray(position_reference, dtype=np.float64).reshape(-1)
         if xref.shape != (n,):
-            _fail("position_reference", f"<{xref.size} values>",
+            invalid("position_reference", f"<{xref.size} values>",
                   f"one value per sample ({n})")
         if not np.all(np.isfinite(xref)):
-            _fail("position_reference", "<non-finite entry>",
+            invalid("position_reference", "<non-finite entry>",
                   "finite numbers")
     ref = reference.sample(np.arange(n) * ts)
     noise = None
