@@ -18,6 +18,7 @@ from typing import Annotated, Any, Callable, NoReturn, Optional
 
 import typer
 
+from rfob_cli import TABLE_I
 from rfob_cli.errors import RfobError
 
 EXIT_OK = 0
@@ -37,33 +38,34 @@ app = typer.Typer(
     pretty_exceptions_enable=False,
 )
 
-# Built-in defaults: Table I and Fig. 7 of the paper.
+# Built-in defaults: Table I and Fig. 7 of the paper, from their one source.
 DEFAULTS: dict[str, Any] = {
-    "env": "stiff-damping",
-    "mass": 0.025,
-    "thrust": 0.5,
-    "gv": 1000.0,
-    "d_env": 2.0,
-    "k_env": 6500.0,
-    "alpha": 1.0,
+    "env": TABLE_I.env,
+    "mass": TABLE_I.mass_kg,
+    "thrust": TABLE_I.thrust_n_per_a,
+    "gv": TABLE_I.g_v_rad_s,
+    "d_env": TABLE_I.d_env_n_s_per_m,
+    "k_env": TABLE_I.k_env_n_per_m,
+    "alpha": TABLE_I.alpha,
 }
 
 EnvOpt = Annotated[
     Optional[str],
-    typer.Option("--env", help="Environment model: damping, stiff or stiff-damping. [default: stiff-damping]"),
+    typer.Option("--env", help=f"Environment model: damping, stiff or stiff-damping. [default: {TABLE_I.env}]"),
 ]
-MassOpt = Annotated[Optional[float], typer.Option("--mass", help="Motor mass M_m [kg]. [default: 0.025]")]
+MassOpt = Annotated[Optional[float], typer.Option("--mass", help=f"Motor mass M_m [kg]. [default: {TABLE_I.mass_kg:g}]")]
 ThrustOpt = Annotated[
-    Optional[float], typer.Option("--thrust", help="Thrust coefficient K_F [N/A]; K_Fn = K_F. [default: 0.5]")
+    Optional[float],
+    typer.Option("--thrust", help=f"Thrust coefficient K_F [N/A]; K_Fn = K_F. [default: {TABLE_I.thrust_n_per_a:g}]"),
 ]
 GvOpt = Annotated[
-    Optional[float], typer.Option("--gv", help="Velocity-filter cut-off g_v [rad/s]. [default: 1000]")
+    Optional[float], typer.Option("--gv", help=f"Velocity-filter cut-off g_v [rad/s]. [default: {TABLE_I.g_v_rad_s:g}]")
 ]
 DEnvOpt = Annotated[
-    Optional[float], typer.Option("--d-env", help="Environment damping D_env [N s/m]. [default: 2]")
+    Optional[float], typer.Option("--d-env", help=f"Environment damping D_env [N s/m]. [default: {TABLE_I.d_env_n_s_per_m:g}]")
 ]
 KEnvOpt = Annotated[
-    Optional[float], typer.Option("--k-env", help="Environment stiffness K_env [N/m]. [default: 6500]")
+    Optional[float], typer.Option("--k-env", help=f"Environment stiffness K_env [N/m]. [default: {TABLE_I.k_env_n_per_m:g}]")
 ]
 JsonOpt = Annotated[bool, typer.Option("--json", help="Print one JSON object on stdout, nothing else.")]
 ConfigOpt = Annotated[
@@ -727,7 +729,7 @@ def sensitivity(
     g_dob: Annotated[
         str, typer.Option("--g-dob", help="DOB cut-off [rad/s]; a comma-separated list draws several (Fig. 2).")
     ] = "500",
-    gv: Annotated[float, typer.Option("--gv", help="Velocity-filter cut-off g_v [rad/s].")] = 1000.0,
+    gv: Annotated[float, typer.Option("--gv", help="Velocity-filter cut-off g_v [rad/s].")] = TABLE_I.g_v_rad_s,
     ideal_velocity: Annotated[bool, typer.Option("--ideal-velocity", help="g_v infinite: eq. (1).")] = False,
     plot: Annotated[Optional[Path], typer.Option("--plot", help="Write the Bode magnitude plot (Fig. 2) to this PNG.")] = None,
     as_json: JsonOpt = False,
@@ -890,9 +892,9 @@ def _identification_options(**fields: Any) -> Any:
 @app.command()
 def identify(
     log: Annotated[Path, typer.Argument(help="CSV log: columns t [s], x [m], current [A]; optional phase, force [N].")],
-    thrust: Annotated[float, typer.Option("--thrust", help="Nominal thrust coefficient K_Fn [N/A] (u = K_Fn I).")] = 0.5,
-    nominal_mass: Annotated[float, typer.Option("--nominal-mass", help="DOB nominal mass M_mn [kg] of the logged run.")] = 0.025,
-    gv: Annotated[float, typer.Option("--gv", help="Velocity-filter cut-off g_v [rad/s] (for the implied design).")] = 1000.0,
+    thrust: Annotated[float, typer.Option("--thrust", help="Nominal thrust coefficient K_Fn [N/A] (u = K_Fn I).")] = TABLE_I.thrust_n_per_a,
+    nominal_mass: Annotated[float, typer.Option("--nominal-mass", help="DOB nominal mass M_mn [kg] of the logged run.")] = TABLE_I.mass_kg,
+    gv: Annotated[float, typer.Option("--gv", help="Velocity-filter cut-off g_v [rad/s] (for the implied design).")] = TABLE_I.g_v_rad_s,
     g_rfob: Annotated[float, typer.Option("--g-rfob", help="RFOB cut-off [rad/s] for the accuracy report.")] = 500.0,
     forgetting: Annotated[float, typer.Option("--forgetting", help="RLS forgetting factor mu in (0, 1], both phases.")] = 0.9999,
     projection: Annotated[

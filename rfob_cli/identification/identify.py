@@ -195,6 +195,7 @@ import numpy as np
 
 from rfob_cli.errors import DataError
 from rfob_cli.identification.logs import MotionLog
+from rfob_cli.loop.model import TABLE_I
 from rfob_cli.identification.regressors import channels, sigma_half_width
 from rfob_cli.numerics.filters import lowpass, recursive_filter, recursive_filter_last
 from rfob_cli.loop.validation import ParameterError, in_range, positive
@@ -324,9 +325,9 @@ class IdentificationOptions:
         ``alpha`` of the implied design (:class:`rfob_cli.synthesis.rules.DesignInputs`).
     """
 
-    thrust_n_per_a: float = 0.5
-    nominal_mass_kg: float = 0.025
-    gv_rad_s: float = 1000.0
+    thrust_n_per_a: float = TABLE_I.thrust_n_per_a
+    nominal_mass_kg: float = TABLE_I.mass_kg
+    gv_rad_s: float = TABLE_I.g_v_rad_s
     g_rfob_rad_s: float = 500.0
     forgetting_free: float = 0.9999
     forgetting_contact: float = 0.9999
@@ -1046,7 +1047,7 @@ def _standard_errors(run: RlsRun, rho: np.ndarray, y: np.ndarray, mu: float) -> 
 def rfob_estimate(time_s, position_m, current_a, *, thrust_n_per_a: float, mass_kg: float,
                   viscous_friction_n_s_per_m: float = 0.0, coulomb_friction_n: float = 0.0,
                   disturbance_n: float = 0.0, g_rfob_rad_s: float = 500.0,
-                  gv_rad_s: float = 1000.0, coulomb_smoothing_m_per_s: float = 1e-3) -> np.ndarray:
+                  gv_rad_s: float = TABLE_I.g_v_rad_s, coulomb_smoothing_m_per_s: float = 1e-3) -> np.ndarray:
     """RFOB estimate ``F_load_hat`` of Fig. 3 from a log, discretised as in
     :mod:`rfob_cli.simulation.run`.
 

@@ -73,6 +73,7 @@ import numpy as np
 
 from rfob_cli.synthesis import rules as dsg
 from rfob_cli.loop.constraints import BOUND_RTOL, within
+from rfob_cli.loop.model import TABLE_I
 from rfob_cli.loop.polynomials import eq28_coefficients
 from rfob_cli.synthesis.rules import DEFAULT_ETA, DEFAULT_GAMMA, DEFAULT_XI_DAMPING, Env, make_inputs
 from rfob_cli.loop.validation import LIMITS, ParameterError
@@ -610,16 +611,16 @@ def _three_poles(real: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray
 
 
 def sweep(
-    env: Env | str = Env.STIFF_DAMPING,
+    env: Env | str = TABLE_I.env,
     values=None,
     *,
     variable: str | None = None,
-    mass: float = 0.025,
-    thrust: float = 0.5,
-    gv: float = 1000.0,
-    d_env: float = 2.0,
-    k_env: float = 6500.0,
-    alpha: float = 1.0,
+    mass: float = TABLE_I.mass_kg,
+    thrust: float = TABLE_I.thrust_n_per_a,
+    gv: float = TABLE_I.g_v_rad_s,
+    d_env: float = TABLE_I.d_env_n_s_per_m,
+    k_env: float = TABLE_I.k_env_n_per_m,
+    alpha: float = TABLE_I.alpha,
     xi: float | None = None,
     eta: float | None = None,
     gamma: float | None = None,
