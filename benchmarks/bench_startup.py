@@ -38,6 +38,9 @@ def main() -> None:
         "rfob design --json": launcher + ["design", "--json"],
         "rfob check-bounds": launcher + ["check-bounds", "--alpha-g", "499.1", "--c-f", "2.1"],
         "rfob simulate (target: <= 0.4 s absolute)": launcher + ["simulate"],
+        # the full app (every command, shell completion): not a single command's path
+        "rfob --help": launcher + ["--help"],
+        "rfob --version": launcher + ["--version"],
     }
     for cmd in cases.values():  # warm the file cache
         wall(cmd)

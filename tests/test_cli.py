@@ -1,4 +1,5 @@
 import json
+import os
 import re
 import shutil
 import subprocess
@@ -151,6 +152,18 @@ def test_python_m_and_installed_script():
     assert r.returncode == 0 and _flat_v1(r.stdout)["feasible"]
     r2 = run_main("design", "--json")
     assert r2.returncode == 0 and _flat_v1(r2.stdout) == _flat_v1(r.stdout)
+
+
+def test_version_and_shell_completion():
+    import rfob_cli
+
+    script = shutil.which("rfob")
+    r = subprocess.run([script, "--version"], capture_output=True, text=True)
+    assert r.returncode == 0 and r.stdout == f"rfob {rfob_cli.__version__}\n"
+    # what bash asks when the user presses TAB after "rfob design --ma"
+    env = dict(os.environ, _RFOB_COMPLETE="complete_bash", COMP_WORDS="rfob design --ma", COMP_CWORD="2")
+    r = subprocess.run([script], capture_output=True, text=True, env=env)
+    assert r.returncode == 0 and r.stdout.split() == ["--mass"]
 
 
 def test_infeasible_design_exit_1_with_reason():

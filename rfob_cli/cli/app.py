@@ -32,11 +32,30 @@ app = typer.Typer(
         "(Sariyildiz & Ohnishi, IEEE/ASME T-Mech 2014). "
         "Exit codes: 0 ok, 1 infeasible design or failed check, 2 bad input."
     ),
-    add_completion=False,
+    # --install-completion / --show-completion (bash, zsh, fish, PowerShell);
+    # only the full app has them, so a single command's start-up is unchanged
+    add_completion=True,
     no_args_is_help=True,
     rich_markup_mode=None,
     pretty_exceptions_enable=False,
 )
+
+
+def _print_version(value: bool) -> None:
+    if value:
+        from rfob_cli import __version__
+
+        typer.echo(f"rfob {__version__}")
+        raise typer.Exit(EXIT_OK)
+
+
+@app.callback()
+def _root(
+    version: Annotated[
+        bool, typer.Option("--version", callback=_print_version, is_eager=True, help="Print the version and exit.")
+    ] = False,
+) -> None:
+    """The options of rfob itself (its help text is the app's)."""
 
 # Built-in defaults: Table I and Fig. 7 of the paper, from their one source.
 DEFAULTS: dict[str, Any] = {
