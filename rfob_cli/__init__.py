@@ -11,7 +11,7 @@ Examples
 >>> import rfob_cli as rfob
 >>> d = rfob.design(env="stiff", mass=0.35, thrust=12, gv=2000, k_env=3e4)
 >>> d.feasible, round(d.loop.alpha_g_rad_s, 1), round(d.loop.c_f_per_kg, 4)
-(True, 561.2, 1.1097)
+(True, 561.2, 0.1134)
 >>> r = rfob.simulate(d.loop, settings=rfob.SimulationSettings(duration_s=0.3))
 >>> rfob.validate(r, rfob.ClosedLoopModel.from_loop(d.loop)).validated
 True

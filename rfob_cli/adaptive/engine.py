@@ -424,6 +424,13 @@ def scenario_horizontal(**changes) -> AdaptiveScenario:
 
     See the module docstring for the numbers; keyword arguments replace
     fields of :class:`AdaptiveScenario`.
+
+    Examples
+    --------
+    >>> from rfob_cli import scenario_horizontal
+    >>> sc = scenario_horizontal(duration_s=10.0)
+    >>> sc.name, sc.plant.mass_kg, sc.duration_s
+    ('horizontal', 3.02, 10.0)
     """
     return replace(AdaptiveScenario(name="horizontal"), **changes)
 
@@ -443,6 +450,13 @@ def scenario_vertical(**changes) -> AdaptiveScenario:
     plant to 15 s.  ``alpha = 1``, ``g = 500 rad/s``, ``C_f = 5``, current
     limit 30 A (holding the mass against gravity takes ``M g/K_F = 15.9
     A``); no environment re-design.
+
+    Examples
+    --------
+    >>> from rfob_cli import scenario_vertical
+    >>> sc = scenario_vertical()
+    >>> sc.name, sc.plant.mass_kg, sc.alpha
+    ('vertical', 0.81, 1.0)
     """
     m = 0.81
     base = AdaptiveScenario(
@@ -1367,6 +1381,13 @@ def run_adaptive(scenario: Optional[AdaptiveScenario] = None,
     ------
     ParameterError
         A scenario value is out of range.
+
+    Examples
+    --------
+    >>> from rfob_cli import run_adaptive, scenario_vertical
+    >>> res = run_adaptive(scenario_vertical())
+    >>> [u.kind for u in res.updates]
+    ['release', 'plant']
     """
     return _run(scenario, True, progress, backend, traces)
 
@@ -1410,6 +1431,13 @@ def run_comparison(scenario: Optional[AdaptiveScenario] = None,
     -------
     (AdaptiveResult, AdaptiveResult, Comparison)
         Adaptive, fixed, :func:`compare` of the two.
+
+    Examples
+    --------
+    >>> from rfob_cli import adapt, scenario_horizontal
+    >>> adaptive, fixed, comparison = adapt(scenario_horizontal())
+    >>> comparison.adaptive.settled, comparison.fixed.settled, len(adaptive.updates)
+    (True, False, 2)
     """
     sc = scenario_horizontal() if scenario is None else scenario
     _validate(sc)
@@ -1544,6 +1572,13 @@ def response_metrics(result: AdaptiveResult, *, late_window_s: float = 2.0,
     """Metrics of the last force-control episode of ``result``.
 
     ``evaluate_from_s`` (after contact) skips the impact for the envelope.
+
+    Examples
+    --------
+    >>> from rfob_cli import response_metrics, run_adaptive, scenario_horizontal
+    >>> m = response_metrics(run_adaptive(scenario_horizontal()))
+    >>> m.settled, round(m.settling_time_s, 3)
+    (True, 1.825)
     """
     from rfob_cli.numerics.stepinfo import step_info
 

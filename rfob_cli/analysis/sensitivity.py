@@ -210,6 +210,13 @@ def sensitivity_family(
     """:func:`dob_sensitivity` for several ``alpha g_DOB`` on one grid (Fig. 2).
 
     ``g_DOB = alpha_g / alpha`` for each value.  The default grid covers all.
+
+    Examples
+    --------
+    >>> from rfob_cli import sensitivity
+    >>> r, = sensitivity([500.0], gv=1000.0)
+    >>> r.bound_5_holds, round(r.xi, 5)
+    (True, 0.70711)
     """
     vals = np.atleast_1d(np.asarray(alpha_g_values, dtype=float))
     if vals.ndim != 1 or vals.size == 0:

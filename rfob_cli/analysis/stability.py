@@ -205,6 +205,13 @@ def make_loop_inputs(
     ------
     ParameterError
         A value is missing, zero, negative, NaN or infinite.
+
+    Examples
+    --------
+    >>> from rfob_cli import make_loop_inputs
+    >>> inp = make_loop_inputs(g_dob=500.0)
+    >>> inp.g_rfob, inp.beta, inp.c_f
+    (500.0, 1.0, None)
     """
     env, mass, thrust, gv, d, k = plant_and_environment(env, mass, thrust, gv, d_env, k_env)
     d = 0.0 if d is None else d
@@ -537,6 +544,15 @@ def parameter_locus(inp: LoopInputs, parameter: str, values, *, c_f: float | Non
     ParameterError
         Unknown parameter, bad values, no ``C_f``, or ``d_env``/``k_env``
         varied in an environment without that term.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from rfob_cli import design, parameter_locus, LoopInputs
+    >>> inp = LoopInputs.of(design().loop)
+    >>> loc = parameter_locus(inp, 'beta', np.array([0.5, 1.0, 2.0]))
+    >>> loc.parameter, (loc.max_real_part < 0).tolist()
+    ('beta', [True, True, True])
     """
     if parameter not in LOCUS_PARAMETERS:
         raise ParameterError("vary", f"must be one of {', '.join(LOCUS_PARAMETERS)}, got {parameter!r}")
@@ -650,6 +666,13 @@ def analyze_stability(inp: "LoopInputs | Loop", c_f_values=None, *,
         With a :class:`Loop`: analyse the paper's ideal-velocity loop.
     c_f_values : array_like, optional
         ``C_f`` values of the locus; default :func:`gain_range`.
+
+    Examples
+    --------
+    >>> from rfob_cli import design, stability
+    >>> rep = stability(design().loop)
+    >>> rep.stable, round(rep.critical_c_f, 3), round(rep.gain_margin, 2)
+    (True, 52.61, 25.07)
     """
     if isinstance(inp, Loop):
         inp = LoopInputs.of(inp, ideal_velocity=ideal_velocity)

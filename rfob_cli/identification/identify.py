@@ -1238,6 +1238,18 @@ def identify(log: MotionLog, options: IdentificationOptions | None = None) -> Id
         excitation (the message names the phase, its lines and the column).
     ParameterError
         An initial estimate lies outside its bounds.
+
+    Examples
+    --------
+    >>> import sys, numpy as np
+    >>> from rfob_cli import IdentificationOptions, identify, log_from_arrays
+    >>> t = np.arange(20000) * 1e-4
+    >>> x = 5e-3 * np.sin(2 * np.pi * t) + 1e-3 * np.sin(2 * np.pi * 3.7 * t)
+    >>> a = -5e-3 * (2 * np.pi) ** 2 * np.sin(2 * np.pi * t) - 1e-3 * (2 * np.pi * 3.7) ** 2 * np.sin(2 * np.pi * 3.7 * t)
+    >>> log = log_from_arrays(t, x, 0.025 * a / 0.5, contact=np.zeros(t.size, bool))
+    >>> res = identify(log, IdentificationOptions(current_hold='sampled'))
+    >>> round(res.free['mass'].value, 6)
+    0.025
     """
     opt = IdentificationOptions() if options is None else options
     n = log.n_samples

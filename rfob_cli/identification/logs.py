@@ -158,6 +158,17 @@ def read_log(path: str | os.PathLike) -> MotionLog:
     DataError
         Unreadable file or any defect listed in the module docstring; the
         message names the file, line and column.
+
+    Examples
+    --------
+    >>> import os, tempfile
+    >>> from rfob_cli import read_log
+    >>> path = os.path.join(tempfile.mkdtemp(), 'log.csv')
+    >>> rows = ''.join(f'{k * 1e-4},{1e-6 * k},0.1\\n' for k in range(20))
+    >>> _ = open(path, 'w').write('t_s,position_m,current_a\\n' + rows)
+    >>> log = read_log(path)
+    >>> log.n_samples, log.sample_time_s
+    (20, 0.0001)
     """
     src = str(path)
     try:
@@ -283,6 +294,15 @@ def log_from_arrays(time_s, position_m, current_a, *, contact=None, force_n=None
 
     ``contact`` is a boolean array (``True``: contact) or ``None``.  Messages
     name ``row N`` (1-based) instead of a file line.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from rfob_cli import log_from_arrays
+    >>> t = np.arange(100) * 1e-4
+    >>> log = log_from_arrays(t, np.zeros(100), np.zeros(100))
+    >>> log.n_samples, log.sample_time_s
+    (100, 0.0001)
     """
     t = np.asarray(time_s, dtype=np.float64).ravel()
     n = t.size

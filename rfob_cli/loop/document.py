@@ -45,6 +45,8 @@ def _number(where: str, data: dict[str, Any], key: str, *, label: str | None = N
         value = float(value)
     except OverflowError:
         raise ConfigError(f"{where}: field {name} is too large to be a float") from None
+    if infinite_ok and value == math.inf:
+        return math.inf
     if not math.isfinite(value):
         raise ConfigError(f"{where}: field {name} must be a finite number, got {value!r}")
     if zero_ok and value == 0.0:
@@ -144,6 +146,17 @@ def read_design_file(path: Path | str) -> Loop:
         Unreadable, too large or not JSON; not a design document; an
         unknown schema version; an infeasible design; a missing or invalid
         field (named, with the file, in the message).
+
+    Examples
+    --------
+    >>> import json, tempfile, os
+    >>> from rfob_cli import design, read_design_file
+    >>> from rfob_cli.io.document import document, dumps
+    >>> d = design(env='stiff')
+    >>> path = os.path.join(tempfile.mkdtemp(), 'design.json')
+    >>> _ = open(path, 'w').write(dumps(document('design', ok=d.ok, loop=d.loop, result=d)))
+    >>> read_design_file(path) == d.loop
+    True
     """
     where = f"--design {path}"
     try:

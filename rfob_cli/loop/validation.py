@@ -66,6 +66,16 @@ def positive(parameter: str, value: object, unit: str = "") -> float:
         The value to check.
     unit : str, optional
         Unit shown in the allowed range, e.g. ``"kg"``.
+
+    Examples
+    --------
+    >>> from rfob_cli import positive
+    >>> positive('true_mass', 2)
+    2.0
+    >>> positive('true_mass', -1, 'kg')
+    Traceback (most recent call last):
+        ...
+    rfob_cli.errors.ParameterError: true_mass: must be a finite number > 0 kg, got -1
     """
     number = _as_float(parameter, value)
     if number <= 0.0:
@@ -103,6 +113,16 @@ def limited(parameter: str, value: object) -> float:
 
     Zero and negative values get the "> 0" message; values outside the
     tested range name the range that works.
+
+    Examples
+    --------
+    >>> from rfob_cli import limited
+    >>> limited('mass', 0.35)
+    0.35
+    >>> limited('mass', 1e5)
+    Traceback (most recent call last):
+        ...
+    rfob_cli.errors.ParameterError: mass: must be in [0.0001, 10000] kg (the range rfob's numerics are tested on), got 100000
     """
     low, high, unit = LIMITS[parameter]
     number = positive(parameter, value, unit)

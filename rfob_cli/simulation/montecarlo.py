@@ -258,6 +258,14 @@ def monte_carlo(loop: Loop, spec: MonteCarloSpec,
     InvalidInputError
         Bad spec, or a drawn system outside the simulator's limits (message
         names the run and parameter).
+
+    Examples
+    --------
+    >>> from rfob_cli import MonteCarloSpec, SimulationSettings, design, monte_carlo
+    >>> spec = MonteCarloSpec(n_runs=4, seed=1, mass_tolerance=0.1)
+    >>> res = monte_carlo(design().loop, spec, settings=SimulationSettings(duration_s=0.2))
+    >>> res.n_runs, res.n_validated, res.n_diverged
+    (4, 4, 0)
     """
     plant, environment, reference, settings, sensor = _defaults(
         loop, plant, environment, reference, settings, sensor)

@@ -721,6 +721,14 @@ def simulate(loop: Loop, plant: Optional[Plant] = None,
     ------
     InvalidInputError
         A parameter is out of range (see the module docstring for limits).
+
+    Examples
+    --------
+    >>> from rfob_cli import design, simulate, SimulationSettings
+    >>> d = design()
+    >>> r = simulate(d.loop, settings=SimulationSettings(duration_s=0.3))
+    >>> r.diverged, round(float(r.force_load_n[-1]), 3)
+    (False, 1.0)
     """
     plant, environment, reference, settings, sensor = _defaults(
         loop, plant, environment, reference, settings, sensor)
@@ -1081,6 +1089,14 @@ def validate(result: SimulationResult,
         Not validated when the run diverged, never reached contact, the
         model is unstable, a deviation exceeds its tolerance, the steady-state
         error is too large or the response does not settle.
+
+    Examples
+    --------
+    >>> from rfob_cli import ClosedLoopModel, design, simulate, validate, SimulationSettings
+    >>> loop = design().loop
+    >>> rep = validate(simulate(loop, settings=SimulationSettings(duration_s=0.3)), ClosedLoopModel.from_loop(loop))
+    >>> rep.validated, rep.reasons
+    (True, ())
     """
     if model is None:
         model = ClosedLoopModel.from_loop(result.loop, result.plant, result.environment)
@@ -1199,6 +1215,16 @@ def load_profile_csv(path) -> Reference:
     rfob_cli.errors.DataError
         Unreadable file, wrong number of columns, non-numeric or non-finite
         cell, non-increasing time; the message gives file, line and column.
+
+    Examples
+    --------
+    >>> import os, tempfile
+    >>> from rfob_cli import load_profile_csv
+    >>> path = os.path.join(tempfile.mkdtemp(), 'ref.csv')
+    >>> _ = open(path, 'w').write('t,F_ref\\n0,0\\n0.1,1\\n0.2,1\\n')
+    >>> ref = load_profile_csv(path)
+    >>> ref.kind, ref.profile_force_n
+    ('profile', (0.0, 1.0, 1.0))
     """
     from rfob_cli.errors import DataError
 

@@ -176,6 +176,13 @@ def make_inputs(
     ParameterError
         A value is zero, negative, NaN or infinite, ``xi`` is outside
         ``(0, 1]``, or a free parameter does not belong to ``env``.
+
+    Examples
+    --------
+    >>> from rfob_cli import make_inputs
+    >>> inp = make_inputs('stiff', mass=0.35, thrust=12, gv=2000, k_env=3e4)
+    >>> inp.env.value, inp.d_env, inp.k_env
+    ('stiff', None, 30000.0)
     """
     env, mass, thrust, gv, d, k = plant_and_environment(env, mass, thrust, gv, d_env, k_env)
     alpha = limited("alpha", alpha)

@@ -122,6 +122,12 @@ def env_range(lo: float = 10.0, hi: float = 1e6, n: int = 100, *, parameter: str
     ParameterError
         ``lo``/``hi`` not finite and > 0, ``lo > hi``, or ``n`` outside
         ``[1, MAX_SWEEP_POINTS]``.
+
+    Examples
+    --------
+    >>> from rfob_cli import env_range
+    >>> env_range(10.0, 1e4, 4)
+    array([   10.,   100.,  1000., 10000.])
     """
     unit = _UNITS.get(parameter, "")
     lo = float(check_values(f"{parameter}_min", lo, limits=parameter)[0])
@@ -257,7 +263,17 @@ class SweepResult:
 def write_csv(result: SweepResult, path: str | os.PathLike) -> None:
     """Write :meth:`SweepResult.columns` as CSV, atomically, by the one CSV
     convention (:func:`rfob_cli.io.csvfiles.write_csv_atomic`), with 17
-    significant digits: a design table reads back exactly (traces use 10)."""
+    significant digits: a design table reads back exactly (traces use 10).
+
+    Examples
+    --------
+    >>> import os, tempfile
+    >>> from rfob_cli import env_range, sweep, write_sweep_csv
+    >>> path = os.path.join(tempfile.mkdtemp(), 'sweep.csv')
+    >>> write_sweep_csv(sweep('stiff', env_range(1e3, 1e5, 3)), path)
+    >>> open(path).readline().split(',')[:4]
+    ['k_env_n_per_m', 'd_env_n_s_per_m', 'status', 'feasible']
+    """
     from rfob_cli.io.csvfiles import ROUND_TRIP, write_csv_atomic
 
     write_csv_atomic(path, result.columns(), fmt=ROUND_TRIP)
@@ -658,6 +674,15 @@ def sweep(
         Invalid fixed input, variable or values.  A given ``xi``/``eta``/
         ``gamma`` that is inadmissible at some environment is reported per
         point (status 3), not raised.
+
+    Examples
+    --------
+    >>> from rfob_cli import env_range, sweep
+    >>> r = sweep('damping', env_range(0.5, 50.0, 3, parameter='d_env'))
+    >>> [round(float(a), 6) for a in r.alpha_g]
+    [500.0, 500.0, 500.0]
+    >>> r.feasible.tolist()
+    [True, True, True]
     """
     try:
         env = Env(env)
