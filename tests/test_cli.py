@@ -4,6 +4,7 @@ import re
 import shutil
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 from typer.testing import CliRunner
@@ -525,3 +526,43 @@ def test_review_regressions(tmp_path):
     # --reference profile needs a file
     r = run("simulate", "--reference", "profile")
     assert r.exit_code == 2 and "--profile FILE.csv" in r.stderr
+
+
+def test_loop_block_is_the_same_across_commands(tmp_path):
+    # one loop, one block: design, check-bounds of that design, stability and
+    # simulate (both default to the design), identify --design and the design
+    # on its estimates, and adapt's final loop against the design it applied
+    sys.path.insert(0, str(Path(__file__).parent / "golden"))
+    from cases import write_log
+
+    def loop_of(*args):
+        r = subprocess.run(["rfob", *args, "--json"], capture_output=True, text=True)
+        assert r.stdout, r.stderr
+        return json.loads(r.stdout)["loop"]
+
+    designed = loop_of("design")
+    assert loop_of("check-bounds", "--alpha-g", repr(designed["alpha_g_rad_s"]),
+                   "--c-f", repr(designed["c_f_per_kg"])) == designed
+    assert loop_of("stability") == designed
+    assert loop_of("simulate", "--duration", "0.2") == designed
+
+    log = tmp_path / "log.csv"
+    write_log(log)
+    r = subprocess.run(["rfob", "identify", str(log), "--thrust", "0.5", "--nominal-mass", "0.025",
+                        "--current-hold", "sampled", "--design", "--json"], capture_output=True, text=True)
+    ident = json.loads(r.stdout)
+    i = ident["result"]["design_inputs"]
+    assert ident["loop"] == loop_of("design", "--mass", repr(i["mass"]), "--thrust", repr(i["thrust"]),
+                                    "--gv", repr(i["gv"]), "--d-env", repr(i["d_env"]), "--k-env", repr(i["k_env"]))
+
+    adapt = json.loads(subprocess.run(["rfob", "adapt", "--json"], capture_output=True, text=True).stdout)
+    est = adapt["result"]["adaptive"]["updates"][-1]["estimates"]
+    mass = adapt["result"]["adaptive"]["updates"][0]["estimates"]["mass_kg"]
+    ref = loop_of("design", "--mass", repr(mass), "--thrust", "0.5", "--alpha", "2",
+                  "--d-env", repr(est["damping_n_s_per_m"]), "--k-env", repr(est["stiffness_n_per_m"]))
+    final = adapt["loop"]
+    for key in ("env", "mass_kg", "thrust_n_per_a", "g_v_rad_s", "d_env_n_s_per_m", "k_env_n_per_m",
+                "alpha", "beta", "c_f_per_kg", "nominal_mass_kg", "identified_mass_kg"):
+        want = pytest.approx(ref[key], rel=1e-12) if isinstance(ref[key], float) else ref[key]
+        assert final[key] == want, key
+    assert final["alpha_g_rad_s"] == pytest.approx(ref["alpha_g_rad_s"], rel=1e-12)
