@@ -15,7 +15,7 @@ from rfob_cli.errors import InvalidInputError
 from rfob_cli.loop.validation import ParameterError
 from helpers import match_poles, match_poles_bounded
 
-# NOTES.md quotes 5 significant figures.
+# docs/paper-notes.md ("Reference numbers") quotes 5 significant figures.
 RTOL_NOTES = 5e-5
 
 
@@ -42,7 +42,7 @@ def test_notes_stiff_case():
 
 def test_notes_stiff_damping_case():
     d = design(make_inputs("stiff-damping", mass=0.025, gv=1000, d_env=2, k_env=6500, xi=0.4, eta=0.1))
-    assert_allclose([d.k, d.wn, d.p, d.loop.alpha_g_rad_s, d.loop.c_f_per_kg], [0.98733, 503.45, 20.138, 342.90, 2.2901],
+    assert_allclose([d.k, d.wn, d.p, d.loop.alpha_g_rad_s, d.loop.c_f_per_kg], [0.98734, 503.45, 20.138, 342.90, 2.2901],
                     rtol=RTOL_NOTES)
     match_poles(d.poles, [-20.14, -201.38 + 461.42j, -201.38 - 461.42j], rtol=2e-4, atol=0)
 
@@ -63,7 +63,7 @@ def test_defaults_are_table_I_and_feasible():
 
 
 def test_default_stiff_rule_matches_notes_xi():
-    # Largest admissible xi (0.47747...) rounded down to 3 s.f. -> 0.477, as NOTES.md uses.
+    # Largest admissible xi (0.47747...) rounded down to 3 s.f. -> 0.477, as docs/paper-notes.md uses.
     d = design(make_inputs("stiff"))
     assert d.xi == 0.477 and d.eta == 0.1
     assert any(c.parameter == "xi" and "largest" in c.rule for c in d.choices)
@@ -174,7 +174,7 @@ def test_rule_b_meets_35_upper_bound_with_equality():
 @pytest.mark.parametrize("k_env", [100.0, 1000.0, 6500.0, 2e4, 1e5, 1e6])
 @pytest.mark.parametrize("xi", [0.05, 0.2, 0.4, 0.6, 0.8, 1.0])
 def test_stiff_eta_interval_against_conditions_i_ii(k_env, xi):
-    # NOTES note 5: solving (27) directly; the paper's case rules i/ii as tests.
+    # docs/paper-notes.md, misprint 5: solving (27) directly; the paper's case rules i/ii as tests.
     m, gv = 0.025, 1000.0
     ratio = m * gv**2 / k_env
     iv = stiff_eta_interval(m, gv, k_env, xi)

@@ -43,7 +43,7 @@ def test_routh_marginal_is_not_stable(coeffs):
 
 
 def test_eq28_reference_poles_from_notes():
-    # NOTES.md, stiff and damping: poles -20.14, -201.38 +- 461.42j (5 s.f.)
+    # docs/paper-notes.md, reference numbers, stiff and damping: poles -20.14, -201.38 +- 461.42j (5 s.f.)
     poles = sorted_roots(eq28_polynomial(0.025, 342.90, 2.2901, 2.0, 6500.0))
     match_poles(poles, [-20.14, -201.38 + 461.42j, -201.38 - 461.42j], rtol=2e-4, atol=0.0)
 

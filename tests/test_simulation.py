@@ -19,7 +19,7 @@ from rfob_cli.simulation.run import (true_alpha, ClosedLoopModel, Environment,
                                  kernel_parameters, load_profile_csv,
                                  model_response, simulate, validate)
 
-# Reference design (NOTES, "Checked numbers", stiff and damping):
+# Reference design (docs/paper-notes.md, "Reference numbers", stiff and damping):
 # M = 0.025 kg, K_F = 0.5, K = 6500 N/m, D = 2 N s/m, alpha = 1,
 # alpha g = 342.90 rad/s, C_f = 2.2901 1/kg, poles -20.14, -201.38 +- 461.42j
 M, KF, K, D = 0.025, 0.5, 6500.0, 2.0
@@ -45,7 +45,7 @@ def heavy_ctrl(beta):
 
 def analytic_step_28(t, m=M, ag=AG, cf=CF, d=D, k=K):
     """Continuous step response of eq. (28) by partial fractions (with the
-    M factor of NOTES misprint 1): y = 1 + sum N(p)/(p D'(p)) e^(p t)."""
+    M factor of docs/paper-notes.md, misprint 1): y = 1 + sum N(p)/(p D'(p)) e^(p t)."""
     num = np.array([cf * m * ag * d, cf * m * ag * k])
     den = np.array([m, m * ag + d, cf * m * ag * d + k, cf * m * ag * k])
     poles = np.roots(den)
@@ -185,7 +185,7 @@ def test_ideal_velocity_deviation_is_first_order_in_ts():
 
 def test_hidden_modes_and_eq28_poles_in_discrete_loop():
     """With ideal velocity, the sampled loop's eigenvalues are exp(p Ts) for
-    the three poles of (28) plus the hidden modes at s = -g (NOTES), up to
+    the three poles of (28) plus the hidden modes at s = -g (docs/paper-notes.md), up to
     the O(Ts) sampling effect."""
     st = SimulationSettings(sample_time_s=1e-5)
     phi = linearised_step(PLANT, ENV_BI, IDEAL, st)

@@ -11,7 +11,7 @@ identification of Sec. V runs on every sample:
    once the estimates converge the DOB and RFOB take the identified plant:
    ``M_mn = alpha M_hat`` (``K_Fn = K_F``), RFOB mass ``M_hat``, friction
    ``k_vsc_hat``, ``k_clmb_hat`` and constant disturbance ``F_d_hat``
-   (``beta = alpha``, NOTES "Perfect identification");
+   (``beta = alpha``, docs/paper-notes.md, "Convention: perfect identification");
 2. an approach at constant speed (a position ramp past the wall), contact
    (ideal detector ``x >= x_env``, as the simulator), force control
    ``a_des = C_f (F_ref - F_load_hat)`` while the environment
@@ -128,7 +128,7 @@ horizontal axis, ``M = 3.02 kg``, ``K_F = 0.5 N/A``, ``g_v = 1000 rad/s``,
 ``Ts = 0.1 ms``; friction ``k_vsc = 4 N s/m``, ``k_clmb = 1 N``; a stiff
 environment (an aluminium box: ``K = 2e4 N/m``, ``D = 5 N s/m``);
 initial mass estimate 2.5 kg (no friction model); current limit 5 A
-(2.5 N, a small linear motor).  With the NOTES convention the Fig. 11(b)
+(2.5 N, a small linear motor).  With the convention of docs/paper-notes.md the Fig. 11(b)
 design (``alpha g = 1000``, ``C_f = 1.25``) is unstable in eq. (28) for
 ``K > ~2.7e3 N/m`` at ``D = 2`` (~6.8e3 at the scenario's ``D = 5``) and violates (5); the current limit turns the unstable
 linear loop into a bounded oscillation (the rig's Fig. 11(b)).  Timing:

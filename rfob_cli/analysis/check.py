@@ -15,7 +15,7 @@ gives ``alpha g`` (or ``alpha`` and ``g_DOB``), ``g_RFOB``, ``C_f`` and
   polynomial; the poles reported are the eigenvalues of the loop assembled
   block by block (:mod:`rfob_cli.loop.blockdiagram`).
 
-Plant convention (NOTES.md): ``K_Fn = K_F_hat = K_F``, so ``M_mn = alpha
+Plant convention (docs/paper-notes.md): ``K_Fn = K_F_hat = K_F``, so ``M_mn = alpha
 M_m`` and ``M_hat = M_mn / beta``.
 """
 

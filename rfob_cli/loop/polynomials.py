@@ -3,7 +3,7 @@
 Two models of the loop of Fig. 4 (ideal velocity measurement):
 
 * eq. (28), the designed loop: ``alpha = beta`` and ``g_DOB = g_RFOB = g``.
-  Normalised by ``M_m`` as in NOTES.md (misprint 1)::
+  Normalised by ``M_m`` as in docs/paper-notes.md (misprint 1)::
 
       s^3 + (alpha g + D/M) s^2 + (K/M + C_f alpha g D) s + C_f alpha g K
 

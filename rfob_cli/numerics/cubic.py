@@ -1,11 +1,11 @@
 """Vectorised real roots of monic cubics.
 
 The design of Sec. IV-C solves the cubics (A3) and (39) for ``k``, many at a
-time when it searches ``xi``.  NOTES.md (misprint 3) advises a polynomial
+time when it searches ``xi``.  docs/paper-notes.md (misprint 3) advises a polynomial
 root finder over Cardano's formulas in floating point; this module uses the
 same method as :func:`numpy.roots` (eigenvalues of the companion matrix),
 batched, decides which roots are real from the discriminant of (A1) (as
-corrected in NOTES.md) rather than from the size of an imaginary part, and
+corrected in docs/paper-notes.md, misprint 3) rather than from the size of an imaginary part, and
 polishes each real root with two Newton steps.
 """
 

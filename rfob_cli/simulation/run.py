@@ -2,7 +2,7 @@
 
 Simulates the loop of Fig. 4 of Sariyildiz & Ohnishi (2014): a DOB inner
 loop (Fig. 1), a RFOB (Fig. 3) and the proportional force controller
-``a_des = C_f (F_ref - F_hat_load)`` (NOTES, "Conventions"), on a true plant
+``a_des = C_f (F_ref - F_hat_load)`` (docs/paper-notes.md, "Conventions"), on a true plant
 and environment that may differ from the values the controller assumes, and
 compares the result with the designed closed-loop model of eq. (28).
 
@@ -807,7 +807,7 @@ def result_from_run(run, params, plant, env, ctrl, ref, sensor, st, wall,
 @dataclass(frozen=True)
 class ClosedLoopModel:
     """Designed closed loop ``F_hat_load / F_ref`` of eq. (28), with the
-    ``M_m`` factor of the numerator restored (NOTES, misprint 1)::
+    ``M_m`` factor of the numerator restored (docs/paper-notes.md, misprint 1)::
 
         C_f M alpha g (D s + K)
         ----------------------------------------------------------------

@@ -4,7 +4,7 @@ Only the product ``alpha g`` (``g = g_DOB = g_RFOB``) and ``C_f`` are
 designed; ``alpha`` (the user's ``--alpha``, default 1 as in Fig. 8) splits
 ``alpha g`` into ``g`` and fixes the nominal mass ``M_mn = alpha M_m K_Fn /
 K_F`` (with ``K_Fn = K_F``).  The RFOB is designed with perfect
-identification, ``beta = alpha`` (NOTES.md, "Conventions").
+identification, ``beta = alpha`` (docs/paper-notes.md, "Conventions").
 
 Three environments, each with the paper's procedure:
 
@@ -317,7 +317,7 @@ def stiff_eta_interval(mass: float, gv: float, k_env: float, xi: float) -> tuple
     """Admissible eta > 0 at a given xi from the quadratic (27).
 
     ``eta^2 + (4 - 2R) eta + 4 - R/xi^2 <= 0`` with ``R = M g_v^2/(4K)``
-    (NOTES.md, note 5).
+    (docs/paper-notes.md, misprint 5).
 
     Returns
     -------

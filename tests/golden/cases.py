@@ -8,7 +8,7 @@ runs them on the current code and compares every number.
 """
 
 CASES = [
-    # design: Table I, each environment, NOTES reference cases, a 0.35 kg motor
+    # design: Table I, each environment, reference cases of docs/paper-notes.md, a 0.35 kg motor
     ("design_default", ["design", "--json"], []),
     ("design_damping", ["design", "--env", "damping", "--json"], []),
     ("design_stiff", ["design", "--env", "stiff", "--json"], []),
