@@ -42,3 +42,20 @@ def test_every_public_function_has_examples():
 
 def test_the_package_docstring_example_runs():
     assert doctest.testmod(rfob_cli).attempted >= 4
+
+
+def test_readme_python_api_example_runs(tmp_path, monkeypatch):
+    # the README's Python API block, as a new user would paste it
+    import re
+    from pathlib import Path
+
+    text = (Path(__file__).resolve().parents[1] / "README.md").read_text(encoding="utf-8")
+    section = text.split("## Python API", 1)[1]
+    code = re.search(r"```python\n(.*?)```", section, re.S).group(1)
+    monkeypatch.chdir(tmp_path)
+    scope: dict = {}
+    exec(compile(code, "README.md", "exec"), scope)
+    d, rep = scope["d"], scope["rep"]
+    assert d.feasible and rep.validated
+    assert abs(d.loop.alpha_g_rad_s - 561.2486) < 1e-3 and abs(d.loop.c_f_per_kg - 0.11338) < 1e-5
+    assert (tmp_path / "run.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
