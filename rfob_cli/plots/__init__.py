@@ -3,4 +3,4 @@
 Submodules are imported on use; the public API is :mod:`rfob_cli`.
 """
 
-__all__ = ["analysis", "simulation", "identification", "adaptive"]
+__all__ = ["common", "analysis", "simulation", "identification", "adaptive"]

@@ -6,8 +6,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-from rfob_cli.io.files import atomic_write
-from rfob_cli.plots.analysis import pyplot
+from rfob_cli.plots.common import pyplot, save
 
 
 def plot_adaptive(adaptive: Any, fixed: Any, path: Path | str) -> Path:
@@ -37,9 +36,4 @@ def plot_adaptive(adaptive: Any, fixed: Any, path: Path | str) -> Path:
     ax2.set_ylabel("alpha*g [rad/s]")
     lines = ax_c.get_lines()[-1:] + ax2.get_lines()
     ax_c.legend(lines, [line.get_label() for line in lines], loc="best", fontsize=8)
-    target = Path(path)
-    try:
-        atomic_write(target, lambda handle: fig.savefig(handle, format="png", dpi=110))
-    finally:
-        plt.close(fig)
-    return target
+    return save(plt, fig, path, dpi=110)

@@ -19,7 +19,8 @@ from typing import TYPE_CHECKING, Any, Sequence
 import numpy as np
 
 from rfob_cli.errors import MissingExtraError
-from rfob_cli.io.files import atomic_write
+from rfob_cli.plots.common import pyplot
+from rfob_cli.plots.common import save as _save
 
 if TYPE_CHECKING:  # pragma: no cover
     from rfob_cli.analysis.sensitivity import SensitivityResult
@@ -33,34 +34,6 @@ __all__ = [
     "plot_parameter_locus",
     "plot_sweep",
 ]
-
-MISSING_MESSAGE = 'install the plot extra: pip install "rfob[plot]"'
-
-
-def pyplot() -> Any:
-    """matplotlib.pyplot on the Agg backend, or :class:`MissingExtraError`.
-
-    The one place every plot module (analysis, simulation, identification,
-    adapt) gets matplotlib from.
-    """
-    try:
-        import matplotlib
-    except ImportError:
-        raise MissingExtraError(MISSING_MESSAGE) from None
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
-
-
-def _save(plt: Any, fig: Any, path: Path | str, dpi: int = 120) -> Path:
-    target = Path(path)
-    try:
-        atomic_write(target, lambda handle: fig.savefig(handle, format="png", dpi=dpi))
-    finally:
-        plt.close(fig)
-    return target
-
 
 def _g(x: float | None, unit: str = "") -> str:
     if x is None:

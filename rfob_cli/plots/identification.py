@@ -11,9 +11,8 @@ import math
 from pathlib import Path
 from typing import Any
 
-from rfob_cli.io.files import atomic_write
 from rfob_cli.identification.identify import TRACE_NAMES
-from rfob_cli.plots.analysis import pyplot
+from rfob_cli.plots.common import pyplot, save
 
 
 def plot_identification(result: Any, path: Path | str) -> Path:
@@ -40,9 +39,4 @@ def plot_identification(result: Any, path: Path | str) -> Path:
         ax.grid(True, alpha=0.3)
     axes[-1, 0].set_xlabel("time [s]")
     fig.suptitle("RLS estimates (eqs. (42)-(47)); band: convergence tolerance")
-    target = Path(path)
-    try:
-        atomic_write(target, lambda handle: fig.savefig(handle, format="png", dpi=110))
-    finally:
-        plt.close(fig)
-    return target
+    return save(plt, fig, path, dpi=110)

@@ -11,8 +11,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-from rfob_cli.io.files import atomic_write
-from rfob_cli.plots.analysis import pyplot
+from rfob_cli.plots.common import pyplot, save
 
 
 def plot_simulation(result: Any, report: Any, path: Path | str) -> Path:
@@ -45,9 +44,4 @@ def plot_simulation(result: Any, report: Any, path: Path | str) -> Path:
     ax_i.set_ylabel("current I [A]")
     ax_i.set_xlabel("time [s]")
     ax_i.grid(True, alpha=0.3)
-    target = Path(path)
-    try:
-        atomic_write(target, lambda handle: fig.savefig(handle, format="png", dpi=120))
-    finally:
-        plt.close(fig)
-    return target
+    return save(plt, fig, path, dpi=120)
