@@ -1392,12 +1392,18 @@ def run_adaptive(scenario: Optional[AdaptiveScenario] = None,
     return _run(scenario, True, progress, backend, traces)
 
 
-def _run(scenario, adaptive, progress, backend, traces) -> AdaptiveResult:
+def _checked(scenario, backend) -> AdaptiveScenario:
+    # the scenario to run (default: horizontal), validated, and the backend
     sc = scenario_horizontal() if scenario is None else scenario
     _validate(sc)
     if backend not in ("auto", "c", "python"):
         raise ParameterError("backend", f"{backend!r} is invalid: allowed "
                              "'auto', 'c' or 'python'")
+    return sc
+
+
+def _run(scenario, adaptive, progress, backend, traces) -> AdaptiveResult:
+    sc = _checked(scenario, backend)
     t0 = _time.perf_counter()
     eng = _Engine(sc, adaptive, backend)
     eng.run(progress)
@@ -1439,11 +1445,7 @@ def run_comparison(scenario: Optional[AdaptiveScenario] = None,
     >>> comparison.adaptive.settled, comparison.fixed.settled, len(adaptive.updates)
     (True, False, 2)
     """
-    sc = scenario_horizontal() if scenario is None else scenario
-    _validate(sc)
-    if backend not in ("auto", "c", "python"):
-        raise ParameterError("backend", f"{backend!r} is invalid: allowed "
-                             "'auto', 'c' or 'python'")
+    sc = _checked(scenario, backend)
     t0 = _time.perf_counter()
     n = sc.n_samples
     eng = _Engine(sc, True, backend)
