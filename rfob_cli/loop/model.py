@@ -303,7 +303,3 @@ class Loop:
         data["identified_mass_kg"] = self.identified_mass_kg
         data["identified_thrust_n_per_a"] = self.identified_thrust_n_per_a
         return data
-
-
-LOOP_FIELDS = tuple(f.name for f in fields(Loop))
-"""Names of the stored (not derived) fields of :class:`Loop`."""
