@@ -10,7 +10,7 @@ anything) and enforce this layout::
       errors.py        the exception tree; imports no rfob_cli module
       io/ numerics/    layer 1 (they must not import each other)
       loop/            layer 2
-      design/          layer 3
+      synthesis/       layer 3 (Sec. IV; not "design", which would shadow rfob_cli.design)
       analysis/        layer 4
       simulation/      layer 5 (kernel.py is the only user of ctypes)
       identification/  layer 6
