@@ -195,7 +195,7 @@ def test_simulate_json_and_design_file_round_trip(tmp_path):
     doc = _flat_v1(r.stdout)
     assert doc["kind"] == "simulate" and doc["validated"] is True and doc["reasons"] == []
     assert doc["loop"]["env"] == "stiff"
-    for key in ("RiseTime", "SettlingTime", "Overshoot", "Peak", "SteadyStateError"):
+    for key in ("rise_time_s", "settling_time_s", "overshoot_percent", "peak", "steady_state_error"):
         assert key in doc["metrics"]["estimate"]
     assert doc["settings"]["sample_time_s"] == 1e-4 and doc["run"]["diverged"] is False
     d = json.loads(design_json.read_text())

@@ -72,9 +72,18 @@ def _flat(obj, prefix=""):
     return out
 
 
+# simulate's step metrics: python-control's stepinfo keys -> StepInfo's fields
+STEP_V1 = {"RiseTime": "rise_time_s", "SettlingTime": "settling_time_s", "SettlingMin": "settling_min",
+           "SettlingMax": "settling_max", "Overshoot": "overshoot_percent", "Undershoot": "undershoot_percent",
+           "Peak": "peak", "PeakTime": "peak_time_s", "SteadyStateValue": "steady_state_value",
+           "SteadyStateError": "steady_state_error"}
+
+
 def _map_path(kind, path):
     """The version-2 path of a version-1 path (None: dropped)."""
     head, _, rest = path.partition("/")
+    if head == "metrics" and path.rsplit("/", 1)[-1] in STEP_V1:
+        path = path.rsplit("/", 1)[0] + "/" + STEP_V1[path.rsplit("/", 1)[-1]]
     leaf = path.rsplit("/", 1)[-1]
     if leaf.startswith("wall_time_s") or path in ("schema_version",) or leaf == "source":
         return None

@@ -525,7 +525,7 @@ def test_summaries_are_plain_scalars():
     assert s["contact_time_s"] > 0 and not s["diverged"]
     v = validate(r).summary()
     json.dumps({k: val for k, val in v.items() if k != "model_poles"})
-    assert set(v["estimate"]) >= {"RiseTime", "Overshoot", "SettlingTime"}
+    assert set(v["estimate"]) >= {"rise_time_s", "overshoot_percent", "settling_time_s"}
     bad = simulate(heavy_ctrl(2.0), HEAVY, HARD,
                    settings=SimulationSettings(duration_s=1.0)).summary()
     assert bad["diverged"] and bad["divergence"]["signal"]

@@ -90,9 +90,9 @@ def test_flat_signal_gives_nan_metrics():
     assert not info.settled
 
 
-def test_as_dict_uses_python_control_names():
+def test_control_keys_are_python_controls_names():
     t, y = first_order()
-    d = step_info(t, y).as_dict()
+    d = step_info(t, y).control_keys()
     assert set(d) == {"RiseTime", "SettlingTime", "SettlingMin",
                       "SettlingMax", "Overshoot", "Undershoot", "Peak",
                       "PeakTime", "SteadyStateValue", "SteadyStateError"}

@@ -1,7 +1,7 @@
 """Step-response metrics computed from sampled arrays (pure numpy).
 
 Names and definitions follow python-control's ``step_info`` and MATLAB's
-``stepinfo``; :meth:`StepInfo.as_dict` returns the python-control keys
+``stepinfo``; :meth:`StepInfo.control_keys` returns the python-control keys
 (``RiseTime``, ``SettlingTime``, ``SettlingMin``, ``SettlingMax``,
 ``Overshoot``, ``Undershoot``, ``Peak``, ``PeakTime``, ``SteadyStateValue``)
 plus ``SteadyStateError``.
@@ -72,8 +72,12 @@ class StepInfo:
     steady_state_error: float
     settled: bool
 
-    def as_dict(self) -> dict:
-        """python-control / MATLAB style keys."""
+    def control_keys(self) -> dict:
+        """The same numbers under python-control's / MATLAB's ``stepinfo`` keys.
+
+        (The JSON documents use the field names, with units, as every other
+        result.)
+        """
         return {
             "RiseTime": self.rise_time_s,
             "SettlingTime": self.settling_time_s,

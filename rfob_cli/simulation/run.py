@@ -129,7 +129,7 @@ from __future__ import annotations
 
 import math
 import time as _time
-from dataclasses import dataclass, replace
+from dataclasses import asdict, dataclass, replace
 from typing import Optional
 
 import numpy as np
@@ -1060,12 +1060,9 @@ class ValidationReport:
             "max_deviation_true_n": self.max_deviation_true_n,
             "steady_state_error_n": self.steady_state_error_n,
             "force_scale_n": self.force_scale_n,
-            "estimate": None if self.estimate_info is None
-            else self.estimate_info.as_dict(),
-            "true": None if self.true_info is None
-            else self.true_info.as_dict(),
-            "model": None if self.model_info is None
-            else self.model_info.as_dict(),
+            "estimate": None if self.estimate_info is None else asdict(self.estimate_info),
+            "true": None if self.true_info is None else asdict(self.true_info),
+            "model": None if self.model_info is None else asdict(self.model_info),
         }
 
 
