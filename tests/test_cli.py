@@ -566,3 +566,18 @@ def test_loop_block_is_the_same_across_commands(tmp_path):
         want = pytest.approx(ref[key], rel=1e-12) if isinstance(ref[key], float) else ref[key]
         assert final[key] == want, key
     assert final["alpha_g_rad_s"] == pytest.approx(ref["alpha_g_rad_s"], rel=1e-12)
+
+
+def test_simulate_design_file_values_are_used_unless_a_flag_overrides(tmp_path):
+    doc = json.loads(subprocess.run(["rfob", "design", "--json"], capture_output=True, text=True).stdout)
+    doc["loop"].update(sample_time_s=5e-5, position_kp_per_s2=900.0, current_limit_a=3.0)
+    f = tmp_path / "d.json"
+    f.write_text(json.dumps(doc))
+    got = json.loads(subprocess.run(["rfob", "simulate", "--design", str(f), "--duration", "0.2", "--json"],
+                                    capture_output=True, text=True).stdout)
+    assert got["loop"]["sample_time_s"] == 5e-5 and got["result"]["settings"]["sample_time_s"] == 5e-5
+    assert got["loop"]["position_kp_per_s2"] == 900.0 and got["loop"]["current_limit_a"] == 3.0
+    got = json.loads(subprocess.run(["rfob", "simulate", "--design", str(f), "--duration", "0.2", "--ts", "1e-4",
+                                     "--kp", "1000", "--json"], capture_output=True, text=True).stdout)
+    assert got["loop"]["sample_time_s"] == 1e-4 and got["loop"]["position_kp_per_s2"] == 1000.0
+    assert got["loop"]["current_limit_a"] == 3.0

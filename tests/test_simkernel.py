@@ -23,6 +23,7 @@ needs_c = pytest.mark.skipif(not simkernel.kernel_available(),
 
 PLANT = Plant(0.025, 0.5, viscous_friction_n_s_per_m=0.1,
               coulomb_friction_n=0.05)
+TS_LOOP = 1e-4  # the loops' sample time (Loop default)
 CTRL = controller_loop(PLANT, alpha=1.0, g_rad_s=342.90,
                               force_gain_per_kg=2.2901,
                               velocity_cutoff_rad_s=1000.0,
@@ -43,7 +44,7 @@ def _compare(a, b, rtol=1e-12):
 
 
 def _params(plant=PLANT, env=Environment(6500.0, 2.0), ctrl=CTRL,
-            settings=SimulationSettings(duration_s=0.2, initial_gap_m=1e-3),
+            settings=SimulationSettings(sample_time_s=TS_LOOP, duration_s=0.2, initial_gap_m=1e-3),
             sensor=Sensor()):
     return (kernel_parameters(plant, env, ctrl, settings, 1.0, sensor),
             initial_state(env, settings), settings.n_samples)
@@ -75,7 +76,7 @@ def test_c_equals_python_reference(case):
     env = Environment(6500.0, 2.0)
     ctrl = CTRL
     sensor = Sensor()
-    st = SimulationSettings(duration_s=0.15, initial_gap_m=1e-3)
+    st = SimulationSettings(sample_time_s=TS_LOOP, duration_s=0.15, initial_gap_m=1e-3)
     ref = np.ones(st.n_samples)
     noise = None
     if case == "quantised_noisy":
@@ -89,7 +90,7 @@ def test_c_equals_python_reference(case):
         ctrl = replace(CTRL, g_v_rad_s=math.inf)
     elif case == "bilateral_square":
         env = Environment(6500.0, 2.0, contact="bilateral")
-        st = SimulationSettings(duration_s=0.15)
+        st = SimulationSettings(sample_time_s=TS_LOOP, duration_s=0.15)
         ref = Reference("square", period_s=0.04).sample(
             np.arange(st.n_samples) * st.sample_time_s)
     p, s0, n = _params(env=env, ctrl=ctrl, settings=st, sensor=sensor)
@@ -105,7 +106,7 @@ def test_c_equals_python_on_divergence():
     env = Environment(3e5, 1000.0, contact="bilateral")
     ctrl = controller_loop(plant, alpha=4.0, beta=2.0, g_rad_s=500.0,
                                   force_gain_per_kg=0.625)
-    st = SimulationSettings(duration_s=1.0)
+    st = SimulationSettings(sample_time_s=TS_LOOP, duration_s=1.0)
     p, s0, n = _params(plant, env, ctrl, st)
     ref = np.ones(n)
     with warnings.catch_warnings():
@@ -123,7 +124,7 @@ def test_c_equals_python_on_divergence():
 
 
 def test_python_backend_used_when_requested():
-    p, s0, n = _params(settings=SimulationSettings(duration_s=0.01,
+    p, s0, n = _params(settings=SimulationSettings(sample_time_s=TS_LOOP, duration_s=0.01,
                                                    initial_gap_m=1e-3))
     run = simkernel.run_loop(p, s0, n, np.ones(n), backend="python")
     assert run.backend == "python"
@@ -144,7 +145,7 @@ def test_unrecorded_channels_are_skipped_and_results_unchanged():
 def test_state_continuation_equals_one_long_run():
     """Two calls chained through the returned state equal one call."""
     env = Environment(6500.0, 2.0, contact="bilateral")
-    st = SimulationSettings(duration_s=0.1)
+    st = SimulationSettings(sample_time_s=TS_LOOP, duration_s=0.1)
     p, s0, n = _params(env=env, settings=st)
     ref = np.ones(n)
     one = simkernel.run_loop(p, s0, n, ref)
@@ -165,7 +166,7 @@ def test_bad_array_shapes_raise():
 
 @needs_c
 def test_simulate_backends_agree():
-    st = SimulationSettings(duration_s=0.1, initial_gap_m=1e-3)
+    st = SimulationSettings(sample_time_s=TS_LOOP, duration_s=0.1, initial_gap_m=1e-3)
     a = simulate(CTRL, PLANT, Environment(6500.0, 2.0), settings=st,
                  backend="c")
     b = simulate(CTRL, PLANT, Environment(6500.0, 2.0), settings=st,
@@ -181,7 +182,7 @@ def test_simulate_backends_agree():
 def test_batch_is_bit_identical_to_single_runs(m):
     """rfob_run_batch interleaves runs in pairs; each run's arithmetic is
     that of rfob_run, including a partner that diverges mid-way."""
-    st = SimulationSettings(duration_s=0.3)
+    st = SimulationSettings(sample_time_s=TS_LOOP, duration_s=0.3)
     env = Environment(3e5, 1000.0, contact="bilateral")
     heavy = Plant(3.02, 0.5, coulomb_friction_n=0.2)
     rows, states = [], []
@@ -210,7 +211,7 @@ def test_batch_is_bit_identical_to_single_runs(m):
 
 
 def test_batch_python_fallback_matches():
-    st = SimulationSettings(duration_s=0.02, initial_gap_m=1e-4)
+    st = SimulationSettings(sample_time_s=TS_LOOP, duration_s=0.02, initial_gap_m=1e-4)
     p, s0, n = _params(settings=st)
     runs = simkernel.run_batch(np.array([p, p]), np.array([s0, s0]), n,
                                np.ones(n), backend="python")
@@ -236,7 +237,7 @@ def test_c_equals_python_random_designs(mass, k_env, d_env, alpha, beta, g,
                                   force_gain_per_kg=cf,
                                   velocity_cutoff_rad_s=2000.0,
                                   coulomb_friction_hat_n=0.5 * coulomb)
-    sim_st = SimulationSettings(duration_s=0.02, initial_gap_m=gap,
+    sim_st = SimulationSettings(sample_time_s=TS_LOOP, duration_s=0.02, initial_gap_m=gap,
                                 substeps=20)
     p, s0, n = _params(plant, env, ctrl, sim_st)
     ref = np.ones(n)
@@ -284,7 +285,7 @@ def _v3_case(gap=5e-3, fext=0.0, fdh=0.0, excite=True, n=3000, imax=5.0):
                                   current_limit_a=imax,
                                   disturbance_hat_n=fdh)
     env = Environment(2e4, 5.0)
-    st = SimulationSettings(duration_s=n * 1e-4, initial_gap_m=gap)
+    st = SimulationSettings(sample_time_s=TS_LOOP, duration_s=n * 1e-4, initial_gap_m=gap)
     p, s0, n = _params(plant, env, ctrl, st,
                        Sensor(encoder_resolution_m=1e-7))
     t = np.arange(n) * 1e-4

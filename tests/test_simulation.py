@@ -26,6 +26,7 @@ M, KF, K, D = 0.025, 0.5, 6500.0, 2.0
 AG, CF = 342.90, 2.2901
 PLANT = Plant(M, KF)
 ENV_BI = Environment(K, D, contact="bilateral")
+TS_LOOP = 1e-4  # the loops' sample time (Loop default): tests that read st.sample_time_s
 IDEAL = controller_loop(PLANT, alpha=1.0, g_rad_s=AG,
                                force_gain_per_kg=CF,
                                velocity_cutoff_rad_s=math.inf)
@@ -163,8 +164,8 @@ def test_ideal_velocity_matches_eq28_step_response():
     bilateral contact from t = 0: F_load_hat is the step response of (28)
     up to the sampling effect, which is O(Ts): measured max deviation
     0.061 Ts/s (6.1e-4 N at Ts = 10 us); tolerance 1e-3 N."""
-    st = SimulationSettings(duration_s=0.3, sample_time_s=1e-5, substeps=10)
-    r = simulate(IDEAL, PLANT, ENV_BI, settings=st)
+    st = SimulationSettings(duration_s=0.3, substeps=10)
+    r = simulate(replace(IDEAL, sample_time_s=1e-5), PLANT, ENV_BI, settings=st)
     assert not r.diverged
     ya, _ = analytic_step_28(r.time_s)
     assert_allclose(r.force_load_hat_n, ya, rtol=0, atol=1e-3)
@@ -176,8 +177,8 @@ def test_ideal_velocity_matches_eq28_step_response():
 def test_ideal_velocity_deviation_is_first_order_in_ts():
     errs = []
     for ts in (1e-4, 1e-5):
-        st = SimulationSettings(duration_s=0.3, sample_time_s=ts)
-        r = simulate(IDEAL, PLANT, ENV_BI, settings=st)
+        st = SimulationSettings(duration_s=0.3)
+        r = simulate(replace(IDEAL, sample_time_s=ts), PLANT, ENV_BI, settings=st)
         errs.append(np.max(np.abs(r.force_load_hat_n
                                   - analytic_step_28(r.time_s)[0])))
     assert 8.0 < errs[0] / errs[1] < 12.0
@@ -198,7 +199,7 @@ def test_hidden_modes_and_eq28_poles_in_discrete_loop():
 
 
 def test_finite_gv_discrete_poles_predict_simulated_decay():
-    st = SimulationSettings(duration_s=1.0)
+    st = SimulationSettings(sample_time_s=TS_LOOP, duration_s=1.0)
     phi = linearised_step(PLANT, ENV_BI, GV1000, st)
     lam = np.linalg.eigvals(phi)
     rho = np.max(np.abs(lam))
@@ -266,7 +267,7 @@ def test_alpha_equal_beta_stable_alpha_greater_beta_unstable():
     loop stable, beta = 2 < alpha destabilises it (right half plane zero of
     eq. (8)).  Confirmed by three routes: continuous-time eigenvalues of the
     loop, eigenvalues of the linearised sampled loop, and simulation."""
-    st = SimulationSettings(duration_s=1.0)
+    st = SimulationSettings(sample_time_s=TS_LOOP, duration_s=1.0)
     ev_ok = continuous_loop_eigs(HEAVY, HARD, heavy_ctrl(4.0))
     ev_bad = continuous_loop_eigs(HEAVY, HARD, heavy_ctrl(2.0))
     assert np.max(ev_ok.real) < -100 and np.max(ev_bad.real) > 100
@@ -324,7 +325,7 @@ def test_divergence_reports_nonfinite_without_warnings():
 def test_approach_contact_and_impact_force():
     ctrl = GV1000
     env = Environment(K, D)
-    st = SimulationSettings(duration_s=0.5, initial_gap_m=1e-3)
+    st = SimulationSettings(sample_time_s=TS_LOOP, duration_s=0.5, initial_gap_m=1e-3)
     r = simulate(ctrl, PLANT, env, settings=st)
     kc = r.contact_index
     assert kc > 0
@@ -399,7 +400,7 @@ def test_validation_flags_deviation_beyond_tolerance():
 def test_monte_carlo_seeded_and_worker_independent():
     spec = MonteCarloSpec(n_runs=12, seed=5, mass_tolerance=0.2,
                           stiffness_range_n_per_m=(3000.0, 20000.0))
-    st = SimulationSettings(duration_s=0.3)
+    st = SimulationSettings(sample_time_s=TS_LOOP, duration_s=0.3)
     a = monte_carlo(GV1000, spec, PLANT, Environment(K, D), settings=st,
                     workers=1)
     b = monte_carlo(GV1000, spec, PLANT, Environment(K, D), settings=st,
@@ -438,8 +439,10 @@ def test_monte_carlo_reports_unstable_cases():
      r"settings\.duration_s: 0\.0 .*> 0"),
     (dict(settings=SimulationSettings(duration_s=1e-4, sample_time_s=1e-4)),
      r"settings\.sample_time_s: .*< settings\.duration_s"),
-    (dict(settings=SimulationSettings(sample_time_s=2e-3)),
+    (dict(loop=replace(GV1000, sample_time_s=2e-3)),
      r"loop\.g_dob_rad_s: 342\.9 .*g Ts <= 0\.5"),
+    (dict(settings=SimulationSettings(sample_time_s=2e-3)),
+     r"settings\.sample_time_s: 0\.002 differs from the loop's sample time loop\.sample_time_s = 0\.0001"),
     (dict(settings=SimulationSettings(substeps=0)),
      r"settings\.substeps: 0 .*integer in \[1, 100000\]"),
     (dict(plant=Plant(-1.0, 0.5)), r"plant\.mass_kg: -1\.0 .*> 0"),
@@ -547,7 +550,7 @@ def test_damping_environment_model_drops_cancelled_origin_pole():
                                   velocity_cutoff_rad_s=math.inf)
     model = ClosedLoopModel(0.025, d.loop.alpha_g_rad_s, d.loop.c_f_per_kg, 2.0, 0.0)
     assert_allclose(np.sort_complex(model.poles()), np.sort_complex(np.array(d.poles)), rtol=1e-12)
-    res = simulate(ctrl, plant, env, Reference(), SimulationSettings(duration_s=0.1, sample_time_s=1e-5))
+    res = simulate(replace(ctrl, sample_time_s=1e-5), plant, env, Reference(), SimulationSettings(duration_s=0.1))
     rep = validate(res, model)
     assert rep.validated, rep.reasons
 
@@ -557,7 +560,7 @@ def test_damping_environment_model_drops_cancelled_origin_pole():
 # --------------------------------------------------------------------------
 
 def test_position_reference_excitation_then_approach():
-    st = SimulationSettings(duration_s=0.4, initial_gap_m=2e-3)
+    st = SimulationSettings(sample_time_s=TS_LOOP, duration_s=0.4, initial_gap_m=2e-3)
     n = st.n_samples
     t = np.arange(n) * st.sample_time_s
     xr = -2e-3 + 5e-4 * np.sin(2 * np.pi * 10 * t) * (t < 0.2) \
@@ -619,3 +622,14 @@ def test_model_matrix_exponential_equals_scipy(seed):
 
     a = np.random.default_rng(seed).standard_normal((4, 4)) * 10.0 ** (seed - 2)
     assert_allclose(_expm(a), scipy.linalg.expm(a), rtol=1e-12, atol=1e-14)
+
+
+def test_the_loop_is_the_one_source_of_the_sample_time():
+    # the run takes Ts from the loop; settings may repeat it, not contradict it
+    r = simulate(replace(GV1000, sample_time_s=5e-5), PLANT, Environment(K, D),
+                 settings=SimulationSettings(duration_s=0.05))
+    assert r.settings.sample_time_s == r.loop.sample_time_s == 5e-5
+    assert r.time_s.size == 1000
+    with pytest.raises(InvalidInputError, match=r"settings\.sample_time_s: 0\.0001 differs"):
+        simulate(replace(GV1000, sample_time_s=5e-5), PLANT, Environment(K, D),
+                 settings=SimulationSettings(duration_s=0.05, sample_time_s=1e-4))

@@ -361,7 +361,8 @@ def simulate(
     ] = None,
     g_rfob: Annotated[Optional[float], typer.Option("--g-rfob", help="RFOB cut-off [rad/s]. [default: g_DOB]")] = None,
     duration: Annotated[float, typer.Option("--duration", help="Simulated time [s].")] = 0.5,
-    ts: Annotated[float, typer.Option("--ts", help="Controller sample time Ts [s].")] = 1e-4,
+    ts: Annotated[Optional[float], typer.Option(
+        "--ts", help="Controller sample time Ts [s]. [default: the design file's, else 0.0001]")] = None,
     substeps: Annotated[int, typer.Option("--substeps", help="Plant sub-steps per sample (semi-implicit Euler).")] = 10,
     reference: Annotated[
         str, typer.Option("--reference", help="Force reference: step, ramp, square or profile (with --profile).")
@@ -378,15 +379,20 @@ def simulate(
     true_k_env: Annotated[Optional[float], typer.Option("--true-k-env", help="True K_env [N/m]. [default: design's]")] = None,
     viscous: Annotated[float, typer.Option("--viscous", help="True viscous friction k_vsc [N s/m] (eq. (41)).")] = 0.0,
     coulomb: Annotated[float, typer.Option("--coulomb", help="True Coulomb friction k_clmb [N] (eq. (41), tanh-smoothed).")] = 0.0,
-    viscous_hat: Annotated[float, typer.Option("--viscous-hat", help="RFOB's identified viscous friction [N s/m].")] = 0.0,
-    coulomb_hat: Annotated[float, typer.Option("--coulomb-hat", help="RFOB's identified Coulomb friction [N].")] = 0.0,
+    viscous_hat: Annotated[Optional[float], typer.Option(
+        "--viscous-hat", help="RFOB's identified viscous friction [N s/m]. [default: the design file's, else 0]")] = None,
+    coulomb_hat: Annotated[Optional[float], typer.Option(
+        "--coulomb-hat", help="RFOB's identified Coulomb friction [N]. [default: the design file's, else 0]")] = None,
     noise_std: Annotated[float, typer.Option("--noise-std", help="Position measurement noise, std [m].")] = 0.0,
     encoder_resolution: Annotated[float, typer.Option("--encoder-resolution", help="Encoder resolution [m] (0: off).")] = 0.0,
     seed: Annotated[int, typer.Option("--seed", help="Seed of noise and Monte Carlo draws.")] = 0,
-    current_limit: Annotated[Optional[float], typer.Option("--current-limit", help="Current saturation |I| <= I_max [A].")] = None,
+    current_limit: Annotated[Optional[float], typer.Option(
+        "--current-limit", help="Current saturation |I| <= I_max [A]. [default: the design file's, else none]")] = None,
     gap: Annotated[float, typer.Option("--gap", help="Initial gap to the wall [m]: approach under position control first.")] = 0.0,
-    kp: Annotated[float, typer.Option("--kp", help="Approach position gain K_P [1/s^2] (Table II).")] = 1200.0,
-    kv: Annotated[float, typer.Option("--kv", help="Approach velocity gain K_V [1/s] (Table II).")] = 90.0,
+    kp: Annotated[Optional[float], typer.Option(
+        "--kp", help="Approach position gain K_P [1/s^2] (Table II). [default: the design file's, else 1200]")] = None,
+    kv: Annotated[Optional[float], typer.Option(
+        "--kv", help="Approach velocity gain K_V [1/s] (Table II). [default: the design file's, else 90]")] = None,
     contact: Annotated[str, typer.Option("--contact", help="unilateral (wall pushes only) or bilateral.")] = "unilateral",
     ideal_velocity: Annotated[bool, typer.Option("--ideal-velocity", help="Bypass the g_v velocity filter.")] = False,
     runs: Annotated[Optional[int], typer.Option("--runs", help="Monte Carlo: number of drawn systems.")] = None,
@@ -406,7 +412,6 @@ def simulate(
                  alpha=alpha, xi=xi, eta=eta, gamma=gamma)
 
     def body() -> int:
-        import math
 
         from dataclasses import replace
 
@@ -436,17 +441,13 @@ def simulate(
             damping_n_s_per_m=designed_loop.d_env_n_s_per_m if true_d_env is None else true_d_env,
             contact=contact,
         )
-        loop = replace(
-            designed_loop,
-            beta=designed_loop.beta if beta is None else positive("beta", beta),
-            g_rfob_rad_s=designed_loop.g_rfob_rad_s if g_rfob is None else positive("g_rfob", g_rfob, "rad/s"),
-            sample_time_s=ts,
-            viscous_friction_hat_n_s_per_m=viscous_hat,
-            coulomb_friction_hat_n=coulomb_hat,
-            current_limit_a=math.inf if current_limit is None else current_limit,
-            position_kp_per_s2=kp,
-            position_kv_per_s=kv,
-        )
+        # A flag overrides the loop's value (the design file's, or the Loop defaults).
+        overrides = {"beta": None if beta is None else positive("beta", beta),
+                     "g_rfob_rad_s": None if g_rfob is None else positive("g_rfob", g_rfob, "rad/s"),
+                     "sample_time_s": ts, "viscous_friction_hat_n_s_per_m": viscous_hat,
+                     "coulomb_friction_hat_n": coulomb_hat, "current_limit_a": current_limit,
+                     "position_kp_per_s2": kp, "position_kv_per_s": kv}
+        loop = replace(designed_loop, **{k: v for k, v in overrides.items() if v is not None})
         if profile is not None:
             ref = api.load_profile_csv(profile)
         elif reference == "profile":
@@ -454,7 +455,7 @@ def simulate(
         else:
             ref = api.Reference(kind=reference, amplitude_n=amplitude, ramp_time_s=ramp_time, period_s=period)
         sensor = api.Sensor(encoder_resolution_m=encoder_resolution, noise_std_m=noise_std, seed=seed)
-        settings = api.SimulationSettings(duration_s=duration, sample_time_s=ts, substeps=substeps, initial_gap_m=gap)
+        settings = api.SimulationSettings(duration_s=duration, substeps=substeps, initial_gap_m=gap)
         # Validation is against the *designed* model, whatever the true plant.
         model = api.ClosedLoopModel.from_loop(designed_loop)
         if runs is not None:

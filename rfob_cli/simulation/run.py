@@ -138,7 +138,7 @@ from rfob_cli.simulation import kernel as simkernel
 from rfob_cli.errors import InvalidInputError
 from rfob_cli.loop.model import Environment, Loop, Plant
 from rfob_cli.loop.polynomials import eq28_coefficients
-from rfob_cli.loop.validation import invalid, number
+from rfob_cli.loop.validation import ParameterError, invalid, number
 from rfob_cli.numerics.stepinfo import StepInfo, step_info
 
 __all__ = [
@@ -265,8 +265,10 @@ class SimulationSettings:
     ----------
     duration_s : float
         Simulated time (> Ts).
-    sample_time_s : float
-        Controller period ``Ts`` (Table II: 0.1 ms).
+    sample_time_s : float or None
+        Controller period ``Ts``: the loop's (:attr:`Loop.sample_time_s`,
+        Table II: 0.1 ms).  None (default) takes it from the loop; a value
+        must equal it (the loop is the one source of the sample time).
     substeps : int
         Plant sub-steps per sample ``N``.
     initial_gap_m : float
@@ -282,7 +284,7 @@ class SimulationSettings:
     """
 
     duration_s: float = 1.0
-    sample_time_s: float = 1e-4
+    sample_time_s: Optional[float] = None
     substeps: int = 10
     initial_gap_m: float = 0.0
     approach_overtravel_m: float = 1e-3
@@ -468,6 +470,8 @@ def validate_inputs(loop: Loop, plant: Plant, environment: Environment, referenc
     InvalidInputError
         The first value outside the simulator's limits, named.
     """
+    plant, environment, reference, settings, sensor = _defaults(
+        loop, plant, environment, reference, settings, sensor)
     _validate(plant, environment, loop, reference, sensor, settings, ideal_velocity)
 
 
@@ -596,7 +600,7 @@ def kernel_parameters(plant: Plant, env: Environment, ctrl: Loop,
 
     The one place where a :class:`Loop` becomes the kernel's coefficients.
     """
-    ts = float(settings.sample_time_s)
+    ts = float(ctrl.sample_time_s if settings.sample_time_s is None else settings.sample_time_s)
     gv = float(ctrl.g_v_rad_s)
     ideal = ideal_velocity or not math.isfinite(gv)
     fb = settings.force_bound_n
@@ -672,11 +676,20 @@ def _growth_rate(t, s):
 
 
 def _defaults(loop, plant, environment, reference, settings, sensor):
-    # what simulate() and monte_carlo() take when an input is not given
+    # what simulate() and monte_carlo() take when an input is not given; the
+    # sample time is the loop's (settings may repeat it, not contradict it)
+    settings = SimulationSettings() if settings is None else settings
+    if settings.sample_time_s is None:
+        settings = replace(settings, sample_time_s=loop.sample_time_s)
+    elif settings.sample_time_s != loop.sample_time_s:
+        raise ParameterError("settings.sample_time_s",
+                             f"{settings.sample_time_s!r} differs from the loop's sample time "
+                             f"loop.sample_time_s = {loop.sample_time_s!r}: set it on the Loop "
+                             "(dataclasses.replace(loop, sample_time_s=...))")
     return (loop.plant() if plant is None else plant,
             loop.environment() if environment is None else environment,
             Reference() if reference is None else reference,
-            SimulationSettings(sample_time_s=loop.sample_time_s) if settings is None else settings,
+            settings,
             Sensor() if sensor is None else sensor)
 
 
@@ -795,7 +808,7 @@ def result_from_run(run, params, plant, env, ctrl, ref, sensor, st, wall,
         contact_index=kc, contact_time_s=kc * ts if kc >= 0 else math.nan,
         impact_force_n=run.impact_force if kc >= 0 else math.nan,
         divergence=div, plant=plant, environment=env,
-        loop=replace(ctrl, sample_time_s=ts), ideal_velocity=bool(ideal_velocity),
+        loop=ctrl, ideal_velocity=bool(ideal_velocity),
         reference=ref, sensor=sensor, settings=st, backend=run.backend,
         wall_time_s=wall)
 
