@@ -581,3 +581,31 @@ def test_simulate_design_file_values_are_used_unless_a_flag_overrides(tmp_path):
                                      "--kp", "1000", "--json"], capture_output=True, text=True).stdout)
     assert got["loop"]["sample_time_s"] == 1e-4 and got["loop"]["position_kp_per_s2"] == 1000.0
     assert got["loop"]["current_limit_a"] == 3.0
+
+
+def test_identify_design_verdict_is_the_exit_code(tmp_path):
+    # review finding: an infeasible design on the estimates exited 1 while the
+    # document said ok; and --design without design inputs printed no JSON
+    import numpy as np
+    from helpers import synthetic_log
+
+    from rfob_cli.io.csvfiles import write_csv_atomic
+
+    t, x, current, contact, _ = synthetic_log(k=1e10, d=0.0)
+    path = tmp_path / "stiff.csv"
+    write_csv_atomic(path, {"t": t, "x": x, "current": current, "phase": contact.astype(float)})
+    r = subprocess.run(["rfob", "identify", str(path), "--current-hold", "sampled", "--design", "--gv", "1",
+                        "--stiffness-bounds", "0:1e12", "--json"], capture_output=True, text=True)
+    doc = json.loads(r.stdout)
+    assert r.returncode == 1 and doc["ok"] is False and doc["loop"] is None
+    assert any("no feasible design on the estimates" in x for x in doc["reasons"])
+
+    free = tmp_path / "free.csv"
+    keep = ~contact
+    write_csv_atomic(free, {"t": t[keep], "x": x[keep], "current": current[keep],
+                            "phase": np.zeros(int(keep.sum()))})
+    r = subprocess.run(["rfob", "identify", str(free), "--current-hold", "sampled", "--design", "--json"],
+                       capture_output=True, text=True)
+    doc = json.loads(r.stdout)
+    assert r.returncode == 1 and doc["ok"] is False
+    assert "--design: the log gives no design inputs (see the warnings)" in doc["reasons"]

@@ -60,10 +60,15 @@ def _loop_patch(**changes):
     (lambda d: {k: v for k, v in d.items() if k != "schema_version"}, r"schema_version None"),
     (lambda d: {**d, "ok": False}, r"not feasible"),
     (_loop_patch(env="spring"), r"field env = 'spring'"),
-    (_loop_patch(c_f_per_kg=None), r"field c_f_per_kg must be a number, got None"),
+    (_loop_patch(c_f_per_kg=None), r"field c_f_per_kg expected a number, got None"),
     (_loop_patch(g_dob_rad_s=-1), r"field g_dob_rad_s must be a finite number > 0 rad/s, got -1"),
-    (_loop_patch(mass_kg="heavy"), r"field mass_kg must be a number"),
-    (_loop_patch(mass_kg=1e400 if False else 10 ** 400), r"field mass_kg is too large"),
+    (_loop_patch(mass_kg="heavy"), r"field mass_kg expected a number, got 'heavy'"),
+    (_loop_patch(mass_kg=10 ** 400), r"field mass_kg is too large to be a float \(401 digits\)"),
+    (_loop_patch(disturbance_hat_n=10 ** 400), r"field disturbance_hat_n is too large to be a float"),
+    (_loop_patch(disturbance_hat_n="x"), r"field disturbance_hat_n 'x' is invalid: allowed a real number"),
+    (_loop_patch(k_env_n_per_m=6500.0, env="damping"), r"field k_env_n_per_m must be 0 for the damping environment"),
+    (lambda d: {**d, "ok": False, "reasons": 5}, r"the design is not feasible \(5\)"),
+    (lambda d: {**d, "schema_version": True}, r"schema_version True is not one this rfob reads"),
     (_loop_patch(mass_kg=1e9), r"field mass_kg must be in \[0.0001, 10000\] kg"),
     (lambda d: {k: v for k, v in d.items() if k != "loop"}, r"the loop block is missing"),
 ])
@@ -80,7 +85,7 @@ def test_deeply_nested_file_is_a_config_error(tmp_path):
 
 
 def test_loop_from_dict_names_the_place():
-    with pytest.raises(ConfigError, match=r"^here: field alpha must be a number"):
+    with pytest.raises(ConfigError, match=r"^here: field alpha expected a number, got 'x'"):
         loop_from_dict({**design().loop.as_dict(), "alpha": "x"}, "here")
 
 

@@ -968,12 +968,16 @@ def identify(
         )
         result = run_identify(read_log(log), options)
         designed = None
-        if run_design:
-            if result.design_inputs is None:
-                _fail("--design: the log gives no design inputs (see the warnings)", EXIT_FINDING)
+        if run_design and result.design_inputs is not None:
             from rfob_cli import design as do_design
 
             designed = do_design(result.design_inputs)
+        from rfob_cli.io.document import dumps, identification_document
+
+        # the verdict in one place: the document's ok sets the exit code, --json or not
+        doc = identification_document(result, designed, design_requested=run_design)
+        if run_design and designed is None and not as_json:
+            _fail("--design: the log gives no design inputs (see the warnings)", EXIT_FINDING)
         if csv is not None:
             from rfob_cli.io.csvfiles import write_csv_atomic
 
@@ -983,17 +987,14 @@ def identify(
 
             plot_identification(result, plot)
         if as_json:
-            from rfob_cli.io.document import dumps, identification_document
-
-            sys.stdout.write(dumps(identification_document(result, designed)) + "\n")
+            sys.stdout.write(dumps(doc) + "\n")
         else:
             from rich.console import Console
 
             from rfob_cli.cli.render import render_identification
 
             render_identification(Console(emoji=False), result, designed)
-        ok = result.converged and (designed is None or designed.feasible)
-        return EXIT_OK if ok else EXIT_FINDING
+        return EXIT_OK if doc["ok"] else EXIT_FINDING
 
     _run(body)
 

@@ -153,12 +153,20 @@ def _reference(ref: Any) -> Any:
     return ref
 
 
-def identification_document(result: Any, design: Any = None) -> dict[str, Any]:
-    """``rfob identify``: every field but the traces (``--csv``), and the design on the estimates."""
+def identification_document(result: Any, design: Any = None, *, design_requested: bool = False) -> dict[str, Any]:
+    """``rfob identify``: every field but the traces (``--csv``), and the design on the estimates.
+
+    ``ok``: every estimate converged and, when a design was asked for, the
+    log gave its inputs and the design is feasible.
+    """
     data = {f.name: getattr(result, f.name) for f in dataclasses.fields(result) if f.name != "traces"}
     data["design"] = None if design is None else to_jsonable(design, ("loop",))
     reasons = [] if result.converged else ["not every estimate converged"]
-    return document("identify", ok=result.converged, reasons=reasons,
+    if design_requested and design is None:
+        reasons.append("--design: the log gives no design inputs (see the warnings)")
+    elif design is not None and not design.feasible:
+        reasons.append(f"no feasible design on the estimates: {design.reason}")
+    return document("identify", ok=not reasons, reasons=reasons,
                     loop=None if design is None else design.loop, result=data)
 
 

@@ -3,10 +3,13 @@
 Every command's ``--json`` document carries the same ``loop`` block
 (:meth:`rfob_cli.loop.model.Loop.as_dict`); :func:`read_design_file` reads
 it back from a ``design`` or ``check-bounds`` document of schema version 2,
-or from the flat fields of a version-1 document.  Every field is checked
-(present, a finite number in its tested range), so an edited, truncated or
-foreign file is a :class:`~rfob_cli.errors.ConfigError` naming the file and
-the field, never a traceback.
+or from the flat fields of a version-1 document.  Every field goes through
+the validators of the command-line options (the plant, environment and
+gains are required and checked against their tested ranges; the
+controller's sample time, friction model, current limit and approach gains
+take the Loop's defaults when absent), so an edited, truncated or foreign
+file is a :class:`~rfob_cli.errors.ConfigError` naming the file and the
+field, never a traceback.
 """
 
 from __future__ import annotations
@@ -18,7 +21,7 @@ from typing import Any
 
 from rfob_cli.errors import ConfigError
 from rfob_cli.loop.model import Env, Loop
-from rfob_cli.loop.validation import ParameterError, limited
+from rfob_cli.loop.validation import ParameterError, limited, number
 
 __all__ = ["read_design_file", "loop_from_dict", "MAX_DOCUMENT_BYTES"]
 
@@ -33,32 +36,29 @@ _LIMITED = {
 
 
 def _number(where: str, data: dict[str, Any], key: str, *, label: str | None = None,
-            zero_ok: bool = False, limit: str | None = None, default: float | None = None,
-            infinite_ok: bool = False) -> float:
+            limit: str | None = None, zero_ok: bool = False, signed: bool = False,
+            infinite_ok: bool = False, default: Any = None) -> float:
+    # one field of a file through the validators of the flags (loop.validation),
+    # the message naming the file and the field
     name = label or key
     value = data.get(key, default)
-    if value is None and infinite_ok:
-        return math.inf  # JSON has no inf: null stands for "no limit"
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise ConfigError(f"{where}: field {name} must be a number, got {value!r}")
     try:
-        value = float(value)
-    except OverflowError:
-        raise ConfigError(f"{where}: field {name} is too large to be a float") from None
-    if infinite_ok and value == math.inf:
-        return math.inf
-    if not math.isfinite(value):
-        raise ConfigError(f"{where}: field {name} must be a finite number, got {value!r}")
-    if zero_ok and value == 0.0:
-        return 0.0
-    if limit is not None:
-        try:
+        if infinite_ok and (value is None or value == math.inf):
+            return math.inf  # JSON has no inf: null stands for "no limit"
+        if zero_ok and not isinstance(value, bool) and value == 0:
+            return 0.0
+        if limit is not None:
             return limited(limit, value)
-        except ParameterError as exc:
-            raise ConfigError(f"{where}: field {name} {exc.detail}") from None
-    if value < 0.0 or (value == 0.0 and not zero_ok):
-        raise ConfigError(f"{where}: field {name} must be a finite number > 0, got {value:g}")
-    return value
+        return number(name, value, lo=None if signed else 0.0, lo_open=True)
+    except ParameterError as exc:
+        raise ConfigError(f"{where}: field {name} {exc.detail}") from None
+
+
+def _env(where: str, value: Any) -> Env:
+    try:
+        return Env(value)
+    except (ValueError, TypeError):
+        raise ConfigError(f"{where}: field env = {value!r} is not damping, stiff or stiff-damping") from None
 
 
 def loop_from_dict(data: Any, where: str = "loop") -> Loop:
@@ -82,11 +82,7 @@ def loop_from_dict(data: Any, where: str = "loop") -> Loop:
     """
     if not isinstance(data, dict):
         raise ConfigError(f"{where}: the loop block is missing or not an object")
-    try:
-        env = Env(data.get("env"))
-    except ValueError:
-        raise ConfigError(
-            f"{where}: field env = {data.get('env')!r} is not damping, stiff or stiff-damping") from None
+    env = _env(where, data.get("env"))
     values: dict[str, Any] = {"env": env}
     for key, limit in _LIMITED.items():
         values[key] = _number(where, data, key, limit=limit)
@@ -94,17 +90,18 @@ def loop_from_dict(data: Any, where: str = "loop") -> Loop:
                                         limit="d_env")
     values["k_env_n_per_m"] = _number(where, data, "k_env_n_per_m", zero_ok=env is Env.DAMPING,
                                       limit="k_env")
+    # the model's missing term is 0, as Loop writes it (not a value to simulate against)
+    for term, model in (("d_env_n_s_per_m", Env.STIFF), ("k_env_n_per_m", Env.DAMPING)):
+        if env is model and values[term] != 0.0:
+            raise ConfigError(f"{where}: field {term} must be 0 for the {model.value} environment "
+                              f"(that model has no such term), got {values[term]:g}")
     values["sample_time_s"] = _number(where, data, "sample_time_s", default=1e-4)
     for key, default in (("viscous_friction_hat_n_s_per_m", 0.0), ("coulomb_friction_hat_n", 0.0)):
         values[key] = _number(where, data, key, zero_ok=True, default=default)
     values["coulomb_smoothing_hat_m_per_s"] = _number(where, data, "coulomb_smoothing_hat_m_per_s",
                                                       default=1e-3)
-    dist = data.get("disturbance_hat_n", 0.0)
-    if isinstance(dist, bool) or not isinstance(dist, (int, float)) or not math.isfinite(float(dist)):
-        raise ConfigError(f"{where}: field disturbance_hat_n must be a finite number, got {dist!r}")
-    values["disturbance_hat_n"] = float(dist)
-    values["current_limit_a"] = _number(where, data, "current_limit_a", infinite_ok=True,
-                                        default=None)
+    values["disturbance_hat_n"] = _number(where, data, "disturbance_hat_n", signed=True, default=0.0)
+    values["current_limit_a"] = _number(where, data, "current_limit_a", infinite_ok=True)
     values["position_kp_per_s2"] = _number(where, data, "position_kp_per_s2", default=1200.0)
     values["position_kv_per_s"] = _number(where, data, "position_kv_per_s", default=90.0)
     return Loop(**values)
@@ -112,11 +109,7 @@ def loop_from_dict(data: Any, where: str = "loop") -> Loop:
 
 def _loop_v1(where: str, doc: dict[str, Any]) -> Loop:
     # schema version 1: flat alpha, beta, g_dob, g_rfob, c_f and an inputs block
-    try:
-        env = Env(doc.get("env"))
-    except ValueError:
-        raise ConfigError(
-            f"{where}: field env = {doc.get('env')!r} is not damping, stiff or stiff-damping") from None
+    env = _env(where, doc.get("env"))
     inputs = doc.get("inputs")
     if not isinstance(inputs, dict):
         raise ConfigError(f"{where}: field inputs is missing")
@@ -173,13 +166,16 @@ def read_design_file(path: Path | str) -> Loop:
     if not isinstance(doc, dict) or doc.get("kind") not in ("design", "check-bounds"):
         raise ConfigError(f"{where}: not written by `rfob design --json` (no \"kind\": \"design\")")
     version = doc.get("schema_version")
+    if type(version) is not int:  # true == 1 in Python; a version is an integer
+        version = repr(version)
     if version == 2:
         if doc.get("ok") is not True:
-            raise ConfigError(f"{where}: the design is not feasible ({'; '.join(map(str, doc.get('reasons') or []))});"
-                              " nothing to simulate")
+            reasons = doc.get("reasons")
+            why = "; ".join(map(str, reasons)) if isinstance(reasons, list) else repr(reasons)
+            raise ConfigError(f"{where}: the design is not feasible ({why}); nothing to simulate")
         return loop_from_dict(doc.get("loop"), f"{where}: loop")
     if version == 1:
         if doc.get("feasible") is not True:
             raise ConfigError(f"{where}: the design is not feasible ({doc.get('reason')}); nothing to simulate")
         return _loop_v1(where, doc)
-    raise ConfigError(f"{where}: schema_version {version!r} is not one this rfob reads (1 or 2)")
+    raise ConfigError(f"{where}: schema_version {version} is not one this rfob reads (1 or 2)")

@@ -22,6 +22,8 @@ def _as_float(parameter: str, value: object) -> float:
         number = float(value)  # type: ignore[arg-type]
     except (TypeError, ValueError):
         raise ParameterError(parameter, f"expected a number, got {value!r}") from None
+    except OverflowError:  # an integer beyond the float range (a TOML or JSON literal)
+        raise ParameterError(parameter, f"is too large to be a float ({len(str(value))} digits)") from None
     if math.isnan(number) or math.isinf(number):
         raise ParameterError(parameter, f"must be a finite number, got {number!r}")
     return number
@@ -44,8 +46,10 @@ def number(parameter: str, value: object, *, lo: float | None = None, lo_open: b
         invalid(parameter, value, "a number")
     try:
         v = float(value)  # type: ignore[arg-type]
-    except (TypeError, ValueError, OverflowError):
+    except (TypeError, ValueError):
         invalid(parameter, value, "a real number")
+    except OverflowError:  # an integer beyond the float range: do not echo its digits
+        raise ParameterError(parameter, f"is too large to be a float ({len(str(value))} digits)") from None
     if math.isnan(v) or (math.isinf(v) and not allow_inf):
         invalid(parameter, value, "a number (not NaN)" if allow_inf else "a finite number")
     if lo is not None and (v < lo or (lo_open and v == lo)):
