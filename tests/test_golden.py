@@ -45,6 +45,8 @@ CONTROLLER_V1 = {
     "dob_cutoff_rad_s": "g_dob_rad_s", "rfob_cutoff_rad_s": "g_rfob_rad_s",
     "force_gain_per_kg": "c_f_per_kg", "velocity_cutoff_rad_s": "g_v_rad_s",
 }
+# where a design without a loop (none found) keeps what version 1 wrote at the top
+NO_LOOP = {"loop/env": "result/inputs/env", "loop/alpha": "result/inputs/alpha", "loop/beta": "result/inputs/alpha"}
 VERDICT_V1 = {"feasible", "validated", "converged", "settled"}
 DROPPED = {
     "schema_version": "1 -> 2, by design",
@@ -199,6 +201,8 @@ def test_golden(name, argv, files):
             target = _map_path(kind, path)
             if target is None:
                 continue
+            if target not in new and doc["loop"] is None and target in NO_LOOP:
+                target = NO_LOOP[target]  # no design: version 1 still wrote env, alpha, beta = alpha
             if target not in new:
                 # a null of version 1 whose object (e.g. the loop of an infeasible design) is null now
                 if value is None or (path.endswith("#len") and value == 0):

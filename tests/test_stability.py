@@ -345,3 +345,14 @@ def test_critical_gain_against_eigenvalues_property(alpha, beta, g_dob, ratio, k
     else:
         assert cg.critical_c_f is not None
         assert_allclose(cg.critical_c_f, ref, rtol=1e-6)
+
+
+def test_report_carries_the_loop_it_was_given_and_ideal_velocity_applies_to_inputs():
+    # review finding: the report rebuilt the loop with defaults, and the
+    # ideal_velocity flag was ignored for LoopInputs
+    loop = replace(design(make_inputs()).loop, current_limit_a=5.0, sample_time_s=5e-5)
+    assert analyze_stability(loop).loop == loop
+    inp = make_loop_inputs(g_dob=500.0, c_f=3.0)
+    assert analyze_stability(inp, ideal_velocity=True).critical_c_f == \
+        pytest.approx(analyze_stability(replace(inp, ideal_velocity=True)).critical_c_f, rel=1e-12)
+    assert analyze_stability(inp, ideal_velocity=True).model == "ideal velocity, eq. (8)"

@@ -674,8 +674,11 @@ def analyze_stability(inp: "LoopInputs | Loop", c_f_values=None, *,
     >>> rep.stable, round(rep.critical_c_f, 3), round(rep.gain_margin, 2)
     (True, 52.61, 25.07)
     """
-    if isinstance(inp, Loop):
-        inp = LoopInputs.of(inp, ideal_velocity=ideal_velocity)
+    given = inp if isinstance(inp, Loop) else None  # the report carries the Loop it was given
+    if given is not None:
+        inp = LoopInputs.of(given, ideal_velocity=ideal_velocity)
+    elif ideal_velocity and not inp.ideal_velocity:
+        inp = replace(inp, ideal_velocity=True)
     den, num = loop_polynomials(inp)
     nz = np.trim_zeros(num, "f")
     zeros = _roots(nz)
@@ -702,7 +705,7 @@ def analyze_stability(inp: "LoopInputs | Loop", c_f_values=None, *,
     locus = root_locus(inp, c_f_values)
     return StabilityReport(
         inputs=inp,
-        loop=inp.to_loop(),
+        loop=given if given is not None else inp.to_loop(),
         ideal_velocity=inp.ideal_velocity,
         model="ideal velocity, eq. (8)" if inp.ideal_velocity else "velocity filter g_v",
         degree=den.size - 1,

@@ -335,9 +335,6 @@ def _parse_range(option: str, text: Optional[str], *, positive: bool = False) ->
     return lo, hi
 
 
-_SIM_DESIGN_KEYS = _DESIGN_KEYS | {"beta", "g_rfob"}
-
-
 @app.command()
 def simulate(
     design_file: Annotated[

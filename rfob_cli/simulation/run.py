@@ -1061,8 +1061,8 @@ class ValidationReport:
     divergence: Optional[Divergence]
 
     def summary(self) -> dict:
-        """Plain scalars (for JSON / tables); metrics use the python-control
-        names (:meth:`StepInfo.as_dict`)."""
+        """Plain scalars (for JSON / tables); the step metrics under
+        :class:`StepInfo`'s field names."""
         return {
             "validated": self.validated,
             "reasons": list(self.reasons),

@@ -18,7 +18,9 @@ CASES = [
                      "--k-env", "800", "--d-env", "15", "--json"], []),
     ("design_stiff_035", ["design", "--env", "stiff", "--mass", "0.35", "--thrust", "12",
                           "--gv", "2000", "--k-env", "3e4", "--json"], []),
-    ("design_infeasible", ["design", "--env", "stiff", "--k-env", "1e9", "--json"], []),
+    ("design_very_stiff", ["design", "--env", "stiff", "--k-env", "1e9", "--json"], []),
+    # no design exists (the loop is null in schema 2); captured later from 0.1.0
+    ("design_none", ["design", "--env", "stiff", "--k-env", "1e10", "--mass", "1e-4", "--gv", "1", "--json"], []),
     # check-bounds: a design, the paper's Fig. 11(b) and 11(c)
     ("check_default", ["check-bounds", "--alpha-g", "342.9", "--c-f", "2.2901", "--json"], []),
     ("check_fig11b", ["check-bounds", "--mass", "3.02", "--alpha", "2", "--beta", "2",
