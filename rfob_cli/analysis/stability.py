@@ -93,7 +93,7 @@ import numpy as np
 
 from rfob_cli.loop.model import TABLE_I, Env, Loop
 from rfob_cli.loop.validation import plant_and_environment
-from rfob_cli.loop.polynomials import routh_hurwitz
+from rfob_cli.loop.polynomials import routh_hurwitz, sorted_roots
 from rfob_cli.loop.validation import ParameterError, limited
 
 LOCUS_PARAMETERS = ("alpha", "beta", "g_rfob", "g_dob", "k_env", "d_env")
@@ -280,15 +280,7 @@ def open_loop_zeros_bracket(inp: LoopInputs) -> np.ndarray:
         br = np.array([b * m, (b - a) * gv * m + b * d, b * (d * gv + k), b * k * gv])
     if k == 0.0:
         br = br[:-1]
-    return _roots(br)
-
-
-def _roots(coeffs: np.ndarray) -> np.ndarray:
-    c = np.trim_zeros(np.asarray(coeffs, float), "f")
-    if c.size <= 1:
-        return np.zeros(0, complex)
-    r = np.roots(c).astype(complex)
-    return r[np.lexsort((r.imag, r.real))]
+    return sorted_roots(br)
 
 
 def _scale(inp: LoopInputs) -> float:
@@ -518,7 +510,7 @@ def root_locus(inp: LoopInputs, c_f_values) -> RootLocus:
     """
     vals = _validated_values("c_f", c_f_values)
     den, num = loop_polynomials(inp)
-    poles = np.array([_sorted_roots(den + c * num) for c in vals])
+    poles = np.array([sorted_roots(den + c * num) for c in vals])
     crit = critical_gain(inp).critical_c_f
     crit_arr = np.full(vals.shape, np.nan if crit is None else crit)
     return RootLocus("c_f", _UNITS["c_f"], vals, poles, crit_arr, poles.real.max(axis=1))
@@ -569,16 +561,11 @@ def parameter_locus(inp: LoopInputs, parameter: str, values, *, c_f: float | Non
     for v in vals:
         point = replace(inp, **{parameter: float(v)})
         den, num = loop_polynomials(point)
-        rows.append(_sorted_roots(den + gain * num))
+        rows.append(sorted_roots(den + gain * num))
         cg = critical_gain(point).critical_c_f
         crit.append(np.nan if cg is None else cg)
     poles = np.array(rows)
     return RootLocus(parameter, _UNITS[parameter], vals, poles, np.array(crit), poles.real.max(axis=1))
-
-
-def _sorted_roots(coeffs: np.ndarray) -> np.ndarray:
-    r = np.roots(coeffs / coeffs[0]).astype(complex)
-    return r[np.lexsort((r.imag, r.real))]
 
 
 @dataclass(frozen=True)
@@ -681,7 +668,7 @@ def analyze_stability(inp: "LoopInputs | Loop", c_f_values=None, *,
         inp = replace(inp, ideal_velocity=True)
     den, num = loop_polynomials(inp)
     nz = np.trim_zeros(num, "f")
-    zeros = _roots(nz)
+    zeros = sorted_roots(nz)
     ideal = replace(inp, ideal_velocity=True)
     rhp_ideal = _rhp(open_loop_zeros_bracket(ideal))
     rhp = _rhp(zeros)
@@ -698,7 +685,7 @@ def analyze_stability(inp: "LoopInputs | Loop", c_f_values=None, *,
         gm = math.inf if crit.critical_c_f is None else crit.critical_c_f / inp.c_f
         gm_db = math.inf if math.isinf(gm) else (20.0 * math.log10(gm) if gm > 0 else -math.inf)
         pc = den + inp.c_f * num
-        poles = tuple(complex(z) for z in _sorted_roots(pc))
+        poles = tuple(complex(z) for z in sorted_roots(pc))
         stable = routh_hurwitz(pc / pc[0]).stable
     if c_f_values is None:
         c_f_values = gain_range(inp)
@@ -710,7 +697,7 @@ def analyze_stability(inp: "LoopInputs | Loop", c_f_values=None, *,
         model="ideal velocity, eq. (8)" if inp.ideal_velocity else "velocity filter g_v",
         degree=den.size - 1,
         relative_degree=(den.size - 1) - (nz.size - 1),
-        open_loop_poles=tuple(complex(z) for z in _roots(den)),
+        open_loop_poles=tuple(complex(z) for z in sorted_roots(den)),
         open_loop_zeros=tuple(complex(z) for z in zeros),
         rhp_zeros=rhp,
         rhp_zeros_ideal_velocity=rhp_ideal,

@@ -173,6 +173,9 @@ def routh_hurwitz(coeffs: np.ndarray | list[float]) -> RouthResult:
 
 
 def sorted_roots(coeffs: np.ndarray) -> np.ndarray:
-    """Roots of a polynomial, sorted by real part then imaginary part."""
-    roots = np.roots(coeffs)
+    """Roots of a polynomial (leading zeros ignored), complex, sorted by real then imaginary part."""
+    c = np.trim_zeros(np.asarray(coeffs, float), "f")
+    if c.size <= 1:
+        return np.zeros(0, complex)
+    roots = np.roots(c).astype(complex)
     return roots[np.lexsort((roots.imag, roots.real))]
