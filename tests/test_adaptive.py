@@ -193,7 +193,7 @@ def test_summary_is_plain(horizontal):
     a, _, _ = horizontal
     s = a.summary()
     json.dumps(s)
-    assert s["final"]["alpha_g_rad_s"] == pytest.approx(
+    assert s["final_loop"]["alpha_g_rad_s"] == pytest.approx(
         2 * a.final_controller.g_dob_rad_s)
 
 

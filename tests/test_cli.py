@@ -449,8 +449,8 @@ def test_adapt_default_settles_and_beats_the_fixed_design(tmp_path):
     ref = _flat_v1(run("design", "--mass", repr(doc["adaptive"]["updates"][0]["estimates"]["mass_kg"]),
                          "--k-env", repr(est["stiffness_n_per_m"]), "--d-env", repr(est["damping_n_s_per_m"]),
                          "--alpha", "2", "--json").stdout)
-    assert doc["adaptive"]["final"]["force_gain_per_kg"] == pytest.approx(ref["c_f"], rel=1e-6)
-    assert doc["adaptive"]["final"]["alpha_g_rad_s"] == pytest.approx(ref["alpha_g"], rel=1e-9)
+    assert doc["loop"]["c_f_per_kg"] == pytest.approx(ref["c_f"], rel=1e-6)
+    assert doc["loop"]["alpha_g_rad_s"] == pytest.approx(ref["alpha_g"], rel=1e-9)
 
 
 def test_adapt_table_csv_plot(tmp_path):

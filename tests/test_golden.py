@@ -47,6 +47,8 @@ CONTROLLER_V1 = {
 }
 # where a design without a loop (none found) keeps what version 1 wrote at the top
 NO_LOOP = {"loop/env": "result/inputs/env", "loop/alpha": "result/inputs/alpha", "loop/beta": "result/inputs/alpha"}
+# adapt's per-run "final" block (schema 1) -> the final Loop's fields
+FINAL_V1 = {"g_rad_s": "g_dob_rad_s", "force_gain_per_kg": "c_f_per_kg"}
 VERDICT_V1 = {"feasible", "validated", "converged", "settled"}
 DROPPED = {
     "schema_version": "1 -> 2, by design",
@@ -126,6 +128,9 @@ def _map_path(kind, path):
     if kind == "adapt":
         if head == "final_design" and rest in LOOP_V1:
             return "loop/" + LOOP_V1[rest]
+        if rest.startswith("final/"):  # each run's final loop: the adaptive one is the document's loop
+            name = FINAL_V1.get(rest[len("final/"):], rest[len("final/"):])
+            return "loop/" + name if head == "adaptive" else f"result/{head}/final_loop/{name}"
         return "result/" + path
     raise AssertionError(f"unknown kind {kind}")
 

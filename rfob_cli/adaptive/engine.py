@@ -673,14 +673,7 @@ class AdaptiveResult:
                          "row_time_s": u.row_time_s,
                          "estimates": u.estimates, "note": u.note}
                         for u in self.updates],
-            "final": {
-                "alpha": sc.alpha,
-                "g_rad_s": fc.g_dob_rad_s,
-                "alpha_g_rad_s": sc.alpha * fc.g_dob_rad_s,
-                "force_gain_per_kg": fc.c_f_per_kg,
-                "nominal_mass_kg": fc.nominal_mass_kg,
-                "identified_mass_kg": fc.identified_mass_kg,
-            },
+            "final_loop": fc.as_dict(),
             "final_estimates": self.final_estimates(),
             "diverged": self.diverged,
             "divergence": self.divergence_message or None,

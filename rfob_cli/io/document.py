@@ -178,8 +178,10 @@ def adaptive_document(adaptive: Any, fixed: Any, comparison: Any, metrics: Any) 
         reasons.append("the adaptive run diverged")
     elif not metrics.settled:
         reasons.append("the adaptive run does not settle (2 % band)")
+    run = adaptive.summary()
+    del run["final_loop"]  # it is the document's loop
     return document("adapt", ok=ok, reasons=reasons, loop=adaptive.final_controller, result={
-        "adaptive": adaptive.summary(),
+        "adaptive": run,
         "final_design": None if adaptive.final_design is None
         else to_jsonable(adaptive.final_design, ("loop",)),
         "metrics": metrics.as_dict(),
