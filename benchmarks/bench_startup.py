@@ -4,8 +4,8 @@
 
 Run:  python benchmarks/bench_startup.py [--repeat 21]
 
-Prints the median of each and the ratio (targets: design and check-bounds
-<= 1.5x the baseline; simulate <= 0.4 s).  Both
+Prints the median of each and the ratio (targets: design, check-bounds and
+export <= 1.5x the baseline; simulate <= 0.4 s).  Both
 commands run in the same interpreter (sys.executable), interleaved so that
 drift of the machine affects them alike.
 """
@@ -17,6 +17,7 @@ import shutil
 import statistics
 import subprocess
 import sys
+import tempfile
 import time
 
 
@@ -38,10 +39,14 @@ def main() -> None:
         "rfob design --json": launcher + ["design", "--json"],
         "rfob check-bounds": launcher + ["check-bounds", "--alpha-g", "499.1", "--c-f", "2.1"],
         "rfob simulate (target: <= 0.4 s absolute)": launcher + ["simulate"],
+        "rfob export --format c (target: <= 1.5x)": launcher + ["export", "--format", "c", "--out", "{tmp}"],
+        "rfob export (json to stdout)": launcher + ["export"],
         # the full app (every command, shell completion): not a single command's path
         "rfob --help": launcher + ["--help"],
         "rfob --version": launcher + ["--version"],
     }
+    tmp = tempfile.mkdtemp(prefix="rfob-bench-")
+    cases = {name: [a.replace("{tmp}", tmp) for a in cmd] for name, cmd in cases.items()}
     for cmd in cases.values():  # warm the file cache
         wall(cmd)
     times: dict[str, list[float]] = {name: [] for name in cases}

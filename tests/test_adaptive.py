@@ -301,7 +301,7 @@ def _online(sc):
     settings = sc.settings()
     x0 = xenv + sc.initial_position_m
     state = np.array([x0, 0.0, x0, 0.0, 0.0, 0.0,
-                      1.0 if sc.initial_position_m == 0 else 0.0])
+                      1.0 if sc.initial_position_m == 0 else 0.0] + [0.0] * simkernel.MAX_DELAY)
     ctrl = sc.initial_controller()
     plant_hat = (m0, 0.0, 0.0, sc.initial_disturbance_hat_n)
     ys, cur, modes, xs = [], [], [], []

@@ -13,6 +13,7 @@ anything) and enforce this layout::
       synthesis/       layer 3 (Sec. IV; not "design", which would shadow rfob_cli.design)
       analysis/        layer 4
       simulation/      layer 5 (kernel.py is the only user of ctypes)
+      export/          layer 5 (the controller to flash; beside simulation, not above it)
       identification/  layer 6
       adaptive/        layer 7
       plots/           layer 8 (the only user of matplotlib)
@@ -56,6 +57,7 @@ LAYERS: dict[str, int] = {
     "synthesis": 3,
     "analysis": 4,
     "simulation": 5,
+    "export": 5,
     "identification": 6,
     "adaptive": 7,
     "plots": 8,
@@ -944,6 +946,12 @@ CLEAN_TREE: dict[str, str] = {
             from ._twin import step
             def run():
                 return kernel._lib, _twin.step()
+            """,
+        "export/__init__.py": """
+            __all__ = []
+            """,
+        "export/controller.py": """
+            from rfob_cli.analysis import check
             """,
         "identification/__init__.py": """
             __all__ = []

@@ -297,10 +297,13 @@ def _v3_case(gap=5e-3, fext=0.0, fdh=0.0, excite=True, n=3000, imax=5.0):
 
 
 @needs_c
-def test_kernel_version_3_layout():
+def test_kernel_version_4_layout():
     lib = ctypes.CDLL(str(simkernel.kernel_path()))
-    assert lib.rfob_kernel_version() >= simkernel.KERNEL_VERSION == 3
-    assert simkernel.PARAM_NAMES[-2:] == ("F_ext", "Fd_hat")
+    assert lib.rfob_kernel_version() >= simkernel.KERNEL_VERSION == 4
+    assert simkernel.PARAM_NAMES[-10:-8] == ("F_ext", "Fd_hat")
+    assert simkernel.PARAM_NAMES[-8:] == ("b0_D", "b1_D", "b0_R", "b1_R", "b_v", "den_force",
+                                          "den_approach", "delay")
+    assert lib.rfob_state_count() == len(simkernel.STATE_NAMES) == 7 + simkernel.MAX_DELAY
 
 
 @needs_c
@@ -336,7 +339,7 @@ def test_contact_detector_armed_only_when_reference_reaches_wall():
     """Started in contact under position control with a retreating
     reference, the loop stays in position control and leaves the wall."""
     p, _, n, _ = _v3_case(n=2000)
-    s0 = np.array([5e-5, 0.0, 5e-5, 0.0, 0.0, 0.0, 0.0])
+    s0 = np.array([5e-5, 0.0, 5e-5, 0.0, 0.0, 0.0, 0.0] + [0.0] * simkernel.MAX_DELAY)
     xr = np.full(n, -2e-3)
     run = simkernel.run_loop(p, s0, n, np.ones(n), position_ref=xr)
     assert run.k_contact == -1
@@ -357,7 +360,7 @@ def test_external_force_and_disturbance_estimate_enter_as_documented():
     runs = []
     for fdh in (0.0, -fext):
         p, _, n, _ = _v3_case(fext=fext, fdh=fdh, n=4000, imax=50.0)
-        s0 = np.array([-5e-3, 0.0, -5e-3, 0.0, 0.0, 0.0, 0.0])
+        s0 = np.array([-5e-3, 0.0, -5e-3, 0.0, 0.0, 0.0, 0.0] + [0.0] * simkernel.MAX_DELAY)
         run = simkernel.run_loop(p, s0, n, np.ones(n),
                                  position_ref=np.full(n, -5e-3))
         assert abs(run.outputs["x"][-1] + 5e-3) < 1e-6
@@ -400,3 +403,35 @@ def test_lowpass_rows_equals_identification_lowpass():
     assert_allclose(a, b, rtol=1e-11, atol=1e-13)
     c = simkernel.lowpass_rows(x, 200.0, 1e-4, 3, backend="python")
     assert_allclose(c, b, rtol=0, atol=0)
+
+
+@needs_c
+@pytest.mark.parametrize("delay", [0, 1, 3, 8])
+@pytest.mark.parametrize("method", ["zoh", "tustin", "backward-euler", "forward-euler"])
+def test_c_equals_python_for_every_discretisation_and_delay(method, delay):
+    # version 4: approach, contact, friction model, saturation and the delay line, both backends
+    ctrl = replace(CTRL, velocity_discretization=method, dob_discretization=method,
+                   rfob_discretization=method, delay_samples=delay, current_limit_a=0.4)
+    p, s0, n = _params(ctrl=ctrl)
+    ref = np.ones(n)
+    c = simkernel.run_loop(p, s0, n, ref, backend="c")
+    py = simkernel.run_loop_python(p, s0, n, ref)
+    assert c.reason == 0 and c.k_contact > 0
+    assert np.max(np.abs(c.outputs["I"])) == pytest.approx(0.4)  # the limit was reached
+    _compare(c, py)
+
+
+def test_delay_line_applies_the_current_late():
+    # with delay d the plant sees the current of d samples earlier: the first d samples of a run from rest
+    # in free space move nothing, then the motion is that of the undelayed run shifted by d samples
+    # (the controller reads only the position, which is still the same until then)
+    for d in (1, 4):
+        base = replace(CTRL, delay_samples=0)
+        st = SimulationSettings(sample_time_s=TS_LOOP, duration_s=0.02, initial_gap_m=1e-3)
+        p0, s0, n = _params(ctrl=base, settings=st)
+        pd, _, _ = _params(ctrl=replace(base, delay_samples=d), settings=st)
+        a = simkernel.run_loop(p0, s0, n, np.ones(n))
+        b = simkernel.run_loop(pd, s0, n, np.ones(n))
+        assert np.all(b.outputs["x"][:d + 1] == s0[0])
+        assert b.outputs["I"][0] == a.outputs["I"][0]  # the same first command, applied later
+        assert b.outputs["x"][d + 1] == a.outputs["x"][1]

@@ -62,7 +62,7 @@ def linearised_step(plant, env, ctrl, st):
     """Discrete-time state matrix of one controller sample, by central
     finite differences of one kernel step (independent of any model)."""
     p = kernel_parameters(plant, env, ctrl, st)
-    s0 = np.zeros(7)
+    s0 = np.zeros(len(simkernel.STATE_NAMES))
     s0[6] = 1.0                    # force-control mode
     n = 6
     phi = np.zeros((n, n))
@@ -610,18 +610,6 @@ def test_bad_v3_inputs_raise(kwargs, match):
     args.update(kwargs)
     with pytest.raises(InvalidInputError, match=match):
         simulate(**args)
-
-
-@pytest.mark.parametrize("seed", range(5))
-def test_model_matrix_exponential_equals_scipy(seed):
-    # the numpy-only expm of the eq. (28) model response against scipy's
-    # Pade expm, on matrices scaled as Ts * A of the models simulated
-    import scipy.linalg
-
-    from rfob_cli.simulation.run import _expm
-
-    a = np.random.default_rng(seed).standard_normal((4, 4)) * 10.0 ** (seed - 2)
-    assert_allclose(_expm(a), scipy.linalg.expm(a), rtol=1e-12, atol=1e-14)
 
 
 def test_the_loop_is_the_one_source_of_the_sample_time():

@@ -936,7 +936,8 @@ class _Engine:
         st = self.settings
         x0 = sc.environment.position_m - st.initial_gap_m
         self.state = np.array([x0, 0.0, x0, 0.0, 0.0, 0.0,
-                               1.0 if st.initial_gap_m == 0 else 0.0])
+                               1.0 if st.initial_gap_m == 0 else 0.0]
+                              + [0.0] * simkernel.MAX_DELAY)
         self.ctrl = sc.initial_controller()
         self.plant_hat = (sc.initial_mass_kg, 0.0, 0.0,
                           sc.initial_disturbance_hat_n)

@@ -252,6 +252,183 @@ def check_bounds(
 
 
 # ---------------------------------------------------------------------------
+# export
+
+# the design parameters of the commands that design before they run (simulate, export)
+DesignAlphaOpt = Annotated[Optional[float], typer.Option("--alpha", help="alpha for the design. [default: 1]")]
+DesignXiOpt = Annotated[Optional[float], typer.Option("--xi", help="xi for the design.")]
+DesignEtaOpt = Annotated[Optional[float], typer.Option("--eta", help="eta for the design.")]
+DesignGammaOpt = Annotated[Optional[float], typer.Option("--gamma", help="gamma for the design.")]
+
+_EXPORT_FORMATS = ("json", "c", "python", "markdown")
+DiscretizationOpt = Annotated[
+    Optional[str],
+    typer.Option("--discretization", help=(
+        "Filter discretisation: zoh, tustin, backward-euler or forward-euler for all three filters, "
+        "or per filter as velocity=M,dob=M,rfob=M (the rest zoh). [default: zoh, or the design file's]")),
+]
+DelayOpt = Annotated[
+    Optional[int],
+    typer.Option("--delay", help="Computation delay [samples, 0-8]: the drive applies the current this many "
+                 "samples after it is computed. [default: 0, or the design file's]"),
+]
+
+
+def _implementation(loop: Any, ts: Optional[float], discretization: Optional[str], delay: Optional[int]) -> Any:
+    """``loop`` with the sample time, discretisation and delay the flags ask for (validated)."""
+    from dataclasses import replace
+
+    import rfob_cli as api
+
+    changes: dict[str, Any] = {}
+    if ts is not None:
+        changes["sample_time_s"] = api.positive("ts", ts, "s")
+    if discretization is not None:
+        changes.update(api.discretization_spec("discretization", discretization))
+    if delay is not None:
+        if not 0 <= delay <= 8:
+            _fail(f"--delay: {delay} is invalid: allowed an integer from 0 to 8 samples")
+        changes["delay_samples"] = delay
+    return replace(loop, **changes)
+
+
+_EXPORT_OPTIONS = {"sample_time_s": "--ts", "precision": "--precision", "delay_samples": "--delay",
+                   "velocity_discretization": "--discretization", "dob_discretization": "--discretization",
+                   "rfob_discretization": "--discretization"}
+
+
+@app.command()
+def export(
+    fmt: Annotated[str, typer.Option("--format", help="json, c (rfob_ctrl.h + rfob_ctrl.c), python or markdown.")] = "json",
+    out: Annotated[
+        Optional[Path], typer.Option("--out", help="Write the file(s) into this existing directory (atomically); "
+                                     "without it a single-file format goes to stdout.")
+    ] = None,
+    ts: Annotated[Optional[float], typer.Option("--ts", help="Sample time Ts [s]. [default: 0.0001, or the design file's]")] = None,
+    delay: DelayOpt = None,
+    discretization: DiscretizationOpt = None,
+    precision: Annotated[str, typer.Option("--precision", help="Arithmetic of the C export: float64 or float32.")] = "float64",
+    design_file: Annotated[
+        Optional[Path], typer.Option("--design", help="JSON written by `rfob design --json` (or check-bounds).")
+    ] = None,
+    c_f: Annotated[Optional[float], typer.Option("--c-f", help="Give the loop directly (as check-bounds): force gain C_f [1/kg].")] = None,
+    alpha_g: Annotated[Optional[float], typer.Option("--alpha-g", help="With --c-f: alpha*g_DOB [rad/s].")] = None,
+    g_dob: Annotated[Optional[float], typer.Option("--g-dob", help="With --c-f: g_DOB [rad/s].")] = None,
+    g_rfob: Annotated[Optional[float], typer.Option("--g-rfob", help="RFOB cut-off g_RFOB [rad/s]. [default: g_DOB]")] = None,
+    beta: Annotated[Optional[float], typer.Option("--beta", help="With --c-f: beta. [default: alpha]")] = None,
+    env: EnvOpt = None,
+    mass: MassOpt = None,
+    thrust: ThrustOpt = None,
+    gv: GvOpt = None,
+    d_env: DEnvOpt = None,
+    k_env: KEnvOpt = None,
+    alpha: DesignAlphaOpt = None,
+    xi: DesignXiOpt = None,
+    eta: DesignEtaOpt = None,
+    gamma: DesignGammaOpt = None,
+    current_limit: Annotated[Optional[float], typer.Option("--current-limit", help="Current saturation I_max [A]. [default: none]")] = None,
+    viscous_hat: Annotated[Optional[float], typer.Option("--viscous-hat", help="RFOB viscous friction model [N s/m].")] = None,
+    coulomb_hat: Annotated[Optional[float], typer.Option("--coulomb-hat", help="RFOB Coulomb friction model [N].")] = None,
+    config: ConfigOpt = None,
+) -> None:
+    """Export the discrete-time controller (C, Python, JSON, Markdown) with its sampled-loop verdict.
+
+    Exit code 0: exported, the sampled loop is stable; 1: refused (unstable filter or sampled loop,
+    nothing written); 2: bad input.
+    """
+    design_given = dict(env=env, mass=mass, thrust=thrust, gv=gv, d_env=d_env, k_env=k_env,
+                        alpha=alpha, xi=xi, eta=eta, gamma=gamma)
+    loop_given = dict(c_f=c_f, alpha_g=alpha_g, g_dob=g_dob, g_rfob=g_rfob, beta=beta)
+
+    def body() -> int:
+        from dataclasses import replace
+
+        import rfob_cli as api
+
+        if fmt not in _EXPORT_FORMATS:
+            _fail(f"--format: {fmt!r} is invalid: allowed one of {', '.join(_EXPORT_FORMATS)}")
+        if fmt == "c" and out is None:
+            _fail("--format c writes two files (rfob_ctrl.h, rfob_ctrl.c): give --out DIR")
+        if out is not None and not out.is_dir():
+            _fail(f"--out: {out} is not an existing directory")
+        if design_file is not None:
+            if any(v is not None for v in (*design_given.values(), c_f, alpha_g, g_dob, beta)) or config is not None:
+                _fail("--design: give the design file or the design options, not both")
+            loop = api.read_design_file(design_file)
+            if g_rfob is not None:
+                loop = replace(loop, g_rfob_rad_s=api.positive("g_rfob", g_rfob, "rad/s"))
+        elif c_f is not None:
+            if any(design_given[k] is not None for k in ("xi", "eta", "gamma")):
+                _fail("--c-f: a loop given directly has no xi, eta or gamma (those choose a design)")
+            params = _merge({**design_given, **loop_given}, config, _CHECK_KEYS, _CHECK_KEYS - {"alpha"})
+            params = {k: v for k, v in params.items() if k in _CHECK_KEYS}
+            loop = api.check(**params).loop
+        else:
+            if any(v is not None for v in (alpha_g, g_dob, beta)):
+                _fail("--alpha-g/--g-dob/--beta give a loop directly: add --c-f")
+            params = _merge(design_given, config, _DESIGN_KEYS, _DESIGN_KEYS)
+            designed = api.design(**params)
+            if not designed.feasible:
+                typer.echo(f"rfob: no feasible design to export: {designed.reason}", err=True)
+                return EXIT_FINDING
+            loop = designed.loop
+            if g_rfob is not None:
+                loop = replace(loop, g_rfob_rad_s=api.positive("g_rfob", g_rfob, "rad/s"))
+        extras = {"current_limit_a": None if current_limit is None else api.positive("current_limit", current_limit, "A"),
+                  "viscous_friction_hat_n_s_per_m": viscous_hat, "coulomb_friction_hat_n": coulomb_hat}
+        for name, value in (("viscous_hat", viscous_hat), ("coulomb_hat", coulomb_hat)):
+            if value is not None and not (value >= 0 and value != float("inf")):
+                _fail(f"--{name.replace('_', '-')}: {value!r} is invalid: allowed a finite number >= 0")
+        loop = replace(loop, **{k: v for k, v in extras.items() if v is not None})
+        loop = _implementation(loop, ts, discretization, delay)
+        try:
+            result = api.export_controller(loop, precision=precision)
+        except RfobError as exc:
+            name = getattr(exc, "parameter", None)
+            if name in _EXPORT_OPTIONS:
+                _fail(f"{_EXPORT_OPTIONS[name]}: {exc.detail}")  # type: ignore[attr-defined]
+            raise
+        files = _export_files(api, result, fmt)
+        if not result.ok:
+            for reason in result.reasons:
+                typer.echo(f"rfob: export refused: {reason}", err=True)
+            if fmt == "json" and out is None:
+                sys.stdout.write(files["rfob_ctrl.json"])
+            return EXIT_FINDING
+        if out is None:
+            (text,) = files.values()
+            sys.stdout.write(text)
+        else:
+            from rfob_cli.io.files import atomic_write_files
+
+            written = atomic_write_files({out / name: text for name, text in files.items()})
+            from rich.console import Console
+
+            from rfob_cli.cli.render import render_export
+
+            render_export(Console(emoji=False), result, written)
+        for f in result.findings:
+            if f.severity == "warning":
+                typer.echo(f"rfob: warning: {f.message}", err=True)
+        return EXIT_OK
+
+    _run(body)
+
+
+def _export_files(api: Any, result: Any, fmt: str) -> dict[str, str]:
+    if fmt == "c":
+        return api.render_c(result)
+    if fmt == "python":
+        return {"rfob_ctrl.py": api.render_python(result)}
+    if fmt == "markdown":
+        return {"rfob_ctrl.md": api.render_markdown(result)}
+    from rfob_cli.io.document import document, dumps
+
+    doc = document("export", ok=result.ok, reasons=result.reasons, loop=result.loop, result=result)
+    return {"rfob_ctrl.json": dumps(doc) + "\n"}
+
+
+# ---------------------------------------------------------------------------
 # simulate
 
 # Field names of the simulation dataclasses -> the options that set them, so
@@ -347,10 +524,10 @@ def simulate(
     gv: GvOpt = None,
     d_env: DEnvOpt = None,
     k_env: KEnvOpt = None,
-    alpha: Annotated[Optional[float], typer.Option("--alpha", help="alpha for the design. [default: 1]")] = None,
-    xi: Annotated[Optional[float], typer.Option("--xi", help="xi for the design.")] = None,
-    eta: Annotated[Optional[float], typer.Option("--eta", help="eta for the design.")] = None,
-    gamma: Annotated[Optional[float], typer.Option("--gamma", help="gamma for the design.")] = None,
+    alpha: DesignAlphaOpt = None,
+    xi: DesignXiOpt = None,
+    eta: DesignEtaOpt = None,
+    gamma: DesignGammaOpt = None,
     config: ConfigOpt = None,
     beta: Annotated[
         Optional[float],
@@ -361,6 +538,8 @@ def simulate(
     ts: Annotated[Optional[float], typer.Option(
         "--ts", help="Controller sample time Ts [s]. [default: the design file's, else 0.0001]")] = None,
     substeps: Annotated[int, typer.Option("--substeps", help="Plant sub-steps per sample (semi-implicit Euler).")] = 10,
+    discretization: DiscretizationOpt = None,
+    delay: DelayOpt = None,
     reference: Annotated[
         str, typer.Option("--reference", help="Force reference: step, ramp, square or profile (with --profile).")
     ] = "step",
@@ -445,6 +624,7 @@ def simulate(
                      "coulomb_friction_hat_n": coulomb_hat, "current_limit_a": current_limit,
                      "position_kp_per_s2": kp, "position_kv_per_s": kv}
         loop = replace(designed_loop, **{k: v for k, v in overrides.items() if v is not None})
+        loop = _implementation(loop, None, discretization, delay)
         if profile is not None:
             ref = api.load_profile_csv(profile)
         elif reference == "profile":

@@ -42,7 +42,11 @@ def atomic_write(path: Path | str, write: Callable[[IO[bytes]], None]) -> Path:
         The directory does not exist or is not writable, or ``write``
         failed with an OSError; the target is untouched.
     """
-    target = Path(path)
+    return _commit([_stage(Path(path), write)])[0]
+
+
+def _stage(target: Path, write: Callable[[IO[bytes]], None]) -> tuple[str, Path]:
+    # the content in full in a temporary file beside the target: (temporary path, target)
     directory = target.parent if str(target.parent) else Path(".")
     if not directory.is_dir():
         raise OutputError(f"{target}: directory {directory} does not exist")
@@ -57,14 +61,28 @@ def atomic_write(path: Path | str, write: Callable[[IO[bytes]], None]) -> Path:
             write(handle)
             handle.flush()
             os.fsync(handle.fileno())
-        os.replace(tmp, target)
     except OSError as exc:
         _remove(tmp)
         raise OutputError(f"{target}: write failed: {exc.strerror or exc}") from None
     except BaseException:
         _remove(tmp)
         raise
-    return target
+    return tmp, target
+
+
+def _commit(staged: list[tuple[str, Path]]) -> list[Path]:
+    # move every staged file over its target; on any error remove the temporaries not yet moved
+    try:
+        for tmp, target in staged:
+            try:
+                os.replace(tmp, target)
+            except OSError as exc:
+                raise OutputError(f"{target}: write failed: {exc.strerror or exc}") from None
+    except BaseException:
+        for tmp, _ in staged:
+            _remove(tmp)
+        raise
+    return [target for _, target in staged]
 
 
 def atomic_write_text(path: Path | str, text: str) -> Path:
@@ -84,3 +102,28 @@ def _remove(tmp: str) -> None:
         os.unlink(tmp)
     except OSError:
         pass
+
+
+def atomic_write_files(files: dict[Path, str]) -> list[Path]:
+    """Write several UTF-8 text files so that either all are replaced or none is.
+
+    Every file is first written in full to a temporary file beside its
+    target (:func:`atomic_write`'s staging); only when all are written are
+    they moved into place.
+
+    Raises
+    ------
+    OutputError
+        A directory is missing or not writable, or a write failed; no target
+        was touched (barring a failure of the final renames themselves).
+    """
+    staged: list[tuple[str, Path]] = []
+    try:
+        for path, text in files.items():
+            data = text.encode("utf-8")
+            staged.append(_stage(Path(path), lambda handle, data=data: handle.write(data)))
+    except BaseException:
+        for tmp, _ in staged:
+            _remove(tmp)
+        raise
+    return _commit(staged)

@@ -21,7 +21,7 @@ from typing import Any
 
 from rfob_cli.errors import ConfigError
 from rfob_cli.loop.model import Env, Loop
-from rfob_cli.loop.validation import ParameterError, limited, number
+from rfob_cli.loop.validation import ParameterError, delay_samples, discretization, limited, number
 
 __all__ = ["read_design_file", "loop_from_dict", "MAX_DOCUMENT_BYTES"]
 
@@ -104,6 +104,12 @@ def loop_from_dict(data: Any, where: str = "loop") -> Loop:
     values["current_limit_a"] = _number(where, data, "current_limit_a", infinite_ok=True)
     values["position_kp_per_s2"] = _number(where, data, "position_kp_per_s2", default=1200.0)
     values["position_kv_per_s"] = _number(where, data, "position_kv_per_s", default=90.0)
+    try:
+        for key in ("velocity_discretization", "dob_discretization", "rfob_discretization"):
+            values[key] = discretization(key, data.get(key, "zoh"))
+        values["delay_samples"] = delay_samples("delay_samples", data.get("delay_samples", 0))
+    except ParameterError as exc:
+        raise ConfigError(f"{where}: field {exc.parameter} {exc.detail}") from None
     return Loop(**values)
 
 

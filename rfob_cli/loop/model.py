@@ -153,6 +153,16 @@ class Loop:
     position_kp_per_s2, position_kv_per_s : float
         Approach position controller ``a_des = K_P (x_t - x) - K_V v``
         (Table II: 1200, 90).
+    velocity_discretization, dob_discretization, rfob_discretization : str
+        How the velocity filter and the DOB and RFOB Q-filters are
+        discretised: ``"zoh"`` (default, the kernel's since version 1),
+        ``"tustin"``, ``"backward-euler"`` or ``"forward-euler"``
+        (:mod:`rfob_cli.loop.discretization`).
+    delay_samples : int
+        Computation delay: the current computed at sample ``k`` is applied
+        at ``k + delay_samples`` (0 to 8; default 0, the paper's and the
+        kernel's loop; 1 for a drive that applies the command at the next
+        interrupt).
 
     Examples
     --------
@@ -183,6 +193,10 @@ class Loop:
     current_limit_a: float = math.inf
     position_kp_per_s2: float = 1200.0
     position_kv_per_s: float = 90.0
+    velocity_discretization: str = "zoh"
+    dob_discretization: str = "zoh"
+    rfob_discretization: str = "zoh"
+    delay_samples: int = 0
 
     # ------------------------------------------------------------ derived (once)
 

@@ -214,3 +214,66 @@ def plant_and_environment(
         limited("d_env", d_env) if env is not Env.STIFF else None,
         limited("k_env", k_env) if env is not Env.DAMPING else None,
     )
+
+
+def discretization(parameter: str, value: object) -> str:
+    """``value`` if it names a discretisation method (:data:`rfob_cli.loop.discretization.METHODS`)."""
+    from rfob_cli.loop.discretization import METHODS
+
+    if not isinstance(value, str) or value not in METHODS:
+        invalid(parameter, value, "one of " + ", ".join(METHODS))
+    return value
+
+
+def delay_samples(parameter: str, value: object) -> int:
+    """``value`` as an integer number of samples of computation delay, 0 to 8."""
+    from rfob_cli.loop.discretization import MAX_DELAY_SAMPLES
+
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or value != int(value) \
+            or not 0 <= value <= MAX_DELAY_SAMPLES:
+        invalid(parameter, value, f"an integer from 0 to {MAX_DELAY_SAMPLES}")
+    return int(value)
+
+
+def implementation(loop, prefix: str = "loop.") -> None:
+    """Validate how ``loop`` is implemented: its three discretisations and its delay."""
+    for name in ("velocity_discretization", "dob_discretization", "rfob_discretization"):
+        discretization(prefix + name, getattr(loop, name))
+    delay_samples(prefix + "delay_samples", loop.delay_samples)
+
+
+
+_FILTERS = {"velocity": "velocity_discretization", "dob": "dob_discretization", "rfob": "rfob_discretization"}
+
+
+def discretization_spec(parameter: str, text: object) -> dict[str, str]:
+    """Parse ``METHOD`` (all three filters) or ``velocity=M,dob=M,rfob=M`` (any subset; the rest zoh).
+
+    Returns the :class:`~rfob_cli.loop.model.Loop` fields to set.
+
+    Examples
+    --------
+    >>> discretization_spec("discretization", "tustin")["dob_discretization"]
+    'tustin'
+    >>> sorted(discretization_spec("discretization", "dob=backward-euler").values())
+    ['backward-euler', 'zoh', 'zoh']
+    """
+    from rfob_cli.loop.discretization import METHODS
+
+    allowed = f"one of {', '.join(METHODS)}, or FILTER=METHOD[,...] with FILTER in velocity, dob, rfob"
+    if not isinstance(text, str) or not text.strip():
+        invalid(parameter, text, allowed)
+    text = text.strip()
+    if "=" not in text:
+        if text not in METHODS:
+            invalid(parameter, text, allowed)
+        return {field: text for field in _FILTERS.values()}
+    out = {field: "zoh" for field in _FILTERS.values()}
+    seen: set[str] = set()
+    for part in text.split(","):
+        name, _, method = (p.strip() for p in part.partition("="))
+        if name not in _FILTERS or method not in METHODS or name in seen:
+            invalid(parameter, text, allowed + " (each filter once)")
+        seen.add(name)
+        out[_FILTERS[name]] = method
+    return out

@@ -3,4 +3,4 @@
 Submodules are imported on use; the public API is :mod:`rfob_cli`.
 """
 
-__all__ = ["cubic", "filters", "stepinfo"]
+__all__ = ["cubic", "filters", "linalg", "margins", "stepinfo"]

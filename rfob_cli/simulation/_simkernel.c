@@ -8,15 +8,21 @@
  * this loop (run_loop_python).  Any change here MUST be mirrored there; the
  * test suite compares the two to ~1e-12 relative.
  *
+ * The coefficients of steps 2-6 come from
+ * rfob_cli.loop.discretization.controller_coefficients, the one source the
+ * exporter (rfob export) reads too; that module documents the methods
+ * (zoh, tustin, backward-euler, forward-euler).
+ *
  * One controller sample k (period Ts) does, in this order:
  *   1. measure position  y = Q(x) + noise[k]   (Q: rounding to the encoder
  *      resolution, floor(x/q + 0.5) q; q = 0: off)
  *   2. velocity          ideal: vh = v (true, sampled)
- *                        else : vh = ev vh + (1 - ev) (y - y_prev) / Ts
- *      (triangle-hold / ramp-invariant equivalent of g_v s/(s + g_v):
- *       exact when y is piecewise linear between samples)
- *   3. observer outputs  F_dis_hat  = qD - gD Mmn vh                  (Fig. 1)
- *                        F_load_hat = qR - gR Mhat vh - F_frc_hat(vh) - F_d_hat
+ *                        else : vh = av vh + bv (y - y_prev) / Ts
+ *      (zoh: av = exp(-g_v Ts), bv = 1 - av, the triangle-hold /
+ *       ramp-invariant equivalent of g_v s/(s + g_v))
+ *   3. observer parts    uD0 = gD Mmn vh, uR0 = gR Mhat vh
+ *      without I         Fdis0 = (qD + b0D uD0) - uD0                 (Fig. 1)
+ *                        Fhat0 = (qR + b0R uR0) - uR0 - F_frc_hat(vh) - F_d_hat
  *                                                                      (Fig. 3)
  *                        (F_d_hat: the RFOB's constant-disturbance estimate
  *                        of eq. (42), e.g. gravity; version 3)
@@ -27,11 +33,18 @@
  *                        approach: a_des = KP (x_t - y) - KV vh with
  *                        x_t = xref[k] when a position-reference array is
  *                        given (version 3), else the constant x_target
- *   5. current           I = (Mmn a_des + F_dis_hat) / KFn, |I| <= Imax
- *   6. observer states   exact ZOH of g/(s+g):
- *                        q <- e q + (1 - e) u, e = exp(-g Ts)
+ *   5. current           I = (Mmn a_des + F_dis_hat) / KFn, |I| <= Imax,
+ *                        solved in closed form for the observers'
+ *                        feedthrough b0 (no algebraic loop; version 4):
+ *                        force: I = (Mmn Cf (F_ref - Fhat0) + Fdis0)/denF
+ *                        approach: I = (Mmn a_des + Fdis0)/denA
+ *                        then F_dis_hat = Fdis0 + b0D KFn I,
+ *                        F_load_hat = Fhat0 + b0R KFhat I
+ *   6. observer states   w = q + b0 u;  q <- a w + b1 u
+ *                        (zoh: a = exp(-g Ts), b0 = 0, b1 = 1 - a)
  *   7. plant             N sub-steps of semi-implicit (symplectic) Euler,
- *                        current held (ZOH):
+ *                        current held (ZOH), the current commanded
+ *                        `delay` samples earlier (delay line; version 4):
  *                        M a = (KF I + F_ext) - F_load(x, v) - kv v
  *                              - kc tanh(v / vs)
  *                        (F_ext: constant external force along +x, e.g.
@@ -58,7 +71,8 @@
 #pragma GCC optimize("fp-contract=off")
 #endif
 
-#define RFOB_KERNEL_VERSION 3
+#define RFOB_KERNEL_VERSION 4
+#define RFOB_MAX_DELAY 8
 
 /* parameter vector layout (must match simkernel.py) */
 enum {
@@ -72,11 +86,14 @@ enum {
     P_SUBSTEPS, P_IMPACT_SAMPLES,
     P_XBOUND, P_VBOUND, P_IBOUND, P_FBOUND,
     P_FEXT, P_FDHAT,
+    P_B0D, P_B1D, P_B0R, P_B1R, P_BV, P_DENF, P_DENA, P_DELAY,
     P_COUNT
 };
 
-/* state vector layout: x, v, y_prev, vh, qD, qR, mode (0 approach, 1 force) */
-enum { S_X = 0, S_V, S_YPREV, S_VH, S_QD, S_QR, S_MODE, S_COUNT };
+/* state vector layout: x, v, y_prev, vh, qD, qR, mode (0 approach, 1 force),
+ * then the delay line: the currents commanded 1 .. RFOB_MAX_DELAY samples ago */
+enum { S_X = 0, S_V, S_YPREV, S_VH, S_QD, S_QR, S_MODE, S_DL,
+       S_COUNT = S_DL + RFOB_MAX_DELAY };
 
 /* output channel layout */
 enum {
@@ -122,7 +139,10 @@ typedef struct {
     double ev, Ts, invTs, Cf, kvh, kch, ivsh, Imax, KP, KVp, xt, q;
     double Fext, Fdh;
     double XB, VB, IB, FB, h, hM, gDM, gRM, cD, cR, cv;
+    double b0D, b0R, denF, denA;
     long N, W;
+    int delay;
+    double dl[RFOB_MAX_DELAY];
     int uni, ideal, fric, fric_hat;
     const double *ref, *noise, *xref;
     double *o[O_COUNT];
@@ -167,7 +187,13 @@ static void run_init(run_t *r, const double *p, const double *state,
     r->h = r->Ts / (double)r->N;
     r->hM = r->h / r->M;
     r->gDM = r->gD * r->Mmn; r->gRM = r->gR * r->Mh;
-    r->cD = 1.0 - r->eD; r->cR = 1.0 - r->eR; r->cv = 1.0 - r->ev;
+    r->cD = p[P_B1D]; r->cR = p[P_B1R]; r->cv = p[P_BV];
+    r->b0D = p[P_B0D]; r->b0R = p[P_B0R];
+    r->denF = p[P_DENF]; r->denA = p[P_DENA];
+    r->delay = (int)p[P_DELAY];
+    if (r->delay < 0) r->delay = 0;
+    if (r->delay > RFOB_MAX_DELAY) r->delay = RFOB_MAX_DELAY;
+    for (i = 0; i < RFOB_MAX_DELAY; ++i) r->dl[i] = state[S_DL + i];
     r->fric = r->kcf != 0.0;
     r->fric_hat = r->kch != 0.0;
     r->ref = ref; r->noise = noise; r->xref = xref;
@@ -197,11 +223,12 @@ static inline void run_pre(run_t *r, long k)
     }
     r->vh = vh;
     r->yp = y;
-    /* 3. observers */
-    double Fdis = r->qD - r->gDM * vh;
+    /* 3. observers, without the current of this sample */
+    double uD0 = r->gDM * vh, uR0 = r->gRM * vh;
+    double Fdis = (r->qD + r->b0D * uD0) - uD0;
     double Ffh = r->kvh * vh;
     if (r->fric_hat) Ffh += r->kch * smooth_sign(vh * r->ivsh);
-    double Fhat = r->qR - r->gRM * vh - Ffh - r->Fdh;
+    double Fhat = (r->qR + r->b0R * uR0) - uR0 - Ffh - r->Fdh;
     /* 4. mode and desired acceleration */
     /* with a position reference the contact detector is armed only while
      * the reference is at or past the wall (a commanded approach): a
@@ -211,21 +238,26 @@ static inline void run_pre(run_t *r, long k)
         r->mode = 1;
         r->kc = k;
     }
-    double fr = 0.0, ades;
+    double fr = 0.0, ades, den;
     if (r->mode) {
         fr = r->ref[k - r->kc];
         ades = r->Cf * (fr - Fhat);
+        den = r->denF;
     } else {
         double xt = r->xref ? r->xref[k] : r->xt;
         ades = r->KP * (xt - y) - r->KVp * vh;
+        den = r->denA;
     }
-    /* 5. current */
-    double I = (r->Mmn * ades + Fdis) / r->KFn;
+    /* 5. current (closed form of the observers' feedthrough) */
+    double I = (r->Mmn * ades + Fdis) / den;
     if (I > r->Imax) I = r->Imax;
     else if (I < -r->Imax) I = -r->Imax;
+    Fdis = Fdis + r->b0D * (r->KFn * I);
+    Fhat = Fhat + r->b0R * (r->KFh * I);
     /* 6. observer states */
-    r->qD = r->eD * r->qD + r->cD * (r->KFn * I + r->gDM * vh);
-    r->qR = r->eR * r->qR + r->cR * (r->KFh * I + r->gRM * vh);
+    double uD = r->KFn * I + uD0, uR = r->KFh * I + uR0;
+    r->qD = r->eD * (r->qD + r->b0D * uD) + r->cD * uD;
+    r->qR = r->eR * (r->qR + r->b0R * uR) + r->cR * uR;
     /* record */
     double Fl = env_force(r->x, r->v, r->xenv, r->K, r->D, r->uni);
     if (r->o[O_T]) r->o[O_T][k] = (double)k * r->Ts;
@@ -238,7 +270,15 @@ static inline void run_pre(run_t *r, long k)
     if (r->o[O_I]) r->o[O_I][k] = I;
     if (r->o[O_VHAT]) r->o[O_VHAT][k] = vh;
     r->I = I; r->Fhat = Fhat; r->Fdis = Fdis; r->Fl = Fl;
-    r->u = r->KF * I + r->Fext;
+    /* computation delay: the plant gets the current of sample k - delay */
+    double Iapp = I;
+    if (r->delay > 0) {
+        int j;
+        Iapp = r->dl[r->delay - 1];
+        for (j = r->delay - 1; j > 0; --j) r->dl[j] = r->dl[j - 1];
+        r->dl[0] = I;
+    }
+    r->u = r->KF * Iapp + r->Fext;
     r->in_window = (r->kc >= 0) && (k - r->kc < r->W);
 }
 
@@ -309,6 +349,10 @@ static void run_finish(const run_t *r, double *state, double *info)
     state[S_X] = r->x; state[S_V] = r->v; state[S_YPREV] = r->yp;
     state[S_VH] = r->vh; state[S_QD] = r->qD; state[S_QR] = r->qR;
     state[S_MODE] = r->mode ? 1.0 : 0.0;
+    {
+        int j;
+        for (j = 0; j < RFOB_MAX_DELAY; ++j) state[S_DL + j] = r->dl[j];
+    }
     if (info) {
         info[I_NDONE] = (double)r->ndone;
         info[I_KCONTACT] = (double)r->kc;

@@ -68,18 +68,27 @@ PARAM_NAMES = (
     "substeps", "impact_samples",
     "x_bound", "v_bound", "I_bound", "F_bound",
     "F_ext", "Fd_hat",
+    "b0_D", "b1_D", "b0_R", "b1_R", "b_v", "den_force", "den_approach", "delay",
 )
 #: Kernel ABI version this module requires (``RFOB_KERNEL_VERSION``).
 #: Version 3 added ``F_ext`` (constant external force on the plant along
 #: +x), ``Fd_hat`` (constant-disturbance estimate subtracted in the RFOB)
 #: and the optional per-sample position reference ``position_ref``.
-KERNEL_VERSION = 3
+#: Version 4 generalised the filters to any first-order discretisation
+#: (``e_D``, ``e_R``, ``e_v`` are the poles; ``b0_*``, ``b1_*``, ``b_v`` the
+#: numerators of :mod:`rfob_cli.loop.discretization`), solved the observers'
+#: feedthrough in closed form (``den_force``, ``den_approach``) and added a
+#: computation delay of ``delay`` samples (a delay line in the state).
+KERNEL_VERSION = 4
+#: Longest computation delay of the delay line (``RFOB_MAX_DELAY``).
+MAX_DELAY = 8
 _P = {name: i for i, name in enumerate(PARAM_NAMES)}
 
 #: Layout of the state vector: plant position and velocity, previous measured
 #: position, filtered velocity, DOB and RFOB filter states, mode (0 approach
 #: under position control, 1 force control).
-STATE_NAMES = ("x", "v", "y_prev", "v_hat", "q_dob", "q_rfob", "mode")
+STATE_NAMES = ("x", "v", "y_prev", "v_hat", "q_dob", "q_rfob", "mode",
+               *(f"i_cmd_{j}" for j in range(1, MAX_DELAY + 1)))
 
 #: Recorded channels, one value per controller sample.
 OUTPUT_NAMES = ("t", "x", "v", "F_ref", "F_load", "F_load_hat", "F_dis_hat",
@@ -462,7 +471,10 @@ def run_loop_python(params, state, n, ref, noise=None,
     h = Ts / float(N)
     hM = h / M
     gDM, gRM = gD * Mmn, gR * Mh
-    cD, cR, cv = 1.0 - eD, 1.0 - eR, 1.0 - ev
+    cD, cR, cv = P[_P["b1_D"]], P[_P["b1_R"]], P[_P["b_v"]]
+    b0D, b0R = P[_P["b0_D"]], P[_P["b0_R"]]
+    denF, denA = P[_P["den_force"]], P[_P["den_approach"]]
+    delay = min(max(int(P[_P["delay"]]), 0), MAX_DELAY)
     fric = kcf != 0.0
     fric_hat = kch != 0.0
     floor, fabs = math.floor, math.fabs
@@ -481,6 +493,7 @@ def run_loop_python(params, state, n, ref, noise=None,
 
     x, v, yp, vh, qD, qR = (float(c) for c in s[:6])
     mode = s[6] != 0.0
+    dl = [float(c) for c in s[7:]]
     kc = 0 if mode else -1
     impact, impact_k = 0.0, -1
     reason, nonfinite, bad = 0, False, 0.0
@@ -506,28 +519,36 @@ def run_loop_python(params, state, n, ref, noise=None,
         else:
             vh = ev * vh + cv * ((y - yp) * invTs)
         yp = y
-        Fdis = qD - gDM * vh
+        uD0 = gDM * vh
+        uR0 = gRM * vh
+        Fdis = (qD + b0D * uD0) - uD0
         Ffh = kvh * vh
         if fric_hat:
             Ffh += kch * tanh(vh * ivsh)
-        Fhat = qR - gRM * vh - Ffh - Fdh
+        Fhat = (qR + b0R * uR0) - uR0 - Ffh - Fdh
         if not mode and x >= xenv and (xrl is None or xrl[k] >= xenv):
             mode = True
             kc = k
         if mode:
             fr = refl[k - kc]
             ades = Cf * (fr - Fhat)
+            den = denF
         else:
             fr = 0.0
             xtk = xt if xrl is None else xrl[k]
             ades = KP * (xtk - y) - KVp * vh
-        I = (Mmn * ades + Fdis) / KFn
+            den = denA
+        I = (Mmn * ades + Fdis) / den
         if I > Imax:
             I = Imax
         elif I < -Imax:
             I = -Imax
-        qD = eD * qD + cD * (KFn * I + gDM * vh)
-        qR = eR * qR + cR * (KFh * I + gRM * vh)
+        Fdis = Fdis + b0D * (KFn * I)
+        Fhat = Fhat + b0R * (KFh * I)
+        uD = KFn * I + uD0
+        uR = KFh * I + uR0
+        qD = eD * (qD + b0D * uD) + cD * uD
+        qR = eR * (qR + b0R * uR) + cR * uR
         Fl = env_force(x, v)
         if oT is not None:
             oT.append(float(k) * Ts)
@@ -547,7 +568,12 @@ def run_loop_python(params, state, n, ref, noise=None,
             oI.append(I)
         if oW is not None:
             oW.append(vh)
-        u = KF * I + Fext
+        Iapp = I
+        if delay:
+            Iapp = dl[delay - 1]
+            dl[1:delay] = dl[0:delay - 1]
+            dl[0] = I
+        u = KF * Iapp + Fext
         in_window = kc >= 0 and k - kc < W
         for _ in substeps:
             # env_force() inlined (same operations, fewer Python calls)
@@ -585,7 +611,7 @@ def run_loop_python(params, state, n, ref, noise=None,
         if reason:
             nonfinite = not math.isfinite(bad)
             break
-    state_out = np.array([x, v, yp, vh, qD, qR, 1.0 if mode else 0.0])
+    state_out = np.array([x, v, yp, vh, qD, qR, 1.0 if mode else 0.0, *dl])
     info = [k, kc, reason, impact, impact_k, bad, float(nonfinite)]
     outputs = {name: np.array(vals, dtype=np.float64)
                for name, vals in rec.items()}

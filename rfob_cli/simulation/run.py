@@ -136,9 +136,11 @@ import numpy as np
 
 from rfob_cli.simulation import kernel as simkernel
 from rfob_cli.errors import InvalidInputError
+from rfob_cli.loop.discretization import controller_coefficients
 from rfob_cli.loop.model import Environment, Loop, Plant
 from rfob_cli.loop.polynomials import eq28_coefficients
-from rfob_cli.loop.validation import ParameterError, invalid, number
+from rfob_cli.loop.validation import ParameterError, implementation, invalid, number
+from rfob_cli.numerics.linalg import expm
 from rfob_cli.numerics.stepinfo import StepInfo, step_info
 
 __all__ = [
@@ -508,6 +510,7 @@ def _validate(plant, env, ctrl, ref, sensor, st, ideal_velocity=False):
                  "position_kp_per_s2", "position_kv_per_s"):
         number(f"loop.{name}", getattr(ctrl, name), lo=0)
     number("loop.disturbance_hat_n", ctrl.disturbance_hat_n)
+    implementation(ctrl)
 
     dur = number("settings.duration_s", st.duration_s, lo=0, lo_open=True)
     ts = number("settings.sample_time_s", st.sample_time_s, lo=0, lo_open=True)
@@ -606,6 +609,7 @@ def kernel_parameters(plant: Plant, env: Environment, ctrl: Loop,
     fb = settings.force_bound_n
     if fb is None:
         fb = 1e6 * max(1.0, abs(ref_scale))
+    co = controller_coefficients(replace(ctrl, sample_time_s=ts), ideal_velocity=ideal)
     vals = {
         "M": plant.mass_kg, "KF": plant.thrust_coefficient_n_per_a,
         "kv_frc": plant.viscous_friction_n_s_per_m,
@@ -618,10 +622,9 @@ def kernel_parameters(plant: Plant, env: Environment, ctrl: Loop,
         "M_hat": ctrl.identified_mass_kg,
         "K_F_hat": ctrl.identified_thrust_n_per_a,
         "g_D": ctrl.g_dob_rad_s, "g_R": ctrl.g_rfob_rad_s,
-        "e_D": math.exp(-ctrl.g_dob_rad_s * ts),
-        "e_R": math.exp(-ctrl.g_rfob_rad_s * ts),
+        "e_D": co.dob.pole, "e_R": co.rfob.pole,
         "ideal_v": 1.0 if ideal else 0.0,
-        "e_v": 0.0 if ideal else math.exp(-gv * ts),
+        "e_v": co.velocity.pole,
         "Ts": ts, "C_f": ctrl.c_f_per_kg,
         "kv_hat": ctrl.viscous_friction_hat_n_s_per_m,
         "kc_hat": ctrl.coulomb_friction_hat_n,
@@ -637,6 +640,10 @@ def kernel_parameters(plant: Plant, env: Environment, ctrl: Loop,
         "I_bound": settings.current_bound_a, "F_bound": fb,
         "F_ext": plant.external_force_n,
         "Fd_hat": ctrl.disturbance_hat_n,
+        "b0_D": co.dob.b0, "b1_D": co.dob.b1, "b0_R": co.rfob.b0, "b1_R": co.rfob.b1,
+        "b_v": co.velocity.gain,
+        "den_force": co.force_denominator_n_per_a, "den_approach": co.approach_denominator_n_per_a,
+        "delay": float(co.delay_samples),
     }
     return np.array([float(vals[nm]) for nm in simkernel.PARAM_NAMES])
 
@@ -647,7 +654,7 @@ def initial_state(env: Environment, settings: SimulationSettings
     from the start when the gap is 0."""
     x0 = env.position_m - settings.initial_gap_m
     mode = 1.0 if settings.initial_gap_m == 0 else 0.0
-    return np.array([x0, 0.0, x0, 0.0, 0.0, 0.0, mode])
+    return np.array([x0, 0.0, x0, 0.0, 0.0, 0.0, mode] + [0.0] * simkernel.MAX_DELAY)
 
 
 _SIGNAL_TRACE = {"position": "x", "velocity": "v", "current": "I",
@@ -898,29 +905,12 @@ class ClosedLoopModel:
         return model_response(self, f_ref, sample_time_s)
 
 
-def _expm(a: np.ndarray) -> np.ndarray:
-    """Matrix exponential of a small matrix: scaling and squaring of a
-    20-term Taylor series (numpy only; relative accuracy ~1e-15 for the
-    well-scaled 4x4 matrices used here)."""
-    nrm = float(np.max(np.sum(np.abs(a), axis=1)))
-    s = max(0, int(math.ceil(math.log2(nrm / 0.25))) if nrm > 0.25 else 0)
-    x = a / (2.0 ** s)
-    term = np.eye(a.shape[0])
-    out = term.copy()
-    for i in range(1, 21):
-        term = term @ x / i
-        out = out + term
-    for _ in range(s):
-        out = out @ out
-    return out
-
-
 def _discretise(model: ClosedLoopModel, ts: float):
     a, b, c = model.state_space()
     aug = np.zeros((4, 4))
     aug[:3, :3] = a * ts
     aug[:3, 3] = b * ts
-    e = _expm(aug)
+    e = expm(aug)
     return e[:3, :3], e[:3, 3], c
 
 

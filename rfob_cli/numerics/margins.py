@@ -1,0 +1,306 @@
+"""Stability margins of a SISO loop gain given as a state space (pure numpy).
+
+The loop gain ``L`` is ``C (xI - A)^-1 B + D`` with ``x = jw`` (continuous)
+or ``x = e^{jw Ts}`` (discrete, frequencies in rad/s up to ``pi/Ts``); the
+closed loop is ``1/(1 + L)`` (negative feedback).  The definitions follow
+python-control's ``stability_margins`` (``gm, pm, sm, wpc, wgc, wms``):
+
+* gain margin ``1/|L|`` at the phase crossovers (``Im L = 0``, ``Re L < 0``,
+  ``w = 0`` included when ``L(0)`` is finite); of several, the one closest to
+  0 dB (smallest ``|log gm|``) as in python-control; ``inf`` if none;
+* phase margin ``180 + angle L`` (deg, wrapped to (-180, 180]) at the gain
+  crossovers ``|L| = 1``; of several, the smallest ``|pm|``; ``inf`` if none;
+* modulus margin ``min_w |1 + L| = 1/||S||_inf``;
+* delay margin ``min PM/w_c`` over all gain crossovers ``w_c`` with the phase
+  margin in rad wrapped into [0, 2 pi): the smallest extra delay
+  ``e^{-s tau}`` that puts a closed-loop pole on the stability boundary.
+
+Method: ``L`` on a dense log grid (spanning the poles and zeros, with extra
+points around lightly damped ones), sign changes of ``Im L`` and of
+``log|L|`` refined by bisection to 1e-14 relative, and the modulus margin at
+the zeros of ``d|1 + L|^2/dw`` (exact derivative, bisected likewise).
+Deliberate differences from python-control: a discrete phase crossover at
+exactly the Nyquist frequency is reported (python-control drops ``z = -1``);
+the modulus margin is the true minimum, also when it lies at an end of the
+frequency axis (python-control then reports an interior local minimum or
+``inf``); ``L = +1`` at a gain crossover gives pm = +180 (python-control -180).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+__all__ = ["Margins", "stability_margins", "frequency_response"]
+
+
+@dataclass(frozen=True)
+class Margins:
+    """Stability margins of a loop gain; frequencies in rad/s.
+
+    Attributes
+    ----------
+    gain_margin, gain_margin_db, phase_crossover_rad_s : float
+        ``gm`` (``inf`` without a phase crossover), ``20 log10(gm)``, ``wpc``
+        (``nan`` if none).
+    phase_margin_deg, gain_crossover_rad_s : float
+        ``pm`` in (-180, 180] (``inf`` if ``|L|`` never crosses 1), ``wgc``.
+    delay_margin_s, delay_margin_samples : float
+        ``min PM_rad/w_c`` (``inf`` if no crossover) and the same over ``Ts``
+        (``nan`` for a continuous loop).
+    modulus_margin, modulus_frequency_rad_s : float
+        ``sm = min |1 + L|`` and ``wms`` (``inf`` if approached as w -> inf).
+    sample_time_s : float or None
+        ``None`` for a continuous loop.
+    """
+
+    gain_margin: float
+    gain_margin_db: float
+    phase_crossover_rad_s: float
+    phase_margin_deg: float
+    gain_crossover_rad_s: float
+    delay_margin_s: float
+    delay_margin_samples: float
+    modulus_margin: float
+    modulus_frequency_rad_s: float
+    sample_time_s: float | None
+
+    def as_dict(self) -> dict:
+        """The fields as plain Python floats (``inf``/``nan`` kept)."""
+        return {k: (None if v is None else float(v)) for k, v in asdict(self).items()}
+
+
+def _siso(A, B, C, D):
+    A = np.asarray(A, dtype=float)
+    n = A.shape[0] if A.size else 0
+    B, C, D = (np.asarray(M, dtype=float) for M in (B, C, D))
+    if A.size != n * n or B.size != n or C.size != n or D.size != 1:
+        raise ValueError("stability_margins needs a SISO state space: A (n, n), B (n, 1), C (1, n), D (1, 1)")
+    return A.reshape(n, n), B.reshape(n, 1), C.reshape(1, n), float(D.reshape(()))
+
+
+def _solve(M, R):
+    try:
+        return np.linalg.solve(M, R)
+    except np.linalg.LinAlgError:  # a frequency exactly on a pole: non-finite there only
+        out = np.full(R.shape, np.inf + 0j)
+        for i in np.flatnonzero(np.abs(np.linalg.det(M)) > 0):
+            out[i] = np.linalg.solve(M[i], R[i])
+        return out
+
+
+def _response(A, B, C, D, omega, ts, derivative=False):
+    w = np.atleast_1d(np.asarray(omega, dtype=float))
+    x = 1j * w if ts is None else np.exp(1j * w * ts)
+    n = A.shape[0]
+    if n == 0:
+        return np.full(w.shape, D + 0j), np.zeros(w.shape, complex)
+    L, dL = np.empty(w.size, complex), np.empty(w.size, complex)
+    step = max(1, 2**20 // (n * n))  # chunks of (xI - A) of ~16 MB
+    with np.errstate(all="ignore"):  # non-finite values near poles are screened by the callers
+        for k in range(0, w.size, step):
+            M = x[k:k + step, None, None] * np.eye(n) - A
+            X = _solve(M, np.broadcast_to(B.astype(complex), (M.shape[0], n, 1)))
+            L[k:k + step] = (C @ X)[:, 0, 0] + D
+            if derivative:  # dL/dx = -C (xI - A)^-2 B
+                dL[k:k + step] = -(C @ _solve(M, X))[:, 0, 0]
+    return L, (dL * (1j if ts is None else 1j * ts * x) if derivative else None)  # chain rule to d/dw
+
+
+def _evaluator(A, B, C, D, ts):
+    # L(x) = D + sum r_i/(x - lambda_i) from the eigendecomposition when it is well conditioned: O(n) a
+    # frequency instead of an n x n solve (the refinement evaluates L a few hundred times); otherwise
+    # (repeated or nearly defective poles) the solve, which needs no diagonalisation
+    n = A.shape[0]
+    if n:
+        lam, V = np.linalg.eig(A)
+        with np.errstate(all="ignore"):
+            cond = np.linalg.cond(V)
+        if np.isfinite(cond) and cond < 1e6:
+            r = (C @ V)[0] * np.linalg.solve(V, B.astype(complex))[:, 0]
+
+            def modal(omega, derivative=False):
+                w = np.atleast_1d(np.asarray(omega, dtype=float))
+                x = 1j * w if ts is None else np.exp(1j * w * ts)
+                with np.errstate(all="ignore"):
+                    q = 1.0 / (x[:, None] - lam[None, :])
+                    L = q @ r + D
+                    if not derivative:
+                        return L, None
+                    dL = -(q * q) @ r
+                return L, dL * (1j if ts is None else 1j * ts * x)
+
+            return modal
+    return lambda omega, derivative=False: _response(A, B, C, D, omega, ts, derivative)
+
+
+def frequency_response(A, B, C, D, omega, sample_time_s=None) -> np.ndarray:
+    """Complex loop gain ``L(jw)`` (continuous) or ``L(e^{jw Ts})`` (discrete).
+
+    Parameters
+    ----------
+    A, B, C, D : array_like
+        SISO state space, shapes (n, n), (n, 1), (1, n), (1, 1).
+    omega : array_like
+        Frequencies in rad/s.
+    sample_time_s : float, optional
+        ``Ts`` of a discrete loop; ``None`` (default) for a continuous one.
+
+    Returns
+    -------
+    ndarray of complex, shape ``omega.shape`` (non-finite exactly on a pole).
+
+    Examples
+    --------
+    >>> complex(frequency_response([[0.0]], [[1.0]], [[1.0]], [[0.0]], [2.0])[0])  # 1/s
+    -0.5j
+    """
+    L, _ = _response(*_siso(A, B, C, D), omega, sample_time_s)
+    return L.reshape(np.shape(omega))
+
+
+def _bisect(f, a, b, fa, rtol=1e-14):
+    # all brackets at once (one batched evaluation a step); bisection is
+    # immune to rounding noise in f and needs ~40 steps from a grid bracket
+    a, b, fa = (np.array(v, dtype=float) for v in (a, b, fa))
+    while a.size and np.any(b - a > rtol * b):
+        m = 0.5 * (a + b)
+        fm = f(m)
+        same = (fm >= 0) == (fa >= 0)
+        a, fa, b = np.where(same, m, a), np.where(same, fm, fa), np.where(same, b, m)
+    return [float(x) for x in 0.5 * (a + b)]
+
+
+def _grid(A, B, C, D, ts):
+    # characteristic frequencies of the poles and zeros (zeros: SISO identity
+    # num = det(xI - A + BC) - det(xI - A) + D det(xI - A); leading
+    # coefficients at the rounding level of the difference are dropped)
+    n = A.shape[0]
+    roots = np.zeros(0, complex)
+    if n:
+        pa, pb = np.poly(A), np.poly(A - B @ C)
+        num = pb - pa + D * pa
+        big = np.flatnonzero(np.abs(num) > 1e-9 * (np.abs(pb) + (1 + abs(D)) * np.abs(pa)))
+        roots = np.concatenate([np.linalg.eigvals(A), np.roots(num[big[0]:]) if big.size else []])
+    if ts is not None:
+        roots = np.log(roots[np.abs(roots) > 1e-300].astype(complex)) / ts
+    mag = np.abs(roots)
+    top = math.pi / ts if ts is not None else 0.0
+    keep = np.isfinite(mag) & (mag > 1e-9 * max(mag.max(initial=0.0), top, 1e-3))
+    s, mag = roots[keep], mag[keep]
+    lo = 1e-3 * mag.min() if mag.size else 1e-3
+    hi = 1e3 * mag.max() if mag.size else 1e7
+    if ts is not None:
+        lo, hi = min(lo, 1e-3 * top), top
+    extra = [w + max(abs(z.real), 1e-7 * w) * np.array([-8, -4, -2, -1, -0.5, 0.5, 1, 2, 4, 8])
+             for z in s if (w := abs(z.imag)) > 0]
+    return lo, hi, np.concatenate(extra) if extra else np.zeros(0)
+
+
+def _asymptotic_crossing(w, m):
+    # where |L| ~ m0 (w/w0)^p (power law past the poles and zeros) reaches 1
+    p = math.log(m[1] / m[0]) / math.log(w[1] / w[0])
+    return w[0] * math.exp(-math.log(m[0]) / p) if abs(p) > 0.5 else w[0]
+
+
+def stability_margins(A, B, C, D, sample_time_s=None, *, n_grid=4000) -> Margins:
+    """Gain, phase, delay and modulus margins of the loop gain ``L``.
+
+    Parameters
+    ----------
+    A, B, C, D : array_like
+        SISO state space of ``L``, shapes (n, n), (n, 1), (1, n), (1, 1).
+    sample_time_s : float, optional
+        ``Ts`` of a discrete loop; ``None`` (default) for a continuous one.
+    n_grid : int, optional
+        Log-spaced grid points before the refinement (default 4000; at least
+        250 a decade).
+
+    Returns
+    -------
+    Margins
+
+    Examples
+    --------
+    >>> A = [[0, 1, 0], [0, 0, 1], [0, -2, -3]]   # 2/(s^3 + 3 s^2 + 2 s)
+    >>> m = stability_margins(A, [[0], [0], [1]], [[2, 0, 0]], [[0]])
+    >>> round(m.gain_margin, 9), round(m.phase_crossover_rad_s ** 2, 9)
+    (3.0, 2.0)
+    >>> round(m.phase_margin_deg, 4), round(m.gain_crossover_rad_s, 4)
+    (32.6131, 0.7494)
+    """
+    A, B, C, D = _siso(A, B, C, D)
+    with np.errstate(all="ignore"):  # 0/0 exactly on a pole or zero is screened below, never a warning
+        return _margins(A, B, C, D, sample_time_s, n_grid)
+
+
+def _margins(A, B, C, D, sample_time_s, n_grid) -> Margins:
+    n = A.shape[0]
+    ts = None if sample_time_s is None else float(sample_time_s)
+    if ts is not None and not ts > 0:
+        raise ValueError(f"sample_time_s must be positive or None, got {sample_time_s}")
+    lo, hi, extra = _grid(A, B, C, D, ts)
+    ev = _evaluator(A, B, C, D, ts)
+    for _ in range(2):  # widen the grid where |L| crosses 1 on a power-law asymptote outside it
+        probe = np.array([lo, lo * 1.01, hi / 1.01, hi])
+        mag = np.abs(ev(probe)[0])
+        if np.all(np.isfinite(mag) & (mag > 0)):
+            lo = min(lo, _asymptotic_crossing(probe[:2], mag[:2]) / 1e2)
+            if ts is None:
+                hi = max(hi, _asymptotic_crossing(probe[:1:-1], mag[:1:-1]) * 1e2)
+    lo = max(lo, hi * 1e-24)
+    w = np.geomspace(lo, hi, max(n_grid, int(250 * math.log10(hi / lo))))  # >= 250 a decade
+    if ts is not None:  # last interior point just below Nyquist, where Im L = 0 by symmetry
+        w = np.append(w, hi * (1 - 1e-7))
+    w = np.unique(np.concatenate([w, extra[(extra > lo) & (extra < hi)]]))
+    L, dL = ev(w, derivative=True)
+    ok = np.isfinite(L) & (L != 0)
+
+    def resp(x):
+        return ev(x)[0]
+
+    def at(x):
+        return complex(resp([x])[0])
+
+    def roots(f, v):
+        f_ok = ok & np.isfinite(v)
+        i = np.flatnonzero(f_ok[:-1] & f_ok[1:] & ((v[:-1] >= 0) != (v[1:] >= 0)))
+        return _bisect(f, w[i], w[i + 1], v[i])
+
+    # phase crossovers: sign changes of sin(angle L) (those through a pole are rejected)
+    inner = w < hi if ts is not None else np.ones(w.size, bool)
+    sin_ = np.where(ok, L.imag / np.where(ok, abs(L), 1), 0)
+    wpc = roots(lambda x: (v := resp(x)).imag / abs(v), np.where(inner, sin_, np.nan))
+    finite_dc = n == 0 or bool(np.linalg.cond((0.0 if ts is None else 1.0) * np.eye(n) - A) < 1e12)
+    ends = [0.0] * finite_dc + [hi] * (ts is not None)  # L is real at w = 0 and at Nyquist
+    pc = [(x, v) for x in ends + wpc if np.isfinite(v := at(x))]
+    pc = [(x, 1 / abs(v)) for x, v in pc if v.real < 0 and abs(v.imag) <= 1e-6 * abs(v)]
+    wgm, gm = min(pc, key=lambda p: abs(math.log(p[1])) if p[1] > 0 else math.inf, default=(math.nan, math.inf))
+
+    # gain crossovers: sign changes of log|L|
+    logm = np.log(np.where(ok, abs(L), 1.0))
+    wgc = roots(lambda x: np.log(abs(resp(x))), logm)
+    pms = [(x, (math.degrees(np.angle(at(x))) + 360) % 360 - 180) for x in wgc]
+    pms = [(x, 180.0 if p == -180.0 else p) for x, p in pms]  # (-180, 180]
+    pm_w, pm = min(pms, key=lambda p: abs(p[1]), default=(math.nan, math.inf))
+    delay = min(((math.radians(p) % (2 * math.pi)) / x for x, p in pms), default=math.inf)
+
+    # modulus margin: stationary points of |1 + L|^2 (exact derivative), the
+    # ends of the axis and, should a refinement fail, the best grid point
+    def slope(x):
+        v, dv = ev(x, derivative=True)
+        return (np.conj(1 + v) * dv).real
+
+    cand = [(x, abs(1 + at(x))) for x in roots(slope, np.where(ok, (np.conj(1 + L) * dL).real, np.nan)) + ends]
+    cand += [(math.inf, abs(1 + D))] * (ts is None)
+    if ok.any():
+        i = np.flatnonzero(ok)[np.argmin(abs(1 + L[ok]))]
+        cand.append((w[i], abs(1 + L[i])))
+    wms, sm = min((p for p in cand if np.isfinite(p[1])), key=lambda p: p[1])
+    return Margins(
+        gain_margin=float(gm), gain_margin_db=float(20 * math.log10(gm)) if gm > 0 else -math.inf,
+        phase_crossover_rad_s=float(wgm), phase_margin_deg=float(pm), gain_crossover_rad_s=float(pm_w),
+        delay_margin_s=float(delay), delay_margin_samples=float(delay / ts) if ts else math.nan,
+        modulus_margin=float(sm), modulus_frequency_rad_s=float(wms), sample_time_s=ts)

@@ -1,0 +1,168 @@
+"""The sampled-loop model (rfob_cli.analysis.sampled) against the simulation kernel it models.
+
+Independent references: the kernel itself, linearised by central finite
+differences of one sample (it is linear in force mode with bilateral contact,
+no Coulomb friction and no saturation), and its simulated step response.
+"""
+
+import warnings
+from dataclasses import replace
+
+import numpy as np
+import pytest
+from numpy.testing import assert_allclose
+
+from rfob_cli import design
+from rfob_cli.analysis.sampled import controller_matrices, sampled_loop
+from rfob_cli.loop.discretization import METHODS, controller_coefficients
+from rfob_cli.simulation import kernel as simkernel
+from rfob_cli.simulation.run import Environment, SimulationSettings, kernel_parameters
+
+TABLE_I = design().loop
+FOAM = design(env="stiff-damping", mass=0.35, thrust=12.0, gv=2000.0, k_env=800.0, d_env=15.0).loop
+STIFF = design(env="stiff", mass=0.35, thrust=12.0, gv=2000.0, k_env=3e4, eta=1.0).loop
+SUBSTEPS = 10
+
+
+def _variant(loop, method, delay, ts=1e-4):
+    return replace(loop, velocity_discretization=method, dob_discretization=method,
+                   rfob_discretization=method, delay_samples=delay, sample_time_s=ts)
+
+
+def _kernel_jacobian(loop, delay):
+    # one kernel sample, linearised by central differences over the states the model has
+    env = Environment(loop.k_env_n_per_m, loop.d_env_n_s_per_m, contact="bilateral")
+    st = SimulationSettings(duration_s=1.0, sample_time_s=loop.sample_time_s, substeps=SUBSTEPS)
+    p = kernel_parameters(loop.plant(), env, loop, st)
+    idx = [0, 1, 2, 3, 4, 5] + [7 + j for j in range(delay)]
+    s0 = np.zeros(len(simkernel.STATE_NAMES))
+    s0[6] = 1.0  # force control
+    jac = np.zeros((len(idx), len(idx)))
+    for col, j in enumerate(idx):
+        h = 1e-7 * max(1.0, abs(s0[j]))
+        sp, sm = s0.copy(), s0.copy()
+        sp[j] += h
+        sm[j] -= h
+        a = simkernel.run_loop(p, sp, 1, np.zeros(1), record=()).state[idx]
+        b = simkernel.run_loop(p, sm, 1, np.zeros(1), record=()).state[idx]
+        jac[:, col] = (a - b) / (2 * h)
+    return jac
+
+
+@pytest.mark.parametrize("method", METHODS)
+@pytest.mark.parametrize("delay", [0, 1, 3])
+@pytest.mark.parametrize("name, loop", [("table1", TABLE_I), ("foam", FOAM), ("stiff", STIFF)])
+def test_model_matrix_equals_the_linearised_kernel(name, loop, method, delay):
+    # the model's state matrix (with the kernel's plant sub-steps) is the kernel's Jacobian
+    v = _variant(loop, method, delay)
+    s = sampled_loop(v, substeps=SUBSTEPS)
+    jac = _kernel_jacobian(v, delay)
+    scale = np.max(np.abs(s.a), axis=1, keepdims=True)
+    assert_allclose(jac / scale, s.a / scale, rtol=0, atol=1e-6)
+    # and so its poles are the kernel's
+    assert_allclose(np.sort_complex(np.linalg.eigvals(jac)), np.sort_complex(np.array(s.poles_z)),
+                    rtol=0, atol=1e-6)
+
+
+@pytest.mark.parametrize("method", METHODS)
+@pytest.mark.parametrize("delay", [0, 2])
+def test_model_step_equals_the_simulated_step(method, delay):
+    # a 1 N step in bilateral contact: the kernel's F_load trace is the model's step response
+    v = _variant(TABLE_I, method, delay)
+    env = Environment(v.k_env_n_per_m, v.d_env_n_s_per_m, contact="bilateral")
+    st = SimulationSettings(duration_s=0.1, substeps=SUBSTEPS)
+    from rfob_cli import simulate
+
+    r = simulate(v, environment=env, settings=st)
+    model = sampled_loop(v, substeps=SUBSTEPS).step(r.force_load_n.size)
+    assert_allclose(r.force_load_n, model, rtol=0, atol=1e-9)
+
+
+def test_exact_zoh_plant_and_substeps_agree_to_the_integrator_error():
+    # the exact ZOH plant (the physics) and the kernel's 10 sub-steps give close poles
+    exact = sampled_loop(TABLE_I)
+    sub = sampled_loop(TABLE_I, substeps=SUBSTEPS)
+    assert_allclose(np.sort_complex(np.array(exact.poles_z)), np.sort_complex(np.array(sub.poles_z)),
+                    rtol=0, atol=2e-3)
+
+
+def test_delay_margin_shrinks_by_one_sample_per_sample_of_delay():
+    # a pure delay leaves |L| and so the crossover unchanged: each sample of delay costs one sample
+    base = sampled_loop(_variant(TABLE_I, "zoh", 0)).margins
+    for d in (1, 2, 3):
+        m = sampled_loop(_variant(TABLE_I, "zoh", d)).margins
+        assert_allclose(m.gain_crossover_rad_s, base.gain_crossover_rad_s, rtol=1e-9)
+        assert_allclose(m.delay_margin_samples, base.delay_margin_samples - d, rtol=1e-9)
+
+
+def test_delay_margin_predicts_instability():
+    # the delay margin in samples, rounded up, is the delay at which the sampled loop goes unstable
+    loop = _variant(TABLE_I, "zoh", 0, ts=5e-4)
+    dm = sampled_loop(loop).margins.delay_margin_samples
+    assert 0 < dm < 8
+    below = int(np.floor(dm))
+    assert sampled_loop(replace(loop, delay_samples=below)).stable
+    assert not sampled_loop(replace(loop, delay_samples=below + 1)).stable
+
+
+def test_dc_gain_is_one_for_every_method():
+    for method in METHODS:
+        assert_allclose(sampled_loop(_variant(FOAM, method, 1)).dc_gain, 1.0, rtol=1e-9)
+
+
+def test_controller_matrices_follow_the_closed_form_current():
+    # the feedthrough of Tustin enters I through den_force: check one column by hand
+    co = controller_coefficients(_variant(TABLE_I, "tustin", 0))
+    _, _, cc, dc = controller_matrices(co)
+    # dI/dq_D = 1/den_force (F_dis0 = q_D + ...), dI/dF_ref = M_mn C_f/den_force
+    assert_allclose(cc[0, 2], 1.0 / co.force_denominator_n_per_a, rtol=1e-14)
+    assert_allclose(dc[0, 2], co.nominal_mass_kg * co.c_f_per_kg / co.force_denominator_n_per_a, rtol=1e-14)
+
+
+def _reference_margins(ct, sys, ts):
+    # python-control's exact evaluation of L(e^{jw Ts}) on a dense grid, crossings refined by scipy's
+    # brentq on that evaluation (python-control's own stability_margins falls back to an interpolated
+    # response on these 8-10 state loops with poles clustered near z = 1, off by up to 1e-2)
+    from scipy.optimize import brentq
+
+    def L(w):
+        return complex(ct.frequency_response(sys, [w]).complex.ravel()[0])
+
+    w = np.geomspace(1e-2, np.pi / ts * (1 - 1e-9), 20_001)
+    Lw = ct.frequency_response(sys, w).complex.ravel()
+    finite = np.isfinite(Lw) & (np.abs(Lw) < 1e12)
+
+    def crossings(f):
+        v = f(Lw)
+        i = np.flatnonzero(finite[:-1] & finite[1:] & (np.sign(v[:-1]) != np.sign(v[1:])))
+        return [brentq(lambda x: f(np.array([L(x)]))[0], w[j], w[j + 1], xtol=1e-300, rtol=1e-14) for j in i]
+
+    wgc = crossings(lambda z: np.log(np.abs(z)))
+    pms = [(x, (np.degrees(np.angle(L(x))) + 360) % 360 - 180) for x in wgc]
+    wpc = [x for x in crossings(lambda z: z.imag) if L(x).real < 0 and abs(L(x).imag) < 1e-6 * abs(L(x))]
+    gms = [(x, 1 / abs(L(x))) for x in wpc]
+    pm = min(pms, key=lambda p: abs(p[1]))
+    gm = min(gms, key=lambda p: abs(np.log(p[1])))
+    return gm, pm, float(np.min(np.abs(1 + Lw[finite])))
+
+
+@pytest.mark.parametrize("method", METHODS)
+@pytest.mark.parametrize("delay", [0, 1])
+@pytest.mark.parametrize("name, loop, ts", [("table1", TABLE_I, 1e-4), ("table1_ts5e-4", TABLE_I, 5e-4),
+                                            ("foam", FOAM, 1e-4), ("stiff", STIFF, 1e-4)])
+def test_force_loop_margins_equal_python_control(name, loop, ts, method, delay):
+    # the margins of the sampled force loop (broken at the plant input), 32 loops, against python-control's
+    # evaluation of the same open loop (see _reference_margins)
+    ct = pytest.importorskip("control")
+    s = sampled_loop(_variant(loop, method, delay, ts=ts))
+    m = s.margins
+    (wgm, gm), (wpm, pm), sm = _reference_margins(ct, ct.ss(*s.open_loop, s.sample_time_s), ts)
+    assert_allclose([m.gain_margin, m.phase_crossover_rad_s], [gm, wgm], rtol=1e-6)
+    assert_allclose([m.phase_margin_deg, m.gain_crossover_rad_s], [pm, wpm], rtol=1e-6)
+    assert m.modulus_margin <= sm * (1 + 1e-9) and m.modulus_margin >= sm * (1 - 1e-4)  # grid min bounds it
+    if name == "stiff":
+        # K with no damping: the open loop has a pole pair on the unit circle at sqrt(K/M) = 292.77 rad/s,
+        # through which |L| is infinite; that sign change of Im L is not a crossing (rejected by both)
+        with np.errstate(divide="ignore", invalid="ignore"):  # the delay line's poles at z = 0
+            open_poles = np.log(np.linalg.eigvals(s.open_loop[0]).astype(complex)) / ts
+        assert np.min(np.abs(open_poles - 1j * np.sqrt(loop.k_env_n_per_m / loop.mass_kg))) < 1e-3
