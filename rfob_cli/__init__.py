@@ -82,6 +82,7 @@ _API: dict[str, str] = {
     "render_c": "rfob_cli.export.c_source:render_c",
     "render_python": "rfob_cli.export.python_source:render_python",
     "render_markdown": "rfob_cli.export.markdown:render_markdown",
+    "export_summary": "rfob_cli.export.text:summary_lines",
     "MonteCarloSpec": "rfob_cli.simulation.montecarlo:MonteCarloSpec",
     # identification
     "identify": "rfob_cli.identification.identify:identify",

@@ -50,7 +50,7 @@ def test_c_to_a_directory(tmp_path):
     r = run("export", "--format", "c", "--out", str(tmp_path))
     assert r.exit_code == 0, r.stderr
     assert sorted(p.name for p in tmp_path.iterdir()) == ["rfob_ctrl.c", "rfob_ctrl.h"]
-    assert "sampled closed loop: stable" in r.stdout and "wrote" in r.stdout
+    assert "sampled closed loop (ZOH plant, delay 0 samples): stable" in r.stdout and "wrote" in r.stdout
 
 
 def test_design_file_and_loop_given_directly(tmp_path):
@@ -69,9 +69,12 @@ def test_refused_export_exits_1_and_writes_nothing(tmp_path):
     assert r.exit_code == 1
     assert "export refused" in r.stderr and "forward Euler needs g_v Ts < 2" in r.stderr
     assert list(tmp_path.iterdir()) == []
-    # zoh at the same Ts is exported, with its thin margins as warnings
+    # zoh at the same Ts is exported, with its thin margins as warnings (in the summary with --out,
+    # on stderr when stdout holds the file)
     r = run("export", "--format", "c", "--out", str(tmp_path), *args)
-    assert r.exit_code == 0 and "warning: " in r.stderr and "phase margin" in r.stderr
+    assert r.exit_code == 0 and "warning: " in r.stdout and "phase margin 28.8 deg < 30" in r.stdout
+    r = run("export", "--format", "python", *args)
+    assert r.exit_code == 0 and "rfob: warning: " in r.stderr and "phase margin 28.8 deg < 30" in r.stderr
     # JSON still reports the refused verdict as a document
     r = run("export", "--discretization", "forward-euler", *args)
     doc = json.loads(r.stdout)

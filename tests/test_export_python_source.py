@@ -34,3 +34,18 @@ def test_python_export_imports_nothing_but_math(tmp_path):
     assert ctrl.DELAY_SAMPLES == 0 and ctrl.TS == CASES[1].loop.sample_time_s
     i = ctrl.step(0.0, 1.0)
     assert np.isfinite(i) and ctrl.i_ref == i
+
+
+def test_example_runs_headless(tmp_path):
+    # examples/export_controller.py: exports, then runs the exported class in closed loop (asserts 1e-12)
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    script = Path(__file__).resolve().parents[1] / "examples" / "export_controller.py"
+    out = subprocess.run([sys.executable, str(script), str(tmp_path)], capture_output=True, text=True,
+                         timeout=120, env={k: v for k, v in os.environ.items() if k != "DISPLAY"})
+    assert out.returncode == 0, out.stderr
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["rfob_ctrl.md", "rfob_ctrl.py"]
+    assert "max |dI| = 0 A" in out.stdout  # bit-identical to the simulation

@@ -402,12 +402,13 @@ def export(
             from rfob_cli.io.files import atomic_write_files
 
             written = atomic_write_files({out / name: text for name, text in files.items()})
-            from rich.console import Console
-
-            from rfob_cli.cli.render import render_export
-
-            render_export(Console(emoji=False), result, written)
-        for f in result.findings:
+            # plain text (no rich: start-up is part of the interface), the findings included
+            for line in api.export_summary(result):
+                typer.echo(line)
+            for path in written:
+                typer.echo(f"wrote {path}")
+            return EXIT_OK
+        for f in result.findings:  # stdout holds the file: the warnings go to stderr
             if f.severity == "warning":
                 typer.echo(f"rfob: warning: {f.message}", err=True)
         return EXIT_OK

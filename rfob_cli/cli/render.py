@@ -417,29 +417,3 @@ def render_adaptive(console: Console, adaptive: Any, fixed: Any, comparison: Any
     else:
         console.print("[bold red]the adaptive run does not settle[/bold red]")
 
-
-def render_export(console: Console, result: Any, written: Any) -> None:
-    """The files ``rfob export --out`` wrote, the filters and the sampled-loop verdict."""
-    lp, co, s = result.loop, result.coefficients, result.sampled
-    m = s.margins
-    console.print(f"[bold]Controller export[/bold] (Ts = {lp.sample_time_s:g} s, delay {lp.delay_samples} "
-                  f"sample(s), {result.precision})")
-    table = Table(show_header=True, header_style="bold")
-    for col in ("filter", "method", "g Ts", "pole", "b0", "b1", "DC gain"):
-        table.add_column(col, justify="left" if col in ("filter", "method") else "right")
-    for name, sec in (("DOB Q", co.dob), ("RFOB Q", co.rfob)):
-        table.add_row(name, sec.method, f"{sec.cutoff_rad_s * lp.sample_time_s:.4g}", f"{sec.pole:.6g}",
-                      f"{sec.b0:.6g}", f"{sec.b1:.6g}", f"{sec.dc_gain:.12g}")
-    v = co.velocity
-    table.add_row("velocity", v.method, f"{v.cutoff_rad_s * lp.sample_time_s:.4g}", f"{v.pole:.6g}", "-",
-                  f"{v.gain:.6g}", f"{v.dc_gain:.12g}")
-    console.print(table)
-    console.print(f"sampled closed loop: {'stable' if s.stable else 'UNSTABLE'}, spectral radius "
-                  f"{s.spectral_radius:.6f}, least damping {s.least_damping:.3f}")
-    console.print(f"margins at the plant input: gain {m.gain_margin:.4g} ({m.gain_margin_db:.3g} dB), "
-                  f"phase {m.phase_margin_deg:.3g} deg, delay {m.delay_margin_s:.4g} s "
-                  f"({m.delay_margin_samples:.3g} samples), modulus {m.modulus_margin:.3g}")
-    for f in result.findings:
-        console.print(f"{f.severity}: {f.message}", markup=False)
-    for path in written:
-        console.print(f"wrote {path}", markup=False)

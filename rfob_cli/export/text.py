@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from rfob_cli.export.controller import ControllerExport
 
-__all__ = ["provenance", "verdict_lines"]
+__all__ = ["provenance", "verdict_lines", "summary_lines"]
 
 
 def verdict_lines(e: ControllerExport) -> list[str]:
@@ -42,3 +42,28 @@ def provenance(e: ControllerExport) -> list[str]:
         f"the drive applies I_ref {lp.delay_samples} sample(s) after it is computed (computation delay)",
         *verdict_lines(e),
     ]
+
+
+def summary_lines(e: ControllerExport) -> list[str]:
+    """What ``rfob export --out`` prints: the filters with their checks, then the verdict (plain text).
+
+    Examples
+    --------
+    >>> from rfob_cli import design, export_controller
+    >>> summary_lines(export_controller(design().loop))[0]
+    'Controller export (Ts = 0.0001 s, delay 0 sample(s), float64)'
+    """
+    lp, co = e.loop, e.coefficients
+    ts = lp.sample_time_s
+    rows = [("filter", "method", "g Ts", "pole", "b0", "b1", "DC gain")]
+    for name, sec in (("DOB Q", co.dob), ("RFOB Q", co.rfob)):
+        rows.append((name, sec.method, f"{sec.cutoff_rad_s * ts:.4g}", f"{sec.pole:.6g}", f"{sec.b0:.6g}",
+                     f"{sec.b1:.6g}", f"{sec.dc_gain:.12g}"))
+    v = co.velocity
+    rows.append(("velocity", v.method, f"{v.cutoff_rad_s * ts:.4g}", f"{v.pole:.6g}", "-", f"{v.gain:.6g}",
+                 f"{v.dc_gain:.12g}"))
+    widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]))]
+    table = ["  ".join(c.ljust(w) if i < 2 else c.rjust(w) for i, (c, w) in enumerate(zip(r, widths))).rstrip()
+             for r in rows]
+    return [f"Controller export (Ts = {ts:g} s, delay {lp.delay_samples} sample(s), {e.precision})",
+            *("  " + line for line in table), *verdict_lines(e)]
