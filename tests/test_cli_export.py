@@ -81,6 +81,38 @@ def test_refused_export_exits_1_and_writes_nothing(tmp_path):
     assert r.exit_code == 1 and doc["ok"] is False and doc["reasons"]
 
 
+def test_design_file_with_a_bad_implementation_is_exit_2(tmp_path):
+    doc = json.loads(run("design", "--json").stdout)
+    for value in (float("nan"), 1e400, 2.5, "1", 9):
+        doc["loop"]["delay_samples"] = value
+        path = tmp_path / "d.json"
+        path.write_text(json.dumps(doc).replace("NaN", "NaN").replace("Infinity", "1e400"))
+        r = run("export", "--design", str(path))
+        assert r.exit_code == 2 and "delay_samples" in r.stderr and "Traceback" not in r.stderr, (value, r.stderr)
+    doc["loop"]["delay_samples"] = 0
+    doc["loop"]["dob_discretization"] = "matched"
+    path.write_text(json.dumps(doc))
+    r = run("export", "--design", str(path))
+    assert r.exit_code == 2 and "dob_discretization" in r.stderr
+
+
+def test_coulomb_model_that_destabilises_the_loop_is_refused():
+    # 1 N against v_s = 1 mm/s is a 1000 N s/m slope at rest: the sampled loop is unstable there
+    r = run("export", "--coulomb-hat", "1.0")
+    assert r.exit_code == 1 and "is unstable: spectral radius 1.09" in r.stderr
+    assert run("export", "--coulomb-hat", "0.01").exit_code == 0
+
+
+def test_no_phase_warning_below_a_plant_resonance():
+    # undamped stiff environment: |L| is infinite at sqrt(K/M); the crossover below it needs lead, not lag,
+    # to reach -1, so only the lag margin (77.5 deg) is judged
+    r = run("export", "--env", "stiff", "--mass", "0.35", "--thrust", "12", "--gv", "2000", "--k-env", "3e4",
+            "--eta", "1")
+    assert r.exit_code == 0 and r.stderr == ""
+    m = json.loads(r.stdout)["result"]["sampled_loop"]["margins"]
+    assert round(m["phase_margin_deg"], 1) == -74.5 and round(m["lag_margin_deg"], 1) == 77.5
+
+
 def test_unstable_sampled_loop_is_a_finding():
     r = run("export", "--ts", "5e-4", "--delay", "3")
     assert r.exit_code == 1 and "sampled closed loop (Ts = 0.0005 s, delay 3) is unstable" in r.stderr
@@ -102,6 +134,11 @@ def test_unstable_sampled_loop_is_a_finding():
     (["--g-dob", "300"], "add --c-f"),
     (["--current-limit", "0"], "--current-limit: must be a finite number > 0 A"),
     (["--coulomb-hat", "-1"], "--coulomb-hat: -1.0 is invalid"),
+    (["--ts", "1e-300"], "--ts: 1e-300 is invalid: allowed >= 1e-07"),
+    (["--viscous-hat", "1e308"], "--viscous-hat: 1e+308 is invalid: allowed <= 1e+09"),
+    (["--precision", "float32", "--current-limit", "1e39"], "--current-limit: 1e+39 is invalid: allowed <= 1e+30"),
+    (["--g-rfob", "1e9"], "the sample time 0.0001 is invalid: g_RFOB = 1e+09 rad/s is at or above the Nyquist"),
+    (["--g-rfob", "1e-6", "--ts", "1e-4"], "g_RFOB Ts = 1e-10 is below 1e-09"),
 ])
 def test_bad_input_one_line_exit_2(args, pattern):
     r = run("export", *args)

@@ -102,22 +102,29 @@ def test_coefficients_are_the_kernels():
     assert got["den_force"] == co.force_denominator_n_per_a and got["delay"] == 3
 
 
-def test_closed_form_current_solves_the_algebraic_loop():
-    # with feedthrough, I from the closed form satisfies I = (M_mn a_des + F_dis_hat)/K_Fn with the
-    # estimates that contain I itself
-    loop = replace(design().loop, dob_discretization="tustin", rfob_discretization="tustin")
+@pytest.mark.parametrize("method", ["tustin", "backward-euler"])
+@pytest.mark.parametrize("approach", [False, True])
+def test_kernel_current_solves_the_algebraic_loop(method, approach):
+    # with feedthrough, the current the kernel computes satisfies I = (M_mn a_des + F_dis_hat)/K_Fn with
+    # the estimates it reports, which contain that same I (Figs. 1 and 4), in both modes
+    from rfob_cli.simulation import kernel
+    from rfob_cli.simulation.run import SimulationSettings, kernel_parameters
+
+    loop = replace(design().loop, dob_discretization=method, rfob_discretization=method,
+                   viscous_friction_hat_n_s_per_m=0.05, disturbance_hat_n=0.02)
     co = controller_coefficients(loop)
-    qd, qr, vh, fr = 0.3, -0.2, 1e-3, 1.0
-    ud0, ur0 = co.dob_velocity_gain_kg_per_s * vh, co.rfob_velocity_gain_kg_per_s * vh
-    fdis0 = qd + co.dob.b0 * ud0 - ud0
-    fhat0 = qr + co.rfob.b0 * ur0 - ur0
-    i = (co.nominal_mass_kg * co.c_f_per_kg * (fr - fhat0) + fdis0) / co.force_denominator_n_per_a
-    fdis = fdis0 + co.dob.b0 * co.nominal_thrust_n_per_a * i
-    fhat = fhat0 + co.rfob.b0 * co.identified_thrust_n_per_a * i
-    assert_allclose(i, (co.nominal_mass_kg * co.c_f_per_kg * (fr - fhat) + fdis) / co.nominal_thrust_n_per_a,
-                    rtol=1e-13)
-
-
-def test_update_law_names_every_step():
-    steps = [s for s, _ in UPDATE_LAW]
-    assert steps[0] == "measure" and steps[-1] == "output" and len(set(steps)) == len(steps)
+    p = kernel_parameters(loop.plant(), loop.environment(), loop, SimulationSettings())
+    state = np.zeros(len(kernel.STATE_NAMES))
+    x0 = -1e-3 if approach else 2e-5
+    state[[0, 1, 2, 3, 4, 5]] = [x0, 0.01, x0 - 1e-6, 0.012, 0.3, -0.2]
+    state[6] = 0.0 if approach else 1.0
+    fr = 1.0
+    run = kernel.run_loop_python(p, state, 1, np.array([fr]))
+    i, fdis, fhat, vh = (float(run.outputs[k][0]) for k in ("I", "F_dis_hat", "F_load_hat", "v_hat"))
+    if approach:
+        xt = 1e-3  # x_env + the approach overtravel
+        ades = co.position_kp_per_s2 * (xt - x0) - co.position_kv_per_s * vh
+    else:
+        ades = co.c_f_per_kg * (fr - fhat)
+    assert co.dob.b0 > 0 and co.rfob.b0 > 0
+    assert_allclose(i, (co.nominal_mass_kg * ades + fdis) / co.nominal_thrust_n_per_a, rtol=1e-12)

@@ -99,8 +99,35 @@ def test_sources_are_dependency_free_c99(tmp_path):
     assert "Fig. 4" in c and "Fig. 1" in c and "eq. (41)" in c  # the comments cite the paper
 
 
-def test_refused_export_writes_no_source():
+def test_forward_euler_is_refused_where_zoh_runs():
     e = export_controller(replace(TABLE_I, sample_time_s=2.5e-3, velocity_discretization="forward-euler"))
     assert not e.ok
     assert any("forward Euler needs g_v Ts < 2" in r for r in e.reasons)
     assert rfob_cli.export_controller(replace(TABLE_I, sample_time_s=2.5e-3)).ok  # zoh runs there
+
+
+@pytest.mark.parametrize("method", ["zoh", "tustin", "forward-euler"])
+def test_compiled_c_equals_the_kernel_beyond_the_simulation_limit(method, tmp_path):
+    # rfob simulate refuses g Ts > 0.5 (its fidelity limit); the export does not: at g_v Ts = 1 (the
+    # 0.35 kg motor at Ts = 0.5 ms) the compiled C still equals the kernel it shares its coefficients with
+    from rfob_cli.simulation import kernel
+    from rfob_cli.simulation.run import SimulationSettings, initial_state, kernel_parameters
+
+    case = replace(CASES[2], loop=replace(MOTOR, sample_time_s=5e-4)).with_method(method, 1)
+    assert case.loop.g_v_rad_s * case.loop.sample_time_s == 1.0
+    st = SimulationSettings(duration_s=case.duration_s, sample_time_s=5e-4, substeps=case.substeps,
+                            initial_gap_m=case.gap_m)
+    p = kernel_parameters(case.plant, case.environment, case.loop, st, case.reference.scale())
+    ref = case.reference_samples()
+    run = kernel.run_loop(p, initial_state(case.environment, st), ref.size, ref)
+    assert run.reason == 0 and run.k_contact > 0
+    e = export_controller(case.loop)
+    assert e.ok, e.reasons
+    out = run_c(case, render_c(e), tmp_path)
+    assert _relative(out[:, 0], run.outputs["I"]) <= 1e-12
+
+
+def test_float32_export_refuses_numbers_beyond_float32():
+    with pytest.raises(rfob_cli.ParameterError, match="current_limit_a: 1e\\+39 is invalid: allowed <= 1e\\+30"):
+        export_controller(replace(TABLE_I, current_limit_a=1e39), precision="float32")
+    assert export_controller(replace(TABLE_I, current_limit_a=1e39)).ok  # a double holds it

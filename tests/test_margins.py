@@ -316,3 +316,22 @@ def test_modal_evaluation_equals_the_solve_and_falls_back_for_repeated_poles():
     ref = ct.stability_margins(ct.tf([4.0], [1.0, 3.0, 3.0, 1.0]))
     m = stability_margins(jordan, [[0.0], [0.0], [1.0]], [[4.0, 0.0, 0.0]], [[0.0]])
     assert_allclose([m.gain_margin, m.phase_margin_deg], ref[:2], rtol=1e-6)
+
+
+@pytest.mark.parametrize("name,sys", [c[:2] for c in CASES if ct.isctime(c[1])],
+                         ids=[c[0] for c in CASES if ct.isctime(c[1])])
+def test_lag_margin_and_both_gain_limits_equal_python_control_returnall(name, sys):
+    # every crossover python-control finds: the lag margin is the smallest phase margin wrapped into
+    # [0, 360); the gain limits are the nearest phase-crossover gains above and below 1
+    m, _ = _mine(sys)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        gms, pms, *_ = ct.stability_margins(sys, returnall=True)
+    gms = [g for g in np.atleast_1d(gms) if np.isfinite(g) and g > 0]
+    pms = [p for p in np.atleast_1d(pms) if np.isfinite(p)]
+    lag = min((p % 360.0 for p in pms), default=math.inf)
+    up = min((g for g in gms if g > 1), default=math.inf)
+    down = max((g for g in gms if g < 1), default=0.0)
+    assert_allclose([m.lag_margin_deg, m.gain_increase_margin, m.gain_decrease_margin], [lag, up, down],
+                    rtol=1e-6, atol=1e-9)
+    assert m.lag_margin_deg >= 0 and m.gain_decrease_margin <= 1 <= m.gain_increase_margin

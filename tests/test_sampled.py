@@ -29,7 +29,7 @@ def _variant(loop, method, delay, ts=1e-4):
                    rfob_discretization=method, delay_samples=delay, sample_time_s=ts)
 
 
-def _kernel_jacobian(loop, delay):
+def _kernel_jacobian(loop, delay, h_rel=1e-7):
     # one kernel sample, linearised by central differences over the states the model has
     env = Environment(loop.k_env_n_per_m, loop.d_env_n_s_per_m, contact="bilateral")
     st = SimulationSettings(duration_s=1.0, sample_time_s=loop.sample_time_s, substeps=SUBSTEPS)
@@ -39,7 +39,7 @@ def _kernel_jacobian(loop, delay):
     s0[6] = 1.0  # force control
     jac = np.zeros((len(idx), len(idx)))
     for col, j in enumerate(idx):
-        h = 1e-7 * max(1.0, abs(s0[j]))
+        h = h_rel * max(1.0, abs(s0[j]))
         sp, sm = s0.copy(), s0.copy()
         sp[j] += h
         sm[j] -= h
@@ -62,6 +62,19 @@ def test_model_matrix_equals_the_linearised_kernel(name, loop, method, delay):
     # and so its poles are the kernel's
     assert_allclose(np.sort_complex(np.linalg.eigvals(jac)), np.sort_complex(np.array(s.poles_z)),
                     rtol=0, atol=1e-6)
+
+
+@pytest.mark.parametrize("method", ["zoh", "tustin"])
+def test_model_includes_the_slope_of_the_coulomb_model(method):
+    # the RFOB's k_clmb tanh(v/v_s) enters the small-signal loop with slope k_clmb/v_s at rest: the
+    # model is still the kernel's Jacobian there (differences small enough for tanh to be linear)
+    v = replace(_variant(TABLE_I, method, 1), coulomb_friction_hat_n=0.01, viscous_friction_hat_n_s_per_m=0.05)
+    s = sampled_loop(v, substeps=SUBSTEPS)
+    jac = _kernel_jacobian(v, 1, h_rel=1e-11)
+    scale = np.max(np.abs(s.a), axis=1, keepdims=True)
+    assert_allclose(jac / scale, s.a / scale, rtol=0, atol=1e-5)
+    # and a large Coulomb model (1 N against v_s = 1 mm/s: 1000 N s/m) destabilises it
+    assert s.stable and not sampled_loop(replace(v, coulomb_friction_hat_n=1.0)).stable
 
 
 @pytest.mark.parametrize("method", METHODS)

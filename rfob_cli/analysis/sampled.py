@@ -9,7 +9,10 @@ around the plant of eq. (40) on the environment of eq. (6):
   ``substeps=N``, by the kernel's ``N`` semi-implicit Euler sub-steps;
 * the measured position ``y[k] = x[k]``; the velocity filter, DOB and RFOB
   as discretised; the force controller ``a_des = C_f (F_ref - F_load_hat)``
-  in force mode (no saturation, no Coulomb friction: the small-signal loop);
+  in force mode, linearised at rest (no saturation; the RFOB's Coulomb model
+  ``k_clmb tanh(v/v_s)`` enters with its slope at ``v = 0``, ``k_clmb/v_s``:
+  a large slope can destabilise the small-signal loop, and the simulation
+  then shows the limit cycle);
 * a delay line of ``delay_samples`` currents between controller and plant.
 
 The controller's matrices are obtained by evaluating its (linear) update law
@@ -25,7 +28,7 @@ from __future__ import annotations
 
 import cmath
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -50,7 +53,9 @@ def _law(co: ControllerCoefficients, c: np.ndarray, y: np.ndarray, v: np.ndarray
     ud0 = co.dob_velocity_gain_kg_per_s * vh
     ur0 = co.rfob_velocity_gain_kg_per_s * vh
     fdis0 = (qd + co.dob.b0 * ud0) - ud0
-    fhat0 = (qr + co.rfob.b0 * ur0) - ur0 - co.viscous_friction_hat_n_s_per_m * vh
+    # the friction model's slope at v = 0 (tanh'(0) = 1): the kernel's Jacobian at rest
+    slope = co.viscous_friction_hat_n_s_per_m + co.coulomb_friction_hat_n / co.coulomb_smoothing_hat_m_per_s
+    fhat0 = (qr + co.rfob.b0 * ur0) - ur0 - slope * vh
     i = (co.nominal_mass_kg * (co.c_f_per_kg * (fr - fhat0)) + fdis0) / co.force_denominator_n_per_a
     ud = co.nominal_thrust_n_per_a * i + ud0
     ur = co.identified_thrust_n_per_a * i + ur0
@@ -243,6 +248,10 @@ def sampled_loop(loop: Loop, *, ideal_velocity: bool = False, substeps: int | No
     c = np.hstack([cf, np.zeros((1, n - 2))])
     d = np.zeros((1, 1))
     poles = np.linalg.eigvals(a)
+    # the measurement and delay states give exact poles at z = 0; their rounding noise (~1e-16)
+    # is set to 0 so that the s-equivalents (-inf) do not depend on the platform's LAPACK
+    top = float(np.max(np.abs(poles))) if poles.size else 0.0
+    poles = np.where(np.abs(poles) <= 1e-12 * max(top, 1.0), 0.0, poles)
     poles = tuple(complex(p) for p in sorted(poles, key=lambda p: (-abs(p), -p.imag)))
     # open loop at the plant input: the plant driven by I_in, the loop's applied current out
     ao = a.copy()
@@ -257,15 +266,3 @@ def sampled_loop(loop: Loop, *, ideal_velocity: bool = False, substeps: int | No
     return SampledLoop(loop=loop, ideal_velocity=ideal_velocity, substeps=substeps, states=states,
                        a=a, b=b, c=c, d=d, poles_z=poles, margins=margins, open_loop=open_loop)
 
-
-def with_implementation(loop: Loop, *, sample_time_s=None, discretization=None, delay_samples=None) -> Loop:
-    """``loop`` with another sample time, discretisation (one method for all three filters) or delay."""
-    changes = {}
-    if sample_time_s is not None:
-        changes["sample_time_s"] = sample_time_s
-    if discretization is not None:
-        changes.update(velocity_discretization=discretization, dob_discretization=discretization,
-                       rfob_discretization=discretization)
-    if delay_samples is not None:
-        changes["delay_samples"] = delay_samples
-    return replace(loop, **changes)

@@ -293,6 +293,9 @@ def _implementation(loop: Any, ts: Optional[float], discretization: Optional[str
 
 
 _EXPORT_OPTIONS = {"sample_time_s": "--ts", "precision": "--precision", "delay_samples": "--delay",
+                   "current_limit_a": "--current-limit", "viscous_friction_hat_n_s_per_m": "--viscous-hat",
+                   "coulomb_friction_hat_n": "--coulomb-hat", "coulomb_smoothing_hat_m_per_s": "the design's v_s",
+                   "disturbance_hat_n": "the design's F_d_hat",
                    "velocity_discretization": "--discretization", "dob_discretization": "--discretization",
                    "rfob_discretization": "--discretization"}
 
@@ -333,8 +336,8 @@ def export(
 ) -> None:
     """Export the discrete-time controller (C, Python, JSON, Markdown) with its sampled-loop verdict.
 
-    Exit code 0: exported, the sampled loop is stable; 1: refused (unstable filter or sampled loop,
-    nothing written); 2: bad input.
+    Exit code 0: exported, the sampled loop is stable; 1: refused (unstable filter or sampled loop:
+    no file written; --format json prints the refused document); 2: bad input.
     """
     design_given = dict(env=env, mass=mass, thrust=thrust, gv=gv, d_env=d_env, k_env=k_env,
                         alpha=alpha, xi=xi, eta=eta, gamma=gamma)
@@ -385,6 +388,8 @@ def export(
             result = api.export_controller(loop, precision=precision)
         except RfobError as exc:
             name = getattr(exc, "parameter", None)
+            if name == "sample_time_s" and ts is None:  # the design's sample time, not a flag
+                _fail(f"the sample time {exc.detail} (set it with --ts)")  # type: ignore[attr-defined]
             if name in _EXPORT_OPTIONS:
                 _fail(f"{_EXPORT_OPTIONS[name]}: {exc.detail}")  # type: ignore[attr-defined]
             raise

@@ -36,7 +36,7 @@ from rfob_cli.loop.model import Loop
 from rfob_cli.loop.validation import implementation, number
 
 __all__ = ["Finding", "ControllerExport", "export_controller", "PRECISIONS", "round_float32",
-           "MIN_GAIN_MARGIN", "MIN_PHASE_MARGIN_DEG", "MAX_WARP"]
+           "MIN_GAIN_MARGIN", "MIN_PHASE_MARGIN_DEG", "MAX_WARP", "MIN_SAMPLE_TIME_S", "MIN_G_TS"]
 
 PRECISIONS = ("float64", "float32")
 MIN_GAIN_MARGIN = 2.0
@@ -45,6 +45,10 @@ MIN_PHASE_MARGIN_DEG = 30.0
 """Phase margin below which the export warns [deg]."""
 MAX_WARP = 0.01
 """Relative shift of a Tustin cut-off above which the export warns."""
+MIN_SAMPLE_TIME_S = 1e-7
+"""Shortest sample time exported [s] (10 MHz)."""
+MIN_G_TS = 1e-9
+"""Smallest ``g Ts`` of any filter: below, its pole is 1 to within 1e-9 and its coefficients lose their meaning."""
 
 
 def round_float32(x: float) -> float:
@@ -141,10 +145,12 @@ def _filter_findings(co: ControllerCoefficients) -> list[Finding]:
                                f"{label}: discrete pole {sec.pole:.6g} is outside the unit circle "
                                f"(forward Euler needs g Ts < 2: Ts < {2 / sec.cutoff_rad_s:.4g} s)"))
         elif sec.pole < 0:
+            # forward Euler's pole 1 - g Ts is negative for g Ts > 1, Tustin's (2 - g Ts)/(2 + g Ts) for g Ts > 2
+            limit = (1.0 if sec.method == "forward-euler" else 2.0) / sec.cutoff_rad_s
             out.append(Finding("warning", f"{name}.pole",
                                f"{label}: discrete pole {sec.pole:.6g} < 0 alternates sign every sample "
-                               f"(forward Euler with g Ts > 1; Ts < {1 / sec.cutoff_rad_s:.4g} s avoids it)"))
-        if not abs(sec.dc_gain - 1.0) <= 1e-12:
+                               f"(Ts < {limit:.4g} s avoids it)"))
+        if sec.pole != 1.0 and not abs(sec.dc_gain - 1.0) <= 1e-12:
             out.append(Finding("error", f"{name}.dc_gain", f"{label}: DC gain {sec.dc_gain!r} is not 1"))
         warp = sec.cutoff_error
         if sec.method == "tustin" and math.isfinite(warp) and abs(warp) > MAX_WARP:
@@ -162,7 +168,7 @@ def _filter_findings(co: ControllerCoefficients) -> list[Finding]:
         elif vel.pole < 0:
             out.append(Finding("warning", "velocity.pole",
                                f"{label}: discrete pole {vel.pole:.6g} < 0 alternates sign every sample"))
-        if not abs(vel.dc_gain - 1.0) <= 1e-12:
+        if vel.pole != 1.0 and not abs(vel.dc_gain - 1.0) <= 1e-12:
             out.append(Finding("error", "velocity.dc_gain", f"{label}: ramp gain {vel.dc_gain!r} is not 1"))
     for name, den in (("force", co.force_denominator_n_per_a), ("approach", co.approach_denominator_n_per_a)):
         if not (math.isfinite(den) and den > 0):
@@ -183,14 +189,20 @@ def _loop_findings(s: SampledLoop, label: str, key: str) -> list[Finding]:
                            f"{label} is unstable: spectral radius {s.spectral_radius:.6g} >= 1"))
         return out
     m = s.margins
-    if m.gain_margin < MIN_GAIN_MARGIN:
+    # the robustness that matters for a drive: how much more gain (or less), and how much more lag
+    # (delay, filtering) the loop takes; the lag margin ignores crossovers that only lead could reach
+    if m.gain_increase_margin < MIN_GAIN_MARGIN:
         out.append(Finding("warning", f"{key}.gain_margin",
-                           f"{label}: gain margin {m.gain_margin:.3g} ({m.gain_margin_db:.3g} dB) < "
-                           f"{MIN_GAIN_MARGIN:g} at {m.phase_crossover_rad_s:.4g} rad/s"))
-    if m.phase_margin_deg < MIN_PHASE_MARGIN_DEG:
+                           f"{label}: gain margin {m.gain_increase_margin:.3g} "
+                           f"({20 * math.log10(m.gain_increase_margin):.3g} dB) < {MIN_GAIN_MARGIN:g}"))
+    if m.gain_decrease_margin > 1.0 / MIN_GAIN_MARGIN:
+        out.append(Finding("warning", f"{key}.gain_reduction_margin",
+                           f"{label}: the loop goes unstable if its gain falls by a factor "
+                           f"{m.gain_decrease_margin:.3g} (> {1 / MIN_GAIN_MARGIN:g})"))
+    if m.lag_margin_deg < MIN_PHASE_MARGIN_DEG:
         out.append(Finding("warning", f"{key}.phase_margin",
-                           f"{label}: phase margin {m.phase_margin_deg:.3g} deg < {MIN_PHASE_MARGIN_DEG:g} "
-                           f"deg at {m.gain_crossover_rad_s:.4g} rad/s"))
+                           f"{label}: phase margin {m.lag_margin_deg:.3g} deg < {MIN_PHASE_MARGIN_DEG:g} deg "
+                           f"(delay margin {m.delay_margin_s:.3g} s = {m.delay_margin_samples:.3g} samples)"))
     return out
 
 
@@ -199,17 +211,49 @@ def _validate(loop: Loop, precision: str) -> None:
         raise ParameterError("loop", f"expected a Loop, got {type(loop).__name__}")
     if precision not in PRECISIONS:
         raise ParameterError("precision", f"{precision!r} is invalid: allowed one of {', '.join(PRECISIONS)}")
-    ts = number("sample_time_s", loop.sample_time_s, lo=0.0, lo_open=True, hi=1.0)
+    ts = number("sample_time_s", loop.sample_time_s, lo=MIN_SAMPLE_TIME_S, hi=1.0)
     implementation(loop, prefix="")
+    # the controller's own numbers in the ranges where its coefficients are finite in either precision
+    big = 1e30 if precision == "float32" else 1e300
+    number("coulomb_smoothing_hat_m_per_s", loop.coulomb_smoothing_hat_m_per_s, lo=1e-9, hi=1e3)
+    for name in ("viscous_friction_hat_n_s_per_m", "coulomb_friction_hat_n"):
+        number(name, getattr(loop, name), lo=0.0, hi=1e9)
+    number("disturbance_hat_n", loop.disturbance_hat_n, lo=-1e9, hi=1e9)
+    if math.isfinite(loop.current_limit_a):
+        number("current_limit_a", loop.current_limit_a, lo=0.0, lo_open=True, hi=big)
     if not math.isfinite(loop.g_v_rad_s):
         raise ParameterError("g_v_rad_s", "inf is invalid: the exported controller differentiates the measured "
                                           "position; allowed a finite g_v")
     for name, g in (("g_v", loop.g_v_rad_s), ("g_DOB", loop.g_dob_rad_s), ("g_RFOB", loop.g_rfob_rad_s)):
+        if g * ts < MIN_G_TS:
+            raise ParameterError("sample_time_s",
+                                 f"{ts!r} is invalid: {name} Ts = {g * ts:.3g} is below {MIN_G_TS:g}, where the "
+                                 f"filter's discrete pole is 1 to the last few digits; allowed Ts >= "
+                                 f"{MIN_G_TS / g:.3g} s (or a higher {name})")
         if math.isfinite(g) and g * ts >= math.pi:
             raise ParameterError("sample_time_s",
                                  f"{ts!r} is invalid: {name} = {g:g} rad/s is at or above the Nyquist "
                                  f"frequency pi/Ts = {math.pi / ts:.6g} rad/s; allowed Ts < "
                                  f"{math.pi / g:.4g} s")
+
+
+def _check_finite(co: ControllerCoefficients, precision: str) -> None:
+    # every number the C and Python code hold must be finite in the chosen precision (only "no current
+    # limit" is inf, and is then left out of the code)
+    values = {f.name: getattr(co, f.name) for f in fields(co) if isinstance(getattr(co, f.name), float)}
+    values["inverse_coulomb_smoothing_hat"] = 1.0 / co.coulomb_smoothing_hat_m_per_s
+    for sec_name in ("velocity", "dob", "rfob"):
+        sec = getattr(co, sec_name)
+        values.update({f"{sec_name}.{k}": getattr(sec, k) for k in ("pole", "b0", "b1", "gain")
+                       if hasattr(sec, k)})
+    for name, value in values.items():
+        if name == "current_limit_a" and value == math.inf:
+            continue
+        stored = round_float32(value) if precision == "float32" else value
+        if not math.isfinite(stored):
+            raise ParameterError("precision" if math.isfinite(value) else "loop",
+                                 f"the coefficient {name} = {value!r} is not finite in {precision}; "
+                                 "allowed: a loop whose numbers fit the precision")
 
 
 def export_controller(loop: Loop, *, precision: str = "float64") -> ControllerExport:
@@ -239,6 +283,7 @@ def export_controller(loop: Loop, *, precision: str = "float64") -> ControllerEx
     """
     _validate(loop, precision)
     co = controller_coefficients(loop)
+    _check_finite(co, precision)
     findings = _filter_findings(co)
     filters_ok = not any(f.severity == "error" for f in findings)
     s = sampled_loop(loop, coefficients=co)

@@ -39,7 +39,8 @@ first version.  Every Q-section has DC gain ``(b0 + b1)/(1 - a) = 1`` and
 every velocity section ``b_v/(1 - a_v) = 1`` (a ramp is differentiated
 exactly in steady state), whatever the method; the numerators are computed
 as ``1 - a`` (less ``b0``) so that this holds to rounding in double
-precision even for a tiny ``g Ts``.
+precision down to ``g Ts`` of about 1e-9 (below, ``a`` rounds towards 1;
+the exporter refuses ``g Ts < 1e-9``).
 
 No algebraic loop
 -----------------
@@ -51,15 +52,16 @@ in closed form: ``F_dis_hat = F_dis0 + b0_D K_Fn I`` and
     I = (M_mn C_f (F_ref - F_load0) + F_dis0) / (K_Fn (1 - b0_D) + M_mn C_f b0_R K_F_hat)
 
 and in the approach ``I = (M_mn a_des + F_dis0)/(K_Fn (1 - b0_D))``; the
-saturated ``I`` then feeds both filters (:class:`UpdateLaw`).  With
+saturated ``I`` then feeds both filters (:data:`UPDATE_LAW`).  With
 ``b0 = 0`` this is exactly the law of the paper's block diagrams.
 
 Computation delay
 -----------------
 ``delay_samples = d``: the current computed at sample ``k`` reaches the
 motor at sample ``k + d`` (``d = 1``: a drive that applies the command at the
-next interrupt).  The observers use the commanded current, the one the
-firmware knows.
+next interrupt).  The observers use the current of the same sample (the
+commanded one), as the paper's diagrams and most drives do; feeding them
+the current applied (``I[k - d]``) would be the other choice, not made here.
 """
 
 from __future__ import annotations
@@ -116,8 +118,8 @@ class LowpassSection:
 
     @property
     def dc_gain(self) -> float:
-        """``(b0 + b1)/(1 - a)``: 1 for every method (a Q-filter passes DC)."""
-        return (self.b0 + self.b1) / (1.0 - self.pole)
+        """``(b0 + b1)/(1 - a)``: 1 for every method (a Q-filter passes DC); nan if ``a`` rounds to 1."""
+        return (self.b0 + self.b1) / (1.0 - self.pole) if self.pole != 1.0 else math.nan
 
     @property
     def stable(self) -> bool:
@@ -204,7 +206,9 @@ class VelocitySection:
     @property
     def dc_gain(self) -> float:
         """``b/(1 - a)``: 1 (a ramp of slope v reads v in steady state)."""
-        return 1.0 if self.ideal else self.gain / (1.0 - self.pole)
+        if self.ideal:
+            return 1.0
+        return self.gain / (1.0 - self.pole) if self.pole != 1.0 else math.nan
 
     @property
     def stable(self) -> bool:

@@ -229,7 +229,8 @@ def delay_samples(parameter: str, value: object) -> int:
     """``value`` as an integer number of samples of computation delay, 0 to 8."""
     from rfob_cli.loop.discretization import MAX_DELAY_SAMPLES
 
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or value != int(value) \
+    if isinstance(value, bool) or not isinstance(value, (int, float)) \
+            or not (isinstance(value, int) or (math.isfinite(value) and float(value).is_integer())) \
             or not 0 <= value <= MAX_DELAY_SAMPLES:
         invalid(parameter, value, f"an integer from 0 to {MAX_DELAY_SAMPLES}")
     return int(value)

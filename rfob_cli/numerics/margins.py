@@ -54,6 +54,17 @@ class Margins:
         ``sm = min |1 + L|`` and ``wms`` (``inf`` if approached as w -> inf).
     sample_time_s : float or None
         ``None`` for a continuous loop.
+    lag_margin_deg : float
+        The smallest extra phase lag that makes ``L = -1`` at a gain
+        crossover: ``min`` of the phase margins wrapped into [0, 360) (the
+        phase behind the delay margin; ``inf`` if no crossover).  Unlike
+        ``phase_margin_deg`` it does not report a crossover where lead, not
+        lag, would be needed (e.g. below a resonance of the plant).
+    gain_increase_margin, gain_decrease_margin : float
+        The smallest factor ``> 1`` and the largest factor ``< 1`` by which
+        the loop gain can be scaled before a phase crossover reaches -1
+        (``inf`` and 0 if there is none): both ends of the gain range that
+        ``gain_margin`` (the one closest to 0 dB) summarises.
     """
 
     gain_margin: float
@@ -66,6 +77,9 @@ class Margins:
     modulus_margin: float
     modulus_frequency_rad_s: float
     sample_time_s: float | None
+    lag_margin_deg: float = math.inf
+    gain_increase_margin: float = math.inf
+    gain_decrease_margin: float = 0.0
 
     def as_dict(self) -> dict:
         """The fields as plain Python floats (``inf``/``nan`` kept)."""
@@ -286,6 +300,9 @@ def _margins(A, B, C, D, sample_time_s, n_grid) -> Margins:
     pms = [(x, 180.0 if p == -180.0 else p) for x, p in pms]  # (-180, 180]
     pm_w, pm = min(pms, key=lambda p: abs(p[1]), default=(math.nan, math.inf))
     delay = min(((math.radians(p) % (2 * math.pi)) / x for x, p in pms), default=math.inf)
+    lag = min((p % 360.0 for _, p in pms), default=math.inf)
+    up = min((g for _, g in pc if g > 1.0), default=math.inf)
+    down = max((g for _, g in pc if g < 1.0), default=0.0)
 
     # modulus margin: stationary points of |1 + L|^2 (exact derivative), the
     # ends of the axis and, should a refinement fail, the best grid point
@@ -303,4 +320,5 @@ def _margins(A, B, C, D, sample_time_s, n_grid) -> Margins:
         gain_margin=float(gm), gain_margin_db=float(20 * math.log10(gm)) if gm > 0 else -math.inf,
         phase_crossover_rad_s=float(wgm), phase_margin_deg=float(pm), gain_crossover_rad_s=float(pm_w),
         delay_margin_s=float(delay), delay_margin_samples=float(delay / ts) if ts else math.nan,
-        modulus_margin=float(sm), modulus_frequency_rad_s=float(wms), sample_time_s=ts)
+        modulus_margin=float(sm), modulus_frequency_rad_s=float(wms), sample_time_s=ts,
+        lag_margin_deg=float(lag), gain_increase_margin=float(up), gain_decrease_margin=float(down))

@@ -7,8 +7,8 @@ rfob 0.1.0; design: stiff-damping environment, M_m = 0.35 kg, K_F = 12 N/A, g_v 
   g_RFOB = 1000 rad/s, C_f = 0.001600315211 1/kg
 sample time Ts = 0.0005 s; discretisation: velocity tustin, DOB backward-euler, RFOB zoh; arithmetic float64
 the drive applies I_ref 0 sample(s) after it is computed (computation delay)
-sampled closed loop (ZOH plant, delay 0 samples): stable, spectral radius 0.999446, least damping 0.503
-margins at the plant input: gain 4.103 (12.3 dB) at 2497 rad/s, phase 54.6 deg at 915.3 rad/s, delay 0.001042 s (2.08 samples), modulus 0.614
+sampled closed loop (ZOH plant, delay 0 samples): stable, spectral radius 0.999523, least damping 0.503
+margins at the plant input: gain 4.105 (12.3 dB) at 2498 rad/s, phase 54.7 deg at 915 rad/s, delay 0.001043 s (2.09 samples), modulus 0.614
 note: observer feedthrough (b0_D = 0.333333, b0_R = 0) solved in closed form: den_force = 8 N/A, no iteration
 """
 

@@ -16,8 +16,11 @@
 #include <math.h>
 #include "rfob_ctrl.h"
 
-#if defined(__GNUC__) && !defined(__clang__)
-#pragma GCC optimize("fp-contract=off")  /* no fused multiply-add: the simulated arithmetic */
+/* no fused multiply-add, so that the arithmetic is the simulated one */
+#if defined(__clang__)
+#pragma clang fp contract(off)
+#elif defined(__GNUC__)
+#pragma GCC optimize("fp-contract=off")
 #endif
 
 #define RFOB_TS          9.999999747378752e-05f     /* sample time Ts [s] */

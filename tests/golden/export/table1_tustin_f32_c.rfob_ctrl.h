@@ -32,6 +32,8 @@ typedef struct {
     rfob_real I_ref;      /* current command [A] */
 } rfob_ctrl_state;
 
+/* float32: pass x_measured relative to a nearby origin (e.g. the contact point): the
+ * velocity differences y - y_prev lose log2(|x| / |dx|) of the 24 bits of a float */
 #define RFOB_CTRL_SAMPLE_TIME_S 9.999999747378752e-05f
 #define RFOB_CTRL_DELAY_SAMPLES 1
 
