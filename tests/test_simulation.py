@@ -621,3 +621,26 @@ def test_the_loop_is_the_one_source_of_the_sample_time():
     with pytest.raises(InvalidInputError, match=r"settings\.sample_time_s: 0\.0001 differs"):
         simulate(replace(GV1000, sample_time_s=5e-5), PLANT, Environment(K, D),
                  settings=SimulationSettings(duration_s=0.05, sample_time_s=1e-4))
+
+
+@pytest.mark.parametrize("eta", [1.0, 0.999999, 0.3])
+def test_model_response_is_exact_for_repeated_poles(eta):
+    # xi = 1, eta = 1 puts a triple pole at -169 rad/s (0.35 kg, 12 N/A, g_v = 2000, K = 3e4); partial
+    # fractions reported a model overshoot of 8.6e7 % there. Reference: scipy's ZOH discretisation and
+    # dlsim of the same transfer function (independent of rfob's expm and block evaluation)
+    import scipy.signal
+
+    from rfob_cli import ClosedLoopModel, design
+    from rfob_cli.numerics.stepinfo import step_info
+
+    d = design(env="stiff", mass=0.35, thrust=12.0, gv=2000.0, k_env=3e4, eta=eta)
+    model = ClosedLoopModel.from_loop(d.loop)
+    ts, n = 1e-4, 2000
+    y = model.response(np.ones(n), ts)
+    num, den = model.numerator(), model.denominator()
+    sysd = scipy.signal.cont2discrete((num, den), ts, method="zoh")
+    _, yref = scipy.signal.dlsim((np.squeeze(sysd[0]), sysd[1], ts), np.ones(n))
+    assert_allclose(y, yref[:, 0], rtol=0, atol=1e-9)
+    info = step_info(np.arange(n) * ts, y, final_value=1.0)
+    if eta == 1.0:
+        assert info.overshoot_percent < 1e-6 and abs(info.settling_time_s - 0.045) < 0.005

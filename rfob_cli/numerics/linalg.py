@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 
-__all__ = ["expm", "zoh"]
+__all__ = ["expm", "zoh", "discrete_response"]
 
 
 def expm(a: np.ndarray) -> np.ndarray:
@@ -48,3 +48,51 @@ def zoh(a: np.ndarray, b: np.ndarray, sample_time_s: float) -> tuple[np.ndarray,
     aug[:n, n:] = b * sample_time_s
     e = expm(aug)
     return e[:n, :n], e[:n, n:]
+
+
+def discrete_response(phi: np.ndarray, gam: np.ndarray, c: np.ndarray, u, block: int = 256) -> np.ndarray:
+    """Output ``y[k] = c x[k]`` of ``x[k+1] = Phi x[k] + Gamma u[k]`` from rest, for a SISO system.
+
+    Evaluated in blocks of ``block`` samples: within a block
+    ``y = H x0 + T u`` with ``H`` the rows ``c Phi^j`` and ``T`` the lower
+    triangular Toeplitz matrix of the impulse response ``c Phi^(j-1) Gamma``;
+    across blocks ``x0 <- Phi^L x0 + G u``.  Exact whatever the poles
+    (repeated ones included: no diagonalisation), ``O(n block)`` operations,
+    numpy only.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> y = discrete_response(np.array([[0.5]]), np.array([1.0]), np.array([1.0]), np.ones(4))
+    >>> y.tolist()  # x = 0, 1, 1.5, 1.75
+    [0.0, 1.0, 1.5, 1.75]
+    """
+    phi = np.atleast_2d(np.asarray(phi, dtype=np.float64))
+    gam = np.asarray(gam, dtype=np.float64).reshape(-1)
+    c = np.asarray(c, dtype=np.float64).reshape(-1)
+    u = np.asarray(u, dtype=np.float64).reshape(-1)
+    n, m = u.size, phi.shape[0]
+    L = max(1, min(block, n))
+    # H[j] = c Phi^j (j = 0..L-1), PL = Phi^L, G[:, j] = Phi^(L-1-j) Gamma
+    H = np.empty((L, m))
+    row = c.copy()
+    for j in range(L):
+        H[j] = row
+        row = row @ phi
+    powers = [np.eye(m)]
+    for _ in range(L):
+        powers.append(powers[-1] @ phi)
+    PL = powers[L]
+    G = np.stack([powers[L - 1 - j] @ gam for j in range(L)], axis=1)
+    h = np.concatenate([[0.0], H[:L - 1] @ gam])  # impulse response: h[0] = 0, h[j] = c Phi^(j-1) Gamma
+    idx = np.arange(L)
+    T = np.where(idx[:, None] >= idx[None, :], h[np.clip(idx[:, None] - idx[None, :], 0, L - 1)], 0.0)
+    y = np.empty(n)
+    x = np.zeros(m)
+    for start in range(0, n, L):
+        uu = u[start:start + L]
+        k = uu.size
+        y[start:start + k] = H[:k] @ x + T[:k, :k] @ uu
+        if k == L:
+            x = PL @ x + G @ uu
+    return y

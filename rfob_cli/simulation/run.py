@@ -140,7 +140,7 @@ from rfob_cli.loop.discretization import controller_coefficients
 from rfob_cli.loop.model import Environment, Loop, Plant
 from rfob_cli.loop.polynomials import eq28_coefficients
 from rfob_cli.loop.validation import ParameterError, implementation, invalid, number
-from rfob_cli.numerics.linalg import expm
+from rfob_cli.numerics.linalg import discrete_response, expm
 from rfob_cli.numerics.stepinfo import StepInfo, step_info
 
 __all__ = [
@@ -907,6 +907,13 @@ class ClosedLoopModel:
 
 def _discretise(model: ClosedLoopModel, ts: float):
     a, b, c = model.state_space()
+    # balance the companion form: z = (w^2 x1, w x2, x3) with w the poles' scale makes every entry
+    # O(w) (the companion matrix itself spans w^0..w^3, which costs digits in the exponential)
+    w = float(abs(np.prod(np.roots(np.r_[1.0, -a[2, ::-1]]))) ** (1.0 / 3.0)) or 1.0
+    t = np.array([w * w, w, 1.0])
+    a = a * t[:, None] / t[None, :]
+    b = b * t
+    c = c / t
     aug = np.zeros((4, 4))
     aug[:3, :3] = a * ts
     aug[:3, 3] = b * ts
@@ -918,57 +925,17 @@ def model_response(model: ClosedLoopModel, f_ref, sample_time_s: float
                    ) -> np.ndarray:
     """Sampled response of eq. (28) to a held input, numpy only.
 
-    With distinct poles ``p_i`` (the normal case) the model is written in
-    partial fractions ``G(s) = sum r_i / (s - p_i)``, ``r_i = N(p_i)/D'(p_i)``
-    and each mode is discretised exactly for a held input (ZOH):
-    ``z[k+1] = lam z[k] + (lam - 1)/p u[k]``, ``lam = exp(p Ts)``,
-    ``y[k] = sum r_i z_i[k]``.  The recursions are evaluated in closed form,
-    ``z[j] = lam^j (z0 + sum_{m<j} lam^(-m-1) g u[m])``, by cumulative sums
-    over chunks short enough that ``|lam|^(-L) <= 1e8`` (no overflow,
-    rounding ~1e-8 eps relative).  Near-repeated poles (separation below
-    1e-6 of their size) fall back to the ZOH-discretised canonical state
-    space (matrix exponential by scaling and squaring) and a direct
-    recursion.
+    The model's canonical state space is discretised exactly for a held
+    input (ZOH, matrix exponential by scaling and squaring) and its response
+    evaluated in blocks (:func:`rfob_cli.numerics.linalg.discrete_response`):
+    exact whatever the poles, repeated ones included.  (Until version 0.1.0
+    this used partial fractions, which lose every digit when poles nearly
+    coincide: ``eta = 1, xi = 1`` gives a triple pole, and a model overshoot
+    of 8.6e7 % was reported for it.)
     """
     u = np.asarray(f_ref, dtype=np.float64).reshape(-1)
-    n = u.size
-    ts = float(sample_time_s)
-    num, den = model._monic()
-    poles = np.roots(den)
-    sep = min(abs(poles[i] - poles[j]) for i in range(3)
-              for j in range(i + 1, 3))
-    if not sep > 1e-6 * max(1.0, float(np.max(np.abs(poles)))):
-        phi, gam, c = _discretise(model, ts)
-        y = np.empty(n)
-        xs = np.zeros(3)
-        for k in range(n):
-            y[k] = c @ xs
-            xs = phi @ xs + gam * u[k]
-        return y
-    res = np.polyval(num, poles) / np.polyval(np.polyder(den), poles)
-    lam = np.exp(poles * ts)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        g = np.where(poles == 0, ts, np.expm1(poles * ts) / poles)
-    cm = res
-    rate = float(np.max(np.abs(poles.real))) * ts
-    L = n if rate == 0 else max(1, min(n, int(math.log(1e8) / rate)))
-    y = np.empty(n)
-    z0 = np.zeros(3, dtype=complex)
-    j = np.arange(L + 1)
-    pw_full = np.exp(poles[None, :] * (j[:, None] * ts))        # lam^j
-    ipw_full = np.exp(-poles[None, :] * (j[1:, None] * ts))     # lam^-(m+1)
-    for start in range(0, n, L):
-        ln = min(L, n - start)
-        w = ipw_full[:ln] * (g[None, :] * u[start:start + ln, None])
-        cs = np.empty((ln, 3), dtype=complex)
-        cs[0] = 0.0
-        if ln > 1:
-            np.cumsum(w[:ln - 1], axis=0, out=cs[1:])
-        z = pw_full[:ln] * (z0[None, :] + cs)
-        y[start:start + ln] = (z @ cm).real
-        z0 = pw_full[ln] * (z0 + cs[ln - 1] + w[ln - 1])
-    del lam
-    return y
+    phi, gam, c = _discretise(model, float(sample_time_s))
+    return discrete_response(phi, gam, c, u)
 
 
 # --------------------------------------------------------------------------
