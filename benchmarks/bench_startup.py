@@ -13,6 +13,7 @@ drift of the machine affects them alike.
 from __future__ import annotations
 
 import argparse
+import resource
 import shutil
 import statistics
 import subprocess
@@ -21,10 +22,14 @@ import tempfile
 import time
 
 
-def wall(cmd: list[str]) -> float:
+def wall(cmd: list[str]) -> tuple[float, float]:
+    """Wall time and CPU time (user + system) of one run of ``cmd``."""
+    r0 = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
     subprocess.run(cmd, check=False, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    return time.perf_counter() - t0
+    t1 = time.perf_counter()
+    r1 = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return t1 - t0, (r1.ru_utime - r0.ru_utime) + (r1.ru_stime - r0.ru_stime)
 
 
 def main() -> None:
@@ -50,14 +55,19 @@ def main() -> None:
     for cmd in cases.values():  # warm the file cache
         wall(cmd)
     times: dict[str, list[float]] = {name: [] for name in cases}
+    cpu: dict[str, list[float]] = {name: [] for name in cases}
     for _ in range(args.repeat):
         for name, cmd in cases.items():
-            times[name].append(wall(cmd))
+            w, c = wall(cmd)
+            times[name].append(w)
+            cpu[name].append(c)
     base = statistics.median(next(iter(times.values())))
-    print(f"launcher: {' '.join(launcher)}; {args.repeat} runs each, interleaved")
-    for name, samples in times.items():
-        med = statistics.median(samples)
-        print(f"{name:<50s} median {med * 1e3:7.1f} ms   ratio {med / base:5.2f}x")
+    base_cpu = statistics.median(next(iter(cpu.values())))
+    print(f"launcher: {' '.join(launcher)}; {args.repeat} runs each, interleaved; "
+          "wall time, and CPU time (user + system, less sensitive to other load)")
+    for name in times:
+        med, mc = statistics.median(times[name]), statistics.median(cpu[name])
+        print(f"{name:<50s} wall {med * 1e3:7.1f} ms {med / base:5.2f}x   cpu {mc * 1e3:7.1f} ms {mc / base_cpu:5.2f}x")
 
 
 if __name__ == "__main__":

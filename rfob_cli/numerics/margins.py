@@ -268,7 +268,8 @@ def _margins(A, B, C, D, sample_time_s, n_grid) -> Margins:
     w = np.geomspace(lo, hi, max(n_grid, int(250 * math.log10(hi / lo))))  # >= 250 a decade
     if ts is not None:  # last interior point just below Nyquist, where Im L = 0 by symmetry
         w = np.append(w, hi * (1 - 1e-7))
-    w = np.unique(np.concatenate([w, extra[(extra > lo) & (extra < hi)]]))
+    w = np.sort(np.concatenate([w, extra[(extra > lo) & (extra < hi)]]))
+    w = w[np.r_[True, w[1:] > w[:-1]]]  # np.unique would import numpy.ma (~20 ms of start-up)
     L, dL = ev(w, derivative=True)
     ok = np.isfinite(L) & (L != 0)
 
