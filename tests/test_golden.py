@@ -28,6 +28,14 @@ from capture import thin_csv  # noqa: E402
 
 RTOL, ATOL = 1e-9, 1e-12
 
+# Deliberate changes since version 1, each with the check that replaces equality (path -> check(old, new)).
+# The impact force is the peak true force over the whole contact phase (issue 9: the 10 ms window
+# under-reported it on heavy plants), so it can only grow; its window setting is None (whole phase).
+CHANGED = {
+    "run/impact_force_n": lambda old, new: new >= old * (1 - 1e-12),
+    "settings/impact_window_s": lambda old, new: old == 0.01 and new is None,
+}
+
 # version-1 names of the loop -> version-2 loop fields
 LOOP_V1 = {
     "env": "env", "alpha_g": "alpha_g_rad_s", "alpha": "alpha", "beta": "beta",
@@ -213,6 +221,9 @@ def test_golden(name, argv, files):
                 if value is None or (path.endswith("#len") and value == 0):
                     continue
                 missing.append(path)
+            elif path in CHANGED:
+                if not CHANGED[path](value, new[target]):
+                    different.append(f"{path} -> {target}: {value!r} -> {new[target]!r} is not the named change")
             elif not _equal(value, new[target]):
                 different.append(f"{path} -> {target}: {value!r} != {new[target]!r}")
         assert not missing, f"version-1 values with no version-2 place: {missing[:20]}"

@@ -333,9 +333,29 @@ def test_approach_contact_and_impact_force():
     assert np.all(r.force_ref_n[:kc] == 0) and np.all(r.force_ref_n[kc:] == 1)
     assert np.all(r.force_load_n >= 0)                 # unilateral wall
     assert np.all(r.force_load_n[:kc] == 0)
-    w = int(round(st.impact_window_s / st.sample_time_s))
-    assert r.impact_force_n >= np.max(r.force_load_n[kc:kc + w])
-    assert r.impact_force_n > 0
+    # the peak over the whole contact phase (sub-step resolution: at least the sampled maximum), and when
+    peak_k = kc + int(np.argmax(r.force_load_n[kc:]))
+    assert r.impact_force_n >= np.max(r.force_load_n[kc:])
+    assert r.impact_force_n <= np.max(r.force_load_n[kc:]) * 1.05
+    assert abs(r.impact_time_s - peak_k * TS_LOOP) <= 2 * TS_LOOP
+    # a window limits it, as before
+    w = SimulationSettings(sample_time_s=TS_LOOP, duration_s=0.5, initial_gap_m=1e-3, impact_window_s=0.002)
+    rw = simulate(ctrl, PLANT, env, settings=w)
+    assert rw.impact_force_n <= r.impact_force_n and rw.impact_time_s < r.contact_time_s + 0.002 + TS_LOOP
+
+
+def test_impact_peak_of_a_heavy_plant_comes_after_ten_milliseconds():
+    # issue 9: with the Fig. 11(b) plant (M = 3.02 kg) the contact peak comes well after the old fixed
+    # 10 ms window, which under-reported it; it is now the peak of the whole transient, with its time
+    from rfob_cli import design
+
+    loop = design(mass=3.02, thrust=0.5, gv=1000.0, k_env=2e4, d_env=5.0).loop
+    st = SimulationSettings(duration_s=0.3, initial_gap_m=1e-3)
+    r = simulate(loop, settings=st)
+    kc = r.contact_index
+    old = np.max(r.force_load_n[kc:kc + int(round(0.01 / loop.sample_time_s))])
+    assert r.impact_time_s - r.contact_time_s > 0.01
+    assert r.impact_force_n > old * 1.05  # more than 5 % above what the 10 ms window saw
 
 
 def test_starts_in_contact_without_gap():
@@ -644,3 +664,18 @@ def test_model_response_is_exact_for_repeated_poles(eta):
     info = step_info(np.arange(n) * ts, y, final_value=1.0)
     if eta == 1.0:
         assert info.overshoot_percent < 1e-6 and abs(info.settling_time_s - 0.045) < 0.005
+
+
+def test_model_trace_starts_at_contact():
+    # issue 9: in a gap run the eq. (28) model column started at t = 0 instead of at contact
+    from rfob_cli import ClosedLoopModel, validate
+
+    st = SimulationSettings(sample_time_s=TS_LOOP, duration_s=0.2, initial_gap_m=1e-3)
+    r = simulate(GV1000, PLANT, Environment(K, D), settings=st)
+    rep = validate(r, ClosedLoopModel.from_loop(GV1000))
+    col = r.columns(rep.model_force_n)["force_model_n"]
+    kc = r.contact_index
+    assert kc > 100
+    assert np.all(np.isnan(col[:kc]))
+    assert_allclose(col[kc:], rep.model_force_n[: col.size - kc], rtol=0, atol=0)
+    assert col[kc] == 0.0 and col[-1] > 0.5  # the model's step, from rest at contact

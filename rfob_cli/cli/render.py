@@ -215,8 +215,8 @@ def render_simulation(console: Console, source: str, result: Any, report: Any) -
             ("RMS, max (F_load)", f"{report.rms_deviation_true_n:.4g}, {report.max_deviation_true_n:.4g}", "N"),
         ])
         if result.contact_time_s == result.contact_time_s and result.settings.initial_gap_m > 0:
-            console.print(f"contact at {result.contact_time_s:.4g} s, impact force {result.impact_force_n:.4g} N",
-                          highlight=False, soft_wrap=True)
+            console.print(f"contact at {result.contact_time_s:.4g} s, peak contact force {result.impact_force_n:.4g} N "
+                          f"at {result.impact_time_s:.4g} s", highlight=False, soft_wrap=True)
     if report.validated:
         console.print("[bold green]validated[/bold green]: the sampled loop follows the design")
     else:

@@ -30,8 +30,11 @@ def plot_simulation(result: Any, report: Any, path: Path | str) -> Path:
     ax_f.plot(t, result.force_ref_n, "k:", lw=1, label="F_ref")
     ax_f.plot(t, result.force_load_n, lw=1.2, label="F_load (true)")
     ax_f.plot(t, result.force_load_hat_n, lw=1.2, label="F_load_hat (RFOB)")
-    if report.model_force_n is not None and report.time_s is not None:
-        ax_f.plot(report.time_s, report.model_force_n, "--", lw=1.2, label="eq. (28) model")
+    if report.model_force_n is not None and report.time_s is not None and result.contact_index >= 0:
+        # the model is played from contact: drawn on the run's own time axis
+        kc, m = result.contact_index, report.model_force_n.size
+        ax_f.plot(result.time_s[kc:kc + m], report.model_force_n[:result.time_s.size - kc], "--", lw=1.2,
+                  label="eq. (28) model")
     verdict = "validated" if report.validated else "NOT validated"
     ax_f.set_title(
         f"alpha = {result.summary()['alpha']:.3g}, beta = {result.loop.beta:.3g}, "

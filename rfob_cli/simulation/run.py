@@ -88,11 +88,13 @@ switch to force control happens at the first controller sample with
 ``x >= x_env`` (an ideal contact detector) and is permanent; the force
 reference is then played from its start (``F_ref[k - k_contact]``).  The
 impact force is the peak true environment force, sampled at sub-step
-resolution, during ``impact_window_s`` (default 10 ms, about five quarter
-periods of the reference design's contact resonance) from the start of that
-sample (the sub-steps of the previous sample, during which the wall was
-first touched, are not included: the force there is below
-``K * v * Ts``).  With ``initial_gap_m = 0`` the run starts in contact and
+resolution, over the whole contact phase (``impact_window_s = None``,
+default; a number limits it to that window) from the start of that sample
+(the sub-steps of the previous sample, during which the wall was first
+touched, are not included: the force there is below ``K * v * Ts``), with
+the time of the sample in which it occurs.  (Until version 0.1.0 the window
+was a fixed 10 ms, which under-reported the peak by 6-33 % on heavy plants,
+where it comes up to 28 ms after contact.)  With ``initial_gap_m = 0`` the run starts in contact and
 in force control.
 
 Implementation: the loop runs in the C kernel ``_simkernel.c`` (ctypes,
@@ -277,8 +279,9 @@ class SimulationSettings:
         Initial distance to the wall (0: start in contact).
     approach_overtravel_m : float
         Position target of the approach, past the wall (> 0).
-    impact_window_s : float
-        Window after contact in which the impact force is taken.
+    impact_window_s : float or None
+        Window after contact in which the impact force is taken; None
+        (default): the whole contact phase.
     position_bound_m, velocity_bound_m_s, current_bound_a : float
         Divergence bounds.
     force_bound_n : float or None
@@ -290,7 +293,7 @@ class SimulationSettings:
     substeps: int = 10
     initial_gap_m: float = 0.0
     approach_overtravel_m: float = 1e-3
-    impact_window_s: float = 0.01
+    impact_window_s: Optional[float] = None
     position_bound_m: float = 1e3
     velocity_bound_m_s: float = 1e6
     current_bound_a: float = 1e9
@@ -360,8 +363,10 @@ class SimulationResult:
     contact_time_s : float
         Its time (nan: never).
     impact_force_n : float
-        Peak true force within ``impact_window_s`` after contact (nan: no
-        contact).
+        Peak true force after contact, over the whole contact phase or
+        ``impact_window_s`` (nan: no contact).
+    impact_time_s : float
+        Start of the sample in which that peak occurs (nan: no contact).
     divergence : Divergence or None
     plant, environment : Plant, Environment
         The true system.
@@ -389,6 +394,7 @@ class SimulationResult:
     contact_index: int
     contact_time_s: float
     impact_force_n: float
+    impact_time_s: float
     divergence: Optional[Divergence]
     plant: Plant
     environment: Environment
@@ -415,8 +421,10 @@ class SimulationResult:
         """
         n = self.time_s.size
         model = np.full(n, np.nan)
-        if model_force_n is not None:
-            model[: model_force_n.size] = model_force_n[:n]
+        kc = self.contact_index
+        if model_force_n is not None and kc >= 0:
+            # the model is played from contact, like the reference
+            model[kc:kc + model_force_n.size] = model_force_n[:n - kc]
         phase = np.zeros(n)
         if self.contact_index >= 0:
             phase[self.contact_index:] = 1.0
@@ -441,6 +449,7 @@ class SimulationResult:
             "beta": self.loop.beta,
             "contact_time_s": self.contact_time_s,
             "impact_force_n": self.impact_force_n,
+            "impact_time_s": self.impact_time_s,
             "final_force_load_n": float(self.force_load_n[-1]),
             "final_force_load_hat_n": float(self.force_load_hat_n[-1]),
             "diverged": d is not None,
@@ -526,7 +535,8 @@ def _validate(plant, env, ctrl, ref, sensor, st, ideal_velocity=False):
     number("settings.initial_gap_m", st.initial_gap_m, lo=0)
     number("settings.approach_overtravel_m", st.approach_overtravel_m, lo=0,
          lo_open=True)
-    number("settings.impact_window_s", st.impact_window_s, lo=0)
+    if st.impact_window_s is not None:
+        number("settings.impact_window_s", st.impact_window_s, lo=0)
     for name in ("position_bound_m", "velocity_bound_m_s", "current_bound_a"):
         number(f"settings.{name}", getattr(st, name), lo=0, lo_open=True,
              allow_inf=True)
@@ -634,7 +644,8 @@ def kernel_parameters(plant: Plant, env: Environment, ctrl: Loop,
         "x_target": env.position_m + settings.approach_overtravel_m,
         "quant": sensor.encoder_resolution_m,
         "substeps": float(settings.substeps),
-        "impact_samples": float(int(round(settings.impact_window_s / ts))),
+        "impact_samples": float(int(round(settings.duration_s / ts)) if settings.impact_window_s is None
+                                else int(round(settings.impact_window_s / ts))),
         "x_bound": settings.position_bound_m,
         "v_bound": settings.velocity_bound_m_s,
         "I_bound": settings.current_bound_a, "F_bound": fb,
@@ -814,6 +825,7 @@ def result_from_run(run, params, plant, env, ctrl, ref, sensor, st, wall,
         force_dis_hat_n=o["F_dis_hat"], current_a=o["I"],
         contact_index=kc, contact_time_s=kc * ts if kc >= 0 else math.nan,
         impact_force_n=run.impact_force if kc >= 0 else math.nan,
+        impact_time_s=run.impact_k * ts if kc >= 0 and run.impact_k >= 0 else math.nan,
         divergence=div, plant=plant, environment=env,
         loop=ctrl, ideal_velocity=bool(ideal_velocity),
         reference=ref, sensor=sensor, settings=st, backend=run.backend,
