@@ -351,3 +351,53 @@ def test_damping_design_warns_when_the_velocity_filter_lowers_damping():
     # and the warning is a real finding: the full loop's pair, independently
     pair = [z for z in d.poles_with_velocity_filter if z.imag > 0]
     assert min(-z.real / abs(z) for z in pair) < 0.8 * d.xi
+
+
+# issue 9: narrow admissible xi windows (D/M large against g_v/2) were missed by the 481-point grid
+NARROW = [  # (mass, g_v, D, K, eta): admissible xi windows 1-2 % wide, found by a 200,001-point scan
+    (0.025, 100.0, 100.0, 1e5, 0.1),
+    (0.025, 100.0, 100.0, 1e6, 0.1),
+    (0.025, 100.0, 100.0, 1e6, 1.0),
+    (0.025, 100.0, 100.0, 1e6, 5.0),
+    (0.35, 100.0, 1000.0, 1e6, 0.1),
+]
+
+
+@pytest.mark.parametrize("mass, gv, d, k, eta", NARROW)
+def test_narrow_admissible_xi_window_is_found(mass, gv, d, k, eta):
+    import numpy as np
+
+    from rfob_cli.synthesis.rules import _SdEnv, rule_a_k
+
+    e = _SdEnv(mass, gv, d, k)
+    dense = np.geomspace(1e-6, 1.0, 200_001)
+    ok = np.isfinite(rule_a_k(e, dense, eta))
+    assert ok.any()
+    best = dense[ok].max()  # the dense scan's largest admissible xi (an independent, brute-force search)
+    r = design(env="stiff-damping", mass=mass, gv=gv, d_env=d, k_env=k, eta=eta)
+    assert r.feasible
+    # the design's xi is the largest admissible, rounded down to 3 significant figures (the scan's step
+    # is 7e-5 relative: the true largest lies in [best, best (1 + 7e-5)])
+    from rfob_cli.synthesis.rules import _round_down_3sf
+
+    assert _round_down_3sf(best) <= r.xi <= best * (1 + 1e-4)
+    assert np.isfinite(rule_a_k(e, np.array([r.xi]), eta)[0])
+
+
+def test_rule_a_boundaries_solve_their_equations():
+    # each boundary is where alpha g of the root of (A3) reaches g_v/2 or 0, k = 1, or two roots merge
+    import numpy as np
+
+    from rfob_cli.numerics.cubic import real_roots
+    from rfob_cli.synthesis.rules import _SdEnv, rule_a_boundaries, sd_alpha_g
+
+    e = _SdEnv(0.025, 100.0, 100.0, 1e5)
+    eta = 0.1
+    b = rule_a_boundaries(e, eta)
+    upper, lower = b[1], b[2]
+    for xi, target in ((upper, e.gv / 2.0), (lower, 0.0)):
+        u = np.asarray(real_roots(0.0, -(1.0 + 2.0 * eta * xi**2), eta * xi * e.delta)).ravel()
+        ks = 1.0 / u[np.isfinite(u) & (u > 0)]
+        ag = sd_alpha_g(eta, xi, ks, e.w0, e.d_over_m)
+        assert np.min(np.abs(ag - target)) <= 1e-9 * max(1.0, e.d_over_m)
+    assert b[0] == e.delta / 2.0

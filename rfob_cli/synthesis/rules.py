@@ -558,15 +558,91 @@ def rule_b_k(e: _SdEnv, xi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return _pick_k(e, xi, u, None)
 
 
-def _largest_admissible_xi(ok_at) -> float | None:
-    """Largest xi in [XI_SEARCH_MIN, 1] with ``ok_at(xi)``: grid, then bisection."""
-    mask = ok_at(_XI_GRID)
+def _positive_real(roots) -> list[float]:
+    r = np.atleast_1d(np.asarray(roots, dtype=complex))
+    return [float(z.real) for z in r if abs(z.imag) <= 1e-9 * max(1.0, abs(z)) and z.real > 0]
+
+
+def rule_a_boundaries(e: _SdEnv, eta: float) -> np.ndarray:
+    """The xi at which Rule A's admissible set (at fixed ``eta``) can begin or end.
+
+    A root ``k`` of (A3) ``eta xi delta k^3 - (1 + 2 eta xi^2) k^2 + 1 = 0``
+    is admissible while ``0 < alpha g <= g_v/2`` (35), (34) and ``k > 0``
+    hold; each changes only where
+
+    * ``alpha g = (2 + eta) xi k sqrt(K/M) - D/M`` reaches ``g_v/2`` or 0,
+      i.e. ``xi k = c``: substituted in (A3),
+      ``xi^2 = c^2 (1 - eta delta c)/(1 - 2 eta c^2)``;
+    * the stability boundary of (34), ``k = 1`` or ``psi k = 1``: both at
+      ``xi = delta/2``;
+    * two real roots merge (the discriminant ``-4 b^3 - 27 a^2`` of the
+      cubic vanishes): ``4 (1 + 2 eta t)^3 = 27 eta^2 delta^2 t``, ``t = xi^2``.
+
+    Between consecutive boundaries admissibility is constant, so an
+    admissible window, however narrow, contains the midpoint of two of them.
+    """
+    out = [e.delta / 2.0]
+    for c in ((e.gv / 2.0 + e.d_over_m) / ((2.0 + eta) * e.w0), e.d_over_m / ((2.0 + eta) * e.w0)):
+        den = 1.0 - 2.0 * eta * c * c
+        if den != 0.0:
+            t = c * c * (1.0 - eta * e.delta * c) / den
+            if t > 0:
+                out.append(math.sqrt(t))
+    # 4 (1 + 2 eta t)^3 - 27 eta^2 delta^2 t = 0, a cubic in t
+    poly = 4.0 * np.array([8.0 * eta**3, 12.0 * eta**2, 6.0 * eta, 1.0]) - np.array([0.0, 0.0, 27.0 * eta**2 * e.delta**2, 0.0])
+    out += [math.sqrt(t) for t in _positive_real(np.roots(poly))]
+    return np.array(out)
+
+
+def rule_b_boundaries(e: _SdEnv) -> np.ndarray:
+    """The xi at which Rule B's admissible set can begin or end (as :func:`rule_a_boundaries`).
+
+    Rule B meets (35)'s upper bound by construction; ``eta`` of (36) changes
+    sign at ``k = 1`` and (34) at ``k = 1`` or ``psi k = 1``: the cubic of
+    (39) has the root ``u = 1`` at ``xi = vartheta/2`` and ``xi = delta/2``,
+    and ``psi k = 1`` at ``xi = delta/2``; roots merge where its
+    discriminant, a polynomial in xi, vanishes.
+    """
+    # coefficients in xi, highest power first (np.poly* : numpy.polynomial costs start-up time)
+    pm, pa = np.polymul, np.polyadd
+    a, b = np.array([1.0]), np.array([-2.0 * e.theta, 0.0])
+    c = np.array([4.0, 0.0, -(1.0 - e.delta * e.theta)])
+    d = np.array([-2.0 * e.delta, 0.0])
+    terms = [18.0 * pm(pm(pm(a, b), c), d), -4.0 * pm(pm(pm(b, b), b), d), pm(pm(b, b), pm(c, c)),
+             -4.0 * pm(a, pm(pm(c, c), c)), -27.0 * pm(pm(a, a), pm(d, d))]
+    disc = np.array([0.0])
+    for t in terms:
+        disc = pa(disc, t)
+    disc = np.trim_zeros(disc, "f")
+    out = [e.theta / 2.0, e.delta / 2.0] + (_positive_real(np.roots(disc)) if disc.size > 1 else [])
+    return np.array(out)
+
+
+def _xi_points(boundaries) -> np.ndarray:
+    """The xi search grid and the midpoints between consecutive points of grid and boundaries.
+
+    The boundaries themselves are left out: admissibility can fail exactly on
+    one (e.g. ``k = 1`` at ``xi = delta/2``, outside (34)), and such an isolated
+    point is no gap in the admissible set a user can act on.
+    """
+    b = np.asarray(boundaries, dtype=float) if boundaries is not None else np.zeros(0)
+    b = b[np.isfinite(b) & (b > XI_SEARCH_MIN) & (b < 1.0)]
+    pts = np.sort(np.concatenate([_XI_GRID, b]))
+    pts = pts[np.r_[True, pts[1:] > pts[:-1]]]
+    return np.sort(np.concatenate([_XI_GRID, np.sqrt(pts[1:] * pts[:-1])]))
+
+
+def _largest_admissible_xi(ok_at, boundaries=None) -> float | None:
+    """Largest xi in [XI_SEARCH_MIN, 1] with ``ok_at(xi)``: the grid and the set's boundary
+    equations (``boundaries``, with midpoints), then bisection."""
+    grid = _xi_points(boundaries)
+    mask = ok_at(grid)
     if not mask.any():
         return None
     i = int(np.flatnonzero(mask)[-1])
-    if i == _XI_GRID.size - 1:
+    if i == grid.size - 1:
         return 1.0
-    lo, hi = float(_XI_GRID[i]), float(_XI_GRID[i + 1])
+    lo, hi = float(grid[i]), float(grid[i + 1])
     # Batched bisection: 64 sub-intervals a pass (one vectorised solve each),
     # until the bracket is below 1e-12 relative (about 6 passes).
     while hi - lo > 1e-12 * hi:
@@ -619,6 +695,10 @@ def _stiff_damping(inp: DesignInputs) -> _Core | str:
     def ok_a(eta_value: float):
         return lambda x: np.isfinite(rule_a_k(e, x, eta_value))
 
+    def xi_b_a(eta_value: float) -> np.ndarray:  # the xi points of Rule A at this eta (error messages)
+        return _xi_points(rule_a_boundaries(e, eta_value))
+
+
     def ok_b(x):
         return np.isfinite(rule_b_k(e, x)[0])
 
@@ -640,16 +720,16 @@ def _stiff_damping(inp: DesignInputs) -> _Core | str:
             raise ParameterError(
                 "xi",
                 f"{xi:.6g} with --eta {eta:.6g} has no root k of (A3) meeting (34) and (35); "
-                f"at eta = {eta:.6g} xi must be in {_intervals_text(ok_a(eta), _XI_GRID)}; at xi = "
+                f"at eta = {eta:.6g} xi must be in {_intervals_text(ok_a(eta), xi_b_a(eta))}; at xi = "
                 f"{xi:.6g} eta must be in "
                 f"{_intervals_text(lambda g: np.isfinite(np.array([rule_a_k(e, np.array([xi]), v)[0] for v in g])), _ETA_GRID)}",
             )
         choices += [Choice("xi", xi, "given"), Choice("eta", eta, "given"), Choice("k", float(k), rule_a_text)]
     elif eta is not None:
-        xi = _largest_admissible_xi(ok_a(eta))
+        xi = _largest_admissible_xi(ok_a(eta), rule_a_boundaries(e, eta))
         if xi is None:
             def eta_ok(g):
-                return np.array([ok_a(v)(_XI_GRID).any() for v in g])
+                return np.array([ok_a(v)(xi_b_a(v)).any() for v in g])
 
             raise ParameterError(
                 "eta",
@@ -670,7 +750,7 @@ def _stiff_damping(inp: DesignInputs) -> _Core | str:
                 raise ParameterError(
                     "xi",
                     f"no eta > 0 meets (35) at xi = {xi:.6g}; admissible xi at these inputs: "
-                    f"{_intervals_text(ok_any, _XI_GRID)}",
+                    f"{_intervals_text(ok_any, _xi_points(np.concatenate([rule_a_boundaries(e, DEFAULT_ETA), rule_b_boundaries(e)])))}",
                 )
             k, eta = float(kb[0]), float(eb[0])
             choices += [Choice("eta", eta, "eta* = 0.1 violates (35) at this xi; " + rule_b_text),
@@ -682,14 +762,14 @@ def _stiff_damping(inp: DesignInputs) -> _Core | str:
         found = None
         for rule, fixed_xi in attempts:
             if rule == "A":
-                x = _largest_admissible_xi(ok_a(DEFAULT_ETA))
+                x = _largest_admissible_xi(ok_a(DEFAULT_ETA), rule_a_boundaries(e, DEFAULT_ETA))
                 if x is not None:
                     found = (x, DEFAULT_ETA, rule_a_k(e, np.array([x]), DEFAULT_ETA)[0], xi_rule_a, rule_a_text)
                     break
             else:
                 x = fixed_xi if fixed_xi is not None and ok_b(np.array([fixed_xi]))[0] else None
                 if fixed_xi is None:
-                    x = _largest_admissible_xi(ok_b)
+                    x = _largest_admissible_xi(ok_b, rule_b_boundaries(e))
                 if x is not None:
                     kb, eb = rule_b_k(e, np.array([x]))
                     why = "xi = 1 (Sec. IV-C, branch xi+ >= 1)" if fixed_xi else xi_rule_b
