@@ -59,6 +59,7 @@ _API: dict[str, str] = {
     "LOCUS_PARAMETERS": "rfob_cli.analysis.stability:LOCUS_PARAMETERS",
     "sensitivity": "rfob_cli.analysis.sensitivity:sensitivity_family",
     "sampled_loop": "rfob_cli.analysis.sampled:sampled_loop",
+    "continuous_margins": "rfob_cli.analysis.sampled:continuous_margins",
     "SampledLoop": "rfob_cli.analysis.sampled:SampledLoop",
     "stability_margins": "rfob_cli.numerics.margins:stability_margins",
     "Margins": "rfob_cli.numerics.margins:Margins",

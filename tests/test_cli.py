@@ -609,3 +609,24 @@ def test_identify_design_verdict_is_the_exit_code(tmp_path):
     doc = json.loads(r.stdout)
     assert r.returncode == 1 and doc["ok"] is False
     assert "--design: the log gives no design inputs (see the warnings)" in doc["reasons"]
+
+
+def test_stability_verdict_follows_the_sampled_loop():
+    # issue 9: the default verdict is the sampled loop with its delay; --ideal gives the continuous one
+    r = run("stability", "--ts", "5e-4", "--delay", "3", "--json")
+    doc = json.loads(r.stdout)
+    assert r.exit_code == 1 and doc["ok"] is False and doc["result"]["stable"] is True
+    assert doc["result"]["verdict_model"] == "sampled" and doc["result"]["sampled_loop"]["stable"] is False
+    assert "the sampled loop (Ts = 0.0005 s, delay 3) is unstable" in doc["reasons"][0]
+    r = run("stability", "--ts", "5e-4", "--delay", "3", "--ideal", "--json")
+    doc = json.loads(r.stdout)
+    assert r.exit_code == 0 and doc["ok"] is True and doc["result"]["verdict_model"] == "continuous"
+    r = run("stability")
+    assert r.exit_code == 0 and "Sampled loop (ZOH plant" in r.stdout and "phase margin (lag)" in r.stdout
+    m = json.loads(run("stability", "--json").stdout)["result"]["sampled_loop"]["margins"]
+    assert round(m["delay_margin_samples"], 2) == 15.74 and round(m["gain_margin"], 2) == 46.23
+
+
+def test_stability_sampled_options_need_a_loop():
+    r = run("stability", "--g-dob", "500", "--ts", "1e-4")
+    assert r.exit_code == 2 and "the sampled loop needs a C_f" in r.stderr

@@ -179,3 +179,33 @@ def test_force_loop_margins_equal_python_control(name, loop, ts, method, delay):
         with np.errstate(divide="ignore", invalid="ignore"):  # the delay line's poles at z = 0
             open_poles = np.log(np.linalg.eigvals(s.open_loop[0]).astype(complex)) / ts
         assert np.min(np.abs(open_poles - 1j * np.sqrt(loop.k_env_n_per_m / loop.mass_kg))) < 1e-3
+
+
+LOOPS_CONTINUOUS = [(n, replace(l, beta=b * l.alpha, g_rfob_rad_s=g * l.g_rfob_rad_s))
+                    for n, l in (("table1", TABLE_I), ("foam", FOAM), ("stiff", STIFF))
+                    for b in (0.8, 1.0, 1.5) for g in (0.5, 1.0)][:18]
+LOOPS_CONTINUOUS += [("table1_cf_x3", replace(TABLE_I, c_f_per_kg=3 * TABLE_I.c_f_per_kg)),
+                     ("foam_cf_x0.3", replace(FOAM, c_f_per_kg=0.3 * FOAM.c_f_per_kg))]
+
+
+@pytest.mark.parametrize("name, loop", LOOPS_CONTINUOUS, ids=[n for n, _ in LOOPS_CONTINUOUS])
+@pytest.mark.parametrize("ideal", [False, True])
+def test_continuous_margins_close_the_block_diagram_and_equal_python_control(name, loop, ideal):
+    # the open loop at the plant input, closed (I_in = I), is the block diagram's force loop; its margins
+    # (40 continuous loops, with and without the velocity filter) against python-control to 1e-6
+    ct = pytest.importorskip("control")
+    from rfob_cli.analysis.sampled import continuous_margins
+    from rfob_cli.loop.blockdiagram import force_loop, open_loop_at_plant_input
+
+    ol = open_loop_at_plant_input(loop, ideal_velocity=ideal)
+    # characteristic polynomials (not eigenvalues: the stiff design with eta = 1 has a triple pole, whose
+    # eigenvalues are only determined to ~eps^(1/3))
+    closed = np.poly(ol.A - ol.B @ ol.C)  # I_in = I = -y
+    assert_allclose(closed, np.poly(force_loop(loop, ideal_velocity=ideal).A), rtol=1e-9)
+    m = continuous_margins(loop, ideal_velocity=ideal)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        gm, pm, sm, wpc, wgc, wms = ct.stability_margins(ct.ss(ol.A, ol.B, ol.C, ol.D))
+    assert_allclose([m.phase_margin_deg, m.gain_crossover_rad_s], [pm, wgc], rtol=1e-6)
+    if np.isfinite(sm) and np.isfinite(wms):
+        assert m.modulus_margin <= sm * (1 + 1e-6)

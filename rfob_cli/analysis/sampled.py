@@ -37,7 +37,7 @@ from rfob_cli.loop.model import Loop
 from rfob_cli.numerics.linalg import zoh
 from rfob_cli.numerics.margins import Margins, stability_margins
 
-__all__ = ["SampledLoop", "sampled_loop", "controller_matrices"]
+__all__ = ["SampledLoop", "sampled_loop", "controller_matrices", "continuous_margins"]
 
 _CONTROLLER_STATES = ("y_prev", "v_hat", "q_dob", "q_rfob")
 
@@ -266,3 +266,20 @@ def sampled_loop(loop: Loop, *, ideal_velocity: bool = False, substeps: int | No
     return SampledLoop(loop=loop, ideal_velocity=ideal_velocity, substeps=substeps, states=states,
                        a=a, b=b, c=c, d=d, poles_z=poles, margins=margins, open_loop=open_loop)
 
+
+
+def continuous_margins(loop: Loop, *, ideal_velocity: bool = False) -> Margins:
+    """Margins of the continuous loop (with the velocity filter ``g_v`` unless ``ideal_velocity``), broken at
+    the plant input as for the sampled loop (:func:`rfob_cli.loop.blockdiagram.open_loop_at_plant_input`).
+
+    Examples
+    --------
+    >>> from rfob_cli import design
+    >>> m = continuous_margins(design().loop)
+    >>> round(m.phase_margin_deg, 1), round(m.gain_margin, 1)
+    (69.4, 52.6)
+    """
+    from rfob_cli.loop.blockdiagram import open_loop_at_plant_input
+
+    ss = open_loop_at_plant_input(loop, ideal_velocity=ideal_velocity)
+    return stability_margins(ss.A, ss.B, ss.C, ss.D)

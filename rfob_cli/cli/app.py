@@ -853,11 +853,19 @@ def stability(
     ] = None,
     points: Annotated[int, typer.Option("--points", help="Points of the locus.")] = 200,
     plot: Annotated[Optional[Path], typer.Option("--plot", help="Write the root locus to this PNG.")] = None,
+    ts: Annotated[Optional[float], typer.Option("--ts", help="Sample time of the sampled loop [s]. [default: 0.0001]")] = None,
+    delay: DelayOpt = None,
+    discretization: DiscretizationOpt = None,
+    ideal: Annotated[
+        bool, typer.Option("--ideal", help="Exit code from the paper's continuous loop, not the sampled loop.")
+    ] = False,
     as_json: JsonOpt = False,
 ) -> None:
-    """Critical force gain, gain margin, RHP zeros and root loci of the loop as given (Sec. III).
+    """Critical force gain, gain margin, RHP zeros and root loci of the loop as given (Sec. III), and the
+    sampled loop as implemented (ZOH plant, discretised filters, computation delay) with its margins.
 
-    Exit code 0: the loop is stable at the given (or designed) C_f; 1: unstable; 2: bad input.
+    Exit code 0: stable (the sampled loop; with --ideal the continuous one) at the given (or designed)
+    C_f; 1: unstable; 2: bad input.
     """
 
     def body() -> int:
@@ -884,6 +892,20 @@ def stability(
                 g_dob=g_dob, g_rfob=g_rfob, c_f=c_f, ideal_velocity=ideal_velocity,
             )
         report = stab.stability(inp)
+        sampled = margins = None
+        if report.loop is not None and report.c_f is not None:
+            impl = _implementation(report.loop, ts, discretization, delay)
+            sampled = stab.sampled_loop(impl, ideal_velocity=ideal_velocity)
+            margins = stab.continuous_margins(impl, ideal_velocity=ideal_velocity)
+        elif any(v is not None for v in (ts, delay, discretization)):
+            _fail("--ts/--delay/--discretization: the sampled loop needs a C_f (give --c-f with --g-dob)")
+        if ideal or sampled is None:
+            verdict, unstable_reason = report.stable, "unstable at the given C_f"
+        else:
+            verdict = sampled.stable
+            unstable_reason = (f"the sampled loop (Ts = {sampled.sample_time_s:g} s, delay "
+                               f"{sampled.loop.delay_samples}) is unstable: spectral radius "
+                               f"{sampled.spectral_radius:.6g}")
         locus = None
         if vary is not None:
             name = vary.replace("-", "_")
@@ -911,17 +933,21 @@ def stability(
 
             data = to_jsonable(report, ("loop", "inputs"))
             data["parameter_locus"] = None if locus is None else to_jsonable(locus)
-            doc = document("stability", ok=report.stable is not False,
-                           reasons=["unstable at the given C_f"] if report.stable is False else [],
-                           loop=report.loop, result=data)
+            data["verdict_model"] = "continuous" if ideal or sampled is None else "sampled"
+            data["sampled_loop"] = None if sampled is None else sampled.as_dict()
+            data["margins_continuous"] = None if margins is None else margins.as_dict()
+            doc = document("stability", ok=verdict is not False,
+                           reasons=[unstable_reason] if verdict is False else [],
+                           loop=report.loop if sampled is None else sampled.loop, result=data)
             sys.stdout.write(dumps(doc) + "\n")
         else:
             from rich.console import Console
 
             from rfob_cli.cli.render import render_stability
 
-            render_stability(Console(emoji=False), report, locus)
-        return EXIT_FINDING if report.stable is False else EXIT_OK
+            render_stability(Console(emoji=False), report, locus, sampled=sampled, margins=margins,
+                             ideal=ideal)
+        return EXIT_FINDING if verdict is False else EXIT_OK
 
     _run(body)
 

@@ -285,8 +285,9 @@ def _zeros_text(zeros: Any) -> str:
     return ", ".join(fmt(complex(z)) for z in zeros) if zeros else "none"
 
 
-def render_stability(console: Console, report: Any, locus: Any = None) -> None:
-    """Print the stability analysis of a loop."""
+def render_stability(console: Console, report: Any, locus: Any = None, *, sampled: Any = None,
+                     margins: Any = None, ideal: bool = False) -> None:
+    """Print the stability analysis of a loop, and its sampled loop when given."""
     i = report.inputs
     _key_values(console, f"Loop ({report.model})", [
         ("env", i.env.value, ""),
@@ -316,12 +317,50 @@ def render_stability(console: Console, report: Any, locus: Any = None) -> None:
         console.print(
             f"locus over {locus.parameter} {fmt(float(locus.values[0]))}..{fmt(float(locus.values[-1]))} {locus.unit}: "
             f"stable at {int(stable.sum())} of {stable.size} points", highlight=False, soft_wrap=True)
+    if margins is not None:
+        _key_values(console, f"Margins at the plant input, continuous ({report.model})",
+                    _margin_rows(margins, bool(report.stable)))
+    if sampled is not None:
+        lp = sampled.loop
+        rows = [("Ts, delay", f"{lp.sample_time_s:g}, {lp.delay_samples}", "s, samples"),
+                ("discretisation", f"velocity {lp.velocity_discretization}, DOB {lp.dob_discretization}, "
+                                   f"RFOB {lp.rfob_discretization}", ""),
+                ("spectral radius", f"{sampled.spectral_radius:.6f}", ""),
+                ("least damping", f"{sampled.least_damping:.3f}", ""),
+                *_margin_rows(sampled.margins, sampled.stable)]
+        _key_values(console, "Sampled loop (ZOH plant, as the drive runs it)", rows)
+    continuous = "stable" if report.stable else "unstable"
     if report.stable is None:
         console.print("no C_f given: only the critical gain is reported")
-    elif report.stable:
-        console.print("[bold green]stable at this C_f[/bold green]")
+    elif sampled is None or ideal:
+        word = "stable" if report.stable else "unstable"
+        colour = "green" if report.stable else "red"
+        extra = "" if sampled is None else f" (continuous loop, --ideal; the sampled loop is " \
+            f"{'stable' if sampled.stable else 'unstable'})"
+        console.print(f"[bold {colour}]{word} at this C_f[/bold {colour}]{extra}")
     else:
-        console.print("[bold red]unstable at this C_f[/bold red]")
+        colour = "green" if sampled.stable else "red"
+        console.print(f"[bold {colour}]{'stable' if sampled.stable else 'unstable'} at this C_f[/bold {colour}]"
+                      f" (the sampled loop; the continuous loop is {continuous})")
+
+
+def _margin_rows(m: Any, stable: bool = True) -> list:
+    """Gain (up), phase (lag) and delay margins and the modulus margin, as key-value rows
+    (margins of an unstable loop say nothing: then a single row says so)."""
+    import math
+
+    if not stable:
+        return [("margins", "none: the closed loop is unstable", "")]
+    g = m.gain_increase_margin
+    # a phase crossover where |L| < 1e-6 (e.g. near DC) is no robustness limit a drive can reach
+    gm = "inf" if math.isinf(g) else ("> 1e6" if g > 1e6 else f"{g:.4g} ({20 * math.log10(g):.3g} dB)")
+    dm = "inf" if math.isinf(m.delay_margin_s) else f"{m.delay_margin_s:.4g}"
+    rows = [("gain margin", gm, ""), ("phase margin (lag)", f"{m.lag_margin_deg:.4g}", "deg"),
+            ("delay margin", dm, "s")]
+    if m.sample_time_s is not None and math.isfinite(m.delay_margin_samples):
+        rows.append(("delay margin", f"{m.delay_margin_samples:.4g}", "samples"))
+    rows.append(("modulus margin 1/max|S|", f"{m.modulus_margin:.4g}", ""))
+    return rows
 
 
 def render_sensitivity(console: Console, results: Any) -> None:

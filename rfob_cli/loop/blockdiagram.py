@@ -30,7 +30,7 @@ import numpy as np
 if TYPE_CHECKING:
     from rfob_cli.loop.model import Loop
 
-__all__ = ["StateSpace", "force_loop", "dc_gain"]
+__all__ = ["StateSpace", "force_loop", "open_loop_at_plant_input", "dc_gain"]
 
 
 @dataclass(frozen=True)
@@ -76,8 +76,19 @@ class StateSpace:
         return eig[np.lexsort((eig.imag, eig.real))]
 
 
+def open_loop_at_plant_input(loop: "Loop", *, ideal_velocity: bool = False) -> StateSpace:
+    """The loop broken at the plant input: ``I_in`` drives the plant, the output is minus the controller's ``I``.
+
+    The observers keep using the commanded current (the firmware's), so
+    the result is the loop gain ``L`` of negative feedback: closing it
+    (``I_in = I``) gives :func:`force_loop`, whose characteristic polynomial is
+    ``det(sI - A) (1 + L)``.  ``F_ref = 0``.
+    """
+    return force_loop(loop, ideal_velocity=ideal_velocity, _open=True)
+
+
 def force_loop(loop: "Loop", *, ideal_velocity: bool = False,
-               drop_unregulated_position: bool = True) -> StateSpace:
+               drop_unregulated_position: bool = True, _open: bool = False) -> StateSpace:
     """Assemble the closed force loop of Fig. 4 from its blocks.
 
     Parameters
@@ -129,15 +140,22 @@ def force_loop(loop: "Loop", *, ideal_velocity: bool = False,
     current = (p.nominal_mass * a_des + f_dis_hat) / p.nominal_thrust
     f_load = p.d_env * v + p.k_env * x
 
+    if _open:  # the plant's current is an input in the column of F_ref (F_ref = 0)
+        applied, current = ref, current - p.nominal_mass * p.c_f * ref / p.nominal_thrust
+    else:
+        applied = current
     deriv = {
         "x": v,
-        "v": (p.thrust * current - f_load) / p.mass,
+        "v": (p.thrust * applied - f_load) / p.mass,
         "v_m": p.gv * (v - v_m) if p.gv is not None else None,
         "q_dob": p.g_dob * (p.nominal_thrust * current + p.g_dob * p.nominal_mass * v_m - q_dob),
         "q_rfob": p.g_rfob
         * (p.identified_thrust * current + p.g_rfob * p.identified_mass * v_m - q_rfob),
     }
     rows = np.array([deriv[name] for name in names])
+    if _open:
+        return StateSpace(A=rows[:, :n], B=rows[:, n:], C=-current[np.newaxis, :n], D=-current[np.newaxis, n:],
+                          states=tuple(names))
     return StateSpace(
         A=rows[:, :n],
         B=rows[:, n:],
