@@ -276,8 +276,8 @@ def continuous_margins(loop: Loop, *, ideal_velocity: bool = False) -> Margins:
     --------
     >>> from rfob_cli import design
     >>> m = continuous_margins(design().loop)
-    >>> round(m.phase_margin_deg, 1), round(m.gain_margin, 1)
-    (69.4, 52.6)
+    >>> round(m.lag_margin_deg, 1), round(m.delay_margin_s * 1e3, 3)  # deg, ms
+    (68.0, 1.627)
     """
     from rfob_cli.loop.blockdiagram import open_loop_at_plant_input
 
