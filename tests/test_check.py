@@ -114,7 +114,10 @@ def test_whole_tested_range_never_warns_or_crashes(env, mass, gv, d_env, k_env, 
         warnings.simplefilter("error")
         r = check_bounds(make_check_inputs(env, mass=mass, gv=gv, d_env=d_env, k_env=k_env, alpha=alpha,
                                            beta=beta, g_dob=g_dob, g_rfob=g_rfob, c_f=c_f))
-    assert r.feasible == all(c.ok for c in r.constraints)
+    # every check is required by default: the paper's and the implementation's (velocity filter, sampled)
+    assert r.feasible == all(c.ok for c in (*r.constraints, *r.implementation_checks))
+    assert check_bounds(r.loop, require=("5", "band", "alpha<=beta", "stability")).feasible == all(
+        c.ok for c in r.constraints)
     assert _by_id(r)["alpha<=beta"].ok == (alpha <= beta * (1 + 1e-9))  # inclusive bound, BOUND_RTOL
     assert _by_id(r)["5"].ok == (alpha * g_dob <= gv / 2 * (1 + 1e-9))
 

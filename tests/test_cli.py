@@ -630,3 +630,26 @@ def test_stability_verdict_follows_the_sampled_loop():
 def test_stability_sampled_options_need_a_loop():
     r = run("stability", "--g-dob", "500", "--ts", "1e-4")
     assert r.exit_code == 2 and "the sampled loop needs a C_f" in r.stderr
+
+
+def test_check_bounds_judges_the_implemented_loop():
+    # issue 9: check-bounds' exit code follows the loop with the velocity filter and sampled, by default;
+    # --require chooses the checks, --ideal is the paper's four; the JSON names each check's verdict
+    args = ["check-bounds", "--alpha-g", "342.9", "--c-f", "2.2901", "--ts", "5e-4", "--delay", "5", "--json"]
+    r = run(*args)
+    doc = json.loads(r.stdout)
+    assert r.exit_code == 1 and doc["reasons"] == ["failed: stability_sampled"]
+    checks = {c["id"]: c["ok"] for c in doc["result"]["constraints"] + doc["result"]["implementation_checks"]}
+    assert checks == {"5": True, "35": True, "alpha<=beta": True, "stability": True, "stability_gv": True,
+                      "stability_sampled": False}
+    assert doc["loop"]["delay_samples"] == 5 and doc["result"]["sampled"]["stable"] is False
+    r = run(*args, "--ideal")
+    assert r.exit_code == 0 and json.loads(r.stdout)["result"]["required"] == ["5", "band", "alpha<=beta", "stability"]
+    r = run(*args, "--require", "5,stability")
+    assert r.exit_code == 0
+    r = run(*args[:-1], "--require", "stability_sampled")
+    assert r.exit_code == 1 and "failed: stability_sampled" in r.stdout and "Sampled loop" in r.stdout
+    r = run(*args, "--require", "bogus")
+    assert r.exit_code == 2 and "--require: 'bogus' is invalid" in r.stderr
+    r = run(*args, "--require", "5", "--ideal")
+    assert r.exit_code == 2 and "--ideal: give --ideal or --require, not both" in r.stderr

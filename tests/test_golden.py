@@ -32,6 +32,10 @@ RTOL, ATOL = 1e-9, 1e-12
 # The impact force is the peak true force over the whole contact phase (issue 9: the 10 ms window
 # under-reported it on heavy plants), so it can only grow; its window setting is None (whole phase).
 CHANGED = {
+    # check-bounds also checks the loop as implemented (issue 9): failures of those checks are appended
+    "reason": lambda old, new: new == old or (
+        isinstance(old, str) and isinstance(new, str) and new.startswith(old + ", ")
+        and set(new[len(old) + 2:].split(", ")) <= {"stability_gv", "stability_sampled"}),
     "run/impact_force_n": lambda old, new: new >= old * (1 - 1e-12),
     "settings/impact_window_s": lambda old, new: old == 0.01 and new is None,
 }

@@ -22,7 +22,7 @@ M_m`` and ``M_hat = M_mn / beta``.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -64,6 +64,18 @@ class BoundsCheck:
         The failed checks, when not ``feasible``.
     warnings : tuple of str
         Findings worth reading.
+    implementation_checks : tuple of Constraint
+        The loop as the drive runs it: ``stability_gv`` (the continuous loop
+        with the velocity filter) and ``stability_sampled`` (the sampled
+        loop of :func:`rfob_cli.analysis.sampled.sampled_loop`, value its
+        spectral radius, stable below 1).
+    required : tuple of str
+        The checks whose failure makes the result not ``feasible`` (default
+        all: the paper's and the implementation's).
+    sampled : SampledLoop
+        The sampled loop (poles, damping, margins at the plant input).
+    margins_continuous : Margins
+        Margins of the continuous loop with ``g_v``, at the plant input.
     """
 
     loop: Loop
@@ -80,6 +92,10 @@ class BoundsCheck:
     constraints: tuple[Constraint, ...]
     reason: str | None
     warnings: tuple[str, ...]
+    implementation_checks: tuple[Constraint, ...] = ()
+    required: tuple[str, ...] = ()
+    sampled: Any = None
+    margins_continuous: Any = None
 
     @property
     def ok(self) -> bool:
@@ -181,13 +197,15 @@ def factor_pair(pair: np.ndarray) -> tuple[float, float]:
     return (two_xi_wn / (2.0 * wn) if wn > 0 else math.nan), wn
 
 
-def check(loop: Loop | None = None, /, **gains: Any) -> BoundsCheck:
-    """Check a loop against the paper's constraints (``rfob check-bounds``).
+def check(loop: Loop | None = None, /, *, require=None, **gains: Any) -> BoundsCheck:
+    """Check a loop against the paper's constraints and as implemented (``rfob check-bounds``).
 
     Parameters
     ----------
     loop : Loop, optional
         The loop; or give the keywords of :func:`make_check_inputs`.
+    require : sequence of str, optional
+        The checks that decide ``feasible`` (:func:`check_bounds`); default all.
 
     Examples
     --------
@@ -196,22 +214,33 @@ def check(loop: Loop | None = None, /, **gains: Any) -> BoundsCheck:
     >>> from rfob_cli import check
     >>> r = check(mass=3.02, alpha=2, g_dob=500, c_f=1.25)
     >>> r.feasible, r.reason
-    (False, 'failed: 5, 35, stability')
+    (False, 'failed: 5, 35, stability, stability_gv, stability_sampled')
     """
     if loop is None:
         loop = make_check_inputs(**gains)
     elif gains:
         raise TypeError("check: give the loop or its gains, not both")
-    return check_bounds(loop)
+    return check_bounds(loop, require)
 
 
-def check_bounds(loop: Loop) -> BoundsCheck:
-    """Evaluate (5), (16)/(23)/(35), ``alpha <= beta`` and stability.
+PAPER_CHECKS = ("5", "band", "alpha<=beta", "stability")
+"""The paper's checks; ``band`` names the environment's (16), (23) or (35)."""
+IMPLEMENTATION_CHECKS = ("stability_gv", "stability_sampled")
+"""The loop as implemented: continuous with ``g_v``, and sampled (Ts, discretisation, delay)."""
+CHECKS = PAPER_CHECKS + IMPLEMENTATION_CHECKS
+
+
+def check_bounds(loop: Loop, require=None) -> BoundsCheck:
+    """Evaluate (5), (16)/(23)/(35), ``alpha <= beta`` and stability, and the implemented loop.
 
     Parameters
     ----------
     loop : Loop
         From :func:`make_check_inputs` or a design's ``loop``.
+    require : sequence of str, optional
+        Which checks (:data:`CHECKS`; ``band`` for the environment's (16),
+        (23) or (35)) decide ``feasible``; default all.  Every check is
+        evaluated and reported whatever this says.
 
     Returns
     -------
@@ -258,12 +287,36 @@ def check_bounds(loop: Loop) -> BoundsCheck:
     )
     poles_gv = force_loop(loop).poles()
     stable_gv = bool(np.all(poles_gv.real < 0.0))
+    from rfob_cli.analysis.sampled import continuous_margins, sampled_loop
+
+    sampled = sampled_loop(loop)
+    impl = (
+        replace(cons.stability(float(np.max(poles_gv.real)), stable_gv, "with the velocity filter g_v"),
+                id="stability_gv"),
+        cons.evaluate("stability_sampled",
+                      f"stable, the sampled loop (Ts = {loop.sample_time_s:g} s, delay {loop.delay_samples}, "
+                      "ZOH plant); value its spectral radius", sampled.spectral_radius, upper=1.0,
+                      upper_inclusive=False, unit=""),
+    )
+    if require is None:
+        required = CHECKS
+    else:
+        required = tuple(require)
+        unknown = [r for r in required if r not in CHECKS]
+        if unknown or not required:
+            from rfob_cli.loop.validation import invalid
+
+            invalid("require", ",".join(required), "a comma list of " + ", ".join(CHECKS))
     warnings = []
     if stable and not stable_gv:
         warnings.append(
             f"stable with ideal velocity, but unstable with the velocity filter g_v = {inp.gv:g} rad/s"
         )
-    failed = [c.id for c in findings if not c.ok]
+    failed = [c.id for c in (*findings, *impl) if not c.ok
+              and (c.id if c.id not in ("16", "23", "35") else "band") in required]
+    if not sampled.stable and "stability_sampled" not in required:
+        warnings.append(f"the sampled loop (Ts = {loop.sample_time_s:g} s, delay {loop.delay_samples}) "
+                        f"is unstable: spectral radius {sampled.spectral_radius:.6g}")
     return BoundsCheck(
         loop=loop,
         feasible=not failed,
@@ -279,6 +332,10 @@ def check_bounds(loop: Loop) -> BoundsCheck:
         constraints=findings,
         reason=("failed: " + ", ".join(failed)) if failed else None,
         warnings=tuple(warnings),
+        implementation_checks=impl,
+        required=required,
+        sampled=sampled,
+        margins_continuous=continuous_margins(loop),
     )
 
 

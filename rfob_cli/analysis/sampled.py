@@ -248,6 +248,12 @@ def sampled_loop(loop: Loop, *, ideal_velocity: bool = False, substeps: int | No
     c = np.hstack([cf, np.zeros((1, n - 2))])
     d = np.zeros((1, 1))
     poles = np.linalg.eigvals(a)
+    if loop.k_env_n_per_m == 0.0:
+        # no stiffness: nothing depends on the position itself (the velocity filter differences it), whose
+        # mode sits at z = 1, neither regulated nor seen by the force (as blockdiagram drops it at s = 0)
+        i = int(np.argmin(np.abs(poles - 1.0)))
+        if abs(poles[i] - 1.0) <= 1e-9:
+            poles = np.delete(poles, i)
     # the measurement and delay states give exact poles at z = 0; their rounding noise (~1e-16)
     # is set to 0 so that the s-equivalents (-inf) do not depend on the platform's LAPACK
     top = float(np.max(np.abs(poles))) if poles.size else 0.0

@@ -229,12 +229,24 @@ def check_bounds(
     gv: GvOpt = None,
     d_env: DEnvOpt = None,
     k_env: KEnvOpt = None,
+    ts: Annotated[Optional[float], typer.Option("--ts", help="Sample time of the sampled loop [s]. [default: 0.0001]")] = None,
+    delay: DelayOpt = None,
+    discretization: DiscretizationOpt = None,
+    require: Annotated[
+        Optional[str],
+        typer.Option("--require", help="Comma list of the checks that set the exit code: 5, band, alpha<=beta, "
+                     "stability, stability_gv, stability_sampled. [default: all]"),
+    ] = None,
+    ideal: Annotated[
+        bool, typer.Option("--ideal", help="The paper's verdict: --require 5,band,alpha<=beta,stability.")
+    ] = False,
     config: ConfigOpt = None,
     as_json: JsonOpt = False,
 ) -> None:
-    """Check a given design against (5), (16)/(23)/(35), alpha <= beta and stability.
+    """Check a given design against (5), (16)/(23)/(35), alpha <= beta and stability, and as implemented:
+    with the velocity filter and sampled (Ts, discretisation, delay), with its margins.
 
-    Exit code 0: every check passes; 1: any check fails; 2: bad input.
+    Exit code 0: every required check passes; 1: a required check fails; 2: bad input.
     """
     given = dict(env=env, mass=mass, thrust=thrust, gv=gv, d_env=d_env, k_env=k_env, alpha=alpha,
                  alpha_g=alpha_g, g_dob=g_dob, g_rfob=g_rfob, c_f=c_f, beta=beta)
@@ -244,7 +256,12 @@ def check_bounds(
 
         # No built-in alpha here: it may be implied by --alpha-g and --g-dob.
         params = _merge(given, config, _CHECK_KEYS, _CHECK_KEYS - {"alpha"})
-        result = api.check(**params)
+        if ideal and require is not None:
+            _fail("--ideal: give --ideal or --require, not both")
+        required = ("5", "band", "alpha<=beta", "stability") if ideal else \
+            (None if require is None else tuple(r.strip() for r in require.split(",")))
+        loop = _implementation(api.check(**params).loop, ts, discretization, delay)
+        result = api.check(loop, require=required)
         _emit("check-bounds", result, as_json, f"Design as given ({result.loop.env.value} environment)")
         return EXIT_OK if result.feasible else EXIT_FINDING
 

@@ -155,7 +155,19 @@ def render_result(console: Console, result: Any, *, title: str) -> None:
         console.print("\n".join(lines), highlight=False, soft_wrap=True)
     if result.constraints:
         console.print()
-        console.print(constraints_table(result.constraints))
+        console.print(constraints_table(tuple(result.constraints) + tuple(getattr(result, "implementation_checks", ()))))
+    sampled = getattr(result, "sampled", None)
+    if sampled is not None:
+        console.print()
+        lp = sampled.loop
+        _key_values(console, f"Sampled loop (Ts = {lp.sample_time_s:g} s, delay {lp.delay_samples}, velocity "
+                             f"{lp.velocity_discretization}, DOB {lp.dob_discretization}, RFOB {lp.rfob_discretization})",
+                    [("spectral radius, least damping", f"{sampled.spectral_radius:.6f}, {sampled.least_damping:.3f}", ""),
+                     *_margin_rows(sampled.margins, sampled.stable)])
+        if result.margins_continuous is not None:
+            _key_values(console, "Continuous loop with g_v, margins at the plant input",
+                        _margin_rows(result.margins_continuous, result.stable_with_velocity_filter))
+        console.print(f"the exit code follows: {', '.join(result.required)}", highlight=False, soft_wrap=True)
     lines = [f"[dim]choice[/dim] {c.parameter} = {fmt(c.value)}: {c.rule}" for c in getattr(result, "choices", ())]
     lines += [f"[yellow]warning[/yellow] {w}" for w in result.warnings]
     if result.feasible:
