@@ -78,6 +78,8 @@ _API: dict[str, str] = {
     "ClosedLoopModel": "rfob_cli.simulation.run:ClosedLoopModel",
     "load_profile_csv": "rfob_cli.simulation.run:load_profile_csv",
     "monte_carlo": "rfob_cli.simulation.montecarlo:monte_carlo",
+    "Spec": "rfob_cli.simulation.spec:Spec",
+    "check_spec": "rfob_cli.simulation.spec:check_spec",
     "export_controller": "rfob_cli.export.controller:export_controller",
     "ControllerExport": "rfob_cli.export.controller:ControllerExport",
     "render_c": "rfob_cli.export.c_source:render_c",

@@ -653,3 +653,20 @@ def test_check_bounds_judges_the_implemented_loop():
     assert r.exit_code == 2 and "--require: 'bogus' is invalid" in r.stderr
     r = run(*args, "--require", "5", "--ideal")
     assert r.exit_code == 2 and "--ideal: give --ideal or --require, not both" in r.stderr
+
+
+def test_simulate_a_loop_given_directly_against_a_spec():
+    # issue 9: a given loop is simulated without a feasible design file, and "follows the model" is apart
+    # from "meets a spec"
+    args = ["simulate", "--c-f", "0.8", "--alpha-g", "900", "--beta", "0.9", "--k-env", "3e4", "--duration", "0.3"]
+    doc = json.loads(run(*args, "--json").stdout)
+    assert doc["loop"]["c_f_per_kg"] == 0.8 and doc["loop"]["alpha_g_rad_s"] == 900.0 and doc["loop"]["beta"] == 0.9
+    assert doc["result"]["follows_model"] is True and doc["result"]["spec"] is None and doc["ok"] is True
+    r = run(*args, "--max-settling", "0.1", "--json")
+    doc = json.loads(r.stdout)
+    assert r.exit_code == 1 and doc["result"]["follows_model"] is True and doc["result"]["spec"]["met"] is False
+    assert doc["reasons"] == ["the true force settles in 0.2238 s (2 %), limit 0.1 s"]
+    r = run(*args, "--max-settling", "0.5", "--max-overshoot", "50")
+    assert r.exit_code == 0 and "meets the spec" in r.stdout
+    r = run("simulate", "--g-dob", "300")
+    assert r.exit_code == 2 and "add --c-f" in r.stderr

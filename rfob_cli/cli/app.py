@@ -563,6 +563,14 @@ def simulate(
     substeps: Annotated[int, typer.Option("--substeps", help="Plant sub-steps per sample (semi-implicit Euler).")] = 10,
     discretization: DiscretizationOpt = None,
     delay: DelayOpt = None,
+    c_f: Annotated[Optional[float], typer.Option(
+        "--c-f", help="Simulate a loop given directly (no design): force gain C_f [1/kg], with --alpha-g or --g-dob.")] = None,
+    alpha_g: Annotated[Optional[float], typer.Option("--alpha-g", help="With --c-f: alpha*g_DOB [rad/s].")] = None,
+    g_dob: Annotated[Optional[float], typer.Option("--g-dob", help="With --c-f: g_DOB [rad/s].")] = None,
+    max_overshoot: Annotated[Optional[float], typer.Option(
+        "--max-overshoot", help="Spec: largest overshoot of the true force [%] (exit 1 beyond).")] = None,
+    max_settling: Annotated[Optional[float], typer.Option(
+        "--max-settling", help="Spec: latest 2 % settling time of the true force after contact [s].")] = None,
     reference: Annotated[
         str, typer.Option("--reference", help="Force reference: step, ramp, square or profile (with --profile).")
     ] = "step",
@@ -617,10 +625,20 @@ def simulate(
         import rfob_cli as api
 
         if design_file is not None:
-            if any(v is not None for v in given.values()) or config is not None:
+            if any(v is not None for v in (*given.values(), c_f, alpha_g, g_dob)) or config is not None:
                 _fail("--design: give the design file or the design options, not both")
             designed_loop = api.read_design_file(design_file)
+        elif c_f is not None:
+            # a loop as given (as check-bounds): simulated whether or not the paper's rules produce it
+            if any(given[k] is not None for k in ("xi", "eta", "gamma")):
+                _fail("--c-f: a loop given directly has no xi, eta or gamma (those choose a design)")
+            params = _merge({**{k: v for k, v in given.items() if k in _CHECK_KEYS},
+                             "c_f": c_f, "alpha_g": alpha_g, "g_dob": g_dob, "beta": beta, "g_rfob": g_rfob},
+                            config, _CHECK_KEYS, _CHECK_KEYS - {"alpha"})
+            designed_loop = api.check(**params).loop
         else:
+            if alpha_g is not None or g_dob is not None:
+                _fail("--alpha-g/--g-dob give a loop directly: add --c-f")
             params = _merge(given, config, _DESIGN_KEYS, _DESIGN_KEYS)
             designed = api.design(**params)
             if not designed.feasible:
@@ -665,6 +683,10 @@ def simulate(
             lambda: api.simulate(loop, plant, environment, ref, settings, sensor, ideal_velocity=ideal_velocity),
         )
         report = api.validate(result, model)
+        spec = None
+        if max_overshoot is not None or max_settling is not None:
+            spec = api.check_spec(report, api.Spec(max_overshoot_percent=max_overshoot,
+                                                   max_settling_time_s=max_settling))
         if csv is not None:
             _write_traces(csv, result, report)
         if plot is not None:
@@ -674,15 +696,15 @@ def simulate(
         if as_json:
             from rfob_cli.io.document import dumps, simulation_document
 
-            sys.stdout.write(dumps(simulation_document(result, report)) + "\n")
+            sys.stdout.write(dumps(simulation_document(result, report, spec)) + "\n")
         else:
             from rich.console import Console
 
             from rfob_cli.cli.render import render_simulation
 
-            render_simulation(Console(emoji=False), "design" if design_file is None else str(design_file),
-                              result, report)
-        return EXIT_OK if report.validated else EXIT_FINDING
+            source = str(design_file) if design_file is not None else ("loop as given" if c_f is not None else "design")
+            render_simulation(Console(emoji=False), source, result, report, spec)
+        return EXIT_OK if report.validated and (spec is None or spec.met) else EXIT_FINDING
 
     def _simulate_batch(api, loop, plant, environment, ref, settings, sensor, model) -> int:
         spec = api.MonteCarloSpec(

@@ -198,7 +198,7 @@ def _metric_table(report: Any) -> Table:
     return table
 
 
-def render_simulation(console: Console, source: str, result: Any, report: Any) -> None:
+def render_simulation(console: Console, source: str, result: Any, report: Any, spec: Any = None) -> None:
     """Print a simulation run and its validation (``source``: where the design came from)."""
     c = result.loop
     alpha = result.summary()["alpha"]
@@ -233,6 +233,18 @@ def render_simulation(console: Console, source: str, result: Any, report: Any) -
         console.print("[bold green]validated[/bold green]: the sampled loop follows the design")
     else:
         console.print("[bold red]not validated[/bold red]: " + "; ".join(report.reasons), highlight=False, soft_wrap=True)
+    if spec is not None:
+        limits = []
+        if spec.spec.max_overshoot_percent is not None:
+            limits.append(f"overshoot {spec.overshoot_percent:.4g} % (<= {spec.spec.max_overshoot_percent:g} %)")
+        if spec.spec.max_settling_time_s is not None:
+            limits.append(f"settling {spec.settling_time_s:.4g} s (<= {spec.spec.max_settling_time_s:g} s)")
+        if spec.met:
+            console.print("[bold green]meets the spec[/bold green]: " + ", ".join(limits), highlight=False,
+                          soft_wrap=True)
+        else:
+            console.print("[bold red]does not meet the spec[/bold red]: " + "; ".join(spec.reasons),
+                          highlight=False, soft_wrap=True)
 
 
 def render_batch(console: Console, loop: Any, batch: Any) -> None:

@@ -110,13 +110,23 @@ def dumps(doc: dict[str, Any]) -> str:
     return json.dumps(doc, indent=2, allow_nan=False)
 
 
-def simulation_document(result: Any, report: Any) -> dict[str, Any]:
+def simulation_document(result: Any, report: Any, spec: Any = None) -> dict[str, Any]:
     """``rfob simulate``: verdict, metrics, the run, the true system and the settings.
 
-    Traces are not included (``--csv`` writes them).
+    ``ok`` is "follows the model" and, with a ``spec`` (a SpecReport), "meets
+    the spec"; ``result.spec`` says which.  Traces are not included (``--csv``
+    writes them).
     """
-    return document("simulate", ok=report.validated, reasons=report.reasons, loop=result.loop,
+    ok = report.validated and (spec is None or spec.met)
+    reasons = tuple(report.reasons) + (() if spec is None else tuple(spec.reasons))
+    return document("simulate", ok=ok, reasons=reasons, loop=result.loop,
                     result={
+                        "follows_model": report.validated,
+                        "spec": None if spec is None else {
+                            "max_overshoot_percent": spec.spec.max_overshoot_percent,
+                            "max_settling_time_s": spec.spec.max_settling_time_s,
+                            "met": spec.met, "overshoot_percent": spec.overshoot_percent,
+                            "settling_time_s": spec.settling_time_s},
                         "metrics": report.summary(),
                         "tolerance": report.tolerance,
                         "run": result.summary(),
