@@ -260,7 +260,7 @@ def check_bounds(
             _fail("--ideal: give --ideal or --require, not both")
         required = ("5", "band", "alpha<=beta", "stability") if ideal else \
             (None if require is None else tuple(r.strip() for r in require.split(",")))
-        loop = _implementation(api.check(**params).loop, ts, discretization, delay)
+        loop = _implementation(api.make_check_inputs(**params), ts, discretization, delay)
         result = api.check(loop, require=required)
         _emit("check-bounds", result, as_json, f"Design as given ({result.loop.env.value} environment)")
         return EXIT_OK if result.feasible else EXIT_FINDING
@@ -382,7 +382,7 @@ def export(
                 _fail("--c-f: a loop given directly has no xi, eta or gamma (those choose a design)")
             params = _merge({**design_given, **loop_given}, config, _CHECK_KEYS, _CHECK_KEYS - {"alpha"})
             params = {k: v for k, v in params.items() if k in _CHECK_KEYS}
-            loop = api.check(**params).loop
+            loop = api.make_check_inputs(**params)
         else:
             if any(v is not None for v in (alpha_g, g_dob, beta)):
                 _fail("--alpha-g/--g-dob/--beta give a loop directly: add --c-f")
@@ -635,7 +635,7 @@ def simulate(
             params = _merge({**{k: v for k, v in given.items() if k in _CHECK_KEYS},
                              "c_f": c_f, "alpha_g": alpha_g, "g_dob": g_dob, "beta": beta, "g_rfob": g_rfob},
                             config, _CHECK_KEYS, _CHECK_KEYS - {"alpha"})
-            designed_loop = api.check(**params).loop
+            designed_loop = api.make_check_inputs(**params)
         else:
             if alpha_g is not None or g_dob is not None:
                 _fail("--alpha-g/--g-dob give a loop directly: add --c-f")

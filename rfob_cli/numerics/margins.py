@@ -8,6 +8,7 @@ python-control's ``stability_margins`` (``gm, pm, sm, wpc, wgc, wms``):
 * gain margin ``1/|L|`` at the phase crossovers (``Im L = 0``, ``Re L < 0``,
   ``w = 0`` included when ``L(0)`` is finite); of several, the one closest to
   0 dB (smallest ``|log gm|``) as in python-control; ``inf`` if none;
+  crossovers where ``|L| < 1e-9`` (gain margins beyond 1e9) are not searched;
 * phase margin ``180 + angle L`` (deg, wrapped to (-180, 180]) at the gain
   crossovers ``|L| = 1``; of several, the smallest ``|pm|``; ``inf`` if none;
 * modulus margin ``min_w |1 + L| = 1/||S||_inf``;
@@ -286,6 +287,10 @@ def _margins(A, B, C, D, sample_time_s, n_grid) -> Margins:
 
     # phase crossovers: sign changes of sin(angle L) (those through a pole are rejected)
     inner = w < hi if ts is not None else np.ones(w.size, bool)
+    # where |L| < 1e-9 a phase crossover would be a gain margin beyond 1e9, which no loop can use, and
+    # there the phase of L (a difference of much larger terms, e.g. near DC) is often rounding noise
+    # producing hundreds of spurious sign changes: not searched
+    inner &= np.abs(np.where(ok, L, 0)) > 1e-9
     sin_ = np.where(ok, L.imag / np.where(ok, abs(L), 1), 0)
     wpc = roots(lambda x: (v := resp(x)).imag / abs(v), np.where(inner, sin_, np.nan))
     finite_dc = n == 0 or bool(np.linalg.cond((0.0 if ts is None else 1.0) * np.eye(n) - A) < 1e12)
