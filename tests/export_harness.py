@@ -47,9 +47,8 @@ class Case:
         return SimulationSettings(duration_s=self.duration_s, substeps=self.substeps, initial_gap_m=self.gap_m)
 
     def reference_samples(self) -> np.ndarray:
-        n = self.settings.n_samples if self.settings.sample_time_s else int(
-            round(self.duration_s / self.loop.sample_time_s))
-        return self.reference.sample(np.arange(n) * self.loop.sample_time_s)
+        ts = self.loop.sample_time_s  # the settings take the loop's (SimulationSettings.n_samples)
+        return self.reference.sample(np.arange(int(round(self.duration_s / ts))) * ts)
 
     def simulate(self):
         return rfob_cli.simulate(self.loop, self.plant, self.environment, self.reference, self.settings)

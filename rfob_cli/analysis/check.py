@@ -27,13 +27,14 @@ from typing import Any
 
 import numpy as np
 
+from rfob_cli.analysis.sampled import continuous_margins, sampled_loop
 from rfob_cli.loop import constraints as cons
 from rfob_cli.loop.blockdiagram import force_loop
 from rfob_cli.loop.constraints import Constraint
 from rfob_cli.loop.model import TABLE_I, Env, Loop
 from rfob_cli.loop.validation import plant_and_environment
 from rfob_cli.loop.polynomials import eq8_polynomial, eq28_polynomial, routh_hurwitz, sorted_roots
-from rfob_cli.loop.validation import ParameterError, limited
+from rfob_cli.loop.validation import ParameterError, invalid, limited
 
 
 @dataclass(frozen=True)
@@ -287,8 +288,6 @@ def check_bounds(loop: Loop, require=None) -> BoundsCheck:
     )
     poles_gv = force_loop(loop).poles()
     stable_gv = bool(np.all(poles_gv.real < 0.0))
-    from rfob_cli.analysis.sampled import continuous_margins, sampled_loop
-
     sampled = sampled_loop(loop)
     impl = (
         replace(cons.stability(float(np.max(poles_gv.real)), stable_gv, "with the velocity filter g_v"),
@@ -304,8 +303,6 @@ def check_bounds(loop: Loop, require=None) -> BoundsCheck:
         required = tuple(require)
         unknown = [r for r in required if r not in CHECKS]
         if unknown or not required:
-            from rfob_cli.loop.validation import invalid
-
             invalid("require", ",".join(required), "a comma list of " + ", ".join(CHECKS))
     warnings = []
     if stable and not stable_gv:

@@ -34,7 +34,7 @@ import numpy as np
 
 from rfob_cli.loop.discretization import ControllerCoefficients, controller_coefficients
 from rfob_cli.loop.model import Loop
-from rfob_cli.numerics.linalg import zoh
+from rfob_cli.numerics.linalg import discrete_response, zoh
 from rfob_cli.numerics.margins import Margins, stability_margins
 
 __all__ = ["SampledLoop", "sampled_loop", "controller_matrices", "continuous_margins"]
@@ -145,13 +145,7 @@ class SampledLoop:
 
     def step(self, n: int) -> np.ndarray:
         """``F_load`` over ``n`` samples for a unit ``F_ref`` step from rest."""
-        z = np.zeros(self.a.shape[0])
-        out = np.empty(n)
-        b, c, d = self.b[:, 0], self.c[0], float(self.d[0, 0])
-        for k in range(n):
-            out[k] = c @ z + d
-            z = self.a @ z + b
-        return out
+        return discrete_response(self.a, self.b[:, 0], self.c[0], np.ones(n)) + float(self.d[0, 0])
 
     def as_dict(self) -> dict:
         """The ``sampled_loop`` block of a JSON document."""

@@ -309,6 +309,36 @@ def _implementation(loop: Any, ts: Optional[float], discretization: Optional[str
     return replace(loop, **changes)
 
 
+def _given_loop(api: Any, what: str, design_file: Optional[Path], config: Optional[Path],
+                design_given: dict[str, Any], loop_given: dict[str, Any], *,
+                file_conflicts: tuple[str, ...], needs_c_f: tuple[str, ...]) -> Any:
+    """The loop a command runs: from ``--design FILE``, given directly (``--c-f``, as check-bounds), or
+    designed from the design options.  None: no feasible design (said on stderr, the caller exits 1).
+
+    ``file_conflicts``: the loop options that cannot come with a design file; ``needs_c_f``: those that
+    give a loop directly and so need ``--c-f``.
+    """
+    if design_file is not None:
+        if any(v is not None for v in design_given.values()) or config is not None \
+                or any(loop_given[k] is not None for k in file_conflicts):
+            _fail("--design: give the design file or the design options, not both")
+        return api.read_design_file(design_file)
+    if loop_given["c_f"] is not None:
+        # a loop as given (as check-bounds): whether or not the paper's rules produce it
+        if any(design_given[k] is not None for k in ("xi", "eta", "gamma")):
+            _fail("--c-f: a loop given directly has no xi, eta or gamma (those choose a design)")
+        params = _merge({**{k: v for k, v in design_given.items() if k in _CHECK_KEYS}, **loop_given},
+                        config, _CHECK_KEYS, _CHECK_KEYS - {"alpha"})
+        return api.make_check_inputs(**params)
+    if any(loop_given[k] is not None for k in needs_c_f):
+        _fail("/".join(_option_name(k) for k in needs_c_f) + " give a loop directly: add --c-f")
+    designed = api.design(**_merge(design_given, config, _DESIGN_KEYS, _DESIGN_KEYS))
+    if not designed.feasible:
+        typer.echo(f"rfob: no feasible design to {what}: {designed.reason}", err=True)
+        return None
+    return designed.loop
+
+
 _EXPORT_OPTIONS = {"sample_time_s": "--ts", "precision": "--precision", "delay_samples": "--delay",
                    "current_limit_a": "--current-limit", "viscous_friction_hat_n_s_per_m": "--viscous-hat",
                    "coulomb_friction_hat_n": "--coulomb-hat", "coulomb_smoothing_hat_m_per_s": "the design's v_s",
@@ -371,29 +401,13 @@ def export(
             _fail("--format c writes two files (rfob_ctrl.h, rfob_ctrl.c): give --out DIR")
         if out is not None and not out.is_dir():
             _fail(f"--out: {out} is not an existing directory")
-        if design_file is not None:
-            if any(v is not None for v in (*design_given.values(), c_f, alpha_g, g_dob, beta)) or config is not None:
-                _fail("--design: give the design file or the design options, not both")
-            loop = api.read_design_file(design_file)
-            if g_rfob is not None:
-                loop = replace(loop, g_rfob_rad_s=api.positive("g_rfob", g_rfob, "rad/s"))
-        elif c_f is not None:
-            if any(design_given[k] is not None for k in ("xi", "eta", "gamma")):
-                _fail("--c-f: a loop given directly has no xi, eta or gamma (those choose a design)")
-            params = _merge({**design_given, **loop_given}, config, _CHECK_KEYS, _CHECK_KEYS - {"alpha"})
-            params = {k: v for k, v in params.items() if k in _CHECK_KEYS}
-            loop = api.make_check_inputs(**params)
-        else:
-            if any(v is not None for v in (alpha_g, g_dob, beta)):
-                _fail("--alpha-g/--g-dob/--beta give a loop directly: add --c-f")
-            params = _merge(design_given, config, _DESIGN_KEYS, _DESIGN_KEYS)
-            designed = api.design(**params)
-            if not designed.feasible:
-                typer.echo(f"rfob: no feasible design to export: {designed.reason}", err=True)
-                return EXIT_FINDING
-            loop = designed.loop
-            if g_rfob is not None:
-                loop = replace(loop, g_rfob_rad_s=api.positive("g_rfob", g_rfob, "rad/s"))
+        loop = _given_loop(api, "export", design_file, config, design_given, loop_given,
+                           file_conflicts=("c_f", "alpha_g", "g_dob", "beta"),
+                           needs_c_f=("alpha_g", "g_dob", "beta"))
+        if loop is None:
+            return EXIT_FINDING
+        if g_rfob is not None and c_f is None:  # (a loop given directly has it already)
+            loop = replace(loop, g_rfob_rad_s=api.positive("g_rfob", g_rfob, "rad/s"))
         extras = {"current_limit_a": None if current_limit is None else api.positive("current_limit", current_limit, "A"),
                   "viscous_friction_hat_n_s_per_m": viscous_hat, "coulomb_friction_hat_n": coulomb_hat}
         for name, value in (("viscous_hat", viscous_hat), ("coulomb_hat", coulomb_hat)):
@@ -624,27 +638,11 @@ def simulate(
 
         import rfob_cli as api
 
-        if design_file is not None:
-            if any(v is not None for v in (*given.values(), c_f, alpha_g, g_dob)) or config is not None:
-                _fail("--design: give the design file or the design options, not both")
-            designed_loop = api.read_design_file(design_file)
-        elif c_f is not None:
-            # a loop as given (as check-bounds): simulated whether or not the paper's rules produce it
-            if any(given[k] is not None for k in ("xi", "eta", "gamma")):
-                _fail("--c-f: a loop given directly has no xi, eta or gamma (those choose a design)")
-            params = _merge({**{k: v for k, v in given.items() if k in _CHECK_KEYS},
-                             "c_f": c_f, "alpha_g": alpha_g, "g_dob": g_dob, "beta": beta, "g_rfob": g_rfob},
-                            config, _CHECK_KEYS, _CHECK_KEYS - {"alpha"})
-            designed_loop = api.make_check_inputs(**params)
-        else:
-            if alpha_g is not None or g_dob is not None:
-                _fail("--alpha-g/--g-dob give a loop directly: add --c-f")
-            params = _merge(given, config, _DESIGN_KEYS, _DESIGN_KEYS)
-            designed = api.design(**params)
-            if not designed.feasible:
-                typer.echo(f"rfob: no feasible design to simulate: {designed.reason}", err=True)
-                return EXIT_FINDING
-            designed_loop = designed.loop
+        designed_loop = _given_loop(api, "simulate", design_file, config, given,
+                                    dict(c_f=c_f, alpha_g=alpha_g, g_dob=g_dob, beta=beta, g_rfob=g_rfob),
+                                    file_conflicts=("c_f", "alpha_g", "g_dob"), needs_c_f=("alpha_g", "g_dob"))
+        if designed_loop is None:
+            return EXIT_FINDING
         positive = api.positive
         plant = api.Plant(
             mass_kg=designed_loop.mass_kg if true_mass is None else positive("true_mass", true_mass, "kg"),
