@@ -670,3 +670,14 @@ def test_simulate_a_loop_given_directly_against_a_spec():
     assert r.exit_code == 0 and "meets the spec" in r.stdout
     r = run("simulate", "--g-dob", "300")
     assert r.exit_code == 2 and "add --c-f" in r.stderr
+
+
+@pytest.mark.parametrize("args, pattern", [
+    (["stability", "--ts", "1e-300"], "--ts: 1e-300 is invalid: allowed >= 1e-07"),
+    (["check-bounds", "--alpha-g", "342.9", "--c-f", "2.29", "--ts", "10"], "--ts: 10.0 is invalid: allowed <= 1"),
+    (["check-bounds", "--alpha-g", "342.9", "--c-f", "2.29", "--ts", "1e-12"], "--ts: 1e-12 is invalid"),
+])
+def test_sampled_loop_sample_time_out_of_range_is_exit_2(args, pattern):
+    # at Ts = 1e-300 every pole rounds to z = 1: the verdict would be noise, so it is bad input
+    r = run(*args)
+    assert r.exit_code == 2 and pattern in r.stderr and r.stderr.count("\n") == 1 and r.stdout == ""

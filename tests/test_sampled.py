@@ -209,3 +209,11 @@ def test_continuous_margins_close_the_block_diagram_and_equal_python_control(nam
     assert_allclose([m.phase_margin_deg, m.gain_crossover_rad_s], [pm, wgc], rtol=1e-6)
     if np.isfinite(sm) and np.isfinite(wms):
         assert m.modulus_margin <= sm * (1 + 1e-6)
+
+
+@pytest.mark.parametrize("ts", [1e-300, 1e-8, 2.0, float("nan")])
+def test_sample_time_outside_the_analysed_range_is_an_error(ts):
+    from rfob_cli import ParameterError
+
+    with pytest.raises(ParameterError, match="sample_time_s"):
+        sampled_loop(replace(TABLE_I, sample_time_s=ts))

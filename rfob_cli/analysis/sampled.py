@@ -34,10 +34,17 @@ import numpy as np
 
 from rfob_cli.loop.discretization import ControllerCoefficients, controller_coefficients
 from rfob_cli.loop.model import Loop
+from rfob_cli.loop.validation import number
 from rfob_cli.numerics.linalg import discrete_response, zoh
 from rfob_cli.numerics.margins import Margins, stability_margins
 
-__all__ = ["SampledLoop", "sampled_loop", "controller_matrices", "continuous_margins"]
+__all__ = ["SampledLoop", "sampled_loop", "controller_matrices", "continuous_margins", "MIN_SAMPLE_TIME_S",
+           "MAX_SAMPLE_TIME_S"]
+
+MIN_SAMPLE_TIME_S = 1e-7
+"""Shortest sample time analysed or exported [s] (10 MHz; below, the poles crowd at z = 1)."""
+MAX_SAMPLE_TIME_S = 1.0
+"""Longest sample time analysed or exported [s]."""
 
 _CONTROLLER_STATES = ("y_prev", "v_hat", "q_dob", "q_rfob")
 
@@ -202,6 +209,11 @@ def sampled_loop(loop: Loop, *, ideal_velocity: bool = False, substeps: int | No
         The controller's numbers (default: ``controller_coefficients(loop)``;
         e.g. rounded to float32 by the exporter).
 
+    Raises
+    ------
+    rfob_cli.errors.ParameterError
+        ``sample_time_s`` outside [:data:`MIN_SAMPLE_TIME_S`, :data:`MAX_SAMPLE_TIME_S`].
+
     Examples
     --------
     >>> from rfob_cli import design
@@ -209,8 +221,10 @@ def sampled_loop(loop: Loop, *, ideal_velocity: bool = False, substeps: int | No
     >>> s.stable, round(s.dc_gain, 9), len(s.poles_z)
     (True, 1.0, 6)
     """
+    # one range for every command that judges the sampled loop (stability, check-bounds, export): at
+    # Ts = 1e-300 every pole rounds to z = 1 and the verdict would be noise
+    ts = number("sample_time_s", loop.sample_time_s, lo=MIN_SAMPLE_TIME_S, hi=MAX_SAMPLE_TIME_S)
     co = controller_coefficients(loop, ideal_velocity=ideal_velocity) if coefficients is None else coefficients
-    ts = float(loop.sample_time_s)
     ap, bp = _plant(loop, ts, substeps)
     ac, bc, cc, dc = controller_matrices(co)
     nd = co.delay_samples

@@ -98,8 +98,12 @@ def _fail(message: str, code: int = EXIT_BAD_INPUT) -> NoReturn:
     raise typer.Exit(code)
 
 
+# domain parameter -> the option that sets it, where the names differ
+_OPTION_OF = {"sample_time_s": "ts"}
+
+
 def _option_name(parameter: str) -> str:
-    return "--" + parameter.replace("_", "-")
+    return "--" + _OPTION_OF.get(parameter, parameter).replace("_", "-")
 
 
 def _error_text(exc: RfobError) -> str:

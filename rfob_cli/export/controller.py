@@ -29,7 +29,7 @@ import math
 import struct
 from dataclasses import dataclass, fields, replace
 
-from rfob_cli.analysis.sampled import SampledLoop, sampled_loop
+from rfob_cli.analysis.sampled import MAX_SAMPLE_TIME_S, MIN_SAMPLE_TIME_S, SampledLoop, sampled_loop
 from rfob_cli.errors import ParameterError
 from rfob_cli.loop.discretization import UPDATE_LAW, ControllerCoefficients, controller_coefficients
 from rfob_cli.loop.model import Loop
@@ -45,8 +45,6 @@ MIN_PHASE_MARGIN_DEG = 30.0
 """Phase margin below which the export warns [deg]."""
 MAX_WARP = 0.01
 """Relative shift of a Tustin cut-off above which the export warns."""
-MIN_SAMPLE_TIME_S = 1e-7
-"""Shortest sample time exported [s] (10 MHz)."""
 MIN_G_TS = 1e-9
 """Smallest ``g Ts`` of any filter: below, its pole is 1 to within 1e-9 and its coefficients lose their meaning."""
 
@@ -211,7 +209,7 @@ def _validate(loop: Loop, precision: str) -> None:
         raise ParameterError("loop", f"expected a Loop, got {type(loop).__name__}")
     if precision not in PRECISIONS:
         raise ParameterError("precision", f"{precision!r} is invalid: allowed one of {', '.join(PRECISIONS)}")
-    ts = number("sample_time_s", loop.sample_time_s, lo=MIN_SAMPLE_TIME_S, hi=1.0)
+    ts = number("sample_time_s", loop.sample_time_s, lo=MIN_SAMPLE_TIME_S, hi=MAX_SAMPLE_TIME_S)
     implementation(loop, prefix="")
     # the controller's own numbers in the ranges where its coefficients are finite in either precision
     big = 1e30 if precision == "float32" else 1e300
