@@ -310,6 +310,9 @@ class AdaptiveScenario:
     design_env : str
         Environment model of the re-design (``"stiff-damping"``,
         ``"stiff"`` or ``"damping"``).
+    design_objective, design_min_damping
+        Objective and damping floor of the re-design (as ``rfob design
+        --objective``/``--min-damping``; default ``fast``, floor 0.4).
     identify_plant, redesign_environment : bool
         Enable the plant update and the Sec. IV re-design.
     min_identification_s : float
@@ -353,6 +356,8 @@ class AdaptiveScenario:
         nominal_mass_kg=2.5, transition_guard_s=0.005,
         convergence_rtol=0.01, convergence_hold_s=0.3)
     design_env: str = "stiff-damping"
+    design_objective: str = "fast"
+    design_min_damping: Optional[float] = None
     identify_plant: bool = True
     redesign_environment: bool = True
     min_identification_s: float = 1.0
@@ -713,6 +718,9 @@ def _validate(sc: AdaptiveScenario) -> None:
     if sc.design_env not in ("stiff-damping", "stiff", "damping"):
         raise ParameterError("design_env", f"{sc.design_env!r} is invalid: "
                              "allowed 'stiff-damping', 'stiff' or 'damping'")
+    from rfob_cli.synthesis.objective import make_objective
+
+    make_objective(sc.design_objective, min_damping=sc.design_min_damping)
     wt = np.asarray(sc.waypoints_time_s, dtype=np.float64)
     wp = np.asarray(sc.waypoints_position_m, dtype=np.float64)
     if wt.ndim != 1 or wt.size < 1 or wt.shape != wp.shape:
@@ -1150,7 +1158,8 @@ class _Engine:
         try:
             d = design(make_inputs(sc.design_env, mass=mh, thrust=self.kfn,
                                    gv=sc.velocity_cutoff_rad_s,
-                                   alpha=sc.alpha, **kw))
+                                   alpha=sc.alpha, objective=sc.design_objective,
+                                   min_damping=sc.design_min_damping, **kw))
         except ParameterError as exc:
             self._event("redesign-skipped", k, krow, ests, None,
                         f"no re-design: {exc}")

@@ -156,7 +156,21 @@ def _emit(kind: str, result: Any, as_json: bool, title: str) -> None:
     render_result(Console(emoji=False), result, title=title)
 
 
-_DESIGN_KEYS = {"env", "mass", "thrust", "gv", "d_env", "k_env", "alpha", "xi", "eta", "gamma"}
+_OBJECTIVE_KEYS = {"objective", "min_damping", "settling_time", "bandwidth"}
+_DESIGN_KEYS = {"env", "mass", "thrust", "gv", "d_env", "k_env", "alpha", "xi", "eta", "gamma"} | _OBJECTIVE_KEYS
+
+# how the free parameters of a design are chosen (every command that designs)
+ObjectiveOpt = Annotated[Optional[str], typer.Option("--objective", help=(
+    "How the paper's free parameters (xi, eta, gamma, the root k) are chosen: fast (smallest 2 % settling "
+    "time of eq. (28) with the damping floor on the loop with g_v) or paper (the paper's rules, Sec. IV). "
+    "[default: fast]"))]
+MinDampingOpt = Annotated[Optional[float], typer.Option("--min-damping", help=(
+    "Floor on the damping ratio of the least-damped pole pair of the loop with the velocity filter, "
+    "in (0, 1). [default: 0.4]"))]
+SettlingTimeOpt = Annotated[Optional[float], typer.Option("--settling-time", help=(
+    "Target 2 % settling time of eq. (28) [s]: the admissible design closest to it."))]
+BandwidthOpt = Annotated[Optional[float], typer.Option("--bandwidth", help=(
+    "Target -3 dB bandwidth of F_ref -> F of eq. (28) [rad/s]: the admissible design closest to it."))]
 
 
 @app.command()
@@ -190,7 +204,8 @@ def design(
     Exit code 0: feasible design; 1: no feasible design at these inputs; 2: bad input.
     """
     given = dict(env=env, mass=mass, thrust=thrust, gv=gv, d_env=d_env, k_env=k_env,
-                 alpha=alpha, xi=xi, eta=eta, gamma=gamma)
+                 alpha=alpha, xi=xi, eta=eta, gamma=gamma, objective=objective, min_damping=min_damping,
+                 settling_time=settling_time, bandwidth=bandwidth)
 
     def body() -> int:
         import rfob_cli as api
@@ -329,8 +344,9 @@ def _given_loop(api: Any, what: str, design_file: Optional[Path], config: Option
         return api.read_design_file(design_file)
     if loop_given["c_f"] is not None:
         # a loop as given (as check-bounds): whether or not the paper's rules produce it
-        if any(design_given[k] is not None for k in ("xi", "eta", "gamma")):
-            _fail("--c-f: a loop given directly has no xi, eta or gamma (those choose a design)")
+        chosen = [k for k in ("xi", "eta", "gamma", *sorted(_OBJECTIVE_KEYS)) if design_given.get(k) is not None]
+        if chosen:
+            _fail(f"--c-f: a loop given directly has no {_option_name(chosen[0])} (it chooses a design)")
         params = _merge({**{k: v for k, v in design_given.items() if k in _CHECK_KEYS}, **loop_given},
                         config, _CHECK_KEYS, _CHECK_KEYS - {"alpha"})
         return api.make_check_inputs(**params)
@@ -380,6 +396,10 @@ def export(
     xi: DesignXiOpt = None,
     eta: DesignEtaOpt = None,
     gamma: DesignGammaOpt = None,
+    objective: ObjectiveOpt = None,
+    min_damping: MinDampingOpt = None,
+    settling_time: SettlingTimeOpt = None,
+    bandwidth: BandwidthOpt = None,
     current_limit: Annotated[Optional[float], typer.Option("--current-limit", help="Current saturation I_max [A]. [default: none]")] = None,
     viscous_hat: Annotated[Optional[float], typer.Option("--viscous-hat", help="RFOB viscous friction model [N s/m].")] = None,
     coulomb_hat: Annotated[Optional[float], typer.Option("--coulomb-hat", help="RFOB Coulomb friction model [N].")] = None,
@@ -391,7 +411,8 @@ def export(
     no file written; --format json prints the refused document); 2: bad input.
     """
     design_given = dict(env=env, mass=mass, thrust=thrust, gv=gv, d_env=d_env, k_env=k_env,
-                        alpha=alpha, xi=xi, eta=eta, gamma=gamma)
+                        alpha=alpha, xi=xi, eta=eta, gamma=gamma, objective=objective, min_damping=min_damping,
+                        settling_time=settling_time, bandwidth=bandwidth)
     loop_given = dict(c_f=c_f, alpha_g=alpha_g, g_dob=g_dob, g_rfob=g_rfob, beta=beta)
 
     def body() -> int:
@@ -530,6 +551,8 @@ _ADAPT_OPTIONS = {
     "environment.damping_n_s_per_m": "--d-env",
     "duration_s": "--duration",
     "current_limit_a": "--current-limit",
+    "min_damping": "--min-damping",
+    "design_min_damping": "--min-damping",
 }
 
 
@@ -569,6 +592,10 @@ def simulate(
     xi: DesignXiOpt = None,
     eta: DesignEtaOpt = None,
     gamma: DesignGammaOpt = None,
+    objective: ObjectiveOpt = None,
+    min_damping: MinDampingOpt = None,
+    settling_time: SettlingTimeOpt = None,
+    bandwidth: BandwidthOpt = None,
     config: ConfigOpt = None,
     beta: Annotated[
         Optional[float],
@@ -634,7 +661,8 @@ def simulate(
     Exit code 0: validated (every Monte Carlo run validated); 1: not validated; 2: bad input.
     """
     given = dict(env=env, mass=mass, thrust=thrust, gv=gv, d_env=d_env, k_env=k_env,
-                 alpha=alpha, xi=xi, eta=eta, gamma=gamma)
+                 alpha=alpha, xi=xi, eta=eta, gamma=gamma, objective=objective, min_damping=min_damping,
+                 settling_time=settling_time, bandwidth=bandwidth)
 
     def body() -> int:
 
@@ -760,6 +788,9 @@ def adapt(
     compare_fixed: Annotated[
         bool, typer.Option("--compare/--no-compare", help="Also run the fixed design on the same scenario.")
     ] = True,
+    objective: Annotated[Optional[str], typer.Option("--objective", help=(
+        "Objective of the re-design: fast or paper (as `rfob design --objective`). [default: fast]"))] = None,
+    min_damping: MinDampingOpt = None,
     csv: Annotated[Optional[Path], typer.Option("--csv", help="Write the adaptive run's traces and estimates to this CSV.")] = None,
     plot: Annotated[Optional[Path], typer.Option("--plot", help="Write force (adaptive vs fixed) and applied gains to this PNG.")] = None,
     as_json: JsonOpt = False,
@@ -787,6 +818,12 @@ def adapt(
             changes["duration_s"] = duration
         if current_limit is not None:
             changes["current_limit_a"] = current_limit
+        if objective is not None:
+            if objective not in ("fast", "paper"):
+                _fail(f"--objective: {objective!r} is invalid: allowed fast or paper for the re-design")
+            changes["design_objective"] = objective
+        if min_damping is not None:
+            changes["design_min_damping"] = min_damping
         env = sc.environment
         if k_env is not None:
             env = replace(env, stiffness_n_per_m=k_env)
@@ -900,6 +937,8 @@ def stability(
     ideal: Annotated[
         bool, typer.Option("--ideal", help="Exit code from the paper's continuous loop, not the sampled loop.")
     ] = False,
+    objective: ObjectiveOpt = None,
+    min_damping: MinDampingOpt = None,
     as_json: JsonOpt = False,
 ) -> None:
     """Critical force gain, gain margin, RHP zeros and root loci of the loop as given (Sec. III), and the
@@ -918,7 +957,8 @@ def stability(
                         None, _DESIGN_KEYS, _DESIGN_KEYS - {"alpha"})
         a = 1.0 if alpha is None else alpha
         if g_dob is None:
-            designed = stab.design(**params, alpha=a)
+            chosen = {k: v for k, v in dict(objective=objective, min_damping=min_damping).items() if v is not None}
+            designed = stab.design(**params, alpha=a, **chosen)
             if not designed.feasible:
                 _fail(f"--g-dob: not given and no feasible design to take it from: {designed.reason}", EXIT_FINDING)
             base = designed.loop

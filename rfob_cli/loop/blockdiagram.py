@@ -30,7 +30,7 @@ import numpy as np
 if TYPE_CHECKING:
     from rfob_cli.loop.model import Loop
 
-__all__ = ["StateSpace", "force_loop", "open_loop_at_plant_input", "dc_gain"]
+__all__ = ["StateSpace", "force_loop", "open_loop_at_plant_input", "designed_loop_poles", "dc_gain"]
 
 
 @dataclass(frozen=True)
@@ -109,8 +109,29 @@ def force_loop(loop: "Loop", *, ideal_velocity: bool = False,
         filtered velocity (only with a finite ``gv``).
     """
     p = _Blocks.of(loop, ideal_velocity)
-    names = ["v", "q_dob", "q_rfob"]
     keep_x = not (drop_unregulated_position and p.k_env == 0.0)
+    rows, current, f_load_hat, names = _rows(p, keep_x, _open)
+    n = len(names)
+    if _open:
+        return StateSpace(A=rows[:, :n], B=rows[:, n:], C=-current[np.newaxis, :n], D=-current[np.newaxis, n:],
+                          states=tuple(names))
+    return StateSpace(
+        A=rows[:, :n],
+        B=rows[:, n:],
+        C=f_load_hat[np.newaxis, :n],
+        D=f_load_hat[np.newaxis, n:],
+        states=tuple(names),
+    )
+
+
+def _rows(p: _Blocks, keep_x: bool, _open: bool = False):
+    """The block equations as rows over ``[states..., F_ref]``.
+
+    Every number of ``p`` may be a scalar or an array of shape ``(N, 1)``
+    (a batch of loops, :func:`designed_loop_poles`); the rows then have a
+    leading batch axis.
+    """
+    names = ["v", "q_dob", "q_rfob"]
     if keep_x:
         names.insert(0, "x")
     if p.gv is not None:
@@ -152,17 +173,27 @@ def force_loop(loop: "Loop", *, ideal_velocity: bool = False,
         "q_rfob": p.g_rfob
         * (p.identified_thrust * current + p.g_rfob * p.identified_mass * v_m - q_rfob),
     }
-    rows = np.array([deriv[name] for name in names])
-    if _open:
-        return StateSpace(A=rows[:, :n], B=rows[:, n:], C=-current[np.newaxis, :n], D=-current[np.newaxis, n:],
-                          states=tuple(names))
-    return StateSpace(
-        A=rows[:, :n],
-        B=rows[:, n:],
-        C=f_load_hat[np.newaxis, :n],
-        D=f_load_hat[np.newaxis, n:],
-        states=tuple(names),
-    )
+    shape = np.broadcast_shapes(*(np.shape(deriv[name]) for name in names))
+    rows = np.stack([np.broadcast_to(deriv[name], shape) for name in names], axis=-2)
+    return rows, current, f_load_hat, names
+
+
+def designed_loop_poles(mass, thrust, gv, alpha, g, c_f, d_env, k_env) -> np.ndarray:
+    """Poles of a batch of designed loops with the velocity filter, shape ``(N, n)``.
+
+    The designed loop of :func:`rfob_cli.synthesis.rules.design`: ``K_Fn =
+    K_F``, ``M_mn = alpha M_m``, perfect identification (``M_hat = M_m``,
+    ``K_F_hat = K_F``), ``g_DOB = g_RFOB = g``.  ``g`` and ``c_f`` are arrays
+    of length ``N``; the rest scalars.  The same block equations as
+    :func:`force_loop` (one code path), so the two cannot disagree.
+    """
+    g = np.asarray(g, float).reshape(-1, 1)
+    c_f = np.asarray(c_f, float).reshape(-1, 1)
+    p = _Blocks(mass, thrust, alpha * mass, thrust, mass, thrust, g, g, c_f, d_env, k_env, gv)
+    rows, _, _, names = _rows(p, keep_x=k_env != 0.0)
+    if g.size == 0:
+        return np.zeros((0, len(names)), complex)
+    return np.linalg.eigvals(rows[..., : len(names)])
 
 
 def dc_gain(ss: StateSpace) -> float:

@@ -24,7 +24,7 @@ not its approximation (37)).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -36,6 +36,7 @@ from rfob_cli.numerics.cubic import real_roots
 from rfob_cli.loop.polynomials import eq28_polynomial, routh_hurwitz, sorted_roots
 from rfob_cli.loop.model import TABLE_I, Env, Loop
 from rfob_cli.loop.validation import LIMITS, ParameterError, in_range, interval_text, limited, plant_and_environment
+from rfob_cli.synthesis.objective import DEFAULT_OBJECTIVE, Objective, make_objective
 
 DEFAULT_XI_DAMPING = 0.707
 """Damping design: xi at the lower end of the paper's 0.707 <= xi <= 1."""
@@ -74,6 +75,7 @@ class DesignInputs:
     xi: float | None = None
     eta: float | None = None
     gamma: float | None = None
+    objective: Objective = Objective()
 
 
 @dataclass(frozen=True)
@@ -117,6 +119,9 @@ class Design:
         Poles of the full loop with the velocity filter ``g_v`` in it.
     stable_with_velocity_filter : bool
         Whether all of those lie in the open left half plane.
+    least_damping_with_velocity_filter : float or None
+        Damping ratio of the least-damped complex pair of those poles (1
+        when all are real); the floor of the objective applies to it.
     choices : tuple of Choice
         Rules applied where the paper leaves a choice.
     constraints : tuple of Constraint
@@ -141,6 +146,7 @@ class Design:
     stable: bool
     poles_with_velocity_filter: tuple[complex, ...]
     stable_with_velocity_filter: bool
+    least_damping_with_velocity_filter: float | None
     choices: tuple[Choice, ...]
     constraints: tuple[Constraint, ...]
     reason: str | None = None
@@ -168,8 +174,16 @@ def make_inputs(
     xi: float | None = None,
     eta: float | None = None,
     gamma: float | None = None,
+    objective: str = DEFAULT_OBJECTIVE,
+    min_damping: float | None = None,
+    settling_time: float | None = None,
+    bandwidth: float | None = None,
 ) -> DesignInputs:
     """Validate design inputs (defaults: Table I, Fig. 7) in one place.
+
+    ``objective`` (``fast``, ``paper``, ``settling-time``, ``bandwidth``),
+    ``min_damping``, ``settling_time`` [s] and ``bandwidth`` [rad/s] choose
+    the free parameters (:mod:`rfob_cli.synthesis.objective`).
 
     Raises
     ------
@@ -200,7 +214,8 @@ def make_inputs(
         if env is not Env.DAMPING:
             raise ParameterError("gamma", "applies to the damping environment only (Sec. IV-A)")
         gamma = limited("gamma", gamma)
-    return DesignInputs(env, mass, thrust, gv, d, k, alpha, xi, eta, gamma)
+    obj = make_objective(objective, min_damping=min_damping, settling_time=settling_time, bandwidth=bandwidth)
+    return DesignInputs(env, mass, thrust, gv, d, k, alpha, xi, eta, gamma, obj)
 
 
 # --------------------------------------------------------------------------
@@ -818,6 +833,78 @@ def sd_alpha_g(eta, xi, k, w0, d_over_m):
 
 
 # --------------------------------------------------------------------------
+# by an objective
+
+
+def _paper(inp: DesignInputs) -> _Core | str:
+    if inp.env is Env.DAMPING:
+        return _damping(inp)
+    if inp.env is Env.STIFF:
+        return _stiff(inp)
+    return _stiff_damping(inp)
+
+
+def _by_objective(inp: DesignInputs) -> _Core | str:
+    """The admissible design best for ``inp.objective`` (``xi``/``eta``/``gamma`` held when given).
+
+    Where no admissible design reaches the damping floor, the best-damped
+    one is taken (and said).  Where the set is empty, the paper's procedure
+    gives the reason (or, for a given ``xi``/``eta``/``gamma``, raises with
+    the admissible range).
+    """
+    from rfob_cli.synthesis import objective as ob
+
+    obj = inp.objective
+    found = ob.optimise(inp, obj)
+    rule = obj.describe() if found is None or found.floor_met else \
+        Objective("max-damping", obj.min_damping).describe()
+    if found is None:
+        return _paper(inp)  # raises or explains why the set is empty
+    c = ob.candidates(inp, np.array([found.xi]), np.array([found.second]))
+    given = {"xi": inp.xi, "eta": inp.eta, "gamma": inp.gamma}
+
+    def choice(name: str, value: float, why: str) -> Choice:
+        return Choice(name, value, "given" if given.get(name) is not None else why)
+
+    xi = float(c.xi[0])
+    if inp.env is Env.DAMPING:
+        gamma = float(c.gamma[0])
+        choices = (choice("xi", xi, rule), choice("gamma", gamma, rule))
+        return _Core(float(c.alpha_g[0]), float(c.c_f[0]), xi, float(c.wn[0]), None, None, None, gamma, choices)
+    k, eta = float(c.k[0]), float(c.eta[0])
+    choices = (choice("xi", xi, rule), choice("k", k, rule),
+               choice("eta", eta, "from (36) at the chosen xi and k" if inp.eta is None else "given"))
+    return _Core(float(c.alpha_g[0]), float(c.c_f[0]), xi, float(c.wn[0]), k, float(c.p[0]), eta, None, choices)
+
+
+def _performance_warnings(inp: DesignInputs, core: _Core, least_damping: float) -> list[str]:
+    """The design's eq. (28) settling time against the admissible best (objective fast, nothing fixed)."""
+    from rfob_cli.synthesis import objective as ob
+
+    out = []
+    obj = inp.objective
+    if obj.name != "paper" and least_damping < obj.min_damping * (1.0 - 1e-6):
+        out.append(f"no admissible design reaches the damping floor {obj.min_damping:g} with the velocity filter "
+                   f"(--min-damping): the best-damped one is chosen, least damping {least_damping:.3g}")
+    if obj.name == "fast" and inp.xi is None and inp.eta is None and inp.gamma is None:
+        return out
+    free = replace(inp, xi=None, eta=None, gamma=None, objective=Objective("fast", obj.min_damping))
+    best = ob.optimise(free, free.objective)
+    if best is None:
+        return out
+    c = ob.candidates(inp, np.array([core.xi]), np.array([core.k if core.gamma is None else core.gamma]))
+    poles, z = ob.model_poles(inp, c)
+    mine = float(ob.settling_times(poles, z)[0])
+    if mine > 2.0 * best.metric:
+        slow = float(np.min(-poles.real))
+        out.append(
+            f"slow: eq. (28) settles in {mine:.3g} s (dominant pole at {-slow:.3g} rad/s); the admissible best "
+            f"settles in {best.metric:.3g} s (--objective fast, least damping >= {obj.min_damping:g} with g_v)"
+        )
+    return out
+
+
+# --------------------------------------------------------------------------
 # assembly
 
 
@@ -857,12 +944,7 @@ def design(inputs: DesignInputs | None = None, /, **options: Any) -> Design:
     elif options:
         raise TypeError("design: give the inputs or their keywords, not both")
     inp = inputs
-    if inp.env is Env.DAMPING:
-        core: _Core | str = _damping(inp)
-    elif inp.env is Env.STIFF:
-        core = _stiff(inp)
-    else:
-        core = _stiff_damping(inp)
+    core: _Core | str = _paper(inp) if inp.objective.name == "paper" else _by_objective(inp)
     if isinstance(core, str):
         return _infeasible(inp, core)
 
@@ -921,6 +1003,10 @@ def design(inputs: DesignInputs | None = None, /, **options: Any) -> Design:
             f"with the velocity filter g_v = {inp.gv:g} rad/s in the loop the design is unstable "
             "(eq. (28) assumes ideal velocity)"
         )
+    from rfob_cli.synthesis.objective import least_damping
+
+    zeta_gv = float(least_damping(poles_gv[np.newaxis, :])[0])
+    warnings += _performance_warnings(inp, core, zeta_gv)
     feasible = all(c.ok for c in findings)
     return Design(
         inputs=inp,
@@ -937,6 +1023,7 @@ def design(inputs: DesignInputs | None = None, /, **options: Any) -> Design:
         stable=routh.stable,
         poles_with_velocity_filter=tuple(complex(z) for z in poles_gv),
         stable_with_velocity_filter=stable_gv,
+        least_damping_with_velocity_filter=zeta_gv,
         choices=core.choices,
         constraints=tuple(findings),
         reason=None if feasible else "constraints not met: " + ", ".join(c.id for c in findings if not c.ok),
@@ -960,6 +1047,7 @@ def _infeasible(inp: DesignInputs, reason: str) -> Design:
         stable=False,
         poles_with_velocity_filter=(),
         stable_with_velocity_filter=False,
+        least_damping_with_velocity_filter=None,
         choices=(),
         constraints=(),
         reason=reason,

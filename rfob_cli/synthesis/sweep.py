@@ -99,13 +99,20 @@ RULE_DAMPING = 1
 RULE_STIFF = 2
 RULE_A = 3
 RULE_B = 4
+RULE_OBJECTIVE = 5
 RULE_TEXT = {
     RULE_NONE: "no design",
     RULE_DAMPING: "Sec. IV-A: w_n from gamma, alpha*g (14), C_f (15)",
     RULE_STIFF: "Sec. IV-B: k (26), p (24), alpha*g (21), C_f (22)",
     RULE_A: "Sec. IV-C Rule A: eta fixed, k the root of (A3) nearest 1",
     RULE_B: "Sec. IV-C Rule B: (35) upper bound met with equality, k from (39), eta from (36)",
+    RULE_OBJECTIVE: ("the objective of the inputs (rfob design --objective), solved at the anchor points; "
+                     "between anchors xi and k (gamma for damping) interpolated in log of the swept variable; "
+                     "every constraint evaluated at every point"),
 }
+MAX_ANCHORS = 64
+"""Environments at which a sweep with an objective solves it (all points when there are fewer)."""
+_GLOBAL_EVERY = 8
 
 _UNITS = {"k_env": "N/m", "d_env": "N s/m"}
 _FIELDS = ("alpha_g", "c_f", "xi", "wn", "k", "p", "eta", "gamma")
@@ -208,6 +215,14 @@ class SweepResult:
         (NaN-padded).
     stable_with_velocity_filter : numpy.ndarray or None
         All of those in the open left half plane.
+    anchor : numpy.ndarray of bool or None
+        With an objective (not ``paper``): the points where it was solved
+        (every point of a sweep of at most :data:`MAX_ANCHORS`).
+    settling_time_s, least_damping_with_velocity_filter : numpy.ndarray or None
+        With an objective: the 2 % settling time of eq. (28) [s] (the
+        objective's figure; a bandwidth objective reports its bandwidth in
+        rad/s here) and the least damping with ``g_v``, at the anchors (NaN
+        elsewhere).
     """
 
     env: Env
@@ -232,6 +247,9 @@ class SweepResult:
     fallback: np.ndarray
     poles_with_velocity_filter: np.ndarray | None = None
     stable_with_velocity_filter: np.ndarray | None = None
+    anchor: np.ndarray | None = None
+    settling_time_s: np.ndarray | None = None
+    least_damping_with_velocity_filter: np.ndarray | None = None
     legend: dict = field(default_factory=lambda: {"status": STATUS_TEXT, "rule": RULE_TEXT})
 
     @property
@@ -257,6 +275,11 @@ class SweepResult:
             cols[f"pole{j + 1}_im_rad_s"] = self.poles[:, j].imag
         if self.stable_with_velocity_filter is not None:
             cols["stable_with_velocity_filter"] = self.stable_with_velocity_filter
+        if self.anchor is not None:
+            cols["anchor"] = self.anchor
+            cols["settling_time_s" if self.inputs.objective.name != "bandwidth" else "bandwidth_rad_s"] = \
+                self.settling_time_s
+            cols["least_damping_with_velocity_filter"] = self.least_damping_with_velocity_filter
         return cols
 
 
@@ -640,6 +663,10 @@ def sweep(
     xi: float | None = None,
     eta: float | None = None,
     gamma: float | None = None,
+    objective: str = "fast",
+    min_damping: float | None = None,
+    settling_time: float | None = None,
+    bandwidth: float | None = None,
     velocity_filter: bool = False,
     progress: Callable[[int], None] | None = None,
 ) -> SweepResult:
@@ -657,6 +684,9 @@ def sweep(
         environment.  The other keeps its fixed value.
     mass, thrust, gv, d_env, k_env, alpha, xi, eta, gamma
         As :func:`rfob_cli.synthesis.rules.make_inputs` (fixed over the sweep).
+    objective, min_damping, settling_time, bandwidth
+        How the free parameters are chosen (:mod:`rfob_cli.synthesis.objective`;
+        default ``fast``); ``paper`` gives the paper's rules, vectorised.
     velocity_filter : bool
         Also compute the full-loop poles with ``g_v`` (one 6x6 eigenproblem
         per point: slow for large sweeps).
@@ -700,7 +730,8 @@ def sweep(
     if values is None:
         values = env_range(parameter=variable)
     v = check_values(variable, values, max_size=MAX_SWEEP_POINTS)
-    fixed = dict(mass=mass, thrust=thrust, gv=gv, d_env=d_env, k_env=k_env, alpha=alpha, xi=xi, eta=eta, gamma=gamma)
+    fixed = dict(mass=mass, thrust=thrust, gv=gv, d_env=d_env, k_env=k_env, alpha=alpha, xi=xi, eta=eta, gamma=gamma,
+                 objective=objective, min_damping=min_damping, settling_time=settling_time, bandwidth=bandwidth)
     fixed[variable] = float(v[0])
     base = make_inputs(env, **fixed)  # validates every fixed input
     n = v.size
@@ -713,6 +744,21 @@ def sweep(
     poles = np.full((n, 3), np.nan + 0j)
     stable = np.zeros(n, bool)
     feas = np.zeros(n, bool)
+    if base.objective.name != "paper":
+        extra = _objective_sweep(env, base, variable, v, kk, dd, out, status, rule, poles, stable, feas, progress)
+        for name in out:
+            out[name][status >= NO_DESIGN] = np.nan
+        pv_gv = st_gv = None
+        if velocity_filter:
+            pv_gv, st_gv = _velocity_filter_poles(base, kk, dd, out, status)
+        return SweepResult(
+            env=env, variable=variable, inputs=base,
+            k_env=kk if env is not Env.DAMPING else np.full(n, np.nan),
+            d_env=dd if env is not Env.STIFF else np.full(n, np.nan),
+            status=status, feasible=feas, rule=rule, g_dob=out["alpha_g"] / base.alpha, poles=poles, stable=stable,
+            fallback=np.zeros(0, np.int64), poles_with_velocity_filter=pv_gv, stable_with_velocity_filter=st_gv,
+            **extra, **out,
+        )
     # Chunks small enough for the arrays to stay in cache (about 2x faster
     # than whole-array operations at n = 1e6).
     for lo in range(0, n, _CHUNK):
@@ -794,8 +840,13 @@ def _compute(env: Env, base, kk: np.ndarray, dd: np.ndarray, out: dict, status, 
         unsure[:] = _stiff_damping_vec(base, kk, dd, out, status, rule)
 
     # --- poles, stability, constraints (fast-path points)
-    ok = (status == FEASIBLE) & ~unsure
-    idx = np.flatnonzero(ok)
+    _verdicts(env, base, kk, dd, out, status, poles, stable, feas, np.flatnonzero((status == FEASIBLE) & ~unsure))
+
+
+def _verdicts(env: Env, base, kk, dd, out, status, poles, stable, feas, idx) -> None:
+    """Poles of eq. (28), Routh-Hurwitz and the constraints at the points ``idx`` (design fields filled)."""
+    m, g = base.mass, base.gv
+    half = g / 2.0
     if idx.size:
         ag, cf, xv, wn = out["alpha_g"][idx], out["c_f"][idx], out["xi"][idx], out["wn"][idx]
         d_i = np.nan_to_num(dd[idx], nan=0.0) if env is not Env.STIFF else np.zeros(idx.size)
@@ -825,6 +876,134 @@ def _compute(env: Env, base, kk: np.ndarray, dd: np.ndarray, out: dict, status, 
         feas[idx] = fe
         status[idx] = np.where(fe, FEASIBLE, CONSTRAINT_FAILED)
 
+
+
+def _objective_sweep(env: Env, base, variable, v, kk, dd, out, status, rule, poles, stable, feas, progress) -> dict:
+    """The sweep with an objective (``base.objective``, not ``paper``).
+
+    The objective is solved at up to :data:`MAX_ANCHORS` anchors, log-spaced
+    over the swept range (every point when there are fewer): a continuation,
+    each anchor's search started from its neighbour's solution (forward,
+    then backward, keeping the better), with a global search at every
+    :data:`_GLOBAL_EVERY`-th anchor so that a better branch is not missed.
+    Between anchors ``log xi`` and ``log k`` (``log gamma`` for damping) are
+    interpolated linearly in the log of the swept variable, and the design
+    there is computed exactly from them (closed forms of Sec. IV) and
+    checked against every constraint; a point where the interpolated design
+    is not admissible is optimised on its own from there.
+    """
+    from dataclasses import replace as _replace
+
+    from rfob_cli.synthesis import objective as ob
+
+    n = v.size
+    obj = base.objective
+    uniq = np.unique(v)
+    av = uniq if uniq.size <= MAX_ANCHORS else np.geomspace(uniq[0], uniq[-1], MAX_ANCHORS)
+    n_a = av.size
+
+    def at(x):
+        return _replace(base, **{variable: float(x)})
+
+    def solve(inp, start=None):
+        # a continuation step moves little: a short local zoom to 1e-3 (0.1 % in xi and k)
+        kw = dict(start=start, start_step=0.02, tol=1e-3) if start is not None else {}
+        return ob.optimise(inp, obj, **kw)
+
+    def better(a, b):
+        if a is None:
+            return b
+        if b is None:
+            return a
+        # a floor met beats a best-damped fallback
+        if a.floor_met != b.floor_met:
+            return a if a.floor_met else b
+        return a if a.cost <= b.cost else b
+
+    res: list = [None] * n_a
+    for j in range(n_a):
+        inp = at(av[j])
+        r = solve(inp, (res[j - 1].xi, res[j - 1].second)) if j and res[j - 1] is not None else None
+        if r is None or j % _GLOBAL_EVERY == 0 or j == n_a - 1:
+            r = better(r, solve(inp))
+        res[j] = r
+        if progress is not None and n_a < n:
+            pass
+    for j in range(n_a - 2, -1, -1):
+        if res[j + 1] is not None:
+            res[j] = better(res[j], solve(at(av[j]), (res[j + 1].xi, res[j + 1].second)))
+
+    good = np.array([r is not None for r in res])
+    sol = np.array([[r.xi, r.second] if r is not None else [np.nan, np.nan] for r in res])
+    met = np.array([r.metric if r is not None else np.nan for r in res])
+    zet = np.array([r.least_damping if r is not None else np.nan for r in res])
+
+    lv, la = np.log(v), np.log(av)
+    # bracketing anchors; a point outside a gap of valid anchors has no design
+    j = np.clip(np.searchsorted(la, lv), 1, max(n_a - 1, 1))
+    if n_a == 1:
+        lx = np.full(n, np.log(sol[0, 0]))
+        ls = np.full(n, np.log(sol[0, 1]))
+        valid = np.full(n, good[0])
+    else:
+        w = np.clip((lv - la[j - 1]) / (la[j] - la[j - 1]), 0.0, 1.0)
+        with np.errstate(invalid="ignore"):
+            lx = (1 - w) * np.log(sol[j - 1, 0]) + w * np.log(sol[j, 0])
+            ls = (1 - w) * np.log(sol[j - 1, 1]) + w * np.log(sol[j, 1])
+        exact_lo, exact_hi = w == 0.0, w == 1.0
+        valid = (good[j - 1] | exact_hi) & (good[j] | exact_lo)
+        lx = np.where(exact_lo, np.log(sol[j - 1, 0]), np.where(exact_hi, np.log(sol[j, 0]), lx))
+        ls = np.where(exact_lo, np.log(sol[j - 1, 1]), np.where(exact_hi, np.log(sol[j, 1]), ls))
+    xi = np.exp(lx)
+    second = np.exp(ls)
+    if base.xi is not None:
+        xi = np.full(n, base.xi)
+    if env is Env.DAMPING and base.gamma is not None:
+        second = np.full(n, base.gamma)
+    envs = dict(k_env=None if env is Env.DAMPING else kk, d_env=None if env is Env.STIFF else dd)
+    if base.eta is not None and env is not Env.DAMPING:
+        second = _eta_root_nearest(base, xi, second, kk, dd)
+    c = ob.candidates(base, xi, second, **envs)
+    ok = valid & c.ok
+    # points where interpolation left the admissible set: optimised on their own
+    for i in np.flatnonzero(valid & ~c.ok):
+        r = solve(at(v[i]), (xi[i], second[i])) or solve(at(v[i]))
+        if r is not None:
+            xi[i], second[i] = r.xi, r.second
+    c = ob.candidates(base, xi, second, **envs)
+    ok = valid & c.ok
+    status[:] = np.where(ok, FEASIBLE, NO_DESIGN)
+    for name in ("alpha_g", "c_f", "xi", "wn", "k", "p", "eta", "gamma"):
+        out[name][ok] = getattr(c, name)[ok]
+    if env is Env.DAMPING:
+        out["k"][:], out["p"][:], out["eta"][:] = np.nan, np.nan, np.nan
+    else:
+        out["gamma"][:] = np.nan
+    rule[ok] = RULE_OBJECTIVE
+    _verdicts(env, base, kk, dd, out, status, poles, stable, feas, np.flatnonzero(ok))
+    anchor = np.isin(v, av) & ok
+    pos = np.searchsorted(av, v)
+    pos = np.clip(pos, 0, n_a - 1)
+    settling = np.where(anchor, met[pos], np.nan)
+    zeta = np.where(anchor, zet[pos], np.nan)
+    if progress is not None:
+        progress(n)
+    return {"anchor": anchor, "settling_time_s": settling, "least_damping_with_velocity_filter": zeta}
+
+
+def _eta_root_nearest(base, xi, k_guess, kk, dd):
+    """Fixed eta: the root k of (A3) at each (xi, environment) nearest the interpolated ``k_guess``."""
+    from rfob_cli.numerics.cubic import real_roots
+
+    eta = base.eta
+    d = np.nan_to_num(dd, nan=0.0)
+    delta = d / np.sqrt(kk * base.mass)
+    u = real_roots(0.0, -(1.0 + 2.0 * eta * xi**2), eta * xi * delta)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        k = np.where(u > 0.0, 1.0 / u, np.nan)
+    dist = np.where(np.isfinite(k), np.abs(np.log(k / k_guess[:, None])), np.inf)
+    best = np.argmin(dist, axis=1)
+    return k[np.arange(k.shape[0]), best]
 
 
 def _rule_of(d) -> int:

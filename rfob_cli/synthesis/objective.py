@@ -1,0 +1,665 @@
+"""Design by an objective over the paper's admissible set.
+
+The procedure of Sec. IV leaves free parameters: ``xi`` and ``gamma`` for
+the damping environment (IV-A), ``xi`` and ``eta`` for the stiff ones
+(IV-B/C; for IV-C also the root ``k`` of (A3)).  Two numbers are designed,
+``alpha g`` and ``C_f``, so the admissible set is two-dimensional.  It is
+parametrised here by
+
+* damping: ``(xi, gamma)``, ``0.707 <= xi <= 1`` (Sec. IV-A) and
+  ``2D/(M g_v + 2D) < gamma <= 1`` (16);
+* stiff and stiff-damping: ``(xi, k)``, ``0 < xi <= 1``, ``k > 0``, with
+  ``eta`` from (36) (which is (26) for ``D = 0``); admissible when ``eta >
+  0`` (with ``p > 0`` this is the stability condition (34)) and ``0 <
+  alpha g <= g_v/2`` ((23) / (35) evaluated exactly).
+
+Every point of the set is one of the paper's designs, and every design of
+the paper is a point of it.  An objective picks one point:
+
+``fast``
+    the smallest 2 % settling time of ``F_ref -> F`` of eq. (28) (eq. (12)
+    for damping), subject to a floor on the damping ratio of the
+    least-damped pole pair of the loop *with the velocity filter* (the loop
+    the drive runs, not eq. (28)'s ideal-velocity loop);
+``settling-time`` / ``bandwidth``
+    the design whose settling time [s] / -3 dB bandwidth [rad/s] is closest
+    (in ratio) to a target, same floor; among designs within 0.1 % of the
+    target the best damped;
+``paper``
+    the rules of :mod:`rfob_cli.synthesis.rules` (not handled here).
+
+The search: a coarse grid over the set, then a pattern search (compass
+search in log coordinates, step halved when no neighbour improves) from
+the best few grid points.  Its result is compared in the tests with a dense
+brute-force search evaluated by an independent library.
+
+The settling time used in the search is computed from the partial-fraction
+expansion of the step response (``y = 1 + sum r_i exp(p_i t)``): an upper
+envelope gives the time after which the response is surely settled, a
+backward scan (steps of 1/16 of the fastest oscillation period) finds the
+last excursion and a bisection its end.  Coinciding poles (``xi = 1``) are
+split by ``1e-8`` in ``xi`` for this evaluation only (the error is far below
+the 2 % band); the reported metrics of the chosen design are computed by the
+exact state-space route elsewhere.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from rfob_cli.loop.blockdiagram import designed_loop_poles
+from rfob_cli.loop.constraints import BOUND_RTOL
+from rfob_cli.loop.model import Env
+from rfob_cli.loop.validation import ParameterError, limited
+from rfob_cli.numerics.cubic import real_roots
+
+__all__ = [
+    "OBJECTIVES",
+    "DEFAULT_OBJECTIVE",
+    "DEFAULT_MIN_DAMPING",
+    "Objective",
+    "Candidates",
+    "make_objective",
+    "candidates",
+    "evaluate",
+    "optimise",
+    "settling_times",
+    "bandwidths",
+    "least_damping",
+]
+
+OBJECTIVES = ("fast", "paper", "settling-time", "bandwidth")
+DEFAULT_OBJECTIVE = "fast"
+DEFAULT_MIN_DAMPING = 0.4
+"""Damping floor of the loop with the velocity filter.  0.4 keeps the
+overshoot of a dominant pair near 25 % at most, and it is the floor of the
+reference case this objective was specified against."""
+
+SETTLING_BAND = 0.02
+_XI_SPLIT = 1e-8
+_XI_MIN_DAMPING_ENV = 0.707  # Sec. IV-A: 0.707 <= xi <= 1
+_TARGET_TIE = 1e-3  # "within 0.1 % of the target"
+
+
+@dataclass(frozen=True)
+class Objective:
+    """What the free parameters are chosen for.
+
+    Attributes
+    ----------
+    name : str
+        One of :data:`OBJECTIVES`.
+    min_damping : float
+        Floor on the damping ratio of every complex pole pair of the loop
+        with the velocity filter (``0 < min_damping < 1``).
+    target : float or None
+        Settling time [s] for ``settling-time``, bandwidth [rad/s] for
+        ``bandwidth``; None otherwise.
+    """
+
+    name: str = DEFAULT_OBJECTIVE
+    min_damping: float = DEFAULT_MIN_DAMPING
+    target: float | None = None
+
+    @property
+    def unit(self) -> str:
+        return {"settling-time": "s", "bandwidth": "rad/s"}.get(self.name, "")
+
+    def describe(self) -> str:
+        """One line for the design's choices."""
+        floor = f"least damping of the loop with g_v >= {self.min_damping:g}"
+        if self.name == "fast":
+            return f"objective fast: smallest 2 % settling time of eq. (28) with {floor}"
+        if self.name == "settling-time":
+            return f"objective settling-time: 2 % settling time of eq. (28) closest to {self.target:g} s with {floor}"
+        if self.name == "bandwidth":
+            return f"objective bandwidth: -3 dB bandwidth of eq. (28) closest to {self.target:g} rad/s with {floor}"
+        if self.name == "max-damping":
+            return ("no admissible design reaches the damping floor "
+                    f"{self.min_damping:g} with g_v: the best-damped admissible design")
+        return "objective paper: the rules of Sec. IV"
+
+
+def make_objective(name: str = DEFAULT_OBJECTIVE, *, min_damping: float | None = None,
+                   settling_time: float | None = None, bandwidth: float | None = None) -> Objective:
+    """Validate an objective in one place.
+
+    ``settling_time`` or ``bandwidth`` given without a name selects that
+    objective.
+
+    Raises
+    ------
+    ParameterError
+        Unknown name, a floor outside ``(0, 1)``, a target that is not finite
+        and > 0, both targets, or a target that does not match the name.
+    """
+    if settling_time is not None and bandwidth is not None:
+        raise ParameterError("settling_time", "give --settling-time or --bandwidth, not both")
+    if name not in OBJECTIVES:
+        raise ParameterError("objective", f"must be one of {', '.join(OBJECTIVES)}, got {name!r}")
+    target = None
+    if settling_time is not None:
+        target = limited("settling_time", settling_time)
+        if name not in ("fast", "settling-time"):
+            raise ParameterError("settling_time", f"is a target of the settling-time objective, not of {name!r}")
+        name = "settling-time"
+    elif bandwidth is not None:
+        target = limited("bandwidth", bandwidth)
+        if name not in ("fast", "bandwidth"):
+            raise ParameterError("bandwidth", f"is a target of the bandwidth objective, not of {name!r}")
+        name = "bandwidth"
+    elif name in ("settling-time", "bandwidth"):
+        raise ParameterError("objective", f"{name} needs its target (--{name} VALUE)")
+    if min_damping is None:
+        floor = DEFAULT_MIN_DAMPING
+    else:
+        floor = float(min_damping)
+        if not (math.isfinite(floor) and 0.0 < floor < 1.0):
+            raise ParameterError("min_damping", f"must be in (0, 1), got {min_damping!r}")
+    if name == "paper" and min_damping is not None:
+        raise ParameterError("min_damping", "applies to the fast, settling-time and bandwidth objectives, not paper")
+    return Objective(name, floor, target)
+
+
+# --------------------------------------------------------------------------
+# the admissible set
+
+
+@dataclass(frozen=True)
+class Candidates:
+    """A batch of the paper's designs (arrays of one length ``N``).
+
+    ``ok`` marks the admissible ones; other fields are meaningless where it
+    is False.  ``k``/``eta`` are NaN for the damping environment, ``gamma``
+    for the stiff ones.
+    """
+
+    xi: np.ndarray
+    wn: np.ndarray
+    p: np.ndarray
+    k: np.ndarray
+    eta: np.ndarray
+    gamma: np.ndarray
+    alpha_g: np.ndarray
+    c_f: np.ndarray
+    ok: np.ndarray
+
+    def take(self, idx) -> "Candidates":
+        return Candidates(*(getattr(self, f)[idx] for f in self.__dataclass_fields__))
+
+
+def _stiff_candidates(inp, xi, k, kk=None, d=None) -> Candidates:
+    m = inp.mass
+    kk = inp.k_env if kk is None else kk
+    d = (inp.d_env or 0.0) if d is None else d
+    with np.errstate(all="ignore"):
+        w0 = np.sqrt(kk / m)
+        delta = d / np.sqrt(kk * m)
+        psi = delta / (2.0 * xi)
+        eta = (1.0 - k**2) / (2.0 * xi**2 * (1.0 - psi * k) * k**2)  # (36); (26) for D = 0
+        wn = k * w0
+        p = eta * xi * wn  # (24)/(33)
+        alpha_g = (2.0 + eta) * xi * k * w0 - d / m  # (21)/(30)
+        c_f = wn**2 * p / (alpha_g * kk)  # (22)/(31)
+        half = inp.gv / 2.0
+        ok = (np.isfinite(eta) & (eta > 0.0) & (xi > 0.0) & (xi <= 1.0) & (k > 0.0)
+              & (alpha_g > 0.0) & (alpha_g <= half * (1.0 + BOUND_RTOL)) & np.isfinite(c_f) & (c_f > 0.0))
+    nan = np.full(np.shape(xi), np.nan)
+    return Candidates(xi, wn, p, k, eta, nan, alpha_g, c_f, ok)
+
+
+def _damping_candidates(inp, xi, gamma, d=None) -> Candidates:
+    m, gv = inp.mass, inp.gv
+    d = inp.d_env if d is None else d
+    with np.errstate(all="ignore"):
+        wn = gamma / (2.0 * xi) * (gv / 2.0 + d / m)
+        alpha_g = gamma * gv / 2.0 - (1.0 - gamma) * d / m  # (14)
+        c_f = wn**2 / (alpha_g * d)  # (15)
+        g_low = 2.0 * d / (m * gv + 2.0 * d)
+        ok = ((xi >= _XI_MIN_DAMPING_ENV * (1.0 - 1e-12)) & (xi <= 1.0) & (gamma > g_low) & (gamma <= 1.0)
+              & (alpha_g > 0.0) & np.isfinite(c_f) & (c_f > 0.0))
+    nan = np.full(np.shape(xi), np.nan)
+    return Candidates(xi, wn, nan, nan, nan, gamma, alpha_g, c_f, ok)
+
+
+def candidates(inp, xi, second, *, k_env=None, d_env=None) -> Candidates:
+    """The designs at ``(xi, k)`` (stiff environments) or ``(xi, gamma)`` (damping).
+
+    ``k_env``/``d_env`` (arrays like ``xi``) replace the inputs' environment
+    point by point (the sweep).
+    """
+    xi = np.asarray(xi, float)
+    second = np.asarray(second, float)
+    if inp.env is Env.DAMPING:
+        return _damping_candidates(inp, xi, second, d_env)
+    return _stiff_candidates(inp, xi, second, k_env, d_env)
+
+
+def _eta_roots(inp, xi: np.ndarray, eta: float) -> tuple[np.ndarray, np.ndarray]:
+    """Every root ``k`` of (A3) at fixed ``eta`` (``u = 1/k`` form), flattened with its xi."""
+    d = inp.d_env or 0.0
+    delta = d / math.sqrt(inp.k_env * inp.mass)
+    u = real_roots(0.0, -(1.0 + 2.0 * eta * xi**2), eta * xi * delta)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        k = np.where(u > 0.0, 1.0 / u, np.nan)
+    xs = np.repeat(xi[:, None], 3, axis=1)
+    good = np.isfinite(k)
+    return xs[good], k[good]
+
+
+# --------------------------------------------------------------------------
+# metrics of eq. (28), batched
+
+
+def model_poles(inp, c: Candidates) -> tuple[np.ndarray, np.ndarray]:
+    """Poles of eq. (28) (eq. (12) for damping), shape ``(N, n)``, and the
+    numerator's ``s`` coefficient (numerator ``1 + z s`` at DC gain 1).
+
+    ``xi`` is split from 1 by ``1e-8`` so that the partial fractions stay
+    defined (evaluation only).
+    """
+    xi = np.minimum(c.xi, 1.0 - _XI_SPLIT)
+    wd = c.wn * np.sqrt(1.0 - xi**2)
+    pair = [-xi * c.wn + 1j * wd, -xi * c.wn - 1j * wd]
+    if inp.env is Env.DAMPING:
+        return np.stack(pair, axis=1), np.zeros(c.xi.shape)
+    poles = np.stack([-c.p + 0j, *pair], axis=1)
+    z = (inp.d_env or 0.0) / inp.k_env
+    return poles, np.full(c.xi.shape, z)
+
+
+def _residues(poles: np.ndarray, z: np.ndarray) -> np.ndarray:
+    n = poles.shape[1]
+    diff = poles[:, :, None] - poles[:, None, :]
+    diff[:, np.arange(n), np.arange(n)] = 1.0
+    gain = np.prod(-poles, axis=1)
+    return gain[:, None] * (1.0 + z[:, None] * poles) / (poles * np.prod(diff, axis=2))
+
+
+def settling_times(poles: np.ndarray, z: np.ndarray, band: float = SETTLING_BAND) -> np.ndarray:
+    """2 % settling time [s] of ``H(s) = prod(-p) (1 + z s) / prod(s - p)``, batched.
+
+    Parameters
+    ----------
+    poles : ndarray, shape (N, n), complex
+        Distinct poles in the open left half plane (conjugate pairs complete).
+    z : ndarray, shape (N,)
+        Numerator coefficient; ``H(0) = 1``.
+
+    Returns
+    -------
+    ndarray, shape (N,)
+        The time after which ``|y - 1| <= band`` holds; ``inf`` where it
+        could not be resolved (an oscillation of more than ~3000 periods).
+    """
+    n_c = poles.shape[0]
+    out = np.full(n_c, np.inf)
+    if n_c == 0:
+        return out
+    with np.errstate(all="ignore"):
+        r = _residues(poles, z)
+        sig = poles.real
+        mag = np.abs(r)
+
+        def err(idx, t):  # |y - 1| at times t (len(idx), m)
+            e = np.einsum("in,inm->im", r[idx], np.exp(poles[idx][:, :, None] * t[:, None, :]))
+            return np.abs(e.real)
+
+        # time after which the envelope sum |r_i| exp(sigma_i t) <= band
+        hi = np.log(np.maximum(mag.sum(axis=1), band) / band) / np.min(-sig, axis=1)
+        lo = np.zeros(n_c)
+        for _ in range(12):  # an upper bound is all the scan needs
+            mid = 0.5 * (lo + hi)
+            above = np.sum(mag * np.exp(sig * mid[:, None]), axis=1) > band
+            lo = np.where(above, mid, lo)
+            hi = np.where(above, hi, mid)
+        t_up = hi
+        w_max = np.max(np.abs(poles.imag), axis=1)
+        dt = np.minimum(t_up / 256.0, np.where(w_max > 0, np.pi / (8.0 * w_max), np.inf))
+        ok = np.isfinite(t_up) & (t_up > 0) & np.isfinite(dt) & (dt > 0)
+        active = np.flatnonzero(ok)
+        t_out = np.full(n_c, np.nan)
+        steps = np.arange(1, 33, dtype=float)
+        start = t_up.copy()
+        for _ in range(100):
+            if active.size == 0:
+                break
+            t = np.maximum(start[active, None] - dt[active, None] * steps[None, :], 0.0)
+            outside = err(active, t) > band
+            hit = outside.any(axis=1)
+            first = np.argmax(outside, axis=1)
+            found = active[hit]
+            t_out[found] = t[hit, first[hit]]
+            start[active] = t[:, -1]
+            active = active[~hit & (t[:, -1] > 0.0)]
+        done = np.flatnonzero(np.isfinite(t_out))
+        # the end of the last excursion: 32 points in [t_out, t_out + dt], then
+        # the first of them inside the band interpolated linearly
+        frac = np.linspace(0.0, 1.0, 33)
+        t = t_out[done, None] + dt[done, None] * frac[None, :]
+        e = err(done, t) - band
+        outside = e > 0.0
+        last = 32 - np.argmax(outside[:, ::-1], axis=1)  # first sample after the last outside one
+        last = np.minimum(last, 32)
+        rows = np.arange(done.size)
+        e0, e1 = e[rows, last - 1], e[rows, last]
+        w = np.where(e0 != e1, e0 / (e0 - e1), 1.0)
+        b = t[rows, last - 1] + np.clip(w, 0.0, 1.0) * (t[rows, last] - t[rows, last - 1])
+        out[done] = b
+    return out
+
+
+def bandwidths(poles: np.ndarray, z: np.ndarray) -> np.ndarray:
+    """-3 dB bandwidth [rad/s] of the same ``H``: the first frequency where
+    ``|H(j w)|`` falls below ``1/sqrt(2)`` (python-control's ``bandwidth``)."""
+    n_c = poles.shape[0]
+    out = np.full(n_c, np.nan)
+    if n_c == 0:
+        return out
+    gain = np.prod(-poles, axis=1)
+
+    def mag2(idx, w):
+        s = 1j * w
+        h = gain[idx, None] * (1.0 + z[idx, None] * s) / np.prod(s[:, None, :] - poles[idx][:, :, None], axis=1)
+        return np.abs(h) ** 2
+
+    a = np.abs(poles)
+    grid = np.geomspace(1e-3, 1e3, 241)
+    w = np.min(a, axis=1)[:, None] * grid[None, :] * (np.max(a, axis=1) / np.min(a, axis=1))[:, None] ** (
+        np.linspace(0.0, 1.0, grid.size)[None, :])
+    below = mag2(np.arange(n_c), w) < 0.5
+    has = below.any(axis=1)
+    j = np.argmax(below, axis=1)
+    idx = np.flatnonzero(has & (j > 0))
+    lo, hi = w[idx, j[idx] - 1], w[idx, j[idx]]
+    for _ in range(40):
+        mid = np.sqrt(lo * hi)
+        b = mag2(idx, mid[:, None])[:, 0] < 0.5
+        lo = np.where(b, lo, mid)
+        hi = np.where(b, mid, hi)
+    out[idx] = hi
+    return out
+
+
+def least_damping(poles: np.ndarray) -> np.ndarray:
+    """Damping ratio of the least-damped complex pair per row (1 when all poles
+    are real, negative when a pole is in the right half plane)."""
+    mag = np.abs(poles)
+    with np.errstate(all="ignore"):
+        zeta = -poles.real / mag
+    cplx = np.abs(poles.imag) > 1e-9 * np.maximum(mag, 1e-300)
+    pair = np.where(cplx, zeta, 1.0).min(axis=1)
+    unstable = (poles.real >= 0.0).any(axis=1)
+    return np.where(unstable, np.minimum(pair, -1.0), pair)
+
+
+def evaluate(inp, c: Candidates, objective: Objective) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Cost (lower is better, ``inf`` outside the set), the objective's metric
+    and the least damping with the velocity filter, for a batch."""
+    n = c.xi.size
+    cost = np.full(n, np.inf)
+    metric = np.full(n, np.nan)
+    zeta = np.full(n, np.nan)
+    idx = np.flatnonzero(c.ok)
+    if idx.size == 0:
+        return cost, metric, zeta
+    sub = c.take(idx)
+    g = sub.alpha_g / inp.alpha
+    pv = designed_loop_poles(inp.mass, inp.thrust, inp.gv, inp.alpha, g, sub.c_f,
+                             inp.d_env or 0.0, inp.k_env or 0.0)
+    zv = least_damping(pv)
+    zeta[idx] = zv
+    keep = zv >= objective.min_damping
+    poles, z = model_poles(inp, sub)
+    m = np.full(idx.size, np.nan)
+    sel = np.flatnonzero(keep)
+    if objective.name == "max-damping":
+        pass
+    elif objective.name == "bandwidth":
+        m[sel] = bandwidths(poles[sel], z[sel])
+    else:
+        m[sel] = settling_times(poles[sel], z[sel])
+    metric[idx] = m
+    with np.errstate(all="ignore"):
+        if objective.name == "max-damping":
+            keep = zv > 0.0
+            m = zv
+            cc = -zv
+        elif objective.name == "fast":
+            cc = m
+        else:
+            miss = np.abs(np.log(m / objective.target))
+            # within 0.1 % of the target: prefer damping
+            cc = np.maximum(miss, _TARGET_TIE) + _TARGET_TIE * (1.0 - zv)
+    cc = np.where(keep & np.isfinite(cc), cc, np.inf)
+    cost[idx] = cc
+    return cost, metric, zeta
+
+
+# --------------------------------------------------------------------------
+# the search
+
+
+@dataclass(frozen=True)
+class Optimum:
+    """Result of :func:`optimise`: the chosen design's parameters and figures."""
+
+    xi: float
+    second: float  # k (stiff environments) or gamma (damping)
+    cost: float
+    metric: float  # settling time [s] or bandwidth [rad/s] of eq. (28)
+    least_damping: float  # with the velocity filter
+    floor_met: bool  # False: no admissible design meets the floor; this is the best damped
+
+
+def _bounds(inp):
+    """Search box in log coordinates: (xi range, second range)."""
+    if inp.env is Env.DAMPING:
+        g_low = 2.0 * inp.d_env / (inp.mass * inp.gv + 2.0 * inp.d_env)
+        return (_XI_MIN_DAMPING_ENV, 1.0), (max(g_low * (1.0 + 1e-9), 1e-12), 1.0)
+    w0 = math.sqrt(inp.k_env / inp.mass)
+    d_m = (inp.d_env or 0.0) / inp.mass
+    rho = (inp.gv / 2.0 + d_m) / w0  # alpha g + D/M <= g_v/2 + D/M, in units of w0
+    # alpha g / w0 + delta = (2 + eta) xi k >= 2 xi k and, for small k, ~ 1/(2 xi k)
+    return (1e-3, 1.0), (0.25 / max(rho, 1e-12), 2.0 * rho / 1e-3)
+
+
+def optimise(inp, objective: Objective, start: tuple[float, float] | None = None,
+             start_step: float = 0.05, tol: float = 1e-5) -> Optimum | None:
+    """The admissible design best for ``objective``; None when the set is empty.
+
+    ``inp.xi``, ``inp.eta`` and ``inp.gamma`` (when given) are held fixed.
+    Where no admissible design meets the damping floor, the best-damped one
+    is returned (``Optimum.floor_met`` False).  With ``start`` = ``(xi, k)``
+    (``(xi, gamma)`` for damping) the search is local: the zoom alone, from
+    that point with step ``start_step`` (in log coordinates);
+    :func:`rfob_cli.synthesis.sweep.sweep` continues a solution from one
+    environment to the next this way.  The zoom stops at a step of ``tol``
+    in log coordinates.
+    """
+    (x_lo, x_hi), (s_lo, s_hi) = _bounds(inp)
+    fixed_xi = inp.xi
+    fixed_eta = inp.eta if inp.env is not Env.DAMPING else None
+    fixed_gamma = inp.gamma if inp.env is Env.DAMPING else None
+    state = {"obj": objective, "zeta": -np.inf, "at": None}
+
+    def run(xs, ss):
+        c = candidates(inp, xs, ss)
+        cost, metric, zeta = evaluate(inp, c, state["obj"])
+        if np.isfinite(zeta).any():
+            i = int(np.nanargmax(zeta))
+            if zeta[i] > state["zeta"]:
+                state["zeta"], state["at"] = float(zeta[i]), (float(xs[i]), float(ss[i]))
+        return cost, metric, zeta
+
+    if fixed_eta is not None:
+        found = _optimise_fixed_eta(inp, fixed_eta, (x_lo, x_hi), run)
+        if found is None and state["at"] is not None:
+            state["obj"] = Objective("max-damping", objective.min_damping)
+            found = _optimise_fixed_eta(inp, fixed_eta, (x_lo, x_hi), run)
+            if found is not None:
+                m = _metric_of(inp, np.array([found.xi]), np.array([found.second]), objective)
+                found = Optimum(found.xi, found.second, found.cost, float(m[0]), found.least_damping, False)
+        return found
+
+    # two (or one) continuous parameters in log coordinates
+    lo = np.log([x_lo, s_lo])
+    hi = np.log([x_hi, s_hi])
+    free = np.array([fixed_xi is None, fixed_gamma is None])
+    fix = np.log([fixed_xi or 1.0, fixed_gamma or 1.0])
+    if start is not None:
+        centres = np.clip(np.where(free, np.log(start), fix), lo, hi)[None, :]
+        cc, _, _ = run(np.exp(centres[:, 0]), np.exp(centres[:, 1]))
+        h = np.where(free, start_step, 0.0)
+    else:
+        uu = _coarse(inp, lo, hi, free, fix, 1)
+        cost, metric, zeta = run(np.exp(uu[:, 0]), np.exp(uu[:, 1]))
+        if not np.isfinite(zeta).any():
+            # nothing admissible on the grid: a finer one before giving up (the set can be a sliver)
+            uu = _coarse(inp, lo, hi, free, fix, 4)
+            cost, metric, zeta = run(np.exp(uu[:, 0]), np.exp(uu[:, 1]))
+            if not np.isfinite(zeta).any():
+                return None
+        n0 = (_N_XI if free[0] else 1, _N_SECOND if free[1] else 1)
+        h = np.where(free, (hi - lo) / np.maximum(np.array(n0) - 1, 1), 0.0)
+        finite = np.isfinite(cost)
+        if not finite.any():
+            # admissible designs, none on the grid meets the floor: climb the
+            # damping from the best-damped points; where that reaches the
+            # floor (a sliver the grid missed) the objective resumes there
+            damp = Objective("max-damping", objective.min_damping)
+            zc = np.where(np.isfinite(zeta) & (zeta > 0), -zeta, np.inf)
+            if not np.isfinite(zc).any():
+                return None
+            top = np.argsort(zc)[:3]
+            state["obj"] = damp
+            centres, zc_top = _zoom(run, uu[top].copy(), zc[top], h.copy(), lo, hi, free, 1e-3)
+            state["obj"] = objective
+            cost_top, _, _ = run(np.exp(centres[:, 0]), np.exp(centres[:, 1]))
+            if np.isfinite(cost_top).any():
+                uu, cost = centres, cost_top
+            else:
+                state["obj"] = damp
+                uu, cost = centres, zc_top
+            finite = np.isfinite(cost)
+        order = np.argsort(cost)
+        n_start = min(3, int(finite.sum()))
+        centres = uu[order[:n_start]].copy()
+        cc = cost[order[:n_start]].copy()
+    centres, cc = _zoom(run, centres, cc, h, lo, hi, free, tol)
+    if not np.isfinite(cc).any() and state["obj"].name != "max-damping" and state["at"] is not None:
+        state["obj"] = Objective("max-damping", objective.min_damping)
+        centres = np.log(np.array([state["at"]]))
+        cc, _, _ = run(np.exp(centres[:, 0]), np.exp(centres[:, 1]))
+        centres, cc = _zoom(run, centres, cc, np.where(free, start_step, 0.0), lo, hi, free, tol)
+    i = int(np.argmin(cc))
+    if not np.isfinite(cc[i]):
+        return None
+    xs, ss = np.exp(centres[i, :1]), np.exp(centres[i, 1:])
+    if fixed_xi is not None:
+        xs = np.array([fixed_xi])
+    if fixed_gamma is not None:
+        ss = np.array([fixed_gamma])
+    cost, metric, zeta = run(xs, ss)
+    if state["obj"].name == "max-damping":
+        metric = _metric_of(inp, xs, ss, objective)
+    return Optimum(float(xs[0]), float(ss[0]), float(cost[0]), float(metric[0]), float(zeta[0]),
+                   state["obj"].name != "max-damping")
+
+
+def _metric_of(inp, xs, ss, objective: Objective) -> np.ndarray:
+    """The objective's figure (settling time or bandwidth of eq. (28)) at given designs."""
+    poles, z = model_poles(inp, candidates(inp, xs, ss))
+    return bandwidths(poles, z) if objective.name == "bandwidth" else settling_times(poles, z)
+
+
+def _zoom(run, centres, cc, h, lo, hi, free, tol):
+    """Zoom: a 7 x 7 grid (13 points when one parameter is fixed) of spacing
+    ``h`` around each centre, then ``h / 2.5`` (the grid spans +-3h, so
+    successive grids overlap), down to ``tol`` in log coordinates: a few
+    large batches rather than many small ones."""
+    n_start = centres.shape[0]
+    steps = np.arange(-3.0, 4.0) if free.all() else np.arange(-6.0, 7.0)
+    offsets = np.stack(np.meshgrid(steps if free[0] else [0.0], steps if free[1] else [0.0],
+                                   indexing="ij"), axis=-1).reshape(-1, 2)
+    rows = np.arange(n_start)
+    while h.max() > tol:
+        trial = np.clip(centres[:, None, :] + offsets[None, :, :] * h, lo, hi)
+        tc, _, _ = run(np.exp(trial[..., 0].ravel()), np.exp(trial[..., 1].ravel()))
+        tc = tc.reshape(n_start, -1)
+        j = np.argmin(tc, axis=1)
+        better = tc[rows, j] < cc
+        centres = np.where(better[:, None], trial[rows, j], centres)
+        cc = np.where(better, tc[rows, j], cc)
+        h = h / 2.5
+    return centres, cc
+
+
+def _optimise_fixed_eta(inp, eta: float, xi_box, run) -> Optimum | None:
+    """``eta`` given: the free parameter is ``xi`` (none when it is given too), over every root k of (A3)."""
+    if inp.xi is not None:
+        xs, ks = _eta_roots(inp, np.array([inp.xi]), eta)
+        return _best(xs, ks, *run(xs, ks))
+    x_lo, x_hi = xi_box
+    grid = np.geomspace(x_lo, x_hi, 400)
+    xs, ks = _eta_roots(inp, grid, eta)
+    best = _best(xs, ks, *run(xs, ks))
+    if best is None:
+        return None
+    step = math.log(grid[1] / grid[0])
+    u = math.log(best.xi)
+    while step > 1e-8:
+        trial = np.exp(u + step * np.array([-3.0, -2.0, -1.0, 1.0, 2.0, 3.0]))
+        trial = trial[(trial >= x_lo) & (trial <= x_hi)]
+        xs2, ks2 = _eta_roots(inp, trial, eta)
+        cand = _best(xs2, ks2, *run(xs2, ks2))
+        if cand is not None and cand.cost < best.cost:
+            best, u = cand, math.log(cand.xi)
+        step /= 2.5
+    return best
+
+
+_N_XI, _N_SECOND = 24, 40
+
+
+def _coarse(inp, lo, hi, free, fix, density: int) -> np.ndarray:
+    """The first grid of the search, in log coordinates, shape ``(N, 2)``.
+
+    For the stiff environments the ``k`` points of each ``xi`` cover where
+    the set can be: ``1/(2 xi rho) < k < 1`` (``eta > 0`` with ``psi k <
+    1``; small ``k`` makes ``alpha g`` grow as ``1/(2 xi k)``) and, with
+    damping, ``2 xi/delta < k < rho/(2 xi)`` (``psi k > 1``).
+    """
+    nx = density * _N_XI if free[0] else 1
+    ns = density * _N_SECOND if free[1] else 1
+    xs = np.linspace(lo[0], hi[0], nx) if free[0] else np.array([fix[0]])
+    if inp.env is Env.DAMPING or not free[1]:
+        ss = np.linspace(lo[1], hi[1], ns) if free[1] else np.array([fix[1]])
+        return np.stack(np.meshgrid(xs, ss, indexing="ij"), axis=-1).reshape(-1, 2)
+    w0 = math.sqrt(inp.k_env / inp.mass)
+    rho = (inp.gv / 2.0 + (inp.d_env or 0.0) / inp.mass) / w0
+    delta = (inp.d_env or 0.0) / math.sqrt(inp.k_env * inp.mass)
+    xi = np.exp(xs)
+    parts = []
+    k_lo = np.minimum(0.9 / (2.0 * xi * rho), 0.999)
+    t = np.linspace(0.0, 1.0, ns)
+    low = np.log(k_lo)[:, None] + t[None, :] * (math.log(0.9999) - np.log(k_lo))[:, None]
+    parts.append(np.stack([np.repeat(xs[:, None], ns, 1), low], axis=-1).reshape(-1, 2))
+    if delta > 0.0:
+        a, b = 2.0 * xi / delta, rho / (2.0 * xi)
+        has = a < b
+        if has.any():
+            up = np.log(a[has])[:, None] * 1.0 + t[None, :] * np.log(b[has] / a[has])[:, None]
+            up = up[:, 1:]
+            parts.append(np.stack([np.repeat(xs[has][:, None], up.shape[1], 1), up], axis=-1).reshape(-1, 2))
+    return np.concatenate(parts)
+
+
+def _best(xs, ss, cost, metric, zeta) -> Optimum | None:
+    if xs.size == 0 or not np.isfinite(cost).any():
+        return None
+    i = int(np.argmin(cost))
+    return Optimum(float(xs[i]), float(ss[i]), float(cost[i]), float(metric[i]), float(zeta[i]), cost[i] >= 0.0)
