@@ -186,16 +186,22 @@ def design(
         typer.Option("--alpha", help="Nominal-inertia ratio alpha = M_mn K_F/(M_m K_Fn) splitting alpha*g into g. [default: 1]"),
     ] = None,
     xi: Annotated[
-        Optional[float], typer.Option("--xi", help="Damping ratio xi in (0, 1]. [default: by the paper's rule]")
+        Optional[float], typer.Option("--xi", help="Fix the damping ratio xi in (0, 1]. [default: chosen by --objective]")
     ] = None,
     eta: Annotated[
         Optional[float],
-        typer.Option("--eta", help="eta = p/(xi w_n) > 0, stiff environments. [default: 0.1]"),
+        typer.Option("--eta", help="Fix eta = p/(xi w_n) > 0, stiff environments. [default: chosen by --objective; "
+                     "paper: 0.1, or Rule B's]"),
     ] = None,
     gamma: Annotated[
         Optional[float],
-        typer.Option("--gamma", help="gamma in (2D/(M g_v+2D), 1], damping environment. [default: 1]"),
+        typer.Option("--gamma", help="Fix gamma in (2D/(M g_v+2D), 1], damping environment. [default: chosen by "
+                     "--objective; paper: 1]"),
     ] = None,
+    objective: ObjectiveOpt = None,
+    min_damping: MinDampingOpt = None,
+    settling_time: SettlingTimeOpt = None,
+    bandwidth: BandwidthOpt = None,
     config: ConfigOpt = None,
     as_json: JsonOpt = False,
 ) -> None:
