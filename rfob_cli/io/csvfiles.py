@@ -4,7 +4,8 @@ Convention (README, "CSV"): a header of column names, then one row per
 sample, every cell ``%.10g`` (:data:`TRACE`; :data:`ROUND_TRIP`, 17
 significant digits, for tables that must read back exactly), ``nan`` for a
 missing value, booleans 0/1; written atomically (a temporary file beside
-the target, then :func:`os.replace`).
+the target, then :func:`os.replace`; a FIFO or device is streamed to, see
+:mod:`rfob_cli.io.files`).
 """
 
 from __future__ import annotations
@@ -31,7 +32,8 @@ def write_csv_atomic(path: str | os.PathLike, columns: dict[str, np.ndarray],
 
     The text goes to a temporary file in the destination directory, which
     then replaces ``path`` with :func:`os.replace`, so a reader never sees a
-    half-written file and a failed write leaves an existing file intact.
+    half-written file and a failed write leaves an existing file intact
+    (:func:`rfob_cli.io.files.atomic_write`: links, FIFOs and devices).
 
     Parameters
     ----------
@@ -68,12 +70,12 @@ def write_csv_atomic(path: str | os.PathLike, columns: dict[str, np.ndarray],
 
     def write(handle) -> None:
         handle.write(header)
-        if n:
-            table = np.column_stack(arrays)
-            row = ",".join([fmt] * len(names)) + "\n"
-            chunk = 8192
-            for a in range(0, n, chunk):  # one C-level % per chunk
-                block = table[a:a + chunk]
-                handle.write(((row * block.shape[0]) % tuple(block.ravel().tolist())).encode("utf-8"))
+        row = ",".join([fmt] * len(names)) + "\n"
+        chunk = 8192
+        for a in range(0, n, chunk):  # one C-level % per chunk
+            # stacked a chunk at a time: no copy of the whole table, and no
+            # single long C call that would hold a signal (Ctrl-C) back
+            block = np.column_stack([col[a:a + chunk] for col in arrays])
+            handle.write(((row * block.shape[0]) % tuple(block.ravel().tolist())).encode("utf-8"))
 
     atomic_write(path, write)
