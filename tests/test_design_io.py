@@ -7,7 +7,7 @@ import pytest
 
 from rfob_cli.errors import ConfigError
 from rfob_cli.io.document import document, dumps
-from rfob_cli.loop.document import loop_from_dict, read_design_file
+from rfob_cli.loop.document import MAX_DOCUMENT_BYTES, loop_from_dict, read_design_file
 from rfob_cli.synthesis.rules import design, make_inputs
 
 GOLDEN_V1 = Path(__file__).parent / "golden" / "v1"
@@ -57,7 +57,20 @@ def _loop_patch(**changes):
     (lambda d: "not json{", r"not a JSON file"),
     (lambda d: {**d, "kind": "other"}, r"not written by `rfob design --json`"),
     (lambda d: {**d, "schema_version": 99}, r"schema_version 99 is not one this rfob reads"),
-    (lambda d: {k: v for k, v in d.items() if k != "schema_version"}, r"schema_version None"),
+    (lambda d: {k: v for k, v in d.items() if k != "schema_version"},
+     r"no schema_version; this rfob reads design documents of schema_version 1 or 2"),
+    (lambda d: {**d, "schema_version": None}, r"schema_version None is not one this rfob reads \(1 or 2\)"),
+    (lambda d: {k: v for k, v in d.items() if k != "kind"}, r"not written by `rfob design --json`"),
+    (lambda d: dumps(d).replace('"mass_kg": 0.025', '"mass_kg": NaN'), r"field mass_kg must be a finite number, got nan"),
+    (lambda d: dumps(d).replace('"mass_kg": 0.025', '"mass_kg": ' + "9" * 5000),
+     r"not a JSON file \(a number with too many digits\)"),
+    (lambda d: dumps(d).replace('"mass_kg": 0.025', '"mass_kg": 1' + "0" * 399 + ".5"),
+     r"field mass_kg must be a finite number, got inf"),
+    (_loop_patch(sample_time_s=5.0), r"field sample_time_s 5.0 is invalid: allowed <= 1"),
+    (_loop_patch(sample_time_s=1e-9), r"field sample_time_s 1e-09 is invalid: allowed >= 1e-07"),
+    (_loop_patch(coulomb_friction_hat_n=1e300), r"field coulomb_friction_hat_n 1e\+300 is invalid: allowed <= 1e\+09"),
+    (_loop_patch(disturbance_hat_n=-1e300), r"field disturbance_hat_n -1e\+300 is invalid: allowed >= -1e\+09"),
+    (_loop_patch(coulomb_smoothing_hat_m_per_s=1e-300), r"field coulomb_smoothing_hat_m_per_s 1e-300 is invalid"),
     (lambda d: {**d, "ok": False}, r"not feasible"),
     (_loop_patch(env="spring"), r"field env = 'spring'"),
     (_loop_patch(c_f_per_kg=None), r"field c_f_per_kg expected a number, got None"),
@@ -78,10 +91,20 @@ def test_bad_files(tmp_path, mutate, pattern):
         read_design_file(f)
 
 
-def test_deeply_nested_file_is_a_config_error(tmp_path):
-    f = _write(tmp_path, "[" * 100_000 + "]" * 100_000)
-    with pytest.raises(ConfigError, match="not a JSON file"):
+@pytest.mark.parametrize("text", ["[" * 100_000 + "]" * 100_000, '{"a":' * 50_000 + "1" + "}" * 50_000])
+def test_deeply_nested_file_is_a_config_error(tmp_path, text):
+    f = _write(tmp_path, text)
+    with pytest.raises(ConfigError, match=r"not a JSON file \(arrays or objects nested too deeply\)"):
         read_design_file(f)
+
+
+def test_file_larger_than_the_limit_is_refused_unread(tmp_path):
+    f = _write(tmp_path, dumps(_doc()) + " " * MAX_DOCUMENT_BYTES)
+    with pytest.raises(ConfigError, match=r"larger than 1 MiB"):
+        read_design_file(f)
+    with pytest.raises(ConfigError, match=r"--design /dev/zero: larger than 1 MiB"):
+        read_design_file("/dev/zero")
+    assert read_design_file(_write(tmp_path, dumps(_doc()) + " " * 1000, "ok.json")) == design(make_inputs()).loop
 
 
 def test_loop_from_dict_names_the_place():

@@ -34,16 +34,16 @@ import numpy as np
 
 from rfob_cli.loop.discretization import ControllerCoefficients, controller_coefficients
 from rfob_cli.loop.model import Loop
-from rfob_cli.loop.validation import number
+from rfob_cli.loop.validation import SAMPLE_TIME_RANGE_S, number
 from rfob_cli.numerics.linalg import discrete_response, zoh
 from rfob_cli.numerics.margins import Margins, stability_margins
 
 __all__ = ["SampledLoop", "sampled_loop", "controller_matrices", "continuous_margins", "MIN_SAMPLE_TIME_S",
            "MAX_SAMPLE_TIME_S"]
 
-MIN_SAMPLE_TIME_S = 1e-7
+MIN_SAMPLE_TIME_S = SAMPLE_TIME_RANGE_S[0]
 """Shortest sample time analysed or exported [s] (10 MHz; below, the poles crowd at z = 1)."""
-MAX_SAMPLE_TIME_S = 1.0
+MAX_SAMPLE_TIME_S = SAMPLE_TIME_RANGE_S[1]
 """Longest sample time analysed or exported [s]."""
 
 _CONTROLLER_STATES = ("y_prev", "v_hat", "q_dob", "q_rfob")

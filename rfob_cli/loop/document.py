@@ -20,13 +20,18 @@ from pathlib import Path
 from typing import Any
 
 from rfob_cli.errors import ConfigError
+from rfob_cli.io.files import read_limited
 from rfob_cli.loop.model import Env, Loop
-from rfob_cli.loop.validation import ParameterError, delay_samples, discretization, limited, number
+from rfob_cli.loop.validation import (SAMPLE_TIME_RANGE_S, ParameterError, delay_samples, discretization,
+                                      limited, number)
 
 __all__ = ["read_design_file", "loop_from_dict", "MAX_DOCUMENT_BYTES"]
 
-MAX_DOCUMENT_BYTES = 16 * 1024 * 1024
-"""Largest design document read (a design is a few kB)."""
+MAX_DOCUMENT_BYTES = 1024 * 1024
+"""Largest design document read, 1 MiB (a design is a few kB)."""
+
+SCHEMA_VERSIONS = (1, 2)
+"""The schema versions of a design document this rfob reads."""
 
 # loop field -> the LIMITS entry that validates it (same ranges as the flags)
 _LIMITED = {
@@ -37,7 +42,8 @@ _LIMITED = {
 
 def _number(where: str, data: dict[str, Any], key: str, *, label: str | None = None,
             limit: str | None = None, zero_ok: bool = False, signed: bool = False,
-            infinite_ok: bool = False, default: Any = None) -> float:
+            infinite_ok: bool = False, default: Any = None, hi: float | None = None,
+            lo: float | None = None) -> float:
     # one field of a file through the validators of the flags (loop.validation),
     # the message naming the file and the field
     name = label or key
@@ -49,7 +55,9 @@ def _number(where: str, data: dict[str, Any], key: str, *, label: str | None = N
             return 0.0
         if limit is not None:
             return limited(limit, value)
-        return number(name, value, lo=None if signed else 0.0, lo_open=True)
+        if lo is not None:
+            return number(name, value, lo=lo, hi=hi)
+        return number(name, value, lo=None if signed else 0.0, lo_open=True, hi=hi)
     except ParameterError as exc:
         raise ConfigError(f"{where}: field {name} {exc.detail}") from None
 
@@ -95,12 +103,16 @@ def loop_from_dict(data: Any, where: str = "loop") -> Loop:
         if env is model and values[term] != 0.0:
             raise ConfigError(f"{where}: field {term} must be 0 for the {model.value} environment "
                               f"(that model has no such term), got {values[term]:g}")
-    values["sample_time_s"] = _number(where, data, "sample_time_s", default=1e-4)
+    # the ranges of --ts and of the exporter (where the controller's coefficients are finite):
+    # a file holds no value that a command reading it would then blame on a flag
+    values["sample_time_s"] = _number(where, data, "sample_time_s", default=1e-4, lo=SAMPLE_TIME_RANGE_S[0],
+                                      hi=SAMPLE_TIME_RANGE_S[1])
     for key, default in (("viscous_friction_hat_n_s_per_m", 0.0), ("coulomb_friction_hat_n", 0.0)):
-        values[key] = _number(where, data, key, zero_ok=True, default=default)
+        values[key] = _number(where, data, key, zero_ok=True, default=default, hi=1e9)
     values["coulomb_smoothing_hat_m_per_s"] = _number(where, data, "coulomb_smoothing_hat_m_per_s",
-                                                      default=1e-3)
-    values["disturbance_hat_n"] = _number(where, data, "disturbance_hat_n", signed=True, default=0.0)
+                                                      default=1e-3, lo=1e-9, hi=1e3)
+    values["disturbance_hat_n"] = _number(where, data, "disturbance_hat_n", signed=True, default=0.0,
+                                          lo=-1e9, hi=1e9)
     values["current_limit_a"] = _number(where, data, "current_limit_a", infinite_ok=True)
     values["position_kp_per_s2"] = _number(where, data, "position_kp_per_s2", default=1200.0)
     values["position_kv_per_s"] = _number(where, data, "position_kv_per_s", default=90.0)
@@ -158,22 +170,24 @@ def read_design_file(path: Path | str) -> Loop:
     True
     """
     where = f"--design {path}"
+    raw = read_limited(path, MAX_DOCUMENT_BYTES, where)
     try:
-        with open(path, "rb") as fh:
-            raw = fh.read(MAX_DOCUMENT_BYTES + 1)
-    except OSError as exc:
-        raise ConfigError(f"{where}: cannot read: {exc.strerror or exc}") from None
-    if len(raw) > MAX_DOCUMENT_BYTES:
-        raise ConfigError(f"{where}: larger than {MAX_DOCUMENT_BYTES // 2**20} MiB; not a design document")
-    try:
-        doc = json.loads(raw.decode("utf-8"))
-    except (UnicodeDecodeError, ValueError, RecursionError) as exc:
-        raise ConfigError(f"{where}: not a JSON file ({type(exc).__name__})") from None
+        doc = json.loads(raw.decode("utf-8"))  # NaN, Infinity: refused by the field that holds them
+    except UnicodeDecodeError:
+        raise ConfigError(f"{where}: not a JSON file (not UTF-8 text)") from None
+    except RecursionError:
+        raise ConfigError(f"{where}: not a JSON file (arrays or objects nested too deeply)") from None
+    except ValueError as exc:  # JSONDecodeError, or int() of more digits than Python converts
+        detail = exc.msg if isinstance(exc, json.JSONDecodeError) else "a number with too many digits"
+        raise ConfigError(f"{where}: not a JSON file ({detail})") from None
     if not isinstance(doc, dict) or doc.get("kind") not in ("design", "check-bounds"):
         raise ConfigError(f"{where}: not written by `rfob design --json` (no \"kind\": \"design\")")
+    if "schema_version" not in doc:
+        raise ConfigError(f"{where}: no schema_version; this rfob reads design documents of schema_version "
+                          f"{' or '.join(map(str, SCHEMA_VERSIONS))}")
     version = doc.get("schema_version")
     if type(version) is not int:  # true == 1 in Python; a version is an integer
-        version = repr(version)
+        version = repr(version)[:40]
     if version == 2:
         if doc.get("ok") is not True:
             reasons = doc.get("reasons")
@@ -184,4 +198,5 @@ def read_design_file(path: Path | str) -> Loop:
         if doc.get("feasible") is not True:
             raise ConfigError(f"{where}: the design is not feasible ({doc.get('reason')}); nothing to simulate")
         return _loop_v1(where, doc)
-    raise ConfigError(f"{where}: schema_version {version} is not one this rfob reads (1 or 2)")
+    raise ConfigError(f"{where}: schema_version {version} is not one this rfob reads "
+                      f"({' or '.join(map(str, SCHEMA_VERSIONS))})")

@@ -92,6 +92,10 @@ def positive(parameter: str, value: object, unit: str = "") -> float:
 
 # Ranges over which the design and check computations are tested (property
 # tests sample them log-uniformly): wide enough for any linear-motor axis,
+SAMPLE_TIME_RANGE_S = (1e-7, 1.0)
+"""Sample times analysed, simulated from a design file, or exported [s] (10 MHz to 1 Hz;
+below, the poles crowd at z = 1)."""
+
 # narrow enough that nothing over- or underflows in float64 and that the
 # bands (16)/(35), of width g_v/2 above D/M, stay wider than the rounding of
 # D/M (D/M <= 1e10 rad/s against g_v/2 >= 0.5 rad/s).
