@@ -435,3 +435,83 @@ def test_delay_line_applies_the_current_late():
         assert np.all(b.outputs["x"][:d + 1] == s0[0])
         assert b.outputs["I"][0] == a.outputs["I"][0]  # the same first command, applied later
         assert b.outputs["x"][d + 1] == a.outputs["x"][1]
+
+
+# ---------------------------------------------------------------- chunked kernel calls
+
+
+def _runs_equal(a, b):
+    # every field of two KernelRuns, to the bit
+    for field in ("n_done", "k_contact", "reason", "impact_force", "impact_k", "bad_value", "nonfinite"):
+        assert getattr(a, field) == getattr(b, field), field
+    assert a.outputs.keys() == b.outputs.keys()
+    for name in a.outputs:
+        assert np.array_equal(a.outputs[name], b.outputs[name]), name
+    assert np.array_equal(a.state, b.state)
+
+
+def _chunk_cases():
+    # (params, state, n, ref, noise, position_ref): contact mid-chunk, an impact
+    # window that ends in a later chunk, noise, a position reference, a delay,
+    # a run that diverges after several chunks
+    ref = lambda n: np.minimum(np.arange(n) / 200.0, 1.0)  # noqa: E731  (a ramp: the offset matters)
+    p, s0, n = _params()
+    p[simkernel.param_index("impact_samples")] = 57.0
+    yield "approach", p, s0, n, ref(n), None, None
+    noise = np.random.default_rng(1).standard_normal(n) * 1e-8
+    yield "noise", p, s0, n, ref(n), noise, None
+    pv, sv, nv, xr = _v3_case()
+    yield "position_ref", pv, sv, nv, ref(nv), None, xr
+    pd, sd, nd = _params(ctrl=replace(CTRL, delay_samples=3))
+    yield "delay", pd, sd, nd, ref(nd), None, None
+    plant = Plant(3.02, 0.5)
+    ctrl = controller_loop(plant, alpha=4.0, beta=2.0, g_rad_s=500.0, force_gain_per_kg=0.625)
+    pz, sz, nz = _params(plant, Environment(3e5, 1000.0, contact="bilateral"), ctrl,
+                         SimulationSettings(sample_time_s=TS_LOOP, duration_s=1.0))
+    yield "diverges", pz, sz, nz, ref(nz), None, None
+
+
+@needs_c
+@pytest.mark.parametrize("case", list(_chunk_cases()), ids=lambda c: c[0])
+def test_chunked_run_is_bit_identical_to_one_call(monkeypatch, case):
+    """The kernel runs in chunks (so that a signal is handled between two);
+    chunk boundaries must not show in any output, the contact sample, the
+    impact peak or a divergence."""
+    _, p, s0, n, ref, noise, xr = case
+    monkeypatch.setattr(simkernel, "CHUNK_SUBSTEPS", 10 ** 15)
+    one = simkernel.run_loop(p, s0, n, ref, noise, position_ref=xr, backend="c")
+    substeps = int(p[simkernel.param_index("substeps")])
+    monkeypatch.setattr(simkernel, "CHUNK_SUBSTEPS", 37 * substeps)  # 37-sample chunks
+    assert one.n_done > 3 * 37
+    chunked = simkernel.run_loop(p, s0, n, ref, noise, position_ref=xr, backend="c")
+    _runs_equal(chunked, one)
+    if case[0] == "diverges":
+        assert one.reason != 0
+    else:
+        assert one.k_contact > 37  # the contact falls in a later chunk
+
+
+@needs_c
+def test_chunked_batch_is_bit_identical(monkeypatch):
+    """Runs of a batch that touch the wall at different samples read the
+    reference from different places: chunked, each still gets its own."""
+    env = Environment(3e5, 1000.0, contact="bilateral")
+    st = SimulationSettings(sample_time_s=TS_LOOP, duration_s=0.3, initial_gap_m=2e-4)
+    heavy = Plant(3.02, 0.5, coulomb_friction_n=0.2)
+    rows = []
+    for i in range(5):
+        ctrl = controller_loop(heavy, alpha=4.0, beta=2.0 if i == 1 else 4.0,  # run 1 diverges
+                               g_rad_s=500.0, force_gain_per_kg=0.625)
+        rows.append(kernel_parameters(replace(heavy, mass_kg=3.02 * (1 + 0.3 * i)), env, ctrl, st))
+    P = np.array(rows)
+    S = np.array([initial_state(env, replace(st, initial_gap_m=1e-4 * (1 + i))) for i in range(5)])
+    n = st.n_samples
+    ref = np.minimum(np.arange(n) / 300.0, 1.0)
+    monkeypatch.setattr(simkernel, "CHUNK_SUBSTEPS", 10 ** 15)
+    whole = simkernel.run_batch(P, S, n, ref)
+    monkeypatch.setattr(simkernel, "CHUNK_SUBSTEPS", 41 * st.substeps)
+    chunked = simkernel.run_batch(P, S, n, ref)
+    assert len({r.k_contact for r in whole}) > 2  # the runs are at different places of the reference
+    assert whole[1].reason != 0 and whole[0].reason == 0
+    for a, b in zip(chunked, whole):
+        _runs_equal(a, b)

@@ -89,6 +89,7 @@ _P = {name: i for i, name in enumerate(PARAM_NAMES)}
 #: under position control, 1 force control).
 STATE_NAMES = ("x", "v", "y_prev", "v_hat", "q_dob", "q_rfob", "mode",
                *(f"i_cmd_{j}" for j in range(1, MAX_DELAY + 1)))
+_P_MODE = STATE_NAMES.index("mode")
 
 #: Recorded channels, one value per controller sample.
 OUTPUT_NAMES = ("t", "x", "v", "F_ref", "F_load", "F_load_hat", "F_dis_hat",
@@ -166,11 +167,10 @@ _LOAD_TRIED = False
 
 
 def _candidates() -> list[Path]:
+    # only the shared object shipped beside this module: a path from the
+    # environment would load and run any library
     here = Path(__file__).resolve().parent
     found: list[Path] = []
-    env = os.environ.get("RFOB_SIMKERNEL")
-    if env:
-        found.append(Path(env))
     for suffix in importlib.machinery.EXTENSION_SUFFIXES:
         found.append(here / f"_simkernel{suffix}")
     found.extend(sorted(here.glob("_simkernel*.so")))
@@ -211,19 +211,20 @@ def _load():
             ctypes.c_void_p,  # info
         ]
         batch = getattr(lib, "rfob_run_batch", None)
-        if batch is not None:
-            batch.restype = ctypes.c_long
-            batch.argtypes = [
-                ctypes.c_long,    # m
-                ctypes.c_void_p,  # P (m x P_COUNT)
-                ctypes.c_void_p,  # S (m x S_COUNT)
-                ctypes.c_long,    # n
-                ctypes.c_void_p,  # ref (n)
-                ctypes.c_void_p,  # noise (m x n) or NULL
-                ctypes.c_void_p,  # xref (n) or NULL
-                ctypes.c_void_p,  # outs (m x O_COUNT double *)
-                ctypes.c_void_p,  # info (m x I_COUNT)
-            ]
+        if batch is None:
+            continue
+        batch.restype = ctypes.c_long
+        batch.argtypes = [
+            ctypes.c_long,    # m
+            ctypes.c_void_p,  # P (m x P_COUNT)
+            ctypes.c_void_p,  # S (m x S_COUNT)
+            ctypes.c_long,    # n
+            ctypes.c_void_p,  # ref (n)
+            ctypes.c_void_p,  # noise (m x n) or NULL
+            ctypes.c_void_p,  # xref (n) or NULL
+            ctypes.c_void_p,  # outs (m x O_COUNT double *)
+            ctypes.c_void_p,  # info (m x I_COUNT)
+        ]
         lp = getattr(lib, "rfob_lowpass", None)
         if lp is not None:
             lp.restype = None
@@ -343,25 +344,79 @@ def run_loop(params, state, n, ref, noise=None, record=OUTPUT_NAMES,
                                position_ref=position_ref)
     p, s, n, r, noise = _prepare(params, state, n, ref, noise)
     xr = _position_ref(position_ref, n)
-    bufs = {}
-    ptrs = (ctypes.c_void_p * len(OUTPUT_NAMES))()
-    for i, name in enumerate(OUTPUT_NAMES):
-        if name in record:
-            buf = np.empty(n, dtype=np.float64)
-            bufs[name] = buf
-            ptrs[i] = buf.ctypes.data
-        else:
-            ptrs[i] = None
-    info = np.zeros(_N_INFO, dtype=np.float64)
-    lib.rfob_run(
-        p.ctypes.data, s.ctypes.data, n, r.ctypes.data,
-        None if noise is None else noise.ctypes.data,
-        None if xr is None else xr.ctypes.data,
-        ctypes.addressof(ptrs), info.ctypes.data,
-    )
-    k = int(info[0])
+    bufs = {name: np.empty(n, dtype=np.float64) for name in OUTPUT_NAMES if name in record}
+    S = s.reshape(1, -1)
+    info = _run_chunked(lib, p.reshape(1, -1), S, n, r, None if noise is None else noise.reshape(1, -1),
+                        xr, [bufs])
+    k = int(info[0, 0])
     outputs = {name: buf[:k] for name, buf in bufs.items()}
-    return KernelRun(outputs, s, info, "c")
+    return KernelRun(outputs, S[0], info[0], "c")
+
+
+#: Plant sub-steps per kernel call (about 0.05 s of C): a long run is
+#: driven in chunks of ``CHUNK_SUBSTEPS // substeps`` samples, and Python
+#: runs between two of them, so a signal handler (Ctrl-C, SIGTERM) waits at
+#: most one chunk.  The state is resumable, so the result is bit-identical to
+#: one call (tests/test_simkernel.py).
+CHUNK_SUBSTEPS = 2_000_000
+
+
+def _run_chunked(lib, P, S, n, ref, noises, xr, bufs) -> np.ndarray:
+    # m runs of n samples in kernel calls of at most CHUNK_SUBSTEPS sub-steps each.
+    # P (m x P_COUNT), S (m x S_COUNT, updated in place), noises (m x n) or None,
+    # bufs: per run, the recorded channel -> array of n.  Returns info (m x _N_INFO)
+    # as one call of n samples would give it.  Across a chunk boundary the kernel
+    # restarts with its contact sample at 0 and its impact peak at 0: the reference
+    # is passed from the sample it has reached, the impact window shortened by the
+    # samples already in contact, and the peaks merged (earliest of the largest).
+    m = P.shape[0]
+    iw, its = _P["impact_samples"], _P["Ts"]
+    window = P[:, iw].copy()
+    step = max(1, CHUNK_SUBSTEPS // max(1, int(P[:, _P["substeps"]].max())))
+    kc = np.where(S[:, _P_MODE] != 0.0, 0, -1)
+    info = np.zeros((m, _N_INFO), dtype=np.float64)
+    info[:, 3], info[:, 4] = 0.0, -1.0
+    active = list(range(m))
+    n_out = len(OUTPUT_NAMES)
+    k0 = 0
+    while k0 < n and active:
+        nn = min(step, n - k0)
+        groups: dict[int, list[int]] = {}
+        for i in active:  # runs that read the same stretch of the reference share a call
+            groups.setdefault(k0 - kc[i] if kc[i] >= 0 else -1, []).append(i)
+        for offset, idx in groups.items():
+            Pg = P[idx]
+            Pg[:, iw] = window[idx] - (offset if offset >= 0 else 0)
+            Sg = np.ascontiguousarray(S[idx])
+            ptrs = (ctypes.c_void_p * (len(idx) * n_out))()
+            for row, i in enumerate(idx):
+                for c, name in enumerate(OUTPUT_NAMES):
+                    if name in bufs[i]:
+                        ptrs[row * n_out + c] = bufs[i][name].ctypes.data + 8 * k0
+            local = np.zeros((len(idx), _N_INFO), dtype=np.float64)
+            rg = np.ascontiguousarray(ref[max(offset, 0):max(offset, 0) + nn])
+            ng = None if noises is None else np.ascontiguousarray(noises[idx, k0:k0 + nn])
+            xg = None if xr is None else np.ascontiguousarray(xr[k0:k0 + nn])
+            lib.rfob_run_batch(len(idx), Pg.ctypes.data, Sg.ctypes.data, nn, rg.ctypes.data,
+                               None if ng is None else ng.ctypes.data,
+                               None if xg is None else xg.ctypes.data,
+                               ctypes.addressof(ptrs), local.ctypes.data)
+            S[idx] = Sg
+            for row, i in enumerate(idx):
+                done, kl, reason, peak, kpeak = local[row, :5]
+                if kc[i] < 0 and kl >= 0:
+                    kc[i] = k0 + int(kl)
+                if kpeak >= 0 and peak > info[i, 3]:
+                    info[i, 3], info[i, 4] = peak, k0 + kpeak
+                info[i, 0] = k0 + done
+                if reason:
+                    info[i, 2], info[i, 5], info[i, 6] = reason, local[row, 5], local[row, 6]
+                if k0 and "t" in bufs[i]:  # the kernel counts time from its own sample 0
+                    bufs[i]["t"][k0:k0 + int(done)] = np.arange(k0, k0 + int(done)) * P[i, its]
+        active = [i for i in active if not info[i, 2]]
+        k0 += nn
+    info[:, 1] = kc
+    return info
 
 
 def run_batch(params, states, n, ref, noises=None, record=OUTPUT_NAMES,
@@ -407,29 +462,15 @@ def run_batch(params, states, n, ref, noises=None, record=OUTPUT_NAMES,
     lib = _load() if backend != "python" else None
     if backend == "c" and lib is None:
         raise RuntimeError("C simulation kernel not available")
-    if lib is None or getattr(lib, "rfob_run_batch", None) is None:
+    if lib is None:
         return [run_loop(P[i], S[i], n, r,
                          None if noises is None else noises[i], record,
-                         backend="python" if lib is None else "c",
-                         position_ref=xr)
+                         backend="python", position_ref=xr)
                 for i in range(m)]
-    n_out = len(OUTPUT_NAMES)
     names = [nm for nm in OUTPUT_NAMES if nm in record]
     buf = np.empty((m, len(names), n), dtype=np.float64)
-    ptrs = (ctypes.c_void_p * (m * n_out))()
-    for i in range(m):
-        j = 0
-        for c, name in enumerate(OUTPUT_NAMES):
-            if name in record:
-                ptrs[i * n_out + c] = buf[i, j].ctypes.data
-                j += 1
-            else:
-                ptrs[i * n_out + c] = None
-    info = np.zeros((m, _N_INFO), dtype=np.float64)
-    lib.rfob_run_batch(m, P.ctypes.data, S.ctypes.data, n, r.ctypes.data,
-                       None if noises is None else noises.ctypes.data,
-                       None if xr is None else xr.ctypes.data,
-                       ctypes.addressof(ptrs), info.ctypes.data)
+    info = _run_chunked(lib, P, S, n, r, noises, xr,
+                        [{name: buf[i, j] for j, name in enumerate(names)} for i in range(m)])
     out = []
     for i in range(m):
         k = int(info[i, 0])
