@@ -165,8 +165,10 @@ def test_a_signal_waits_until_every_file_is_replaced(tmp_path, monkeypatch):
 
     previous = signal.signal(signal.SIGUSR1, handler)
     try:
-        monkeypatch.setattr(os, "replace", replace_and_signal)
+        monkeypatch.setattr(os, "replace", replace_and_signal)  # a signal after each of the two renames
         atomic_write_files({a: "new a", b: "new b"})
+        monkeypatch.setattr(os, "replace", replace)
+        atomic_write_files({a: "newer a"})  # nothing is still held back to be raised after this one
     finally:
         signal.signal(signal.SIGUSR1, previous)
     assert seen == [("new a", "new b")]

@@ -106,7 +106,11 @@ def _uninterrupted() -> Iterator[None]:
         if not _CRITICAL and _DEFERRED:
             import signal
 
-            signal.raise_signal(_DEFERRED.pop(0))
+            # each signal held back, once (two Ctrl-C during the renames are one request)
+            pending = list(dict.fromkeys(_DEFERRED))
+            _DEFERRED.clear()
+            for signum in pending:
+                signal.raise_signal(signum)
 
 
 def check_target(path: Path | str) -> Path:
