@@ -93,9 +93,33 @@ ConfigOpt = Annotated[
 ]
 
 
+def _say(line: str) -> None:
+    """One line on stderr, its control characters escaped (file names come from the user)."""
+    from rfob_cli.io.files import printable
+
+    typer.echo(printable(line), err=True)
+
+
 def _fail(message: str, code: int = EXIT_BAD_INPUT) -> NoReturn:
-    typer.echo(f"rfob: error: {message}", err=True)
+    _say(f"rfob: error: {message}")
     raise typer.Exit(code)
+
+
+def _output_path(param: typer.CallbackParam, value: Optional[str]) -> Optional[str]:
+    # checked when parsed, before the run whose result it is to hold
+    if value is not None:
+        from rfob_cli.io.files import OutputError, check_target
+
+        try:
+            check_target(value)
+        except OutputError as exc:
+            _fail(f"{param.opts[0]}: {exc}")
+    return value
+
+
+def _out_option(flag: str, help: str) -> Any:
+    """An output-file option: a string (a Path would drop a trailing ``/``), checked when parsed."""
+    return typer.Option(flag, help=help, metavar="PATH", callback=_output_path)
 
 
 # domain parameter -> the option that sets it, where the names differ
@@ -106,11 +130,23 @@ def _option_name(parameter: str) -> str:
     return "--" + _OPTION_OF.get(parameter, parameter).replace("_", "-")
 
 
+# The values of the command being run that a config file gave (not overridden
+# by a flag): parameter -> "--config: key 'k-env' in FILE".  An error in one
+# names the file and the key, not the flag the user did not type.
+_FROM_FILE: dict[str, str] = {}
+
+
 def _error_text(exc: RfobError) -> str:
     parameter = getattr(exc, "parameter", None)
     if parameter is not None:
-        return f"{_option_name(parameter)}: {exc.detail}"  # type: ignore[attr-defined]
+        where = _FROM_FILE.get(parameter) or _option_name(parameter)
+        return f"{where}: {exc.detail}"  # type: ignore[attr-defined]
     return str(exc)
+
+
+# the term a model does not have: (environment, parameter, why)
+_NO_TERM = (("damping", "k_env", "the damping environment (Sec. IV-A) has no stiffness"),
+            ("stiff", "d_env", "the stiff environment (Sec. IV-B) has no damping"))
 
 
 def _merge(
@@ -121,23 +157,28 @@ def _merge(
     if config is not None:
         from rfob_cli.io.toml import load_config  # tomllib only when asked for
 
-        merged.update(load_config(config, allowed))
+        spellings: dict[str, str] = {}
+        merged.update(load_config(config, allowed, spellings))
+        _FROM_FILE.update({k: f"--config: key {key!r} in {config}" for k, key in spellings.items()
+                           if given.get(k) is None})
     merged.update({k: v for k, v in given.items() if v is not None})
-    # A flag the chosen model has no term for is a mistake, not a no-op.
+    # A value the chosen model has no term for is a mistake, not a no-op, from a flag or a file.
     env = merged.get("env")
-    if env == "damping" and given.get("k_env") is not None:
-        _fail("--k-env: the damping environment (Sec. IV-A) has no stiffness; use --env stiff-damping")
-    if env == "stiff" and given.get("d_env") is not None:
-        _fail("--d-env: the stiff environment (Sec. IV-B) has no damping; use --env stiff-damping")
+    for model, term, why in _NO_TERM:
+        if env == model and given.get(term) is not None:
+            _fail(f"{_option_name(term)}: {why}; use --env stiff-damping")
+        if env == model and term in _FROM_FILE:
+            _fail(f"{_FROM_FILE[term]}: {why}; leave it out or use env = \"stiff-damping\"")
     return merged
 
 
-def _run(body: Callable[[], int]) -> None:
+def _run(body: Callable[[], int], error_text: Callable[[RfobError], str] = _error_text) -> None:
     """Run a command body, mapping rfob errors to one stderr line and exit 2."""
+    _FROM_FILE.clear()  # one command a process, but the tests run many in one
     try:
         code = body()
     except RfobError as exc:
-        _fail(_error_text(exc))
+        _fail(error_text(exc))
     raise typer.Exit(code)
 
 
@@ -199,7 +240,7 @@ def design(
         result = api.design(**params)
         _emit("design", result, as_json, f"Design ({result.inputs.env.value} environment)")
         if not result.feasible and not as_json:
-            typer.echo(f"rfob: no feasible design: {result.reason}", err=True)
+            _say(f"rfob: no feasible design: {result.reason}")
         return EXIT_OK if result.feasible else EXIT_FINDING
 
     _run(body)
@@ -338,7 +379,7 @@ def _given_loop(api: Any, what: str, design_file: Optional[Path], config: Option
         _fail("/".join(_option_name(k) for k in needs_c_f) + " give a loop directly: add --c-f")
     designed = api.design(**_merge(design_given, config, _DESIGN_KEYS, _DESIGN_KEYS))
     if not designed.feasible:
-        typer.echo(f"rfob: no feasible design to {what}: {designed.reason}", err=True)
+        _say(f"rfob: no feasible design to {what}: {designed.reason}")
         return None
     return designed.loop
 
@@ -431,7 +472,7 @@ def export(
         files = _export_files(api, result, fmt)
         if not result.ok:
             for reason in result.reasons:
-                typer.echo(f"rfob: export refused: {reason}", err=True)
+                _say(f"rfob: export refused: {reason}")
             if fmt == "json" and out is None:
                 sys.stdout.write(files["rfob_ctrl.json"])
             return EXIT_FINDING
@@ -439,18 +480,18 @@ def export(
             (text,) = files.values()
             sys.stdout.write(text)
         else:
-            from rfob_cli.io.files import atomic_write_files
+            from rfob_cli.io.files import atomic_write_files, printable
 
             written = atomic_write_files({out / name: text for name, text in files.items()})
             # plain text (no rich: start-up is part of the interface), the findings included
             for line in api.export_summary(result):
                 typer.echo(line)
             for path in written:
-                typer.echo(f"wrote {path}")
+                typer.echo(printable(f"wrote {path}"))
             return EXIT_OK
         for f in result.findings:  # stdout holds the file: the warnings go to stderr
             if f.severity == "warning":
-                typer.echo(f"rfob: warning: {f.message}", err=True)
+                _say(f"rfob: warning: {f.message}")
         return EXIT_OK
 
     _run(body)
@@ -625,8 +666,8 @@ def simulate(
     thrust_tol: Annotated[float, typer.Option("--thrust-tol", help="Monte Carlo: true K_F uniform in K_F (1 +- tol).")] = 0.0,
     k_env_range: Annotated[Optional[str], typer.Option("--k-env-range", help="Monte Carlo: K_env log-uniform in LO:HI [N/m].")] = None,
     d_env_range: Annotated[Optional[str], typer.Option("--d-env-range", help="Monte Carlo: D_env uniform in LO:HI [N s/m].")] = None,
-    csv: Annotated[Optional[Path], typer.Option("--csv", help="Write the traces to this CSV file.")] = None,
-    plot: Annotated[Optional[Path], typer.Option("--plot", help="Write force tracking and current to this PNG (needs rfob[plot]).")] = None,
+    csv: Annotated[Optional[str], _out_option("--csv", help="Write the traces to this CSV file.")] = None,
+    plot: Annotated[Optional[str], _out_option("--plot", help="Write force tracking and current to this PNG (needs rfob[plot]).")] = None,
     as_json: JsonOpt = False,
 ) -> None:
     """Simulate the sampled force loop and validate the design against eq. (28).
@@ -731,11 +772,7 @@ def simulate(
             render_batch(Console(emoji=False), loop, batch)
         return EXIT_OK if batch.n_validated == batch.n_runs else EXIT_FINDING
 
-    try:
-        code = body()
-    except RfobError as exc:
-        _fail(_sim_error_text(exc))
-    raise typer.Exit(code)
+    _run(body, _sim_error_text)
 
 
 # ---------------------------------------------------------------------------
@@ -760,8 +797,8 @@ def adapt(
     compare_fixed: Annotated[
         bool, typer.Option("--compare/--no-compare", help="Also run the fixed design on the same scenario.")
     ] = True,
-    csv: Annotated[Optional[Path], typer.Option("--csv", help="Write the adaptive run's traces and estimates to this CSV.")] = None,
-    plot: Annotated[Optional[Path], typer.Option("--plot", help="Write force (adaptive vs fixed) and applied gains to this PNG.")] = None,
+    csv: Annotated[Optional[str], _out_option("--csv", help="Write the adaptive run's traces and estimates to this CSV.")] = None,
+    plot: Annotated[Optional[str], _out_option("--plot", help="Write force (adaptive vs fixed) and applied gains to this PNG.")] = None,
     as_json: JsonOpt = False,
 ) -> None:
     """Simulate the adaptive RFOB of Fig. 6: identify, re-design by Sec. IV, compare with the fixed design.
@@ -828,11 +865,7 @@ def adapt(
         ok = metrics.settled and not adaptive.diverged
         return EXIT_OK if ok else EXIT_FINDING
 
-    try:
-        code = body()
-    except RfobError as exc:
-        _fail(_sim_error_text(exc, _ADAPT_OPTIONS))
-    raise typer.Exit(code)
+    _run(body, lambda exc: _sim_error_text(exc, _ADAPT_OPTIONS))
 
 
 def _fraction_progress(advance: Callable[[int], None]) -> Callable[[int, int], None]:
@@ -893,7 +926,7 @@ def stability(
         Optional[str], typer.Option("--range", help="LO:HI of the varied parameter (log-spaced). [default: x0.1 to x10]")
     ] = None,
     points: Annotated[int, typer.Option("--points", help="Points of the locus.")] = 200,
-    plot: Annotated[Optional[Path], typer.Option("--plot", help="Write the root locus to this PNG.")] = None,
+    plot: Annotated[Optional[str], _out_option("--plot", help="Write the root locus to this PNG.")] = None,
     ts: Annotated[Optional[float], typer.Option("--ts", help="Sample time of the sampled loop [s]. [default: 0.0001]")] = None,
     delay: DelayOpt = None,
     discretization: DiscretizationOpt = None,
@@ -1001,7 +1034,7 @@ def sensitivity(
     ] = "500",
     gv: Annotated[float, typer.Option("--gv", help="Velocity-filter cut-off g_v [rad/s].")] = TABLE_I.g_v_rad_s,
     ideal_velocity: Annotated[bool, typer.Option("--ideal-velocity", help="g_v infinite: eq. (1).")] = False,
-    plot: Annotated[Optional[Path], typer.Option("--plot", help="Write the Bode magnitude plot (Fig. 2) to this PNG.")] = None,
+    plot: Annotated[Optional[str], _out_option("--plot", help="Write the Bode magnitude plot (Fig. 2) to this PNG.")] = None,
     as_json: JsonOpt = False,
 ) -> None:
     """DOB sensitivity and co-sensitivity, eqs. (2)-(5): peaks, bandwidth, xi, bound (5).
@@ -1061,8 +1094,8 @@ def sweep(
     velocity_filter: Annotated[
         bool, typer.Option("--velocity-filter", help="Also the full-loop poles with g_v (slow for big sweeps).")
     ] = False,
-    csv: Annotated[Optional[Path], typer.Option("--csv", help="Write one row per environment to this CSV.")] = None,
-    plot: Annotated[Optional[Path], typer.Option("--plot", help="Write design parameters and poles against the environment (Fig. 8).")] = None,
+    csv: Annotated[Optional[str], _out_option("--csv", help="Write one row per environment to this CSV.")] = None,
+    plot: Annotated[Optional[str], _out_option("--plot", help="Write design parameters and poles against the environment (Fig. 8).")] = None,
     as_json: JsonOpt = False,
 ) -> None:
     """The design of `rfob design` over a range of environments (Fig. 8), vectorised.
@@ -1185,8 +1218,8 @@ def identify(
     ] = "zoh",
     alpha: Annotated[float, typer.Option("--alpha", help="alpha for the implied design.")] = 1.0,
     run_design: Annotated[bool, typer.Option("--design", help="Run `rfob design` on the estimates.")] = False,
-    csv: Annotated[Optional[Path], typer.Option("--csv", help="Write the estimate traces to this CSV file.")] = None,
-    plot: Annotated[Optional[Path], typer.Option("--plot", help="Write estimate convergence (Fig. 5) to this PNG.")] = None,
+    csv: Annotated[Optional[str], _out_option("--csv", help="Write the estimate traces to this CSV file.")] = None,
+    plot: Annotated[Optional[str], _out_option("--plot", help="Write estimate convergence (Fig. 5) to this PNG.")] = None,
     as_json: JsonOpt = False,
 ) -> None:
     """Identify plant (free motion) and environment (contact) from a log, Sec. V.
@@ -1348,8 +1381,49 @@ def _single_command_app(argv: list[str]) -> tuple[typer.Typer, list[str], str] |
     return None
 
 
+_SIGNAL_WORDS = {"SIGINT": "interrupted", "SIGTERM": "terminated"}
+
+
+def _on_signal(signum: int, frame: Any) -> None:
+    """SIGINT/SIGTERM: remove temporary files, say so in one line, exit 128 + signal.
+
+    Python runs this in the main thread between two bytecodes, so at most
+    one kernel chunk (simulation.kernel) or one blocking system call after
+    the signal arrives.  It exits with :func:`os._exit`: unwinding would wait
+    for worker threads (a Monte Carlo pool) to finish their batches.
+    """
+    import os
+    import signal
+
+    files = sys.modules.get("rfob_cli.io.files")  # not imported: no file is being written
+    if files is not None:
+        if files.defer_signal(signum):  # targets being replaced: raised again once all are
+            return
+        files.remove_temporaries()
+    name = signal.Signals(signum).name
+    line = f"rfob: {_SIGNAL_WORDS.get(name, 'stopped')} ({name})\n"
+    try:
+        if sys.stderr is not None and sys.stderr.isatty():
+            line = "\r\x1b[2K\x1b[?25h" + line  # clear a progress bar, show the cursor again
+        os.write(2, line.encode())
+    except OSError:
+        pass
+    os._exit(128 + signum)
+
+
+def _install_signal_handlers() -> None:
+    import signal
+
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        # an ignored signal (nohup, a background job's SIGINT) stays ignored
+        if signal.getsignal(sig) is not signal.SIG_IGN:
+            signal.signal(sig, _on_signal)
+
+
 def main() -> None:
-    """Console-script entry point: usage errors become one line and exit 2."""
+    """Console-script entry point: usage errors become one line and exit 2;
+    SIGINT and SIGTERM one line and exit 130 and 143 (:func:`_on_signal`)."""
+    _install_signal_handlers()
     argv = sys.argv[1:]
     single = _single_command_app(argv)
     try:
@@ -1371,7 +1445,7 @@ def main() -> None:
         message = exc.format_message() if hasattr(exc, "format_message") else str(exc)
         hint = getattr(exc, "param_hint", None) or _param_name(exc)
         prefix = f"{hint}: " if hint and hint not in message else ""
-        typer.echo(f"rfob: error: {prefix}{message}", err=True)
+        _say(f"rfob: error: {prefix}{message}")
         sys.exit(EXIT_BAD_INPUT)
     sys.exit(code if isinstance(code, int) else EXIT_OK)
 

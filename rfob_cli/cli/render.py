@@ -14,6 +14,7 @@ from rich.console import Console
 from rich.table import Table
 
 from rfob_cli import Constraint
+from rfob_cli.io.files import printable
 
 # (where, field, label, unit): where "loop" reads the result's Loop
 _DESIGN_ROWS = (
@@ -200,9 +201,12 @@ def _metric_table(report: Any) -> Table:
 
 def render_simulation(console: Console, source: str, result: Any, report: Any, spec: Any = None) -> None:
     """Print a simulation run and its validation (``source``: where the design came from)."""
+    from rich.markup import escape
+
     c = result.loop
     alpha = result.summary()["alpha"]
-    _key_values(console, f"Design ({source})", [
+    # source may be a file name: no markup ("[/x]" would raise), no control characters
+    _key_values(console, f"Design ({escape(printable(source))})", [
         ("alpha, beta", f"{alpha:.4g}, {c.beta:.4g}", ""),
         ("g_DOB, g_RFOB", f"{c.g_dob_rad_s:.5g}, {c.g_rfob_rad_s:.5g}", "rad/s"),
         ("C_f", fmt(c.c_f_per_kg), "1/kg"),
