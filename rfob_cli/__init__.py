@@ -106,6 +106,7 @@ _API: dict[str, str] = {
     "ConfigError": "rfob_cli.errors:ConfigError",
     "DataError": "rfob_cli.errors:DataError",
     "MissingExtraError": "rfob_cli.errors:MissingExtraError",
+    "UndeterminedError": "rfob_cli.errors:UndeterminedError",
     "ParameterError": "rfob_cli.errors:ParameterError",
     # validation of single values (the ranges of LIMITS)
     "limited": "rfob_cli.loop.validation:limited",

@@ -34,5 +34,15 @@ class DataError(InvalidInputError):
     """A data file (log, profile) is malformed: missing column, bad cell, ..."""
 
 
+class UndeterminedError(RfobError):
+    """A computation gave no finite, determined result on valid input.
+
+    A finding, not bad input (the CLI exits 1): e.g. an identification
+    whose estimate, covariance or residual is NaN or infinite, or whose
+    information matrix is singular to working precision.  The message
+    names what failed, where, and what to change.
+    """
+
+
 class MissingExtraError(RfobError):
     """An optional extra (e.g. matplotlib for ``--plot``) is not installed."""

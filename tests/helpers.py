@@ -119,3 +119,18 @@ def eq8_of(*, mass, thrust, nominal_mass, identified_mass, g_dob, g_rfob, c_f, d
                            k_env_n_per_m=k_env, g_dob_rad_s=g_dob, g_rfob_rad_s=g_rfob, c_f_per_kg=c_f,
                            alpha=nominal_mass / mass, beta=nominal_mass / identified_mass, env="stiff-damping")
     return eq8_polynomial(loop)
+
+
+def stationary_end_log(still_samples=4000):
+    """Free motion of :func:`synthetic_log`, then ``still_samples`` at rest
+    (the current holds the disturbance ``F_d``): a log whose last
+    forgetting window (mu = 0.99: 199 effective samples) has no excitation."""
+    from rfob_cli.identification.logs import log_from_arrays
+
+    t, x, cur, contact, _ = synthetic_log()
+    keep = ~contact
+    x, cur = x[keep], cur[keep]
+    n = x.size + still_samples
+    return log_from_arrays(np.arange(n) * TS, np.concatenate([x, np.full(still_samples, x[-1])]),
+                           np.concatenate([cur, np.full(still_samples, FD / KF)]),
+                           contact=np.zeros(n, dtype=bool))

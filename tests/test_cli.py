@@ -6,6 +6,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 from typer.testing import CliRunner
 
@@ -282,6 +283,12 @@ def test_simulate_profile_csv(tmp_path):
 # ------------------------------------------------------------------ identify
 
 
+def stationary_end_log():
+    from helpers import stationary_end_log as make
+
+    return make()
+
+
 def _write_log(path, with_phase=True, with_force=True):
     from helpers import synthetic_log
 
@@ -352,6 +359,36 @@ def test_identify_no_excitation_is_bad_input(tmp_path):
     r = run("identify", str(tmp_path / "flat.csv"))
     assert r.exit_code == 2, r.output
     assert "excitation" in r.stderr.lower() or "collinear" in r.stderr.lower(), r.stderr
+
+
+def test_identify_forgetting_range_in_help_and_message(tmp_path):
+    # issue 11: --forgetting 0.1 gave NaN for every estimate and exit 0
+    from rfob_cli.identification.identify import FORGETTING_MIN
+
+    assert f"[{FORGETTING_MIN:.6g}, 1]" in run("identify", "--help").stdout.replace("\n", " ")
+    log = _write_log(tmp_path / "log.csv")
+    for mu in ("0.1", "0.5", "0.979"):
+        r = run("identify", str(log), "--forgetting", mu, "--current-hold", "sampled")
+        assert r.exit_code == 2, r.output
+        assert re.search(r"--forgetting: must be in \[0\.98, 1\] \(a forgetting memory 1/\(1 - mu\) of at least 50 "
+                         rf"samples; {mu} gives .*\), got {mu}", r.stderr), r.stderr
+        assert r.stderr.count("\n") == 1 and "nan" not in r.stdout
+
+
+def test_identify_singular_forgetting_window_is_exit_1(tmp_path):
+    # the last forgetting window of the free phase is a standstill: the
+    # estimate there is rounding noise; exit 1 with phase and factor named
+    from rfob_cli.io.csvfiles import write_csv_atomic
+
+    log = stationary_end_log()
+    write_csv_atomic(tmp_path / "still.csv", {"t": log.time_s, "x": log.position_m, "current": log.current_a,
+                                              "phase": np.zeros(log.n_samples)})
+    r = run("identify", str(tmp_path / "still.csv"), "--thrust", "0.5", "--nominal-mass", "0.025",
+            "--current-hold", "sampled", "--forgetting", "0.99", "--json")
+    assert r.exit_code == 1 and r.stdout == "", r.output
+    assert re.search(r"^rfob: error: .*still\.csv: phase free \(lines \d+-\d+\), forgetting factor 0\.99: the last "
+                     r"199 effective samples .* singular to working precision", r.stderr), r.stderr
+    assert r.stderr.count("\n") == 1
 
 
 def test_identify_bad_option():
@@ -508,10 +545,15 @@ def test_adapt_duration_before_the_scenario_switch():
 
 
 def test_review_regressions(tmp_path):
-    # small forgetting factor: R_FF singular in the conditional projection
+    # small forgetting factor: R_FF singular in the conditional projection;
+    # since issue 11 a factor below the admissible range is refused (0.9: a
+    # 19-sample window), the smallest admissible one runs to a verdict
     log = _write_log(tmp_path / "log.csv")
     r = run("identify", str(log), "--forgetting", "0.9", "--current-hold", "sampled", "--json")
-    assert r.exit_code in (0, 1) and _flat_v1(r.stdout)["kind"] == "identify"
+    assert r.exit_code == 2 and "--forgetting: must be in [0.98, 1]" in r.stderr, r.stderr
+    r = run("identify", str(log), "--thrust", "0.5", "--nominal-mass", "0.025", "--forgetting", "0.98",
+            "--current-hold", "sampled", "--json")
+    assert r.exit_code == 1 and _flat_v1(r.stdout)["kind"] == "identify"
     # Ts = 0 is bad input, also with --runs
     for extra in ([], ["--runs", "2"]):
         r = run("simulate", "--ts", "0", *extra)

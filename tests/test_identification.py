@@ -8,9 +8,10 @@ import pytest
 from helpers import controller_loop
 from numpy.testing import assert_allclose
 
-from rfob_cli.errors import DataError
+from rfob_cli.errors import DataError, UndeterminedError
 from rfob_cli.identification.identify import (
     CONTACT_PARAMETERS,
+    FORGETTING_MIN,
     FREE_PARAMETERS,
     IdentificationOptions,
     _spd_inverse,
@@ -572,6 +573,64 @@ def test_too_few_samples_in_a_phase_is_a_data_error(synthetic):
 def test_bad_options_are_parameter_errors(kw, match):
     with pytest.raises(ParameterError, match=match):
         IdentificationOptions(**kw)
+
+
+@pytest.mark.parametrize("mu", [0.1, 0.5, 0.9, 0.979])
+def test_forgetting_below_the_admissible_range_is_refused(mu):
+    # issue 11: 0.1 gave NaN for every estimate, "converged", exit 0
+    for field in ("forgetting_free", "forgetting_contact"):
+        with pytest.raises(ParameterError, match=rf"{field}: must be in \[0\.98, 1\] \(a forgetting memory "
+                           rf"1/\(1 - mu\) of at least 50 samples; {mu:g} gives"):
+            IdentificationOptions(**{field: mu})
+
+
+def test_smallest_admissible_forgetting_gives_finite_unconverged_estimates(synthetic):
+    assert FORGETTING_MIN == 0.98
+    res = identify(synthetic, replace(REF_OPT, forgetting_free=FORGETTING_MIN, forgetting_contact=FORGETTING_MIN))
+    assert np.isfinite(values(res)).all() and np.isfinite(std_errors(res)).all()
+    assert not res.converged  # a 100-sample memory of filtered regressors: noise, said so
+    assert any("singular at" in w for w in res.warnings) and any("did not converge" in w for w in res.warnings)
+
+
+def test_non_finite_rls_is_an_undetermined_error_never_converged(synthetic):
+    # the second line of defence: bypass the option check with mu = 0.1,
+    # which made the Cholesky pivots vanish and every estimate NaN
+    opt = replace(REF_OPT)
+    object.__setattr__(opt, "forgetting_free", 0.1)
+    with pytest.raises(UndeterminedError, match=r"phase free \(lines 2-\d+\), forgetting factor 0\.1: "):
+        identify(synthetic, opt)
+    # the contact regression (3 parameters, noise-free) stays finite at 0.1:
+    # reported, with its singular stretches, as not converged
+    opt = replace(REF_OPT)
+    object.__setattr__(opt, "forgetting_contact", 0.1)
+    res = identify(synthetic, opt)
+    assert np.isfinite(values(res)).all() and np.isfinite(std_errors(res)).all() and not res.converged
+    assert any(w.startswith("contact: the information matrix was singular at") for w in res.warnings)
+
+
+def test_singular_last_forgetting_window_is_an_undetermined_error():
+    from helpers import stationary_end_log
+
+    log = stationary_end_log()
+    with pytest.raises(UndeterminedError, match=r"forgetting factor 0\.99: the last 199 effective samples \(the "
+                       r"forgetting window\) do not determine the parameters: .*relative pivot .* < 1e-12\)"):
+        identify(log, replace(REF_OPT, forgetting_free=0.99))
+    # a longer memory spans the motion before the standstill: determined
+    # (within 5 %: the log stops dead, an acceleration no current explains)
+    res = identify(log, replace(REF_OPT, forgetting_free=0.9999))
+    assert_allclose(res.free.values, [M, KVSC, KCLMB, FD], rtol=0.05)
+
+
+@pytest.mark.parametrize("column, scale, match", [
+    ("x", 1e150, r"row \d+, column x: .* is outside the allowed range \[-1000, 1000\] m: a wrong unit\?"),
+    ("current", 1e300, r"column current: .* outside the allowed range \[-1e\+06, 1e\+06\] A"),
+])
+def test_values_near_the_float_limits_are_refused(synthetic, column, scale, match):
+    # 1e150 m gave infinite standard errors with exit 0, 1e300 a LinAlgError
+    x = synthetic.position_m * (scale if column == "x" else 1.0)
+    cur = synthetic.current_a * (scale if column == "current" else 1.0)
+    with pytest.raises(DataError, match=match):
+        log_from_arrays(synthetic.time_s, x, cur, contact=synthetic.contact)
 
 
 def test_initial_estimate_outside_bounds_is_a_parameter_error(synthetic):

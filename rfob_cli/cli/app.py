@@ -133,9 +133,14 @@ def _merge(
 
 
 def _run(body: Callable[[], int]) -> None:
-    """Run a command body, mapping rfob errors to one stderr line and exit 2."""
+    """Run a command body, mapping rfob errors to one stderr line and exit 2
+    (exit 1 for an :class:`~rfob_cli.errors.UndeterminedError`, a finding)."""
+    from rfob_cli.errors import UndeterminedError
+
     try:
         code = body()
+    except UndeterminedError as exc:  # valid input, no trustworthy result: a finding
+        _fail(_error_text(exc), EXIT_FINDING)
     except RfobError as exc:
         _fail(_error_text(exc))
     raise typer.Exit(code)
@@ -1166,7 +1171,7 @@ def identify(
     nominal_mass: Annotated[float, typer.Option("--nominal-mass", help="DOB nominal mass M_mn [kg] of the logged run.")] = TABLE_I.mass_kg,
     gv: Annotated[float, typer.Option("--gv", help="Velocity-filter cut-off g_v [rad/s] (for the implied design).")] = TABLE_I.g_v_rad_s,
     g_rfob: Annotated[float, typer.Option("--g-rfob", help="RFOB cut-off [rad/s] for the accuracy report.")] = 500.0,
-    forgetting: Annotated[float, typer.Option("--forgetting", help="RLS forgetting factor mu in (0, 1], both phases.")] = 0.9999,
+    forgetting: Annotated[float, typer.Option("--forgetting", help="RLS forgetting factor mu in [0.98, 1], both phases (a memory 1/(1-mu) of at least 50 samples).")] = 0.9999,
     projection: Annotated[
         str, typer.Option("--projection", help="conditional (default), freeze (eq. (44) as printed), clip, or literal.")
     ] = "conditional",

@@ -193,7 +193,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from rfob_cli.errors import DataError
+from rfob_cli.errors import DataError, UndeterminedError
 from rfob_cli.identification.logs import MotionLog
 from rfob_cli.loop.model import TABLE_I
 from rfob_cli.identification.regressors import channels, sigma_half_width
@@ -219,6 +219,8 @@ __all__ = [
     "CONTACT_PARAMETERS",
     "MIN_PHASE_SAMPLES",
     "MAX_CONDITION",
+    "FORGETTING_MIN",
+    "SINGULAR_PIVOT",
 ]
 
 #: Projection variants (module docstring, "Projection").
@@ -243,6 +245,18 @@ MIN_PHASE_SAMPLES = 100
 #: Largest condition number of a phase's normalised information matrix
 #: (regressors centred, unit RMS); beyond it the phase has no excitation.
 MAX_CONDITION = 1e12
+#: Smallest admissible forgetting factor, 0.98: a forgetting memory
+#: ``1/(1 - mu)`` of at least 50 samples, i.e. a window of ``(1 + mu)/(1 -
+#: mu) = 99`` effective samples (the weighted count of
+#: :func:`_standard_errors`), about the :data:`MIN_PHASE_SAMPLES` a phase
+#: needs.  A shorter memory leaves the 3-4 parameters to a few filtered,
+#: hence strongly correlated, samples: ``R_t`` becomes singular to working
+#: precision (mu = 0.1 gave NaN for every estimate) and the estimates are
+#: noise (mu = 0.5: standard errors 1e6 times the values).
+FORGETTING_MIN = 0.98
+#: Relative Cholesky pivot (``~1/cond``) of the normalised information
+#: matrix below which an estimate is not determined (:class:`RlsRun`).
+SINGULAR_PIVOT = 1.0 / MAX_CONDITION
 _QUIET = 24  # event-free sequential steps before returning to block mode
 
 
@@ -283,8 +297,9 @@ class IdentificationOptions:
         RFOB cut-off ``g_RFOB`` [rad/s] of the reported RFOB estimate (500, as
         Sec. VI-B).
     forgetting_free, forgetting_contact : float
-        ``mu_nc``, ``mu_c`` of eqs. (43), (46), in (0, 1]; memory
-        ``Ts/(1 - mu)`` (0.9999: 1 s at Ts = 0.1 ms).
+        ``mu_nc``, ``mu_c`` of eqs. (43), (46), in ``[FORGETTING_MIN, 1]``
+        = [0.98, 1] (:data:`FORGETTING_MIN`: a memory of at least 50
+        samples); memory ``Ts/(1 - mu)`` (0.9999: 1 s at Ts = 0.1 ms).
     projection : str
         ``"conditional"`` (default), ``"freeze"``, ``"clip"``, ``"none"`` or
         ``"literal"`` (module docstring, "Projection").
@@ -359,8 +374,12 @@ class IdentificationOptions:
         positive("nominal_mass", self.nominal_mass_kg, "kg")
         positive("gv", self.gv_rad_s, "rad/s")
         positive("g_rfob", self.g_rfob_rad_s, "rad/s")
-        in_range("forgetting_free", self.forgetting_free, 0.0, 1.0)
-        in_range("forgetting_contact", self.forgetting_contact, 0.0, 1.0)
+        for nm in ("forgetting_free", "forgetting_contact"):
+            mu = in_range(nm, getattr(self, nm), 0.0, 1.0)
+            in_range(nm, mu, FORGETTING_MIN, 1.0, lower_inclusive=True,
+                     why=f"(a forgetting memory 1/(1 - mu) of at least "
+                         f"{1 / (1 - FORGETTING_MIN):.3g} samples; {mu:.6g} gives "
+                         f"{1 / (1 - mu):.3g})")
         if self.projection not in PROJECTIONS:
             raise ParameterError("projection", f"must be one of {', '.join(PROJECTIONS)}, "
                                  f"got {self.projection!r}")
@@ -575,6 +594,11 @@ class RlsRun:
         Final ``sum mu^(2(t-k)) rho_k rho_k^T``.
     sequential_steps : int
         Samples stepped sequentially (dense projection events).
+    relative_pivot : ndarray, shape (n,)
+        Smallest relative Cholesky pivot of the normalised information
+        matrix ``R_t`` after each sample (:func:`_spd_inverse`); below
+        :data:`SINGULAR_PIVOT` the estimate of that sample is not
+        determined by the data in the forgetting window.
     """
 
     estimates: np.ndarray
@@ -584,25 +608,38 @@ class RlsRun:
     information: np.ndarray
     information_squared: np.ndarray
     sequential_steps: int
+    relative_pivot: np.ndarray
 
 
 # --------------------------------------------------------------------------
 # small SPD systems, batched (struct of arrays)
 
 
-def _spd_inverse(R: dict) -> dict:
+def _spd_inverse(R: dict, pivots: list | None = None) -> dict:
     """Inverses of many small SPD matrices by Cholesky, vectorised.
 
     ``R[(i, j)]`` (``i >= j``) holds entry ``(i, j)`` of every matrix as an
     array; the result has the same layout.  A few dozen array operations
     for p <= 4 -- several times faster than ``numpy.linalg.inv`` on a stack.
+
+    When ``pivots`` is a list, the smallest relative Cholesky pivot
+    ``d_j / R_jj`` of each matrix (``d_j`` the squared diagonal of the
+    factor) is appended to it: it lies between ``1/cond(R)`` and 1, so a
+    tiny value marks a matrix that is singular to working precision, whose
+    "inverse" (pivots clamped at 1e-300) is rounding noise.
     """
     p = max(i for i, _ in R) + 1
     L = {}
+    worst = None
     for j in range(p):
         sq = R[(j, j)].copy()
         for k in range(j):
             sq -= L[(j, k)] * L[(j, k)]
+        if pivots is not None:
+            with np.errstate(divide="ignore", invalid="ignore"):
+                rel = sq / R[(j, j)]
+            rel = np.where(np.isfinite(rel), rel, 0.0)
+            worst = rel if worst is None else np.minimum(worst, rel)
         np.maximum(sq, 1e-300, out=sq)
         ljj = np.sqrt(sq)
         L[(j, j)] = ljj
@@ -629,6 +666,8 @@ def _spd_inverse(R: dict) -> dict:
             for k in range(i + 1, p):
                 v += M[(k, i)] * M[(k, j)]
             out[(i, j)] = v
+    if pivots is not None:
+        pivots.append(worst)
     return out
 
 
@@ -801,7 +840,8 @@ def recursive_least_squares(regressors, outputs, *, forgetting: float, lower, up
         P0 = Gi @ (np.eye(p) * float(initial_covariance)) @ Gi.T
         return RlsRun(estimates=np.empty((0, p)), events=np.zeros((0, p), dtype=bool),
                       covariance=P0, initial_covariance=P0, information=np.linalg.inv(P0),
-                      information_squared=np.zeros((p, p)), sequential_steps=0)
+                      information_squared=np.zeros((p, p)), sequential_steps=0,
+                      relative_pivot=np.empty(0))
     # time-last layout: every matrix entry is one contiguous array over t
     rt = np.ascontiguousarray((rho @ Gi).T)                    # rho', (p, n)
     pairs = [(i, j) for i in range(p) for j in range(i + 1)]
@@ -812,7 +852,8 @@ def recursive_least_squares(regressors, outputs, *, forgetting: float, lower, up
     Rf = recursive_filter_last(prods, mu, np.array([r_prior if i == j else 0.0
                                                      for i, j in pairs]))
     Rd = {pr: Rf[k] for k, pr in enumerate(pairs)}
-    Pd = _spd_inverse(Rd)
+    pivots: list = []
+    Pd = _spd_inverse(Rd, pivots)
 
     def sym(d, i, j):
         return d[(i, j)] if i >= j else d[(j, i)]
@@ -900,7 +941,8 @@ def recursive_least_squares(regressors, outputs, *, forgetting: float, lower, up
     R2 = G.T @ R2p @ G
     P0 = Gi @ (np.eye(p) * float(initial_covariance)) @ Gi.T
     return RlsRun(estimates=est, events=events, covariance=P, initial_covariance=P0,
-                  information=R, information_squared=R2, sequential_steps=seq_steps)
+                  information=R, information_squared=R2, sequential_steps=seq_steps,
+                  relative_pivot=pivots[0])
 
 
 def _window_start(n: int, mu: float) -> int:
@@ -1174,6 +1216,9 @@ def _check_excitation(log, phase, idx, phi, names, const_col):
                             f"(column x)")
         c[:, j] /= s
     info = c.T @ c / c.shape[0]
+    if not np.isfinite(info).all():
+        raise UndeterminedError(f"{where}: the regressors overflow (values near the float limits?); "
+                                "nothing is reported")
     w, v = np.linalg.eigh(info)
     cond = float(w[-1] / w[0]) if w[0] > 0 else math.inf
     if not cond <= MAX_CONDITION:
@@ -1185,8 +1230,60 @@ def _check_excitation(log, phase, idx, phi, names, const_col):
     return cond
 
 
+def _determined(log, phase, idx, run, mu, spec, warnings):
+    """UndeterminedError unless the RLS run is finite and its final
+    information matrix regular; a warning for singular stretches before.
+
+    NaN or inf would otherwise pass every later test (a NaN is never
+    outside a tolerance band), and an estimate computed from a singular
+    ``R_t`` is rounding noise however finite it looks.
+    """
+    where = f"{log.source}: phase {phase} ({_phase_lines(log, idx)}), forgetting factor {mu:g}"
+    est = run.estimates
+    finite = np.isfinite(est)
+    if not finite.all():
+        r = int(np.argmax(~finite.all(axis=1)))
+        bad = [spec[i][1] for i in range(est.shape[1]) if not finite[r, i]]
+        sing = np.flatnonzero(run.relative_pivot[:r + 1] < SINGULAR_PIVOT)
+        why = ("the recursion overflowed (values near the float limits?)" if sing.size == 0 else
+               f"the information matrix is singular to working precision from line "
+               f"{int(log.line_numbers[idx[sing[0]]])} (the forgetting window holds too little "
+               "excitation: use a forgetting factor closer to 1)")
+        raise UndeterminedError(
+            f"{where}: the estimate of {', '.join(bad)} is {float(est[r][~finite[r]][0])!r} from "
+            f"line {int(log.line_numbers[idx[r]])} (t = {float(log.time_s[idx[r]]):.6g} s): "
+            f"{why}; nothing is reported")
+    for what, m in (("covariance", run.covariance), ("information matrix", run.information),
+                    ("weighted second moment", run.information_squared)):
+        if not np.isfinite(m).all():
+            raise UndeterminedError(f"{where}: the {what} is not finite (the regressors overflow: "
+                                    "values near the float limits?); nothing is reported")
+    piv = run.relative_pivot
+    sing = piv < SINGULAR_PIVOT
+    if sing[-1]:
+        n_eff = (1.0 + mu) / (1.0 - mu) if mu < 1 else float(idx.size)
+        raise UndeterminedError(
+            f"{where}: the last {n_eff:.3g} effective samples (the forgetting window) do not determine "
+            f"the parameters: their information matrix is singular to working precision (relative "
+            f"pivot {float(piv[-1]):.2g} < {SINGULAR_PIVOT:g}); use a forgetting factor closer to 1 "
+            "(--forgetting) or a log whose motion excites every parameter to its end")
+    if sing.any():
+        k = int(np.argmax(sing))
+        warnings.append(f"{phase}: the information matrix was singular at {int(sing.sum())} samples "
+                        f"(first at line {int(log.line_numbers[idx[k]])}, t = "
+                        f"{float(log.time_s[idx[k]]):.6g} s): the running estimates there are "
+                        "undetermined (the forgetting window held too little excitation)")
+
+
 def _phase_result(phase, spec, log, idx, run, rho, y, mu, lo, hi, opt, t_used, cond, warnings):
+    _determined(log, phase, idx, run, mu, spec, warnings)
     se, rms = _standard_errors(run, rho, y, mu)
+    if not (np.isfinite(se).all() and math.isfinite(rms)):
+        bad = [spec[i][1] for i in range(se.size) if not math.isfinite(se[i])] or ["the residual"]
+        raise UndeterminedError(
+            f"{log.source}: phase {phase} ({_phase_lines(log, idx)}), forgetting factor {mu:g}: the "
+            f"standard error of {', '.join(bad)} is not finite (residual RMS {rms!r}): the covariance "
+            "overflows (values near the float limits?); nothing is reported")
     final = run.estimates[-1]
     y_rms = math.sqrt(float(np.mean(y * y)))
     col_rms = np.sqrt(np.mean(rho * rho, axis=0))
@@ -1196,15 +1293,24 @@ def _phase_result(phase, spec, log, idx, run, rho, y, mu, lo, hi, opt, t_used, c
     tconv = convergence_times(t_used, run.estimates, tol)
     t_end = float(t_used[-1])
     params = []
+    # a parameter is determined when its standard error is below the
+    # larger of its size and the change that moves the predicted force by
+    # its whole RMS (scale): beyond that the data say nothing about it, and
+    # a flat estimate trace is the forgetting prior, not convergence
+    determined = se <= np.maximum(np.abs(final), scale)
     for i, (name, sym, unit) in enumerate(spec):
-        conv = bool(math.isfinite(tconv[i]) and t_end - tconv[i] >= opt.convergence_hold_s)
+        conv = bool(math.isfinite(tconv[i]) and t_end - tconv[i] >= opt.convergence_hold_s
+                    and determined[i])
         at_b = bool(final[i] <= lo[i] or final[i] >= hi[i])
         params.append(ParameterEstimate(
             name=name, symbol=sym, unit=unit, value=float(final[i]), std_error=float(se[i]),
             converged=conv, convergence_time_s=float(tconv[i]) if conv else math.nan,
             tolerance=float(tol[i]), lower_bound=float(lo[i]), upper_bound=float(hi[i]),
             at_bound=at_b, projection_events=int(run.events[:, i].sum())))
-        if not conv:
+        if not determined[i]:
+            warnings.append(f"{phase}: {sym} is not determined by the data: standard error "
+                            f"{se[i]:.3g} {unit} > max(|value|, {scale[i]:.3g} {unit})")
+        elif not conv:
             warnings.append(f"{phase}: {sym} did not converge (band +-{tol[i]:.3g} {unit} "
                             f"for {opt.convergence_hold_s:g} s)")
         if at_b:
@@ -1238,6 +1344,11 @@ def identify(log: MotionLog, options: IdentificationOptions | None = None) -> Id
         excitation (the message names the phase, its lines and the column).
     ParameterError
         An initial estimate lies outside its bounds.
+    UndeterminedError
+        An estimate, covariance, standard error or residual is not finite,
+        or the information matrix at the end of a phase is singular to
+        working precision (the message names the phase and the forgetting
+        factor); never a NaN reported as converged.
 
     Examples
     --------
@@ -1252,6 +1363,15 @@ def identify(log: MotionLog, options: IdentificationOptions | None = None) -> Id
     0.025
     """
     opt = IdentificationOptions() if options is None else options
+    # overflow and 0/0 are not warnings to print: every estimate, covariance
+    # and residual is checked (_determined, _phase_result) and a non-finite
+    # one is an UndeterminedError naming the phase
+    with np.errstate(over="ignore", invalid="ignore", divide="ignore", under="ignore"):
+        return _identify(log, opt)
+
+
+def _identify(log: MotionLog, opt: IdentificationOptions) -> IdentificationResult:
+    """:func:`identify` with validated options."""
     n = log.n_samples
     ts = log.sample_time_s
     t = log.time_s
@@ -1389,6 +1509,10 @@ def identify(log: MotionLog, options: IdentificationOptions | None = None) -> Id
     _trace_into(traces, n, CONTACT_PARAMETERS, None if crun is None else (cidx, crun.estimates))
     traces["used"] = used
     fhat = rfob(plant)
+    if not np.isfinite(fhat).all():
+        r = int(np.argmax(~np.isfinite(fhat)))
+        raise UndeterminedError(f"{log.where(r)}: the RFOB estimate with the identified plant is not "
+                                "finite (values near the float limits?); nothing is reported")
     traces["force_load_hat_n"] = fhat
     err_rms = err_max = None
     if log.force_n is not None:

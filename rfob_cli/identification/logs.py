@@ -51,6 +51,7 @@ __all__ = [
     "log_from_arrays",
     "MIN_ROWS",
     "GRID_TOLERANCE",
+    "MAX_MAGNITUDE",
 ]
 
 #: Fewest data rows a log may have (the central differences of the
@@ -63,6 +64,14 @@ MIN_ROWS = 10
 #: times (e.g. 7 significant digits at 0.1 ms and 10 s) stays far below.
 #: The analysis uses ``Ts = (t_end - t_0)/(n - 1)``.
 GRID_TOLERANCE = 0.25
+
+#: Largest magnitude of a value in each column (SI units, after any unit
+#: conversion): far beyond any linear-motor axis (a 1 km stroke, 1e6 A,
+#: 1e9 N), yet far enough below the float limits that the squared,
+#: differentiated and summed regressors of the identification cannot
+#: overflow (a position of 1e150 m gave infinite standard errors; 1e300
+#: m a crash).  A log beyond them is in the wrong unit (counts read as m?).
+MAX_MAGNITUDE = {"t": 1e9, "x": 1e3, "current": 1e6, "force": 1e9}
 
 _REQUIRED = ("t", "x", "current")
 _OPTIONAL = ("phase", "force")
@@ -77,6 +86,7 @@ _ALIASES = {
     # load cell measures); rfob 0.1.0 wrote F_load and I.
     "force_load_n": "force", "f_load": "force",
 }
+_SI = {"t": "s", "x": "m", "current": "A", "force": "N"}
 _FREE_LABELS = ("free", "noncontact", "non-contact", "0")
 _CONTACT_LABELS = ("contact", "1")
 _UNIT_RE = re.compile(r"\s*[\[(].*[\])]\s*$")
@@ -341,6 +351,12 @@ def _validated(src, t, x, cur, contact, force, line_no, colno, row_word="line") 
         if not fin.all():
             r = int(np.argmin(fin))
             raise DataError(f"{loc(r, nm)}: {float(a[r])!r} is not finite")
+        big = np.abs(a) > MAX_MAGNITUDE[nm]
+        if big.any():
+            r = int(np.argmax(big))
+            raise DataError(f"{loc(r, nm)}: {float(a[r])!r} is outside the allowed range "
+                            f"[-{MAX_MAGNITUDE[nm]:g}, {MAX_MAGNITUDE[nm]:g}] {_SI[nm]}: a wrong unit? "
+                            "(see --columns and the unit options of rfob identify)")
     dt = np.diff(t)
     if not (dt > 0).all():
         r = int(np.argmax(~(dt > 0))) + 1
