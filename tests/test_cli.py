@@ -282,6 +282,9 @@ def test_simulate_profile_csv(tmp_path):
 
 # ------------------------------------------------------------------ identify
 
+# the logged runs' K_Fn and M_mn (Table I): identify has no default for them
+RUN = ("--thrust", "0.5", "--nominal-mass", "0.025")
+
 
 def stationary_end_log():
     from helpers import stationary_end_log as make
@@ -310,7 +313,7 @@ def test_identify_recovers_truth_and_designs(tmp_path):
     log = _write_log(tmp_path / "log.csv")
     # u = K_Fn I with K_Fn = K_F = 0.5: estimates are the physical values.
     # The closed-form log samples the current at t_k: --current-hold sampled.
-    r = run("identify", str(log), "--thrust", "0.5", "--current-hold", "sampled", "--design", "--json")
+    r = run("identify", str(log), *RUN, "--current-hold", "sampled", "--design", "--json")
     assert r.exit_code == 0, r.output
     doc = _flat_v1(r.stdout)
     assert doc["kind"] == "identify" and doc["converged"] is True
@@ -326,7 +329,7 @@ def test_identify_table_csv_and_plot(tmp_path):
     pytest.importorskip("matplotlib")
     log = _write_log(tmp_path / "log.csv", with_phase=False)
     traces, png = tmp_path / "est.csv", tmp_path / "est.png"
-    r = run("identify", str(log), "--current-hold", "sampled", "--csv", str(traces), "--plot", str(png))
+    r = run("identify", str(log), *RUN, "--current-hold", "sampled", "--csv", str(traces), "--plot", str(png))
     assert r.exit_code == 0, r.output
     assert "K_env" in r.output and "every estimate converged" in r.output
     header = traces.read_text().splitlines()[0].split(",")
@@ -343,7 +346,7 @@ def test_identify_table_csv_and_plot(tmp_path):
 def test_identify_bad_logs(tmp_path, content, pattern):
     f = tmp_path / "bad.csv"
     f.write_text(content)
-    r = run("identify", str(f))
+    r = run("identify", str(f), *RUN)
     assert r.exit_code == 2, r.output
     assert re.search(pattern, r.stderr), r.stderr
     assert r.stderr.count("\n") == 1 and "Traceback" not in r.stderr
@@ -356,7 +359,7 @@ def test_identify_no_excitation_is_bad_input(tmp_path):
 
     t = np.arange(2000) * 1e-4
     write_csv_atomic(tmp_path / "flat.csv", {"t": t, "x": np.zeros_like(t), "current": np.zeros_like(t)})
-    r = run("identify", str(tmp_path / "flat.csv"))
+    r = run("identify", str(tmp_path / "flat.csv"), *RUN)
     assert r.exit_code == 2, r.output
     assert "excitation" in r.stderr.lower() or "collinear" in r.stderr.lower(), r.stderr
 
@@ -368,7 +371,7 @@ def test_identify_forgetting_range_in_help_and_message(tmp_path):
     assert f"[{FORGETTING_MIN:.6g}, 1]" in run("identify", "--help").stdout.replace("\n", " ")
     log = _write_log(tmp_path / "log.csv")
     for mu in ("0.1", "0.5", "0.979"):
-        r = run("identify", str(log), "--forgetting", mu, "--current-hold", "sampled")
+        r = run("identify", str(log), *RUN, "--forgetting", mu, "--current-hold", "sampled")
         assert r.exit_code == 2, r.output
         assert re.search(r"--forgetting: must be in \[0\.98, 1\] \(a forgetting memory 1/\(1 - mu\) of at least 50 "
                          rf"samples; {mu} gives .*\), got {mu}", r.stderr), r.stderr
@@ -391,8 +394,55 @@ def test_identify_singular_forgetting_window_is_exit_1(tmp_path):
     assert r.stderr.count("\n") == 1
 
 
+def test_identify_requires_thrust_and_nominal_mass(tmp_path):
+    # issue 11: left out, they took Table I's values; on a 12 N/A motor K_env came out 24x too small
+    log = _write_log(tmp_path / "log.csv")
+    for given, missing in (((), "--thrust and --nominal-mass"), (("--thrust", "12"), "--nominal-mass"),
+                           (("--nominal-mass", "0.5"), "--thrust")):
+        r = run("identify", str(log), *given)
+        assert r.exit_code == 2 and r.stdout == "", r.output
+        assert r.stderr.startswith(f"rfob: error: {missing}: required, no default: "), r.stderr
+        assert "--config FILE.toml or with --design-file FILE.json" in r.stderr and r.stderr.count("\n") == 1
+    assert ("the nominal thrust coefficient K_Fn [N/A]" in run("identify", str(log), "--nominal-mass", "1").stderr)
+
+
+def test_identify_takes_thrust_and_mass_from_config_or_design_file(tmp_path):
+    log = _write_log(tmp_path / "log.csv")
+    cfg = tmp_path / "axis.toml"
+    cfg.write_text('thrust = 0.5\nnominal-mass = 0.025\ncurrent-hold = "sampled"\n')
+    by_config = json.loads(run("identify", str(log), "--config", str(cfg), "--json").stdout)
+    by_flags = json.loads(run("identify", str(log), *RUN, "--current-hold", "sampled", "--json").stdout)
+    assert by_config["result"]["free"] == by_flags["result"]["free"]
+    assert by_config["result"]["options"]["current_hold"] == "sampled"
+    # a design document gives the logged run's K_Fn, M_mn (= alpha M) and g_v; a flag overrides it
+    design = tmp_path / "d.json"
+    design.write_text(run("design", "--mass", "0.05", "--thrust", "0.7", "--alpha", "0.5", "--json").stdout)
+    opts = json.loads(run("identify", str(log), "--design-file", str(design), "--json").stdout)["result"]["options"]
+    assert (opts["thrust_n_per_a"], opts["nominal_mass_kg"], opts["gv_rad_s"]) == (0.7, pytest.approx(0.025), 1000.0)
+    opts = json.loads(run("identify", str(log), "--design-file", str(design), "--thrust", "0.6",
+                          "--json").stdout)["result"]["options"]
+    assert opts["thrust_n_per_a"] == 0.6
+    cfg.write_text("thrust = 0.5\nmass = 1\n")
+    r = run("identify", str(log), "--config", str(cfg))
+    assert r.exit_code == 2 and "unknown key 'mass'" in r.stderr
+    r = run("identify", str(log), "--design-file", str(tmp_path / "none.json"))
+    assert r.exit_code == 2 and "--design-file" in r.stderr and "cannot read" in r.stderr
+
+
+def test_identify_says_whether_estimates_are_physical(tmp_path):
+    log = _write_log(tmp_path / "log.csv")
+    res = json.loads(run("identify", str(log), "--thrust", "0.5", "--nominal-mass", "0.025", "--current-hold",
+                         "sampled", "--json").stdout)["result"]
+    assert res["units"] == "nominal" and "in units of the nominal thrust K_Fn = 0.5 N/A" in res["units_note"]
+    assert "physical value = estimate * K_F/K_Fn" in res["units_note"]
+    r = run("identify", str(log), *RUN, "--calibrated-thrust", "--current-hold", "sampled")
+    assert "estimates: physical values (K_Fn = 0.5 N/A given as the motor's measured K_F)" in r.stdout
+    r = run("identify", str(log), *RUN, "--current-hold", "sampled")
+    assert "estimates: in units of the nominal thrust K_Fn = 0.5 N/A" in r.stdout.replace("\n", " ")
+
+
 def test_identify_bad_option():
-    r = run("identify", "nonexistent.csv")
+    r = run("identify", "nonexistent.csv", *RUN)
     assert r.exit_code == 2 and "nonexistent.csv" in r.stderr
 
 
@@ -530,7 +580,7 @@ def test_simulate_csv_reads_back_into_identify(tmp_path):
     r = run("simulate", "--gap", "5e-3", "--duration", "1", "--coulomb", "0.05", "--viscous", "0.5",
             "--csv", str(log))
     assert r.exit_code in (0, 1), r.output
-    r = run("identify", str(log), "--json")
+    r = run("identify", str(log), *RUN, "--json")
     doc = _flat_v1(r.stdout)
     assert doc["phase_source"] == "column" and doc["rfob_error_rms_n"] is not None
     free = {p["name"]: p for p in doc["free"]["parameters"]}
@@ -549,7 +599,7 @@ def test_review_regressions(tmp_path):
     # since issue 11 a factor below the admissible range is refused (0.9: a
     # 19-sample window), the smallest admissible one runs to a verdict
     log = _write_log(tmp_path / "log.csv")
-    r = run("identify", str(log), "--forgetting", "0.9", "--current-hold", "sampled", "--json")
+    r = run("identify", str(log), *RUN, "--forgetting", "0.9", "--current-hold", "sampled", "--json")
     assert r.exit_code == 2 and "--forgetting: must be in [0.98, 1]" in r.stderr, r.stderr
     r = run("identify", str(log), "--thrust", "0.5", "--nominal-mass", "0.025", "--forgetting", "0.98",
             "--current-hold", "sampled", "--json")
@@ -636,7 +686,7 @@ def test_identify_design_verdict_is_the_exit_code(tmp_path):
     t, x, current, contact, _ = synthetic_log(k=1e10, d=0.0)
     path = tmp_path / "stiff.csv"
     write_csv_atomic(path, {"t": t, "x": x, "current": current, "phase": contact.astype(float)})
-    r = subprocess.run(["rfob", "identify", str(path), "--current-hold", "sampled", "--design", "--gv", "1",
+    r = subprocess.run(["rfob", "identify", str(path), *RUN, "--current-hold", "sampled", "--design", "--gv", "1",
                         "--stiffness-bounds", "0:1e12", "--json"], capture_output=True, text=True)
     doc = json.loads(r.stdout)
     assert r.returncode == 1 and doc["ok"] is False and doc["loop"] is None
@@ -646,7 +696,7 @@ def test_identify_design_verdict_is_the_exit_code(tmp_path):
     keep = ~contact
     write_csv_atomic(free, {"t": t[keep], "x": x[keep], "current": current[keep],
                             "phase": np.zeros(int(keep.sum()))})
-    r = subprocess.run(["rfob", "identify", str(free), "--current-hold", "sampled", "--design", "--json"],
+    r = subprocess.run(["rfob", "identify", str(free), *RUN, "--current-hold", "sampled", "--design", "--json"],
                        capture_output=True, text=True)
     doc = json.loads(r.stdout)
     assert r.returncode == 1 and doc["ok"] is False

@@ -623,7 +623,7 @@ def test_singular_last_forgetting_window_is_an_undetermined_error():
 
 @pytest.mark.parametrize("column, scale, match", [
     ("x", 1e150, r"row \d+, column x: .* is outside the allowed range \[-1000, 1000\] m: a wrong unit\?"),
-    ("current", 1e300, r"column current: .* outside the allowed range \[-1e\+06, 1e\+06\] A"),
+    ("current", 1e300, r"column current: .* outside the allowed range \[-1e\+09, 1e\+09\] A"),
 ])
 def test_values_near_the_float_limits_are_refused(synthetic, column, scale, match):
     # 1e150 m gave infinite standard errors with exit 0, 1e300 a LinAlgError

@@ -1164,17 +1164,78 @@ def _identification_options(**fields: Any) -> Any:
         raise ParameterError(option[2:].replace("-", "_"), exc.detail) from None
 
 
+# keys of `rfob identify --config FILE.toml` (the options without --)
+_IDENTIFY_KEYS = {"thrust", "nominal_mass", "gv", "g_rfob", "forgetting", "projection", "contact_threshold",
+                  "current_hold", "alpha"}
+
+
+def _identify_settings(given: dict[str, Any], config: Optional[Path], design_file: Optional[Path]) -> dict[str, Any]:
+    """The identify options: flags over ``--config`` over ``--design-file``; K_Fn and M_mn have no default.
+
+    Table I's 0.5 N/A and 0.025 kg, taken silently, rescale every estimate by K_Fn/K_F (on a 12 N/A motor
+    K_env came out 24x too small): the two must be given, and the message says where they can come from.
+    """
+    merged: dict[str, Any] = {}
+    if design_file is not None:
+        from rfob_cli import read_design_file
+
+        loop = read_design_file(design_file, "--design-file")
+        merged.update(thrust=loop.thrust_n_per_a, nominal_mass=loop.nominal_mass_kg, gv=loop.g_v_rad_s)
+    if config is not None:
+        from rfob_cli.io.toml import load_config
+
+        merged.update(load_config(config, _IDENTIFY_KEYS))
+    merged.update({k: v for k, v in given.items() if v is not None})
+    missing = [k for k in ("thrust", "nominal_mass") if merged.get(k) is None]
+    if missing:
+        names = " and ".join(_option_name(k) for k in missing)
+        what = {"thrust": "the nominal thrust coefficient K_Fn [N/A] the controller used (u = K_Fn I)",
+                "nominal_mass": "the DOB nominal mass M_mn [kg] of the logged run"}
+        _fail(f"{names}: required, no default: {'; '.join(what[k] for k in missing)} -- every estimate "
+              "scales with K_Fn; give it as an option, in --config FILE.toml or with --design-file FILE.json "
+              "(a document of rfob design --json)")
+    defaults = {"gv": TABLE_I.g_v_rad_s, "g_rfob": 500.0, "forgetting": 0.9999, "projection": "conditional",
+                "current_hold": "zoh", "alpha": 1.0, "contact_threshold": None}
+    return {**defaults, **merged}
+
+
 @app.command()
 def identify(
     log: Annotated[Path, typer.Argument(help="CSV log: columns t [s], x [m], current [A]; optional phase, force [N].")],
-    thrust: Annotated[float, typer.Option("--thrust", help="Nominal thrust coefficient K_Fn [N/A] (u = K_Fn I).")] = TABLE_I.thrust_n_per_a,
-    nominal_mass: Annotated[float, typer.Option("--nominal-mass", help="DOB nominal mass M_mn [kg] of the logged run.")] = TABLE_I.mass_kg,
-    gv: Annotated[float, typer.Option("--gv", help="Velocity-filter cut-off g_v [rad/s] (for the implied design).")] = TABLE_I.g_v_rad_s,
-    g_rfob: Annotated[float, typer.Option("--g-rfob", help="RFOB cut-off [rad/s] for the accuracy report.")] = 500.0,
-    forgetting: Annotated[float, typer.Option("--forgetting", help="RLS forgetting factor mu in [0.98, 1], both phases (a memory 1/(1-mu) of at least 50 samples).")] = 0.9999,
+    thrust: Annotated[
+        Optional[float],
+        typer.Option("--thrust", help="Nominal thrust coefficient K_Fn [N/A] of the logged run (u = K_Fn I). "
+                     "Required (here, in --config or from --design-file)."),
+    ] = None,
+    nominal_mass: Annotated[
+        Optional[float],
+        typer.Option("--nominal-mass", help="DOB nominal mass M_mn [kg] of the logged run. "
+                     "Required (here, in --config or from --design-file)."),
+    ] = None,
+    calibrated_thrust: Annotated[
+        bool,
+        typer.Option("--calibrated-thrust", help="--thrust is the motor's measured K_F (K_Fn = K_F): report the "
+                     "estimates as physical values; without it they are in units of K_Fn (physical = value * K_F/K_Fn)."),
+    ] = False,
+    design_file: Annotated[
+        Optional[Path],
+        typer.Option("--design-file", help="JSON of rfob design --json: the logged run's K_Fn, M_mn and g_v."),
+    ] = None,
+    config: Annotated[
+        Optional[Path],
+        typer.Option("--config", help="TOML file with the keys thrust, nominal-mass, gv, g-rfob, forgetting, projection, "
+                     "contact-threshold, current-hold, alpha; flags override it, it overrides --design-file."),
+    ] = None,
+    gv: Annotated[Optional[float], typer.Option("--gv", help="Velocity-filter cut-off g_v [rad/s] (for the implied design). [default: 1000]")] = None,
+    g_rfob: Annotated[Optional[float], typer.Option("--g-rfob", help="RFOB cut-off [rad/s] for the accuracy report. [default: 500]")] = None,
+    forgetting: Annotated[
+        Optional[float],
+        typer.Option("--forgetting", help="RLS forgetting factor mu in [0.98, 1], both phases (a memory 1/(1-mu) of at "
+                     "least 50 samples). [default: 0.9999]"),
+    ] = None,
     projection: Annotated[
-        str, typer.Option("--projection", help="conditional (default), freeze (eq. (44) as printed), clip, or literal.")
-    ] = "conditional",
+        Optional[str], typer.Option("--projection", help="conditional (default), freeze (eq. (44) as printed), clip, or literal.")
+    ] = None,
     mass_bounds: Annotated[Optional[str], typer.Option("--mass-bounds", help="Projection bounds LO:HI of M_m [kg].")] = None,
     viscous_bounds: Annotated[Optional[str], typer.Option("--viscous-bounds", help="Bounds LO:HI of k_vsc [N s/m].")] = None,
     coulomb_bounds: Annotated[Optional[str], typer.Option("--coulomb-bounds", help="Bounds LO:HI of k_clmb [N].")] = None,
@@ -1184,11 +1245,11 @@ def identify(
         Optional[float], typer.Option("--contact-threshold", help="Force [N] above which a sample is in contact (no phase column).")
     ] = None,
     current_hold: Annotated[
-        str,
-        typer.Option("--current-hold", help="zoh: the logged current was held over each sample (a sampled controller); "
-                     "sampled: it is the instantaneous value at t."),
-    ] = "zoh",
-    alpha: Annotated[float, typer.Option("--alpha", help="alpha for the implied design.")] = 1.0,
+        Optional[str],
+        typer.Option("--current-hold", help="zoh (default): the logged current was held over each sample (a sampled "
+                     "controller); sampled: it is the instantaneous value at t."),
+    ] = None,
+    alpha: Annotated[Optional[float], typer.Option("--alpha", help="alpha for the implied design. [default: 1]")] = None,
     run_design: Annotated[bool, typer.Option("--design", help="Run `rfob design` on the estimates.")] = False,
     csv: Annotated[Optional[Path], typer.Option("--csv", help="Write the estimate traces to this CSV file.")] = None,
     plot: Annotated[Optional[Path], typer.Option("--plot", help="Write estimate convergence (Fig. 5) to this PNG.")] = None,
@@ -1197,29 +1258,33 @@ def identify(
     """Identify plant (free motion) and environment (contact) from a log, Sec. V.
 
     Exit code 0: every estimate converged (and, with --design, a feasible design);
-    1: not converged or no feasible design; 2: bad input or malformed log.
+    1: not converged, not finite or undetermined, or no feasible design; 2: bad input or malformed log.
     """
 
     def body() -> int:
         from rfob_cli import ParameterError, limited, read_log
         from rfob_cli import identify as run_identify
 
-        for option, value, key in (("thrust", thrust, "thrust"), ("nominal_mass", nominal_mass, "mass"),
-                                   ("gv", gv, "gv"), ("g_rfob", g_rfob, "g_rfob")):
+        st = _identify_settings(dict(thrust=thrust, nominal_mass=nominal_mass, gv=gv, g_rfob=g_rfob,
+                                     forgetting=forgetting, projection=projection,
+                                     contact_threshold=contact_threshold, current_hold=current_hold, alpha=alpha),
+                                config, design_file)
+        for option, key in (("thrust", "thrust"), ("nominal_mass", "mass"), ("gv", "gv"), ("g_rfob", "g_rfob")):
             try:
-                limited(key, value)
+                limited(key, st[option])
             except ParameterError as exc:
                 raise ParameterError(option, exc.detail) from None
 
         options = _identification_options(
-            thrust_n_per_a=thrust, nominal_mass_kg=nominal_mass, gv_rad_s=gv, g_rfob_rad_s=g_rfob,
-            forgetting_free=forgetting, forgetting_contact=forgetting, projection=projection,
+            thrust_n_per_a=st["thrust"], nominal_mass_kg=st["nominal_mass"], gv_rad_s=st["gv"],
+            g_rfob_rad_s=st["g_rfob"], forgetting_free=st["forgetting"], forgetting_contact=st["forgetting"],
+            projection=st["projection"], thrust_calibrated=calibrated_thrust,
             mass_bounds_kg=_parse_range("mass_bounds", mass_bounds),
             viscous_bounds_n_s_per_m=_parse_range("viscous_bounds", viscous_bounds),
             coulomb_bounds_n=_parse_range("coulomb_bounds", coulomb_bounds),
             damping_bounds_n_s_per_m=_parse_range("damping_bounds", damping_bounds),
             stiffness_bounds_n_per_m=_parse_range("stiffness_bounds", stiffness_bounds),
-            contact_threshold_n=contact_threshold, alpha=alpha, current_hold=current_hold,
+            contact_threshold_n=st["contact_threshold"], alpha=st["alpha"], current_hold=st["current_hold"],
         )
         result = run_identify(read_log(log), options)
         designed = None

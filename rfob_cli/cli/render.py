@@ -281,6 +281,7 @@ def render_identification(console: Console, result: Any, design: Any = None) -> 
             bounds = f"{p.lower_bound:.3g}..{p.upper_bound:.3g}" + (" [yellow]at bound[/yellow]" if p.at_bound else "")
             table.add_row(phase.phase, p.symbol, f"{p.value:.6g}", f"{p.std_error:.2g}", p.unit, when, bounds)
     console.print(table)
+    console.print(f"estimates: {result.units_note}", highlight=False, soft_wrap=True)
     rows = [("samples free, contact", f"{result.free_samples}, {result.contact_samples}", ""),
             ("phases from", result.phase_source, "")]
     if result.rfob_error_rms_n is not None:

@@ -338,6 +338,11 @@ class IdentificationOptions:
         Time an estimate must stay in its band to count as converged (0.1 s).
     alpha : float
         ``alpha`` of the implied design (:class:`rfob_cli.synthesis.rules.DesignInputs`).
+    thrust_calibrated : bool
+        ``thrust_n_per_a`` is the motor's measured ``K_F`` (``K_Fn = K_F``):
+        the estimates are physical values; False (default): they are in
+        units of ``K_Fn`` (module docstring, "Units of the estimates"),
+        and :attr:`IdentificationResult.units` says so.
     """
 
     thrust_n_per_a: float = TABLE_I.thrust_n_per_a
@@ -368,6 +373,7 @@ class IdentificationOptions:
     convergence_rtol: float = 0.01
     convergence_hold_s: float = 0.1
     alpha: float = 1.0
+    thrust_calibrated: bool = False
 
     def __post_init__(self) -> None:
         positive("thrust", self.thrust_n_per_a, "N/A")
@@ -550,6 +556,12 @@ class IdentificationResult:
         ``offset_n``; nan before the phase's first sample).
     warnings : tuple of str
         Findings to read (not converged, at a bound, missing phase, ...).
+    units : str
+        ``"physical"`` (``thrust_calibrated``: ``K_Fn = K_F``) or
+        ``"nominal"`` (every estimate is ``K_Fn/K_F`` times the physical
+        value).
+    units_note : str
+        The same in a sentence, with ``K_Fn``, for the output.
     """
 
     free: PhaseIdentification | None
@@ -566,6 +578,8 @@ class IdentificationResult:
     options: IdentificationOptions
     traces: dict = field(repr=False)
     warnings: tuple[str, ...] = ()
+    units: str = "nominal"
+    units_note: str = ""
 
     @property
     def converged(self) -> bool:
@@ -1527,7 +1541,17 @@ def _identify(log: MotionLog, opt: IdentificationOptions) -> IdentificationResul
         phase_source=source, contact_threshold_n=threshold,
         contact_samples=int(contact.sum()), free_samples=int((~contact).sum()),
         rfob_error_rms_n=err_rms, rfob_error_max_n=err_max, design_inputs=design_inputs,
-        sample_time_s=ts, options=opt, traces=traces, warnings=tuple(warnings))
+        sample_time_s=ts, options=opt, traces=traces, warnings=tuple(warnings),
+        units="physical" if opt.thrust_calibrated else "nominal", units_note=_units_note(opt))
+
+
+def _units_note(opt: IdentificationOptions) -> str:
+    """What the estimates are in (module docstring, "Units of the estimates")."""
+    k = f"K_Fn = {opt.thrust_n_per_a:g} N/A"
+    if opt.thrust_calibrated:
+        return f"physical values ({k} given as the motor's measured K_F)"
+    return (f"in units of the nominal thrust {k}: physical value = estimate * K_F/K_Fn (the design on "
+            "them needs no conversion); physical only if K_F = K_Fn (--calibrated-thrust)")
 
 
 TRACE_NAMES = {"mass": "mass_kg", "viscous_friction": "viscous_friction_n_s_per_m",

@@ -66,12 +66,12 @@ MIN_ROWS = 10
 GRID_TOLERANCE = 0.25
 
 #: Largest magnitude of a value in each column (SI units, after any unit
-#: conversion): far beyond any linear-motor axis (a 1 km stroke, 1e6 A,
-#: 1e9 N), yet far enough below the float limits that the squared,
-#: differentiated and summed regressors of the identification cannot
-#: overflow (a position of 1e150 m gave infinite standard errors; 1e300
-#: m a crash).  A log beyond them is in the wrong unit (counts read as m?).
-MAX_MAGNITUDE = {"t": 1e9, "x": 1e3, "current": 1e6, "force": 1e9}
+#: conversion).  Set by overflow, not physics: the squared, differentiated
+#: (``x/Ts^2``) and summed regressors of the identification stay far below
+#: the float limits (a position of 1e150 m gave infinite standard errors
+#: with exit 0, 1e300 m a crash); the position's 1 km is also no
+#: linear-motor stroke, so a log beyond it is in another unit (counts?).
+MAX_MAGNITUDE = {"t": 1e9, "x": 1e3, "current": 1e9, "force": 1e12}
 
 _REQUIRED = ("t", "x", "current")
 _OPTIONAL = ("phase", "force")

@@ -57,5 +57,5 @@ def load_config(path: Path, allowed: set[str]) -> dict[str, Any]:
     return out
 
 
-TEXT_KEYS = {"env"}
+TEXT_KEYS = {"env", "projection", "current_hold"}
 """Keys whose value is text; every other key is a number."""

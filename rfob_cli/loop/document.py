@@ -136,8 +136,10 @@ def _loop_v1(where: str, doc: dict[str, Any]) -> Loop:
     )
 
 
-def read_design_file(path: Path | str) -> Loop:
+def read_design_file(path: Path | str, option: str = "--design") -> Loop:
     """The loop of a document written by ``rfob design --json`` or ``rfob check-bounds --json``.
+
+    ``option`` is the command-line option that named the file, for messages.
 
     Raises
     ------
@@ -157,7 +159,7 @@ def read_design_file(path: Path | str) -> Loop:
     >>> read_design_file(path) == d.loop
     True
     """
-    where = f"--design {path}"
+    where = f"{option} {path}"
     try:
         with open(path, "rb") as fh:
             raw = fh.read(MAX_DOCUMENT_BYTES + 1)
