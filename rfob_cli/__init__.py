@@ -93,6 +93,7 @@ _API: dict[str, str] = {
     "IdentificationResult": "rfob_cli.identification.identify:IdentificationResult",
     "read_log": "rfob_cli.identification.logs:read_log",
     "log_from_arrays": "rfob_cli.identification.logs:log_from_arrays",
+    "parse_columns": "rfob_cli.identification.logs:parse_columns",
     # adaptive RFOB (Fig. 6)
     "adapt": "rfob_cli.adaptive.engine:run_comparison",
     "run_adaptive": "rfob_cli.adaptive.engine:run_adaptive",

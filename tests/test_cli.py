@@ -441,6 +441,46 @@ def test_identify_says_whether_estimates_are_physical(tmp_path):
     assert "estimates: in units of the nominal thrust K_Fn = 0.5 N/A" in r.stdout.replace("\n", " ")
 
 
+def write_lab_log(path):
+    """The suite's synthetic log as a lab writes it: its own names, ms, mm, mA, no phase or force column."""
+    from helpers import synthetic_log
+
+    t, x, current, _, _ = synthetic_log()
+    with open(path, "w") as fh:
+        fh.write("stamp [ms],pos_mm,I_mA\n")
+        fh.writelines(f"{a:.10g},{b:.10g},{c:.10g}\n" for a, b, c in zip(t * 1e3, x * 1e3, current * 1e3))
+    return path
+
+
+def test_identify_lab_style_log_from_the_readme(tmp_path):
+    from helpers import D_ENV, K_ENV, KCLMB, KVSC, M
+
+    # the README's command, on a log whose time column has no alias (stamp): --columns names it
+    log = write_lab_log(tmp_path / "lab.csv")
+    r = run("identify", str(log), "--columns", "t=stamp [ms]", *RUN, "--current-hold", "sampled", "--json")
+    assert r.exit_code == 0, r.output
+    res = json.loads(r.stdout)["result"]
+    got = {p["name"]: p["value"] for ph in ("free", "contact") for p in res[ph]["parameters"]}
+    truth = {"mass": M, "viscous_friction": KVSC, "coulomb_friction": KCLMB, "damping": D_ENV, "stiffness": K_ENV}
+    for name, value in truth.items():
+        assert got[name] == pytest.approx(value, rel=1e-3), name
+    assert res["log_columns"] == ["t = 'stamp [ms]': ms (from the header) -> s, x 0.001",
+                                  "x = 'pos_mm': mm (from the header) -> m, x 0.001",
+                                  "current = 'I_mA': mA (from the header) -> A, x 0.001"]
+    text = run("identify", str(log), "--columns", "t=stamp [ms]", *RUN, "--current-hold", "sampled").stdout
+    assert "column t = 'stamp [ms]': ms (from the header) -> s, x 0.001" in text
+    # without --columns the time column is not found: said, with the way out
+    r = run("identify", str(log), *RUN)
+    assert r.exit_code == 2 and "missing column(s) t" in r.stderr and "--columns t=" in r.stderr
+    # an unknown unit is an error, never a guess
+    cfg = tmp_path / "c.toml"
+    cfg.write_text('position-unit = "inch"\n')
+    r = run("identify", str(_write_log(tmp_path / "plain.csv")), *RUN, "--config", str(cfg))
+    assert r.exit_code == 2 and "--position-unit: 'inch' is not a position unit" in r.stderr
+    r = run("identify", str(log), "--columns", "t=stamp [ms],speed=pos_mm", *RUN)
+    assert r.exit_code == 2 and "--columns: unknown role 'speed'" in r.stderr, r.stderr
+
+
 def test_identify_bad_option():
     r = run("identify", "nonexistent.csv", *RUN)
     assert r.exit_code == 2 and "nonexistent.csv" in r.stderr

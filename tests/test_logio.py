@@ -176,3 +176,104 @@ def test_fast_and_slow_paths_agree_on_line_numbers(tmp_path):
     with pytest.raises(DataError, match=r"line 10, column 3 \(current\)"):
         read_log(write(tmp_path, ["# c", HEADER] + bad, "b.csv"))
     assert logio.GRID_TOLERANCE == 0.25
+
+
+# ------------------------------------------------------------------ columns and units (issue 11)
+
+
+def scaled_rows(scale_t, scale_x, scale_i, n=20, extra=""):
+    # t = k 0.1 ms, x = k um, I = 0.1 A, written in the log's own units
+    return [f"{k * 1e-4 * scale_t:.12g},{k * 1e-6 * scale_x:.12g},{0.1 * scale_i:.12g}{extra}" for k in range(n)]
+
+
+@pytest.mark.parametrize("header, scales, described", [
+    ("t [ms],x [um],current [mA]", (1e3, 1e6, 1e3),
+     ["t = 't [ms]': ms (from the header) -> s, x 0.001", "x = 'x [um]': um (from the header) -> m, x 1e-06",
+      "current = 'current [mA]': mA (from the header) -> A, x 0.001"]),
+    ("time_ms,pos_mm,i_mA", (1e3, 1e3, 1e3),
+     ["t = 'time_ms': ms (from the header) -> s, x 0.001", "x = 'pos_mm': mm (from the header) -> m, x 0.001",
+      "current = 'i_mA': mA (from the header) -> A, x 0.001"]),
+    ("Time (us),Position (nm),I [uA]", (1e6, 1e9, 1e6),
+     ["t = 'Time (us)': us (from the header) -> s, x 1e-06", "x = 'Position (nm)': nm (from the header) -> m, x 1e-09",
+      "current = 'I [uA]': uA (from the header) -> A, x 1e-06"]),
+    ("time_s,pos_m,i_A", (1, 1, 1),
+     ["t = 'time_s': s (from the header), no conversion", "x = 'pos_m': m (from the header), no conversion",
+      "current = 'i_A': A (from the header), no conversion"]),
+    ("t,x,current", (1, 1, 1),
+     ["t = 't': no unit in the header, taken as s (--time-unit to give another)",
+      "x = 'x': no unit in the header, taken as m (--position-unit to give another)",
+      "current = 'current': no unit in the header, taken as A (--current-unit to give another)"]),
+])
+def test_header_units_are_converted_and_described(tmp_path, header, scales, described):
+    # issue 11: `t [ms]`, `x [um]`, `current [mA]` were read as s, m and A
+    log = read_log(write(tmp_path, [header] + scaled_rows(*scales)))
+    assert log.sample_time_s == pytest.approx(1e-4, rel=1e-9)
+    assert_allclose(log.position_m, np.arange(20) * 1e-6, rtol=1e-9, atol=1e-18)
+    assert_allclose(log.current_a, 0.1, rtol=1e-12)
+    assert [c.describe() for c in log.columns] == described
+
+
+def test_columns_option_and_unit_options(tmp_path):
+    path = write(tmp_path, ["stamp,enc,amps,F_N,mode"] +
+                 [r + f",{k * 1e-3},{'free' if k < 10 else 'contact'}" for k, r in enumerate(scaled_rows(1e3, 1e6, 1))])
+    log = read_log(path, columns=logio.parse_columns("t=stamp,x=enc,current=amps,force=F_N,phase=mode"),
+                   units={"t": "ms", "x": "counts"}, counts_per_m=1e6)
+    assert log.sample_time_s == pytest.approx(1e-4, rel=1e-9)
+    assert_allclose(log.position_m, np.arange(20) * 1e-6, rtol=1e-9, atol=1e-18)
+    assert_allclose(log.force_n, np.arange(20) * 1e-3, rtol=1e-12)
+    assert log.contact.sum() == 10
+    assert [c.describe() for c in log.columns] == [
+        "t = 'stamp': ms (from --time-unit) -> s, x 0.001", "x = 'enc': counts (from --position-unit) -> m, x 1e-06",
+        "current = 'amps': no unit in the header, taken as A (--current-unit to give another)",
+        "force = 'F_N': N (from the header), no conversion", "phase = 'mode': phase labels"]
+    # a cell named by --columns matches case-insensitively when that is unique
+    assert read_log(path, columns={"t": "STAMP", "x": "Enc", "current": "amps"}).n_samples == 20
+
+
+@pytest.mark.parametrize("header, kw, match", [
+    ("t (s),x (furlong),current", {}, r"line 1, column 2 \(x, 'x \(furlong\)'\): 'furlong' is an unknown unit; "
+                                       r"allowed: m, cm, mm, um"),
+    ("t [mm],x,current", {}, r"column 1 \(t, 't \[mm\]'\): 'mm' is a position unit, not a time one; allowed: s,"),
+    ("t,x [counts],current", {}, r"column 2 \(x, 'x \[counts\]'\): position in 'counts' needs --counts-per-m"),
+    ("t,x,current", {"counts_per_m": 1e6}, r"--counts-per-m: given, but the position column is not in counts"),
+    ("t [ms],x,current", {"units": {"t": "s"}}, r"the header says 'ms', --time-unit says 's'"),
+    ("t,x,current", {"units": {"x": "inch"}}, r"--position-unit: 'inch' is not a position unit; allowed: m,"),
+    ("t,x,current,x_mm", {}, r"column 'x' appears twice \(columns 2 and 4: 'x', 'x_mm'\); name the one to use "
+                             r"with --columns x=\.\.\."),
+    ("t,x,current", {"columns": {"t": "tt"}}, r"column 'tt' given for t \(--columns\) is not in the header "
+                                              r"\(header has 't', 'x', 'current'\)"),
+    ("t,x,Amp,AMP", {"columns": {"current": "amp"}}, r"column 'amp' given for current \(--columns\) matches "
+                                                     r"several header cells"),
+    ("t,x,current [MA]", {}, r"'MA' is an unknown unit"),   # mA is milliampere; MA is no guess
+])
+def test_unit_and_column_errors(tmp_path, header, kw, match):
+    with pytest.raises(DataError, match=match):
+        read_log(write(tmp_path, [header] + scaled_rows(1, 1, 1)), **kw)
+
+
+@pytest.mark.parametrize("header", ["t,x_s,current", "t,x,torque_Nm", "t,speed_m,current"])
+def test_plain_names_ending_in_a_unit_are_not_misread(tmp_path, header):
+    # a suffix is a unit only when the name before it is the column's and it is
+    # that column's unit: x_s (a set-point?) is not a position in seconds,
+    # torque_Nm not a current (nor nanometres), speed_m not a position
+    with pytest.raises(DataError, match=r"missing column\(s\) (x|current)"):
+        read_log(write(tmp_path, [header] + scaled_rows(1, 1, 1)))
+    # named by --columns, a cell whose suffix is no unit of its role has no annotation
+    if header == "t,x,torque_Nm":
+        log = read_log(write(tmp_path, [header] + scaled_rows(1, 1, 1)), columns={"current": "torque_Nm"})
+        assert log.columns[2].describe() == ("current = 'torque_Nm': no unit in the header, taken as A "
+                                             "(--current-unit to give another)")
+
+
+@pytest.mark.parametrize("text, match", [
+    ("t=time_s,x", r"columns: expected ROLE=COLUMN pairs separated by commas \(roles t, x, current, force, phase\), "
+                   r"got 'x'"),
+    ("time=time_s", r"columns: unknown role 'time'"),
+    ("t=a,t=b", r"columns: role 't' is given twice"),
+    ("t=", r"columns: expected ROLE=COLUMN"),
+])
+def test_parse_columns_errors(text, match):
+    from rfob_cli.errors import ParameterError
+
+    with pytest.raises(ParameterError, match=match):
+        logio.parse_columns(text)

@@ -1166,7 +1166,8 @@ def _identification_options(**fields: Any) -> Any:
 
 # keys of `rfob identify --config FILE.toml` (the options without --)
 _IDENTIFY_KEYS = {"thrust", "nominal_mass", "gv", "g_rfob", "forgetting", "projection", "contact_threshold",
-                  "current_hold", "alpha"}
+                  "current_hold", "alpha", "columns", "time_unit", "position_unit", "current_unit", "force_unit",
+                  "counts_per_m"}
 
 
 def _identify_settings(given: dict[str, Any], config: Optional[Path], design_file: Optional[Path]) -> dict[str, Any]:
@@ -1195,7 +1196,9 @@ def _identify_settings(given: dict[str, Any], config: Optional[Path], design_fil
               "scales with K_Fn; give it as an option, in --config FILE.toml or with --design-file FILE.json "
               "(a document of rfob design --json)")
     defaults = {"gv": TABLE_I.g_v_rad_s, "g_rfob": 500.0, "forgetting": 0.9999, "projection": "conditional",
-                "current_hold": "zoh", "alpha": 1.0, "contact_threshold": None}
+                "current_hold": "zoh", "alpha": 1.0, "contact_threshold": None, "columns": None,
+                "time_unit": None, "position_unit": None, "current_unit": None, "force_unit": None,
+                "counts_per_m": None}
     return {**defaults, **merged}
 
 
@@ -1225,6 +1228,31 @@ def identify(
         Optional[Path],
         typer.Option("--config", help="TOML file with the keys thrust, nominal-mass, gv, g-rfob, forgetting, projection, "
                      "contact-threshold, current-hold, alpha; flags override it, it overrides --design-file."),
+    ] = None,
+    columns: Annotated[
+        Optional[str],
+        typer.Option("--columns", help="Which header cell is which column: t=CELL,x=CELL,current=CELL[,force=CELL][,phase=CELL] "
+                     "(e.g. t=time_s,x=pos_m,current=i_A); roles not named are found by name."),
+    ] = None,
+    phase_column: Annotated[
+        Optional[str], typer.Option("--phase-column", help="The header cell of the phase labels (same as --columns phase=CELL).")
+    ] = None,
+    time_unit: Annotated[
+        Optional[str], typer.Option("--time-unit", help="Unit of a time column without annotation: s, ms, us, ns. [default: s]")
+    ] = None,
+    position_unit: Annotated[
+        Optional[str],
+        typer.Option("--position-unit", help="Unit of a position column without annotation: m, cm, mm, um, nm, counts "
+                     "(with --counts-per-m). [default: m]"),
+    ] = None,
+    current_unit: Annotated[
+        Optional[str], typer.Option("--current-unit", help="Unit of a current column without annotation: A, mA, uA. [default: A]")
+    ] = None,
+    force_unit: Annotated[
+        Optional[str], typer.Option("--force-unit", help="Unit of a force column without annotation: N, mN, kN. [default: N]")
+    ] = None,
+    counts_per_m: Annotated[
+        Optional[float], typer.Option("--counts-per-m", help="Encoder counts per metre, for a position in counts.")
     ] = None,
     gv: Annotated[Optional[float], typer.Option("--gv", help="Velocity-filter cut-off g_v [rad/s] (for the implied design). [default: 1000]")] = None,
     g_rfob: Annotated[Optional[float], typer.Option("--g-rfob", help="RFOB cut-off [rad/s] for the accuracy report. [default: 500]")] = None,
@@ -1267,7 +1295,9 @@ def identify(
 
         st = _identify_settings(dict(thrust=thrust, nominal_mass=nominal_mass, gv=gv, g_rfob=g_rfob,
                                      forgetting=forgetting, projection=projection,
-                                     contact_threshold=contact_threshold, current_hold=current_hold, alpha=alpha),
+                                     contact_threshold=contact_threshold, current_hold=current_hold, alpha=alpha,
+                                     columns=columns, time_unit=time_unit, position_unit=position_unit,
+                                     current_unit=current_unit, force_unit=force_unit, counts_per_m=counts_per_m),
                                 config, design_file)
         for option, key in (("thrust", "thrust"), ("nominal_mass", "mass"), ("gv", "gv"), ("g_rfob", "g_rfob")):
             try:
@@ -1286,7 +1316,17 @@ def identify(
             stiffness_bounds_n_per_m=_parse_range("stiffness_bounds", stiffness_bounds),
             contact_threshold_n=st["contact_threshold"], alpha=st["alpha"], current_hold=st["current_hold"],
         )
-        result = run_identify(read_log(log), options)
+        from rfob_cli import parse_columns
+
+        roles = parse_columns(st["columns"])
+        if phase_column is not None:
+            if "phase" in roles and roles["phase"] != phase_column:
+                _fail(f"--phase-column: {phase_column!r} contradicts --columns phase={roles['phase']}")
+            roles["phase"] = phase_column
+        units = {role: st[key] for role, key in (("t", "time_unit"), ("x", "position_unit"),
+                                                 ("current", "current_unit"), ("force", "force_unit"))
+                 if st[key] is not None}
+        result = run_identify(read_log(log, columns=roles, units=units, counts_per_m=st["counts_per_m"]), options)
         designed = None
         if run_design and result.design_inputs is not None:
             from rfob_cli import design as do_design

@@ -281,14 +281,19 @@ def render_identification(console: Console, result: Any, design: Any = None) -> 
             bounds = f"{p.lower_bound:.3g}..{p.upper_bound:.3g}" + (" [yellow]at bound[/yellow]" if p.at_bound else "")
             table.add_row(phase.phase, p.symbol, f"{p.value:.6g}", f"{p.std_error:.2g}", p.unit, when, bounds)
     console.print(table)
-    console.print(f"estimates: {result.units_note}", highlight=False, soft_wrap=True)
+    # markup off: header cells such as "t [ms]" are not rich tags
+    console.print(f"estimates: {result.units_note}", highlight=False, soft_wrap=True, markup=False)
+    for line in result.log_columns:
+        console.print(f"column {line}", highlight=False, soft_wrap=True, markup=False)
     rows = [("samples free, contact", f"{result.free_samples}, {result.contact_samples}", ""),
             ("phases from", result.phase_source, "")]
     if result.rfob_error_rms_n is not None:
         rows.append(("RFOB vs force sensor, RMS / max", f"{result.rfob_error_rms_n:.4g} / {result.rfob_error_max_n:.4g}", "N"))
     _key_values(console, "Log", rows)
+    from rich.markup import escape
+
     for warning in result.warnings:
-        console.print(f"[yellow]warning[/yellow] {warning}", highlight=False, soft_wrap=True)
+        console.print(f"[yellow]warning[/yellow] {escape(warning)}", highlight=False, soft_wrap=True)
     inp = result.design_inputs
     if inp is not None:
         console.print(

@@ -562,6 +562,9 @@ class IdentificationResult:
         value).
     units_note : str
         The same in a sentence, with ``K_Fn``, for the output.
+    log_columns : tuple of str
+        Each used log column: its header cell, unit and conversion to SI
+        (:meth:`rfob_cli.identification.logs.ColumnInfo.describe`).
     """
 
     free: PhaseIdentification | None
@@ -580,6 +583,7 @@ class IdentificationResult:
     warnings: tuple[str, ...] = ()
     units: str = "nominal"
     units_note: str = ""
+    log_columns: tuple[str, ...] = ()
 
     @property
     def converged(self) -> bool:
@@ -1542,7 +1546,8 @@ def _identify(log: MotionLog, opt: IdentificationOptions) -> IdentificationResul
         contact_samples=int(contact.sum()), free_samples=int((~contact).sum()),
         rfob_error_rms_n=err_rms, rfob_error_max_n=err_max, design_inputs=design_inputs,
         sample_time_s=ts, options=opt, traces=traces, warnings=tuple(warnings),
-        units="physical" if opt.thrust_calibrated else "nominal", units_note=_units_note(opt))
+        units="physical" if opt.thrust_calibrated else "nominal", units_note=_units_note(opt),
+        log_columns=tuple(c.describe() for c in log.columns))
 
 
 def _units_note(opt: IdentificationOptions) -> str:

@@ -16,12 +16,41 @@ column      unit    meaning
                     there is no ``phase`` column)
 ==========  ======  ====================================================
 
-Header cells are matched case-insensitively after removing a unit in
-brackets or parentheses (``t [s]`` is ``t``) and a unit suffix (``time_s``,
-``position_m``, ``current_a``, ``force_n``); ``time``, ``position`` and ``i``
-are accepted as aliases.  Other columns are ignored.  Blank lines and lines
-starting with ``#`` are skipped.  Cells are separated by commas (``;`` or
-whitespace when the header contains no comma).
+Columns and units
+-----------------
+Which header cell is which column: ``columns`` (``rfob identify
+--columns t=time_s,x=pos_m,current=i_A[,force=F_N][,phase=mode]``) names
+the cell of a role exactly (case-insensitively when that is unique);
+every role it does not name is found by its name: the cell without its
+unit annotation, lower-cased, is one of ``t``/``time``, ``x``/``position``/
+``pos``, ``current``/``i``/``cur``, ``force``/``f``/``force_load``/
+``f_load``, ``phase``.  Other columns are ignored (their units are not read).
+
+The unit of a used column, the exact rule:
+
+1. a trailing annotation in brackets or parentheses, ``t [ms]``,
+   ``x (mm)``: always a unit; one not in :data:`UNITS` for the column is an
+   error (``x [ms]``: a time unit on a position; ``x [furlong]``: unknown),
+   never a guess;
+2. otherwise a suffix after the *last* underscore, ``time_ms``,
+   ``pos_um``, ``i_mA``, ``F_N``, counts as a unit only if it is one of
+   the column's units in :data:`UNITS` (spelled exactly, case-sensitive:
+   ``mA`` is milliampere, ``MA`` is not a unit) *and* the part before it
+   names the column (or the whole cell was named by ``columns``).  So
+   ``x_s`` (a set-point?) is no position in seconds but a column ``x_s``,
+   ignored; ``x_cmd`` has no unit;
+3. otherwise the column has no annotation: its unit is the one given in
+   ``units`` (``--time-unit``, ``--position-unit``, ``--current-unit``,
+   ``--force-unit``), else SI (s, m, A, N), and the conversion list says
+   so.  A ``units`` entry that contradicts an annotation is an error.
+
+Position in ``counts`` (``[counts]``, ``_counts``, ``--position-unit
+counts``) needs ``counts_per_m`` (``--counts-per-m``); given without
+counts it is an error.  Every used column's unit, its source and the
+factor applied are in :attr:`MotionLog.columns`, printed by ``rfob
+identify``.  Blank lines and lines starting with ``#`` are skipped.  Cells
+are separated by commas (``;`` or whitespace when the header contains no
+comma).
 
 Every defect is a :class:`~rfob_cli.errors.DataError` whose message names
 the file, the line (1-based, as an editor shows it) and the column: missing
@@ -52,6 +81,10 @@ __all__ = [
     "MIN_ROWS",
     "GRID_TOLERANCE",
     "MAX_MAGNITUDE",
+    "UNITS",
+    "ROLES",
+    "ColumnInfo",
+    "parse_columns",
 ]
 
 #: Fewest data rows a log may have (the central differences of the
@@ -73,23 +106,206 @@ GRID_TOLERANCE = 0.25
 #: linear-motor stroke, so a log beyond it is in another unit (counts?).
 MAX_MAGNITUDE = {"t": 1e9, "x": 1e3, "current": 1e9, "force": 1e12}
 
+#: Accepted unit spellings of each column and their factor to SI (None:
+#: counts, the factor is ``1/counts_per_m``).  Exact spellings only
+#: (module docstring, "Columns and units").
+UNITS = {
+    "t": {"s": 1.0, "sec": 1.0, "ms": 1e-3, "msec": 1e-3, "us": 1e-6, "\u00b5s": 1e-6,
+          "\u03bcs": 1e-6, "usec": 1e-6, "ns": 1e-9},
+    "x": {"m": 1.0, "cm": 1e-2, "mm": 1e-3, "um": 1e-6, "\u00b5m": 1e-6, "\u03bcm": 1e-6,
+          "nm": 1e-9, "counts": None, "count": None, "cnt": None},
+    "current": {"A": 1.0, "a": 1.0, "mA": 1e-3, "ma": 1e-3, "uA": 1e-6, "\u00b5A": 1e-6},
+    "force": {"N": 1.0, "n": 1.0, "mN": 1e-3, "kN": 1e3},
+}
+#: Roles a column can have (``columns`` keys).
+ROLES = ("t", "x", "current", "force", "phase")
+_DIMENSION = {"t": "time", "x": "position", "current": "current", "force": "force"}
+_UNIT_OPTION = {"t": "--time-unit", "x": "--position-unit", "current": "--current-unit",
+                "force": "--force-unit"}
+
+
+@dataclass(frozen=True)
+class ColumnInfo:
+    """Where a column of a :class:`MotionLog` came from and how it was converted.
+
+    Attributes
+    ----------
+    role : str
+        ``t``, ``x``, ``current``, ``force`` or ``phase``.
+    column : str
+        The header cell.
+    unit : str or None
+        The unit read (None for ``phase``).
+    factor : float
+        Multiplier to SI applied (1 for SI and ``phase``).
+    source : str
+        ``"header"`` (annotation), ``"option"`` (``units``), ``"SI"``
+        (no annotation, none given: taken as SI) or ``"-"`` (phase).
+    """
+
+    role: str
+    column: str
+    unit: str | None
+    factor: float
+    source: str
+
+    def describe(self) -> str:
+        """One line for the output, e.g. ``x = 'pos (mm)': mm -> m, x 0.001``."""
+        head = f"{self.role} = {self.column!r}"
+        if self.role == "phase":
+            return f"{head}: phase labels"
+        si = _SI[self.role]
+        if self.source == "SI":
+            return (f"{head}: no unit in the header, taken as {si} "
+                    f"({_UNIT_OPTION[self.role]} to give another)")
+        how = "from the header" if self.source == "header" else f"from {_UNIT_OPTION[self.role]}"
+        if self.factor == 1.0:
+            return f"{head}: {self.unit} ({how}), no conversion"
+        return f"{head}: {self.unit} ({how}) -> {si}, x {self.factor:.6g}"
+
+
+def parse_columns(text: str | None) -> dict[str, str]:
+    """``"t=time_s,x=pos_m,current=i_A"`` as ``{"t": "time_s", ...}``.
+
+    Raises
+    ------
+    ParameterError
+        (``columns``) a pair without ``=``, an unknown or repeated role,
+        an empty column name.
+    """
+    from rfob_cli.errors import ParameterError
+
+    if text is None:
+        return {}
+    out: dict[str, str] = {}
+    for pair in text.split(","):
+        role, eq, name = pair.partition("=")
+        role, name = role.strip(), name.strip()
+        if not eq or not name:
+            raise ParameterError("columns", f"expected ROLE=COLUMN pairs separated by commas (roles "
+                                 f"{', '.join(ROLES)}), got {pair.strip()!r} in {text!r}")
+        if role not in ROLES:
+            raise ParameterError("columns", f"unknown role {role!r} in {text!r}: allowed {', '.join(ROLES)}")
+        if role in out:
+            raise ParameterError("columns", f"role {role!r} is given twice in {text!r}")
+        out[role] = name
+    return out
+
+
+_ANNOT_RE = re.compile(r"^(.*?)\s*[\[(]\s*([^\[\]()]*?)\s*[\])]\s*$")
+
+
+def _name_of(cell: str) -> str | None:
+    """The role a bare name (no annotation) has, or None."""
+    return _ALIASES.get(cell.lower())
+
+
+def _annotation(cell: str) -> tuple[str, str | None, bool]:
+    """``(name, unit, strong)`` of a header cell: ``strong`` for brackets."""
+    m = _ANNOT_RE.match(cell)
+    if m and m.group(1):
+        return m.group(1), m.group(2), True
+    return cell, None, False
+
+
+def _suffix(cell: str, role: str | None) -> tuple[str, str | None]:
+    """``(name, unit)`` split at the last underscore when the suffix is a unit
+    of ``role`` (the role the name has, or is given), else ``(cell, None)``."""
+    head, sep, tail = cell.rpartition("_")
+    if not sep or not head:
+        return cell, None
+    r = role if role is not None else _name_of(head)
+    if r in UNITS and tail in UNITS[r] and (role is not None or _name_of(head) == r):
+        return head, tail
+    return cell, None
+
+
+def _resolve_columns(src, hline, cells, columns):
+    """Role -> (index, header unit or None) of the used columns."""
+    found: dict[str, tuple[int, str | None]] = {}
+    taken: set[int] = set()
+    for role, want in columns.items():
+        hits = [j for j, c in enumerate(cells) if c == want]
+        if not hits:
+            hits = [j for j, c in enumerate(cells) if c.lower() == want.lower()]
+        if len(hits) != 1:
+            why = "is not in the header" if not hits else "matches several header cells"
+            raise DataError(f"{src}: line {hline}: column {want!r} given for {role} (--columns) {why} "
+                            f"(header has {', '.join(repr(c) for c in cells)})")
+        j = hits[0]
+        name, unit, strong = _annotation(cells[j])
+        if not strong and role != "phase":
+            name, unit = _suffix(cells[j], role)
+        found[role] = (j, unit, strong)
+        taken.add(j)
+    for j, cell in enumerate(cells):
+        if j in taken:
+            continue
+        name, unit, strong = _annotation(cell)
+        role = _name_of(name)
+        if role is None and not strong:
+            name, unit = _suffix(cell, None)
+            role = _name_of(name)
+        if role is None or role in columns:
+            continue
+        if role in found:
+            raise DataError(f"{src}: line {hline}: column {role!r} appears twice "
+                            f"(columns {found[role][0] + 1} and {j + 1}: {cells[found[role][0]]!r}, "
+                            f"{cell!r}); name the one to use with --columns {role}=...")
+        found[role] = (j, unit, strong)
+    return found
+
+
+def _unit_factors(src, hline, cells, found, units, counts_per_m):
+    """ColumnInfo per used role; DataError for an unknown or conflicting unit."""
+    infos = {}
+    counts_used = False
+    for role, (j, unit, strong) in found.items():
+        if role == "phase":
+            infos[role] = ColumnInfo(role, cells[j], None, 1.0, "-")
+            continue
+        where = f"{src}: line {hline}, column {j + 1} ({role}, {cells[j]!r})"
+        given = (units or {}).get(role)
+        table = UNITS[role]
+        if unit is not None and unit not in table:
+            other = [r for r in UNITS if unit in UNITS[r]]
+            kind = (f"a {_DIMENSION[other[0]]} unit, not a {_DIMENSION[role]} one" if other
+                    else "an unknown unit")
+            raise DataError(f"{where}: {unit!r} is {kind}; allowed: {', '.join(table)}")
+        if given is not None and given not in table:
+            raise DataError(f"{_UNIT_OPTION[role]}: {given!r} is not a {_DIMENSION[role]} unit; "
+                            f"allowed: {', '.join(table)}")
+        if unit is not None and given is not None and table[unit] != table[given]:
+            raise DataError(f"{where}: the header says {unit!r}, {_UNIT_OPTION[role]} says {given!r}")
+        use, source = (unit, "header") if unit is not None else \
+            ((given, "option") if given is not None else (_SI[role], "SI"))
+        factor = table[use]
+        if factor is None:  # counts
+            if counts_per_m is None:
+                raise DataError(f"{where}: position in {use!r} needs --counts-per-m (encoder counts per metre)")
+            factor = 1.0 / counts_per_m
+            counts_used = True
+        infos[role] = ColumnInfo(role, cells[j], use, float(factor), source)
+    if counts_per_m is not None and not counts_used:
+        raise DataError(f"--counts-per-m: given, but the position column is not in counts "
+                        f"({infos['x'].describe() if 'x' in infos else 'no position column'})")
+    return infos
+
+
 _REQUIRED = ("t", "x", "current")
-_OPTIONAL = ("phase", "force")
 _ALIASES = {
-    "t": "t", "time": "t", "t_s": "t", "time_s": "t",
-    "x": "x", "position": "x", "x_m": "x", "position_m": "x",
-    "current": "current", "i": "current", "current_a": "current",
-    "i_a": "current",
+    "t": "t", "time": "t",
+    "x": "x", "position": "x", "pos": "x",
+    "current": "current", "i": "current", "cur": "current",
     "phase": "phase",
-    "force": "force", "force_n": "force", "f": "force",
+    "force": "force", "f": "force",
     # `rfob simulate --csv` writes the true force as force_load_n (what a
     # load cell measures); rfob 0.1.0 wrote F_load and I.
-    "force_load_n": "force", "f_load": "force",
+    "force_load": "force", "f_load": "force",
 }
 _SI = {"t": "s", "x": "m", "current": "A", "force": "N"}
 _FREE_LABELS = ("free", "noncontact", "non-contact", "0")
 _CONTACT_LABELS = ("contact", "1")
-_UNIT_RE = re.compile(r"\s*[\[(].*[\])]\s*$")
 
 
 @dataclass(frozen=True, eq=False)
@@ -117,6 +333,9 @@ class MotionLog:
         :func:`log_from_arrays`, ``row index + 1``.
     source : str
         File name, or ``"<arrays>"``.
+    columns : tuple of ColumnInfo
+        Header cell, unit and conversion of each used column (empty for
+        :func:`log_from_arrays`).
     """
 
     time_s: np.ndarray
@@ -127,6 +346,7 @@ class MotionLog:
     sample_time_s: float
     line_numbers: np.ndarray
     source: str
+    columns: tuple = ()
 
     @property
     def n_samples(self) -> int:
@@ -142,22 +362,26 @@ class MotionLog:
 # reading
 
 
-def _canonical(cell: str) -> str:
-    name = _UNIT_RE.sub("", cell.strip().strip("\"'")).strip().lower()
-    return _ALIASES.get(name, name)
-
-
 def _split(line: str, sep: str | None) -> list[str]:
     return [c.strip() for c in line.split(sep)] if sep else line.split()
 
 
-def read_log(path: str | os.PathLike) -> MotionLog:
+def read_log(path: str | os.PathLike, *, columns: dict[str, str] | None = None,
+             units: dict[str, str] | None = None, counts_per_m: float | None = None) -> MotionLog:
     """Read and validate a motion log CSV file.
 
     Parameters
     ----------
     path : str or path-like
         The CSV file (format in the module docstring).
+    columns : dict, optional
+        Role (``t``, ``x``, ``current``, ``force``, ``phase``) -> header cell
+        (:func:`parse_columns`); roles not given are found by name.
+    units : dict, optional
+        Role -> unit (a key of :data:`UNITS`) of a column whose header has
+        no unit annotation.
+    counts_per_m : float, optional
+        Encoder counts per metre, for a position in counts.
 
     Returns
     -------
@@ -198,20 +422,22 @@ def read_log(path: str | os.PathLike) -> MotionLog:
                         "t, x, current")
     header = lines[header_idx]
     sep: str | None = "," if "," in header else (";" if ";" in header else None)
-    names = [_canonical(c) for c in _split(header, sep)]
+    cells = [c.strip().strip("\"'").strip() for c in _split(header, sep)]
     hline = header_idx + 1
-    cols: dict[str, int] = {}
-    for j, nm in enumerate(names):
-        if nm in _REQUIRED or nm in _OPTIONAL:
-            if nm in cols:
-                raise DataError(f"{src}: line {hline}: column {nm!r} appears twice "
-                                f"(columns {cols[nm] + 1} and {j + 1})")
-            cols[nm] = j
+    if counts_per_m is not None and not (math.isfinite(counts_per_m) and counts_per_m > 0):
+        raise DataError(f"--counts-per-m: must be a finite number > 0, got {counts_per_m!r}")
+    found = _resolve_columns(src, hline, cells, dict(columns or {}))
+    cols: dict[str, int] = {role: j for role, (j, _, _) in found.items()}
     missing = [c for c in _REQUIRED if c not in cols]
     if missing:
         raise DataError(f"{src}: line {hline}: missing column(s) {', '.join(missing)} "
-                        f"(header has {', '.join(repr(n) for n in names)}; "
-                        "required: t [s], x [m], current [A]; optional: phase, force [N])")
+                        f"(header has {', '.join(repr(c) for c in cells)}; "
+                        "required: t [s], x [m], current [A]; optional: phase, force [N]; "
+                        "name them with --columns t=...,x=...,current=...)")
+    infos = _unit_factors(src, hline, cells, found, units, counts_per_m)
+    names = list(cells)
+    for role, j in cols.items():
+        names[j] = role
     body = lines[header_idx + 1:]
     ncol = len(names)
     numeric = [nm for nm in ("t", "x", "current", "force") if nm in cols]
@@ -255,7 +481,8 @@ def read_log(path: str | os.PathLike) -> MotionLog:
         raise DataError(f"{src}: malformed log (could not parse)") from None
     if data.shape[0] != len(rows):  # pragma: no cover - loadtxt skips nothing here
         raise DataError(f"{src}: malformed log (row count mismatch)")
-    arrays = {nm: data[:, k] for k, nm in enumerate(numeric)}
+    arrays = {nm: data[:, k] * infos[nm].factor if infos[nm].factor != 1.0 else data[:, k]
+              for k, nm in enumerate(numeric)}
     contact = None
     if phase_cells is not None:
         is_free = (phase_cells == "free") | (phase_cells == "0")
@@ -273,8 +500,10 @@ def read_log(path: str | os.PathLike) -> MotionLog:
                             f"(phase): {str(phase_cells[r])!r} is not a phase label "
                             "(free or contact)")
         contact = is_contact
+    order = [r for r in ROLES if r in infos]
     return _validated(src, arrays["t"], arrays["x"], arrays["current"], contact,
-                      arrays.get("force"), line_no, {nm: cols[nm] + 1 for nm in cols})
+                      arrays.get("force"), line_no, {nm: cols[nm] + 1 for nm in cols},
+                      columns=tuple(infos[r] for r in order))
 
 
 def _locate_defect(src, rows, line_no, sep, names, cols, numeric) -> None:
@@ -337,7 +566,8 @@ def log_from_arrays(time_s, position_m, current_a, *, contact=None, force_n=None
                       np.arange(1, n + 1, dtype=np.int64), None, row_word="row")
 
 
-def _validated(src, t, x, cur, contact, force, line_no, colno, row_word="line") -> MotionLog:
+def _validated(src, t, x, cur, contact, force, line_no, colno, row_word="line",
+               columns: tuple = ()) -> MotionLog:
     def loc(r, nm):
         where = f"{row_word} {int(line_no[r])}"
         if colno is not None:
@@ -376,7 +606,7 @@ def _validated(src, t, x, cur, contact, force, line_no, colno, row_word="line") 
         raise DataError(f"{src}: cannot determine the sample time")
     return MotionLog(time_s=t, position_m=x, current_a=cur, contact=contact,
                      force_n=force, sample_time_s=float(ts), line_numbers=line_no,
-                     source=src)
+                     source=src, columns=columns)
 
 
 # --------------------------------------------------------------------------

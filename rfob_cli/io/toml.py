@@ -57,5 +57,6 @@ def load_config(path: Path, allowed: set[str]) -> dict[str, Any]:
     return out
 
 
-TEXT_KEYS = {"env", "projection", "current_hold"}
+TEXT_KEYS = {"env", "projection", "current_hold", "columns", "time_unit", "position_unit", "current_unit",
+             "force_unit"}
 """Keys whose value is text; every other key is a number."""
