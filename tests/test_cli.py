@@ -481,6 +481,28 @@ def test_identify_lab_style_log_from_the_readme(tmp_path):
     assert r.exit_code == 2 and "--columns: unknown role 'speed'" in r.stderr, r.stderr
 
 
+def test_identify_phases_printed_and_ambiguous_log_refused(tmp_path):
+    from helpers import synthetic_log
+
+    from rfob_cli.io.csvfiles import write_csv_atomic
+
+    log = _write_log(tmp_path / "log.csv", with_phase=False, with_force=False)
+    r = run("identify", str(log), *RUN, "--current-hold", "sampled")
+    assert r.exit_code == 0, r.output
+    assert "phases: contact where |F_load_hat|" in r.stdout and "  free: lines 2-20013 (t = 0 to 2.0011 s)" in r.stdout
+    # issue 11: time_s, pos_m, i_A, no phase or force column, no contact: every sample was called contact
+    t, x, current, contact, _ = synthetic_log()
+    free = tmp_path / "free.csv"
+    write_csv_atomic(free, {"time_s": t[~contact], "pos_m": x[~contact], "i_A": current[~contact]})
+    r = run("identify", str(free), *RUN, "--current-hold", "sampled")
+    assert r.exit_code == 2 and r.stderr.count("\n") == 1, r.output
+    assert "contact detection (" in r.stderr and "is ambiguous" in r.stderr
+    assert "--phase-column CELL" in r.stderr and "--contact-after T" in r.stderr
+    r = run("identify", str(free), *RUN, "--current-hold", "sampled", "--contact-after", "100", "--json")
+    res = json.loads(r.stdout)["result"]
+    assert r.exit_code == 0 and res["phase_source"] == "time" and res["contact"] is None, r.output
+
+
 def test_identify_bad_option():
     r = run("identify", "nonexistent.csv", *RUN)
     assert r.exit_code == 2 and "nonexistent.csv" in r.stderr

@@ -1,6 +1,7 @@
 """Identification of plant and environment, Sec. V, eqs. (40)-(47)."""
 
 import math
+import re
 from dataclasses import replace
 
 import numpy as np
@@ -443,6 +444,42 @@ def test_contact_detected_from_rfob_estimate(synthetic):
     assert_allclose(values(res)[[0, 1, 2, 4, 5]], truth_vector()[[0, 1, 2, 4, 5]], rtol=0.01)
 
 
+def test_detected_phases_state_their_rule_and_runs(synthetic):
+    res = identify(log_from_arrays(synthetic.time_s, synthetic.position_m, synthetic.current_a), REF_OPT)
+    assert re.match(r"contact where \|F_load_hat\| \(the RFOB estimate with the plant identified on the first "
+                    r"pass's free samples\) > 0\.3\d+ N .*; contact level \(5th percentile\) 1\.1\d N = "
+                    r"[1-9]\d\.\d x the free level", res.phase_rule), res.phase_rule
+    assert res.phase_runs == ("free: lines 1-20012 (t = 0 to 2.0011 s)",
+                              "contact: lines 20013-40000 (t = 2.0012 to 3.9999 s)")
+    res = identify(synthetic, replace(REF_OPT, contact_after_s=2.0))
+    assert res.phase_source == "time" and res.contact_samples == 20000
+    assert res.phase_rule == "contact from t >= 2 s (--contact-after)"
+
+
+@pytest.mark.parametrize("part, match", [
+    # issue 11: a log without contact had every sample labelled contact
+    ("free", r"is ambiguous: 4 free and 19996 contact samples, each phase needs at least 100; give the phases: "
+             r"--phase-column CELL .*, --contact-after T"),
+    ("contact", r"RFOB estimate with the nominal plant\) .* is ambiguous: 0 free and 20000 contact samples"),
+    ("noisy free", r"is ambiguous: the contact level \(5th percentile .* N\) is 0\.\d+ x the free level "
+                   r"\(99th percentile .* N\), at least 3 needed; give the phases"),
+])
+def test_ambiguous_phase_detection_is_a_data_error(synthetic, part, match):
+    free = ~synthetic.contact
+    keep = synthetic.contact if part == "contact" else free
+    x = synthetic.position_m[keep]
+    if part == "noisy free":
+        rng = np.random.default_rng(0)
+        x = np.round((x + 1e-6 * rng.normal(size=x.size)) / 1e-6) * 1e-6
+    log = log_from_arrays(np.arange(x.size) * TS, x, synthetic.current_a[keep])
+    with pytest.raises(DataError, match=match):
+        identify(log, REF_OPT)
+    # the way out the message names: all free motion
+    if part != "contact":
+        res = identify(log, replace(REF_OPT, contact_after_s=1e9))
+        assert res.contact is None and res.free_samples == x.size
+
+
 def test_detect_contact_merges_short_runs():
     sig = np.zeros(1000)
     sig[500:] = 1.0
@@ -523,7 +560,10 @@ def test_short_phase_is_not_converged():
     res = identify(log_from_arrays(t, x, cur, contact=contact), REF_OPT)
     assert not res.contact["K_env"].converged
     assert math.isnan(res.contact["K_env"].convergence_time_s)
-    assert any("did not converge" in w for w in res.warnings)
+    # issue 11: "phase too short" instead of "did not converge"
+    assert any(re.match(r"contact: phase too short: 0\.0\d+ s of usable samples \(lines \d+-\d+\), an estimate "
+                        r"must stay in its band for 0\.1 s", w) for w in res.warnings), res.warnings
+    assert not any(w.startswith("contact:") and "did not converge" in w for w in res.warnings)
 
 
 # --------------------------------------------------------------------------

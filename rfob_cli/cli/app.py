@@ -1148,6 +1148,7 @@ _IDENTIFY_OPTIONS = {
     "viscous_bounds_n_s_per_m": "--viscous-bounds", "coulomb_bounds_n": "--coulomb-bounds",
     "damping_bounds_n_s_per_m": "--damping-bounds", "stiffness_bounds_n_per_m": "--stiffness-bounds",
     "contact_threshold_n": "--contact-threshold", "alpha": "--alpha", "current_hold": "--current-hold",
+    "contact_after_s": "--contact-after",
 }
 
 
@@ -1166,7 +1167,7 @@ def _identification_options(**fields: Any) -> Any:
 
 # keys of `rfob identify --config FILE.toml` (the options without --)
 _IDENTIFY_KEYS = {"thrust", "nominal_mass", "gv", "g_rfob", "forgetting", "projection", "contact_threshold",
-                  "current_hold", "alpha", "columns", "time_unit", "position_unit", "current_unit", "force_unit",
+                  "current_hold", "alpha", "contact_after", "columns", "time_unit", "position_unit", "current_unit", "force_unit",
                   "counts_per_m"}
 
 
@@ -1196,7 +1197,7 @@ def _identify_settings(given: dict[str, Any], config: Optional[Path], design_fil
               "scales with K_Fn; give it as an option, in --config FILE.toml or with --design-file FILE.json "
               "(a document of rfob design --json)")
     defaults = {"gv": TABLE_I.g_v_rad_s, "g_rfob": 500.0, "forgetting": 0.9999, "projection": "conditional",
-                "current_hold": "zoh", "alpha": 1.0, "contact_threshold": None, "columns": None,
+                "current_hold": "zoh", "alpha": 1.0, "contact_threshold": None, "contact_after": None, "columns": None,
                 "time_unit": None, "position_unit": None, "current_unit": None, "force_unit": None,
                 "counts_per_m": None}
     return {**defaults, **merged}
@@ -1272,6 +1273,11 @@ def identify(
     contact_threshold: Annotated[
         Optional[float], typer.Option("--contact-threshold", help="Force [N] above which a sample is in contact (no phase column).")
     ] = None,
+    contact_after: Annotated[
+        Optional[float],
+        typer.Option("--contact-after", help="Contact from this log time [s] on, free motion before (overrides a phase "
+                     "column and the detection; beyond the log's end: free motion only)."),
+    ] = None,
     current_hold: Annotated[
         Optional[str],
         typer.Option("--current-hold", help="zoh (default): the logged current was held over each sample (a sampled "
@@ -1296,7 +1302,7 @@ def identify(
         st = _identify_settings(dict(thrust=thrust, nominal_mass=nominal_mass, gv=gv, g_rfob=g_rfob,
                                      forgetting=forgetting, projection=projection,
                                      contact_threshold=contact_threshold, current_hold=current_hold, alpha=alpha,
-                                     columns=columns, time_unit=time_unit, position_unit=position_unit,
+                                     contact_after=contact_after, columns=columns, time_unit=time_unit, position_unit=position_unit,
                                      current_unit=current_unit, force_unit=force_unit, counts_per_m=counts_per_m),
                                 config, design_file)
         for option, key in (("thrust", "thrust"), ("nominal_mass", "mass"), ("gv", "gv"), ("g_rfob", "g_rfob")):
@@ -1315,6 +1321,7 @@ def identify(
             damping_bounds_n_s_per_m=_parse_range("damping_bounds", damping_bounds),
             stiffness_bounds_n_per_m=_parse_range("stiffness_bounds", stiffness_bounds),
             contact_threshold_n=st["contact_threshold"], alpha=st["alpha"], current_hold=st["current_hold"],
+            contact_after_s=st["contact_after"],
         )
         from rfob_cli import parse_columns
 

@@ -285,6 +285,9 @@ def render_identification(console: Console, result: Any, design: Any = None) -> 
     console.print(f"estimates: {result.units_note}", highlight=False, soft_wrap=True, markup=False)
     for line in result.log_columns:
         console.print(f"column {line}", highlight=False, soft_wrap=True, markup=False)
+    console.print(f"phases: {result.phase_rule}", highlight=False, soft_wrap=True, markup=False)
+    for line in result.phase_runs:
+        console.print(f"  {line}", highlight=False, soft_wrap=True, markup=False)
     rows = [("samples free, contact", f"{result.free_samples}, {result.contact_samples}", ""),
             ("phases from", result.phase_source, "")]
     if result.rfob_error_rms_n is not None:

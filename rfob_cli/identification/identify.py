@@ -80,11 +80,18 @@ Rows follow the log's sample times ``t_k = t_0 + k Ts``.
 
 Phases
 ------
+``contact_after_s`` when given (contact from that time on); else the
 ``phase`` column when present; else contact where ``|force|`` (force
 column) or ``|F_load_hat|`` (RFOB with the nominal plant, then -- second
 pass -- with the plant identified on the first pass's free samples) exceeds
 ``contact_threshold_n`` (default: see :func:`detect_contact`); runs shorter
-than ``min_phase_s`` are merged into their neighbours.  Samples within
+than ``min_phase_s`` are merged into their neighbours.  A detected split
+must be clear, or it is a DataError that suggests a phase column or
+``--contact-after``: each phase at least :data:`MIN_PHASE_SAMPLES` samples,
+and the contact level (5th percentile of ``|signal|`` over contact) at
+least :data:`PHASE_SEPARATION` times the free level (99th percentile over
+free).  The rule, its numbers and the runs found are in
+:attr:`IdentificationResult.phase_rule` and ``phase_runs``.  Samples within
 ``transition_guard_s`` of each change of phase, on both sides (impact
 transients, Sec. V, Fig. 12a; a detector that lags -- the RFOB by about
 ``1/g_RFOB`` -- would otherwise hand contact samples to the end of the free
@@ -221,6 +228,7 @@ __all__ = [
     "MAX_CONDITION",
     "FORGETTING_MIN",
     "SINGULAR_PIVOT",
+    "PHASE_SEPARATION",
 ]
 
 #: Projection variants (module docstring, "Projection").
@@ -338,6 +346,9 @@ class IdentificationOptions:
         Time an estimate must stay in its band to count as converged (0.1 s).
     alpha : float
         ``alpha`` of the implied design (:class:`rfob_cli.synthesis.rules.DesignInputs`).
+    contact_after_s : float or None
+        Contact from this log time on, free motion before [s]; overrides a
+        phase column and the detection (beyond the log's end: free only).
     thrust_calibrated : bool
         ``thrust_n_per_a`` is the motor's measured ``K_F`` (``K_Fn = K_F``):
         the estimates are physical values; False (default): they are in
@@ -374,6 +385,7 @@ class IdentificationOptions:
     convergence_hold_s: float = 0.1
     alpha: float = 1.0
     thrust_calibrated: bool = False
+    contact_after_s: float | None = None
 
     def __post_init__(self) -> None:
         positive("thrust", self.thrust_n_per_a, "N/A")
@@ -413,6 +425,8 @@ class IdentificationOptions:
             raise ParameterError("current_hold", f"must be zoh or sampled, got {self.current_hold!r}")
         if self.contact_threshold_n is not None:
             positive("contact_threshold", self.contact_threshold_n, "N")
+        if self.contact_after_s is not None:
+            in_range("contact_after", self.contact_after_s, -math.inf, math.inf, unit="s")
         in_range("min_phase", self.min_phase_s, 0.0, math.inf, lower_inclusive=True, unit="s")
         in_range("transition_guard", self.transition_guard_s, 0.0, math.inf,
                  lower_inclusive=True, unit="s")
@@ -528,8 +542,9 @@ class IdentificationResult:
     plant_used : tuple of float
         ``(M_m, k_vsc, k_clmb, F_d)`` used by the RFOB [kg, N s/m, N, N].
     phase_source : str
-        ``"column"``, ``"force"`` (force column above the threshold) or
-        ``"rfob"`` (RFOB estimate above the threshold).
+        ``"column"``, ``"time"`` (``contact_after_s``), ``"force"`` (force
+        column above the threshold) or ``"rfob"`` (RFOB estimate above the
+        threshold).
     contact_threshold_n : float or None
         Threshold used for detection [N].
     contact_samples, free_samples : int
@@ -565,6 +580,12 @@ class IdentificationResult:
     log_columns : tuple of str
         Each used log column: its header cell, unit and conversion to SI
         (:meth:`rfob_cli.identification.logs.ColumnInfo.describe`).
+    phase_rule : str
+        How the samples were split into free and contact, with the
+        threshold and the separation found (module docstring, "Phases").
+    phase_runs : tuple of str
+        Each run of a phase with its lines and times (at most 8, then a
+        count).
     """
 
     free: PhaseIdentification | None
@@ -584,6 +605,8 @@ class IdentificationResult:
     units: str = "nominal"
     units_note: str = ""
     log_columns: tuple[str, ...] = ()
+    phase_rule: str = ""
+    phase_runs: tuple[str, ...] = ()
 
     @property
     def converged(self) -> bool:
@@ -1177,6 +1200,57 @@ def detect_contact(signal: np.ndarray, threshold_n: float | None, min_samples: i
 # identify
 
 
+#: Smallest ratio of the contact level (5th percentile of ``|signal|`` over
+#: the samples detected as contact) to the free level (99th percentile over
+#: the free ones) for a detected phase split to count: clean logs give
+#: 18-48 (noise-free, 1 um noise, the simulation), a log without contact
+#: whose friction crosses the threshold 0.2.
+PHASE_SEPARATION = 3.0
+
+
+def _check_phases(log, signal, contact, threshold, source, opt, first_pass=False) -> str:
+    """The detection rule in words; DataError when the split is ambiguous."""
+    what = ("|force| (force column)" if source == "force" else
+            "|F_load_hat| (the RFOB estimate with the nominal plant)" if first_pass else
+            "|F_load_hat| (the RFOB estimate with the plant identified on the first pass's free samples)")
+    how = ("--contact-threshold" if opt.contact_threshold_n is not None else
+           "the larger of 10 % of its 99.9th percentile and 10 x its free-motion RMS"
+           if source == "rfob" and not first_pass else "10 % of its 99.9th percentile")
+    rule = (f"contact where {what} > {threshold:.4g} N ({how}), runs shorter than "
+            f"{opt.min_phase_s:g} s merged")
+    a = np.abs(signal)
+    n_c = int(contact.sum())
+    n_f = contact.size - n_c
+    hint = ("give the phases: --phase-column CELL (a column of free/contact labels), --contact-after T "
+            "(contact from time T s; T beyond the log's end: free motion only) or --contact-threshold N")
+    where = f"{log.source}: contact detection ({rule})"
+    if n_f < MIN_PHASE_SAMPLES or n_c < MIN_PHASE_SAMPLES:
+        raise DataError(f"{where} is ambiguous: {n_f} free and {n_c} contact samples, each phase needs at "
+                        f"least {MIN_PHASE_SAMPLES}; {hint}")
+    free_level = float(np.percentile(a[~contact], 99))
+    contact_level = float(np.percentile(a[contact], 5))
+    ratio = contact_level / free_level if free_level > 0 else math.inf
+    if not ratio >= PHASE_SEPARATION:
+        raise DataError(f"{where} is ambiguous: the contact level (5th percentile {contact_level:.3g} N) is "
+                        f"{ratio:.2g} x the free level (99th percentile {free_level:.3g} N), at least "
+                        f"{PHASE_SEPARATION:g} needed; {hint}")
+    return (f"{rule}; contact level (5th percentile) {contact_level:.3g} N = {ratio:.3g} x the free level "
+            f"(99th percentile) {free_level:.3g} N (>= {PHASE_SEPARATION:g} required)")
+
+
+def _phase_runs(log: MotionLog, contact: np.ndarray, most: int = 8) -> tuple[str, ...]:
+    """``"free: lines 2-20013 (t = 0 to 2.0011 s)"`` per run of a phase."""
+    change = np.flatnonzero(np.diff(contact.astype(np.int8))) + 1
+    starts = np.concatenate([[0], change])
+    ends = np.concatenate([change, [contact.size]])
+    out = [f"{'contact' if contact[a] else 'free'}: lines {int(log.line_numbers[a])}-"
+           f"{int(log.line_numbers[b - 1])} (t = {float(log.time_s[a]):.6g} to {float(log.time_s[b - 1]):.6g} s)"
+           for a, b in zip(starts[:most], ends[:most])]
+    if starts.size > most:
+        out.append(f"... {starts.size - most} more runs")
+    return tuple(out)
+
+
 def _segments(mask: np.ndarray) -> list[tuple[int, int]]:
     """Maximal runs ``[a, b)`` of True."""
     m = np.concatenate([[False], mask, [False]]).astype(np.int8)
@@ -1316,6 +1390,13 @@ def _phase_result(phase, spec, log, idx, run, rho, y, mu, lo, hi, opt, t_used, c
     # its whole RMS (scale): beyond that the data say nothing about it, and
     # a flat estimate trace is the forgetting prior, not convergence
     determined = se <= np.maximum(np.abs(final), scale)
+    # a phase shorter than the hold cannot show convergence: say that, not
+    # "did not converge" for every parameter
+    too_short = t_end - float(t_used[0]) < opt.convergence_hold_s
+    if too_short:
+        warnings.append(f"{phase}: phase too short: {t_end - float(t_used[0]):.4g} s of usable samples "
+                        f"({_phase_lines(log, idx)}), an estimate must stay in its band for "
+                        f"{opt.convergence_hold_s:g} s to count as converged")
     for i, (name, sym, unit) in enumerate(spec):
         conv = bool(math.isfinite(tconv[i]) and t_end - tconv[i] >= opt.convergence_hold_s
                     and determined[i])
@@ -1328,6 +1409,8 @@ def _phase_result(phase, spec, log, idx, run, rho, y, mu, lo, hi, opt, t_used, c
         if not determined[i]:
             warnings.append(f"{phase}: {sym} is not determined by the data: standard error "
                             f"{se[i]:.3g} {unit} > max(|value|, {scale[i]:.3g} {unit})")
+        elif too_short:
+            pass  # said once for the phase below, not as "did not converge"
         elif not conv:
             warnings.append(f"{phase}: {sym} did not converge (band +-{tol[i]:.3g} {unit} "
                             f"for {opt.convergence_hold_s:g} s)")
@@ -1408,15 +1491,23 @@ def _identify(log: MotionLog, opt: IdentificationOptions) -> IdentificationResul
                              coulomb_smoothing_m_per_s=opt.coulomb_smoothing_m_per_s)
 
     threshold = None
-    if log.contact is not None:
+    signal = None
+    if opt.contact_after_s is not None:
+        contact = t >= opt.contact_after_s
+        source = "time"
+    elif log.contact is not None:
         contact = log.contact.astype(bool)
         source = "column"
     elif log.force_n is not None:
-        contact, threshold = detect_contact(log.force_n, opt.contact_threshold_n, min_len)
+        signal = log.force_n
+        contact, threshold = detect_contact(signal, opt.contact_threshold_n, min_len)
         source = "force"
     else:
-        contact, threshold = detect_contact(rfob(nominal), opt.contact_threshold_n, min_len)
+        signal = rfob(nominal)
+        contact, threshold = detect_contact(signal, opt.contact_threshold_n, min_len)
         source = "rfob"
+        if int((~contact).sum()) < MIN_PHASE_SAMPLES:  # no plant to refine the detection with
+            _check_phases(log, signal, contact, threshold, source, opt, first_pass=True)
 
     def usable_masks(contact):
         # a sample is unusable when its difference stencil (+-m) reaches
@@ -1474,10 +1565,15 @@ def _identify(log: MotionLog, opt: IdentificationOptions) -> IdentificationResul
             rms_free = math.sqrt(float(np.mean(sig2[free_mask] ** 2)))
             thr2 = max(0.1 * float(np.percentile(np.abs(sig2), 99.9)), 10.0 * rms_free)
         contact2, threshold = detect_contact(sig2, thr2, min_len)
+        signal = sig2
         if not np.array_equal(contact2, contact):
             contact = contact2
             free_mask, contact_mask = usable_masks(contact)
             fr = run_free(free_mask)
+    phase_rule = "phase column" if source == "column" else (
+        f"contact from t >= {opt.contact_after_s:g} s (--contact-after)" if source == "time" else
+        _check_phases(log, signal, contact, threshold, source, opt))
+    phase_runs = _phase_runs(log, contact)
     traces: dict[str, np.ndarray] = {"t_s": t, "contact": contact.astype(np.float64)}
     used = np.zeros(n)
     free_res = None
@@ -1542,7 +1638,7 @@ def _identify(log: MotionLog, opt: IdentificationOptions) -> IdentificationResul
     design_inputs = _design_inputs(free_res, contact_res, plant, opt, warnings)
     return IdentificationResult(
         free=free_res, contact=contact_res, plant_used=tuple(float(v) for v in plant),
-        phase_source=source, contact_threshold_n=threshold,
+        phase_source=source, contact_threshold_n=threshold, phase_rule=phase_rule, phase_runs=phase_runs,
         contact_samples=int(contact.sum()), free_samples=int((~contact).sum()),
         rfob_error_rms_n=err_rms, rfob_error_max_n=err_max, design_inputs=design_inputs,
         sample_time_s=ts, options=opt, traces=traces, warnings=tuple(warnings),
