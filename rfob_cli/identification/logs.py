@@ -172,6 +172,12 @@ def parse_columns(text: str | None) -> dict[str, str]:
     ParameterError
         (``columns``) a pair without ``=``, an unknown or repeated role,
         an empty column name.
+
+    Examples
+    --------
+    >>> from rfob_cli import parse_columns
+    >>> parse_columns("t=time_s, x=pos (mm),current=i_A")
+    {'t': 'time_s', 'x': 'pos (mm)', 'current': 'i_A'}
     """
     from rfob_cli.errors import ParameterError
 
