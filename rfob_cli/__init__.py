@@ -93,6 +93,7 @@ _API: dict[str, str] = {
     "IdentificationResult": "rfob_cli.identification.identify:IdentificationResult",
     "read_log": "rfob_cli.identification.logs:read_log",
     "log_from_arrays": "rfob_cli.identification.logs:log_from_arrays",
+    "parse_columns": "rfob_cli.identification.logs:parse_columns",
     # adaptive RFOB (Fig. 6)
     "adapt": "rfob_cli.adaptive.engine:run_comparison",
     "run_adaptive": "rfob_cli.adaptive.engine:run_adaptive",
@@ -106,6 +107,7 @@ _API: dict[str, str] = {
     "ConfigError": "rfob_cli.errors:ConfigError",
     "DataError": "rfob_cli.errors:DataError",
     "MissingExtraError": "rfob_cli.errors:MissingExtraError",
+    "UndeterminedError": "rfob_cli.errors:UndeterminedError",
     "ParameterError": "rfob_cli.errors:ParameterError",
     # validation of single values (the ranges of LIMITS)
     "limited": "rfob_cli.loop.validation:limited",

@@ -6,6 +6,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 from typer.testing import CliRunner
 
@@ -281,6 +282,15 @@ def test_simulate_profile_csv(tmp_path):
 
 # ------------------------------------------------------------------ identify
 
+# the logged runs' K_Fn and M_mn (Table I): identify has no default for them
+RUN = ("--thrust", "0.5", "--nominal-mass", "0.025")
+
+
+def stationary_end_log():
+    from helpers import stationary_end_log as make
+
+    return make()
+
 
 def _write_log(path, with_phase=True, with_force=True):
     from helpers import synthetic_log
@@ -303,7 +313,7 @@ def test_identify_recovers_truth_and_designs(tmp_path):
     log = _write_log(tmp_path / "log.csv")
     # u = K_Fn I with K_Fn = K_F = 0.5: estimates are the physical values.
     # The closed-form log samples the current at t_k: --current-hold sampled.
-    r = run("identify", str(log), "--thrust", "0.5", "--current-hold", "sampled", "--design", "--json")
+    r = run("identify", str(log), *RUN, "--current-hold", "sampled", "--design", "--json")
     assert r.exit_code == 0, r.output
     doc = _flat_v1(r.stdout)
     assert doc["kind"] == "identify" and doc["converged"] is True
@@ -319,7 +329,7 @@ def test_identify_table_csv_and_plot(tmp_path):
     pytest.importorskip("matplotlib")
     log = _write_log(tmp_path / "log.csv", with_phase=False)
     traces, png = tmp_path / "est.csv", tmp_path / "est.png"
-    r = run("identify", str(log), "--current-hold", "sampled", "--csv", str(traces), "--plot", str(png))
+    r = run("identify", str(log), *RUN, "--current-hold", "sampled", "--csv", str(traces), "--plot", str(png))
     assert r.exit_code == 0, r.output
     assert "K_env" in r.output and "every estimate converged" in r.output
     header = traces.read_text().splitlines()[0].split(",")
@@ -336,7 +346,7 @@ def test_identify_table_csv_and_plot(tmp_path):
 def test_identify_bad_logs(tmp_path, content, pattern):
     f = tmp_path / "bad.csv"
     f.write_text(content)
-    r = run("identify", str(f))
+    r = run("identify", str(f), *RUN)
     assert r.exit_code == 2, r.output
     assert re.search(pattern, r.stderr), r.stderr
     assert r.stderr.count("\n") == 1 and "Traceback" not in r.stderr
@@ -349,13 +359,152 @@ def test_identify_no_excitation_is_bad_input(tmp_path):
 
     t = np.arange(2000) * 1e-4
     write_csv_atomic(tmp_path / "flat.csv", {"t": t, "x": np.zeros_like(t), "current": np.zeros_like(t)})
-    r = run("identify", str(tmp_path / "flat.csv"))
+    r = run("identify", str(tmp_path / "flat.csv"), *RUN)
     assert r.exit_code == 2, r.output
     assert "excitation" in r.stderr.lower() or "collinear" in r.stderr.lower(), r.stderr
 
 
+def test_identify_forgetting_range_in_help_and_message(tmp_path):
+    # issue 11: --forgetting 0.1 gave NaN for every estimate and exit 0
+    from rfob_cli.identification.identify import FORGETTING_MIN
+
+    assert f"[{FORGETTING_MIN:.6g}, 1]" in run("identify", "--help").stdout.replace("\n", " ")
+    log = _write_log(tmp_path / "log.csv")
+    for mu in ("0.1", "0.5", "0.979"):
+        r = run("identify", str(log), *RUN, "--forgetting", mu, "--current-hold", "sampled")
+        assert r.exit_code == 2, r.output
+        assert re.search(r"--forgetting: must be in \[0\.98, 1\] \(a forgetting memory 1/\(1 - mu\) of at least 50 "
+                         rf"samples; {mu} gives .*\), got {mu}", r.stderr), r.stderr
+        assert r.stderr.count("\n") == 1 and "nan" not in r.stdout
+
+
+def test_identify_singular_forgetting_window_is_exit_1(tmp_path):
+    # the last forgetting window of the free phase is a standstill: the
+    # estimate there is rounding noise; exit 1 with phase and factor named
+    from rfob_cli.io.csvfiles import write_csv_atomic
+
+    log = stationary_end_log()
+    write_csv_atomic(tmp_path / "still.csv", {"t": log.time_s, "x": log.position_m, "current": log.current_a,
+                                              "phase": np.zeros(log.n_samples)})
+    r = run("identify", str(tmp_path / "still.csv"), "--thrust", "0.5", "--nominal-mass", "0.025",
+            "--current-hold", "sampled", "--forgetting", "0.99", "--json")
+    assert r.exit_code == 1 and r.stdout == "", r.output
+    assert re.search(r"^rfob: error: .*still\.csv: phase free \(lines \d+-\d+\), forgetting factor 0\.99: the last "
+                     r"199 effective samples .* singular to working precision", r.stderr), r.stderr
+    assert r.stderr.count("\n") == 1
+
+
+def test_identify_requires_thrust_and_nominal_mass(tmp_path):
+    # issue 11: left out, they took Table I's values; on a 12 N/A motor K_env came out 24x too small
+    log = _write_log(tmp_path / "log.csv")
+    for given, missing in (((), "--thrust and --nominal-mass"), (("--thrust", "12"), "--nominal-mass"),
+                           (("--nominal-mass", "0.5"), "--thrust")):
+        r = run("identify", str(log), *given)
+        assert r.exit_code == 2 and r.stdout == "", r.output
+        assert r.stderr.startswith(f"rfob: error: {missing}: required, no default: "), r.stderr
+        assert "--config FILE.toml or with --design-file FILE.json" in r.stderr and r.stderr.count("\n") == 1
+    assert ("the nominal thrust coefficient K_Fn [N/A]" in run("identify", str(log), "--nominal-mass", "1").stderr)
+
+
+def test_identify_takes_thrust_and_mass_from_config_or_design_file(tmp_path):
+    log = _write_log(tmp_path / "log.csv")
+    cfg = tmp_path / "axis.toml"
+    cfg.write_text('thrust = 0.5\nnominal-mass = 0.025\ncurrent-hold = "sampled"\n')
+    by_config = json.loads(run("identify", str(log), "--config", str(cfg), "--json").stdout)
+    by_flags = json.loads(run("identify", str(log), *RUN, "--current-hold", "sampled", "--json").stdout)
+    assert by_config["result"]["free"] == by_flags["result"]["free"]
+    assert by_config["result"]["options"]["current_hold"] == "sampled"
+    # a design document gives the logged run's K_Fn, M_mn (= alpha M) and g_v; a flag overrides it
+    design = tmp_path / "d.json"
+    design.write_text(run("design", "--mass", "0.05", "--thrust", "0.7", "--alpha", "0.5", "--json").stdout)
+    opts = json.loads(run("identify", str(log), "--design-file", str(design), "--json").stdout)["result"]["options"]
+    assert (opts["thrust_n_per_a"], opts["nominal_mass_kg"], opts["gv_rad_s"]) == (0.7, pytest.approx(0.025), 1000.0)
+    opts = json.loads(run("identify", str(log), "--design-file", str(design), "--thrust", "0.6",
+                          "--json").stdout)["result"]["options"]
+    assert opts["thrust_n_per_a"] == 0.6
+    cfg.write_text("thrust = 0.5\nmass = 1\n")
+    r = run("identify", str(log), "--config", str(cfg))
+    assert r.exit_code == 2 and "unknown key 'mass'" in r.stderr
+    r = run("identify", str(log), "--design-file", str(tmp_path / "none.json"))
+    assert r.exit_code == 2 and "--design-file" in r.stderr and "cannot read" in r.stderr
+
+
+def test_identify_says_whether_estimates_are_physical(tmp_path):
+    log = _write_log(tmp_path / "log.csv")
+    res = json.loads(run("identify", str(log), "--thrust", "0.5", "--nominal-mass", "0.025", "--current-hold",
+                         "sampled", "--json").stdout)["result"]
+    assert res["units"] == "nominal" and "in units of the nominal thrust K_Fn = 0.5 N/A" in res["units_note"]
+    assert "physical value = estimate * K_F/K_Fn" in res["units_note"]
+    r = run("identify", str(log), *RUN, "--calibrated-thrust", "--current-hold", "sampled")
+    assert "estimates: physical values (K_Fn = 0.5 N/A given as the motor's measured K_F)" in r.stdout
+    r = run("identify", str(log), *RUN, "--current-hold", "sampled")
+    assert "estimates: in units of the nominal thrust K_Fn = 0.5 N/A" in r.stdout.replace("\n", " ")
+
+
+def write_lab_log(path):
+    """The suite's synthetic log as a lab writes it: its own names, ms, mm, mA, no phase or force column."""
+    from helpers import synthetic_log
+
+    t, x, current, _, _ = synthetic_log()
+    with open(path, "w") as fh:
+        fh.write("stamp [ms],pos_mm,I_mA\n")
+        fh.writelines(f"{a:.10g},{b:.10g},{c:.10g}\n" for a, b, c in zip(t * 1e3, x * 1e3, current * 1e3))
+    return path
+
+
+def test_identify_lab_style_log_from_the_readme(tmp_path):
+    from helpers import D_ENV, K_ENV, KCLMB, KVSC, M
+
+    # the README's command, on a log whose time column has no alias (stamp): --columns names it
+    log = write_lab_log(tmp_path / "lab.csv")
+    r = run("identify", str(log), "--columns", "t=stamp [ms]", *RUN, "--current-hold", "sampled", "--json")
+    assert r.exit_code == 0, r.output
+    res = json.loads(r.stdout)["result"]
+    got = {p["name"]: p["value"] for ph in ("free", "contact") for p in res[ph]["parameters"]}
+    truth = {"mass": M, "viscous_friction": KVSC, "coulomb_friction": KCLMB, "damping": D_ENV, "stiffness": K_ENV}
+    for name, value in truth.items():
+        assert got[name] == pytest.approx(value, rel=1e-3), name
+    assert res["log_columns"] == ["t = 'stamp [ms]': ms (from the header) -> s, x 0.001",
+                                  "x = 'pos_mm': mm (from the header) -> m, x 0.001",
+                                  "current = 'I_mA': mA (from the header) -> A, x 0.001"]
+    text = run("identify", str(log), "--columns", "t=stamp [ms]", *RUN, "--current-hold", "sampled").stdout
+    assert "column t = 'stamp [ms]': ms (from the header) -> s, x 0.001" in text
+    # without --columns the time column is not found: said, with the way out
+    r = run("identify", str(log), *RUN)
+    assert r.exit_code == 2 and "missing column(s) t" in r.stderr and "--columns t=" in r.stderr
+    # an unknown unit is an error, never a guess
+    cfg = tmp_path / "c.toml"
+    cfg.write_text('position-unit = "inch"\n')
+    r = run("identify", str(_write_log(tmp_path / "plain.csv")), *RUN, "--config", str(cfg))
+    assert r.exit_code == 2 and "--position-unit: 'inch' is not a position unit" in r.stderr
+    r = run("identify", str(log), "--columns", "t=stamp [ms],speed=pos_mm", *RUN)
+    assert r.exit_code == 2 and "--columns: unknown role 'speed'" in r.stderr, r.stderr
+
+
+def test_identify_phases_printed_and_ambiguous_log_refused(tmp_path):
+    from helpers import synthetic_log
+
+    from rfob_cli.io.csvfiles import write_csv_atomic
+
+    log = _write_log(tmp_path / "log.csv", with_phase=False, with_force=False)
+    r = run("identify", str(log), *RUN, "--current-hold", "sampled")
+    assert r.exit_code == 0, r.output
+    assert "phases: contact where |F_load_hat|" in r.stdout and "  free: lines 2-20013 (t = 0 to 2.0011 s)" in r.stdout
+    # issue 11: time_s, pos_m, i_A, no phase or force column, no contact: every sample was called contact
+    t, x, current, contact, _ = synthetic_log()
+    free = tmp_path / "free.csv"
+    write_csv_atomic(free, {"time_s": t[~contact], "pos_m": x[~contact], "i_A": current[~contact]})
+    r = run("identify", str(free), *RUN, "--current-hold", "sampled")
+    assert r.exit_code == 2 and r.stderr.count("\n") == 1, r.output
+    assert "contact detection (" in r.stderr and "is ambiguous" in r.stderr
+    assert "--phase-column CELL" in r.stderr and "--contact-after T" in r.stderr
+    r = run("identify", str(free), *RUN, "--current-hold", "sampled", "--contact-after", "100", "--json")
+    res = json.loads(r.stdout)["result"]
+    assert r.exit_code == 0 and res["phase_source"] == "time" and res["contact"] is None, r.output
+
+
 def test_identify_bad_option():
-    r = run("identify", "nonexistent.csv")
+    r = run("identify", "nonexistent.csv", *RUN)
     assert r.exit_code == 2 and "nonexistent.csv" in r.stderr
 
 
@@ -493,7 +642,7 @@ def test_simulate_csv_reads_back_into_identify(tmp_path):
     r = run("simulate", "--gap", "5e-3", "--duration", "1", "--coulomb", "0.05", "--viscous", "0.5",
             "--csv", str(log))
     assert r.exit_code in (0, 1), r.output
-    r = run("identify", str(log), "--json")
+    r = run("identify", str(log), *RUN, "--json")
     doc = _flat_v1(r.stdout)
     assert doc["phase_source"] == "column" and doc["rfob_error_rms_n"] is not None
     free = {p["name"]: p for p in doc["free"]["parameters"]}
@@ -508,10 +657,15 @@ def test_adapt_duration_before_the_scenario_switch():
 
 
 def test_review_regressions(tmp_path):
-    # small forgetting factor: R_FF singular in the conditional projection
+    # small forgetting factor: R_FF singular in the conditional projection;
+    # since issue 11 a factor below the admissible range is refused (0.9: a
+    # 19-sample window), the smallest admissible one runs to a verdict
     log = _write_log(tmp_path / "log.csv")
-    r = run("identify", str(log), "--forgetting", "0.9", "--current-hold", "sampled", "--json")
-    assert r.exit_code in (0, 1) and _flat_v1(r.stdout)["kind"] == "identify"
+    r = run("identify", str(log), *RUN, "--forgetting", "0.9", "--current-hold", "sampled", "--json")
+    assert r.exit_code == 2 and "--forgetting: must be in [0.98, 1]" in r.stderr, r.stderr
+    r = run("identify", str(log), "--thrust", "0.5", "--nominal-mass", "0.025", "--forgetting", "0.98",
+            "--current-hold", "sampled", "--json")
+    assert r.exit_code == 1 and _flat_v1(r.stdout)["kind"] == "identify"
     # Ts = 0 is bad input, also with --runs
     for extra in ([], ["--runs", "2"]):
         r = run("simulate", "--ts", "0", *extra)
@@ -594,7 +748,7 @@ def test_identify_design_verdict_is_the_exit_code(tmp_path):
     t, x, current, contact, _ = synthetic_log(k=1e10, d=0.0)
     path = tmp_path / "stiff.csv"
     write_csv_atomic(path, {"t": t, "x": x, "current": current, "phase": contact.astype(float)})
-    r = subprocess.run(["rfob", "identify", str(path), "--current-hold", "sampled", "--design", "--gv", "1",
+    r = subprocess.run(["rfob", "identify", str(path), *RUN, "--current-hold", "sampled", "--design", "--gv", "1",
                         "--stiffness-bounds", "0:1e12", "--json"], capture_output=True, text=True)
     doc = json.loads(r.stdout)
     assert r.returncode == 1 and doc["ok"] is False and doc["loop"] is None
@@ -604,7 +758,7 @@ def test_identify_design_verdict_is_the_exit_code(tmp_path):
     keep = ~contact
     write_csv_atomic(free, {"t": t[keep], "x": x[keep], "current": current[keep],
                             "phase": np.zeros(int(keep.sum()))})
-    r = subprocess.run(["rfob", "identify", str(free), "--current-hold", "sampled", "--design", "--json"],
+    r = subprocess.run(["rfob", "identify", str(free), *RUN, "--current-hold", "sampled", "--design", "--json"],
                        capture_output=True, text=True)
     doc = json.loads(r.stdout)
     assert r.returncode == 1 and doc["ok"] is False

@@ -80,11 +80,18 @@ Rows follow the log's sample times ``t_k = t_0 + k Ts``.
 
 Phases
 ------
+``contact_after_s`` when given (contact from that time on); else the
 ``phase`` column when present; else contact where ``|force|`` (force
 column) or ``|F_load_hat|`` (RFOB with the nominal plant, then -- second
 pass -- with the plant identified on the first pass's free samples) exceeds
 ``contact_threshold_n`` (default: see :func:`detect_contact`); runs shorter
-than ``min_phase_s`` are merged into their neighbours.  Samples within
+than ``min_phase_s`` are merged into their neighbours.  A detected split
+must be clear, or it is a DataError that suggests a phase column or
+``--contact-after``: each phase at least :data:`MIN_PHASE_SAMPLES` samples,
+and the contact level (5th percentile of ``|signal|`` over contact) at
+least :data:`PHASE_SEPARATION` times the free level (99th percentile over
+free).  The rule, its numbers and the runs found are in
+:attr:`IdentificationResult.phase_rule` and ``phase_runs``.  Samples within
 ``transition_guard_s`` of each change of phase, on both sides (impact
 transients, Sec. V, Fig. 12a; a detector that lags -- the RFOB by about
 ``1/g_RFOB`` -- would otherwise hand contact samples to the end of the free
@@ -193,7 +200,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from rfob_cli.errors import DataError
+from rfob_cli.errors import DataError, UndeterminedError
 from rfob_cli.identification.logs import MotionLog
 from rfob_cli.loop.model import TABLE_I
 from rfob_cli.identification.regressors import channels, sigma_half_width
@@ -219,6 +226,9 @@ __all__ = [
     "CONTACT_PARAMETERS",
     "MIN_PHASE_SAMPLES",
     "MAX_CONDITION",
+    "FORGETTING_MIN",
+    "SINGULAR_PIVOT",
+    "PHASE_SEPARATION",
 ]
 
 #: Projection variants (module docstring, "Projection").
@@ -243,6 +253,18 @@ MIN_PHASE_SAMPLES = 100
 #: Largest condition number of a phase's normalised information matrix
 #: (regressors centred, unit RMS); beyond it the phase has no excitation.
 MAX_CONDITION = 1e12
+#: Smallest admissible forgetting factor, 0.98: a forgetting memory
+#: ``1/(1 - mu)`` of at least 50 samples, i.e. a window of ``(1 + mu)/(1 -
+#: mu) = 99`` effective samples (the weighted count of
+#: :func:`_standard_errors`), about the :data:`MIN_PHASE_SAMPLES` a phase
+#: needs.  A shorter memory leaves the 3-4 parameters to a few filtered,
+#: hence strongly correlated, samples: ``R_t`` becomes singular to working
+#: precision (mu = 0.1 gave NaN for every estimate) and the estimates are
+#: noise (mu = 0.5: standard errors 1e6 times the values).
+FORGETTING_MIN = 0.98
+#: Relative Cholesky pivot (``~1/cond``) of the normalised information
+#: matrix below which an estimate is not determined (:class:`RlsRun`).
+SINGULAR_PIVOT = 1.0 / MAX_CONDITION
 _QUIET = 24  # event-free sequential steps before returning to block mode
 
 
@@ -283,8 +305,9 @@ class IdentificationOptions:
         RFOB cut-off ``g_RFOB`` [rad/s] of the reported RFOB estimate (500, as
         Sec. VI-B).
     forgetting_free, forgetting_contact : float
-        ``mu_nc``, ``mu_c`` of eqs. (43), (46), in (0, 1]; memory
-        ``Ts/(1 - mu)`` (0.9999: 1 s at Ts = 0.1 ms).
+        ``mu_nc``, ``mu_c`` of eqs. (43), (46), in ``[FORGETTING_MIN, 1]``
+        = [0.98, 1] (:data:`FORGETTING_MIN`: a memory of at least 50
+        samples); memory ``Ts/(1 - mu)`` (0.9999: 1 s at Ts = 0.1 ms).
     projection : str
         ``"conditional"`` (default), ``"freeze"``, ``"clip"``, ``"none"`` or
         ``"literal"`` (module docstring, "Projection").
@@ -323,6 +346,14 @@ class IdentificationOptions:
         Time an estimate must stay in its band to count as converged (0.1 s).
     alpha : float
         ``alpha`` of the implied design (:class:`rfob_cli.synthesis.rules.DesignInputs`).
+    contact_after_s : float or None
+        Contact from this log time on, free motion before [s]; overrides a
+        phase column and the detection (beyond the log's end: free only).
+    thrust_calibrated : bool
+        ``thrust_n_per_a`` is the motor's measured ``K_F`` (``K_Fn = K_F``):
+        the estimates are physical values; False (default): they are in
+        units of ``K_Fn`` (module docstring, "Units of the estimates"),
+        and :attr:`IdentificationResult.units` says so.
     """
 
     thrust_n_per_a: float = TABLE_I.thrust_n_per_a
@@ -353,14 +384,20 @@ class IdentificationOptions:
     convergence_rtol: float = 0.01
     convergence_hold_s: float = 0.1
     alpha: float = 1.0
+    thrust_calibrated: bool = False
+    contact_after_s: float | None = None
 
     def __post_init__(self) -> None:
         positive("thrust", self.thrust_n_per_a, "N/A")
         positive("nominal_mass", self.nominal_mass_kg, "kg")
         positive("gv", self.gv_rad_s, "rad/s")
         positive("g_rfob", self.g_rfob_rad_s, "rad/s")
-        in_range("forgetting_free", self.forgetting_free, 0.0, 1.0)
-        in_range("forgetting_contact", self.forgetting_contact, 0.0, 1.0)
+        for nm in ("forgetting_free", "forgetting_contact"):
+            mu = in_range(nm, getattr(self, nm), 0.0, 1.0)
+            in_range(nm, mu, FORGETTING_MIN, 1.0, lower_inclusive=True,
+                     why=f"(a forgetting memory 1/(1 - mu) of at least "
+                         f"{1 / (1 - FORGETTING_MIN):.3g} samples; {mu:.6g} gives "
+                         f"{1 / (1 - mu):.3g})")
         if self.projection not in PROJECTIONS:
             raise ParameterError("projection", f"must be one of {', '.join(PROJECTIONS)}, "
                                  f"got {self.projection!r}")
@@ -388,6 +425,8 @@ class IdentificationOptions:
             raise ParameterError("current_hold", f"must be zoh or sampled, got {self.current_hold!r}")
         if self.contact_threshold_n is not None:
             positive("contact_threshold", self.contact_threshold_n, "N")
+        if self.contact_after_s is not None:
+            in_range("contact_after", self.contact_after_s, -math.inf, math.inf, unit="s")
         in_range("min_phase", self.min_phase_s, 0.0, math.inf, lower_inclusive=True, unit="s")
         in_range("transition_guard", self.transition_guard_s, 0.0, math.inf,
                  lower_inclusive=True, unit="s")
@@ -503,8 +542,9 @@ class IdentificationResult:
     plant_used : tuple of float
         ``(M_m, k_vsc, k_clmb, F_d)`` used by the RFOB [kg, N s/m, N, N].
     phase_source : str
-        ``"column"``, ``"force"`` (force column above the threshold) or
-        ``"rfob"`` (RFOB estimate above the threshold).
+        ``"column"``, ``"time"`` (``contact_after_s``), ``"force"`` (force
+        column above the threshold) or ``"rfob"`` (RFOB estimate above the
+        threshold).
     contact_threshold_n : float or None
         Threshold used for detection [N].
     contact_samples, free_samples : int
@@ -531,6 +571,21 @@ class IdentificationResult:
         ``offset_n``; nan before the phase's first sample).
     warnings : tuple of str
         Findings to read (not converged, at a bound, missing phase, ...).
+    units : str
+        ``"physical"`` (``thrust_calibrated``: ``K_Fn = K_F``) or
+        ``"nominal"`` (every estimate is ``K_Fn/K_F`` times the physical
+        value).
+    units_note : str
+        The same in a sentence, with ``K_Fn``, for the output.
+    log_columns : tuple of str
+        Each used log column: its header cell, unit and conversion to SI
+        (:meth:`rfob_cli.identification.logs.ColumnInfo.describe`).
+    phase_rule : str
+        How the samples were split into free and contact, with the
+        threshold and the separation found (module docstring, "Phases").
+    phase_runs : tuple of str
+        Each run of a phase with its lines and times (at most 8, then a
+        count).
     """
 
     free: PhaseIdentification | None
@@ -547,6 +602,11 @@ class IdentificationResult:
     options: IdentificationOptions
     traces: dict = field(repr=False)
     warnings: tuple[str, ...] = ()
+    units: str = "nominal"
+    units_note: str = ""
+    log_columns: tuple[str, ...] = ()
+    phase_rule: str = ""
+    phase_runs: tuple[str, ...] = ()
 
     @property
     def converged(self) -> bool:
@@ -575,6 +635,11 @@ class RlsRun:
         Final ``sum mu^(2(t-k)) rho_k rho_k^T``.
     sequential_steps : int
         Samples stepped sequentially (dense projection events).
+    relative_pivot : ndarray, shape (n,)
+        Smallest relative Cholesky pivot of the normalised information
+        matrix ``R_t`` after each sample (:func:`_spd_inverse`); below
+        :data:`SINGULAR_PIVOT` the estimate of that sample is not
+        determined by the data in the forgetting window.
     """
 
     estimates: np.ndarray
@@ -584,25 +649,38 @@ class RlsRun:
     information: np.ndarray
     information_squared: np.ndarray
     sequential_steps: int
+    relative_pivot: np.ndarray
 
 
 # --------------------------------------------------------------------------
 # small SPD systems, batched (struct of arrays)
 
 
-def _spd_inverse(R: dict) -> dict:
+def _spd_inverse(R: dict, pivots: list | None = None) -> dict:
     """Inverses of many small SPD matrices by Cholesky, vectorised.
 
     ``R[(i, j)]`` (``i >= j``) holds entry ``(i, j)`` of every matrix as an
     array; the result has the same layout.  A few dozen array operations
     for p <= 4 -- several times faster than ``numpy.linalg.inv`` on a stack.
+
+    When ``pivots`` is a list, the smallest relative Cholesky pivot
+    ``d_j / R_jj`` of each matrix (``d_j`` the squared diagonal of the
+    factor) is appended to it: it lies between ``1/cond(R)`` and 1, so a
+    tiny value marks a matrix that is singular to working precision, whose
+    "inverse" (pivots clamped at 1e-300) is rounding noise.
     """
     p = max(i for i, _ in R) + 1
     L = {}
+    worst = None
     for j in range(p):
         sq = R[(j, j)].copy()
         for k in range(j):
             sq -= L[(j, k)] * L[(j, k)]
+        if pivots is not None:
+            with np.errstate(divide="ignore", invalid="ignore"):
+                rel = sq / R[(j, j)]
+            rel = np.where(np.isfinite(rel), rel, 0.0)
+            worst = rel if worst is None else np.minimum(worst, rel)
         np.maximum(sq, 1e-300, out=sq)
         ljj = np.sqrt(sq)
         L[(j, j)] = ljj
@@ -629,6 +707,8 @@ def _spd_inverse(R: dict) -> dict:
             for k in range(i + 1, p):
                 v += M[(k, i)] * M[(k, j)]
             out[(i, j)] = v
+    if pivots is not None:
+        pivots.append(worst)
     return out
 
 
@@ -801,7 +881,8 @@ def recursive_least_squares(regressors, outputs, *, forgetting: float, lower, up
         P0 = Gi @ (np.eye(p) * float(initial_covariance)) @ Gi.T
         return RlsRun(estimates=np.empty((0, p)), events=np.zeros((0, p), dtype=bool),
                       covariance=P0, initial_covariance=P0, information=np.linalg.inv(P0),
-                      information_squared=np.zeros((p, p)), sequential_steps=0)
+                      information_squared=np.zeros((p, p)), sequential_steps=0,
+                      relative_pivot=np.empty(0))
     # time-last layout: every matrix entry is one contiguous array over t
     rt = np.ascontiguousarray((rho @ Gi).T)                    # rho', (p, n)
     pairs = [(i, j) for i in range(p) for j in range(i + 1)]
@@ -812,7 +893,8 @@ def recursive_least_squares(regressors, outputs, *, forgetting: float, lower, up
     Rf = recursive_filter_last(prods, mu, np.array([r_prior if i == j else 0.0
                                                      for i, j in pairs]))
     Rd = {pr: Rf[k] for k, pr in enumerate(pairs)}
-    Pd = _spd_inverse(Rd)
+    pivots: list = []
+    Pd = _spd_inverse(Rd, pivots)
 
     def sym(d, i, j):
         return d[(i, j)] if i >= j else d[(j, i)]
@@ -900,7 +982,8 @@ def recursive_least_squares(regressors, outputs, *, forgetting: float, lower, up
     R2 = G.T @ R2p @ G
     P0 = Gi @ (np.eye(p) * float(initial_covariance)) @ Gi.T
     return RlsRun(estimates=est, events=events, covariance=P, initial_covariance=P0,
-                  information=R, information_squared=R2, sequential_steps=seq_steps)
+                  information=R, information_squared=R2, sequential_steps=seq_steps,
+                  relative_pivot=pivots[0])
 
 
 def _window_start(n: int, mu: float) -> int:
@@ -1117,6 +1200,57 @@ def detect_contact(signal: np.ndarray, threshold_n: float | None, min_samples: i
 # identify
 
 
+#: Smallest ratio of the contact level (5th percentile of ``|signal|`` over
+#: the samples detected as contact) to the free level (99th percentile over
+#: the free ones) for a detected phase split to count: clean logs give
+#: 18-48 (noise-free, 1 um noise, the simulation), a log without contact
+#: whose friction crosses the threshold 0.2.
+PHASE_SEPARATION = 3.0
+
+
+def _check_phases(log, signal, contact, threshold, source, opt, first_pass=False) -> str:
+    """The detection rule in words; DataError when the split is ambiguous."""
+    what = ("|force| (force column)" if source == "force" else
+            "|F_load_hat| (the RFOB estimate with the nominal plant)" if first_pass else
+            "|F_load_hat| (the RFOB estimate with the plant identified on the first pass's free samples)")
+    how = ("--contact-threshold" if opt.contact_threshold_n is not None else
+           "the larger of 10 % of its 99.9th percentile and 10 x its free-motion RMS"
+           if source == "rfob" and not first_pass else "10 % of its 99.9th percentile")
+    rule = (f"contact where {what} > {threshold:.4g} N ({how}), runs shorter than "
+            f"{opt.min_phase_s:g} s merged")
+    a = np.abs(signal)
+    n_c = int(contact.sum())
+    n_f = contact.size - n_c
+    hint = ("give the phases: --phase-column CELL (a column of free/contact labels), --contact-after T "
+            "(contact from time T s; T beyond the log's end: free motion only) or --contact-threshold N")
+    where = f"{log.source}: contact detection ({rule})"
+    if n_f < MIN_PHASE_SAMPLES or n_c < MIN_PHASE_SAMPLES:
+        raise DataError(f"{where} is ambiguous: {n_f} free and {n_c} contact samples, each phase needs at "
+                        f"least {MIN_PHASE_SAMPLES}; {hint}")
+    free_level = float(np.percentile(a[~contact], 99))
+    contact_level = float(np.percentile(a[contact], 5))
+    ratio = contact_level / free_level if free_level > 0 else math.inf
+    if not ratio >= PHASE_SEPARATION:
+        raise DataError(f"{where} is ambiguous: the contact level (5th percentile {contact_level:.3g} N) is "
+                        f"{ratio:.2g} x the free level (99th percentile {free_level:.3g} N), at least "
+                        f"{PHASE_SEPARATION:g} needed; {hint}")
+    return (f"{rule}; contact level (5th percentile) {contact_level:.3g} N = {ratio:.3g} x the free level "
+            f"(99th percentile) {free_level:.3g} N (>= {PHASE_SEPARATION:g} required)")
+
+
+def _phase_runs(log: MotionLog, contact: np.ndarray, most: int = 8) -> tuple[str, ...]:
+    """``"free: lines 2-20013 (t = 0 to 2.0011 s)"`` per run of a phase."""
+    change = np.flatnonzero(np.diff(contact.astype(np.int8))) + 1
+    starts = np.concatenate([[0], change])
+    ends = np.concatenate([change, [contact.size]])
+    out = [f"{'contact' if contact[a] else 'free'}: lines {int(log.line_numbers[a])}-"
+           f"{int(log.line_numbers[b - 1])} (t = {float(log.time_s[a]):.6g} to {float(log.time_s[b - 1]):.6g} s)"
+           for a, b in zip(starts[:most], ends[:most])]
+    if starts.size > most:
+        out.append(f"... {starts.size - most} more runs")
+    return tuple(out)
+
+
 def _segments(mask: np.ndarray) -> list[tuple[int, int]]:
     """Maximal runs ``[a, b)`` of True."""
     m = np.concatenate([[False], mask, [False]]).astype(np.int8)
@@ -1174,6 +1308,9 @@ def _check_excitation(log, phase, idx, phi, names, const_col):
                             f"(column x)")
         c[:, j] /= s
     info = c.T @ c / c.shape[0]
+    if not np.isfinite(info).all():
+        raise UndeterminedError(f"{where}: the regressors overflow (values near the float limits?); "
+                                "nothing is reported")
     w, v = np.linalg.eigh(info)
     cond = float(w[-1] / w[0]) if w[0] > 0 else math.inf
     if not cond <= MAX_CONDITION:
@@ -1185,8 +1322,60 @@ def _check_excitation(log, phase, idx, phi, names, const_col):
     return cond
 
 
+def _determined(log, phase, idx, run, mu, spec, warnings):
+    """UndeterminedError unless the RLS run is finite and its final
+    information matrix regular; a warning for singular stretches before.
+
+    NaN or inf would otherwise pass every later test (a NaN is never
+    outside a tolerance band), and an estimate computed from a singular
+    ``R_t`` is rounding noise however finite it looks.
+    """
+    where = f"{log.source}: phase {phase} ({_phase_lines(log, idx)}), forgetting factor {mu:g}"
+    est = run.estimates
+    finite = np.isfinite(est)
+    if not finite.all():
+        r = int(np.argmax(~finite.all(axis=1)))
+        bad = [spec[i][1] for i in range(est.shape[1]) if not finite[r, i]]
+        sing = np.flatnonzero(run.relative_pivot[:r + 1] < SINGULAR_PIVOT)
+        why = ("the recursion overflowed (values near the float limits?)" if sing.size == 0 else
+               f"the information matrix is singular to working precision from line "
+               f"{int(log.line_numbers[idx[sing[0]]])} (the forgetting window holds too little "
+               "excitation: use a forgetting factor closer to 1)")
+        raise UndeterminedError(
+            f"{where}: the estimate of {', '.join(bad)} is {float(est[r][~finite[r]][0])!r} from "
+            f"line {int(log.line_numbers[idx[r]])} (t = {float(log.time_s[idx[r]]):.6g} s): "
+            f"{why}; nothing is reported")
+    for what, m in (("covariance", run.covariance), ("information matrix", run.information),
+                    ("weighted second moment", run.information_squared)):
+        if not np.isfinite(m).all():
+            raise UndeterminedError(f"{where}: the {what} is not finite (the regressors overflow: "
+                                    "values near the float limits?); nothing is reported")
+    piv = run.relative_pivot
+    sing = piv < SINGULAR_PIVOT
+    if sing[-1]:
+        n_eff = (1.0 + mu) / (1.0 - mu) if mu < 1 else float(idx.size)
+        raise UndeterminedError(
+            f"{where}: the last {n_eff:.3g} effective samples (the forgetting window) do not determine "
+            f"the parameters: their information matrix is singular to working precision (relative "
+            f"pivot {float(piv[-1]):.2g} < {SINGULAR_PIVOT:g}); use a forgetting factor closer to 1 "
+            "(--forgetting) or a log whose motion excites every parameter to its end")
+    if sing.any():
+        k = int(np.argmax(sing))
+        warnings.append(f"{phase}: the information matrix was singular at {int(sing.sum())} samples "
+                        f"(first at line {int(log.line_numbers[idx[k]])}, t = "
+                        f"{float(log.time_s[idx[k]]):.6g} s): the running estimates there are "
+                        "undetermined (the forgetting window held too little excitation)")
+
+
 def _phase_result(phase, spec, log, idx, run, rho, y, mu, lo, hi, opt, t_used, cond, warnings):
+    _determined(log, phase, idx, run, mu, spec, warnings)
     se, rms = _standard_errors(run, rho, y, mu)
+    if not (np.isfinite(se).all() and math.isfinite(rms)):
+        bad = [spec[i][1] for i in range(se.size) if not math.isfinite(se[i])] or ["the residual"]
+        raise UndeterminedError(
+            f"{log.source}: phase {phase} ({_phase_lines(log, idx)}), forgetting factor {mu:g}: the "
+            f"standard error of {', '.join(bad)} is not finite (residual RMS {rms!r}): the covariance "
+            "overflows (values near the float limits?); nothing is reported")
     final = run.estimates[-1]
     y_rms = math.sqrt(float(np.mean(y * y)))
     col_rms = np.sqrt(np.mean(rho * rho, axis=0))
@@ -1196,15 +1385,33 @@ def _phase_result(phase, spec, log, idx, run, rho, y, mu, lo, hi, opt, t_used, c
     tconv = convergence_times(t_used, run.estimates, tol)
     t_end = float(t_used[-1])
     params = []
+    # a parameter is determined when its standard error is below the
+    # larger of its size and the change that moves the predicted force by
+    # its whole RMS (scale): beyond that the data say nothing about it, and
+    # a flat estimate trace is the forgetting prior, not convergence
+    determined = se <= np.maximum(np.abs(final), scale)
+    # a phase shorter than the hold cannot show convergence: say that, not
+    # "did not converge" for every parameter
+    too_short = t_end - float(t_used[0]) < opt.convergence_hold_s
+    if too_short:
+        warnings.append(f"{phase}: phase too short: {t_end - float(t_used[0]):.4g} s of usable samples "
+                        f"({_phase_lines(log, idx)}), an estimate must stay in its band for "
+                        f"{opt.convergence_hold_s:g} s to count as converged")
     for i, (name, sym, unit) in enumerate(spec):
-        conv = bool(math.isfinite(tconv[i]) and t_end - tconv[i] >= opt.convergence_hold_s)
+        conv = bool(math.isfinite(tconv[i]) and t_end - tconv[i] >= opt.convergence_hold_s
+                    and determined[i])
         at_b = bool(final[i] <= lo[i] or final[i] >= hi[i])
         params.append(ParameterEstimate(
             name=name, symbol=sym, unit=unit, value=float(final[i]), std_error=float(se[i]),
             converged=conv, convergence_time_s=float(tconv[i]) if conv else math.nan,
             tolerance=float(tol[i]), lower_bound=float(lo[i]), upper_bound=float(hi[i]),
             at_bound=at_b, projection_events=int(run.events[:, i].sum())))
-        if not conv:
+        if not determined[i]:
+            warnings.append(f"{phase}: {sym} is not determined by the data: standard error "
+                            f"{se[i]:.3g} {unit} > max(|value|, {scale[i]:.3g} {unit})")
+        elif too_short:
+            pass  # said once for the phase below, not as "did not converge"
+        elif not conv:
             warnings.append(f"{phase}: {sym} did not converge (band +-{tol[i]:.3g} {unit} "
                             f"for {opt.convergence_hold_s:g} s)")
         if at_b:
@@ -1238,6 +1445,11 @@ def identify(log: MotionLog, options: IdentificationOptions | None = None) -> Id
         excitation (the message names the phase, its lines and the column).
     ParameterError
         An initial estimate lies outside its bounds.
+    UndeterminedError
+        An estimate, covariance, standard error or residual is not finite,
+        or the information matrix at the end of a phase is singular to
+        working precision (the message names the phase and the forgetting
+        factor); never a NaN reported as converged.
 
     Examples
     --------
@@ -1252,6 +1464,15 @@ def identify(log: MotionLog, options: IdentificationOptions | None = None) -> Id
     0.025
     """
     opt = IdentificationOptions() if options is None else options
+    # overflow and 0/0 are not warnings to print: every estimate, covariance
+    # and residual is checked (_determined, _phase_result) and a non-finite
+    # one is an UndeterminedError naming the phase
+    with np.errstate(over="ignore", invalid="ignore", divide="ignore", under="ignore"):
+        return _identify(log, opt)
+
+
+def _identify(log: MotionLog, opt: IdentificationOptions) -> IdentificationResult:
+    """:func:`identify` with validated options."""
     n = log.n_samples
     ts = log.sample_time_s
     t = log.time_s
@@ -1270,15 +1491,23 @@ def identify(log: MotionLog, options: IdentificationOptions | None = None) -> Id
                              coulomb_smoothing_m_per_s=opt.coulomb_smoothing_m_per_s)
 
     threshold = None
-    if log.contact is not None:
+    signal = None
+    if opt.contact_after_s is not None:
+        contact = t >= opt.contact_after_s
+        source = "time"
+    elif log.contact is not None:
         contact = log.contact.astype(bool)
         source = "column"
     elif log.force_n is not None:
-        contact, threshold = detect_contact(log.force_n, opt.contact_threshold_n, min_len)
+        signal = log.force_n
+        contact, threshold = detect_contact(signal, opt.contact_threshold_n, min_len)
         source = "force"
     else:
-        contact, threshold = detect_contact(rfob(nominal), opt.contact_threshold_n, min_len)
+        signal = rfob(nominal)
+        contact, threshold = detect_contact(signal, opt.contact_threshold_n, min_len)
         source = "rfob"
+        if int((~contact).sum()) < MIN_PHASE_SAMPLES:  # no plant to refine the detection with
+            _check_phases(log, signal, contact, threshold, source, opt, first_pass=True)
 
     def usable_masks(contact):
         # a sample is unusable when its difference stencil (+-m) reaches
@@ -1336,10 +1565,15 @@ def identify(log: MotionLog, options: IdentificationOptions | None = None) -> Id
             rms_free = math.sqrt(float(np.mean(sig2[free_mask] ** 2)))
             thr2 = max(0.1 * float(np.percentile(np.abs(sig2), 99.9)), 10.0 * rms_free)
         contact2, threshold = detect_contact(sig2, thr2, min_len)
+        signal = sig2
         if not np.array_equal(contact2, contact):
             contact = contact2
             free_mask, contact_mask = usable_masks(contact)
             fr = run_free(free_mask)
+    phase_rule = "phase column" if source == "column" else (
+        f"contact from t >= {opt.contact_after_s:g} s (--contact-after)" if source == "time" else
+        _check_phases(log, signal, contact, threshold, source, opt))
+    phase_runs = _phase_runs(log, contact)
     traces: dict[str, np.ndarray] = {"t_s": t, "contact": contact.astype(np.float64)}
     used = np.zeros(n)
     free_res = None
@@ -1389,6 +1623,10 @@ def identify(log: MotionLog, options: IdentificationOptions | None = None) -> Id
     _trace_into(traces, n, CONTACT_PARAMETERS, None if crun is None else (cidx, crun.estimates))
     traces["used"] = used
     fhat = rfob(plant)
+    if not np.isfinite(fhat).all():
+        r = int(np.argmax(~np.isfinite(fhat)))
+        raise UndeterminedError(f"{log.where(r)}: the RFOB estimate with the identified plant is not "
+                                "finite (values near the float limits?); nothing is reported")
     traces["force_load_hat_n"] = fhat
     err_rms = err_max = None
     if log.force_n is not None:
@@ -1400,10 +1638,21 @@ def identify(log: MotionLog, options: IdentificationOptions | None = None) -> Id
     design_inputs = _design_inputs(free_res, contact_res, plant, opt, warnings)
     return IdentificationResult(
         free=free_res, contact=contact_res, plant_used=tuple(float(v) for v in plant),
-        phase_source=source, contact_threshold_n=threshold,
+        phase_source=source, contact_threshold_n=threshold, phase_rule=phase_rule, phase_runs=phase_runs,
         contact_samples=int(contact.sum()), free_samples=int((~contact).sum()),
         rfob_error_rms_n=err_rms, rfob_error_max_n=err_max, design_inputs=design_inputs,
-        sample_time_s=ts, options=opt, traces=traces, warnings=tuple(warnings))
+        sample_time_s=ts, options=opt, traces=traces, warnings=tuple(warnings),
+        units="physical" if opt.thrust_calibrated else "nominal", units_note=_units_note(opt),
+        log_columns=tuple(c.describe() for c in log.columns))
+
+
+def _units_note(opt: IdentificationOptions) -> str:
+    """What the estimates are in (module docstring, "Units of the estimates")."""
+    k = f"K_Fn = {opt.thrust_n_per_a:g} N/A"
+    if opt.thrust_calibrated:
+        return f"physical values ({k} given as the motor's measured K_F)"
+    return (f"in units of the nominal thrust {k}: physical value = estimate * K_F/K_Fn (the design on "
+            "them needs no conversion); physical only if K_F = K_Fn (--calibrated-thrust)")
 
 
 TRACE_NAMES = {"mass": "mass_kg", "viscous_friction": "viscous_friction_n_s_per_m",

@@ -148,8 +148,10 @@ def _loop_v1(where: str, doc: dict[str, Any]) -> Loop:
     )
 
 
-def read_design_file(path: Path | str) -> Loop:
+def read_design_file(path: Path | str, option: str = "--design") -> Loop:
     """The loop of a document written by ``rfob design --json`` or ``rfob check-bounds --json``.
+
+    ``option`` is the command-line option that named the file, for messages.
 
     Raises
     ------
@@ -169,7 +171,7 @@ def read_design_file(path: Path | str) -> Loop:
     >>> read_design_file(path) == d.loop
     True
     """
-    where = f"--design {path}"
+    where = f"{option} {path}"
     raw = read_limited(path, MAX_DOCUMENT_BYTES, where)
     try:
         doc = json.loads(raw.decode("utf-8"))  # NaN, Infinity: refused by the field that holds them
