@@ -47,6 +47,12 @@ _API: dict[str, str] = {
     "write_sweep_csv": "rfob_cli.synthesis.sweep:write_csv",
     "SWEEP_VARIABLES": "rfob_cli.synthesis.sweep:SWEEP_VARIABLES",
     "env_range": "rfob_cli.synthesis.sweep:env_range",
+    "Objective": "rfob_cli.synthesis.objective:Objective",
+    "OBJECTIVES": "rfob_cli.synthesis.objective:OBJECTIVES",
+    "make_objective": "rfob_cli.synthesis.objective:make_objective",
+    "predict_performance": "rfob_cli.analysis.performance:predict_performance",
+    "Performance": "rfob_cli.analysis.performance:Performance",
+    "StepMetrics": "rfob_cli.analysis.performance:StepMetrics",
     # analysis
     "check": "rfob_cli.analysis.check:check",
     "make_check_inputs": "rfob_cli.analysis.check:make_check_inputs",

@@ -38,6 +38,10 @@ CHANGED = {
         and set(new[len(old) + 2:].split(", ")) <= {"stability_gv", "stability_sampled"}),
     "run/impact_force_n": lambda old, new: new >= old * (1 - 1e-12),
     "settings/impact_window_s": lambda old, new: old == 0.01 and new is None,
+    # a paper design slower than the admissible best says so (issue 9): one "slow: ..." warning more
+    "warnings#len": lambda old, new: new in (old, old + 1),
+    "design/warnings#len": lambda old, new: new in (old, old + 1),
+    "final_design/warnings#len": lambda old, new: new in (old, old + 1),
 }
 
 # version-1 names of the loop -> version-2 loop fields
@@ -158,8 +162,18 @@ def _untmp(text):
     return re.sub(r"/tmp/[\w.-]+", "{tmp}", text)
 
 
+# The commands that design run with --objective paper: their fixtures are the paper's rules (version 1,
+# before design by an objective, issue 9).  The default objective (fast) has its own fixtures,
+# tests/golden/v2_fast (test_golden_fast below).
+DESIGNING = {"design", "stability", "sweep", "simulate", "adapt", "export", "identify"}
+
+
+def _paper(argv):
+    return [*argv, "--objective", "paper"] if argv[0] in DESIGNING and "--c-f" not in argv else list(argv)
+
+
 def _run(argv, tmp):
-    args = [a.replace("{tmp}", tmp) for a in argv]
+    args = [a.replace("{tmp}", tmp) for a in _paper(argv)]
     return subprocess.run(["rfob", *args], capture_output=True, text=True)
 
 
@@ -234,3 +248,35 @@ def test_golden(name, argv, files):
         assert not different, "values changed:\n" + "\n".join(different[:20])
         for f in files:
             _compare_csv((GOLDEN / "v1" / f"{name}.{f}").read_text(), (Path(tmp) / f).read_text())
+
+
+from fast_cases import FAST_CASES  # noqa: E402
+
+FAST_RTOL = 1e-6
+# values that are not results: timings and the version string
+FAST_SKIP = ("rfob_version", "wall_time_s")
+
+
+@pytest.mark.parametrize("name, argv", FAST_CASES, ids=[c[0] for c in FAST_CASES])
+def test_golden_fast(name, argv):
+    """The default objective's outputs (tests/golden/v2_fast, written by tests/golden/fast_cases.py):
+    every key present, every number to rtol 1e-6 (the optimiser is deterministic; the tolerance
+    covers the platform's LAPACK), everything else exactly."""
+    want = json.loads((GOLDEN / "v2_fast" / f"{name}.json").read_text())
+    proc = subprocess.run(["rfob", *argv], capture_output=True, text=True)
+    assert proc.returncode == want["exit_code"], proc.stderr
+    old, new = _flat(want["stdout"]), _flat(json.loads(proc.stdout))
+    skip = [p for p in old if any(p.split("/")[-1].startswith(s) for s in FAST_SKIP)]
+    assert sorted(set(old) - set(skip)) == sorted(set(new) - set(skip)), "keys changed"
+    different = []
+    for path, value in old.items():
+        if path in skip:
+            continue
+        b = new[path]
+        if isinstance(value, float) or isinstance(b, float):
+            if not (value is not None and b is not None
+                    and math.isclose(value, b, rel_tol=FAST_RTOL, abs_tol=1e-12)):
+                different.append(f"{path}: {value!r} != {b!r}")
+        elif value != b:
+            different.append(f"{path}: {value!r} != {b!r}")
+    assert not different, "values changed:\n" + "\n".join(different[:20])

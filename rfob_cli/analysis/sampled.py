@@ -148,6 +148,12 @@ class SampledLoop:
         if not self.stable:
             return math.nan
         n = self.a.shape[0]
+        if self.loop.k_env_n_per_m == 0.0:
+            # the position's mode at z = 1 makes I - A singular, but the force does not see it (a
+            # removable singularity of H(z)): the mean of H(1 +- eps) is H(1) to O(eps^2)
+            eps = 1e-6
+            h = [(self.c @ np.linalg.solve(z * np.eye(n) - self.a, self.b) + self.d)[0, 0] for z in (1 + eps, 1 - eps)]
+            return float(0.5 * (h[0] + h[1]))
         return float((self.c @ np.linalg.solve(np.eye(n) - self.a, self.b) + self.d)[0, 0])
 
     def step(self, n: int) -> np.ndarray:

@@ -248,6 +248,10 @@ def design(
     min_damping: MinDampingOpt = None,
     settling_time: SettlingTimeOpt = None,
     bandwidth: BandwidthOpt = None,
+    ts: Annotated[Optional[float], typer.Option(
+        "--ts", help="Sample time of the predicted sampled loop [s]. [default: 0.0001]")] = None,
+    delay: DelayOpt = None,
+    discretization: DiscretizationOpt = None,
     config: ConfigOpt = None,
     as_json: JsonOpt = False,
 ) -> None:
@@ -264,7 +268,30 @@ def design(
 
         params = _merge(given, config, _DESIGN_KEYS, _DESIGN_KEYS)
         result = api.design(**params)
-        _emit("design", result, as_json, f"Design ({result.inputs.env.value} environment)")
+        perf = None
+        if result.loop is not None:
+            from dataclasses import replace
+
+            loop = _implementation(result.loop, ts, discretization, delay)
+            result = replace(result, loop=loop)
+            perf = api.predict_performance(loop)
+        if as_json:
+            from rfob_cli.io.document import document, dumps, to_jsonable
+
+            doc = document("design", ok=result.ok, reasons=[result.reason] if result.reason else [],
+                           loop=result.loop, result=result)
+            doc["result"]["predicted"] = None if perf is None else to_jsonable(perf)
+            sys.stdout.write(dumps(doc) + "\n")
+        else:
+            _emit("design", result, False, f"Design ({result.inputs.env.value} environment)")
+            if perf is not None:
+                from rich.console import Console
+
+                from rfob_cli.cli.render import render_performance
+
+                console = Console(emoji=False)
+                console.print()
+                render_performance(console, perf, result.loop)
         if not result.feasible and not as_json:
             _say(f"rfob: no feasible design: {result.reason}")
         return EXIT_OK if result.feasible else EXIT_FINDING
@@ -1142,6 +1169,10 @@ def sweep(
     xi: Annotated[Optional[float], typer.Option("--xi", help="Fixed xi (else the design rule at each point).")] = None,
     eta: Annotated[Optional[float], typer.Option("--eta", help="Fixed eta.")] = None,
     gamma: Annotated[Optional[float], typer.Option("--gamma", help="Fixed gamma (damping).")] = None,
+    objective: ObjectiveOpt = None,
+    min_damping: MinDampingOpt = None,
+    settling_time: SettlingTimeOpt = None,
+    bandwidth: BandwidthOpt = None,
     velocity_filter: Annotated[
         bool, typer.Option("--velocity-filter", help="Also the full-loop poles with g_v (slow for big sweeps).")
     ] = False,
@@ -1190,8 +1221,11 @@ def sweep(
         plant = {k: v for k, v in dict(mass=mass, thrust=thrust, gv=gv).items() if v is not None}
         # ~1.5 M points a second: a bar beyond about a second, on a terminal.
         with _progress(points, points * 3.5, "designing") as advance:
+            chosen = {k: v for k, v in dict(objective=objective, min_damping=min_damping,
+                                             settling_time=settling_time, bandwidth=bandwidth).items()
+                      if v is not None}
             result = sw.sweep(environment, values, variable=variable, **plant, **fixed, alpha=alpha, xi=xi,
-                              eta=eta, gamma=gamma, velocity_filter=velocity_filter, progress=advance)
+                              eta=eta, gamma=gamma, velocity_filter=velocity_filter, progress=advance, **chosen)
         if csv is not None:
             sw.write_sweep_csv(result, csv)
         if plot is not None:
@@ -1364,6 +1398,8 @@ def identify(
     ] = None,
     alpha: Annotated[Optional[float], typer.Option("--alpha", help="alpha for the implied design. [default: 1]")] = None,
     run_design: Annotated[bool, typer.Option("--design", help="Run `rfob design` on the estimates.")] = False,
+    objective: ObjectiveOpt = None,
+    min_damping: MinDampingOpt = None,
     csv: Annotated[Optional[str], _out_option("--csv", help="Write the estimate traces to this CSV file.")] = None,
     plot: Annotated[Optional[str], _out_option("--plot", help="Write estimate convergence (Fig. 5) to this PNG.")] = None,
     as_json: JsonOpt = False,
@@ -1417,7 +1453,14 @@ def identify(
         if run_design and result.design_inputs is not None:
             from rfob_cli import design as do_design
 
-            designed = do_design(result.design_inputs)
+            from dataclasses import replace
+
+            from rfob_cli import make_objective
+
+            inputs = result.design_inputs
+            if objective is not None or min_damping is not None:
+                inputs = replace(inputs, objective=make_objective(objective or "fast", min_damping=min_damping))
+            designed = do_design(inputs)
         from rfob_cli.io.document import dumps, identification_document
 
         # the verdict in one place: the document's ok sets the exit code, --json or not

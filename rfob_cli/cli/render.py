@@ -79,10 +79,39 @@ def _key_values(console: Console, title: str, rows: list[tuple[str, str, str]]) 
     console.print("\n".join(lines), highlight=False, soft_wrap=True)
 
 
+def _objective_text(obj: Any) -> str:
+    if obj.name == "paper":
+        return "paper (the rules of Sec. IV)"
+    target = "" if obj.target is None else f", target {fmt(obj.target)} {obj.unit}"
+    return f"{obj.name}{target}, least damping with g_v >= {fmt(obj.min_damping)}"
+
+
 def _input_rows(values: dict[str, Any]) -> list[tuple[str, str, str]]:
     # option name -> value; None (a term the model does not have) is left out
-    return [(name, fmt(value.value if hasattr(value, "value") else value), _INPUT_UNITS.get(name, ""))
-            for name, value in values.items() if value is not None]
+    return [(name, _objective_text(value) if name == "objective" else fmt(value.value if hasattr(value, "value")
+             else value), _INPUT_UNITS.get(name, "")) for name, value in values.items() if value is not None]
+
+
+def render_performance(console: Console, perf: Any, loop: Any) -> None:
+    """The predicted F_ref -> F step of the three models, and the control law with its numbers."""
+    table = Table(title="Predicted F_ref -> F step", title_justify="left")
+    table.add_column("metric")
+    heads = {"eq. (28)": "eq. (28)", "with g_v": f"with g_v = {fmt(loop.g_v_rad_s)} rad/s",
+             "sampled": f"sampled, Ts = {fmt(loop.sample_time_s)} s, delay {loop.delay_samples}"}
+    for m in perf.models:
+        table.add_column(heads[m.model], justify="right")
+    rows = (("rise time 10-90 %", "rise_time_s", "s"), ("settling time 2 %", "settling_time_s", "s"),
+            ("overshoot", "overshoot_percent", "%"), ("bandwidth -3 dB", "bandwidth_rad_s", "rad/s"))
+    for label, field, unit in rows:
+        cells = [("unstable" if not m.stable else ("-" if not math.isfinite(getattr(m, field))
+                  else f"{fmt(getattr(m, field))} {unit}")) for m in perf.models]
+        table.add_row(label, *cells)
+    console.print(table)
+    mn, kfn = loop.nominal_mass_kg, loop.nominal_thrust_n_per_a
+    console.print(
+        f"control law: a_des = C_f (F_ref - F_load_hat) = {fmt(loop.c_f_per_kg)} (F_ref - F_load_hat) \\[m/s^2]; "
+        f"I = (M_mn a_des + F_dis_hat) / K_Fn = ({fmt(mn)} a_des + F_dis_hat) / {fmt(kfn)} \\[A]",
+        highlight=False, soft_wrap=True)
 
 
 def _loop_inputs(loop: Any) -> dict[str, Any]:

@@ -113,6 +113,8 @@ LIMITS: dict[str, tuple[float, float, str]] = {
     "g_dob": (1e-6, 1e10, "rad/s"),
     "g_rfob": (1e-6, 1e10, "rad/s"),
     "c_f": (1e-12, 1e12, "1/kg"),
+    "settling_time": (1e-6, 1e3, "s"),  # objective targets (rfob design --settling-time / --bandwidth)
+    "bandwidth": (1e-3, 1e8, "rad/s"),
 }
 
 

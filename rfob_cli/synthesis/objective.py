@@ -354,7 +354,7 @@ def settling_times(poles: np.ndarray, z: np.ndarray, band: float = SETTLING_BAND
 
 def bandwidths(poles: np.ndarray, z: np.ndarray) -> np.ndarray:
     """-3 dB bandwidth [rad/s] of the same ``H``: the first frequency where
-    ``|H(j w)|`` falls below ``1/sqrt(2)`` (python-control's ``bandwidth``)."""
+    ``|H(j w)|`` falls 3 dB below its DC value 1 (python-control's ``bandwidth``)."""
     n_c = poles.shape[0]
     out = np.full(n_c, np.nan)
     if n_c == 0:
@@ -370,14 +370,15 @@ def bandwidths(poles: np.ndarray, z: np.ndarray) -> np.ndarray:
     grid = np.geomspace(1e-3, 1e3, 241)
     w = np.min(a, axis=1)[:, None] * grid[None, :] * (np.max(a, axis=1) / np.min(a, axis=1))[:, None] ** (
         np.linspace(0.0, 1.0, grid.size)[None, :])
-    below = mag2(np.arange(n_c), w) < 0.5
+    level = 10.0 ** (-3.0 / 10.0)  # |H|^2 at -3 dB
+    below = mag2(np.arange(n_c), w) < level
     has = below.any(axis=1)
     j = np.argmax(below, axis=1)
     idx = np.flatnonzero(has & (j > 0))
     lo, hi = w[idx, j[idx] - 1], w[idx, j[idx]]
     for _ in range(40):
         mid = np.sqrt(lo * hi)
-        b = mag2(idx, mid[:, None])[:, 0] < 0.5
+        b = mag2(idx, mid[:, None])[:, 0] < level
         lo = np.where(b, lo, mid)
         hi = np.where(b, mid, hi)
     out[idx] = hi
@@ -432,8 +433,9 @@ def evaluate(inp, c: Candidates, objective: Objective) -> tuple[np.ndarray, np.n
             cc = m
         else:
             miss = np.abs(np.log(m / objective.target))
-            # within 0.1 % of the target: prefer damping
-            cc = np.maximum(miss, _TARGET_TIE) + _TARGET_TIE * (1.0 - zv)
+            # within 0.1 % of the target: the best damped (the bonus, below half the tolerance,
+            # never lets a design outside it beat one inside)
+            cc = np.maximum(miss, _TARGET_TIE) + 0.5 * _TARGET_TIE * (1.0 - np.clip(zv, 0.0, 1.0))
     cc = np.where(keep & np.isfinite(cc), cc, np.inf)
     cost[idx] = cc
     return cost, metric, zeta

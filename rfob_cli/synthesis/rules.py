@@ -886,6 +886,15 @@ def _performance_warnings(inp: DesignInputs, core: _Core, least_damping: float) 
     if obj.name != "paper" and least_damping < obj.min_damping * (1.0 - 1e-6):
         out.append(f"no admissible design reaches the damping floor {obj.min_damping:g} with the velocity filter "
                    f"(--min-damping): the best-damped one is chosen, least damping {least_damping:.3g}")
+    if obj.name in ("settling-time", "bandwidth"):
+        c = ob.candidates(inp, np.array([core.xi]), np.array([core.k if core.gamma is None else core.gamma]))
+        metric = ob.bandwidths if obj.name == "bandwidth" else ob.settling_times
+        got = float(metric(*ob.model_poles(inp, c))[0])
+        if not abs(got / obj.target - 1.0) <= 0.01:
+            what = "settling time" if obj.name == "settling-time" else "bandwidth"
+            out.append(f"the target {what} {obj.target:g} {obj.unit} is not reached: the closest admissible design "
+                       f"(least damping >= {obj.min_damping:g} with g_v) has {got:.4g} {obj.unit}")
+        return out
     if obj.name == "fast" and inp.xi is None and inp.eta is None and inp.gamma is None:
         return out
     free = replace(inp, xi=None, eta=None, gamma=None, objective=Objective("fast", obj.min_damping))
@@ -993,7 +1002,7 @@ def design(inputs: DesignInputs | None = None, /, **options: Any) -> Design:
     pairs = [z for z in poles_gv if z.imag > 0]
     if pairs and stable_gv:
         xi_gv = min(-z.real / abs(z) for z in pairs)
-        if xi_gv < 0.8 * core.xi:
+        if xi_gv < 0.8 * core.xi and inp.objective.name == "paper":
             warnings.append(
                 f"with the velocity filter g_v = {inp.gv:g} rad/s in the loop the least-damped pole pair has "
                 f"xi = {xi_gv:.3g} (designed {core.xi:.3g}): expect more overshoot than eq. (28) predicts"

@@ -1,0 +1,219 @@
+"""Predicted step performance of ``F_ref -> F`` for three models of one loop.
+
+* **eq. (28)**: the paper's closed loop (ideal velocity, ``alpha = beta``,
+  ``g_DOB = g_RFOB``), numerator ``C_f alpha g (D s + K)`` (NOTES, misprint
+  1); eq. (12) for the damping environment;
+* **with g_v**: the full block diagram of Fig. 4 with the velocity filter
+  (:func:`rfob_cli.loop.blockdiagram.force_loop`), output the true force
+  ``F = D x' + K x``;
+* **sampled**: the discrete loop as the drive runs it (ZOH plant,
+  discretised filters, computation delay: :func:`rfob_cli.analysis.sampled.sampled_loop`).
+
+Each step response is computed exactly at its sample instants (ZOH of a
+state-space model, :func:`rfob_cli.numerics.linalg.discrete_response`: no
+partial fractions, so repeated poles are no special case), over a horizon
+of 15 time constants of the slowest pole; metrics follow
+:func:`rfob_cli.numerics.stepinfo.step_info` (2 % settling, 10-90 % rise,
+overshoot against the steady-state value, which is the DC gain).  The
+bandwidth is the first frequency at which ``|H(j w)|`` drops 3 dB below its
+DC value (python-control's ``bandwidth``); for the sampled loop it is read
+on ``z = exp(j w Ts)`` up to the Nyquist frequency.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from rfob_cli.loop.blockdiagram import force_loop
+from rfob_cli.loop.model import Loop
+from rfob_cli.loop.polynomials import eq28_polynomial
+from rfob_cli.numerics.linalg import discrete_response, zoh
+from rfob_cli.numerics.stepinfo import step_info
+
+__all__ = ["StepMetrics", "Performance", "predict_performance"]
+
+_SAMPLES = 20000
+
+
+@dataclass(frozen=True)
+class StepMetrics:
+    """Step metrics of ``F_ref -> F`` for one model.
+
+    Attributes
+    ----------
+    model : str
+        ``"eq. (28)"``, ``"with g_v"`` or ``"sampled"``.
+    stable : bool
+        All poles in the open left half plane (inside the unit circle).
+    rise_time_s, settling_time_s : float
+        10-90 % rise and 2 % settling time [s]; NaN when unstable.
+    overshoot_percent : float
+        Overshoot of the steady-state value [%].
+    bandwidth_rad_s : float
+        -3 dB bandwidth [rad/s]; NaN when the gain never drops 3 dB (below
+        Nyquist for the sampled loop) or the loop is unstable.
+    dc_gain : float
+        Steady-state ``F / F_ref``.
+    """
+
+    model: str
+    stable: bool
+    rise_time_s: float
+    settling_time_s: float
+    overshoot_percent: float
+    bandwidth_rad_s: float
+    dc_gain: float
+
+
+@dataclass(frozen=True)
+class Performance:
+    """Predicted performance of a loop: :class:`StepMetrics` of three models."""
+
+    ideal: StepMetrics
+    with_velocity_filter: StepMetrics
+    sampled: StepMetrics
+    sample_time_s: float
+    delay_samples: int
+
+    @property
+    def models(self) -> tuple[StepMetrics, ...]:
+        return (self.ideal, self.with_velocity_filter, self.sampled)
+
+
+def _unstable(model: str) -> StepMetrics:
+    nan = math.nan
+    return StepMetrics(model, False, nan, nan, nan, nan, nan)
+
+
+def _metrics(model: str, t: np.ndarray, y: np.ndarray, dc: float, bandwidth: float) -> StepMetrics:
+    info = step_info(t, y, initial_value=0.0, final_value=dc)
+    return StepMetrics(model, True, info.rise_time_s, info.settling_time_s, info.overshoot_percent,
+                       bandwidth, dc)
+
+
+def _horizon(poles: np.ndarray) -> float:
+    return 15.0 / float(np.min(-poles.real))
+
+
+def _continuous(model: str, a: np.ndarray, b: np.ndarray, c: np.ndarray, d: float) -> StepMetrics:
+    poles = np.linalg.eigvals(a)
+    if not np.all(poles.real < 0.0):
+        return _unstable(model)
+    t_end = _horizon(poles)
+    h = t_end / _SAMPLES
+    phi, gam = zoh(a, b, h)
+    y = discrete_response(phi, gam[:, 0], c, np.ones(_SAMPLES + 1)) + d
+    t = np.arange(_SAMPLES + 1) * h
+    dc = float(d - c @ np.linalg.solve(a, b[:, 0]))
+    return _metrics(model, t, y, dc, _bandwidth(lambda w: _ss_response(a, b, c, d, 1j * w), dc, poles, None))
+
+
+def _ss_response(a, b, c, d, s: np.ndarray) -> np.ndarray:
+    n = a.shape[0]
+    m = s[:, None, None] * np.eye(n)[None] - a[None]
+    x = np.linalg.solve(m, np.broadcast_to(b[None, :, :], (s.size, n, 1)).astype(complex))
+    return (x[:, :, 0] @ c) + d
+
+
+def _bandwidth(response, dc: float, poles: np.ndarray, ts: float | None) -> float:
+    """First w with |H(jw)| 3 dB below |dc|: log grid, then bisection (of the sampled
+    response on the unit circle up to Nyquist when ``ts`` is given)."""
+    mags = np.abs(poles[np.abs(poles) > 0])
+    lo = 1e-3 * float(mags.min()) if mags.size else 1e-3
+    hi = 1e3 * float(mags.max()) if mags.size else 1e3
+    if ts is not None:
+        hi = min(hi, math.pi / ts)
+    w = np.geomspace(lo, hi, 400)
+    level = abs(dc) * 10.0 ** (-3.0 / 20.0)  # -3 dB, as python-control
+    mag = np.abs(response(w))
+    below = mag < level
+    if not below.any():
+        return math.nan
+    j = int(np.argmax(below))
+    if j == 0:
+        return float(w[0])
+    a, b = w[j - 1], w[j]
+    for _ in range(50):
+        mid = math.sqrt(a * b)
+        if abs(response(np.array([mid]))[0]) < level:
+            b = mid
+        else:
+            a = mid
+    return float(b)
+
+
+def _eq28(loop: Loop) -> StepMetrics:
+    den = eq28_polynomial(loop.mass_kg, loop.alpha_g_rad_s, loop.c_f_per_kg, loop.d_env_n_s_per_m,
+                          loop.k_env_n_per_m)
+    ag, cf = loop.alpha_g_rad_s, loop.c_f_per_kg
+    if loop.k_env_n_per_m > 0.0:
+        num = np.array([cf * ag * loop.d_env_n_s_per_m, cf * ag * loop.k_env_n_per_m])
+    else:  # eq. (12): the s of D s cancels the origin root
+        num = np.array([cf * ag * loop.d_env_n_s_per_m])
+    n = den.size - 1
+    # controllable canonical form of num/den (den monic)
+    a = np.zeros((n, n))
+    a[0, :] = -den[1:]
+    a[1:, :-1] = np.eye(n - 1)
+    b = np.zeros((n, 1))
+    b[0, 0] = 1.0
+    c = np.zeros(n)
+    c[n - num.size:] = num
+    return _continuous("eq. (28)", a, b, c, 0.0)
+
+
+def _with_gv(loop: Loop) -> StepMetrics:
+    ss = force_loop(loop)
+    c = np.zeros(len(ss.states))
+    for name, gain in (("x", loop.k_env_n_per_m), ("v", loop.d_env_n_s_per_m)):
+        if name in ss.states:
+            c[ss.states.index(name)] = gain
+    return _continuous("with g_v", ss.A, ss.B, c, 0.0)
+
+
+def _sampled(loop: Loop) -> StepMetrics:
+    from rfob_cli.analysis.sampled import sampled_loop
+
+    sl = sampled_loop(loop)
+    if not sl.stable:
+        return _unstable("sampled")
+    ts = sl.sample_time_s
+    poles = np.asarray(sl.poles_s)
+    n = int(min(2_000_000, max(2000, math.ceil(_horizon(poles[np.isfinite(poles)]) / ts))))
+    y = sl.step(n + 1)
+    t = np.arange(n + 1) * ts
+    a, b, c, d = sl.a, sl.b[:, 0], sl.c[0], float(sl.d[0, 0])
+
+    def response(w):
+        z = np.exp(1j * w * ts)
+        m = z[:, None, None] * np.eye(a.shape[0])[None] - a[None]
+        x = np.linalg.solve(m, np.broadcast_to(b[None, :, None], (w.size, a.shape[0], 1)).astype(complex))
+        return x[:, :, 0] @ c + d
+
+    dc = sl.dc_gain
+    return _metrics("sampled", t, y, dc, _bandwidth(response, dc, poles[np.isfinite(poles)], ts))
+
+
+def predict_performance(loop: Loop) -> Performance:
+    """Step metrics of ``F_ref -> F`` for eq. (28), the loop with ``g_v`` and the sampled loop.
+
+    Parameters
+    ----------
+    loop : Loop
+        The loop, with its sample time, discretisation and delay.
+
+    Returns
+    -------
+    Performance
+
+    Examples
+    --------
+    >>> from rfob_cli import design, predict_performance
+    >>> p = predict_performance(design(objective='paper').loop)
+    >>> round(p.ideal.settling_time_s, 3), p.sampled.stable
+    (0.195, True)
+    """
+    return Performance(_eq28(loop), _with_gv(loop), _sampled(loop), loop.sample_time_s, loop.delay_samples)
