@@ -476,14 +476,14 @@ def test_settling_times_against_python_control():
 
 
 def test_bandwidths_against_python_control():
-    """Against the first crossing of |H(jw)| = 1/sqrt(2), |H| by python-control's frequency
-    response, bracketed on a fine grid and solved by brentq: rtol 1e-8.  python-control's own
-    ``bandwidth`` is only good to ~0.2 % (measured: 59.676 rad/s against the exact 59.778 rad/s
-    for a pair w_n = 75.04, xi = 0.857, where the closed form is w_n sqrt(1 - 2 xi^2 +
-    sqrt((1 - 2 xi^2)^2 + 1))): it is checked at rtol 5e-3 only, and the closed form of the
-    second-order samples at rtol 1e-9."""
+    """Against the first crossing of |H(jw)| = 10^(-3/20) (-3 dB, python-control's ``bandwidth``
+    definition, ``dbdrop=-3``), |H| by python-control's frequency response, bracketed on a fine grid
+    and solved by brentq: rtol 1e-8; against ``control.bandwidth`` itself at rtol 1e-6; and the
+    closed form of the second-order samples at rtol 1e-9.  (An earlier draft of this test used
+    1/sqrt(2), -3.0103 dB, which differs from python-control's -3 dB by ~0.2 % in frequency.)"""
     from scipy.optimize import brentq
 
+    level = 10.0 ** (-3.0 / 20.0)
     rng = np.random.default_rng(7)
     for poles, z in _random_pole_sets(rng, 32):
         bw = ob.bandwidths(poles[None, :], np.array([z]))[0]
@@ -492,15 +492,15 @@ def test_bandwidths_against_python_control():
         a = np.abs(poles)
         w = np.geomspace(a.min() * 1e-3, a.max() * 1e3, 20001)
         mag = np.abs(sys(1j * w))
-        j = int(np.argmax(mag < 2**-0.5))
+        j = int(np.argmax(mag < level))
         assert j > 0
-        exact = brentq(lambda x: abs(sys(1j * x)) - 2**-0.5, w[j - 1], w[j], xtol=1e-14, rtol=1e-13)
+        exact = brentq(lambda x: abs(sys(1j * x)) - level, w[j - 1], w[j], xtol=1e-14, rtol=1e-13)
         assert_allclose(bw, exact, rtol=1e-8, err_msg=f"poles {poles}, z {z}")
-        assert_allclose(bw, control.bandwidth(sys), rtol=5e-3, err_msg=f"poles {poles}, z {z}")
+        assert_allclose(bw, control.bandwidth(sys), rtol=1e-6, err_msg=f"poles {poles}, z {z}")
         if poles.size == 2:
             wn, xi = a[0], -poles[0].real / a[0]
-            q = 1 - 2 * xi**2
-            assert_allclose(bw, wn * math.sqrt(q + math.sqrt(q * q + 1)), rtol=1e-9)
+            q = 1 - 2 * xi**2  # |H|^2 = 10^(-0.3): u^2 = q + sqrt(q^2 + 10^0.3 - 1), u = w/w_n
+            assert_allclose(bw, wn * math.sqrt(q + math.sqrt(q * q + 10**0.3 - 1)), rtol=1e-9)
 
 
 # ======================================================================
@@ -513,19 +513,10 @@ ENVS = ([(0.0, k) for k in (100.0, 1500.0, 3e4)]  # stiff
         + [(d, 0.0) for d in (0.5, 5.0, 20.0)])  # damping
 CASES = [(m, d, k, gv) for m in MASSES for gv in GVS for d, k in ENVS]
 
-TOUCHING_PEAK = (
-    "objective bug: the optimiser converges onto the settling-time jump where an overshoot peak "
-    "touches the 2 % band and lands on the wrong side (peak 0.02 + 6e-8 .. 2e-6); the module's "
-    "settling_times misses that excursion (scan at 1/16 period) and reports the earlier band entry, "
-    "so the chosen design truly settles 13-78 % later than the brute-force best")
-KNOWN_MISSES = {  # measured: chosen/best = 1.23, 1.36, 1.31, 1.78, 1.39, 1.22, 1.39, 1.26, 1.49, 1.39, 1.13
-    (0.025, 0.0, 1500.0, 1000.0), (0.025, 20.0, 100.0, 1000.0), (0.025, 20.0, 100.0, 2000.0),
-    (0.025, 20.0, 1500.0, 2000.0), (0.025, 5.0, 0.0, 2000.0), (0.35, 0.0, 30000.0, 1000.0),
-    (0.35, 20.0, 0.0, 1000.0), (0.35, 0.0, 1500.0, 2000.0), (0.35, 20.0, 100.0, 2000.0),
-    (0.35, 20.0, 0.0, 2000.0), (3.0, 2.0, 100.0, 2000.0),
-}
-BRUTE_CASES = [pytest.param(c, marks=pytest.mark.xfail(strict=True, reason=TOUCHING_PEAK)) if c in KNOWN_MISSES
-               else c for c in CASES]
+# The 11 cases of the first run (chosen/best 1.13 .. 1.78, a peak touching the band by 6e-8 .. 2e-6) pass since
+# the search uses a band 0.5 % narrower and scans 48 samples a period (objective.evaluate).
+KNOWN_MISSES: set = set()
+BRUTE_CASES = list(CASES)
 
 
 @pytest.fixture(scope="module")
@@ -552,8 +543,8 @@ def test_fast_design_against_brute_force(case, ratio_log):
 
     Measured (72 cases: M 0.025/0.35/3 kg, g_v 1000/2000 rad/s; stiff K 100/1500/3e4; stiff-damping
     K 100/1500/3e4 x D 2/20; damping D 0.5/5/20): in 61 cases the ratio is <= 1.0442 (M 3, D 20, K 1500, g_v 1000; the worst
-    of the passing cases is printed by the -s summary line); in the 11 of KNOWN_MISSES it is
-    1.13 .. 1.78 (xfail, see TOUCHING_PEAK and test_reported_settling_time_is_true).
+    of the passing cases is printed by the -s summary line).  11 cases of the first run were 1.13 .. 1.78
+    (a peak touching the band; fixed, see test_reported_settling_time_is_true).
     """
     m, d, k, gv = case
     dsg = rfob.design(**env_kwargs(case))
@@ -578,7 +569,6 @@ def test_fast_design_against_brute_force(case, ratio_log):
         assert zeta >= best.zeta_max - 1e-3, f"best damped: {zeta} < brute force {best.zeta_max}"
 
 
-@pytest.mark.xfail(strict=True, reason=TOUCHING_PEAK)
 @pytest.mark.parametrize("case", [(0.025, 5.0, 0.0, 2000.0), (0.025, 0.0, 1500.0, 1000.0),
                                   (0.025, 20.0, 1500.0, 2000.0), (3.0, 2.0, 100.0, 2000.0)],
                          ids=lambda c: "M{}-D{}-K{}-gv{}".format(*c))
@@ -684,16 +674,18 @@ def test_foam_case():
     assert_allclose(ts_sim, ts_gv, rtol=0.05)
 
 
-@pytest.mark.xfail(strict=True, reason="finding: with the velocity filter the foam design settles in 0.063 s "
-                   "(simulation and continuous loop agree), 76 % later than eq. (28)'s 0.0359 s the objective "
-                   "minimises (overshoot 53 %, least damping 0.40): the objective's figure is not the drive's")
-def test_foam_simulation_settles_near_eq28():
+def test_foam_simulation_follows_the_loop_with_gv_not_eq28():
+    """A finding, kept as a fact: the objective minimises eq. (28)'s settling time (as issue 9 asks);
+    the drive runs the loop with g_v, which on the foam case settles in about 0.063 s (simulation and
+    the continuous loop with g_v agree; overshoot about 50 %), 76 % later than eq. (28)'s 0.0359 s.
+    ``rfob design`` prints all three predictions side by side (analysis.performance)."""
     dsg = rfob.design(env="stiff-damping", mass=0.35, thrust=12, gv=2000, k_env=800, d_env=15)
-    ts = step_settling_control(model_tf(0.35, 15.0, 800.0, dsg.loop.alpha_g_rad_s, dsg.loop.c_f_per_kg), 0.2)
+    pred = rfob.predict_performance(dsg.loop)
     sim = rfob.simulate(dsg.loop, settings=rfob.SimulationSettings(duration_s=0.3))
     f, t = np.asarray(sim.force_load_n), np.asarray(sim.time_s)
     ts_sim = t[np.flatnonzero(np.abs(f - 1.0) > BAND)[-1] + 1] - sim.contact_time_s
-    assert_allclose(ts_sim, ts, rtol=0.25)
+    assert_allclose(ts_sim, pred.sampled.settling_time_s, rtol=0.05)
+    assert ts_sim > 1.5 * pred.ideal.settling_time_s
 
 
 def _printed(value, text):
@@ -796,13 +788,8 @@ def test_fixed_gamma():
 # 6. targets
 
 
-NO_TARGET_LIMITS = pytest.mark.xfail(
-    strict=True, raises=KeyError,
-    reason="bug: make_objective calls limited('settling_time'/'bandwidth', ...) but LIMITS has no such "
-           "entries: every target raises KeyError instead of designing (or a ParameterError)")
 
 
-@NO_TARGET_LIMITS
 def test_settling_time_target():
     """A target settling time taken from an admissible, floor-meeting design (so it is
     achievable): the chosen design settles within 1 % of it (python-control), floor met."""
@@ -818,7 +805,6 @@ def test_settling_time_target():
         assert dsg.least_damping_with_velocity_filter >= FLOOR - 1e-6
 
 
-@NO_TARGET_LIMITS
 def test_bandwidth_target():
     """A target bandwidth from floor-meeting grid designs (achievable): within 1 % (python-control's
     frequency response, exact crossing)."""
@@ -855,15 +841,15 @@ def test_bandwidth_target():
     (dict(min_damping=float("nan")), "min_damping: must be in \\(0, 1\\)"),
     (dict(min_damping=-1.0), "min_damping: must be in \\(0, 1\\)"),
     (dict(settling_time=0.1, bandwidth=100.0), "not both"),
-    pytest.param(*(dict(settling_time=0.0), "settling_time"), marks=NO_TARGET_LIMITS),
-    pytest.param(*(dict(settling_time=-1.0), "settling_time"), marks=NO_TARGET_LIMITS),
-    pytest.param(*(dict(settling_time=float("inf")), "settling_time"), marks=NO_TARGET_LIMITS),
-    pytest.param(*(dict(bandwidth=0.0), "bandwidth"), marks=NO_TARGET_LIMITS),
-    pytest.param(*(dict(bandwidth=float("inf")), "bandwidth"), marks=NO_TARGET_LIMITS),
+    (dict(settling_time=0.0), "settling_time"),
+    (dict(settling_time=-1.0), "settling_time"),
+    (dict(settling_time=float("inf")), "settling_time"),
+    (dict(bandwidth=0.0), "bandwidth"),
+    (dict(bandwidth=float("inf")), "bandwidth"),
     (dict(objective="paper", min_damping=0.5), "min_damping: applies to"),
-    pytest.param(*(dict(objective="paper", settling_time=0.1), "settling_time: is a target"), marks=NO_TARGET_LIMITS),
+    (dict(objective="paper", settling_time=0.1), "settling_time: is a target"),
     (dict(objective="settling-time"), "needs its target"),
-    pytest.param(*(dict(objective="bandwidth", settling_time=0.1), "settling_time: is a target"), marks=NO_TARGET_LIMITS),
+    (dict(objective="bandwidth", settling_time=0.1), "settling_time: is a target"),
 ])
 def test_validation_errors(kwargs, match):
     with pytest.raises(ParameterError, match=match):

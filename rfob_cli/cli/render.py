@@ -463,6 +463,21 @@ def render_sweep(console: Console, result: Any) -> None:
     nf = int(np.sum(result.feasible))
     console.print(f"{nf} of {n} points feasible" + ("" if nf == n else " [red](see --json/--csv for which)[/red]"),
                   highlight=False, soft_wrap=True)
+    obj = result.inputs.objective
+    lines = [f"objective: {_objective_text(obj)}"]
+    if result.anchor is not None:
+        figure = "bandwidth [rad/s]" if obj.name == "bandwidth" else "2 % settling time of eq. (28) [s]"
+        st = result.settling_time_s[result.anchor]
+        if st.size:
+            lines.append(f"solved at {st.size} anchor points ({figure}: {fmt(float(np.nanmin(st)))} to "
+                         f"{fmt(float(np.nanmax(st)))}); between them interpolated, every constraint checked")
+        for j in result.jumps:
+            keys = [k for k in j if k.endswith("_from") and k != "figure_from"]
+            v = keys[0][: -len("_from")]
+            span = f"{v} {fmt(j[v + '_from'])} -> {fmt(j[v + '_to'])}"
+            fig = "" if j["figure_from"] is None else f": {fmt(j['figure_from'])} -> {fmt(j['figure_to'])}"
+            lines.append(f"[yellow]jump[/yellow] {span}{fig} ({j['cause']})")
+    console.print("\n".join(lines), highlight=False, soft_wrap=True)
 
 
 def _cell(column: Any, j: int) -> str:

@@ -82,6 +82,7 @@ SETTLING_BAND = 0.02
 _XI_SPLIT = 1e-8
 _XI_MIN_DAMPING_ENV = 0.707  # Sec. IV-A: 0.707 <= xi <= 1
 _TARGET_TIE = 1e-3  # "within 0.1 % of the target"
+_BAND_MARGIN = 1e-3  # the search's band: 2 % x (1 - 0.1 %)
 
 
 @dataclass(frozen=True)
@@ -318,7 +319,8 @@ def settling_times(poles: np.ndarray, z: np.ndarray, band: float = SETTLING_BAND
             hi = np.where(above, hi, mid)
         t_up = hi
         w_max = np.max(np.abs(poles.imag), axis=1)
-        dt = np.minimum(t_up / 256.0, np.where(w_max > 0, np.pi / (8.0 * w_max), np.inf))
+        # 96 samples a period: a sampled peak is within 1 - cos(pi/96) = 5e-4 of the true one
+        dt = np.minimum(t_up / 256.0, np.where(w_max > 0, np.pi / (48.0 * w_max), np.inf))
         ok = np.isfinite(t_up) & (t_up > 0) & np.isfinite(dt) & (dt > 0)
         active = np.flatnonzero(ok)
         t_out = np.full(n_c, np.nan)
@@ -422,7 +424,10 @@ def evaluate(inp, c: Candidates, objective: Objective) -> tuple[np.ndarray, np.n
     elif objective.name == "bandwidth":
         m[sel] = bandwidths(poles[sel], z[sel])
     else:
-        m[sel] = settling_times(poles[sel], z[sel])
+        # The best settling time sits where a peak of the tail touches the band; searched against a band
+        # 0.1 % narrower, the chosen design's peaks stay inside the true 2 % band (the scan's 5e-4
+        # error on a peak is below that margin), so the settling time it reports is the true one.
+        m[sel] = settling_times(poles[sel], z[sel], band=SETTLING_BAND * (1.0 - _BAND_MARGIN))
     metric[idx] = m
     with np.errstate(all="ignore"):
         if objective.name == "max-damping":
@@ -547,10 +552,7 @@ def optimise(inp, objective: Objective, start: tuple[float, float] | None = None
                 state["obj"] = damp
                 uu, cost = centres, zc_top
             finite = np.isfinite(cost)
-        order = np.argsort(cost)
-        n_start = min(3, int(finite.sum()))
-        centres = uu[order[:n_start]].copy()
-        cc = cost[order[:n_start]].copy()
+        centres, cc = _starts(uu, cost, h)
     centres, cc = _zoom(run, centres, cc, h, lo, hi, free, tol)
     if not np.isfinite(cc).any() and state["obj"].name != "max-damping" and state["at"] is not None:
         state["obj"] = Objective("max-damping", objective.min_damping)
@@ -576,6 +578,25 @@ def _metric_of(inp, xs, ss, objective: Objective) -> np.ndarray:
     """The objective's figure (settling time or bandwidth of eq. (28)) at given designs."""
     poles, z = model_poles(inp, candidates(inp, xs, ss))
     return bandwidths(poles, z) if objective.name == "bandwidth" else settling_times(poles, z)
+
+
+_N_STARTS = 5
+
+
+def _starts(uu, cost, h):
+    """Up to :data:`_N_STARTS` starting points for the zoom: the best grid point, then the best ones
+    more than 3 grid steps (in either parameter) from every point already taken, so that separate
+    basins of a multimodal objective each get a search."""
+    order = np.argsort(cost)
+    order = order[np.isfinite(cost[order])]
+    reach = 3.0 * np.maximum(h, 1e-12)
+    taken: list[int] = []
+    for i in order:
+        if all(np.any(np.abs(uu[i] - uu[j]) > reach) for j in taken):
+            taken.append(int(i))
+            if len(taken) == _N_STARTS:
+                break
+    return uu[taken].copy(), cost[taken].copy()
 
 
 def _zoom(run, centres, cc, h, lo, hi, free, tol):

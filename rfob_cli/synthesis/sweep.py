@@ -223,6 +223,10 @@ class SweepResult:
         objective's figure; a bandwidth objective reports its bandwidth in
         rad/s here) and the least damping with ``g_v``, at the anchors (NaN
         elsewhere).
+    jumps : tuple of dict
+        With an objective: where its figure jumps by more than
+        :data:`JUMP_RATIO` between neighbouring anchors, with the cause
+        (:func:`_jumps`).
     """
 
     env: Env
@@ -250,6 +254,7 @@ class SweepResult:
     anchor: np.ndarray | None = None
     settling_time_s: np.ndarray | None = None
     least_damping_with_velocity_filter: np.ndarray | None = None
+    jumps: tuple = ()
     legend: dict = field(default_factory=lambda: {"status": STATUS_TEXT, "rule": RULE_TEXT})
 
     @property
@@ -988,7 +993,47 @@ def _objective_sweep(env: Env, base, variable, v, kk, dd, out, status, rule, pol
     zeta = np.where(anchor, zet[pos], np.nan)
     if progress is not None:
         progress(n)
-    return {"anchor": anchor, "settling_time_s": settling, "least_damping_with_velocity_filter": zeta}
+    return {"anchor": anchor, "settling_time_s": settling, "least_damping_with_velocity_filter": zeta,
+            "jumps": _jumps(variable, av, res)}
+
+
+JUMP_RATIO = 1.25
+"""A step of the objective's figure between neighbouring anchors larger than this ratio is reported."""
+
+
+def _jumps(variable: str, av, res) -> tuple[dict, ...]:
+    """Where the objective's figure jumps between neighbouring anchors, and why.
+
+    The 2 % settling time is not a continuous function of the design: it
+    jumps where an excursion of the response's tail crosses the 2 % band,
+    even while the design itself moves continuously.  Each jump is
+    classified: the floor becomes (un)reachable (the admissible set with the
+    floor changes), the design moves continuously (less than 5 % in ``xi``
+    and ``k``/``gamma``: the band), or the optimum moves to another part of
+    the set (two local optima exchange).
+    """
+    out = []
+    for a, b, ra, rb in zip(av[:-1], av[1:], res[:-1], res[1:]):
+        if ra is None or rb is None:
+            if (ra is None) != (rb is None):
+                out.append({f"{variable}_from": float(a), f"{variable}_to": float(b), "figure_from": None,
+                            "figure_to": None, "cause": "the admissible set becomes empty or non-empty"})
+            continue
+        ratio = rb.metric / ra.metric if ra.metric > 0 else math.inf
+        if ra.floor_met != rb.floor_met:
+            cause = "the damping floor becomes " + ("unreachable" if ra.floor_met else "reachable") + \
+                    " (the admissible set with the floor changes)"
+        elif not ra.floor_met:
+            continue  # the best-damped designs: their damping is what is optimised, not the figure
+        elif not (1.0 / JUMP_RATIO <= ratio <= JUMP_RATIO):
+            moved = max(abs(math.log(rb.xi / ra.xi)), abs(math.log(rb.second / ra.second)))
+            cause = ("the design moves continuously; the response's tail crosses the 2 % band" if moved < 0.05
+                     else "the optimum moves to another part of the admissible set")
+        else:
+            continue
+        out.append({f"{variable}_from": float(a), f"{variable}_to": float(b), "figure_from": ra.metric,
+                    "figure_to": rb.metric, "cause": cause})
+    return tuple(out)
 
 
 def _eta_root_nearest(base, xi, k_guess, kk, dd):
