@@ -13,16 +13,36 @@ from rfob_cli.adaptive.engine import (ESTIMATE_NAMES, Excitation, compare,
                                run_comparison, run_fixed,
                                scenario_horizontal, scenario_vertical)
 from rfob_cli.analysis.check import check_bounds, make_check_inputs
-from rfob_cli.synthesis.rules import design, make_inputs
+from functools import partial
+
+from rfob_cli.synthesis.rules import design, make_inputs as _make_inputs
 from rfob_cli.identification.identify import IdentificationOptions
 from rfob_cli.identification.regressors import savgol_derivative_weights
 from rfob_cli.simulation.run import Environment, Plant, kernel_parameters, true_alpha
 from rfob_cli.loop.validation import ParameterError
 
 
+# These tests reproduce the paper's scenarios (Fig. 10-12): the re-design follows the paper's rules.
+# The default re-design (objective fast) is compared with it in test_fast_redesign_settles_faster.
+make_inputs = partial(_make_inputs, objective="paper")
+
+
 @pytest.fixture(scope="module")
 def horizontal():
-    return run_comparison(traces=True)
+    return run_comparison(replace(scenario_horizontal(), design_objective="paper"), traces=True)
+
+
+def test_fast_redesign_settles_faster(horizontal):
+    """issue 9: the adaptive re-design by the fast objective (the default) settles the horizontal
+    scenario faster than the paper's rules, and still without steady-state error."""
+    fast, _, cf = run_comparison(scenario_horizontal())
+    paper = horizontal[2].adaptive
+    m = cf.adaptive
+    assert fast.update("environment").design.inputs.objective.name == "fast"
+    assert m.settled and not fast.diverged
+    # measured: 1.344 s against 1.825 s (from contact; the impact transient before the re-design is common)
+    assert m.settling_time_s < 0.9 * paper.settling_time_s, (m.settling_time_s, paper.settling_time_s)
+    assert abs(m.steady_state_error_n) < 1e-3 * fast.scenario.reference.amplitude_n
 
 
 # --------------------------------------------------------------------------
@@ -445,9 +465,10 @@ def _online(sc):
                                  force_gain_per_kg=ctrl.c_f_per_kg)
             updates.append(("plant", r + d, new.copy()))
         else:
-            des = design(make_inputs(sc.design_env, mass=plant_hat[0],
-                                     thrust=kf, gv=gv, alpha=sc.alpha,
-                                     d_env=float(new[0]), k_env=float(new[1])))
+            des = design(_make_inputs(sc.design_env, mass=plant_hat[0],
+                                      thrust=kf, gv=gv, alpha=sc.alpha,
+                                      d_env=float(new[0]), k_env=float(new[1]),
+                                      objective=sc.design_objective))
             ctrl = sc.controller(*plant_hat, g_rad_s=des.loop.alpha_g_rad_s / sc.alpha,
                                  force_gain_per_kg=des.loop.c_f_per_kg)
             updates.append(("environment", r + d, new.copy()))

@@ -50,10 +50,40 @@ def run_main(*args):
 
 
 def test_design_defaults_table():
-    r = run("design")
+    r = run("design", "--objective", "paper")
     assert r.exit_code == 0, r.output
     for text in ("alpha*g", "499.11", "C_f", "2.0986", "(35)", "pass", "feasible"):
         assert text in r.output
+
+
+def test_design_default_objective_prints_prediction_margins_and_control_law():
+    r = run("design")
+    assert r.exit_code == 0, r.output
+    for text in ("objective  fast, least damping with g_v >= 0.4", "Predicted F_ref -> F step", "eq. (28)",
+                 "with g_v = 1000", "settling time 2 %",
+                 "Margins at the plant input: sampled loop", "modulus margin", "control law: a_des = C_f",
+                 "objective fast: smallest 2 % settling time"):
+        assert text in r.output, text
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--objective", "quick"], "--objective: must be one of fast, paper, settling-time, bandwidth, got 'quick'"),
+    (["--min-damping", "1"], "--min-damping: must be in (0, 1), got 1.0"),
+    (["--min-damping", "nan"], "--min-damping: must be in (0, 1), got nan"),
+    (["--settling-time", "-1"], "--settling-time: must be a finite number > 0 s, got -1"),
+    (["--bandwidth", "inf"], "--bandwidth: "),
+    (["--settling-time", "0.1", "--bandwidth", "100"], "--settling-time: give --settling-time or --bandwidth, not both"),
+    (["--objective", "paper", "--min-damping", "0.5"], "--min-damping: applies to the fast, settling-time"),
+    (["--objective", "paper", "--settling-time", "0.1"], "--settling-time: is a target of the settling-time objective"),
+    (["--objective", "settling-time"], "--objective: settling-time needs its target"),
+    (["--ts", "0"], "--ts: "),
+    (["--delay", "9"], "--delay: 9 is invalid: allowed an integer from 0 to 8 samples"),
+])
+def test_design_objective_options_bad_values_one_line_exit_2(args, message):
+    r = run_main("design", *args)
+    assert r.returncode == 2, r.stderr
+    assert r.stdout == "" and len(r.stderr.strip().splitlines()) == 1, r.stderr
+    assert message in r.stderr, r.stderr
 
 
 def test_design_json_schema():
@@ -205,7 +235,7 @@ def test_simulate_json_and_design_file_round_trip(tmp_path):
 
 def test_simulate_alpha_greater_than_beta_diverges_exit_1():
     # Sec. III / Fig. 7b: beta < alpha can destabilise what beta = alpha keeps stable.
-    args = ["simulate", "--k-env", "1000", "--d-env", "20", "--json"]
+    args = ["simulate", "--k-env", "1000", "--d-env", "20", "--objective", "paper", "--json"]
     stable = run(*args)
     assert stable.exit_code == 0, stable.output
     r = run(*args, "--beta", "0.1")
@@ -550,7 +580,8 @@ def test_sensitivity_list_and_exit_code(tmp_path):
 
 def test_sweep_damping_alpha_g_is_gv_over_2_and_csv(tmp_path):
     out = tmp_path / "sweep.csv"
-    r = run("sweep", "--env", "damping", "--d-env", "1e-2:1e2", "--points", "25", "--csv", str(out), "--json")
+    r = run("sweep", "--env", "damping", "--d-env", "1e-2:1e2", "--points", "25", "--csv", str(out), "--json",
+            "--objective", "paper")
     assert r.exit_code == 0, r.output
     doc = _flat_v1(r.stdout)
     assert all(a == pytest.approx(500.0, rel=1e-12) for a in doc["alpha_g"])  # Fig. 8
@@ -767,17 +798,17 @@ def test_identify_design_verdict_is_the_exit_code(tmp_path):
 
 def test_stability_verdict_follows_the_sampled_loop():
     # issue 9: the default verdict is the sampled loop with its delay; --ideal gives the continuous one
-    r = run("stability", "--ts", "5e-4", "--delay", "3", "--json")
+    r = run("stability", "--ts", "5e-4", "--delay", "3", "--json", "--objective", "paper")
     doc = json.loads(r.stdout)
     assert r.exit_code == 1 and doc["ok"] is False and doc["result"]["stable"] is True
     assert doc["result"]["verdict_model"] == "sampled" and doc["result"]["sampled_loop"]["stable"] is False
     assert "the sampled loop (Ts = 0.0005 s, delay 3) is unstable" in doc["reasons"][0]
-    r = run("stability", "--ts", "5e-4", "--delay", "3", "--ideal", "--json")
+    r = run("stability", "--ts", "5e-4", "--delay", "3", "--ideal", "--json", "--objective", "paper")
     doc = json.loads(r.stdout)
     assert r.exit_code == 0 and doc["ok"] is True and doc["result"]["verdict_model"] == "continuous"
-    r = run("stability")
+    r = run("stability", "--objective", "paper")
     assert r.exit_code == 0 and "Sampled loop (ZOH plant" in r.stdout and "phase margin (lag)" in r.stdout
-    m = json.loads(run("stability", "--json").stdout)["result"]["sampled_loop"]["margins"]
+    m = json.loads(run("stability", "--json", "--objective", "paper").stdout)["result"]["sampled_loop"]["margins"]
     assert round(m["delay_margin_samples"], 2) == 15.74 and round(m["gain_margin"], 2) == 46.23
 
 

@@ -64,7 +64,7 @@ def test_design_file_and_loop_given_directly(tmp_path):
 
 def test_refused_export_exits_1_and_writes_nothing(tmp_path):
     args = ["--mass", "0.35", "--thrust", "12", "--gv", "2000", "--k-env", "800", "--d-env", "15",
-            "--ts", "1.2e-3"]
+            "--ts", "1.2e-3", "--objective", "paper"]
     r = run("export", "--format", "c", "--out", str(tmp_path), "--discretization", "forward-euler", *args)
     assert r.exit_code == 1
     assert "export refused" in r.stderr and "forward Euler needs g_v Ts < 2" in r.stderr
@@ -98,23 +98,23 @@ def test_design_file_with_a_bad_implementation_is_exit_2(tmp_path):
 
 def test_coulomb_model_that_destabilises_the_loop_is_refused():
     # 1 N against v_s = 1 mm/s is a 1000 N s/m slope at rest: the sampled loop is unstable there
-    r = run("export", "--coulomb-hat", "1.0")
+    r = run("export", "--coulomb-hat", "1.0", "--objective", "paper")
     assert r.exit_code == 1 and "is unstable: spectral radius 1.09" in r.stderr
-    assert run("export", "--coulomb-hat", "0.01").exit_code == 0
+    assert run("export", "--coulomb-hat", "0.01", "--objective", "paper").exit_code == 0
 
 
 def test_no_phase_warning_below_a_plant_resonance():
     # undamped stiff environment: |L| is infinite at sqrt(K/M); the crossover below it needs lead, not lag,
     # to reach -1, so only the lag margin (77.5 deg) is judged
     r = run("export", "--env", "stiff", "--mass", "0.35", "--thrust", "12", "--gv", "2000", "--k-env", "3e4",
-            "--eta", "1")
+            "--eta", "1", "--objective", "paper")
     assert r.exit_code == 0 and r.stderr == ""
     m = json.loads(r.stdout)["result"]["sampled_loop"]["margins"]
     assert round(m["phase_margin_deg"], 1) == -74.5 and round(m["lag_margin_deg"], 1) == 77.5
 
 
 def test_unstable_sampled_loop_is_a_finding():
-    r = run("export", "--ts", "5e-4", "--delay", "3")
+    r = run("export", "--ts", "5e-4", "--delay", "3", "--objective", "paper")
     assert r.exit_code == 1 and "sampled closed loop (Ts = 0.0005 s, delay 3) is unstable" in r.stderr
 
 

@@ -8,12 +8,19 @@ from numpy.testing import assert_allclose
 
 from rfob_cli.loop.blockdiagram import force_loop
 from rfob_cli.analysis.check import factor_cubic_poles, factor_pair
+from functools import partial
+
+from rfob_cli.synthesis.rules import make_inputs as _make_inputs
 from rfob_cli.synthesis.rules import (
-    Env, _SdEnv, design, make_inputs, rule_b_k, stiff_eta_interval, stiff_xi_max,
+    Env, _SdEnv, design, rule_b_k, stiff_eta_interval, stiff_xi_max,
 )
 from rfob_cli.errors import InvalidInputError
 from rfob_cli.loop.validation import ParameterError
 from helpers import match_poles, match_poles_bounded
+
+# This file tests the paper's rules (objective paper, Sec. IV and NOTES); design by an objective, the
+# default, is tested in test_objective.py and by the property test at the end of this file.
+make_inputs = partial(_make_inputs, objective="paper")
 
 # docs/paper-notes.md ("Reference numbers") quotes 5 significant figures.
 RTOL_NOTES = 5e-5
@@ -374,7 +381,7 @@ def test_narrow_admissible_xi_window_is_found(mass, gv, d, k, eta):
     ok = np.isfinite(rule_a_k(e, dense, eta))
     assert ok.any()
     best = dense[ok].max()  # the dense scan's largest admissible xi (an independent, brute-force search)
-    r = design(env="stiff-damping", mass=mass, gv=gv, d_env=d, k_env=k, eta=eta)
+    r = design(env="stiff-damping", mass=mass, gv=gv, d_env=d, k_env=k, eta=eta, objective="paper")
     assert r.feasible
     # the design's xi is the largest admissible, rounded down to 3 significant figures (the scan's step
     # is 7e-5 relative: the true largest lies in [best, best (1 + 7e-5)])
@@ -401,3 +408,17 @@ def test_rule_a_boundaries_solve_their_equations():
         ag = sd_alpha_g(eta, xi, ks, e.w0, e.d_over_m)
         assert np.min(np.abs(ag - target)) <= 1e-9 * max(1.0, e.d_over_m)
     assert b[0] == e.delta / 2.0
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(env=st.sampled_from(list(Env)), **wide)
+def test_every_objective_design_is_correct_or_explained(env, mass, gv, k_env, d_env, alpha):
+    """The default objective (fast) over the same wide ranges: a feasible design's poles equal the
+    full block diagram's (assert_design_independently_correct), and its floor is met or said."""
+    d = design(_make_inputs(env, mass=mass, gv=gv, k_env=k_env, d_env=d_env, alpha=alpha))
+    if d.feasible:
+        assert_design_independently_correct(d)
+        zeta = d.least_damping_with_velocity_filter
+        assert zeta >= 0.4 - 1e-6 or any("damping floor" in w for w in d.warnings)
+    else:
+        assert d.reason

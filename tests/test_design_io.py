@@ -8,7 +8,11 @@ import pytest
 from rfob_cli.errors import ConfigError
 from rfob_cli.io.document import document, dumps
 from rfob_cli.loop.document import MAX_DOCUMENT_BYTES, loop_from_dict, read_design_file
-from rfob_cli.synthesis.rules import design, make_inputs
+from functools import partial
+
+from rfob_cli.synthesis.rules import design, make_inputs as _make_inputs
+
+make_inputs = partial(_make_inputs, objective="paper")  # the version-1 files hold the paper's designs
 
 GOLDEN_V1 = Path(__file__).parent / "golden" / "v1"
 

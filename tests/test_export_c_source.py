@@ -23,8 +23,8 @@ if compiler() is None:
         raise RuntimeError("no C compiler found: CI must compile the exported controller")
     pytest.skip("no C compiler on this machine: the exported C is not compiled here", allow_module_level=True)
 
-TABLE_I = design().loop
-MOTOR = design(env="stiff-damping", mass=0.35, thrust=12.0, gv=2000.0, k_env=800.0, d_env=15.0, eta=1.0).loop
+TABLE_I = design(objective="paper").loop  # the reference loops of these tests: the paper's designs
+MOTOR = design(env="stiff-damping", mass=0.35, thrust=12.0, gv=2000.0, k_env=800.0, d_env=15.0, eta=1.0, objective="paper").loop
 
 CASES = [
     # contact from the first sample, no friction: the paper's loop

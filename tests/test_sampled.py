@@ -18,9 +18,9 @@ from rfob_cli.loop.discretization import METHODS, controller_coefficients
 from rfob_cli.simulation import kernel as simkernel
 from rfob_cli.simulation.run import Environment, SimulationSettings, kernel_parameters
 
-TABLE_I = design().loop
-FOAM = design(env="stiff-damping", mass=0.35, thrust=12.0, gv=2000.0, k_env=800.0, d_env=15.0).loop
-STIFF = design(env="stiff", mass=0.35, thrust=12.0, gv=2000.0, k_env=3e4, eta=1.0).loop
+TABLE_I = design(objective="paper").loop  # the reference loops of these tests: the paper's designs
+FOAM = design(env="stiff-damping", mass=0.35, thrust=12.0, gv=2000.0, k_env=800.0, d_env=15.0, objective="paper").loop
+STIFF = design(env="stiff", mass=0.35, thrust=12.0, gv=2000.0, k_env=3e4, eta=1.0, objective="paper").loop
 SUBSTEPS = 10
 
 

@@ -653,7 +653,7 @@ def test_model_response_is_exact_for_repeated_poles(eta):
     from rfob_cli import ClosedLoopModel, design
     from rfob_cli.numerics.stepinfo import step_info
 
-    d = design(env="stiff", mass=0.35, thrust=12.0, gv=2000.0, k_env=3e4, eta=eta)
+    d = design(env="stiff", mass=0.35, thrust=12.0, gv=2000.0, k_env=3e4, eta=eta, objective="paper")
     model = ClosedLoopModel.from_loop(d.loop)
     ts, n = 1e-4, 2000
     y = model.response(np.ones(n), ts)

@@ -8,8 +8,15 @@ from numpy.testing import assert_allclose
 
 import rfob_cli.synthesis.rules as dsg
 from rfob_cli.synthesis import sweep as sw
-from rfob_cli.synthesis.rules import design, make_inputs
-from rfob_cli.synthesis.sweep import env_range, sweep, write_csv
+from functools import partial
+
+from rfob_cli.synthesis.rules import design, make_inputs as _make_inputs
+from rfob_cli.synthesis.sweep import env_range, sweep as _sweep, write_csv
+
+# This file tests the paper's rules vectorised (objective paper) against the scalar design; the sweep
+# with an objective (the default) is tested in test_objective.py.
+sweep = partial(_sweep, objective="paper")
+make_inputs = partial(_make_inputs, objective="paper")
 from rfob_cli.loop.validation import LIMITS, ParameterError
 from helpers import match_poles
 

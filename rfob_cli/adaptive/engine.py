@@ -1581,7 +1581,7 @@ def response_metrics(result: AdaptiveResult, *, late_window_s: float = 2.0,
     Examples
     --------
     >>> from rfob_cli import response_metrics, run_adaptive, scenario_horizontal
-    >>> m = response_metrics(run_adaptive(scenario_horizontal()))
+    >>> m = response_metrics(run_adaptive(scenario_horizontal(design_objective='paper')))
     >>> m.settled, round(m.settling_time_s, 3)
     (True, 1.825)
     """

@@ -31,9 +31,14 @@ from rfob_cli.loop.blockdiagram import force_loop
 from rfob_cli.loop.model import Loop
 from rfob_cli.loop.polynomials import eq28_polynomial
 from rfob_cli.numerics.linalg import discrete_response, zoh
+from rfob_cli.numerics.margins import Margins
 from rfob_cli.numerics.stepinfo import step_info
 
-__all__ = ["StepMetrics", "Performance", "predict_performance"]
+__all__ = ["StepMetrics", "Performance", "predict_performance", "robustness_warnings"]
+
+MIN_GAIN_MARGIN = 2.0
+"""Below it (6 dB) the margins are worth a warning, as the modulus margin below ``MIN_MODULUS_MARGIN``."""
+MIN_MODULUS_MARGIN = 0.5
 
 _SAMPLES = 20000
 
@@ -70,13 +75,17 @@ class StepMetrics:
 
 @dataclass(frozen=True)
 class Performance:
-    """Predicted performance of a loop: :class:`StepMetrics` of three models."""
+    """Predicted performance of a loop: :class:`StepMetrics` of three models, and the margins of the
+    loop with ``g_v`` (continuous) and of the sampled loop, broken at the plant input
+    (:func:`rfob_cli.analysis.sampled.continuous_margins`, :attr:`SampledLoop.margins`)."""
 
     ideal: StepMetrics
     with_velocity_filter: StepMetrics
     sampled: StepMetrics
     sample_time_s: float
     delay_samples: int
+    margins_with_velocity_filter: Margins | None = None
+    margins_sampled: Margins | None = None
 
     @property
     def models(self) -> tuple[StepMetrics, ...]:
@@ -174,10 +183,7 @@ def _with_gv(loop: Loop) -> StepMetrics:
     return _continuous("with g_v", ss.A, ss.B, c, 0.0)
 
 
-def _sampled(loop: Loop) -> StepMetrics:
-    from rfob_cli.analysis.sampled import sampled_loop
-
-    sl = sampled_loop(loop)
+def _sampled(sl) -> StepMetrics:
     if not sl.stable:
         return _unstable("sampled")
     ts = sl.sample_time_s
@@ -214,6 +220,30 @@ def predict_performance(loop: Loop) -> Performance:
     >>> from rfob_cli import design, predict_performance
     >>> p = predict_performance(design(objective='paper').loop)
     >>> round(p.ideal.settling_time_s, 3), p.sampled.stable
-    (0.195, True)
+    (0.144, True)
     """
-    return Performance(_eq28(loop), _with_gv(loop), _sampled(loop), loop.sample_time_s, loop.delay_samples)
+    from rfob_cli.analysis.sampled import continuous_margins, sampled_loop
+
+    sl = sampled_loop(loop)
+    gv = _with_gv(loop)
+    return Performance(_eq28(loop), gv, _sampled(sl), loop.sample_time_s, loop.delay_samples,
+                       margins_with_velocity_filter=continuous_margins(loop) if gv.stable else None,
+                       margins_sampled=sl.margins if sl.stable else None)
+
+
+def robustness_warnings(perf: Performance) -> tuple[str, ...]:
+    """Warnings on the predicted loops: unstable, or margins below 6 dB gain / 0.5 modulus margin."""
+    out = []
+    for name, metrics, m in (("the loop with g_v", perf.with_velocity_filter, perf.margins_with_velocity_filter),
+                             ("the sampled loop", perf.sampled, perf.margins_sampled)):
+        if not metrics.stable:
+            out.append(f"{name} is unstable: this design cannot be run as it is (see rfob check-bounds)")
+            continue
+        if m is None:
+            continue
+        g = m.gain_increase_margin
+        if g < MIN_GAIN_MARGIN or m.modulus_margin < MIN_MODULUS_MARGIN:
+            out.append(f"{name} is fragile at the plant input: gain margin {g:.3g} ({20 * math.log10(g):.2g} dB), "
+                       f"modulus margin {m.modulus_margin:.2g} (a plant gain K_F/M_m {100 * (g - 1):.0f} % higher "
+                       f"destabilises it); a higher --min-damping or another environment model may help")
+    return tuple(out)

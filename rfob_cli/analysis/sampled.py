@@ -295,7 +295,7 @@ def continuous_margins(loop: Loop, *, ideal_velocity: bool = False) -> Margins:
     Examples
     --------
     >>> from rfob_cli import design
-    >>> m = continuous_margins(design().loop)
+    >>> m = continuous_margins(design(objective="paper").loop)
     >>> round(m.lag_margin_deg, 1), round(m.delay_margin_s * 1e3, 3)  # deg, ms
     (68.0, 1.627)
     """

@@ -657,7 +657,7 @@ def analyze_stability(inp: "LoopInputs | Loop", c_f_values=None, *,
     Examples
     --------
     >>> from rfob_cli import design, stability
-    >>> rep = stability(design().loop)
+    >>> rep = stability(design(objective="paper").loop)
     >>> rep.stable, round(rep.critical_c_f, 3), round(rep.gain_margin, 2)
     (True, 52.61, 25.07)
     """

@@ -272,9 +272,11 @@ def design(
         if result.loop is not None:
             from dataclasses import replace
 
+            from rfob_cli.analysis.performance import robustness_warnings
+
             loop = _implementation(result.loop, ts, discretization, delay)
-            result = replace(result, loop=loop)
             perf = api.predict_performance(loop)
+            result = replace(result, loop=loop, warnings=result.warnings + robustness_warnings(perf))
         if as_json:
             from rfob_cli.io.document import document, dumps, to_jsonable
 
@@ -423,9 +425,8 @@ def _given_loop(api: Any, what: str, design_file: Optional[Path], config: Option
         return api.read_design_file(design_file)
     if loop_given["c_f"] is not None:
         # a loop as given (as check-bounds): whether or not the paper's rules produce it
-        chosen = [k for k in ("xi", "eta", "gamma", *sorted(_OBJECTIVE_KEYS)) if design_given.get(k) is not None]
-        if chosen:
-            _fail(f"--c-f: a loop given directly has no {_option_name(chosen[0])} (it chooses a design)")
+        if any(design_given.get(k) is not None for k in ("xi", "eta", "gamma", *_OBJECTIVE_KEYS)):
+            _fail("--c-f: a loop given directly has no xi, eta, gamma or objective (those choose a design)")
         params = _merge({**{k: v for k, v in design_given.items() if k in _CHECK_KEYS}, **loop_given},
                         config, _CHECK_KEYS, _CHECK_KEYS - {"alpha"})
         return api.make_check_inputs(**params)

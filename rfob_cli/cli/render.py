@@ -107,6 +107,11 @@ def render_performance(console: Console, perf: Any, loop: Any) -> None:
                   else f"{fmt(getattr(m, field))} {unit}")) for m in perf.models]
         table.add_row(label, *cells)
     console.print(table)
+    for title, m, stable in (("Margins at the plant input: loop with g_v", perf.margins_with_velocity_filter,
+                              perf.with_velocity_filter.stable),
+                             (f"Margins at the plant input: sampled loop (Ts = {fmt(loop.sample_time_s)} s, "
+                              f"delay {loop.delay_samples})", perf.margins_sampled, perf.sampled.stable)):
+        _key_values(console, title, _margin_rows(m, stable and m is not None))
     mn, kfn = loop.nominal_mass_kg, loop.nominal_thrust_n_per_a
     console.print(
         f"control law: a_des = C_f (F_ref - F_load_hat) = {fmt(loop.c_f_per_kg)} (F_ref - F_load_hat) \\[m/s^2]; "

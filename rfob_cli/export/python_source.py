@@ -24,7 +24,7 @@ def render_python(e: ControllerExport) -> str:
     --------
     >>> from rfob_cli import design, export_controller
     >>> namespace = {}
-    >>> exec(render_python(export_controller(design().loop)), namespace)
+    >>> exec(render_python(export_controller(design(objective="paper").loop)), namespace)
     >>> ctrl = namespace["RfobController"](0.0)
     >>> round(ctrl.step(0.0, 1.0), 6)  # M_mn C_f F_ref / K_Fn at rest
     0.10493

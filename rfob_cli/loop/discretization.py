@@ -342,7 +342,7 @@ def controller_coefficients(loop, *, ideal_velocity: bool = False) -> Controller
     Examples
     --------
     >>> from rfob_cli import design
-    >>> c = controller_coefficients(design().loop)
+    >>> c = controller_coefficients(design(objective="paper").loop)
     >>> c.dob.method, round(c.dob.pole, 6), c.force_denominator_n_per_a
     ('zoh', 0.951314, 0.5)
     """

@@ -136,6 +136,14 @@ def make_objective(name: str = DEFAULT_OBJECTIVE, *, min_damping: float | None =
     ParameterError
         Unknown name, a floor outside ``(0, 1)``, a target that is not finite
         and > 0, both targets, or a target that does not match the name.
+
+    Examples
+    --------
+    >>> from rfob_cli import make_objective
+    >>> make_objective(settling_time=0.05)
+    Objective(name='settling-time', min_damping=0.4, target=0.05)
+    >>> make_objective('fast', min_damping=0.6).min_damping
+    0.6
     """
     if settling_time is not None and bandwidth is not None:
         raise ParameterError("settling_time", "give --settling-time or --bandwidth, not both")

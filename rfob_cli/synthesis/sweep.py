@@ -713,7 +713,7 @@ def sweep(
     Examples
     --------
     >>> from rfob_cli import env_range, sweep
-    >>> r = sweep('damping', env_range(0.5, 50.0, 3, parameter='d_env'))
+    >>> r = sweep('damping', env_range(0.5, 50.0, 3, parameter='d_env'), objective='paper')
     >>> [round(float(a), 6) for a in r.alpha_g]
     [500.0, 500.0, 500.0]
     >>> r.feasible.tolist()

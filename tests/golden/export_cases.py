@@ -33,8 +33,10 @@ CASES = [
 
 
 def run(argv, outdir: Path) -> subprocess.CompletedProcess:
-    """``rfob`` with ``--out outdir`` (every case writes into a directory)."""
-    return subprocess.run(["rfob", *argv, "--out", str(outdir)], capture_output=True, text=True)
+    """``rfob`` with ``--out outdir`` (every case writes into a directory) and ``--objective paper``:
+    the fixtures are of the paper's designs, written before design by an objective (issue 9)."""
+    return subprocess.run(["rfob", *argv, "--objective", "paper", "--out", str(outdir)], capture_output=True,
+                          text=True)
 
 
 def main() -> None:
