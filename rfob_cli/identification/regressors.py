@@ -9,9 +9,19 @@ the constant.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
-__all__ = ["savgol_derivative_weights", "sigma_half_width", "channels", "CHANNELS"]
+__all__ = ["savgol_derivative_weights", "sigma_half_width", "savgol_velocity", "channels", "CHANNELS",
+           "position_noise_std", "velocity_noise_std", "noise_half_width", "SIGMA_NOISE_RATIO",
+           "MAX_SIGMA_WINDOW_S"]
+
+#: Largest velocity noise inside ``sigma``, as a fraction of ``v_s``
+#: (:func:`noise_half_width`).
+SIGMA_NOISE_RATIO = 0.06
+#: Longest Savitzky-Golay window ``2 m Ts`` :func:`noise_half_width` widens to [s].
+MAX_SIGMA_WINDOW_S = 0.05
 
 CHANNELS = ("u", "acceleration", "velocity", "sigma", "position", "one")
 """Columns of :func:`channels`."""
@@ -67,8 +77,25 @@ def channels(position_m: np.ndarray, current_a: np.ndarray, sample_time_s: float
     vel = np.zeros(n)
     acc[1:-1] = (x[2:] - 2.0 * x[1:-1] + x[:-2]) / (ts * ts)
     vel[1:-1] = (x[2:] - x[:-2]) / (2.0 * ts)
+    vw = savgol_velocity(x, ts, half_width)
+    sig = np.tanh(vw / coulomb_smoothing_m_per_s)
+    return np.column_stack([u, acc, vel, sig, x, np.ones(n)])
+
+
+def savgol_velocity(position_m: np.ndarray, sample_time_s: float, half_width: int) -> np.ndarray:
+    """Savitzky-Golay velocity ``x'_w`` of half-width ``m`` (the velocity inside ``sigma``).
+
+    ``x'_w,k Ts = sum_j w_j (x_{k+j} - x_{k-j})``
+    (:func:`savgol_derivative_weights`) where the stencil fits, shrinking
+    centred differences within ``m`` of the ends, 0 at the first and last
+    sample.
+    """
+    x = np.asarray(position_m, dtype=np.float64)
+    n = x.size
+    ts = sample_time_s
     m = half_width
-    vw = vel.copy()
+    vw = np.zeros(n)
+    vw[1:-1] = (x[2:] - x[:-2]) / (2.0 * ts)
     if n > 2 * m:
         w = savgol_derivative_weights(m)
         acc_v = np.zeros(n - 2 * m)
@@ -79,5 +106,54 @@ def channels(position_m: np.ndarray, current_a: np.ndarray, sample_time_s: float
         if j < n - j:
             vw[j] = (x[2 * j] - x[0]) / (2.0 * j * ts)
             vw[n - 1 - j] = (x[n - 1] - x[n - 1 - 2 * j]) / (2.0 * j * ts)
-    sig = np.tanh(vw / coulomb_smoothing_m_per_s)
-    return np.column_stack([u, acc, vel, sig, x, np.ones(n)])
+    return vw
+
+
+def position_noise_std(position_m: np.ndarray) -> float:
+    """Standard deviation of the position noise [m], from fourth differences.
+
+    ``Delta^4 x_k = x_{k+2} - 4 x_{k+1} + 6 x_k - 4 x_{k-1} + x_{k-2}``
+    removes any motion that is smooth on the scale of a few samples (a
+    cubic exactly) and multiplies white noise of standard deviation ``s`` by
+    ``sqrt(70)``; its RMS over all but the largest 0.5 % of the values
+    (those of impacts) is taken.  The RMS, not the median: quantisation to
+    ``q`` on a slow axis gives mostly zero differences and a few of ``q``,
+    whose median is 0 but whose RMS is about that of ``q/sqrt(12)`` noise.
+    """
+    x = np.asarray(position_m, dtype=np.float64)
+    if x.size < 5:
+        return 0.0
+    d4 = np.abs(x[4:] - 4.0 * x[3:-1] + 6.0 * x[2:-2] - 4.0 * x[1:-3] + x[:-4])
+    keep = d4[d4 <= np.percentile(d4, 99.5)]
+    return math.sqrt(float(np.mean(keep * keep)) / 70.0) if keep.size else 0.0
+
+
+def velocity_noise_std(position_noise_m: float, sample_time_s: float, half_width: int) -> float:
+    """Standard deviation of :func:`savgol_velocity` for white position noise [m/s]:
+    ``s_x sqrt(2 sum w_j^2) / Ts``."""
+    w = savgol_derivative_weights(half_width)
+    return float(position_noise_m * math.sqrt(2.0 * float(np.sum(w * w))) / sample_time_s)
+
+
+def noise_half_width(half_width: int, position_noise_m: float, sample_time_s: float,
+                     coulomb_smoothing_m_per_s: float, n: int | None = None) -> int:
+    """Half-width of the velocity inside ``sigma`` for a noisy position.
+
+    The smallest ``m >= half_width`` whose velocity noise
+    (:func:`velocity_noise_std`) is at most :data:`SIGMA_NOISE_RATIO` times
+    ``v_s``; at most :data:`MAX_SIGMA_WINDOW_S` wide (and ``(n - 1)/2``).
+    ``sigma = tanh(x'/v_s)`` is steep near a reversal: velocity noise of
+    ``s_v`` attenuates its mean there (by ``~tanh'' s_v^2/2``), and the
+    friction left over correlates with the velocity -- fake damping in
+    contact, where the velocity stays near ``v_s``.  A wider window trades
+    this for the (much smaller, ``O((omega m Ts)^4)``) distortion of the
+    cubic fit.  Noise-free logs keep ``half_width``.
+    """
+    m = max(1, int(half_width))
+    top = max(m, int(round(MAX_SIGMA_WINDOW_S / (2.0 * sample_time_s))))
+    if n is not None:
+        top = min(top, max(1, (n - 1) // 2))
+    target = SIGMA_NOISE_RATIO * coulomb_smoothing_m_per_s
+    while m < top and velocity_noise_std(position_noise_m, sample_time_s, m) > target:
+        m += max(1, m // 8)
+    return min(m, top)
