@@ -687,3 +687,102 @@ def test_import_does_not_pull_scipy_or_the_design():
             "'rfob_cli.synthesis.rules' in sys.modules)")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.split() == ["False", "False"]
+
+
+# --------------------------------------------------------------------------
+# closed-loop logs with Coulomb friction and position noise (issue 11, item 1)
+
+
+def closed_loop_log(*, m=0.5, kf=5.0, kvsc=2.0, kclmb=0.8, d=20.0, k=2e4, noise=0.0, quant=0.0,
+                    seed=2, force_scale=1.0):
+    """DOB position control in free motion (multisine, 2 s), an approach,
+    then force control in contact (2 s), from :func:`rfob_cli.simulation.run.simulate`
+    on the design for the true plant and environment; the log holds the
+    position the controller measured (``Q(x) + noise``), the current and the
+    controller's mode.  ``force_scale`` scales the contact multisine (1.5 N
+    at 3 Hz, 1 N at 17 Hz, 0.5 N at 41 Hz around 4 N; at 3 the mean is 12 N).
+    """
+    from rfob_cli import design, make_inputs
+    from rfob_cli.simulation.run import Environment, Plant, Reference, Sensor, SimulationSettings, simulate
+
+    ts = 1e-4
+    plant = Plant(m, kf, viscous_friction_n_s_per_m=kvsc, coulomb_friction_n=kclmb)
+    loop = design(make_inputs("stiff-damping", mass=m, thrust=kf, d_env=d, k_env=k, alpha=1.0)).loop
+    n1, n_app, n2 = 20000, 3000, 20000
+    n = n1 + n_app + n2
+    t = np.arange(n) * ts
+    fade = np.clip(np.minimum(t, 2.0 - t) / 0.2, 0.0, 1.0)
+    xe = (2e-3 * np.sin(2 * np.pi * 1.3 * t) + 1e-3 * np.sin(2 * np.pi * 4.1 * t + 1)
+          + 3e-4 * np.sin(2 * np.pi * 9.7 * t + 2))
+    xe = np.where(t < 2.0, xe * (0.5 - 0.5 * np.cos(np.pi * fade)), 0.0)
+    gap = 0.01
+    xref = -0.6 * gap + xe + np.clip((t - 2.0) / 0.3, 0.0, 1.0) * (0.6 * gap + 1e-3)
+    fref = 4.0 * max(1.0, force_scale) + force_scale * (
+        1.5 * np.sin(2 * np.pi * 3 * t) + np.sin(2 * np.pi * 17 * t + 1) + 0.5 * np.sin(2 * np.pi * 41 * t + 2))
+    r = simulate(loop, plant, Environment(k, d),
+                 Reference(kind="profile", profile_time_s=tuple(t), profile_force_n=tuple(fref)),
+                 SimulationSettings(duration_s=n * ts, sample_time_s=ts, initial_gap_m=gap),
+                 Sensor(encoder_resolution_m=quant, noise_std_m=noise, seed=seed), position_reference=xref)
+    assert not r.diverged
+    y = np.floor(r.position_m / quant + 0.5) * quant if quant > 0 else r.position_m.copy()
+    if noise > 0:
+        y += noise * np.random.default_rng(seed).standard_normal(n)   # as the kernel draws it
+    log = log_from_arrays(r.time_s, y, r.current_a, contact=np.arange(n) >= r.contact_index)
+    return log, np.array([m, kvsc, kclmb, d, k])
+
+
+def closed_loop_values(res):
+    return np.array([res.free["M_m"].value, res.free["k_vsc"].value, res.free["k_clmb"].value,
+                     res.contact["D_env"].value, res.contact["K_env"].value])
+
+
+def test_position_noise_is_estimated_from_fourth_differences():
+    from rfob_cli.identification.regressors import position_noise_std
+
+    t = np.arange(40000) * 1e-4
+    x = 5e-3 * np.sin(2 * np.pi * 1.3 * t)
+    rng = np.random.default_rng(0)
+    assert position_noise_std(x) < 1e-9                                 # smooth motion: no noise
+    assert_allclose(position_noise_std(x + 1e-6 * rng.standard_normal(t.size)), 1e-6, rtol=0.03)
+    q = 1e-6                                                            # quantisation: ~ q/sqrt(12)
+    assert_allclose(position_noise_std(q * np.round(x / q)), q / math.sqrt(12), rtol=0.15)
+
+
+def test_issue_11_coulomb_friction_and_noise_bias_damping_with_the_default_window():
+    # the reproducer of issue 11: 0.5 kg, 0.8 N Coulomb (v_s = 1 mm/s), D = 20 N s/m,
+    # K = 2e4 N/m, 1 um of noise seen by the controller: with the 2 ms window inside
+    # sigma, D_env comes out more than twice the truth, many of its standard errors off
+    log, truth = closed_loop_log(noise=1e-6)
+    opt = IdentificationOptions(thrust_n_per_a=5.0, nominal_mass_kg=0.5)
+    d = identify(log, opt).contact["D_env"]
+    assert d.value > 2.0 * truth[3] and (d.value - truth[3]) / d.std_error > 5
+    # the window widened for the estimated noise (about 13 ms) removes most of the
+    # bias; still OFF TARGET (5 %) on this slow contact motion: measured -9.7 %
+    res = identify(log, replace(opt, coulomb_window_from_noise=True))
+    assert_allclose(res.position_noise_m, 1e-6, rtol=0.05)
+    assert res.coulomb_velocity_window_used_s > 0.01
+    assert_allclose(res.contact["D_env"].value, truth[3], rtol=0.12)
+
+
+# (case, noise m rms, quantisation m): every case within 5 % for M, D_env, K_env
+# and within 5 % for k_vsc and k_clmb, with coulomb_window_from_noise (measured
+# worst: D_env -4.7 % at 1 um + 1 um on the fast-contact case, M -2.1 %)
+CLOSED_LOOP_CASES = [
+    (dict(force_scale=3.0), 1e-7, 0.0),
+    (dict(force_scale=3.0), 1e-6, 0.0),
+    (dict(force_scale=3.0), 1e-6, 1e-6),
+    (dict(force_scale=3.0), 0.0, 1e-6),
+    (dict(m=0.025, kf=0.5, kvsc=0.3, kclmb=0.05, d=2.0, k=6500.0), 1e-6, 1e-6),
+    (dict(m=2.0, kf=10.0, kvsc=4.0, kclmb=1.0, d=50.0, k=5e4, force_scale=3.0), 0.0, 1e-6),
+    (dict(kclmb=0.0), 1e-6, 1e-6),
+]
+
+
+@pytest.mark.parametrize("case, noise, quant", CLOSED_LOOP_CASES)
+def test_closed_loop_logs_with_coulomb_friction(case, noise, quant):
+    log, truth = closed_loop_log(noise=noise, quant=quant, **case)
+    opt = IdentificationOptions(thrust_n_per_a=case.get("kf", 5.0), nominal_mass_kg=truth[0],
+                                coulomb_window_from_noise=True)
+    v = closed_loop_values(identify(log, opt))
+    scale = np.where(truth > 0, truth, 1.0)        # k_clmb = 0: absolute, in N
+    assert np.all(np.abs(v - truth) / scale <= 0.05), (v - truth) / scale

@@ -173,6 +173,33 @@ within 0.2 %, the remainder being the simulator's integration error (with
 its default N = 10 the semi-implicit Euler shifts the apparent damping by
 about ``K h/2``: D_env -1.5 %).
 
+Coulomb friction under noise
+----------------------------
+In contact the velocity stays near ``v_s``, where ``sigma = tanh(x'/v_s)``
+is steep: velocity noise ``s_v`` inside ``sigma`` lowers its mean there (by
+about ``tanh'' s_v^2/2``), and the friction left over after subtracting
+``k_clmb F[sigma]`` correlates with the velocity, i.e. it is taken for
+damping (the Coulomb slope ``k_clmb/v_s`` is 40 times D_env on the
+0.5 kg / 0.8 N / 20 N s/m / 2e4 N/m log of issue 11: 1 um of noise, 2 ms
+window, D_env +130 to +150 %).  The friction is carried from free motion
+into contact already (``u_c`` above); what must be right is the velocity
+inside ``sigma``.  With ``coulomb_window_from_noise`` the Savitzky-Golay
+window is widened, from ``coulomb_velocity_window_s``, until the velocity
+noise for the position noise estimated from the log
+(:func:`~rfob_cli.identification.regressors.position_noise_std`, fourth
+differences) is at most 0.06 ``v_s``
+(:func:`~rfob_cli.identification.regressors.noise_half_width`; 1 um: about
+13 ms).  Measured on closed-loop logs of :mod:`rfob_cli.simulation.run`
+(``tests/test_identification.py::test_closed_loop_logs_with_coulomb_friction``):
+within 5 % for M, D_env, K_env and the friction on the grid there.  Not
+the default: the wide window distorts contact motion of tens of Hz (the
+reference log, 83 Hz content: D_env 11 % off at 1 um), and a heavy
+plant (2 kg, 1 N, 1 um) still gives k_vsc about 2x and D_env +20 %.
+Excluding the rows near reversals was tried and rejected: the filter,
+restarted at rest on every short stretch, builds the signal up but not the
+differentiation noise, and the errors-in-variables attenuation that
+follows biased M by -50 % (even with the true velocity choosing the rows).
+
 Convergence and uncertainty
 ---------------------------
 "The parameters should be updated when they converge" (Sec. V).  A
@@ -203,7 +230,8 @@ import numpy as np
 from rfob_cli.errors import DataError, UndeterminedError
 from rfob_cli.identification.logs import MotionLog
 from rfob_cli.loop.model import TABLE_I
-from rfob_cli.identification.regressors import channels, sigma_half_width
+from rfob_cli.identification.regressors import (channels, noise_half_width,
+                                                position_noise_std, sigma_half_width)
 from rfob_cli.numerics.filters import lowpass, recursive_filter, recursive_filter_last
 from rfob_cli.loop.validation import ParameterError, in_range, positive
 
@@ -332,6 +360,12 @@ class IdentificationOptions:
     coulomb_velocity_window_s : float or None
         Span ``2 m Ts`` of the Savitzky-Golay derivative inside ``sigma`` [s]
         (2 ms); None: ``2 Ts`` (``m = 1``, the plain central difference).
+    coulomb_window_from_noise : bool
+        Widen that window until the velocity noise inside ``sigma`` is at
+        most ``SIGMA_NOISE_RATIO`` (0.06) of ``v_s``, for the position noise
+        estimated from the log (module docstring, "Coulomb friction under
+        noise"); default False (the window distorts contact motion of
+        tens of Hz: on the reference log at 1 um, D_env 11 % off).
     current_hold : str
         ``"zoh"`` (default) or ``"sampled"`` (module docstring).
     contact_threshold_n : float or None
@@ -377,6 +411,7 @@ class IdentificationOptions:
     filter_order: int = 3
     coulomb_smoothing_m_per_s: float = 1e-3
     coulomb_velocity_window_s: float | None = 2e-3
+    coulomb_window_from_noise: bool = False
     current_hold: str = "zoh"
     contact_threshold_n: float | None = None
     min_phase_s: float = 0.01
@@ -421,6 +456,9 @@ class IdentificationOptions:
         positive("coulomb_smoothing", self.coulomb_smoothing_m_per_s, "m/s")
         if self.coulomb_velocity_window_s is not None:
             positive("coulomb_velocity_window", self.coulomb_velocity_window_s, "s")
+        if not isinstance(self.coulomb_window_from_noise, bool):
+            raise ParameterError("coulomb_window_from_noise",
+                                 f"must be true or false, got {self.coulomb_window_from_noise!r}")
         if self.current_hold not in ("zoh", "sampled"):
             raise ParameterError("current_hold", f"must be zoh or sampled, got {self.current_hold!r}")
         if self.contact_threshold_n is not None:
@@ -586,6 +624,12 @@ class IdentificationResult:
     phase_runs : tuple of str
         Each run of a phase with its lines and times (at most 8, then a
         count).
+    position_noise_m : float
+        Position noise estimated from the log (fourth differences,
+        :func:`~rfob_cli.identification.regressors.position_noise_std`) [m].
+    coulomb_velocity_window_used_s : float
+        Span ``2 m Ts`` of the velocity inside ``sigma`` used [s] (module
+        docstring, "Coulomb friction under noise").
     """
 
     free: PhaseIdentification | None
@@ -607,6 +651,8 @@ class IdentificationResult:
     log_columns: tuple[str, ...] = ()
     phase_rule: str = ""
     phase_runs: tuple[str, ...] = ()
+    position_noise_m: float = 0.0
+    coulomb_velocity_window_used_s: float = 0.0
 
     @property
     def converged(self) -> bool:
@@ -1258,11 +1304,22 @@ def _segments(mask: np.ndarray) -> list[tuple[int, int]]:
     return list(zip(np.flatnonzero(d == 1).tolist(), np.flatnonzero(d == -1).tolist()))
 
 
-def _raw_channels(log: MotionLog, opt: IdentificationOptions):
-    """u, x'', x', sigma, x at every sample (invalid at the ends)."""
+def _sigma_half_width(log: MotionLog, opt: IdentificationOptions) -> tuple[int, float]:
+    """Half-width ``m`` of the velocity inside ``sigma`` and the position
+    noise estimated from the log (module docstring, "Coulomb friction under
+    noise")."""
     ts = log.sample_time_s
-    m = sigma_half_width(opt.coulomb_velocity_window_s, ts, log.position_m.size)
-    return channels(log.position_m, log.current_a, ts, opt.thrust_n_per_a, m,
+    n = log.position_m.size
+    m = sigma_half_width(opt.coulomb_velocity_window_s, ts, n)
+    noise = position_noise_std(log.position_m)
+    if opt.coulomb_window_from_noise:
+        m = noise_half_width(m, noise, ts, opt.coulomb_smoothing_m_per_s, n)
+    return m, noise
+
+
+def _raw_channels(log: MotionLog, opt: IdentificationOptions, m: int):
+    """u, x'', x', sigma, x at every sample (invalid at the ends)."""
+    return channels(log.position_m, log.current_a, log.sample_time_s, opt.thrust_n_per_a, m,
                     opt.coulomb_smoothing_m_per_s, opt.current_hold)
 
 
@@ -1477,8 +1534,8 @@ def _identify(log: MotionLog, opt: IdentificationOptions) -> IdentificationResul
     ts = log.sample_time_s
     t = log.time_s
     warnings: list[str] = []
-    raw = _raw_channels(log, opt)
-    m_sigma = sigma_half_width(opt.coulomb_velocity_window_s, ts, n)
+    m_sigma, noise_x = _sigma_half_width(log, opt)
+    raw = _raw_channels(log, opt, m_sigma)
     lo_f_hi, lo_c_hi = _default_bounds(log, opt)
     min_len = max(1, int(round(opt.min_phase_s / ts)))
     nominal = (opt.nominal_mass_kg, 0.0, 0.0, 0.0)
@@ -1643,7 +1700,8 @@ def _identify(log: MotionLog, opt: IdentificationOptions) -> IdentificationResul
         rfob_error_rms_n=err_rms, rfob_error_max_n=err_max, design_inputs=design_inputs,
         sample_time_s=ts, options=opt, traces=traces, warnings=tuple(warnings),
         units="physical" if opt.thrust_calibrated else "nominal", units_note=_units_note(opt),
-        log_columns=tuple(c.describe() for c in log.columns))
+        log_columns=tuple(c.describe() for c in log.columns),
+        position_noise_m=noise_x, coulomb_velocity_window_used_s=2.0 * m_sigma * ts)
 
 
 def _units_note(opt: IdentificationOptions) -> str:
