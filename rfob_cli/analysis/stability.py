@@ -636,6 +636,30 @@ class StabilityReport:
     stable: bool | None
     locus: RootLocus
 
+    # Properties, not fields: the JSON document of a report is unchanged.
+    @property
+    def cancelled_modes(self) -> tuple[complex, ...]:
+        """Open-loop poles that are also open-loop zeros [rad/s].
+
+        They are closed-loop poles at every ``C_f`` (e.g. ``-g_RFOB`` when
+        ``g_RFOB = g_DOB`` and ``alpha = beta``): the gain does not move them.
+        """
+        zeros = self.open_loop_zeros
+        return tuple(p for p in self.open_loop_poles
+                     if any(abs(p - z) <= 1e-6 * max(abs(p), 1.0) for z in zeros))
+
+    @property
+    def filter_modes(self) -> tuple[complex, ...]:
+        """Real poles (open loop, and closed loop at ``c_f``) faster than ``g_v/2`` [rad/s].
+
+        Beyond the band of eq. (5) the velocity and observer filters' own
+        modes sit; they do not shape the force response.  A root-locus
+        plot frames on the other poles.
+        """
+        half = 0.5 * self.inputs.gv
+        return tuple(p for p in (*self.open_loop_poles, *self.poles)
+                     if abs(p.imag) <= 1e-9 * max(abs(p), 1.0) and p.real <= -half)
+
 
 def _rhp(z: np.ndarray) -> tuple[complex, ...]:
     return tuple(complex(x) for x in z if x.real > 1e-9 * max(abs(x), 1.0))
