@@ -31,6 +31,9 @@ __all__ = [
     "MissingExtraError",
     "plot_sensitivity",
     "plot_root_locus",
+    "draw_root_locus",
+    "locus_frame",
+    "draw_parameter_locus",
     "plot_parameter_locus",
     "plot_sweep",
 ]
@@ -88,6 +91,121 @@ def _report_label(r: "StabilityReport") -> str:
     return f"{text}; {crit}"
 
 
+DAMPING_GRID = (0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9)
+
+
+def _near(p: complex, modes: Sequence[complex]) -> bool:
+    return any(abs(p - m) <= 1e-6 * max(abs(p), 1.0) for m in modes)
+
+
+def locus_frame(reports: "Sequence[StabilityReport]") -> tuple[tuple[float, float], tuple[float, float], list]:
+    """Axis limits of a root-locus plot, and the marked points left out of them.
+
+    The marked points are the open-loop poles and zeros, the poles at each
+    report's ``c_f`` and the imaginary-axis crossing.  Those that matter are
+    all but the cancelled and filter modes the report names
+    (:attr:`StabilityReport.cancelled_modes`, :attr:`StabilityReport.filter_modes`);
+    with ``R`` the largest magnitude of those, the frame holds every marked
+    point within ``10 R`` (so every point that matters) and the origin,
+    padded by ``R/8`` and never beyond ``10 R``.  The locus' branches towards
+    infinity (large ``C_f``) leave the frame.  This chooses limits; it
+    computes nothing of the loop.
+    """
+    marked, matter = [], []
+    for r in reports:
+        pts = [*r.open_loop_poles, *r.open_loop_zeros, *r.poles]
+        if r.critical_c_f and r.critical.crossing_frequency is not None:
+            w = r.critical.crossing_frequency
+            pts += [complex(0.0, w), complex(0.0, -w)]
+        pts = [complex(p) for p in pts if np.isfinite(complex(p))]
+        skip = (*r.cancelled_modes, *r.filter_modes)
+        marked += pts
+        matter += [p for p in pts if not _near(p, skip)]
+    if not matter:
+        matter = marked or [complex(-1.0, 1.0)]
+    big = max(max(abs(p) for p in matter), 1e-12)
+    inside = [p for p in marked if abs(p) <= 10.0 * big] + matter + [0j]
+    pad = big / 8.0
+    re = np.array([p.real for p in inside])
+    im = np.abs(np.array([p.imag for p in inside]))
+    cap = 10.0 * big
+    xlim = (max(float(re.min()) - pad, -cap), min(float(re.max()) + pad, cap))
+    yr = min(float(im.max()) + pad, cap)
+    outside = [p for p in marked if not (xlim[0] <= p.real <= xlim[1] and abs(p.imag) <= yr)]
+    return xlim, (-yr, yr), outside
+
+
+def _damping_grid(ax: Any, xlim: tuple[float, float], ylim: tuple[float, float]) -> None:
+    """Rays of constant damping ratio from the origin into the left half-plane.
+
+    Each is labelled with its ``zeta`` on an arc in the lower half-plane (the
+    legend sits in the upper left), so the labels spread out by angle.
+    """
+    x0, y1 = min(xlim[0], -1e-12), max(abs(ylim[0]), abs(ylim[1]), 1e-12)
+    reach = float(np.hypot(x0, y1))
+    for zeta in DAMPING_GRID:
+        c, sn = -zeta, float(np.sqrt(1.0 - zeta * zeta))
+        # where the ray leaves the frame: left edge or top/bottom edge, whichever comes first
+        k = min(x0 / c, y1 / sn, reach)
+        for sign in (1.0, -1.0):
+            ax.plot([0.0, k * c], [0.0, sign * k * sn], color="0.55", lw=0.6, ls="--", zorder=0,
+                    gid=f"damping_{zeta:g}")
+        # one radius for every label, inside the frame whatever the ray's angle
+        r = 0.8 * min(-x0, y1)
+        ax.annotate(f"{zeta:g}", (r * c, -r * sn), fontsize=7, color="0.3", ha="center", va="center",
+                    gid=f"damping_label_{zeta:g}",
+                    bbox=dict(boxstyle="round,pad=0.1", fc="white", ec="none", alpha=0.8))
+
+
+def draw_root_locus(
+    reports: "StabilityReport | Sequence[StabilityReport]",
+    *,
+    title: str | None = None,
+    xlim: tuple[float, float] | None = None,
+    ylim: tuple[float, float] | None = None,
+) -> Any:
+    """The figure of :func:`plot_root_locus` (a matplotlib Figure, not closed)."""
+    reps = [reports] if not isinstance(reports, (list, tuple)) else list(reports)
+    plt = pyplot()
+    fig, ax = plt.subplots(figsize=(8, 6.5), constrained_layout=True)
+    for i, r in enumerate(reps):
+        color = f"C{i % 10}"
+        p = r.locus.poles
+        ax.plot(p.real.ravel(), p.imag.ravel(), ".", color=color, ms=1.6, label=_report_label(r), zorder=2)
+        olp = np.array(r.open_loop_poles)
+        olz = np.array(r.open_loop_zeros)
+        ax.plot(olp.real, olp.imag, "x", color=color, ms=8, mew=1.6, zorder=3)
+        if olz.size:
+            ax.plot(olz.real, olz.imag, "o", color=color, ms=7, mfc="none", mew=1.4, zorder=3)
+        if r.critical_c_f and r.critical.crossing_frequency is not None:
+            w = r.critical.crossing_frequency
+            ax.plot([0.0, 0.0], [w, -w], "*", color=color, ms=12, mec="k", zorder=4)
+        if r.poles:
+            dp = np.array(r.poles)
+            ax.plot(dp.real, dp.imag, "s", color=color, ms=6, mec="k", zorder=4)
+    fx, fy, outside = locus_frame(reps)
+    xl, yl = xlim or fx, ylim or fy
+    ax.set_xlim(*xl)
+    ax.set_ylim(*yl)
+    _damping_grid(ax, xl, yl)
+    ax.axvline(0.0, color="k", lw=0.8)
+    ax.axhline(0.0, color="k", lw=0.4, ls=":")
+    if outside and not (xlim or ylim):
+        far = ", ".join(f"{p.real:.3g}{p.imag:+.3g}j" if p.imag else f"{p.real:.3g}" for p in outside[:4])
+        more = f" (+{len(outside) - 4} more)" if len(outside) > 4 else ""
+        ax.text(0.99, 0.01, f"off frame (filter or cancelled modes): {far}{more} rad/s", transform=ax.transAxes,
+                fontsize=7, color="0.3", ha="right", va="bottom", gid="off_frame",
+                bbox=dict(boxstyle="round,pad=0.2", fc="white", ec="0.8", alpha=0.9))
+    model = reps[0].model
+    ax.set_title(title or f"Root locus over C_f ({model})\nx poles, o zeros, * crossing, squares: design; "
+                 "dashed: constant damping ratio zeta", fontsize=10)
+    ax.set_xlabel("Re(s) [rad/s]")
+    ax.set_ylabel("Im(s) [rad/s]")
+    ax.grid(True, alpha=0.3)
+    ax.legend(loc="upper left", fontsize=7, markerscale=6)
+    return fig
+
+
 def plot_root_locus(
     reports: "StabilityReport | Sequence[StabilityReport]",
     path: Path | str,
@@ -100,54 +218,51 @@ def plot_root_locus(
 
     Marks open-loop poles (x), open-loop zeros (o), the imaginary-axis
     crossing at the critical gain (*) and the poles at the report's own
-    ``c_f`` (filled squares), with the imaginary axis drawn.
+    ``c_f`` (filled squares), with the imaginary axis and a grid of constant
+    damping ratio drawn.  Framed by :func:`locus_frame` unless ``xlim`` /
+    ``ylim`` are given.
     """
-    reps = [reports] if not isinstance(reports, (list, tuple)) else list(reports)
-    plt = pyplot()
-    fig, ax = plt.subplots(figsize=(8, 6.5), constrained_layout=True)
-    for i, r in enumerate(reps):
-        color = f"C{i % 10}"
-        p = r.locus.poles
-        ax.plot(p.real.ravel(), p.imag.ravel(), ".", color=color, ms=1.6, label=_report_label(r))
-        olp = np.array(r.open_loop_poles)
-        olz = np.array(r.open_loop_zeros)
-        ax.plot(olp.real, olp.imag, "x", color=color, ms=8, mew=1.6)
-        if olz.size:
-            ax.plot(olz.real, olz.imag, "o", color=color, ms=7, mfc="none", mew=1.4)
-        if r.critical_c_f and r.critical.crossing_frequency is not None:
-            w = r.critical.crossing_frequency
-            ax.plot([0.0, 0.0], [w, -w], "*", color=color, ms=12, mec="k")
-        if r.poles:
-            dp = np.array(r.poles)
-            ax.plot(dp.real, dp.imag, "s", color=color, ms=6, mec="k")
-    ax.axvline(0.0, color="k", lw=0.8)
-    ax.axhline(0.0, color="k", lw=0.4, ls=":")
-    model = reps[0].model
-    ax.set_title(title or f"Root locus over C_f ({model}); x poles, o zeros, * crossing, squares: design")
-    ax.set_xlabel("Re(s) [rad/s]")
-    ax.set_ylabel("Im(s) [rad/s]")
-    if xlim:
-        ax.set_xlim(*xlim)
-    if ylim:
-        ax.set_ylim(*ylim)
-    ax.grid(True, alpha=0.3)
-    ax.legend(loc="best", fontsize=7, markerscale=6)
-    return _save(plt, fig, path)
+    fig = draw_root_locus(reports, title=title, xlim=xlim, ylim=ylim)
+    return _save(pyplot(), fig, path)
 
 
-def plot_parameter_locus(
+def _critical_panel(ax: Any, locus: "RootLocus", unit: str) -> None:
+    """Critical ``C_f`` against the varied parameter, or a sentence when there is no curve to draw.
+
+    A curve constant to rounding (relative spread below 1e-9) or stable for
+    every ``C_f`` throughout gets a sentence, not a log axis of noise
+    without ticks.
+    """
+    crit = np.asarray(locus.critical_c_f, dtype=float)
+    finite = crit[np.isfinite(crit)]
+    ax.set_title("critical force gain (gaps: stable for all C_f)", fontsize=10)
+    ax.set_xlabel(f"{locus.parameter}{unit}")
+    if finite.size == 0:
+        msg = f"stable for every C_f\nat every {locus.parameter} of the range"
+    elif finite.size == crit.size and finite.max() - finite.min() <= 1e-9 * abs(finite.max()):
+        msg = (f"critical C_f = {finite.max():.5g} 1/kg\nfor every {locus.parameter} of the range\n"
+               f"(it does not depend on {locus.parameter})")
+    else:
+        msg = None
+    if msg is not None:
+        ax.text(0.5, 0.5, msg, transform=ax.transAxes, ha="center", va="center", fontsize=10, gid="critical_note")
+        ax.set_xscale("log")
+        ax.set_xlim(float(locus.values.min()), float(locus.values.max()))
+        ax.set_yticks([])
+        return
+    ax.loglog(locus.values, crit, "-", color="C0", gid="critical_curve")
+    ax.set_ylabel("critical C_f [1/kg]")
+    ax.grid(True, which="both", alpha=0.3)
+
+
+def draw_parameter_locus(
     locus: "RootLocus",
-    path: Path | str,
     *,
     report: "StabilityReport | None" = None,
     xlim: tuple[float, float] | None = None,
     ylim: tuple[float, float] | None = None,
-) -> Path:
-    """Closed-loop poles as one parameter varies (coloured by its value).
-
-    With ``report`` (the loop at its own parameter values) its poles are
-    marked as filled squares.
-    """
+) -> Any:
+    """The figure of :func:`plot_parameter_locus` (a matplotlib Figure, not closed)."""
     plt = pyplot()
     fig, (ax, ax_c) = plt.subplots(1, 2, figsize=(11, 5), constrained_layout=True,
                                    gridspec_kw={"width_ratios": [3, 2]})
@@ -163,18 +278,32 @@ def plot_parameter_locus(
     ax.axvline(0.0, color="k", lw=0.8)
     ax.set_xlabel("Re(s) [rad/s]")
     ax.set_ylabel("Im(s) [rad/s]")
-    ax.set_title(f"Closed-loop poles vs {locus.parameter}")
+    ax.set_title(f"Closed-loop poles vs {locus.parameter}", fontsize=10)
     if xlim:
         ax.set_xlim(*xlim)
     if ylim:
         ax.set_ylim(*ylim)
     ax.grid(True, alpha=0.3)
-    ax_c.loglog(locus.values, locus.critical_c_f, "-", color="C0")
-    ax_c.set_xlabel(f"{locus.parameter}{unit}")
-    ax_c.set_ylabel("critical C_f [1/kg]")
-    ax_c.set_title("critical force gain (gaps: stable for all C_f)")
-    ax_c.grid(True, which="both", alpha=0.3)
-    return _save(plt, fig, path)
+    _critical_panel(ax_c, locus, unit)
+    return fig
+
+
+def plot_parameter_locus(
+    locus: "RootLocus",
+    path: Path | str,
+    *,
+    report: "StabilityReport | None" = None,
+    xlim: tuple[float, float] | None = None,
+    ylim: tuple[float, float] | None = None,
+) -> Path:
+    """Closed-loop poles as one parameter varies (coloured by its value).
+
+    With ``report`` (the loop at its own parameter values) its poles are
+    marked as filled squares.  Beside: the critical ``C_f`` over the range,
+    or a sentence when it is constant or absent.
+    """
+    fig = draw_parameter_locus(locus, report=report, xlim=xlim, ylim=ylim)
+    return _save(pyplot(), fig, path)
 
 
 # --------------------------------------------------------------------------
