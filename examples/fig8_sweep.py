@@ -21,9 +21,10 @@ SHOW = [10.0, 100.0, 1e3, 6500.0, 1e4, 1e5, 1e6]
 
 def main() -> None:
     k = np.unique(np.concatenate([env_range(10.0, 1e6, 400), SHOW]))
-    stiff = sweep("stiff", k)
-    sd = sweep("stiff-damping", k)
-    damping = design(make_inputs("damping"))
+    # Fig. 8 is the paper's rules (objective paper); rfob's default objective (fast) is another curve
+    stiff = sweep("stiff", k, objective="paper")
+    sd = sweep("stiff-damping", k, objective="paper")
+    damping = design(make_inputs("damping", objective="paper"))
     print(f"damping (any K_env): alpha*g = {damping.loop.alpha_g_rad_s:.6g} rad/s (g_v/2 = 500), C_f = {damping.loop.c_f_per_kg:.5g} 1/kg, "
           f"xi = {damping.xi:g}, w_n = {damping.wn:.5g} rad/s")
     for name, r in (("stiff", stiff), ("stiff-damping", sd)):

@@ -56,6 +56,7 @@ _API: dict[str, str] = {
     "predict_performance": "rfob_cli.analysis.performance:predict_performance",
     "Performance": "rfob_cli.analysis.performance:Performance",
     "StepMetrics": "rfob_cli.analysis.performance:StepMetrics",
+    "robustness_warnings": "rfob_cli.analysis.performance:robustness_warnings",
     # analysis
     "check": "rfob_cli.analysis.check:check",
     "make_check_inputs": "rfob_cli.analysis.check:make_check_inputs",

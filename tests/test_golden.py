@@ -38,10 +38,12 @@ CHANGED = {
         and set(new[len(old) + 2:].split(", ")) <= {"stability_gv", "stability_sampled"}),
     "run/impact_force_n": lambda old, new: new >= old * (1 - 1e-12),
     "settings/impact_window_s": lambda old, new: old == 0.01 and new is None,
-    # a paper design slower than the admissible best says so (issue 9): one "slow: ..." warning more
-    "warnings#len": lambda old, new: new in (old, old + 1),
-    "design/warnings#len": lambda old, new: new in (old, old + 1),
-    "final_design/warnings#len": lambda old, new: new in (old, old + 1),
+    # issue 9: a paper design slower than the admissible best says so ("slow: ..."), and rfob design
+    # warns of a fragile or unstable predicted loop (margins at the plant input): warnings appended
+    # after version 1's, which are still compared one by one
+    "warnings#len": lambda old, new: old <= new <= old + 3,
+    "design/warnings#len": lambda old, new: old <= new <= old + 1,
+    "final_design/warnings#len": lambda old, new: old <= new <= old + 1,
 }
 
 # version-1 names of the loop -> version-2 loop fields

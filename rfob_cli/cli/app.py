@@ -272,11 +272,9 @@ def design(
         if result.loop is not None:
             from dataclasses import replace
 
-            from rfob_cli.analysis.performance import robustness_warnings
-
             loop = _implementation(result.loop, ts, discretization, delay)
             perf = api.predict_performance(loop)
-            result = replace(result, loop=loop, warnings=result.warnings + robustness_warnings(perf))
+            result = replace(result, loop=loop, warnings=result.warnings + api.robustness_warnings(perf))
         if as_json:
             from rfob_cli.io.document import document, dumps, to_jsonable
 
