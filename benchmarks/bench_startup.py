@@ -22,11 +22,20 @@ import tempfile
 import time
 
 
+ONE_THREAD = "ONE_THREAD"
+
+
 def wall(cmd: list[str]) -> tuple[float, float]:
     """Wall time and CPU time (user + system) of one run of ``cmd``."""
+    import os
+
+    env = None
+    if cmd and cmd[0] == ONE_THREAD:  # as rfob runs (rfob_cli/cli/__init__.py): BLAS single-threaded
+        cmd = cmd[1:]
+        env = {**os.environ, "OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
     r0 = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
-    subprocess.run(cmd, check=False, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    subprocess.run(cmd, check=False, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env)
     t1 = time.perf_counter()
     r1 = resource.getrusage(resource.RUSAGE_CHILDREN)
     return t1 - t0, (r1.ru_utime - r0.ru_utime) + (r1.ru_stime - r0.ru_stime)
@@ -40,6 +49,9 @@ def main() -> None:
     launcher = [rfob] if rfob else [sys.executable, "-m", "rfob_cli"]
     cases = {
         "baseline: python -c 'import typer, rich, numpy'": [sys.executable, "-c", "import typer, rich, numpy"],
+        # the same import with BLAS single-threaded, as rfob runs: numpy's thread pool start-up makes the
+        # plain baseline's wall time shorter than its CPU time on a multi-core machine
+        "baseline, 1 BLAS thread (as rfob)": [ONE_THREAD, sys.executable, "-c", "import typer, rich, numpy"],
         "rfob design": launcher + ["design"],
         "rfob design --json": launcher + ["design", "--json"],
         "rfob check-bounds": launcher + ["check-bounds", "--alpha-g", "499.1", "--c-f", "2.1"],
@@ -63,11 +75,13 @@ def main() -> None:
             cpu[name].append(c)
     base = statistics.median(next(iter(times.values())))
     base_cpu = statistics.median(next(iter(cpu.values())))
+    one = statistics.median(times["baseline, 1 BLAS thread (as rfob)"])
     print(f"launcher: {' '.join(launcher)}; {args.repeat} runs each, interleaved; "
           "wall time, and CPU time (user + system, less sensitive to other load)")
     for name in times:
         med, mc = statistics.median(times[name]), statistics.median(cpu[name])
-        print(f"{name:<50s} wall {med * 1e3:7.1f} ms {med / base:5.2f}x   cpu {mc * 1e3:7.1f} ms {mc / base_cpu:5.2f}x")
+        print(f"{name:<50s} wall {med * 1e3:7.1f} ms {med / base:5.2f}x ({med / one:4.2f}x 1-thread)   "
+              f"cpu {mc * 1e3:7.1f} ms {mc / base_cpu:5.2f}x")
 
 
 if __name__ == "__main__":

@@ -40,7 +40,7 @@ MIN_GAIN_MARGIN = 2.0
 """Below it (6 dB) the margins are worth a warning, as the modulus margin below ``MIN_MODULUS_MARGIN``."""
 MIN_MODULUS_MARGIN = 0.5
 
-_SAMPLES = 20000
+_SAMPLES = 4000  # over 15 time constants of the slowest pole: 0.4 % of a time constant a sample
 
 
 @dataclass(frozen=True)
@@ -135,7 +135,7 @@ def _bandwidth(response, dc: float, poles: np.ndarray, ts: float | None) -> floa
     hi = 1e3 * float(mags.max()) if mags.size else 1e3
     if ts is not None:
         hi = min(hi, math.pi / ts)
-    w = np.geomspace(lo, hi, 400)
+    w = np.geomspace(lo, hi, 240)
     level = abs(dc) * 10.0 ** (-3.0 / 20.0)  # -3 dB, as python-control
     mag = np.abs(response(w))
     below = mag < level
@@ -144,14 +144,13 @@ def _bandwidth(response, dc: float, poles: np.ndarray, ts: float | None) -> floa
     j = int(np.argmax(below))
     if j == 0:
         return float(w[0])
-    a, b = w[j - 1], w[j]
-    for _ in range(50):
-        mid = math.sqrt(a * b)
-        if abs(response(np.array([mid]))[0]) < level:
-            b = mid
-        else:
-            a = mid
-    return float(b)
+    a, b = float(w[j - 1]), float(w[j])
+    for _ in range(3):  # three batched refinements of 32 log-spaced points: ~1e-7 relative
+        ws = np.geomspace(a, b, 33)
+        inside = np.abs(response(ws)) < level
+        k = int(np.argmax(inside)) if inside.any() else 32
+        a, b = float(ws[max(k - 1, 0)]), float(ws[k])
+    return b
 
 
 def _eq28(loop: Loop) -> StepMetrics:
