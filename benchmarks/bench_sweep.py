@@ -2,7 +2,9 @@
 
 Run:  python benchmarks/bench_sweep.py [--points 1000000] [--repeat 5] [--quick]
 
-Issue 5 target: 1,000,000 environments in at most 1 s in-process.  Cases
+Targets: 1,000,000 environments in at most 1 s in-process with the paper's rules
+(issue 5, ``objective="paper"``) and in at most 2 s with the default objective (issue 9,
+``fast``: solved at 64 anchors, interpolated between them, every point checked).  Cases
 (``sweep()`` in-process, median of ``--repeat`` runs, Table I fixed inputs,
 values log-spaced over 10..1e6):
 
@@ -51,27 +53,28 @@ def main() -> None:
     values = env_range(10.0, 1e6, args.points)
     sweep("stiff-damping", values[:1000])  # warm up imports and caches
     print(f"{args.points} environments, log-spaced 10..1e6; median of {args.repeat} runs")
-    for env, variable in CASES:
-        times = []
-        for _ in range(args.repeat):
-            t0 = time.perf_counter()
-            result = sweep(env, values, variable=variable)
-            times.append(time.perf_counter() - t0)
-        med = statistics.median(times)
+    for objective, target in (("paper", 1.0), ("fast", 2.0)):
+        for env, variable in CASES:
+            times = []
+            for _ in range(args.repeat):
+                t0 = time.perf_counter()
+                result = sweep(env, values, variable=variable, objective=objective)
+                times.append(time.perf_counter() - t0)
+            med = statistics.median(times)
+            print(
+                f"sweep {objective:<5s} {env:<14s} {variable:<6s} median {med * 1e3:8.1f} ms   "
+                f"fallback {result.n_fallback:4d}   feasible {result.feasible.mean():6.1%}   "
+                f"vs {target:g} s target {med / target / (args.points / 1e6):5.2f}x"
+            )
+        sample = values[:: max(1, args.points // 50)][:50]
+        t0 = time.perf_counter()
+        for v in sample:
+            design(make_inputs("stiff-damping", k_env=float(v), objective=objective))
+        per_point = (time.perf_counter() - t0) / sample.size
         print(
-            f"sweep {env:<14s} {variable:<6s} median {med * 1e3:8.1f} ms   "
-            f"fallback {result.n_fallback:4d}   feasible {result.feasible.mean():6.1%}   "
-            f"vs 1 s target {med / (args.points / 1e6):5.2f}x"
+            f"baseline ({objective}): scalar design() loop, stiff-damping, {per_point * 1e3:.2f} ms/point -> "
+            f"{per_point * args.points:.0f} s for {args.points} points"
         )
-    sample = values[:: max(1, args.points // 200)][:200]
-    t0 = time.perf_counter()
-    for v in sample:
-        design(make_inputs("stiff-damping", k_env=float(v)))
-    per_point = (time.perf_counter() - t0) / sample.size
-    print(
-        f"baseline: scalar design() loop, stiff-damping, {per_point * 1e3:.2f} ms/point -> "
-        f"{per_point * args.points:.0f} s for {args.points} points"
-    )
 
 
 if __name__ == "__main__":

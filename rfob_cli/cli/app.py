@@ -360,7 +360,24 @@ def check_bounds(
             (None if require is None else tuple(r.strip() for r in require.split(",")))
         loop = _implementation(api.make_check_inputs(**params), ts, discretization, delay)
         result = api.check(loop, require=required)
-        _emit("check-bounds", result, as_json, f"Design as given ({result.loop.env.value} environment)")
+        # the loop as given: its predicted step (damping is in the poles, margins in the sampled block)
+        perf = api.predict_performance(result.loop)
+        if as_json:
+            from rfob_cli.io.document import document, dumps, to_jsonable
+
+            doc = document("check-bounds", ok=result.ok, reasons=[result.reason] if result.reason else [],
+                           loop=result.loop, result=result)
+            doc["result"]["predicted"] = to_jsonable(perf)
+            sys.stdout.write(dumps(doc) + "\n")
+        else:
+            _emit("check-bounds", result, False, f"Design as given ({result.loop.env.value} environment)")
+            from rich.console import Console
+
+            from rfob_cli.cli.render import render_performance
+
+            console = Console(emoji=False)
+            console.print()
+            render_performance(console, perf, result.loop)
         return EXIT_OK if result.feasible else EXIT_FINDING
 
     _run(body)

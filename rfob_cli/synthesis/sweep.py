@@ -86,11 +86,14 @@ FEASIBLE = 0
 CONSTRAINT_FAILED = 1
 NO_DESIGN = 2
 INADMISSIBLE_PARAMETER = 3
+UNRESOLVED = 4
 STATUS_TEXT = {
     FEASIBLE: "feasible: every constraint is met",
     CONSTRAINT_FAILED: "a constraint of the design is not met",
     NO_DESIGN: "no xi and eta meet (35) at this environment",
     INADMISSIBLE_PARAMETER: "a given xi, eta or gamma is not admissible at this environment",
+    UNRESOLVED: ("objective: the design interpolated between anchors is not admissible here, even after "
+                 "refining the anchors; sweep a narrower range"),
 }
 
 # rule codes
@@ -938,46 +941,55 @@ def _objective_sweep(env: Env, base, variable, v, kk, dd, out, status, rule, pol
         if res[j + 1] is not None:
             res[j] = better(res[j], solve(at(av[j]), (res[j + 1].xi, res[j + 1].second)))
 
-    good = np.array([r is not None for r in res])
-    sol = np.array([[r.xi, r.second] if r is not None else [np.nan, np.nan] for r in res])
+    envs = dict(k_env=None if env is Env.DAMPING else kk, d_env=None if env is Env.STIFF else dd)
+    lv = np.log(v)
+
+    def interpolate(av, res):
+        good = np.array([r is not None for r in res])
+        sol = np.array([[r.xi, r.second] if r is not None else [np.nan, np.nan] for r in res])
+        la, n_a = np.log(av), av.size
+        # bracketing anchors; a point outside a gap of valid anchors has no design
+        j = np.clip(np.searchsorted(la, lv), 1, max(n_a - 1, 1))
+        if n_a == 1:
+            lx, ls, valid = np.full(n, np.log(sol[0, 0])), np.full(n, np.log(sol[0, 1])), np.full(n, good[0])
+        else:
+            w = np.clip((lv - la[j - 1]) / (la[j] - la[j - 1]), 0.0, 1.0)
+            with np.errstate(invalid="ignore"):
+                lx = (1 - w) * np.log(sol[j - 1, 0]) + w * np.log(sol[j, 0])
+                ls = (1 - w) * np.log(sol[j - 1, 1]) + w * np.log(sol[j, 1])
+            exact_lo, exact_hi = w == 0.0, w == 1.0
+            valid = (good[j - 1] | exact_hi) & (good[j] | exact_lo)
+            lx = np.where(exact_lo, np.log(sol[j - 1, 0]), np.where(exact_hi, np.log(sol[j, 0]), lx))
+            ls = np.where(exact_lo, np.log(sol[j - 1, 1]), np.where(exact_hi, np.log(sol[j, 1]), ls))
+        xi, second = np.exp(lx), np.exp(ls)
+        if base.xi is not None:
+            xi = np.full(n, base.xi)
+        if env is Env.DAMPING and base.gamma is not None:
+            second = np.full(n, base.gamma)
+        if base.eta is not None and env is not Env.DAMPING:
+            second = _eta_root_nearest(base, xi, second, kk, dd)
+        return xi, second, valid, j, ob.candidates(base, xi, second, **envs)
+
+    # where the interpolated design leaves the admissible set: an anchor more in the middle of
+    # that interval (up to 48 intervals a round, 6 rounds)
+    for _ in range(6):
+        xi, second, valid, j, c = interpolate(av, res)
+        bad = np.unique(j[valid & ~c.ok])
+        if bad.size == 0 or av.size < 2:
+            break
+        for jb in bad[:48][::-1]:
+            mid = math.sqrt(av[jb - 1] * av[jb])
+            left = res[jb - 1]
+            r = solve(at(mid), (left.xi, left.second)) if left is not None else None
+            r = better(r, solve(at(mid)))
+            av = np.insert(av, jb, mid)
+            res.insert(jb, r)
     met = np.array([r.metric if r is not None else np.nan for r in res])
     zet = np.array([r.least_damping if r is not None else np.nan for r in res])
-
-    lv, la = np.log(v), np.log(av)
-    # bracketing anchors; a point outside a gap of valid anchors has no design
-    j = np.clip(np.searchsorted(la, lv), 1, max(n_a - 1, 1))
-    if n_a == 1:
-        lx = np.full(n, np.log(sol[0, 0]))
-        ls = np.full(n, np.log(sol[0, 1]))
-        valid = np.full(n, good[0])
-    else:
-        w = np.clip((lv - la[j - 1]) / (la[j] - la[j - 1]), 0.0, 1.0)
-        with np.errstate(invalid="ignore"):
-            lx = (1 - w) * np.log(sol[j - 1, 0]) + w * np.log(sol[j, 0])
-            ls = (1 - w) * np.log(sol[j - 1, 1]) + w * np.log(sol[j, 1])
-        exact_lo, exact_hi = w == 0.0, w == 1.0
-        valid = (good[j - 1] | exact_hi) & (good[j] | exact_lo)
-        lx = np.where(exact_lo, np.log(sol[j - 1, 0]), np.where(exact_hi, np.log(sol[j, 0]), lx))
-        ls = np.where(exact_lo, np.log(sol[j - 1, 1]), np.where(exact_hi, np.log(sol[j, 1]), ls))
-    xi = np.exp(lx)
-    second = np.exp(ls)
-    if base.xi is not None:
-        xi = np.full(n, base.xi)
-    if env is Env.DAMPING and base.gamma is not None:
-        second = np.full(n, base.gamma)
-    envs = dict(k_env=None if env is Env.DAMPING else kk, d_env=None if env is Env.STIFF else dd)
-    if base.eta is not None and env is not Env.DAMPING:
-        second = _eta_root_nearest(base, xi, second, kk, dd)
-    c = ob.candidates(base, xi, second, **envs)
+    n_a = av.size
     ok = valid & c.ok
-    # points where interpolation left the admissible set: optimised on their own
-    for i in np.flatnonzero(valid & ~c.ok):
-        r = solve(at(v[i]), (xi[i], second[i])) or solve(at(v[i]))
-        if r is not None:
-            xi[i], second[i] = r.xi, r.second
-    c = ob.candidates(base, xi, second, **envs)
-    ok = valid & c.ok
-    status[:] = np.where(ok, FEASIBLE, NO_DESIGN)
+    unresolved = valid & ~c.ok
+    status[:] = np.where(ok, FEASIBLE, np.where(unresolved, UNRESOLVED, NO_DESIGN))
     for name in ("alpha_g", "c_f", "xi", "wn", "k", "p", "eta", "gamma"):
         out[name][ok] = getattr(c, name)[ok]
     if env is Env.DAMPING:
