@@ -57,6 +57,8 @@ _API: dict[str, str] = {
     "Performance": "rfob_cli.analysis.performance:Performance",
     "StepMetrics": "rfob_cli.analysis.performance:StepMetrics",
     "robustness_warnings": "rfob_cli.analysis.performance:robustness_warnings",
+    "frequency_response": "rfob_cli.analysis.frequency:frequency_response",
+    "FrequencyResponse": "rfob_cli.analysis.frequency:FrequencyResponse",
     # analysis
     "check": "rfob_cli.analysis.check:check",
     "make_check_inputs": "rfob_cli.analysis.check:make_check_inputs",

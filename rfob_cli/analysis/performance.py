@@ -231,7 +231,17 @@ def predict_performance(loop: Loop) -> Performance:
 
 
 def robustness_warnings(perf: Performance) -> tuple[str, ...]:
-    """Warnings on the predicted loops: unstable, or margins below 6 dB gain / 0.5 modulus margin."""
+    """Warnings on the predicted loops: unstable, or margins below 6 dB gain / 0.5 modulus margin.
+
+    Examples
+    --------
+    >>> from rfob_cli import design, predict_performance, robustness_warnings
+    >>> robustness_warnings(predict_performance(design().loop))
+    ()
+    >>> foam = design(env='stiff-damping', mass=0.35, thrust=12, gv=2000, k_env=800, d_env=15)
+    >>> [w.split(':')[0] for w in robustness_warnings(predict_performance(foam.loop))]
+    ['the loop with g_v is fragile at the plant input', 'the sampled loop is fragile at the plant input']
+    """
     out = []
     for name, metrics, m in (("the loop with g_v", perf.with_velocity_filter, perf.margins_with_velocity_filter),
                              ("the sampled loop", perf.sampled, perf.margins_sampled)):

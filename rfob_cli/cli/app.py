@@ -1017,7 +1017,7 @@ def stability(
         Optional[str], typer.Option("--range", help="LO:HI of the varied parameter (log-spaced). [default: x0.1 to x10]")
     ] = None,
     points: Annotated[int, typer.Option("--points", help="Points of the locus.")] = 200,
-    plot: Annotated[Optional[str], _out_option("--plot", help="Write the root locus to this PNG.")] = None,
+    plot: Annotated[Optional[str], _out_option("--plot", help="Write the root locus to this PNG, and Bode and Nyquist of the loop to PLOT_frequency.png.")] = None,
     ts: Annotated[Optional[float], typer.Option("--ts", help="Sample time of the sampled loop [s]. [default: 0.0001]")] = None,
     delay: DelayOpt = None,
     discretization: DiscretizationOpt = None,
@@ -1096,6 +1096,15 @@ def stability(
                 plotting.plot_parameter_locus(locus, plot, report=report)
             else:
                 plotting.plot_root_locus(report, plot)
+                # Bode and Nyquist of the same loop beside it: PLOT with the suffix _frequency
+                from pathlib import Path as _Path
+
+                p = _Path(plot)
+                bode = p.with_name(p.stem + "_frequency" + (p.suffix or ".png"))
+                plotting.plot_frequency_response(stab.frequency_response(report.loop if sampled is None
+                                                                           else sampled.loop), bode)
+                if not as_json:
+                    typer.echo(f"wrote {bode} (Bode and Nyquist)")
         if as_json:
             from rfob_cli.io.document import document, dumps, to_jsonable
 

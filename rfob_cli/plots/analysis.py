@@ -24,6 +24,7 @@ from rfob_cli.plots.common import save as _save
 
 if TYPE_CHECKING:  # pragma: no cover
     from rfob_cli.analysis.sensitivity import SensitivityResult
+    from rfob_cli.analysis.frequency import FrequencyResponse
     from rfob_cli.analysis.stability import RootLocus, StabilityReport
     from rfob_cli.synthesis.sweep import SweepResult
 
@@ -224,6 +225,64 @@ def plot_root_locus(
     """
     fig = draw_root_locus(reports, title=title, xlim=xlim, ylim=ylim)
     return _save(pyplot(), fig, path)
+
+
+def draw_frequency_response(fr: "FrequencyResponse", *, title: str | None = None) -> Any:
+    """Bode (loop gain at the plant input, continuous with g_v and sampled, and ``F_ref -> F``) and
+    Nyquist of the loop gain, margins marked; returns the figure (draws ``fr``, computes nothing)."""
+    plt = pyplot()
+    fig = plt.figure(figsize=(11, 8), constrained_layout=True)
+    grid = fig.add_gridspec(2, 2)
+    ax_mag, ax_ph, ax_ny = fig.add_subplot(grid[0, 0]), fig.add_subplot(grid[1, 0]), fig.add_subplot(grid[:, 1])
+    db = lambda h: 20.0 * np.log10(np.maximum(np.abs(h), 1e-300))  # noqa: E731
+    ax_mag.semilogx(fr.w_rad_s, db(fr.loop_gain), label="L, continuous with g_v")
+    ax_mag.semilogx(fr.w_sampled_rad_s, db(fr.loop_gain_sampled), "--",
+                    label=f"L, sampled (Ts = {fr.sample_time_s:g} s)")
+    ax_mag.semilogx(fr.w_rad_s, db(fr.closed_loop), label="F_ref -> F (with g_v)")
+    ax_mag.axhline(0.0, color="k", lw=0.6)
+    ax_mag.axhline(-3.0, color="0.5", lw=0.6, ls=":")
+    ph = lambda h: np.degrees(np.unwrap(np.angle(h)))  # noqa: E731
+    ax_ph.semilogx(fr.w_rad_s, ph(fr.loop_gain), label="L, continuous with g_v")
+    ax_ph.semilogx(fr.w_sampled_rad_s, ph(fr.loop_gain_sampled), "--", label="L, sampled")
+    for m, style, name in ((fr.margins, "-", "continuous"), (fr.margins_sampled, "--", "sampled")):
+        for w, what in ((m.gain_crossover_rad_s, "gain crossover"), (m.phase_crossover_rad_s, "phase crossover")):
+            if w is not None and np.isfinite(w) and w > 0:
+                for ax in (ax_mag, ax_ph):
+                    ax.axvline(w, color="C3" if what == "gain crossover" else "C2", lw=0.8, ls=style, alpha=0.7)
+        ax_mag.plot([], [], color="C3", ls=style, label=f"gain crossover, {name}: PM {_g(m.lag_margin_deg, 'deg')}")
+        ax_mag.plot([], [], color="C2", ls=style, label=f"phase crossover, {name}: GM {_g(m.gain_increase_margin)}")
+    ax_mag.set_ylabel("magnitude [dB]")
+    ax_mag.set_title(title or "Loop gain at the plant input and F_ref -> F", fontsize=10)
+    ax_mag.legend(fontsize=7, loc="lower left")
+    ax_ph.set_xlabel("frequency [rad/s]")
+    ax_ph.set_ylabel("phase of L [deg]")
+    for ax in (ax_mag, ax_ph):
+        ax.grid(True, which="both", alpha=0.3)
+    # Nyquist of L, framed on the unit circle (the part of the curve that matters for the margins)
+    for h, style, name in ((fr.loop_gain, "-", "continuous with g_v"), (fr.loop_gain_sampled, "--", "sampled")):
+        ax_ny.plot(h.real, h.imag, style, label=f"L, {name}")
+        ax_ny.plot(h.real, -h.imag, style, color=ax_ny.lines[-1].get_color(), alpha=0.35)
+    t = np.linspace(0.0, 2.0 * np.pi, 361)
+    ax_ny.plot(np.cos(t), np.sin(t), color="0.6", lw=0.6, label="unit circle")
+    ax_ny.plot([-1.0], [0.0], "r+", ms=12, mew=2, label="-1")
+    mm = fr.margins_sampled.modulus_margin
+    if mm is not None and np.isfinite(mm):
+        ax_ny.plot(-1.0 + mm * np.cos(t), mm * np.sin(t), color="C3", lw=0.6, ls=":",
+                   label=f"modulus margin (sampled) {mm:.3g}")
+    ax_ny.set_xlim(-3.0, 3.0)
+    ax_ny.set_ylim(-3.0, 3.0)
+    ax_ny.set_aspect("equal")
+    ax_ny.set_xlabel("Re L")
+    ax_ny.set_ylabel("Im L")
+    ax_ny.set_title("Nyquist of L (framed on |L| <= 3)", fontsize=10)
+    ax_ny.grid(True, alpha=0.3)
+    ax_ny.legend(fontsize=7, loc="upper left")
+    return fig
+
+
+def plot_frequency_response(fr: "FrequencyResponse", path: Path | str) -> Path:
+    """Write :func:`draw_frequency_response` to ``path`` (PNG)."""
+    return _save(pyplot(), draw_frequency_response(fr), path)
 
 
 def _critical_panel(ax: Any, locus: "RootLocus", unit: str) -> None:
