@@ -752,55 +752,45 @@ def sweep(
     poles = np.full((n, 3), np.nan + 0j)
     stable = np.zeros(n, bool)
     feas = np.zeros(n, bool)
+    extra: dict = {}
     if base.objective.name != "paper":
         extra = _objective_sweep(env, base, variable, v, kk, dd, out, status, rule, poles, stable, feas, progress)
-        for name in out:
-            out[name][status >= NO_DESIGN] = np.nan
-        pv_gv = st_gv = None
-        if velocity_filter:
-            pv_gv, st_gv = _velocity_filter_poles(base, kk, dd, out, status)
-        return SweepResult(
-            env=env, variable=variable, inputs=base,
-            k_env=kk if env is not Env.DAMPING else np.full(n, np.nan),
-            d_env=dd if env is not Env.STIFF else np.full(n, np.nan),
-            status=status, feasible=feas, rule=rule, g_dob=out["alpha_g"] / base.alpha, poles=poles, stable=stable,
-            fallback=np.zeros(0, np.int64), poles_with_velocity_filter=pv_gv, stable_with_velocity_filter=st_gv,
-            **extra, **out,
-        )
-    # Chunks small enough for the arrays to stay in cache (about 2x faster
-    # than whole-array operations at n = 1e6).
-    for lo in range(0, n, _CHUNK):
-        sl = slice(lo, min(n, lo + _CHUNK))
-        _compute(env, base, kk[sl], dd[sl], {name: out[name][sl] for name in _FIELDS},
-                 status[sl], rule[sl], unsure[sl], poles[sl], stable[sl], feas[sl])
-        if progress is not None:
-            progress(sl.stop - sl.start)
+        fb = np.zeros(0, np.int64)
+    else:
+        # Chunks small enough for the arrays to stay in cache (about 2x faster
+        # than whole-array operations at n = 1e6).
+        for lo in range(0, n, _CHUNK):
+            sl = slice(lo, min(n, lo + _CHUNK))
+            _compute(env, base, kk[sl], dd[sl], {name: out[name][sl] for name in _FIELDS},
+                     status[sl], rule[sl], unsure[sl], poles[sl], stable[sl], feas[sl])
+            if progress is not None:
+                progress(sl.stop - sl.start)
 
-    # --- fallback: the scalar design
-    fb = np.flatnonzero(unsure)
-    for i in fb:
-        kw = dict(fixed)
-        kw[variable] = float(v[i])
-        try:
-            d = dsg.design(make_inputs(env, **kw))
-        except ParameterError:
-            status[i] = INADMISSIBLE_PARAMETER
-            rule[i] = RULE_NONE
-            continue
-        if d.loop is None:
-            status[i] = NO_DESIGN
-            rule[i] = RULE_NONE
-            continue
-        for name in out:
-            val = getattr(d.loop, _LOOP_FIELD[name]) if name in _LOOP_FIELD else getattr(d, name)
-            out[name][i] = np.nan if val is None else val
-        rule[i] = _rule_of(d)
-        pl = np.full(3, np.nan + 0j)
-        pl[: len(d.poles)] = d.poles
-        poles[i] = pl
-        stable[i] = d.stable
-        feas[i] = d.feasible
-        status[i] = FEASIBLE if d.feasible else CONSTRAINT_FAILED
+        # --- fallback: the scalar design
+        fb = np.flatnonzero(unsure)
+        for i in fb:
+            kw = dict(fixed)
+            kw[variable] = float(v[i])
+            try:
+                d = dsg.design(make_inputs(env, **kw))
+            except ParameterError:
+                status[i] = INADMISSIBLE_PARAMETER
+                rule[i] = RULE_NONE
+                continue
+            if d.loop is None:
+                status[i] = NO_DESIGN
+                rule[i] = RULE_NONE
+                continue
+            for name in out:
+                val = getattr(d.loop, _LOOP_FIELD[name]) if name in _LOOP_FIELD else getattr(d, name)
+                out[name][i] = np.nan if val is None else val
+            rule[i] = _rule_of(d)
+            pl = np.full(3, np.nan + 0j)
+            pl[: len(d.poles)] = d.poles
+            poles[i] = pl
+            stable[i] = d.stable
+            feas[i] = d.feasible
+            status[i] = FEASIBLE if d.feasible else CONSTRAINT_FAILED
 
     for name in out:
         out[name][status >= NO_DESIGN] = np.nan
@@ -816,7 +806,7 @@ def sweep(
         d_env=dd if env is not Env.STIFF else np.full(n, np.nan),
         status=status, feasible=feas, rule=rule, g_dob=g_dob, poles=poles, stable=stable,
         fallback=fb, poles_with_velocity_filter=pv_gv, stable_with_velocity_filter=st_gv,
-        **out,
+        **extra, **out,
     )
 
 
