@@ -483,7 +483,7 @@ def _bounds(inp):
 
 
 def optimise(inp, objective: Objective, start: tuple[float, float] | None = None,
-             start_step: float = 0.05, tol: float = 1e-5) -> Optimum | None:
+             start_step: float = 0.05, tol: float = 1e-5, seeds: tuple = ()) -> Optimum | None:
     """The admissible design best for ``objective``; None when the set is empty.
 
     ``inp.xi``, ``inp.eta`` and ``inp.gamma`` (when given) are held fixed.
@@ -493,7 +493,10 @@ def optimise(inp, objective: Objective, start: tuple[float, float] | None = None
     that point with step ``start_step`` (in log coordinates);
     :func:`rfob_cli.synthesis.sweep.sweep` continues a solution from one
     environment to the next this way.  The zoom stops at a step of ``tol``
-    in log coordinates.
+    in log coordinates.  ``seeds`` are designs ``(xi, k)`` (``(xi, gamma)``) added to the first
+    grid, e.g. the paper's own design: the set can be a sliver no grid meets (``D/M >> g_v``
+    makes ``0 < alpha g <= g_v/2`` a band of relative width ``g_v M / (2 D)`` in ``k``), and with
+    it as a start the result is never worse than it.
     """
     (x_lo, x_hi), (s_lo, s_hi) = _bounds(inp)
     fixed_xi = inp.xi
@@ -531,6 +534,8 @@ def optimise(inp, objective: Objective, start: tuple[float, float] | None = None
         h = np.where(free, start_step, 0.0)
     else:
         uu = _coarse(inp, lo, hi, free, fix, 1)
+        if seeds:
+            uu = np.concatenate([uu, np.log(np.asarray(seeds, float).reshape(-1, 2))])
         cost, metric, zeta = run(np.exp(uu[:, 0]), np.exp(uu[:, 1]))
         if not np.isfinite(zeta).any():
             # nothing admissible on the grid: a finer one before giving up (the set can be a sliver)

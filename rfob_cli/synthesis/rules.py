@@ -844,6 +844,20 @@ def _paper(inp: DesignInputs) -> _Core | str:
     return _stiff_damping(inp)
 
 
+def paper_seed(inp: DesignInputs) -> tuple:
+    """The paper's design as a start of the objective's search: ``((xi, k),)`` (``((xi, gamma),)``),
+    or ``()`` where the paper's rules find none (or a given parameter makes them raise)."""
+    if inp.eta is not None and inp.env is not Env.DAMPING:
+        return ()  # the fixed-eta search takes every root of (A3) itself
+    try:
+        core = _paper(inp)
+    except ParameterError:
+        return ()
+    if isinstance(core, str):
+        return ()
+    return ((core.xi, core.gamma if inp.env is Env.DAMPING else core.k),)
+
+
 def _by_objective(inp: DesignInputs) -> _Core | str:
     """The admissible design best for ``inp.objective`` (``xi``/``eta``/``gamma`` held when given).
 
@@ -855,7 +869,7 @@ def _by_objective(inp: DesignInputs) -> _Core | str:
     from rfob_cli.synthesis import objective as ob
 
     obj = inp.objective
-    found = ob.optimise(inp, obj)
+    found = ob.optimise(inp, obj, seeds=paper_seed(inp))
     rule = obj.describe() if found is None or found.floor_met else \
         Objective("max-damping", obj.min_damping).describe()
     if found is None:

@@ -905,7 +905,7 @@ def _objective_sweep(env: Env, base, variable, v, kk, dd, out, status, rule, pol
 
     def solve(inp, start=None):
         # a continuation step moves little: a short local zoom to 1e-3 (0.1 % in xi and k)
-        kw = dict(start=start, start_step=0.02, tol=1e-3) if start is not None else {}
+        kw = dict(start=start, start_step=0.02, tol=1e-3) if start is not None else dict(seeds=dsg.paper_seed(inp))
         return ob.optimise(inp, obj, **kw)
 
     def better(a, b):
