@@ -213,9 +213,9 @@ def test_infeasible_design_exit_1_with_reason():
 def test_simulate_defaults_validated():
     r = run("simulate")
     assert r.exit_code == 0, r.output
-    for text in ("RiseTime", "SettlingTime", "Overshoot", "eq. (28) model", "validated: the sampled loop"):
+    for text in ("RiseTime", "SettlingTime", "Overshoot", "eq. (28) model", "follows the model: the simulated loop"):
         assert text in r.output
-    assert "not validated" not in r.output
+    assert "does not follow the model" not in r.output
 
 
 def test_simulate_json_and_design_file_round_trip(tmp_path):

@@ -2,7 +2,9 @@
 
 Takes result objects (:class:`~rfob_cli.synthesis.rules.Design`,
 :class:`~rfob_cli.analysis.check.BoundsCheck`) and draws tables a person reads at a
-glance: inputs, the design, poles, constraints with pass/fail and margin.
+glance: inputs, the design, poles, constraints with pass/fail and slack (the
+signed relative distance to the bound; "margin" is kept for gain, phase,
+delay and modulus margins).
 """
 
 from __future__ import annotations
@@ -153,12 +155,12 @@ def _pole_rows(result: Any) -> list[tuple[str, str, str]]:
 
 
 def constraints_table(items: tuple[Constraint, ...]) -> Table:
-    """Constraint findings: verdict, value, bounds and margin."""
+    """Constraint findings: verdict, value, bounds and slack (signed relative distance to the bound)."""
     table = Table(title="Constraints", title_justify="left")
     table.add_column("check", overflow="fold")
     table.add_column("value", justify="right")
     table.add_column("bounds", justify="right")
-    table.add_column("margin", justify="right")
+    table.add_column("slack", justify="right")
     table.add_column("ok", justify="center")
     for c in items:
         left = "-inf" if c.lower is None else fmt(c.lower)
@@ -268,9 +270,10 @@ def render_simulation(console: Console, source: str, result: Any, report: Any, s
             console.print(f"contact at {result.contact_time_s:.4g} s, peak contact force {result.impact_force_n:.4g} N "
                           f"at {result.impact_time_s:.4g} s", highlight=False, soft_wrap=True)
     if report.validated:
-        console.print("[bold green]validated[/bold green]: the sampled loop follows the design")
+        console.print("[bold green]follows the model[/bold green]: the simulated loop follows eq. (28)")
     else:
-        console.print("[bold red]not validated[/bold red]: " + "; ".join(report.reasons), highlight=False, soft_wrap=True)
+        console.print("[bold red]does not follow the model[/bold red]: " + "; ".join(report.reasons), highlight=False,
+                      soft_wrap=True)
     if spec is not None:
         limits = []
         if spec.spec.max_overshoot_percent is not None:
@@ -289,7 +292,7 @@ def render_batch(console: Console, loop: Any, batch: Any) -> None:
     """Print a Monte Carlo summary."""
     w = batch.worst_case
     _key_values(console, f"Monte Carlo ({batch.n_runs} runs, seed {batch.spec.seed})", [
-        ("validated", f"{batch.n_validated} ({batch.fraction_validated:.1%})", ""),
+        ("follow the model", f"{batch.n_validated} ({batch.fraction_validated:.1%})", ""),
         ("diverged", str(batch.n_diverged), ""),
         ("worst overshoot", fmt(batch.worst_overshoot_percent), "%"),
         ("worst case: run", str(w.index), ""),
@@ -300,9 +303,9 @@ def render_batch(console: Console, loop: Any, batch: Any) -> None:
     if w.reasons:
         console.print("worst case: " + "; ".join(w.reasons), highlight=False, soft_wrap=True)
     if batch.n_validated == batch.n_runs:
-        console.print("[bold green]every run validated[/bold green]")
+        console.print("[bold green]every run follows the model[/bold green]")
     else:
-        console.print(f"[bold red]{batch.n_runs - batch.n_validated} run(s) not validated[/bold red]")
+        console.print(f"[bold red]{batch.n_runs - batch.n_validated} run(s) do not follow the model[/bold red]")
 
 
 def render_identification(console: Console, result: Any, design: Any = None) -> None:
