@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -202,13 +203,17 @@ def _sampled(sl) -> StepMetrics:
     return _metrics("sampled", t, y, dc, _bandwidth(response, dc, poles[np.isfinite(poles)], ts))
 
 
-def predict_performance(loop: Loop) -> Performance:
+def predict_performance(loop: Loop, *, sampled: Any = None,
+                        margins_with_velocity_filter: Margins | None = None) -> Performance:
     """Step metrics of ``F_ref -> F`` for eq. (28), the loop with ``g_v`` and the sampled loop.
 
     Parameters
     ----------
     loop : Loop
         The loop, with its sample time, discretisation and delay.
+    sampled, margins_with_velocity_filter : optional
+        ``sampled_loop(loop)`` and ``continuous_margins(loop)`` when the caller has them already
+        (``rfob check-bounds``); computed here otherwise.
 
     Returns
     -------
@@ -223,10 +228,12 @@ def predict_performance(loop: Loop) -> Performance:
     """
     from rfob_cli.analysis.sampled import continuous_margins, sampled_loop
 
-    sl = sampled_loop(loop)
+    sl = sampled_loop(loop) if sampled is None else sampled
     gv = _with_gv(loop)
+    if gv.stable and margins_with_velocity_filter is None:
+        margins_with_velocity_filter = continuous_margins(loop)
     return Performance(_eq28(loop), gv, _sampled(sl), loop.sample_time_s, loop.delay_samples,
-                       margins_with_velocity_filter=continuous_margins(loop) if gv.stable else None,
+                       margins_with_velocity_filter=margins_with_velocity_filter if gv.stable else None,
                        margins_sampled=sl.margins if sl.stable else None)
 
 

@@ -187,19 +187,30 @@ def _run(body: Callable[[], int], error_text: Callable[[RfobError], str] = _erro
     raise typer.Exit(code)
 
 
-def _emit(kind: str, result: Any, as_json: bool, title: str) -> None:
+_NO_PREDICTION = object()  # a command whose document has no "predicted" block
+
+
+def _emit(kind: str, result: Any, as_json: bool, title: str, predicted: Any = _NO_PREDICTION) -> None:
+    """Print the result: its JSON document, or the rendered tables.  ``predicted`` (a Performance, or
+    None without a loop) adds the predicted step and margins: ``result.predicted`` in JSON."""
     if as_json:
-        from rfob_cli.io.document import document, dumps
+        from rfob_cli.io.document import document, dumps, to_jsonable
 
         doc = document(kind, ok=result.ok, reasons=[result.reason] if result.reason else [],
                        loop=result.loop, result=result)
+        if predicted is not _NO_PREDICTION:
+            doc["result"]["predicted"] = None if predicted is None else to_jsonable(predicted)
         sys.stdout.write(dumps(doc) + "\n")
         return
     from rich.console import Console
 
-    from rfob_cli.cli.render import render_result
+    from rfob_cli.cli.render import render_performance, render_result
 
-    render_result(Console(emoji=False), result, title=title)
+    console = Console(emoji=False)
+    render_result(console, result, title=title)
+    if predicted is not _NO_PREDICTION and predicted is not None:
+        console.print()
+        render_performance(console, predicted, result.loop)
 
 
 _OBJECTIVE_KEYS = {"objective", "min_damping", "settling_time", "bandwidth"}
@@ -275,23 +286,7 @@ def design(
             loop = _implementation(result.loop, ts, discretization, delay)
             perf = api.predict_performance(loop)
             result = replace(result, loop=loop, warnings=result.warnings + api.robustness_warnings(perf))
-        if as_json:
-            from rfob_cli.io.document import document, dumps, to_jsonable
-
-            doc = document("design", ok=result.ok, reasons=[result.reason] if result.reason else [],
-                           loop=result.loop, result=result)
-            doc["result"]["predicted"] = None if perf is None else to_jsonable(perf)
-            sys.stdout.write(dumps(doc) + "\n")
-        else:
-            _emit("design", result, False, f"Design ({result.inputs.env.value} environment)")
-            if perf is not None:
-                from rich.console import Console
-
-                from rfob_cli.cli.render import render_performance
-
-                console = Console(emoji=False)
-                console.print()
-                render_performance(console, perf, result.loop)
+        _emit("design", result, as_json, f"Design ({result.inputs.env.value} environment)", predicted=perf)
         if not result.feasible and not as_json:
             _say(f"rfob: no feasible design: {result.reason}")
         return EXIT_OK if result.feasible else EXIT_FINDING
@@ -360,24 +355,11 @@ def check_bounds(
             (None if require is None else tuple(r.strip() for r in require.split(",")))
         loop = _implementation(api.make_check_inputs(**params), ts, discretization, delay)
         result = api.check(loop, require=required)
-        # the loop as given: its predicted step (damping is in the poles, margins in the sampled block)
-        perf = api.predict_performance(result.loop)
-        if as_json:
-            from rfob_cli.io.document import document, dumps, to_jsonable
-
-            doc = document("check-bounds", ok=result.ok, reasons=[result.reason] if result.reason else [],
-                           loop=result.loop, result=result)
-            doc["result"]["predicted"] = to_jsonable(perf)
-            sys.stdout.write(dumps(doc) + "\n")
-        else:
-            _emit("check-bounds", result, False, f"Design as given ({result.loop.env.value} environment)")
-            from rich.console import Console
-
-            from rfob_cli.cli.render import render_performance
-
-            console = Console(emoji=False)
-            console.print()
-            render_performance(console, perf, result.loop)
+        # the loop as given: its predicted step (its sampled loop and margins are the check's own)
+        perf = api.predict_performance(result.loop, sampled=result.sampled,
+                                       margins_with_velocity_filter=result.margins_continuous)
+        _emit("check-bounds", result, as_json, f"Design as given ({result.loop.env.value} environment)",
+              predicted=perf)
         return EXIT_OK if result.feasible else EXIT_FINDING
 
     _run(body)

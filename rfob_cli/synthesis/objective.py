@@ -69,6 +69,7 @@ __all__ = [
     "settling_times",
     "bandwidths",
     "least_damping",
+    "metric_of",
 ]
 
 OBJECTIVES = ("fast", "paper", "settling-time", "bandwidth")
@@ -519,7 +520,7 @@ def optimise(inp, objective: Objective, start: tuple[float, float] | None = None
             state["obj"] = Objective("max-damping", objective.min_damping)
             found = _optimise_fixed_eta(inp, fixed_eta, (x_lo, x_hi), run)
             if found is not None:
-                m = _metric_of(inp, np.array([found.xi]), np.array([found.second]), objective)
+                m = metric_of(inp, np.array([found.xi]), np.array([found.second]), objective)
                 found = Optimum(found.xi, found.second, found.cost, float(m[0]), found.least_damping, False)
         return found
 
@@ -582,12 +583,12 @@ def optimise(inp, objective: Objective, start: tuple[float, float] | None = None
         ss = np.array([fixed_gamma])
     cost, metric, zeta = run(xs, ss)
     if state["obj"].name == "max-damping":
-        metric = _metric_of(inp, xs, ss, objective)
+        metric = metric_of(inp, xs, ss, objective)
     return Optimum(float(xs[0]), float(ss[0]), float(cost[0]), float(metric[0]), float(zeta[0]),
                    state["obj"].name != "max-damping")
 
 
-def _metric_of(inp, xs, ss, objective: Objective) -> np.ndarray:
+def metric_of(inp, xs, ss, objective: Objective) -> np.ndarray:
     """The objective's figure (settling time or bandwidth of eq. (28)) at given designs."""
     poles, z = model_poles(inp, candidates(inp, xs, ss))
     return bandwidths(poles, z) if objective.name == "bandwidth" else settling_times(poles, z)

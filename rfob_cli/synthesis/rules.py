@@ -900,10 +900,9 @@ def _performance_warnings(inp: DesignInputs, core: _Core, least_damping: float) 
     if obj.name != "paper" and least_damping < obj.min_damping * (1.0 - 1e-6):
         out.append(f"no admissible design reaches the damping floor {obj.min_damping:g} with the velocity filter "
                    f"(--min-damping): the best-damped one is chosen, least damping {least_damping:.3g}")
+    xs, ss = np.array([core.xi]), np.array([core.k if core.gamma is None else core.gamma])
     if obj.name in ("settling-time", "bandwidth"):
-        c = ob.candidates(inp, np.array([core.xi]), np.array([core.k if core.gamma is None else core.gamma]))
-        metric = ob.bandwidths if obj.name == "bandwidth" else ob.settling_times
-        got = float(metric(*ob.model_poles(inp, c))[0])
+        got = float(ob.metric_of(inp, xs, ss, obj)[0])
         if not abs(got / obj.target - 1.0) <= 0.01:
             what = "settling time" if obj.name == "settling-time" else "bandwidth"
             out.append(f"the target {what} {obj.target:g} {obj.unit} is not reached: the closest admissible design "
@@ -915,10 +914,9 @@ def _performance_warnings(inp: DesignInputs, core: _Core, least_damping: float) 
     best = ob.optimise(free, free.objective)
     if best is None:
         return out
-    c = ob.candidates(inp, np.array([core.xi]), np.array([core.k if core.gamma is None else core.gamma]))
-    poles, z = ob.model_poles(inp, c)
-    mine = float(ob.settling_times(poles, z)[0])
+    mine = float(ob.metric_of(inp, xs, ss, free.objective)[0])
     if mine > 2.0 * best.metric:
+        poles, _ = ob.model_poles(inp, ob.candidates(inp, xs, ss))
         slow = float(np.min(-poles.real))
         out.append(
             f"slow: eq. (28) settles in {mine:.3g} s (dominant pole at {-slow:.3g} rad/s); the admissible best "
@@ -1013,22 +1011,19 @@ def design(inputs: DesignInputs | None = None, /, **options: Any) -> Design:
             warnings.append(
                 f"{name} = {value:.3g} {unit} is outside [{low:g}, {high:g}], the range check-bounds accepts"
             )
-    pairs = [z for z in poles_gv if z.imag > 0]
-    if pairs and stable_gv:
-        xi_gv = min(-z.real / abs(z) for z in pairs)
-        if xi_gv < 0.8 * core.xi and inp.objective.name == "paper":
-            warnings.append(
-                f"with the velocity filter g_v = {inp.gv:g} rad/s in the loop the least-damped pole pair has "
-                f"xi = {xi_gv:.3g} (designed {core.xi:.3g}): expect more overshoot than eq. (28) predicts"
-            )
+    from rfob_cli.synthesis.objective import least_damping
+
+    zeta_gv = float(least_damping(poles_gv[np.newaxis, :])[0])  # 1 with no complex pair
+    if stable_gv and zeta_gv < 0.8 * core.xi and inp.objective.name == "paper":
+        warnings.append(
+            f"with the velocity filter g_v = {inp.gv:g} rad/s in the loop the least-damped pole pair has "
+            f"xi = {zeta_gv:.3g} (designed {core.xi:.3g}): expect more overshoot than eq. (28) predicts"
+        )
     if not stable_gv:
         warnings.append(
             f"with the velocity filter g_v = {inp.gv:g} rad/s in the loop the design is unstable "
             "(eq. (28) assumes ideal velocity)"
         )
-    from rfob_cli.synthesis.objective import least_damping
-
-    zeta_gv = float(least_damping(poles_gv[np.newaxis, :])[0])
     warnings += _performance_warnings(inp, core, zeta_gv)
     feasible = all(c.ok for c in findings)
     return Design(
