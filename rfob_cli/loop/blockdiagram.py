@@ -184,13 +184,17 @@ def designed_loop_poles(mass, thrust, gv, alpha, g, c_f, d_env, k_env) -> np.nda
     The designed loop of :func:`rfob_cli.synthesis.rules.design`: ``K_Fn =
     K_F``, ``M_mn = alpha M_m``, perfect identification (``M_hat = M_m``,
     ``K_F_hat = K_F``), ``g_DOB = g_RFOB = g``.  ``g`` and ``c_f`` are arrays
-    of length ``N``; the rest scalars.  The same block equations as
-    :func:`force_loop` (one code path), so the two cannot disagree.
+    of length ``N``; ``d_env`` and ``k_env`` scalars or arrays of length ``N``
+    (a sweep); the rest scalars.  The same block equations as
+    :func:`force_loop` (one code path), so the two cannot disagree.  With
+    ``k_env`` zero everywhere the position state is left out, as there.
     """
     g = np.asarray(g, float).reshape(-1, 1)
     c_f = np.asarray(c_f, float).reshape(-1, 1)
+    keep_x = bool(np.any(np.asarray(k_env) != 0.0))
+    d_env, k_env = (np.asarray(x, float).reshape(-1, 1) if np.ndim(x) else float(x) for x in (d_env, k_env))
     p = _Blocks(mass, thrust, alpha * mass, thrust, mass, thrust, g, g, c_f, d_env, k_env, gv)
-    rows, _, _, names = _rows(p, keep_x=k_env != 0.0)
+    rows, _, _, names = _rows(p, keep_x=keep_x)
     if g.size == 0:
         return np.zeros((0, len(names)), complex)
     return np.linalg.eigvals(rows[..., : len(names)])

@@ -1180,20 +1180,20 @@ def _stiff_damping_vec(base, kk, dd, out, status, rule) -> np.ndarray:
 
 
 def _velocity_filter_poles(base, kk, dd, out, status):
-    from rfob_cli.loop.blockdiagram import force_loop
-    from rfob_cli.loop.model import Loop
+    """Poles of the full loop with ``g_v`` at every designed point, batched
+    (:func:`rfob_cli.loop.blockdiagram.designed_loop_poles`, the block equations of
+    :func:`~rfob_cli.loop.blockdiagram.force_loop`), each row sorted as ``StateSpace.poles``."""
+    from rfob_cli.loop.blockdiagram import designed_loop_poles
 
     n = kk.size
     poles = np.full((n, 6), np.nan + 0j)
     stable = np.zeros(n, bool)
-    m, t = base.mass, base.thrust
-    for i in np.flatnonzero((status <= CONSTRAINT_FAILED) & np.isfinite(out["alpha_g"])):
-        gg = out["alpha_g"][i] / base.alpha
-        lp = Loop(env=base.env, mass_kg=m, thrust_n_per_a=t, g_v_rad_s=base.gv,
-                  d_env_n_s_per_m=0.0 if np.isnan(dd[i]) else dd[i],
-                  k_env_n_per_m=0.0 if np.isnan(kk[i]) else kk[i], alpha=base.alpha, beta=base.alpha,
-                  g_dob_rad_s=gg, g_rfob_rad_s=gg, c_f_per_kg=out["c_f"][i])
-        pl = force_loop(lp).poles()
-        poles[i, : pl.size] = pl
-        stable[i] = bool(np.all(pl.real < 0.0))
+    idx = np.flatnonzero((status <= CONSTRAINT_FAILED) & np.isfinite(out["alpha_g"]))
+    if idx.size:
+        pl = designed_loop_poles(base.mass, base.thrust, base.gv, base.alpha, out["alpha_g"][idx] / base.alpha,
+                                 out["c_f"][idx], np.nan_to_num(dd[idx], nan=0.0), np.nan_to_num(kk[idx], nan=0.0))
+        order = np.lexsort((pl.imag, pl.real), axis=-1)
+        pl = np.take_along_axis(pl, order, axis=-1)
+        poles[idx, : pl.shape[1]] = pl
+        stable[idx] = np.all(pl.real < 0.0, axis=1)
     return poles, stable
