@@ -83,11 +83,13 @@ _API: dict[str, str] = {
     # simulation
     "simulate": "rfob_cli.simulation.run:simulate",
     "validate": "rfob_cli.simulation.run:validate",
+    "validate_inputs": "rfob_cli.simulation.run:validate_inputs",
     "SimulationResult": "rfob_cli.simulation.run:SimulationResult",
     "SimulationSettings": "rfob_cli.simulation.run:SimulationSettings",
     "Reference": "rfob_cli.simulation.run:Reference",
     "Sensor": "rfob_cli.simulation.run:Sensor",
     "ClosedLoopModel": "rfob_cli.simulation.run:ClosedLoopModel",
+    "SampledLoopModel": "rfob_cli.simulation.run:SampledLoopModel",
     "load_profile_csv": "rfob_cli.simulation.run:load_profile_csv",
     "monte_carlo": "rfob_cli.simulation.montecarlo:monte_carlo",
     "Spec": "rfob_cli.simulation.spec:Spec",

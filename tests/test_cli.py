@@ -213,9 +213,40 @@ def test_infeasible_design_exit_1_with_reason():
 def test_simulate_defaults_validated():
     r = run("simulate")
     assert r.exit_code == 0, r.output
-    for text in ("RiseTime", "SettlingTime", "Overshoot", "eq. (28) model", "follows the model: the simulated loop"):
+    for text in ("RiseTime", "SettlingTime", "Overshoot", "sampled loop", "follows the model: the simulated loop "
+                 "follows the sampled-loop model"):
         assert text in r.output
     assert "does not follow the model" not in r.output
+
+
+FOAM = ("--mass", "0.35", "--thrust", "12", "--gv", "2000", "--k-env", "800", "--d-env", "15")
+
+
+def test_simulate_judges_the_sampled_loop_by_default_and_eq28_on_request():
+    """Issue 9: the default design of the foam case overshoots eq. (28) (its loop with g_v is not eq. (28));
+    simulate judges the loop as implemented by default, and --model eq28 gives the paper's verdict."""
+    r = run("simulate", *FOAM, "--duration", "0.3")
+    assert r.exit_code == 0, r.output
+    assert "follows the sampled-loop model" in r.output and "Deviation from the sampled-loop model" in r.output
+    doc = json.loads(run("simulate", *FOAM, "--duration", "0.3", "--json").stdout)
+    assert doc["ok"] is True and doc["result"]["judged_against"] == "sampled"
+    assert doc["result"]["metrics"]["max_deviation_estimate_n"] < 1e-9
+    r = run("simulate", *FOAM, "--duration", "0.3", "--model", "eq28")
+    assert r.exit_code == 1
+    assert "eq. (28) model" in r.output and "deviates from model (28): max deviation of F_load_hat" in r.output
+    doc = json.loads(run("simulate", *FOAM, "--duration", "0.3", "--model", "eq28", "--json").stdout)
+    assert doc["ok"] is False and doc["result"]["judged_against"] == "eq28"
+
+
+def test_simulate_bad_model_is_one_line_exit_2():
+    r = run("simulate", "--model", "eq8")
+    assert r.exit_code == 2
+    assert r.stderr.strip().splitlines() == ["rfob: error: --model: 'eq8' is not one of sampled, eq28"]
+
+
+def test_simulate_batch_names_the_model():
+    doc = json.loads(run("simulate", "--runs", "3", "--mass-tol", "0.1", "--duration", "0.2", "--json").stdout)
+    assert doc["result"]["judged_against"] == "sampled"
 
 
 def test_simulate_json_and_design_file_round_trip(tmp_path):

@@ -171,7 +171,10 @@ DESIGNING = {"design", "stability", "sweep", "simulate", "adapt", "export", "ide
 
 
 def _paper(argv):
-    return [*argv, "--objective", "paper"] if argv[0] in DESIGNING and "--c-f" not in argv else list(argv)
+    argv = [*argv, "--objective", "paper"] if argv[0] in DESIGNING and "--c-f" not in argv else list(argv)
+    # version 1 judged simulations against eq. (28); the default is now the sampled-loop model (issue 9),
+    # whose own fixtures are tests/golden/v2_fast
+    return [*argv, "--model", "eq28"] if argv[0] == "simulate" else argv
 
 
 def _run(argv, tmp):

@@ -217,3 +217,36 @@ def test_sample_time_outside_the_analysed_range_is_an_error(ts):
 
     with pytest.raises(ParameterError, match="sample_time_s"):
         sampled_loop(replace(TABLE_I, sample_time_s=ts))
+
+
+@pytest.mark.parametrize("method", ["zoh", "tustin"])
+@pytest.mark.parametrize("delay", [0, 1, 2])
+@pytest.mark.parametrize("name, loop", [("table1", TABLE_I), ("foam", FOAM), ("stiff", STIFF)])
+def test_estimate_and_force_outputs_are_what_the_kernel_records(name, loop, delay, method):
+    """The model's two outputs, ``F_load_hat`` (C_e, D_e) and ``F_load`` (C, D), against the kernel's own
+    recorded traces of a linear run (bilateral contact from rest, no friction, no saturation): equal to
+    rounding (the kernel is C, the model is matrices built from the update law)."""
+    from rfob_cli.simulation.run import Reference, simulate
+
+    lp = _variant(loop, method, delay)
+    st = SimulationSettings(duration_s=0.3, sample_time_s=lp.sample_time_s, substeps=SUBSTEPS)
+    env = Environment(lp.k_env_n_per_m, lp.d_env_n_s_per_m, contact="bilateral")
+    for ref in (Reference(), Reference(kind="square", period_s=0.05, amplitude_n=2.0)):
+        run = simulate(lp, lp.plant(), env, reference=ref, settings=st)
+        model = sampled_loop(lp, substeps=SUBSTEPS)
+        scale = ref.scale()
+        assert_allclose(model.response(run.force_ref_n, estimate=True), run.force_load_hat_n, rtol=0,
+                        atol=1e-9 * scale)
+        assert_allclose(model.response(run.force_ref_n), run.force_load_n, rtol=0, atol=1e-9 * scale)
+
+
+def test_estimate_matrices_are_the_law_evaluated():
+    """``controller_matrices(estimate=True)`` adds the RFOB estimate's row and changes nothing else."""
+    co = controller_coefficients(_variant(FOAM, "tustin", 0))
+    base = controller_matrices(co)
+    ext = controller_matrices(co, estimate=True)
+    assert len(base) == 4 and len(ext) == 6
+    for a, b in zip(base, ext):
+        assert_allclose(a, b, rtol=0, atol=0)
+    ce, de = ext[4:]
+    assert ce.shape == (1, 4) and de.shape == (1, 3)

@@ -17,7 +17,7 @@ from rfob_cli.simulation.montecarlo import MonteCarloSpec, monte_carlo
 from rfob_cli.simulation.run import (true_alpha, ClosedLoopModel, Environment,
                                  Plant, Reference, Sensor, SimulationSettings,
                                  kernel_parameters, load_profile_csv,
-                                 model_response, simulate, validate)
+                                 model_response, simulate, validate, SampledLoopModel)
 
 # Reference design (docs/paper-notes.md, "Reference numbers", stiff and damping):
 # M = 0.025 kg, K_F = 0.5, K = 6500 N/m, D = 2 N s/m, alpha = 1,
@@ -679,3 +679,94 @@ def test_model_trace_starts_at_contact():
     assert np.all(np.isnan(col[:kc]))
     assert_allclose(col[kc:], rep.model_force_n[: col.size - kc], rtol=0, atol=0)
     assert col[kc] == 0.0 and col[-1] > 0.5  # the model's step, from rest at contact
+
+
+# --------------------------------------------------------------------------
+# the sampled-loop model as the reference of the validation (issue 9)
+# --------------------------------------------------------------------------
+
+def _foam_fast():
+    from rfob_cli import design
+
+    return design(env="stiff-damping", mass=0.35, thrust=12.0, gv=2000.0, k_env=800.0, d_env=15.0).loop
+
+
+def test_sampled_model_is_followed_where_eq28_is_not():
+    """The foam case's default (fast) design: its loop with g_v overshoots eq. (28) by ~0.33 N of a 1 N
+    step (issue 9: eq. (28) is the design model, not the loop the drive runs).  Judged against eq. (28)
+    the run 'does not follow the model'; against the implemented loop's sampled model it follows it to
+    rounding (a linear run on the design plant is what that model describes)."""
+    loop = _foam_fast()
+    st = SimulationSettings(duration_s=0.5)
+    r = simulate(loop, settings=st)
+    eq28 = validate(r, ClosedLoopModel.from_loop(loop))
+    assert not eq28.validated
+    assert any("deviates from model (28)" in s for s in eq28.reasons)
+    assert eq28.max_deviation_estimate_n > 0.2
+    sampled = validate(r, SampledLoopModel.from_loop(loop, substeps=st.substeps))
+    assert sampled.validated, sampled.reasons
+    assert sampled.max_deviation_estimate_n < 1e-9
+    assert sampled.max_deviation_true_n < 1e-9  # the true force is predicted too
+    # the model's step metrics are the run's
+    assert_allclose(sampled.model_info.overshoot_percent, sampled.estimate_info.overshoot_percent, rtol=1e-9)
+
+
+def test_sampled_model_flags_a_plant_that_is_not_the_design():
+    """A true mass 3x the design's (the DOB's nominal mass is wrong): the run leaves the model."""
+    loop = _foam_fast()
+    st = SimulationSettings(duration_s=0.5)
+    r = simulate(loop, Plant(3 * 0.35, 12.0), loop.environment(), settings=st)
+    rep = validate(r, SampledLoopModel.from_loop(loop, substeps=st.substeps))
+    assert not rep.validated
+    assert any("deviates from the sampled-loop model" in s for s in rep.reasons)
+
+
+def test_sampled_model_leaves_out_the_friction_models():
+    """The RFOB's friction model cancels the true friction: the reference is the frictionless design
+    (the linearised tanh of a Coulomb model, slope k_clmb/v_s at v = 0, would not describe a loop whose
+    contact velocities are many v_s)."""
+    ctrl = replace(GV1000, viscous_friction_hat_n_s_per_m=0.4)
+    plant = Plant(M, KF, viscous_friction_n_s_per_m=0.4)
+    st = SimulationSettings(duration_s=0.5)
+    r = simulate(ctrl, plant, ENV_BI, settings=st)
+    model = SampledLoopModel.from_loop(ctrl, substeps=st.substeps)
+    assert model.sampled.loop.viscous_friction_hat_n_s_per_m == 0.0
+    rep = validate(r, model)
+    assert rep.validated, rep.reasons
+    assert rep.rms_deviation_estimate_n < 1e-3
+
+
+def test_sampled_model_poles_are_the_finite_s_equivalents():
+    from rfob_cli.analysis.sampled import sampled_loop
+
+    loop = replace(_foam_fast(), delay_samples=2)
+    model = SampledLoopModel.from_loop(loop)
+    s = sampled_loop(loop, substeps=10)
+    poles = model.poles()
+    assert np.all(np.isfinite(poles)) and np.all(poles.real < 0)
+    # the delay line and the measurement states sit at z = 0 and are left out
+    assert poles.size == sum(1 for z in s.poles_z if z != 0) < len(s.poles_z)
+    assert_allclose(np.sort_complex(np.exp(poles * loop.sample_time_s)),
+                    np.sort_complex(np.array([z for z in s.poles_z if z != 0])), rtol=1e-12)
+
+
+def test_sampled_model_refuses_another_sample_time():
+    model = SampledLoopModel.from_loop(_foam_fast())
+    with pytest.raises(ValueError, match=r"runs at Ts = 0.0001 s, not 0.0002 s"):
+        model.response(np.ones(3), 2e-4)
+
+
+def test_monte_carlo_against_the_sampled_model_equals_single_runs():
+    """The batch path (one reference response, the true response cached) gives each run the deviations
+    a single validate() gives it."""
+    loop = _foam_fast()
+    st = SimulationSettings(duration_s=0.3)
+    model = SampledLoopModel.from_loop(loop, substeps=st.substeps)
+    spec = MonteCarloSpec(n_runs=4, seed=5, mass_tolerance=0.3)
+    batch = monte_carlo(loop, spec, settings=st, model=model)
+    assert batch.n_runs == 4 and len(set(batch.mass_kg)) == 4
+    for i in range(batch.n_runs):
+        plant = replace(loop.plant(), mass_kg=float(batch.mass_kg[i]))
+        rep = validate(simulate(loop, plant, loop.environment(), settings=st), model)
+        assert bool(batch.validated[i]) == rep.validated
+        assert_allclose(batch.rms_deviation_n[i], rep.rms_deviation_estimate_n, rtol=1e-12)

@@ -68,16 +68,22 @@ def _law(co: ControllerCoefficients, c: np.ndarray, y: np.ndarray, v: np.ndarray
     ur = co.identified_thrust_n_per_a * i + ur0
     qd = co.dob.pole * (qd + co.dob.b0 * ud) + co.dob.b1 * ud
     qr = co.rfob.pole * (qr + co.rfob.b0 * ur) + co.rfob.b1 * ur
-    return np.array([y, vh, qd, qr]), i
+    # the estimate the kernel records at this sample (its O_FHAT output)
+    fhat = fhat0 + co.rfob.b0 * co.identified_thrust_n_per_a * i
+    return np.array([y, vh, qd, qr]), i, fhat
 
 
-def controller_matrices(co: ControllerCoefficients):
+def controller_matrices(co: ControllerCoefficients, *, estimate: bool = False):
     """``(Ac, Bc, Cc, Dc)`` of the controller in force mode: state ``(y_prev, v_hat, q_D, q_R)``,
-    input ``(y, v, F_ref)`` (``v``: the true velocity, used only with ideal velocity), output ``I``."""
+    input ``(y, v, F_ref)`` (``v``: the true velocity, used only with ideal velocity), output ``I``.
+
+    With ``estimate=True`` also ``(Ce, De)``: the output ``F_load_hat`` that the kernel records at the
+    sample (after the current's feedthrough into the RFOB)."""
     n, m = 4, 3
     basis = np.eye(n + m)
-    nxt, i = _law(co, basis[:n], basis[n], basis[n + 1], basis[n + 2])
-    return nxt[:, :n], nxt[:, n:], i[:n].reshape(1, n), i[n:].reshape(1, m)
+    nxt, i, fhat = _law(co, basis[:n], basis[n], basis[n + 1], basis[n + 2])
+    mats = (nxt[:, :n], nxt[:, n:], i[:n].reshape(1, n), i[n:].reshape(1, m))
+    return (*mats, fhat[:n].reshape(1, n), fhat[n:].reshape(1, m)) if estimate else mats
 
 
 @dataclass(frozen=True)
@@ -115,6 +121,8 @@ class SampledLoop:
     poles_z: tuple
     margins: Margins
     open_loop: tuple = ()
+    c_estimate: np.ndarray | None = None
+    d_estimate: np.ndarray | None = None
 
     @property
     def sample_time_s(self) -> float:
@@ -159,6 +167,13 @@ class SampledLoop:
     def step(self, n: int) -> np.ndarray:
         """``F_load`` over ``n`` samples for a unit ``F_ref`` step from rest."""
         return discrete_response(self.a, self.b[:, 0], self.c[0], np.ones(n)) + float(self.d[0, 0])
+
+    def response(self, f_ref, *, estimate: bool = False) -> np.ndarray:
+        """``F_load`` (or, with ``estimate``, ``F_load_hat``) at the samples for the reference
+        ``f_ref[k]`` (one value a sample), from rest."""
+        u = np.asarray(f_ref, dtype=np.float64).reshape(-1)
+        c, d = (self.c_estimate, self.d_estimate) if estimate else (self.c, self.d)
+        return discrete_response(self.a, self.b[:, 0], c[0], u) + float(d[0, 0]) * u
 
     def as_dict(self) -> dict:
         """The ``sampled_loop`` block of a JSON document."""
@@ -232,7 +247,7 @@ def sampled_loop(loop: Loop, *, ideal_velocity: bool = False, substeps: int | No
     ts = number("sample_time_s", loop.sample_time_s, lo=MIN_SAMPLE_TIME_S, hi=MAX_SAMPLE_TIME_S)
     co = controller_coefficients(loop, ideal_velocity=ideal_velocity) if coefficients is None else coefficients
     ap, bp = _plant(loop, ts, substeps)
-    ac, bc, cc, dc = controller_matrices(co)
+    ac, bc, cc, dc, ce, de = controller_matrices(co, estimate=True)
     nd = co.delay_samples
     cy = np.array([[1.0, 0.0]])             # y = x
     cv = np.array([[0.0, 1.0]])             # true velocity
@@ -261,6 +276,10 @@ def sampled_loop(loop: Loop, *, ideal_velocity: bool = False, substeps: int | No
             a[6 + j, 5 + j] = 1.0
     c = np.hstack([cf, np.zeros((1, n - 2))])
     d = np.zeros((1, 1))
+    c_est = np.zeros((1, n))
+    c_est[:, :2] = de[:, :1] @ cy + de[:, 1:2] @ cv
+    c_est[:, 2:6] = ce
+    d_est = de[:, 2:3].copy()
     poles = np.linalg.eigvals(a)
     if loop.k_env_n_per_m == 0.0:
         # no stiffness: nothing depends on the position itself (the velocity filter differences it), whose
@@ -284,7 +303,8 @@ def sampled_loop(loop: Loop, *, ideal_velocity: bool = False, substeps: int | No
     margins = stability_margins(*open_loop, sample_time_s=ts)
     states = ("x", "v", *_CONTROLLER_STATES, *(f"i_cmd_{j}" for j in range(1, nd + 1)))
     return SampledLoop(loop=loop, ideal_velocity=ideal_velocity, substeps=substeps, states=states,
-                       a=a, b=b, c=c, d=d, poles_z=poles, margins=margins, open_loop=open_loop)
+                       a=a, b=b, c=c, d=d, poles_z=poles, margins=margins, open_loop=open_loop,
+                       c_estimate=c_est, d_estimate=d_est)
 
 
 

@@ -724,6 +724,10 @@ def simulate(
         "--kv", help="Approach velocity gain K_V [1/s] (Table II). [default: the design file's, else 90]")] = None,
     contact: Annotated[str, typer.Option("--contact", help="unilateral (wall pushes only) or bilateral.")] = "unilateral",
     ideal_velocity: Annotated[bool, typer.Option("--ideal-velocity", help="Bypass the g_v velocity filter.")] = False,
+    model_kind: Annotated[str, typer.Option("--model", help=(
+        "The model a run must follow: sampled (the loop as implemented, linear, on the design plant: "
+        "sampled, velocity filter, observers as discretised, delay) or eq28 (the paper's designed "
+        "closed loop, eq. (28)).") )] = "sampled",
     runs: Annotated[Optional[int], typer.Option("--runs", help="Monte Carlo: number of drawn systems.")] = None,
     mass_tol: Annotated[float, typer.Option("--mass-tol", help="Monte Carlo: true mass uniform in M (1 +- tol).")] = 0.0,
     thrust_tol: Annotated[float, typer.Option("--thrust-tol", help="Monte Carlo: true K_F uniform in K_F (1 +- tol).")] = 0.0,
@@ -733,9 +737,9 @@ def simulate(
     plot: Annotated[Optional[str], _out_option("--plot", help="Write force tracking and current to this PNG (needs rfob[plot]).")] = None,
     as_json: JsonOpt = False,
 ) -> None:
-    """Simulate the sampled force loop and validate the design against eq. (28).
+    """Simulate the sampled force loop and check that it follows the model (--model).
 
-    Exit code 0: validated (every Monte Carlo run validated); 1: not validated; 2: bad input.
+    Exit code 0: follows the model (every Monte Carlo run does) and meets the spec; 1: does not; 2: bad input.
     """
     given = dict(env=env, mass=mass, thrust=thrust, gv=gv, d_env=d_env, k_env=k_env,
                  alpha=alpha, xi=xi, eta=eta, gamma=gamma, objective=objective, min_damping=min_damping,
@@ -781,8 +785,16 @@ def simulate(
             ref = api.Reference(kind=reference, amplitude_n=amplitude, ramp_time_s=ramp_time, period_s=period)
         sensor = api.Sensor(encoder_resolution_m=encoder_resolution, noise_std_m=noise_std, seed=seed)
         settings = api.SimulationSettings(duration_s=duration, substeps=substeps, initial_gap_m=gap)
-        # Validation is against the *designed* model, whatever the true plant.
-        model = api.ClosedLoopModel.from_loop(designed_loop)
+        # Validation is against the *designed* model, whatever the true plant: the implemented loop on the
+        # design plant (sampled), or the paper's eq. (28)
+        if model_kind == "sampled":
+            # the simulator's own limits first, so that a bad value is named as the user gave it
+            api.validate_inputs(loop, plant, environment, ref, sensor, settings, ideal_velocity)
+            model = api.SampledLoopModel.from_loop(loop, substeps=substeps, ideal_velocity=ideal_velocity)
+        elif model_kind == "eq28":
+            model = api.ClosedLoopModel.from_loop(designed_loop)
+        else:
+            _fail(f"--model: {model_kind!r} is not one of sampled, eq28")
         if runs is not None:
             return _simulate_batch(api, loop, plant, environment, ref, settings, sensor, model)
         result = _with_elapsed_bar(

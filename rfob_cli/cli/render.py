@@ -219,7 +219,7 @@ def _metric_table(report: Any) -> Table:
     table.add_column("metric")
     table.add_column("F_load_hat (RFOB)", justify="right")
     table.add_column("F_load (true)", justify="right")
-    table.add_column("eq. (28) model", justify="right")
+    table.add_column(report.model.column, justify="right")
     infos = (report.estimate_info, report.true_info, report.model_info)
     rows = (
         ("RiseTime (s)", "rise_time_s"),
@@ -262,7 +262,7 @@ def render_simulation(console: Console, source: str, result: Any, report: Any, s
         console.print(f"[bold red]diverged[/bold red]: {result.divergence.message}", highlight=False, soft_wrap=True)
     else:
         console.print(_metric_table(report))
-        _key_values(console, "Deviation from the eq. (28) model", [
+        _key_values(console, f"Deviation from the {report.model.label}", [
             ("RMS, max (F_load_hat)", f"{report.rms_deviation_estimate_n:.4g}, {report.max_deviation_estimate_n:.4g}", "N"),
             ("RMS, max (F_load)", f"{report.rms_deviation_true_n:.4g}, {report.max_deviation_true_n:.4g}", "N"),
         ])
@@ -270,7 +270,7 @@ def render_simulation(console: Console, source: str, result: Any, report: Any, s
             console.print(f"contact at {result.contact_time_s:.4g} s, peak contact force {result.impact_force_n:.4g} N "
                           f"at {result.impact_time_s:.4g} s", highlight=False, soft_wrap=True)
     if report.validated:
-        console.print("[bold green]follows the model[/bold green]: the simulated loop follows eq. (28)")
+        console.print(f"[bold green]follows the model[/bold green]: the simulated loop follows the {report.model.label}")
     else:
         console.print("[bold red]does not follow the model[/bold red]: " + "; ".join(report.reasons), highlight=False,
                       soft_wrap=True)

@@ -122,6 +122,7 @@ def simulation_document(result: Any, report: Any, spec: Any = None) -> dict[str,
     return document("simulate", ok=ok, reasons=reasons, loop=result.loop,
                     result={
                         "follows_model": report.validated,
+                        "judged_against": report.model.kind,
                         "spec": None if spec is None else {
                             "max_overshoot_percent": spec.spec.max_overshoot_percent,
                             "max_settling_time_s": spec.spec.max_settling_time_s,
@@ -146,6 +147,7 @@ def batch_document(loop: Any, batch: Any) -> dict[str, Any]:
     return document("simulate-batch", ok=ok, reasons=reasons, loop=loop, result={
         "n_runs": batch.n_runs,
         "n_validated": batch.n_validated,
+        "judged_against": batch.model.kind,
         "n_diverged": batch.n_diverged,
         "fraction_validated": batch.fraction_validated,
         "worst_overshoot_percent": batch.worst_overshoot_percent,

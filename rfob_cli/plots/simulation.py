@@ -37,7 +37,7 @@ def draw_simulation(result: Any, report: Any) -> Any:
     """The figure of :func:`plot_simulation` (a matplotlib Figure, not closed).
 
     Panels: force (reference, noisy RFOB estimate below the true force, the
-    eq. (28) model from contact on), position against the wall (runs that
+    judged model from contact on), position against the wall (runs that
     start with a gap), current.
     """
     plt = pyplot()
@@ -57,7 +57,7 @@ def draw_simulation(result: Any, report: Any) -> Any:
         # the model is played from contact: drawn on the run's own time axis, from the contact sample on
         kc, m = result.contact_index, report.model_force_n.size
         ax_f.plot(t[kc:kc + m], report.model_force_n[:t.size - kc], "--", lw=1.3, color="C3", zorder=5,
-                  gid="model", label="eq. (28) model (from contact)")
+                  gid="model", label=f"{report.model.label} (from contact)")
     for k, ax in enumerate(axes):
         _mark_phases(ax, result, gap_run, label=k == 0)
     verdict = "follows the model" if report.validated else "does NOT follow the model"

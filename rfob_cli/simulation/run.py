@@ -132,7 +132,7 @@ from __future__ import annotations
 import math
 import time as _time
 from dataclasses import asdict, dataclass, replace
-from typing import Optional
+from typing import Any, ClassVar, Optional
 
 import numpy as np
 
@@ -164,6 +164,7 @@ __all__ = [
     "kernel_parameters",
     "initial_state",
     "model_response",
+    "SampledLoopModel",
     "load_profile_csv",
     "MAX_G_TS",
     "MAX_OMEGA_H",
@@ -480,6 +481,16 @@ def validate_inputs(loop: Loop, plant: Plant, environment: Environment, referenc
     ------
     InvalidInputError
         The first value outside the simulator's limits, named.
+
+    Examples
+    --------
+    >>> from rfob_cli import Environment, Plant, Reference, Sensor, SimulationSettings, design
+    >>> loop = design().loop
+    >>> validate_inputs(loop, Plant(0.025, 0.5), Environment(6500.0, 2.0), Reference(),
+    ...                 Sensor(), SimulationSettings(substeps=0))
+    Traceback (most recent call last):
+    ...
+    rfob_cli.errors.ParameterError: settings.substeps: 0 is invalid: allowed an integer in [1, 100000]
     """
     plant, environment, reference, settings, sensor = _defaults(
         loop, plant, environment, reference, settings, sensor)
@@ -916,6 +927,84 @@ class ClosedLoopModel:
         sample (exact ZOH discretisation), zero initial state."""
         return model_response(self, f_ref, sample_time_s)
 
+    def true_response(self, f_ref, sample_time_s: float) -> np.ndarray:
+        """What the true force is compared with: eq. (28) describes ``F_hat_load`` only, the same
+        response (the true force legitimately leads it, :class:`ValidationTolerance`)."""
+        return self.response(f_ref, sample_time_s)
+
+    label: ClassVar[str] = "eq. (28) model"
+    """How reports name this model."""
+    column: ClassVar[str] = "eq. (28) model"
+    """Its column heading in tables."""
+    kind: ClassVar[str] = "eq28"
+    """Its key in JSON (``result.judged_against``)."""
+    reason_name: ClassVar[str] = "model (28)"
+    unstable_name: ClassVar[str] = "designed model (28)"
+    """How the reasons of a :class:`ValidationReport` name it (as since version 1)."""
+
+
+@dataclass(frozen=True, eq=False)
+class SampledLoopModel:
+    """The implemented loop's linear sampled model, as the reference of :func:`validate`.
+
+    The closed loop the kernel runs (:func:`rfob_cli.analysis.sampled.sampled_loop`: the plant
+    integrated by the kernel's sub-steps, the velocity filter, DOB and RFOB as discretised, the
+    computation delay) on the *design* plant and environment, linear, from rest: its output is the
+    ``F_load_hat`` the kernel records.  A linear run on the design plant follows it to rounding
+    (~1e-11 of the step); what a simulation adds to it (plant mismatch, friction, saturation,
+    noise, the impact of an approach, a unilateral contact) is what the deviation measures.
+
+    Attributes
+    ----------
+    sampled : SampledLoop
+        The model (its ``loop`` carries the sample time).
+    """
+
+    sampled: Any
+    label: ClassVar[str] = "sampled-loop model"
+    column: ClassVar[str] = "sampled loop"
+    kind: ClassVar[str] = "sampled"
+    reason_name: ClassVar[str] = "the sampled-loop model"
+    unstable_name: ClassVar[str] = "the sampled-loop model"
+
+    @classmethod
+    def from_loop(cls, loop: Loop, *, substeps: int = 10, ideal_velocity: bool = False) -> "SampledLoopModel":
+        """The model of ``loop`` as :func:`simulate` runs it (``substeps`` plant sub-steps a sample).
+
+        The RFOB's friction and disturbance models are left out: the design plant has neither, and
+        where the true plant has them the models cancel them (their mismatch is what a run adds).
+        """
+        from rfob_cli.analysis.sampled import sampled_loop
+
+        ideal = replace(loop, viscous_friction_hat_n_s_per_m=0.0, coulomb_friction_hat_n=0.0, disturbance_hat_n=0.0)
+        return cls(sampled_loop(ideal, ideal_velocity=ideal_velocity, substeps=substeps))
+
+    def poles(self) -> np.ndarray:
+        """s-equivalents ``ln(z)/Ts`` of the closed-loop poles [rad/s]; the poles at ``z = 0`` (the
+        measurement and delay-line states, pure delays) are left out."""
+        return np.array([p for p, z in zip(self.sampled.poles_s, self.sampled.poles_z) if z != 0], dtype=complex)
+
+    def response(self, f_ref, sample_time_s: float) -> np.ndarray:
+        """``F_load_hat`` at the samples for ``f_ref`` (one value a sample), from rest.
+
+        Raises
+        ------
+        ValueError
+            ``sample_time_s`` is not the model's sample time.
+        """
+        self._check(sample_time_s)
+        return self.sampled.response(f_ref, estimate=True)
+
+    def true_response(self, f_ref, sample_time_s: float) -> np.ndarray:
+        """The true force ``F_load = K x + D v`` at the samples, from rest (as :meth:`response`)."""
+        self._check(sample_time_s)
+        return self.sampled.response(f_ref)
+
+    def _check(self, sample_time_s: float) -> None:
+        ts = self.sampled.sample_time_s
+        if not abs(float(sample_time_s) - ts) <= 1e-12 * ts:
+            raise ValueError(f"the sampled-loop model runs at Ts = {ts:g} s, not {sample_time_s:g} s")
+
 
 def _discretise(model: ClosedLoopModel, ts: float):
     a, b, c = model.state_space()
@@ -945,6 +1034,8 @@ def model_response(model: ClosedLoopModel, f_ref, sample_time_s: float
     coincide: ``eta = 1, xi = 1`` gives a triple pole, and a model overshoot
     of 8.6e7 % was reported for it.)
     """
+    if isinstance(model, SampledLoopModel):
+        return model.response(f_ref, sample_time_s)
     u = np.asarray(f_ref, dtype=np.float64).reshape(-1)
     phi, gam, c = _discretise(model, float(sample_time_s))
     return discrete_response(phi, gam, c, u)
@@ -983,7 +1074,7 @@ class ValidationTolerance:
 
 @dataclass(frozen=True, eq=False)
 class ValidationReport:
-    """Simulated force (estimate and true) against the eq. (28) model.
+    """Simulated force (estimate and true) against a model (eq. (28) or the sampled loop).
 
     Attributes
     ----------
@@ -991,7 +1082,8 @@ class ValidationReport:
         All criteria met.
     reasons : tuple of str
         Why not (empty when validated).
-    model : ClosedLoopModel
+    model : ClosedLoopModel or SampledLoopModel
+        The model judged against (its ``label`` names it).
     model_poles : ndarray
     time_s : ndarray
         Time since contact of the compared samples.
@@ -1052,14 +1144,17 @@ def validate(result: SimulationResult,
              model: Optional[ClosedLoopModel] = None,
              tolerance: Optional[ValidationTolerance] = None
              ) -> ValidationReport:
-    """Compare a run with the designed closed-loop model of eq. (28).
+    """Compare a run with a model of the designed loop.
 
     Parameters
     ----------
     result : SimulationResult
-    model : ClosedLoopModel, optional
-        The design's model; default :meth:`ClosedLoopModel.from_loop` of the
-        run's own plant, environment and controller.
+    model : ClosedLoopModel or SampledLoopModel, optional
+        The model the run must follow: the paper's eq. (28)
+        (:class:`ClosedLoopModel`) or the implemented loop's linear sampled
+        model (:class:`SampledLoopModel`, what ``rfob simulate`` judges by
+        default); default :meth:`ClosedLoopModel.from_loop` of the run's own
+        plant, environment and controller.
     tolerance : ValidationTolerance, optional
 
     Returns
@@ -1098,7 +1193,7 @@ def _validate_against(result, model, tol, ym_full, cache=None):
     nan = math.nan
     empty = np.empty(0)
     if not np.all(poles.real < 0):
-        reasons.append("designed model (28) is not stable: poles "
+        reasons.append(f"{model.unstable_name} is not stable: poles "
                        + ", ".join(f"{p:.4g}" for p in poles))
     if result.diverged:
         reasons.append("unstable: " + result.divergence.message)
@@ -1118,7 +1213,15 @@ def _validate_against(result, model, tol, ym_full, cache=None):
         ym = model_response(model, fr, ts)
     else:
         ym = ym_full[:fr.size]
-    dh, dt = fh - ym, ft - ym
+    if isinstance(model, ClosedLoopModel):
+        yt = ym
+    elif ym_full is None:
+        yt = model.true_response(fr, ts)
+    else:  # a batch: one reference played from contact, the true response computed once
+        if cache.get("true") is None or cache["true"].size < fr.size:
+            cache["true"] = model.true_response(result.reference.sample(np.arange(ym_full.size) * ts), ts)
+        yt = cache["true"][:fr.size]
+    dh, dt = fh - ym, ft - yt
     rms_h, max_h = float(np.sqrt(np.mean(dh * dh))), float(np.max(np.abs(dh)))
     rms_t, max_t = float(np.sqrt(np.mean(dt * dt))), float(np.max(np.abs(dt)))
     for what, val, lim in (("RMS deviation of F_load_hat", rms_h,
@@ -1126,7 +1229,7 @@ def _validate_against(result, model, tol, ym_full, cache=None):
                            ("max deviation of F_load_hat", max_h,
                             tol.max_fraction)):
         if not val <= lim * scale:
-            reasons.append(f"deviates from model (28): {what} = {val:.3g} N "
+            reasons.append(f"deviates from {model.reason_name}: {what} = {val:.3g} N "
                            f"> {lim:g} x {scale:.3g} N")
     final = result.reference.final_value()
     info_h = info_t = info_m = None
