@@ -2,7 +2,9 @@
 
 * **eq. (28)**: the paper's closed loop (ideal velocity, ``alpha = beta``,
   ``g_DOB = g_RFOB``), numerator ``C_f alpha g (D s + K)`` (NOTES, misprint
-  1); eq. (12) for the damping environment;
+  1); eq. (12) for the damping environment.  For a loop with ``beta !=
+  alpha`` or ``g_RFOB != g_DOB``, where eq. (28) does not hold, this model is
+  **ideal velocity** instead: the block diagram of Fig. 4 with ``v_m = x'``;
 * **with g_v**: the full block diagram of Fig. 4 with the velocity filter
   (:func:`rfob_cli.loop.blockdiagram.force_loop`), output the true force
   ``F = D x' + K x``;
@@ -51,7 +53,8 @@ class StepMetrics:
     Attributes
     ----------
     model : str
-        ``"eq. (28)"``, ``"with g_v"`` or ``"sampled"``.
+        ``"eq. (28)"`` (or ``"ideal velocity"`` where eq. (28) does not hold), ``"with g_v"`` or
+        ``"sampled"``.
     stable : bool
         All poles in the open left half plane (inside the unit circle).
     rise_time_s, settling_time_s : float
@@ -146,7 +149,7 @@ def _bandwidth(response, dc: float, poles: np.ndarray, ts: float | None) -> floa
     if j == 0:
         return float(w[0])
     a, b = float(w[j - 1]), float(w[j])
-    for _ in range(3):  # three batched refinements of 32 log-spaced points: ~1e-7 relative
+    for _ in range(4):  # four batched refinements of 32 log-spaced points: ~1e-7 relative (grid ratio 1.06)
         ws = np.geomspace(a, b, 33)
         inside = np.abs(response(ws)) < level
         k = int(np.argmax(inside)) if inside.any() else 32
@@ -174,13 +177,21 @@ def _eq28(loop: Loop) -> StepMetrics:
     return _continuous("eq. (28)", a, b, c, 0.0)
 
 
-def _with_gv(loop: Loop) -> StepMetrics:
-    ss = force_loop(loop)
+def _with_gv(loop: Loop, ideal_velocity: bool = False) -> StepMetrics:
+    ss = force_loop(loop, ideal_velocity=ideal_velocity)
     c = np.zeros(len(ss.states))
     for name, gain in (("x", loop.k_env_n_per_m), ("v", loop.d_env_n_s_per_m)):
         if name in ss.states:
             c[ss.states.index(name)] = gain
-    return _continuous("with g_v", ss.A, ss.B, c, 0.0)
+    return _continuous("ideal velocity" if ideal_velocity else "with g_v", ss.A, ss.B, c, 0.0)
+
+
+def _ideal(loop: Loop) -> StepMetrics:
+    # eq. (28) holds for beta = alpha and g_RFOB = g_DOB only (Sec. III); a loop given otherwise (rfob
+    # check-bounds --beta, --g-rfob) is described by its block diagram with the ideal velocity instead
+    if loop.beta == loop.alpha and loop.g_rfob_rad_s == loop.g_dob_rad_s:
+        return _eq28(loop)
+    return _with_gv(loop, ideal_velocity=True)
 
 
 def _sampled(sl) -> StepMetrics:
@@ -232,7 +243,7 @@ def predict_performance(loop: Loop, *, sampled: Any = None,
     gv = _with_gv(loop)
     if gv.stable and margins_with_velocity_filter is None:
         margins_with_velocity_filter = continuous_margins(loop)
-    return Performance(_eq28(loop), gv, _sampled(sl), loop.sample_time_s, loop.delay_samples,
+    return Performance(_ideal(loop), gv, _sampled(sl), loop.sample_time_s, loop.delay_samples,
                        margins_with_velocity_filter=margins_with_velocity_filter if gv.stable else None,
                        margins_sampled=sl.margins if sl.stable else None)
 

@@ -98,7 +98,7 @@ def render_performance(console: Console, perf: Any, loop: Any) -> None:
     """The predicted F_ref -> F step of the three models, and the control law with its numbers."""
     table = Table(title="Predicted F_ref -> F step", title_justify="left")
     table.add_column("metric")
-    heads = {"eq. (28)": "eq. (28)", "with g_v": f"with g_v = {fmt(loop.g_v_rad_s)} rad/s",
+    heads = {"eq. (28)": "eq. (28)", "ideal velocity": "ideal velocity (beta != alpha)", "with g_v": f"with g_v = {fmt(loop.g_v_rad_s)} rad/s",
              "sampled": f"sampled, Ts = {fmt(loop.sample_time_s)} s, delay {loop.delay_samples}"}
     for m in perf.models:
         table.add_column(heads[m.model], justify="right")

@@ -73,20 +73,23 @@ def discrete_response(phi: np.ndarray, gam: np.ndarray, c: np.ndarray, u, block:
     u = np.asarray(u, dtype=np.float64).reshape(-1)
     n, m = u.size, phi.shape[0]
     L = max(1, min(block, n))
+    # the powers Phi^j, j = 0..L-1, by doubling (log2 L batched products, not L small ones in Python)
+    pw = np.empty((L, m, m))
+    pw[0] = np.eye(m)
+    k, pk = 1, phi
+    while k < L:
+        r = min(k, L - k)
+        pw[k:k + r] = pw[:r] @ pk  # Phi^(j + k) = Phi^j Phi^k
+        pk = pk @ pk
+        k += r
     # H[j] = c Phi^j (j = 0..L-1), PL = Phi^L, G[:, j] = Phi^(L-1-j) Gamma
-    H = np.empty((L, m))
-    row = c.copy()
-    for j in range(L):
-        H[j] = row
-        row = row @ phi
-    powers = [np.eye(m)]
-    for _ in range(L):
-        powers.append(powers[-1] @ phi)
-    PL = powers[L]
-    G = np.stack([powers[L - 1 - j] @ gam for j in range(L)], axis=1)
+    H = c @ pw
+    PL = pw[L - 1] @ phi
+    G = (pw @ gam)[::-1].T
     h = np.concatenate([[0.0], H[:L - 1] @ gam])  # impulse response: h[0] = 0, h[j] = c Phi^(j-1) Gamma
-    idx = np.arange(L)
-    T = np.where(idx[:, None] >= idx[None, :], h[np.clip(idx[:, None] - idx[None, :], 0, L - 1)], 0.0)
+    # T[i, j] = h[i - j] (i >= j, else 0): the windows of the reversed, zero-padded h, last first
+    r = np.concatenate([np.zeros(L - 1), h])[::-1]
+    T = np.ascontiguousarray(np.lib.stride_tricks.sliding_window_view(r, L)[::-1])
     y = np.empty(n)
     x = np.zeros(m)
     for start in range(0, n, L):

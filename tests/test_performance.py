@@ -1,0 +1,112 @@
+"""Predicted step performance (rfob_cli.analysis.performance) against independent references.
+
+References: python-control's ``step_info`` and ``bandwidth`` on transfer functions written from
+the paper's eq. (28) (numerator ``C_f alpha g (D s + K)``, NOTES misprint 1) and on the block
+diagram's state space; the sampled loop's step against the simulation kernel.
+"""
+
+import math
+
+import control as ct
+import numpy as np
+import pytest
+from numpy.testing import assert_allclose
+
+import rfob_cli as rfob
+from rfob_cli.analysis.performance import predict_performance
+from rfob_cli.loop.blockdiagram import force_loop
+from rfob_cli.loop.model import Loop
+
+LOOPS = {
+    "table1_paper": rfob.design(objective="paper").loop,
+    "table1_fast": rfob.design().loop,
+    "foam_fast": rfob.design(env="stiff-damping", mass=0.35, thrust=12, gv=2000, k_env=800, d_env=15).loop,
+    "stiff_paper": rfob.design(env="stiff", mass=0.35, thrust=12, gv=2000, k_env=3e4, objective="paper").loop,
+}
+# the colleague's design of issue 9: alpha g = 900, C_f = 0.8, beta = 0.9 alpha, K = 3e4 (0.35 kg, 12 N/A)
+COLLEAGUE = Loop.from_gains(mass_kg=0.35, thrust_n_per_a=12.0, g_v_rad_s=2000.0, d_env_n_s_per_m=0.0,
+                            k_env_n_per_m=3e4, g_dob_rad_s=900.0, c_f_per_kg=0.8, beta=0.9)
+
+
+def _eq28_tf(loop):
+    m, ag, cf = loop.mass_kg, loop.alpha_g_rad_s, loop.c_f_per_kg
+    d, k = loop.d_env_n_s_per_m, loop.k_env_n_per_m
+    den = [m, m * ag + d, cf * m * ag * d + k, cf * m * ag * k]
+    num = [cf * m * ag * d, cf * m * ag * k]
+    if k == 0.0:  # eq. (12): the origin root cancels the zero of D s
+        den, num = den[:-1], num[:1]
+    return ct.tf(num, den)
+
+
+def _true_force_ss(loop, ideal_velocity):
+    ss = force_loop(loop, ideal_velocity=ideal_velocity)
+    c = np.zeros((1, len(ss.states)))
+    for name, gain in (("x", loop.k_env_n_per_m), ("v", loop.d_env_n_s_per_m)):
+        if name in ss.states:
+            c[0, ss.states.index(name)] = gain
+    return ct.ss(ss.A, ss.B, c, 0.0)
+
+
+def _check_metrics(metrics, sys, rtol_time):
+    # python-control's step on a fine grid of its own (its automatic grid is too coarse for 1 %)
+    poles = ct.poles(sys)
+    t = np.linspace(0.0, 15.0 / float(np.min(-poles.real)), 300_001)
+    resp = ct.step_response(sys, T=t)
+    info = ct.step_info(np.squeeze(resp.outputs), T=resp.time, SettlingTimeThreshold=0.02,
+                        RiseTimeLimits=(0.1, 0.9))
+    assert_allclose(metrics.rise_time_s, info["RiseTime"], rtol=rtol_time)
+    assert_allclose(metrics.settling_time_s, info["SettlingTime"], rtol=rtol_time)
+    assert_allclose(metrics.overshoot_percent, info["Overshoot"], rtol=1e-3, atol=1e-3)
+    assert_allclose(metrics.bandwidth_rad_s, ct.bandwidth(sys), rtol=1e-6)
+    assert_allclose(metrics.dc_gain, ct.dcgain(sys), rtol=1e-9)
+
+
+@pytest.mark.parametrize("name", sorted(LOOPS))
+def test_eq28_and_loop_with_gv_match_python_control(name):
+    """Both continuous models against python-control (the two step grids differ: settling and rise agree
+    to their resolution, 0.1 %; bandwidth to 1e-6)."""
+    loop = LOOPS[name]
+    perf = predict_performance(loop)
+    assert perf.ideal.model == "eq. (28)"
+    _check_metrics(perf.ideal, _eq28_tf(loop), rtol_time=1e-3)
+    _check_metrics(perf.with_velocity_filter, _true_force_ss(loop, ideal_velocity=False), rtol_time=1e-3)
+
+
+def test_beta_not_alpha_is_judged_on_the_ideal_velocity_loop_not_eq28():
+    """eq. (28) assumes beta = alpha and g_RFOB = g_DOB (Sec. III).  For the colleague's design
+    (beta = 0.9 alpha) the first model is the block diagram with ideal velocity, against
+    python-control on that state space; eq. (28) would predict another response."""
+    perf = predict_performance(COLLEAGUE)
+    assert perf.ideal.model == "ideal velocity"
+    ideal = _true_force_ss(COLLEAGUE, ideal_velocity=True)
+    _check_metrics(perf.ideal, ideal, rtol_time=1e-3)
+    # ... whose poles are not eq. (28)'s: beta != alpha moves them
+    poles = np.linalg.eigvals(force_loop(COLLEAGUE, ideal_velocity=True).A)
+    eq28 = np.roots(_eq28_tf(COLLEAGUE).den[0][0])
+    assert max(np.min(np.abs(poles - p)) / abs(p) for p in eq28) > 1e-3
+
+
+def test_ideal_velocity_loop_contains_the_eq28_poles_when_beta_is_alpha():
+    """The independent link between the two ideal models: with beta = alpha and g_RFOB = g_DOB the
+    block diagram with ideal velocity has eq. (28)'s three poles among its own (the rest are the
+    observers' hidden modes at s = -g)."""
+    for loop in LOOPS.values():
+        poles = np.linalg.eigvals(force_loop(loop, ideal_velocity=True).A)
+        for p in np.roots(_eq28_tf(loop).den[0][0]):
+            assert np.min(np.abs(poles - p)) <= 1e-6 * max(abs(p), 1.0), (p, poles)
+
+
+def test_sampled_step_is_the_kernel_run():
+    """The sampled model's step metrics are those of the simulation of the same loop (bilateral contact
+    from rest, no friction): the step F_load of rfob simulate."""
+    loop = LOOPS["foam_fast"]
+    perf = predict_performance(loop)
+    env = rfob.Environment(loop.k_env_n_per_m, loop.d_env_n_s_per_m, contact="bilateral")
+    run = rfob.simulate(loop, loop.plant(), env, settings=rfob.SimulationSettings(duration_s=0.4))
+    from rfob_cli.numerics.stepinfo import step_info
+
+    info = step_info(run.time_s, run.force_load_n, initial_value=0.0, final_value=1.0)
+    # the prediction integrates the plant exactly (ZOH), the kernel by 10 semi-implicit Euler sub-steps
+    assert_allclose(perf.sampled.overshoot_percent, info.overshoot_percent, rtol=2e-3)
+    assert_allclose(perf.sampled.settling_time_s, info.settling_time_s, rtol=0, atol=1.5 * loop.sample_time_s)
+    assert math.isclose(perf.sampled.dc_gain, 1.0, rel_tol=1e-9)
