@@ -931,19 +931,23 @@ def _objective_sweep(env: Env, base, variable, v, kk, dd, out, status, rule, pol
         if res[j + 1] is not None:
             res[j] = better(res[j], solve(at(av[j]), (res[j + 1].xi, res[j + 1].second)))
 
-    envs = dict(k_env=None if env is Env.DAMPING else kk, d_env=None if env is Env.STIFF else dd)
     lv = np.log(v)
 
-    def interpolate(av, res):
+    def brackets(av):
+        return np.clip(np.searchsorted(np.log(av), lv), 1, max(av.size - 1, 1))
+
+    def interpolate(av, res, sel):
+        """The interpolated designs at the points ``sel`` (indices)."""
         good = np.array([r is not None for r in res])
         sol = np.array([[r.xi, r.second] if r is not None else [np.nan, np.nan] for r in res])
-        la, n_a = np.log(av), av.size
+        la, n_a, ls_ = np.log(av), av.size, lv[sel]
+        m = sel.size
         # bracketing anchors; a point outside a gap of valid anchors has no design
-        j = np.clip(np.searchsorted(la, lv), 1, max(n_a - 1, 1))
+        j = np.clip(np.searchsorted(la, ls_), 1, max(n_a - 1, 1))
         if n_a == 1:
-            lx, ls, valid = np.full(n, np.log(sol[0, 0])), np.full(n, np.log(sol[0, 1])), np.full(n, good[0])
+            lx, ls, valid = np.full(m, np.log(sol[0, 0])), np.full(m, np.log(sol[0, 1])), np.full(m, good[0])
         else:
-            w = np.clip((lv - la[j - 1]) / (la[j] - la[j - 1]), 0.0, 1.0)
+            w = np.clip((ls_ - la[j - 1]) / (la[j] - la[j - 1]), 0.0, 1.0)
             with np.errstate(invalid="ignore"):
                 lx = (1 - w) * np.log(sol[j - 1, 0]) + w * np.log(sol[j, 0])
                 ls = (1 - w) * np.log(sol[j - 1, 1]) + w * np.log(sol[j, 1])
@@ -953,27 +957,42 @@ def _objective_sweep(env: Env, base, variable, v, kk, dd, out, status, rule, pol
             ls = np.where(exact_lo, np.log(sol[j - 1, 1]), np.where(exact_hi, np.log(sol[j, 1]), ls))
         xi, second = np.exp(lx), np.exp(ls)
         if base.xi is not None:
-            xi = np.full(n, base.xi)
+            xi = np.full(m, base.xi)
         if env is Env.DAMPING and base.gamma is not None:
-            second = np.full(n, base.gamma)
+            second = np.full(m, base.gamma)
         if base.eta is not None and env is not Env.DAMPING:
-            second = _eta_root_nearest(base, xi, second, kk, dd)
-        return xi, second, valid, j, ob.candidates(base, xi, second, **envs)
+            second = _eta_root_nearest(base, xi, second, kk[sel], dd[sel])
+        envs = dict(k_env=None if env is Env.DAMPING else kk[sel], d_env=None if env is Env.STIFF else dd[sel])
+        return valid, ob.candidates(base, xi, second, **envs)
 
+    everything = np.arange(n)
+    valid, c = interpolate(av, res, everything)
     # where the interpolated design leaves the admissible set: an anchor more in the middle of
-    # that interval (up to 48 intervals a round, 6 rounds)
+    # that interval (up to 48 intervals a round, 6 rounds); only the points of those intervals
+    # change, and only they are interpolated again
     for _ in range(6):
-        xi, second, valid, j, c = interpolate(av, res)
+        j = brackets(av)
         bad = np.unique(j[valid & ~c.ok])
         if bad.size == 0 or av.size < 2:
             break
-        for jb in bad[:48][::-1]:
+        bad = bad[:48]
+        redo = np.flatnonzero(np.isin(j, bad))
+        for jb in bad[::-1]:
             mid = math.sqrt(av[jb - 1] * av[jb])
-            left = res[jb - 1]
-            r = solve(at(mid), (left.xi, left.second)) if left is not None else None
-            r = better(r, solve(at(mid)))
+            # continuation from both neighbours (the branch the interval is on); the global search
+            # only where neither reaches an admissible design
+            r = None
+            for side in (res[jb - 1], res[jb]):
+                if side is not None:
+                    r = better(r, solve(at(mid), (side.xi, side.second)))
+            if r is None:
+                r = solve(at(mid))
             av = np.insert(av, jb, mid)
             res.insert(jb, r)
+        valid_r, c_r = interpolate(av, res, redo)
+        valid[redo] = valid_r
+        for f in c.__dataclass_fields__:
+            getattr(c, f)[redo] = getattr(c_r, f)
     met = np.array([r.metric if r is not None else np.nan for r in res])
     zet = np.array([r.least_damping if r is not None else np.nan for r in res])
     n_a = av.size
