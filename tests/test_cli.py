@@ -343,7 +343,7 @@ def test_identify_recovers_truth_and_designs(tmp_path):
     log = _write_log(tmp_path / "log.csv")
     # u = K_Fn I with K_Fn = K_F = 0.5: estimates are the physical values.
     # The closed-form log samples the current at t_k: --current-hold sampled.
-    r = run("identify", str(log), *RUN, "--current-hold", "sampled", "--design", "--json")
+    r = run("identify", str(log), *RUN, "--current-hold", "sampled", "--redesign", "--json")
     assert r.exit_code == 0, r.output
     doc = _flat_v1(r.stdout)
     assert doc["kind"] == "identify" and doc["converged"] is True
@@ -432,7 +432,7 @@ def test_identify_requires_thrust_and_nominal_mass(tmp_path):
         r = run("identify", str(log), *given)
         assert r.exit_code == 2 and r.stdout == "", r.output
         assert r.stderr.startswith(f"rfob: error: {missing}: required, no default: "), r.stderr
-        assert "--config FILE.toml or with --design-file FILE.json" in r.stderr and r.stderr.count("\n") == 1
+        assert "--config FILE.toml or with --design FILE.json" in r.stderr and r.stderr.count("\n") == 1
     assert ("the nominal thrust coefficient K_Fn [N/A]" in run("identify", str(log), "--nominal-mass", "1").stderr)
 
 
@@ -447,16 +447,16 @@ def test_identify_takes_thrust_and_mass_from_config_or_design_file(tmp_path):
     # a design document gives the logged run's K_Fn, M_mn (= alpha M) and g_v; a flag overrides it
     design = tmp_path / "d.json"
     design.write_text(run("design", "--mass", "0.05", "--thrust", "0.7", "--alpha", "0.5", "--json").stdout)
-    opts = json.loads(run("identify", str(log), "--design-file", str(design), "--json").stdout)["result"]["options"]
+    opts = json.loads(run("identify", str(log), "--design", str(design), "--json").stdout)["result"]["options"]
     assert (opts["thrust_n_per_a"], opts["nominal_mass_kg"], opts["gv_rad_s"]) == (0.7, pytest.approx(0.025), 1000.0)
-    opts = json.loads(run("identify", str(log), "--design-file", str(design), "--thrust", "0.6",
+    opts = json.loads(run("identify", str(log), "--design", str(design), "--thrust", "0.6",
                           "--json").stdout)["result"]["options"]
     assert opts["thrust_n_per_a"] == 0.6
     cfg.write_text("thrust = 0.5\nmass = 1\n")
     r = run("identify", str(log), "--config", str(cfg))
     assert r.exit_code == 2 and "unknown key 'mass'" in r.stderr
-    r = run("identify", str(log), "--design-file", str(tmp_path / "none.json"))
-    assert r.exit_code == 2 and "--design-file" in r.stderr and "cannot read" in r.stderr
+    r = run("identify", str(log), "--design", str(tmp_path / "none.json"))
+    assert r.exit_code == 2 and "--design" in r.stderr and "cannot read" in r.stderr
 
 
 def test_identify_says_whether_estimates_are_physical(tmp_path):
@@ -715,7 +715,7 @@ def test_review_regressions(tmp_path):
 
 def test_loop_block_is_the_same_across_commands(tmp_path):
     # one loop, one block: design, check-bounds of that design, stability and
-    # simulate (both default to the design), identify --design and the design
+    # simulate (both default to the design), identify --redesign and the design
     # on its estimates, and adapt's final loop against the design it applied
     sys.path.insert(0, str(Path(__file__).parent / "golden"))
     from cases import write_log
@@ -734,7 +734,7 @@ def test_loop_block_is_the_same_across_commands(tmp_path):
     log = tmp_path / "log.csv"
     write_log(log)
     r = subprocess.run(["rfob", "identify", str(log), "--thrust", "0.5", "--nominal-mass", "0.025",
-                        "--current-hold", "sampled", "--design", "--json"], capture_output=True, text=True)
+                        "--current-hold", "sampled", "--redesign", "--json"], capture_output=True, text=True)
     ident = json.loads(r.stdout)
     i = ident["result"]["design_inputs"]
     assert ident["loop"] == loop_of("design", "--mass", repr(i["mass"]), "--thrust", repr(i["thrust"]),
@@ -779,7 +779,7 @@ def test_identify_design_verdict_is_the_exit_code(tmp_path):
     t, x, current, contact, _ = synthetic_log(k=1e10, d=0.0)
     path = tmp_path / "stiff.csv"
     write_csv_atomic(path, {"t": t, "x": x, "current": current, "phase": contact.astype(float)})
-    r = subprocess.run(["rfob", "identify", str(path), *RUN, "--current-hold", "sampled", "--design", "--gv", "1",
+    r = subprocess.run(["rfob", "identify", str(path), *RUN, "--current-hold", "sampled", "--redesign", "--gv", "1",
                         "--stiffness-bounds", "0:1e12", "--json"], capture_output=True, text=True)
     doc = json.loads(r.stdout)
     assert r.returncode == 1 and doc["ok"] is False and doc["loop"] is None
@@ -789,11 +789,11 @@ def test_identify_design_verdict_is_the_exit_code(tmp_path):
     keep = ~contact
     write_csv_atomic(free, {"t": t[keep], "x": x[keep], "current": current[keep],
                             "phase": np.zeros(int(keep.sum()))})
-    r = subprocess.run(["rfob", "identify", str(free), *RUN, "--current-hold", "sampled", "--design", "--json"],
+    r = subprocess.run(["rfob", "identify", str(free), *RUN, "--current-hold", "sampled", "--redesign", "--json"],
                        capture_output=True, text=True)
     doc = json.loads(r.stdout)
     assert r.returncode == 1 and doc["ok"] is False
-    assert "--design: the log gives no design inputs (see the warnings)" in doc["reasons"]
+    assert "--redesign: the log gives no design inputs (see the warnings)" in doc["reasons"]
 
 
 def test_stability_verdict_follows_the_sampled_loop():

@@ -138,7 +138,7 @@ COMMANDS = {
     "simulate": (["simulate", "--duration", "0.3", "--json"], "simulate", 0, False),
     "simulate_batch": (["simulate", "--runs", "4", "--duration", "0.2", "--json"], "simulate-batch", 0, False),
     "identify": (["identify", "{log}", "--thrust", "0.5", "--nominal-mass", "0.025", "--current-hold",
-                  "sampled", "--design", "--json"], "identify", 0, False),
+                  "sampled", "--redesign", "--json"], "identify", 0, False),
     "adapt": (["adapt", "--json"], "adapt", 0, False),
     "export": (["export", "--discretization", "tustin", "--delay", "1", "--precision", "float32"], "export", 0, False),
     "export_refused": (["export", "--ts", "2.5e-3", "--discretization", "forward-euler"], "export", 1, False),

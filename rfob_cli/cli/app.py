@@ -136,10 +136,15 @@ def _option_name(parameter: str) -> str:
 _FROM_FILE: dict[str, str] = {}
 
 
+def _where(parameter: str) -> str:
+    """What set ``parameter``: ``--config: key 'k-env' in FILE`` if the file did, else its option."""
+    return _FROM_FILE.get(parameter) or _option_name(parameter)
+
+
 def _error_text(exc: RfobError) -> str:
     parameter = getattr(exc, "parameter", None)
     if parameter is not None:
-        where = _FROM_FILE.get(parameter) or _option_name(parameter)
+        where = _where(parameter)
         return f"{where}: {exc.detail}"  # type: ignore[attr-defined]
     return str(exc)
 
@@ -388,6 +393,27 @@ DelayOpt = Annotated[
 ]
 
 
+# v_s of k_clmb tanh(v/v_s), eq. (41): range LIMITS["coulomb_velocity"] (rfob_cli.loop.validation)
+CoulombVelocityOpt = Annotated[Optional[float], typer.Option("--coulomb-velocity", help=(
+    "True plant: smoothing velocity v_s [m/s] of its Coulomb friction k_clmb tanh(v/v_s), in [1e-6, 1]. "
+    "[default: 0.001]"))]
+CoulombVelocityHatOpt = Annotated[Optional[float], typer.Option("--coulomb-velocity-hat", help=(
+    "RFOB's friction model: smoothing velocity v_s [m/s] of k_clmb_hat tanh(v_hat/v_s), in [1e-6, 1]. "
+    "[default: the design file's, else 0.001]"))]
+
+
+def _coulomb_velocity(parameter: str, value: Optional[float]) -> Optional[float]:
+    """``value`` checked against ``LIMITS["coulomb_velocity"]``; errors name ``parameter``'s option or key."""
+    if value is None:
+        return None
+    from rfob_cli import ParameterError, limited
+
+    try:
+        return limited("coulomb_velocity", value)
+    except ParameterError as exc:
+        raise ParameterError(parameter, exc.detail) from None
+
+
 def _implementation(loop: Any, ts: Optional[float], discretization: Optional[str], delay: Optional[int]) -> Any:
     """``loop`` with the sample time, discretisation and delay the flags ask for (validated)."""
     from dataclasses import replace
@@ -400,8 +426,8 @@ def _implementation(loop: Any, ts: Optional[float], discretization: Optional[str
     if discretization is not None:
         changes.update(api.discretization_spec("discretization", discretization))
     if delay is not None:
-        if not 0 <= delay <= 8:
-            _fail(f"--delay: {delay} is invalid: allowed an integer from 0 to 8 samples")
+        if isinstance(delay, bool) or not isinstance(delay, int) or not 0 <= delay <= 8:
+            _fail(f"{_where('delay')}: {delay!r} is invalid: allowed an integer from 0 to 8 samples")
         changes["delay_samples"] = delay
     return replace(loop, **changes)
 
@@ -480,6 +506,7 @@ def export(
     current_limit: Annotated[Optional[float], typer.Option("--current-limit", help="Current saturation I_max [A]. [default: none]")] = None,
     viscous_hat: Annotated[Optional[float], typer.Option("--viscous-hat", help="RFOB viscous friction model [N s/m].")] = None,
     coulomb_hat: Annotated[Optional[float], typer.Option("--coulomb-hat", help="RFOB Coulomb friction model [N].")] = None,
+    coulomb_velocity_hat: CoulombVelocityHatOpt = None,
     config: ConfigOpt = None,
 ) -> None:
     """Export the discrete-time controller (C, Python, JSON, Markdown) with its sampled-loop verdict.
@@ -511,7 +538,8 @@ def export(
         if g_rfob is not None and c_f is None:  # (a loop given directly has it already)
             loop = replace(loop, g_rfob_rad_s=api.positive("g_rfob", g_rfob, "rad/s"))
         extras = {"current_limit_a": None if current_limit is None else api.positive("current_limit", current_limit, "A"),
-                  "viscous_friction_hat_n_s_per_m": viscous_hat, "coulomb_friction_hat_n": coulomb_hat}
+                  "viscous_friction_hat_n_s_per_m": viscous_hat, "coulomb_friction_hat_n": coulomb_hat,
+                  "coulomb_smoothing_hat_m_per_s": _coulomb_velocity("coulomb_velocity_hat", coulomb_velocity_hat)}
         for name, value in (("viscous_hat", viscous_hat), ("coulomb_hat", coulomb_hat)):
             if value is not None and not (value >= 0 and value != float("inf")):
                 _fail(f"--{name.replace('_', '-')}: {value!r} is invalid: allowed a finite number >= 0")
@@ -581,6 +609,8 @@ _SIM_OPTIONS = {
     "plant.thrust_coefficient_n_per_a": "--true-thrust",
     "plant.viscous_friction_n_s_per_m": "--viscous",
     "plant.coulomb_friction_n": "--coulomb",
+    "plant.coulomb_smoothing_m_per_s": "--coulomb-velocity",
+    "loop.coulomb_smoothing_hat_m_per_s": "--coulomb-velocity-hat",
     "environment.stiffness_n_per_m": "--true-k-env",
     "environment.damping_n_s_per_m": "--true-d-env",
     "environment.contact": "--contact",
@@ -708,10 +738,12 @@ def simulate(
     true_k_env: Annotated[Optional[float], typer.Option("--true-k-env", help="True K_env [N/m]. [default: design's]")] = None,
     viscous: Annotated[float, typer.Option("--viscous", help="True viscous friction k_vsc [N s/m] (eq. (41)).")] = 0.0,
     coulomb: Annotated[float, typer.Option("--coulomb", help="True Coulomb friction k_clmb [N] (eq. (41), tanh-smoothed).")] = 0.0,
+    coulomb_velocity: CoulombVelocityOpt = None,
     viscous_hat: Annotated[Optional[float], typer.Option(
         "--viscous-hat", help="RFOB's identified viscous friction [N s/m]. [default: the design file's, else 0]")] = None,
     coulomb_hat: Annotated[Optional[float], typer.Option(
         "--coulomb-hat", help="RFOB's identified Coulomb friction [N]. [default: the design file's, else 0]")] = None,
+    coulomb_velocity_hat: CoulombVelocityHatOpt = None,
     noise_std: Annotated[float, typer.Option("--noise-std", help="Position measurement noise, std [m].")] = 0.0,
     encoder_resolution: Annotated[float, typer.Option("--encoder-resolution", help="Encoder resolution [m] (0: off).")] = 0.0,
     seed: Annotated[int, typer.Option("--seed", help="Seed of noise and Monte Carlo draws.")] = 0,
@@ -759,6 +791,8 @@ def simulate(
             else positive("true_thrust", true_thrust, "N/A"),
             viscous_friction_n_s_per_m=viscous,
             coulomb_friction_n=coulomb,
+            **({} if coulomb_velocity is None
+               else {"coulomb_smoothing_m_per_s": _coulomb_velocity("coulomb_velocity", coulomb_velocity)}),
         )
         environment = api.Environment(
             stiffness_n_per_m=designed_loop.k_env_n_per_m if true_k_env is None else true_k_env,
@@ -770,6 +804,7 @@ def simulate(
                      "g_rfob_rad_s": None if g_rfob is None else positive("g_rfob", g_rfob, "rad/s"),
                      "sample_time_s": ts, "viscous_friction_hat_n_s_per_m": viscous_hat,
                      "coulomb_friction_hat_n": coulomb_hat, "current_limit_a": current_limit,
+                     "coulomb_smoothing_hat_m_per_s": _coulomb_velocity("coulomb_velocity_hat", coulomb_velocity_hat),
                      "position_kp_per_s2": kp, "position_kv_per_s": kv}
         loop = replace(designed_loop, **{k: v for k, v in overrides.items() if v is not None})
         loop = _implementation(loop, None, discretization, delay)
@@ -1288,11 +1323,11 @@ def _identification_options(**fields: Any) -> Any:
 # keys of `rfob identify --config FILE.toml` (the options without --)
 _IDENTIFY_KEYS = {"thrust", "nominal_mass", "gv", "g_rfob", "forgetting", "projection", "contact_threshold",
                   "current_hold", "alpha", "contact_after", "columns", "time_unit", "position_unit", "current_unit", "force_unit",
-                  "counts_per_m"}
+                  "counts_per_m", "coulomb_velocity"}
 
 
 def _identify_settings(given: dict[str, Any], config: Optional[Path], design_file: Optional[Path]) -> dict[str, Any]:
-    """The identify options: flags over ``--config`` over ``--design-file``; K_Fn and M_mn have no default.
+    """The identify options: flags over ``--config`` over ``--design FILE``; K_Fn and M_mn have no default.
 
     Table I's 0.5 N/A and 0.025 kg, taken silently, rescale every estimate by K_Fn/K_F (on a 12 N/A motor
     K_env came out 24x too small): the two must be given, and the message says where they can come from.
@@ -1301,12 +1336,15 @@ def _identify_settings(given: dict[str, Any], config: Optional[Path], design_fil
     if design_file is not None:
         from rfob_cli import read_design_file
 
-        loop = read_design_file(design_file, "--design-file")
+        loop = read_design_file(design_file, "--design")
         merged.update(thrust=loop.thrust_n_per_a, nominal_mass=loop.nominal_mass_kg, gv=loop.g_v_rad_s)
     if config is not None:
         from rfob_cli.io.toml import load_config
 
-        merged.update(load_config(config, _IDENTIFY_KEYS))
+        spellings: dict[str, str] = {}
+        merged.update(load_config(config, _IDENTIFY_KEYS, spellings))
+        _FROM_FILE.update({k: f"--config: key {key!r} in {config}" for k, key in spellings.items()
+                           if given.get(k) is None})
     merged.update({k: v for k, v in given.items() if v is not None})
     missing = [k for k in ("thrust", "nominal_mass") if merged.get(k) is None]
     if missing:
@@ -1314,13 +1352,28 @@ def _identify_settings(given: dict[str, Any], config: Optional[Path], design_fil
         what = {"thrust": "the nominal thrust coefficient K_Fn [N/A] the controller used (u = K_Fn I)",
                 "nominal_mass": "the DOB nominal mass M_mn [kg] of the logged run"}
         _fail(f"{names}: required, no default: {'; '.join(what[k] for k in missing)} -- every estimate "
-              "scales with K_Fn; give it as an option, in --config FILE.toml or with --design-file FILE.json "
+              "scales with K_Fn; give it as an option, in --config FILE.toml or with --design FILE.json "
               "(a document of rfob design --json)")
     defaults = {"gv": TABLE_I.g_v_rad_s, "g_rfob": 500.0, "forgetting": 0.9999, "projection": "conditional",
                 "current_hold": "zoh", "alpha": 1.0, "contact_threshold": None, "contact_after": None, "columns": None,
                 "time_unit": None, "position_unit": None, "current_unit": None, "force_unit": None,
-                "counts_per_m": None}
+                "counts_per_m": None, "coulomb_velocity": None}
     return {**defaults, **merged}
+
+
+def _identify_design_file(design: Optional[Path], deprecated: Optional[Path]) -> Optional[Path]:
+    """identify's ``--design FILE`` (as simulate and export); ``--design-file``, its old spelling, still
+    works with a warning.  ``--design`` was a flag that ran the design: a value that looks like an option
+    (``--design --json``) says what it is now."""
+    if design is not None and str(design).startswith("-"):
+        _fail(f"--design: takes the design file FILE.json (as simulate and export), got {str(design)!r}; "
+              "to run `rfob design` on the estimates use --redesign")
+    if deprecated is not None:
+        if design is not None:
+            _fail("--design-file: the old spelling of --design FILE; give one of them")
+        _say("rfob: warning: --design-file is deprecated: use --design FILE (as simulate and export)")
+        return deprecated
+    return design
 
 
 @app.command()
@@ -1329,12 +1382,12 @@ def identify(
     thrust: Annotated[
         Optional[float],
         typer.Option("--thrust", help="Nominal thrust coefficient K_Fn [N/A] of the logged run (u = K_Fn I). "
-                     "Required (here, in --config or from --design-file)."),
+                     "Required (here, in --config or from --design FILE)."),
     ] = None,
     nominal_mass: Annotated[
         Optional[float],
         typer.Option("--nominal-mass", help="DOB nominal mass M_mn [kg] of the logged run. "
-                     "Required (here, in --config or from --design-file)."),
+                     "Required (here, in --config or from --design FILE)."),
     ] = None,
     calibrated_thrust: Annotated[
         bool,
@@ -1343,12 +1396,17 @@ def identify(
     ] = False,
     design_file: Annotated[
         Optional[Path],
-        typer.Option("--design-file", help="JSON of rfob design --json: the logged run's K_Fn, M_mn and g_v."),
+        typer.Option("--design", help="JSON written by `rfob design --json` (as simulate and export): the logged "
+                     "run's K_Fn, M_mn and g_v."),
+    ] = None,
+    design_file_old: Annotated[
+        Optional[Path], typer.Option("--design-file", hidden=True, help="Deprecated spelling of --design FILE.")
     ] = None,
     config: Annotated[
         Optional[Path],
         typer.Option("--config", help="TOML file with the keys thrust, nominal-mass, gv, g-rfob, forgetting, projection, "
-                     "contact-threshold, current-hold, alpha; flags override it, it overrides --design-file."),
+                     "contact-threshold, current-hold, alpha, coulomb-velocity, ...; flags override it, it overrides "
+                     "--design FILE."),
     ] = None,
     columns: Annotated[
         Optional[str],
@@ -1404,7 +1462,10 @@ def identify(
                      "controller); sampled: it is the instantaneous value at t."),
     ] = None,
     alpha: Annotated[Optional[float], typer.Option("--alpha", help="alpha for the implied design. [default: 1]")] = None,
-    run_design: Annotated[bool, typer.Option("--design", help="Run `rfob design` on the estimates.")] = False,
+    run_design: Annotated[bool, typer.Option("--redesign", help="Run `rfob design` on the estimates.")] = False,
+    coulomb_velocity: Annotated[Optional[float], typer.Option("--coulomb-velocity", help=(
+        "Logged plant: smoothing velocity v_s [m/s] of its Coulomb friction k_clmb tanh(v/v_s) (the regressor of "
+        "eq. (42)), in [1e-6, 1]. [default: 0.001]"))] = None,
     objective: ObjectiveOpt = None,
     min_damping: MinDampingOpt = None,
     csv: Annotated[Optional[str], _out_option("--csv", help="Write the estimate traces to this CSV file.")] = None,
@@ -1413,7 +1474,7 @@ def identify(
 ) -> None:
     """Identify plant (free motion) and environment (contact) from a log, Sec. V.
 
-    Exit code 0: every estimate converged (and, with --design, a feasible design);
+    Exit code 0: every estimate converged (and, with --redesign, a feasible design);
     1: not converged, not finite or undetermined, or no feasible design; 2: bad input or malformed log.
     """
 
@@ -1421,12 +1482,14 @@ def identify(
         from rfob_cli import ParameterError, limited, read_log
         from rfob_cli import identify as run_identify
 
+        design = _identify_design_file(design_file, design_file_old)
         st = _identify_settings(dict(thrust=thrust, nominal_mass=nominal_mass, gv=gv, g_rfob=g_rfob,
+                                     coulomb_velocity=coulomb_velocity,
                                      forgetting=forgetting, projection=projection,
                                      contact_threshold=contact_threshold, current_hold=current_hold, alpha=alpha,
                                      contact_after=contact_after, columns=columns, time_unit=time_unit, position_unit=position_unit,
                                      current_unit=current_unit, force_unit=force_unit, counts_per_m=counts_per_m),
-                                config, design_file)
+                                config, design)
         for option, key in (("thrust", "thrust"), ("nominal_mass", "mass"), ("gv", "gv"), ("g_rfob", "g_rfob")):
             try:
                 limited(key, st[option])
@@ -1444,6 +1507,8 @@ def identify(
             stiffness_bounds_n_per_m=_parse_range("stiffness_bounds", stiffness_bounds),
             contact_threshold_n=st["contact_threshold"], alpha=st["alpha"], current_hold=st["current_hold"],
             contact_after_s=st["contact_after"],
+            **({} if st["coulomb_velocity"] is None
+               else {"coulomb_smoothing_m_per_s": _coulomb_velocity("coulomb_velocity", st["coulomb_velocity"])}),
         )
         from rfob_cli import parse_columns
 
@@ -1473,7 +1538,7 @@ def identify(
         # the verdict in one place: the document's ok sets the exit code, --json or not
         doc = identification_document(result, designed, design_requested=run_design)
         if run_design and designed is None and not as_json:
-            _fail("--design: the log gives no design inputs (see the warnings)", EXIT_FINDING)
+            _fail("--redesign: the log gives no design inputs (see the warnings)", EXIT_FINDING)
         if csv is not None:
             from rfob_cli.io.csvfiles import write_csv_atomic
 
@@ -1658,6 +1723,8 @@ def main() -> None:
         message = exc.format_message() if hasattr(exc, "format_message") else str(exc)
         hint = getattr(exc, "param_hint", None) or _param_name(exc)
         prefix = f"{hint}: " if hint and hint not in message else ""
+        if argv[:1] == ["identify"] and "'--design' requires an argument" in message:  # the old flag
+            message += " (the design file, as simulate and export; to run `rfob design` on the estimates use --redesign)"
         _say(f"rfob: error: {prefix}{message}")
         sys.exit(EXIT_BAD_INPUT)
     sys.exit(code if isinstance(code, int) else EXIT_OK)

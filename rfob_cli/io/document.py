@@ -173,7 +173,7 @@ def identification_document(result: Any, design: Any = None, *, design_requested
     data["design"] = None if design is None else to_jsonable(design, ("loop",))
     reasons = [] if result.converged else ["not every estimate converged"]
     if design_requested and design is None:
-        reasons.append("--design: the log gives no design inputs (see the warnings)")
+        reasons.append("--redesign: the log gives no design inputs (see the warnings)")
     elif design is not None and not design.feasible:
         reasons.append(f"no feasible design on the estimates: {design.reason}")
     return document("identify", ok=not reasons, reasons=reasons,

@@ -39,7 +39,8 @@ def _describe(value: Any) -> str:
     return text if len(text) <= 60 else text[:57] + "..."
 
 
-def load_config(path: Path, allowed: set[str], spellings: dict[str, str] | None = None) -> dict[str, Any]:
+def load_config(path: Path, allowed: set[str], spellings: dict[str, str] | None = None,
+                either: frozenset[str] = frozenset()) -> dict[str, Any]:
     """Read a TOML file and return its keys normalised to ``snake_case``.
 
     Parameters
@@ -51,6 +52,9 @@ def load_config(path: Path, allowed: set[str], spellings: dict[str, str] | None 
     spellings : dict, optional
         Filled with ``snake_case`` key -> the key as the file spells it, for
         messages about a value (``k-env`` rather than ``k_env``).
+    either : set of str, optional
+        Keys whose value may be a number or a string (``sweep``'s ``k-env``:
+        one value, or ``"LO:HI"``).
 
     Raises
     ------
@@ -81,7 +85,9 @@ def load_config(path: Path, allowed: set[str], spellings: dict[str, str] | None 
             raise ConfigError(f"--config: unknown key {_describe(key)} in {path}; known keys: {known}")
         if name in out:
             raise ConfigError(f"--config: key {key!r} in {path} is given twice (as - and _ spellings)")
-        if name in TEXT_KEYS:
+        if name in either and isinstance(value, str):
+            pass
+        elif name in TEXT_KEYS:
             if not isinstance(value, str):
                 raise ConfigError(f"--config: key {key!r} in {path} must be a string, got {_describe(value)}")
         elif isinstance(value, bool) or not isinstance(value, (int, float)):
@@ -95,5 +101,5 @@ def load_config(path: Path, allowed: set[str], spellings: dict[str, str] | None 
 
 
 TEXT_KEYS = {"env", "projection", "current_hold", "columns", "time_unit", "position_unit", "current_unit",
-             "force_unit"}
+             "force_unit", "objective", "discretization", "scenario"}
 """Keys whose value is text; every other key is a number."""

@@ -115,6 +115,9 @@ LIMITS: dict[str, tuple[float, float, str]] = {
     "c_f": (1e-12, 1e12, "1/kg"),
     "settling_time": (1e-6, 1e3, "s"),  # objective targets (rfob design --settling-time / --bandwidth)
     "bandwidth": (1e-3, 1e8, "rad/s"),
+    # v_s of the Coulomb term k_clmb tanh(v/v_s) of eq. (41) (default 1e-3 m/s): a micro-metre per
+    # second (the tanh a step at any encoder's velocity) to a metre per second (a viscous-like ramp)
+    "coulomb_velocity": (1e-6, 1.0, "m/s"),
 }
 
 

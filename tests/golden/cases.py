@@ -54,7 +54,7 @@ CASES = [
                      "--duration", "0.3", "--seed", "7", "--json"], []),
     # identify the closed-form log of write_log (free motion, then contact)
     ("identify_log", ["identify", "{tmp}/log.csv", "--thrust", "0.5", "--nominal-mass", "0.025",
-                      "--current-hold", "sampled", "--design", "--json", "--csv", "{tmp}/traces.csv"],
+                      "--current-hold", "sampled", "--redesign", "--json", "--csv", "{tmp}/traces.csv"],
      ["traces.csv"]),
     # adapt: the default (horizontal) scenario, and the vertical one
     ("adapt_horizontal", ["adapt", "--json"], []),
