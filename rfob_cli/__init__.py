@@ -113,6 +113,9 @@ _API: dict[str, str] = {
     "scenario_horizontal": "rfob_cli.adaptive.engine:scenario_horizontal",
     "scenario_vertical": "rfob_cli.adaptive.engine:scenario_vertical",
     "AdaptiveScenario": "rfob_cli.adaptive.engine:AdaptiveScenario",
+    "approach_path": "rfob_cli.adaptive.engine:approach_path",
+    "friction_limit_cycle": "rfob_cli.adaptive.engine:friction_limit_cycle",
+    "FrictionLimitCycle": "rfob_cli.adaptive.engine:FrictionLimitCycle",
     # errors
     "RfobError": "rfob_cli.errors:RfobError",
     "InvalidInputError": "rfob_cli.errors:InvalidInputError",

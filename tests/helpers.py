@@ -134,3 +134,25 @@ def stationary_end_log(still_samples=4000):
     return log_from_arrays(np.arange(n) * TS, np.concatenate([x, np.full(still_samples, x[-1])]),
                            np.concatenate([cur, np.full(still_samples, FD / KF)]),
                            contact=np.zeros(n, dtype=bool))
+
+
+def cli(*args):
+    """``rfob ARGS`` in-process (typer's CliRunner), every argument as a string."""
+    from typer.testing import CliRunner
+
+    from rfob_cli.cli.app import app
+
+    return CliRunner().invoke(app, [str(a) for a in args])
+
+
+def one_error(result, pattern, stream="output"):
+    """Exit 2, one line on ``stream`` (``output`` or ``stderr``) matching ``pattern``, no traceback;
+    returns that line."""
+    import re
+
+    assert result.exit_code == 2, result.output
+    assert result.exception is None or isinstance(result.exception, SystemExit), result.exception
+    lines = [line for line in getattr(result, stream).splitlines() if line.strip()]
+    assert len(lines) == 1, getattr(result, stream)
+    assert re.search(pattern, lines[0]), lines[0]
+    return lines[0]

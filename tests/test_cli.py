@@ -656,7 +656,7 @@ def test_adapt_vertical_runs():
 @pytest.mark.parametrize("args, pattern", [
     (["adapt", "--scenario", "diagonal"], "--scenario: must be horizontal or vertical"),
     (["adapt", "--duration", "-1"], "--duration"),
-    (["adapt", "--k-env", "-5"], "--k-env"),
+    (["adapt", "--true-k-env", "-5"], "--true-k-env: -5.0 is invalid: allowed >= 0"),
 ])
 def test_adapt_bad_input(args, pattern):
     r = run(*args)

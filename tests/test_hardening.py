@@ -14,27 +14,8 @@ import time
 from pathlib import Path
 
 import pytest
-from typer.testing import CliRunner
-
-from rfob_cli.cli.app import app
-
-runner = CliRunner()
-
-
-def run(*args):
-    return runner.invoke(app, [str(a) for a in args])
-
-
-def _one_error(result, pattern):
-    # exit 2, one "rfob: error:" line matching pattern, no traceback
-    assert result.exit_code == 2, result.output
-    assert result.exception is None or isinstance(result.exception, SystemExit), result.exception
-    lines = [line for line in result.output.splitlines() if line.strip()]
-    assert len(lines) == 1, result.output
-    import re
-
-    assert re.search(pattern, lines[0]), lines[0]
-    return lines[0]
+from helpers import cli as run
+from helpers import one_error as _one_error
 
 
 # ---------------------------------------------------------------- config files

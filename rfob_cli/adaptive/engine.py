@@ -191,6 +191,9 @@ __all__ = [
     "run_comparison",
     "response_metrics",
     "compare",
+    "approach_path",
+    "FrictionLimitCycle",
+    "friction_limit_cycle",
     "GRAVITY_M_S2",
     "ESTIMATE_NAMES",
 ]
@@ -703,6 +706,7 @@ def _validate(sc: AdaptiveScenario) -> None:
         raise ParameterError("identification", "expected "
                              "IdentificationOptions, got "
                              f"{type(sc.identification).__name__}")
+    number("sample_time_s", sc.sample_time_s, lo=0, lo_open=True)  # first: the ranges below divide by it
     number("initial_mass_kg", sc.initial_mass_kg, lo=0, lo_open=True)
     number("initial_disturbance_hat_n", sc.initial_disturbance_hat_n)
     number("alpha", sc.alpha, lo=0, lo_open=True)
@@ -1637,3 +1641,146 @@ def compare(adaptive: AdaptiveResult, fixed: AdaptiveResult,
     red = (1.0 - ma.oscillation_amplitude_n / mf.oscillation_amplitude_n
            if mf.oscillation_amplitude_n > 0 else math.nan)
     return Comparison(ma, mf, red)
+
+
+# --------------------------------------------------------------------------
+# a custom path, and the friction limit cycle
+# --------------------------------------------------------------------------
+
+#: How far past the wall the approach ramp aims [m] (the horizontal scenario's 1 mm).
+APPROACH_OVERTRAVEL_M = 1e-3
+
+
+def approach_path(gap_m: float, start_s: float, speed_m_per_s: float) -> tuple[tuple, tuple]:
+    """Waypoints of the horizontal scenario's path: hold ``gap_m`` away from
+    the wall until ``start_s``, then approach at ``speed_m_per_s`` to
+    :data:`APPROACH_OVERTRAVEL_M` past it (contact at ``start_s + gap_m/speed_m_per_s``).
+
+    Parameters
+    ----------
+    gap_m : float
+        Initial distance to the wall [m], in (0, 1].
+    start_s : float
+        Start of the approach [s], >= 0.
+    speed_m_per_s : float
+        Approach speed [m/s], in (0, 1].
+
+    Returns
+    -------
+    waypoints_time_s, waypoints_position_m : tuple of float
+        As :class:`AdaptiveScenario` takes them (positions relative to ``x_env``).
+
+    Raises
+    ------
+    ParameterError
+        A value out of its range (named ``gap_m``, ``start_s`` or ``speed_m_per_s``).
+
+    Examples
+    --------
+    >>> from rfob_cli import approach_path
+    >>> approach_path(0.015, 4.0, 0.01)  # the horizontal scenario's
+    ((0.0, 4.0, 5.6), (-0.015, -0.015, 0.001))
+    """
+    gap = number("gap_m", gap_m, lo=0, lo_open=True, hi=1.0)
+    start = number("start_s", start_s, lo=0)
+    speed = number("speed_m_per_s", speed_m_per_s, lo=0, lo_open=True, hi=1.0)
+    end = start + (gap + APPROACH_OVERTRAVEL_M) / speed
+    return (0.0, start, round(end, 12)), (-gap, -gap, APPROACH_OVERTRAVEL_M)
+
+
+@dataclass(frozen=True)
+class FrictionLimitCycle:
+    """A sustained force oscillation that Coulomb friction causes (not a design failure).
+
+    Attributes
+    ----------
+    amplitude_p2p_n : float
+        Peak-to-peak of the true force over the late window [N].
+    frequency_hz : float
+        Its dominant frequency [Hz].
+    mean_error_n : float
+        ``F_ref - mean F`` over the late window [N] (the oscillation is centred on the reference).
+    band_n : float
+        Half-width of the settling band (2 % of ``F_ref``) [N].
+    coulomb_friction_n, coulomb_velocity_m_per_s : float
+        The plant's ``k_clmb`` [N] and ``v_s`` [m/s] of eq. (41).
+    settling_time_without_coulomb_s : float
+        Settling time (2 %) of the same scenario with ``k_clmb = 0`` [s]: it settles.
+    oscillation_without_coulomb_n : float
+        Its late peak-to-peak [N].
+    """
+
+    amplitude_p2p_n: float
+    frequency_hz: float
+    mean_error_n: float
+    band_n: float
+    coulomb_friction_n: float
+    coulomb_velocity_m_per_s: float
+    settling_time_without_coulomb_s: float
+    oscillation_without_coulomb_n: float
+
+    def as_dict(self) -> dict:
+        return dict(self.__dict__)
+
+    def message(self) -> str:
+        """One finding line."""
+        return (f"the residual oscillation of {self.amplitude_p2p_n:.4g} N peak-to-peak "
+                f"({self.frequency_hz:.3g} Hz, centred on F_ref within {abs(self.mean_error_n):.2g} N) "
+                f"is a Coulomb-friction limit cycle (k_clmb = {self.coulomb_friction_n:g} N, "
+                f"v_s = {self.coulomb_velocity_m_per_s:g} m/s), wider than the 2 % band "
+                f"(+-{self.band_n:.3g} N): without Coulomb friction the same run settles in "
+                f"{self.settling_time_without_coulomb_s:.3g} s (p-p {self.oscillation_without_coulomb_n:.2g} N), "
+                "so it is the friction, not the design")
+
+
+def friction_limit_cycle(result: AdaptiveResult, metrics: Optional[ResponseMetrics] = None, *,
+                         progress: Optional[Callable[[int, int], None]] = None) -> Optional[FrictionLimitCycle]:
+    """Whether a run that does not settle is held out of the band by Coulomb friction alone.
+
+    The diagnosis is a counterfactual, not a threshold: when the run did not
+    settle (2 %), did not diverge, its late mean force is inside the band
+    (the oscillation is centred on the reference) and the plant has Coulomb
+    friction, the same scenario is run again with ``k_clmb = 0``.  If that
+    run settles, the sustained oscillation is a friction limit cycle (the
+    steep ``tanh(v/v_s)`` of eq. (41) against the loop at the force
+    set-point), and the function returns it; else None.
+
+    Parameters
+    ----------
+    result : AdaptiveResult
+        A run of :func:`run_adaptive` (or :func:`run_fixed`).
+    metrics : ResponseMetrics, optional
+        Its :func:`response_metrics` (computed if not given).
+    progress : callable, optional
+        ``progress(done, total)`` of the counterfactual run.
+
+    Examples
+    --------
+    >>> from rfob_cli import friction_limit_cycle, run_adaptive, scenario_vertical
+    >>> cycle = friction_limit_cycle(run_adaptive(scenario_vertical()))
+    >>> round(cycle.amplitude_p2p_n, 3), round(cycle.frequency_hz, 1)
+    (0.1, 20.5)
+    """
+    m = response_metrics(result) if metrics is None else metrics
+    sc = result.scenario
+    fr = sc.reference.final_value()
+    band = 0.02 * abs(fr)
+    if (m.settled or result.diverged or not result.contact_samples or sc.plant.coulomb_friction_n <= 0
+            or not abs(m.steady_state_error_n) <= band):
+        return None
+    free = replace(sc, plant=replace(sc.plant, coulomb_friction_n=0.0))
+    rerun = run_adaptive(free, progress=progress) if result.adaptive else run_fixed(free)
+    m0 = response_metrics(rerun)
+    if not m0.settled or rerun.diverged:
+        return None
+    ts = sc.sample_time_s
+    f = result.force_load_n[result.contact_samples[-1]:]
+    late = f[max(0, f.size - int(round(2.0 / ts))):]
+    spectrum = np.abs(np.fft.rfft(late - late.mean()))
+    freq = np.fft.rfftfreq(late.size, ts)
+    peak = float(freq[1 + int(np.argmax(spectrum[1:]))]) if late.size > 2 else math.nan
+    return FrictionLimitCycle(
+        amplitude_p2p_n=m.oscillation_amplitude_n, frequency_hz=peak, mean_error_n=m.steady_state_error_n,
+        band_n=band, coulomb_friction_n=sc.plant.coulomb_friction_n,
+        coulomb_velocity_m_per_s=sc.plant.coulomb_smoothing_m_per_s,
+        settling_time_without_coulomb_s=m0.settling_time_s, oscillation_without_coulomb_n=m0.oscillation_amplitude_n)

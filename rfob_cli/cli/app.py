@@ -155,15 +155,19 @@ _NO_TERM = (("damping", "k_env", "the damping environment (Sec. IV-A) has no sti
 
 
 def _merge(
-    given: dict[str, Any], config: Optional[Path], allowed: set[str], defaults: set[str]
+    given: dict[str, Any], config: Optional[Path], allowed: set[str], defaults: set[str],
+    either: frozenset[str] = frozenset(),
 ) -> dict[str, Any]:
-    """Flags override the config file, which overrides the built-in defaults."""
+    """Flags override the config file, which overrides the built-in defaults.
+
+    ``either``: the keys whose file value may be a number or a string (:func:`~rfob_cli.io.toml.load_config`).
+    """
     merged = {k: v for k, v in DEFAULTS.items() if k in defaults}
     if config is not None:
         from rfob_cli.io.toml import load_config  # tomllib only when asked for
 
         spellings: dict[str, str] = {}
-        merged.update(load_config(config, allowed, spellings))
+        merged.update(load_config(config, allowed, spellings, either))
         _FROM_FILE.update({k: f"--config: key {key!r} in {config}" for k, key in spellings.items()
                            if given.get(k) is None})
     merged.update({k: v for k, v in given.items() if v is not None})
@@ -878,17 +882,225 @@ def simulate(
 # adapt
 
 
+# `rfob adapt` keys (the options without --) -> the AdaptiveScenario field each sets (field of a
+# ParameterError -> the key, so that an error names the option or the config key).  Any of them but
+# objective and min-damping makes the scenario "custom" (based on --scenario).
+_ADAPT_FIELDS = {
+    "plant.mass_kg": "true_mass", "plant.thrust_coefficient_n_per_a": "true_thrust",
+    "plant.viscous_friction_n_s_per_m": "viscous", "plant.coulomb_friction_n": "coulomb",
+    "plant.coulomb_smoothing_m_per_s": "coulomb_velocity", "plant.external_force_n": "external_force",
+    "coulomb_smoothing": "coulomb_velocity_hat", "loop.coulomb_smoothing_hat_m_per_s": "coulomb_velocity_hat",
+    "environment.stiffness_n_per_m": "true_k_env", "environment.damping_n_s_per_m": "true_d_env",
+    "initial_mass_kg": "mass", "loop.mass_kg": "mass", "initial_disturbance_hat_n": "disturbance_hat",
+    "alpha": "alpha", "g_rad_s": "g_dob", "loop.g_dob_rad_s": "g_dob", "force_gain_per_kg": "c_f",
+    "loop.c_f_per_kg": "c_f", "velocity_cutoff_rad_s": "gv", "loop.g_v_rad_s": "gv", "design_env": "env",
+    "current_limit_a": "current_limit", "loop.current_limit_a": "current_limit",
+    "loop.position_kp_per_s2": "kp", "loop.position_kv_per_s": "kv", "reference.amplitude_n": "amplitude",
+    "duration_s": "duration", "settings.duration_s": "duration", "settings.sample_time_s": "ts",
+    "loop.sample_time_s": "ts", "sample_time_s": "ts", "settings.substeps": "substeps",
+    "sensor.noise_std_m": "noise_std", "sensor.encoder_resolution_m": "encoder_resolution",
+    "gap_m": "gap", "start_s": "approach_start", "speed_m_per_s": "approach_speed",
+    "excitation.start_s": "excitation_start", "excitation.duration_s": "excitation_duration",
+    "excitation.fade_s": "excitation_duration", "min_identification_s": "min_identification",
+    "no_update_window_s": "no_update_window", "contact_hold_s": "contact_hold",
+    "min_damping": "min_damping", "design_min_damping": "min_damping", "design_objective": "objective",
+}
+_ADAPT_KEYS = {"scenario", "objective", "min_damping", *_ADAPT_FIELDS.values()}
+# keys that shape the horizontal scenario's path (hold, then approach)
+_PATH_KEYS = ("gap", "approach_start", "approach_speed")
+# design and plant values checked against LIMITS (rfob_cli.loop.validation) under the name of their range
+_ADAPT_LIMITS = {"true_mass": "mass", "mass": "mass", "true_thrust": "thrust", "alpha": "alpha", "g_dob": "g_dob",
+                 "c_f": "c_f", "gv": "gv", "coulomb_velocity": "coulomb_velocity",
+                 "coulomb_velocity_hat": "coulomb_velocity"}
+
+
+def _adapt_error_text(exc: RfobError) -> str:
+    key = _ADAPT_FIELDS.get(getattr(exc, "parameter", None) or "")
+    if key is not None:
+        return f"{_where(key)}: {exc.detail}"  # type: ignore[attr-defined]
+    return _sim_error_text(exc, _ADAPT_OPTIONS)
+
+
+def _limited_as(parameter: str, limit: str, value: Any) -> float:
+    """``value`` in ``LIMITS[limit]``; an error names ``parameter`` (its option or config key)."""
+    from rfob_cli import ParameterError, limited
+
+    try:
+        return limited(limit, value)
+    except ParameterError as exc:
+        raise ParameterError(parameter, exc.detail) from None
+
+
+def _adapt_scenario(ad: Any, v: dict[str, Any]) -> Any:
+    """The scenario of `rfob adapt`: the preset ``v["scenario"]`` with the given keys replacing its fields.
+
+    Every value is checked (LIMITS for the plant and design, the engine's and the simulator's ranges for
+    the rest, each error naming its option or config key); the name is ``custom`` once a key changes the
+    preset (objective and min-damping choose the re-design, they do not change the scenario).
+    """
+    from dataclasses import replace
+
+    from rfob_cli.adaptive.engine import GRAVITY_M_S2
+
+    name = v.get("scenario") or "horizontal"
+    presets = {"horizontal": ad.scenario_horizontal, "vertical": ad.scenario_vertical}
+    if name not in presets:
+        _fail(f"{_where('scenario')}: must be horizontal or vertical, got {name!r}")
+    sc = presets[name]()
+    for key, limit in _ADAPT_LIMITS.items():
+        if v.get(key) is not None:
+            v[key] = _limited_as(key, limit, v[key])
+    given = {k: (float(x) if isinstance(x, int) and not isinstance(x, bool) and k != "substeps" else x)
+             for k, x in v.items() if x is not None and k not in ("scenario", "objective", "min_damping")}
+    plant, env, ident, sensor = sc.plant, sc.environment, sc.identification, sc.sensor
+    vertical = name == "vertical"
+    fields = {"true_mass": "mass_kg", "true_thrust": "thrust_coefficient_n_per_a",
+              "viscous": "viscous_friction_n_s_per_m", "coulomb": "coulomb_friction_n",
+              "coulomb_velocity": "coulomb_smoothing_m_per_s", "external_force": "external_force_n"}
+    plant = replace(plant, **{f: given[k] for k, f in fields.items() if k in given})
+    if vertical and "true_mass" in given and "external_force" not in given:  # gravity follows the mass
+        plant = replace(plant, external_force_n=plant.mass_kg * GRAVITY_M_S2)
+    env = replace(env, **{f: given[k] for k, f in (("true_k_env", "stiffness_n_per_m"),
+                                                   ("true_d_env", "damping_n_s_per_m")) if k in given})
+    changes: dict[str, Any] = {f: given[k] for k, f in (
+        ("alpha", "alpha"), ("g_dob", "g_rad_s"), ("c_f", "force_gain_per_kg"), ("gv", "velocity_cutoff_rad_s"),
+        ("env", "design_env"), ("current_limit", "current_limit_a"), ("kp", "position_kp_per_s2"),
+        ("kv", "position_kv_per_s"), ("duration", "duration_s"), ("ts", "sample_time_s"), ("substeps", "substeps"),
+        ("disturbance_hat", "initial_disturbance_hat_n"), ("min_identification", "min_identification_s"),
+        ("no_update_window", "no_update_window_s"), ("contact_hold", "contact_hold_s")) if k in given}
+    if "mass" in given:  # the initial estimate M_hat: the DOB's M_mn = alpha M_hat, the RFOB's M_hat
+        changes["initial_mass_kg"] = given["mass"]
+        ident = replace(ident, nominal_mass_kg=given["mass"])
+        if vertical and "disturbance_hat" not in given:  # gravity compensated with M_hat, as the paper
+            changes["initial_disturbance_hat_n"] = -given["mass"] * GRAVITY_M_S2
+    hat = given.get("coulomb_velocity_hat", given.get("coulomb_velocity"))
+    if hat is not None:  # the friction model of the identification and of the RFOB (default: the plant's)
+        ident = replace(ident, coulomb_smoothing_m_per_s=hat)
+    if "amplitude" in given:
+        changes["reference"] = replace(sc.reference, amplitude_n=given["amplitude"])
+    sensor = replace(sensor, **{f: given[k] for k, f in (("noise_std", "noise_std_m"),
+                                                         ("encoder_resolution", "encoder_resolution_m")) if k in given})
+    if sc.excitation is not None and ("excitation_start" in given or "excitation_duration" in given):
+        changes["excitation"] = replace(sc.excitation, start_s=given.get("excitation_start", sc.excitation.start_s),
+                                        duration_s=given.get("excitation_duration", sc.excitation.duration_s))
+    path = [k for k in _PATH_KEYS if k in given]
+    if path:
+        if vertical:
+            _fail(f"{_where(path[0])}: shapes the horizontal scenario's path (hold, then approach); the vertical "
+                  "scenario's (force control, release, retract, approach) is fixed: use scenario horizontal")
+        start = given.get("approach_start", sc.waypoints_time_s[1])
+        gap = given.get("gap", -sc.waypoints_position_m[0])
+        speed = given.get("approach_speed", (sc.waypoints_position_m[2] - sc.waypoints_position_m[1])
+                          / (sc.waypoints_time_s[2] - sc.waypoints_time_s[1]))
+        times, positions = ad.approach_path(gap, start, speed)
+        changes.update(waypoints_time_s=times, waypoints_position_m=positions, initial_position_m=-gap)
+    sc = replace(sc, plant=plant, environment=env, identification=ident, sensor=sensor, **changes)
+    if v.get("objective") is not None:
+        if v["objective"] not in ("fast", "paper"):
+            _fail(f"{_where('objective')}: {v['objective']!r} is invalid: allowed fast or paper for the re-design")
+        sc = replace(sc, design_objective=v["objective"])
+    if v.get("min_damping") is not None:
+        sc = replace(sc, design_min_damping=v["min_damping"])
+    # the timing must reach contact, and the identification must happen in free motion
+    last = max(sc.release_times_s, default=0.0)
+    if "duration" in given and 0.0 < sc.duration_s <= last:
+        _fail(f"{_where('duration')}: {sc.duration_s:g} s ends before the {name} scenario's switch to position "
+              f"control at {last:g} s; give more than {last:g} s")
+    if not vertical:
+        start, reach = sc.waypoints_time_s[1], sc.waypoints_time_s[1] - sc.waypoints_position_m[0] / (
+            (sc.waypoints_position_m[2] - sc.waypoints_position_m[1]) / (sc.waypoints_time_s[2] - sc.waypoints_time_s[1]))
+        if given.keys() & {"duration", *_PATH_KEYS} and sc.duration_s <= reach:
+            _fail(f"{_where('duration' if 'duration' in given else path[0] if path else 'duration')}: the run "
+                  f"ends at {sc.duration_s:g} s, before contact at {reach:g} s (approach-start + gap/approach-speed)")
+        ex = sc.excitation
+        if ex is not None and given.keys() & {"excitation_start", "excitation_duration", *_PATH_KEYS} \
+                and ex.start_s + ex.duration_s > start:
+            _fail(f"{_where('excitation_duration' if 'excitation_duration' in given else 'excitation_start')}: "
+                  f"the excitation ends at {ex.start_s + ex.duration_s:g} s, after the approach starts at "
+                  f"{start:g} s (the plant is identified in free motion)")
+    if given:
+        sc = replace(sc, name="custom")
+    return sc, name, sorted(given)
+
+
+def _deprecated_adapt_env(new: Optional[float], old: Optional[float], flag: str) -> Optional[float]:
+    """adapt's --k-env/--d-env were the true environment: --true-k-env/--true-d-env now, as simulate."""
+    if old is None:
+        return new
+    if new is not None:
+        _fail(f"--{flag}: the old spelling of --true-{flag}; give one of them")
+    _say(f"rfob: warning: adapt --{flag} is deprecated: the true environment is --true-{flag} (as simulate; "
+         f"--{flag} is the environment a design assumes)")
+    return old
+
+
 @app.command()
 def adapt(
-    scenario: Annotated[
-        str, typer.Option("--scenario", help="horizontal (Table II, Fig. 11b vs Fig. 12) or vertical (Fig. 10).")
-    ] = "horizontal",
+    scenario: Annotated[Optional[str], typer.Option("--scenario", help=(
+        "horizontal (Table II, Fig. 11b vs Fig. 12) or vertical (Fig. 10): the preset the other options "
+        "change (then the scenario is custom). [default: horizontal]"))] = None,
     duration: Annotated[Optional[float], typer.Option("--duration", help="Simulated time [s]. [default: 15]")] = None,
-    k_env: Annotated[Optional[float], typer.Option("--k-env", help="True environment stiffness [N/m].")] = None,
-    d_env: Annotated[Optional[float], typer.Option("--d-env", help="True environment damping [N s/m].")] = None,
+    ts: Annotated[Optional[float], typer.Option("--ts", help="Controller sample time Ts [s]. [default: 0.0001]")] = None,
+    substeps: Annotated[Optional[int], typer.Option("--substeps", help="Plant sub-steps per sample. [default: 10]")] = None,
+    true_mass: Annotated[Optional[float], typer.Option("--true-mass", help=(
+        "True motor mass M_m [kg] (vertical: gravity M_m g follows it). [default: the scenario's]"))] = None,
+    true_thrust: Annotated[Optional[float], typer.Option("--true-thrust", help=(
+        "True K_F [N/A] (K_Fn = K_F). [default: the scenario's]"))] = None,
+    viscous: Annotated[Optional[float], typer.Option("--viscous", help=(
+        "True viscous friction k_vsc [N s/m] (eq. (41)). [default: the scenario's]"))] = None,
+    coulomb: Annotated[Optional[float], typer.Option("--coulomb", help=(
+        "True Coulomb friction k_clmb [N] (eq. (41), tanh-smoothed). [default: the scenario's]"))] = None,
+    coulomb_velocity: CoulombVelocityOpt = None,
+    coulomb_velocity_hat: Annotated[Optional[float], typer.Option("--coulomb-velocity-hat", help=(
+        "RFOB's friction model and the identification's regressor: smoothing velocity v_s [m/s] of "
+        "k_clmb_hat tanh(v_hat/v_s), in [1e-6, 1]. [default: --coulomb-velocity]"))] = None,
+    external_force: Annotated[Optional[float], typer.Option("--external-force", help=(
+        "Constant external force F_ext [N] along +x (gravity +M g on a vertical axis). "
+        "[default: the scenario's]"))] = None,
+    true_k_env: Annotated[Optional[float], typer.Option("--true-k-env", help=(
+        "True K_env [N/m] (constant over the run). [default: the scenario's]"))] = None,
+    true_d_env: Annotated[Optional[float], typer.Option("--true-d-env", help=(
+        "True D_env [N s/m] (constant over the run). [default: the scenario's]"))] = None,
+    k_env_old: Annotated[Optional[float], typer.Option("--k-env", hidden=True, help="Deprecated: --true-k-env.")] = None,
+    d_env_old: Annotated[Optional[float], typer.Option("--d-env", hidden=True, help="Deprecated: --true-d-env.")] = None,
+    mass: Annotated[Optional[float], typer.Option("--mass", help=(
+        "Motor mass M_m [kg] the initial design assumes: M_hat before identification (M_mn = alpha M_hat). "
+        "[default: the scenario's]"))] = None,
+    disturbance_hat: Annotated[Optional[float], typer.Option("--disturbance-hat", help=(
+        "RFOB's constant disturbance F_d_hat [N] before identification (vertical: -M_hat g). "
+        "[default: the scenario's]"))] = None,
+    alpha: Annotated[Optional[float], typer.Option("--alpha", help=(
+        "Nominal-inertia ratio alpha of every design (and beta). [default: the scenario's]"))] = None,
+    g_dob: Annotated[Optional[float], typer.Option("--g-dob", help=(
+        "Initial g_DOB = g_RFOB [rad/s]. [default: the scenario's]"))] = None,
+    c_f: Annotated[Optional[float], typer.Option("--c-f", help="Initial force gain C_f [1/kg]. [default: the scenario's]")] = None,
+    gv: Annotated[Optional[float], typer.Option("--gv", help=(
+        "Velocity-filter cut-off g_v [rad/s] of the loop and of the re-design. [default: 1000]"))] = None,
+    env: Annotated[Optional[str], typer.Option("--env", help=(
+        "Environment model of the re-design: damping, stiff or stiff-damping. [default: stiff-damping]"))] = None,
+    kp: Annotated[Optional[float], typer.Option("--kp", help="Position gain K_P [1/s^2] (Table II). [default: 1200]")] = None,
+    kv: Annotated[Optional[float], typer.Option("--kv", help="Velocity gain K_V [1/s] (Table II). [default: 90]")] = None,
     current_limit: Annotated[
-        Optional[float], typer.Option("--current-limit", help="Current saturation [A] (bounds the fixed design's oscillation).")
+        Optional[float], typer.Option("--current-limit", help="Current saturation I_max [A] (bounds the fixed design's oscillation).")
     ] = None,
+    amplitude: Annotated[Optional[float], typer.Option("--amplitude", help=(
+        "Force reference step from each contact [N]. [default: 2]"))] = None,
+    gap: Annotated[Optional[float], typer.Option("--gap", help=(
+        "Horizontal path: initial gap to the wall [m], in (0, 1]. [default: 0.015]"))] = None,
+    approach_start: Annotated[Optional[float], typer.Option("--approach-start", help=(
+        "Horizontal path: start of the approach [s]. [default: 4]"))] = None,
+    approach_speed: Annotated[Optional[float], typer.Option("--approach-speed", help=(
+        "Horizontal path: approach speed [m/s], in (0, 1]. [default: 0.01]"))] = None,
+    excitation_start: Annotated[Optional[float], typer.Option("--excitation-start", help=(
+        "Start of the multisine excitation in free motion [s]. [default: the scenario's]"))] = None,
+    excitation_duration: Annotated[Optional[float], typer.Option("--excitation-duration", help=(
+        "Length of the excitation [s] (> 0.5 s: 0.25 s fades). [default: the scenario's]"))] = None,
+    min_identification: Annotated[Optional[float], typer.Option("--min-identification", help=(
+        "Earliest plant update after the start of a free episode [s]. [default: 1]"))] = None,
+    no_update_window: Annotated[Optional[float], typer.Option("--no-update-window", help=(
+        "No re-design within this time after contact [s]. [default: 0.5]"))] = None,
+    contact_hold: Annotated[Optional[float], typer.Option("--contact-hold", help=(
+        "Re-design only after this long uninterrupted contact [s]. [default: 0.3]"))] = None,
     noise_std: Annotated[Optional[float], typer.Option("--noise-std", help="Position noise std [m].")] = None,
     encoder_resolution: Annotated[
         Optional[float], typer.Option("--encoder-resolution", help="Encoder resolution [m].")
@@ -899,52 +1111,36 @@ def adapt(
     objective: Annotated[Optional[str], typer.Option("--objective", help=(
         "Objective of the re-design: fast or paper (as `rfob design --objective`). [default: fast]"))] = None,
     min_damping: MinDampingOpt = None,
+    config: ConfigOpt = None,
     csv: Annotated[Optional[str], _out_option("--csv", help="Write the adaptive run's traces and estimates to this CSV.")] = None,
     plot: Annotated[Optional[str], _out_option("--plot", help="Write force (adaptive vs fixed) and applied gains to this PNG.")] = None,
     as_json: JsonOpt = False,
 ) -> None:
     """Simulate the adaptive RFOB of Fig. 6: identify, re-design by Sec. IV, compare with the fixed design.
 
-    Exit code 0: the adaptive run settles (2 %) without diverging; 1: it does not; 2: bad input.
+    The scenario is --scenario's preset; the plant, friction, environment, initial design and timing
+    options (or the same keys in --config FILE.toml) change it into a custom one.
+
+    Exit code 0: the adaptive run settles (2 %) without diverging; 1: it does not (a Coulomb-friction
+    limit cycle that holds it out of the band is named as such); 2: bad input.
     """
+    given = dict(scenario=scenario, duration=duration, ts=ts, substeps=substeps, true_mass=true_mass,
+                 true_thrust=true_thrust, viscous=viscous, coulomb=coulomb, coulomb_velocity=coulomb_velocity,
+                 coulomb_velocity_hat=coulomb_velocity_hat, external_force=external_force,
+                 true_k_env=true_k_env, true_d_env=true_d_env, mass=mass, disturbance_hat=disturbance_hat,
+                 alpha=alpha, g_dob=g_dob, c_f=c_f, gv=gv, env=env, kp=kp, kv=kv, current_limit=current_limit,
+                 amplitude=amplitude, gap=gap, approach_start=approach_start, approach_speed=approach_speed,
+                 excitation_start=excitation_start, excitation_duration=excitation_duration,
+                 min_identification=min_identification, no_update_window=no_update_window,
+                 contact_hold=contact_hold, noise_std=noise_std, encoder_resolution=encoder_resolution,
+                 objective=objective, min_damping=min_damping)
 
     def body() -> int:
-        from dataclasses import replace
-
         import rfob_cli as ad
 
-        presets = {"horizontal": ad.scenario_horizontal, "vertical": ad.scenario_vertical}
-        if scenario not in presets:
-            _fail(f"--scenario: must be horizontal or vertical, got {scenario!r}")
-        sc = presets[scenario]()
-        changes: dict[str, Any] = {}
-        if duration is not None:
-            last = max(sc.release_times_s, default=0.0)
-            if 0.0 < duration <= last:
-                _fail(f"--duration: {duration:g} s ends before the {scenario} scenario's switch to position "
-                      f"control at {last:g} s; give more than {last:g} s")
-            changes["duration_s"] = duration
-        if current_limit is not None:
-            changes["current_limit_a"] = current_limit
-        if objective is not None:
-            if objective not in ("fast", "paper"):
-                _fail(f"--objective: {objective!r} is invalid: allowed fast or paper for the re-design")
-            changes["design_objective"] = objective
-        if min_damping is not None:
-            changes["design_min_damping"] = min_damping
-        env = sc.environment
-        if k_env is not None:
-            env = replace(env, stiffness_n_per_m=k_env)
-        if d_env is not None:
-            env = replace(env, damping_n_s_per_m=d_env)
-        changes["environment"] = env
-        sensor = sc.sensor
-        if noise_std is not None:
-            sensor = replace(sensor, noise_std_m=noise_std)
-        if encoder_resolution is not None:
-            sensor = replace(sensor, encoder_resolution_m=encoder_resolution)
-        changes["sensor"] = sensor
-        sc = replace(sc, **changes)
+        given["true_k_env"] = _deprecated_adapt_env(true_k_env, k_env_old, "k-env")
+        given["true_d_env"] = _deprecated_adapt_env(true_d_env, d_env_old, "d-env")
+        sc, preset, changed = _adapt_scenario(ad, _merge(given, config, _ADAPT_KEYS, set()))
         with _progress(100, _samples(sc) * 8, "adapting") as advance:
             progress = None if advance is None else _fraction_progress(advance)
             if compare_fixed:
@@ -960,20 +1156,24 @@ def adapt(
 
             plot_adaptive(adaptive, fixed, plot)
         metrics = ad.response_metrics(adaptive) if comparison is None else comparison.adaptive
+        cycle = ad.friction_limit_cycle(adaptive, metrics)
+        about = {"name": sc.name, "based_on": preset, "changed": [k.replace("_", "-") for k in changed]}
         if as_json:
             from rfob_cli.io.document import adaptive_document, dumps
 
-            sys.stdout.write(dumps(adaptive_document(adaptive, fixed, comparison, metrics)) + "\n")
+            sys.stdout.write(dumps(adaptive_document(adaptive, fixed, comparison, metrics,
+                                                     scenario=about, limit_cycle=cycle)) + "\n")
         else:
             from rich.console import Console
 
             from rfob_cli.cli.render import render_adaptive
 
-            render_adaptive(Console(emoji=False), adaptive, fixed, comparison, metrics)
+            render_adaptive(Console(emoji=False), adaptive, fixed, comparison, metrics, scenario=about,
+                            limit_cycle=cycle)
         ok = metrics.settled and not adaptive.diverged
         return EXIT_OK if ok else EXIT_FINDING
 
-    _run(body, lambda exc: _sim_error_text(exc, _ADAPT_OPTIONS))
+    _run(body, _adapt_error_text)
 
 
 def _fraction_progress(advance: Callable[[int], None]) -> Callable[[int, int], None]:
@@ -1006,6 +1206,12 @@ def _floats(option: str, text: str) -> list[float]:
     return values
 
 
+_PLANT_ENV_KEYS = {"env", "mass", "thrust", "gv", "d_env", "k_env"}
+# keys of `rfob stability --config FILE.toml` (its options without --)
+_STABILITY_KEYS = _PLANT_ENV_KEYS | {"alpha", "beta", "g_dob", "g_rfob", "c_f", "objective", "min_damping", "ts",
+                                     "delay", "discretization"}
+
+
 @app.command()
 def stability(
     env: EnvOpt = None,
@@ -1017,11 +1223,11 @@ def stability(
     alpha: Annotated[Optional[float], typer.Option("--alpha", help="Nominal-inertia ratio alpha. [default: 1]")] = None,
     beta: Annotated[Optional[float], typer.Option("--beta", help="Identified-inertia ratio beta. [default: alpha]")] = None,
     g_dob: Annotated[
-        Optional[float], typer.Option("--g-dob", help="DOB cut-off [rad/s]. [default: the `rfob design` loop]")
+        Optional[float], typer.Option("--g-dob", help="DOB cut-off g_DOB [rad/s]. [default: the `rfob design` loop]")
     ] = None,
     g_rfob: Annotated[Optional[float], typer.Option("--g-rfob", help="RFOB cut-off [rad/s]. [default: g_DOB]")] = None,
     c_f: Annotated[
-        Optional[float], typer.Option("--c-f", help="Force gain [1/kg] for the gain margin. [default: the design's]")
+        Optional[float], typer.Option("--c-f", help="Force gain C_f [1/kg] for the gain margin. [default: the design's]")
     ] = None,
     ideal_velocity: Annotated[
         bool, typer.Option("--ideal-velocity", help="Leave the velocity filter out: the paper's eqs. (8)-(10).")
@@ -1043,6 +1249,7 @@ def stability(
     ] = False,
     objective: ObjectiveOpt = None,
     min_damping: MinDampingOpt = None,
+    config: ConfigOpt = None,
     as_json: JsonOpt = False,
 ) -> None:
     """Critical force gain, gain margin, RHP zeros and root loci of the loop as given (Sec. III), and the
@@ -1057,8 +1264,16 @@ def stability(
 
         import rfob_cli as stab
 
-        params = _merge(dict(env=env, mass=mass, thrust=thrust, gv=gv, d_env=d_env, k_env=k_env),
-                        None, _DESIGN_KEYS, _DESIGN_KEYS - {"alpha"})
+        # the options, as merged with --config (flags override the file)
+        nonlocal alpha, beta, g_dob, g_rfob, c_f, objective, min_damping, ts, delay, discretization
+        merged = _merge(dict(env=env, mass=mass, thrust=thrust, gv=gv, d_env=d_env, k_env=k_env, alpha=alpha,
+                             beta=beta, g_dob=g_dob, g_rfob=g_rfob, c_f=c_f, objective=objective,
+                             min_damping=min_damping, ts=ts, delay=delay, discretization=discretization),
+                        config, _STABILITY_KEYS, _PLANT_ENV_KEYS)
+        params = {k: merged[k] for k in _PLANT_ENV_KEYS if k in merged}
+        alpha, beta, g_dob, g_rfob, c_f, objective, min_damping, ts, delay, discretization = (
+            merged.get(k) for k in ("alpha", "beta", "g_dob", "g_rfob", "c_f", "objective", "min_damping",
+                                    "ts", "delay", "discretization"))
         a = 1.0 if alpha is None else alpha
         if g_dob is None:
             chosen = {k: v for k, v in dict(objective=objective, min_damping=min_damping).items() if v is not None}
@@ -1148,13 +1363,15 @@ def stability(
 
 @app.command()
 def sensitivity(
-    alpha: Annotated[float, typer.Option("--alpha", help="Nominal-inertia ratio alpha.")] = 1.0,
+    alpha: Annotated[Optional[float], typer.Option("--alpha", help="Nominal-inertia ratio alpha. [default: 1]")] = None,
     g_dob: Annotated[
-        str, typer.Option("--g-dob", help="DOB cut-off [rad/s]; a comma-separated list draws several (Fig. 2).")
-    ] = "500",
-    gv: Annotated[float, typer.Option("--gv", help="Velocity-filter cut-off g_v [rad/s].")] = TABLE_I.g_v_rad_s,
+        Optional[str], typer.Option("--g-dob", help="DOB cut-off g_DOB [rad/s]; a comma-separated list draws several "
+                                    "(Fig. 2). [default: 500]")
+    ] = None,
+    gv: GvOpt = None,
     ideal_velocity: Annotated[bool, typer.Option("--ideal-velocity", help="g_v infinite: eq. (1).")] = False,
     plot: Annotated[Optional[str], _out_option("--plot", help="Write the Bode magnitude plot (Fig. 2) to this PNG.")] = None,
+    config: ConfigOpt = None,
     as_json: JsonOpt = False,
 ) -> None:
     """DOB sensitivity and co-sensitivity, eqs. (2)-(5): peaks, bandwidth, xi, bound (5).
@@ -1166,10 +1383,14 @@ def sensitivity(
         from rfob_cli import limited
         from rfob_cli import sensitivity as sensitivity_family
 
-        values = [limited("alpha", alpha) * limited("g_dob", g) for g in _floats("g_dob", g_dob)]
+        merged = _merge(dict(alpha=alpha, g_dob=g_dob, gv=gv), config, {"alpha", "g_dob", "gv"}, {"gv"},
+                        either=frozenset({"g_dob"}))
+        alpha_, gv_ = merged.get("alpha", 1.0), merged["gv"]
+        g_dob_ = str(merged.get("g_dob", "500"))
+        values = [limited("alpha", alpha_) * limited("g_dob", g) for g in _floats("g_dob", g_dob_)]
         if not ideal_velocity:
-            limited("gv", gv)
-        results = sensitivity_family(values, alpha=alpha, gv=None if ideal_velocity else gv)
+            limited("gv", gv_)
+        results = sensitivity_family(values, alpha=alpha_, gv=None if ideal_velocity else gv_)
         if plot is not None:
             from rfob_cli.plots.analysis import plot_sensitivity
 
@@ -1203,11 +1424,11 @@ def sweep(
     d_env: Annotated[
         Optional[str], typer.Option("--d-env", help="D_env [N s/m]: LO:HI to sweep (log-spaced), or one value held fixed.")
     ] = None,
-    points: Annotated[int, typer.Option("--points", help="Number of environments.")] = 200,
+    points: Annotated[Optional[int], typer.Option("--points", help="Number of environments. [default: 200]")] = None,
     mass: MassOpt = None,
     thrust: ThrustOpt = None,
     gv: GvOpt = None,
-    alpha: Annotated[float, typer.Option("--alpha", help="alpha splitting alpha*g into g.")] = 1.0,
+    alpha: Annotated[Optional[float], typer.Option("--alpha", help="alpha splitting alpha*g into g. [default: 1]")] = None,
     xi: Annotated[Optional[float], typer.Option("--xi", help="Fixed xi (else the design rule at each point).")] = None,
     eta: Annotated[Optional[float], typer.Option("--eta", help="Fixed eta.")] = None,
     gamma: Annotated[Optional[float], typer.Option("--gamma", help="Fixed gamma (damping).")] = None,
@@ -1220,6 +1441,7 @@ def sweep(
     ] = False,
     csv: Annotated[Optional[str], _out_option("--csv", help="Write one row per environment to this CSV.")] = None,
     plot: Annotated[Optional[str], _out_option("--plot", help="Write design parameters and poles against the environment (Fig. 8).")] = None,
+    config: ConfigOpt = None,
     as_json: JsonOpt = False,
 ) -> None:
     """The design of `rfob design` over a range of environments (Fig. 8), vectorised.
@@ -1232,6 +1454,19 @@ def sweep(
 
         import rfob_cli as sw
 
+        # the options, as merged with --config (flags override the file; k-env/d-env: a number or "LO:HI")
+        nonlocal env, k_env, d_env, points, mass, thrust, gv, alpha, xi, eta, gamma, objective, min_damping, \
+            settling_time, bandwidth
+        given = dict(env=env, k_env=k_env, d_env=d_env, points=points, mass=mass, thrust=thrust, gv=gv,
+                     alpha=alpha, xi=xi, eta=eta, gamma=gamma, objective=objective, min_damping=min_damping,
+                     settling_time=settling_time, bandwidth=bandwidth)
+        merged = _merge(given, config, set(given), set(), either=frozenset({"k_env", "d_env"}))
+        env, points, mass, thrust, gv, alpha, xi, eta, gamma, objective, min_damping, settling_time, bandwidth = (
+            merged.get(k) for k in ("env", "points", "mass", "thrust", "gv", "alpha", "xi", "eta", "gamma",
+                                    "objective", "min_damping", "settling_time", "bandwidth"))
+        k_env, d_env = (None if merged.get(k) is None else str(merged[k]) for k in ("k_env", "d_env"))
+        points = 200 if points is None else points
+        alpha = 1.0 if alpha is None else alpha
         environment = env or DEFAULTS["env"]
         k_range = _parse_range("k_env", k_env, positive=True) if k_env and ":" in k_env else None
         d_range = _parse_range("d_env", d_env, positive=True) if d_env and ":" in d_env else None
@@ -1244,16 +1479,16 @@ def sweep(
         if environment == "stiff" and (d_env is not None):
             _fail("--d-env: the stiff environment has no damping; sweep --k-env LO:HI")
         if environment == "damping" and d_fixed:
-            _fail("--d-env: a single value leaves nothing to sweep; give LO:HI")
+            _fail(f"{_where('d_env')}: a single value leaves nothing to sweep; give LO:HI")
         if environment == "stiff" and k_fixed:
-            _fail("--k-env: a single value leaves nothing to sweep; give LO:HI")
+            _fail(f"{_where('k_env')}: a single value leaves nothing to sweep; give LO:HI")
         # stiff-damping: sweep K unless D is given as a range or K as one value
         if environment == "damping" or d_range is not None or k_fixed:
             variable, lohi = "d_env", d_range or (1e-3, 1e3)
         else:
             variable, lohi = "k_env", k_range or (10.0, 1e6)
-        if isinstance(points, bool) or not 1 <= points <= 10_000_000:
-            _fail(f"--points: must be an integer in [1, 1e7], got {points}")
+        if isinstance(points, bool) or not isinstance(points, int) or not 1 <= points <= 10_000_000:
+            _fail(f"{_where('points')}: must be an integer in [1, 1e7], got {points!r}")
         values = sw.env_range(lohi[0], lohi[1], points, parameter=variable)
         fixed = {}
         if k_env is not None and k_range is None:

@@ -495,10 +495,15 @@ def _cell(column: Any, j: int) -> str:
     return "-" if value != value else fmt(value)
 
 
-def render_adaptive(console: Console, adaptive: Any, fixed: Any, comparison: Any, metrics: Any) -> None:
-    """Print the adaptive run: updates, final design, adaptive against fixed."""
+def render_adaptive(console: Console, adaptive: Any, fixed: Any, comparison: Any, metrics: Any, *,
+                    scenario: dict[str, Any] | None = None, limit_cycle: Any = None) -> None:
+    """Print the adaptive run: scenario (custom: what changed), updates, final design, adaptive against
+    fixed, and the friction limit cycle that keeps it out of the band (if one does)."""
     sc = adaptive.scenario
-    _key_values(console, f"Scenario: {sc.name}", [
+    title = f"Scenario: {sc.name}"
+    if scenario is not None and scenario.get("changed"):
+        title += f" ({scenario['based_on']} with {', '.join('--' + k for k in scenario['changed'])})"
+    _key_values(console, title, [
         ("true M_m, K_F", f"{sc.plant.mass_kg:.5g}, {sc.plant.thrust_coefficient_n_per_a:.5g}", "kg, N/A"),
         ("true K_env, D_env", f"{sc.environment.stiffness_n_per_m:.5g}, {sc.environment.damping_n_s_per_m:.5g}", "N/m, N s/m"),
         ("initial alpha, g, C_f", f"{sc.alpha:.4g}, {sc.g_rad_s:.5g}, {sc.force_gain_per_kg:.5g}", "-, rad/s, 1/kg"),
@@ -544,4 +549,6 @@ def render_adaptive(console: Console, adaptive: Any, fixed: Any, comparison: Any
         console.print("[bold green]the adaptive run settles[/bold green]")
     else:
         console.print("[bold red]the adaptive run does not settle[/bold red]")
+        if limit_cycle is not None:
+            console.print(f"finding: {limit_cycle.message()}", highlight=False, soft_wrap=True)
 

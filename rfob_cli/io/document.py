@@ -180,17 +180,30 @@ def identification_document(result: Any, design: Any = None, *, design_requested
                     loop=None if design is None else design.loop, result=data)
 
 
-def adaptive_document(adaptive: Any, fixed: Any, comparison: Any, metrics: Any) -> dict[str, Any]:
-    """``rfob adapt``: updates, final design and loop, metrics, comparison."""
+def adaptive_document(adaptive: Any, fixed: Any, comparison: Any, metrics: Any, *,
+                      scenario: dict[str, Any] | None = None, limit_cycle: Any = None) -> dict[str, Any]:
+    """``rfob adapt``: scenario, updates, final design and loop, metrics, comparison, friction limit cycle.
+
+    ``scenario``: its ``name`` (``custom`` once an option changed the preset), ``based_on`` (the preset) and
+    ``changed`` (those options); the document adds every ``parameter`` of the scenario run.
+    ``limit_cycle``: a :class:`~rfob_cli.adaptive.engine.FrictionLimitCycle` that explains why the run does
+    not settle (its message is a reason), or None.
+    """
     ok = bool(metrics.settled) and not adaptive.diverged
     reasons = []
     if adaptive.diverged:
         reasons.append("the adaptive run diverged")
     elif not metrics.settled:
         reasons.append("the adaptive run does not settle (2 % band)")
+        if limit_cycle is not None:
+            reasons.append(limit_cycle.message())
+    about = dict(scenario or {"name": adaptive.scenario.name, "based_on": adaptive.scenario.name, "changed": []})
+    about["parameters"] = to_jsonable(adaptive.scenario)
     run = adaptive.summary()
     del run["final_loop"]  # it is the document's loop
     return document("adapt", ok=ok, reasons=reasons, loop=adaptive.final_controller, result={
+        "scenario": about,
+        "limit_cycle": None if limit_cycle is None else limit_cycle.as_dict(),
         "adaptive": run,
         "final_design": None if adaptive.final_design is None
         else to_jsonable(adaptive.final_design, ("loop",)),
