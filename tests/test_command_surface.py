@@ -409,3 +409,18 @@ def test_friction_limit_cycle_api_is_none_for_other_failures():
     sc = scenario_vertical()
     assert friction_limit_cycle(run_adaptive(replace(sc, reference=replace(sc.reference, amplitude_n=2.0)))) \
         is not None
+
+
+def test_the_example_config_runs_and_the_readme_shows_it():
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    r = run("adapt", "--config", root / "examples" / "adapt_own_axis.toml", "--json")
+    assert r.exit_code == 0, r.stderr
+    res = json.loads(r.stdout)["result"]
+    assert res["scenario"]["name"] == "custom" and res["scenario"]["parameters"]["plant"]["mass_kg"] == 1.2
+    assert res["metrics"]["settling_time_s"] == pytest.approx(0.66, abs=0.01)
+    assert not res["comparison"]["fixed"]["settled"]
+    readme = (root / "README.md").read_text(encoding="utf-8")
+    assert "rfob adapt --config examples/adapt_own_axis.toml" in readme
+    assert "0.1003 N" in readme  # the vertical finding, as test_vertical_limit_cycle_is_named_with_its_numbers
