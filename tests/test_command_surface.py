@@ -424,3 +424,34 @@ def test_the_example_config_runs_and_the_readme_shows_it():
     readme = (root / "README.md").read_text(encoding="utf-8")
     assert "rfob adapt --config examples/adapt_own_axis.toml" in readme
     assert "0.1003 N" in readme  # the vertical finding, as test_vertical_limit_cycle_is_named_with_its_numbers
+
+
+def test_simulate_config_holds_the_true_plant_and_friction(tmp_path):
+    f = _toml(tmp_path, 'true-mass = 0.03\ncoulomb = 0.1\ncoulomb-velocity = 2e-3\ntrue-k-env = 7000\n'
+                        'contact = "bilateral"\n')
+    doc = json.loads(run("simulate", "--config", f, "--duration", "0.05", "--json").stdout)
+    plant, env = doc["result"]["plant"], doc["result"]["environment"]
+    assert (plant["mass_kg"], plant["coulomb_friction_n"], plant["coulomb_smoothing_m_per_s"]) == (0.03, 0.1, 2e-3)
+    assert env["stiffness_n_per_m"] == 7000 and env["contact"] == "bilateral"
+    assert doc["loop"]["k_env_n_per_m"] == 6500  # the design's assumed K_env is not the true one
+    doc = json.loads(run("simulate", "--config", f, "--true-mass", "0.04", "--duration", "0.05", "--json").stdout)
+    assert doc["result"]["plant"]["mass_kg"] == 0.04
+    # with a design file: the true plant may come from the file, the design may not
+    design = tmp_path / "d.json"
+    design.write_text(run("design", "--json").stdout)
+    doc = json.loads(run("simulate", "--design", design, "--config", f, "--duration", "0.05", "--json").stdout)
+    assert doc["result"]["plant"]["mass_kg"] == 0.03
+    _one_error(run("simulate", "--design", design, "--config", _toml(tmp_path, "mass = 0.03\n", "m.toml")),
+               r"--design: give the design file or the design options, not both")
+    _one_error(run("simulate", "--config", _toml(tmp_path, "viscous = -1\n", "v.toml")),
+               r"^rfob: error: --config: key 'viscous' in .*v\.toml: -1 is invalid: allowed >= 0")
+
+
+def test_export_config_holds_the_drive_and_friction_model(tmp_path):
+    f = _toml(tmp_path, "current-limit = 3\ncoulomb-velocity-hat = 2e-3\n")
+    doc = json.loads(run("export", "--config", f).stdout)
+    assert doc["loop"]["current_limit_a"] == 3 and doc["loop"]["coulomb_smoothing_hat_m_per_s"] == 2e-3
+    doc = json.loads(run("export", "--config", f, "--current-limit", "4").stdout)
+    assert doc["loop"]["current_limit_a"] == 4
+    _one_error(run("export", "--config", _toml(tmp_path, "coulomb-hat = -3\n", "h.toml")),
+               r"--config: key 'coulomb-hat' in .*h\.toml: -3 is invalid: allowed a finite number >= 0")

@@ -438,15 +438,19 @@ def _implementation(loop: Any, ts: Optional[float], discretization: Optional[str
 
 def _given_loop(api: Any, what: str, design_file: Optional[Path], config: Optional[Path],
                 design_given: dict[str, Any], loop_given: dict[str, Any], *,
-                file_conflicts: tuple[str, ...], needs_c_f: tuple[str, ...]) -> Any:
+                file_conflicts: tuple[str, ...], needs_c_f: tuple[str, ...],
+                extra: frozenset[str] = frozenset()) -> Any:
     """The loop a command runs: from ``--design FILE``, given directly (``--c-f``, as check-bounds), or
     designed from the design options.  None: no feasible design (said on stderr, the caller exits 1).
 
     ``file_conflicts``: the loop options that cannot come with a design file; ``needs_c_f``: those that
-    give a loop directly and so need ``--c-f``.
+    give a loop directly and so need ``--c-f``; ``extra``: the command's other config keys (the true
+    plant of simulate, ...), which the caller reads with :func:`_merge` and which may come with a
+    design file.
     """
     if design_file is not None:
-        if any(v is not None for v in design_given.values()) or config is not None \
+        in_file = set() if config is None else set(_merge({}, config, _DESIGN_KEYS | _CHECK_KEYS | extra, set()))
+        if any(v is not None for v in design_given.values()) or in_file - extra \
                 or any(loop_given[k] is not None for k in file_conflicts):
             _fail("--design: give the design file or the design options, not both")
         return api.read_design_file(design_file)
@@ -455,11 +459,12 @@ def _given_loop(api: Any, what: str, design_file: Optional[Path], config: Option
         if any(design_given.get(k) is not None for k in ("xi", "eta", "gamma", *_OBJECTIVE_KEYS)):
             _fail("--c-f: a loop given directly has no xi, eta, gamma or objective (those choose a design)")
         params = _merge({**{k: v for k, v in design_given.items() if k in _CHECK_KEYS}, **loop_given},
-                        config, _CHECK_KEYS, _CHECK_KEYS - {"alpha"})
-        return api.make_check_inputs(**params)
+                        config, _CHECK_KEYS | extra, _CHECK_KEYS - {"alpha"})
+        return api.make_check_inputs(**{k: v for k, v in params.items() if k in _CHECK_KEYS})
     if any(loop_given[k] is not None for k in needs_c_f):
         _fail("/".join(_option_name(k) for k in needs_c_f) + " give a loop directly: add --c-f")
-    designed = api.design(**_merge(design_given, config, _DESIGN_KEYS, _DESIGN_KEYS))
+    params = _merge(design_given, config, _DESIGN_KEYS | extra, _DESIGN_KEYS)
+    designed = api.design(**{k: v for k, v in params.items() if k in _DESIGN_KEYS})
     if not designed.feasible:
         _say(f"rfob: no feasible design to {what}: {designed.reason}")
         return None
@@ -472,6 +477,10 @@ _EXPORT_OPTIONS = {"sample_time_s": "--ts", "precision": "--precision", "delay_s
                    "disturbance_hat_n": "the design's F_d_hat",
                    "velocity_discretization": "--discretization", "dob_discretization": "--discretization",
                    "rfob_discretization": "--discretization"}
+
+
+# export's config keys besides the design's: the drive's current limit and the RFOB's friction model
+_EXPORT_EXTRA_KEYS = frozenset({"current_limit", "viscous_hat", "coulomb_hat", "coulomb_velocity_hat"})
 
 
 @app.command()
@@ -536,9 +545,14 @@ def export(
             _fail(f"--out: {out} is not an existing directory")
         loop = _given_loop(api, "export", design_file, config, design_given, loop_given,
                            file_conflicts=("c_f", "alpha_g", "g_dob", "beta"),
-                           needs_c_f=("alpha_g", "g_dob", "beta"))
+                           needs_c_f=("alpha_g", "g_dob", "beta"), extra=_EXPORT_EXTRA_KEYS)
         if loop is None:
             return EXIT_FINDING
+        nonlocal current_limit, viscous_hat, coulomb_hat, coulomb_velocity_hat  # flags over --config
+        current_limit, viscous_hat, coulomb_hat, coulomb_velocity_hat = (_merge(
+            dict(current_limit=current_limit, viscous_hat=viscous_hat, coulomb_hat=coulomb_hat,
+                 coulomb_velocity_hat=coulomb_velocity_hat), config, _DESIGN_KEYS | _CHECK_KEYS | _EXPORT_EXTRA_KEYS,
+            set()).get(k) for k in ("current_limit", "viscous_hat", "coulomb_hat", "coulomb_velocity_hat"))
         if g_rfob is not None and c_f is None:  # (a loop given directly has it already)
             loop = replace(loop, g_rfob_rad_s=api.positive("g_rfob", g_rfob, "rad/s"))
         extras = {"current_limit_a": None if current_limit is None else api.positive("current_limit", current_limit, "A"),
@@ -546,7 +560,7 @@ def export(
                   "coulomb_smoothing_hat_m_per_s": _coulomb_velocity("coulomb_velocity_hat", coulomb_velocity_hat)}
         for name, value in (("viscous_hat", viscous_hat), ("coulomb_hat", coulomb_hat)):
             if value is not None and not (value >= 0 and value != float("inf")):
-                _fail(f"--{name.replace('_', '-')}: {value!r} is invalid: allowed a finite number >= 0")
+                _fail(f"{_where(name)}: {value!r} is invalid: allowed a finite number >= 0")
         loop = replace(loop, **{k: v for k, v in extras.items() if v is not None})
         loop = _implementation(loop, ts, discretization, delay)
         try:
@@ -645,7 +659,9 @@ def _sim_error_text(exc: RfobError, overrides: Optional[dict[str, str]] = None) 
     parameter = getattr(exc, "parameter", None)
     options = {**_SIM_OPTIONS, **(overrides or {})}
     if parameter in options:
-        text = f"{options[parameter]}: {exc.detail}"  # type: ignore[attr-defined]
+        option = options[parameter]
+        where = _FROM_FILE.get(option[2:].replace("-", "_")) if option.startswith("--") else None
+        text = f"{where or option}: {exc.detail}"  # type: ignore[attr-defined]
     elif parameter is not None and "." not in parameter:
         text = _error_text(exc)
     else:
@@ -685,6 +701,11 @@ def _parse_range(option: str, text: Optional[str], *, positive: bool = False) ->
     if positive and not (math.isfinite(lo) and math.isfinite(hi) and 0.0 < lo <= hi):
         raise ParameterError(option, f"expected finite 0 < LO <= HI, got {text!r}")
     return lo, hi
+
+
+# simulate's config keys besides the design's: the true plant, environment and friction, the RFOB's model
+_SIM_EXTRA_KEYS = frozenset({"true_mass", "true_thrust", "true_d_env", "true_k_env", "viscous", "coulomb",
+                             "coulomb_velocity", "viscous_hat", "coulomb_hat", "coulomb_velocity_hat", "contact"})
 
 
 @app.command()
@@ -740,8 +761,10 @@ def simulate(
     true_thrust: Annotated[Optional[float], typer.Option("--true-thrust", help="True K_F [N/A]. [default: --thrust]")] = None,
     true_d_env: Annotated[Optional[float], typer.Option("--true-d-env", help="True D_env [N s/m]. [default: design's]")] = None,
     true_k_env: Annotated[Optional[float], typer.Option("--true-k-env", help="True K_env [N/m]. [default: design's]")] = None,
-    viscous: Annotated[float, typer.Option("--viscous", help="True viscous friction k_vsc [N s/m] (eq. (41)).")] = 0.0,
-    coulomb: Annotated[float, typer.Option("--coulomb", help="True Coulomb friction k_clmb [N] (eq. (41), tanh-smoothed).")] = 0.0,
+    viscous: Annotated[Optional[float], typer.Option(
+        "--viscous", help="True viscous friction k_vsc [N s/m] (eq. (41)). [default: 0]")] = None,
+    coulomb: Annotated[Optional[float], typer.Option(
+        "--coulomb", help="True Coulomb friction k_clmb [N] (eq. (41), tanh-smoothed). [default: 0]")] = None,
     coulomb_velocity: CoulombVelocityOpt = None,
     viscous_hat: Annotated[Optional[float], typer.Option(
         "--viscous-hat", help="RFOB's identified viscous friction [N s/m]. [default: the design file's, else 0]")] = None,
@@ -758,7 +781,8 @@ def simulate(
         "--kp", help="Approach position gain K_P [1/s^2] (Table II). [default: the design file's, else 1200]")] = None,
     kv: Annotated[Optional[float], typer.Option(
         "--kv", help="Approach velocity gain K_V [1/s] (Table II). [default: the design file's, else 90]")] = None,
-    contact: Annotated[str, typer.Option("--contact", help="unilateral (wall pushes only) or bilateral.")] = "unilateral",
+    contact: Annotated[Optional[str], typer.Option(
+        "--contact", help="unilateral (wall pushes only) or bilateral. [default: unilateral]")] = None,
     ideal_velocity: Annotated[bool, typer.Option("--ideal-velocity", help="Bypass the g_v velocity filter.")] = False,
     runs: Annotated[Optional[int], typer.Option("--runs", help="Monte Carlo: number of drawn systems.")] = None,
     mass_tol: Annotated[float, typer.Option("--mass-tol", help="Monte Carlo: true mass uniform in M (1 +- tol).")] = 0.0,
@@ -785,23 +809,35 @@ def simulate(
 
         designed_loop = _given_loop(api, "simulate", design_file, config, given,
                                     dict(c_f=c_f, alpha_g=alpha_g, g_dob=g_dob, beta=beta, g_rfob=g_rfob),
-                                    file_conflicts=("c_f", "alpha_g", "g_dob"), needs_c_f=("alpha_g", "g_dob"))
+                                    file_conflicts=("c_f", "alpha_g", "g_dob"), needs_c_f=("alpha_g", "g_dob"),
+                                    extra=_SIM_EXTRA_KEYS)
         if designed_loop is None:
             return EXIT_FINDING
+        # the true plant, environment and friction models: flags over --config
+        nonlocal true_mass, true_thrust, true_d_env, true_k_env, viscous, coulomb, coulomb_velocity, \
+            viscous_hat, coulomb_hat, coulomb_velocity_hat, contact
+        true_mass, true_thrust, true_d_env, true_k_env, viscous, coulomb, coulomb_velocity, viscous_hat, \
+            coulomb_hat, coulomb_velocity_hat, contact = (_merge(
+                dict(true_mass=true_mass, true_thrust=true_thrust, true_d_env=true_d_env, true_k_env=true_k_env,
+                     viscous=viscous, coulomb=coulomb, coulomb_velocity=coulomb_velocity, viscous_hat=viscous_hat,
+                     coulomb_hat=coulomb_hat, coulomb_velocity_hat=coulomb_velocity_hat, contact=contact),
+                config, _DESIGN_KEYS | _CHECK_KEYS | _SIM_EXTRA_KEYS, set()).get(k) for k in (
+                    "true_mass", "true_thrust", "true_d_env", "true_k_env", "viscous", "coulomb",
+                    "coulomb_velocity", "viscous_hat", "coulomb_hat", "coulomb_velocity_hat", "contact"))
         positive = api.positive
         plant = api.Plant(
             mass_kg=designed_loop.mass_kg if true_mass is None else positive("true_mass", true_mass, "kg"),
             thrust_coefficient_n_per_a=designed_loop.thrust_n_per_a if true_thrust is None
             else positive("true_thrust", true_thrust, "N/A"),
-            viscous_friction_n_s_per_m=viscous,
-            coulomb_friction_n=coulomb,
+            viscous_friction_n_s_per_m=0.0 if viscous is None else viscous,
+            coulomb_friction_n=0.0 if coulomb is None else coulomb,
             **({} if coulomb_velocity is None
                else {"coulomb_smoothing_m_per_s": _coulomb_velocity("coulomb_velocity", coulomb_velocity)}),
         )
         environment = api.Environment(
             stiffness_n_per_m=designed_loop.k_env_n_per_m if true_k_env is None else true_k_env,
             damping_n_s_per_m=designed_loop.d_env_n_s_per_m if true_d_env is None else true_d_env,
-            contact=contact,
+            contact="unilateral" if contact is None else contact,
         )
         # A flag overrides the loop's value (the design file's, or the Loop defaults).
         overrides = {"beta": None if beta is None else positive("beta", beta),

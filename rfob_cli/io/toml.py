@@ -101,5 +101,5 @@ def load_config(path: Path, allowed: set[str], spellings: dict[str, str] | None 
 
 
 TEXT_KEYS = {"env", "projection", "current_hold", "columns", "time_unit", "position_unit", "current_unit",
-             "force_unit", "objective", "discretization", "scenario"}
+             "force_unit", "objective", "discretization", "scenario", "contact"}
 """Keys whose value is text; every other key is a number."""
