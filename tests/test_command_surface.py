@@ -346,6 +346,16 @@ def test_adapt_custom_scenario_is_validated(tmp_path, text, pattern):
     _one_error(run("adapt", "--config", _toml(tmp_path, text + "\n")), pattern)
 
 
+@pytest.mark.parametrize("args, pattern", [
+    (["--ts", "0.01"], r"^rfob: error: --g-dob: 500.0 is invalid: allowed <= 0.5/Ts = 50 rad/s .* reduce --ts\)$"),
+    (["--scenario", "vertical", "--excitation-duration", "0.2"],
+     r"^rfob: error: --excitation-duration: 0.2 is invalid: allowed >= 0.5$"),
+    (["--excitation-start", "3"], r"--excitation-start: the excitation ends at 7 s, after the approach starts at 4 s"),
+])
+def test_adapt_cross_checks_name_options(args, pattern):
+    _one_error(run("adapt", *args), pattern)
+
+
 def test_approach_path_api():
     from rfob_cli import ParameterError, approach_path
 

@@ -666,21 +666,15 @@ def _sim_error_text(exc: RfobError, overrides: Optional[dict[str, str]] = None) 
         text = _error_text(exc)
     else:
         text = str(exc)
+    return _rename_fields(text, options)
+
+
+def _rename_fields(text: str, options: dict[str, str]) -> str:
+    """``text`` with each field name of ``options`` replaced by its option."""
     # Longest names first so that e.g. settings.duration_s is not split.
     for field in sorted(options, key=len, reverse=True):
         text = text.replace(field, options[field])
     return text
-
-
-# rfob adapt names the true environment --k-env / --d-env (there is no design input).
-_ADAPT_OPTIONS = {
-    "environment.stiffness_n_per_m": "--k-env",
-    "environment.damping_n_s_per_m": "--d-env",
-    "duration_s": "--duration",
-    "current_limit_a": "--current-limit",
-    "min_damping": "--min-damping",
-    "design_min_damping": "--min-damping",
-}
 
 
 def _parse_range(option: str, text: Optional[str], *, positive: bool = False) -> Optional[tuple[float, float]]:
@@ -937,7 +931,7 @@ _ADAPT_FIELDS = {
     "sensor.noise_std_m": "noise_std", "sensor.encoder_resolution_m": "encoder_resolution",
     "gap_m": "gap", "start_s": "approach_start", "speed_m_per_s": "approach_speed",
     "excitation.start_s": "excitation_start", "excitation.duration_s": "excitation_duration",
-    "excitation.fade_s": "excitation_duration", "min_identification_s": "min_identification",
+    "min_identification_s": "min_identification",
     "no_update_window_s": "no_update_window", "contact_hold_s": "contact_hold",
     "min_damping": "min_damping", "design_min_damping": "min_damping", "design_objective": "objective",
 }
@@ -951,10 +945,14 @@ _ADAPT_LIMITS = {"true_mass": "mass", "mass": "mass", "true_thrust": "thrust", "
 
 
 def _adapt_error_text(exc: RfobError) -> str:
+    # a message naming other fields (the simulator's cross-checks) names their options; only names
+    # with a unit suffix or a dot are rewritten in the text (a bare "alpha" is a word of many messages)
+    fields = {field: _option_name(key) for field, key in _ADAPT_FIELDS.items()
+              if "." in field or field.endswith(("_s", "_kg", "_n", "_a", "_m", "_per_kg"))}
     key = _ADAPT_FIELDS.get(getattr(exc, "parameter", None) or "")
     if key is not None:
-        return f"{_where(key)}: {exc.detail}"  # type: ignore[attr-defined]
-    return _sim_error_text(exc, _ADAPT_OPTIONS)
+        return _rename_fields(f"{_where(key)}: {exc.detail}", {**_SIM_OPTIONS, **fields})  # type: ignore[attr-defined]
+    return _sim_error_text(exc, fields)
 
 
 def _limited_as(parameter: str, limit: str, value: Any) -> float:
@@ -1016,6 +1014,11 @@ def _adapt_scenario(ad: Any, v: dict[str, Any]) -> Any:
         changes["reference"] = replace(sc.reference, amplitude_n=given["amplitude"])
     sensor = replace(sensor, **{f: given[k] for k, f in (("noise_std", "noise_std_m"),
                                                          ("encoder_resolution", "encoder_resolution_m")) if k in given})
+    if sc.excitation is not None and "excitation_duration" in given:  # its fade-in and fade-out must fit
+        from rfob_cli.loop.validation import number
+
+        fade = sc.excitation.fade_s
+        number("excitation.duration_s", given["excitation_duration"], lo=2 * fade, lo_open=fade == 0)
     if sc.excitation is not None and ("excitation_start" in given or "excitation_duration" in given):
         changes["excitation"] = replace(sc.excitation, start_s=given.get("excitation_start", sc.excitation.start_s),
                                         duration_s=given.get("excitation_duration", sc.excitation.duration_s))
