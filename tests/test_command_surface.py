@@ -415,10 +415,10 @@ def test_friction_limit_cycle_api_is_none_for_other_failures():
     m = response_metrics(result)
     assert not m.settled and abs(m.steady_state_error_n) > 0.04
     assert friction_limit_cycle(result, m) is None
-    # the same run without friction does not settle: not a friction limit cycle either
+    # no Coulomb friction to blame
     sc = scenario_vertical()
-    assert friction_limit_cycle(run_adaptive(replace(sc, reference=replace(sc.reference, amplitude_n=2.0)))) \
-        is not None
+    result = run_adaptive(replace(sc, plant=replace(sc.plant, coulomb_friction_n=0.0), identify_plant=False))
+    assert not response_metrics(result).settled and friction_limit_cycle(result) is None
 
 
 def test_the_example_config_runs_and_the_readme_shows_it():
