@@ -116,6 +116,7 @@ _API: dict[str, str] = {
     "approach_path": "rfob_cli.adaptive.engine:approach_path",
     "friction_limit_cycle": "rfob_cli.adaptive.engine:friction_limit_cycle",
     "FrictionLimitCycle": "rfob_cli.adaptive.engine:FrictionLimitCycle",
+    "GRAVITY_M_S2": "rfob_cli.adaptive.engine:GRAVITY_M_S2",
     # errors
     "RfobError": "rfob_cli.errors:RfobError",
     "InvalidInputError": "rfob_cli.errors:InvalidInputError",

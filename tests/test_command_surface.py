@@ -349,7 +349,7 @@ def test_adapt_custom_scenario_is_validated(tmp_path, text, pattern):
 @pytest.mark.parametrize("args, pattern", [
     (["--ts", "0.01"], r"^rfob: error: --g-dob: 500.0 is invalid: allowed <= 0.5/Ts = 50 rad/s .* reduce --ts\)$"),
     (["--scenario", "vertical", "--excitation-duration", "0.2"],
-     r"^rfob: error: --excitation-duration: 0.2 is invalid: allowed >= 0.5$"),
+     r"^rfob: error: --excitation-duration: 0.2 is invalid: allowed >= 0.5 \(the 0.25 s fade-in and fade-out\)$"),
     (["--excitation-start", "3"], r"--excitation-start: the excitation ends at 7 s, after the approach starts at 4 s"),
 ])
 def test_adapt_cross_checks_name_options(args, pattern):

@@ -974,7 +974,7 @@ def _adapt_scenario(ad: Any, v: dict[str, Any]) -> Any:
     """
     from dataclasses import replace
 
-    from rfob_cli.adaptive.engine import GRAVITY_M_S2
+    from rfob_cli import GRAVITY_M_S2
 
     name = v.get("scenario") or "horizontal"
     presets = {"horizontal": ad.scenario_horizontal, "vertical": ad.scenario_vertical}
@@ -1015,10 +1015,12 @@ def _adapt_scenario(ad: Any, v: dict[str, Any]) -> Any:
     sensor = replace(sensor, **{f: given[k] for k, f in (("noise_std", "noise_std_m"),
                                                          ("encoder_resolution", "encoder_resolution_m")) if k in given})
     if sc.excitation is not None and "excitation_duration" in given:  # its fade-in and fade-out must fit
-        from rfob_cli.loop.validation import number
+        from rfob_cli import ParameterError
 
-        fade = sc.excitation.fade_s
-        number("excitation.duration_s", given["excitation_duration"], lo=2 * fade, lo_open=fade == 0)
+        duration, fade = given["excitation_duration"], sc.excitation.fade_s
+        if not (duration >= 2 * fade and duration > 0):
+            raise ParameterError("excitation.duration_s", f"{duration!r} is invalid: allowed >= {2 * fade:g} "
+                                 f"(the {fade:g} s fade-in and fade-out)")
     if sc.excitation is not None and ("excitation_start" in given or "excitation_duration" in given):
         changes["excitation"] = replace(sc.excitation, start_s=given.get("excitation_start", sc.excitation.start_s),
                                         duration_s=given.get("excitation_duration", sc.excitation.duration_s))
