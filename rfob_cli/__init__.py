@@ -99,6 +99,11 @@ _API: dict[str, str] = {
     "render_markdown": "rfob_cli.export.markdown:render_markdown",
     "export_summary": "rfob_cli.export.text:summary_lines",
     "MonteCarloSpec": "rfob_cli.simulation.montecarlo:MonteCarloSpec",
+    # the design report (rfob report)
+    "gather_report": "rfob_cli.report.contents:gather_report",
+    "DesignReport": "rfob_cli.report.contents:DesignReport",
+    "render_report_html": "rfob_cli.report.html:render_html",
+    "REPORT_SECTIONS": "rfob_cli.report.html:SECTIONS",
     # identification
     "identify": "rfob_cli.identification.identify:identify",
     "IdentificationOptions": "rfob_cli.identification.identify:IdentificationOptions",

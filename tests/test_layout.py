@@ -17,7 +17,8 @@ anything) and enforce this layout::
       identification/  layer 6
       adaptive/        layer 7
       plots/           layer 8 (the only user of matplotlib)
-      cli/             layer 9 (the only user of typer and rich)
+      report/          layer 9 (the design report: gathers the results, formats them with the plots)
+      cli/             layer 10 (the only user of typer and rich)
       schemas/         JSON Schema files (data only: no .py needed)
 
 Every import counts: module level, inside functions (lazy imports), under
@@ -61,7 +62,8 @@ LAYERS: dict[str, int] = {
     "identification": 6,
     "adaptive": 7,
     "plots": 8,
-    "cli": 9,
+    "report": 9,
+    "cli": 10,
 }
 DATA_ONLY = frozenset({"schemas"})  # subpackages that need no __init__.py
 # The subpackage directories, in the order of the layout (schemas/ last).
@@ -976,6 +978,13 @@ CLEAN_TREE: dict[str, str] = {
                 matplotlib.use("Agg")
                 import matplotlib.pyplot as plt
                 return plt
+            """,
+        "report/__init__.py": """
+            __all__ = []
+            """,
+        "report/page.py": """
+            from rfob_cli.plots.base import pyplot
+            from rfob_cli.analysis import check
             """,
         "cli/__init__.py": """
             from .app import main

@@ -142,6 +142,10 @@ COMMANDS = {
     "adapt": (["adapt", "--json"], "adapt", 0, False),
     "export": (["export", "--discretization", "tustin", "--delay", "1", "--precision", "float32"], "export", 0, False),
     "export_refused": (["export", "--ts", "2.5e-3", "--discretization", "forward-euler"], "export", 1, False),
+    # the page goes to /dev/null (written through, not replaced): only the summary is checked here
+    "report": (["report", "--output", "/dev/null", "--json"], "report", 0, False),
+    "report_infeasible": (["report", "--env", "stiff", "--k-env", "1e10", "--gv", "1", "--mass", "1e-4",
+                           "--output", "/dev/null", "--json"], "report", 1, True),
 }
 
 

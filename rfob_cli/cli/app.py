@@ -568,6 +568,113 @@ def _export_files(api: Any, result: Any, fmt: str) -> dict[str, str]:
 
 
 # ---------------------------------------------------------------------------
+# report
+
+
+def _command_line(name: str, options: dict[str, Any]) -> str:
+    """``rfob NAME --option value ...`` of the options given (None: not given), shell-quoted."""
+    import shlex
+
+    words = ["rfob", name]
+    for key, value in options.items():
+        if value is None or value is False:
+            continue
+        words.append(_option_name(key))
+        if value is not True:
+            words.append(str(value))
+    return shlex.join(words)
+
+
+@app.command()
+def report(
+    output: Annotated[Optional[str], _out_option(
+        "--output", help="Write the HTML report to this file (atomically; required).")] = None,
+    design_file: Annotated[
+        Optional[Path], typer.Option("--design", help="JSON written by `rfob design --json`; else the design is "
+                                     "computed from the options below.")
+    ] = None,
+    env: EnvOpt = None,
+    mass: MassOpt = None,
+    thrust: ThrustOpt = None,
+    gv: GvOpt = None,
+    d_env: DEnvOpt = None,
+    k_env: KEnvOpt = None,
+    alpha: DesignAlphaOpt = None,
+    xi: DesignXiOpt = None,
+    eta: DesignEtaOpt = None,
+    gamma: DesignGammaOpt = None,
+    objective: ObjectiveOpt = None,
+    min_damping: MinDampingOpt = None,
+    settling_time: SettlingTimeOpt = None,
+    bandwidth: BandwidthOpt = None,
+    ts: Annotated[Optional[float], typer.Option(
+        "--ts", help="Sample time Ts [s]. [default: 0.0001, or the design file's]")] = None,
+    delay: DelayOpt = None,
+    discretization: DiscretizationOpt = None,
+    duration: Annotated[Optional[float], typer.Option(
+        "--duration", help="Simulated step [s]. [default: five predicted settling times, 0.05 to 2 s]")] = None,
+    config: ConfigOpt = None,
+    as_json: Annotated[bool, typer.Option(
+        "--json", help="Print one JSON object on stdout (what was written and the verdict), nothing else.")] = False,
+) -> None:
+    """Write one self-contained HTML page reviewing a design: inputs, choices, constraints, poles, margins,
+    predicted and simulated step, root locus, Bode, and the exported controller's coefficients (needs
+    rfob[plot]).
+
+    An infeasible design still gets its report (inputs and the reason), and exits 1.
+    Exit code 0: written, feasible, every check passes, the simulated step follows the model and the
+    controller exports; 1: written, with the reasons why not on stderr and at the top of the page; 2: bad
+    input (nothing written).
+    """
+    given = {k: v for k, v in locals().items() if k in _DESIGN_KEYS}  # the options of rfob design
+
+    def body() -> int:
+        from dataclasses import replace
+
+        import rfob_cli as api
+
+        if output is None:
+            _fail("--output: required: the HTML file to write (e.g. --output design.html)")
+        if duration is not None and not (0.0 < duration <= 60.0):
+            _fail(f"--duration: {duration!r} is invalid: allowed a number of seconds in (0, 60]")
+        command = _command_line("report", {"design": design_file, **given, "ts": ts, "delay": delay,
+                                           "discretization": discretization, "duration": duration,
+                                           "config": config, "output": output})
+        if design_file is not None:
+            loop = _given_loop(api, "report", design_file, config, given, {}, file_conflicts=(), needs_c_f=())
+            subject: Any = _implementation(loop, ts, discretization, delay)
+            source = f"design file {design_file}"
+        else:
+            subject = api.design(**_merge(given, config, _DESIGN_KEYS, _DESIGN_KEYS))
+            source = "design"
+            if subject.loop is not None:
+                subject = replace(subject, loop=_implementation(subject.loop, ts, discretization, delay))
+        result = api.gather_report(subject, command=command, source=source, duration_s=duration)
+        page = api.render_report_html(result)
+        from rfob_cli.io.files import atomic_write_text, printable
+
+        atomic_write_text(output, page)
+        if as_json:
+            from rfob_cli.io.document import document, dumps
+
+            summary = {"output": output, "sections": [sid for sid, _ in api.REPORT_SECTIONS],
+                       "figures": page.count("<img "), "feasible": result.loop is not None and (
+                           result.design is None or result.design.feasible),
+                       "checks_pass": None if result.check is None else result.check.feasible,
+                       "simulation_validated": None if result.validation is None else result.validation.validated,
+                       "export_ok": None if result.export is None else result.export.ok}
+            doc = document("report", ok=result.ok, reasons=result.reasons, loop=result.loop, result=summary)
+            sys.stdout.write(dumps(doc) + "\n")
+        else:
+            typer.echo(printable(f"wrote {output}"))
+        for reason in result.reasons:
+            _say(f"rfob: {reason}")
+        return EXIT_OK if result.ok else EXIT_FINDING
+
+    _run(body)
+
+
+# ---------------------------------------------------------------------------
 # simulate
 
 # Field names of the simulation dataclasses -> the options that set them, so

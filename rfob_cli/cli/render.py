@@ -17,6 +17,8 @@ from rich.table import Table
 
 from rfob_cli import Constraint
 from rfob_cli.io.files import printable
+from rfob_cli.io.text import fmt
+from rfob_cli.io.text import objective_text as _objective_text
 
 # (where, field, label, unit): where "loop" reads the result's Loop
 _DESIGN_ROWS = (
@@ -49,24 +51,6 @@ _INPUT_UNITS = {
 }
 
 
-def fmt(value: Any) -> str:
-    """Format a number for a table (5 significant figures)."""
-    if value is None:
-        return "-"
-    if isinstance(value, bool):
-        return "yes" if value else "no"
-    if isinstance(value, complex):
-        if value.imag == 0:
-            return f"{value.real:.5g}"
-        sign = "+" if value.imag >= 0 else "-"
-        return f"{value.real:.5g} {sign} {abs(value.imag):.5g}j"
-    if isinstance(value, float):
-        if math.isnan(value):
-            return "nan"
-        return f"{value:.5g}"
-    return str(value)
-
-
 def _key_values(console: Console, title: str, rows: list[tuple[str, str, str]]) -> None:
     # Plain aligned lines: a rich Table per block costs ~10 ms each to lay out.
     width = max(len(r[0]) for r in rows)
@@ -79,13 +63,6 @@ def _key_values(console: Console, title: str, rows: list[tuple[str, str, str]]) 
         lines.append(f"  {name:<{width}}  {shown}  [dim]{unit}[/dim]")
     # One print: each console.print call costs about a third of a millisecond.
     console.print("\n".join(lines), highlight=False, soft_wrap=True)
-
-
-def _objective_text(obj: Any) -> str:
-    if obj.name == "paper":
-        return "paper (the rules of Sec. IV)"
-    target = "" if obj.target is None else f", target {fmt(obj.target)} {obj.unit}"
-    return f"{obj.name}{target}, least damping with g_v >= {fmt(obj.min_damping)}"
 
 
 def _input_rows(values: dict[str, Any]) -> list[tuple[str, str, str]]:

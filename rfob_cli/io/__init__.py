@@ -5,4 +5,4 @@ Knows no domain type (it serialises by shape), so every package may use it.
 Submodules are imported on use; the public API is :mod:`rfob_cli`.
 """
 
-__all__ = ["files", "toml", "csvfiles", "document"]
+__all__ = ["files", "toml", "csvfiles", "document", "text"]

@@ -28,7 +28,7 @@ __all__ = ["SCHEMA_VERSION", "KINDS", "to_jsonable", "document", "dumps", "simul
 SCHEMA_VERSION = 2
 
 KINDS = ("design", "check-bounds", "stability", "sensitivity", "sweep", "simulate",
-         "simulate-batch", "identify", "adapt", "export")
+         "simulate-batch", "identify", "adapt", "export", "report")
 """Every document kind; each has ``rfob_cli/schemas/<kind>.schema.json``."""
 
 

@@ -18,7 +18,7 @@ from urllib.parse import unquote, urlparse
 from rfob_cli.errors import MissingExtraError
 from rfob_cli.io.files import atomic_write
 
-__all__ = ["pyplot", "save", "install_hint", "missing_message", "DISTRIBUTION"]
+__all__ = ["pyplot", "save", "png_bytes", "install_hint", "missing_message", "DISTRIBUTION"]
 
 DISTRIBUTION = "rfob"
 
@@ -115,3 +115,15 @@ def save(plt: Any, fig: Any, path: Path | str, dpi: int = 120) -> Path:
     finally:
         plt.close(fig)
     return target
+
+
+def png_bytes(plt: Any, fig: Any, dpi: int = 100) -> bytes:
+    """``fig`` as PNG bytes (to embed in a page), closed after."""
+    import io
+
+    buffer = io.BytesIO()
+    try:
+        fig.savefig(buffer, format="png", dpi=dpi)
+    finally:
+        plt.close(fig)
+    return buffer.getvalue()
