@@ -1,5 +1,7 @@
 """Shared test helpers (imported by the test modules; tests/ is on sys.path)."""
 
+from html.parser import HTMLParser
+
 import numpy as np
 
 
@@ -134,3 +136,57 @@ def stationary_end_log(still_samples=4000):
     return log_from_arrays(np.arange(n) * TS, np.concatenate([x, np.full(still_samples, x[-1])]),
                            np.concatenate([cur, np.full(still_samples, FD / KF)]),
                            contact=np.zeros(n, dtype=bool))
+
+
+class ReportPage(HTMLParser):
+    """Sections, their table cells (text, data-value) row by row, and every img's attributes."""
+
+    def __init__(self) -> None:
+        super().__init__(convert_charrefs=True)
+        self.sections: list[str] = []
+        self.rows: dict[str, list[list[tuple[str, str | None]]]] = {}
+        self.images: list[dict[str, str]] = []
+        self.figures: list[str] = []
+        self.tags: list[str] = []
+        self._section: str | None = None
+        self._cell: list | None = None
+
+    def handle_starttag(self, tag, attrs):
+        a = dict(attrs)
+        self.tags.append(tag)
+        if tag == "section":
+            self._section = a.get("id")
+            self.sections.append(self._section)
+            self.rows[self._section] = []
+        elif tag == "tr" and self._section:
+            self.rows[self._section].append([])
+        elif tag in ("td", "th") and self._section and self.rows[self._section]:
+            self._cell = ["", a.get("data-value")]
+        elif tag == "img":
+            self.images.append(a)
+        elif tag == "figure":
+            self.figures.append(a.get("id"))
+
+    def handle_data(self, data):
+        if self._cell is not None:
+            self._cell[0] += data
+
+    def handle_endtag(self, tag):
+        if tag in ("td", "th") and self._cell is not None:
+            self.rows[self._section][-1].append((self._cell[0].strip(), self._cell[1]))
+            self._cell = None
+        elif tag == "section":
+            self._section = None
+
+    def row(self, section: str, first: str, nth: int = 0) -> list[tuple[str, str | None]]:
+        """The ``nth`` row of ``section`` whose first cell reads ``first``."""
+        found = [r for r in self.rows[section] if r and r[0][0] == first]
+        assert len(found) > nth, f"no row {first!r} in #{section}"
+        return found[nth]
+
+
+def parse_report(page: str) -> ReportPage:
+    """The sections, table cells and images of an ``rfob report`` page."""
+    p = ReportPage()
+    p.feed(page)
+    return p

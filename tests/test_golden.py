@@ -282,3 +282,29 @@ def test_golden_fast(name, argv):
         elif value != b:
             different.append(f"{path}: {value!r} != {b!r}")
     assert not different, "values changed:\n" + "\n".join(different[:20])
+
+
+from report_page import OUT as REPORT_PAGE, page_cells  # noqa: E402
+
+
+def test_golden_report_page():
+    """The page of `rfob report` (tests/golden/v2_fast/report_page.json, written by
+    tests/golden/report_page.py): the same sections, rows and cells; numbers to rtol 1e-6 (as the
+    fast cases), text exactly.  Its --json summary is a fast case (report_default)."""
+    want = json.loads(REPORT_PAGE.read_text())
+    got = page_cells(want["argv"])
+    assert got["exit_code"] == want["exit_code"]
+    assert list(got["sections"]) == list(want["sections"]), "sections changed"
+    different = []
+    for sid, rows in want["sections"].items():
+        new = got["sections"][sid]
+        if [len(r) for r in new] != [len(r) for r in rows]:
+            different.append(f"#{sid}: rows or columns changed")
+            continue
+        for i, (old_row, new_row) in enumerate(zip(rows, new)):
+            for a, b in zip(old_row, new_row):
+                same = (a == b or (isinstance(a, float) and isinstance(b, float)
+                                   and math.isclose(a, b, rel_tol=FAST_RTOL, abs_tol=1e-12)))
+                if not same:
+                    different.append(f"#{sid} row {i}: {a!r} != {b!r}")
+    assert not different, "cells changed:\n" + "\n".join(different[:20])

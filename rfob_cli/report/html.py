@@ -157,7 +157,8 @@ def _design(r: DesignReport) -> str:
         out.append(f"<p>objective: {escape(objective_text(i.objective))}</p>")
         fixed = [(n, getattr(i, n)) for n in ("xi", "eta", "gamma") if getattr(i, n) is not None]
         out.append("<p>fixed by the user: " + (", ".join(f"{n} = {_text(v)}" for n, v in fixed) or "none") + "</p>")
-        out.append(f"<p>feasible: {_verdict(d.feasible)}{'' if d.feasible else ' ' + escape(str(d.reason))}</p>")
+        out.append('<p>feasible: <span class="pass">yes</span></p>' if d.feasible else
+                   f'<p>feasible: <span class="fail">no</span>: {escape(str(d.reason))}</p>')
     else:
         out.append(f"<p>the loop as read from the {escape(r.source)}: nothing was chosen here</p>")
     if r.loop is not None:

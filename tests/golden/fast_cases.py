@@ -25,6 +25,8 @@ FAST_CASES = [
     ("design_floor06", ["design", "--min-damping", "0.6", "--ts", "2e-4", "--delay", "1", "--json"]),
     ("sweep_sd_k", ["sweep", "--points", "12", "--json"]),
     ("simulate_default", ["simulate", "--duration", "0.3", "--json"]),
+    # the page goes to /dev/null (written through); tests/golden/report_page.py holds the page's cells
+    ("report_default", ["report", "--output", "/dev/null", "--json"]),
 ]
 
 OUT = Path(__file__).resolve().parent / "v2_fast"
