@@ -134,6 +134,11 @@ def test_numbers_are_those_of_the_result_objects(feasible):
         if c.margin is not None:
             assert value(row[3]) == c.margin
         assert row[4][0] == ("pass" if c.ok else "FAIL")
+    # continuous poles: eq. (28), the cancelled modes, with the velocity filter
+    d = report.design
+    s_rows = [r for r in p.rows["poles"] if len(r) == 2 and r[0][1] is not None]
+    want = [*d.poles, *d.cancelled_poles, *d.poles_with_velocity_filter]
+    assert [complex(value(a), value(b)) for a, b in s_rows] == [complex(z) for z in want]
     # sampled poles: z and s = ln(z)/Ts
     z_rows = [r for r in p.rows["poles"] if len(r) == 5 and r[0][1] is not None]
     assert [complex(value(r[0]), value(r[1])) for r in z_rows] == list(sampled.poles_z)

@@ -202,11 +202,7 @@ def _constraints(r: DesignReport) -> str:
 
 
 def _pole_table(poles: Iterable[complex]) -> str:
-    rows = []
-    for p in poles:
-        zeta = -p.real / abs(p) if abs(p) > 0 else 1.0
-        rows.append([_cell(p.real), _cell(p.imag), _cell(zeta)])
-    return _table(("Re s [rad/s]", "Im s [rad/s]", "damping ratio"), rows)
+    return _table(("Re s [rad/s]", "Im s [rad/s]"), ([_cell(p.real), _cell(p.imag)] for p in poles))
 
 
 def _poles(r: DesignReport) -> str:
@@ -218,7 +214,9 @@ def _poles(r: DesignReport) -> str:
     if cancelled:
         out += ["<p>cancelled modes (not seen from F_ref):</p>", _pole_table(cancelled)]
     word = "stable" if src.stable_with_velocity_filter else "UNSTABLE"
-    out += [f"<h3>Continuous, with the velocity filter g_v ({word})</h3>",
+    least = getattr(src, "least_damping_with_velocity_filter", None)
+    out += [f"<h3>Continuous, with the velocity filter g_v ({word}"
+            f"{'' if least is None else f', least damping {least:.3f}'})</h3>",
             _pole_table(src.poles_with_velocity_filter)]
     s = r.check.sampled
     out.append(f"<h3>Sampled (Ts = {_text(s.sample_time_s)} s, delay {s.loop.delay_samples}): "
