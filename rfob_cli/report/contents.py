@@ -5,7 +5,7 @@
 :func:`~rfob_cli.analysis.performance.predict_performance` (reusing the check's sampled loop and
 margins), :func:`~rfob_cli.analysis.stability.analyze_stability` (critical gain, root locus),
 :func:`~rfob_cli.analysis.frequency.frequency_response` of the sampled loop, one
-:func:`~rfob_cli.simulation.run.simulate` run validated against eq. (28), and
+:func:`~rfob_cli.simulation.run.simulate` run judged against the sampled-loop model (as ``rfob simulate``), and
 :func:`~rfob_cli.export.controller.export_controller`.  Without a feasible design only the design is
 kept: the report says why there is nothing else.
 """
@@ -53,7 +53,8 @@ class DesignReport:
     frequency : FrequencyResponse or None
         Loop gain at the plant input (continuous with ``g_v`` and sampled) and ``F_ref -> F``.
     simulation, validation : SimulationResult, ValidationReport or None
-        One step run of the sampled loop and its comparison with eq. (28).
+        One step run of the sampled loop and its comparison with the loop's sampled model
+        (:class:`~rfob_cli.simulation.run.SampledLoopModel`, as ``rfob simulate`` judges it).
     export : ControllerExport or None
         The discrete-time controller (None when it could not be built: ``export_error`` says why).
     export_error : str or None
@@ -134,7 +135,7 @@ def gather_report(subject: Any, *, command: str = "", source: str = "design",
     from rfob_cli.analysis.performance import predict_performance, robustness_warnings
     from rfob_cli.analysis.stability import analyze_stability
     from rfob_cli.export.controller import export_controller
-    from rfob_cli.simulation.run import ClosedLoopModel, SimulationSettings, simulate, validate
+    from rfob_cli.simulation.run import SampledLoopModel, SimulationSettings, simulate, validate
 
     design = subject if hasattr(subject, "inputs") else None
     loop = subject.loop if design is not None else subject
@@ -148,8 +149,9 @@ def gather_report(subject: Any, *, command: str = "", source: str = "design",
     if duration_s is None:  # a few settling times of the sampled loop: the step, not a flat line
         settle = perf.sampled.settling_time_s
         duration_s = min(MAX_DURATION_S, max(MIN_DURATION_S, 5.0 * settle)) if math.isfinite(settle) else 0.5
-    simulation = simulate(loop, settings=SimulationSettings(duration_s=duration_s))
-    validation = validate(simulation, ClosedLoopModel.from_loop(loop))
+    settings = SimulationSettings(duration_s=duration_s)
+    simulation = simulate(loop, settings=settings)
+    validation = validate(simulation, SampledLoopModel.from_loop(loop, substeps=settings.substeps))
     exported, export_error = None, None
     try:
         exported = export_controller(loop)

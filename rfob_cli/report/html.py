@@ -268,7 +268,8 @@ def _predicted(r: DesignReport) -> str:
     if r.performance is None:
         return _nothing("no loop: nothing to predict")
     p = r.performance
-    heads = {"eq. (28)": "eq. (28)", "with g_v": f"with g_v = {_text(r.loop.g_v_rad_s)} rad/s",
+    heads = {"eq. (28)": "eq. (28)", "ideal velocity": "ideal velocity (beta != alpha)",
+             "with g_v": f"with g_v = {_text(r.loop.g_v_rad_s)} rad/s",
              "sampled": f"sampled, Ts = {_text(p.sample_time_s)} s, delay {p.delay_samples}"}
     rows = []
     for name, field, unit in _STEP_ROWS:
@@ -288,13 +289,14 @@ def _simulation(r: DesignReport, figure: Callable[[str], str]) -> str:
     v, s = r.validation, r.simulation
     word = "follows the model" if v.validated else "does NOT follow the model"
     out = [f"<p>{s.settings.duration_s:g} s of a {_text(s.reference.amplitude_n)} N step of F_ref from contact "
-           f"(the loop's plant and environment, ideal sensor): the true force <b>{word}</b> of eq. (28)"
+           f"(the loop's plant and environment, ideal sensor): the simulated loop <b>{word}</b> "
+           f"({escape(v.model.label)})"
            f"{'' if v.validated else ': ' + escape('; '.join(v.reasons))}.</p>",
            figure("fig-simulation")]
     infos = (v.estimate_info, v.true_info, v.model_info)
     rows = ([f"<th>{escape(n)}</th>", *(_cell(None if i is None else getattr(i, f), u) for i in infos)]
             for n, f, u in _SIM_ROWS)
-    out.append(_table(("metric", "F_load_hat (RFOB)", "F_load (true)", "eq. (28) model"), rows))
+    out.append(_table(("metric", "F_load_hat (RFOB)", "F_load (true)", v.model.column), rows))
     out.append(_key_values((("largest deviation of the true force from the model", v.max_deviation_true_n, "N"),
                             ("rms deviation of the true force from the model", v.rms_deviation_true_n, "N"),
                             ("impact force (peak true force in contact)", s.impact_force_n, "N"))))
@@ -369,7 +371,7 @@ def _figures(r: DesignReport) -> dict[str, str]:
     plt = pyplot()
     return {
         "fig-simulation": _png(png_bytes(plt, draw_simulation(r.simulation, r.validation)), "fig-simulation",
-                               "simulated force step", "force tracking against eq. (28), and the motor current"),
+                               "simulated force step", "force tracking against the sampled-loop model, and the motor current"),
         "fig-root-locus": _png(png_bytes(plt, draw_root_locus(r.stability)), "fig-root-locus", "root locus",
                                "root locus over C_f; squares: the poles at the design's C_f"),
         "fig-bode": _png(png_bytes(plt, draw_frequency_response(r.frequency)), "fig-bode", "Bode and Nyquist",
