@@ -3,7 +3,7 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings, strategies as st
+from hypothesis import HealthCheck, example, given, settings, strategies as st
 from numpy.testing import assert_allclose
 
 import rfob_cli.synthesis.rules as dsg
@@ -161,6 +161,9 @@ def test_stiff_damping_rule_a_closed_form_boundary():
 
 @settings(max_examples=200, deadline=None)
 @given(k_env=log_u(-1, 7), d_env=log_u(-3, 3), eta=log_u(-2, 0.5))
+# delta = D/sqrt(K M) = 2 exactly: at xi = 1, k = 1 is a root of (A3) where (36) is 0/0 (found by
+# hypothesis; the closed form said xi = 1, which is the set's limit, not a point of it)
+@example(k_env=1e7, d_env=1e3, eta=0.01)
 def test_largest_admissible_xi_closed_form_equals_the_search(k_env, d_env, eta):
     e_vec = sw._Env(0.025, 1000.0, np.array([d_env]), np.array([k_env]))
     xi, none, unsure = sw._largest_xi_rule_a(e_vec, eta)

@@ -658,7 +658,7 @@ def report(
     delay: DelayOpt = None,
     discretization: DiscretizationOpt = None,
     duration: Annotated[Optional[float], typer.Option(
-        "--duration", help="Simulated step [s]. [default: five predicted settling times, 0.05 to 2 s]")] = None,
+        "--duration", help="Simulated time of the step [s]. [default: five predicted settling times, 0.05 to 2 s]")] = None,
     config: ConfigOpt = None,
     as_json: Annotated[bool, typer.Option(
         "--json", help="Print one JSON object on stdout (what was written and the verdict), nothing else.")] = False,

@@ -573,6 +573,9 @@ def _largest_xi_rule_a(e: _Env, eta: float):
     for lo, hi in ((lo1, hi1), (lo2, hi2)):
         unsure |= (np.abs(hi - 1.0) <= 1e-9) | (np.abs(lo - 1.0) <= 1e-9)
     one_in = ((lo1 < 1.0) & (hi1 > 1.0)) | ((lo2 < 1.0) & (hi2 > 1.0))
+    # at xi = 1 and delta = 2 (psi = 1), k = 1 is a root of (A3) where (36) is 0/0: the limit is in
+    # the set, the point is not (the scalar design decides)
+    unsure |= one_in & (np.abs(delta - 2.0) <= 1e-9)
     # components below 1 (those above 1 have no grid point)
     below1 = has1 & (hi1 < 1.0)
     below2 = has2 & (hi2 < 1.0)
