@@ -102,8 +102,8 @@ class SampledLoop:
         Closed loop ``z[k+1] = A z[k] + B F_ref[k]``, ``F_load[k] = C z[k] + D F_ref[k]``.
     poles_z : tuple of complex
         Eigenvalues of ``A``, largest modulus first.
-    margins : Margins
-        Of the loop broken at the plant input (module docstring).
+    margins : Margins or None
+        Of the loop broken at the plant input (module docstring); None when not asked for.
     open_loop : tuple of ndarray
         ``(A, B, C, D)`` of that loop gain ``L`` (input: the applied current
         injected at the plant; output: minus the applied current the loop
@@ -213,7 +213,7 @@ def _plant(loop: Loop, ts: float, substeps: int | None):
 
 
 def sampled_loop(loop: Loop, *, ideal_velocity: bool = False, substeps: int | None = None,
-                 coefficients: ControllerCoefficients | None = None) -> SampledLoop:
+                 coefficients: ControllerCoefficients | None = None, margins: bool = True) -> SampledLoop:
     """The linear model of the sampled loop that the kernel (and the exported controller) runs.
 
     Parameters
@@ -229,6 +229,9 @@ def sampled_loop(loop: Loop, *, ideal_velocity: bool = False, substeps: int | No
     coefficients : ControllerCoefficients, optional
         The controller's numbers (default: ``controller_coefficients(loop)``;
         e.g. rounded to float32 by the exporter).
+    margins : bool
+        Compute the margins (default); False leaves ``margins`` None (a model only simulated, as
+        :class:`rfob_cli.simulation.run.SampledLoopModel`).
 
     Raises
     ------
@@ -300,7 +303,7 @@ def sampled_loop(loop: Loop, *, ideal_velocity: bool = False, substeps: int | No
     co_row = u_row
     # L = -G (negative-feedback convention); with no delay the output I has no feedthrough from I_in
     open_loop = (ao, bo, -co_row, np.zeros((1, 1)))
-    margins = stability_margins(*open_loop, sample_time_s=ts)
+    margins = stability_margins(*open_loop, sample_time_s=ts) if margins else None
     states = ("x", "v", *_CONTROLLER_STATES, *(f"i_cmd_{j}" for j in range(1, nd + 1)))
     return SampledLoop(loop=loop, ideal_velocity=ideal_velocity, substeps=substeps, states=states,
                        a=a, b=b, c=c, d=d, poles_z=poles, margins=margins, open_loop=open_loop,

@@ -977,7 +977,7 @@ class SampledLoopModel:
         from rfob_cli.analysis.sampled import sampled_loop
 
         ideal = replace(loop, viscous_friction_hat_n_s_per_m=0.0, coulomb_friction_hat_n=0.0, disturbance_hat_n=0.0)
-        return cls(sampled_loop(ideal, ideal_velocity=ideal_velocity, substeps=substeps))
+        return cls(sampled_loop(ideal, ideal_velocity=ideal_velocity, substeps=substeps, margins=False))
 
     def poles(self) -> np.ndarray:
         """s-equivalents ``ln(z)/Ts`` of the closed-loop poles [rad/s]; the poles at ``z = 0`` (the
