@@ -343,7 +343,9 @@ def test_whole_tested_range_never_warns_or_crashes(env, mass, thrust, gv, d_env,
         assert d.stable and all(c.ok for c in d.constraints)
         assert 0 < d.loop.alpha_g_rad_s <= gv / 2 * (1 + 1e-9)
     else:
-        assert "too stiff" in d.reason
+        # too stiff for the velocity filter, or gains outside the range every command accepts (the paper's
+        # rules at the ends of the range: the fast objective keeps to that range)
+        assert "too stiff" in d.reason or "the range rfob's numerics are tested on" in d.reason, d.reason
 
 
 def test_out_of_tested_range_names_the_range():

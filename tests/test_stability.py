@@ -356,3 +356,26 @@ def test_report_carries_the_loop_it_was_given_and_ideal_velocity_applies_to_inpu
     assert analyze_stability(inp, ideal_velocity=True).critical_c_f == \
         pytest.approx(analyze_stability(replace(inp, ideal_velocity=True)).critical_c_f, rel=1e-12)
     assert analyze_stability(inp, ideal_velocity=True).model == "ideal velocity, eq. (8)"
+
+
+@pytest.mark.parametrize("args", [
+    ("--g-dob", "1e-6", "--c-f", "1"),  # issue 12's example: no critical gain, the locus centred on C_f
+    # found by tests/test_range_contract.py: design --objective paper's own output, C_f = 1e-10
+    ("--env", "stiff-damping", "--mass", "1", "--thrust", "1", "--gv", "1e5", "--g-dob", "5e4", "--c-f", "1e-10",
+     "--k-env", "1", "--d-env", "1"),
+    ("--g-dob", "342.9", "--c-f", "1e-12"), ("--g-dob", "342.9", "--c-f", "1e12"),  # the ends of --c-f's range
+])
+def test_the_locus_range_is_never_refused_as_the_users_c_f(args):
+    """The root locus spans C_f / 1e3 .. C_f x 1e3 around the critical (or given) gain, clipped to the
+    range --c-f accepts: an internal gain of the locus is not an error blamed on --c-f."""
+    from helpers import cli
+    from rfob_cli.analysis.stability import gain_range, make_loop_inputs
+    from rfob_cli.loop.validation import LIMITS
+
+    r = cli("stability", *args)
+    assert r.exit_code in (0, 1), r.output
+    assert "--c-f" not in r.stderr
+    low, high, _ = LIMITS["c_f"]
+    values = gain_range(make_loop_inputs(**{a[2:].replace("-", "_"): float(b) if a != "--env" else b
+                                            for a, b in zip(args[::2], args[1::2])}))
+    assert values.min() >= low and values.max() <= high

@@ -494,10 +494,17 @@ def _validated_values(parameter: str, values) -> np.ndarray:
 
 
 def gain_range(inp: LoopInputs, n: int = 400, span: float = 1e3) -> np.ndarray:
-    """A log-spaced ``C_f`` range around the critical (or given) gain [1/kg]."""
+    """A log-spaced ``C_f`` range around the critical (or given) gain [1/kg], within the range of
+    ``--c-f`` (an internal value of the locus is never refused as if the user had given it)."""
+    from rfob_cli.loop.validation import LIMITS
+
+    low, high, _ = LIMITS["c_f"]
     crit = critical_gain(inp).critical_c_f
     centre = crit if crit else (inp.c_f or 1.0)
-    return np.geomspace(centre / span, centre * span, int(n))
+    lo, hi = max(centre / span, low), min(centre * span, high)
+    if not lo < hi:
+        lo, hi = (low, low * span) if centre <= low else (high / span, high)
+    return np.geomspace(lo, hi, int(n))
 
 
 def root_locus(inp: LoopInputs, c_f_values) -> RootLocus:

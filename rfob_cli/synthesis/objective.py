@@ -53,7 +53,7 @@ import numpy as np
 from rfob_cli.loop.blockdiagram import designed_loop_poles
 from rfob_cli.loop.constraints import BOUND_RTOL
 from rfob_cli.loop.model import Env
-from rfob_cli.loop.validation import ParameterError, limited
+from rfob_cli.loop.validation import LIMITS, ParameterError, limited
 from rfob_cli.numerics.cubic import real_roots
 
 __all__ = [
@@ -201,6 +201,13 @@ class Candidates:
         return Candidates(*(getattr(self, f)[idx] for f in self.__dataclass_fields__))
 
 
+def _in_range(alpha_g, c_f, alpha):
+    # one range contract (issue 12): a design whose gains the other commands refuse is not admissible
+    (c_lo, c_hi, _), (g_lo, g_hi, _) = LIMITS["c_f"], LIMITS["g_dob"]
+    g = alpha_g / alpha
+    return (c_f >= c_lo) & (c_f <= c_hi) & (alpha_g >= LIMITS["alpha_g"][0]) & (g >= g_lo) & (g <= g_hi)
+
+
 def _stiff_candidates(inp, xi, k, kk=None, d=None) -> Candidates:
     m = inp.mass
     kk = inp.k_env if kk is None else kk
@@ -216,7 +223,8 @@ def _stiff_candidates(inp, xi, k, kk=None, d=None) -> Candidates:
         c_f = wn**2 * p / (alpha_g * kk)  # (22)/(31)
         half = inp.gv / 2.0
         ok = (np.isfinite(eta) & (eta > 0.0) & (xi > 0.0) & (xi <= 1.0) & (k > 0.0)
-              & (alpha_g > 0.0) & (alpha_g <= half * (1.0 + BOUND_RTOL)) & np.isfinite(c_f) & (c_f > 0.0))
+              & (alpha_g > 0.0) & (alpha_g <= half * (1.0 + BOUND_RTOL)) & np.isfinite(c_f) & (c_f > 0.0)
+              & _in_range(alpha_g, c_f, inp.alpha))
     nan = np.full(np.shape(xi), np.nan)
     return Candidates(xi, wn, p, k, eta, nan, alpha_g, c_f, ok)
 
@@ -230,7 +238,7 @@ def _damping_candidates(inp, xi, gamma, d=None) -> Candidates:
         c_f = wn**2 / (alpha_g * d)  # (15)
         g_low = 2.0 * d / (m * gv + 2.0 * d)
         ok = ((xi >= _XI_MIN_DAMPING_ENV * (1.0 - 1e-12)) & (xi <= 1.0) & (gamma > g_low) & (gamma <= 1.0)
-              & (alpha_g > 0.0) & np.isfinite(c_f) & (c_f > 0.0))
+              & (alpha_g > 0.0) & np.isfinite(c_f) & (c_f > 0.0) & _in_range(alpha_g, c_f, inp.alpha))
     nan = np.full(np.shape(xi), np.nan)
     return Candidates(xi, wn, nan, nan, nan, gamma, alpha_g, c_f, ok)
 

@@ -1005,12 +1005,13 @@ def design(inputs: DesignInputs | None = None, /, **options: Any) -> Design:
         )
     if core.xi < 0.1:
         warnings.append(f"xi = {core.xi:.3g}: the complex pole pair is very lightly damped")
+    # one range contract (issue 12): a design the other commands would refuse is not a design
+    outside = []
     for name, value in (("c_f", core.c_f), ("alpha_g", core.alpha_g), ("g_dob", g)):
         low, high, unit = LIMITS[name]
         if not low <= value <= high:
-            warnings.append(
-                f"{name} = {value:.3g} {unit} is outside [{low:g}, {high:g}], the range check-bounds accepts"
-            )
+            outside.append(f"{name} = {value:.6g} {unit} is outside [{low:g}, {high:g}], the range rfob's "
+                           "numerics are tested on and every command accepts")
     from rfob_cli.synthesis.objective import least_damping
 
     zeta_gv = float(least_damping(poles_gv[np.newaxis, :])[0])  # 1 with no complex pair
@@ -1025,7 +1026,12 @@ def design(inputs: DesignInputs | None = None, /, **options: Any) -> Design:
             "(eq. (28) assumes ideal velocity)"
         )
     warnings += _performance_warnings(inp, core, zeta_gv)
-    feasible = all(c.ok for c in findings)
+    feasible = all(c.ok for c in findings) and not outside
+    reason = None
+    if not all(c.ok for c in findings):
+        reason = "constraints not met: " + ", ".join(c.id for c in findings if not c.ok)
+    elif outside:
+        reason = "; ".join(outside)
     return Design(
         inputs=inp,
         feasible=feasible,
@@ -1044,7 +1050,7 @@ def design(inputs: DesignInputs | None = None, /, **options: Any) -> Design:
         least_damping_with_velocity_filter=zeta_gv,
         choices=core.choices,
         constraints=tuple(findings),
-        reason=None if feasible else "constraints not met: " + ", ".join(c.id for c in findings if not c.ok),
+        reason=reason,
         warnings=tuple(warnings),
     )
 
