@@ -119,6 +119,7 @@ _API: dict[str, str] = {
     "ConfigError": "rfob_cli.errors:ConfigError",
     "DataError": "rfob_cli.errors:DataError",
     "MissingExtraError": "rfob_cli.errors:MissingExtraError",
+    "ClusterError": "rfob_cli.errors:ClusterError",
     "UndeterminedError": "rfob_cli.errors:UndeterminedError",
     "ParameterError": "rfob_cli.errors:ParameterError",
     # validation of single values (the ranges of LIMITS)

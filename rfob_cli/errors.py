@@ -25,6 +25,10 @@ class ParameterError(InvalidInputError):
         self.parameter = parameter
         self.detail = message
 
+    def __reduce__(self):
+        # picklable (raised on a distributed worker, re-raised by the client)
+        return (type(self), (self.parameter, self.detail))
+
 
 class ConfigError(InvalidInputError):
     """A configuration or design file is unreadable, malformed or mismatched."""
@@ -46,3 +50,7 @@ class UndeterminedError(RfobError):
 
 class MissingExtraError(RfobError):
     """An optional extra (e.g. matplotlib for ``--plot``) is not installed."""
+
+
+class ClusterError(RfobError):
+    """A Dask scheduler cannot be reached, or its cluster cannot run the campaign."""

@@ -87,6 +87,12 @@ KEnvOpt = Annotated[
     Optional[float], typer.Option("--k-env", help=f"Environment stiffness K_env [N/m]. [default: {TABLE_I.k_env_n_per_m:g}]")
 ]
 JsonOpt = Annotated[bool, typer.Option("--json", help="Print one JSON object on stdout, nothing else.")]
+SchedulerOpt = Annotated[
+    Optional[str],
+    typer.Option("--scheduler", metavar="ADDRESS", help=(
+        "Run the batches on the Dask cluster of this scheduler (tcp://HOST:PORT); needs "
+        "pip install '.[distributed]'. Results are bit-identical to a local run.")),
+]
 ConfigOpt = Annotated[
     Optional[Path],
     typer.Option("--config", help="TOML file with the same keys as the options; flags override it."),
@@ -600,6 +606,7 @@ _SIM_OPTIONS = {
     "sensor.noise_std_m": "--noise-std",
     "sensor.seed": "--seed",
     "monte_carlo.n_runs": "--runs",
+    "monte_carlo.seed": "--seed",
     "monte_carlo.mass_tolerance": "--mass-tol",
     "monte_carlo.thrust_tolerance": "--thrust-tol",
     "monte_carlo.stiffness_range_n_per_m": "--k-env-range",
@@ -725,6 +732,7 @@ def simulate(
     contact: Annotated[str, typer.Option("--contact", help="unilateral (wall pushes only) or bilateral.")] = "unilateral",
     ideal_velocity: Annotated[bool, typer.Option("--ideal-velocity", help="Bypass the g_v velocity filter.")] = False,
     runs: Annotated[Optional[int], typer.Option("--runs", help="Monte Carlo: number of drawn systems.")] = None,
+    scheduler: SchedulerOpt = None,
     mass_tol: Annotated[float, typer.Option("--mass-tol", help="Monte Carlo: true mass uniform in M (1 +- tol).")] = 0.0,
     thrust_tol: Annotated[float, typer.Option("--thrust-tol", help="Monte Carlo: true K_F uniform in K_F (1 +- tol).")] = 0.0,
     k_env_range: Annotated[Optional[str], typer.Option("--k-env-range", help="Monte Carlo: K_env log-uniform in LO:HI [N/m].")] = None,
@@ -785,6 +793,8 @@ def simulate(
         model = api.ClosedLoopModel.from_loop(designed_loop)
         if runs is not None:
             return _simulate_batch(api, loop, plant, environment, ref, settings, sensor, model)
+        if scheduler is not None:
+            _fail("--scheduler distributes a Monte Carlo campaign; give --runs N")
         result = _with_elapsed_bar(
             _samples(settings) * substeps / 10,
             lambda: api.simulate(loop, plant, environment, ref, settings, sensor, ideal_velocity=ideal_velocity),
@@ -821,9 +831,10 @@ def simulate(
         )
         if csv is not None or plot is not None:
             _fail("--csv and --plot write one run's traces; they do not combine with --runs")
-        with _progress(runs, runs * _samples(settings)) as advance:
+        with _on_cluster(scheduler) as runner, _progress(runs, runs * _samples(settings)) as advance:
             batch = api.monte_carlo(loop, spec, plant, environment, ref, settings, sensor,
-                                    ideal_velocity=ideal_velocity, model=model, progress=advance)
+                                    ideal_velocity=ideal_velocity, model=model, progress=advance,
+                                    runner=runner, keep_runs=False)
         if as_json:
             from rfob_cli.io.document import batch_document, dumps
 
@@ -1185,6 +1196,7 @@ def sweep(
     ] = False,
     csv: Annotated[Optional[str], _out_option("--csv", help="Write one row per environment to this CSV.")] = None,
     plot: Annotated[Optional[str], _out_option("--plot", help="Write design parameters and poles against the environment (Fig. 8).")] = None,
+    scheduler: SchedulerOpt = None,
     as_json: JsonOpt = False,
 ) -> None:
     """The design of `rfob design` over a range of environments (Fig. 8), vectorised.
@@ -1227,12 +1239,13 @@ def sweep(
             fixed["d_env"] = _floats("d_env", d_env)[0]
         plant = {k: v for k, v in dict(mass=mass, thrust=thrust, gv=gv).items() if v is not None}
         # ~1.5 M points a second: a bar beyond about a second, on a terminal.
-        with _progress(points, points * 3.5, "designing") as advance:
+        with _on_cluster(scheduler) as runner, _progress(points, points * 3.5, "designing") as advance:
             chosen = {k: v for k, v in dict(objective=objective, min_damping=min_damping,
                                              settling_time=settling_time, bandwidth=bandwidth).items()
                       if v is not None}
             result = sw.sweep(environment, values, variable=variable, **plant, **fixed, alpha=alpha, xi=xi,
-                              eta=eta, gamma=gamma, velocity_filter=velocity_filter, progress=advance, **chosen)
+                              eta=eta, gamma=gamma, velocity_filter=velocity_filter, progress=advance,
+                              runner=runner, **chosen)
         if csv is not None:
             sw.write_sweep_csv(result, csv)
         if plot is not None:
@@ -1575,6 +1588,26 @@ class _progress:
             self.bar.stop()
 
 
+class _on_cluster:
+    """``--scheduler ADDRESS``: a runner on that Dask cluster (None without one), its client closed at the end."""
+
+    def __init__(self, address: Optional[str]) -> None:
+        self.address = address
+        self.client: Any = None
+
+    def __enter__(self) -> Any:
+        if self.address is None:
+            return None
+        from rfob_cli import distributed  # imports dask: only with --scheduler
+
+        self.client = distributed.connect(self.address)
+        return distributed.runner(self.client)
+
+    def __exit__(self, *exc: object) -> None:
+        if self.client is not None:
+            self.client.close()
+
+
 def _single_command_app(argv: list[str]) -> tuple[typer.Typer, list[str], str] | None:
     """A Typer app holding only the command being run.
 
@@ -1613,6 +1646,9 @@ def _on_signal(signum: int, frame: Any) -> None:
         if files.defer_signal(signum):  # targets being replaced: raised again once all are
             return
         files.remove_temporaries()
+    cluster = sys.modules.get("rfob_cli.distributed")  # a campaign on a Dask cluster: cancel its futures
+    if cluster is not None:
+        cluster.cancel_all()
     name = signal.Signals(signum).name
     line = f"rfob: {_SIGNAL_WORDS.get(name, 'stopped')} ({name})\n"
     try:

@@ -284,3 +284,45 @@ def discretization_spec(parameter: str, text: object) -> dict[str, str]:
         seen.add(name)
         out[_FILTERS[name]] = method
     return out
+
+
+_ADDRESS_SCHEMES = ("tcp", "tls")
+
+
+def scheduler_address(parameter: str, text: object) -> str:
+    """A Dask scheduler address ``[tcp://|tls://]HOST:PORT`` as ``SCHEME://HOST:PORT``.
+
+    Checked before any connection is tried (a malformed address fails at
+    once, not after a time-out).
+
+    Examples
+    --------
+    >>> scheduler_address("scheduler", "127.0.0.1:8786")
+    'tcp://127.0.0.1:8786'
+    >>> scheduler_address("scheduler", "tcp://[::1]:8786")
+    'tcp://[::1]:8786'
+    """
+    def bad(why: str) -> NoReturn:
+        raise ParameterError(parameter, f"{why}: expected tcp://HOST:PORT (e.g. tcp://127.0.0.1:8786), got {text!r}")
+
+    if not isinstance(text, str) or not text.strip():
+        bad("empty address")
+    address = text.strip()
+    scheme, sep, location = address.partition("://")
+    if not sep:
+        scheme, location = "tcp", address
+    if scheme not in _ADDRESS_SCHEMES:
+        bad(f"scheme {scheme!r} is not one of {', '.join(_ADDRESS_SCHEMES)}")
+    host, colon, port = location.rpartition(":")
+    if not colon or not host:
+        bad("missing HOST or PORT")
+    if host.startswith("[") and host.endswith("]"):
+        inner = host[1:-1]
+        ok_host = bool(inner) and all(c in "0123456789abcdefABCDEF:." for c in inner)
+    else:
+        ok_host = all(c.isalnum() or c in "-._" for c in host) and host.isascii()
+    if not ok_host:
+        bad("malformed HOST (IPv6 needs brackets, [::1])")
+    if not (port.isascii() and port.isdigit() and 1 <= int(port) <= 65535):
+        bad("PORT must be an integer in [1, 65535]")
+    return f"{scheme}://{host}:{int(port)}"

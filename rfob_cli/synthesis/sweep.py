@@ -120,6 +120,8 @@ _GLOBAL_EVERY = 8
 _UNITS = {"k_env": "N/m", "d_env": "N s/m"}
 _FIELDS = ("alpha_g", "c_f", "xi", "wn", "k", "p", "eta", "gamma")
 _CHUNK = 8192
+SPAN = 32 * _CHUNK
+"""Points one span (a distributed task) of :func:`sweep` designs."""
 # sweep columns that are the designed loop's, by their Loop field
 _LOOP_FIELD = {"alpha_g": "alpha_g_rad_s", "c_f": "c_f_per_kg", "g_dob": "g_dob_rad_s"}
 
@@ -677,6 +679,8 @@ def sweep(
     bandwidth: float | None = None,
     velocity_filter: bool = False,
     progress: Callable[[int], None] | None = None,
+    runner: Callable | None = None,
+    span: int = SPAN,
 ) -> SweepResult:
     """The design of :func:`rfob_cli.synthesis.rules.design` at each environment.
 
@@ -701,6 +705,15 @@ def sweep(
     progress : callable, optional
         Called with the number of points just designed, after each chunk
         (for a progress bar).
+    runner : callable, optional
+        ``runner(fn, context, spans)`` yields ``fn(context, *span)`` for each
+        span, in any order (e.g. :func:`rfob_cli.distributed.runner`): the
+        point-wise stages (the paper's rules, the poles with ``g_v``) run
+        span by span through it; default: in this process.  With an
+        objective the anchors' continuation runs here whatever the runner.
+        The result does not depend on it.
+    span : int, optional
+        Points per span (a multiple of the 8192-point cache chunk).
 
     Returns
     -------
@@ -745,10 +758,12 @@ def sweep(
     n = v.size
     kk = v if variable == "k_env" else np.full(n, base.k_env if base.k_env is not None else np.nan)
     dd = v if variable == "d_env" else np.full(n, base.d_env if base.d_env is not None else np.nan)
+    if isinstance(span, bool) or not isinstance(span, int) or span < _CHUNK or span % _CHUNK:
+        raise ParameterError("span", f"must be a positive multiple of {_CHUNK}, got {span!r}")
+    run = runner if runner is not None else _local
     out = {name: np.full(n, np.nan) for name in _FIELDS}
     status = np.full(n, FEASIBLE, dtype=np.int8)
     rule = np.full(n, RULE_NONE, dtype=np.int8)
-    unsure = np.zeros(n, bool)
     poles = np.full((n, 3), np.nan + 0j)
     stable = np.zeros(n, bool)
     feas = np.zeros(n, bool)
@@ -757,40 +772,19 @@ def sweep(
         extra = _objective_sweep(env, base, variable, v, kk, dd, out, status, rule, poles, stable, feas, progress)
         fb = np.zeros(0, np.int64)
     else:
-        # Chunks small enough for the arrays to stay in cache (about 2x faster
-        # than whole-array operations at n = 1e6).
-        for lo in range(0, n, _CHUNK):
-            sl = slice(lo, min(n, lo + _CHUNK))
-            _compute(env, base, kk[sl], dd[sl], {name: out[name][sl] for name in _FIELDS},
-                     status[sl], rule[sl], unsure[sl], poles[sl], stable[sl], feas[sl])
+        # spans of whole cache-sized chunks: the same arithmetic however the spans are run
+        fallbacks = []
+        spans = ((lo, v[lo:lo + span]) for lo in range(0, n, span))
+        for lo, part in run(_paper_span, (env, base, fixed, variable), spans):
+            sl = slice(lo, lo + part["status"].size)
+            for name in _FIELDS:
+                out[name][sl] = part[name]
+            status[sl], rule[sl], poles[sl] = part["status"], part["rule"], part["poles"]
+            stable[sl], feas[sl] = part["stable"], part["feas"]
+            fallbacks.append(part["fallback"])
             if progress is not None:
                 progress(sl.stop - sl.start)
-
-        # --- fallback: the scalar design
-        fb = np.flatnonzero(unsure)
-        for i in fb:
-            kw = dict(fixed)
-            kw[variable] = float(v[i])
-            try:
-                d = dsg.design(make_inputs(env, **kw))
-            except ParameterError:
-                status[i] = INADMISSIBLE_PARAMETER
-                rule[i] = RULE_NONE
-                continue
-            if d.loop is None:
-                status[i] = NO_DESIGN
-                rule[i] = RULE_NONE
-                continue
-            for name in out:
-                val = getattr(d.loop, _LOOP_FIELD[name]) if name in _LOOP_FIELD else getattr(d, name)
-                out[name][i] = np.nan if val is None else val
-            rule[i] = _rule_of(d)
-            pl = np.full(3, np.nan + 0j)
-            pl[: len(d.poles)] = d.poles
-            poles[i] = pl
-            stable[i] = d.stable
-            feas[i] = d.feasible
-            status[i] = FEASIBLE if d.feasible else CONSTRAINT_FAILED
+        fb = np.sort(np.concatenate(fallbacks)).astype(np.int64)
 
     for name in out:
         out[name][status >= NO_DESIGN] = np.nan
@@ -798,7 +792,14 @@ def sweep(
 
     pv_gv = st_gv = None
     if velocity_filter:
-        pv_gv, st_gv = _velocity_filter_poles(base, kk, dd, out, status)
+        pv_gv = np.full((n, 6), np.nan + 0j)
+        st_gv = np.zeros(n, bool)
+        # one eigenproblem a point (~4000 points/s): spans of one chunk
+        c = _CHUNK
+        spans = ((lo, kk[lo:lo + c], dd[lo:lo + c], out["alpha_g"][lo:lo + c], out["c_f"][lo:lo + c],
+                  status[lo:lo + c]) for lo in range(0, n, c))
+        for lo, pl, st in run(_velocity_filter_span, base, spans):
+            pv_gv[lo:lo + pl.shape[0]], st_gv[lo:lo + pl.shape[0]] = pl, st
 
     return SweepResult(
         env=env, variable=variable, inputs=base,
@@ -808,6 +809,70 @@ def sweep(
         fallback=fb, poles_with_velocity_filter=pv_gv, stable_with_velocity_filter=st_gv,
         **extra, **out,
     )
+
+
+def _local(fn, context, spans):
+    """The default runner: every span in this process, in order."""
+    for sp in spans:
+        yield fn(context, *sp)
+
+
+def _paper_span(context, lo: int, v: np.ndarray) -> tuple:
+    """The paper's rules at the points ``v`` (global indices from ``lo``): fast path and fallback.
+
+    A module-level function of picklable arguments (a distributed task); the
+    result of a point depends only on its value.
+    """
+    env, base, fixed, variable = context
+    n = v.size
+    kk = v if variable == "k_env" else np.full(n, base.k_env if base.k_env is not None else np.nan)
+    dd = v if variable == "d_env" else np.full(n, base.d_env if base.d_env is not None else np.nan)
+    out = {name: np.full(n, np.nan) for name in _FIELDS}
+    status = np.full(n, FEASIBLE, dtype=np.int8)
+    rule = np.full(n, RULE_NONE, dtype=np.int8)
+    unsure = np.zeros(n, bool)
+    poles = np.full((n, 3), np.nan + 0j)
+    stable = np.zeros(n, bool)
+    feas = np.zeros(n, bool)
+    # Chunks small enough for the arrays to stay in cache (about 2x faster
+    # than whole-array operations at n = 1e6).
+    for c0 in range(0, n, _CHUNK):
+        sl = slice(c0, min(n, c0 + _CHUNK))
+        _compute(env, base, kk[sl], dd[sl], {name: out[name][sl] for name in _FIELDS},
+                 status[sl], rule[sl], unsure[sl], poles[sl], stable[sl], feas[sl])
+
+    # --- fallback: the scalar design
+    fb = np.flatnonzero(unsure)
+    for i in fb:
+        kw = dict(fixed)
+        kw[variable] = float(v[i])
+        try:
+            d = dsg.design(make_inputs(env, **kw))
+        except ParameterError:
+            status[i] = INADMISSIBLE_PARAMETER
+            rule[i] = RULE_NONE
+            continue
+        if d.loop is None:
+            status[i] = NO_DESIGN
+            rule[i] = RULE_NONE
+            continue
+        for name in out:
+            val = getattr(d.loop, _LOOP_FIELD[name]) if name in _LOOP_FIELD else getattr(d, name)
+            out[name][i] = np.nan if val is None else val
+        rule[i] = _rule_of(d)
+        pl = np.full(3, np.nan + 0j)
+        pl[: len(d.poles)] = d.poles
+        poles[i] = pl
+        stable[i] = d.stable
+        feas[i] = d.feasible
+        status[i] = FEASIBLE if d.feasible else CONSTRAINT_FAILED
+    return lo, dict(out, status=status, rule=rule, poles=poles, stable=stable, feas=feas, fallback=lo + fb)
+
+
+def _velocity_filter_span(base, lo, kk, dd, alpha_g, c_f, status) -> tuple:
+    """:func:`_velocity_filter_poles` on one span (a distributed task): ``(lo, poles, stable)``."""
+    poles, stable = _velocity_filter_poles(base, kk, dd, {"alpha_g": alpha_g, "c_f": c_f}, status)
+    return lo, poles, stable
 
 
 def _compute(env: Env, base, kk: np.ndarray, dd: np.ndarray, out: dict, status, rule, unsure, poles, stable, feas) -> None:
