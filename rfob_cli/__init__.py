@@ -99,6 +99,9 @@ _API: dict[str, str] = {
     "render_markdown": "rfob_cli.export.markdown:render_markdown",
     "export_summary": "rfob_cli.export.text:summary_lines",
     "MonteCarloSpec": "rfob_cli.simulation.montecarlo:MonteCarloSpec",
+    # campaigns on a Dask cluster (the extra 'distributed'; dask imported only when called)
+    "connect_scheduler": "rfob_cli.simulation.distributed:connect",
+    "cluster_runner": "rfob_cli.simulation.distributed:runner",
     # identification
     "identify": "rfob_cli.identification.identify:identify",
     "IdentificationOptions": "rfob_cli.identification.identify:IdentificationOptions",

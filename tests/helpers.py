@@ -1,5 +1,7 @@
 """Shared test helpers (imported by the test modules; tests/ is on sys.path)."""
 
+import time
+
 import numpy as np
 
 
@@ -134,3 +136,13 @@ def stationary_end_log(still_samples=4000):
     return log_from_arrays(np.arange(n) * TS, np.concatenate([x, np.full(still_samples, x[-1])]),
                            np.concatenate([cur, np.full(still_samples, FD / KF)]),
                            contact=np.zeros(n, dtype=bool))
+
+
+def wait_for(condition, timeout=60.0):
+    """Poll ``condition()`` every 10 ms until true (True) or ``timeout`` seconds pass (False)."""
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        if condition():
+            return True
+        time.sleep(0.01)
+    return False

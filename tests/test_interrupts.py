@@ -16,21 +16,13 @@ import time
 from pathlib import Path
 
 import pytest
+from helpers import wait_for
 
 pytestmark = pytest.mark.skipif(sys.platform == "win32", reason="POSIX signals")
 
 SCRIPT = shutil.which("rfob", path=os.pathsep.join([str(Path(sys.executable).parent), os.environ.get("PATH", "")]))
 LONG_RUN = ["simulate", "--duration", "200", "--csv", "out.csv"]  # ~2e6 samples: seconds of kernel and CSV
 EXIT_BOUND_S = 5.0
-
-
-def _wait_for(condition, timeout=60.0):
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        if condition():
-            return True
-        time.sleep(0.01)
-    return False
 
 
 def _kernel_loaded(pid):
@@ -50,7 +42,7 @@ def _interrupt(tmp_path, sig, started):
     proc = subprocess.Popen([SCRIPT, *LONG_RUN], cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                             text=True)
     try:
-        assert _wait_for(lambda: started(proc) or proc.poll() is not None), "the run did not start"
+        assert wait_for(lambda: started(proc) or proc.poll() is not None), "the run did not start"
         assert proc.poll() is None, f"the run ended before the signal: {proc.communicate()}"
         sent = time.monotonic()
         proc.send_signal(sig)

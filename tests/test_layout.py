@@ -12,7 +12,7 @@ anything) and enforce this layout::
       loop/            layer 2
       synthesis/       layer 3 (Sec. IV; not "design", which would shadow rfob_cli.design)
       analysis/        layer 4
-      simulation/      layer 5 (kernel.py is the only user of ctypes)
+      simulation/      layer 5 (kernel.py is the only user of ctypes, distributed.py of dask)
       export/          layer 5 (the controller to flash; beside simulation, not above it)
       identification/  layer 6
       adaptive/        layer 7
@@ -81,6 +81,9 @@ CONFINED: dict[str, tuple[tuple[str, ...], bool]] = {
     "rich": (("cli",), False),
     "matplotlib": (("plots",), False),
     "ctypes": (("simulation", "kernel"), True),
+    # the extra 'distributed': imported only by --scheduler's module
+    "dask": (("simulation", "distributed"), True),
+    "distributed": (("simulation", "distributed"), True),
 }
 
 # Group names of the two top files (every other module's group is the first

@@ -1598,10 +1598,10 @@ class _on_cluster:
     def __enter__(self) -> Any:
         if self.address is None:
             return None
-        from rfob_cli import distributed  # imports dask: only with --scheduler
+        import rfob_cli as api  # connect_scheduler imports dask: only with --scheduler
 
-        self.client = distributed.connect(self.address)
-        return distributed.runner(self.client)
+        self.client = api.connect_scheduler(self.address)
+        return api.cluster_runner(self.client)
 
     def __exit__(self, *exc: object) -> None:
         if self.client is not None:
@@ -1646,7 +1646,7 @@ def _on_signal(signum: int, frame: Any) -> None:
         if files.defer_signal(signum):  # targets being replaced: raised again once all are
             return
         files.remove_temporaries()
-    cluster = sys.modules.get("rfob_cli.distributed")  # a campaign on a Dask cluster: cancel its futures
+    cluster = sys.modules.get("rfob_cli.simulation.distributed")  # a campaign on a Dask cluster: cancel its futures
     if cluster is not None:
         cluster.cancel_all()
     name = signal.Signals(signum).name
