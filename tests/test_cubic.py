@@ -38,3 +38,15 @@ def test_real_roots_agree_with_numpy_roots(c2, c1, c0):
     n_real_ref = int(np.sum(np.abs(ref.imag) <= 1e-9 * scale))
     if abs(discriminant(c2, c1, c0)) > 1e-6 * scale**6:  # away from a double root
         assert np.isfinite(ours).sum() == n_real_ref
+
+
+def test_nonfinite_coefficients_give_nan_roots_not_an_error():
+    # regression (fuzz: rfob sweep --eta 1000 raised LinAlgError): a batched caller passes the
+    # coefficients of points without a design as NaN; those rows are NaN, the others unchanged
+    c2 = np.array([-6.0, np.nan, 0.0, np.inf])
+    c1 = np.array([11.0, 1.0, -1.0, 1.0])
+    c0 = np.array([-6.0, 1.0, 0.0, -np.inf])
+    roots = real_roots(c2, c1, c0)
+    assert_allclose(roots[0], [1.0, 2.0, 3.0], rtol=1e-12)
+    assert_allclose(roots[2], [-1.0, 0.0, 1.0], atol=1e-12)
+    assert np.isnan(roots[1]).all() and np.isnan(roots[3]).all()

@@ -240,3 +240,12 @@ def test_env_range():
 def test_bad_inputs(call, match):
     with pytest.raises(ParameterError, match=match):
         call()
+
+
+def test_nonfinite_intermediate_sweep_without_designable_anchor_is_a_finding():
+    # regression (fuzz: `rfob sweep --eta 1000` crashed in the batched cubic): anchors without a
+    # design leave NaN in the interpolated (xi, k); those points are "no design", not an exception
+    r = _sweep("stiff-damping", env_range(10.0, 1e6, 10), eta=1000.0)
+    assert not r.feasible.all()
+    assert (r.status[~r.feasible] >= sw.NO_DESIGN).all()
+    assert np.isnan(r.alpha_g[~r.feasible]).all()

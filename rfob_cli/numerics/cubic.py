@@ -35,7 +35,8 @@ def real_roots(c2: np.ndarray, c1: np.ndarray, c0: np.ndarray) -> np.ndarray:
     -------
     numpy.ndarray
         Shape ``S + (3,)``: the real roots in ascending order, NaN where a
-        root is not real.
+        root is not real, and all NaN where a coefficient is not finite (a
+        point without a design in a batched caller).
     """
     c2, c1, c0 = np.broadcast_arrays(
         np.asarray(c2, float), np.asarray(c1, float), np.asarray(c0, float)
@@ -43,10 +44,11 @@ def real_roots(c2: np.ndarray, c1: np.ndarray, c0: np.ndarray) -> np.ndarray:
     shape = c2.shape
     c2, c1, c0 = c2.ravel(), c1.ravel(), c0.ravel()
     n = c2.size
+    finite = np.isfinite(c2) & np.isfinite(c1) & np.isfinite(c0)
     comp = np.zeros((n, 3, 3))
-    comp[:, 0, 0] = -c2
-    comp[:, 0, 1] = -c1
-    comp[:, 0, 2] = -c0
+    comp[:, 0, 0] = np.where(finite, -c2, 0.0)
+    comp[:, 0, 1] = np.where(finite, -c1, 0.0)
+    comp[:, 0, 2] = np.where(finite, -c0, 0.0)
     comp[:, 1, 0] = 1.0
     comp[:, 2, 1] = 1.0
     eig = np.linalg.eigvals(comp)
@@ -70,5 +72,6 @@ def real_roots(c2: np.ndarray, c1: np.ndarray, c0: np.ndarray) -> np.ndarray:
             # (near a double root the derivative vanishes).
             better = np.abs(value(trial)) <= np.abs(p)
         roots = np.where(better, trial, roots)
+    roots[~finite] = np.nan
     roots.sort(axis=1)  # NaN sorts last
     return roots.reshape(shape + (3,))
