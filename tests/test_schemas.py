@@ -135,6 +135,9 @@ COMMANDS = {
     "stability_no_cf": (["stability", "--g-dob", "500", "--json"], "stability", 0, True),
     "sensitivity": (["sensitivity", "--json"], "sensitivity", 0, True),
     "sweep": (["sweep", "--points", "9", "--json"], "sweep", 0, True),
+    # beyond io.document.STREAM_MIN_SIZE: its arrays are streamed in chunks (write_document)
+    "sweep_streamed": (["sweep", "--objective", "paper", "--points", "5000", "--velocity-filter", "--json"],
+                       "sweep", 0, True),
     "simulate": (["simulate", "--duration", "0.3", "--json"], "simulate", 0, False),
     "simulate_batch": (["simulate", "--runs", "4", "--duration", "0.2", "--json"], "simulate-batch", 0, False),
     "identify": (["identify", "{log}", "--thrust", "0.5", "--nominal-mass", "0.025", "--current-hold",

@@ -1,6 +1,7 @@
 import json
 import math
 
+import numpy as np
 import pytest
 
 from rfob_cli.io.document import KINDS, SCHEMA_VERSION, document, dumps, to_jsonable
@@ -37,3 +38,42 @@ def test_unknown_kind_is_refused():
 
 def test_non_finite_becomes_null():
     assert to_jsonable(math.nan) is None and to_jsonable(complex(math.inf, 1)) == [None, 1.0]
+
+
+def _strict(text):
+    def refuse(name):
+        raise ValueError(f"non-standard JSON constant {name}")
+
+    return json.loads(text, parse_constant=refuse)
+
+
+@pytest.mark.parametrize("array", [
+    np.linspace(-1.0, 1.0, 5000),
+    np.where(np.arange(9000) % 7 == 0, np.nan, np.where(np.arange(9000) % 11 == 0, -np.inf, 1.5)),
+    np.arange(70_000, dtype=np.int8),  # more than one chunk
+    np.arange(5000) % 3 == 0,
+    (np.arange(15_000) + 1j * np.arange(15_000)).reshape(5000, 3) * np.where(np.arange(5000) % 5, 1, np.nan)[:, None],
+    np.zeros((5000, 0)),
+    np.zeros((0, 3), complex),
+], ids=["float", "non-finite", "int8-chunks", "bool", "complex-2d", "empty-rows", "empty"])
+def test_write_document_streams_arrays_as_dumps_would(array):
+    import io
+
+    from rfob_cli.io.document import write_document
+
+    result = {"values": array, "small": np.array([1.0, np.nan]), "name": "x"}
+    out = io.StringIO()
+    write_document(document("sweep", ok=True, result=result, defer_arrays=True), out)
+    assert out.getvalue().endswith("}\n")
+    assert _strict(out.getvalue()) == _strict(dumps(document("sweep", ok=True, result=result)))
+
+
+def test_write_document_without_large_arrays_is_dumps():
+    import io
+
+    from rfob_cli.io.document import write_document
+
+    doc = document("design", ok=True, result=design(make_inputs("stiff-damping")))
+    out = io.StringIO()
+    write_document(doc, out)
+    assert out.getvalue() == dumps(doc) + "\n"

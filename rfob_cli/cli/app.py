@@ -1253,12 +1253,12 @@ def sweep(
 
             plot_sweep(result, plot)
         if as_json:
-            from rfob_cli.io.document import document, dumps
+            from rfob_cli.io.document import document, write_document
 
-            ok = bool(all(result.feasible))
+            ok = bool(np.all(result.feasible))
             doc = document("sweep", ok=ok, reasons=[] if ok else ["some environments have no feasible design"],
-                           result=result)
-            sys.stdout.write(dumps(doc) + "\n")
+                           result=result, defer_arrays=True)
+            write_document(doc, sys.stdout)  # the arrays in chunks: memory bounded in --points
         else:
             from rich.console import Console
 

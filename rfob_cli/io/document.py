@@ -22,7 +22,8 @@ import json
 import math
 from typing import Any, Iterable
 
-__all__ = ["SCHEMA_VERSION", "KINDS", "to_jsonable", "document", "dumps", "simulation_document",
+__all__ = ["SCHEMA_VERSION", "KINDS", "to_jsonable", "document", "dumps", "write_document", "LargeArray",
+           "simulation_document",
            "batch_document", "identification_document", "adaptive_document"]
 
 SCHEMA_VERSION = 2
@@ -38,18 +39,40 @@ def _version() -> str:
     return __version__
 
 
-def to_jsonable(obj: Any, exclude: Iterable[str] = ()) -> Any:
+STREAM_MIN_SIZE = 4096
+"""Arrays of at least this many elements are streamed by :func:`write_document` (with ``defer_arrays``)."""
+_STREAM_CHUNK = 65536
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class LargeArray:
+    """A numpy array left as it is by :func:`to_jsonable` (``defer_arrays``), serialised in chunks.
+
+    Attributes
+    ----------
+    array : numpy.ndarray
+    """
+
+    array: Any
+
+
+def to_jsonable(obj: Any, exclude: Iterable[str] = (), *, defer_arrays: bool = False) -> Any:
     """Convert a result object to plain JSON types (recursively).
 
     ``exclude`` names top-level dataclass fields to leave out (the loop,
-    which the envelope carries once).
+    which the envelope carries once).  With ``defer_arrays``, arrays of at
+    least :data:`STREAM_MIN_SIZE` elements become :class:`LargeArray` (no
+    Python list of their elements is built); only :func:`write_document`
+    serialises those.
     """
     skip = set(exclude)
+    if defer_arrays and hasattr(obj, "tolist") and getattr(obj, "size", 0) >= STREAM_MIN_SIZE:
+        return LargeArray(obj)
     if hasattr(obj, "as_dict") and not isinstance(obj, type) and callable(obj.as_dict):
-        return to_jsonable(obj.as_dict())
+        return to_jsonable(obj.as_dict(), defer_arrays=defer_arrays)
     if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
-        return {f.name: to_jsonable(getattr(obj, f.name)) for f in dataclasses.fields(obj)
-                if f.name not in skip}
+        return {f.name: to_jsonable(getattr(obj, f.name), defer_arrays=defer_arrays)
+                for f in dataclasses.fields(obj) if f.name not in skip}
     if isinstance(obj, enum.Enum):
         return obj.value
     if isinstance(obj, bool) or obj is None or isinstance(obj, str):
@@ -57,9 +80,9 @@ def to_jsonable(obj: Any, exclude: Iterable[str] = ()) -> Any:
     if isinstance(obj, complex):
         return [to_jsonable(obj.real), to_jsonable(obj.imag)]
     if isinstance(obj, (list, tuple)):
-        return [to_jsonable(x) for x in obj]
+        return [to_jsonable(x, defer_arrays=defer_arrays) for x in obj]
     if isinstance(obj, dict):
-        return {str(k): to_jsonable(v) for k, v in obj.items() if k not in skip}
+        return {str(k): to_jsonable(v, defer_arrays=defer_arrays) for k, v in obj.items() if k not in skip}
     if hasattr(obj, "tolist"):  # numpy scalars and arrays
         return to_jsonable(obj.tolist())
     if isinstance(obj, int):
@@ -70,7 +93,7 @@ def to_jsonable(obj: Any, exclude: Iterable[str] = ()) -> Any:
 
 
 def document(kind: str, *, ok: bool, reasons: Iterable[str] = (), loop: Any = None,
-             result: Any = None, exclude: Iterable[str] = ("loop",)) -> dict[str, Any]:
+             result: Any = None, exclude: Iterable[str] = ("loop",), defer_arrays: bool = False) -> dict[str, Any]:
     """The envelope of schema version 2 around one command's result.
 
     Parameters
@@ -85,6 +108,9 @@ def document(kind: str, *, ok: bool, reasons: Iterable[str] = (), loop: Any = No
         The loop involved; serialised once, here.
     result : object
         The result; its ``loop`` field (and any in ``exclude``) left out.
+    defer_arrays : bool
+        Leave large arrays of the result as :class:`LargeArray`, for
+        :func:`write_document` (bounded memory for big sweeps).
 
     Examples
     --------
@@ -101,13 +127,69 @@ def document(kind: str, *, ok: bool, reasons: Iterable[str] = (), loop: Any = No
         "ok": bool(ok),
         "reasons": [str(r) for r in reasons],
         "loop": None if loop is None else to_jsonable(loop),
-        "result": to_jsonable(result, exclude),
+        "result": to_jsonable(result, exclude, defer_arrays=defer_arrays),
     }
 
 
 def dumps(doc: dict[str, Any]) -> str:
     """Serialise a document as strict JSON (no NaN/Infinity)."""
     return json.dumps(doc, indent=2, allow_nan=False)
+
+
+_TOKEN = "\x00rfob-array-{}\x00"
+
+
+def write_document(doc: dict[str, Any], stream: Any) -> None:
+    """Write ``doc`` to ``stream`` as :func:`dumps` does, then a newline, streaming its :class:`LargeArray` s.
+
+    Everything but the large arrays is laid out as by :func:`dumps`; each
+    large array is written on one line, :data:`_STREAM_CHUNK` elements at a
+    time (non-finite values as null, complex values as ``[re, im]``), so the
+    memory used does not grow with its length.  The output is strict JSON.
+    """
+    arrays: list = []
+
+    def swap(obj: Any) -> Any:
+        if isinstance(obj, LargeArray):
+            arrays.append(obj.array)
+            return _TOKEN.format(len(arrays) - 1)
+        if isinstance(obj, dict):
+            return {k: swap(v) for k, v in obj.items()}
+        if isinstance(obj, list):
+            return [swap(v) for v in obj]
+        return obj
+
+    text = dumps(swap(doc))
+    placeholders = [json.dumps(_TOKEN.format(i)) for i in range(len(arrays))]
+    for i, placeholder in enumerate(placeholders):
+        head, text = text.split(placeholder, 1)
+        stream.write(head)
+        _write_array(arrays[i], stream)
+    stream.write(text + "\n")
+
+
+def _write_array(array: Any, stream: Any) -> None:
+    import numpy as np
+
+    a = np.asarray(array)
+    if a.dtype.kind == "c":
+        a = np.stack((a.real, a.imag), axis=-1)
+    # a row of a multi-dimensional array: its numbers formatted flat, then put in this template
+    template = json.dumps(np.zeros(a.shape[1:], np.int8).tolist()).replace("0", "{}") if a.ndim > 1 else None
+    per_row = int(np.prod(a.shape[1:], dtype=np.int64)) if a.ndim > 1 else 1
+    stream.write("[")
+    for lo in range(0, a.shape[0], _STREAM_CHUNK):
+        chunk = a[lo:lo + _STREAM_CHUNK]
+        part = json.dumps(chunk.reshape(-1).tolist(), allow_nan=True)[1:-1]
+        if a.dtype.kind == "f":
+            part = part.replace("-Infinity", "null").replace("Infinity", "null").replace("NaN", "null")
+        if template is not None and per_row == 0:
+            part = ", ".join([template] * chunk.shape[0])
+        elif template is not None and chunk.size:
+            items = iter(part.split(", "))
+            part = ", ".join(map(template.format, *[items] * per_row))
+        stream.write(", " + part if lo else part)
+    stream.write("]")
 
 
 def simulation_document(result: Any, report: Any, spec: Any = None) -> dict[str, Any]:

@@ -8,7 +8,7 @@ plant and environment) with :func:`rfob_cli.simulation.run.validate`'s criteria.
 
 Runs are simulated in batches (:func:`run_batch`), spread over threads (the
 C kernel is called through ctypes, which releases the GIL, so two threads use
-two cores) or over a Dask cluster (:mod:`rfob_cli.distributed`).  Run ``i``'s
+two cores) or over a Dask cluster (:mod:`rfob_cli.simulation.distributed`).  Run ``i``'s
 draws come from Philox counter blocks ``2 i``, ``2 i + 1`` under the key
 ``seed``: they depend only on ``(seed, i)``, so every run's result is the same
 whatever the batching, the number of workers or the machine that ran it.  The
@@ -523,7 +523,7 @@ def monte_carlo(loop: Loop, spec: MonteCarloSpec,
     runner : callable, optional
         ``runner(run_batch, campaign, spans)``: yields the
         :class:`BatchOutcome` of each ``(start, stop)`` span, in any order
-        (e.g. :func:`rfob_cli.distributed.runner`); default: ``workers``
+        (e.g. :func:`rfob_cli.simulation.distributed.runner`); default: ``workers``
         threads of this process.  Per-run results do not depend on it.
     batch_size : int, optional
         Runs per batch (default: one kernel call's, :data:`RUNS_PER_TASK`

@@ -707,7 +707,7 @@ def sweep(
         (for a progress bar).
     runner : callable, optional
         ``runner(fn, context, spans)`` yields ``fn(context, *span)`` for each
-        span, in any order (e.g. :func:`rfob_cli.distributed.runner`): the
+        span, in any order (e.g. :func:`rfob_cli.simulation.distributed.runner`): the
         point-wise stages (the paper's rules, the poles with ``g_v``) run
         span by span through it; default: in this process.  With an
         objective the anchors' continuation runs here whatever the runner.
