@@ -26,15 +26,14 @@ import argparse
 import statistics
 import sys
 import time
-from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
-
-import rfob_cli as api  # noqa: E402
-from rfob_cli.simulation import distributed  # noqa: E402
-from rfob_cli.simulation.montecarlo import MonteCarloSpec, monte_carlo  # noqa: E402
+# the installed package (pip install '.[distributed]'), whose C kernel is built; a checkout on sys.path would
+# fall back to the pure-Python loop here but not on the workers
+import rfob_cli as api
+from rfob_cli.simulation import distributed, kernel
+from rfob_cli.simulation.montecarlo import MonteCarloSpec, monte_carlo
 
 
 def main() -> None:
@@ -44,6 +43,9 @@ def main() -> None:
     ap.add_argument("--workers", type=int, default=2)
     args = ap.parse_args()
     from distributed import LocalCluster
+
+    if not kernel.kernel_available():
+        sys.exit("the C simulation kernel is not built: pip install '.[distributed]' and run from outside the checkout")
 
     loop = api.design().loop
     spec = MonteCarloSpec(n_runs=args.runs, seed=1, mass_tolerance=0.2, stiffness_range_n_per_m=(1e3, 1e5))

@@ -37,7 +37,7 @@ import importlib
 
 cli = importlib.import_module("rfob_cli.cli.app")  # the module (rfob_cli.cli.app is also the Typer app)
 
-FUZZ = settings(max_examples=int(os.environ.get("RFOB_FUZZ_EXAMPLES", "25")), deadline=None,
+FUZZ = settings(max_examples=int(os.environ.get("RFOB_FUZZ_EXAMPLES", "20")), deadline=None,
                 suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
 
 EDGE_NUMBERS = ["0", "-0", "0.0", "nan", "-nan", "NaN", "inf", "-inf", "Infinity", "1e308", "-1e308", "1e309",

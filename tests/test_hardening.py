@@ -8,6 +8,7 @@ loads only the shared object shipped in the package.
 
 import json
 import os
+import re
 import subprocess
 import sys
 import time
@@ -185,3 +186,36 @@ def test_kernel_loads_only_the_shipped_library(tmp_path):
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, cwd=tmp_path)
     assert out.returncode == 0, out.stderr
     assert Path(out.stdout.strip()) == shipped
+
+
+# ---------------------------------------------------------------- memory and work bounded up front
+
+@pytest.mark.parametrize("args, message", [
+    (["simulate", "--duration", "10000", "--csv", "out.csv"],
+     r"^rfob: error: --duration: 1e\+08 samples \(Ts = 0\.0001 s\) need about 14\.4 GB in memory, "
+     r"over the budget of 450 MB \(at most 3\.12e\+06\)$"),
+    (["sweep", "--points", "10000000", "--csv", "out.csv"],
+     r"^rfob: error: --points: 1e\+07 points of a sweep need about 4\.4 GB in memory, over the budget of 450 MB"),
+    (["sweep", "--points", "3000000", "--objective", "paper", "--json"],
+     r"^rfob: error: --points: 3e\+06 points of a sweep need about 540 MB in memory"),
+    (["simulate", "--duration", "20", "--substeps", "100000"],
+     r"^rfob: error: --substeps: 2e\+10 plant sub-steps \(samples x sub-steps\) is over the limit of 1e\+10"),
+    (["simulate", "--runs", "10000000", "--duration", "2"],
+     r"^rfob: error: --runs: 2e\+12 plant sub-steps \(runs x samples x sub-steps\) is over the limit of 1e\+12"),
+])
+def test_memory_and_work_over_budget_are_refused_up_front(tmp_path, monkeypatch, args, message):
+    monkeypatch.chdir(tmp_path)
+    r = runner.invoke(app, args)
+    assert r.exit_code == 2 and r.stdout == ""
+    assert re.match(message, r.stderr.strip()) and r.stderr.count("\n") == 1, r.stderr
+    assert list(tmp_path.iterdir()) == []  # refused before anything was written
+
+
+def test_the_largest_sweep_within_the_budget_is_accepted():
+    from rfob_cli.errors import ParameterError
+    from rfob_cli.loop.validation import MEMORY_BUDGET_BYTES, within_memory
+    from rfob_cli.synthesis.sweep import BYTES_PER_POINT
+
+    within_memory("values", "points of a sweep", 1_000_000, BYTES_PER_POINT)  # the default objective at 1e6
+    with pytest.raises(ParameterError, match=r"^values: 1\.02e\+06 points of a sweep need about 450 MB in memory, over the budget of 450 MB"):
+        within_memory("values", "points of a sweep", MEMORY_BUDGET_BYTES // BYTES_PER_POINT + 1, BYTES_PER_POINT)

@@ -1267,7 +1267,12 @@ def sweep(
             render_sweep(Console(emoji=False), result)
         return EXIT_OK if bool(np.all(result.feasible)) else EXIT_FINDING
 
-    _run(body)
+    _run(body, _sweep_error_text)
+
+
+def _sweep_error_text(exc: RfobError) -> str:
+    # sweep() is given the values; the user gave their number
+    return f"--points: {exc.detail}" if getattr(exc, "parameter", None) == "values" else _error_text(exc)  # type: ignore[attr-defined]
 
 
 # ---------------------------------------------------------------------------

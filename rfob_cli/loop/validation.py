@@ -326,3 +326,62 @@ def scheduler_address(parameter: str, text: object) -> str:
     if not (port.isascii() and port.isdigit() and 1 <= int(port) <= 65535):
         bad("PORT must be an integer in [1, 65535]")
     return f"{scheme}://{host}:{int(port)}"
+
+
+MEMORY_BUDGET_BYTES = 450_000_000
+"""The in-memory result one call may hold (a run's traces, a sweep's arrays).
+
+With the ~60 MB of the interpreter and its libraries a call stays near
+500 MB; a call whose estimate is larger is refused before it starts, with
+the memory it would need.
+"""
+MAX_RUN_SUBSTEPS = 10**10
+"""Plant sub-steps of one simulated run (samples x sub-steps): a few minutes of one core."""
+MAX_CAMPAIGN_SUBSTEPS = 10**12
+"""Plant sub-steps of a Monte Carlo campaign (runs x samples x sub-steps): hours of a core, for a cluster."""
+
+
+def _bytes(n: float) -> str:
+    return f"{n / 1e9:.3g} GB" if n >= 1e9 else f"{n / 1e6:.3g} MB"
+
+
+def within_memory(parameter: str, what: str, count: float, bytes_each: float) -> None:
+    """Refuse a call whose result (``count`` items of ``bytes_each``) exceeds :data:`MEMORY_BUDGET_BYTES`.
+
+    Raises
+    ------
+    ParameterError
+        Naming ``parameter``, the memory needed and the budget.
+
+    Examples
+    --------
+    >>> within_memory("points", "points of a sweep", 1000, 430)
+    >>> within_memory("points", "points of a sweep", 10**7, 430)
+    Traceback (most recent call last):
+    ...
+    rfob_cli.errors.ParameterError: points: 1e+07 points of a sweep need about 4.3 GB in memory, over the budget of 450 MB (at most 1.05e+06)
+    """
+    need = float(count) * bytes_each
+    if need > MEMORY_BUDGET_BYTES:
+        raise ParameterError(parameter, f"{count:.3g} {what} need about {_bytes(need)} in memory, over the budget of "
+                                        f"{_bytes(MEMORY_BUDGET_BYTES)} (at most {MEMORY_BUDGET_BYTES // bytes_each:.3g})")
+
+
+def within_work(parameter: str, what: str, substeps: float, limit: float) -> None:
+    """Refuse a call of more than ``limit`` plant sub-steps (``what`` says how they are counted).
+
+    Raises
+    ------
+    ParameterError
+        Naming ``parameter``, the work asked for and the limit.
+
+    Examples
+    --------
+    >>> within_work("settings.substeps", "samples x sub-steps", 2e10, MAX_RUN_SUBSTEPS)
+    Traceback (most recent call last):
+    ...
+    rfob_cli.errors.ParameterError: settings.substeps: 2e+10 plant sub-steps (samples x sub-steps) is over the limit of 1e+10 of one call
+    """
+    if substeps > limit:
+        raise ParameterError(parameter, f"{substeps:.3g} plant sub-steps ({what}) is over the limit of {limit:.3g} "
+                                        "of one call")

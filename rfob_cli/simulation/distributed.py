@@ -54,6 +54,15 @@ def connect(address: str, timeout: float = CONNECT_TIMEOUT_S) -> Any:
         The address is malformed (:func:`~rfob_cli.loop.validation.scheduler_address`).
     ClusterError
         No scheduler answered within ``timeout``, or the cluster has no worker.
+
+    Examples
+    --------
+    A malformed address fails at once, before any connection is tried:
+
+    >>> connect("localhost")
+    Traceback (most recent call last):
+    ...
+    rfob_cli.errors.ParameterError: scheduler: missing HOST or PORT: expected tcp://HOST:PORT (e.g. tcp://127.0.0.1:8786), got 'localhost'
     """
     try:
         from distributed import Client
@@ -90,6 +99,15 @@ def runner(client: Any, in_flight: int | None = None) -> Callable[[Callable, Any
     Returns
     -------
     callable
+
+    Examples
+    --------
+    The client is used only when the runner runs (here it would be a
+    ``distributed.Client``, e.g. from :func:`connect`):
+
+    >>> run = runner(client=None)
+    >>> callable(run)
+    True
     """
 
     def run(fn: Callable, context: Any, spans: Iterable[tuple]) -> Iterator:

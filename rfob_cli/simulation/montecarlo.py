@@ -29,7 +29,7 @@ import numpy as np
 
 from rfob_cli.simulation import kernel as simkernel
 from rfob_cli.errors import InvalidInputError
-from rfob_cli.loop.validation import invalid
+from rfob_cli.loop.validation import MAX_CAMPAIGN_SUBSTEPS, invalid, within_work
 from rfob_cli.simulation.run import (
     ClosedLoopModel, Environment, Loop, Plant, Reference, Sensor,
     SimulationSettings, ValidationTolerance, result_from_run, _defaults, _validate,
@@ -564,6 +564,8 @@ def monte_carlo(loop: Loop, spec: MonteCarloSpec,
                 f"{name} = {value!r} is invalid: allowed an integer >= 1")
     if model is None:
         model = ClosedLoopModel.from_loop(loop, plant, environment)
+    within_work("monte_carlo.n_runs", "runs x samples x sub-steps",
+                float(spec.n_runs) * settings.n_samples * settings.substeps, MAX_CAMPAIGN_SUBSTEPS)
     campaign = Campaign(loop, spec, plant, environment, reference, settings, sensor,
                         bool(ideal_velocity), model, tol, backend)
     check_runs(campaign)

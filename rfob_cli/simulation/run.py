@@ -141,7 +141,8 @@ from rfob_cli.errors import InvalidInputError
 from rfob_cli.loop.discretization import controller_coefficients
 from rfob_cli.loop.model import Environment, Loop, Plant
 from rfob_cli.loop.polynomials import eq28_coefficients
-from rfob_cli.loop.validation import ParameterError, implementation, invalid, number
+from rfob_cli.loop.validation import (MAX_RUN_SUBSTEPS, ParameterError, implementation, invalid, number,
+                                      within_memory, within_work)
 from rfob_cli.numerics.linalg import discrete_response, expm
 from rfob_cli.numerics.stepinfo import StepInfo, step_info
 
@@ -174,6 +175,8 @@ MAX_G_TS = 0.5
 #: Largest allowed plant rate times sub-step, ``omega * Ts / N``.
 MAX_OMEGA_H = 0.2
 _MAX_SAMPLES = 100_000_000
+TRACE_BYTES_PER_SAMPLE = 144
+"""Memory of a run per controller sample: the kernel's outputs and what is derived from them (measured 134 B)."""
 
 
 # --------------------------------------------------------------------------
@@ -532,6 +535,9 @@ def _validate(plant, env, ctrl, ref, sensor, st, ideal_velocity=False):
     if isinstance(st.substeps, bool) or not isinstance(
             st.substeps, (int, np.integer)) or not 1 <= st.substeps <= 100000:
         invalid("settings.substeps", st.substeps, "an integer in [1, 100000]")
+    # the run's traces in memory, and its work, bounded before it starts
+    within_memory("settings.duration_s", f"samples (Ts = {ts:g} s)", dur / ts, TRACE_BYTES_PER_SAMPLE)
+    within_work("settings.substeps", "samples x sub-steps", dur / ts * st.substeps, MAX_RUN_SUBSTEPS)
     number("settings.initial_gap_m", st.initial_gap_m, lo=0)
     number("settings.approach_overtravel_m", st.approach_overtravel_m, lo=0,
          lo_open=True)

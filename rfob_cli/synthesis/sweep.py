@@ -76,10 +76,16 @@ from rfob_cli.loop.constraints import BOUND_RTOL, within
 from rfob_cli.loop.model import TABLE_I
 from rfob_cli.loop.polynomials import eq28_coefficients
 from rfob_cli.synthesis.rules import DEFAULT_ETA, DEFAULT_GAMMA, DEFAULT_XI_DAMPING, Env, make_inputs
-from rfob_cli.loop.validation import LIMITS, ParameterError
+from rfob_cli.loop.validation import LIMITS, ParameterError, within_memory
 
 SWEEP_VARIABLES = ("k_env", "d_env")
 MAX_SWEEP_POINTS = 10_000_000
+BYTES_PER_POINT = 440
+"""Memory of a sweep per point with an objective (its arrays and temporaries; measured 432 B)."""
+BYTES_PER_POINT_PAPER = 180
+"""Memory of a sweep per point with ``objective="paper"`` (measured 165 B)."""
+BYTES_PER_POINT_VF = 110
+"""Extra memory per point with ``velocity_filter`` (six complex poles and a verdict)."""
 
 # status codes
 FEASIBLE = 0
@@ -751,6 +757,9 @@ def sweep(
     if values is None:
         values = env_range(parameter=variable)
     v = check_values(variable, values, max_size=MAX_SWEEP_POINTS)
+    paper = objective == "paper"
+    within_memory("values", "points of a sweep", v.size,
+                  (BYTES_PER_POINT_PAPER if paper else BYTES_PER_POINT) + (BYTES_PER_POINT_VF if velocity_filter else 0))
     fixed = dict(mass=mass, thrust=thrust, gv=gv, d_env=d_env, k_env=k_env, alpha=alpha, xi=xi, eta=eta, gamma=gamma,
                  objective=objective, min_damping=min_damping, settling_time=settling_time, bandwidth=bandwidth)
     fixed[variable] = float(v[0])
