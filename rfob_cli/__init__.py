@@ -83,11 +83,13 @@ _API: dict[str, str] = {
     # simulation
     "simulate": "rfob_cli.simulation.run:simulate",
     "validate": "rfob_cli.simulation.run:validate",
+    "validate_inputs": "rfob_cli.simulation.run:validate_inputs",
     "SimulationResult": "rfob_cli.simulation.run:SimulationResult",
     "SimulationSettings": "rfob_cli.simulation.run:SimulationSettings",
     "Reference": "rfob_cli.simulation.run:Reference",
     "Sensor": "rfob_cli.simulation.run:Sensor",
     "ClosedLoopModel": "rfob_cli.simulation.run:ClosedLoopModel",
+    "SampledLoopModel": "rfob_cli.simulation.run:SampledLoopModel",
     "load_profile_csv": "rfob_cli.simulation.run:load_profile_csv",
     "monte_carlo": "rfob_cli.simulation.montecarlo:monte_carlo",
     "Spec": "rfob_cli.simulation.spec:Spec",
@@ -102,6 +104,11 @@ _API: dict[str, str] = {
     # campaigns on a Dask cluster (the extra 'distributed'; dask imported only when called)
     "connect_scheduler": "rfob_cli.simulation.distributed:connect",
     "cluster_runner": "rfob_cli.simulation.distributed:runner",
+    # the design report (rfob report)
+    "gather_report": "rfob_cli.report.contents:gather_report",
+    "DesignReport": "rfob_cli.report.contents:DesignReport",
+    "render_report_html": "rfob_cli.report.html:render_html",
+    "REPORT_SECTIONS": "rfob_cli.report.html:SECTIONS",
     # identification
     "identify": "rfob_cli.identification.identify:identify",
     "IdentificationOptions": "rfob_cli.identification.identify:IdentificationOptions",
@@ -116,6 +123,10 @@ _API: dict[str, str] = {
     "scenario_horizontal": "rfob_cli.adaptive.engine:scenario_horizontal",
     "scenario_vertical": "rfob_cli.adaptive.engine:scenario_vertical",
     "AdaptiveScenario": "rfob_cli.adaptive.engine:AdaptiveScenario",
+    "approach_path": "rfob_cli.adaptive.engine:approach_path",
+    "friction_limit_cycle": "rfob_cli.adaptive.engine:friction_limit_cycle",
+    "FrictionLimitCycle": "rfob_cli.adaptive.engine:FrictionLimitCycle",
+    "GRAVITY_M_S2": "rfob_cli.adaptive.engine:GRAVITY_M_S2",
     # errors
     "RfobError": "rfob_cli.errors:RfobError",
     "InvalidInputError": "rfob_cli.errors:InvalidInputError",

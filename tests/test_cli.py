@@ -213,9 +213,40 @@ def test_infeasible_design_exit_1_with_reason():
 def test_simulate_defaults_validated():
     r = run("simulate")
     assert r.exit_code == 0, r.output
-    for text in ("RiseTime", "SettlingTime", "Overshoot", "eq. (28) model", "follows the model: the simulated loop"):
+    for text in ("RiseTime", "SettlingTime", "Overshoot", "sampled loop", "follows the model: the simulated loop "
+                 "follows the sampled-loop model"):
         assert text in r.output
     assert "does not follow the model" not in r.output
+
+
+FOAM = ("--mass", "0.35", "--thrust", "12", "--gv", "2000", "--k-env", "800", "--d-env", "15")
+
+
+def test_simulate_judges_the_sampled_loop_by_default_and_eq28_on_request():
+    """Issue 9: the default design of the foam case overshoots eq. (28) (its loop with g_v is not eq. (28));
+    simulate judges the loop as implemented by default, and --model eq28 gives the paper's verdict."""
+    r = run("simulate", *FOAM, "--duration", "0.3")
+    assert r.exit_code == 0, r.output
+    assert "follows the sampled-loop model" in r.output and "Deviation from the sampled-loop model" in r.output
+    doc = json.loads(run("simulate", *FOAM, "--duration", "0.3", "--json").stdout)
+    assert doc["ok"] is True and doc["result"]["judged_against"] == "sampled"
+    assert doc["result"]["metrics"]["max_deviation_estimate_n"] < 1e-9
+    r = run("simulate", *FOAM, "--duration", "0.3", "--model", "eq28")
+    assert r.exit_code == 1
+    assert "eq. (28) model" in r.output and "deviates from model (28): max deviation of F_load_hat" in r.output
+    doc = json.loads(run("simulate", *FOAM, "--duration", "0.3", "--model", "eq28", "--json").stdout)
+    assert doc["ok"] is False and doc["result"]["judged_against"] == "eq28"
+
+
+def test_simulate_bad_model_is_one_line_exit_2():
+    r = run("simulate", "--model", "eq8")
+    assert r.exit_code == 2
+    assert r.stderr.strip().splitlines() == ["rfob: error: --model: 'eq8' is not one of sampled, eq28"]
+
+
+def test_simulate_batch_names_the_model():
+    doc = json.loads(run("simulate", "--runs", "3", "--mass-tol", "0.1", "--duration", "0.2", "--json").stdout)
+    assert doc["result"]["judged_against"] == "sampled"
 
 
 def test_simulate_json_and_design_file_round_trip(tmp_path):
@@ -343,7 +374,7 @@ def test_identify_recovers_truth_and_designs(tmp_path):
     log = _write_log(tmp_path / "log.csv")
     # u = K_Fn I with K_Fn = K_F = 0.5: estimates are the physical values.
     # The closed-form log samples the current at t_k: --current-hold sampled.
-    r = run("identify", str(log), *RUN, "--current-hold", "sampled", "--design", "--json")
+    r = run("identify", str(log), *RUN, "--current-hold", "sampled", "--redesign", "--json")
     assert r.exit_code == 0, r.output
     doc = _flat_v1(r.stdout)
     assert doc["kind"] == "identify" and doc["converged"] is True
@@ -432,7 +463,7 @@ def test_identify_requires_thrust_and_nominal_mass(tmp_path):
         r = run("identify", str(log), *given)
         assert r.exit_code == 2 and r.stdout == "", r.output
         assert r.stderr.startswith(f"rfob: error: {missing}: required, no default: "), r.stderr
-        assert "--config FILE.toml or with --design-file FILE.json" in r.stderr and r.stderr.count("\n") == 1
+        assert "--config FILE.toml or with --design FILE.json" in r.stderr and r.stderr.count("\n") == 1
     assert ("the nominal thrust coefficient K_Fn [N/A]" in run("identify", str(log), "--nominal-mass", "1").stderr)
 
 
@@ -447,16 +478,16 @@ def test_identify_takes_thrust_and_mass_from_config_or_design_file(tmp_path):
     # a design document gives the logged run's K_Fn, M_mn (= alpha M) and g_v; a flag overrides it
     design = tmp_path / "d.json"
     design.write_text(run("design", "--mass", "0.05", "--thrust", "0.7", "--alpha", "0.5", "--json").stdout)
-    opts = json.loads(run("identify", str(log), "--design-file", str(design), "--json").stdout)["result"]["options"]
+    opts = json.loads(run("identify", str(log), "--design", str(design), "--json").stdout)["result"]["options"]
     assert (opts["thrust_n_per_a"], opts["nominal_mass_kg"], opts["gv_rad_s"]) == (0.7, pytest.approx(0.025), 1000.0)
-    opts = json.loads(run("identify", str(log), "--design-file", str(design), "--thrust", "0.6",
+    opts = json.loads(run("identify", str(log), "--design", str(design), "--thrust", "0.6",
                           "--json").stdout)["result"]["options"]
     assert opts["thrust_n_per_a"] == 0.6
     cfg.write_text("thrust = 0.5\nmass = 1\n")
     r = run("identify", str(log), "--config", str(cfg))
     assert r.exit_code == 2 and "unknown key 'mass'" in r.stderr
-    r = run("identify", str(log), "--design-file", str(tmp_path / "none.json"))
-    assert r.exit_code == 2 and "--design-file" in r.stderr and "cannot read" in r.stderr
+    r = run("identify", str(log), "--design", str(tmp_path / "none.json"))
+    assert r.exit_code == 2 and "--design" in r.stderr and "cannot read" in r.stderr
 
 
 def test_identify_says_whether_estimates_are_physical(tmp_path):
@@ -656,7 +687,7 @@ def test_adapt_vertical_runs():
 @pytest.mark.parametrize("args, pattern", [
     (["adapt", "--scenario", "diagonal"], "--scenario: must be horizontal or vertical"),
     (["adapt", "--duration", "-1"], "--duration"),
-    (["adapt", "--k-env", "-5"], "--k-env"),
+    (["adapt", "--true-k-env", "-5"], "--true-k-env: -5.0 is invalid: allowed >= 0"),
 ])
 def test_adapt_bad_input(args, pattern):
     r = run(*args)
@@ -715,7 +746,7 @@ def test_review_regressions(tmp_path):
 
 def test_loop_block_is_the_same_across_commands(tmp_path):
     # one loop, one block: design, check-bounds of that design, stability and
-    # simulate (both default to the design), identify --design and the design
+    # simulate (both default to the design), identify --redesign and the design
     # on its estimates, and adapt's final loop against the design it applied
     sys.path.insert(0, str(Path(__file__).parent / "golden"))
     from cases import write_log
@@ -734,7 +765,7 @@ def test_loop_block_is_the_same_across_commands(tmp_path):
     log = tmp_path / "log.csv"
     write_log(log)
     r = subprocess.run(["rfob", "identify", str(log), "--thrust", "0.5", "--nominal-mass", "0.025",
-                        "--current-hold", "sampled", "--design", "--json"], capture_output=True, text=True)
+                        "--current-hold", "sampled", "--redesign", "--json"], capture_output=True, text=True)
     ident = json.loads(r.stdout)
     i = ident["result"]["design_inputs"]
     assert ident["loop"] == loop_of("design", "--mass", repr(i["mass"]), "--thrust", repr(i["thrust"]),
@@ -779,7 +810,7 @@ def test_identify_design_verdict_is_the_exit_code(tmp_path):
     t, x, current, contact, _ = synthetic_log(k=1e10, d=0.0)
     path = tmp_path / "stiff.csv"
     write_csv_atomic(path, {"t": t, "x": x, "current": current, "phase": contact.astype(float)})
-    r = subprocess.run(["rfob", "identify", str(path), *RUN, "--current-hold", "sampled", "--design", "--gv", "1",
+    r = subprocess.run(["rfob", "identify", str(path), *RUN, "--current-hold", "sampled", "--redesign", "--gv", "1",
                         "--stiffness-bounds", "0:1e12", "--json"], capture_output=True, text=True)
     doc = json.loads(r.stdout)
     assert r.returncode == 1 and doc["ok"] is False and doc["loop"] is None
@@ -789,11 +820,11 @@ def test_identify_design_verdict_is_the_exit_code(tmp_path):
     keep = ~contact
     write_csv_atomic(free, {"t": t[keep], "x": x[keep], "current": current[keep],
                             "phase": np.zeros(int(keep.sum()))})
-    r = subprocess.run(["rfob", "identify", str(free), *RUN, "--current-hold", "sampled", "--design", "--json"],
+    r = subprocess.run(["rfob", "identify", str(free), *RUN, "--current-hold", "sampled", "--redesign", "--json"],
                        capture_output=True, text=True)
     doc = json.loads(r.stdout)
     assert r.returncode == 1 and doc["ok"] is False
-    assert "--design: the log gives no design inputs (see the warnings)" in doc["reasons"]
+    assert "--redesign: the log gives no design inputs (see the warnings)" in doc["reasons"]
 
 
 def test_stability_verdict_follows_the_sampled_loop():

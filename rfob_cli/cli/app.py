@@ -142,10 +142,15 @@ def _option_name(parameter: str) -> str:
 _FROM_FILE: dict[str, str] = {}
 
 
+def _where(parameter: str) -> str:
+    """What set ``parameter``: ``--config: key 'k-env' in FILE`` if the file did, else its option."""
+    return _FROM_FILE.get(parameter) or _option_name(parameter)
+
+
 def _error_text(exc: RfobError) -> str:
     parameter = getattr(exc, "parameter", None)
     if parameter is not None:
-        where = _FROM_FILE.get(parameter) or _option_name(parameter)
+        where = _where(parameter)
         return f"{where}: {exc.detail}"  # type: ignore[attr-defined]
     return str(exc)
 
@@ -156,15 +161,19 @@ _NO_TERM = (("damping", "k_env", "the damping environment (Sec. IV-A) has no sti
 
 
 def _merge(
-    given: dict[str, Any], config: Optional[Path], allowed: set[str], defaults: set[str]
+    given: dict[str, Any], config: Optional[Path], allowed: set[str], defaults: set[str],
+    either: frozenset[str] = frozenset(),
 ) -> dict[str, Any]:
-    """Flags override the config file, which overrides the built-in defaults."""
+    """Flags override the config file, which overrides the built-in defaults.
+
+    ``either``: the keys whose file value may be a number or a string (:func:`~rfob_cli.io.toml.load_config`).
+    """
     merged = {k: v for k, v in DEFAULTS.items() if k in defaults}
     if config is not None:
         from rfob_cli.io.toml import load_config  # tomllib only when asked for
 
         spellings: dict[str, str] = {}
-        merged.update(load_config(config, allowed, spellings))
+        merged.update(load_config(config, allowed, spellings, either))
         _FROM_FILE.update({k: f"--config: key {key!r} in {config}" for k, key in spellings.items()
                            if given.get(k) is None})
     merged.update({k: v for k, v in given.items() if v is not None})
@@ -394,6 +403,27 @@ DelayOpt = Annotated[
 ]
 
 
+# v_s of k_clmb tanh(v/v_s), eq. (41): range LIMITS["coulomb_velocity"] (rfob_cli.loop.validation)
+CoulombVelocityOpt = Annotated[Optional[float], typer.Option("--coulomb-velocity", help=(
+    "True plant: smoothing velocity v_s [m/s] of its Coulomb friction k_clmb tanh(v/v_s), in [1e-6, 1]. "
+    "[default: 0.001]"))]
+CoulombVelocityHatOpt = Annotated[Optional[float], typer.Option("--coulomb-velocity-hat", help=(
+    "RFOB's friction model: smoothing velocity v_s [m/s] of k_clmb_hat tanh(v_hat/v_s), in [1e-6, 1]. "
+    "[default: the design file's, else 0.001]"))]
+
+
+def _coulomb_velocity(parameter: str, value: Optional[float]) -> Optional[float]:
+    """``value`` checked against ``LIMITS["coulomb_velocity"]``; errors name ``parameter``'s option or key."""
+    if value is None:
+        return None
+    from rfob_cli import ParameterError, limited
+
+    try:
+        return limited("coulomb_velocity", value)
+    except ParameterError as exc:
+        raise ParameterError(parameter, exc.detail) from None
+
+
 def _implementation(loop: Any, ts: Optional[float], discretization: Optional[str], delay: Optional[int]) -> Any:
     """``loop`` with the sample time, discretisation and delay the flags ask for (validated)."""
     from dataclasses import replace
@@ -406,23 +436,27 @@ def _implementation(loop: Any, ts: Optional[float], discretization: Optional[str
     if discretization is not None:
         changes.update(api.discretization_spec("discretization", discretization))
     if delay is not None:
-        if not 0 <= delay <= 8:
-            _fail(f"--delay: {delay} is invalid: allowed an integer from 0 to 8 samples")
+        if isinstance(delay, bool) or not isinstance(delay, int) or not 0 <= delay <= 8:
+            _fail(f"{_where('delay')}: {delay!r} is invalid: allowed an integer from 0 to 8 samples")
         changes["delay_samples"] = delay
     return replace(loop, **changes)
 
 
 def _given_loop(api: Any, what: str, design_file: Optional[Path], config: Optional[Path],
                 design_given: dict[str, Any], loop_given: dict[str, Any], *,
-                file_conflicts: tuple[str, ...], needs_c_f: tuple[str, ...]) -> Any:
+                file_conflicts: tuple[str, ...], needs_c_f: tuple[str, ...],
+                extra: frozenset[str] = frozenset()) -> Any:
     """The loop a command runs: from ``--design FILE``, given directly (``--c-f``, as check-bounds), or
     designed from the design options.  None: no feasible design (said on stderr, the caller exits 1).
 
     ``file_conflicts``: the loop options that cannot come with a design file; ``needs_c_f``: those that
-    give a loop directly and so need ``--c-f``.
+    give a loop directly and so need ``--c-f``; ``extra``: the command's other config keys (the true
+    plant of simulate, ...), which the caller reads with :func:`_merge` and which may come with a
+    design file.
     """
     if design_file is not None:
-        if any(v is not None for v in design_given.values()) or config is not None \
+        in_file = set() if config is None else set(_merge({}, config, _DESIGN_KEYS | _CHECK_KEYS | extra, set()))
+        if any(v is not None for v in design_given.values()) or in_file - extra \
                 or any(loop_given[k] is not None for k in file_conflicts):
             _fail("--design: give the design file or the design options, not both")
         return api.read_design_file(design_file)
@@ -431,11 +465,12 @@ def _given_loop(api: Any, what: str, design_file: Optional[Path], config: Option
         if any(design_given.get(k) is not None for k in ("xi", "eta", "gamma", *_OBJECTIVE_KEYS)):
             _fail("--c-f: a loop given directly has no xi, eta, gamma or objective (those choose a design)")
         params = _merge({**{k: v for k, v in design_given.items() if k in _CHECK_KEYS}, **loop_given},
-                        config, _CHECK_KEYS, _CHECK_KEYS - {"alpha"})
-        return api.make_check_inputs(**params)
+                        config, _CHECK_KEYS | extra, _CHECK_KEYS - {"alpha"})
+        return api.make_check_inputs(**{k: v for k, v in params.items() if k in _CHECK_KEYS})
     if any(loop_given[k] is not None for k in needs_c_f):
         _fail("/".join(_option_name(k) for k in needs_c_f) + " give a loop directly: add --c-f")
-    designed = api.design(**_merge(design_given, config, _DESIGN_KEYS, _DESIGN_KEYS))
+    params = _merge(design_given, config, _DESIGN_KEYS | extra, _DESIGN_KEYS)
+    designed = api.design(**{k: v for k, v in params.items() if k in _DESIGN_KEYS})
     if not designed.feasible:
         _say(f"rfob: no feasible design to {what}: {designed.reason}")
         return None
@@ -448,6 +483,10 @@ _EXPORT_OPTIONS = {"sample_time_s": "--ts", "precision": "--precision", "delay_s
                    "disturbance_hat_n": "the design's F_d_hat",
                    "velocity_discretization": "--discretization", "dob_discretization": "--discretization",
                    "rfob_discretization": "--discretization"}
+
+
+# export's config keys besides the design's: the drive's current limit and the RFOB's friction model
+_EXPORT_EXTRA_KEYS = frozenset({"current_limit", "viscous_hat", "coulomb_hat", "coulomb_velocity_hat"})
 
 
 @app.command()
@@ -486,6 +525,7 @@ def export(
     current_limit: Annotated[Optional[float], typer.Option("--current-limit", help="Current saturation I_max [A]. [default: none]")] = None,
     viscous_hat: Annotated[Optional[float], typer.Option("--viscous-hat", help="RFOB viscous friction model [N s/m].")] = None,
     coulomb_hat: Annotated[Optional[float], typer.Option("--coulomb-hat", help="RFOB Coulomb friction model [N].")] = None,
+    coulomb_velocity_hat: CoulombVelocityHatOpt = None,
     config: ConfigOpt = None,
 ) -> None:
     """Export the discrete-time controller (C, Python, JSON, Markdown) with its sampled-loop verdict.
@@ -511,16 +551,22 @@ def export(
             _fail(f"--out: {out} is not an existing directory")
         loop = _given_loop(api, "export", design_file, config, design_given, loop_given,
                            file_conflicts=("c_f", "alpha_g", "g_dob", "beta"),
-                           needs_c_f=("alpha_g", "g_dob", "beta"))
+                           needs_c_f=("alpha_g", "g_dob", "beta"), extra=_EXPORT_EXTRA_KEYS)
         if loop is None:
             return EXIT_FINDING
+        nonlocal current_limit, viscous_hat, coulomb_hat, coulomb_velocity_hat  # flags over --config
+        current_limit, viscous_hat, coulomb_hat, coulomb_velocity_hat = (_merge(
+            dict(current_limit=current_limit, viscous_hat=viscous_hat, coulomb_hat=coulomb_hat,
+                 coulomb_velocity_hat=coulomb_velocity_hat), config, _DESIGN_KEYS | _CHECK_KEYS | _EXPORT_EXTRA_KEYS,
+            set()).get(k) for k in ("current_limit", "viscous_hat", "coulomb_hat", "coulomb_velocity_hat"))
         if g_rfob is not None and c_f is None:  # (a loop given directly has it already)
             loop = replace(loop, g_rfob_rad_s=api.positive("g_rfob", g_rfob, "rad/s"))
         extras = {"current_limit_a": None if current_limit is None else api.positive("current_limit", current_limit, "A"),
-                  "viscous_friction_hat_n_s_per_m": viscous_hat, "coulomb_friction_hat_n": coulomb_hat}
+                  "viscous_friction_hat_n_s_per_m": viscous_hat, "coulomb_friction_hat_n": coulomb_hat,
+                  "coulomb_smoothing_hat_m_per_s": _coulomb_velocity("coulomb_velocity_hat", coulomb_velocity_hat)}
         for name, value in (("viscous_hat", viscous_hat), ("coulomb_hat", coulomb_hat)):
             if value is not None and not (value >= 0 and value != float("inf")):
-                _fail(f"--{name.replace('_', '-')}: {value!r} is invalid: allowed a finite number >= 0")
+                _fail(f"{_where(name)}: {value!r} is invalid: allowed a finite number >= 0")
         loop = replace(loop, **{k: v for k, v in extras.items() if v is not None})
         loop = _implementation(loop, ts, discretization, delay)
         try:
@@ -574,6 +620,113 @@ def _export_files(api: Any, result: Any, fmt: str) -> dict[str, str]:
 
 
 # ---------------------------------------------------------------------------
+# report
+
+
+def _command_line(name: str, options: dict[str, Any]) -> str:
+    """``rfob NAME --option value ...`` of the options given (None: not given), shell-quoted."""
+    import shlex
+
+    words = ["rfob", name]
+    for key, value in options.items():
+        if value is None or value is False:
+            continue
+        words.append(_option_name(key))
+        if value is not True:
+            words.append(str(value))
+    return shlex.join(words)
+
+
+@app.command()
+def report(
+    output: Annotated[Optional[str], _out_option(
+        "--output", help="Write the HTML report to this file (atomically; required).")] = None,
+    design_file: Annotated[
+        Optional[Path], typer.Option("--design", help="JSON written by `rfob design --json`; else the design is "
+                                     "computed from the options below.")
+    ] = None,
+    env: EnvOpt = None,
+    mass: MassOpt = None,
+    thrust: ThrustOpt = None,
+    gv: GvOpt = None,
+    d_env: DEnvOpt = None,
+    k_env: KEnvOpt = None,
+    alpha: DesignAlphaOpt = None,
+    xi: DesignXiOpt = None,
+    eta: DesignEtaOpt = None,
+    gamma: DesignGammaOpt = None,
+    objective: ObjectiveOpt = None,
+    min_damping: MinDampingOpt = None,
+    settling_time: SettlingTimeOpt = None,
+    bandwidth: BandwidthOpt = None,
+    ts: Annotated[Optional[float], typer.Option(
+        "--ts", help="Sample time Ts [s]. [default: 0.0001, or the design file's]")] = None,
+    delay: DelayOpt = None,
+    discretization: DiscretizationOpt = None,
+    duration: Annotated[Optional[float], typer.Option(
+        "--duration", help="Simulated time of the step [s]. [default: five predicted settling times, 0.05 to 2 s]")] = None,
+    config: ConfigOpt = None,
+    as_json: Annotated[bool, typer.Option(
+        "--json", help="Print one JSON object on stdout (what was written and the verdict), nothing else.")] = False,
+) -> None:
+    """Write one self-contained HTML page reviewing a design: inputs, choices, constraints, poles, margins,
+    predicted and simulated step, root locus, Bode, and the exported controller's coefficients (needs
+    rfob[plot]).
+
+    An infeasible design still gets its report (inputs and the reason), and exits 1.
+    Exit code 0: written, feasible, every check passes, the simulated step follows the model and the
+    controller exports; 1: written, with the reasons why not on stderr and at the top of the page; 2: bad
+    input (nothing written).
+    """
+    given = {k: v for k, v in locals().items() if k in _DESIGN_KEYS}  # the options of rfob design
+
+    def body() -> int:
+        from dataclasses import replace
+
+        import rfob_cli as api
+
+        if output is None:
+            _fail("--output: required: the HTML file to write (e.g. --output design.html)")
+        if duration is not None and not (0.0 < duration <= 60.0):
+            _fail(f"--duration: {duration!r} is invalid: allowed a number of seconds in (0, 60]")
+        command = _command_line("report", {"design": design_file, **given, "ts": ts, "delay": delay,
+                                           "discretization": discretization, "duration": duration,
+                                           "config": config, "output": output})
+        if design_file is not None:
+            loop = _given_loop(api, "report", design_file, config, given, {}, file_conflicts=(), needs_c_f=())
+            subject: Any = _implementation(loop, ts, discretization, delay)
+            source = f"design file {design_file}"
+        else:
+            subject = api.design(**_merge(given, config, _DESIGN_KEYS, _DESIGN_KEYS))
+            source = "design"
+            if subject.loop is not None:
+                subject = replace(subject, loop=_implementation(subject.loop, ts, discretization, delay))
+        result = api.gather_report(subject, command=command, source=source, duration_s=duration)
+        page = api.render_report_html(result)
+        from rfob_cli.io.files import atomic_write_text, printable
+
+        atomic_write_text(output, page)
+        if as_json:
+            from rfob_cli.io.document import document, dumps
+
+            summary = {"output": output, "sections": [sid for sid, _ in api.REPORT_SECTIONS],
+                       "figures": page.count("<img "), "feasible": result.loop is not None and (
+                           result.design is None or result.design.feasible),
+                       "checks_pass": None if result.check is None else result.check.feasible,
+                       "simulation_validated": None if result.validation is None else result.validation.validated,
+                       "export_ok": None if result.export is None else result.export.ok}
+            doc = document("report", ok=result.ok, reasons=result.reasons, loop=result.loop, result=summary)
+            sys.stdout.write(dumps(doc) + "\n")
+        else:
+            typer.echo(printable(f"wrote {output}"))
+        for reason in result.reasons:
+            _say(f"rfob: {reason}")
+        return EXIT_OK if result.ok else EXIT_FINDING
+
+    _run(body)
+
+
+# ---------------------------------------------------------------------------
 # simulate
 
 # Field names of the simulation dataclasses -> the options that set them, so
@@ -587,6 +740,8 @@ _SIM_OPTIONS = {
     "plant.thrust_coefficient_n_per_a": "--true-thrust",
     "plant.viscous_friction_n_s_per_m": "--viscous",
     "plant.coulomb_friction_n": "--coulomb",
+    "plant.coulomb_smoothing_m_per_s": "--coulomb-velocity",
+    "loop.coulomb_smoothing_hat_m_per_s": "--coulomb-velocity-hat",
     "environment.stiffness_n_per_m": "--true-k-env",
     "environment.damping_n_s_per_m": "--true-d-env",
     "environment.contact": "--contact",
@@ -618,26 +773,22 @@ def _sim_error_text(exc: RfobError, overrides: Optional[dict[str, str]] = None) 
     parameter = getattr(exc, "parameter", None)
     options = {**_SIM_OPTIONS, **(overrides or {})}
     if parameter in options:
-        text = f"{options[parameter]}: {exc.detail}"  # type: ignore[attr-defined]
+        option = options[parameter]
+        where = _FROM_FILE.get(option[2:].replace("-", "_")) if option.startswith("--") else None
+        text = f"{where or option}: {exc.detail}"  # type: ignore[attr-defined]
     elif parameter is not None and "." not in parameter:
         text = _error_text(exc)
     else:
         text = str(exc)
+    return _rename_fields(text, options)
+
+
+def _rename_fields(text: str, options: dict[str, str]) -> str:
+    """``text`` with each field name of ``options`` replaced by its option."""
     # Longest names first so that e.g. settings.duration_s is not split.
     for field in sorted(options, key=len, reverse=True):
         text = text.replace(field, options[field])
     return text
-
-
-# rfob adapt names the true environment --k-env / --d-env (there is no design input).
-_ADAPT_OPTIONS = {
-    "environment.stiffness_n_per_m": "--k-env",
-    "environment.damping_n_s_per_m": "--d-env",
-    "duration_s": "--duration",
-    "current_limit_a": "--current-limit",
-    "min_damping": "--min-damping",
-    "design_min_damping": "--min-damping",
-}
 
 
 def _parse_range(option: str, text: Optional[str], *, positive: bool = False) -> Optional[tuple[float, float]]:
@@ -658,6 +809,11 @@ def _parse_range(option: str, text: Optional[str], *, positive: bool = False) ->
     if positive and not (math.isfinite(lo) and math.isfinite(hi) and 0.0 < lo <= hi):
         raise ParameterError(option, f"expected finite 0 < LO <= HI, got {text!r}")
     return lo, hi
+
+
+# simulate's config keys besides the design's: the true plant, environment and friction, the RFOB's model
+_SIM_EXTRA_KEYS = frozenset({"true_mass", "true_thrust", "true_d_env", "true_k_env", "viscous", "coulomb",
+                             "coulomb_velocity", "viscous_hat", "coulomb_hat", "coulomb_velocity_hat", "contact"})
 
 
 @app.command()
@@ -713,12 +869,16 @@ def simulate(
     true_thrust: Annotated[Optional[float], typer.Option("--true-thrust", help="True K_F [N/A]. [default: --thrust]")] = None,
     true_d_env: Annotated[Optional[float], typer.Option("--true-d-env", help="True D_env [N s/m]. [default: design's]")] = None,
     true_k_env: Annotated[Optional[float], typer.Option("--true-k-env", help="True K_env [N/m]. [default: design's]")] = None,
-    viscous: Annotated[float, typer.Option("--viscous", help="True viscous friction k_vsc [N s/m] (eq. (41)).")] = 0.0,
-    coulomb: Annotated[float, typer.Option("--coulomb", help="True Coulomb friction k_clmb [N] (eq. (41), tanh-smoothed).")] = 0.0,
+    viscous: Annotated[Optional[float], typer.Option(
+        "--viscous", help="True viscous friction k_vsc [N s/m] (eq. (41)). [default: 0]")] = None,
+    coulomb: Annotated[Optional[float], typer.Option(
+        "--coulomb", help="True Coulomb friction k_clmb [N] (eq. (41), tanh-smoothed). [default: 0]")] = None,
+    coulomb_velocity: CoulombVelocityOpt = None,
     viscous_hat: Annotated[Optional[float], typer.Option(
         "--viscous-hat", help="RFOB's identified viscous friction [N s/m]. [default: the design file's, else 0]")] = None,
     coulomb_hat: Annotated[Optional[float], typer.Option(
         "--coulomb-hat", help="RFOB's identified Coulomb friction [N]. [default: the design file's, else 0]")] = None,
+    coulomb_velocity_hat: CoulombVelocityHatOpt = None,
     noise_std: Annotated[float, typer.Option("--noise-std", help="Position measurement noise, std [m].")] = 0.0,
     encoder_resolution: Annotated[float, typer.Option("--encoder-resolution", help="Encoder resolution [m] (0: off).")] = 0.0,
     seed: Annotated[int, typer.Option("--seed", help="Seed of noise and Monte Carlo draws.")] = 0,
@@ -729,8 +889,13 @@ def simulate(
         "--kp", help="Approach position gain K_P [1/s^2] (Table II). [default: the design file's, else 1200]")] = None,
     kv: Annotated[Optional[float], typer.Option(
         "--kv", help="Approach velocity gain K_V [1/s] (Table II). [default: the design file's, else 90]")] = None,
-    contact: Annotated[str, typer.Option("--contact", help="unilateral (wall pushes only) or bilateral.")] = "unilateral",
+    contact: Annotated[Optional[str], typer.Option(
+        "--contact", help="unilateral (wall pushes only) or bilateral. [default: unilateral]")] = None,
     ideal_velocity: Annotated[bool, typer.Option("--ideal-velocity", help="Bypass the g_v velocity filter.")] = False,
+    model_kind: Annotated[str, typer.Option("--model", help=(
+        "The model a run must follow: sampled (the loop as implemented, linear, on the design plant: "
+        "sampled, velocity filter, observers as discretised, delay) or eq28 (the paper's designed "
+        "closed loop, eq. (28)).") )] = "sampled",
     runs: Annotated[Optional[int], typer.Option("--runs", help="Monte Carlo: number of drawn systems.")] = None,
     scheduler: SchedulerOpt = None,
     mass_tol: Annotated[float, typer.Option("--mass-tol", help="Monte Carlo: true mass uniform in M (1 +- tol).")] = 0.0,
@@ -741,9 +906,9 @@ def simulate(
     plot: Annotated[Optional[str], _out_option("--plot", help="Write force tracking and current to this PNG (needs rfob[plot]).")] = None,
     as_json: JsonOpt = False,
 ) -> None:
-    """Simulate the sampled force loop and validate the design against eq. (28).
+    """Simulate the sampled force loop and check that it follows the model (--model).
 
-    Exit code 0: validated (every Monte Carlo run validated); 1: not validated; 2: bad input.
+    Exit code 0: follows the model (every Monte Carlo run does) and meets the spec; 1: does not; 2: bad input.
     """
     given = dict(env=env, mass=mass, thrust=thrust, gv=gv, d_env=d_env, k_env=k_env,
                  alpha=alpha, xi=xi, eta=eta, gamma=gamma, objective=objective, min_damping=min_damping,
@@ -757,27 +922,42 @@ def simulate(
 
         designed_loop = _given_loop(api, "simulate", design_file, config, given,
                                     dict(c_f=c_f, alpha_g=alpha_g, g_dob=g_dob, beta=beta, g_rfob=g_rfob),
-                                    file_conflicts=("c_f", "alpha_g", "g_dob"), needs_c_f=("alpha_g", "g_dob"))
+                                    file_conflicts=("c_f", "alpha_g", "g_dob"), needs_c_f=("alpha_g", "g_dob"),
+                                    extra=_SIM_EXTRA_KEYS)
         if designed_loop is None:
             return EXIT_FINDING
+        # the true plant, environment and friction models: flags over --config
+        nonlocal true_mass, true_thrust, true_d_env, true_k_env, viscous, coulomb, coulomb_velocity, \
+            viscous_hat, coulomb_hat, coulomb_velocity_hat, contact
+        true_mass, true_thrust, true_d_env, true_k_env, viscous, coulomb, coulomb_velocity, viscous_hat, \
+            coulomb_hat, coulomb_velocity_hat, contact = (_merge(
+                dict(true_mass=true_mass, true_thrust=true_thrust, true_d_env=true_d_env, true_k_env=true_k_env,
+                     viscous=viscous, coulomb=coulomb, coulomb_velocity=coulomb_velocity, viscous_hat=viscous_hat,
+                     coulomb_hat=coulomb_hat, coulomb_velocity_hat=coulomb_velocity_hat, contact=contact),
+                config, _DESIGN_KEYS | _CHECK_KEYS | _SIM_EXTRA_KEYS, set()).get(k) for k in (
+                    "true_mass", "true_thrust", "true_d_env", "true_k_env", "viscous", "coulomb",
+                    "coulomb_velocity", "viscous_hat", "coulomb_hat", "coulomb_velocity_hat", "contact"))
         positive = api.positive
         plant = api.Plant(
             mass_kg=designed_loop.mass_kg if true_mass is None else positive("true_mass", true_mass, "kg"),
             thrust_coefficient_n_per_a=designed_loop.thrust_n_per_a if true_thrust is None
             else positive("true_thrust", true_thrust, "N/A"),
-            viscous_friction_n_s_per_m=viscous,
-            coulomb_friction_n=coulomb,
+            viscous_friction_n_s_per_m=0.0 if viscous is None else viscous,
+            coulomb_friction_n=0.0 if coulomb is None else coulomb,
+            **({} if coulomb_velocity is None
+               else {"coulomb_smoothing_m_per_s": _coulomb_velocity("coulomb_velocity", coulomb_velocity)}),
         )
         environment = api.Environment(
             stiffness_n_per_m=designed_loop.k_env_n_per_m if true_k_env is None else true_k_env,
             damping_n_s_per_m=designed_loop.d_env_n_s_per_m if true_d_env is None else true_d_env,
-            contact=contact,
+            contact="unilateral" if contact is None else contact,
         )
         # A flag overrides the loop's value (the design file's, or the Loop defaults).
         overrides = {"beta": None if beta is None else positive("beta", beta),
                      "g_rfob_rad_s": None if g_rfob is None else positive("g_rfob", g_rfob, "rad/s"),
                      "sample_time_s": ts, "viscous_friction_hat_n_s_per_m": viscous_hat,
                      "coulomb_friction_hat_n": coulomb_hat, "current_limit_a": current_limit,
+                     "coulomb_smoothing_hat_m_per_s": _coulomb_velocity("coulomb_velocity_hat", coulomb_velocity_hat),
                      "position_kp_per_s2": kp, "position_kv_per_s": kv}
         loop = replace(designed_loop, **{k: v for k, v in overrides.items() if v is not None})
         loop = _implementation(loop, None, discretization, delay)
@@ -789,8 +969,16 @@ def simulate(
             ref = api.Reference(kind=reference, amplitude_n=amplitude, ramp_time_s=ramp_time, period_s=period)
         sensor = api.Sensor(encoder_resolution_m=encoder_resolution, noise_std_m=noise_std, seed=seed)
         settings = api.SimulationSettings(duration_s=duration, substeps=substeps, initial_gap_m=gap)
-        # Validation is against the *designed* model, whatever the true plant.
-        model = api.ClosedLoopModel.from_loop(designed_loop)
+        # Validation is against the *designed* model, whatever the true plant: the implemented loop on the
+        # design plant (sampled), or the paper's eq. (28)
+        if model_kind == "sampled":
+            # the simulator's own limits first, so that a bad value is named as the user gave it
+            api.validate_inputs(loop, plant, environment, ref, sensor, settings, ideal_velocity)
+            model = api.SampledLoopModel.from_loop(loop, substeps=substeps, ideal_velocity=ideal_velocity)
+        elif model_kind == "eq28":
+            model = api.ClosedLoopModel.from_loop(designed_loop)
+        else:
+            _fail(f"--model: {model_kind!r} is not one of sampled, eq28")
         if runs is not None:
             return _simulate_batch(api, loop, plant, environment, ref, settings, sensor, model)
         if scheduler is not None:
@@ -854,17 +1042,236 @@ def simulate(
 # adapt
 
 
+# `rfob adapt` keys (the options without --) -> the AdaptiveScenario field each sets (field of a
+# ParameterError -> the key, so that an error names the option or the config key).  Any of them but
+# objective and min-damping makes the scenario "custom" (based on --scenario).
+_ADAPT_FIELDS = {
+    "plant.mass_kg": "true_mass", "plant.thrust_coefficient_n_per_a": "true_thrust",
+    "plant.viscous_friction_n_s_per_m": "viscous", "plant.coulomb_friction_n": "coulomb",
+    "plant.coulomb_smoothing_m_per_s": "coulomb_velocity", "plant.external_force_n": "external_force",
+    "coulomb_smoothing": "coulomb_velocity_hat", "loop.coulomb_smoothing_hat_m_per_s": "coulomb_velocity_hat",
+    "environment.stiffness_n_per_m": "true_k_env", "environment.damping_n_s_per_m": "true_d_env",
+    "initial_mass_kg": "mass", "loop.mass_kg": "mass", "initial_disturbance_hat_n": "disturbance_hat",
+    "alpha": "alpha", "g_rad_s": "g_dob", "loop.g_dob_rad_s": "g_dob", "force_gain_per_kg": "c_f",
+    "loop.c_f_per_kg": "c_f", "velocity_cutoff_rad_s": "gv", "loop.g_v_rad_s": "gv", "design_env": "env",
+    "current_limit_a": "current_limit", "loop.current_limit_a": "current_limit",
+    "loop.position_kp_per_s2": "kp", "loop.position_kv_per_s": "kv", "reference.amplitude_n": "amplitude",
+    "duration_s": "duration", "settings.duration_s": "duration", "settings.sample_time_s": "ts",
+    "loop.sample_time_s": "ts", "sample_time_s": "ts", "settings.substeps": "substeps",
+    "sensor.noise_std_m": "noise_std", "sensor.encoder_resolution_m": "encoder_resolution",
+    "gap_m": "gap", "start_s": "approach_start", "speed_m_per_s": "approach_speed",
+    "excitation.start_s": "excitation_start", "excitation.duration_s": "excitation_duration",
+    "min_identification_s": "min_identification",
+    "no_update_window_s": "no_update_window", "contact_hold_s": "contact_hold",
+    "min_damping": "min_damping", "design_min_damping": "min_damping", "design_objective": "objective",
+}
+_ADAPT_KEYS = {"scenario", "objective", "min_damping", *_ADAPT_FIELDS.values()}
+# keys that shape the horizontal scenario's path (hold, then approach)
+_PATH_KEYS = ("gap", "approach_start", "approach_speed")
+# design and plant values checked against LIMITS (rfob_cli.loop.validation) under the name of their range
+_ADAPT_LIMITS = {"true_mass": "mass", "mass": "mass", "true_thrust": "thrust", "alpha": "alpha", "g_dob": "g_dob",
+                 "c_f": "c_f", "gv": "gv", "coulomb_velocity": "coulomb_velocity",
+                 "coulomb_velocity_hat": "coulomb_velocity"}
+
+
+def _adapt_error_text(exc: RfobError) -> str:
+    # a message naming other fields (the simulator's cross-checks) names their options; only names
+    # with a unit suffix or a dot are rewritten in the text (a bare "alpha" is a word of many messages)
+    fields = {field: _option_name(key) for field, key in _ADAPT_FIELDS.items()
+              if "." in field or field.endswith(("_s", "_kg", "_n", "_a", "_m", "_per_kg"))}
+    key = _ADAPT_FIELDS.get(getattr(exc, "parameter", None) or "")
+    if key is not None:
+        return _rename_fields(f"{_where(key)}: {exc.detail}", {**_SIM_OPTIONS, **fields})  # type: ignore[attr-defined]
+    return _sim_error_text(exc, fields)
+
+
+def _limited_as(parameter: str, limit: str, value: Any) -> float:
+    """``value`` in ``LIMITS[limit]``; an error names ``parameter`` (its option or config key)."""
+    from rfob_cli import ParameterError, limited
+
+    try:
+        return limited(limit, value)
+    except ParameterError as exc:
+        raise ParameterError(parameter, exc.detail) from None
+
+
+def _adapt_scenario(ad: Any, v: dict[str, Any]) -> Any:
+    """The scenario of `rfob adapt`: the preset ``v["scenario"]`` with the given keys replacing its fields.
+
+    Every value is checked (LIMITS for the plant and design, the engine's and the simulator's ranges for
+    the rest, each error naming its option or config key); the name is ``custom`` once a key changes the
+    preset (objective and min-damping choose the re-design, they do not change the scenario).
+    """
+    from dataclasses import replace
+
+    from rfob_cli import GRAVITY_M_S2
+
+    name = v.get("scenario") or "horizontal"
+    presets = {"horizontal": ad.scenario_horizontal, "vertical": ad.scenario_vertical}
+    if name not in presets:
+        _fail(f"{_where('scenario')}: must be horizontal or vertical, got {name!r}")
+    sc = presets[name]()
+    for key, limit in _ADAPT_LIMITS.items():
+        if v.get(key) is not None:
+            v[key] = _limited_as(key, limit, v[key])
+    given = {k: (float(x) if isinstance(x, int) and not isinstance(x, bool) and k != "substeps" else x)
+             for k, x in v.items() if x is not None and k not in ("scenario", "objective", "min_damping")}
+    plant, env, ident, sensor = sc.plant, sc.environment, sc.identification, sc.sensor
+    vertical = name == "vertical"
+    fields = {"true_mass": "mass_kg", "true_thrust": "thrust_coefficient_n_per_a",
+              "viscous": "viscous_friction_n_s_per_m", "coulomb": "coulomb_friction_n",
+              "coulomb_velocity": "coulomb_smoothing_m_per_s", "external_force": "external_force_n"}
+    plant = replace(plant, **{f: given[k] for k, f in fields.items() if k in given})
+    if vertical and "true_mass" in given and "external_force" not in given:  # gravity follows the mass
+        plant = replace(plant, external_force_n=plant.mass_kg * GRAVITY_M_S2)
+    env = replace(env, **{f: given[k] for k, f in (("true_k_env", "stiffness_n_per_m"),
+                                                   ("true_d_env", "damping_n_s_per_m")) if k in given})
+    changes: dict[str, Any] = {f: given[k] for k, f in (
+        ("alpha", "alpha"), ("g_dob", "g_rad_s"), ("c_f", "force_gain_per_kg"), ("gv", "velocity_cutoff_rad_s"),
+        ("env", "design_env"), ("current_limit", "current_limit_a"), ("kp", "position_kp_per_s2"),
+        ("kv", "position_kv_per_s"), ("duration", "duration_s"), ("ts", "sample_time_s"), ("substeps", "substeps"),
+        ("disturbance_hat", "initial_disturbance_hat_n"), ("min_identification", "min_identification_s"),
+        ("no_update_window", "no_update_window_s"), ("contact_hold", "contact_hold_s")) if k in given}
+    if "mass" in given:  # the initial estimate M_hat: the DOB's M_mn = alpha M_hat, the RFOB's M_hat
+        changes["initial_mass_kg"] = given["mass"]
+        ident = replace(ident, nominal_mass_kg=given["mass"])
+        if vertical and "disturbance_hat" not in given:  # gravity compensated with M_hat, as the paper
+            changes["initial_disturbance_hat_n"] = -given["mass"] * GRAVITY_M_S2
+    hat = given.get("coulomb_velocity_hat", given.get("coulomb_velocity"))
+    if hat is not None:  # the friction model of the identification and of the RFOB (default: the plant's)
+        ident = replace(ident, coulomb_smoothing_m_per_s=hat)
+    if "amplitude" in given:
+        changes["reference"] = replace(sc.reference, amplitude_n=given["amplitude"])
+    sensor = replace(sensor, **{f: given[k] for k, f in (("noise_std", "noise_std_m"),
+                                                         ("encoder_resolution", "encoder_resolution_m")) if k in given})
+    if sc.excitation is not None and "excitation_duration" in given:  # its fade-in and fade-out must fit
+        from rfob_cli import ParameterError
+
+        duration, fade = given["excitation_duration"], sc.excitation.fade_s
+        if not (duration >= 2 * fade and duration > 0):
+            raise ParameterError("excitation.duration_s", f"{duration!r} is invalid: allowed >= {2 * fade:g} "
+                                 f"(the {fade:g} s fade-in and fade-out)")
+    if sc.excitation is not None and ("excitation_start" in given or "excitation_duration" in given):
+        changes["excitation"] = replace(sc.excitation, start_s=given.get("excitation_start", sc.excitation.start_s),
+                                        duration_s=given.get("excitation_duration", sc.excitation.duration_s))
+    path = [k for k in _PATH_KEYS if k in given]
+    if path:
+        if vertical:
+            _fail(f"{_where(path[0])}: shapes the horizontal scenario's path (hold, then approach); the vertical "
+                  "scenario's (force control, release, retract, approach) is fixed: use scenario horizontal")
+        start = given.get("approach_start", sc.waypoints_time_s[1])
+        gap = given.get("gap", -sc.waypoints_position_m[0])
+        speed = given.get("approach_speed", (sc.waypoints_position_m[2] - sc.waypoints_position_m[1])
+                          / (sc.waypoints_time_s[2] - sc.waypoints_time_s[1]))
+        times, positions = ad.approach_path(gap, start, speed)
+        changes.update(waypoints_time_s=times, waypoints_position_m=positions, initial_position_m=-gap)
+    sc = replace(sc, plant=plant, environment=env, identification=ident, sensor=sensor, **changes)
+    if v.get("objective") is not None:
+        if v["objective"] not in ("fast", "paper"):
+            _fail(f"{_where('objective')}: {v['objective']!r} is invalid: allowed fast or paper for the re-design")
+        sc = replace(sc, design_objective=v["objective"])
+    if v.get("min_damping") is not None:
+        sc = replace(sc, design_min_damping=v["min_damping"])
+    # the timing must reach contact, and the identification must happen in free motion
+    last = max(sc.release_times_s, default=0.0)
+    if "duration" in given and 0.0 < sc.duration_s <= last:
+        _fail(f"{_where('duration')}: {sc.duration_s:g} s ends before the {name} scenario's switch to position "
+              f"control at {last:g} s; give more than {last:g} s")
+    if not vertical:
+        start, reach = sc.waypoints_time_s[1], sc.waypoints_time_s[1] - sc.waypoints_position_m[0] / (
+            (sc.waypoints_position_m[2] - sc.waypoints_position_m[1]) / (sc.waypoints_time_s[2] - sc.waypoints_time_s[1]))
+        if given.keys() & {"duration", *_PATH_KEYS} and sc.duration_s <= reach:
+            _fail(f"{_where('duration' if 'duration' in given else path[0] if path else 'duration')}: the run "
+                  f"ends at {sc.duration_s:g} s, before contact at {reach:g} s (approach-start + gap/approach-speed)")
+        ex = sc.excitation
+        if ex is not None and given.keys() & {"excitation_start", "excitation_duration", *_PATH_KEYS} \
+                and ex.start_s + ex.duration_s > start:
+            _fail(f"{_where('excitation_duration' if 'excitation_duration' in given else 'excitation_start')}: "
+                  f"the excitation ends at {ex.start_s + ex.duration_s:g} s, after the approach starts at "
+                  f"{start:g} s (the plant is identified in free motion)")
+    if given:
+        sc = replace(sc, name="custom")
+    return sc, name, sorted(given)
+
+
+def _deprecated_adapt_env(new: Optional[float], old: Optional[float], flag: str) -> Optional[float]:
+    """adapt's --k-env/--d-env were the true environment: --true-k-env/--true-d-env now, as simulate."""
+    if old is None:
+        return new
+    if new is not None:
+        _fail(f"--{flag}: the old spelling of --true-{flag}; give one of them")
+    _say(f"rfob: warning: adapt --{flag} is deprecated: the true environment is --true-{flag} (as simulate; "
+         f"--{flag} is the environment a design assumes)")
+    return old
+
+
 @app.command()
 def adapt(
-    scenario: Annotated[
-        str, typer.Option("--scenario", help="horizontal (Table II, Fig. 11b vs Fig. 12) or vertical (Fig. 10).")
-    ] = "horizontal",
+    scenario: Annotated[Optional[str], typer.Option("--scenario", help=(
+        "horizontal (Table II, Fig. 11b vs Fig. 12) or vertical (Fig. 10): the preset the other options "
+        "change (then the scenario is custom). [default: horizontal]"))] = None,
     duration: Annotated[Optional[float], typer.Option("--duration", help="Simulated time [s]. [default: 15]")] = None,
-    k_env: Annotated[Optional[float], typer.Option("--k-env", help="True environment stiffness [N/m].")] = None,
-    d_env: Annotated[Optional[float], typer.Option("--d-env", help="True environment damping [N s/m].")] = None,
+    ts: Annotated[Optional[float], typer.Option("--ts", help="Controller sample time Ts [s]. [default: 0.0001]")] = None,
+    substeps: Annotated[Optional[int], typer.Option("--substeps", help="Plant sub-steps per sample. [default: 10]")] = None,
+    true_mass: Annotated[Optional[float], typer.Option("--true-mass", help=(
+        "True motor mass M_m [kg] (vertical: gravity M_m g follows it). [default: the scenario's]"))] = None,
+    true_thrust: Annotated[Optional[float], typer.Option("--true-thrust", help=(
+        "True K_F [N/A] (K_Fn = K_F). [default: the scenario's]"))] = None,
+    viscous: Annotated[Optional[float], typer.Option("--viscous", help=(
+        "True viscous friction k_vsc [N s/m] (eq. (41)). [default: the scenario's]"))] = None,
+    coulomb: Annotated[Optional[float], typer.Option("--coulomb", help=(
+        "True Coulomb friction k_clmb [N] (eq. (41), tanh-smoothed). [default: the scenario's]"))] = None,
+    coulomb_velocity: CoulombVelocityOpt = None,
+    coulomb_velocity_hat: Annotated[Optional[float], typer.Option("--coulomb-velocity-hat", help=(
+        "RFOB's friction model and the identification's regressor: smoothing velocity v_s [m/s] of "
+        "k_clmb_hat tanh(v_hat/v_s), in [1e-6, 1]. [default: --coulomb-velocity]"))] = None,
+    external_force: Annotated[Optional[float], typer.Option("--external-force", help=(
+        "Constant external force F_ext [N] along +x (gravity +M g on a vertical axis). "
+        "[default: the scenario's]"))] = None,
+    true_k_env: Annotated[Optional[float], typer.Option("--true-k-env", help=(
+        "True K_env [N/m] (constant over the run). [default: the scenario's]"))] = None,
+    true_d_env: Annotated[Optional[float], typer.Option("--true-d-env", help=(
+        "True D_env [N s/m] (constant over the run). [default: the scenario's]"))] = None,
+    k_env_old: Annotated[Optional[float], typer.Option("--k-env", hidden=True, help="Deprecated: --true-k-env.")] = None,
+    d_env_old: Annotated[Optional[float], typer.Option("--d-env", hidden=True, help="Deprecated: --true-d-env.")] = None,
+    mass: Annotated[Optional[float], typer.Option("--mass", help=(
+        "Motor mass M_m [kg] the initial design assumes: M_hat before identification (M_mn = alpha M_hat). "
+        "[default: the scenario's]"))] = None,
+    disturbance_hat: Annotated[Optional[float], typer.Option("--disturbance-hat", help=(
+        "RFOB's constant disturbance F_d_hat [N] before identification (vertical: -M_hat g). "
+        "[default: the scenario's]"))] = None,
+    alpha: Annotated[Optional[float], typer.Option("--alpha", help=(
+        "Nominal-inertia ratio alpha of every design (and beta). [default: the scenario's]"))] = None,
+    g_dob: Annotated[Optional[float], typer.Option("--g-dob", help=(
+        "Initial g_DOB = g_RFOB [rad/s]. [default: the scenario's]"))] = None,
+    c_f: Annotated[Optional[float], typer.Option("--c-f", help="Initial force gain C_f [1/kg]. [default: the scenario's]")] = None,
+    gv: Annotated[Optional[float], typer.Option("--gv", help=(
+        "Velocity-filter cut-off g_v [rad/s] of the loop and of the re-design. [default: 1000]"))] = None,
+    env: Annotated[Optional[str], typer.Option("--env", help=(
+        "Environment model of the re-design: damping, stiff or stiff-damping. [default: stiff-damping]"))] = None,
+    kp: Annotated[Optional[float], typer.Option("--kp", help="Position gain K_P [1/s^2] (Table II). [default: 1200]")] = None,
+    kv: Annotated[Optional[float], typer.Option("--kv", help="Velocity gain K_V [1/s] (Table II). [default: 90]")] = None,
     current_limit: Annotated[
-        Optional[float], typer.Option("--current-limit", help="Current saturation [A] (bounds the fixed design's oscillation).")
+        Optional[float], typer.Option("--current-limit", help="Current saturation I_max [A] (bounds the fixed design's oscillation).")
     ] = None,
+    amplitude: Annotated[Optional[float], typer.Option("--amplitude", help=(
+        "Force reference step from each contact [N]. [default: 2]"))] = None,
+    gap: Annotated[Optional[float], typer.Option("--gap", help=(
+        "Horizontal path: initial gap to the wall [m], in (0, 1]. [default: 0.015]"))] = None,
+    approach_start: Annotated[Optional[float], typer.Option("--approach-start", help=(
+        "Horizontal path: start of the approach [s]. [default: 4]"))] = None,
+    approach_speed: Annotated[Optional[float], typer.Option("--approach-speed", help=(
+        "Horizontal path: approach speed [m/s], in (0, 1]. [default: 0.01]"))] = None,
+    excitation_start: Annotated[Optional[float], typer.Option("--excitation-start", help=(
+        "Start of the multisine excitation in free motion [s]. [default: the scenario's]"))] = None,
+    excitation_duration: Annotated[Optional[float], typer.Option("--excitation-duration", help=(
+        "Length of the excitation [s] (> 0.5 s: 0.25 s fades). [default: the scenario's]"))] = None,
+    min_identification: Annotated[Optional[float], typer.Option("--min-identification", help=(
+        "Earliest plant update after the start of a free episode [s]. [default: 1]"))] = None,
+    no_update_window: Annotated[Optional[float], typer.Option("--no-update-window", help=(
+        "No re-design within this time after contact [s]. [default: 0.5]"))] = None,
+    contact_hold: Annotated[Optional[float], typer.Option("--contact-hold", help=(
+        "Re-design only after this long uninterrupted contact [s]. [default: 0.3]"))] = None,
     noise_std: Annotated[Optional[float], typer.Option("--noise-std", help="Position noise std [m].")] = None,
     encoder_resolution: Annotated[
         Optional[float], typer.Option("--encoder-resolution", help="Encoder resolution [m].")
@@ -875,52 +1282,36 @@ def adapt(
     objective: Annotated[Optional[str], typer.Option("--objective", help=(
         "Objective of the re-design: fast or paper (as `rfob design --objective`). [default: fast]"))] = None,
     min_damping: MinDampingOpt = None,
+    config: ConfigOpt = None,
     csv: Annotated[Optional[str], _out_option("--csv", help="Write the adaptive run's traces and estimates to this CSV.")] = None,
     plot: Annotated[Optional[str], _out_option("--plot", help="Write force (adaptive vs fixed) and applied gains to this PNG.")] = None,
     as_json: JsonOpt = False,
 ) -> None:
     """Simulate the adaptive RFOB of Fig. 6: identify, re-design by Sec. IV, compare with the fixed design.
 
-    Exit code 0: the adaptive run settles (2 %) without diverging; 1: it does not; 2: bad input.
+    The scenario is --scenario's preset; the plant, friction, environment, initial design and timing
+    options (or the same keys in --config FILE.toml) change it into a custom one.
+
+    Exit code 0: the adaptive run settles (2 %) without diverging; 1: it does not (a Coulomb-friction
+    limit cycle that holds it out of the band is named as such); 2: bad input.
     """
+    given = dict(scenario=scenario, duration=duration, ts=ts, substeps=substeps, true_mass=true_mass,
+                 true_thrust=true_thrust, viscous=viscous, coulomb=coulomb, coulomb_velocity=coulomb_velocity,
+                 coulomb_velocity_hat=coulomb_velocity_hat, external_force=external_force,
+                 true_k_env=true_k_env, true_d_env=true_d_env, mass=mass, disturbance_hat=disturbance_hat,
+                 alpha=alpha, g_dob=g_dob, c_f=c_f, gv=gv, env=env, kp=kp, kv=kv, current_limit=current_limit,
+                 amplitude=amplitude, gap=gap, approach_start=approach_start, approach_speed=approach_speed,
+                 excitation_start=excitation_start, excitation_duration=excitation_duration,
+                 min_identification=min_identification, no_update_window=no_update_window,
+                 contact_hold=contact_hold, noise_std=noise_std, encoder_resolution=encoder_resolution,
+                 objective=objective, min_damping=min_damping)
 
     def body() -> int:
-        from dataclasses import replace
-
         import rfob_cli as ad
 
-        presets = {"horizontal": ad.scenario_horizontal, "vertical": ad.scenario_vertical}
-        if scenario not in presets:
-            _fail(f"--scenario: must be horizontal or vertical, got {scenario!r}")
-        sc = presets[scenario]()
-        changes: dict[str, Any] = {}
-        if duration is not None:
-            last = max(sc.release_times_s, default=0.0)
-            if 0.0 < duration <= last:
-                _fail(f"--duration: {duration:g} s ends before the {scenario} scenario's switch to position "
-                      f"control at {last:g} s; give more than {last:g} s")
-            changes["duration_s"] = duration
-        if current_limit is not None:
-            changes["current_limit_a"] = current_limit
-        if objective is not None:
-            if objective not in ("fast", "paper"):
-                _fail(f"--objective: {objective!r} is invalid: allowed fast or paper for the re-design")
-            changes["design_objective"] = objective
-        if min_damping is not None:
-            changes["design_min_damping"] = min_damping
-        env = sc.environment
-        if k_env is not None:
-            env = replace(env, stiffness_n_per_m=k_env)
-        if d_env is not None:
-            env = replace(env, damping_n_s_per_m=d_env)
-        changes["environment"] = env
-        sensor = sc.sensor
-        if noise_std is not None:
-            sensor = replace(sensor, noise_std_m=noise_std)
-        if encoder_resolution is not None:
-            sensor = replace(sensor, encoder_resolution_m=encoder_resolution)
-        changes["sensor"] = sensor
-        sc = replace(sc, **changes)
+        given["true_k_env"] = _deprecated_adapt_env(true_k_env, k_env_old, "k-env")
+        given["true_d_env"] = _deprecated_adapt_env(true_d_env, d_env_old, "d-env")
+        sc, preset, changed = _adapt_scenario(ad, _merge(given, config, _ADAPT_KEYS, set()))
         with _progress(100, _samples(sc) * 8, "adapting") as advance:
             progress = None if advance is None else _fraction_progress(advance)
             if compare_fixed:
@@ -936,20 +1327,24 @@ def adapt(
 
             plot_adaptive(adaptive, fixed, plot)
         metrics = ad.response_metrics(adaptive) if comparison is None else comparison.adaptive
+        cycle = ad.friction_limit_cycle(adaptive, metrics)
+        about = {"name": sc.name, "based_on": preset, "changed": [k.replace("_", "-") for k in changed]}
         if as_json:
             from rfob_cli.io.document import adaptive_document, dumps
 
-            sys.stdout.write(dumps(adaptive_document(adaptive, fixed, comparison, metrics)) + "\n")
+            sys.stdout.write(dumps(adaptive_document(adaptive, fixed, comparison, metrics,
+                                                     scenario=about, limit_cycle=cycle)) + "\n")
         else:
             from rich.console import Console
 
             from rfob_cli.cli.render import render_adaptive
 
-            render_adaptive(Console(emoji=False), adaptive, fixed, comparison, metrics)
+            render_adaptive(Console(emoji=False), adaptive, fixed, comparison, metrics, scenario=about,
+                            limit_cycle=cycle)
         ok = metrics.settled and not adaptive.diverged
         return EXIT_OK if ok else EXIT_FINDING
 
-    _run(body, lambda exc: _sim_error_text(exc, _ADAPT_OPTIONS))
+    _run(body, _adapt_error_text)
 
 
 def _fraction_progress(advance: Callable[[int], None]) -> Callable[[int, int], None]:
@@ -982,6 +1377,12 @@ def _floats(option: str, text: str) -> list[float]:
     return values
 
 
+_PLANT_ENV_KEYS = {"env", "mass", "thrust", "gv", "d_env", "k_env"}
+# keys of `rfob stability --config FILE.toml` (its options without --)
+_STABILITY_KEYS = _PLANT_ENV_KEYS | {"alpha", "beta", "g_dob", "g_rfob", "c_f", "objective", "min_damping", "ts",
+                                     "delay", "discretization"}
+
+
 @app.command()
 def stability(
     env: EnvOpt = None,
@@ -993,11 +1394,11 @@ def stability(
     alpha: Annotated[Optional[float], typer.Option("--alpha", help="Nominal-inertia ratio alpha. [default: 1]")] = None,
     beta: Annotated[Optional[float], typer.Option("--beta", help="Identified-inertia ratio beta. [default: alpha]")] = None,
     g_dob: Annotated[
-        Optional[float], typer.Option("--g-dob", help="DOB cut-off [rad/s]. [default: the `rfob design` loop]")
+        Optional[float], typer.Option("--g-dob", help="DOB cut-off g_DOB [rad/s]. [default: the `rfob design` loop]")
     ] = None,
     g_rfob: Annotated[Optional[float], typer.Option("--g-rfob", help="RFOB cut-off [rad/s]. [default: g_DOB]")] = None,
     c_f: Annotated[
-        Optional[float], typer.Option("--c-f", help="Force gain [1/kg] for the gain margin. [default: the design's]")
+        Optional[float], typer.Option("--c-f", help="Force gain C_f [1/kg] for the gain margin. [default: the design's]")
     ] = None,
     ideal_velocity: Annotated[
         bool, typer.Option("--ideal-velocity", help="Leave the velocity filter out: the paper's eqs. (8)-(10).")
@@ -1019,6 +1420,7 @@ def stability(
     ] = False,
     objective: ObjectiveOpt = None,
     min_damping: MinDampingOpt = None,
+    config: ConfigOpt = None,
     as_json: JsonOpt = False,
 ) -> None:
     """Critical force gain, gain margin, RHP zeros and root loci of the loop as given (Sec. III), and the
@@ -1033,8 +1435,16 @@ def stability(
 
         import rfob_cli as stab
 
-        params = _merge(dict(env=env, mass=mass, thrust=thrust, gv=gv, d_env=d_env, k_env=k_env),
-                        None, _DESIGN_KEYS, _DESIGN_KEYS - {"alpha"})
+        # the options, as merged with --config (flags override the file)
+        nonlocal alpha, beta, g_dob, g_rfob, c_f, objective, min_damping, ts, delay, discretization
+        merged = _merge(dict(env=env, mass=mass, thrust=thrust, gv=gv, d_env=d_env, k_env=k_env, alpha=alpha,
+                             beta=beta, g_dob=g_dob, g_rfob=g_rfob, c_f=c_f, objective=objective,
+                             min_damping=min_damping, ts=ts, delay=delay, discretization=discretization),
+                        config, _STABILITY_KEYS, _PLANT_ENV_KEYS)
+        params = {k: merged[k] for k in _PLANT_ENV_KEYS if k in merged}
+        alpha, beta, g_dob, g_rfob, c_f, objective, min_damping, ts, delay, discretization = (
+            merged.get(k) for k in ("alpha", "beta", "g_dob", "g_rfob", "c_f", "objective", "min_damping",
+                                    "ts", "delay", "discretization"))
         a = 1.0 if alpha is None else alpha
         if g_dob is None:
             chosen = {k: v for k, v in dict(objective=objective, min_damping=min_damping).items() if v is not None}
@@ -1124,13 +1534,15 @@ def stability(
 
 @app.command()
 def sensitivity(
-    alpha: Annotated[float, typer.Option("--alpha", help="Nominal-inertia ratio alpha.")] = 1.0,
+    alpha: Annotated[Optional[float], typer.Option("--alpha", help="Nominal-inertia ratio alpha. [default: 1]")] = None,
     g_dob: Annotated[
-        str, typer.Option("--g-dob", help="DOB cut-off [rad/s]; a comma-separated list draws several (Fig. 2).")
-    ] = "500",
-    gv: Annotated[float, typer.Option("--gv", help="Velocity-filter cut-off g_v [rad/s].")] = TABLE_I.g_v_rad_s,
+        Optional[str], typer.Option("--g-dob", help="DOB cut-off g_DOB [rad/s]; a comma-separated list draws several "
+                                    "(Fig. 2). [default: 500]")
+    ] = None,
+    gv: GvOpt = None,
     ideal_velocity: Annotated[bool, typer.Option("--ideal-velocity", help="g_v infinite: eq. (1).")] = False,
     plot: Annotated[Optional[str], _out_option("--plot", help="Write the Bode magnitude plot (Fig. 2) to this PNG.")] = None,
+    config: ConfigOpt = None,
     as_json: JsonOpt = False,
 ) -> None:
     """DOB sensitivity and co-sensitivity, eqs. (2)-(5): peaks, bandwidth, xi, bound (5).
@@ -1142,10 +1554,14 @@ def sensitivity(
         from rfob_cli import limited
         from rfob_cli import sensitivity as sensitivity_family
 
-        values = [limited("alpha", alpha) * limited("g_dob", g) for g in _floats("g_dob", g_dob)]
+        merged = _merge(dict(alpha=alpha, g_dob=g_dob, gv=gv), config, {"alpha", "g_dob", "gv"}, {"gv"},
+                        either=frozenset({"g_dob"}))
+        alpha_, gv_ = merged.get("alpha", 1.0), merged["gv"]
+        g_dob_ = str(merged.get("g_dob", "500"))
+        values = [limited("alpha", alpha_) * limited("g_dob", g) for g in _floats("g_dob", g_dob_)]
         if not ideal_velocity:
-            limited("gv", gv)
-        results = sensitivity_family(values, alpha=alpha, gv=None if ideal_velocity else gv)
+            limited("gv", gv_)
+        results = sensitivity_family(values, alpha=alpha_, gv=None if ideal_velocity else gv_)
         if plot is not None:
             from rfob_cli.plots.analysis import plot_sensitivity
 
@@ -1179,11 +1595,11 @@ def sweep(
     d_env: Annotated[
         Optional[str], typer.Option("--d-env", help="D_env [N s/m]: LO:HI to sweep (log-spaced), or one value held fixed.")
     ] = None,
-    points: Annotated[int, typer.Option("--points", help="Number of environments.")] = 200,
+    points: Annotated[Optional[int], typer.Option("--points", help="Number of environments. [default: 200]")] = None,
     mass: MassOpt = None,
     thrust: ThrustOpt = None,
     gv: GvOpt = None,
-    alpha: Annotated[float, typer.Option("--alpha", help="alpha splitting alpha*g into g.")] = 1.0,
+    alpha: Annotated[Optional[float], typer.Option("--alpha", help="alpha splitting alpha*g into g. [default: 1]")] = None,
     xi: Annotated[Optional[float], typer.Option("--xi", help="Fixed xi (else the design rule at each point).")] = None,
     eta: Annotated[Optional[float], typer.Option("--eta", help="Fixed eta.")] = None,
     gamma: Annotated[Optional[float], typer.Option("--gamma", help="Fixed gamma (damping).")] = None,
@@ -1197,6 +1613,7 @@ def sweep(
     csv: Annotated[Optional[str], _out_option("--csv", help="Write one row per environment to this CSV.")] = None,
     plot: Annotated[Optional[str], _out_option("--plot", help="Write design parameters and poles against the environment (Fig. 8).")] = None,
     scheduler: SchedulerOpt = None,
+    config: ConfigOpt = None,
     as_json: JsonOpt = False,
 ) -> None:
     """The design of `rfob design` over a range of environments (Fig. 8), vectorised.
@@ -1209,6 +1626,19 @@ def sweep(
 
         import rfob_cli as sw
 
+        # the options, as merged with --config (flags override the file; k-env/d-env: a number or "LO:HI")
+        nonlocal env, k_env, d_env, points, mass, thrust, gv, alpha, xi, eta, gamma, objective, min_damping, \
+            settling_time, bandwidth
+        given = dict(env=env, k_env=k_env, d_env=d_env, points=points, mass=mass, thrust=thrust, gv=gv,
+                     alpha=alpha, xi=xi, eta=eta, gamma=gamma, objective=objective, min_damping=min_damping,
+                     settling_time=settling_time, bandwidth=bandwidth)
+        merged = _merge(given, config, set(given), set(), either=frozenset({"k_env", "d_env"}))
+        env, points, mass, thrust, gv, alpha, xi, eta, gamma, objective, min_damping, settling_time, bandwidth = (
+            merged.get(k) for k in ("env", "points", "mass", "thrust", "gv", "alpha", "xi", "eta", "gamma",
+                                    "objective", "min_damping", "settling_time", "bandwidth"))
+        k_env, d_env = (None if merged.get(k) is None else str(merged[k]) for k in ("k_env", "d_env"))
+        points = 200 if points is None else points
+        alpha = 1.0 if alpha is None else alpha
         environment = env or DEFAULTS["env"]
         k_range = _parse_range("k_env", k_env, positive=True) if k_env and ":" in k_env else None
         d_range = _parse_range("d_env", d_env, positive=True) if d_env and ":" in d_env else None
@@ -1221,16 +1651,16 @@ def sweep(
         if environment == "stiff" and (d_env is not None):
             _fail("--d-env: the stiff environment has no damping; sweep --k-env LO:HI")
         if environment == "damping" and d_fixed:
-            _fail("--d-env: a single value leaves nothing to sweep; give LO:HI")
+            _fail(f"{_where('d_env')}: a single value leaves nothing to sweep; give LO:HI")
         if environment == "stiff" and k_fixed:
-            _fail("--k-env: a single value leaves nothing to sweep; give LO:HI")
+            _fail(f"{_where('k_env')}: a single value leaves nothing to sweep; give LO:HI")
         # stiff-damping: sweep K unless D is given as a range or K as one value
         if environment == "damping" or d_range is not None or k_fixed:
             variable, lohi = "d_env", d_range or (1e-3, 1e3)
         else:
             variable, lohi = "k_env", k_range or (10.0, 1e6)
-        if isinstance(points, bool) or not 1 <= points <= 10_000_000:
-            _fail(f"--points: must be an integer in [1, 1e7], got {points}")
+        if isinstance(points, bool) or not isinstance(points, int) or not 1 <= points <= 10_000_000:
+            _fail(f"{_where('points')}: must be an integer in [1, 1e7], got {points!r}")
         values = sw.env_range(lohi[0], lohi[1], points, parameter=variable)
         fixed = {}
         if k_env is not None and k_range is None:
@@ -1306,11 +1736,11 @@ def _identification_options(**fields: Any) -> Any:
 # keys of `rfob identify --config FILE.toml` (the options without --)
 _IDENTIFY_KEYS = {"thrust", "nominal_mass", "gv", "g_rfob", "forgetting", "projection", "contact_threshold",
                   "current_hold", "alpha", "contact_after", "columns", "time_unit", "position_unit", "current_unit", "force_unit",
-                  "counts_per_m"}
+                  "counts_per_m", "coulomb_velocity"}
 
 
 def _identify_settings(given: dict[str, Any], config: Optional[Path], design_file: Optional[Path]) -> dict[str, Any]:
-    """The identify options: flags over ``--config`` over ``--design-file``; K_Fn and M_mn have no default.
+    """The identify options: flags over ``--config`` over ``--design FILE``; K_Fn and M_mn have no default.
 
     Table I's 0.5 N/A and 0.025 kg, taken silently, rescale every estimate by K_Fn/K_F (on a 12 N/A motor
     K_env came out 24x too small): the two must be given, and the message says where they can come from.
@@ -1319,12 +1749,15 @@ def _identify_settings(given: dict[str, Any], config: Optional[Path], design_fil
     if design_file is not None:
         from rfob_cli import read_design_file
 
-        loop = read_design_file(design_file, "--design-file")
+        loop = read_design_file(design_file, "--design")
         merged.update(thrust=loop.thrust_n_per_a, nominal_mass=loop.nominal_mass_kg, gv=loop.g_v_rad_s)
     if config is not None:
         from rfob_cli.io.toml import load_config
 
-        merged.update(load_config(config, _IDENTIFY_KEYS))
+        spellings: dict[str, str] = {}
+        merged.update(load_config(config, _IDENTIFY_KEYS, spellings))
+        _FROM_FILE.update({k: f"--config: key {key!r} in {config}" for k, key in spellings.items()
+                           if given.get(k) is None})
     merged.update({k: v for k, v in given.items() if v is not None})
     missing = [k for k in ("thrust", "nominal_mass") if merged.get(k) is None]
     if missing:
@@ -1332,13 +1765,28 @@ def _identify_settings(given: dict[str, Any], config: Optional[Path], design_fil
         what = {"thrust": "the nominal thrust coefficient K_Fn [N/A] the controller used (u = K_Fn I)",
                 "nominal_mass": "the DOB nominal mass M_mn [kg] of the logged run"}
         _fail(f"{names}: required, no default: {'; '.join(what[k] for k in missing)} -- every estimate "
-              "scales with K_Fn; give it as an option, in --config FILE.toml or with --design-file FILE.json "
+              "scales with K_Fn; give it as an option, in --config FILE.toml or with --design FILE.json "
               "(a document of rfob design --json)")
     defaults = {"gv": TABLE_I.g_v_rad_s, "g_rfob": 500.0, "forgetting": 0.9999, "projection": "conditional",
                 "current_hold": "zoh", "alpha": 1.0, "contact_threshold": None, "contact_after": None, "columns": None,
                 "time_unit": None, "position_unit": None, "current_unit": None, "force_unit": None,
-                "counts_per_m": None}
+                "counts_per_m": None, "coulomb_velocity": None}
     return {**defaults, **merged}
+
+
+def _identify_design_file(design: Optional[Path], deprecated: Optional[Path]) -> Optional[Path]:
+    """identify's ``--design FILE`` (as simulate and export); ``--design-file``, its old spelling, still
+    works with a warning.  ``--design`` was a flag that ran the design: a value that looks like an option
+    (``--design --json``) says what it is now."""
+    if design is not None and str(design).startswith("-"):
+        _fail(f"--design: takes the design file FILE.json (as simulate and export), got {str(design)!r}; "
+              "to run `rfob design` on the estimates use --redesign")
+    if deprecated is not None:
+        if design is not None:
+            _fail("--design-file: the old spelling of --design FILE; give one of them")
+        _say("rfob: warning: --design-file is deprecated: use --design FILE (as simulate and export)")
+        return deprecated
+    return design
 
 
 @app.command()
@@ -1347,12 +1795,12 @@ def identify(
     thrust: Annotated[
         Optional[float],
         typer.Option("--thrust", help="Nominal thrust coefficient K_Fn [N/A] of the logged run (u = K_Fn I). "
-                     "Required (here, in --config or from --design-file)."),
+                     "Required (here, in --config or from --design FILE)."),
     ] = None,
     nominal_mass: Annotated[
         Optional[float],
         typer.Option("--nominal-mass", help="DOB nominal mass M_mn [kg] of the logged run. "
-                     "Required (here, in --config or from --design-file)."),
+                     "Required (here, in --config or from --design FILE)."),
     ] = None,
     calibrated_thrust: Annotated[
         bool,
@@ -1361,12 +1809,17 @@ def identify(
     ] = False,
     design_file: Annotated[
         Optional[Path],
-        typer.Option("--design-file", help="JSON of rfob design --json: the logged run's K_Fn, M_mn and g_v."),
+        typer.Option("--design", help="JSON written by `rfob design --json` (as simulate and export): the logged "
+                     "run's K_Fn, M_mn and g_v."),
+    ] = None,
+    design_file_old: Annotated[
+        Optional[Path], typer.Option("--design-file", hidden=True, help="Deprecated spelling of --design FILE.")
     ] = None,
     config: Annotated[
         Optional[Path],
         typer.Option("--config", help="TOML file with the keys thrust, nominal-mass, gv, g-rfob, forgetting, projection, "
-                     "contact-threshold, current-hold, alpha; flags override it, it overrides --design-file."),
+                     "contact-threshold, current-hold, alpha, coulomb-velocity, ...; flags override it, it overrides "
+                     "--design FILE."),
     ] = None,
     columns: Annotated[
         Optional[str],
@@ -1422,7 +1875,10 @@ def identify(
                      "controller); sampled: it is the instantaneous value at t."),
     ] = None,
     alpha: Annotated[Optional[float], typer.Option("--alpha", help="alpha for the implied design. [default: 1]")] = None,
-    run_design: Annotated[bool, typer.Option("--design", help="Run `rfob design` on the estimates.")] = False,
+    run_design: Annotated[bool, typer.Option("--redesign", help="Run `rfob design` on the estimates.")] = False,
+    coulomb_velocity: Annotated[Optional[float], typer.Option("--coulomb-velocity", help=(
+        "Logged plant: smoothing velocity v_s [m/s] of its Coulomb friction k_clmb tanh(v/v_s) (the regressor of "
+        "eq. (42)), in [1e-6, 1]. [default: 0.001]"))] = None,
     objective: ObjectiveOpt = None,
     min_damping: MinDampingOpt = None,
     csv: Annotated[Optional[str], _out_option("--csv", help="Write the estimate traces to this CSV file.")] = None,
@@ -1431,7 +1887,7 @@ def identify(
 ) -> None:
     """Identify plant (free motion) and environment (contact) from a log, Sec. V.
 
-    Exit code 0: every estimate converged (and, with --design, a feasible design);
+    Exit code 0: every estimate converged (and, with --redesign, a feasible design);
     1: not converged, not finite or undetermined, or no feasible design; 2: bad input or malformed log.
     """
 
@@ -1439,12 +1895,14 @@ def identify(
         from rfob_cli import ParameterError, limited, read_log
         from rfob_cli import identify as run_identify
 
+        design = _identify_design_file(design_file, design_file_old)
         st = _identify_settings(dict(thrust=thrust, nominal_mass=nominal_mass, gv=gv, g_rfob=g_rfob,
+                                     coulomb_velocity=coulomb_velocity,
                                      forgetting=forgetting, projection=projection,
                                      contact_threshold=contact_threshold, current_hold=current_hold, alpha=alpha,
                                      contact_after=contact_after, columns=columns, time_unit=time_unit, position_unit=position_unit,
                                      current_unit=current_unit, force_unit=force_unit, counts_per_m=counts_per_m),
-                                config, design_file)
+                                config, design)
         for option, key in (("thrust", "thrust"), ("nominal_mass", "mass"), ("gv", "gv"), ("g_rfob", "g_rfob")):
             try:
                 limited(key, st[option])
@@ -1462,6 +1920,8 @@ def identify(
             stiffness_bounds_n_per_m=_parse_range("stiffness_bounds", stiffness_bounds),
             contact_threshold_n=st["contact_threshold"], alpha=st["alpha"], current_hold=st["current_hold"],
             contact_after_s=st["contact_after"],
+            **({} if st["coulomb_velocity"] is None
+               else {"coulomb_smoothing_m_per_s": _coulomb_velocity("coulomb_velocity", st["coulomb_velocity"])}),
         )
         from rfob_cli import parse_columns
 
@@ -1491,7 +1951,7 @@ def identify(
         # the verdict in one place: the document's ok sets the exit code, --json or not
         doc = identification_document(result, designed, design_requested=run_design)
         if run_design and designed is None and not as_json:
-            _fail("--design: the log gives no design inputs (see the warnings)", EXIT_FINDING)
+            _fail("--redesign: the log gives no design inputs (see the warnings)", EXIT_FINDING)
         if csv is not None:
             from rfob_cli.io.csvfiles import write_csv_atomic
 
@@ -1699,6 +2159,8 @@ def main() -> None:
         message = exc.format_message() if hasattr(exc, "format_message") else str(exc)
         hint = getattr(exc, "param_hint", None) or _param_name(exc)
         prefix = f"{hint}: " if hint and hint not in message else ""
+        if argv[:1] == ["identify"] and "'--design' requires an argument" in message:  # the old flag
+            message += " (the design file, as simulate and export; to run `rfob design` on the estimates use --redesign)"
         _say(f"rfob: error: {prefix}{message}")
         sys.exit(EXIT_BAD_INPUT)
     sys.exit(code if isinstance(code, int) else EXIT_OK)

@@ -17,6 +17,8 @@ from rich.table import Table
 
 from rfob_cli import Constraint
 from rfob_cli.io.files import printable
+from rfob_cli.io.text import fmt
+from rfob_cli.io.text import objective_text as _objective_text
 
 # (where, field, label, unit): where "loop" reads the result's Loop
 _DESIGN_ROWS = (
@@ -49,24 +51,6 @@ _INPUT_UNITS = {
 }
 
 
-def fmt(value: Any) -> str:
-    """Format a number for a table (5 significant figures)."""
-    if value is None:
-        return "-"
-    if isinstance(value, bool):
-        return "yes" if value else "no"
-    if isinstance(value, complex):
-        if value.imag == 0:
-            return f"{value.real:.5g}"
-        sign = "+" if value.imag >= 0 else "-"
-        return f"{value.real:.5g} {sign} {abs(value.imag):.5g}j"
-    if isinstance(value, float):
-        if math.isnan(value):
-            return "nan"
-        return f"{value:.5g}"
-    return str(value)
-
-
 def _key_values(console: Console, title: str, rows: list[tuple[str, str, str]]) -> None:
     # Plain aligned lines: a rich Table per block costs ~10 ms each to lay out.
     width = max(len(r[0]) for r in rows)
@@ -81,13 +65,6 @@ def _key_values(console: Console, title: str, rows: list[tuple[str, str, str]]) 
     console.print("\n".join(lines), highlight=False, soft_wrap=True)
 
 
-def _objective_text(obj: Any) -> str:
-    if obj.name == "paper":
-        return "paper (the rules of Sec. IV)"
-    target = "" if obj.target is None else f", target {fmt(obj.target)} {obj.unit}"
-    return f"{obj.name}{target}, least damping with g_v >= {fmt(obj.min_damping)}"
-
-
 def _input_rows(values: dict[str, Any]) -> list[tuple[str, str, str]]:
     # option name -> value; None (a term the model does not have) is left out
     return [(name, _objective_text(value) if name == "objective" else fmt(value.value if hasattr(value, "value")
@@ -98,7 +75,7 @@ def render_performance(console: Console, perf: Any, loop: Any) -> None:
     """The predicted F_ref -> F step of the three models, and the control law with its numbers."""
     table = Table(title="Predicted F_ref -> F step", title_justify="left")
     table.add_column("metric")
-    heads = {"eq. (28)": "eq. (28)", "with g_v": f"with g_v = {fmt(loop.g_v_rad_s)} rad/s",
+    heads = {"eq. (28)": "eq. (28)", "ideal velocity": "ideal velocity (beta != alpha)", "with g_v": f"with g_v = {fmt(loop.g_v_rad_s)} rad/s",
              "sampled": f"sampled, Ts = {fmt(loop.sample_time_s)} s, delay {loop.delay_samples}"}
     for m in perf.models:
         table.add_column(heads[m.model], justify="right")
@@ -219,7 +196,7 @@ def _metric_table(report: Any) -> Table:
     table.add_column("metric")
     table.add_column("F_load_hat (RFOB)", justify="right")
     table.add_column("F_load (true)", justify="right")
-    table.add_column("eq. (28) model", justify="right")
+    table.add_column(report.model.column, justify="right")
     infos = (report.estimate_info, report.true_info, report.model_info)
     rows = (
         ("RiseTime (s)", "rise_time_s"),
@@ -262,7 +239,7 @@ def render_simulation(console: Console, source: str, result: Any, report: Any, s
         console.print(f"[bold red]diverged[/bold red]: {result.divergence.message}", highlight=False, soft_wrap=True)
     else:
         console.print(_metric_table(report))
-        _key_values(console, "Deviation from the eq. (28) model", [
+        _key_values(console, f"Deviation from the {report.model.label}", [
             ("RMS, max (F_load_hat)", f"{report.rms_deviation_estimate_n:.4g}, {report.max_deviation_estimate_n:.4g}", "N"),
             ("RMS, max (F_load)", f"{report.rms_deviation_true_n:.4g}, {report.max_deviation_true_n:.4g}", "N"),
         ])
@@ -270,7 +247,7 @@ def render_simulation(console: Console, source: str, result: Any, report: Any, s
             console.print(f"contact at {result.contact_time_s:.4g} s, peak contact force {result.impact_force_n:.4g} N "
                           f"at {result.impact_time_s:.4g} s", highlight=False, soft_wrap=True)
     if report.validated:
-        console.print("[bold green]follows the model[/bold green]: the simulated loop follows eq. (28)")
+        console.print(f"[bold green]follows the model[/bold green]: the simulated loop follows the {report.model.label}")
     else:
         console.print("[bold red]does not follow the model[/bold red]: " + "; ".join(report.reasons), highlight=False,
                       soft_wrap=True)
@@ -495,10 +472,15 @@ def _cell(column: Any, j: int) -> str:
     return "-" if value != value else fmt(value)
 
 
-def render_adaptive(console: Console, adaptive: Any, fixed: Any, comparison: Any, metrics: Any) -> None:
-    """Print the adaptive run: updates, final design, adaptive against fixed."""
+def render_adaptive(console: Console, adaptive: Any, fixed: Any, comparison: Any, metrics: Any, *,
+                    scenario: dict[str, Any] | None = None, limit_cycle: Any = None) -> None:
+    """Print the adaptive run: scenario (custom: what changed), updates, final design, adaptive against
+    fixed, and the friction limit cycle that keeps it out of the band (if one does)."""
     sc = adaptive.scenario
-    _key_values(console, f"Scenario: {sc.name}", [
+    title = f"Scenario: {sc.name}"
+    if scenario is not None and scenario.get("changed"):
+        title += f" ({scenario['based_on']} with {', '.join('--' + k for k in scenario['changed'])})"
+    _key_values(console, title, [
         ("true M_m, K_F", f"{sc.plant.mass_kg:.5g}, {sc.plant.thrust_coefficient_n_per_a:.5g}", "kg, N/A"),
         ("true K_env, D_env", f"{sc.environment.stiffness_n_per_m:.5g}, {sc.environment.damping_n_s_per_m:.5g}", "N/m, N s/m"),
         ("initial alpha, g, C_f", f"{sc.alpha:.4g}, {sc.g_rad_s:.5g}, {sc.force_gain_per_kg:.5g}", "-, rad/s, 1/kg"),
@@ -544,4 +526,6 @@ def render_adaptive(console: Console, adaptive: Any, fixed: Any, comparison: Any
         console.print("[bold green]the adaptive run settles[/bold green]")
     else:
         console.print("[bold red]the adaptive run does not settle[/bold red]")
+        if limit_cycle is not None:
+            console.print(f"finding: {limit_cycle.message()}", highlight=False, soft_wrap=True)
 

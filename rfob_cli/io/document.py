@@ -29,7 +29,7 @@ __all__ = ["SCHEMA_VERSION", "KINDS", "to_jsonable", "document", "dumps", "write
 SCHEMA_VERSION = 2
 
 KINDS = ("design", "check-bounds", "stability", "sensitivity", "sweep", "simulate",
-         "simulate-batch", "identify", "adapt", "export")
+         "simulate-batch", "identify", "adapt", "export", "report")
 """Every document kind; each has ``rfob_cli/schemas/<kind>.schema.json``."""
 
 
@@ -204,6 +204,7 @@ def simulation_document(result: Any, report: Any, spec: Any = None) -> dict[str,
     return document("simulate", ok=ok, reasons=reasons, loop=result.loop,
                     result={
                         "follows_model": report.validated,
+                        "judged_against": report.model.kind,
                         "spec": None if spec is None else {
                             "max_overshoot_percent": spec.spec.max_overshoot_percent,
                             "max_settling_time_s": spec.spec.max_settling_time_s,
@@ -228,6 +229,7 @@ def batch_document(loop: Any, batch: Any) -> dict[str, Any]:
     return document("simulate-batch", ok=ok, reasons=reasons, loop=loop, result={
         "n_runs": batch.n_runs,
         "n_validated": batch.n_validated,
+        "judged_against": batch.model.kind,
         "n_diverged": batch.n_diverged,
         "fraction_validated": batch.fraction_validated,
         "worst_overshoot_percent": batch.worst_overshoot_percent,
@@ -255,24 +257,37 @@ def identification_document(result: Any, design: Any = None, *, design_requested
     data["design"] = None if design is None else to_jsonable(design, ("loop",))
     reasons = [] if result.converged else ["not every estimate converged"]
     if design_requested and design is None:
-        reasons.append("--design: the log gives no design inputs (see the warnings)")
+        reasons.append("--redesign: the log gives no design inputs (see the warnings)")
     elif design is not None and not design.feasible:
         reasons.append(f"no feasible design on the estimates: {design.reason}")
     return document("identify", ok=not reasons, reasons=reasons,
                     loop=None if design is None else design.loop, result=data)
 
 
-def adaptive_document(adaptive: Any, fixed: Any, comparison: Any, metrics: Any) -> dict[str, Any]:
-    """``rfob adapt``: updates, final design and loop, metrics, comparison."""
+def adaptive_document(adaptive: Any, fixed: Any, comparison: Any, metrics: Any, *,
+                      scenario: dict[str, Any] | None = None, limit_cycle: Any = None) -> dict[str, Any]:
+    """``rfob adapt``: scenario, updates, final design and loop, metrics, comparison, friction limit cycle.
+
+    ``scenario``: its ``name`` (``custom`` once an option changed the preset), ``based_on`` (the preset) and
+    ``changed`` (those options); the document adds every ``parameter`` of the scenario run.
+    ``limit_cycle``: a :class:`~rfob_cli.adaptive.engine.FrictionLimitCycle` that explains why the run does
+    not settle (its message is a reason), or None.
+    """
     ok = bool(metrics.settled) and not adaptive.diverged
     reasons = []
     if adaptive.diverged:
         reasons.append("the adaptive run diverged")
     elif not metrics.settled:
         reasons.append("the adaptive run does not settle (2 % band)")
+        if limit_cycle is not None:
+            reasons.append(limit_cycle.message())
+    about = dict(scenario or {"name": adaptive.scenario.name, "based_on": adaptive.scenario.name, "changed": []})
+    about["parameters"] = to_jsonable(adaptive.scenario)
     run = adaptive.summary()
     del run["final_loop"]  # it is the document's loop
     return document("adapt", ok=ok, reasons=reasons, loop=adaptive.final_controller, result={
+        "scenario": about,
+        "limit_cycle": None if limit_cycle is None else limit_cycle.as_dict(),
         "adaptive": run,
         "final_design": None if adaptive.final_design is None
         else to_jsonable(adaptive.final_design, ("loop",)),
