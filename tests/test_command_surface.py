@@ -114,6 +114,7 @@ def test_objective_is_a_text_key(tmp_path):
 
 # option -> what its help must say, in every command that has it (unit, and the words of its meaning)
 MEANING = {
+    "--scheduler": ("Dask", "bit-identical"),
     "--mass": ("[kg]", "M_m"),
     "--true-mass": ("[kg]", "True"),
     "--thrust": ("[N/A]", "K_F"),

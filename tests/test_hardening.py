@@ -186,7 +186,7 @@ def test_kernel_loads_only_the_shipped_library(tmp_path):
 ])
 def test_memory_and_work_over_budget_are_refused_up_front(tmp_path, monkeypatch, args, message):
     monkeypatch.chdir(tmp_path)
-    r = runner.invoke(app, args)
+    r = run(*args)
     assert r.exit_code == 2 and r.stdout == ""
     assert re.match(message, r.stderr.strip()) and r.stderr.count("\n") == 1, r.stderr
     assert list(tmp_path.iterdir()) == []  # refused before anything was written
