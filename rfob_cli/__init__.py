@@ -101,6 +101,9 @@ _API: dict[str, str] = {
     "render_markdown": "rfob_cli.export.markdown:render_markdown",
     "export_summary": "rfob_cli.export.text:summary_lines",
     "MonteCarloSpec": "rfob_cli.simulation.montecarlo:MonteCarloSpec",
+    # campaigns on a Dask cluster (the extra 'distributed'; dask imported only when called)
+    "connect_scheduler": "rfob_cli.simulation.distributed:connect",
+    "cluster_runner": "rfob_cli.simulation.distributed:runner",
     # the design report (rfob report)
     "gather_report": "rfob_cli.report.contents:gather_report",
     "DesignReport": "rfob_cli.report.contents:DesignReport",
@@ -130,6 +133,7 @@ _API: dict[str, str] = {
     "ConfigError": "rfob_cli.errors:ConfigError",
     "DataError": "rfob_cli.errors:DataError",
     "MissingExtraError": "rfob_cli.errors:MissingExtraError",
+    "ClusterError": "rfob_cli.errors:ClusterError",
     "UndeterminedError": "rfob_cli.errors:UndeterminedError",
     "ParameterError": "rfob_cli.errors:ParameterError",
     # validation of single values (the ranges of LIMITS)

@@ -1,5 +1,6 @@
 """Shared test helpers (imported by the test modules; tests/ is on sys.path)."""
 
+import time
 from html.parser import HTMLParser
 
 import numpy as np
@@ -138,6 +139,14 @@ def stationary_end_log(still_samples=4000):
                            contact=np.zeros(n, dtype=bool))
 
 
+def wait_for(condition, timeout=60.0):
+    """Poll ``condition()`` every 10 ms until true (True) or ``timeout`` seconds pass (False)."""
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        if condition():
+            return True
+        time.sleep(0.01)
+    return False
 def cli(*args):
     """``rfob ARGS`` in-process (typer's CliRunner), every argument as a string."""
     from typer.testing import CliRunner

@@ -87,6 +87,12 @@ KEnvOpt = Annotated[
     Optional[float], typer.Option("--k-env", help=f"Environment stiffness K_env [N/m]. [default: {TABLE_I.k_env_n_per_m:g}]")
 ]
 JsonOpt = Annotated[bool, typer.Option("--json", help="Print one JSON object on stdout, nothing else.")]
+SchedulerOpt = Annotated[
+    Optional[str],
+    typer.Option("--scheduler", metavar="ADDRESS", help=(
+        "Run the batches on the Dask cluster of this scheduler (tcp://HOST:PORT); needs "
+        "pip install '.[distributed]'. Results are bit-identical to a local run.")),
+]
 ConfigOpt = Annotated[
     Optional[Path],
     typer.Option("--config", help="TOML file with the same keys as the options; flags override it."),
@@ -755,6 +761,7 @@ _SIM_OPTIONS = {
     "sensor.noise_std_m": "--noise-std",
     "sensor.seed": "--seed",
     "monte_carlo.n_runs": "--runs",
+    "monte_carlo.seed": "--seed",
     "monte_carlo.mass_tolerance": "--mass-tol",
     "monte_carlo.thrust_tolerance": "--thrust-tol",
     "monte_carlo.stiffness_range_n_per_m": "--k-env-range",
@@ -890,6 +897,7 @@ def simulate(
         "sampled, velocity filter, observers as discretised, delay) or eq28 (the paper's designed "
         "closed loop, eq. (28)).") )] = "sampled",
     runs: Annotated[Optional[int], typer.Option("--runs", help="Monte Carlo: number of drawn systems.")] = None,
+    scheduler: SchedulerOpt = None,
     mass_tol: Annotated[float, typer.Option("--mass-tol", help="Monte Carlo: true mass uniform in M (1 +- tol).")] = 0.0,
     thrust_tol: Annotated[float, typer.Option("--thrust-tol", help="Monte Carlo: true K_F uniform in K_F (1 +- tol).")] = 0.0,
     k_env_range: Annotated[Optional[str], typer.Option("--k-env-range", help="Monte Carlo: K_env log-uniform in LO:HI [N/m].")] = None,
@@ -973,6 +981,8 @@ def simulate(
             _fail(f"--model: {model_kind!r} is not one of sampled, eq28")
         if runs is not None:
             return _simulate_batch(api, loop, plant, environment, ref, settings, sensor, model)
+        if scheduler is not None:
+            _fail("--scheduler distributes a Monte Carlo campaign; give --runs N")
         result = _with_elapsed_bar(
             _samples(settings) * substeps / 10,
             lambda: api.simulate(loop, plant, environment, ref, settings, sensor, ideal_velocity=ideal_velocity),
@@ -1009,9 +1019,10 @@ def simulate(
         )
         if csv is not None or plot is not None:
             _fail("--csv and --plot write one run's traces; they do not combine with --runs")
-        with _progress(runs, runs * _samples(settings)) as advance:
+        with _on_cluster(scheduler) as runner, _progress(runs, runs * _samples(settings)) as advance:
             batch = api.monte_carlo(loop, spec, plant, environment, ref, settings, sensor,
-                                    ideal_velocity=ideal_velocity, model=model, progress=advance)
+                                    ideal_velocity=ideal_velocity, model=model, progress=advance,
+                                    runner=runner, keep_runs=False)
         if as_json:
             from rfob_cli.io.document import batch_document, dumps
 
@@ -1601,6 +1612,7 @@ def sweep(
     ] = False,
     csv: Annotated[Optional[str], _out_option("--csv", help="Write one row per environment to this CSV.")] = None,
     plot: Annotated[Optional[str], _out_option("--plot", help="Write design parameters and poles against the environment (Fig. 8).")] = None,
+    scheduler: SchedulerOpt = None,
     config: ConfigOpt = None,
     as_json: JsonOpt = False,
 ) -> None:
@@ -1657,12 +1669,13 @@ def sweep(
             fixed["d_env"] = _floats("d_env", d_env)[0]
         plant = {k: v for k, v in dict(mass=mass, thrust=thrust, gv=gv).items() if v is not None}
         # ~1.5 M points a second: a bar beyond about a second, on a terminal.
-        with _progress(points, points * 3.5, "designing") as advance:
+        with _on_cluster(scheduler) as runner, _progress(points, points * 3.5, "designing") as advance:
             chosen = {k: v for k, v in dict(objective=objective, min_damping=min_damping,
                                              settling_time=settling_time, bandwidth=bandwidth).items()
                       if v is not None}
             result = sw.sweep(environment, values, variable=variable, **plant, **fixed, alpha=alpha, xi=xi,
-                              eta=eta, gamma=gamma, velocity_filter=velocity_filter, progress=advance, **chosen)
+                              eta=eta, gamma=gamma, velocity_filter=velocity_filter, progress=advance,
+                              runner=runner, **chosen)
         if csv is not None:
             sw.write_sweep_csv(result, csv)
         if plot is not None:
@@ -1670,12 +1683,12 @@ def sweep(
 
             plot_sweep(result, plot)
         if as_json:
-            from rfob_cli.io.document import document, dumps
+            from rfob_cli.io.document import document, write_document
 
-            ok = bool(all(result.feasible))
+            ok = bool(np.all(result.feasible))
             doc = document("sweep", ok=ok, reasons=[] if ok else ["some environments have no feasible design"],
-                           result=result)
-            sys.stdout.write(dumps(doc) + "\n")
+                           result=result, defer_arrays=True)
+            write_document(doc, sys.stdout)  # the arrays in chunks: memory bounded in --points
         else:
             from rich.console import Console
 
@@ -1684,7 +1697,12 @@ def sweep(
             render_sweep(Console(emoji=False), result)
         return EXIT_OK if bool(np.all(result.feasible)) else EXIT_FINDING
 
-    _run(body)
+    _run(body, _sweep_error_text)
+
+
+def _sweep_error_text(exc: RfobError) -> str:
+    # sweep() is given the values; the user gave their number
+    return f"--points: {exc.detail}" if getattr(exc, "parameter", None) == "values" else _error_text(exc)  # type: ignore[attr-defined]
 
 
 # ---------------------------------------------------------------------------
@@ -2035,6 +2053,26 @@ class _progress:
             self.bar.stop()
 
 
+class _on_cluster:
+    """``--scheduler ADDRESS``: a runner on that Dask cluster (None without one), its client closed at the end."""
+
+    def __init__(self, address: Optional[str]) -> None:
+        self.address = address
+        self.client: Any = None
+
+    def __enter__(self) -> Any:
+        if self.address is None:
+            return None
+        import rfob_cli as api  # connect_scheduler imports dask: only with --scheduler
+
+        self.client = api.connect_scheduler(self.address)
+        return api.cluster_runner(self.client)
+
+    def __exit__(self, *exc: object) -> None:
+        if self.client is not None:
+            self.client.close()
+
+
 def _single_command_app(argv: list[str]) -> tuple[typer.Typer, list[str], str] | None:
     """A Typer app holding only the command being run.
 
@@ -2073,6 +2111,9 @@ def _on_signal(signum: int, frame: Any) -> None:
         if files.defer_signal(signum):  # targets being replaced: raised again once all are
             return
         files.remove_temporaries()
+    cluster = sys.modules.get("rfob_cli.simulation.distributed")  # a campaign on a Dask cluster: cancel its futures
+    if cluster is not None:
+        cluster.cancel_all()
     name = signal.Signals(signum).name
     line = f"rfob: {_SIGNAL_WORDS.get(name, 'stopped')} ({name})\n"
     try:
