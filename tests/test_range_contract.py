@@ -71,3 +71,19 @@ def test_every_design_is_accepted_by_every_command_that_reads_it(tmp_path_factor
         given += ["--d-env", loop["d_env_n_s_per_m"]]
     _verdict(_run("check-bounds", *given), "check-bounds")
     _verdict(_run("stability", *given), "stability")
+
+
+def test_a_design_outside_the_gains_every_command_accepts_is_not_feasible():
+    """The paper's rules at an end of the range (M = 1 kg, g_v = 1e6 rad/s, K = 1 N/m, D = 1 N s/m) give
+    C_f = 1e-12 less a rounding: not a design (exit 1, the value and the range named); the fast objective
+    keeps to the range and gives one every command accepts."""
+    base = ["--env", "stiff-damping", "--mass", "1", "--thrust", "1", "--gv", "1e6", "--k-env", "1", "--d-env", "1"]
+    r = _run("design", *base, "--objective", "paper", "--json")
+    assert r.exit_code == 1
+    doc = json.loads(r.stdout)
+    assert doc["ok"] is False
+    assert doc["reasons"][0].startswith("c_f = 9.99999e-13 1/kg is outside [1e-12, 1e+12]")
+    r = _run("design", *base, "--json")
+    doc = json.loads(r.stdout)
+    low, high, _ = LIMITS["c_f"]
+    assert low <= doc["loop"]["c_f_per_kg"] <= high
