@@ -224,6 +224,11 @@ def test_adapt_k_env_is_a_deprecated_alias_of_true_k_env():
     assert "adapt --k-env is deprecated: the true environment is --true-k-env" in old.stderr
     r = run("adapt", "--k-env", "3e4", "--true-k-env", "2e4")
     assert r.exit_code == 2 and "--k-env: the old spelling of --true-k-env" in r.stderr
+    # a usage error is one line on its own: the deprecation is said only with an answer (found by the fuzz suite)
+    r = run("adapt", "--k-env", "0", "--duration", "0.3")
+    assert r.exit_code == 2
+    assert r.stderr.splitlines() == [
+        "rfob: error: --duration: the run ends at 0.3 s, before contact at 5.5 s (approach-start + gap/approach-speed)"]
 
 
 # ------------------------------------------------------------------ Coulomb smoothing velocity

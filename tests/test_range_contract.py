@@ -11,7 +11,7 @@ a value of the design; no traceback, one line on stderr.
 import json
 import math
 
-from hypothesis import HealthCheck, event, given, settings, strategies as st
+from hypothesis import HealthCheck, event, example, given, settings, strategies as st
 from typer.testing import CliRunner
 
 from rfob_cli.cli.app import app
@@ -45,6 +45,9 @@ def _verdict(r, what):
 @given(env=st.sampled_from(["damping", "stiff", "stiff-damping"]), mass=_log_uniform("mass"),
        thrust=_log_uniform("thrust"), gv=_log_uniform("gv"), k_env=_log_uniform("k_env"),
        d_env=_log_uniform("d_env"), objective=st.sampled_from(["fast", "paper"]))
+# found by this test: the loop with g_v's poles span -1e-9 .. -4e5 rad/s and its predicted step crashed design
+# (LinAlgError, a traceback); now its metrics are undetermined (null) rather than a crash
+@example(env="damping", mass=1.0, thrust=1.0, gv=392419.0, k_env=1.0, d_env=0.0001, objective="paper")
 def test_every_design_is_accepted_by_every_command_that_reads_it(tmp_path_factory, env, mass, thrust, gv,
                                                                   k_env, d_env, objective):
     args = ["--env", env, "--mass", mass, "--thrust", thrust, "--gv", gv, "--objective", objective]

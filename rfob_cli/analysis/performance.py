@@ -115,12 +115,21 @@ def _continuous(model: str, a: np.ndarray, b: np.ndarray, c: np.ndarray, d: floa
     poles = np.linalg.eigvals(a)
     if not np.all(poles.real < 0.0):
         return _unstable(model)
-    t_end = _horizon(poles)
-    h = t_end / _SAMPLES
-    phi, gam = zoh(a, b, h)
-    y = discrete_response(phi, gam[:, 0], c, np.ones(_SAMPLES + 1)) + d
+    with np.errstate(all="ignore"):
+        try:
+            dc = float(d - c @ np.linalg.solve(a, b[:, 0]))
+        except np.linalg.LinAlgError:  # a pole at the origin to working precision: no steady state
+            return _unstable(model)
+        t_end = _horizon(poles)
+        h = t_end / _SAMPLES
+        phi, gam = zoh(a, b, h)
+        y = discrete_response(phi, gam[:, 0], c, np.ones(_SAMPLES + 1)) + d
+    if not (math.isfinite(dc) and np.all(np.isfinite(y))):
+        # poles spread over more decades than the step's horizon resolves (e.g. -1e-6 beside -1e5 rad/s):
+        # no number rather than a wrong one
+        nan = math.nan
+        return StepMetrics(model, True, nan, nan, nan, nan, dc if math.isfinite(dc) else nan)
     t = np.arange(_SAMPLES + 1) * h
-    dc = float(d - c @ np.linalg.solve(a, b[:, 0]))
     return _metrics(model, t, y, dc, _bandwidth(lambda w: _ss_response(a, b, c, d, 1j * w), dc, poles, None))
 
 

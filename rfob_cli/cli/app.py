@@ -106,7 +106,24 @@ def _say(line: str) -> None:
     typer.echo(printable(line), err=True)
 
 
+# warnings of a run that are not its result (a deprecated spelling): said when the run gives an answer
+# (exit 0 or 1), not beside a usage error, which is one line on its own (exit 2)
+_DEFERRED: list[str] = []
+
+
+def _warn_later(line: str) -> None:
+    _DEFERRED.append(line)
+
+
+def _flush_warnings(say: bool) -> None:
+    lines = list(_DEFERRED)
+    _DEFERRED.clear()
+    for line in lines if say else ():
+        _say(line)
+
+
 def _fail(message: str, code: int = EXIT_BAD_INPUT) -> NoReturn:
+    _flush_warnings(say=code != EXIT_BAD_INPUT)
     _say(f"rfob: error: {message}")
     raise typer.Exit(code)
 
@@ -199,6 +216,7 @@ def _run(body: Callable[[], int], error_text: Callable[[RfobError], str] = _erro
         _fail(error_text(exc), EXIT_FINDING)
     except RfobError as exc:
         _fail(error_text(exc))
+    _flush_warnings(say=code != EXIT_BAD_INPUT)
     raise typer.Exit(code)
 
 
@@ -1200,8 +1218,8 @@ def _deprecated_adapt_env(new: Optional[float], old: Optional[float], flag: str)
         return new
     if new is not None:
         _fail(f"--{flag}: the old spelling of --true-{flag}; give one of them")
-    _say(f"rfob: warning: adapt --{flag} is deprecated: the true environment is --true-{flag} (as simulate; "
-         f"--{flag} is the environment a design assumes)")
+    _warn_later(f"rfob: warning: adapt --{flag} is deprecated: the true environment is --true-{flag} (as simulate; "
+                f"--{flag} is the environment a design assumes)")
     return old
 
 
@@ -1784,7 +1802,7 @@ def _identify_design_file(design: Optional[Path], deprecated: Optional[Path]) ->
     if deprecated is not None:
         if design is not None:
             _fail("--design-file: the old spelling of --design FILE; give one of them")
-        _say("rfob: warning: --design-file is deprecated: use --design FILE (as simulate and export)")
+        _warn_later("rfob: warning: --design-file is deprecated: use --design FILE (as simulate and export)")
         return deprecated
     return design
 
@@ -2138,6 +2156,7 @@ def main() -> None:
     """Console-script entry point: usage errors become one line and exit 2;
     SIGINT and SIGTERM one line and exit 130 and 143 (:func:`_on_signal`)."""
     _install_signal_handlers()
+    _DEFERRED.clear()
     argv = sys.argv[1:]
     single = _single_command_app(argv)
     try:
