@@ -166,7 +166,7 @@ class SampledLoop:
 
     def step(self, n: int) -> np.ndarray:
         """``F_load`` over ``n`` samples for a unit ``F_ref`` step from rest."""
-        return discrete_response(self.a, self.b[:, 0], self.c[0], np.ones(n)) + float(self.d[0, 0])
+        return self.response(np.ones(n))
 
     def response(self, f_ref, *, estimate: bool = False) -> np.ndarray:
         """``F_load`` (or, with ``estimate``, ``F_load_hat``) at the samples for the reference

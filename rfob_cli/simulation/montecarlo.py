@@ -33,7 +33,7 @@ from rfob_cli.loop.validation import MAX_CAMPAIGN_SUBSTEPS, invalid, within_work
 from rfob_cli.simulation.run import (
     ClosedLoopModel, Environment, Loop, Plant, Reference, Sensor,
     SimulationSettings, ValidationTolerance, result_from_run, _defaults, _validate,
-    _validate_against, initial_state, kernel_parameters, model_response)
+    _validate_against, initial_state, kernel_parameters)
 
 __all__ = ["MonteCarloSpec", "MonteCarloCase", "MonteCarloResult", "Campaign", "BatchOutcome",
            "run_batch", "check_runs",
@@ -349,7 +349,7 @@ def run_batch(campaign: Campaign, start: int, stop: int) -> BatchOutcome:
     ts = c.settings.sample_time_s
     n = c.settings.n_samples
     ref = c.reference.sample(np.arange(n) * ts)
-    ym_full = model_response(c.model, ref, ts)
+    ym_full = c.model.response(ref, ts)
     s0 = initial_state(c.environment, c.settings)
     cache: dict = {}
     validated = np.zeros(n_b, dtype=bool)

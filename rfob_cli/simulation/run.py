@@ -1040,8 +1040,6 @@ def model_response(model: ClosedLoopModel, f_ref, sample_time_s: float
     coincide: ``eta = 1, xi = 1`` gives a triple pole, and a model overshoot
     of 8.6e7 % was reported for it.)
     """
-    if isinstance(model, SampledLoopModel):
-        return model.response(f_ref, sample_time_s)
     u = np.asarray(f_ref, dtype=np.float64).reshape(-1)
     phi, gam, c = _discretise(model, float(sample_time_s))
     return discrete_response(phi, gam, c, u)
@@ -1216,7 +1214,7 @@ def _validate_against(result, model, tol, ym_full, cache=None):
     ft = result.force_load_n[kc:]
     tau = np.arange(fr.size) * ts
     if ym_full is None:
-        ym = model_response(model, fr, ts)
+        ym = model.response(fr, ts)
     else:
         ym = ym_full[:fr.size]
     if isinstance(model, ClosedLoopModel):
