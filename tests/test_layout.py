@@ -8,6 +8,7 @@ anything) and enforce this layout::
       __init__.py      lazy public API (PEP 562 __getattr__)
       __main__.py      imports rfob_cli.cli only
       errors.py        the exception tree; imports no rfob_cli module
+      records.py       the frozen result records (@frozen); imports no rfob_cli module
       io/ numerics/    layer 1 (they must not import each other)
       loop/            layer 2
       synthesis/       layer 3 (Sec. IV; not "design", which would shadow rfob_cli.design)
@@ -51,6 +52,7 @@ PACKAGE_ROOT = Path(__file__).resolve().parents[1] / "rfob_cli"
 # each other).  schemas/ is data only: it sits at the bottom with errors.
 LAYERS: dict[str, int] = {
     "errors": 0,
+    "records": 0,
     "schemas": 0,
     "io": 1,
     "numerics": 1,
@@ -68,9 +70,10 @@ LAYERS: dict[str, int] = {
 DATA_ONLY = frozenset({"schemas"})  # subpackages that need no __init__.py
 # The subpackage directories, in the order of the layout (schemas/ last).
 SUBPACKAGES = tuple(
-    sorted((name for name in LAYERS if name != "errors"), key=lambda name: (name in DATA_ONLY, LAYERS[name]))
+    sorted((name for name in LAYERS if name not in ("errors", "records")),
+           key=lambda name: (name in DATA_ONLY, LAYERS[name]))
 )
-TOP_FILES = ("__init__.py", "__main__.py", "errors.py")
+TOP_FILES = ("__init__.py", "__main__.py", "errors.py", "records.py")
 
 # Besides the top-level package itself (the public API), the CLI may import
 # only these members of the package.

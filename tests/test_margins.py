@@ -335,3 +335,55 @@ def test_lag_margin_and_both_gain_limits_equal_python_control_returnall(name, sy
     assert_allclose([m.lag_margin_deg, m.gain_increase_margin, m.gain_decrease_margin], [lag, up, down],
                     rtol=1e-6, atol=1e-9)
     assert m.lag_margin_deg >= 0 and m.gain_decrease_margin <= 1 <= m.gain_increase_margin
+
+
+@pytest.mark.parametrize("d, c", [(0.1 + 0.2, -0.3), (0.3, -(0.1 + 0.2))])
+def test_a_dc_gain_at_the_rounding_level_is_no_phase_crossover(d, c):
+    # L(s) = D + C/(s + 1) with L(0) = D + C = +-5.6e-17: a loop whose DC gain is zero but for
+    # rounding.  The sign of that residue is noise, so neither sign may give a gain margin of 1e16
+    # (found when the margins' evaluation points were batched: the noise changed sign)
+    assert abs(d + c) < 1e-16 and d + c != 0.0
+    m = stability_margins([[-1.0]], [[1.0]], [[c]], [[d]])
+    assert m.gain_margin == math.inf and math.isnan(m.phase_crossover_rad_s)
+    assert m.gain_increase_margin == math.inf
+
+
+def test_refinement_converges_fast_and_each_root_is_independent_of_the_batch():
+    from rfob_cli.numerics.margins import _refine
+
+    calls = []
+
+    def f(x):
+        calls.append(x.size)
+        return np.array([math.cos(v) for v in x]) - np.where(np.arange(x.size) % 2 == 0, 0.5, 0.25)
+
+    a, b = np.array([0.9, 1.2, 0.5]), np.array([1.2, 1.5, 1.1])
+    roots = _refine(f, a, b, f(a), f(b))
+    calls.clear()
+    roots = _refine(f, a, b, f(a), f(b))
+    assert_allclose(roots, [math.acos(0.5), math.acos(0.25), math.acos(0.5)], rtol=1e-14)
+    assert len(calls) <= 12  # bisection alone needs ~45 steps to 1e-14 from these brackets
+    # a root where f is not smooth (a step, a triple root): never more steps than bisection
+    for g, root in ((lambda x: np.sign(x - 1.2345), 1.2345), (lambda x: (x - 1.1) ** 3, 1.1)):
+        calls.clear()
+        r = _refine(lambda x: (calls.append(x.size), g(x))[1], [1.0], [1.3], g(np.array([1.0])),
+                    g(np.array([1.3])))
+        assert len(calls) <= math.ceil(math.log2(0.3 / 1.3e-14)) + 1
+        assert_allclose(r, [root], rtol=1e-13)
+    alone = _refine(lambda x: np.cos(x) - 0.5, a[:1], b[:1], np.cos(a[:1]) - 0.5, np.cos(b[:1]) - 0.5)
+    assert alone[0] == roots[0]
+
+
+@pytest.mark.parametrize("ts", [None, 0.05])
+def test_frequency_evaluator_equals_frequency_response(ts):
+    # the public evaluator (the predicted bandwidths use it) against the n x n solve, continuous and
+    # discrete, on a well-conditioned loop (modal form) and on a Jordan block (the solve itself)
+    from rfob_cli.numerics.margins import frequency_evaluator
+
+    w = np.geomspace(1e-2, 60.0, 80)
+    for A, B, C, D in (([[0, 1, 0], [0, 0, 1], [-6, -11, -6]], [[0], [0], [1]], [[2, 1, 0]], [[0.5]]),
+                       ([[-1, 1, 0], [0, -1, 1], [0, 0, -1]], [[0], [0], [1]], [[4, 0, 0]], [[0]])):
+        if ts is not None:  # the discrete system of the same matrices, stable: spectral radius < 1
+            A = 0.2 * np.asarray(A, float)
+        ref = frequency_response(A, B, C, D, w, ts)
+        assert_allclose(frequency_evaluator(A, B, C, D, ts)(w), ref, rtol=1e-11, atol=1e-14)

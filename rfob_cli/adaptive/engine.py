@@ -175,6 +175,7 @@ from rfob_cli.simulation.run import (Environment, Plant, Reference, true_alpha,
                                  kernel_parameters)
 from rfob_cli.loop.validation import ParameterError
 from rfob_cli.loop.validation import number
+from rfob_cli.records import frozen
 
 __all__ = [
     "Excitation",
@@ -216,7 +217,7 @@ _LOOKAHEAD_S = 1.0
 # scenario
 # --------------------------------------------------------------------------
 
-@dataclass(frozen=True)
+@frozen
 class Excitation:
     """Multisine position excitation in free motion.
 
@@ -258,7 +259,7 @@ class Excitation:
         return np.where(on, w * x, 0.0)
 
 
-@dataclass(frozen=True)
+@frozen
 class AdaptiveScenario:
     """Everything :func:`run_adaptive` needs (SI units).
 
@@ -497,7 +498,7 @@ def scenario_vertical(**changes) -> AdaptiveScenario:
 # results
 # --------------------------------------------------------------------------
 
-@dataclass(frozen=True)
+@frozen
 class UpdateEvent:
     """One change of the controller (or of the commanded mode).
 
@@ -535,7 +536,7 @@ class UpdateEvent:
     note: str = ""
 
 
-@dataclass(frozen=True)
+@frozen
 class Episode:
     """A stretch of one control mode.
 
@@ -555,7 +556,7 @@ class Episode:
     end_s: float
 
 
-@dataclass(frozen=True, eq=False)
+@frozen(eq=False)
 class AdaptiveResult:
     """Traces and events of :func:`run_adaptive` (one entry per sample).
 
@@ -1510,7 +1511,7 @@ def _snapshot(eng: _Engine) -> _Engine:
 # metrics
 # --------------------------------------------------------------------------
 
-@dataclass(frozen=True)
+@frozen
 class ResponseMetrics:
     """Force response of one run from its last contact (true force).
 
@@ -1554,7 +1555,7 @@ class ResponseMetrics:
         return dict(self.__dict__)
 
 
-@dataclass(frozen=True)
+@frozen
 class Comparison:
     """Adaptive against fixed (Fig. 12 against Fig. 11(b)).
 
@@ -1688,7 +1689,7 @@ def approach_path(gap_m: float, start_s: float, speed_m_per_s: float) -> tuple[t
     return (0.0, start, round(end, 12)), (-gap, -gap, APPROACH_OVERTRAVEL_M)
 
 
-@dataclass(frozen=True)
+@frozen
 class FrictionLimitCycle:
     """A sustained force oscillation that Coulomb friction causes (not a design failure).
 

@@ -22,7 +22,7 @@ M_m`` and ``M_hat = M_mn / beta``.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -35,9 +35,10 @@ from rfob_cli.loop.model import TABLE_I, Env, Loop
 from rfob_cli.loop.validation import plant_and_environment
 from rfob_cli.loop.polynomials import eq8_polynomial, eq28_polynomial, routh_hurwitz, sorted_roots
 from rfob_cli.loop.validation import ParameterError, invalid, limited
+from rfob_cli.records import frozen
 
 
-@dataclass(frozen=True)
+@frozen
 class BoundsCheck:
     """Result of :func:`check_bounds`: the paper's checks on a given loop.
 
@@ -336,7 +337,7 @@ def check_bounds(loop: Loop, require=None) -> BoundsCheck:
     )
 
 
-@dataclass(frozen=True)
+@frozen
 class _Short:
     # the loop under the short names of the paper's formulas
     env: Env

@@ -13,18 +13,19 @@ true force ``F = D x' + K x`` of the continuous loop with ``g_v``.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+
 
 import numpy as np
 
 from rfob_cli.loop.blockdiagram import force_loop, open_loop_at_plant_input
 from rfob_cli.loop.model import Loop
 from rfob_cli.numerics.margins import Margins
+from rfob_cli.records import frozen
 
 __all__ = ["FrequencyResponse", "frequency_response"]
 
 
-@dataclass(frozen=True)
+@frozen
 class FrequencyResponse:
     """Frequency responses of one loop (arrays over ``w_rad_s``).
 

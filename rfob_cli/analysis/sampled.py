@@ -28,7 +28,7 @@ from __future__ import annotations
 
 import cmath
 import math
-from dataclasses import dataclass
+
 
 import numpy as np
 
@@ -37,6 +37,7 @@ from rfob_cli.loop.model import Loop
 from rfob_cli.loop.validation import SAMPLE_TIME_RANGE_S, number
 from rfob_cli.numerics.linalg import discrete_response, zoh
 from rfob_cli.numerics.margins import Margins, stability_margins
+from rfob_cli.records import frozen
 
 __all__ = ["SampledLoop", "sampled_loop", "controller_matrices", "continuous_margins", "MIN_SAMPLE_TIME_S",
            "MAX_SAMPLE_TIME_S"]
@@ -86,7 +87,7 @@ def controller_matrices(co: ControllerCoefficients, *, estimate: bool = False):
     return (*mats, fhat[:n].reshape(1, n), fhat[n:].reshape(1, m)) if estimate else mats
 
 
-@dataclass(frozen=True)
+@frozen
 class SampledLoop:
     """Verdict on the sampled closed loop ``F_ref -> F_load``.
 

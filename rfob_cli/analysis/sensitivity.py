@@ -32,18 +32,19 @@ alpha g_DOB)`` and ``T_CoSen = alpha g_DOB / (s + alpha g_DOB)`` have no peak
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+
 
 import numpy as np
 
 from rfob_cli.loop.constraints import dob_bandwidth
 
 from rfob_cli.loop.validation import ParameterError, limited
+from rfob_cli.records import frozen
 
 MAX_FREQUENCY_POINTS = 1_000_000
 
 
-@dataclass(frozen=True)
+@frozen
 class SensitivityResult:
     """DOB sensitivity and co-sensitivity of eq. (2)/(3) (eq. (1) if ideal).
 

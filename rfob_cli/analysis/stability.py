@@ -87,7 +87,7 @@ Grid: ``M = 0.025 kg``; ``K_env`` in {100, 6500, 1e5} N/m, ``D_env`` in
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace
+from dataclasses import replace
 
 import numpy as np
 
@@ -95,6 +95,7 @@ from rfob_cli.loop.model import TABLE_I, Env, Loop
 from rfob_cli.loop.validation import plant_and_environment
 from rfob_cli.loop.polynomials import routh_hurwitz, sorted_roots
 from rfob_cli.loop.validation import ParameterError, limited
+from rfob_cli.records import frozen
 
 LOCUS_PARAMETERS = ("alpha", "beta", "g_rfob", "g_dob", "k_env", "d_env")
 """Parameters :func:`parameter_locus` can vary (``C_f`` is :func:`root_locus`)."""
@@ -111,7 +112,7 @@ polynomial counts as real."""
 # inputs
 
 
-@dataclass(frozen=True)
+@frozen
 class LoopInputs:
     """The analysed loop under the short names of the analysis (SI units).
 
@@ -300,7 +301,7 @@ def _scaled(coeffs: np.ndarray, w0: float) -> np.ndarray:
 # critical gain
 
 
-@dataclass(frozen=True)
+@frozen
 class Crossing:
     """An imaginary-axis crossing of the closed-loop poles.
 
@@ -316,7 +317,7 @@ class Crossing:
     frequency: float
 
 
-@dataclass(frozen=True)
+@frozen
 class CriticalGain:
     """Where the loop is stable as ``C_f`` varies over ``(0, inf)``.
 
@@ -453,7 +454,7 @@ def _re_im(c: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 # loci and the report
 
 
-@dataclass(frozen=True)
+@frozen
 class RootLocus:
     """Closed-loop poles as one parameter varies, the others fixed.
 
@@ -575,7 +576,7 @@ def parameter_locus(inp: LoopInputs, parameter: str, values, *, c_f: float | Non
     return RootLocus(parameter, _UNITS[parameter], vals, poles, np.array(crit), poles.real.max(axis=1))
 
 
-@dataclass(frozen=True)
+@frozen
 class StabilityReport:
     """Result of :func:`analyze_stability`.
 

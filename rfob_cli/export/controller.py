@@ -27,13 +27,14 @@ from __future__ import annotations
 
 import math
 import struct
-from dataclasses import dataclass, fields, replace
+from dataclasses import fields, replace
 
 from rfob_cli.analysis.sampled import MAX_SAMPLE_TIME_S, MIN_SAMPLE_TIME_S, SampledLoop, sampled_loop
 from rfob_cli.errors import ParameterError
 from rfob_cli.loop.discretization import UPDATE_LAW, ControllerCoefficients, controller_coefficients
 from rfob_cli.loop.model import Loop
 from rfob_cli.loop.validation import implementation, number
+from rfob_cli.records import frozen
 
 __all__ = ["Finding", "ControllerExport", "export_controller", "PRECISIONS", "round_float32",
            "MIN_GAIN_MARGIN", "MIN_PHASE_MARGIN_DEG", "MAX_WARP", "MIN_SAMPLE_TIME_S", "MIN_G_TS"]
@@ -56,7 +57,7 @@ def round_float32(x: float) -> float:
     return struct.unpack("f", struct.pack("f", x))[0]
 
 
-@dataclass(frozen=True)
+@frozen
 class Finding:
     """One result of a check: ``severity`` is ``"error"`` (refuses the export), ``"warning"`` or ``"note"``."""
 
@@ -65,7 +66,7 @@ class Finding:
     message: str
 
 
-@dataclass(frozen=True)
+@frozen
 class ControllerExport:
     """A controller ready to export, with its verdict.
 

@@ -222,7 +222,7 @@ bias from an unmodelled effect.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import field
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -234,6 +234,7 @@ from rfob_cli.identification.regressors import (channels, noise_half_width,
                                                 position_noise_std, sigma_half_width)
 from rfob_cli.numerics.filters import lowpass, recursive_filter, recursive_filter_last
 from rfob_cli.loop.validation import ParameterError, in_range, positive
+from rfob_cli.records import frozen
 
 if TYPE_CHECKING:  # the design module is imported lazily (start-up time)
     from rfob_cli.synthesis.rules import DesignInputs
@@ -315,7 +316,7 @@ def _bounds(name: str, value, unit: str):
     return (lo, hi)
 
 
-@dataclass(frozen=True)
+@frozen
 class IdentificationOptions:
     """Options of :func:`identify` (SI units), validated on construction.
 
@@ -478,7 +479,7 @@ class IdentificationOptions:
 # results
 
 
-@dataclass(frozen=True)
+@frozen
 class ParameterEstimate:
     """One identified parameter (SI units, see ``unit``).
 
@@ -520,7 +521,7 @@ class ParameterEstimate:
     projection_events: int
 
 
-@dataclass(frozen=True)
+@frozen
 class PhaseIdentification:
     """Result of one regression (free motion, eq. (42), or contact, eq. (45)).
 
@@ -566,7 +567,7 @@ class PhaseIdentification:
         return np.array([p.value for p in self.parameters])
 
 
-@dataclass(frozen=True, eq=False)
+@frozen(eq=False)
 class IdentificationResult:
     """Result of :func:`identify`.
 
@@ -661,7 +662,7 @@ class IdentificationResult:
         return bool(ps) and all(p.converged for p in ps)
 
 
-@dataclass(frozen=True, eq=False)
+@frozen(eq=False)
 class RlsRun:
     """Trajectory of :func:`recursive_least_squares`.
 

@@ -68,11 +68,12 @@ from __future__ import annotations
 import math
 import os
 import re
-from dataclasses import dataclass
+
 
 import numpy as np
 
 from rfob_cli.errors import DataError
+from rfob_cli.records import frozen
 
 __all__ = [
     "MotionLog",
@@ -124,7 +125,7 @@ _UNIT_OPTION = {"t": "--time-unit", "x": "--position-unit", "current": "--curren
                 "force": "--force-unit"}
 
 
-@dataclass(frozen=True)
+@frozen
 class ColumnInfo:
     """Where a column of a :class:`MotionLog` came from and how it was converted.
 
@@ -314,7 +315,7 @@ _FREE_LABELS = ("free", "noncontact", "non-contact", "0")
 _CONTACT_LABELS = ("contact", "1")
 
 
-@dataclass(frozen=True, eq=False)
+@frozen(eq=False)
 class MotionLog:
     """A validated motion log (SI units, one entry per sample).
 

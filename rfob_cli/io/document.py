@@ -22,6 +22,8 @@ import json
 import math
 from typing import Any, Iterable
 
+from rfob_cli.records import frozen
+
 __all__ = ["SCHEMA_VERSION", "KINDS", "to_jsonable", "document", "dumps", "write_document", "LargeArray",
            "simulation_document",
            "batch_document", "identification_document", "adaptive_document"]
@@ -44,7 +46,7 @@ STREAM_MIN_SIZE = 4096
 _STREAM_CHUNK = 65536
 
 
-@dataclasses.dataclass(frozen=True, eq=False)
+@frozen(eq=False)
 class LargeArray:
     """A numpy array left as it is by :func:`to_jsonable` (``defer_arrays``), serialised in chunks.
 

@@ -22,10 +22,12 @@ is an explicit function of the states (no algebraic loop), so the model is
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+
 from typing import TYPE_CHECKING
 
 import numpy as np
+
+from rfob_cli.records import frozen
 
 if TYPE_CHECKING:
     from rfob_cli.loop.model import Loop
@@ -33,7 +35,7 @@ if TYPE_CHECKING:
 __all__ = ["StateSpace", "force_loop", "open_loop_at_plant_input", "designed_loop_poles", "dc_gain"]
 
 
-@dataclass(frozen=True)
+@frozen
 class _Blocks:
     # the loop's numbers under the short names of the block equations
     mass: float
@@ -57,7 +59,7 @@ class _Blocks:
                    None if ideal_velocity else loop.g_v_rad_s)
 
 
-@dataclass(frozen=True)
+@frozen
 class StateSpace:
     """Continuous-time model ``x' = A x + B u``, ``y = C x + D u``.
 

@@ -19,9 +19,11 @@ and (35); the bound for (5)) plus 8 ulp of the bounds' magnitude.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+
 
 import numpy as np
+
+from rfob_cli.records import frozen
 
 BOUND_RTOL = 1e-9
 """Relative tolerance on inclusive bounds (a bound met with equality)."""
@@ -29,7 +31,7 @@ BOUND_RTOL = 1e-9
 _EPS = 2.220446049250313e-16
 
 
-@dataclass(frozen=True)
+@frozen
 class Constraint:
     """One checked constraint.
 

@@ -67,7 +67,9 @@ the current applied (``I[k - d]``) would be the other choice, not made here.
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass
+from dataclasses import asdict
+
+from rfob_cli.records import frozen
 
 __all__ = [
     "METHODS",
@@ -95,7 +97,7 @@ def _check(method: str, g: float, ts: float) -> None:
         raise ValueError(f"cut-off and sample time must be finite and > 0, got g = {g!r}, Ts = {ts!r}")
 
 
-@dataclass(frozen=True)
+@frozen
 class LowpassSection:
     """One Q-filter ``g/(s + g)`` as ``w = q + b0 u``, ``q <- a w + b1 u``.
 
@@ -188,7 +190,7 @@ def lowpass_section(cutoff_rad_s: float, sample_time_s: float, method: str = "zo
     return LowpassSection(method, float(cutoff_rad_s), float(sample_time_s), a, b0, b1)
 
 
-@dataclass(frozen=True)
+@frozen
 class VelocitySection:
     """The pseudo-derivative ``g_v s/(s + g_v)``: ``v = a v + b (y - y_prev)/Ts``.
 
@@ -268,7 +270,7 @@ UPDATE_LAW = (
 """``(step, equation)`` pairs of one controller sample (module docstring)."""
 
 
-@dataclass(frozen=True)
+@frozen
 class ControllerCoefficients:
     """Every number the sampled controller uses, from one :class:`~rfob_cli.loop.model.Loop`.
 

@@ -16,9 +16,11 @@ so ``alpha = M_mn K_F/(M_m K_Fn)`` gives ``M_mn = alpha M_m`` (eq. (1)) and
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, fields
+from dataclasses import fields
 from enum import Enum
 from typing import Any
+
+from rfob_cli.records import frozen
 
 __all__ = ["Env", "Loop", "Plant", "Environment", "TableI", "TABLE_I"]
 
@@ -31,7 +33,7 @@ class Env(str, Enum):
     STIFF_DAMPING = "stiff-damping"
 
 
-@dataclass(frozen=True)
+@frozen
 class TableI:
     """The built-in defaults: the paper's Table I plant and the Fig. 7 environment.
 
@@ -65,7 +67,7 @@ TABLE_I = TableI()
 """The one source of the built-in defaults (every command and function uses it)."""
 
 
-@dataclass(frozen=True)
+@frozen
 class Plant:
     """True linear-motor plant (eq. (40), friction eq. (41)).
 
@@ -95,7 +97,7 @@ class Plant:
     external_force_n: float = 0.0
 
 
-@dataclass(frozen=True)
+@frozen
 class Environment:
     """Spring-damper environment of eq. (6).
 
@@ -118,7 +120,7 @@ class Environment:
     contact: str = "unilateral"
 
 
-@dataclass(frozen=True)
+@frozen
 class Loop:
     """The DOB/RFOB force loop as the drive runs it (SI units).
 

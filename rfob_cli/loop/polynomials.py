@@ -26,9 +26,11 @@ not by the sign of computed roots.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+
 
 import numpy as np
+
+from rfob_cli.records import frozen
 
 
 def eq28_coefficients(mass, alpha_g, c_f, d_env, k_env):
@@ -113,7 +115,7 @@ def _drop_origin_root(coeffs: np.ndarray, k_env: float) -> np.ndarray:
     return coeffs
 
 
-@dataclass(frozen=True)
+@frozen
 class RouthResult:
     """Verdict of the Routh-Hurwitz test.
 

@@ -8,7 +8,9 @@ python-control's ``stability_margins`` (``gm, pm, sm, wpc, wgc, wms``):
 * gain margin ``1/|L|`` at the phase crossovers (``Im L = 0``, ``Re L < 0``,
   ``w = 0`` included when ``L(0)`` is finite); of several, the one closest to
   0 dB (smallest ``|log gm|``) as in python-control; ``inf`` if none;
-  crossovers where ``|L| < 1e-9`` (gain margins beyond 1e9) are not searched;
+  crossovers where ``|L| <= 1e-9`` (gain margins beyond 1e9, at ``w = 0``
+  and Nyquist too) are not counted: there ``L`` is at the rounding level of
+  its terms and the sign of its imaginary part is noise;
 * phase margin ``180 + angle L`` (deg, wrapped to (-180, 180]) at the gain
   crossovers ``|L| = 1``; of several, the smallest ``|pm|``; ``inf`` if none;
 * modulus margin ``min_w |1 + L| = 1/||S||_inf``;
@@ -18,8 +20,10 @@ python-control's ``stability_margins`` (``gm, pm, sm, wpc, wgc, wms``):
 
 Method: ``L`` on a dense log grid (spanning the poles and zeros, with extra
 points around lightly damped ones), sign changes of ``Im L`` and of
-``log|L|`` refined by bisection to 1e-14 relative, and the modulus margin at
-the zeros of ``d|1 + L|^2/dw`` (exact derivative, bisected likewise).
+``log|L|`` refined to 1e-14 relative (the ITP method, :func:`_refine`:
+bisection's worst case, superlinear on smooth functions), and the modulus
+margin at the zeros of ``d|1 + L|^2/dw`` (exact derivative, refined
+likewise).
 Deliberate differences from python-control: a discrete phase crossover at
 exactly the Nyquist frequency is reported (python-control drops ``z = -1``);
 the modulus margin is the true minimum, also when it lies at an end of the
@@ -30,14 +34,16 @@ frequency axis (python-control then reports an interior local minimum or
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass
+from dataclasses import asdict
 
 import numpy as np
 
-__all__ = ["Margins", "stability_margins", "frequency_response"]
+from rfob_cli.records import frozen
+
+__all__ = ["Margins", "stability_margins", "frequency_response", "frequency_evaluator"]
 
 
-@dataclass(frozen=True)
+@frozen
 class Margins:
     """Stability margins of a loop gain; frequencies in rad/s.
 
@@ -151,6 +157,36 @@ def _evaluator(A, B, C, D, ts):
     return lambda omega, derivative=False: _response(A, B, C, D, omega, ts, derivative)
 
 
+def frequency_evaluator(A, B, C, D, sample_time_s=None):
+    """``omega -> L(jw)`` (or ``L(e^{jw Ts})``) for many calls on one loop.
+
+    From the eigendecomposition of ``A`` when it is well conditioned (``O(n)`` a
+    frequency, for refinements that evaluate ``L`` hundreds of times), from an
+    ``n x n`` solve a frequency otherwise; the values equal
+    :func:`frequency_response` to rounding.
+
+    Parameters
+    ----------
+    A, B, C, D : array_like
+        SISO state space, shapes (n, n), (n, 1), (1, n), (1, 1).
+    sample_time_s : float, optional
+        ``Ts`` of a discrete loop; ``None`` (default) for a continuous one.
+
+    Returns
+    -------
+    callable
+        ``f(omega) -> ndarray of complex`` (1-D ``omega`` in rad/s).
+
+    Examples
+    --------
+    >>> f = frequency_evaluator([[-1.0]], [[1.0]], [[1.0]], [[0.0]])  # 1/(s + 1)
+    >>> complex(np.round(f(np.array([1.0]))[0], 12))
+    (0.5-0.5j)
+    """
+    ev = _evaluator(*_siso(A, B, C, D), sample_time_s)
+    return lambda omega: ev(omega)[0]
+
+
 def frequency_response(A, B, C, D, omega, sample_time_s=None) -> np.ndarray:
     """Complex loop gain ``L(jw)`` (continuous) or ``L(e^{jw Ts})`` (discrete).
 
@@ -176,16 +212,44 @@ def frequency_response(A, B, C, D, omega, sample_time_s=None) -> np.ndarray:
     return L.reshape(np.shape(omega))
 
 
-def _bisect(f, a, b, fa, rtol=1e-14):
-    # all brackets at once (one batched evaluation a step); bisection is
-    # immune to rounding noise in f and needs ~40 steps from a grid bracket
-    a, b, fa = (np.array(v, dtype=float) for v in (a, b, fa))
-    while a.size and np.any(b - a > rtol * b):
-        m = 0.5 * (a + b)
-        fm = f(m)
-        same = (fm >= 0) == (fa >= 0)
-        a, fa, b = np.where(same, m, a), np.where(same, fm, fa), np.where(same, b, m)
-    return [float(x) for x in 0.5 * (a + b)]
+def _refine(f, a, b, fa, fb, rtol=1e-14):
+    """Roots of ``f`` in the brackets ``[a, b]`` (a sign change each), all at once, to ``rtol``.
+
+    The ITP method (interpolate, truncate, project: Oliveira and Takahashi,
+    ACM TOMS 47, 2020): regula falsi steps nudged towards the midpoint and
+    kept within a shrinking distance of it, so that a root is never found
+    in more steps than bisection would take (``n_half + 1``) and a smooth
+    function's root in ~9 batched evaluations from a grid bracket, where
+    bisection needs ~45.  Rounding noise in ``f`` near a root cannot stall
+    it: each step keeps a bracket.  A bracket that has converged is left as
+    it is, so each root is the one its bracket alone would give.
+    """
+    a, b, fa, fb = (np.array(v, dtype=float) for v in (a, b, fa, fb))
+    sign = np.where(fa > 0, -1.0, 1.0)  # oriented so that f(a) <= 0 <= f(b)
+    fa, fb = fa * sign, fb * sign
+    eps = 0.5 * rtol * b
+    width0 = b - a
+    k1 = 0.2 / np.where(width0 > 0, width0, 1.0)  # kappa_1 = 0.2/(b - a), kappa_2 = 2, n_0 = 1
+    n_max = np.ceil(np.log2(np.maximum(width0 / (2.0 * eps), 1.0))) + 1.0
+    for j in range(200):  # n_max <= ~1100 only for a bracket of 1e300 of its tolerance; typically ~45
+        width = b - a
+        live = width > 2.0 * eps
+        if not live.any():
+            break
+        mid = 0.5 * (a + b)
+        with np.errstate(all="ignore"):
+            xf = (b * fa - a * fb) / (fa - fb)  # regula falsi
+        xf = np.where(np.isfinite(xf), xf, mid)
+        toward = np.sign(mid - xf)
+        delta = k1 * width**2
+        xt = np.where(delta <= np.abs(mid - xf), xf + toward * delta, mid)  # truncation
+        reach = eps * 2.0 ** (n_max - j) - 0.5 * width
+        x = np.where(np.abs(xt - mid) <= reach, xt, mid - toward * reach)  # projection
+        fx = f(x) * sign
+        up, down, hit = live & (fx > 0), live & (fx < 0), live & (fx == 0)
+        b, fb = np.where(up | hit, x, b), np.where(up, fx, fb)
+        a, fa = np.where(down | hit, x, a), np.where(down, fx, fa)
+    return 0.5 * (a + b)
 
 
 def _grid(A, B, C, D, ts):
@@ -274,35 +338,47 @@ def _margins(A, B, C, D, sample_time_s, n_grid) -> Margins:
     L, dL = ev(w, derivative=True)
     ok = np.isfinite(L) & (L != 0)
 
-    def resp(x):
-        return ev(x)[0]
-
-    def at(x):
-        return complex(resp([x])[0])
-
-    def roots(f, v):
+    def brackets(v):
         f_ok = ok & np.isfinite(v)
-        i = np.flatnonzero(f_ok[:-1] & f_ok[1:] & ((v[:-1] >= 0) != (v[1:] >= 0)))
-        return _bisect(f, w[i], w[i + 1], v[i])
+        return np.flatnonzero(f_ok[:-1] & f_ok[1:] & ((v[:-1] >= 0) != (v[1:] >= 0)))
 
-    # phase crossovers: sign changes of sin(angle L) (those through a pole are rejected)
+    # The three families of roots, refined in one batch (one evaluation of L and dL/dw a step):
+    # phase crossovers, sign changes of sin(angle L) (those through a pole are rejected); where
+    # |L| < 1e-9 a phase crossover would be a gain margin beyond 1e9, which no loop can use, and there
+    # the phase of L (a difference of much larger terms, e.g. near DC) is often rounding noise
+    # producing hundreds of spurious sign changes: not searched.  Gain crossovers, sign changes of
+    # log|L|.  Stationary points of |1 + L|^2 (exact derivative) for the modulus margin.
     inner = w < hi if ts is not None else np.ones(w.size, bool)
-    # where |L| < 1e-9 a phase crossover would be a gain margin beyond 1e9, which no loop can use, and
-    # there the phase of L (a difference of much larger terms, e.g. near DC) is often rounding noise
-    # producing hundreds of spurious sign changes: not searched
     inner &= np.abs(np.where(ok, L, 0)) > 1e-9
-    sin_ = np.where(ok, L.imag / np.where(ok, abs(L), 1), 0)
-    wpc = roots(lambda x: (v := resp(x)).imag / abs(v), np.where(inner, sin_, np.nan))
+    families = (np.where(inner, np.where(ok, L.imag / np.where(ok, abs(L), 1), 0), np.nan),
+                np.log(np.where(ok, abs(L), 1.0)),
+                np.where(ok, (np.conj(1 + L) * dL).real, np.nan))
+    found = [brackets(v) for v in families]
+    kind = np.concatenate([np.full(i.size, k) for k, i in enumerate(found)])
+    idx = np.concatenate(found)
+
+    def value(x):
+        v, dv = ev(x, derivative=True)
+        return np.where(kind == 0, v.imag / abs(v), np.where(kind == 1, np.log(abs(v)), (np.conj(1 + v) * dv).real))
+
+    vals = [families[k] for k in kind]
+    fa = np.array([v[i] for v, i in zip(vals, idx)])
+    fb = np.array([v[i + 1] for v, i in zip(vals, idx)])
+    root = _refine(value, w[idx], w[idx + 1], fa, fb)  # (stability_margins ignores floating-point errors)
+    wpc, wgc, wst = ([float(x) for x in root[kind == k]] for k in range(3))
+
     finite_dc = n == 0 or bool(np.linalg.cond((0.0 if ts is None else 1.0) * np.eye(n) - A) < 1e12)
     ends = [0.0] * finite_dc + [hi] * (ts is not None)  # L is real at w = 0 and at Nyquist
-    pc = [(x, v) for x in ends + wpc if np.isfinite(v := at(x))]
+    # L at every point the margins are read at, in one evaluation
+    points = ends + wpc + wgc + wst
+    at = dict(zip(points, (complex(v) for v in ev(np.array(points, dtype=float))[0]))) if points else {}
+    # at w = 0 and at Nyquist too, a phase crossover is one where |L| > 1e-9: below, L is a difference of
+    # much larger terms at the rounding level (e.g. a loop whose DC gain is zero), and its sign noise
+    pc = [(x, v) for x in ends + wpc if np.isfinite(v := at[x]) and abs(v) > 1e-9]
     pc = [(x, 1 / abs(v)) for x, v in pc if v.real < 0 and abs(v.imag) <= 1e-6 * abs(v)]
     wgm, gm = min(pc, key=lambda p: abs(math.log(p[1])) if p[1] > 0 else math.inf, default=(math.nan, math.inf))
 
-    # gain crossovers: sign changes of log|L|
-    logm = np.log(np.where(ok, abs(L), 1.0))
-    wgc = roots(lambda x: np.log(abs(resp(x))), logm)
-    pms = [(x, (math.degrees(np.angle(at(x))) + 360) % 360 - 180) for x in wgc]
+    pms = [(x, (math.degrees(np.angle(at[x])) + 360) % 360 - 180) for x in wgc]
     pms = [(x, 180.0 if p == -180.0 else p) for x, p in pms]  # (-180, 180]
     pm_w, pm = min(pms, key=lambda p: abs(p[1]), default=(math.nan, math.inf))
     delay = min(((math.radians(p) % (2 * math.pi)) / x for x, p in pms), default=math.inf)
@@ -310,13 +386,9 @@ def _margins(A, B, C, D, sample_time_s, n_grid) -> Margins:
     up = min((g for _, g in pc if g > 1.0), default=math.inf)
     down = max((g for _, g in pc if g < 1.0), default=0.0)
 
-    # modulus margin: stationary points of |1 + L|^2 (exact derivative), the
-    # ends of the axis and, should a refinement fail, the best grid point
-    def slope(x):
-        v, dv = ev(x, derivative=True)
-        return (np.conj(1 + v) * dv).real
-
-    cand = [(x, abs(1 + at(x))) for x in roots(slope, np.where(ok, (np.conj(1 + L) * dL).real, np.nan)) + ends]
+    # modulus margin: the stationary points of |1 + L|^2, the ends of the axis and, should a
+    # refinement fail, the best grid point
+    cand = [(x, abs(1 + at[x])) for x in wst + ends]
     cand += [(math.inf, abs(1 + D))] * (ts is None)
     if ok.any():
         i = np.flatnonzero(ok)[np.argmin(abs(1 + L[ok]))]

@@ -30,14 +30,16 @@ equals its initial value (``A = 0``) has all relative metrics ``nan``.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+
 
 import numpy as np
+
+from rfob_cli.records import frozen
 
 __all__ = ["StepInfo", "step_info"]
 
 
-@dataclass(frozen=True)
+@frozen
 class StepInfo:
     """Step-response metrics, SI units (s, same unit as the signal, %).
 

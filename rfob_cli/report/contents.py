@@ -13,10 +13,11 @@ kept: the report says why there is nothing else.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace
+from dataclasses import replace
 from typing import Any
 
 from rfob_cli.errors import RfobError
+from rfob_cli.records import frozen
 
 __all__ = ["DesignReport", "gather_report", "MIN_DURATION_S", "MAX_DURATION_S"]
 
@@ -26,7 +27,7 @@ MAX_DURATION_S = 2.0
 """Longest default simulated run [s]."""
 
 
-@dataclass(frozen=True)
+@frozen
 class DesignReport:
     """The result objects of one design, as :func:`gather_report` collects them.
 

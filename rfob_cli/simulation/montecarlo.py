@@ -22,7 +22,7 @@ from __future__ import annotations
 import math
 import os
 import time as _time
-from dataclasses import dataclass, replace
+from dataclasses import replace
 from typing import Callable, Optional
 
 import numpy as np
@@ -34,13 +34,14 @@ from rfob_cli.simulation.run import (
     ClosedLoopModel, Environment, Loop, Plant, Reference, Sensor,
     SimulationSettings, ValidationTolerance, result_from_run, _defaults, _validate,
     _validate_against, initial_state, kernel_parameters)
+from rfob_cli.records import frozen
 
 __all__ = ["MonteCarloSpec", "MonteCarloCase", "MonteCarloResult", "Campaign", "BatchOutcome",
            "run_batch", "check_runs",
            "monte_carlo"]
 
 
-@dataclass(frozen=True)
+@frozen
 class MonteCarloSpec:
     """How the true system is drawn.
 
@@ -72,7 +73,7 @@ class MonteCarloSpec:
     coulomb_range_n: Optional[tuple] = None
 
 
-@dataclass(frozen=True)
+@frozen
 class MonteCarloCase:
     """One drawn system and its outcome.
 
@@ -97,7 +98,7 @@ class MonteCarloCase:
     reasons: tuple
 
 
-@dataclass(frozen=True, eq=False)
+@frozen(eq=False)
 class MonteCarloResult:
     """Summary of a batch.
 
@@ -235,7 +236,7 @@ def _draw(spec, plant, env, start, stop):
     return m, kf, k, d, c
 
 
-@dataclass(frozen=True)
+@frozen
 class Campaign:
     """Everything a batch of runs needs (picklable: sent to distributed workers).
 
@@ -277,7 +278,7 @@ class Campaign:
         return plants, envs
 
 
-@dataclass(frozen=True, eq=False)
+@frozen(eq=False)
 class BatchOutcome:
     """The outcome of runs ``start .. stop - 1`` of a campaign.
 

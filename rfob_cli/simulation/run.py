@@ -131,7 +131,7 @@ from __future__ import annotations
 
 import math
 import time as _time
-from dataclasses import asdict, dataclass, replace
+from dataclasses import asdict, replace
 from typing import Any, ClassVar, Optional
 
 import numpy as np
@@ -145,6 +145,7 @@ from rfob_cli.loop.validation import (MAX_RUN_SUBSTEPS, ParameterError, implemen
                                       within_memory, within_work)
 from rfob_cli.numerics.linalg import discrete_response, expm
 from rfob_cli.numerics.stepinfo import StepInfo, step_info
+from rfob_cli.records import frozen
 
 __all__ = [
     "Plant",
@@ -187,7 +188,7 @@ TRACE_BYTES_PER_SAMPLE = 144
 _REF_KINDS = ("step", "ramp", "square", "profile")
 
 
-@dataclass(frozen=True)
+@frozen
 class Reference:
     """Force reference ``F_ref(tau)``, ``tau`` = time since contact.
 
@@ -246,7 +247,7 @@ class Reference:
         return abs(float(self.amplitude_n))
 
 
-@dataclass(frozen=True)
+@frozen
 class Sensor:
     """Position measurement.
 
@@ -265,7 +266,7 @@ class Sensor:
     seed: int = 0
 
 
-@dataclass(frozen=True)
+@frozen
 class SimulationSettings:
     """Time base, approach and divergence bounds.
 
@@ -309,7 +310,7 @@ class SimulationSettings:
         return int(round(self.duration_s / self.sample_time_s))
 
 
-@dataclass(frozen=True)
+@frozen
 class Divergence:
     """How and when a run was stopped as unstable.
 
@@ -349,7 +350,7 @@ class Divergence:
         return f"diverged at t = {self.time_s:.6g} s: {self.signal} {how}{gr}"
 
 
-@dataclass(frozen=True, eq=False)
+@frozen(eq=False)
 class SimulationResult:
     """Traces and events of one run; arrays have one entry per sample.
 
@@ -853,7 +854,7 @@ def result_from_run(run, params, plant, env, ctrl, ref, sensor, st, wall,
 # designed closed-loop model, eq. (28)
 # --------------------------------------------------------------------------
 
-@dataclass(frozen=True)
+@frozen
 class ClosedLoopModel:
     """Designed closed loop ``F_hat_load / F_ref`` of eq. (28), with the
     ``M_m`` factor of the numerator restored (docs/paper-notes.md, misprint 1)::
@@ -949,7 +950,7 @@ class ClosedLoopModel:
     """How the reasons of a :class:`ValidationReport` name it (as since version 1)."""
 
 
-@dataclass(frozen=True, eq=False)
+@frozen(eq=False)
 class SampledLoopModel:
     """The implemented loop's linear sampled model, as the reference of :func:`validate`.
 
@@ -1049,7 +1050,7 @@ def model_response(model: ClosedLoopModel, f_ref, sample_time_s: float
 # validation against the model
 # --------------------------------------------------------------------------
 
-@dataclass(frozen=True)
+@frozen
 class ValidationTolerance:
     """Acceptance limits of :func:`validate`, as fractions of ``max|F_ref|``.
 
@@ -1076,7 +1077,7 @@ class ValidationTolerance:
     settled_tail_fraction: float = 0.10
 
 
-@dataclass(frozen=True, eq=False)
+@frozen(eq=False)
 class ValidationReport:
     """Simulated force (estimate and true) against a model (eq. (28) or the sampled loop).
 

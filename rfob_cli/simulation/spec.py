@@ -9,14 +9,15 @@ the true force meet a specification the user states (``--max-overshoot``,
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+
 
 from rfob_cli.loop.validation import number
+from rfob_cli.records import frozen
 
 __all__ = ["Spec", "SpecReport", "check_spec"]
 
 
-@dataclass(frozen=True)
+@frozen
 class Spec:
     """Limits on the true force's step response (None: not judged).
 
@@ -32,7 +33,7 @@ class Spec:
     max_settling_time_s: float | None = None
 
 
-@dataclass(frozen=True)
+@frozen
 class SpecReport:
     """Verdict of a :class:`Spec` on one run.
 

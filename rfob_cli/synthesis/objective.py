@@ -46,7 +46,7 @@ exact state-space route elsewhere.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+
 
 import numpy as np
 
@@ -55,6 +55,7 @@ from rfob_cli.loop.constraints import BOUND_RTOL
 from rfob_cli.loop.model import Env
 from rfob_cli.loop.validation import LIMITS, ParameterError, limited
 from rfob_cli.numerics.cubic import real_roots
+from rfob_cli.records import frozen
 
 __all__ = [
     "OBJECTIVES",
@@ -86,7 +87,7 @@ _TARGET_TIE = 1e-3  # "within 0.1 % of the target"
 _BAND_MARGIN = 1e-3  # the search's band: 2 % x (1 - 0.1 %)
 
 
-@dataclass(frozen=True)
+@frozen
 class Objective:
     """What the free parameters are chosen for.
 
@@ -178,7 +179,7 @@ def make_objective(name: str = DEFAULT_OBJECTIVE, *, min_damping: float | None =
 # the admissible set
 
 
-@dataclass(frozen=True)
+@frozen
 class Candidates:
     """A batch of the paper's designs (arrays of one length ``N``).
 
@@ -467,7 +468,7 @@ def evaluate(inp, c: Candidates, objective: Objective) -> tuple[np.ndarray, np.n
 # the search
 
 
-@dataclass(frozen=True)
+@frozen
 class Optimum:
     """Result of :func:`optimise`: the chosen design's parameters and figures."""
 

@@ -24,7 +24,7 @@ not its approximation (37)).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, replace
+from dataclasses import field, replace
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -37,6 +37,7 @@ from rfob_cli.loop.polynomials import eq28_polynomial, routh_hurwitz, sorted_roo
 from rfob_cli.loop.model import TABLE_I, Env, Loop
 from rfob_cli.loop.validation import LIMITS, ParameterError, in_range, interval_text, limited, plant_and_environment
 from rfob_cli.synthesis.objective import DEFAULT_OBJECTIVE, Objective, make_objective
+from rfob_cli.records import frozen
 
 DEFAULT_XI_DAMPING = 0.707
 """Damping design: xi at the lower end of the paper's 0.707 <= xi <= 1."""
@@ -56,7 +57,7 @@ _XI_GRID = np.geomspace(XI_SEARCH_MIN, 1.0, 481)
 _ETA_GRID = np.geomspace(1e-4, 1e4, 161)
 
 
-@dataclass(frozen=True)
+@frozen
 class DesignInputs:
     """Validated inputs of a design (SI units).
 
@@ -78,7 +79,7 @@ class DesignInputs:
     objective: Objective = Objective()
 
 
-@dataclass(frozen=True)
+@frozen
 class Choice:
     """A value the paper leaves free, and the rule that fixed it."""
 
@@ -87,7 +88,7 @@ class Choice:
     rule: str
 
 
-@dataclass(frozen=True)
+@frozen
 class Design:
     """Result of :func:`design`.
 
@@ -471,7 +472,7 @@ _XI_RULE_STIFF = (
 # stiff and damping: vectorised candidates over xi
 
 
-@dataclass(frozen=True)
+@frozen
 class _SdEnv:
     mass: float
     gv: float

@@ -77,6 +77,7 @@ from rfob_cli.loop.model import TABLE_I
 from rfob_cli.loop.polynomials import eq28_coefficients
 from rfob_cli.synthesis.rules import DEFAULT_ETA, DEFAULT_GAMMA, DEFAULT_XI_DAMPING, Env, make_inputs
 from rfob_cli.loop.validation import LIMITS, ParameterError, within_memory
+from rfob_cli.records import frozen
 
 SWEEP_VARIABLES = ("k_env", "d_env")
 MAX_SWEEP_POINTS = 10_000_000
@@ -187,7 +188,7 @@ def check_values(name: str, values, *, limits: str | None = None, max_size: int 
     return v
 
 
-@dataclass(frozen=True)
+@frozen
 class SweepResult:
     """:func:`sweep` result: one entry per environment (arrays of shape ``(n,)``).
 
