@@ -57,6 +57,7 @@ _API: dict[str, str] = {
     "Performance": "rfob_cli.analysis.performance:Performance",
     "StepMetrics": "rfob_cli.analysis.performance:StepMetrics",
     "robustness_warnings": "rfob_cli.analysis.performance:robustness_warnings",
+    "implementation_findings": "rfob_cli.analysis.performance:implementation_findings",
     "frequency_response": "rfob_cli.analysis.frequency:frequency_response",
     "FrequencyResponse": "rfob_cli.analysis.frequency:FrequencyResponse",
     # analysis

@@ -897,3 +897,32 @@ def test_sampled_loop_sample_time_out_of_range_is_exit_2(args, pattern):
     # at Ts = 1e-300 every pole rounds to z = 1: the verdict would be noise, so it is bad input
     r = run(*args)
     assert r.exit_code == 2 and pattern in r.stderr and r.stderr.count("\n") == 1 and r.stdout == ""
+
+
+# A design that meets every constraint of the paper while the loop the drive runs is unstable (the
+# loop with g_v has a gain margin of 1.001 at the plant input; sampled at Ts = 0.1 ms it diverges).
+_UNRUNNABLE = ("design", "--gv", "1e6", "--mass", "1", "--thrust", "1", "--k-env", "1", "--d-env", "1")
+
+
+def test_design_whose_sampled_loop_is_unstable_is_a_finding_not_a_result():
+    import rfob_cli as api
+
+    r = run(*_UNRUNNABLE, "--json")
+    assert r.exit_code == 1, r.output
+    doc = json.loads(r.stdout)
+    assert doc["ok"] is False and doc["result"]["feasible"] is True  # the paper's verdict is kept
+    assert any("sampled loop (Ts = 0.0001 s, delay 0) is unstable" in x for x in doc["reasons"])
+    # independently: the discrete closed loop built from the document's loop has a pole outside the unit circle
+    loop = api.loop_from_dict(doc["loop"])
+    assert np.max(np.abs(np.linalg.eigvals(api.sampled_loop(loop).a))) > 1.0
+    text = run(*_UNRUNNABLE)
+    assert text.exit_code == 1
+    assert "not usable as implemented" in text.stdout and "--ideal" in text.stdout
+    paper = run(*_UNRUNNABLE, "--ideal", "--json")
+    assert paper.exit_code == 0 and json.loads(paper.stdout)["ok"] is True
+
+
+def test_design_through_the_entry_point_says_why_it_cannot_be_run_on_stderr():
+    r = run_main(*_UNRUNNABLE)
+    assert r.returncode == 1
+    assert r.stderr.strip().splitlines()[-1].startswith("rfob: the design meets the paper's constraints but")

@@ -174,7 +174,12 @@ def _paper(argv):
     argv = [*argv, "--objective", "paper"] if argv[0] in DESIGNING and "--c-f" not in argv else list(argv)
     # version 1 judged simulations against eq. (28); the default is now the sampled-loop model (issue 9),
     # whose own fixtures are tests/golden/v2_fast
-    return [*argv, "--model", "eq28"] if argv[0] == "simulate" else argv
+    if argv[0] == "simulate":
+        return [*argv, "--model", "eq28"]
+    # version 1's design verdict was the paper's (its constraints); the default now also needs the loop
+    # with g_v and the sampled loop stable (issue 9; design_very_stiff, K = 1e9, is not: exit 1 without
+    # --ideal, tests/test_schemas.py and tests/test_cli.py)
+    return [*argv, "--ideal"] if argv[0] == "design" else argv
 
 
 def _run(argv, tmp):

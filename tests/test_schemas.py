@@ -124,7 +124,9 @@ def _identify_log(tmp: Path) -> Path:
 COMMANDS = {
     "design": (["design", "--json"], "design", 0, False),
     "design_damping": (["design", "--env", "damping", "--json"], "design", 0, False),
-    "design_k1e9": (["design", "--env", "stiff", "--k-env", "1e9", "--json"], "design", 0, False),
+    # feasible by the paper's constraints, but its sampled loop at Ts = 0.1 ms is unstable: a finding
+    "design_k1e9": (["design", "--env", "stiff", "--k-env", "1e9", "--json"], "design", 1, False),
+    "design_k1e9_ideal": (["design", "--env", "stiff", "--k-env", "1e9", "--ideal", "--json"], "design", 0, False),
     # too stiff for this velocity filter: no design, loop null
     "design_infeasible": (["design", "--env", "stiff", "--k-env", "1e10", "--gv", "1", "--mass", "1e-4",
                            "--json"], "design", 1, True),

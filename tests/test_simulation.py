@@ -770,3 +770,48 @@ def test_monte_carlo_against_the_sampled_model_equals_single_runs():
         rep = validate(simulate(loop, plant, loop.environment(), settings=st), model)
         assert bool(batch.validated[i]) == rep.validated
         assert_allclose(batch.rms_deviation_n[i], rep.rms_deviation_estimate_n, rtol=1e-12)
+
+
+def _check_runs_one_by_one(c):
+    # the reference: every drawn system validated as its own run (the check before the bulk screen)
+    from rfob_cli.simulation.run import _validate
+
+    plants, envs = c.systems(0, c.spec.n_runs)
+    for j, (p, e) in enumerate(zip(plants, envs)):
+        try:
+            _validate(p, e, c.loop, c.reference, c.sensor, c.settings, c.ideal_velocity)
+        except InvalidInputError as exc:
+            return f"monte_carlo run {j}: {exc}"
+    return None
+
+
+@pytest.mark.parametrize("spec", [
+    MonteCarloSpec(n_runs=3000, seed=3, mass_tolerance=0.5),
+    MonteCarloSpec(n_runs=3000, seed=4, mass_tolerance=0.95, stiffness_range_n_per_m=(1e3, 3e7)),
+    MonteCarloSpec(n_runs=3000, seed=5, mass_tolerance=0.9, damping_range_n_s_per_m=(0.0, 3e3)),
+    MonteCarloSpec(n_runs=3000, seed=6, mass_tolerance=0.99, coulomb_range_n=(0.0, 40.0)),
+    MonteCarloSpec(n_runs=3000, seed=7, stiffness_range_n_per_m=(1e2, 3.7e5), thrust_tolerance=0.5),
+], ids=["pass", "stiffness", "damping", "coulomb", "stiffness-late"])
+def test_bulk_screen_of_the_draws_refuses_exactly_what_each_run_s_validation_refuses(spec, monkeypatch):
+    # check_runs screens the draws in bulk and validates only suspects: the same first refused run and
+    # message as validating every run, and no refusal where each run passes
+    from rfob_cli.simulation import montecarlo
+    from rfob_cli.simulation.montecarlo import Campaign, check_runs
+    from rfob_cli.simulation.run import ValidationTolerance, _defaults
+
+    monkeypatch.setattr(montecarlo, "_CHECK_CHUNK", 1000)  # chunk boundaries inside the 3000 runs
+    plant = replace(PLANT, coulomb_friction_n=1e-3, viscous_friction_n_s_per_m=1.0)
+    plant, env, ref, settings, sensor = _defaults(GV1000, plant, Environment(K, D), None,
+                                                  SimulationSettings(duration_s=0.1, substeps=2), None)
+    c = Campaign(GV1000, spec, plant, env, ref, settings, sensor, False,
+                 ClosedLoopModel.from_loop(GV1000, plant, env), ValidationTolerance())
+    want = _check_runs_one_by_one(c)
+    if want is None:
+        check_runs(c)
+    else:
+        with pytest.raises(InvalidInputError) as got:
+            check_runs(c)
+        assert str(got.value) == want
+    assert (want is None) == (spec.seed == 3)  # each case exercises what its id says
+    if spec.seed == 7:
+        assert int(want.split()[2].rstrip(":")) > 1000  # refused in a later chunk

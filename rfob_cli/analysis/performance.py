@@ -25,7 +25,7 @@ on ``z = exp(j w Ts)`` up to the Nyquist frequency.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+
 from typing import Any
 
 import numpy as np
@@ -34,10 +34,11 @@ from rfob_cli.loop.blockdiagram import force_loop
 from rfob_cli.loop.model import Loop
 from rfob_cli.loop.polynomials import eq28_polynomial
 from rfob_cli.numerics.linalg import discrete_response, zoh
-from rfob_cli.numerics.margins import Margins
+from rfob_cli.numerics.margins import Margins, frequency_evaluator
 from rfob_cli.numerics.stepinfo import step_info
+from rfob_cli.records import frozen
 
-__all__ = ["StepMetrics", "Performance", "predict_performance", "robustness_warnings"]
+__all__ = ["StepMetrics", "Performance", "predict_performance", "robustness_warnings", "implementation_findings"]
 
 MIN_GAIN_MARGIN = 2.0
 """Below it (6 dB) the margins are worth a warning, as the modulus margin below ``MIN_MODULUS_MARGIN``."""
@@ -46,7 +47,7 @@ MIN_MODULUS_MARGIN = 0.5
 _SAMPLES = 4000  # over 15 time constants of the slowest pole: 0.4 % of a time constant a sample
 
 
-@dataclass(frozen=True)
+@frozen
 class StepMetrics:
     """Step metrics of ``F_ref -> F`` for one model.
 
@@ -77,7 +78,7 @@ class StepMetrics:
     dc_gain: float
 
 
-@dataclass(frozen=True)
+@frozen
 class Performance:
     """Predicted performance of a loop: :class:`StepMetrics` of three models, and the margins of the
     loop with ``g_v`` (continuous) and of the sampled loop, broken at the plant input
@@ -130,14 +131,7 @@ def _continuous(model: str, a: np.ndarray, b: np.ndarray, c: np.ndarray, d: floa
         nan = math.nan
         return StepMetrics(model, True, nan, nan, nan, nan, dc if math.isfinite(dc) else nan)
     t = np.arange(_SAMPLES + 1) * h
-    return _metrics(model, t, y, dc, _bandwidth(lambda w: _ss_response(a, b, c, d, 1j * w), dc, poles, None))
-
-
-def _ss_response(a, b, c, d, s: np.ndarray) -> np.ndarray:
-    n = a.shape[0]
-    m = s[:, None, None] * np.eye(n)[None] - a[None]
-    x = np.linalg.solve(m, np.broadcast_to(b[None, :, :], (s.size, n, 1)).astype(complex))
-    return (x[:, :, 0] @ c) + d
+    return _metrics(model, t, y, dc, _bandwidth(frequency_evaluator(a, b, c[None, :], [[d]]), dc, poles, None))
 
 
 def _bandwidth(response, dc: float, poles: np.ndarray, ts: float | None) -> float:
@@ -211,14 +205,7 @@ def _sampled(sl) -> StepMetrics:
     n = int(min(2_000_000, max(2000, math.ceil(_horizon(poles[np.isfinite(poles)]) / ts))))
     y = sl.step(n + 1)
     t = np.arange(n + 1) * ts
-    a, b, c, d = sl.a, sl.b[:, 0], sl.c[0], float(sl.d[0, 0])
-
-    def response(w):
-        z = np.exp(1j * w * ts)
-        m = z[:, None, None] * np.eye(a.shape[0])[None] - a[None]
-        x = np.linalg.solve(m, np.broadcast_to(b[None, :, None], (w.size, a.shape[0], 1)).astype(complex))
-        return x[:, :, 0] @ c + d
-
+    response = frequency_evaluator(sl.a, sl.b, sl.c, sl.d, ts)  # H(e^{jw Ts})
     dc = sl.dc_gain
     return _metrics("sampled", t, y, dc, _bandwidth(response, dc, poles[np.isfinite(poles)], ts))
 
@@ -255,6 +242,27 @@ def predict_performance(loop: Loop, *, sampled: Any = None,
     return Performance(_ideal(loop), gv, _sampled(sl), loop.sample_time_s, loop.delay_samples,
                        margins_with_velocity_filter=margins_with_velocity_filter if gv.stable else None,
                        margins_sampled=sl.margins if sl.stable else None)
+
+
+def implementation_findings(perf: Performance) -> tuple[str, ...]:
+    """Why the loop as the drive runs it cannot be used: its loop with ``g_v`` or its sampled loop is unstable.
+
+    A design can meet every constraint of the paper (eq. (28) stable, (5), (16), (23), (35)) and
+    still be unstable once the velocity filter, the sampling and the delay are in the loop
+    (issue 9: the verdict follows the implemented loop).  Empty when both are stable.
+
+    Examples
+    --------
+    >>> from rfob_cli import design, predict_performance, implementation_findings
+    >>> implementation_findings(predict_performance(design().loop))
+    ()
+    """
+    out = []
+    if not perf.with_velocity_filter.stable:
+        out.append("the loop with the velocity filter g_v is unstable")
+    if not perf.sampled.stable:
+        out.append(f"the sampled loop (Ts = {perf.sample_time_s:g} s, delay {perf.delay_samples}) is unstable")
+    return tuple(out)
 
 
 def robustness_warnings(perf: Performance) -> tuple[str, ...]:

@@ -223,13 +223,16 @@ def _run(body: Callable[[], int], error_text: Callable[[RfobError], str] = _erro
 _NO_PREDICTION = object()  # a command whose document has no "predicted" block
 
 
-def _emit(kind: str, result: Any, as_json: bool, title: str, predicted: Any = _NO_PREDICTION) -> None:
+def _emit(kind: str, result: Any, as_json: bool, title: str, predicted: Any = _NO_PREDICTION,
+          verdict: str | None = None) -> None:
     """Print the result: its JSON document, or the rendered tables.  ``predicted`` (a Performance, or
-    None without a loop) adds the predicted step and margins: ``result.predicted`` in JSON."""
+    None without a loop) adds the predicted step and margins: ``result.predicted`` in JSON.  ``verdict``:
+    why a result that is ``ok`` by itself is not (the document's ``ok`` and ``reasons`` follow it)."""
     if as_json:
         from rfob_cli.io.document import document, dumps, to_jsonable
 
-        doc = document(kind, ok=result.ok, reasons=[result.reason] if result.reason else [],
+        reasons = [result.reason] if result.reason else []
+        doc = document(kind, ok=result.ok and verdict is None, reasons=reasons + ([verdict] if verdict else []),
                        loop=result.loop, result=result)
         if predicted is not _NO_PREDICTION:
             doc["result"]["predicted"] = None if predicted is None else to_jsonable(predicted)
@@ -244,6 +247,8 @@ def _emit(kind: str, result: Any, as_json: bool, title: str, predicted: Any = _N
     if predicted is not _NO_PREDICTION and predicted is not None:
         console.print()
         render_performance(console, predicted, result.loop)
+    if verdict:
+        console.print(f"[bold red]not usable as implemented[/bold red]: {verdict}", highlight=False, soft_wrap=True)
 
 
 _OBJECTIVE_KEYS = {"objective", "min_damping", "settling_time", "bandwidth"}
@@ -296,12 +301,16 @@ def design(
         "--ts", help="Sample time of the predicted sampled loop [s]. [default: 0.0001]")] = None,
     delay: DelayOpt = None,
     discretization: DiscretizationOpt = None,
+    ideal: Annotated[bool, typer.Option("--ideal", help=(
+        "The paper's verdict: the exit code follows the constraints of eq. (28) only, not the stability of "
+        "the loop with g_v and of the sampled loop."))] = False,
     config: ConfigOpt = None,
     as_json: JsonOpt = False,
 ) -> None:
     """Design alpha*g, g_DOB = g_RFOB, M_mn and C_f for an environment (Sec. IV).
 
-    Exit code 0: feasible design; 1: no feasible design at these inputs; 2: bad input.
+    Exit code 0: a feasible design whose loop with g_v and sampled loop are stable (with --ideal:
+    a feasible design); 1: no feasible design at these inputs, or one the drive cannot run; 2: bad input.
     """
     given = dict(env=env, mass=mass, thrust=thrust, gv=gv, d_env=d_env, k_env=k_env,
                  alpha=alpha, xi=xi, eta=eta, gamma=gamma, objective=objective, min_damping=min_damping,
@@ -313,16 +322,27 @@ def design(
         params = _merge(given, config, _DESIGN_KEYS, _DESIGN_KEYS)
         result = api.design(**params)
         perf = None
+        unusable: tuple[str, ...] = ()
         if result.loop is not None:
             from dataclasses import replace
 
             loop = _implementation(result.loop, ts, discretization, delay)
             perf = api.predict_performance(loop)
             result = replace(result, loop=loop, warnings=result.warnings + api.robustness_warnings(perf))
-        _emit("design", result, as_json, f"Design ({result.inputs.env.value} environment)", predicted=perf)
+            if result.feasible and not ideal:
+                unusable = api.implementation_findings(perf)
+        verdict = None
+        if unusable:
+            verdict = ("the design meets the paper's constraints but the drive cannot run it: " + "; ".join(unusable)
+                       + " (a shorter --ts, another --discretization or environment model; --ideal for the "
+                       "paper's verdict)")
+        _emit("design", result, as_json, f"Design ({result.inputs.env.value} environment)", predicted=perf,
+              verdict=verdict)
         if not result.feasible and not as_json:
             _say(f"rfob: no feasible design: {result.reason}")
-        return EXIT_OK if result.feasible else EXIT_FINDING
+        if verdict and not as_json:
+            _say(f"rfob: {verdict}")
+        return EXIT_OK if result.feasible and not verdict else EXIT_FINDING
 
     _run(body)
 
@@ -2104,6 +2124,12 @@ def _single_command_app(argv: list[str]) -> tuple[typer.Typer, list[str], str] |
     for info in app.registered_commands:
         name = info.name or info.callback.__name__.replace("_", "-")  # type: ignore[union-attr]
         if name == argv[0]:
+            # typer reads the signature twice and would evaluate each string annotation (this module's
+            # `from __future__ import annotations`) twice, an eval and a compile each: resolved once here
+            import typing
+
+            fn = info.callback
+            fn.__annotations__ = typing.get_type_hints(fn, include_extras=True)  # type: ignore[union-attr]
             sub = typer.Typer(add_completion=False, rich_markup_mode=None, pretty_exceptions_enable=False)
             sub.command(name=name, help=info.help)(info.callback)  # type: ignore[arg-type]
             return sub, argv[1:], f"rfob {name}"

@@ -32,7 +32,7 @@ from rfob_cli.errors import InvalidInputError
 from rfob_cli.loop.validation import MAX_CAMPAIGN_SUBSTEPS, invalid, within_work
 from rfob_cli.simulation.run import (
     ClosedLoopModel, Environment, Loop, Plant, Reference, Sensor,
-    SimulationSettings, ValidationTolerance, result_from_run, _defaults, _validate,
+    SimulationSettings, ValidationTolerance, result_from_run, _defaults, _suspects, _validate,
     _validate_against, initial_state, kernel_parameters)
 from rfob_cli.records import frozen
 
@@ -201,7 +201,7 @@ def _check_spec(spec: MonteCarloSpec):
 
 RUNS_PER_TASK = 512
 """Runs a distributed task simulates (about half a second of one core at the defaults)."""
-_CHECK_CHUNK = 4096
+_CHECK_CHUNK = 65536  # runs drawn and screened at a time (~5 MB of draws)
 _DRAWS_PER_RUN = 8  # uniforms reserved per run: two Philox blocks (five used)
 
 
@@ -311,6 +311,11 @@ _COLUMNS = ("mass_kg", "thrust_n_per_a", "stiffness_n_per_m", "damping_n_s_per_m
 def check_runs(campaign: Campaign) -> None:
     """Validate every drawn system before anything is simulated.
 
+    The draws are screened in bulk (:func:`~rfob_cli.simulation.run._suspects`,
+    the checks of ``_validate`` that read a drawn value): ~0.1 s for 1e6 runs,
+    where validating each run's objects took ~35 s before the first one
+    started.  Only a suspect run is validated one by one, for its message.
+
     Raises
     ------
     InvalidInputError
@@ -319,9 +324,11 @@ def check_runs(campaign: Campaign) -> None:
     c = campaign
     for lo in range(0, c.spec.n_runs, _CHECK_CHUNK):
         hi = min(c.spec.n_runs, lo + _CHECK_CHUNK)
-        for j, (p, e) in enumerate(zip(*c.systems(lo, hi))):
+        m, kf, k, d, cl = _draw(c.spec, c.plant, c.environment, lo, hi)
+        for j in np.flatnonzero(_suspects(c.plant, c.environment, c.settings, m, kf, k, d, cl)):
+            plants, envs = c.systems(lo + int(j), lo + int(j) + 1)
             try:
-                _validate(p, e, c.loop, c.reference, c.sensor, c.settings, c.ideal_velocity)
+                _validate(plants[0], envs[0], c.loop, c.reference, c.sensor, c.settings, c.ideal_velocity)
             except InvalidInputError as exc:
                 raise InvalidInputError(f"monte_carlo run {lo + j}: {exc}") from None
 

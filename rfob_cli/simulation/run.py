@@ -501,6 +501,28 @@ def validate_inputs(loop: Loop, plant: Plant, environment: Environment, referenc
     _validate(plant, environment, loop, reference, sensor, settings, ideal_velocity)
 
 
+def _suspects(plant, env, st, mass, thrust, stiffness, damping, coulomb) -> np.ndarray:
+    """Runs of a campaign that :func:`_validate` may refuse, as a boolean mask (vectorised).
+
+    The systems of a Monte Carlo campaign differ from its validated nominal
+    plant and environment only in ``mass``, ``thrust``, ``coulomb``
+    (friction), ``stiffness`` and ``damping`` (arrays, one entry a run);
+    this mirrors every check of :func:`_validate` that reads them (their
+    ranges and the rates against ``Ts/N``).  A run outside the mask passes
+    :func:`_validate`; one inside is checked by it, for its message.
+    """
+    h = st.sample_time_s / st.substeps
+    kv, vs = plant.viscous_friction_n_s_per_m, plant.coulomb_smoothing_m_per_s
+    with np.errstate(all="ignore"):
+        ok = (np.isfinite(mass) & (mass > 0) & np.isfinite(thrust) & (thrust > 0)
+              & np.isfinite(coulomb) & (coulomb >= 0) & np.isfinite(stiffness) & (stiffness >= 0)
+              & np.isfinite(damping) & (damping >= 0))
+        ok &= ~(np.sqrt(stiffness / mass) * h > MAX_OMEGA_H)
+        ok &= ~((damping + kv) / mass * h > MAX_OMEGA_H)
+        ok &= ~(coulomb / (vs * mass) * h > MAX_OMEGA_H)
+    return ~ok
+
+
 def _validate(plant, env, ctrl, ref, sensor, st, ideal_velocity=False):
     for t, typ in ((plant, Plant), (env, Environment), (ctrl, Loop),
                    (ref, Reference), (sensor, Sensor),
