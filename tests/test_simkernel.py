@@ -406,6 +406,34 @@ def test_lowpass_rows_equals_identification_lowpass():
 
 
 @needs_c
+@pytest.mark.parametrize("n, cutoff, order", [(5000, 200.0, 3), (10, 200.0, 1), (70000, 50.0, 6),
+                                              (1, 1e3, 2), (9000, 1.0, 3)])
+def test_lowpass_block_rows_is_the_numpy_lowpass_bit_for_bit(n, cutoff, order):
+    """The identification filter in C repeats numerics.filters.lowpass's
+    block evaluation: the same numbers, not ~1e-13 off as the direct
+    recursion of lowpass_rows."""
+    from rfob_cli.numerics.filters import lowpass
+    x = np.random.default_rng(n).standard_normal((n, 6)) * 10.0 ** np.arange(-3, 3)
+    want = lowpass(x, cutoff, 1e-4, order, at_rest=True)
+    assert simkernel.lowpass_block_rows(x, cutoff, 1e-4, order).tobytes() == want.tobytes()
+    out = np.empty_like(x)
+    assert simkernel.lowpass_block_rows(x, cutoff, 1e-4, order, out=out) is out
+    assert out.tobytes() == want.tobytes()
+    one = simkernel.lowpass_block_rows(x[:, 2], cutoff, 1e-4, order)
+    assert one.tobytes() == lowpass(x[:, 2], cutoff, 1e-4, order, at_rest=True).tobytes()
+
+
+@needs_c
+@pytest.mark.parametrize("a", [0.9999, 0.9, 0.5, 1.0, 1e-3])
+@pytest.mark.parametrize("n", [1, 4095, 4097, 20000])
+def test_recursive_filter_rows_is_recursive_filter_bit_for_bit(a, n):
+    from rfob_cli.numerics.filters import recursive_filter
+    x = np.random.default_rng(n).standard_normal(n)
+    for y0 in (0.0, 2.5):
+        assert simkernel.recursive_filter_rows(x, a, y0).tobytes() == recursive_filter(x, a, y0).tobytes()
+
+
+@needs_c
 @pytest.mark.parametrize("delay", [0, 1, 3, 8])
 @pytest.mark.parametrize("method", ["zoh", "tustin", "backward-euler", "forward-euler"])
 def test_c_equals_python_for_every_discretisation_and_delay(method, delay):

@@ -154,6 +154,18 @@ sums are first-order recursive filters evaluated with numpy in blocks
 the last event, and stretches of dense projection events are stepped
 sequentially with eq. (43) itself.  The result equals the sequential
 recursion (43)/(44) to rounding (``tests/test_identification.py``).
+
+The C kernel runs this very evaluation one sample at a time
+(:func:`rfob_cli.simulation.kernel.rls_rows`; the identification filter
+too, :func:`~rfob_cli.simulation.kernel.lowpass_block_rows`): the block
+sums with the weights of :func:`rfob_cli.numerics.filters.block_plan`, the
+same Cholesky operations, the small products summed in one fixed order
+(:func:`_times`, :func:`_matvec`, :func:`_info_theta`; no BLAS/LAPACK, whose
+rounding depends on the machine) and the Python-float projection -- so both
+give the same numbers bit for bit (``tests/test_identify.py``), the C one in
+one pass holding ``O(p^2)`` state (a 2e6-row log: about 0.3 s instead of
+10 s, no ``(10, n)`` arrays).  numpy is the fallback when the kernel is not
+compiled.
 Internally the regressors are centred and scaled (``Gamma_0`` =
 ``initial_covariance`` times the identity in those normalised coordinates),
 which changes nothing in exact arithmetic but keeps ``R_t`` well conditioned.
@@ -222,6 +234,7 @@ bias from an unmodelled effect.
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
@@ -230,9 +243,9 @@ import numpy as np
 from rfob_cli.errors import DataError, UndeterminedError
 from rfob_cli.identification.logs import MotionLog
 from rfob_cli.loop.model import TABLE_I
-from rfob_cli.identification.regressors import (channels, noise_half_width,
+from rfob_cli.identification.regressors import (CHANNELS, channels, noise_half_width,
                                                 position_noise_std, sigma_half_width)
-from rfob_cli.numerics.filters import lowpass, recursive_filter, recursive_filter_last
+from rfob_cli.numerics.filters import recursive_filter_last
 from rfob_cli.loop.validation import ParameterError, in_range, positive
 
 if TYPE_CHECKING:  # the design module is imported lazily (start-up time)
@@ -599,8 +612,9 @@ class IdentificationResult:
     sample_time_s : float
         ``Ts`` of the log.
     options : IdentificationOptions
-    traces : dict of str to ndarray
-        Per-sample columns for CSV export (one row per log row): ``t_s``,
+    traces : Mapping of str to ndarray
+        Per-sample columns for CSV export (one row per log row; each formed
+        when first read): ``t_s``,
         ``contact`` (1/0), ``used`` (1 where a regression used the row),
         ``force_load_hat_n`` (RFOB, Fig. 3), ``force_n`` (if logged), and the
         running estimate of every parameter (``mass_kg``,
@@ -644,7 +658,7 @@ class IdentificationResult:
     design_inputs: DesignInputs | None
     sample_time_s: float
     options: IdentificationOptions
-    traces: dict = field(repr=False)
+    traces: Mapping = field(repr=False)
     warnings: tuple[str, ...] = ()
     units: str = "nominal"
     units_note: str = ""
@@ -762,40 +776,16 @@ def _spd_inverse(R: dict, pivots: list | None = None) -> dict:
 # RLS with projection
 
 
-def _conditional_freeze(prev: np.ndarray, cand: np.ndarray, lo: np.ndarray, hi: np.ndarray,
-                        R: np.ndarray):
+def _conditional_freeze_py(prev: list, cand: list, lo: list, hi: list, R: list):
     """``"conditional"`` projection: freeze the components whose update would leave
-    the box and re-solve the others given the frozen ones.
+    the box and re-solve the others given the frozen ones (Python floats, the
+    operations of ``conditional_freeze`` in the C kernel).
 
     ``delta_F = cand_F - R_FF^{-1} R_FA (delta_A - cand_A)`` minimises the
     RLS cost ``(delta - cand)^T R (delta - cand)`` (``R = Gamma(t)^{-1}``)
     over the free components ``F`` with the frozen ones ``A`` held at their
     previous values; repeated while a re-solved component leaves the box.
     """
-    p = cand.size
-    frozen = np.zeros(p, dtype=bool)
-    new = cand.copy()
-    for _ in range(p):
-        out = ~frozen & ((new < lo) | (new > hi))
-        if not out.any():
-            break
-        frozen |= out
-        new = cand.copy()
-        new[frozen] = prev[frozen]
-        free = ~frozen
-        if free.any():
-            rhs = R[np.ix_(free, frozen)] @ (prev[frozen] - cand[frozen])
-            try:
-                new[free] = cand[free] - np.linalg.solve(R[np.ix_(free, free)], rhs)
-            except np.linalg.LinAlgError:
-                # R_FF singular (information forgotten, e.g. a small forgetting
-                # factor): no coupling to re-solve with, plain freeze.
-                new[free] = cand[free]
-    return new, frozen
-
-
-def _conditional_freeze_py(prev: list, cand: list, lo: list, hi: list, R: list):
-    """:func:`_conditional_freeze` on Python floats (sequential steps)."""
     p = len(cand)
     frozen = [False] * p
     new = list(cand)
@@ -844,10 +834,11 @@ def _conditional_freeze_py(prev: list, cand: list, lo: list, hi: list, R: list):
 
 
 def _project(mode: str, prev: np.ndarray, cand: np.ndarray, lo: np.ndarray, hi: np.ndarray,
-             R: np.ndarray | None = None):
+             R: list | None = None):
     """One projection step; returns (new, changed mask)."""
     if mode == "conditional":
-        return _conditional_freeze(prev, cand, lo, hi, R)
+        new, frozen = _conditional_freeze_py(prev.tolist(), cand.tolist(), lo.tolist(), hi.tolist(), R)
+        return np.array(new), np.array(frozen, dtype=bool)
     if mode == "freeze":
         out = (cand < lo) | (cand > hi)
         return np.where(out, prev, cand), out
@@ -874,7 +865,7 @@ def _event_rows(mode: str, prev_first: np.ndarray, cand: np.ndarray, lo, hi) -> 
 def recursive_least_squares(regressors, outputs, *, forgetting: float, lower, upper,
                             initial, projection: str = "conditional",
                             initial_covariance: float = 1e6,
-                            constant_column: int | None = None) -> RlsRun:
+                            constant_column: int | None = None, backend: str = "auto") -> RlsRun:
     """RLS with forgetting and projection, eqs. (43)-(44) / (46)-(47).
 
     Parameters
@@ -896,6 +887,13 @@ def recursive_least_squares(regressors, outputs, *, forgetting: float, lower, up
         (centring on column means, unit RMS); returned in the result.
     constant_column : int or None
         Index of a column that is identically 1 (used for centring).
+    backend : str
+        ``"auto"`` (default): the C recursion of the simulation kernel
+        (:func:`rfob_cli.simulation.kernel.rls_rows`, one pass, sample by
+        sample) when it is compiled, else the numpy block evaluation;
+        ``"c"`` or ``"python"`` to force one (``"c"`` raises RuntimeError
+        without the kernel).  The two agree to rounding (~1e-12 relative,
+        ``tests/test_identify.py``).
 
     Returns
     -------
@@ -903,6 +901,8 @@ def recursive_least_squares(regressors, outputs, *, forgetting: float, lower, up
         Equal, to rounding, to stepping eq. (43) sample by sample from
         ``delta(0)``, ``Gamma(0)``.
     """
+    if backend not in ("auto", "c", "python"):
+        raise ValueError(f"backend must be 'auto', 'c' or 'python', got {backend!r}")
     rho = np.asarray(regressors, dtype=np.float64)
     y = np.asarray(outputs, dtype=np.float64)
     n, p = rho.shape
@@ -929,10 +929,23 @@ def recursive_least_squares(regressors, outputs, *, forgetting: float, lower, up
                       covariance=P0, initial_covariance=P0, information=np.linalg.inv(P0),
                       information_squared=np.zeros((p, p)), sequential_steps=0,
                       relative_pivot=np.empty(0))
-    # time-last layout: every matrix entry is one contiguous array over t
-    rt = np.ascontiguousarray((rho @ Gi).T)                    # rho', (p, n)
-    pairs = [(i, j) for i in range(p) for j in range(i + 1)]
     r_prior = 1.0 / float(initial_covariance)
+    b0 = r_prior * (G @ theta0)
+    if backend != "python":
+        from rfob_cli.simulation import kernel  # lazy: ctypes only where the recursion runs
+
+        c_run = kernel.rls_rows(rho, y, forgetting=mu, r_prior=r_prior, b0=b0, G=G, Gi=Gi,
+                                lower=lo, upper=hi, initial=theta0, projection=projection)
+        if c_run is not None:
+            est, events, pivot, Rp, Pp, seq_steps = c_run
+            return _rls_result(est, events, pivot, Rp, Pp, seq_steps,
+                               _normalised(rho[_window_start(n, mu):], Gi), G, Gi, mu,
+                               initial_covariance)
+        if backend == "c":
+            raise RuntimeError("the C kernel (rfob_rls) is not available")
+    # time-last layout: every matrix entry is one contiguous array over t
+    rt = _normalised(rho, Gi)                                   # rho', (p, n)
+    pairs = [(i, j) for i in range(p) for j in range(i + 1)]
     prods = np.empty((len(pairs), n))
     for k, (i, j) in enumerate(pairs):
         np.multiply(rt[i], rt[j], out=prods[k])
@@ -945,7 +958,6 @@ def recursive_least_squares(regressors, outputs, *, forgetting: float, lower, up
     def sym(d, i, j):
         return d[(i, j)] if i >= j else d[(j, i)]
 
-    b0 = r_prior * (G @ theta0)
     Bt = recursive_filter_last(rt * y, mu, b0)                 # B', (p, n)
     Wt = np.empty((p, n))                                       # unprojected, primed
     for i in range(p):
@@ -953,7 +965,7 @@ def recursive_least_squares(regressors, outputs, *, forgetting: float, lower, up
         for j in range(1, p):
             acc += sym(Pd, i, j) * Bt[j]
         Wt[i] = acc
-    est = (Gi @ Wt).T.copy()
+    est = _times(Gi, Wt)
     events = np.zeros((n, p), dtype=bool)
     seq_steps = 0
     def gains(t0, t1):
@@ -964,21 +976,16 @@ def recursive_least_squares(regressors, outputs, *, forgetting: float, lower, up
             for j in range(1, p):
                 acc += sym(Pd, i, j)[t0:t1] * rt[j, t0:t1]
             kp[i] = acc
-        return (Gi @ kp).T
+        return _times(Gi, kp)
 
     def mat(d, t):
         return np.array([[sym(d, i, j)[t] for j in range(p)] for i in range(p)])
 
-    def info(t, t1=None):
-        """``R_t = Gamma(t)^{-1}`` in theta coordinates (rows t..t1-1 when
-        ``t1`` is given)."""
-        if t1 is None:
-            return G.T @ mat(Rd, t) @ G
-        stack = np.empty((t1 - t, p, p))
-        for i in range(p):
-            for j in range(p):
-                stack[:, i, j] = sym(Rd, i, j)[t:t1]
-        return np.einsum("ki,nkl,lj->nij", G, stack, G, optimize=False)
+    Gl = G.tolist()
+
+    def info(t):
+        """``R_t = Gamma(t)^{-1}`` in theta coordinates (nested lists)."""
+        return _info_theta(Gl, mat(Rd, t).tolist())
 
     mode = projection
     s = -1                      # last sample with a known estimate
@@ -997,7 +1004,7 @@ def recursive_least_squares(regressors, outputs, *, forgetting: float, lower, up
                 for j in range(1, p):
                     acc = acc + sym(Pd, i, j)[a0:a1] * delta[j]
                 corr[i] = acc * decay
-            cand = cand + (Gi @ corr).T
+            cand = cand + _times(Gi, corr)
         ev = _event_rows(mode, theta_s, cand, lo, hi)
         if len(ev) == 0:
             est[a0:a1] = cand
@@ -1017,19 +1024,83 @@ def recursive_least_squares(regressors, outputs, *, forgetting: float, lower, up
         seq_steps += steps
         s = t
         theta_s = est[s].copy()
-        delta = mat(Rd, s) @ (G @ theta_s) - Bt[:, s]
+        delta = np.array(_matvec(mat(Rd, s).tolist(), _matvec(Gl, theta_s.tolist()))) - Bt[:, s]
         block = 64
-    # final covariance and weighted second moment (theta coordinates)
-    k0 = _window_start(n, mu)
-    w2 = np.exp(2.0 * math.log(mu) * np.arange(n - 1 - k0, -1, -1.0)) if mu < 1 else 1.0
-    R2p = (rt[:, k0:] * w2) @ rt[:, k0:].T
-    P = Gi @ mat(Pd, n - 1) @ Gi.T
-    R = G.T @ mat(Rd, n - 1) @ G
+    return _rls_result(est, events, pivots[0], mat(Rd, n - 1), mat(Pd, n - 1), seq_steps,
+                       rt[:, _window_start(n, mu):], G, Gi, mu, initial_covariance)
+
+
+def _times(A: np.ndarray, V: np.ndarray) -> np.ndarray:
+    """``(A V)^T`` for a small ``A`` (p, p) and ``V`` (p, m), each entry
+    summed in the order of the C recursion (``rfob_rls``'s ``matvec``)."""
+    p = A.shape[0]
+    out = np.empty((V.shape[1], p))
+    for i in range(p):
+        acc = A[i, 0] * V[0]
+        for j in range(1, p):
+            acc += A[i, j] * V[j]
+        out[:, i] = acc
+    return out
+
+
+def _matvec(A: list, x: list) -> list:
+    """``A x`` on Python floats, in the order of ``matvec`` in the C kernel."""
+    out = []
+    for row in A:
+        acc = row[0] * x[0]
+        for j in range(1, len(x)):
+            acc += row[j] * x[j]
+        out.append(acc)
+    return out
+
+
+def _info_theta(G: list, R: list) -> list:
+    """``G^T R G`` on Python floats, in the order of ``info_theta`` in the C
+    kernel (the information matrix in theta coordinates)."""
+    def times(A, B):  # A B, each entry summed from 0.0 over k = 0, 1, ...
+        out = []
+        for row in A:
+            line = []
+            for j in range(len(B[0])):
+                acc = 0.0
+                for k, a in enumerate(row):
+                    acc += a * B[k][j]
+                line.append(acc)
+            out.append(line)
+        return out
+
+    return times([list(col) for col in zip(*G)], times(R, G))
+
+
+def _normalised(rho: np.ndarray, Gi: np.ndarray) -> np.ndarray:
+    """``(rho G^-1)^T``, shape (p, n): each entry summed in the order of the
+    C recursion (``rfob_rls``), so both evaluations start from the same
+    numbers."""
+    n, p = rho.shape
+    out = np.zeros((p, n))
+    for i in range(p):
+        for j in range(p):
+            if Gi[j, i] != 0.0:  # G^-1 is sparse: diagonal plus the constant's row
+                out[i] += rho[:, j] * Gi[j, i]
+    return out
+
+
+def _rls_result(est, events, pivot, Rp, Pp, seq_steps, rt_window, G, Gi, mu,
+                initial_covariance) -> RlsRun:
+    """The :class:`RlsRun` of a trajectory, from the final ``R_t``, ``P_t``
+    in normalised coordinates and the normalised regressors of the
+    forgetting window (:func:`_window_start`): final covariance and weighted
+    second moment in theta coordinates."""
+    p, m = rt_window.shape
+    w2 = np.exp(2.0 * math.log(mu) * np.arange(m - 1, -1, -1.0)) if mu < 1 else 1.0
+    R2p = (rt_window * w2) @ rt_window.T
+    P = Gi @ Pp @ Gi.T
+    R = G.T @ Rp @ G
     R2 = G.T @ R2p @ G
     P0 = Gi @ (np.eye(p) * float(initial_covariance)) @ Gi.T
     return RlsRun(estimates=est, events=events, covariance=P, initial_covariance=P0,
                   information=R, information_squared=R2, sequential_steps=seq_steps,
-                  relative_pivot=pivots[0])
+                  relative_pivot=pivot)
 
 
 def _window_start(n: int, mu: float) -> int:
@@ -1059,7 +1130,6 @@ def _sequential(mode, start, est, events, gains, rho, y, lo, hi, info):
         Kc = gains(t, t1).tolist()
         rc = rho[t:t1].tolist()
         yc = y[t:t1].tolist()
-        Rc = None
         for j in range(t1 - t):
             r = rc[j]
             k = Kc[j]
@@ -1074,10 +1144,7 @@ def _sequential(mode, start, est, events, gains, rho, y, lo, hi, info):
                         ev = True
                         break
                 if ev:
-                    if Rc is None:
-                        Rc = info(t, t1)
-                    cand, chg = _conditional_freeze_py(theta, cand, lo_l, hi_l,
-                                                       Rc[j].tolist())
+                    cand, chg = _conditional_freeze_py(theta, cand, lo_l, hi_l, info(t + j))
                     events[t + j] = chg
             elif mode == "freeze":
                 for i in rng:
@@ -1128,11 +1195,13 @@ def convergence_times(time_s: np.ndarray, estimates: np.ndarray, tolerance: np.n
     when the estimate never leaves the band.
     """
     est = np.asarray(estimates)
-    out = np.abs(est - est[-1]) > np.asarray(tolerance)[None, :]
+    tol = np.asarray(tolerance)
     res = np.empty(est.shape[1])
-    for i in range(est.shape[1]):
-        bad = np.flatnonzero(out[:, i])
-        k = 0 if bad.size == 0 else int(bad[-1]) + 1
+    for i in range(est.shape[1]):  # a column at a time: no (n, p) temporaries
+        col = est[:, i]
+        out = np.abs(col - col[-1]) > tol[i]
+        last = out.size - 1 - int(np.argmax(out[::-1]))  # last sample outside the band
+        k = last + 1 if out[last] else 0
         res[i] = time_s[k] if k < est.shape[0] else math.nan
     return res
 
@@ -1193,15 +1262,17 @@ def rfob_estimate(time_s, position_m, current_a, *, thrust_n_per_a: float, mass_
     ts = (t[-1] - t[0]) / (n - 1)
     ev = math.exp(-gv_rad_s * ts)
     er = math.exp(-g_rfob_rad_s * ts)
+    from rfob_cli.simulation.kernel import recursive_filter_rows  # recursive_filter, in C
+
     dx = np.empty(n)
     dx[0] = 0.0
     dx[1:] = np.diff(x) / ts
-    vh = recursive_filter((1.0 - ev) * dx, ev, 0.0)
+    vh = recursive_filter_rows((1.0 - ev) * dx, ev, 0.0)
     uin = thrust_n_per_a * cur + g_rfob_rad_s * mass_kg * vh
     q = np.empty(n)
     q[0] = uin[0]
     if n > 1:
-        q[1:] = recursive_filter((1.0 - er) * uin[:-1], er, uin[0])
+        q[1:] = recursive_filter_rows((1.0 - er) * uin[:-1], er, uin[0])
     frc = viscous_friction_n_s_per_m * vh + coulomb_friction_n * np.tanh(vh / coulomb_smoothing_m_per_s)
     return q - g_rfob_rad_s * mass_kg * vh - frc - disturbance_n
 
@@ -1317,10 +1388,26 @@ def _sigma_half_width(log: MotionLog, opt: IdentificationOptions) -> tuple[int, 
     return m, noise
 
 
-def _raw_channels(log: MotionLog, opt: IdentificationOptions, m: int):
-    """u, x'', x', sigma, x at every sample (invalid at the ends)."""
-    return channels(log.position_m, log.current_a, log.sample_time_s, opt.thrust_n_per_a, m,
-                    opt.coulomb_smoothing_m_per_s, opt.current_hold)
+def _raw_channels(log: MotionLog, opt: IdentificationOptions, m: int, a: int = 0,
+                  b: int | None = None):
+    """u, x'', x', sigma, x, 1 at the samples ``a`` to ``b - 1`` (invalid at
+    the log's ends).
+
+    Computed on the rows ``a - 2m - 2`` to ``b + 2m + 1`` only (clipped to
+    the log): every stencil of a row of ``[a, b)`` lies inside them, and the
+    ends are the log's own or at least ``2m + 2`` rows away (the
+    Savitzky-Golay stencil applies in both), so the values equal those of
+    :func:`~rfob_cli.identification.regressors.channels` over the whole log
+    exactly (same operations on the same numbers), without holding the
+    whole log's six channels.
+    """
+    n = log.position_m.size
+    b = n if b is None else b
+    pad = 2 * m + 2
+    a0, b0 = max(0, a - pad), min(n, b + pad)
+    raw = channels(log.position_m[a0:b0], log.current_a[a0:b0], log.sample_time_s,
+                   opt.thrust_n_per_a, m, opt.coulomb_smoothing_m_per_s, opt.current_hold)
+    return raw[a - a0:b - a0]
 
 
 def _default_bounds(log: MotionLog, opt: IdentificationOptions):
@@ -1535,7 +1622,6 @@ def _identify(log: MotionLog, opt: IdentificationOptions) -> IdentificationResul
     t = log.time_s
     warnings: list[str] = []
     m_sigma, noise_x = _sigma_half_width(log, opt)
-    raw = _raw_channels(log, opt, m_sigma)
     lo_f_hi, lo_c_hi = _default_bounds(log, opt)
     min_len = max(1, int(round(opt.min_phase_s / ts)))
     nominal = (opt.nominal_mass_kg, 0.0, 0.0, 0.0)
@@ -1579,12 +1665,18 @@ def _identify(log: MotionLog, opt: IdentificationOptions) -> IdentificationResul
         return ok & ~contact, ok & contact
 
     def filtered(mask):
-        out = np.empty((n, raw.shape[1]))
-        segs = _segments(mask)
-        for a, b in segs:
-            out[a:b] = lowpass(raw[a:b], opt.filter_cutoff_rad_s, ts, opt.filter_order,
-                               at_rest=True)
-        return out, np.flatnonzero(mask)
+        """The filtered channels at the rows of ``mask`` (each segment's
+        filter started at rest) and those rows."""
+        from rfob_cli.simulation.kernel import lowpass_block_rows  # C, numpy fallback
+
+        idx = np.flatnonzero(mask)
+        out = np.empty((idx.size, len(CHANNELS)))
+        pos = 0
+        for a, b in _segments(mask):
+            lowpass_block_rows(_raw_channels(log, opt, m_sigma, a, b), opt.filter_cutoff_rad_s,
+                               ts, opt.filter_order, out=out[pos:pos + b - a])
+            pos += b - a
+        return out, idx
 
     def run_free(mask):
         idx = np.flatnonzero(mask)
@@ -1593,10 +1685,10 @@ def _identify(log: MotionLog, opt: IdentificationOptions) -> IdentificationResul
         if idx.size < MIN_PHASE_SAMPLES:
             raise DataError(f"{log.source}: phase free ({_phase_lines(log, idx)}): too few samples: "
                             f"{idx.size} usable, at least {MIN_PHASE_SAMPLES} needed")
-        f, idx = filtered(mask)
-        fs = f[idx]
+        fs, idx = filtered(mask)
         phi = fs[:, [1, 2, 3, 5]]
-        yv = fs[:, 0]
+        yv = fs[:, 0].copy()
+        del fs  # only phi and yv are needed (memory)
         cond = _check_excitation(log, "free", idx, phi, [s for _, s, _ in FREE_PARAMETERS], 3)
         lo, hi = lo_f_hi[:, 0], lo_f_hi[:, 1]
         th0 = np.array(opt.initial_free if opt.initial_free is not None else nominal)
@@ -1609,7 +1701,7 @@ def _identify(log: MotionLog, opt: IdentificationOptions) -> IdentificationResul
                                       initial=th0, projection=opt.projection,
                                       initial_covariance=opt.initial_covariance,
                                       constant_column=3)
-        return idx, f, phi, yv, run, cond
+        return idx, None, phi, yv, run, cond
 
     free_mask, contact_mask = usable_masks(contact)
     fr = run_free(free_mask)
@@ -1631,21 +1723,21 @@ def _identify(log: MotionLog, opt: IdentificationOptions) -> IdentificationResul
         f"contact from t >= {opt.contact_after_s:g} s (--contact-after)" if source == "time" else
         _check_phases(log, signal, contact, threshold, source, opt))
     phase_runs = _phase_runs(log, contact)
-    traces: dict[str, np.ndarray] = {"t_s": t, "contact": contact.astype(np.float64)}
-    used = np.zeros(n)
     free_res = None
+    free_trace = None
     if fr is None:
         plant = nominal
         warnings.append("no free-motion samples: the RFOB uses the nominal plant "
                         f"(M = {opt.nominal_mass_kg:g} kg, no friction)")
     else:
         idx, _, phi, yv, run, cond = fr
+        fr = None  # the filtered channels are not needed any more (memory)
         free_res = _phase_result("free", FREE_PARAMETERS, log, idx, run, phi, yv,
                                  opt.forgetting_free, lo_f_hi[:, 0], lo_f_hi[:, 1], opt,
                                  t[idx], cond, warnings)
+        del phi, yv
         plant = tuple(float(v) for v in run.estimates[-1])
-        used[idx] = 1.0
-    _trace_into(traces, n, FREE_PARAMETERS, None if fr is None else (fr[0], fr[4].estimates))
+        free_trace = (idx, run.estimates)
 
     contact_res = None
     cidx = np.flatnonzero(contact_mask)
@@ -1654,11 +1746,11 @@ def _identify(log: MotionLog, opt: IdentificationOptions) -> IdentificationResul
         if cidx.size < MIN_PHASE_SAMPLES:
             raise DataError(f"{log.source}: phase contact ({_phase_lines(log, cidx)}): too few "
                             f"samples: {cidx.size} usable, at least {MIN_PHASE_SAMPLES} needed")
-        fc, cidx = filtered(contact_mask)
-        fs = fc[cidx]
+        fs, cidx = filtered(contact_mask)
         pl = np.asarray(plant)
         yc = fs[:, 0] - fs[:, [1, 2, 3, 5]] @ pl
         phic = fs[:, [2, 4, 5]]
+        del fs  # only phic and yc are needed (memory)
         cond = _check_excitation(log, "contact", cidx, phic,
                                  [s for _, s, _ in CONTACT_PARAMETERS], 2)
         lo, hi = lo_c_hi[:, 0], lo_c_hi[:, 1]
@@ -1674,20 +1766,18 @@ def _identify(log: MotionLog, opt: IdentificationOptions) -> IdentificationResul
                                        constant_column=2)
         contact_res = _phase_result("contact", CONTACT_PARAMETERS, log, cidx, crun, phic, yc,
                                     opt.forgetting_contact, lo, hi, opt, t[cidx], cond, warnings)
-        used[cidx] = 1.0
+        del phic, yc
     else:
         warnings.append("no contact samples: the environment is not identified")
-    _trace_into(traces, n, CONTACT_PARAMETERS, None if crun is None else (cidx, crun.estimates))
-    traces["used"] = used
     fhat = rfob(plant)
     if not np.isfinite(fhat).all():
         r = int(np.argmax(~np.isfinite(fhat)))
         raise UndeterminedError(f"{log.where(r)}: the RFOB estimate with the identified plant is not "
                                 "finite (values near the float limits?); nothing is reported")
-    traces["force_load_hat_n"] = fhat
+    traces = _Traces(t, contact, free_trace, None if crun is None else (cidx, crun.estimates), fhat,
+                     log.force_n)
     err_rms = err_max = None
     if log.force_n is not None:
-        traces["force_n"] = log.force_n
         if contact.any():
             d = fhat[contact] - log.force_n[contact]
             err_rms = math.sqrt(float(np.mean(d * d)))
@@ -1719,18 +1809,53 @@ TRACE_NAMES = {"mass": "mass_kg", "viscous_friction": "viscous_friction_n_s_per_
                 "offset": "offset_n"}
 
 
-def _trace_into(traces, n, spec, data):
-    """Running estimates held between a phase's samples (nan before)."""
-    for i, (name, _, _) in enumerate(spec):
-        col = np.full(n, math.nan)
+class _Traces(Mapping):
+    """:attr:`IdentificationResult.traces`: the per-sample columns, each
+    formed when it is first read (a 2e6-row log's eleven columns are 180
+    MB that only ``--csv`` and ``--plot`` read; kept: the phases' running
+    estimates at their own samples)."""
+
+    def __init__(self, t, contact, free, contact_run, fhat, force):
+        self._n = t.size
+        self._cache: dict[str, np.ndarray] = {}
+        self._make = {"t_s": lambda: t, "contact": lambda: contact.astype(np.float64)}
+        for spec, data in ((FREE_PARAMETERS, free), (CONTACT_PARAMETERS, contact_run)):
+            for i, (name, _, _) in enumerate(spec):
+                self._make[TRACE_NAMES[name]] = (lambda i=i, data=data: self._held(data, i))
+        self._make["used"] = lambda: self._used(free, contact_run)
+        self._make["force_load_hat_n"] = lambda: fhat
+        if force is not None:
+            self._make["force_n"] = lambda: force
+
+    def _held(self, data, i):
+        """Running estimate ``i`` held between a phase's samples (nan before)."""
+        col = np.full(self._n, math.nan)
         if data is not None:
             idx, est = data
-            pos = np.full(n, -1, dtype=np.int64)
+            pos = np.full(self._n, -1, dtype=np.int64)
             pos[idx] = np.arange(idx.size)
             np.maximum.accumulate(pos, out=pos)
             ok = pos >= 0
             col[ok] = est[pos[ok], i]
-        traces[TRACE_NAMES[name]] = col
+        return col
+
+    def _used(self, *phases):
+        used = np.zeros(self._n)
+        for data in phases:
+            if data is not None:
+                used[data[0]] = 1.0
+        return used
+
+    def __getitem__(self, key: str) -> np.ndarray:
+        if key not in self._cache:
+            self._cache[key] = self._make[key]()
+        return self._cache[key]
+
+    def __iter__(self):
+        return iter(self._make)
+
+    def __len__(self) -> int:
+        return len(self._make)
 
 
 def _design_inputs(free_res, contact_res, plant, opt, warnings):

@@ -66,20 +66,23 @@ def channels(position_m: np.ndarray, current_a: np.ndarray, sample_time_s: float
     x = position_m
     n = x.size
     ts = sample_time_s
-    u = np.empty(n)
+    out = np.empty((n, len(CHANNELS)))  # filled column by column (no stacked temporaries)
+    u, acc, vel, sig = out[:, 0], out[:, 1], out[:, 2], out[:, 3]
     if current_hold == "zoh":
         u[0] = current_a[0]
         u[1:] = 0.5 * (current_a[1:] + current_a[:-1])
     else:
         u[:] = current_a
     u *= thrust_n_per_a
-    acc = np.zeros(n)
-    vel = np.zeros(n)
+    acc[[0, -1]] = 0.0
+    vel[[0, -1]] = 0.0
     acc[1:-1] = (x[2:] - 2.0 * x[1:-1] + x[:-2]) / (ts * ts)
     vel[1:-1] = (x[2:] - x[:-2]) / (2.0 * ts)
     vw = savgol_velocity(x, ts, half_width)
-    sig = np.tanh(vw / coulomb_smoothing_m_per_s)
-    return np.column_stack([u, acc, vel, sig, x, np.ones(n)])
+    np.tanh(vw / coulomb_smoothing_m_per_s, out=sig)
+    out[:, 4] = x
+    out[:, 5] = 1.0
+    return out
 
 
 def savgol_velocity(position_m: np.ndarray, sample_time_s: float, half_width: int) -> np.ndarray:
@@ -99,9 +102,12 @@ def savgol_velocity(position_m: np.ndarray, sample_time_s: float, half_width: in
     if n > 2 * m:
         w = savgol_derivative_weights(m)
         acc_v = np.zeros(n - 2 * m)
-        for j in range(1, m + 1):
-            acc_v += w[j - 1] * (x[m + j:n - m + j] - x[m - j:n - m - j])
-        vw[m:n - m] = acc_v / ts
+        term = np.empty(n - 2 * m)
+        for j in range(1, m + 1):  # acc_v += w_j (x_{k+j} - x_{k-j}), in place
+            np.subtract(x[m + j:n - m + j], x[m - j:n - m - j], out=term)
+            term *= w[j - 1]
+            acc_v += term
+        np.divide(acc_v, ts, out=vw[m:n - m])
     for j in range(1, m):  # shrinking centred differences near the ends
         if j < n - j:
             vw[j] = (x[2 * j] - x[0]) / (2.0 * j * ts)

@@ -12,7 +12,7 @@ import math
 
 import numpy as np
 
-__all__ = ["recursive_filter", "recursive_filter_last", "lowpass", "lowpass_last"]
+__all__ = ["recursive_filter", "recursive_filter_last", "lowpass", "lowpass_last", "block_plan"]
 
 
 def recursive_filter(x: np.ndarray, a: float, y_init=0.0) -> np.ndarray:
@@ -43,6 +43,20 @@ def recursive_filter(x: np.ndarray, a: float, y_init=0.0) -> np.ndarray:
     return recursive_filter_last(xt, a, y0).T.reshape(x.shape)
 
 
+def block_plan(n: int, a: float) -> tuple[int, np.ndarray, np.ndarray, float]:
+    """Block length ``L`` and weights of :func:`recursive_filter` for ``n``
+    samples and ``0 < a < 1``: ``(L, a^-k, a^k, a^L)``, ``k < L``.
+
+    The C twins of the block evaluation (``rfob_lowpass_block``,
+    ``rfob_rls`` in the simulation kernel) take these very numbers, so
+    that they repeat its arithmetic exactly.
+    """
+    la = -math.log(a)
+    L = int(max(1, min(n, 4096, 500.0 / la)))
+    k = np.arange(L, dtype=np.float64)
+    return L, np.exp(la * k), np.exp(-la * k), math.exp(-la * L)
+
+
 def recursive_filter_last(x: np.ndarray, a: float, y0: np.ndarray) -> np.ndarray:
     """:func:`recursive_filter` for ``x`` of shape (m, n), time last."""
     m, n = x.shape
@@ -51,19 +65,14 @@ def recursive_filter_last(x: np.ndarray, a: float, y0: np.ndarray) -> np.ndarray
         return x.copy()
     if a == 1.0:
         return np.cumsum(x, axis=1) + y0[:, None]
-    la = -math.log(a)
-    L = int(max(1, min(n, 4096, 500.0 / la)))
+    L, up, down, aL = block_plan(n, a)
     nb = -(-n // L)
     pad = nb * L - n
     if pad:
         x = np.concatenate([x, np.zeros((m, pad))], axis=1)
-    k = np.arange(L, dtype=np.float64)
-    up = np.exp(la * k)
-    down = np.exp(-la * k)
     local = x.reshape(m, nb, L) * up
     np.cumsum(local, axis=2, out=local)        # a^-k-weighted partial sums
     ends = local[:, :, -1] * down[-1]          # block-local y at each block end
-    aL = math.exp(-la * L)
     carry = np.empty((m, nb))
     c = np.array(y0, dtype=np.float64)
     for j in range(nb):

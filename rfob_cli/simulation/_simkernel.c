@@ -500,6 +500,647 @@ void rfob_lowpass(const double *x, double *y, long n, long c, double e,
     }
 }
 
+/*
+ * The block evaluation of rfob_cli.numerics.filters.recursive_filter
+ * (y_k = a y_{k-1} + x_k, y_{-1} = y0), one sample at a time with its very
+ * operations: within block j (L samples, k = position in the block)
+ * S_k = S_{k-1} + x_k a^-k (S_0 = x_0 a^0), y_k = (S_k + a c_j) a^k, and
+ * c_{j+1} = a^L c_j + S_{L-1} a^(L-1); the weights up = a^-k, down = a^k
+ * and a^L come from numerics.filters.block_plan (numpy's exp), so the
+ * result equals the numpy evaluation bit for bit.  a = 1: y = cumsum(x) + y0.
+ */
+typedef struct {
+    double S, c, y0;
+} blockf_t;
+
+/* one sample: k = t mod L (a < 1) or t (a = 1), computed once by the caller */
+static inline double blockf_step(blockf_t *f, double x, long k, double a, long L,
+                                 const double *up, const double *down, double aL)
+{
+    double y;
+    if (a == 1.0) {
+        f->S = k == 0 ? x : f->S + x;
+        return f->S + f->y0;
+    }
+    f->S = k == 0 ? x * up[0] : f->S + x * up[k];
+    y = (f->S + a * f->c) * down[k];
+    if (k == L - 1)
+        f->c = aL * f->c + f->S * down[L - 1];
+    return y;
+}
+
+/*
+ * numerics.filters.recursive_filter(x, a, y0) of one series, bit for bit
+ * (y may alias x); L, up, down, aL: block_plan(n, a), 0 < a <= 1.
+ */
+void rfob_recursive_block(const double *x, double *y, long n, double a, double y0, long L,
+                          const double *up, const double *down, double aL)
+{
+    blockf_t f;
+    long i, k = 0;
+    f.S = 0.0;
+    f.c = f.y0 = y0;
+    for (i = 0; i < n; ++i) {
+        y[i] = blockf_step(&f, x[i], a == 1.0 ? i : k, a, L, up, down, aL);
+        if (++k == L)
+            k = 0;
+    }
+}
+
+/*
+ * numerics.filters.lowpass(x, ..., at_rest=True) bit for bit: `order`
+ * sections y <- block filter of ((1 - e) y) with a = e, y0 = 0, over every
+ * column of the row-major n x c array x (result in y, may alias x); L, up,
+ * down, aL: block_plan(n, e).  Returns -1 (nothing done) for order > 8 or
+ * c > 16.
+ */
+int rfob_lowpass_block(const double *x, double *y, long n, long c, double e, int order,
+                       long L, const double *up, const double *down, double aL)
+{
+    blockf_t f[8 * 16];
+    const double ce = 1.0 - e;
+    long i, j, k;
+    int s;
+    if (order > 8 || c > 16 || order < 0 || !(e > 0.0 && e < 1.0))
+        return -1;
+    for (i = 0; i < order * c; ++i) {
+        f[i].S = f[i].c = f[i].y0 = 0.0;
+    }
+    for (i = 0, k = 0; i < n; ++i) {
+        for (j = 0; j < c; ++j) {
+            double z = x[i * c + j];
+            for (s = 0; s < order; ++s)
+                z = blockf_step(&f[s * c + j], ce * z, k, e, L, up, down, aL);
+            y[i * c + j] = z;
+        }
+        if (++k == L)
+            k = 0;
+    }
+    return 0;
+}
+
+/*
+ * Recursive least squares with forgetting and projection, eqs. (43)-(44) /
+ * (46)-(47): the C twin of
+ * rfob_cli.identification.identify.recursive_least_squares (its numpy
+ * block evaluation is the fallback and the reference; the test suite
+ * compares the two to ~1e-12 relative).  One pass over the samples, the
+ * same recursion in the same coordinates:
+ *
+ *   R_t = mu R_{t-1} + r_t r_t^T,  B_t = mu B_{t-1} + r_t y_t   (primed,
+ *         normalised regressors r = rho G^-1, formed here sample by sample;
+ *         R_{-1} = r_prior I, B_{-1} = b0)
+ *   P_t = R_t^-1 by Cholesky (the operations of _spd_inverse, smallest
+ *         relative pivot in pivot[t])
+ *   block mode:      delta_t = Gi (P_t B_t) + Gi (P_t d) mu^(t-s)
+ *                    (d = R_s G theta_s - B_s after the last sequential
+ *                    stretch ending at s; 0 before any event); where the
+ *                    projection acts, project and switch to
+ *   sequential mode: eq. (43) itself, K_t = Gi P_t r_t,
+ *                    delta_t = delta_{t-1} + K_t (y_t - rho_t . delta_{t-1}),
+ *                    projected; back to block mode after RFOB_RLS_QUIET
+ *                    event-free steps.
+ *
+ * mode: 0 conditional, 1 freeze, 2 clip, 3 none, 4 literal
+ * (identify.PROJECTIONS).  rho: n x p, est: n x p,
+ * events: n x p (0/1).  Rfin, Pfin: the final R_t and P_t (p x p, primed).
+ * Returns the number of sequential steps, -1 for p outside 1..RFOB_RLS_MAXP.
+ */
+#define RFOB_RLS_MAXP 8
+#define RFOB_RLS_QUIET 24
+
+/* _spd_inverse of one matrix: R lower triangle (full p x p storage), out
+ * the inverse (full, symmetric); returns the smallest relative pivot. */
+static double spd_inverse(const double *R, double *out, int p)
+{
+    double L[RFOB_RLS_MAXP * RFOB_RLS_MAXP], M[RFOB_RLS_MAXP * RFOB_RLS_MAXP];
+    double Linv[RFOB_RLS_MAXP];
+    double worst = 0.0;
+    int i, j, k;
+    for (j = 0; j < p; ++j) {
+        double sq = R[j * p + j], rel, ljj, inv;
+        for (k = 0; k < j; ++k)
+            sq -= L[j * p + k] * L[j * p + k];
+        rel = sq / R[j * p + j];
+        if (!isfinite(rel))
+            rel = 0.0;
+        worst = (j == 0 || rel < worst) ? rel : worst;
+        if (sq < 1e-300)
+            sq = 1e-300;
+        ljj = sqrt(sq);
+        L[j * p + j] = ljj;
+        inv = Linv[j] = 1.0 / ljj;
+        for (i = j + 1; i < p; ++i) {
+            double v = R[i * p + j];
+            for (k = 0; k < j; ++k)
+                v -= L[i * p + k] * L[j * p + k];
+            v *= inv;
+            L[i * p + j] = v;
+        }
+    }
+    for (i = 0; i < p; ++i) {
+        M[i * p + i] = Linv[i];  /* 1.0 / L[i * p + i] */
+        for (j = i - 1; j >= 0; --j) {
+            double v = L[i * p + j] * M[j * p + j];
+            for (k = j + 1; k < i; ++k)
+                v += L[i * p + k] * M[k * p + j];
+            v *= -M[i * p + i];
+            M[i * p + j] = v;
+        }
+    }
+    for (i = 0; i < p; ++i)
+        for (j = 0; j <= i; ++j) {
+            double v = M[i * p + i] * M[i * p + j];
+            for (k = i + 1; k < p; ++k)
+                v += M[k * p + i] * M[k * p + j];
+            out[i * p + j] = v;
+            out[j * p + i] = v;
+        }
+    return worst;
+}
+
+/* y = A x (p x p, row-major) */
+static void matvec(const double *A, const double *x, double *y, int p)
+{
+    int i, j;
+    for (i = 0; i < p; ++i) {
+        double acc = A[i * p] * x[0];
+        for (j = 1; j < p; ++j)
+            acc += A[i * p + j] * x[j];
+        y[i] = acc;
+    }
+}
+
+/* The "conditional" projection (identify._conditional_freeze_py): freeze
+ * the components whose update leaves [lo, hi], re-solve the others given
+ * the frozen ones in the metric of R (theta coordinates, full p x p). */
+static void conditional_freeze(const double *prev, const double *cand, const double *lo,
+                               const double *hi, const double *R, double *out,
+                               unsigned char *frozen, int p)
+{
+    int it, i, j, c, r, q;
+    for (i = 0; i < p; ++i) {
+        frozen[i] = 0;
+        out[i] = cand[i];
+    }
+    for (it = 0; it < p; ++it) {
+        int fixed[RFOB_RLS_MAXP], freei[RFOB_RLS_MAXP], nf = 0, m = 0, any = 0, singular = 0;
+        double a[RFOB_RLS_MAXP * RFOB_RLS_MAXP], b[RFOB_RLS_MAXP], d[RFOB_RLS_MAXP];
+        unsigned char outm[RFOB_RLS_MAXP];
+        for (i = 0; i < p; ++i) {
+            outm[i] = !frozen[i] && (out[i] < lo[i] || out[i] > hi[i]);
+            any |= outm[i];
+        }
+        if (!any)
+            break;
+        for (i = 0; i < p; ++i)
+            if (outm[i])
+                frozen[i] = 1;
+        for (i = 0; i < p; ++i) {
+            if (frozen[i])
+                fixed[nf++] = i;
+            else
+                freei[m++] = i;
+        }
+        for (i = 0; i < p; ++i)
+            out[i] = cand[i];
+        for (j = 0; j < nf; ++j)
+            out[fixed[j]] = prev[fixed[j]];
+        if (!m)
+            continue;
+        for (r = 0; r < m; ++r) {
+            double acc = 0.0;  /* Python's sum() starts at int 0 */
+            for (q = 0; q < m; ++q)
+                a[r * m + q] = R[freei[r] * p + freei[q]];
+            for (j = 0; j < nf; ++j) {
+                int k = fixed[j];
+                acc += R[freei[r] * p + k] * (prev[k] - cand[k]);
+            }
+            b[r] = acc;
+        }
+        for (c = 0; c < m; ++c) {  /* Gaussian elimination (SPD: no pivoting) */
+            double piv = a[c * m + c];
+            if (!(piv > 0.0)) {
+                singular = 1;  /* R_FF singular: plain freeze */
+                break;
+            }
+            for (r = c + 1; r < m; ++r) {
+                double f = a[r * m + c] / piv;
+                if (f != 0.0) {
+                    for (q = c; q < m; ++q)
+                        a[r * m + q] -= f * a[c * m + q];
+                    b[r] -= f * b[c];
+                }
+            }
+        }
+        if (singular)
+            continue;
+        for (c = m - 1; c >= 0; --c) {
+            double acc = b[c];
+            for (q = c + 1; q < m; ++q)
+                acc -= a[c * m + q] * d[q];
+            d[c] = acc / a[c * m + c];
+        }
+        for (c = 0; c < m; ++c)
+            out[freei[c]] = cand[freei[c]] - d[c];
+    }
+}
+
+/* theta coordinates: Rth = G^T R G (full p x p) */
+static void info_theta(const double *G, const double *R, double *Rth, int p)
+{
+    double T[RFOB_RLS_MAXP * RFOB_RLS_MAXP];
+    int i, j, k;
+    for (k = 0; k < p; ++k)      /* T = R G */
+        for (j = 0; j < p; ++j) {
+            double acc = 0.0;
+            for (i = 0; i < p; ++i)
+                acc += R[k * p + i] * G[i * p + j];
+            T[k * p + j] = acc;
+        }
+    for (i = 0; i < p; ++i)
+        for (j = 0; j < p; ++j) {
+            double acc = 0.0;
+            for (k = 0; k < p; ++k)
+                acc += G[k * p + i] * T[k * p + j];
+            Rth[i * p + j] = acc;
+        }
+}
+
+/* one projection step of `mode` at a sample; returns whether it acted */
+static int project(int mode, const double *prev, double *cand, const double *lo,
+                   const double *hi, const double *G, const double *R,
+                   unsigned char *ev, int p)
+{
+    int i, act = 0;
+    for (i = 0; i < p; ++i)
+        ev[i] = 0;
+    if (mode == 0) {
+        double Rth[RFOB_RLS_MAXP * RFOB_RLS_MAXP], out[RFOB_RLS_MAXP];
+        for (i = 0; i < p; ++i)
+            act |= cand[i] < lo[i] || cand[i] > hi[i];
+        if (!act)
+            return 0;
+        info_theta(G, R, Rth, p);
+        conditional_freeze(prev, cand, lo, hi, Rth, out, ev, p);
+        for (i = 0; i < p; ++i)
+            cand[i] = out[i];
+    } else if (mode == 1) {
+        for (i = 0; i < p; ++i)
+            if (cand[i] < lo[i] || cand[i] > hi[i]) {
+                cand[i] = prev[i];
+                ev[i] = 1;
+                act = 1;
+            }
+    } else if (mode == 2) {
+        for (i = 0; i < p; ++i) {
+            if (cand[i] < lo[i]) {
+                cand[i] = lo[i];
+                ev[i] = act = 1;
+            } else if (cand[i] > hi[i]) {
+                cand[i] = hi[i];
+                ev[i] = act = 1;
+            }
+        }
+    } else if (mode == 4) {
+        for (i = 0; i < p; ++i)
+            if (prev[i] <= lo[i] || prev[i] >= hi[i]) {
+                if (cand[i] != prev[i])
+                    ev[i] = 1;
+                cand[i] = prev[i];
+                act = 1;
+            }
+    }
+    return act;
+}
+
+long rfob_rls(long n, int p, const double *rho, const double *y, double mu, double r_prior,
+              const double *b0, const double *G, const double *Gi, const double *lo,
+              const double *hi, const double *theta0, int mode, long L, const double *up,
+              const double *down, double aL, const double *powtab, double *est,
+              unsigned char *events, double *pivot, double *Rfin, double *Pfin)
+{
+    double R[RFOB_RLS_MAXP * RFOB_RLS_MAXP], P[RFOB_RLS_MAXP * RFOB_RLS_MAXP];
+    double B[RFOB_RLS_MAXP], W[RFOB_RLS_MAXP], r[RFOB_RLS_MAXP];
+    double theta[RFOB_RLS_MAXP], delta[RFOB_RLS_MAXP], tmp[RFOB_RLS_MAXP];
+    double cand[RFOB_RLS_MAXP], cor[RFOB_RLS_MAXP];
+    blockf_t fR[RFOB_RLS_MAXP * RFOB_RLS_MAXP], fB[RFOB_RLS_MAXP];
+    long t, s = -1, steps = 0, block = 64, a1, k = 0;
+    int i, j, seq = 0, quiet = 0, have_delta = 0;
+    if (p < 1 || p > RFOB_RLS_MAXP || !(mu > 0.0 && mu <= 1.0))
+        return -1;
+    for (i = 0; i < p; ++i) {
+        for (j = 0; j < p; ++j) {
+            fR[i * p + j].S = fR[i * p + j].c = 0.0;
+            fR[i * p + j].y0 = fR[i * p + j].c = i == j ? r_prior : 0.0;
+        }
+        fB[i].S = 0.0;
+        fB[i].y0 = fB[i].c = b0[i];
+        theta[i] = theta0[i];
+        delta[i] = 0.0;
+    }
+    a1 = n < block ? n : block;            /* the first block [0, a1) */
+    for (t = 0; t < n; ++t) {
+        const double *rh = rho + t * p;
+        double *e = est + t * p;
+        unsigned char *ev = events + t * p;
+        for (i = 0; i < p; ++i) {          /* r = rho_t G^-1 (identify._normalised) */
+            double acc = 0.0;
+            for (j = 0; j < p; ++j)
+                if (Gi[j * p + i] != 0.0)
+                    acc += rh[j] * Gi[j * p + i];
+            r[i] = acc;
+        }
+        for (i = 0; i < p; ++i) {
+            for (j = 0; j <= i; ++j)
+                R[i * p + j] = blockf_step(&fR[i * p + j], r[i] * r[j], mu == 1.0 ? t : k, mu, L,
+                                           up, down, aL);
+            B[i] = blockf_step(&fB[i], r[i] * y[t], mu == 1.0 ? t : k, mu, L, up, down, aL);
+        }
+        if (++k == L)
+            k = 0;
+        for (i = 0; i < p; ++i)
+            for (j = i + 1; j < p; ++j)
+                R[i * p + j] = R[j * p + i];
+        pivot[t] = spd_inverse(R, P, p);
+        for (i = 0; i < p; ++i)
+            ev[i] = 0;
+        if (!seq) {
+            matvec(P, B, W, p);
+            matvec(Gi, W, cand, p);
+            if (mode == 3) {
+                for (i = 0; i < p; ++i)
+                    e[i] = cand[i];
+                continue;
+            }
+            if (have_delta) {              /* the decaying effect of the last event */
+                matvec(P, delta, tmp, p);
+                for (i = 0; i < p; ++i)
+                    tmp[i] *= powtab[t - s];
+                matvec(Gi, tmp, cor, p);
+                for (i = 0; i < p; ++i)
+                    cand[i] += cor[i];
+            }
+            if (project(mode, theta, cand, lo, hi, G, R, ev, p)) {
+                seq = 1;                   /* step eq. (43) from the next sample */
+                quiet = 0;
+            }
+            for (i = 0; i < p; ++i)
+                e[i] = theta[i] = cand[i];
+            if (!seq && t == a1 - 1) {     /* an event-free block: rebase */
+                double d = pow(mu, (double)(a1 - 1 - s));
+                have_delta = 0;
+                for (i = 0; i < p; ++i) {
+                    delta[i] = delta[i] * d;
+                    have_delta |= delta[i] != 0.0;
+                }
+                s = a1 - 1;
+                block = block * 2 < (1L << 16) ? block * 2 : (1L << 16);
+                a1 = s + 1 + block < n ? s + 1 + block : n;
+            }
+        } else {
+            double err = y[t];
+            matvec(P, r, tmp, p);
+            matvec(Gi, tmp, W, p);      /* the gain K_t */
+            for (i = 0; i < p; ++i)
+                err -= rh[i] * theta[i];
+            for (i = 0; i < p; ++i)
+                cand[i] = theta[i] + W[i] * err;
+            quiet = project(mode, theta, cand, lo, hi, G, R, ev, p) ? 0 : quiet + 1;
+            for (i = 0; i < p; ++i)
+                e[i] = theta[i] = cand[i];
+            ++steps;
+            if (quiet >= RFOB_RLS_QUIET) {  /* back to block mode */
+                seq = 0;
+                s = t;
+                matvec(G, theta, tmp, p);
+                matvec(R, tmp, delta, p);
+                have_delta = 0;
+                for (i = 0; i < p; ++i) {
+                    delta[i] -= B[i];
+                    have_delta |= delta[i] != 0.0;
+                }
+                block = 64;
+                a1 = s + 1 + block < n ? s + 1 + block : n;
+            }
+        }
+    }
+    for (i = 0; i < p * p; ++i) {
+        Rfin[i] = R[i];
+        Pfin[i] = P[i];
+    }
+    return steps;
+}
+
+/*
+ * Motion-log CSV body reader of rfob_cli.identification.logs.read_log (its
+ * numpy.loadtxt path is the fallback and names every defect).  Reads the
+ * rows after the header line; returns their number, or -1 whenever the
+ * body is anything but plain (the caller then takes the numpy path, so a
+ * defect is always reported by that one path):
+ *
+ *   lines end in \n or \r\n; an empty line or one starting with '#' is
+ *   skipped; any other byte below 0x20 (but tab; a lone \r too) or above
+ *   0x7e, a '#' inside a row, a row
+ *   without exactly ncol cells (sep: ',' or ';'; 0: runs of blanks), a
+ *   numeric cell that is not [+-]digits[.digits][(e|E)[+-]digits]
+ *   (blanks around it allowed; nan, inf, empty: -1), a phase cell other
+ *   than free/0/contact/1 (any case, noncontact, non-contact), more than
+ *   cap rows, or a decimal point of the C locale other than '.'.
+ *
+ * Numbers: exact when the digits fit 2^53 and the power of ten is at most
+ * 22 (one correctly rounded multiplication or division, Clinger's fast
+ * path), else strtod (correctly rounded in glibc, as Python's float()).
+ * data: nnum x cap (column k of the numeric columns numcols[k], time
+ * last); phase: 0 free, 1 contact (phasecol >= 0); lines: the 1-based
+ * line number of each row, counted from line0 for the first body line.
+ */
+#include <stdlib.h>
+#include <string.h>
+#include <locale.h>
+
+static const double pow10_exact[23] = {
+    1e0, 1e1, 1e2, 1e3, 1e4, 1e5, 1e6, 1e7, 1e8, 1e9, 1e10, 1e11, 1e12,
+    1e13, 1e14, 1e15, 1e16, 1e17, 1e18, 1e19, 1e20, 1e21, 1e22};
+
+/* parse [b, e) (blanks stripped by the caller) as a decimal; 0 on failure */
+static int parse_decimal(const char *b, const char *e, double *out)
+{
+    const char *q = b;
+    unsigned long long mant = 0;
+    int neg = 0, digits = 0, sig = 0, frac = 0, expo = 0, eneg = 0, edig = 0, dropped = 0;
+    long scale;
+    if (q < e && (*q == '+' || *q == '-'))
+        neg = *q++ == '-';
+    for (; q < e && *q >= '0' && *q <= '9'; ++q, ++digits) {
+        if (sig < 19) {
+            if (mant || *q != '0')
+                ++sig;
+            mant = mant * 10 + (unsigned long long)(*q - '0');
+        } else {
+            ++dropped;
+        }
+    }
+    if (q < e && *q == '.') {
+        for (++q; q < e && *q >= '0' && *q <= '9'; ++q, ++digits) {
+            if (sig < 19) {
+                if (mant || *q != '0')
+                    ++sig;
+                mant = mant * 10 + (unsigned long long)(*q - '0');
+                ++frac;
+            } else {
+                dropped = 1000;  /* beyond the fast path */
+            }
+        }
+    }
+    if (!digits)
+        return 0;
+    if (q < e && (*q == 'e' || *q == 'E')) {
+        ++q;
+        if (q < e && (*q == '+' || *q == '-'))
+            eneg = *q++ == '-';
+        for (; q < e && *q >= '0' && *q <= '9'; ++q, ++edig)
+            if (expo < 100000)
+                expo = expo * 10 + (*q - '0');
+        if (!edig)
+            return 0;
+    }
+    if (q != e)
+        return 0;
+    scale = (long)(eneg ? -expo : expo) - frac + dropped;
+    if (!dropped && mant <= (1ULL << 53) && scale >= -22 && scale <= 22) {
+        double v = (double)mant;
+        v = scale >= 0 ? v * pow10_exact[scale] : v / pow10_exact[-scale];
+        *out = neg ? -v : v;
+        return 1;
+    } else {
+        char tmp[128];
+        size_t len = (size_t)(e - b);
+        char *end;
+        if (len >= sizeof tmp)
+            return 0;
+        memcpy(tmp, b, len);
+        tmp[len] = '\0';
+        *out = strtod(tmp, &end);
+        return end == tmp + len;
+    }
+}
+
+static int label_is(const char *b, const char *e, const char *word)
+{
+    size_t n = strlen(word);
+    size_t i;
+    if ((size_t)(e - b) != n)
+        return 0;
+    for (i = 0; i < n; ++i) {
+        char c = b[i];
+        if (c >= 'A' && c <= 'Z')
+            c = (char)(c - 'A' + 'a');
+        if (c != word[i])
+            return 0;
+    }
+    return 1;
+}
+
+long rfob_parse_csv(const char *buf, long len, int sep, int ncol, int nnum,
+                    const int *numcols, int phasecol, long line0, long cap,
+                    double *data, signed char *phase, long *lines)
+{
+    const char *p = buf, *end = buf + len;
+    long line = line0, rows = 0;
+    int role[256];
+    int j;
+    struct lconv *lc = localeconv();
+    if (lc && lc->decimal_point && strcmp(lc->decimal_point, ".") != 0)
+        return -1;
+    if (ncol < 1 || ncol > 256)
+        return -1;
+    for (j = 0; j < ncol; ++j)
+        role[j] = -1;
+    for (j = 0; j < nnum; ++j) {
+        if (numcols[j] < 0 || numcols[j] >= ncol)
+            return -1;
+        role[numcols[j]] = j;
+    }
+    if (phasecol >= ncol)
+        return -1;
+    if (phasecol >= 0)
+        role[phasecol] = -2;
+    while (p < end) {
+        const char *ls = p, *le = memchr(p, '\n', (size_t)(end - p)), *q;
+        unsigned bad = 0, hash = 0;
+        int col = 0;
+        if (!le)
+            le = end;
+        p = le < end ? le + 1 : end;        /* the next line */
+        if (le > ls && le[-1] == '\r')      /* \r\n */
+            --le;
+        for (q = ls; q < le; ++q) {         /* bytes: printable ASCII or tab */
+            unsigned char c = (unsigned char)*q;
+            bad |= (unsigned char)(c - 0x20) > 0x5e;
+            hash |= c == '#';
+        }
+        if (bad)
+            for (q = ls; q < le; ++q)
+                if ((unsigned char)(*q - 0x20) > 0x5e && *q != '\t')
+                    return -1;              /* a lone \r, a control or non-ASCII byte */
+        if (le == ls || *ls == '#') {       /* empty or comment line: skipped */
+            ++line;
+            continue;
+        }
+        if (hash || rows >= cap)
+            return -1;
+        q = ls;
+        for (;;) {                          /* the cells */
+            const char *cb, *ce;
+            if (sep) {
+                cb = q;
+                ce = memchr(q, sep, (size_t)(le - q));
+                if (!ce)
+                    ce = le;
+                q = ce + 1;
+            } else {
+                while (q < le && (*q == ' ' || *q == '\t'))
+                    ++q;
+                if (q == le)
+                    break;
+                cb = q;
+                while (q < le && *q != ' ' && *q != '\t')
+                    ++q;
+                ce = q;
+            }
+            if (col >= ncol)
+                return -1;
+            if (role[col] != -1) {
+                while (cb < ce && (*cb == ' ' || *cb == '\t'))
+                    ++cb;
+                while (ce > cb && (ce[-1] == ' ' || ce[-1] == '\t'))
+                    --ce;
+                if (role[col] >= 0) {
+                    double v;
+                    if (!parse_decimal(cb, ce, &v))
+                        return -1;
+                    data[(long)role[col] * cap + rows] = v;
+                } else if (label_is(cb, ce, "free") || label_is(cb, ce, "0") ||
+                           label_is(cb, ce, "noncontact") || label_is(cb, ce, "non-contact")) {
+                    phase[rows] = 0;
+                } else if (label_is(cb, ce, "contact") || label_is(cb, ce, "1")) {
+                    phase[rows] = 1;
+                } else {
+                    return -1;
+                }
+            }
+            ++col;
+            if (sep && q > le)
+                break;
+        }
+        if (col != ncol)
+            return -1;
+        lines[rows++] = line++;
+    }
+    return rows;
+}
+
 #ifdef _WIN32
 /* setuptools links extension modules with /EXPORT:PyInit__simkernel; the
  * library is loaded with ctypes, never imported. */

@@ -54,6 +54,11 @@ __all__ = [
     "run_loop_python",
     "run_batch",
     "lowpass_rows",
+    "rls_rows",
+    "lowpass_block_rows",
+    "recursive_filter_rows",
+    "parse_csv_rows",
+    "RLS_MODES",
 ]
 
 #: Layout of the parameter vector (order is the C enum of _simkernel.c).
@@ -230,31 +235,205 @@ def _load():
             lp.restype = None
             lp.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_long,
                            ctypes.c_long, ctypes.c_double, ctypes.c_int]
+        rls = getattr(lib, "rfob_rls", None)
+        if rls is not None:
+            rls.restype = ctypes.c_long
+            rls.argtypes = [ctypes.c_long, ctypes.c_int, *[ctypes.c_void_p] * 2, ctypes.c_double,
+                            ctypes.c_double, *[ctypes.c_void_p] * 6, ctypes.c_int, ctypes.c_long,
+                            ctypes.c_void_p, ctypes.c_void_p, ctypes.c_double,
+                            *[ctypes.c_void_p] * 6]
+        rb = getattr(lib, "rfob_recursive_block", None)
+        if rb is not None:
+            rb.restype = None
+            rb.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_long, ctypes.c_double,
+                           ctypes.c_double, ctypes.c_long, ctypes.c_void_p, ctypes.c_void_p,
+                           ctypes.c_double]
+        lpb = getattr(lib, "rfob_lowpass_block", None)
+        if lpb is not None:
+            lpb.restype = ctypes.c_int
+            lpb.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_long, ctypes.c_long,
+                            ctypes.c_double, ctypes.c_int, ctypes.c_long, ctypes.c_void_p,
+                            ctypes.c_void_p, ctypes.c_double]
+        csv = getattr(lib, "rfob_parse_csv", None)
+        if csv is not None:
+            csv.restype = ctypes.c_long
+            csv.argtypes = [ctypes.c_void_p, ctypes.c_long, ctypes.c_int, ctypes.c_int, ctypes.c_int,
+                            ctypes.c_void_p, ctypes.c_int, ctypes.c_long, ctypes.c_long,
+                            *[ctypes.c_void_p] * 3]
         _LIB, _LIB_PATH = lib, path
         return lib
     return None
 
 
+def parse_csv_rows(raw: bytes, start: int, *, sep: str | None, ncol: int, numeric_columns,
+                   phase_column: int | None, first_line: int):
+    """The rows of a motion log's body (``raw[start:]``, the bytes after its
+    header line) in C (``rfob_parse_csv``, the rules in ``_simkernel.c``).
+
+    Returns ``(data (len(numeric_columns), rows), phase (rows,) int8 --
+    0 free, 1 contact -- or None, line numbers (rows,) int64)``, or None
+    when the kernel is not loaded or the body is anything but plain (a
+    defect, a comment after a row, a non-ASCII byte, ...): the caller's
+    numpy reader is then the one that reads it and names any defect.
+    """
+    lib = _load()
+    fn = getattr(lib, "rfob_parse_csv", None) if lib is not None else None
+    if fn is None or (sep is not None and len(sep) != 1):
+        return None
+    cap = raw.count(b"\n", start) + 1  # at least the number of rows (a lone \\r is not plain)
+    cols = np.asarray(numeric_columns, dtype=np.intc)
+    data = np.empty((cols.size, cap))
+    phase = np.empty(cap if phase_column is not None else 1, dtype=np.int8)
+    lines = np.empty(cap, dtype=np.int64)
+    if lines.itemsize != ctypes.sizeof(ctypes.c_long):  # pragma: no cover - LLP64 (Windows)
+        return None
+    base = ctypes.cast(ctypes.c_char_p(raw), ctypes.c_void_p).value  # the bytes' own buffer, no copy
+    rows = fn(base + start, len(raw) - start, ord(sep) if sep else 0, int(ncol), int(cols.size), cols.ctypes.data,
+              -1 if phase_column is None else int(phase_column), int(first_line), cap,
+              data.ctypes.data, phase.ctypes.data, lines.ctypes.data)
+    if rows < 0:
+        return None
+    return (data[:, :rows], phase[:rows] if phase_column is not None else None, lines[:rows])
+
+
+#: Projection variants of :func:`rls_rows`, in the order of the C ``mode``
+#: (``rfob_cli.identification.identify.PROJECTIONS``).
+RLS_MODES = ("conditional", "freeze", "clip", "none", "literal")
+
+
+def rls_rows(rho, y, *, forgetting: float, r_prior: float, b0, G, Gi, lower, upper,
+             initial, projection: str):
+    """One pass of the RLS recursion of
+    :func:`rfob_cli.identification.identify.recursive_least_squares` in C
+    (``rfob_rls``: its block evaluation sample by sample, with the same
+    operations in the same order: the same numbers bit for bit where the
+    Python evaluation runs no BLAS/LAPACK, see ``tests/test_identify.py``).
+
+    ``rho`` (n, p) are the regressors (normalised in C as ``rho G^-1``, the
+    ``Gi``), ``y`` (n,) the outputs; ``b0`` the primed prior ``r_prior G
+    delta(0)``.  Returns ``(estimates (n, p),
+    events (n, p) bool, relative_pivot (n,), R (p, p), P (p, p), sequential
+    steps)``, ``R``/``P`` the final information matrix and its inverse in
+    the normalised coordinates; None when the kernel (or this function in
+    it) is not loaded -- the caller's numpy evaluation is the fallback.
+    """
+    lib = _load()
+    fn = getattr(lib, "rfob_rls", None) if lib is not None else None
+    if fn is None:
+        return None
+    rho = np.ascontiguousarray(rho, dtype=np.float64)
+    y = np.ascontiguousarray(y, dtype=np.float64)
+    n, p = rho.shape
+    if y.shape != (n,):
+        raise ValueError("rls_rows: y must have as many entries as rho has rows")
+    vec = [np.ascontiguousarray(v, dtype=np.float64) for v in (b0, G, Gi, lower, upper, initial)]
+    mu = float(forgetting)
+    if not 0.0 < mu <= 1.0:
+        return None
+    from rfob_cli.numerics.filters import block_plan
+    # the block evaluation's own numbers (recursive_filter_last), and the decay
+    # factors mu^k of the blocks as numpy computes them (mu ** arange(1, k + 1))
+    L, up, down, aL = block_plan(n, mu) if mu < 1.0 else (1, np.ones(1), np.ones(1), 1.0)
+    powtab = np.concatenate([[1.0], mu ** np.arange(1, (1 << 16) + 1, dtype=np.float64)])
+    est = np.empty((n, p))
+    events = np.zeros((n, p), dtype=np.uint8)
+    pivot = np.empty(n)
+    R = np.empty((p, p))
+    P = np.empty((p, p))
+    steps = fn(n, p, rho.ctypes.data, y.ctypes.data, mu,
+               float(r_prior), *(v.ctypes.data for v in vec), RLS_MODES.index(projection),
+               L, up.ctypes.data, down.ctypes.data, aL, powtab.ctypes.data, est.ctypes.data, events.ctypes.data, pivot.ctypes.data, R.ctypes.data, P.ctypes.data)
+    if steps < 0:
+        raise ValueError(f"rls_rows: {p} parameters, the kernel takes 1 to 8")
+    return est, events.view(bool), pivot, R, P, int(steps)
+
+
 def lowpass_rows(x, cutoff_rad_s: float, sample_time_s: float, order: int,
-                 backend: str = "auto") -> np.ndarray:
+                 backend: str = "auto", out: np.ndarray | None = None) -> np.ndarray:
     """``order`` cascaded sections ``y_k = e y_{k-1} + (1 - e) x_k``
     (``e = exp(-cutoff Ts)``), at rest, along axis 0 of ``x`` (shape (n,)
     or (n, c)): the identification filter of
     :func:`rfob_cli.numerics.filters.lowpass` (``at_rest=True``) as a direct
     recursion, in C (``rfob_lowpass``) when the kernel is loaded.  The
     Python fallback is :func:`rfob_cli.numerics.filters.lowpass` itself
-    (block evaluation, equal to ~1e-13 relative)."""
+    (block evaluation, equal to ~1e-13 relative).  ``out``: a C-contiguous
+    float64 array of ``x``'s shape to write the result to (returned)."""
     x = np.asarray(x, dtype=np.float64)
     e = math.exp(-cutoff_rad_s * sample_time_s)
     lib = _load() if backend != "python" else None
     fn = getattr(lib, "rfob_lowpass", None) if lib is not None else None
     if fn is None:
         from rfob_cli.numerics.filters import lowpass
-        return lowpass(x, cutoff_rad_s, sample_time_s, order, at_rest=True)
+        y = lowpass(x, cutoff_rad_s, sample_time_s, order, at_rest=True)
+        if out is None:
+            return y
+        out[...] = y
+        return out
+    if out is not None and out.shape == x.shape and out.dtype == np.float64 \
+            and out.flags.c_contiguous and x.flags.c_contiguous:
+        fn(x.ctypes.data, out.ctypes.data, out.shape[0], int(np.prod(out.shape[1:])), e, int(order))
+        return out
     y = np.array(x, dtype=np.float64, order="C", copy=True)
     n = y.shape[0]
     c = 1 if y.ndim == 1 else int(np.prod(y.shape[1:]))
     fn(y.ctypes.data, y.ctypes.data, n, c, e, int(order))
+    if out is not None:
+        out[...] = y
+        return out
+    return y
+
+
+def lowpass_block_rows(x, cutoff_rad_s: float, sample_time_s: float, order: int,
+                       out: np.ndarray | None = None) -> np.ndarray:
+    """:func:`rfob_cli.numerics.filters.lowpass` (``at_rest=True``) along
+    axis 0 of ``x`` (shape (n,) or (n, c)) in C, bit for bit: its block
+    evaluation, one row at a time (``rfob_lowpass_block``; the numpy
+    function itself without the kernel).  ``out``: a C-contiguous float64
+    array of ``x``'s shape to write to (returned).  Unlike
+    :func:`lowpass_rows` (a direct recursion, ~1e-13 off), the numbers
+    equal the numpy evaluation's."""
+    from rfob_cli.numerics.filters import block_plan, lowpass
+
+    x = np.ascontiguousarray(x, dtype=np.float64)
+    e = math.exp(-cutoff_rad_s * sample_time_s)
+    n = x.shape[0] if x.ndim else 0
+    c = 1 if x.ndim == 1 else int(np.prod(x.shape[1:]))
+    lib = _load()
+    fn = getattr(lib, "rfob_lowpass_block", None) if lib is not None else None
+    if out is None or out.shape != x.shape or out.dtype != np.float64 or not out.flags.c_contiguous:
+        y = None
+    else:
+        y = out
+    if fn is None or not 0.0 < e < 1.0 or n == 0 or x.ndim not in (1, 2):
+        res = lowpass(x, cutoff_rad_s, sample_time_s, order, at_rest=True)
+    else:
+        L, up, down, aL = block_plan(n, e)
+        res = np.empty(x.shape) if y is None else y
+        if fn(x.ctypes.data, res.ctypes.data, n, c, e, int(order), L, up.ctypes.data,
+              down.ctypes.data, aL) != 0:
+            res = lowpass(x, cutoff_rad_s, sample_time_s, order, at_rest=True)
+    if out is not None and res is not out:
+        out[...] = res
+        return out
+    return res
+
+
+def recursive_filter_rows(x, a: float, y_init: float = 0.0) -> np.ndarray:
+    """:func:`rfob_cli.numerics.filters.recursive_filter` of a 1-D ``x``
+    (``y_k = a y_{k-1} + x_k``, ``y_{-1} = y_init``) in C, bit for bit: its
+    block evaluation one sample at a time (``rfob_recursive_block``; the
+    numpy function itself without the kernel or for ``a`` outside (0, 1])."""
+    from rfob_cli.numerics.filters import block_plan, recursive_filter
+
+    x = np.ascontiguousarray(x, dtype=np.float64)
+    lib = _load()
+    fn = getattr(lib, "rfob_recursive_block", None) if lib is not None else None
+    if fn is None or x.ndim != 1 or x.size == 0 or not 0.0 < a <= 1.0:
+        return recursive_filter(x, a, y_init)
+    L, up, down, aL = block_plan(x.size, a) if a < 1.0 else (1, np.ones(1), np.ones(1), 1.0)
+    y = np.empty(x.size)
+    fn(x.ctypes.data, y.ctypes.data, x.size, float(a), float(y_init), L, up.ctypes.data,
+       down.ctypes.data, aL)
     return y
 
 
