@@ -59,7 +59,12 @@ non-finite cell, unknown phase label, non-increasing time, a time step
 that differs from the median step by more than :data:`GRID_TOLERANCE` of
 it (a dropped sample, non-uniform sampling), too few rows.
 
-Reading is fast: the numeric columns are parsed by :func:`numpy.loadtxt`;
+Reading is fast: a plain body (ASCII, ``\\n`` or ``\\r\\n`` line ends,
+decimal numbers, the phase labels above) is read in one pass by the C
+kernel (:func:`rfob_cli.simulation.kernel.parse_csv_rows`: 2e6 rows, 77 MB,
+in about 0.3 s, holding the file's bytes and the columns only); anything
+else -- and every log when the kernel is not compiled -- by
+:func:`numpy.loadtxt`, the same numbers bit for bit (``tests/test_logs.py``);
 only when that fails is the file scanned line by line to name the defect.
 """
 
@@ -412,21 +417,27 @@ def read_log(path: str | os.PathLike, *, columns: dict[str, str] | None = None,
     """
     src = str(path)
     try:
-        with open(path, encoding="utf-8-sig", newline="") as fh:
-            text = fh.read()
-    except (OSError, UnicodeDecodeError) as exc:
+        with open(path, "rb") as fh:
+            raw = fh.read()
+    except OSError as exc:
         raise DataError(f"{src}: cannot read log: {exc}") from None
-    lines = text.splitlines()
-    header_idx = None
-    for i, raw in enumerate(lines):
-        s = raw.strip()
-        if s and not s.startswith("#"):
-            header_idx = i
-            break
-    if header_idx is None:
-        raise DataError(f"{src}: empty log: expected a header line with columns "
-                        "t, x, current")
-    header = lines[header_idx]
+    head = _plain_header(raw)
+    lines = text = None
+    if head is None:  # the text path: decoded and split here, as str.splitlines does
+        text, lines = _decoded(src, raw)
+        del raw
+        header_idx = None
+        for i, line in enumerate(lines):
+            s = line.strip()
+            if s and not s.startswith("#"):
+                header_idx = i
+                break
+        if header_idx is None:
+            raise DataError(f"{src}: empty log: expected a header line with columns "
+                            "t, x, current")
+        header = lines[header_idx]
+    else:
+        header_idx, header, body_start = head
     sep: str | None = "," if "," in header else (";" if ";" in header else None)
     cells = [c.strip().strip("\"'").strip() for c in _split(header, sep)]
     hline = header_idx + 1
@@ -444,10 +455,30 @@ def read_log(path: str | os.PathLike, *, columns: dict[str, str] | None = None,
     names = list(cells)
     for role, j in cols.items():
         names[j] = role
-    body = lines[header_idx + 1:]
     ncol = len(names)
     numeric = [nm for nm in ("t", "x", "current", "force") if nm in cols]
     usecols = [cols[nm] for nm in numeric]
+    fast = None
+    if lines is None:
+        from rfob_cli.simulation.kernel import parse_csv_rows  # C reader, None: not plain
+
+        fast = parse_csv_rows(raw, body_start, sep=sep, ncol=ncol, numeric_columns=usecols,
+                              phase_column=cols.get("phase"), first_line=header_idx + 2)
+        if fast is None:  # not plain: the numpy reader below reads it and names any defect
+            text, lines = _decoded(src, raw)
+        del raw
+    if fast is not None:
+        data, codes, line_no = fast
+        if line_no.size < MIN_ROWS:
+            raise DataError(f"{src}: too few samples: {line_no.size} data rows, at least "
+                            f"{MIN_ROWS} needed")
+        arrays = {nm: data[k] * infos[nm].factor if infos[nm].factor != 1.0 else data[k]
+                  for k, nm in enumerate(numeric)}
+        return _validated(src, arrays["t"], arrays["x"], arrays["current"],
+                          None if codes is None else codes == 1, arrays.get("force"), line_no,
+                          {nm: cols[nm] + 1 for nm in cols},
+                          columns=tuple(infos[r] for r in ROLES if r in infos))
+    body = lines[header_idx + 1:]
     # loadtxt skips blank and '#' lines itself; when it skipped any, the
     # line numbers are recovered by a scan (slow path, rare)
     nonempty = len(body)
@@ -510,6 +541,44 @@ def read_log(path: str | os.PathLike, *, columns: dict[str, str] | None = None,
     return _validated(src, arrays["t"], arrays["x"], arrays["current"], contact,
                       arrays.get("force"), line_no, {nm: cols[nm] + 1 for nm in cols},
                       columns=tuple(infos[r] for r in order))
+
+
+def _decoded(src: str, raw: bytes) -> tuple[str, list[str]]:
+    """The text of a log's bytes (UTF-8, an initial BOM dropped) and its lines."""
+    try:
+        text = raw.decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        raise DataError(f"{src}: cannot read log: {exc}") from None
+    return text, text.splitlines()
+
+
+_EOL = re.compile(rb"\r\n|\r|\n")
+# line breaks of str.splitlines besides \n and \r
+_OTHER_BREAKS = re.compile("[\x0b\x0c\x1c\x1d\x1e\x85\u2028\u2029]")
+
+
+def _plain_header(raw: bytes):
+    """``(index, text, offset of the body)`` of the header line -- the first
+    line neither blank nor a ``#`` comment -- when the lines up to it are
+    UTF-8 ending in \\n, \\r\\n or \\r (so numbered as ``str.splitlines``
+    numbers them); None otherwise (the text path reads the file)."""
+    pos = 3 if raw.startswith(b"\xef\xbb\xbf") else 0
+    idx = 0
+    while pos < len(raw):
+        m = _EOL.search(raw, pos)
+        end, nxt = (m.start(), m.end()) if m else (len(raw), len(raw))
+        try:
+            line = raw[pos:end].decode("utf-8")
+        except UnicodeDecodeError:
+            return None
+        if _OTHER_BREAKS.search(line):
+            return None
+        s = line.strip()
+        if s and not s.startswith("#"):
+            return idx, line, nxt
+        idx += 1
+        pos = nxt
+    return None
 
 
 def _locate_defect(src, rows, line_no, sep, names, cols, numeric) -> None:
