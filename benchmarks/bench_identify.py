@@ -1,6 +1,7 @@
-"""Speed of the identification core on a 150,000-row log (issue 4).
+"""Speed of the identification core on a 150,000-row log (issue 4), and of
+the whole `rfob identify` command on a log of any size (issue 11, "Speed").
 
-Run:  python benchmarks/bench_identify.py [--repeat 7] [--rows 150000]
+Run:  python benchmarks/bench_identify.py [--repeat 7] [--rows 150000] [--cli-only]
 
 Writes two logs to a temporary directory (closed-form multisine free motion
 then contact, Ts = 0.1 ms, 0.1 um noise and quantisation):
@@ -14,13 +15,24 @@ then contact, Ts = 0.1 ms, 0.1 um noise and quantisation):
 Prints the median of ``--repeat`` runs of: ``read_log``, ``identify``
 (in-process), and the whole process ``python -c "read_log + identify +
 make the DesignInputs"`` (and the same plus the export of the traces with
-``write_csv_atomic``) next to ``python -c "import numpy"`` (the ``rfob identify`` command adds typer/rich start-up and its
-output on top; target: the whole command within 1 s).
+``write_csv_atomic``) next to ``python -c "import numpy"``; then the whole
+``rfob identify LOG --thrust 0.5 --nominal-mass 0.025 --current-hold
+sampled`` command -- median wall time and median peak RSS (``wait4``'s
+``ru_maxrss`` of that child) -- next to ``python -c "import typer, rich,
+numpy"`` measured in the same run, interleaved (issue 11's target for
+``--rows 2000000``, about 77 MB of CSV: <= 3 s and <= 400 MB).
+``--cli-only`` measures only the command and its baseline.
+
+The package imported (and run as ``rfob``) is the installed one when there
+is one (the compiled C kernel with it), else this checkout's; the first
+line says which, and whether the C kernel is loaded.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
+import shutil
 import statistics
 import subprocess
 import sys
@@ -31,7 +43,11 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
+try:  # the installed package (with its compiled kernel), else this checkout
+    import rfob_cli
+except ImportError:
+    sys.path.insert(0, str(ROOT))
+    import rfob_cli
 
 from rfob_cli.identification.identify import IdentificationOptions, identify  # noqa: E402
 from rfob_cli.identification.logs import read_log  # noqa: E402
@@ -79,22 +95,86 @@ print(r.design_inputs)
 
 
 def wall(cmd) -> float:
-    t0 = time.perf_counter()
-    subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL, cwd=ROOT)
-    return time.perf_counter() - t0
+    return wall_rss(cmd)[0]
+
+
+TIME = "/usr/bin/time"  # GNU time: the child's own peak RSS (%M), as issue 11 measures it
+
+
+def wall_rss(cmd, check=True) -> tuple[float, float]:
+    """Wall time [s] and peak resident set size [MB] of one run of ``cmd``
+    (run from a temporary directory: the checkout is not on its path).
+
+    The peak is GNU time's ``%M`` when /usr/bin/time exists; else ``wait4``'s
+    ``ru_maxrss``, which on Linux can include this process's own size at the
+    fork (an upper bound)."""
+    env = None
+    if ROOT in Path(rfob_cli.__file__).resolve().parents:  # not installed: this checkout
+        env = {**os.environ, "PYTHONPATH": os.pathsep.join(filter(None, [str(ROOT),
+                                                                         os.environ.get("PYTHONPATH")]))}
+    with tempfile.TemporaryDirectory() as cwd:
+        report = Path(cwd) / "rss"
+        gnu = os.access(TIME, os.X_OK)
+        full = [TIME, "-f", "%M", "-o", str(report), *cmd] if gnu else list(cmd)
+        t0 = time.perf_counter()
+        proc = subprocess.Popen(full, stdout=subprocess.DEVNULL, cwd=cwd, env=env)
+        _, status, usage = os.wait4(proc.pid, 0)
+        elapsed = time.perf_counter() - t0
+        kb = float(report.read_text().split()[-1]) if gnu else usage.ru_maxrss  # Linux: kilobytes
+    code = os.waitstatus_to_exitcode(status)
+    if check and code not in (0, 1):  # 1: a finding (not converged), still a full run
+        raise subprocess.CalledProcessError(code, cmd)
+    return elapsed, kb / 1024.0
+
+
+def bench_cli(path: Path, repeat: int) -> tuple[list[float], list[float], list[float], list[float]]:
+    """Whole-process `rfob identify` and the typer/rich/numpy baseline, interleaved."""
+    rfob = shutil.which("rfob", path=os.path.dirname(sys.executable)) or shutil.which("rfob")
+    launcher = [rfob] if rfob else [sys.executable, "-m", "rfob_cli"]
+    cmd = [*launcher, "identify", str(path), "--thrust", "0.5", "--nominal-mass", "0.025",
+           "--current-hold", "sampled"]
+    base = [sys.executable, "-c", "import typer, rich, numpy"]
+    t_cli, m_cli, t_base, m_base = [], [], [], []
+    for _ in range(repeat):
+        t, m = wall_rss(base)
+        t_base.append(t)
+        m_base.append(m)
+        t, m = wall_rss(cmd)
+        t_cli.append(t)
+        m_cli.append(m)
+    return t_cli, m_cli, t_base, m_base
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeat", type=int, default=7)
     parser.add_argument("--rows", type=int, default=150_000)
+    parser.add_argument("--cli-only", action="store_true",
+                        help="measure only the whole `rfob identify` command and its baseline")
     args = parser.parse_args()
+    from rfob_cli.simulation.kernel import kernel_available
+
+    print(f"rfob_cli from {Path(rfob_cli.__file__).parent}, C kernel "
+          f"{'loaded' if kernel_available() else 'NOT loaded (pure-Python fallback)'}; "
+          f"load average {' '.join(f'{v:.2f}' for v in os.getloadavg())}")
     opt = IdentificationOptions(current_hold="sampled")
+    med = statistics.median
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
         for name, friction in (("typical", True), ("dense-events", False)):
             path = tmp / f"{name}.csv"
             make_log(path, args.rows, friction)
+            t_cli, m_cli, t_base, m_base = bench_cli(path, args.repeat)
+            print(f"{name} ({args.rows} rows, {path.stat().st_size / 1e6:.1f} MB of CSV, "
+                  f"median of {args.repeat}):")
+            print(f"  rfob identify (whole process)     {med(t_cli) * 1e3:7.1f} ms "
+                  f"{med(m_cli):7.1f} MB peak RSS")
+            print(f"  python -c 'import typer, rich, numpy' {med(t_base) * 1e3:7.1f} ms "
+                  f"{med(m_base):7.1f} MB peak RSS")
+            print(f"  ratio                             {med(t_cli) / med(t_base):7.2f} x    "
+                  f"{med(m_cli) / med(m_base):7.2f} x")
+            if args.cli_only:
+                continue
             log = read_log(path)
             res = identify(log, opt)
             events = sum(p.projection_events for ph in (res.free, res.contact)
@@ -110,9 +190,7 @@ def main() -> None:
                 t_base.append(wall([sys.executable, "-c", "import numpy"]))
                 t_proc.append(wall([sys.executable, "-c", SCRIPT, str(path)]))
                 t_exp.append(wall([sys.executable, "-c", SCRIPT, str(path), str(tmp / "tr.csv")]))
-            med = statistics.median
-            print(f"{name} ({args.rows} rows, {events} projection events, "
-                  f"median of {args.repeat}):")
+            print(f"  in-process ({events} projection events, median of {args.repeat}):")
             print(f"  read_log                          {med(t_read) * 1e3:7.1f} ms")
             print(f"  identify                          {med(t_id) * 1e3:7.1f} ms")
             print(f"  whole process read+identify       {med(t_proc) * 1e3:7.1f} ms")
