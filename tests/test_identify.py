@@ -208,3 +208,24 @@ def test_traces_are_formed_on_demand_and_equal_the_running_estimates():
     assert used.sum() == res.free.n_samples + res.contact.n_samples
     assert np.isfinite(tr["force_load_hat_n"]).all()
     assert set(dict(tr)) == set(tr)
+
+
+def test_forgetting_one_means_no_forgetting(tmp_path):
+    """mu = 1, the top of the documented range [0.98, 1], was a ZeroDivisionError
+    traceback (the message for a too small mu divided by 1 - mu)."""
+    from helpers import cli
+
+    log = _log("typical", rows=6000)
+    res = identify(log, IdentificationOptions(current_hold="sampled", forgetting_free=1.0,
+                                              forgetting_contact=1.0))
+    assert res.free.forgetting_factor == 1.0
+    assert np.isfinite([p.value for p in res.free.parameters + res.contact.parameters]).all()
+    path = tmp_path / "log.csv"
+    lines = ["t,x,current,phase"] + [f"{t!r},{x!r},{c!r},{'contact' if k else 'free'}" for t, x, c, k in
+                                     zip(log.time_s.tolist(), log.position_m.tolist(), log.current_a.tolist(),
+                                         log.contact.tolist())]
+    path.write_text("\n".join(lines) + "\n")
+    out = cli("identify", str(path), "--thrust", "0.5", "--nominal-mass", "0.025", "--current-hold",
+              "sampled", "--forgetting", "1")
+    assert out.exit_code in (0, 1), out.output
+    assert "Traceback" not in out.output and "M_m" in out.output

@@ -442,10 +442,11 @@ class IdentificationOptions:
         positive("g_rfob", self.g_rfob_rad_s, "rad/s")
         for nm in ("forgetting_free", "forgetting_contact"):
             mu = in_range(nm, getattr(self, nm), 0.0, 1.0)
-            in_range(nm, mu, FORGETTING_MIN, 1.0, lower_inclusive=True,
-                     why=f"(a forgetting memory 1/(1 - mu) of at least "
-                         f"{1 / (1 - FORGETTING_MIN):.3g} samples; {mu:.6g} gives "
-                         f"{1 / (1 - mu):.3g})")
+            if mu < 1.0:  # mu = 1: no forgetting (an infinite memory), allowed
+                in_range(nm, mu, FORGETTING_MIN, 1.0, lower_inclusive=True,
+                         why=f"(a forgetting memory 1/(1 - mu) of at least "
+                             f"{1 / (1 - FORGETTING_MIN):.3g} samples; {mu:.6g} gives "
+                             f"{1 / (1 - mu):.3g})")
         if self.projection not in PROJECTIONS:
             raise ParameterError("projection", f"must be one of {', '.join(PROJECTIONS)}, "
                                  f"got {self.projection!r}")
