@@ -424,6 +424,34 @@ def test_lowpass_block_rows_is_the_numpy_lowpass_bit_for_bit(n, cutoff, order):
 
 
 @needs_c
+@pytest.mark.parametrize("gaps, eol, last_eol", [(0.0, "\n", True), (0.02, "\n", True), (0.3, "\r\n", False),
+                                               (0.0, "\r\n", True)])
+def test_parse_csv_rows_in_two_threads_equals_one_call(monkeypatch, gaps, eol, last_eol):
+    """A large body is read in two parts cut after a newline, by two threads:
+    the rows, phases and line numbers of one call (blank and comment lines
+    in either part included)."""
+    rng = np.random.default_rng(int(gaps * 100))
+    lines = []
+    for k in range(3000):
+        lines.append(f"{k * 1e-4:.10g},{rng.standard_normal():.10g},{'free' if k < 1700 else 'contact'},"
+                     f"{rng.standard_normal():.6g}")
+        if rng.random() < gaps:
+            lines.append("" if rng.random() < 0.5 else "# note, with a comma")
+    body = ("t,x,phase,current" + eol + eol.join(lines) + (eol if last_eol else "")).encode()
+    start = body.index(b"\n") + 1
+    kw = dict(sep=",", ncol=4, numeric_columns=[0, 1, 3], phase_column=2, first_line=2)
+    monkeypatch.setattr(simkernel, "PARALLEL_CSV_BYTES", 1 << 40)
+    one = simkernel.parse_csv_rows(body, start, **kw)
+    monkeypatch.setattr(simkernel, "PARALLEL_CSV_BYTES", 1000)
+    two = simkernel.parse_csv_rows(body, start, **kw)
+    assert one[0].shape == (3, 3000) and one[2][0] == 2
+    for a, b in zip(one, two):
+        assert a.dtype == b.dtype and a.tobytes() == b.tobytes()
+    bad = body[:-40] + b"x" + body[-39:]  # a defect in the second part: not plain
+    assert simkernel.parse_csv_rows(bad, start, **kw) is None
+
+
+@needs_c
 @pytest.mark.parametrize("a", [0.9999, 0.9, 0.5, 1.0, 1e-3])
 @pytest.mark.parametrize("n", [1, 4095, 4097, 20000])
 def test_recursive_filter_rows_is_recursive_filter_bit_for_bit(a, n):

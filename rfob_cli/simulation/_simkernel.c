@@ -951,9 +951,12 @@ long rfob_rls(long n, int p, const double *rho, const double *y, double mu, doub
  * Numbers: exact when the digits fit 2^53 and the power of ten is at most
  * 22 (one correctly rounded multiplication or division, Clinger's fast
  * path), else strtod (correctly rounded in glibc, as Python's float()).
- * data: nnum x cap (column k of the numeric columns numcols[k], time
- * last); phase: 0 free, 1 contact (phasecol >= 0); lines: the 1-based
- * line number of each row, counted from line0 for the first body line.
+ * data: nnum rows of `stride` entries (column k of the numeric columns
+ * numcols[k], time last; at most cap rows are read); phase: 0 free, 1
+ * contact (phasecol >= 0); lines: the 1-based line number of each row,
+ * counted from line0 for the first line of buf.  Lines are independent:
+ * a body cut after a \n is read in parts (kernel.parse_csv_rows, two
+ * threads) with the same result.
  */
 #include <stdlib.h>
 #include <string.h>
@@ -1043,7 +1046,7 @@ static int label_is(const char *b, const char *e, const char *word)
 }
 
 long rfob_parse_csv(const char *buf, long len, int sep, int ncol, int nnum,
-                    const int *numcols, int phasecol, long line0, long cap,
+                    const int *numcols, int phasecol, long line0, long cap, long stride,
                     double *data, signed char *phase, long *lines)
 {
     const char *p = buf, *end = buf + len;
@@ -1120,7 +1123,7 @@ long rfob_parse_csv(const char *buf, long len, int sep, int ncol, int nnum,
                     double v;
                     if (!parse_decimal(cb, ce, &v))
                         return -1;
-                    data[(long)role[col] * cap + rows] = v;
+                    data[(long)role[col] * stride + rows] = v;
                 } else if (label_is(cb, ce, "free") || label_is(cb, ce, "0") ||
                            label_is(cb, ce, "noncontact") || label_is(cb, ce, "non-contact")) {
                     phase[rows] = 0;

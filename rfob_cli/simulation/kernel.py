@@ -259,7 +259,7 @@ def _load():
             csv.restype = ctypes.c_long
             csv.argtypes = [ctypes.c_void_p, ctypes.c_long, ctypes.c_int, ctypes.c_int, ctypes.c_int,
                             ctypes.c_void_p, ctypes.c_int, ctypes.c_long, ctypes.c_long,
-                            *[ctypes.c_void_p] * 3]
+                            ctypes.c_long, *[ctypes.c_void_p] * 3]
         _LIB, _LIB_PATH = lib, path
         return lib
     return None
@@ -280,7 +280,14 @@ def parse_csv_rows(raw: bytes, start: int, *, sep: str | None, ncol: int, numeri
     fn = getattr(lib, "rfob_parse_csv", None) if lib is not None else None
     if fn is None or (sep is not None and len(sep) != 1):
         return None
-    cap = raw.count(b"\n", start) + 1  # at least the number of rows (a lone \\r is not plain)
+    end = len(raw)
+    # two parts cut after a \n, read by two threads (ctypes releases the GIL; the
+    # lines are independent, so the result is that of one call); small bodies in one
+    mid = raw.find(b"\n", start + (end - start) // 2) + 1 if end - start > PARALLEL_CSV_BYTES else 0
+    parts = [(start, mid), (mid, end)] if start < mid < end else [(start, end)]
+    # rows of each part at most: part 1 ends with its \n, so it has exactly its \n's lines
+    counts = [raw.count(b"\n", a, b) + (i == len(parts) - 1) for i, (a, b) in enumerate(parts)]
+    cap = sum(counts)
     cols = np.asarray(numeric_columns, dtype=np.intc)
     data = np.empty((cols.size, cap))
     phase = np.empty(cap if phase_column is not None else 1, dtype=np.int8)
@@ -288,12 +295,41 @@ def parse_csv_rows(raw: bytes, start: int, *, sep: str | None, ncol: int, numeri
     if lines.itemsize != ctypes.sizeof(ctypes.c_long):  # pragma: no cover - LLP64 (Windows)
         return None
     base = ctypes.cast(ctypes.c_char_p(raw), ctypes.c_void_p).value  # the bytes' own buffer, no copy
-    rows = fn(base + start, len(raw) - start, ord(sep) if sep else 0, int(ncol), int(cols.size), cols.ctypes.data,
-              -1 if phase_column is None else int(phase_column), int(first_line), cap,
-              data.ctypes.data, phase.ctypes.data, lines.ctypes.data)
-    if rows < 0:
+    rows = [0] * len(parts)
+    offsets = [0, counts[0]]
+    line0 = [int(first_line), int(first_line) + counts[0]]
+
+    def read(i):
+        a, b = parts[i]
+        off = offsets[i]
+        rows[i] = fn(base + a, b - a, ord(sep) if sep else 0, int(ncol), int(cols.size),
+                     cols.ctypes.data, -1 if phase_column is None else int(phase_column), line0[i],
+                     counts[i], cap, data.ctypes.data + 8 * off,
+                     phase.ctypes.data + (off if phase_column is not None else 0),
+                     lines.ctypes.data + 8 * off)
+
+    if len(parts) == 2:
+        import threading
+
+        other = threading.Thread(target=read, args=(1,))
+        other.start()
+        read(0)
+        other.join()
+    else:
+        read(0)
+    if min(rows) < 0:
         return None
-    return (data[:, :rows], phase[:rows] if phase_column is not None else None, lines[:rows])
+    n = rows[0]
+    if len(parts) == 2:
+        if rows[0] < counts[0]:  # blank or comment lines in part 1: close the gap
+            for arr in (data, lines) + ((phase,) if phase_column is not None else ()):
+                arr[..., n:n + rows[1]] = arr[..., counts[0]:counts[0] + rows[1]].copy()
+        n += rows[1]
+    return (data[:, :n], phase[:n] if phase_column is not None else None, lines[:n])
+
+
+#: Bodies larger than this [bytes] are read by two threads (:func:`parse_csv_rows`).
+PARALLEL_CSV_BYTES = 1 << 22
 
 
 #: Projection variants of :func:`rls_rows`, in the order of the C ``mode``
