@@ -406,6 +406,62 @@ def test_lowpass_rows_equals_identification_lowpass():
 
 
 @needs_c
+@pytest.mark.parametrize("n, cutoff, order", [(5000, 200.0, 3), (10, 200.0, 1), (70000, 50.0, 6),
+                                              (1, 1e3, 2), (9000, 1.0, 3)])
+def test_lowpass_block_rows_is_the_numpy_lowpass_bit_for_bit(n, cutoff, order):
+    """The identification filter in C repeats numerics.filters.lowpass's
+    block evaluation: the same numbers, not ~1e-13 off as the direct
+    recursion of lowpass_rows."""
+    from rfob_cli.numerics.filters import lowpass
+    x = np.random.default_rng(n).standard_normal((n, 6)) * 10.0 ** np.arange(-3, 3)
+    want = lowpass(x, cutoff, 1e-4, order, at_rest=True)
+    assert simkernel.lowpass_block_rows(x, cutoff, 1e-4, order).tobytes() == want.tobytes()
+    out = np.empty_like(x)
+    assert simkernel.lowpass_block_rows(x, cutoff, 1e-4, order, out=out) is out
+    assert out.tobytes() == want.tobytes()
+    one = simkernel.lowpass_block_rows(x[:, 2], cutoff, 1e-4, order)
+    assert one.tobytes() == lowpass(x[:, 2], cutoff, 1e-4, order, at_rest=True).tobytes()
+
+
+@needs_c
+@pytest.mark.parametrize("gaps, eol, last_eol", [(0.0, "\n", True), (0.02, "\n", True), (0.3, "\r\n", False),
+                                               (0.0, "\r\n", True)])
+def test_parse_csv_rows_in_two_threads_equals_one_call(monkeypatch, gaps, eol, last_eol):
+    """A large body is read in two parts cut after a newline, by two threads:
+    the rows, phases and line numbers of one call (blank and comment lines
+    in either part included)."""
+    rng = np.random.default_rng(int(gaps * 100))
+    lines = []
+    for k in range(3000):
+        lines.append(f"{k * 1e-4:.10g},{rng.standard_normal():.10g},{'free' if k < 1700 else 'contact'},"
+                     f"{rng.standard_normal():.6g}")
+        if rng.random() < gaps:
+            lines.append("" if rng.random() < 0.5 else "# note, with a comma")
+    body = ("t,x,phase,current" + eol + eol.join(lines) + (eol if last_eol else "")).encode()
+    start = body.index(b"\n") + 1
+    kw = dict(sep=",", ncol=4, numeric_columns=[0, 1, 3], phase_column=2, first_line=2)
+    monkeypatch.setattr(simkernel, "PARALLEL_CSV_BYTES", 1 << 40)
+    one = simkernel.parse_csv_rows(body, start, **kw)
+    monkeypatch.setattr(simkernel, "PARALLEL_CSV_BYTES", 1000)
+    two = simkernel.parse_csv_rows(body, start, **kw)
+    assert one[0].shape == (3, 3000) and one[2][0] == 2
+    for a, b in zip(one, two):
+        assert a.dtype == b.dtype and a.tobytes() == b.tobytes()
+    bad = body[:-40] + b"x" + body[-39:]  # a defect in the second part: not plain
+    assert simkernel.parse_csv_rows(bad, start, **kw) is None
+
+
+@needs_c
+@pytest.mark.parametrize("a", [0.9999, 0.9, 0.5, 1.0, 1e-3])
+@pytest.mark.parametrize("n", [1, 4095, 4097, 20000])
+def test_recursive_filter_rows_is_recursive_filter_bit_for_bit(a, n):
+    from rfob_cli.numerics.filters import recursive_filter
+    x = np.random.default_rng(n).standard_normal(n)
+    for y0 in (0.0, 2.5):
+        assert simkernel.recursive_filter_rows(x, a, y0).tobytes() == recursive_filter(x, a, y0).tobytes()
+
+
+@needs_c
 @pytest.mark.parametrize("delay", [0, 1, 3, 8])
 @pytest.mark.parametrize("method", ["zoh", "tustin", "backward-euler", "forward-euler"])
 def test_c_equals_python_for_every_discretisation_and_delay(method, delay):
