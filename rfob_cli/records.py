@@ -160,6 +160,10 @@ def frozen(cls: T | None = None, /, *, eq: bool = True) -> T | Callable[[T], T]:
         cls.__signature__ = _Signature()
         cls = dataclasses.dataclass(cls, init=False, repr=False, eq=False, frozen=False)
         fields = dataclasses.fields(cls)
+        # InitVar pseudo-fields and keyword-only fields would need the generated __init__'s rules
+        if any(f._field_type is not dataclasses._FIELD for f in cls.__dataclass_fields__.values()  # type: ignore
+               if f._field_type is not dataclasses._FIELD_CLASSVAR) or any(f.kw_only for f in fields):  # type: ignore
+            raise TypeError(f"{cls.__qualname__}: a record has no InitVar or keyword-only fields")
         spec = tuple((f.name, f.default, f.default_factory) for f in fields if f.init)
         seen_default = False
         for name, default, factory in spec:  # the rule the dataclass's generated __init__ enforces

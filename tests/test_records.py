@@ -208,6 +208,10 @@ def test_a_class_that_defines_its_own_methods_keeps_or_refuses_them():
     assert repr(cls(1)) == "mine"
     with pytest.raises(TypeError, match="defines no __slots__, __init__"):
         frozen(type("S", (), {"__annotations__": {"x": "int"}, "__init__": lambda self: None}))
+    with pytest.raises(TypeError, match="no InitVar or keyword-only fields"):
+        frozen(type("K", (), {"__annotations__": {"x": "int"}, "x": field(kw_only=True)}))
+    with pytest.raises(TypeError, match="no InitVar or keyword-only fields"):
+        frozen(type("V", (), {"__annotations__": {"x": dataclasses.InitVar[int]}}))
     with pytest.raises(TypeError, match="non-default argument 'y' follows default argument"):
         frozen(type("T", (), {"__annotations__": {"x": "int", "y": "int"}, "x": 1}))
 
