@@ -363,6 +363,15 @@ def test_refinement_converges_fast_and_each_root_is_independent_of_the_batch():
     roots = _refine(f, a, b, f(a), f(b))
     assert_allclose(roots, [math.acos(0.5), math.acos(0.25), math.acos(0.5)], rtol=1e-14)
     assert len(calls) <= 12  # bisection alone needs ~45 steps to 1e-14 from these brackets
+    # brackets of a 1 % grid, as the margins' (regula falsi reaches such roots to rounding from one side
+    # in ~7 steps; the bracket must then close too, not wait for the bisection schedule: found at 38)
+    for g, root in ((lambda x: np.exp(x) - 2.0, math.log(2.0)), (lambda x: 1.0 / x - 0.8, 1.25),
+                    (lambda x: np.log(x) - 0.3, math.exp(0.3)), (lambda x: np.tanh(40 * (x - 505.2)), 505.2)):
+        calls.clear()
+        lo, hi = np.array([root * 0.996]), np.array([root * 1.006])
+        r = _refine(lambda x: (calls.append(x.size), g(x))[1], lo, hi, g(lo), g(hi))
+        assert len(calls) <= 12, (root, len(calls))
+        assert_allclose(r, [root], rtol=2e-14)
     # a root where f is not smooth (a step, a triple root): never more steps than bisection
     for g, root in ((lambda x: np.sign(x - 1.2345), 1.2345), (lambda x: (x - 1.1) ** 3, 1.1)):
         calls.clear()

@@ -241,7 +241,9 @@ def _refine(f, a, b, fa, fb, rtol=1e-14):
             xf = (b * fa - a * fb) / (fa - fb)  # regula falsi
         xf = np.where(np.isfinite(xf), xf, mid)
         toward = np.sign(mid - xf)
-        delta = k1 * width**2
+        # at least the tolerance: once regula falsi has the root to rounding, a step of eps past it (towards
+        # the midpoint) moves the other end there and the bracket is done (k1 width^2 can be below an ulp)
+        delta = np.maximum(k1 * width**2, eps)
         xt = np.where(delta <= np.abs(mid - xf), xf + toward * delta, mid)  # truncation
         reach = eps * 2.0 ** (n_max - j) - 0.5 * width
         x = np.where(np.abs(xt - mid) <= reach, xt, mid - toward * reach)  # projection
