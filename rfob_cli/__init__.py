@@ -92,6 +92,7 @@ _API: dict[str, str] = {
     "SampledLoopModel": "rfob_cli.simulation.run:SampledLoopModel",
     "load_profile_csv": "rfob_cli.simulation.run:load_profile_csv",
     "monte_carlo": "rfob_cli.simulation.montecarlo:monte_carlo",
+    "json_number_rows": "rfob_cli.simulation.kernel:json_number_rows",
     "Spec": "rfob_cli.simulation.spec:Spec",
     "check_spec": "rfob_cli.simulation.spec:check_spec",
     "export_controller": "rfob_cli.export.controller:export_controller",

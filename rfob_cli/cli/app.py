@@ -1706,7 +1706,8 @@ def sweep(
             ok = bool(np.all(result.feasible))
             doc = document("sweep", ok=ok, reasons=[] if ok else ["some environments have no feasible design"],
                            result=result, defer_arrays=True)
-            write_document(doc, sys.stdout)  # the arrays in chunks: memory bounded in --points
+            # the arrays in chunks (memory bounded in --points), their numbers by the C kernel
+            write_document(doc, sys.stdout, format_rows=sw.json_number_rows)
         else:
             from rich.console import Console
 

@@ -139,13 +139,17 @@ def dumps(doc: dict[str, Any]) -> str:
 _TOKEN = "\x00rfob-array-{}\x00"
 
 
-def write_document(doc: dict[str, Any], stream: Any) -> None:
+def write_document(doc: dict[str, Any], stream: Any, *, format_rows: Any = None) -> None:
     """Write ``doc`` to ``stream`` as :func:`dumps` does, then a newline, streaming its :class:`LargeArray` s.
 
     Everything but the large arrays is laid out as by :func:`dumps`; each
     large array is written on one line, :data:`_STREAM_CHUNK` elements at a
     time (non-finite values as null, complex values as ``[re, im]``), so the
     memory used does not grow with its length.  The output is strict JSON.
+    ``format_rows(values, pieces)``, e.g. :func:`rfob_cli.json_number_rows`,
+    formats a chunk of a float array (shape ``(rows, per_row)``, each row
+    laid out between ``pieces``) as :func:`json.dumps` would, faster; it may
+    return None (then json.dumps does).
     """
     arrays: list = []
 
@@ -164,11 +168,11 @@ def write_document(doc: dict[str, Any], stream: Any) -> None:
     for i, placeholder in enumerate(placeholders):
         head, text = text.split(placeholder, 1)
         stream.write(head)
-        _write_array(arrays[i], stream)
+        _write_array(arrays[i], stream, format_rows)
     stream.write(text + "\n")
 
 
-def _write_array(array: Any, stream: Any) -> None:
+def _write_array(array: Any, stream: Any, format_rows: Any = None) -> None:
     import numpy as np
 
     a = np.asarray(array)
@@ -177,9 +181,15 @@ def _write_array(array: Any, stream: Any) -> None:
     # a row of a multi-dimensional array: its numbers formatted flat, then put in this template
     template = json.dumps(np.zeros(a.shape[1:], np.int8).tolist()).replace("0", "{}") if a.ndim > 1 else None
     per_row = int(np.prod(a.shape[1:], dtype=np.int64)) if a.ndim > 1 else 1
+    fast = format_rows if a.dtype.kind == "f" and per_row > 0 else None
+    pieces = template.split("{}") if template is not None else ["", ""]
     stream.write("[")
     for lo in range(0, a.shape[0], _STREAM_CHUNK):
         chunk = a[lo:lo + _STREAM_CHUNK]
+        part = fast(chunk.reshape(chunk.shape[0], per_row), pieces) if fast is not None and chunk.size else None
+        if part is not None:
+            stream.write(", " + part if lo else part)
+            continue
         part = json.dumps(chunk.reshape(-1).tolist(), allow_nan=True)[1:-1]
         if a.dtype.kind == "f":
             part = part.replace("-Infinity", "null").replace("Infinity", "null").replace("NaN", "null")

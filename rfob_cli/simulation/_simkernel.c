@@ -500,6 +500,201 @@ void rfob_lowpass(const double *x, double *y, long n, long c, double e,
     }
 }
 
+/* ------------------------------------------------------------------------
+ * JSON numbers: Python's repr of a double, in bulk (rfob_format_doubles).
+ *
+ * repr() is the shortest decimal that reads back to the same double (the
+ * nearest one among the shortest).  For p = 15, 16, 17 significant digits
+ * this computes the correctly rounded p-digit decimal D of x = m 2^e
+ * exactly in 128-bit integers (x 10^q = m 5^q 2^(e+q), q = p - 1 - E10)
+ * and keeps the first that reads back: |D - x 10^q| within half an ulp
+ * of x scaled the same way (ties to even, as strtod), from the remainder
+ * of the rounding.  If a decimal of k <= 15 digits reads back, the
+ * 15-digit rounding is it padded with zeros; if a 16-digit one does, the
+ * 16-digit rounding does too (the nearest), except where the interval is
+ * asymmetric (m = 2^52): those values, exact ties, subnormals and
+ * magnitudes outside about [1e-27, 1e27] are left to Python (written as
+ * one byte 0x01 and listed in fail[]).  The layout is repr's: exponent
+ * form when the decimal point is at <= -4 or > 16 ("1e-05", "1.5e+16"),
+ * else positional with at least one digit after the point ("0.0001",
+ * "123.0").  Non-finite values are written as null (strict JSON).
+ * ------------------------------------------------------------------------ */
+#if defined(__SIZEOF_INT128__)
+#include <stdint.h>
+#include <string.h>
+typedef unsigned __int128 u128;
+
+static uint64_t pow5_tab[28];
+static uint64_t pow10_tab[20];
+static int fmt_ready = 0;
+
+static void fmt_init(void)
+{
+    int i;
+    pow5_tab[0] = 1;
+    for (i = 1; i < 28; ++i) pow5_tab[i] = pow5_tab[i - 1] * 5u;
+    pow10_tab[0] = 1;
+    for (i = 1; i < 20; ++i) pow10_tab[i] = pow10_tab[i - 1] * 10u;
+    fmt_ready = 1;
+}
+
+static inline int bitlen128(u128 v)
+{
+    uint64_t hi = (uint64_t)(v >> 64), lo = (uint64_t)v;
+    if (hi) return 128 - __builtin_clzll(hi);
+    return lo ? 64 - __builtin_clzll(lo) : 0;
+}
+
+/* D = round-half-even(m 2^e 10^q); *fits: D within half an ulp (lower half
+ * width halved when asym); returns 0, 1 on an exact tie, -1 unsupported. */
+static int round_scaled(uint64_t m, int e, int q, int asym, uint64_t *D, uint64_t *F, int *fits)
+{
+    u128 num, den, quo, rem, h, twice;
+    int ep = e + q, down;
+    if (q > 27 || q < -27) return -1;
+    if (q >= 0) { num = (u128)m * pow5_tab[q]; den = 1; h = pow5_tab[q]; }
+    else { num = m; den = pow5_tab[-q]; h = 1; }
+    if (ep >= 0) {
+        if (ep > 60 || bitlen128(num) + ep > 125 || bitlen128(h) + ep > 125) return -1;
+        num <<= ep; h <<= ep;
+        quo = num / den; rem = num % den;
+    } else {
+        if (-ep > 125 || bitlen128(den) - ep > 125) return -1;
+        if (den == 1) {
+            quo = num >> (-ep); rem = num & ((((u128)1) << (-ep)) - 1);
+            den = ((u128)1) << (-ep);
+        } else {
+            den <<= -ep;
+            quo = num / den; rem = num % den;
+        }
+    }
+    if (quo >> 63) return -1;
+    *F = (uint64_t)quo;
+    twice = rem << 1;
+    if (twice == den) return 1;
+    down = twice < den;
+    *D = (uint64_t)quo + (down ? 0u : 1u);
+    /* distance to x, doubled, in units of 1/den: 2 rem (D below x) or 2 (den - rem) (above) */
+    {
+        u128 dist = down ? twice : ((den - rem) << 1);
+        u128 lim = (down && asym) ? (h >> 1) : h;  /* below 2^k the gap to the neighbour is half */
+        int even = !(m & 1u);
+        *fits = even ? (dist <= lim) : (dist < lim);
+    }
+    return 0;
+}
+
+static inline char *put_uint(char *p, uint64_t v, int ndig)
+{
+    int i;
+    for (i = ndig - 1; i >= 0; --i) { p[i] = (char)('0' + (int)(v % 10u)); v /= 10u; }
+    return p + ndig;
+}
+
+/* repr(x) into p; returns the end, or NULL when left to Python */
+static char *repr_double(double x, char *p)
+{
+    uint64_t bits, m, D = 0, F = 0;
+    int be, e, p_dig, e10, e10_0, k, decpt, r, fits = 0, asym, i;
+    char dig[20];
+    if (!isfinite(x)) { memcpy(p, "null", 4); return p + 4; }
+    memcpy(&bits, &x, 8);
+    if (bits >> 63) *p++ = '-';
+    be = (int)((bits >> 52) & 0x7ff);
+    m = bits & ((((uint64_t)1) << 52) - 1);
+    if (be == 0) {
+        if (m == 0) { memcpy(p, "0.0", 3); return p + 3; }
+        return NULL; /* subnormal */
+    }
+    m |= ((uint64_t)1) << 52;
+    e = be - 1075;
+    asym = (m == (((uint64_t)1) << 52));
+    e10_0 = (int)floor(log10(fabs(x)));
+    for (p_dig = 15; p_dig <= 17; ++p_dig) {
+        int tries;
+        e10 = e10_0;  /* a rounding up to the next decade at p digits says nothing about p + 1 */
+        for (tries = 0; tries < 3; ++tries) {
+            /* the decade from the floor of x 10^q (exact), then the rounding */
+            r = round_scaled(m, e, p_dig - 1 - e10, asym, &D, &F, &fits);
+            if (r != 0) return NULL;
+            if (F >= pow10_tab[p_dig]) { e10 += 1; continue; }
+            if (F < pow10_tab[p_dig - 1]) { e10 -= 1; continue; }
+            break;
+        }
+        if (tries == 3) return NULL;
+        if (D == pow10_tab[p_dig]) { D = pow10_tab[p_dig - 1]; e10 += 1; }  /* rounded up to 10^(e10+1) */
+        if (fits) break;
+        if (asym) return NULL;
+    }
+    if (p_dig > 17) return NULL;
+    /* digits without trailing zeros */
+    put_uint(dig, D, p_dig);
+    k = p_dig;
+    while (k > 1 && dig[k - 1] == '0') --k;
+    decpt = e10 + 1;
+    if (decpt <= -4 || decpt > 16) {
+        int ex = decpt - 1;
+        *p++ = dig[0];
+        if (k > 1) { *p++ = '.'; memcpy(p, dig + 1, (size_t)(k - 1)); p += k - 1; }
+        *p++ = 'e';
+        *p++ = ex < 0 ? '-' : '+';
+        if (ex < 0) ex = -ex;
+        if (ex >= 100) p = put_uint(p, (uint64_t)ex, 3);
+        else p = put_uint(p, (uint64_t)ex, 2);
+    } else if (decpt <= 0) {
+        *p++ = '0'; *p++ = '.';
+        for (i = 0; i < -decpt; ++i) *p++ = '0';
+        memcpy(p, dig, (size_t)k); p += k;
+    } else if (decpt < k) {
+        memcpy(p, dig, (size_t)decpt); p += decpt;
+        *p++ = '.';
+        memcpy(p, dig + decpt, (size_t)(k - decpt)); p += k - decpt;
+    } else {
+        memcpy(p, dig, (size_t)k); p += k;
+        for (i = 0; i < decpt - k; ++i) *p++ = '0';
+        *p++ = '.'; *p++ = '0';
+    }
+    return p;
+}
+
+/* Rows of a JSON array: n_rows rows of per_row doubles (row-major x), each
+ * row written as piece[0] v0 piece[1] v1 ... piece[per_row], rows joined by
+ * ", ".  The pieces are concatenated in `pieces`, piece j spanning
+ * [off[j], off[j+1]).  Returns the bytes written, or -1 when `cap` would be
+ * exceeded.  Values left to Python: byte 0x01 at their place, their index
+ * in fail[] (*nfail of them). */
+long rfob_format_doubles(const double *x, long n_rows, long per_row, const char *pieces,
+                         const long *off, char *out, long cap, long *fail, long *nfail)
+{
+    long i, j, nf = 0;
+    char *p = out, *end = out + cap;
+    if (!fmt_ready) fmt_init();
+    for (i = 0; i < n_rows; ++i) {
+        if (end - p < 2 + per_row * 26 + (off[per_row + 1] - off[0])) return -1;
+        if (i) { *p++ = ','; *p++ = ' '; }
+        for (j = 0; j <= per_row; ++j) {
+            long len = off[j + 1] - off[j];
+            if (len) { memcpy(p, pieces + off[j], (size_t)len); p += len; }
+            if (j < per_row) {
+                char *q = repr_double(x[i * per_row + j], p);
+                if (q == NULL) { *p++ = '\x01'; fail[nf++] = i * per_row + j; }
+                else p = q;
+            }
+        }
+    }
+    *nfail = nf;
+    return (long)(p - out);
+}
+#else
+long rfob_format_doubles(const double *x, long n_rows, long per_row, const char *pieces,
+                         const long *off, char *out, long cap, long *fail, long *nfail)
+{
+    (void)x; (void)n_rows; (void)per_row; (void)pieces; (void)off; (void)out; (void)cap; (void)fail;
+    *nfail = 0;
+    return -2; /* no 128-bit integers: the caller formats in Python */
+}
+#endif
+
 #ifdef _WIN32
 /* setuptools links extension modules with /EXPORT:PyInit__simkernel; the
  * library is loaded with ctypes, never imported. */

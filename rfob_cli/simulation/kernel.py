@@ -54,6 +54,7 @@ __all__ = [
     "run_loop_python",
     "run_batch",
     "lowpass_rows",
+    "json_number_rows",
 ]
 
 #: Layout of the parameter vector (order is the C enum of _simkernel.c).
@@ -256,6 +257,60 @@ def lowpass_rows(x, cutoff_rad_s: float, sample_time_s: float, order: int,
     c = 1 if y.ndim == 1 else int(np.prod(y.shape[1:]))
     fn(y.ctypes.data, y.ctypes.data, n, c, e, int(order))
     return y
+
+
+_C_LONG = np.dtype(f"i{ctypes.sizeof(ctypes.c_long)}")
+
+
+def json_number_rows(values, pieces) -> str | None:
+    """Rows of floats as JSON text, each number as Python's ``repr`` (what :func:`json.dumps` writes),
+    by the C kernel (``rfob_format_doubles``); ``None`` when the kernel is not loaded.
+
+    ``values`` has shape ``(rows, per_row)``; row ``i`` is written as ``pieces[0] v_i0 pieces[1] ...
+    pieces[per_row]`` and rows are joined by ``", "`` (``pieces`` = ``["", ""]``: a flat list's
+    items).  Non-finite values are written as ``null``.  The C code computes the shortest decimal
+    that reads back exactly in 128-bit integers; the few values it leaves (subnormals, magnitudes
+    beyond about 1e27, exact ties) are formatted by ``repr`` here, so the text is the same as
+    ``json.dumps`` of the values' ``tolist()`` (NaN/Infinity as null) in every case: about 10x faster
+    than that (issue 12: ``sweep --points 1e6 --json``).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from rfob_cli import json_number_rows
+    >>> text = json_number_rows(np.array([[0.1, 1e16], [-0.0, np.nan]]), ["[", ", ", "]"])
+    >>> text is None or text == '[0.1, 1e+16], [-0.0, null]'
+    True
+    """
+    lib = _load()
+    fn = getattr(lib, "rfob_format_doubles", None) if lib is not None else None
+    if fn is None:
+        return None
+    if fn.argtypes is None:
+        fn.restype = ctypes.c_long
+        fn.argtypes = [ctypes.c_void_p, ctypes.c_long, ctypes.c_long, ctypes.c_char_p, ctypes.c_void_p,
+                       ctypes.c_void_p, ctypes.c_long, ctypes.c_void_p, ctypes.c_void_p]
+    x = np.ascontiguousarray(values, dtype=np.float64)
+    rows, per_row = x.shape
+    parts = [str(p).encode("ascii") for p in pieces]
+    if len(parts) != per_row + 1:
+        raise ValueError(f"need {per_row + 1} pieces for rows of {per_row}, got {len(parts)}")
+    off = np.cumsum([0] + [len(p) for p in parts]).astype(_C_LONG)
+    joined = b"".join(parts)
+    cap = rows * (2 + 26 * per_row + len(joined)) + 16
+    out = ctypes.create_string_buffer(cap)
+    fail = np.empty(max(x.size, 1), _C_LONG)
+    nfail = ctypes.c_long(0)
+    nbytes = fn(x.ctypes.data, rows, per_row, joined, off.ctypes.data, out, cap, fail.ctypes.data,
+                ctypes.byref(nfail))
+    if nbytes < 0:
+        return None
+    text = ctypes.string_at(out, nbytes).decode("ascii")
+    if nfail.value:
+        flat = x.reshape(-1)
+        pieces_ = text.split("\x01")
+        text = "".join(part + repr(float(flat[i])) for part, i in zip(pieces_, fail[:nfail.value])) + pieces_[-1]
+    return text
 
 
 def kernel_available() -> bool:
