@@ -252,3 +252,125 @@ def test_nonfinite_intermediate_sweep_without_designable_anchor_is_a_finding():
     assert not r.feasible.all()
     assert (r.status[~r.feasible] >= sw.NO_DESIGN).all()
     assert np.isnan(r.alpha_g[~r.feasible]).all()
+
+
+# ======================================================================
+# the sweep with an objective gives design()'s design (issue 9: "sweep uses the same objective as design")
+
+from rfob_cli.loop.model import TABLE_I  # noqa: E402
+
+MOTOR = dict(mass=0.35, thrust=12.0, gv=2000.0)
+# (env, variable, fixed inputs, swept range)
+FIDELITY_GRID = [
+    ("stiff-damping", "k_env", {}, (10.0, 1e6)),
+    ("stiff-damping", "d_env", {}, (1e-3, 1e3)),
+    ("stiff", "k_env", {}, (10.0, 1e6)),
+    ("damping", "d_env", {}, (1e-3, 1e3)),
+    ("stiff-damping", "k_env", dict(MOTOR, d_env=15.0), (10.0, 1e6)),
+    ("stiff", "k_env", MOTOR, (10.0, 1e6)),
+    ("damping", "d_env", MOTOR, (1e-2, 1e3)),
+]
+FIDELITY_POINTS, FIDELITY_STRIDE = 301, 10
+SETTLING_RATIO = 1.10
+"""Issue 9: within 10 % of the best; here of design() at the same inputs."""
+
+
+@pytest.fixture(scope="module")
+def fidelity_log():
+    worst: list = []
+    yield worst
+    if worst:
+        ratio, where = max(worst)
+        print(f"\nsweep vs design(): worst eq. (28) settling-time ratio {ratio:.4f} at {where}")
+
+
+def _reference_figures(env, m, d, k, gv, ag, cf):
+    """Eq. (28) 2 % settling time and least damping with g_v, by this test suite's own references."""
+    from test_objective import least_damping as ref_damping, model, settling, vf_poles
+
+    kk = 0.0 if env == "damping" else k
+    dd = 0.0 if env == "stiff" else d
+    poles, num = model(m, dd, kk, ag, cf)
+    return float(settling(poles, num)[0]), float(ref_damping(vf_poles(m, dd, kk, gv, ag, cf))[0])
+
+
+SUBSAMPLED = pytest.mark.xfail(
+    reason="known gap: a point between two verified samples of a sweep larger than VERIFY_POINTS is only "
+           "interpolated; measured worst 1.39 x design() (Table I, K = 31.6 N/m, 301 points, 60 verified)",
+    strict=False)
+
+
+@pytest.mark.parametrize("verify", [None, pytest.param(60, marks=SUBSAMPLED)],
+                         ids=["every-point-verified", "verified-on-60-points"])
+@pytest.mark.parametrize("case", FIDELITY_GRID, ids=lambda c: f"{c[0]}-{c[1]}-{c[2] or 'table1'}")
+def test_objective_sweep_point_is_the_design_of_design(case, verify, fidelity_log, monkeypatch):
+    """Each checked point of a fast-objective sweep against design() computed on its own there.
+
+    Where design() meets the damping floor with g_v, the sweep's design meets it too and its eq. (28)
+    2 % settling time is within SETTLING_RATIO of design()'s; where no admissible design meets the
+    floor (both give the best-damped design), the sweep's is no less damped by more than 0.005.
+    ``verify=60``: a sweep larger than its verification set (as 1e6 points against VERIFY_POINTS).
+    """
+    from test_objective import FLOOR
+
+    env, variable, fixed, (lo, hi) = case
+    if verify is not None:
+        if case not in FIDELITY_GRID[:2]:
+            pytest.skip("the sub-sampled verification on two sweeps")
+        monkeypatch.setattr(sw, "VERIFY_POINTS", verify)
+    v = env_range(lo, hi, FIDELITY_POINTS, parameter=variable)
+    r = _sweep(env, v, variable=variable, **fixed)
+    plant = {"mass": TABLE_I.mass_kg, "gv": TABLE_I.g_v_rad_s, "d_env": TABLE_I.d_env_n_s_per_m,
+             "k_env": TABLE_I.k_env_n_per_m, **fixed}
+    for i in range(0, v.size, FIDELITY_STRIDE):
+        inputs = {**fixed, variable: float(v[i])}
+        d = design(_make_inputs(env, **inputs))
+        where = f"{env} {inputs}"
+        if not d.feasible:
+            continue
+        assert r.feasible[i], where
+        env_d = float(v[i]) if variable == "d_env" else plant["d_env"]
+        env_k = float(v[i]) if variable == "k_env" else plant["k_env"]
+        args = (env, plant["mass"], env_d, env_k, plant["gv"])
+        ts_s, z_s = _reference_figures(*args, r.alpha_g[i], r.c_f[i])
+        ts_d, z_d = _reference_figures(*args, d.loop.alpha_g_rad_s, d.loop.c_f_per_kg)
+        if z_d >= FLOOR - 1e-6:
+            assert z_s >= FLOOR - 1e-6, (where, z_s, z_d)
+            fidelity_log.append((ts_s / ts_d, where))
+            assert ts_s <= SETTLING_RATIO * ts_d, (where, ts_s, ts_d)
+        else:
+            assert z_s >= z_d - 0.005, (where, z_s, z_d)
+
+
+@pytest.mark.parametrize("case", [FIDELITY_GRID[1], FIDELITY_GRID[4]], ids=["table1-d_env", "motor-k_env"])
+def test_objective_sweep_reports_every_jump_between_neighbours(case):
+    """Continuity (issue 9): where the settling time of neighbouring points jumps by more than
+    JUMP_RATIO, the sweep reports it, with its cause, and says when the admissible set changes."""
+    from test_objective import FLOOR
+
+    env, variable, fixed, (lo, hi) = case
+    v = env_range(lo, hi, 120, parameter=variable)
+    r = _sweep(env, v, variable=variable, **fixed)
+    plant = {"mass": TABLE_I.mass_kg, "gv": TABLE_I.g_v_rad_s, "d_env": TABLE_I.d_env_n_s_per_m,
+             "k_env": TABLE_I.k_env_n_per_m, **fixed}
+    ts, zeta = np.full(v.size, np.nan), np.full(v.size, np.nan)
+    for i in np.flatnonzero(r.feasible):
+        env_d = float(v[i]) if variable == "d_env" else plant["d_env"]
+        env_k = float(v[i]) if variable == "k_env" else plant["k_env"]
+        ts[i], zeta[i] = _reference_figures(env, plant["mass"], env_d, env_k, plant["gv"], r.alpha_g[i], r.c_f[i])
+    # the sweep's own figures are the reference's (every point of this sweep is verified)
+    assert_allclose(r.settling_time_s[r.feasible], ts[r.feasible], rtol=2e-3)
+    reported = {(j[f"{variable}_from"], j[f"{variable}_to"]): j for j in r.jumps}
+    for i in range(v.size - 1):
+        a, b = float(v[i]), float(v[i + 1])
+        if r.feasible[i] != r.feasible[i + 1]:
+            assert "admissible set" in reported[(a, b)]["cause"]
+            continue
+        if not r.feasible[i] or (zeta[i] < FLOOR - 1e-6 and zeta[i + 1] < FLOOR - 1e-6):
+            continue  # best-damped designs: their damping is optimised, not the figure
+        floor_changes = (zeta[i] >= FLOOR - 1e-6) != (zeta[i + 1] >= FLOOR - 1e-6)
+        if floor_changes or not 1 / sw.JUMP_RATIO <= ts[i + 1] / ts[i] <= sw.JUMP_RATIO:
+            assert (a, b) in reported, (a, b, ts[i], ts[i + 1], zeta[i], zeta[i + 1])
+            if floor_changes:
+                assert "admissible set with the floor changes" in reported[(a, b)]["cause"]
+    assert r.jumps, "these sweeps jump (the figure is not continuous where the optimum changes branch)"

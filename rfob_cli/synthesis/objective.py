@@ -416,9 +416,15 @@ def least_damping(poles: np.ndarray) -> np.ndarray:
     return np.where(unstable, np.minimum(pair, -1.0), pair)
 
 
-def evaluate(inp, c: Candidates, objective: Objective) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def evaluate(inp, c: Candidates, objective: Objective,
+             band_margin: float = _BAND_MARGIN) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Cost (lower is better, ``inf`` outside the set), the objective's metric
-    and the least damping with the velocity filter, for a batch."""
+    and the least damping with the velocity filter, for a batch.
+
+    The settling time is searched against the band ``2 % x (1 - band_margin)``
+    (the metric returned is that one); :func:`rfob_cli.synthesis.sweep.sweep`
+    solves its anchors with a wider margin so that the designs it interpolates
+    between them stay inside the true band."""
     n = c.xi.size
     cost = np.full(n, np.inf)
     metric = np.full(n, np.nan)
@@ -444,7 +450,7 @@ def evaluate(inp, c: Candidates, objective: Objective) -> tuple[np.ndarray, np.n
         # The best settling time sits where a peak of the tail touches the band; searched against a band
         # 0.1 % narrower, the chosen design's peaks stay inside the true 2 % band (the scan's 5e-4
         # error on a peak is below that margin), so the settling time it reports is the true one.
-        m[sel] = settling_times(poles[sel], z[sel], band=SETTLING_BAND * (1.0 - _BAND_MARGIN))
+        m[sel] = settling_times(poles[sel], z[sel], band=SETTLING_BAND * (1.0 - band_margin))
     metric[idx] = m
     with np.errstate(all="ignore"):
         if objective.name == "max-damping":
@@ -492,7 +498,8 @@ def _bounds(inp):
 
 
 def optimise(inp, objective: Objective, start: tuple[float, float] | None = None,
-             start_step: float = 0.05, tol: float = 1e-5, seeds: tuple = ()) -> Optimum | None:
+             start_step: float = 0.05, tol: float = 1e-5, seeds: tuple = (),
+             band_margin: float = _BAND_MARGIN) -> Optimum | None:
     """The admissible design best for ``objective``; None when the set is empty.
 
     ``inp.xi``, ``inp.eta`` and ``inp.gamma`` (when given) are held fixed.
@@ -505,7 +512,7 @@ def optimise(inp, objective: Objective, start: tuple[float, float] | None = None
     in log coordinates.  ``seeds`` are designs ``(xi, k)`` (``(xi, gamma)``) added to the first
     grid, e.g. the paper's own design: the set can be a sliver no grid meets (``D/M >> g_v``
     makes ``0 < alpha g <= g_v/2`` a band of relative width ``g_v M / (2 D)`` in ``k``), and with
-    it as a start the result is never worse than it.
+    it as a start the result is never worse than it.  ``band_margin``: as :func:`evaluate`.
     """
     (x_lo, x_hi), (s_lo, s_hi) = _bounds(inp)
     fixed_xi = inp.xi
@@ -515,7 +522,7 @@ def optimise(inp, objective: Objective, start: tuple[float, float] | None = None
 
     def run(xs, ss):
         c = candidates(inp, xs, ss)
-        cost, metric, zeta = evaluate(inp, c, state["obj"])
+        cost, metric, zeta = evaluate(inp, c, state["obj"], band_margin)
         if np.isfinite(zeta).any():
             i = int(np.nanargmax(zeta))
             if zeta[i] > state["zeta"]:

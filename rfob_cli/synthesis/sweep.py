@@ -120,8 +120,21 @@ RULE_TEXT = {
                      "every constraint evaluated at every point"),
 }
 MAX_ANCHORS = 64
-"""Environments at which a sweep with an objective solves it (all points when there are fewer)."""
-_GLOBAL_EVERY = 8
+"""Environments at which a sweep with an objective solves it first (all points when there are fewer)."""
+_GLOBAL_EVERY = 1
+"""The anchors at which design()'s own (global) search runs besides the continuation: every one."""
+SWEEP_BAND_MARGIN = 0.02
+"""The fast objective's anchors are solved against the 2 % band narrowed by this fraction."""
+SWEEP_FLOOR_MARGIN = 0.002
+"""The anchors are solved with the damping floor raised by this much (the user's where that fails)."""
+CHECK_TOL = 0.05
+"""An interpolated design may settle this much (relative) slower than its anchors (log-interpolated)."""
+VERIFY_POINTS = 16384
+"""Points of a sweep at which the interpolated design is verified (every point of a smaller sweep)."""
+MAX_SOLVES = 1500
+LOCAL_TOL = 1e-4
+"""The continuation's zoom ends at this step (log coordinates); design()'s global search at 1e-5."""
+"""Solutions of the objective one sweep may compute (anchors and checks)."""
 
 _UNITS = {"k_env": "N/m", "d_env": "N s/m"}
 _FIELDS = ("alpha_g", "c_f", "xi", "wn", "k", "p", "eta", "gamma")
@@ -232,12 +245,14 @@ class SweepResult:
     settling_time_s, least_damping_with_velocity_filter : numpy.ndarray or None
         With an objective: the 2 % settling time of eq. (28) [s] (the
         objective's figure; a bandwidth objective reports its bandwidth in
-        rad/s here) and the least damping with ``g_v``, at the anchors (NaN
-        elsewhere).
+        rad/s here) and the least damping with ``g_v`` of the design given,
+        at the points where the sweep verified it (every point of a sweep
+        of at most :data:`VERIFY_POINTS` distinct values; else the anchors
+        and that many points evenly spaced), NaN elsewhere.
     jumps : tuple of dict
         With an objective: where its figure jumps by more than
-        :data:`JUMP_RATIO` between neighbouring anchors, with the cause
-        (:func:`_jumps`).
+        :data:`JUMP_RATIO` between neighbouring points of
+        ``settling_time_s``, with the cause (:func:`_jumps`).
     """
 
     env: Env
@@ -956,16 +971,37 @@ def _verdicts(env: Env, base, kk, dd, out, status, poles, stable, feas, idx) -> 
 def _objective_sweep(env: Env, base, variable, v, kk, dd, out, status, rule, poles, stable, feas, progress) -> dict:
     """The sweep with an objective (``base.objective``, not ``paper``).
 
-    The objective is solved at up to :data:`MAX_ANCHORS` anchors, log-spaced
-    over the swept range (every point when there are fewer): a continuation,
-    each anchor's search started from its neighbour's solution (forward,
-    then backward, keeping the better), with a global search at every
-    :data:`_GLOBAL_EVERY`-th anchor so that a better branch is not missed.
+    The objective is solved at up to :data:`MAX_ANCHORS` anchors, points of
+    the sweep evenly spaced in rank (log-spaced for :func:`env_range`; every
+    point when there are fewer): a continuation, each anchor's search
+    started from its neighbour's solution (forward, then backward), and the
+    global search of :func:`rfob_cli.synthesis.rules.design` at every anchor,
+    the best kept, so that no anchor is worse than
+    :func:`~rfob_cli.synthesis.rules.design` there (but for the margins).
+    The fast objective is solved against a 2 % band narrowed by
+    :data:`SWEEP_BAND_MARGIN`: its optimum sits where a peak of the
+    response's tail touches the band, and with the margin the designs
+    interpolated between anchors stay inside the true band (it costs at most
+    about the margin in settling time); for the same reason the damping
+    floor is raised by :data:`SWEEP_FLOOR_MARGIN` (the user's floor where the
+    raised one cannot be met).  A sweep of at most :data:`MAX_ANCHORS` distinct
+    values is all anchors, solved without the margins (as design() solves).
+
     Between anchors ``log xi`` and ``log k`` (``log gamma`` for damping) are
     interpolated linearly in the log of the swept variable, and the design
-    there is computed exactly from them (closed forms of Sec. IV) and
-    checked against every constraint; a point where the interpolated design
-    is not admissible is optimised on its own from there.
+    there is computed exactly from them (closed forms of Sec. IV) and checked
+    against every constraint.  The interpolated designs are then verified at
+    every point (at :data:`VERIFY_POINTS` points evenly spaced in rank, and at
+    every point whose design is not admissible, for a larger sweep): each must
+    be admissible, meet the damping floor with ``g_v`` where an anchor of its
+    interval does, and settle within :data:`CHECK_TOL` of its anchors' settling
+    times (interpolated in log).  An interval that fails gets an anchor in its
+    middle (continued from both ends, and the global search; the best kept),
+    the worst intervals first, down to intervals
+    without interior points or :data:`MAX_SOLVES` solutions; where the budget
+    leaves a point failing, the better of its interpolated design and its two
+    anchors' ``(xi, k)`` is taken.  Between the verified points of a sweep
+    larger than :data:`VERIFY_POINTS` the design is interpolated, not verified.
     """
     from dataclasses import replace as _replace
 
@@ -973,17 +1009,31 @@ def _objective_sweep(env: Env, base, variable, v, kk, dd, out, status, rule, pol
 
     n = v.size
     obj = base.objective
-    uniq = np.unique(v)
-    av = uniq if uniq.size <= MAX_ANCHORS else np.geomspace(uniq[0], uniq[-1], MAX_ANCHORS)
-    n_a = av.size
+    floor = obj.min_damping * (1.0 - 1e-9)
+    uniq, first = np.unique(v, return_index=True)
+    nu = uniq.size
+    # the margins where designs are interpolated; a sweep of anchors only is solved as design() solves
+    interpolated = nu > MAX_ANCHORS
+    margin = SWEEP_BAND_MARGIN if obj.name == "fast" and interpolated else ob._BAND_MARGIN
+    ia = np.unique(np.round(np.linspace(0.0, nu - 1.0, min(nu, MAX_ANCHORS))).astype(np.int64))
+    solves = [0]
 
     def at(x):
         return _replace(base, **{variable: float(x)})
 
+    # a floor above the user's: the designs interpolated between anchors on the floor stay above it
+    obj_m = _replace(obj, min_damping=min(obj.min_damping + SWEEP_FLOOR_MARGIN, 0.5 * (1.0 + obj.min_damping))) \
+        if interpolated else obj
+
     def solve(inp, start=None):
-        # a continuation step moves little: a short local zoom to 1e-3 (0.1 % in xi and k)
-        kw = dict(start=start, start_step=0.02, tol=1e-3) if start is not None else dict(seeds=dsg.paper_seed(inp))
-        return ob.optimise(inp, obj, **kw)
+        solves[0] += 1
+        kw = dict(start=start, start_step=0.02, tol=LOCAL_TOL) if start is not None else \
+            dict(seeds=dsg.paper_seed(inp))
+        r = ob.optimise(inp, obj_m, band_margin=margin, **kw)
+        if obj_m is not obj and (r is None or (not r.floor_met and r.least_damping >= obj.min_damping - 0.05)):
+            # the raised floor out of reach, the user's perhaps not (else both give the best damped)
+            r = better(r, ob.optimise(inp, obj, band_margin=margin, **kw))
+        return r
 
     def better(a, b):
         if a is None:
@@ -995,43 +1045,48 @@ def _objective_sweep(env: Env, base, variable, v, kk, dd, out, status, rule, pol
             return a if a.floor_met else b
         return a if a.cost <= b.cost else b
 
-    res: list = [None] * n_a
-    for j in range(n_a):
-        inp = at(av[j])
-        r = solve(inp, (res[j - 1].xi, res[j - 1].second)) if j and res[j - 1] is not None else None
-        if r is None or j % _GLOBAL_EVERY == 0 or j == n_a - 1:
-            r = better(r, solve(inp))
-        res[j] = r
-        if progress is not None and n_a < n:
-            pass
-    for j in range(n_a - 2, -1, -1):
-        if res[j + 1] is not None:
-            res[j] = better(res[j], solve(at(av[j]), (res[j + 1].xi, res[j + 1].second)))
+    def continued(x, sides):
+        r = None
+        for side in sides:
+            if side is not None:
+                r = better(r, solve(at(x), (side.xi, side.second)))
+        return r
+
+    res: dict = {}
+    prev = None
+    for j, u in enumerate(ia):
+        inp = at(uniq[u])
+        r = solve(inp, (prev.xi, prev.second)) if prev is not None else None
+        if r is None or j % _GLOBAL_EVERY == 0 or j == ia.size - 1:
+            r = better(r, solve(inp))  # design()'s own search
+        res[int(u)] = prev = r
+    for j in range(ia.size - 2, -1, -1):
+        nxt = res[int(ia[j + 1])]
+        if nxt is not None:
+            res[int(ia[j])] = better(res[int(ia[j])], continued(uniq[ia[j]], (nxt,)))
 
     lv = np.log(v)
+    pos_v = np.searchsorted(uniq, v)  # each point's rank among the distinct values
 
-    def brackets(av):
-        return np.clip(np.searchsorted(np.log(av), lv), 1, max(av.size - 1, 1))
-
-    def interpolate(av, res, sel):
-        """The interpolated designs at the points ``sel`` (indices)."""
-        good = np.array([r is not None for r in res])
-        sol = np.array([[r.xi, r.second] if r is not None else [np.nan, np.nan] for r in res])
-        la, n_a, ls_ = np.log(av), av.size, lv[sel]
+    def interpolate(keys, sel):
+        """The interpolated designs at the points ``sel`` (indices into v), anchors ``keys`` (ranks)."""
+        rl = [res[int(k)] for k in keys]
+        good = np.array([r is not None for r in rl])
+        sol = np.array([[r.xi, r.second] if r is not None else [np.nan, np.nan] for r in rl])
+        la, n_a, ls_ = np.log(uniq[keys]), keys.size, lv[sel]
         m = sel.size
-        # bracketing anchors; a point outside a gap of valid anchors has no design
-        j = np.clip(np.searchsorted(la, ls_), 1, max(n_a - 1, 1))
+        j = np.clip(np.searchsorted(keys, pos_v[sel]), 1, max(n_a - 1, 1))
         if n_a == 1:
             lx, ls, valid = np.full(m, np.log(sol[0, 0])), np.full(m, np.log(sol[0, 1])), np.full(m, good[0])
         else:
             w = np.clip((ls_ - la[j - 1]) / (la[j] - la[j - 1]), 0.0, 1.0)
-            with np.errstate(invalid="ignore"):
+            with np.errstate(invalid="ignore", divide="ignore"):
                 lx = (1 - w) * np.log(sol[j - 1, 0]) + w * np.log(sol[j, 0])
                 ls = (1 - w) * np.log(sol[j - 1, 1]) + w * np.log(sol[j, 1])
-            exact_lo, exact_hi = w == 0.0, w == 1.0
-            valid = (good[j - 1] | exact_hi) & (good[j] | exact_lo)
-            lx = np.where(exact_lo, np.log(sol[j - 1, 0]), np.where(exact_hi, np.log(sol[j, 0]), lx))
-            ls = np.where(exact_lo, np.log(sol[j - 1, 1]), np.where(exact_hi, np.log(sol[j, 1]), ls))
+                exact_lo, exact_hi = w == 0.0, w == 1.0
+                valid = (good[j - 1] | exact_hi) & (good[j] | exact_lo)
+                lx = np.where(exact_lo, np.log(sol[j - 1, 0]), np.where(exact_hi, np.log(sol[j, 0]), lx))
+                ls = np.where(exact_lo, np.log(sol[j - 1, 1]), np.where(exact_hi, np.log(sol[j, 1]), ls))
         xi, second = np.exp(lx), np.exp(ls)
         if base.xi is not None:
             xi = np.full(m, base.xi)
@@ -1042,37 +1097,133 @@ def _objective_sweep(env: Env, base, variable, v, kk, dd, out, status, rule, pol
         envs = dict(k_env=None if env is Env.DAMPING else kk[sel], d_env=None if env is Env.STIFF else dd[sel])
         return valid, ob.candidates(base, xi, second, **envs)
 
+    def worse(fig, ref_lo, ref_hi, ref):
+        """Interpolated figures ``fig`` too far from their anchors' (``ref`` interpolated between them)."""
+        with np.errstate(invalid="ignore", divide="ignore"):
+            if obj.name == "fast":
+                return ~(fig <= (1.0 + CHECK_TOL) * ref)
+            miss = lambda f: np.abs(np.log(f / obj.target))  # noqa: E731
+            return ~(miss(fig) <= np.maximum(miss(ref_lo), miss(ref_hi)) + CHECK_TOL)
+
+    def score(fig, zeta):
+        """Lower is better: the floor met first, then the objective's figure."""
+        with np.errstate(invalid="ignore", divide="ignore"):
+            cost = fig if obj.name == "fast" else np.abs(np.log(fig / obj.target))
+            return np.where(np.isfinite(cost), np.where(zeta >= floor, cost, 1e6 - zeta), np.inf)
+
     everything = np.arange(n)
-    valid, c = interpolate(av, res, everything)
-    # where the interpolated design leaves the admissible set: an anchor more in the middle of
-    # that interval (up to 48 intervals a round, 6 rounds); only the points of those intervals
-    # change, and only they are interpolated again
-    for _ in range(6):
-        j = brackets(av)
-        bad = np.unique(j[valid & ~c.ok])
-        if bad.size == 0 or av.size < 2:
+    ranks = np.arange(nu) if nu <= VERIFY_POINTS else np.unique(
+        np.round(np.linspace(0.0, nu - 1.0, VERIFY_POINTS)).astype(np.int64))
+    sample = first[ranks]  # the points verified (indices into v)
+    keys = np.array(sorted(res), np.int64)
+    valid, c = interpolate(keys, everything)
+    fig_s, zeta_s = _figures(env, base, c.take(sample), kk[sample], dd[sample])
+    at_key: dict = {}
+
+    def key_figures(keys):
+        new = [int(k) for k in keys if int(k) not in at_key]
+        if new:
+            idx = first[np.array(new)]
+            f, z = _figures(env, base, c.take(idx), kk[idx], dd[idx])
+            at_key.update({k: (fk, zk) for k, fk, zk in zip(new, f, z)})
+        return (np.array([at_key[int(k)][0] for k in keys]), np.array([at_key[int(k)][1] for k in keys]))
+
+    def flags(keys):
+        if keys.size < 2:  # one distinct value: its anchor is every point
+            return np.ones(ranks.size, np.int64), np.zeros(ranks.size, bool), np.zeros(ranks.size)
+        fa, za = key_figures(keys)
+        j = np.clip(np.searchsorted(keys, ranks), 1, max(keys.size - 1, 1))
+        inside = (ranks > keys[j - 1]) & (ranks < keys[j])
+        la = np.log(uniq[keys])
+        with np.errstate(invalid="ignore", divide="ignore"):
+            w = (np.log(uniq[ranks]) - la[j - 1]) / (la[j] - la[j - 1])
+            ref = np.exp((1.0 - w) * np.log(fa[j - 1]) + w * np.log(fa[j]))
+        floor_due = (za[j - 1] >= floor) | (za[j] >= floor)
+        inadmissible = inside & valid[sample] & ~c.ok[sample]
+        low = inside & valid[sample] & c.ok[sample] & floor_due & ~(zeta_s >= floor)
+        slow = (inside & valid[sample] & c.ok[sample] & np.isfinite(fa[j - 1]) & np.isfinite(fa[j])
+                & worse(fig_s, fa[j - 1], fa[j], ref))
+        with np.errstate(invalid="ignore", divide="ignore"):
+            excess = np.where(inadmissible | low, np.inf, np.where(slow, fig_s / ref, 0.0))
+        return j, inadmissible | low | slow, excess
+
+    while True:
+        j, flagged, excess = flags(keys)
+        # and every point (not only the samples) whose interpolated design is not admissible
+        j_all = np.clip(np.searchsorted(keys, pos_v), 1, max(keys.size - 1, 1))
+        lost = np.unique(j_all[valid & ~c.ok & ~np.isin(pos_v, keys)]) if keys.size > 1 else np.zeros(0, np.int64)
+        bad = np.union1d(np.unique(j[flagged]), lost)
+        bad = bad[keys[bad] - keys[bad - 1] >= 2]
+        if bad.size == 0 or solves[0] >= MAX_SOLVES:
             break
-        bad = bad[:48]
-        redo = np.flatnonzero(np.isin(j, bad))
-        for jb in bad[::-1]:
-            mid = math.sqrt(av[jb - 1] * av[jb])
-            # continuation from both neighbours (the branch the interval is on); the global search
-            # only where neither reaches an admissible design
-            r = None
-            for side in (res[jb - 1], res[jb]):
-                if side is not None:
-                    r = better(r, solve(at(mid), (side.xi, side.second)))
-            if r is None:
-                r = solve(at(mid))
-            av = np.insert(av, jb, mid)
-            res.insert(jb, r)
-        valid_r, c_r = interpolate(av, res, redo)
+        # the worst intervals first: inadmissible points or below the floor, then the slowest
+        worst = np.zeros(keys.size)
+        np.maximum.at(worst, j[flagged], excess[flagged])
+        worst[lost] = np.inf
+        bad = bad[np.argsort(-worst[bad], kind="stable")]
+        done = []
+        for jb in bad:
+            a, b = int(keys[jb - 1]), int(keys[jb])
+            mid = (a + b) // 2
+            # continued from both anchors, and design()'s own search (the best kept)
+            res[mid] = better(continued(uniq[mid], (res[a], res[b])), solve(at(uniq[mid])))
+            done.append(jb)
+            if solves[0] >= MAX_SOLVES:
+                break
+        j_all = np.searchsorted(keys, pos_v)
+        in_changed = np.isin(j_all, done) & ~np.isin(pos_v, keys)
+        keys = np.array(sorted(res), np.int64)
+        redo = np.flatnonzero(in_changed)
+        valid_r, c_r = interpolate(keys, redo)
         valid[redo] = valid_r
         for f in c.__dataclass_fields__:
             getattr(c, f)[redo] = getattr(c_r, f)
-    met = np.array([r.metric if r is not None else np.nan for r in res])
-    zet = np.array([r.least_damping if r is not None else np.nan for r in res])
-    n_a = av.size
+        rs = np.flatnonzero(in_changed[sample])
+        fig_s[rs], zeta_s[rs] = _figures(env, base, c.take(sample[rs]), kk[sample[rs]], dd[sample[rs]])
+    # what the solutions' budget left flagged: at those samples (and at every point whose interpolated
+    # design is not admissible) the better of the interpolated design and its two anchors' (xi, k)
+    # (gamma) at this environment
+    j, flagged, _ = flags(keys)
+    lost = np.flatnonzero(valid & ~c.ok) if keys.size > 1 else np.zeros(0, np.int64)
+    fl = np.union1d(np.flatnonzero(flagged), np.flatnonzero(np.isin(sample, lost)))
+    extra_r = np.setdiff1d(np.unique(pos_v[lost]), ranks)
+    extra_idx = first[extra_r]
+    if extra_idx.size:  # not samples: appended to the samples
+        order = np.argsort(np.concatenate([ranks, extra_r]))
+        ranks = np.concatenate([ranks, extra_r])[order]
+        fig_x, zeta_x = _figures(env, base, c.take(extra_idx), kk[extra_idx], dd[extra_idx])
+        fig_s = np.concatenate([fig_s, fig_x])[order]
+        zeta_s = np.concatenate([zeta_s, zeta_x])[order]
+        flagged = np.concatenate([flagged, np.ones(extra_idx.size, bool)])[order]
+        sample = first[ranks]
+        j = np.clip(np.searchsorted(keys, ranks), 1, max(keys.size - 1, 1))
+        fl = np.flatnonzero(flagged | np.isin(sample, lost))
+    if fl.size:
+        idx = sample[fl]
+        rl = [res[int(k)] for k in keys]
+        best_f, best_z = fig_s[fl].copy(), zeta_s[fl].copy()
+        best_c = c.take(idx)
+        for side in (j[fl] - 1, j[fl]):
+            xs = np.array([rl[q].xi if rl[q] is not None else np.nan for q in side])
+            ss = np.array([rl[q].second if rl[q] is not None else np.nan for q in side])
+            envs = dict(k_env=None if env is Env.DAMPING else kk[idx], d_env=None if env is Env.STIFF else dd[idx])
+            cand = ob.candidates(base, xs, ss, **envs)
+            f, z = _figures(env, base, cand, kk[idx], dd[idx])
+            take = score(f, z) < score(best_f, best_z)
+            for name in cand.__dataclass_fields__:
+                getattr(best_c, name)[take] = getattr(cand, name)[take]
+            best_f[take], best_z[take] = f[take], z[take]
+        for name in c.__dataclass_fields__:
+            getattr(c, name)[idx] = getattr(best_c, name)
+        valid[idx] |= best_c.ok
+        fig_s[fl], zeta_s[fl] = best_f, best_z
+        dup = np.flatnonzero(first[pos_v] != everything)  # repeated values: the first one's design
+        for name in c.__dataclass_fields__:
+            getattr(c, name)[dup] = getattr(c, name)[first[pos_v[dup]]]
+        valid[dup] = valid[first[pos_v[dup]]]
+    # the figures at anchors that are not samples (a sweep of more than VERIFY_POINTS points)
+    extra = np.setdiff1d(keys, ranks)
+    fig_e, zeta_e = key_figures(extra)
     ok = valid & c.ok
     unresolved = valid & ~c.ok
     status[:] = np.where(ok, FEASIBLE, np.where(unresolved, UNRESOLVED, NO_DESIGN))
@@ -1083,16 +1234,57 @@ def _objective_sweep(env: Env, base, variable, v, kk, dd, out, status, rule, pol
     else:
         out["gamma"][:] = np.nan
     rule[ok] = RULE_OBJECTIVE
-    _verdicts(env, base, kk, dd, out, status, poles, stable, feas, np.flatnonzero(ok))
-    anchor = np.isin(v, av) & ok
-    pos = np.searchsorted(av, v)
-    pos = np.clip(pos, 0, n_a - 1)
-    settling = np.where(anchor, met[pos], np.nan)
-    zeta = np.where(anchor, zet[pos], np.nan)
+    done = np.flatnonzero(ok)
+    for lo in range(0, done.size, 8 * _CHUNK):  # in chunks: the temporaries stay small (peak memory)
+        _verdicts(env, base, kk, dd, out, status, poles, stable, feas, done[lo:lo + 8 * _CHUNK])
+    # the figures of the designs given at the samples and anchors, in order
+    ev_ranks = np.concatenate([ranks, extra])
+    order = np.argsort(ev_ranks)
+    ev_ranks = ev_ranks[order]
+    ev_fig = np.concatenate([fig_s, fig_e])[order]
+    ev_zeta = np.concatenate([zeta_s, zeta_e])[order]
+    evaluated = ok & np.isin(pos_v, ev_ranks)
+    at_rank = np.clip(np.searchsorted(ev_ranks, pos_v), 0, ev_ranks.size - 1)
+    settling = np.where(evaluated, ev_fig[at_rank], np.nan)
+    zeta = np.where(evaluated, ev_zeta[at_rank], np.nan)
+    seq = []
+    for u, fig, z in zip(ev_ranks, ev_fig, ev_zeta):
+        i = int(first[u])
+        seq.append(None if not (ok[i] and math.isfinite(fig)) else
+                   ob.Optimum(float(c.xi[i]), float(c.gamma[i] if env is Env.DAMPING else c.k[i]), fig, fig,
+                              float(z), bool(z >= floor)))
+    anchor = np.isin(pos_v, keys) & ok
     if progress is not None:
         progress(n)
     return {"anchor": anchor, "settling_time_s": settling, "least_damping_with_velocity_filter": zeta,
-            "jumps": _jumps(variable, av, res)}
+            "jumps": _jumps(variable, uniq[ev_ranks], seq)}
+
+
+def _figures(env, base, c, kk, dd) -> tuple[np.ndarray, np.ndarray]:
+    """The objective's figure (2 % settling time of eq. (28), or its bandwidth) and the least damping
+    with ``g_v`` of the designs ``c`` at the environments ``kk``, ``dd`` (NaN where not admissible)."""
+    from rfob_cli.loop.blockdiagram import designed_loop_poles
+    from rfob_cli.synthesis import objective as ob
+
+    n = c.xi.size
+    fig, zeta = np.full(n, np.nan), np.full(n, np.nan)
+    idx = np.flatnonzero(c.ok)
+    if idx.size == 0:
+        return fig, zeta
+    sub = c.take(idx)
+    d = np.nan_to_num(dd[idx], nan=0.0) if env is not Env.STIFF else 0.0
+    k = kk[idx] if env is not Env.DAMPING else 0.0
+    zeta[idx] = ob.least_damping(designed_loop_poles(base.mass, base.thrust, base.gv, base.alpha,
+                                                     sub.alpha_g / base.alpha, sub.c_f, d, k))
+    xi = np.minimum(sub.xi, 1.0 - ob._XI_SPLIT)  # as objective.model_poles
+    wd = sub.wn * np.sqrt(1.0 - xi**2)
+    pair = [-xi * sub.wn + 1j * wd, -xi * sub.wn - 1j * wd]
+    if env is Env.DAMPING:
+        poles, z = np.stack(pair, axis=1), np.zeros(idx.size)
+    else:
+        poles, z = np.stack([-sub.p + 0j, *pair], axis=1), np.broadcast_to(d / kk[idx], (idx.size,)).copy()
+    fig[idx] = ob.bandwidths(poles, z) if base.objective.name == "bandwidth" else ob.settling_times(poles, z)
+    return fig, zeta
 
 
 JUMP_RATIO = 1.25
