@@ -1030,8 +1030,8 @@ def _objective_sweep(env: Env, base, variable, v, kk, dd, out, status, rule, pol
         kw = dict(start=start, start_step=0.02, tol=LOCAL_TOL) if start is not None else \
             dict(seeds=dsg.paper_seed(inp))
         r = ob.optimise(inp, obj_m, band_margin=margin, **kw)
-        if obj_m is not obj and (r is None or (not r.floor_met and r.least_damping >= obj.min_damping - 0.05)):
-            # the raised floor out of reach, the user's perhaps not (else both give the best damped)
+        if obj_m is not obj and (r is None or (not r.floor_met and r.least_damping >= floor)):
+            # the raised floor out of reach, the user's not (the best damped meets it): the user's
             r = better(r, ob.optimise(inp, obj, band_margin=margin, **kw))
         return r
 
