@@ -300,9 +300,15 @@ SUBSAMPLED = pytest.mark.xfail(
     strict=False)
 
 
-@pytest.mark.parametrize("verify", [None, pytest.param(60, marks=SUBSAMPLED)],
-                         ids=["every-point-verified", "verified-on-60-points"])
-@pytest.mark.parametrize("case", FIDELITY_GRID, ids=lambda c: f"{c[0]}-{c[1]}-{c[2] or 'table1'}")
+def _fidelity_id(c):
+    return f"{c[0]}-{c[1]}-{c[2] or 'table1'}"
+
+
+# every sweep of the grid verified at every point; the first two also verified on 60 points only
+@pytest.mark.parametrize("case, verify", [
+    *(pytest.param(c, None, id=f"{_fidelity_id(c)}-every-point-verified") for c in FIDELITY_GRID),
+    *(pytest.param(c, 60, marks=SUBSAMPLED, id=f"{_fidelity_id(c)}-verified-on-60-points")
+      for c in FIDELITY_GRID[:2])])
 def test_objective_sweep_point_is_the_design_of_design(case, verify, fidelity_log, monkeypatch):
     """Each checked point of a fast-objective sweep against design() computed on its own there.
 
@@ -315,8 +321,6 @@ def test_objective_sweep_point_is_the_design_of_design(case, verify, fidelity_lo
 
     env, variable, fixed, (lo, hi) = case
     if verify is not None:
-        if case not in FIDELITY_GRID[:2]:
-            pytest.skip("the sub-sampled verification on two sweeps")
         monkeypatch.setattr(sw, "VERIFY_POINTS", verify)
     v = env_range(lo, hi, FIDELITY_POINTS, parameter=variable)
     r = _sweep(env, v, variable=variable, **fixed)
