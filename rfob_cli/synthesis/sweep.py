@@ -77,6 +77,7 @@ from rfob_cli.loop.model import TABLE_I
 from rfob_cli.loop.polynomials import eq28_coefficients
 from rfob_cli.synthesis.rules import DEFAULT_ETA, DEFAULT_GAMMA, DEFAULT_XI_DAMPING, Env, make_inputs
 from rfob_cli.loop.validation import LIMITS, ParameterError, within_memory
+from rfob_cli.numerics.cubic import close_roots, closed_form_roots, newton_step
 from rfob_cli.records import frozen
 
 SWEEP_VARIABLES = ("k_env", "d_env")
@@ -357,75 +358,6 @@ def _round_down_3sf(x: np.ndarray) -> np.ndarray:
     return out
 
 
-def _cubic_roots(c2, c1, c0) -> tuple[np.ndarray, np.ndarray]:
-    """Real roots of ``u^3 + c2 u^2 + c1 u + c0`` as :func:`rfob_cli.numerics.cubic.real_roots`.
-
-    Same realness rule (discriminant (A1) >= 0: three real roots, else one),
-    closed-form roots (trigonometric / Cardano) polished with a guarded
-    Newton step.  Returns ``(roots (n, 3), near_double)``: roots NaN-padded
-    and *not* sorted; ``near_double`` flags rows where the discriminant's
-    sign is within rounding (1e-12 of its terms) or two real roots agree to
-    1e-6 -- there the two methods may disagree.
-    """
-    # (A1) with a3 = 1; products instead of powers (faster).  Where it is
-    # too small for its sign to be certain, ``near_double`` flags the row.
-    c2c1 = c2 * c1
-    disc = 18.0 * c2c1 * c0 - 4.0 * (c2 * c2 * c2) * c0 + c2c1 * c2c1 - 4.0 * (c1 * c1 * c1) - 27.0 * (c0 * c0)
-    three = disc >= 0.0
-    sh = c2 / 3.0
-    pp = c1 - c2 * sh  # depressed: t^3 + pp t + qq, u = t - c2/3
-    qq = (2.0 * sh * sh - c1) * sh + c0
-    n = c2.shape[0]
-    roots = np.full((n, 3), np.nan)
-    i3 = np.flatnonzero(three)
-    i1 = np.flatnonzero(~three)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        if i3.size:
-            p3, q3, s3 = pp[i3], qq[i3], sh[i3]
-            mm = 2.0 * np.sqrt(np.maximum(-p3, 0.0) / 3.0)
-            arg = np.clip(np.where(mm > 0, 3.0 * q3 / (p3 * mm), 0.0), -1.0, 1.0)
-            th = np.arccos(arg) / 3.0
-            roots[i3, 0] = mm * np.cos(th) - s3
-            roots[i3, 1] = mm * np.cos(th - 2.0 * np.pi / 3.0) - s3
-            roots[i3, 2] = mm * np.cos(th + 2.0 * np.pi / 3.0) - s3
-        if i1.size:
-            p1, q1 = pp[i1], qq[i1]
-            r = np.sqrt(np.maximum(q1 * q1 / 4.0 + p1 * p1 * p1 / 27.0, 0.0))
-            a = -np.sign(q1) * np.cbrt(np.abs(q1) / 2.0 + r)
-            a = np.where(a == 0.0, np.cbrt(-q1), a)
-            roots[i1, 0] = np.where(a != 0.0, a - p1 / (3.0 * a), 0.0) - sh[i1]
-    roots = _newton(roots, c2[:, None], c1[:, None], c0[:, None])
-    terms = (np.abs(18.0 * c2c1 * c0) + np.abs(4.0 * (c2 * c2 * c2) * c0) + c2c1 * c2c1
-             + np.abs(4.0 * (c1 * c1 * c1)) + 27.0 * (c0 * c0))
-    return roots, (np.abs(disc) <= 1e-12 * terms) | _close_roots(roots)
-
-
-def _close_roots(roots: np.ndarray) -> np.ndarray:
-    """Rows with two real roots within 1e-6 relative (a near-double root)."""
-    close = np.zeros(roots.shape[0], bool)
-    with np.errstate(invalid="ignore"):
-        for i in range(roots.shape[1]):
-            for j in range(i + 1, roots.shape[1]):
-                a, b = roots[:, i], roots[:, j]
-                close |= np.abs(a - b) <= 1e-6 * np.maximum(np.abs(a), np.abs(b))
-    return close
-
-
-def _newton(u, b2, b1, b0):
-    """One guarded Newton step (kept only where ``|f|`` does not grow).
-
-    The closed-form roots are accurate to a few ulps away from double roots
-    (which are flagged), so one step reaches the accuracy of the two steps
-    :func:`rfob_cli.numerics.cubic.real_roots` takes after its eigenvalues.
-    """
-    with np.errstate(divide="ignore", invalid="ignore"):
-        fu = ((u + b2) * u + b1) * u + b0
-        dp = (3.0 * u + 2.0 * b2) * u + b1
-        trial = u - fu / dp
-        ft = ((trial + b2) * trial + b1) * trial + b0
-        return np.where(np.abs(ft) <= np.abs(fu), trial, u)
-
-
 def _rule_a_roots(xi: np.ndarray, eta: float, delta: np.ndarray):
     """Positive roots of (A3) in ``u = 1/k``: ``u^3 - a u + b``, ``a = 1 + 2 eta xi^2``, ``b = eta xi delta``.
 
@@ -443,8 +375,8 @@ def _rule_a_roots(xi: np.ndarray, eta: float, delta: np.ndarray):
         th = np.arccos(np.clip(-3.0 * b / (a * mm), -1.0, 1.0)) / 3.0
         u[i3, 0] = mm * np.cos(th)
         u[i3, 1] = mm * np.cos(th - 2.0 * np.pi / 3.0)
-    u = _newton(u, 0.0, c1[:, None], c0[:, None])
-    near_double = (np.abs(disc) <= 1e-12 * (np.abs(4.0 * (c1 * c1 * c1)) + 27.0 * (c0 * c0))) | _close_roots(u)
+    u = newton_step(u, 0.0, c1[:, None], c0[:, None])
+    near_double = (np.abs(disc) <= 1e-12 * (np.abs(4.0 * (c1 * c1 * c1)) + 27.0 * (c0 * c0))) | close_roots(u)
     return u, near_double
 
 
@@ -527,7 +459,7 @@ def _rule_a(e: _Env, xi: np.ndarray, eta: float):
 def _rule_b(e: _Env, xi: np.ndarray):
     """Vectorised :func:`rfob_cli.synthesis.rules.rule_b_k`: ``(k, eta, ambiguous)``."""
     c2 = -2.0 * xi * e.theta
-    u, near = _cubic_roots(c2, -(1.0 - 4.0 * xi**2 - e.delta * e.theta), -2.0 * xi * e.delta)
+    u, near = closed_form_roots(c2, -(1.0 - 4.0 * xi**2 - e.delta * e.theta), -2.0 * xi * e.delta)
     k, eta, amb = _pick(e, xi, u, None)
     return k, eta, amb | near
 
