@@ -134,9 +134,9 @@ CHECK_TOL = 0.05
 VERIFY_POINTS = 16384
 """Points of a sweep at which the interpolated design is verified (every point of a smaller sweep)."""
 MAX_SOLVES = 1500
+"""Solutions of the objective one sweep may compute (anchors and checks)."""
 LOCAL_TOL = 1e-4
 """The continuation's zoom ends at this step (log coordinates); design()'s global search at 1e-5."""
-"""Solutions of the objective one sweep may compute (anchors and checks)."""
 
 _UNITS = {"k_env": "N/m", "d_env": "N s/m"}
 _FIELDS = ("alpha_g", "c_f", "xi", "wn", "k", "p", "eta", "gamma")
