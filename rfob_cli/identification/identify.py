@@ -1703,13 +1703,13 @@ def _identify(log: MotionLog, opt: IdentificationOptions) -> IdentificationResul
                                       initial=th0, projection=opt.projection,
                                       initial_covariance=opt.initial_covariance,
                                       constant_column=3)
-        return idx, None, phi, yv, run, cond
+        return idx, phi, yv, run, cond
 
     free_mask, contact_mask = usable_masks(contact)
     fr = run_free(free_mask)
     if source == "rfob" and fr is not None:
         # second pass: detect again with the RFOB of the identified plant
-        plant1 = tuple(fr[4].estimates[-1])
+        plant1 = tuple(fr[3].estimates[-1])
         sig2 = rfob(plant1)
         thr2 = threshold
         if opt.contact_threshold_n is None:
@@ -1732,7 +1732,7 @@ def _identify(log: MotionLog, opt: IdentificationOptions) -> IdentificationResul
         warnings.append("no free-motion samples: the RFOB uses the nominal plant "
                         f"(M = {opt.nominal_mass_kg:g} kg, no friction)")
     else:
-        idx, _, phi, yv, run, cond = fr
+        idx, phi, yv, run, cond = fr
         fr = None  # the filtered channels are not needed any more (memory)
         free_res = _phase_result("free", FREE_PARAMETERS, log, idx, run, phi, yv,
                                  opt.forgetting_free, lo_f_hi[:, 0], lo_f_hi[:, 1], opt,

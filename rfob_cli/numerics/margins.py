@@ -363,10 +363,8 @@ def _margins(A, B, C, D, sample_time_s, n_grid) -> Margins:
         v, dv = ev(x, derivative=True)
         return np.where(kind == 0, v.imag / abs(v), np.where(kind == 1, np.log(abs(v)), (np.conj(1 + v) * dv).real))
 
-    vals = [families[k] for k in kind]
-    fa = np.array([v[i] for v, i in zip(vals, idx)])
-    fb = np.array([v[i + 1] for v, i in zip(vals, idx)])
-    root = _refine(value, w[idx], w[idx + 1], fa, fb)  # (stability_margins ignores floating-point errors)
+    f_grid = np.stack(families)
+    root = _refine(value, w[idx], w[idx + 1], f_grid[kind, idx], f_grid[kind, idx + 1])  # (stability_margins ignores floating-point errors)
     wpc, wgc, wst = ([float(x) for x in root[kind == k]] for k in range(3))
 
     finite_dc = n == 0 or bool(np.linalg.cond((0.0 if ts is None else 1.0) * np.eye(n) - A) < 1e12)

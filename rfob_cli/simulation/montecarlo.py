@@ -325,7 +325,7 @@ def check_runs(campaign: Campaign) -> None:
     for lo in range(0, c.spec.n_runs, _CHECK_CHUNK):
         hi = min(c.spec.n_runs, lo + _CHECK_CHUNK)
         m, kf, k, d, cl = _draw(c.spec, c.plant, c.environment, lo, hi)
-        for j in np.flatnonzero(_suspects(c.plant, c.environment, c.settings, m, kf, k, d, cl)):
+        for j in np.flatnonzero(_suspects(c.plant, c.settings, m, kf, k, d, cl)):
             plants, envs = c.systems(lo + int(j), lo + int(j) + 1)
             try:
                 _validate(plants[0], envs[0], c.loop, c.reference, c.sensor, c.settings, c.ideal_velocity)

@@ -501,7 +501,7 @@ def validate_inputs(loop: Loop, plant: Plant, environment: Environment, referenc
     _validate(plant, environment, loop, reference, sensor, settings, ideal_velocity)
 
 
-def _suspects(plant, env, st, mass, thrust, stiffness, damping, coulomb) -> np.ndarray:
+def _suspects(plant, st, mass, thrust, stiffness, damping, coulomb) -> np.ndarray:
     """Runs of a campaign that :func:`_validate` may refuse, as a boolean mask (vectorised).
 
     The systems of a Monte Carlo campaign differ from its validated nominal
@@ -512,15 +512,22 @@ def _suspects(plant, env, st, mass, thrust, stiffness, damping, coulomb) -> np.n
     :func:`_validate`; one inside is checked by it, for its message.
     """
     h = st.sample_time_s / st.substeps
-    kv, vs = plant.viscous_friction_n_s_per_m, plant.coulomb_smoothing_m_per_s
     with np.errstate(all="ignore"):
         ok = (np.isfinite(mass) & (mass > 0) & np.isfinite(thrust) & (thrust > 0)
               & np.isfinite(coulomb) & (coulomb >= 0) & np.isfinite(stiffness) & (stiffness >= 0)
               & np.isfinite(damping) & (damping >= 0))
-        ok &= ~(np.sqrt(stiffness / mass) * h > MAX_OMEGA_H)
-        ok &= ~((damping + kv) / mass * h > MAX_OMEGA_H)
-        ok &= ~(coulomb / (vs * mass) * h > MAX_OMEGA_H)
+        for _, _, w, _ in _rates(mass, stiffness, damping, coulomb, plant.viscous_friction_n_s_per_m,
+                                 plant.coulomb_smoothing_m_per_s):
+            ok &= ~(w * h > MAX_OMEGA_H)
     return ~ok
+
+
+def _rates(mass, stiffness, damping, coulomb, kv, vs):
+    """The rates a sub-step must resolve, ``(parameter, value, rate, what)``: sqrt(K/M), (D + k_vsc)/M and
+    k_clmb/(v_s M), of scalars (:func:`_validate`) or of a campaign's drawn arrays (:func:`_suspects`)."""
+    return (("environment.stiffness_n_per_m", stiffness, np.sqrt(stiffness / mass), "sqrt(K/M)"),
+            ("environment.damping_n_s_per_m", damping, (damping + kv) / mass, "(D + k_vsc)/M"),
+            ("plant.coulomb_friction_n", coulomb, coulomb / (vs * mass), "k_clmb/(v_s M)"))
 
 
 def _validate(plant, env, ctrl, ref, sensor, st, ideal_velocity=False):
@@ -593,13 +600,7 @@ def _validate(plant, env, ctrl, ref, sensor, st, ideal_velocity=False):
                   f"(g Ts <= {MAX_G_TS:g} with Ts = {ts:g} s; reduce "
                   "settings.sample_time_s)")
     h = ts / st.substeps
-    rates = (("environment.stiffness_n_per_m", k, math.sqrt(k / m),
-              "sqrt(K/M)"),
-             ("environment.damping_n_s_per_m", d, (d + kv) / m,
-              "(D + k_vsc)/M"),
-             ("plant.coulomb_friction_n", kc, kc / (vs * m),
-              "k_clmb/(v_s M)"))
-    for name, val, w, what in rates:
+    for name, val, w, what in _rates(m, k, d, kc, kv, vs):
         if w * h > MAX_OMEGA_H:
             invalid(name, val, f"{what} * Ts/N <= {MAX_OMEGA_H:g} (now "
                   f"{w * h:.3g}; increase settings.substeps or reduce "

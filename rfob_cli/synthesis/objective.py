@@ -273,12 +273,14 @@ def _eta_roots(inp, xi: np.ndarray, eta: float) -> tuple[np.ndarray, np.ndarray]
 # metrics of eq. (28), batched
 
 
-def model_poles(inp, c: Candidates) -> tuple[np.ndarray, np.ndarray]:
+def model_poles(inp, c: Candidates, *, k_env=None, d_env=None) -> tuple[np.ndarray, np.ndarray]:
     """Poles of eq. (28) (eq. (12) for damping), shape ``(N, n)``, and the
     numerator's ``s`` coefficient (numerator ``1 + z s`` at DC gain 1).
 
     ``xi`` is split from 1 by ``1e-8`` so that the partial fractions stay
-    defined (evaluation only).
+    defined (evaluation only).  ``k_env``/``d_env`` (arrays like ``c.xi``)
+    replace the inputs' environment point by point (the sweep), as in
+    :func:`candidates`.
     """
     xi = np.minimum(c.xi, 1.0 - _XI_SPLIT)
     wd = c.wn * np.sqrt(1.0 - xi**2)
@@ -286,8 +288,9 @@ def model_poles(inp, c: Candidates) -> tuple[np.ndarray, np.ndarray]:
     if inp.env is Env.DAMPING:
         return np.stack(pair, axis=1), np.zeros(c.xi.shape)
     poles = np.stack([-c.p + 0j, *pair], axis=1)
-    z = (inp.d_env or 0.0) / inp.k_env
-    return poles, np.full(c.xi.shape, z)
+    d = (inp.d_env or 0.0) if d_env is None else d_env
+    z = d / (inp.k_env if k_env is None else k_env)
+    return poles, np.broadcast_to(z, c.xi.shape).copy()
 
 
 def _residues(poles: np.ndarray, z: np.ndarray) -> np.ndarray:

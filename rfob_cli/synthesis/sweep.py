@@ -1209,13 +1209,7 @@ def _figures(env, base, c, kk, dd) -> tuple[np.ndarray, np.ndarray]:
     k = kk[idx] if env is not Env.DAMPING else 0.0
     zeta[idx] = ob.least_damping(designed_loop_poles(base.mass, base.thrust, base.gv, base.alpha,
                                                      sub.alpha_g / base.alpha, sub.c_f, d, k))
-    xi = np.minimum(sub.xi, 1.0 - ob._XI_SPLIT)  # as objective.model_poles
-    wd = sub.wn * np.sqrt(1.0 - xi**2)
-    pair = [-xi * sub.wn + 1j * wd, -xi * sub.wn - 1j * wd]
-    if env is Env.DAMPING:
-        poles, z = np.stack(pair, axis=1), np.zeros(idx.size)
-    else:
-        poles, z = np.stack([-sub.p + 0j, *pair], axis=1), np.broadcast_to(d / kk[idx], (idx.size,)).copy()
+    poles, z = ob.model_poles(base, sub, k_env=None if env is Env.DAMPING else kk[idx], d_env=d)
     fig[idx] = ob.bandwidths(poles, z) if base.objective.name == "bandwidth" else ob.settling_times(poles, z)
     return fig, zeta
 
