@@ -26,7 +26,10 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
+try:  # the installed package (with its compiled kernels), else this checkout (numpy fallbacks only)
+    import rfob_cli  # noqa: F401
+except ImportError:
+    sys.path.insert(0, str(ROOT))
 
 
 def _process(code: str, repeat: int) -> float:

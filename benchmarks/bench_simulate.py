@@ -45,7 +45,10 @@ sys.path.insert(0, str(__import__('pathlib').Path(__file__).resolve().parent.par
 from helpers import controller_loop  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(ROOT))
+try:  # the installed package (with its compiled kernels), else this checkout (numpy fallbacks only)
+    import rfob_cli  # noqa: F401
+except ImportError:
+    sys.path.insert(0, str(ROOT))
 
 from rfob_cli import simkernel  # noqa: E402
 from rfob_cli.simulation.montecarlo import MonteCarloSpec, monte_carlo  # noqa: E402

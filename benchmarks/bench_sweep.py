@@ -45,7 +45,10 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(ROOT))
+try:  # the installed package (with its compiled kernels), else this checkout (numpy fallbacks only)
+    import rfob_cli  # noqa: F401
+except ImportError:
+    sys.path.insert(0, str(ROOT))
 
 from rfob_cli.synthesis.rules import design, make_inputs  # noqa: E402
 from rfob_cli.synthesis.sweep import env_range, sweep  # noqa: E402
@@ -61,7 +64,11 @@ CASES = (
 def in_process(points: int, repeat: int) -> None:
     values = env_range(10.0, 1e6, points)
     sweep("stiff-damping", values[:1000])  # warm up imports and caches
-    print(f"{points} environments, log-spaced 10..1e6; median of {repeat} runs; load {os.getloadavg()[0]:.2f}")
+    from rfob_cli.numerics import native
+
+    print(f"{points} environments, log-spaced 10..1e6; median of {repeat} runs; load {os.getloadavg()[0]:.2f}; "
+          f"rfob_cli from {Path(native.__file__).parents[1]}, design kernel "
+          f"{'loaded' if native.available() else 'NOT loaded (numpy fallback)'}")
     paper: dict = {}
     for objective, target in (("paper", 1.0), ("fast", 2.0)):
         for env, variable in CASES:

@@ -18,8 +18,9 @@ import rfob_cli
 def _modules():
     names = ["rfob_cli"]
     for info in pkgutil.walk_packages(rfob_cli.__path__, "rfob_cli."):
-        if info.name.startswith(("rfob_cli.cli", "rfob_cli.plots")) or info.name.endswith(("__main__", "_simkernel")):
-            continue  # the CLI (typer) and the plots (matplotlib) have no doctests
+        if info.name.startswith(("rfob_cli.cli", "rfob_cli.plots")) or \
+                info.name.endswith(("__main__", "_simkernel", "_designkernel")):
+            continue  # the CLI (typer) and the plots (matplotlib) have no doctests; the kernels are C
         names.append(info.name)
     return names
 

@@ -81,14 +81,15 @@ CLI_MAY_IMPORT = ("errors", "io", "plots", "cli")
 
 # Libraries confined to one place: (module path relative to the package,
 # whether the importer must be exactly that module rather than inside it).
-CONFINED: dict[str, tuple[tuple[str, ...], bool]] = {
-    "typer": (("cli",), False),
-    "rich": (("cli",), False),
-    "matplotlib": (("plots",), False),
-    "ctypes": (("simulation", "kernel"), True),
+CONFINED: dict[str, tuple[tuple[tuple[str, ...], ...], bool]] = {
+    "typer": ((("cli",),), False),
+    "rich": ((("cli",),), False),
+    "matplotlib": ((("plots",),), False),
+    # the loaders of the two compiled kernels: the simulation's and the design evaluation's
+    "ctypes": ((("simulation", "kernel"), ("numerics", "native")), True),
     # the extra 'distributed': imported only by --scheduler's module
-    "dask": (("simulation", "distributed"), True),
-    "distributed": (("simulation", "distributed"), True),
+    "dask": ((("simulation", "distributed"),), True),
+    "distributed": ((("simulation", "distributed"),), True),
 }
 
 # Group names of the two top files (every other module's group is the first
@@ -627,10 +628,10 @@ def check_third_party_confinement(root: Path) -> list[str]:
             library = imp.target.partition(".")[0]
             if library not in CONFINED:
                 continue
-            allowed, exact = CONFINED[library]
-            if (place == allowed) if exact else (place[: len(allowed)] == allowed):
+            homes, exact = CONFINED[library]
+            if any((place == allowed) if exact else (place[: len(allowed)] == allowed) for allowed in homes):
                 continue
-            home = f"{tree.pkg}/{'/'.join(allowed)}" + (".py" if exact else "/")
+            home = " or ".join(f"{tree.pkg}/{'/'.join(allowed)}" + (".py" if exact else "/") for allowed in homes)
             out.append(_where(src, imp.lineno, imp.text, f"{library} may be imported only in {home}"))
     return out
 

@@ -54,6 +54,7 @@ from rfob_cli.loop.blockdiagram import designed_loop_poles
 from rfob_cli.loop.constraints import BOUND_RTOL
 from rfob_cli.loop.model import Env
 from rfob_cli.loop.validation import LIMITS, ParameterError, limited
+from rfob_cli.numerics import native
 from rfob_cli.numerics.cubic import real_roots
 from rfob_cli.records import frozen
 
@@ -70,6 +71,8 @@ __all__ = [
     "settling_times",
     "bandwidths",
     "least_damping",
+    "loop_least_damping",
+    "fast_settling_times",
     "metric_of",
 ]
 
@@ -420,6 +423,33 @@ def least_damping(poles: np.ndarray) -> np.ndarray:
     return np.where(unstable, np.minimum(pair, -1.0), pair)
 
 
+def loop_least_damping(mass, thrust, gv, alpha, g, c_f, d_env, k_env) -> np.ndarray:
+    """:func:`least_damping` of the designed loops with the velocity filter
+    (:func:`rfob_cli.loop.blockdiagram.designed_loop_poles`, same arguments).
+
+    Computed by the compiled kernel (:mod:`rfob_cli.numerics.native`) when it
+    is there, else (and for any row whose QR iteration did not converge) by
+    numpy's eigenvalues; the two agree to about 1e-14.
+    """
+    zeta = native.least_damping_gv(mass, thrust, gv, alpha, g, c_f, d_env, k_env,
+                                   keep_x=bool(np.any(np.asarray(k_env) != 0.0)))
+    if zeta is None:
+        return least_damping(designed_loop_poles(mass, thrust, gv, alpha, g, c_f, d_env, k_env))
+    redo = np.flatnonzero(np.isnan(zeta))
+    if redo.size:
+        pick = (lambda x: np.asarray(x)[redo] if np.ndim(x) else x)  # noqa: E731
+        zeta[redo] = least_damping(designed_loop_poles(mass, thrust, gv, alpha, pick(g), pick(c_f),
+                                                       pick(d_env), pick(k_env)))
+    return zeta
+
+
+def fast_settling_times(poles: np.ndarray, z: np.ndarray, band: float = SETTLING_BAND) -> np.ndarray:
+    """:func:`settling_times` by the compiled kernel when it is there (the same
+    algorithm step by step; equal to about 1e-15), else by numpy."""
+    out = native.settling_times(poles, z, band)
+    return settling_times(poles, z, band) if out is None else out
+
+
 def evaluate(inp, c: Candidates, objective: Objective,
              band_margin: float = _BAND_MARGIN) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Cost (lower is better, ``inf`` outside the set), the objective's metric
@@ -437,10 +467,8 @@ def evaluate(inp, c: Candidates, objective: Objective,
     if idx.size == 0:
         return cost, metric, zeta
     sub = c.take(idx)
-    g = sub.alpha_g / inp.alpha
-    pv = designed_loop_poles(inp.mass, inp.thrust, inp.gv, inp.alpha, g, sub.c_f,
-                             inp.d_env or 0.0, inp.k_env or 0.0)
-    zv = least_damping(pv)
+    zv = loop_least_damping(inp.mass, inp.thrust, inp.gv, inp.alpha, sub.alpha_g / inp.alpha, sub.c_f,
+                            inp.d_env or 0.0, inp.k_env or 0.0)
     zeta[idx] = zv
     keep = zv >= objective.min_damping
     poles, z = model_poles(inp, sub)
@@ -454,7 +482,7 @@ def evaluate(inp, c: Candidates, objective: Objective,
         # The best settling time sits where a peak of the tail touches the band; searched against a band
         # 0.1 % narrower, the chosen design's peaks stay inside the true 2 % band (the scan's 5e-4
         # error on a peak is below that margin), so the settling time it reports is the true one.
-        m[sel] = settling_times(poles[sel], z[sel], band=SETTLING_BAND * (1.0 - band_margin))
+        m[sel] = fast_settling_times(poles[sel], z[sel], band=SETTLING_BAND * (1.0 - band_margin))
     metric[idx] = m
     with np.errstate(all="ignore"):
         if objective.name == "max-damping":
@@ -610,7 +638,7 @@ def optimise(inp, objective: Objective, start: tuple[float, float] | None = None
 def metric_of(inp, xs, ss, objective: Objective) -> np.ndarray:
     """The objective's figure (settling time or bandwidth of eq. (28)) at given designs."""
     poles, z = model_poles(inp, candidates(inp, xs, ss))
-    return bandwidths(poles, z) if objective.name == "bandwidth" else settling_times(poles, z)
+    return bandwidths(poles, z) if objective.name == "bandwidth" else fast_settling_times(poles, z)
 
 
 _N_STARTS = 5

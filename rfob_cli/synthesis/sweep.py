@@ -1028,7 +1028,38 @@ def _objective_sweep(env: Env, base, variable, v, kk, dd, out, status, rule, pol
         if base.eta is not None and env is not Env.DAMPING:
             second = _eta_root_nearest(base, xi, second, kk[sel], dd[sel])
         envs = dict(k_env=None if env is Env.DAMPING else kk[sel], d_env=None if env is Env.STIFF else dd[sel])
-        return valid, ob.candidates(base, xi, second, **envs)
+        c = ob.candidates(base, xi, second, **envs)
+        if env is not Env.DAMPING and base.eta is None and n_a > 1:
+            # where (xi, k) interpolated leave the set (a sliver in k where D/M >> g_v), alpha g is
+            # interpolated instead (it lies in (0, g_v/2] at both anchors) and k solved from it
+            fix = np.flatnonzero(valid & ~c.ok & ~exact_lo & ~exact_hi)
+            if fix.size:
+                ag_key = anchor_alpha_g(keys)
+                jf, wf = j[fix], w[fix]
+                with np.errstate(invalid="ignore", divide="ignore"):
+                    ag = np.exp((1 - wf) * np.log(ag_key[jf - 1]) + wf * np.log(ag_key[jf]))
+                at_f = sel[fix]
+                k_f = _alpha_g_root_nearest(base, xi[fix], second[fix], ag, kk[at_f], dd[at_f])
+                c_f = ob.candidates(base, xi[fix], k_f, k_env=kk[at_f],
+                                    d_env=None if env is Env.STIFF else dd[at_f])
+                take = fix[c_f.ok]
+                for name in c.__dataclass_fields__:
+                    getattr(c, name)[take] = getattr(c_f, name)[c_f.ok]
+        return valid, c
+
+    alpha_g_of: dict = {}
+
+    def anchor_alpha_g(keys):
+        """``alpha g`` of the anchors' designs at their own environments (NaN without one)."""
+        new = [int(k) for k in keys if int(k) not in alpha_g_of]
+        if new:
+            at_k = first[np.array(new, np.int64)]
+            rl = [res[k] for k in new]
+            xs = np.array([r.xi if r is not None else np.nan for r in rl])
+            ss = np.array([r.second if r is not None else np.nan for r in rl])
+            ck = ob.candidates(base, xs, ss, k_env=kk[at_k], d_env=None if env is Env.STIFF else dd[at_k])
+            alpha_g_of.update(zip(new, np.where(ck.ok, ck.alpha_g, np.nan)))
+        return np.array([alpha_g_of[int(k)] for k in keys])
 
     def worse(fig, ref_lo, ref_hi, ref):
         """Interpolated figures ``fig`` too far from their anchors' (``ref`` interpolated between them)."""
@@ -1049,15 +1080,19 @@ def _objective_sweep(env: Env, base, variable, v, kk, dd, out, status, rule, pol
         np.round(np.linspace(0.0, nu - 1.0, VERIFY_POINTS)).astype(np.int64))
     sample = first[ranks]  # the points verified (indices into v)
     keys = np.array(sorted(res), np.int64)
-    valid, c = interpolate(keys, everything)
-    fig_s, zeta_s = _figures(env, base, c.take(sample), kk[sample], dd[sample])
+    # the refinement works on the samples; every point is interpolated (and checked for designs that
+    # are not admissible) once the samples pass, and after the last refinement
+    valid_s, c_s = interpolate(keys, sample)
+    fig_s, zeta_s = _figures(env, base, c_s, kk[sample], dd[sample])
+    every_point_checked = nu <= VERIFY_POINTS  # the samples are every distinct value
     at_key: dict = {}
 
     def key_figures(keys):
         new = [int(k) for k in keys if int(k) not in at_key]
         if new:
             idx = first[np.array(new)]
-            f, z = _figures(env, base, c.take(idx), kk[idx], dd[idx])
+            _, c_k = interpolate(np.array(new, np.int64), idx)  # a key's design is its anchor's
+            f, z = _figures(env, base, c_k, kk[idx], dd[idx])
             at_key.update({k: (fk, zk) for k, fk, zk in zip(new, f, z)})
         return (np.array([at_key[int(k)][0] for k in keys]), np.array([at_key[int(k)][1] for k in keys]))
 
@@ -1072,21 +1107,54 @@ def _objective_sweep(env: Env, base, variable, v, kk, dd, out, status, rule, pol
             w = (np.log(uniq[ranks]) - la[j - 1]) / (la[j] - la[j - 1])
             ref = np.exp((1.0 - w) * np.log(fa[j - 1]) + w * np.log(fa[j]))
         floor_due = (za[j - 1] >= floor) | (za[j] >= floor)
-        inadmissible = inside & valid[sample] & ~c.ok[sample]
-        low = inside & valid[sample] & c.ok[sample] & floor_due & ~(zeta_s >= floor)
-        slow = (inside & valid[sample] & c.ok[sample] & np.isfinite(fa[j - 1]) & np.isfinite(fa[j])
+        inadmissible = inside & valid_s & ~c_s.ok
+        low = inside & valid_s & c_s.ok & floor_due & ~(zeta_s >= floor)
+        slow = (inside & valid_s & c_s.ok & np.isfinite(fa[j - 1]) & np.isfinite(fa[j])
                 & worse(fig_s, fa[j - 1], fa[j], ref))
         with np.errstate(invalid="ignore", divide="ignore"):
             excess = np.where(inadmissible | low, np.inf, np.where(slow, fig_s / ref, 0.0))
         return j, inadmissible | low | slow, excess
 
+    def lost_intervals(keys, valid, c):
+        """The intervals holding a point (not a sample only) whose interpolated design is not admissible."""
+        if keys.size < 2:
+            return np.zeros(0, np.int64)
+        is_key = np.zeros(nu, bool)
+        is_key[keys] = True
+        at = np.flatnonzero(valid & ~c.ok)
+        at = at[~is_key[pos_v[at]]]
+        return np.unique(np.clip(np.searchsorted(keys, pos_v[at]), 1, keys.size - 1))
+
+    def every_point(keys, full):
+        """The interpolated designs at every point: ``(valid, c, keys)``, from ``full`` (the same at
+        earlier keys, or None) updated in the intervals split since."""
+        if full is None:
+            return (*interpolate(keys, everything), keys)
+        valid, c, old = full
+        split = np.zeros(old.size + 1, bool)
+        split[np.searchsorted(old, np.setdiff1d(keys, old))] = True
+        redo = np.flatnonzero(split[np.searchsorted(old, pos_v)])
+        valid_r, c_r = interpolate(keys, redo)
+        valid[redo] = valid_r
+        for f in c.__dataclass_fields__:
+            getattr(c, f)[redo] = getattr(c_r, f)
+        return valid, c, keys
+
+    full = None
     while True:
         j, flagged, excess = flags(keys)
-        # and every point (not only the samples) whose interpolated design is not admissible
-        j_all = np.clip(np.searchsorted(keys, pos_v), 1, max(keys.size - 1, 1))
-        lost = np.unique(j_all[valid & ~c.ok & ~np.isin(pos_v, keys)]) if keys.size > 1 else np.zeros(0, np.int64)
-        bad = np.union1d(np.unique(j[flagged]), lost)
+        bad = np.unique(j[flagged])
         bad = bad[keys[bad] - keys[bad - 1] >= 2]
+        lost = np.zeros(0, np.int64)
+        if bad.size == 0 and not every_point_checked:
+            # the samples pass: every point, whose interpolated design must be admissible too
+            # (interpolated again only in the intervals split since the last time)
+            valid, c, full_keys = every_point(keys, full)
+            full = (valid, c, full_keys)
+            every_point_checked = True
+            lost = lost_intervals(keys, valid, c)
+            lost = lost[keys[lost] - keys[lost - 1] >= 2]
+            bad = lost
         if bad.size == 0 or solves[0] >= MAX_SOLVES:
             break
         # the worst intervals first: inadmissible points or below the floor, then the slowest
@@ -1103,16 +1171,20 @@ def _objective_sweep(env: Env, base, variable, v, kk, dd, out, status, rule, pol
             done.append(jb)
             if solves[0] >= MAX_SOLVES:
                 break
-        j_all = np.searchsorted(keys, pos_v)
-        in_changed = np.isin(j_all, done) & ~np.isin(pos_v, keys)
+        changed = np.zeros(keys.size + 1, bool)
+        changed[done] = True
+        is_key = np.zeros(nu, bool)
+        is_key[keys] = True
+        rs = np.flatnonzero(changed[np.searchsorted(keys, ranks)] & ~is_key[ranks])  # samples to redo
         keys = np.array(sorted(res), np.int64)
-        redo = np.flatnonzero(in_changed)
-        valid_r, c_r = interpolate(keys, redo)
-        valid[redo] = valid_r
-        for f in c.__dataclass_fields__:
-            getattr(c, f)[redo] = getattr(c_r, f)
-        rs = np.flatnonzero(in_changed[sample])
-        fig_s[rs], zeta_s[rs] = _figures(env, base, c.take(sample[rs]), kk[sample[rs]], dd[sample[rs]])
+        valid_r, c_r = interpolate(keys, sample[rs])
+        valid_s[rs] = valid_r
+        for f in c_s.__dataclass_fields__:
+            getattr(c_s, f)[rs] = getattr(c_r, f)
+        fig_s[rs], zeta_s[rs] = _figures(env, base, c_r, kk[sample[rs]], dd[sample[rs]])
+        every_point_checked = nu <= VERIFY_POINTS
+    if nu <= VERIFY_POINTS or not every_point_checked:
+        valid, c, _ = every_point(keys, full)
     # what the solutions' budget left flagged: at those samples (and at every point whose interpolated
     # design is not admissible) the better of the interpolated design and its two anchors' (xi, k)
     # (gamma) at this environment
@@ -1196,7 +1268,6 @@ def _objective_sweep(env: Env, base, variable, v, kk, dd, out, status, rule, pol
 def _figures(env, base, c, kk, dd) -> tuple[np.ndarray, np.ndarray]:
     """The objective's figure (2 % settling time of eq. (28), or its bandwidth) and the least damping
     with ``g_v`` of the designs ``c`` at the environments ``kk``, ``dd`` (NaN where not admissible)."""
-    from rfob_cli.loop.blockdiagram import designed_loop_poles
     from rfob_cli.synthesis import objective as ob
 
     n = c.xi.size
@@ -1207,10 +1278,10 @@ def _figures(env, base, c, kk, dd) -> tuple[np.ndarray, np.ndarray]:
     sub = c.take(idx)
     d = np.nan_to_num(dd[idx], nan=0.0) if env is not Env.STIFF else 0.0
     k = kk[idx] if env is not Env.DAMPING else 0.0
-    zeta[idx] = ob.least_damping(designed_loop_poles(base.mass, base.thrust, base.gv, base.alpha,
-                                                     sub.alpha_g / base.alpha, sub.c_f, d, k))
+    zeta[idx] = ob.loop_least_damping(base.mass, base.thrust, base.gv, base.alpha, sub.alpha_g / base.alpha,
+                                      sub.c_f, d, k)
     poles, z = ob.model_poles(base, sub, k_env=None if env is Env.DAMPING else kk[idx], d_env=d)
-    fig[idx] = ob.bandwidths(poles, z) if base.objective.name == "bandwidth" else ob.settling_times(poles, z)
+    fig[idx] = ob.bandwidths(poles, z) if base.objective.name == "bandwidth" else ob.fast_settling_times(poles, z)
     return fig, zeta
 
 
@@ -1251,6 +1322,30 @@ def _jumps(variable: str, av, res) -> tuple[dict, ...]:
         out.append({f"{variable}_from": float(a), f"{variable}_to": float(b), "figure_from": ra.metric,
                     "figure_to": rb.metric, "cause": cause})
     return tuple(out)
+
+
+def _alpha_g_root_nearest(base, xi, k_guess, alpha_g, kk, dd):
+    """The root ``k`` at each ``(xi, environment)`` whose design has the given ``alpha g``, nearest ``k_guess``.
+
+    ``alpha g + D/M = (2 + eta) xi k w0`` ((30), (21) for D = 0) with ``eta``
+    from (36) is, in ``u = 1/k``, the cubic ``u^3 - 2 A xi^2 u^2 + (4 xi^2 - 1
+    + 2 A xi^2 psi) u - 4 xi^2 psi = 0`` with ``A = (alpha g + D/M)/(xi w0)``
+    and ``psi = delta/(2 xi)``.  NaN where no root is positive.
+    """
+    from rfob_cli.numerics.cubic import real_roots
+
+    m = base.mass
+    d = np.nan_to_num(dd, nan=0.0)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        w0 = np.sqrt(kk / m)
+        psi = d / np.sqrt(kk * m) / (2.0 * xi)
+        a = (alpha_g + d / m) / (xi * w0)
+        x2 = xi * xi
+        u = real_roots(-2.0 * a * x2, 4.0 * x2 - 1.0 + 2.0 * a * x2 * psi, -4.0 * x2 * psi)
+        k = np.where(u > 0.0, 1.0 / u, np.nan)
+        dist = np.where(np.isfinite(k), np.abs(np.log(k / k_guess[:, None])), np.inf)
+    best = np.argmin(dist, axis=1)
+    return k[np.arange(k.shape[0]), best]
 
 
 def _eta_root_nearest(base, xi, k_guess, kk, dd):

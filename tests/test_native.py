@@ -1,0 +1,233 @@
+"""The compiled design-evaluation kernel (rfob_cli.numerics.native) against its numpy twins.
+
+The references are independent of the C code: LAPACK's eigenvalues
+(``numpy.linalg.eigvals``) of matrices with known spectra and of the loops
+built by :func:`rfob_cli.loop.blockdiagram.designed_loop_poles`, and the numpy
+settling-time scan :func:`rfob_cli.synthesis.objective.settling_times` (itself
+checked against python-control in tests/test_objective.py).
+"""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from numpy.testing import assert_allclose
+
+from rfob_cli.loop.blockdiagram import designed_loop_poles
+from rfob_cli.numerics import native
+from rfob_cli.synthesis import objective as ob
+from rfob_cli.synthesis.rules import make_inputs
+
+needs_c = pytest.mark.skipif(not native.available(), reason="the design kernel _designkernel*.so is not compiled")
+
+
+def _matched(a, b):
+    """Greedy nearest matching of two multisets of eigenvalues: the largest distance."""
+    rest = list(np.asarray(b, complex))
+    worst = 0.0
+    for z in np.asarray(a, complex):
+        d = [abs(z - r) for r in rest]
+        i = int(np.argmin(d))
+        worst = max(worst, d[i])
+        rest.pop(i)
+    return worst
+
+
+def test_kernel_is_built_by_the_install():
+    # the pyproject builds it (optional = true only for machines without a compiler); CI has one,
+    # so there the tests below must not be skipped
+    if not os.environ.get("CI") and not native.available():
+        pytest.skip("no compiled design kernel on this machine (the numpy twins run instead)")
+    assert native.available()
+
+
+@needs_c
+@pytest.mark.parametrize("n", range(1, 9))
+def test_eigenvalues_of_random_and_badly_scaled_matrices(n):
+    rng = np.random.default_rng(n)
+    for _ in range(200):
+        a = rng.standard_normal((n, n)) * np.exp(rng.uniform(-6, 6, (n, 1))) * np.exp(rng.uniform(-6, 6, (1, n)))
+        ref = np.linalg.eigvals(a)
+        got = native.eigenvalues(a)
+        assert got is not None
+        assert _matched(got, ref) <= 1e-10 * np.max(np.abs(ref)) + 1e-300
+
+
+@needs_c
+def test_eigenvalues_of_a_companion_matrix_with_known_roots():
+    roots = np.array([-1.0, -10.0, -100.0 + 300.0j, -100.0 - 300.0j, -1e4])
+    c = np.real(np.poly(roots))
+    a = np.zeros((5, 5))
+    a[0, :] = -c[1:] / c[0]
+    a[1:, :-1] = np.eye(4)
+    assert_allclose(np.sort_complex(native.eigenvalues(a)), np.sort_complex(roots), rtol=1e-9)
+
+
+@needs_c
+def test_eigenvalues_of_a_jordan_block_within_the_perturbation_bound():
+    # a defective double eigenvalue -3: a perturbation eps moves it by sqrt(eps)
+    a = np.array([[-3.0, 1.0, 0.5], [0.0, -3.0, 2.0], [0.0, 0.0, -7.0]])
+    got = np.sort_complex(native.eigenvalues(a))
+    assert_allclose(got[0], -7.0, rtol=1e-12)
+    assert_allclose(got[1:], [-3.0, -3.0], atol=1e-7)
+
+
+@needs_c
+def test_eigenvalues_refuse_orders_outside_the_kernel():
+    assert native.eigenvalues(np.eye(9)) is None
+    assert native.eigenvalues(np.ones((2, 3))) is None
+
+
+def _designs(env, seed=0, **kw):
+    """Admissible candidates spread over the set: the search's own covering grid
+    (:func:`rfob_cli.synthesis.objective._coarse`, 4x denser), jittered."""
+    inp = make_inputs(env, **kw)
+    (x_lo, x_hi), (s_lo, s_hi) = ob._bounds(inp)
+    lo, hi = np.log([x_lo, s_lo]), np.log([x_hi, s_hi])
+    uu = ob._coarse(inp, lo, hi, np.array([True, True]), np.zeros(2), 4)
+    rng = np.random.default_rng(seed)
+    uu = uu + rng.uniform(-0.02, 0.02, uu.shape)
+    c = ob.candidates(inp, np.exp(uu[:, 0]), np.exp(uu[:, 1]))
+    return inp, c.take(np.flatnonzero(c.ok))
+
+
+ENVS = [("stiff-damping", {}), ("stiff", {"k_env": 3e4}), ("damping", {}),
+        ("stiff-damping", {"mass": 0.35, "thrust": 12.0, "gv": 2000.0, "k_env": 800.0, "d_env": 15.0}),
+        # heavy plants, soft environments: poles from 0.01 to 2000 rad/s (a fast mode stepped backwards over
+        # a slow mode's long scan overflowed, and the chosen design settled in 200 s instead of 1 s)
+        ("stiff", {"mass": 3.0, "thrust": 1.0, "gv": 2000.0, "k_env": 100.0}),
+        ("stiff-damping", {"mass": 3.0, "thrust": 1.0, "gv": 1000.0, "k_env": 1500.0, "d_env": 20.0}),
+        ("damping", {"mass": 3.0, "thrust": 1.0, "gv": 2000.0, "d_env": 0.5})]
+
+
+@needs_c
+@pytest.mark.parametrize("env, kw", ENVS)
+def test_least_damping_equals_lapack_on_designed_loops(env, kw):
+    inp, c = _designs(env, **kw)
+    assert c.xi.size > 20
+    g = c.alpha_g / inp.alpha
+    d, k = inp.d_env or 0.0, inp.k_env or 0.0
+    ref = ob.least_damping(designed_loop_poles(inp.mass, inp.thrust, inp.gv, inp.alpha, g, c.c_f, d, k))
+    got = native.least_damping_gv(inp.mass, inp.thrust, inp.gv, inp.alpha, g, c.c_f, d, k, keep_x=k != 0.0)
+    _within_conditioning(inp, g, c.c_f, d, k, got, ref)
+
+
+def _within_conditioning(inp, g, c_f, d, k, got, ref):
+    """Equal to 1e-11, or, where the two differ more, within the first-order error bound of the
+    least-damped pair (its eigenvalue condition number: a pair at 0.1 rad/s beside poles at
+    2000 rad/s is known to about 1e-9 by any backward-stable method)."""
+    from helpers import eigenvalues_with_error_bounds
+
+    from rfob_cli.loop.blockdiagram import _Blocks, _rows
+
+    far = np.flatnonzero(~(np.abs(got - ref) <= 1e-11))
+    assert far.size <= 0.5 * got.size
+    pick = (lambda x: np.asarray(x)[i] if np.ndim(x) else x)  # noqa: E731
+    for i in far:
+        p = _Blocks(inp.mass, inp.thrust, inp.alpha * inp.mass, inp.thrust, inp.mass, inp.thrust, g[i], g[i],
+                    c_f[i], float(pick(d)), float(pick(k)), inp.gv)
+        rows, _, _, names = _rows(p, keep_x=float(pick(k)) != 0.0)
+        w, bound = eigenvalues_with_error_bounds(rows[:, : len(names)])
+        cplx = np.abs(w.imag) > 1e-9 * np.abs(w)
+        j = np.flatnonzero(cplx)[np.argmin(-w.real[cplx] / np.abs(w[cplx]))]
+        assert abs(got[i] - ref[i]) <= 2.0 * bound[j] / abs(w[j]), (i, got[i], ref[i], w[j], bound[j])
+
+
+@needs_c
+def test_least_damping_with_per_point_environments():
+    inp, c = _designs("stiff-damping")
+    rng = np.random.default_rng(3)
+    kk = np.exp(rng.uniform(np.log(10.0), np.log(1e6), c.xi.size))
+    dd = np.exp(rng.uniform(np.log(0.1), np.log(100.0), c.xi.size))
+    g = c.alpha_g / inp.alpha
+    ref = ob.least_damping(designed_loop_poles(inp.mass, inp.thrust, inp.gv, inp.alpha, g, c.c_f, dd, kk))
+    got = native.least_damping_gv(inp.mass, inp.thrust, inp.gv, inp.alpha, g, c.c_f, dd, kk, keep_x=True)
+    _within_conditioning(inp, g, c.c_f, dd, kk, got, ref)
+
+
+@needs_c
+def test_least_damping_flags_unstable_loops_below_minus_one():
+    # C_f far above any design: the loop with g_v is unstable; both routes say so the same way
+    inp = make_inputs("stiff")
+    g, cf = np.array([500.0]), np.array([1e4])
+    ref = ob.least_damping(designed_loop_poles(inp.mass, inp.thrust, inp.gv, inp.alpha, g, cf, 0.0, inp.k_env))
+    got = native.least_damping_gv(inp.mass, inp.thrust, inp.gv, inp.alpha, g, cf, 0.0, inp.k_env, keep_x=True)
+    assert ref[0] <= -1.0
+    assert_allclose(got, ref, atol=1e-12)
+
+
+@needs_c
+@pytest.mark.parametrize("env, kw", ENVS)
+@pytest.mark.parametrize("band", [0.02, 0.02 * (1 - 1e-3), 0.02 * (1 - 0.02)])
+def test_settling_times_equal_the_numpy_scan(env, kw, band):
+    inp, c = _designs(env, **kw)
+    poles, z = ob.model_poles(inp, c)
+    ref = ob.settling_times(poles, z, band)
+    got = native.settling_times(poles, z, band)
+    assert np.array_equal(np.isfinite(got), np.isfinite(ref))
+    fin = np.isfinite(ref)
+    assert fin.sum() > 10
+    assert_allclose(got[fin], ref[fin], rtol=1e-11)
+
+
+@settings(max_examples=300, deadline=None)
+@given(sigma=st.floats(0.1, 1e4), ratio=st.floats(0.01, 20.0), zeta=st.floats(0.05, 0.999),
+       real=st.floats(0.05, 50.0), z=st.floats(0.0, 1.0))
+@needs_c
+def test_settling_times_of_any_three_pole_model(sigma, ratio, zeta, real, z):
+    # a pair of natural frequency sigma, damping zeta, and a real pole real*sigma; numerator 1 + (z/sigma) s
+    wd = sigma * np.sqrt(1 - zeta**2)
+    poles = np.array([[-real * sigma + 0j, -zeta * sigma + 1j * wd, -zeta * sigma - 1j * wd]])
+    zz = np.array([z / (ratio * sigma)])
+    ref = ob.settling_times(poles, zz)
+    got = native.settling_times(poles, zz, ob.SETTLING_BAND)
+    if np.isfinite(ref[0]):
+        assert_allclose(got, ref, rtol=1e-10)
+    else:
+        assert not np.isfinite(got[0])
+
+
+@needs_c
+def test_settling_time_of_a_first_order_lag_is_ln_50_tau():
+    # y = 1 - exp(-t/tau): |y - 1| <= 2 % from tau ln 50 on (the scan's last outside sample
+    # and its linear interpolation sit within the fine step dt/32 of it)
+    tau = 0.01
+    got = native.settling_times(np.array([[-1.0 / tau + 0j]]), np.zeros(1), 0.02)
+    t_up = tau * np.log(1 / 0.02)
+    assert_allclose(got[0], t_up, rtol=2 / 256 / 32 * 1.01)
+
+
+@needs_c
+def test_objective_falls_back_to_numpy_without_the_kernel(monkeypatch):
+    inp, c = _designs("stiff-damping")
+    g = c.alpha_g / inp.alpha
+    with_kernel = ob.loop_least_damping(inp.mass, inp.thrust, inp.gv, inp.alpha, g, c.c_f, inp.d_env, inp.k_env)
+    poles, z = ob.model_poles(inp, c)
+    st_kernel = ob.fast_settling_times(poles, z)
+    monkeypatch.setattr(native, "_load", lambda: None)
+    assert native.least_damping_gv(1, 1, 1, 1, [1], [1], 0, 1, True) is None
+    without = ob.loop_least_damping(inp.mass, inp.thrust, inp.gv, inp.alpha, g, c.c_f, inp.d_env, inp.k_env)
+    assert_allclose(with_kernel, without, atol=1e-11)
+    assert_allclose(ob.fast_settling_times(poles, z), st_kernel, rtol=1e-11)
+
+
+@needs_c
+def test_rows_the_kernel_could_not_solve_are_computed_by_numpy(monkeypatch):
+    inp, c = _designs("stiff-damping")
+    g = c.alpha_g / inp.alpha
+    ref = ob.loop_least_damping(inp.mass, inp.thrust, inp.gv, inp.alpha, g, c.c_f, inp.d_env, inp.k_env)
+    real = native.least_damping_gv
+
+    def failing(*args, **kw):  # every third row "did not converge"
+        out = real(*args, **kw)
+        out[::3] = np.nan
+        return out
+
+    monkeypatch.setattr(native, "least_damping_gv", failing)
+    got = ob.loop_least_damping(inp.mass, inp.thrust, inp.gv, inp.alpha, g, c.c_f, inp.d_env, inp.k_env)
+    assert not np.isnan(got).any()
+    assert_allclose(got, ref, atol=1e-11)
