@@ -191,14 +191,17 @@ def test_settling_times_of_any_three_pole_model(sigma, ratio, zeta, real, z):
         assert not np.isfinite(got[0])
 
 
-@needs_c
-def test_settling_time_of_a_first_order_lag_is_ln_50_tau():
-    # y = 1 - exp(-t/tau): |y - 1| <= 2 % from tau ln 50 on (the scan's last outside sample
-    # and its linear interpolation sit within the fine step dt/32 of it)
-    tau = 0.01
-    got = native.settling_times(np.array([[-1.0 / tau + 0j]]), np.zeros(1), 0.02)
-    t_up = tau * np.log(1 / 0.02)
-    assert_allclose(got[0], t_up, rtol=2 / 256 / 32 * 1.01)
+@pytest.mark.parametrize("route", ["numpy", "kernel"])
+@pytest.mark.parametrize("tau", [1e-3, 0.01, 7.0])
+def test_settling_time_of_a_first_order_lag_is_ln_50_tau(route, tau):
+    # y = 1 - exp(-t/tau): |y - 1| <= 2 % from tau ln 50 on.  The band crossing is interpolated
+    # linearly between the fine samples (dt/32 apart) around it: exact to ~1e-8.  (Until this
+    # stop the last sample outside was returned instead, up to dt/32 = 1.2e-4 t early.)
+    if route == "kernel" and not native.available():
+        pytest.skip("the design kernel is not compiled")
+    f = ob.settling_times if route == "numpy" else (lambda p, z: native.settling_times(p, z, ob.SETTLING_BAND))
+    poles = np.array([[-1.0 / tau + 0j]])
+    assert_allclose(f(poles, np.zeros(1))[0], tau * np.log(50.0), rtol=1e-7)
 
 
 @needs_c

@@ -13,7 +13,7 @@ import pytest
 from numpy.testing import assert_allclose
 
 import rfob_cli as rfob
-from rfob_cli.analysis.performance import predict_performance
+from rfob_cli.analysis.performance import _SAMPLES, predict_performance
 from rfob_cli.loop.blockdiagram import force_loop
 from rfob_cli.loop.model import Loop
 
@@ -55,7 +55,12 @@ def _check_metrics(metrics, sys, rtol_time):
     info = ct.step_info(np.squeeze(resp.outputs), T=resp.time, SettlingTimeThreshold=0.02,
                         RiseTimeLimits=(0.1, 0.9))
     assert_allclose(metrics.rise_time_s, info["RiseTime"], rtol=rtol_time)
-    assert_allclose(metrics.settling_time_s, info["SettlingTime"], rtol=rtol_time)
+    # the settling time is the first sample inside the band after the last one outside, on the module's
+    # grid of _SAMPLES steps over 15 time constants of the slowest pole: between the true crossing and one
+    # step after it (python-control's own grid is 75x finer, its error one of its steps)
+    step = 15.0 / float(np.min(-poles.real)) / _SAMPLES
+    late = metrics.settling_time_s - info["SettlingTime"]
+    assert -t[1] <= late <= step + t[1], (late, step)
     assert_allclose(metrics.overshoot_percent, info["Overshoot"], rtol=1e-3, atol=1e-3)
     assert_allclose(metrics.bandwidth_rad_s, ct.bandwidth(sys), rtol=1e-6)
     assert_allclose(metrics.dc_gain, ct.dcgain(sys), rtol=1e-9)
@@ -63,8 +68,8 @@ def _check_metrics(metrics, sys, rtol_time):
 
 @pytest.mark.parametrize("name", sorted(LOOPS))
 def test_eq28_and_loop_with_gv_match_python_control(name):
-    """Both continuous models against python-control (the two step grids differ: settling and rise agree
-    to their resolution, 0.1 %; bandwidth to 1e-6)."""
+    """Both continuous models against python-control (the two step grids differ: rise agrees to 0.1 %,
+    settling to one step of the module's grid; bandwidth to 1e-6)."""
     loop = LOOPS[name]
     perf = predict_performance(loop)
     assert perf.ideal.model == "eq. (28)"

@@ -509,9 +509,9 @@ void rfob_settling_times(long n, int np_, const double *pre, const double *pim, 
             }
         }
 #undef ERR
-        /* objective.settling_times' indexing: the last sample outside and the one before it */
-        int i1 = last < 0 ? 32 : last;
-        int i0 = i1 - 1 < 0 ? 32 : i1 - 1;
+        /* the first sample after the last one outside, and that one: the crossing between them */
+        int i1 = last < 0 ? 32 : (last + 1 > 32 ? 32 : last + 1);
+        int i0 = i1 - 1;
         double e0 = ee[i0], e1 = ee[i1];
         double wgt = e0 != e1 ? e0 / (e0 - e1) : 1.0;
         if (wgt < 0.0)

@@ -368,7 +368,7 @@ def settling_times(poles: np.ndarray, z: np.ndarray, band: float = SETTLING_BAND
         t = t_out[done, None] + dt[done, None] * frac[None, :]
         e = err(done, t) - band
         outside = e > 0.0
-        last = 32 - np.argmax(outside[:, ::-1], axis=1)  # first sample after the last outside one
+        last = 33 - np.argmax(outside[:, ::-1], axis=1)  # first sample after the last outside one
         last = np.minimum(last, 32)
         rows = np.arange(done.size)
         e0, e1 = e[rows, last - 1], e[rows, last]
