@@ -378,3 +378,45 @@ def test_objective_sweep_reports_every_jump_between_neighbours(case):
             if floor_changes:
                 assert "admissible set with the floor changes" in reported[(a, b)]["cause"]
     assert r.jumps, "these sweeps jump (the figure is not continuous where the optimum changes branch)"
+
+
+# ---------------------------------------------------------------- alpha g interpolated where (xi, k) leave the set
+
+
+@pytest.mark.parametrize("env, d_env", [("stiff", None), ("stiff-damping", 2.0), ("stiff-damping", 200.0)])
+def test_alpha_g_root_recovers_k_from_its_alpha_g(env, d_env):
+    # designs of the set (objective.candidates: alpha g from (30)/(21) with eta from (36)); from
+    # their alpha g and a guess 3 % off (Newton) or 40 % off (every root, nearest), k again
+    from rfob_cli.synthesis import objective as ob
+
+    kw = {} if d_env is None else {"d_env": d_env}
+    base = _make_inputs(env, **kw)
+    # the search's own covering grid of the set, 4x denser, jittered
+    (x_lo, x_hi), (s_lo, s_hi) = ob._bounds(base)
+    uu = ob._coarse(base, np.log([x_lo, s_lo]), np.log([x_hi, s_hi]), np.array([True, True]), np.zeros(2), 4)
+    uu = uu + np.random.default_rng(11).uniform(-0.02, 0.02, uu.shape)
+    n = uu.shape[0]
+    kk, dd = np.full(n, base.k_env), np.full(n, base.d_env if d_env is not None else np.nan)
+    c = ob.candidates(base, np.exp(uu[:, 0]), np.exp(uu[:, 1]), k_env=kk, d_env=None if d_env is None else dd)
+    ok = np.flatnonzero(c.ok)
+    assert ok.size > 100
+    for off in (1.03, 1.4):
+        got = sw._alpha_g_root_nearest(base, c.xi[ok], c.k[ok] * off, c.alpha_g[ok], kk[ok], dd[ok])
+        back = ob.candidates(base, c.xi[ok], got, k_env=kk[ok], d_env=None if d_env is None else dd[ok])
+        # the root found gives the same alpha g (any root of the cubic does); the nearest one is k itself
+        # unless another root lies nearer the guess
+        assert_allclose(back.alpha_g, c.alpha_g[ok], rtol=1e-9)
+        same = np.abs(np.log(got / c.k[ok])) < 1e-9
+        assert same.mean() > (0.99 if off < 1.1 else 0.8), same.mean()
+
+
+def test_sweep_across_the_sliver_keeps_interpolated_designs_admissible():
+    # D/M >> g_v/2 (Table I: D > 12.5 N s/m): the band 0 < alpha g <= g_v/2 is a sliver in k, where
+    # (xi, k) interpolated between anchors leave the set; with alpha g interpolated every point's
+    # design is admissible and the sweep needs few anchors beyond its first 64
+    v = env_range(20.0, 2e4, 2000, parameter="d_env")
+    r = _sweep("stiff-damping", v, variable="d_env")
+    assert r.feasible.all()
+    assert r.anchor.sum() < 150, r.anchor.sum()
+    # each point's design is the paper's design at its (xi, k) there: alpha g within (0, g_v/2]
+    assert np.all((r.alpha_g > 0.0) & (r.alpha_g <= 500.0 * (1 + 1e-9)))

@@ -1129,15 +1129,21 @@ def _objective_sweep(env: Env, base, variable, v, kk, dd, out, status, rule, pol
         """The interpolated designs at every point: ``(valid, c, keys)``, from ``full`` (the same at
         earlier keys, or None) updated in the intervals split since."""
         if full is None:
-            return (*interpolate(keys, everything), keys)
-        valid, c, old = full
-        split = np.zeros(old.size + 1, bool)
-        split[np.searchsorted(old, np.setdiff1d(keys, old))] = True
-        redo = np.flatnonzero(split[np.searchsorted(old, pos_v)])
-        valid_r, c_r = interpolate(keys, redo)
-        valid[redo] = valid_r
-        for f in c.__dataclass_fields__:
-            getattr(c, f)[redo] = getattr(c_r, f)
+            valid = np.zeros(n, bool)
+            c = ob.Candidates(*(np.empty(n, bool if f == "ok" else float) for f in ob.Candidates.__dataclass_fields__))
+            redo = everything
+        else:
+            valid, c, old = full
+            split = np.zeros(old.size + 1, bool)
+            split[np.searchsorted(old, np.setdiff1d(keys, old))] = True
+            redo = np.flatnonzero(split[np.searchsorted(old, pos_v)])
+        # in spans of 8 cache chunks: the temporaries stay small (about 1.3x faster at 1e6 points)
+        for lo in range(0, redo.size, 8 * _CHUNK):
+            at = redo[lo:lo + 8 * _CHUNK]
+            valid_r, c_r = interpolate(keys, at)
+            valid[at] = valid_r
+            for f in c.__dataclass_fields__:
+                getattr(c, f)[at] = getattr(c_r, f)
         return valid, c, keys
 
     full = None
@@ -1330,22 +1336,37 @@ def _alpha_g_root_nearest(base, xi, k_guess, alpha_g, kk, dd):
     ``alpha g + D/M = (2 + eta) xi k w0`` ((30), (21) for D = 0) with ``eta``
     from (36) is, in ``u = 1/k``, the cubic ``u^3 - 2 A xi^2 u^2 + (4 xi^2 - 1
     + 2 A xi^2 psi) u - 4 xi^2 psi = 0`` with ``A = (alpha g + D/M)/(xi w0)``
-    and ``psi = delta/(2 xi)``.  NaN where no root is positive.
+    and ``psi = delta/(2 xi)``.  Newton's iteration from ``1/k_guess`` (the
+    interpolated ``k`` is close to the root: a few steps); where it does not
+    settle on a root within 5 % of the guess, every real root and the nearest.
+    NaN where no root is positive.
     """
     from rfob_cli.numerics.cubic import real_roots
 
     m = base.mass
     d = np.nan_to_num(dd, nan=0.0)
-    with np.errstate(invalid="ignore", divide="ignore"):
+    with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
         w0 = np.sqrt(kk / m)
         psi = d / np.sqrt(kk * m) / (2.0 * xi)
         a = (alpha_g + d / m) / (xi * w0)
         x2 = xi * xi
-        u = real_roots(-2.0 * a * x2, 4.0 * x2 - 1.0 + 2.0 * a * x2 * psi, -4.0 * x2 * psi)
-        k = np.where(u > 0.0, 1.0 / u, np.nan)
-        dist = np.where(np.isfinite(k), np.abs(np.log(k / k_guess[:, None])), np.inf)
-    best = np.argmin(dist, axis=1)
-    return k[np.arange(k.shape[0]), best]
+        c2, c1, c0 = -2.0 * a * x2, 4.0 * x2 - 1.0 + 2.0 * a * x2 * psi, -4.0 * x2 * psi
+        u = 1.0 / k_guess
+        for _ in range(8):
+            f = ((u + c2) * u + c1) * u + c0
+            u = u - f / ((3.0 * u + 2.0 * c2) * u + c1)
+        f = ((u + c2) * u + c1) * u + c0
+        scale = ((np.abs(u) + np.abs(c2)) * np.abs(u) + np.abs(c1)) * np.abs(u) + np.abs(c0)
+        k = 1.0 / u
+        ok = (np.abs(f) <= 1e-12 * scale) & (u > 0.0) & (np.abs(np.log(k / k_guess)) < 0.05)
+    rest = np.flatnonzero(~ok)
+    if rest.size:
+        with np.errstate(invalid="ignore", divide="ignore"):
+            ur = real_roots(c2[rest], c1[rest], c0[rest])
+            kr = np.where(ur > 0.0, 1.0 / ur, np.nan)
+            dist = np.where(np.isfinite(kr), np.abs(np.log(kr / k_guess[rest, None])), np.inf)
+        k[rest] = kr[np.arange(rest.size), np.argmin(dist, axis=1)]
+    return k
 
 
 def _eta_root_nearest(base, xi, k_guess, kk, dd):
