@@ -923,9 +923,12 @@ def _objective_sweep(env: Env, base, variable, v, kk, dd, out, status, rule, pol
     Between anchors ``log xi`` and ``log k`` (``log gamma`` for damping) are
     interpolated linearly in the log of the swept variable, and the design
     there is computed exactly from them (closed forms of Sec. IV) and checked
-    against every constraint.  The interpolated designs are then verified at
-    every point (at :data:`VERIFY_POINTS` points evenly spaced in rank, and at
-    every point whose design is not admissible, for a larger sweep): each must
+    against every constraint.  Where that design is not admissible (the set
+    is a sliver in ``k`` when ``D/M >> g_v``), ``log alpha g`` is interpolated
+    instead and ``k`` solved from it (:func:`_alpha_g_root_nearest`).  The
+    interpolated designs are then verified at every point (at
+    :data:`VERIFY_POINTS` points evenly spaced in rank for a larger sweep,
+    and, once those pass, at every point for admissibility): each must
     be admissible, meet the damping floor with ``g_v`` where an anchor of its
     interval does, and settle within :data:`CHECK_TOL` of its anchors' settling
     times (interpolated in log).  An interval that fails gets an anchor in its
