@@ -50,7 +50,7 @@ try:  # the installed package (with its compiled kernels), else this checkout (n
 except ImportError:
     sys.path.insert(0, str(ROOT))
 
-from rfob_cli import simkernel  # noqa: E402
+from rfob_cli.simulation import kernel as simkernel  # noqa: E402
 from rfob_cli.simulation.montecarlo import MonteCarloSpec, monte_carlo  # noqa: E402
 from rfob_cli.simulation.run import (  # noqa: E402
     ClosedLoopModel, Environment, Plant, Reference,
@@ -180,7 +180,7 @@ def main() -> None:
           f"{simkernel.kernel_path() or 'NOT FOUND (Python fallback)'}")
 
     # ---------------------------------------------------------------- 1
-    st = SimulationSettings(duration_s=15.0, initial_gap_m=1e-3)
+    st = SimulationSettings(duration_s=15.0, initial_gap_m=1e-3, sample_time_s=1e-4)  # the loops' Ts
     ctrl = ctrl_for(PLANT_F)
     n = st.n_samples
     params = kernel_parameters(PLANT_F, ENV, ctrl, st)
