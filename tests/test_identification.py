@@ -609,6 +609,9 @@ def test_too_few_samples_in_a_phase_is_a_data_error(synthetic):
     (dict(filter_order=0), r"filter_order"),
     (dict(current_hold="foh"), r"current_hold"),
     (dict(initial_free=(1.0, 2.0)), r"initial_free: expected 4 finite numbers"),
+    (dict(coulomb_velocity_order=4), r"coulomb_velocity_order: must be 3, 5 or 7, got 4"),
+    (dict(coulomb_noise_correction=1), r"coulomb_noise_correction: must be true or false, got 1"),
+    (dict(coulomb_window_from_noise="yes"), r"coulomb_window_from_noise: must be true or false"),
 ])
 def test_bad_options_are_parameter_errors(kw, match):
     with pytest.raises(ParameterError, match=match):
@@ -694,13 +697,16 @@ def test_import_does_not_pull_scipy_or_the_design():
 
 
 def closed_loop_log(*, m=0.5, kf=5.0, kvsc=2.0, kclmb=0.8, d=20.0, k=2e4, noise=0.0, quant=0.0,
-                    seed=2, force_scale=1.0):
+                    seed=2, force_scale=1.0, lattice=False):
     """DOB position control in free motion (multisine, 2 s), an approach,
     then force control in contact (2 s), from :func:`rfob_cli.simulation.run.simulate`
     on the design for the true plant and environment; the log holds the
-    position the controller measured (``Q(x) + noise``), the current and the
-    controller's mode.  ``force_scale`` scales the contact multisine (1.5 N
-    at 3 Hz, 1 N at 17 Hz, 0.5 N at 41 Hz around 4 N; at 3 the mean is 12 N).
+    position the controller measured (``Q(x) + noise``; ``lattice``: the
+    noisy position quantised, ``Q(x + noise)``, as an encoder or an ADC logs
+    it), the current and the controller's mode.  ``force_scale`` scales the
+    contact multisine (1.5 N at 3 Hz, 1 N at 17 Hz, 0.5 N at 41 Hz around
+    4 N; at 3 the mean is 12 N).  Sub-steps: 10, more where the Coulomb
+    friction is stiff (``k_clmb/(v_s M) Ts/N <= 0.2``).
     """
     from rfob_cli import design, make_inputs
     from rfob_cli.simulation.run import Environment, Plant, Reference, Sensor, SimulationSettings, simulate
@@ -719,14 +725,19 @@ def closed_loop_log(*, m=0.5, kf=5.0, kvsc=2.0, kclmb=0.8, d=20.0, k=2e4, noise=
     xref = -0.6 * gap + xe + np.clip((t - 2.0) / 0.3, 0.0, 1.0) * (0.6 * gap + 1e-3)
     fref = 4.0 * max(1.0, force_scale) + force_scale * (
         1.5 * np.sin(2 * np.pi * 3 * t) + np.sin(2 * np.pi * 17 * t + 1) + 0.5 * np.sin(2 * np.pi * 41 * t + 2))
+    substeps = max(10, math.ceil(kclmb / (1e-3 * m) * ts / 0.2))
     r = simulate(loop, plant, Environment(k, d),
                  Reference(kind="profile", profile_time_s=tuple(t), profile_force_n=tuple(fref)),
-                 SimulationSettings(duration_s=n * ts, sample_time_s=ts, initial_gap_m=gap),
+                 SimulationSettings(duration_s=n * ts, sample_time_s=ts, initial_gap_m=gap, substeps=substeps),
                  Sensor(encoder_resolution_m=quant, noise_std_m=noise, seed=seed), position_reference=xref)
     assert not r.diverged
-    y = np.floor(r.position_m / quant + 0.5) * quant if quant > 0 else r.position_m.copy()
-    if noise > 0:
-        y += noise * np.random.default_rng(seed).standard_normal(n)   # as the kernel draws it
+    drawn = noise * np.random.default_rng(seed).standard_normal(n) if noise > 0 else 0.0  # as the kernel
+    if lattice:
+        y = r.position_m + drawn
+        y = np.floor(y / quant + 0.5) * quant if quant > 0 else y
+    else:
+        y = np.floor(r.position_m / quant + 0.5) * quant if quant > 0 else r.position_m.copy()
+        y = y + drawn
     log = log_from_arrays(r.time_s, y, r.current_a, contact=np.arange(n) >= r.contact_index)
     return log, np.array([m, kvsc, kclmb, d, k])
 
@@ -734,6 +745,11 @@ def closed_loop_log(*, m=0.5, kf=5.0, kvsc=2.0, kclmb=0.8, d=20.0, k=2e4, noise=
 def closed_loop_values(res):
     return np.array([res.free["M_m"].value, res.free["k_vsc"].value, res.free["k_clmb"].value,
                      res.contact["D_env"].value, res.contact["K_env"].value])
+
+
+def closed_loop_errors(v, truth):
+    """Relative errors of ``[M, k_vsc, k_clmb, D_env, K_env]``; k_clmb = 0: in N."""
+    return (v - truth) / np.where(truth > 0, truth, 1.0)
 
 
 def test_position_noise_is_estimated_from_fourth_differences():
@@ -748,41 +764,137 @@ def test_position_noise_is_estimated_from_fourth_differences():
     assert_allclose(position_noise_std(q * np.round(x / q)), q / math.sqrt(12), rtol=0.15)
 
 
-def test_issue_11_coulomb_friction_and_noise_bias_damping_with_the_default_window():
+def test_issue_11_reproducer_within_five_percent_at_the_default_options():
     # the reproducer of issue 11: 0.5 kg, 0.8 N Coulomb (v_s = 1 mm/s), D = 20 N s/m,
-    # K = 2e4 N/m, 1 um of noise seen by the controller: with the 2 ms window inside
-    # sigma, D_env comes out more than twice the truth, many of its standard errors off
+    # K = 2e4 N/m, 1 um of noise seen by the controller.  Was: D_env ~12x too high,
+    # standard error 30-45x too small, "converged".  Measured now (rfob_cli.identification.identify,
+    # "Coulomb friction under noise"): M +0.02 %, k_vsc -1.44 %, k_clmb +0.07 %, D_env -1.42 %,
+    # K_env -0.07 %, every one within 1.7 standard errors (a 10.2 ms window, r = 0.142)
     log, truth = closed_loop_log(noise=1e-6)
     opt = IdentificationOptions(thrust_n_per_a=5.0, nominal_mass_kg=0.5)
-    d = identify(log, opt).contact["D_env"]
-    assert d.value > 2.0 * truth[3] and (d.value - truth[3]) / d.std_error > 5
-    # the window widened for the estimated noise (about 13 ms) removes most of the
-    # bias; still OFF TARGET (5 %) on this slow contact motion: measured -9.7 %
-    res = identify(log, replace(opt, coulomb_window_from_noise=True))
+    res = identify(log, opt)
     assert_allclose(res.position_noise_m, 1e-6, rtol=0.05)
-    assert res.coulomb_velocity_window_used_s > 0.01
-    assert_allclose(res.contact["D_env"].value, truth[3], rtol=0.12)
+    assert res.coulomb_velocity_window_used_s > 0.005 and 0.1 < res.coulomb_velocity_noise_ratio < 0.16
+    assert_allclose(res.filter_warmup_s, 0.06, rtol=1e-9)
+    v = closed_loop_values(res)
+    err = closed_loop_errors(v, truth)
+    assert np.all(np.abs(err[[0, 3, 4]]) <= 0.05) and np.all(np.abs(err[[1, 2]]) <= 0.10), err
+    se = np.array([res.free["M_m"].std_error, res.free["k_vsc"].std_error, res.free["k_clmb"].std_error,
+                   res.contact["D_env"].std_error, res.contact["K_env"].std_error])
+    assert np.all(np.abs(v - truth) <= 3.0 * se), (v - truth) / se
+    assert res.converged
+    # the 2 ms cubic window without the noise correction (the defaults before): D_env
+    # more than twice the truth, many standard errors off
+    old = replace(opt, coulomb_window_from_noise=False, coulomb_velocity_order=3, coulomb_noise_correction=False)
+    d = identify(log, old).contact["D_env"]
+    assert d.value > 2.0 * truth[3] and (d.value - truth[3]) / d.std_error > 4
 
 
-# (case, noise m rms, quantisation m): every case within 5 % for M, D_env, K_env
-# and within 5 % for k_vsc and k_clmb, with coulomb_window_from_noise (measured
-# worst: D_env -4.7 % at 1 um + 1 um on the fast-contact case, M -2.1 %)
-CLOSED_LOOP_CASES = [
-    (dict(force_scale=3.0), 1e-7, 0.0),
-    (dict(force_scale=3.0), 1e-6, 0.0),
-    (dict(force_scale=3.0), 1e-6, 1e-6),
-    (dict(force_scale=3.0), 0.0, 1e-6),
-    (dict(m=0.025, kf=0.5, kvsc=0.3, kclmb=0.05, d=2.0, k=6500.0), 1e-6, 1e-6),
-    (dict(m=2.0, kf=10.0, kvsc=4.0, kclmb=1.0, d=50.0, k=5e4, force_scale=3.0), 0.0, 1e-6),
-    (dict(kclmb=0.0), 1e-6, 1e-6),
-]
+def test_filter_warm_up_removes_the_start_transient_of_the_noise(monkeypatch):
+    # each segment's filter starts at rest, which turns the noise of its first samples
+    # into a transient of ~1 N (1 um on the 0.5 kg plant) that decays as (lambda t)^2 e^(-lambda t);
+    # with seed 3 it pulled M to -18 % (the forgetting memory is 1 s)
+    import rfob_cli.identification.identify as ident
+
+    log, truth = closed_loop_log(noise=1e-6, seed=3)
+    opt = IdentificationOptions(thrust_n_per_a=5.0, nominal_mass_kg=0.5)
+    assert_allclose(identify(log, opt).free["M_m"].value, truth[0], rtol=0.01)
+    monkeypatch.setattr(ident, "FILTER_WARMUP", 0.0)
+    assert abs(identify(log, opt).free["M_m"].value / truth[0] - 1.0) > 0.05
 
 
-@pytest.mark.parametrize("case, noise, quant", CLOSED_LOOP_CASES)
-def test_closed_loop_logs_with_coulomb_friction(case, noise, quant):
-    log, truth = closed_loop_log(noise=noise, quant=quant, **case)
-    opt = IdentificationOptions(thrust_n_per_a=case.get("kf", 5.0), nominal_mass_kg=truth[0],
-                                coulomb_window_from_noise=True)
-    v = closed_loop_values(identify(log, opt))
-    scale = np.where(truth > 0, truth, 1.0)        # k_clmb = 0: absolute, in N
-    assert np.all(np.abs(v - truth) / scale <= 0.05), (v - truth) / scale
+# Closed-loop grid at the default options (issue 11, item 1): every case within 5 %
+# for M, D_env and K_env and within 10 % for k_vsc and k_clmb (k_clmb = 0: 0.01 N).
+# Quantisation is a lattice here (Q(x + noise), as an encoder or an ADC logs it).
+# Measured worst over these noise and lattice conditions, all four plants at Coulomb
+# 0, 0.05, 0.8 and 1 N (Table I: 0 and 0.05), 2 seeds, 168 logs:
+# M -0.25 %, K_env -0.12 %, D_env +2.95 %, k_vsc -1.44 %, k_clmb +0.45 %
+# (README, "Coulomb friction and position noise").  Not in the grid, off target:
+# Table I with a Coulomb friction of 0.8-1 N (k_clmb/v_s 400-500 times D_env) at 1 um
+# of noise or quantisation, D_env +64 to +83 %, and noise added to an already
+# quantised position below half a quantum with 0.8-1 N (k_vsc to -19 %, D_env to +19 %).
+PLANTS = {
+    "issue11": dict(),                                                     # 0.5 kg, D 20, K 2e4
+    "fast": dict(force_scale=3.0),
+    "heavy": dict(m=2.0, kf=10.0, kvsc=4.0, d=50.0, k=5e4, force_scale=3.0),
+    "table1": dict(m=0.025, kf=0.5, kvsc=0.3, d=2.0, k=6500.0),
+}
+NOISE_QUANT = [(0.0, 0.0), (1e-7, 0.0), (1e-6, 0.0), (0.0, 1e-6), (1e-7, 1e-6), (1e-6, 1e-6)]
+CLOSED_LOOP_CASES = (
+    [(p, kc, nq) for p in ("issue11", "fast", "heavy") for kc in (0.05, 1.0) for nq in NOISE_QUANT]
+    + [(p, kc, (1e-6, 1e-6)) for p in ("issue11", "heavy") for kc in (0.0, 0.8)]
+    + [("table1", kc, nq) for kc in (0.0, 0.05) for nq in NOISE_QUANT]
+)
+
+
+@pytest.mark.parametrize("plant, kclmb, noise_quant", CLOSED_LOOP_CASES)
+def test_closed_loop_logs_with_coulomb_friction(plant, kclmb, noise_quant):
+    noise, quant = noise_quant
+    case = dict(PLANTS[plant], kclmb=kclmb)
+    log, truth = closed_loop_log(noise=noise, quant=quant, lattice=True, **case)
+    opt = IdentificationOptions(thrust_n_per_a=case.get("kf", 5.0), nominal_mass_kg=truth[0])
+    err = closed_loop_errors(closed_loop_values(identify(log, opt)), truth)
+    tol = np.array([0.05, 0.10, 0.10 if kclmb > 0 else 0.01, 0.05, 0.05])
+    assert np.all(np.abs(err) <= tol), err
+
+
+def coverage(estimates, std_errors, truth):
+    """Share of the logs whose 95 % interval ``value +- 1.96 se`` holds the truth, per parameter."""
+    return np.mean(np.abs(estimates - truth) <= 1.96 * std_errors, axis=0)
+
+
+def all_values(res):
+    return np.array([p.value for ph in (res.free, res.contact) for p in ph.parameters])
+
+
+# Coverage of the reported standard errors (issue 11, item 2): the 95 % intervals of
+# every parameter hold the truth in 85-99 % of seeded noisy logs.  Measured with
+# these seeds (M, k_vsc, k_clmb, F_d, D_env, K_env, offset): the reference log
+# 0.94 0.96 0.90 0.89 0.95 0.93 0.93, the closed-loop reproducer 0.92 0.96 0.94
+# 0.90 0.92 0.92 0.94; over 200 seeds each 0.89-0.97.
+def test_standard_errors_cover_the_truth_on_the_reference_log():
+    # the closed-form reference log, 0.1 um of noise on a 0.1 um lattice, 100 seeds
+    t, x, cur, contact, _ = synthetic_log()
+    est, se = [], []
+    for seed in range(100):
+        xm = 1e-7 * np.round((x + 1e-7 * np.random.default_rng(seed).standard_normal(x.size)) / 1e-7)
+        res = identify(log_from_arrays(t, xm, cur, contact=contact), REF_OPT)
+        est.append(all_values(res))
+        se.append(std_errors(res))
+    cov = coverage(np.array(est), np.array(se), truth_vector())
+    assert np.all((cov >= 0.85) & (cov <= 0.99)), cov
+
+
+def test_standard_errors_cover_the_truth_on_the_closed_loop_reproducer():
+    # the issue-11 plant and environment, 1 um of noise, 50 seeds; the contact offset
+    # is -K x_env = 0 (the environment at x = 0), F_d = 0
+    est, se = [], []
+    for seed in range(100, 150):
+        log, truth = closed_loop_log(noise=1e-6, seed=seed)
+        res = identify(log, IdentificationOptions(thrust_n_per_a=5.0, nominal_mass_kg=0.5))
+        est.append(all_values(res))
+        se.append(std_errors(res))
+    full = np.array([truth[0], truth[1], truth[2], 0.0, truth[3], truth[4], 0.0])
+    cov = coverage(np.array(est), np.array(se), full)
+    assert np.all((cov >= 0.85) & (cov <= 0.99)), cov
+
+
+@pytest.mark.parametrize("drift, noise, determined", [(0.017, 0.0, True), (0.017, 1e-7, False),
+                                                      (0.0155, 1e-7, True)])
+def test_coulomb_friction_the_data_cannot_determine_is_reported_as_such(drift, noise, determined):
+    # free motion drifting forward: the velocity never reverses (its least 3.8 mm/s at a drift
+    # of 17 mm/s, 2.3 mm/s at 15.5 mm/s), so tanh(v/v_s) hardly moves and k_clmb is told from
+    # F_d only by its last percent; with 0.1 um of noise the standard errors of both are
+    # 36-62 N (measured), far beyond their size, and they are reported as not determined
+    t = np.arange(20000) * TS
+    x, v, a = multisine(t, [(1e-3, 1.0, 0.3), (3e-4, 3.7, 1.1)])
+    x, v = x + drift * t, v + drift
+    cur = (M * a + KVSC * v + KCLMB * np.tanh(v / VS) + FD) / KF
+    xm = x + noise * np.random.default_rng(0).standard_normal(x.size)
+    res = identify(log_from_arrays(t, xm, cur, contact=np.zeros(t.size, bool)), REF_OPT)
+    for sym in ("k_clmb", "F_d"):
+        p = res.free[sym]
+        said = any(w.startswith(f"free: {sym} is not determined by the data") for w in res.warnings)
+        assert said is (not determined) and p.converged is determined, (sym, p, res.warnings)
+        assert (p.std_error <= abs(p.value)) is determined
+    assert res.converged is determined

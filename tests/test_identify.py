@@ -184,12 +184,13 @@ def test_channels_of_a_segment_equal_those_of_the_whole_log(hold, window):
     whole log's channels (so no (n, 6) array of the whole log is held)."""
     log = _log("typical", rows=3000)
     opt = IdentificationOptions(current_hold=hold, coulomb_velocity_window_s=window)
-    m, _ = ident._sigma_half_width(log, opt)
-    full = ident._raw_channels(log, opt, m)
+    m, _, ratio, _ = ident._sigma_half_width(log, opt)
+    ratio = max(ratio, 0.1)  # the noise-corrected sigma as well
+    full = ident._raw_channels(log, opt, m, noise_ratio=ratio)
     n = full.shape[0]
     for a, b in [(0, 5), (1, 2), (1, 100), (50, 60), (n - 30, n), (n - 1, n), (1500, 1501), (0, n),
                  (3, n - 3)]:
-        assert_array_equal(ident._raw_channels(log, opt, m, a, b), full[a:b])
+        assert_array_equal(ident._raw_channels(log, opt, m, a, b, ratio), full[a:b])
 
 
 def test_traces_are_formed_on_demand_and_equal_the_running_estimates():

@@ -4,7 +4,8 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-from rfob_cli.identification.regressors import CHANNELS, channels, savgol_derivative_weights, sigma_half_width
+from rfob_cli.identification.regressors import (CHANNELS, channels, corrected_sigma, quantisation_step,
+                                                savgol_derivative_weights, sigma_half_width)
 
 TS = 1e-3
 
@@ -42,6 +43,47 @@ def test_savgol_weights_differentiate_cubics():
         assert_allclose(np.sum(w * 2 * j), 1.0, rtol=1e-12)
         assert_allclose(np.sum(w * 2 * j ** 3), 0.0, atol=1e-10)
     assert_allclose(savgol_derivative_weights(1), [0.5])  # m = 1: the central difference
+
+
+def test_savgol_weights_of_degree_five_differentiate_quintics():
+    # degree 5: exact for x = t^5 as well (m >= 3), the cubic is not
+    j = np.arange(1, 8)
+    w5 = savgol_derivative_weights(7, 5)
+    assert_allclose(np.sum(w5 * 2 * j), 1.0, rtol=1e-12)
+    assert_allclose([np.sum(w5 * 2 * j ** 3), np.sum(w5 * 2 * j ** 5)], 0.0, atol=1e-9)
+    assert abs(np.sum(savgol_derivative_weights(7) * 2 * j ** 5)) > 1.0
+
+
+@pytest.mark.parametrize("r", [0.05, 0.1, 0.15])
+def test_corrected_sigma_removes_the_noise_attenuation(r):
+    # E[h(z + e)], e ~ N(0, r^2), by Gauss-Hermite quadrature (exact to rounding here):
+    # the corrected tanh is tanh(z) to O(r^6), the plain one is off by ~r^2/2 tanh''(z)
+    nodes, weights = np.polynomial.hermite_e.hermegauss(80)
+    weights = weights / weights.sum()
+    z = np.linspace(-4.0, 4.0, 161)
+    w = z[:, None] + r * nodes[None, :]
+    plain = np.tanh(w) @ weights
+    corr = corrected_sigma(np.tanh(w), r) @ weights
+    assert np.max(np.abs(plain - np.tanh(z))) > 0.3 * r * r          # 0.77 r^2 at z = 0.66
+    assert_allclose(corr, np.tanh(z), rtol=0, atol=2.0 * r ** 6)
+    out = np.tanh(w)
+    assert corrected_sigma(out, r, out=out) is out
+    assert_allclose(out @ weights, corr, rtol=0, atol=1e-15)
+    assert_allclose(corrected_sigma(np.tanh(z), 0.0), np.tanh(z), rtol=0, atol=0)
+
+
+def test_quantisation_step_finds_a_lattice_and_only_a_lattice():
+    t = np.arange(20000) * 1e-4
+    x = 3e-3 * np.sin(2 * np.pi * 1.3 * t) + 0.12345
+    rng = np.random.default_rng(0)
+    for q in (1e-6, 2.5e-7):
+        assert_allclose(quantisation_step(q * np.round(x / q)), q, rtol=1e-9)
+        # noise before the quantiser (an ADC): still a lattice
+        assert_allclose(quantisation_step(q * np.round((x + 1e-6 * rng.standard_normal(x.size)) / q)), q,
+                        rtol=1e-9)
+    assert quantisation_step(x) == 0.0                                   # smooth
+    assert quantisation_step(1e-6 * np.round(x / 1e-6) + 1e-8 * rng.standard_normal(x.size)) == 0.0
+    assert quantisation_step(np.full(100, 0.01)) == 0.0                 # no motion
 
 
 def test_sigma_half_width():

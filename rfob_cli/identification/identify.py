@@ -42,10 +42,12 @@ Rows follow the log's sample times ``t_k = t_0 + k Ts``.
   at ``t_k``) uses ``u_k = K_Fn I_k``.
 * Coulomb regressor: ``sigma(x') = tanh(x'_w / v_s)`` (the smooth sign of
   eq. (41), [22]; ``v_s`` = ``coulomb_smoothing_m_per_s``) with ``x'_w``
-  the Savitzky-Golay cubic derivative over ``+-m`` samples (``2 m Ts`` =
-  ``coulomb_velocity_window_s``, default 2 ms;
+  the Savitzky-Golay derivative of degree ``coulomb_velocity_order``
+  (default 5) over ``+-m`` samples (``2 m Ts`` =
+  ``coulomb_velocity_window_s``, default 2 ms, widened for a noisy log:
+  "Coulomb friction under noise" below;
   :func:`~rfob_cli.identification.regressors.savgol_derivative_weights`): centred, hence without lag, far less
-  noisy than ``x'_k`` and flat to ``O((omega m Ts)^4)``.  Near a velocity
+  noisy than ``x'_k`` and flat to ``O((omega m Ts)^6)``.  Near a velocity
   reversal the smooth sign is as sensitive to a velocity error as
   ``1/v_s``, so both matter: position noise (0.1 um rms on the reference
   log: k_vsc off by 2.8 % with the plain central difference, 0.07 % with
@@ -68,6 +70,21 @@ Rows follow the log's sample times ``t_k = t_0 + k Ts``.
   standard deviation ``s_x`` the filtered acceleration has noise standard
   deviation ``sqrt(3/16 Ts lambda^5) s_x`` for ``n = 3`` (``n >= 3`` keeps
   ``s^2 F(s)`` strictly proper).
+* Filter warm-up: the start at rest has a price on a noisy log.  The
+  differenced channels of the first samples of a segment carry their
+  noise (``x''`` ~ ``s_x/Ts^2``) without the neighbours that cancel it in
+  steady state, so each segment's filtered regressors begin with a
+  transient of that noise, decaying as ``(lambda t)^(n-1) e^(-lambda t)``
+  -- about 1 N on the 0.5 kg issue-11 log at 1 um, against a steady
+  filtered noise of 1 mN; with the initial-covariance prior of RLS and a
+  forgetting memory of 1 s it moved M by up to -18 % and D_env by up to
+  -37 % (seed-dependent).  The filter therefore runs over the first
+  ``FILTER_WARMUP (n + 1)/lambda`` (3 x 4/200 = 60 ms) of every segment
+  without the regression using those rows (at most half of a short
+  segment; :attr:`IdentificationResult.filter_warmup_s`): eqs. (42) and
+  (45) still hold exactly for the rows used.  A noise-free log (position
+  noise below :data:`NOISE_FLOOR_M`, 0.1 nm) has no such transient and
+  no warm-up.
 * The contact output is the RFOB estimate formed with the identification
   filter in place of the RFOB's own low-pass: ``u_c = F[u] - F[rho_nc]^T
   delta_nc`` with the final free-motion estimate (off-line: the same plant
@@ -178,9 +195,9 @@ Tested (``tests/test_identification.py``) on the reference closed-form log
 ``K_env = 6500 N/m``, ``D_env = 2 N s/m``; ``Ts = 0.1 ms``; default
 options): noise-free, every estimate within 0.01 % of the truth; with
 0.1 um rms position noise and 0.1 um quantisation, within 0.5 % and within
-4 reported standard errors (10 seeds; observed worst 0.17 %, 3.0 se); with
-1 um and 1 um, within 5 % and 4 standard errors (observed worst 3.9 %
-for k_vsc).  On a log of :mod:`rfob_cli.simulation.run` (N = 100 sub-steps)
+4 reported standard errors (10 seeds; observed worst 0.21 % for D_env,
+3.1 se); with 1 um and 1 um, within 5 % and 4 standard errors (observed
+worst 1.0 % for D_env, 2.9 se).  On a log of :mod:`rfob_cli.simulation.run` (N = 100 sub-steps)
 within 0.2 %, the remainder being the simulator's integration error (with
 its default N = 10 the semi-implicit Euler shifts the apparent damping by
 about ``K h/2``: D_env -1.5 %).
@@ -188,25 +205,61 @@ about ``K h/2``: D_env -1.5 %).
 Coulomb friction under noise
 ----------------------------
 In contact the velocity stays near ``v_s``, where ``sigma = tanh(x'/v_s)``
-is steep: velocity noise ``s_v`` inside ``sigma`` lowers its mean there (by
-about ``tanh'' s_v^2/2``), and the friction left over after subtracting
-``k_clmb F[sigma]`` correlates with the velocity, i.e. it is taken for
-damping (the Coulomb slope ``k_clmb/v_s`` is 40 times D_env on the
-0.5 kg / 0.8 N / 20 N s/m / 2e4 N/m log of issue 11: 1 um of noise, 2 ms
-window, D_env +130 to +150 %).  The friction is carried from free motion
-into contact already (``u_c`` above); what must be right is the velocity
-inside ``sigma``.  With ``coulomb_window_from_noise`` the Savitzky-Golay
-window is widened, from ``coulomb_velocity_window_s``, until the velocity
-noise for the position noise estimated from the log
-(:func:`~rfob_cli.identification.regressors.position_noise_std`, fourth
-differences) is at most 0.06 ``v_s``
-(:func:`~rfob_cli.identification.regressors.noise_half_width`; 1 um: about
-13 ms).  Measured on closed-loop logs of :mod:`rfob_cli.simulation.run`
-(``tests/test_identification.py::test_closed_loop_logs_with_coulomb_friction``):
-within 5 % for M, D_env, K_env and the friction on the grid there.  Not
-the default: the wide window distorts contact motion of tens of Hz (the
-reference log, 83 Hz content: D_env 11 % off at 1 um), and a heavy
-plant (2 kg, 1 N, 1 um) still gives k_vsc about 2x and D_env +20 %.
+is steep, and the Coulomb slope ``k_clmb/v_s`` dwarfs the damping (40
+times D_env on the 0.5 kg / 0.8 N / 20 N s/m / 2e4 N/m log of issue 11):
+any error in the mean of ``sigma`` there correlates with the velocity and
+is taken for damping (1 um of noise, the former 2 ms cubic window: D_env
++130 to +150 %, "converged").  The friction is carried from free motion
+into contact (``u_c`` above, with its uncertainty: "Convergence and
+uncertainty"); what must be right is ``sigma`` itself.  Three measures,
+all on by default:
+
+* The window from the noise (``coulomb_window_from_noise``): the position
+  noise ``s_x`` is estimated from the log
+  (:func:`~rfob_cli.identification.regressors.position_noise_std`, fourth
+  differences) and the Savitzky-Golay window widened, from
+  ``coulomb_velocity_window_s``, until the noise of the velocity inside
+  ``sigma`` is at most ``SIGMA_NOISE_RATIO = 0.15`` of ``v_s``
+  (:func:`~rfob_cli.identification.regressors.noise_half_width`; 1 um:
+  about 10 ms with degree 5).  Degree 5 (``coulomb_velocity_order``): a
+  wider window distorts contact motion of tens of Hz, the quintic far less
+  than the cubic (the reference log at 1 um, 83 Hz in contact: D_env
+  -11 % with the cubic at 0.06 ``v_s``, -0.6 % now).
+* Errors in variables (``coulomb_noise_correction``): the noise left in
+  the velocity, ``r = s_v/v_s`` (:attr:`IdentificationResult.coulomb_velocity_noise_ratio`,
+  from ``s_x`` and the window's weights), lowers the mean slope of
+  ``sigma`` near 0 by ``~r^2``; ``sigma`` is replaced by the corrected
+  score ``tanh + r^2 t s + r^4 t s (3 s - 1)``
+  (:func:`~rfob_cli.identification.regressors.corrected_sigma`), whose mean
+  over Gaussian noise is ``tanh`` of the true velocity to ``O(r^6)``.
+  The velocity noise is a sum over the window of many noise samples, so
+  Gaussian to a good approximation, also for dithered quantisation.
+* A staircase is not noise: a position on a lattice (encoder counts;
+  :func:`~rfob_cli.identification.regressors.quantisation_step`,
+  :attr:`IdentificationResult.position_quantum_m`) with less noise than
+  half a quantum ``q`` has a deterministic error, which the correction
+  would not describe; the window is then chosen for a noise of ``q``
+  (1 um: about 10 ms) and ``sigma`` is not corrected.
+
+Measured on closed-loop logs of :mod:`rfob_cli.simulation.run` (DOB position
+control in free motion, then force control in contact; 0.5 kg / 20 N s/m /
+2e4 N/m, the same with a fast contact, 2 kg / 50 N s/m / 5e4 N/m, the Table I
+plant / 2 N s/m / 6500 N/m; Coulomb 0, 0.05, 0.8, 1 N; noise 0, 0.1, 1 um;
+lattice 0, 1 um; 2 seeds, 168 logs): worst M -0.25 %, K_env -0.12 %, D_env
++2.95 %, k_vsc -1.44 %, k_clmb +0.45 %
+(``tests/test_identification.py::test_closed_loop_logs_with_coulomb_friction``).
+Off target: the Table I plant with 0.8-1 N of Coulomb friction
+(``k_clmb/v_s`` 400-500 times D_env) at 1 um of noise or a 1 um lattice,
+D_env +64 to +83 % at 6-10 standard errors, reported as converged: ``sigma``
+of the simulator's true velocity gives D_env within 0.5 %, of that velocity
+smoothed by the 10 ms window the noise requires +69 to +81 % -- the true
+velocity has features near reversals shorter than the window (jitter driven
+by the noise through the loop and the friction's own kinks, 0.2-0.3 ``v_s``
+rms), a resolution limit of a velocity estimated from the position alone
+(noise-free or at 0.1 um: within 2 %; a Gaussian-smoothing model of that
+jitter from the current was tried and changed D_env by 1-2 % only), and
+noise below half a quantum added *after* the quantiser (not a lattice; no
+sensor logs that) with 0.8-1 N: k_vsc to -19 %, D_env to +19 %.
 Excluding the rows near reversals was tried and rejected: the filter,
 restarted at rest on every short stretch, builds the signal up but not the
 differentiation noise, and the errors-in-variables attenuation that
@@ -221,14 +274,30 @@ predicted force by ``rtol`` of its RMS; it matters for parameters near 0)
 and ``rtol = convergence_rtol``.  Its convergence time is the first sample
 time after which the estimate stays inside the band around its final value
 until the phase ends; it is *converged* (trustworthy) when it has stayed
-there for at least ``convergence_hold_s``.  The uncertainty is the standard
-error of the final estimate from the forgetting-weighted least-squares
-problem: ``Cov = s^2 tau P R2 P`` with ``P = R^{-1}``,
-``R2 = sum mu^(2(t-k)) rho rho^T``, ``s^2`` the weighted residual variance
-(degrees of freedom corrected) and ``tau = 1 + 2 sum r(l)`` the integrated
-autocorrelation of the residuals (the filter correlates them), summed to
-the first zero crossing.  It describes the random error from noise, not a
-bias from an unmodelled effect.
+there for at least ``convergence_hold_s`` and its standard error is below
+``max(|value|, scale)`` -- otherwise the data do not determine it, and it
+is reported as such (a warning), not as converged.
+
+The uncertainty is the standard error of the final estimate of the
+forgetting-weighted least-squares problem, a sandwich that allows for the
+coloured residuals (the identification filter correlates them over
+``~n/lambda``, the window of ``sigma`` too): ``Cov = P S P``, ``P =
+R^{-1}``, ``S`` the long-run covariance of the scores ``g_k = mu^(n-1-k)
+rho_k e_k`` (``e`` the residuals at the final estimate), estimated
+(heteroscedasticity and autocorrelation consistent, Newey-West type) as
+``sum_l k(l/L) Gamma_l`` with the Parzen lag window ``k`` (positive
+semi-definite) and the bandwidth ``L = HAC_BANDWIDTH = 4`` times the first
+zero crossing of the residuals' autocorrelation (a few hundred samples);
+``L`` 1 or 16 times that covered worse.  Degrees of freedom corrected
+(``n_eff/(n_eff - p)``).  The contact estimate depends on the free-motion
+plant through ``u_c``; that plant's covariance is carried over, ``Cov_c +=
+J Cov_nc J^T`` with ``J = -P_c sum mu^(n-1-k) rho_c rho_nc^T``.  Coverage
+of the 95 % intervals (``tests/test_identification.py``, every parameter):
+0.89-0.96 on the reference log at 0.1 um (100 seeds), 0.90-0.96 on the
+closed-loop issue-11 log at 1 um (50 seeds).  The standard error describes
+the random error from noise, not a bias from an unmodelled effect (the
+simulator's own integration error, e.g. D_env -1.5 % with its default 10
+sub-steps on the Table I contact, is many standard errors at 0.1 um).
 """
 
 from __future__ import annotations
@@ -244,7 +313,8 @@ from rfob_cli.errors import DataError, UndeterminedError
 from rfob_cli.identification.logs import MotionLog
 from rfob_cli.loop.model import TABLE_I
 from rfob_cli.identification.regressors import (CHANNELS, channels, noise_half_width,
-                                                position_noise_std, sigma_half_width)
+                                                position_noise_std, quantisation_step,
+                                                sigma_half_width, velocity_noise_std)
 from rfob_cli.numerics.filters import recursive_filter_last
 from rfob_cli.loop.validation import ParameterError, in_range, positive
 from rfob_cli.records import frozen
@@ -307,6 +377,12 @@ FORGETTING_MIN = 0.98
 #: Relative Cholesky pivot (``~1/cond``) of the normalised information
 #: matrix below which an estimate is not determined (:class:`RlsRun`).
 SINGULAR_PIVOT = 1.0 / MAX_CONDITION
+#: Filter warm-up, in time constants ``1/lambda`` per section plus one
+#: (module docstring, "Signals and filters").
+FILTER_WARMUP = 3.0
+#: Position noise [m] below which a log counts as noise-free (no filter
+#: warm-up).
+NOISE_FLOOR_M = 1e-10
 _QUIET = 24  # event-free sequential steps before returning to block mode
 
 
@@ -376,10 +452,16 @@ class IdentificationOptions:
         (2 ms); None: ``2 Ts`` (``m = 1``, the plain central difference).
     coulomb_window_from_noise : bool
         Widen that window until the velocity noise inside ``sigma`` is at
-        most ``SIGMA_NOISE_RATIO`` (0.06) of ``v_s``, for the position noise
+        most ``SIGMA_NOISE_RATIO`` (0.15) of ``v_s``, for the position noise
         estimated from the log (module docstring, "Coulomb friction under
-        noise"); default False (the window distorts contact motion of
-        tens of Hz: on the reference log at 1 um, D_env 11 % off).
+        noise"); default True (a noise-free log keeps the window above).
+    coulomb_velocity_order : int
+        Degree of the Savitzky-Golay fit of that velocity: 3, 5 (default) or
+        7 (flatter in the pass band, noisier for the same window).
+    coulomb_noise_correction : bool
+        Correct ``sigma`` for the velocity noise inside it (errors in
+        variables, :func:`~rfob_cli.identification.regressors.corrected_sigma`;
+        module docstring, "Coulomb friction under noise"); default True.
     current_hold : str
         ``"zoh"`` (default) or ``"sampled"`` (module docstring).
     contact_threshold_n : float or None
@@ -425,7 +507,9 @@ class IdentificationOptions:
     filter_order: int = 3
     coulomb_smoothing_m_per_s: float = 1e-3
     coulomb_velocity_window_s: float | None = 2e-3
-    coulomb_window_from_noise: bool = False
+    coulomb_window_from_noise: bool = True
+    coulomb_velocity_order: int = 5
+    coulomb_noise_correction: bool = True
     current_hold: str = "zoh"
     contact_threshold_n: float | None = None
     min_phase_s: float = 0.01
@@ -471,9 +555,12 @@ class IdentificationOptions:
         positive("coulomb_smoothing", self.coulomb_smoothing_m_per_s, "m/s")
         if self.coulomb_velocity_window_s is not None:
             positive("coulomb_velocity_window", self.coulomb_velocity_window_s, "s")
-        if not isinstance(self.coulomb_window_from_noise, bool):
-            raise ParameterError("coulomb_window_from_noise",
-                                 f"must be true or false, got {self.coulomb_window_from_noise!r}")
+        for nm in ("coulomb_window_from_noise", "coulomb_noise_correction"):
+            if not isinstance(getattr(self, nm), bool):
+                raise ParameterError(nm, f"must be true or false, got {getattr(self, nm)!r}")
+        if isinstance(self.coulomb_velocity_order, bool) or self.coulomb_velocity_order not in (3, 5, 7):
+            raise ParameterError("coulomb_velocity_order",
+                                 f"must be 3, 5 or 7, got {self.coulomb_velocity_order!r}")
         if self.current_hold not in ("zoh", "sampled"):
             raise ParameterError("current_hold", f"must be zoh or sampled, got {self.current_hold!r}")
         if self.contact_threshold_n is not None:
@@ -646,6 +733,17 @@ class IdentificationResult:
     coulomb_velocity_window_used_s : float
         Span ``2 m Ts`` of the velocity inside ``sigma`` used [s] (module
         docstring, "Coulomb friction under noise").
+    coulomb_velocity_noise_ratio : float
+        Standard deviation of the noise of that velocity (for the estimated
+        position noise) over ``v_s``, which ``sigma`` was corrected for (0:
+        no correction).
+    position_quantum_m : float
+        Quantum of a position logged on a lattice (encoder counts), 0 when
+        it is not (:func:`~rfob_cli.identification.regressors.quantisation_step`) [m].
+    filter_warmup_s : float
+        Time at the start of each segment of a phase that the filter runs
+        over and the regression does not use [s] (module docstring,
+        "Signals and filters"; 0 for a noise-free log).
     """
 
     free: PhaseIdentification | None
@@ -669,6 +767,9 @@ class IdentificationResult:
     phase_runs: tuple[str, ...] = ()
     position_noise_m: float = 0.0
     coulomb_velocity_window_used_s: float = 0.0
+    coulomb_velocity_noise_ratio: float = 0.0
+    position_quantum_m: float = 0.0
+    filter_warmup_s: float = 0.0
 
     @property
     def converged(self) -> bool:
@@ -1208,8 +1309,21 @@ def convergence_times(time_s: np.ndarray, estimates: np.ndarray, tolerance: np.n
     return res
 
 
-def _standard_errors(run: RlsRun, rho: np.ndarray, y: np.ndarray, mu: float) -> tuple[np.ndarray, float]:
-    """Standard errors of the final estimate and the weighted residual RMS."""
+#: HAC bandwidth of :func:`_covariance`, in first zero crossings of the
+#: residuals' autocorrelation.
+HAC_BANDWIDTH = 4.0
+
+
+def _parzen(L: int) -> np.ndarray:
+    """Parzen lag window ``k(l/L)``, ``l = 0..L-1`` (its spectral window is
+    non-negative: the HAC matrix stays positive semi-definite)."""
+    x = np.arange(L, dtype=np.float64) / L
+    return np.where(x <= 0.5, 1.0 - 6.0 * x * x + 6.0 * x ** 3, 2.0 * (1.0 - x) ** 3)
+
+
+def _covariance(run: RlsRun, rho: np.ndarray, y: np.ndarray, mu: float) -> tuple[np.ndarray, float]:
+    """Covariance of the final estimate (HAC sandwich) and the weighted
+    residual RMS (module docstring, "Convergence and uncertainty")."""
     k0 = _window_start(rho.shape[0], mu)
     rho = rho[k0:]
     y = y[k0:]
@@ -1218,26 +1332,52 @@ def _standard_errors(run: RlsRun, rho: np.ndarray, y: np.ndarray, mu: float) -> 
     res = y - rho @ theta
     w = np.exp(math.log(mu) * np.arange(n - 1, -1, -1.0)) if mu < 1 else np.ones(n)
     sw = w.sum()
-    sw2 = (w * w).sum()
-    n_eff = sw * sw / sw2
-    s2 = float((w * res * res).sum() / sw)
-    rms = math.sqrt(s2)
-    if n_eff > p + 1:
-        s2 *= n_eff / (n_eff - p)
-    # integrated autocorrelation of the residuals over the effective window
+    n_eff = sw * sw / (w * w).sum()
+    rms = math.sqrt(float((w * res * res).sum() / sw))
+    dof = n_eff / (n_eff - p) if n_eff > p + 1 else 1.0
+    # the scores g_k = w_k rho_k e_k of the last m samples (weights below
+    # e^-6 beyond, or a long log without forgetting: scaled below), their
+    # autocovariances by FFT, summed with Parzen weights
+    # over L = HAC_BANDWIDTH first zero crossings of the residuals'
+    # autocorrelation (at least 2 lags)
     m = int(min(n, max(64, 4.0 * n_eff), 1 << 16))
-    r = res[-m:] - res[-m:].mean()
-    tau = 1.0
+    e = res[-m:]
+    g = rho[-m:] * (w[-m:] * e)[:, None]
+    nfft = 1 << int(math.ceil(math.log2(2 * m)))
+    r = e - e.mean()
+    L = 1
     if m > 8 and np.any(r):
-        nfft = 1 << int(math.ceil(math.log2(2 * m)))
         f = np.fft.rfft(r, nfft)
         ac = np.fft.irfft(f * np.conj(f), nfft)[:m]
-        ac = ac / ac[0]
         neg = np.flatnonzero(ac <= 0.0)
-        stop = int(neg[0]) if neg.size else m
-        tau = max(1.0, 1.0 + 2.0 * float(ac[1:stop].sum()))
-    cov = s2 * tau * (run.covariance @ run.information_squared @ run.covariance)
-    return np.sqrt(np.maximum(np.diag(cov), 0.0)), rms
+        L = int(neg[0]) if neg.size else m
+    L = int(min(m - 1, max(2, round(HAC_BANDWIDTH * L))))
+    kern = _parzen(L)
+    G = [np.fft.rfft(g[:, i], nfft) for i in range(p)]
+    S = np.empty((p, p))
+    for i in range(p):
+        for j in range(i, p):
+            c = np.fft.irfft(G[i] * np.conj(G[j]), nfft)  # c[l] = sum_k g_i[k+l] g_j[k], l mod nfft
+            v = c[0] + float(np.dot(kern[1:], c[1:L] + c[nfft - 1:nfft - L:-1]))
+            S[i, j] = S[j, i] = v
+    if m < n:
+        # samples before the last m (no forgetting, a long log): their scores'
+        # variances added, their correlation taken as that of the last m
+        g_all = rho * (w * res)[:, None]
+        a = np.sqrt(np.einsum("ki,ki->i", g_all, g_all) / np.maximum(np.einsum("ki,ki->i", g, g), 1e-300))
+        S = S * np.outer(a, a)
+    P = run.covariance
+    return dof * (P @ S @ P), rms
+
+
+def _coupling(run: RlsRun, rho: np.ndarray, other: np.ndarray, mu: float) -> np.ndarray:
+    """``d delta_final / d theta_other`` of a regression whose output is
+    ``u - other theta_other``: ``-P sum_k mu^(n-1-k) rho_k other_k^T``
+    (the contact estimate's dependence on the free-motion plant)."""
+    k0 = _window_start(rho.shape[0], mu)
+    n = rho.shape[0] - k0
+    w = np.exp(math.log(mu) * np.arange(n - 1, -1, -1.0)) if mu < 1 else np.ones(n)
+    return -run.covariance @ ((rho[k0:] * w[:, None]).T @ other[k0:])
 
 
 # --------------------------------------------------------------------------
@@ -1377,21 +1517,42 @@ def _segments(mask: np.ndarray) -> list[tuple[int, int]]:
     return list(zip(np.flatnonzero(d == 1).tolist(), np.flatnonzero(d == -1).tolist()))
 
 
-def _sigma_half_width(log: MotionLog, opt: IdentificationOptions) -> tuple[int, float]:
-    """Half-width ``m`` of the velocity inside ``sigma`` and the position
-    noise estimated from the log (module docstring, "Coulomb friction under
+def _sigma_half_width(log: MotionLog, opt: IdentificationOptions) -> tuple[int, float, float, float]:
+    """Half-width ``m`` of the velocity inside ``sigma``, the position noise
+    estimated from the log and the velocity noise over ``v_s`` that
+    ``sigma`` is corrected for (module docstring, "Coulomb friction under
     noise")."""
     ts = log.sample_time_s
     n = log.position_m.size
+    order = opt.coulomb_velocity_order
     m = sigma_half_width(opt.coulomb_velocity_window_s, ts, n)
     noise = position_noise_std(log.position_m)
+    quantum = quantisation_step(log.position_m)
+    # on a lattice with less noise than half a quantum the error is a
+    # staircase, no random noise: nothing to correct for, averaged out only
+    # over a wider window (module docstring, "Coulomb friction under noise")
+    staircase = quantum > 0.0 and noise < 0.5 * quantum
     if opt.coulomb_window_from_noise:
-        m = noise_half_width(m, noise, ts, opt.coulomb_smoothing_m_per_s, n)
-    return m, noise
+        m = noise_half_width(m, quantum if staircase else noise, ts, opt.coulomb_smoothing_m_per_s, n,
+                             order)
+    ratio = 0.0
+    if opt.coulomb_noise_correction and not staircase:
+        ratio = velocity_noise_std(noise, ts, m, order) / opt.coulomb_smoothing_m_per_s
+    return m, noise, ratio, quantum
+
+
+def _warmup_samples(opt: IdentificationOptions, sample_time_s: float, noisy: bool) -> int:
+    """Rows at the start of each segment that the filter runs over but the
+    regressions do not use: ``FILTER_WARMUP (n + 1)/lambda`` when the
+    position is noisy, none otherwise (module docstring, "Signals and
+    filters")."""
+    if not noisy:
+        return 0
+    return int(math.ceil(FILTER_WARMUP * (opt.filter_order + 1) / (opt.filter_cutoff_rad_s * sample_time_s)))
 
 
 def _raw_channels(log: MotionLog, opt: IdentificationOptions, m: int, a: int = 0,
-                  b: int | None = None):
+                  b: int | None = None, noise_ratio: float = 0.0):
     """u, x'', x', sigma, x, 1 at the samples ``a`` to ``b - 1`` (invalid at
     the log's ends).
 
@@ -1408,7 +1569,8 @@ def _raw_channels(log: MotionLog, opt: IdentificationOptions, m: int, a: int = 0
     pad = 2 * m + 2
     a0, b0 = max(0, a - pad), min(n, b + pad)
     raw = channels(log.position_m[a0:b0], log.current_a[a0:b0], log.sample_time_s,
-                   opt.thrust_n_per_a, m, opt.coulomb_smoothing_m_per_s, opt.current_hold)
+                   opt.thrust_n_per_a, m, opt.coulomb_smoothing_m_per_s, opt.current_hold,
+                   opt.coulomb_velocity_order, noise_ratio)
     return raw[a - a0:b - a0]
 
 
@@ -1513,9 +1675,16 @@ def _determined(log, phase, idx, run, mu, spec, warnings):
                         "undetermined (the forgetting window held too little excitation)")
 
 
-def _phase_result(phase, spec, log, idx, run, rho, y, mu, lo, hi, opt, t_used, cond, warnings):
+def _phase_result(phase, spec, log, idx, run, rho, y, mu, lo, hi, opt, t_used, cond, warnings,
+                  extra_cov=None):
+    """The :class:`PhaseIdentification` of a run and its covariance (plus
+    ``extra_cov``, the propagated uncertainty of the free-motion plant for
+    the contact phase)."""
     _determined(log, phase, idx, run, mu, spec, warnings)
-    se, rms = _standard_errors(run, rho, y, mu)
+    cov, rms = _covariance(run, rho, y, mu)
+    if extra_cov is not None:
+        cov = cov + extra_cov
+    se = np.sqrt(np.maximum(np.diag(cov), 0.0))
     if not (np.isfinite(se).all() and math.isfinite(rms)):
         bad = [spec[i][1] for i in range(se.size) if not math.isfinite(se[i])] or ["the residual"]
         raise UndeterminedError(
@@ -1566,7 +1735,7 @@ def _phase_result(phase, spec, log, idx, run, rho, y, mu, lo, hi, opt, t_used, c
     return PhaseIdentification(phase=phase, parameters=tuple(params), n_samples=int(idx.size),
                                start_time_s=float(t_used[0]), end_time_s=t_end,
                                forgetting_factor=mu, residual_rms_n=rms, output_rms_n=y_rms,
-                               condition_number=cond)
+                               condition_number=cond), cov
 
 
 def identify(log: MotionLog, options: IdentificationOptions | None = None) -> IdentificationResult:
@@ -1623,7 +1792,11 @@ def _identify(log: MotionLog, opt: IdentificationOptions) -> IdentificationResul
     ts = log.sample_time_s
     t = log.time_s
     warnings: list[str] = []
-    m_sigma, noise_x = _sigma_half_width(log, opt)
+    m_sigma, noise_x, sigma_ratio, quantum = _sigma_half_width(log, opt)
+    # noise above 0.1 nm (and the rounding of the position): not a smooth
+    # closed-form or simulated log, whose fourth differences are ~1e-11 m
+    noisy = max(noise_x, quantum) > max(NOISE_FLOOR_M, 1e-9 * float(np.max(np.abs(log.position_m))))
+    warm = _warmup_samples(opt, ts, noisy)
     lo_f_hi, lo_c_hi = _default_bounds(log, opt)
     min_len = max(1, int(round(opt.min_phase_s / ts)))
     nominal = (opt.nominal_mass_kg, 0.0, 0.0, 0.0)
@@ -1666,18 +1839,27 @@ def _identify(log: MotionLog, opt: IdentificationOptions) -> IdentificationResul
         ok[0] = ok[-1] = False
         return ok & ~contact, ok & contact
 
-    def filtered(mask):
+    def filtered(mask, phase):
         """The filtered channels at the rows of ``mask`` (each segment's
-        filter started at rest) and those rows."""
+        filter started at rest) that the regression uses and those rows
+        (the warm-up of each segment left out)."""
         from rfob_cli.simulation.kernel import lowpass_block_rows  # C, numpy fallback
 
         idx = np.flatnonzero(mask)
         out = np.empty((idx.size, len(CHANNELS)))
+        keep = np.ones(idx.size, dtype=bool)
         pos = 0
         for a, b in _segments(mask):
-            lowpass_block_rows(_raw_channels(log, opt, m_sigma, a, b), opt.filter_cutoff_rad_s,
+            lowpass_block_rows(_raw_channels(log, opt, m_sigma, a, b, sigma_ratio), opt.filter_cutoff_rad_s,
                                ts, opt.filter_order, out=out[pos:pos + b - a])
+            keep[pos:pos + min(warm, (b - a) // 2)] = False  # at most half of a short segment
             pos += b - a
+        if not keep.all():
+            out, idx = out[keep], idx[keep]
+        if idx.size < MIN_PHASE_SAMPLES:
+            raise DataError(f"{log.source}: phase {phase} ({_phase_lines(log, np.flatnonzero(mask))}): too few "
+                            f"samples: {idx.size} usable after the filter warm-up of {warm * ts:g} s per "
+                            f"segment, at least {MIN_PHASE_SAMPLES} needed")
         return out, idx
 
     def run_free(mask):
@@ -1687,7 +1869,7 @@ def _identify(log: MotionLog, opt: IdentificationOptions) -> IdentificationResul
         if idx.size < MIN_PHASE_SAMPLES:
             raise DataError(f"{log.source}: phase free ({_phase_lines(log, idx)}): too few samples: "
                             f"{idx.size} usable, at least {MIN_PHASE_SAMPLES} needed")
-        fs, idx = filtered(mask)
+        fs, idx = filtered(mask, "free")
         phi = fs[:, [1, 2, 3, 5]]
         yv = fs[:, 0].copy()
         del fs  # only phi and yv are needed (memory)
@@ -1726,6 +1908,7 @@ def _identify(log: MotionLog, opt: IdentificationOptions) -> IdentificationResul
         _check_phases(log, signal, contact, threshold, source, opt))
     phase_runs = _phase_runs(log, contact)
     free_res = None
+    free_cov = None
     free_trace = None
     if fr is None:
         plant = nominal
@@ -1734,9 +1917,9 @@ def _identify(log: MotionLog, opt: IdentificationOptions) -> IdentificationResul
     else:
         idx, phi, yv, run, cond = fr
         fr = None  # the filtered channels are not needed any more (memory)
-        free_res = _phase_result("free", FREE_PARAMETERS, log, idx, run, phi, yv,
-                                 opt.forgetting_free, lo_f_hi[:, 0], lo_f_hi[:, 1], opt,
-                                 t[idx], cond, warnings)
+        free_res, free_cov = _phase_result("free", FREE_PARAMETERS, log, idx, run, phi, yv,
+                                           opt.forgetting_free, lo_f_hi[:, 0], lo_f_hi[:, 1], opt,
+                                           t[idx], cond, warnings)
         del phi, yv
         plant = tuple(float(v) for v in run.estimates[-1])
         free_trace = (idx, run.estimates)
@@ -1748,11 +1931,12 @@ def _identify(log: MotionLog, opt: IdentificationOptions) -> IdentificationResul
         if cidx.size < MIN_PHASE_SAMPLES:
             raise DataError(f"{log.source}: phase contact ({_phase_lines(log, cidx)}): too few "
                             f"samples: {cidx.size} usable, at least {MIN_PHASE_SAMPLES} needed")
-        fs, cidx = filtered(contact_mask)
+        fs, cidx = filtered(contact_mask, "contact")
         pl = np.asarray(plant)
-        yc = fs[:, 0] - fs[:, [1, 2, 3, 5]] @ pl
+        phinc = fs[:, [1, 2, 3, 5]]
+        yc = fs[:, 0] - phinc @ pl
         phic = fs[:, [2, 4, 5]]
-        del fs  # only phic and yc are needed (memory)
+        del fs  # only phic, phinc and yc are needed (memory)
         cond = _check_excitation(log, "contact", cidx, phic,
                                  [s for _, s, _ in CONTACT_PARAMETERS], 2)
         lo, hi = lo_c_hi[:, 0], lo_c_hi[:, 1]
@@ -1766,9 +1950,15 @@ def _identify(log: MotionLog, opt: IdentificationOptions) -> IdentificationResul
                                        upper=hi, initial=th0, projection=opt.projection,
                                        initial_covariance=opt.initial_covariance,
                                        constant_column=2)
-        contact_res = _phase_result("contact", CONTACT_PARAMETERS, log, cidx, crun, phic, yc,
-                                    opt.forgetting_contact, lo, hi, opt, t[cidx], cond, warnings)
-        del phic, yc
+        # the plant's own uncertainty, carried into contact with it
+        extra = None
+        if free_cov is not None:
+            jac = _coupling(crun, phic, phinc, opt.forgetting_contact)
+            extra = jac @ free_cov @ jac.T
+        contact_res, _ = _phase_result("contact", CONTACT_PARAMETERS, log, cidx, crun, phic, yc,
+                                       opt.forgetting_contact, lo, hi, opt, t[cidx], cond, warnings,
+                                       extra)
+        del phic, phinc, yc
     else:
         warnings.append("no contact samples: the environment is not identified")
     fhat = rfob(plant)
@@ -1793,7 +1983,9 @@ def _identify(log: MotionLog, opt: IdentificationOptions) -> IdentificationResul
         sample_time_s=ts, options=opt, traces=traces, warnings=tuple(warnings),
         units="physical" if opt.thrust_calibrated else "nominal", units_note=_units_note(opt),
         log_columns=tuple(c.describe() for c in log.columns),
-        position_noise_m=noise_x, coulomb_velocity_window_used_s=2.0 * m_sigma * ts)
+        position_noise_m=noise_x, coulomb_velocity_window_used_s=2.0 * m_sigma * ts,
+        coulomb_velocity_noise_ratio=sigma_ratio, position_quantum_m=quantum,
+        filter_warmup_s=warm * ts)
 
 
 def _units_note(opt: IdentificationOptions) -> str:

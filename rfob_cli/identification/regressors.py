@@ -14,12 +14,14 @@ import math
 import numpy as np
 
 __all__ = ["savgol_derivative_weights", "sigma_half_width", "savgol_velocity", "channels", "CHANNELS",
-           "position_noise_std", "velocity_noise_std", "noise_half_width", "SIGMA_NOISE_RATIO",
-           "MAX_SIGMA_WINDOW_S"]
+           "position_noise_std", "velocity_noise_std", "noise_half_width", "corrected_sigma",
+           "quantisation_step",
+           "SIGMA_NOISE_RATIO", "MAX_SIGMA_WINDOW_S"]
 
 #: Largest velocity noise inside ``sigma``, as a fraction of ``v_s``
-#: (:func:`noise_half_width`).
-SIGMA_NOISE_RATIO = 0.06
+#: (:func:`noise_half_width`), with ``sigma`` corrected for it
+#: (:func:`corrected_sigma`: the bias left is ``O(r^6)``).
+SIGMA_NOISE_RATIO = 0.15
 #: Longest Savitzky-Golay window ``2 m Ts`` :func:`noise_half_width` widens to [s].
 MAX_SIGMA_WINDOW_S = 0.05
 
@@ -27,16 +29,19 @@ CHANNELS = ("u", "acceleration", "velocity", "sigma", "position", "one")
 """Columns of :func:`channels`."""
 
 
-def savgol_derivative_weights(m: int) -> np.ndarray:
+def savgol_derivative_weights(m: int, order: int = 3) -> np.ndarray:
     """Weights ``w_1..w_m`` of the Savitzky-Golay first derivative.
 
-    Least-squares cubic (quadratic for ``m = 1``) through ``2m + 1`` samples,
-    differentiated at the centre: ``x'_k Ts = sum_j w_j (x_{k+j} - x_{k-j})``.
-    Exact for cubics; the response is flat to ``O((omega m Ts)^4)`` (a plain
-    difference over the same span falls as ``(omega m Ts)^2/6``).
+    Least-squares polynomial of degree ``order`` (odd; at most ``2m``: a
+    quadratic for ``m = 1``) through ``2m + 1`` samples, differentiated at
+    the centre: ``x'_k Ts = sum_j w_j (x_{k+j} - x_{k-j})``.  The cubic
+    (default) is exact for cubics and its response is flat to ``O((omega m
+    Ts)^4)`` (a plain difference over the same span falls as ``(omega m
+    Ts)^2/6``); degree 5 is flat to ``O((omega m Ts)^6)``, with more noise
+    than the cubic over the same span.
     """
     j = np.arange(-m, m + 1, dtype=np.float64)
-    order = min(3, 2 * m)
+    order = min(int(order), 2 * m)
     vander = np.vander(j, order + 1, increasing=True)
     row = np.linalg.pinv(vander)[1]
     return row[m + 1:]
@@ -54,14 +59,18 @@ def sigma_half_width(window_s: float | None, sample_time_s: float, n: int | None
 
 
 def channels(position_m: np.ndarray, current_a: np.ndarray, sample_time_s: float, thrust_n_per_a: float,
-             half_width: int, coulomb_smoothing_m_per_s: float, current_hold: str = "zoh") -> np.ndarray:
+             half_width: int, coulomb_smoothing_m_per_s: float, current_hold: str = "zoh",
+             sigma_order: int = 3, sigma_noise_ratio: float = 0.0) -> np.ndarray:
     """``[u, x'', x', sigma, x, 1]`` per sample (columns :data:`CHANNELS`).
 
     ``u = K_Fn I`` with the current held over each sample (``"zoh"``: the
     mean of the two held values a central difference spans) or taken as
     sampled (``"sampled"``).  ``x''`` and ``x'`` are invalid in the first and
     last row; ``sigma`` uses a Savitzky-Golay derivative of half-width
-    ``half_width``, shrinking centred differences within it of the ends.
+    ``half_width`` and degree ``sigma_order``, shrinking centred differences
+    within it of the ends, corrected for a velocity noise of
+    ``sigma_noise_ratio`` times ``v_s`` (:func:`corrected_sigma`; 0: the
+    plain ``tanh``).
     """
     x = position_m
     n = x.size
@@ -78,15 +87,19 @@ def channels(position_m: np.ndarray, current_a: np.ndarray, sample_time_s: float
     vel[[0, -1]] = 0.0
     acc[1:-1] = (x[2:] - 2.0 * x[1:-1] + x[:-2]) / (ts * ts)
     vel[1:-1] = (x[2:] - x[:-2]) / (2.0 * ts)
-    vw = savgol_velocity(x, ts, half_width)
+    vw = savgol_velocity(x, ts, half_width, sigma_order)
     np.tanh(vw / coulomb_smoothing_m_per_s, out=sig)
+    if sigma_noise_ratio > 0.0:
+        corrected_sigma(sig, sigma_noise_ratio, out=sig)
     out[:, 4] = x
     out[:, 5] = 1.0
     return out
 
 
-def savgol_velocity(position_m: np.ndarray, sample_time_s: float, half_width: int) -> np.ndarray:
-    """Savitzky-Golay velocity ``x'_w`` of half-width ``m`` (the velocity inside ``sigma``).
+def savgol_velocity(position_m: np.ndarray, sample_time_s: float, half_width: int,
+                    order: int = 3) -> np.ndarray:
+    """Savitzky-Golay velocity ``x'_w`` of half-width ``m`` and degree ``order``
+    (the velocity inside ``sigma``).
 
     ``x'_w,k Ts = sum_j w_j (x_{k+j} - x_{k-j})``
     (:func:`savgol_derivative_weights`) where the stencil fits, shrinking
@@ -100,7 +113,7 @@ def savgol_velocity(position_m: np.ndarray, sample_time_s: float, half_width: in
     vw = np.zeros(n)
     vw[1:-1] = (x[2:] - x[:-2]) / (2.0 * ts)
     if n > 2 * m:
-        w = savgol_derivative_weights(m)
+        w = savgol_derivative_weights(m, order)
         acc_v = np.zeros(n - 2 * m)
         term = np.empty(n - 2 * m)
         for j in range(1, m + 1):  # acc_v += w_j (x_{k+j} - x_{k-j}), in place
@@ -134,15 +147,17 @@ def position_noise_std(position_m: np.ndarray) -> float:
     return math.sqrt(float(np.mean(keep * keep)) / 70.0) if keep.size else 0.0
 
 
-def velocity_noise_std(position_noise_m: float, sample_time_s: float, half_width: int) -> float:
-    """Standard deviation of :func:`savgol_velocity` for white position noise [m/s]:
-    ``s_x sqrt(2 sum w_j^2) / Ts``."""
-    w = savgol_derivative_weights(half_width)
+def velocity_noise_std(position_noise_m: float, sample_time_s: float, half_width: int,
+                       order: int = 3) -> float:
+    """Standard deviation of :func:`savgol_velocity` of degree ``order`` for
+    white position noise [m/s]: ``s_x sqrt(2 sum w_j^2) / Ts``."""
+    w = savgol_derivative_weights(half_width, order)
     return float(position_noise_m * math.sqrt(2.0 * float(np.sum(w * w))) / sample_time_s)
 
 
 def noise_half_width(half_width: int, position_noise_m: float, sample_time_s: float,
-                     coulomb_smoothing_m_per_s: float, n: int | None = None) -> int:
+                     coulomb_smoothing_m_per_s: float, n: int | None = None, order: int = 3,
+                     ratio: float = SIGMA_NOISE_RATIO) -> int:
     """Half-width of the velocity inside ``sigma`` for a noisy position.
 
     The smallest ``m >= half_width`` whose velocity noise
@@ -159,7 +174,58 @@ def noise_half_width(half_width: int, position_noise_m: float, sample_time_s: fl
     top = max(m, int(round(MAX_SIGMA_WINDOW_S / (2.0 * sample_time_s))))
     if n is not None:
         top = min(top, max(1, (n - 1) // 2))
-    target = SIGMA_NOISE_RATIO * coulomb_smoothing_m_per_s
-    while m < top and velocity_noise_std(position_noise_m, sample_time_s, m) > target:
+    target = ratio * coulomb_smoothing_m_per_s
+    while m < top and velocity_noise_std(position_noise_m, sample_time_s, m, order) > target:
         m += max(1, m // 8)
     return min(m, top)
+
+
+def corrected_sigma(sigma: np.ndarray, noise_ratio: float, out: np.ndarray | None = None) -> np.ndarray:
+    """``sigma = tanh(z)`` corrected for Gaussian noise of standard deviation
+    ``r = noise_ratio`` in ``z = x'_w/v_s`` (errors in variables).
+
+    With ``w = z + e``, ``e ~ N(0, r^2)``: ``E[g(w)] = g(z) + r^2/2 g^(2)(z) +
+    r^4/8 g^(4)(z) + ...`` (the Gaussian smoothing ``exp(r^2 D^2/2)``), so
+    ``h = g - r^2/2 g^(2) + r^4/8 g^(4)`` has ``E[h(w)] = g(z) + O(r^6)``.  For
+    ``g = tanh`` (``t = tanh``, ``s = 1 - t^2``): ``g^(2) = -2 t s`` and
+    ``g^(4) = 8 t s (3 s - 1)``, i.e. ``h = t + r^2 t s + r^4 t s (3 s - 1)``.
+    Without it the mean slope of ``sigma`` at ``z = 0`` is ``1 - r^2 + ...``
+    times the true one, an error that the contact regression takes for
+    damping (:mod:`rfob_cli.identification.identify`, "Coulomb friction
+    under noise").
+    """
+    t = np.asarray(sigma, dtype=np.float64)
+    r2 = float(noise_ratio) ** 2
+    s = 1.0 - t * t
+    corr = t * s * (r2 + r2 * r2 * (3.0 * s - 1.0))
+    if out is None:
+        return t + corr
+    np.add(t, corr, out=out)
+    return out
+
+
+def quantisation_step(position_m: np.ndarray, rtol: float = 0.05) -> float:
+    """The quantum ``q`` [m] of a position logged on a lattice (an encoder's
+    counts times its resolution); 0 when it is not on one.
+
+    ``q`` is the median of the nonzero steps between consecutive samples
+    within a factor 1.5 of the smallest one; the log is on the lattice when
+    every nonzero step is an integer multiple of ``q`` within ``rtol``
+    (rounding of a decimal log) and at least 1 % of the steps are nonzero.
+    Additive noise on the quantised position, or none, gives 0: its steps
+    are multiples of no quantum.
+    """
+    x = np.asarray(position_m, dtype=np.float64)
+    if x.size < 3:
+        return 0.0
+    d = np.abs(np.diff(x))
+    tiny = 1e-9 * float(np.max(np.abs(x)))
+    moving = d[d > tiny]
+    if moving.size < max(10, d.size // 100):
+        return 0.0
+    q0 = float(np.min(moving))
+    q = float(np.median(moving[moving < 1.5 * q0]))
+    k = moving / q
+    if float(np.max(np.abs(k - np.round(k)))) > rtol:
+        return 0.0
+    return q
