@@ -898,3 +898,23 @@ def test_coulomb_friction_the_data_cannot_determine_is_reported_as_such(drift, n
         assert said is (not determined) and p.converged is determined, (sym, p, res.warnings)
         assert (p.std_error <= abs(p.value)) is determined
     assert res.converged is determined
+
+
+def test_a_contact_estimate_limited_by_the_velocity_window_is_not_converged():
+    # Table I with 1 N of Coulomb friction (k_clmb/v_s 500 times D_env) at 1 um: the
+    # 10 ms window the noise requires smooths the true velocity near reversals and
+    # D_env comes out +80 % (measured), many standard errors off; a window 1.5x wider
+    # moves it by more than 10 % of its value: reported as not converged, with why
+    log, truth = closed_loop_log(m=0.025, kf=0.5, kvsc=0.3, kclmb=1.0, d=2.0, k=6500.0, noise=1e-6)
+    res = identify(log, IdentificationOptions(thrust_n_per_a=0.5, nominal_mass_kg=0.025))
+    d = res.contact["D_env"]
+    assert d.value > 1.5 * truth[3] and not d.converged and not res.converged
+    assert any(re.match(r"contact: D_env depends on the velocity window inside tanh\(x'/v_s\): [\d.]+ N s/m "
+                        r"with 10.2 ms, [\d.]+ N s/m with 15.\d ms \([\d.]+ %, [\d.]+ standard errors\)", w)
+               for w in res.warnings), res.warnings
+    assert res.contact["K_env"].converged                     # K_env: within 0.2 %, not limited
+    # the same plant with its own 0.05 N: D_env within 1.5 %, converged
+    log, truth = closed_loop_log(m=0.025, kf=0.5, kvsc=0.3, kclmb=0.05, d=2.0, k=6500.0, noise=1e-6)
+    res = identify(log, IdentificationOptions(thrust_n_per_a=0.5, nominal_mass_kg=0.025))
+    assert_allclose(res.contact["D_env"].value, truth[3], rtol=0.015)
+    assert res.converged and not any("depends on the velocity window" in w for w in res.warnings)

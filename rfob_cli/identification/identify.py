@@ -250,7 +250,7 @@ lattice 0, 1 um; 2 seeds, 168 logs): worst M -0.25 %, K_env -0.12 %, D_env
 (``tests/test_identification.py::test_closed_loop_logs_with_coulomb_friction``).
 Off target: the Table I plant with 0.8-1 N of Coulomb friction
 (``k_clmb/v_s`` 400-500 times D_env) at 1 um of noise or a 1 um lattice,
-D_env +64 to +83 % at 6-10 standard errors, reported as converged: ``sigma``
+D_env +64 to +83 % at 6-10 standard errors: ``sigma``
 of the simulator's true velocity gives D_env within 0.5 %, of that velocity
 smoothed by the 10 ms window the noise requires +69 to +81 % -- the true
 velocity has features near reversals shorter than the window (jitter driven
@@ -260,6 +260,16 @@ rms), a resolution limit of a velocity estimated from the position alone
 jitter from the current was tried and changed D_env by 1-2 % only), and
 noise below half a quantum added *after* the quantiser (not a lattice; no
 sensor logs that) with 0.8-1 N: k_vsc to -19 %, D_env to +19 %.
+Such a contact estimate is not reported as converged: when the window was
+widened for noise, the contact regression runs again with it
+``WINDOW_CHECK_FACTOR`` = 1.5 times wider, and a parameter that moves by
+more than 3 standard errors and 10 % of its value (the offset: of the
+larger of its value and its scale) depends on the velocity resolution of
+``sigma`` -- a warning names both windows and values, and it is not
+converged.  On the grid above: the largest such move of D_env is 1.7 %
+(K_env 0.07 %) where the estimates are within target, at least 104 % in
+the Table I corner, which is flagged on every log.  (The free-motion
+k_vsc of the noise-after-quantiser case is not checked.)
 Excluding the rows near reversals was tried and rejected: the filter,
 restarted at rest on every short stretch, builds the signal up but not the
 differentiation noise, and the errors-in-variables attenuation that
@@ -312,7 +322,7 @@ import numpy as np
 from rfob_cli.errors import DataError, UndeterminedError
 from rfob_cli.identification.logs import MotionLog
 from rfob_cli.loop.model import TABLE_I
-from rfob_cli.identification.regressors import (CHANNELS, channels, noise_half_width,
+from rfob_cli.identification.regressors import (CHANNELS, MAX_SIGMA_WINDOW_S, channels, noise_half_width,
                                                 position_noise_std, quantisation_step,
                                                 sigma_half_width, velocity_noise_std)
 from rfob_cli.numerics.filters import recursive_filter_last
@@ -595,7 +605,10 @@ class ParameterEstimate:
     std_error : float
         Standard error (1 sigma) of ``value`` (module docstring).
     converged : bool
-        Stayed in its tolerance band for ``convergence_hold_s``.
+        Stayed in its tolerance band for ``convergence_hold_s``, determined
+        by the data and (contact) not limited by the velocity window inside
+        ``sigma`` (module docstring, "Convergence and uncertainty",
+        "Coulomb friction under noise").
     convergence_time_s : float
         Log time from which it stays in the band (nan: never).
     tolerance : float
@@ -1541,6 +1554,32 @@ def _sigma_half_width(log: MotionLog, opt: IdentificationOptions) -> tuple[int, 
     return m, noise, ratio, quantum
 
 
+#: Window check of a widened ``sigma`` window (module docstring, "Coulomb
+#: friction under noise"): the contact regression again with the window
+#: ``WINDOW_CHECK_FACTOR`` times wider; an estimate that moves by more than
+#: ``WINDOW_CHECK_SE`` standard errors and ``WINDOW_CHECK_REL`` of its value
+#: is limited by the velocity resolution of ``sigma``, not converged.
+WINDOW_CHECK_FACTOR = 1.5
+WINDOW_CHECK_SE = 3.0
+WINDOW_CHECK_REL = 0.1
+
+
+def _check_window(log: MotionLog, opt: IdentificationOptions, m: int, noise: float,
+                  quantum: float, ratio: float) -> tuple[int, float] | None:
+    """Half-width and noise ratio of the window check (None: the window was
+    not widened for noise, or cannot be widened further)."""
+    ts = log.sample_time_s
+    n = log.position_m.size
+    base = sigma_half_width(opt.coulomb_velocity_window_s, ts, n)
+    top = min(max(base, int(round(MAX_SIGMA_WINDOW_S / (2.0 * ts)))), max(1, (n - 1) // 2))
+    m2 = min(top, int(math.ceil(WINDOW_CHECK_FACTOR * m)))
+    if not (opt.coulomb_window_from_noise and m > base and m2 > m):
+        return None
+    ratio2 = (velocity_noise_std(noise, ts, m2, opt.coulomb_velocity_order) / opt.coulomb_smoothing_m_per_s
+              if ratio > 0.0 else 0.0)
+    return m2, ratio2
+
+
 def _warmup_samples(opt: IdentificationOptions, sample_time_s: float, noisy: bool) -> int:
     """Rows at the start of each segment that the filter runs over but the
     regressions do not use: ``FILTER_WARMUP (n + 1)/lambda`` when the
@@ -1676,10 +1715,11 @@ def _determined(log, phase, idx, run, mu, spec, warnings):
 
 
 def _phase_result(phase, spec, log, idx, run, rho, y, mu, lo, hi, opt, t_used, cond, warnings,
-                  extra_cov=None):
+                  extra_cov=None, check=None):
     """The :class:`PhaseIdentification` of a run and its covariance (plus
     ``extra_cov``, the propagated uncertainty of the free-motion plant for
-    the contact phase)."""
+    the contact phase; ``check``: ``(estimate, window_s, window2_s)`` of the
+    window check)."""
     _determined(log, phase, idx, run, mu, spec, warnings)
     cov, rms = _covariance(run, rho, y, mu)
     if extra_cov is not None:
@@ -1712,9 +1752,25 @@ def _phase_result(phase, spec, log, idx, run, rho, y, mu, lo, hi, opt, t_used, c
         warnings.append(f"{phase}: phase too short: {t_end - float(t_used[0]):.4g} s of usable samples "
                         f"({_phase_lines(log, idx)}), an estimate must stay in its band for "
                         f"{opt.convergence_hold_s:g} s to count as converged")
+    limited = np.zeros(len(spec), dtype=bool)
+    if check is not None:
+        # D_env and K_env against their size, the offset (often near 0)
+        # against the change that moves the force by its RMS as well
+        shift = np.abs(np.asarray(check[0]) - final)
+        ref = np.abs(final)
+        ref[-1] = max(ref[-1], scale[-1])
+        limited = (shift > WINDOW_CHECK_SE * se) & (shift > WINDOW_CHECK_REL * ref)
     for i, (name, sym, unit) in enumerate(spec):
         conv = bool(math.isfinite(tconv[i]) and t_end - tconv[i] >= opt.convergence_hold_s
-                    and determined[i])
+                    and determined[i] and not limited[i])
+        if limited[i]:
+            warnings.append(
+                f"{phase}: {sym} depends on the velocity window inside tanh(x'/v_s): {final[i]:.4g} {unit} with "
+                f"{1e3 * check[1]:.3g} ms, {check[0][i]:.4g} {unit} with {1e3 * check[2]:.3g} ms "
+                f"({100 * abs(check[0][i] / final[i] - 1) if final[i] else math.inf:.3g} %, "
+                f"{abs(check[0][i] - final[i]) / se[i] if se[i] > 0 else math.inf:.3g} standard errors): the "
+                "Coulomb regressor does not resolve the motion near reversals at this noise (a bias the "
+                "standard error does not include); not converged")
         at_b = bool(final[i] <= lo[i] or final[i] >= hi[i])
         params.append(ParameterEstimate(
             name=name, symbol=sym, unit=unit, value=float(final[i]), std_error=float(se[i]),
@@ -1724,8 +1780,8 @@ def _phase_result(phase, spec, log, idx, run, rho, y, mu, lo, hi, opt, t_used, c
         if not determined[i]:
             warnings.append(f"{phase}: {sym} is not determined by the data: standard error "
                             f"{se[i]:.3g} {unit} > max(|value|, {scale[i]:.3g} {unit})")
-        elif too_short:
-            pass  # said once for the phase below, not as "did not converge"
+        elif too_short or limited[i]:
+            pass  # said once for the phase, or above, not as "did not converge"
         elif not conv:
             warnings.append(f"{phase}: {sym} did not converge (band +-{tol[i]:.3g} {unit} "
                             f"for {opt.convergence_hold_s:g} s)")
@@ -1839,10 +1895,13 @@ def _identify(log: MotionLog, opt: IdentificationOptions) -> IdentificationResul
         ok[0] = ok[-1] = False
         return ok & ~contact, ok & contact
 
-    def filtered(mask, phase):
+    def filtered(mask, phase, m=None, ratio=None):
         """The filtered channels at the rows of ``mask`` (each segment's
         filter started at rest) that the regression uses and those rows
-        (the warm-up of each segment left out)."""
+        (the warm-up of each segment left out); ``sigma`` of half-width
+        ``m`` and noise ratio ``ratio`` (default: those chosen)."""
+        m = m_sigma if m is None else m
+        ratio = sigma_ratio if ratio is None else ratio
         from rfob_cli.simulation.kernel import lowpass_block_rows  # C, numpy fallback
 
         idx = np.flatnonzero(mask)
@@ -1850,7 +1909,7 @@ def _identify(log: MotionLog, opt: IdentificationOptions) -> IdentificationResul
         keep = np.ones(idx.size, dtype=bool)
         pos = 0
         for a, b in _segments(mask):
-            lowpass_block_rows(_raw_channels(log, opt, m_sigma, a, b, sigma_ratio), opt.filter_cutoff_rad_s,
+            lowpass_block_rows(_raw_channels(log, opt, m, a, b, ratio), opt.filter_cutoff_rad_s,
                                ts, opt.filter_order, out=out[pos:pos + b - a])
             keep[pos:pos + min(warm, (b - a) // 2)] = False  # at most half of a short segment
             pos += b - a
@@ -1955,10 +2014,22 @@ def _identify(log: MotionLog, opt: IdentificationOptions) -> IdentificationResul
         if free_cov is not None:
             jac = _coupling(crun, phic, phinc, opt.forgetting_contact)
             extra = jac @ free_cov @ jac.T
+        del phinc
+        check = None
+        win2 = _check_window(log, opt, m_sigma, noise_x, quantum, sigma_ratio)
+        if win2 is not None:
+            # the window check: the same regression with a wider window inside sigma
+            fs2, _ = filtered(contact_mask, "contact", *win2)
+            run2 = recursive_least_squares(fs2[:, [2, 4, 5]], fs2[:, 0] - fs2[:, [1, 2, 3, 5]] @ pl,
+                                           forgetting=opt.forgetting_contact, lower=lo, upper=hi,
+                                           initial=th0, projection=opt.projection,
+                                           initial_covariance=opt.initial_covariance, constant_column=2)
+            del fs2
+            check = (run2.estimates[-1], 2.0 * m_sigma * ts, 2.0 * win2[0] * ts)
         contact_res, _ = _phase_result("contact", CONTACT_PARAMETERS, log, cidx, crun, phic, yc,
                                        opt.forgetting_contact, lo, hi, opt, t[cidx], cond, warnings,
-                                       extra)
-        del phic, phinc, yc
+                                       extra, check)
+        del phic, yc
     else:
         warnings.append("no contact samples: the environment is not identified")
     fhat = rfob(plant)
