@@ -77,9 +77,22 @@ def test_eigenvalues_of_a_jordan_block_within_the_perturbation_bound():
 
 
 @needs_c
-def test_eigenvalues_refuse_orders_outside_the_kernel():
+def test_eigenvalues_refuse_orders_outside_the_kernel_and_non_finite_entries():
     assert native.eigenvalues(np.eye(9)) is None
     assert native.eigenvalues(np.ones((2, 3))) is None
+    # balancing does not terminate on inf: refused before it (this call used to hang)
+    assert native.eigenvalues([[1.0, 1.0], [np.inf, 4.0]]) is None
+    assert native.eigenvalues([[1.0, np.nan], [0.0, 4.0]]) is None
+
+
+@needs_c
+def test_mismatched_lengths_are_refused_not_read_past_their_end():
+    with pytest.raises(ValueError, match="g has 3 values, c_f 3, d_env 2"):
+        native.least_damping_gv(0.35, 12, 2000, 0.5, [500.0] * 3, [1.0] * 3, [1.0, 2.0], [3e4] * 3, True)
+    with pytest.raises(ValueError, match="g has 2 values, c_f 1"):
+        native.least_damping_gv(0.35, 12, 2000, 0.5, [500.0] * 2, [1.0], 1.0, 3e4, True)
+    with pytest.raises(ValueError, match="4 rows of poles, 1 values of z"):
+        native.settling_times(np.full((4, 3), -1.0 + 0j), np.zeros(1), 0.02)
 
 
 def _designs(env, seed=0, **kw):

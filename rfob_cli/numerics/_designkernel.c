@@ -16,7 +16,10 @@
  * Plain C, no Python C-API, loaded with ctypes by rfob_cli/numerics/native.py.
  * Each function has a numpy twin (blockdiagram.designed_loop_poles with
  * objective.least_damping; objective.settling_times); the tests compare them
- * to 1e-12 relative.  Without a compiler the package installs without this
+ * (settling times to 1e-11 relative; damping to 1e-11, or within the
+ * eigenvalue condition bound where a slow pair sits beside fast poles; where
+ * the poles of eq. (28) nearly coincide, xi -> 1, the residues cancel and
+ * both routes are good to about 1e-10 only).  Without a compiler the package installs without this
  * object and the numpy twins run instead.
  */
 
@@ -259,6 +262,9 @@ int rfob_eigenvalues(double *a, int n, double *wr, double *wi)
 {
     if (n < 1 || n > NMAX)
         return -1;
+    for (int i = 0; i < n * n; i++)  /* balancing would not terminate on inf */
+        if (!isfinite(a[i]))
+            return -1;
     balance(a, n);
     hessenberg(a, n);
     return hqr(a, n, wr, wi);
@@ -357,6 +363,11 @@ void rfob_settling_times(long n, int np_, const double *pre, const double *pim, 
                          double band, double *out)
 {
     const double pi = 3.14159265358979323846;
+    if (np_ < 1 || np_ > NMAX) {
+        for (long c = 0; c < n; c++)
+            out[c] = INFINITY;
+        return;
+    }
     for (long c = 0; c < n; c++) {
         const double *re = pre + c * np_, *im = pim + c * np_;
         double rr[NMAX], ri[NMAX], mag[NMAX];
@@ -509,8 +520,13 @@ void rfob_settling_times(long n, int np_, const double *pre, const double *pim, 
             }
         }
 #undef ERR
-        /* the first sample after the last one outside, and that one: the crossing between them */
-        int i1 = last < 0 ? 32 : (last + 1 > 32 ? 32 : last + 1);
+        /* the first sample after the last one outside, and that one: the crossing between them
+         * (none outside: the scan's sample at t_out was within rounding of the band, so t_out) */
+        if (last < 0) {
+            out[c] = t_out;
+            continue;
+        }
+        int i1 = last + 1 > 32 ? 32 : last + 1;
         int i0 = i1 - 1;
         double e0 = ee[i0], e1 = ee[i1];
         double wgt = e0 != e1 ? e0 / (e0 - e1) : 1.0;

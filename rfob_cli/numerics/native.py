@@ -86,6 +86,8 @@ def least_damping_gv(mass: float, thrust: float, gv: float, alpha: float, g, c_f
     g, c_f = _f64(g).ravel(), _f64(c_f).ravel()
     n = g.size
     d, k = _f64(d_env).ravel(), _f64(k_env).ravel()
+    if c_f.size != n or d.size not in (1, n) or k.size not in (1, n):  # the C loop reads n of each
+        raise ValueError(f"least_damping_gv: g has {n} values, c_f {c_f.size}, d_env {d.size}, k_env {k.size}")
     out = np.empty(n)
     if n:
         lib.rfob_least_damping_gv(n, float(mass), float(thrust), float(gv), float(alpha), g.ctypes.data,
@@ -102,6 +104,8 @@ def settling_times(poles: np.ndarray, z: np.ndarray, band: float) -> np.ndarray 
     n, m = poles.shape
     re, im = _f64(poles.real), _f64(poles.imag)
     z = _f64(z).ravel()
+    if z.size != n:  # the C loop reads one z a row
+        raise ValueError(f"settling_times: {n} rows of poles, {z.size} values of z")
     out = np.empty(n)
     if n:
         lib.rfob_settling_times(n, m, re.ctypes.data, im.ctypes.data, z.ctypes.data, float(band), out.ctypes.data)

@@ -36,8 +36,9 @@ brute-force search evaluated by an independent library.
 The settling time used in the search is computed from the partial-fraction
 expansion of the step response (``y = 1 + sum r_i exp(p_i t)``): an upper
 envelope gives the time after which the response is surely settled, a
-backward scan (steps of 1/16 of the fastest oscillation period) finds the
-last excursion and a bisection its end.  Coinciding poles (``xi = 1``) are
+backward scan (steps of 1/96 of the fastest oscillation period, at most
+1/256 of that time) finds the last excursion, and the band crossing after
+it is interpolated between 33 finer samples.  Coinciding poles (``xi = 1``) are
 split by ``1e-8`` in ``xi`` for this evaluation only (the error is far below
 the 2 % band); the reported metrics of the chosen design are computed by the
 exact state-space route elsewhere.
@@ -362,8 +363,8 @@ def settling_times(poles: np.ndarray, z: np.ndarray, band: float = SETTLING_BAND
             start[active] = t[:, -1]
             active = active[~hit & (t[:, -1] > 0.0)]
         done = np.flatnonzero(np.isfinite(t_out))
-        # the end of the last excursion: 32 points in [t_out, t_out + dt], then
-        # the first of them inside the band interpolated linearly
+        # the end of the last excursion: 33 points in [t_out, t_out + dt], the band
+        # crossing interpolated linearly between the last one outside and the next
         frac = np.linspace(0.0, 1.0, 33)
         t = t_out[done, None] + dt[done, None] * frac[None, :]
         e = err(done, t) - band
@@ -374,7 +375,8 @@ def settling_times(poles: np.ndarray, z: np.ndarray, band: float = SETTLING_BAND
         e0, e1 = e[rows, last - 1], e[rows, last]
         w = np.where(e0 != e1, e0 / (e0 - e1), 1.0)
         b = t[rows, last - 1] + np.clip(w, 0.0, 1.0) * (t[rows, last] - t[rows, last - 1])
-        out[done] = b
+        # none outside (t_out within rounding of the band): t_out, as the C twin
+        out[done] = np.where(outside.any(axis=1), b, t[:, 0])
     return out
 
 
@@ -437,7 +439,7 @@ def loop_least_damping(mass, thrust, gv, alpha, g, c_f, d_env, k_env) -> np.ndar
         return least_damping(designed_loop_poles(mass, thrust, gv, alpha, g, c_f, d_env, k_env))
     redo = np.flatnonzero(np.isnan(zeta))
     if redo.size:
-        pick = (lambda x: np.asarray(x)[redo] if np.ndim(x) else x)  # noqa: E731
+        pick = (lambda x: np.asarray(x).ravel()[redo] if np.size(x) > 1 else x)  # noqa: E731
         zeta[redo] = least_damping(designed_loop_poles(mass, thrust, gv, alpha, pick(g), pick(c_f),
                                                        pick(d_env), pick(k_env)))
     return zeta
@@ -445,7 +447,8 @@ def loop_least_damping(mass, thrust, gv, alpha, g, c_f, d_env, k_env) -> np.ndar
 
 def fast_settling_times(poles: np.ndarray, z: np.ndarray, band: float = SETTLING_BAND) -> np.ndarray:
     """:func:`settling_times` by the compiled kernel when it is there (the same
-    algorithm step by step; equal to about 1e-15), else by numpy."""
+    algorithm step by step; equal to about 1e-15, 1e-10 where the poles nearly
+    coincide and their residues cancel), else by numpy."""
     out = native.settling_times(poles, z, band)
     return settling_times(poles, z, band) if out is None else out
 
