@@ -221,3 +221,15 @@ def parse_report(page: str) -> ReportPage:
     p = ReportPage()
     p.feed(page)
     return p
+
+
+def covering_designs(inp, seed=0, jitter=0.02):
+    """``(xi, second)`` over where the admissible set of ``inp`` can be: the objective search's own
+    covering grid (:func:`rfob_cli.synthesis.objective._coarse`, 4x denser), jittered by ``+-jitter``
+    in log coordinates (most of the search box itself is outside the set)."""
+    from rfob_cli.synthesis import objective as ob
+
+    (x_lo, x_hi), (s_lo, s_hi) = ob._bounds(inp)
+    uu = ob._coarse(inp, np.log([x_lo, s_lo]), np.log([x_hi, s_hi]), np.array([True, True]), np.zeros(2), 4)
+    uu = uu + np.random.default_rng(seed).uniform(-jitter, jitter, uu.shape)
+    return np.exp(uu[:, 0]), np.exp(uu[:, 1])

@@ -17,6 +17,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from numpy.testing import assert_allclose
 
+from helpers import covering_designs
+
 from rfob_cli.loop.blockdiagram import designed_loop_poles
 from rfob_cli.numerics import native
 from rfob_cli.synthesis import objective as ob
@@ -96,15 +98,9 @@ def test_mismatched_lengths_are_refused_not_read_past_their_end():
 
 
 def _designs(env, seed=0, **kw):
-    """Admissible candidates spread over the set: the search's own covering grid
-    (:func:`rfob_cli.synthesis.objective._coarse`, 4x denser), jittered."""
+    """Admissible candidates spread over the set (:func:`helpers.covering_designs`)."""
     inp = make_inputs(env, **kw)
-    (x_lo, x_hi), (s_lo, s_hi) = ob._bounds(inp)
-    lo, hi = np.log([x_lo, s_lo]), np.log([x_hi, s_hi])
-    uu = ob._coarse(inp, lo, hi, np.array([True, True]), np.zeros(2), 4)
-    rng = np.random.default_rng(seed)
-    uu = uu + rng.uniform(-0.02, 0.02, uu.shape)
-    c = ob.candidates(inp, np.exp(uu[:, 0]), np.exp(uu[:, 1]))
+    c = ob.candidates(inp, *covering_designs(inp, seed))
     return inp, c.take(np.flatnonzero(c.ok))
 
 

@@ -18,7 +18,7 @@ from rfob_cli.synthesis.sweep import env_range, sweep as _sweep, write_csv
 sweep = partial(_sweep, objective="paper")
 make_inputs = partial(_make_inputs, objective="paper")
 from rfob_cli.loop.validation import LIMITS, ParameterError
-from helpers import match_poles
+from helpers import covering_designs, match_poles
 
 RTOL = 1e-9
 FIELDS = ("alpha_g", "g_dob", "c_f", "xi", "wn", "k", "p", "eta", "gamma")
@@ -391,13 +391,10 @@ def test_alpha_g_root_recovers_k_from_its_alpha_g(env, d_env):
 
     kw = {} if d_env is None else {"d_env": d_env}
     base = _make_inputs(env, **kw)
-    # the search's own covering grid of the set, 4x denser, jittered
-    (x_lo, x_hi), (s_lo, s_hi) = ob._bounds(base)
-    uu = ob._coarse(base, np.log([x_lo, s_lo]), np.log([x_hi, s_hi]), np.array([True, True]), np.zeros(2), 4)
-    uu = uu + np.random.default_rng(11).uniform(-0.02, 0.02, uu.shape)
-    n = uu.shape[0]
+    xs, ss = covering_designs(base, seed=11)
+    n = xs.size
     kk, dd = np.full(n, base.k_env), np.full(n, base.d_env if d_env is not None else np.nan)
-    c = ob.candidates(base, np.exp(uu[:, 0]), np.exp(uu[:, 1]), k_env=kk, d_env=None if d_env is None else dd)
+    c = ob.candidates(base, xs, ss, k_env=kk, d_env=None if d_env is None else dd)
     ok = np.flatnonzero(c.ok)
     assert ok.size > 100
     for off in (1.03, 1.4):

@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["available", "least_damping_gv", "settling_times", "eigenvalues"]
+__all__ = ["available", "least_damping_gv", "settling_times", "eigenvalues", "shipped_library_paths"]
 
 KERNEL_VERSION = 1
 MAX_ORDER = 8  # NMAX of the C file
@@ -30,14 +30,22 @@ _LIB = None
 _TRIED = False
 
 
+def shipped_library_paths(directory: Path, stem: str) -> list[Path]:
+    """Where a compiled kernel ``stem`` built by the install can be: beside its loader, under this
+    interpreter's extension suffixes, then any ``stem*.so`` / ``stem*.pyd`` there.  Only there: a path
+    from the environment would load and run any library."""
+    found = [directory / f"{stem}{suffix}" for suffix in importlib.machinery.EXTENSION_SUFFIXES]
+    found.extend(sorted(directory.glob(f"{stem}*.so")))
+    found.extend(sorted(directory.glob(f"{stem}*.pyd")))
+    return found
+
+
 def _load():
     global _LIB, _TRIED
     if _TRIED:
         return _LIB
     _TRIED = True
-    here = Path(__file__).resolve().parent
-    paths = [here / f"_designkernel{s}" for s in importlib.machinery.EXTENSION_SUFFIXES]
-    for path in paths + sorted(here.glob("_designkernel*.so")):
+    for path in shipped_library_paths(Path(__file__).resolve().parent, "_designkernel"):
         if not path.is_file():
             continue
         try:

@@ -29,18 +29,21 @@ vector (:data:`STATE_NAMES`) so that one step of the loop can be linearised
 numerically.  The physical meaning, discretisations and limits are documented
 in :mod:`rfob_cli.simulation.run`; this module only moves numbers.
 
-Only ``ctypes``, ``math`` and ``numpy`` are imported (start-up time matters).
+Only ``ctypes``, ``math``, ``numpy`` and the list of shipped library paths
+(:func:`rfob_cli.numerics.native.shipped_library_paths`) are imported (start-up
+time matters).
 """
 
 from __future__ import annotations
 
 import ctypes
-import importlib.machinery
 import math
 import os
 from pathlib import Path
 
 import numpy as np
+
+from rfob_cli.numerics.native import shipped_library_paths
 
 __all__ = [
     "PARAM_NAMES",
@@ -173,15 +176,8 @@ _LOAD_TRIED = False
 
 
 def _candidates() -> list[Path]:
-    # only the shared object shipped beside this module: a path from the
-    # environment would load and run any library
-    here = Path(__file__).resolve().parent
-    found: list[Path] = []
-    for suffix in importlib.machinery.EXTENSION_SUFFIXES:
-        found.append(here / f"_simkernel{suffix}")
-    found.extend(sorted(here.glob("_simkernel*.so")))
-    found.extend(sorted(here.glob("_simkernel*.pyd")))
-    return found
+    # only the shared object shipped beside this module
+    return shipped_library_paths(Path(__file__).resolve().parent, "_simkernel")
 
 
 def _load():

@@ -205,6 +205,11 @@ class Candidates:
     def take(self, idx) -> "Candidates":
         return Candidates(*(getattr(self, f)[idx] for f in self.__dataclass_fields__))
 
+    def put(self, idx, other: "Candidates") -> None:
+        """Write ``other``'s designs into this batch at ``idx`` (the inverse of :meth:`take`)."""
+        for f in self.__dataclass_fields__:
+            getattr(self, f)[idx] = getattr(other, f)
+
 
 def _in_range(alpha_g, c_f, alpha):
     # one range contract (issue 12): a design whose gains the other commands refuse is not admissible
@@ -431,7 +436,8 @@ def loop_least_damping(mass, thrust, gv, alpha, g, c_f, d_env, k_env) -> np.ndar
 
     Computed by the compiled kernel (:mod:`rfob_cli.numerics.native`) when it
     is there, else (and for any row whose QR iteration did not converge) by
-    numpy's eigenvalues; the two agree to about 1e-14.
+    numpy's eigenvalues; the two agree to about 1e-11, or within the eigenvalue
+    condition bound where a slow pair sits beside fast poles.
     """
     zeta = native.least_damping_gv(mass, thrust, gv, alpha, g, c_f, d_env, k_env,
                                    keep_x=bool(np.any(np.asarray(k_env) != 0.0)))

@@ -1045,9 +1045,7 @@ def _objective_sweep(env: Env, base, variable, v, kk, dd, out, status, rule, pol
                 k_f = _alpha_g_root_nearest(base, xi[fix], second[fix], ag, kk[at_f], dd[at_f])
                 c_f = ob.candidates(base, xi[fix], k_f, k_env=kk[at_f],
                                     d_env=None if env is Env.STIFF else dd[at_f])
-                take = fix[c_f.ok]
-                for name in c.__dataclass_fields__:
-                    getattr(c, name)[take] = getattr(c_f, name)[c_f.ok]
+                c.put(fix[c_f.ok], c_f.take(c_f.ok))
         return valid, c
 
     alpha_g_of: dict = {}
@@ -1143,10 +1141,8 @@ def _objective_sweep(env: Env, base, variable, v, kk, dd, out, status, rule, pol
         # in spans of 8 cache chunks: the temporaries stay small (about 1.3x faster at 1e6 points)
         for lo in range(0, redo.size, 8 * _CHUNK):
             at = redo[lo:lo + 8 * _CHUNK]
-            valid_r, c_r = interpolate(keys, at)
-            valid[at] = valid_r
-            for f in c.__dataclass_fields__:
-                getattr(c, f)[at] = getattr(c_r, f)
+            valid[at], c_r = interpolate(keys, at)
+            c.put(at, c_r)
         return valid, c, keys
 
     full = None
@@ -1186,10 +1182,8 @@ def _objective_sweep(env: Env, base, variable, v, kk, dd, out, status, rule, pol
         is_key[keys] = True
         rs = np.flatnonzero(changed[np.searchsorted(keys, ranks)] & ~is_key[ranks])  # samples to redo
         keys = np.array(sorted(res), np.int64)
-        valid_r, c_r = interpolate(keys, sample[rs])
-        valid_s[rs] = valid_r
-        for f in c_s.__dataclass_fields__:
-            getattr(c_s, f)[rs] = getattr(c_r, f)
+        valid_s[rs], c_r = interpolate(keys, sample[rs])
+        c_s.put(rs, c_r)
         fig_s[rs], zeta_s[rs] = _figures(env, base, c_r, kk[sample[rs]], dd[sample[rs]])
         every_point_checked = nu <= VERIFY_POINTS
     if nu <= VERIFY_POINTS or not every_point_checked:
@@ -1224,16 +1218,13 @@ def _objective_sweep(env: Env, base, variable, v, kk, dd, out, status, rule, pol
             cand = ob.candidates(base, xs, ss, **envs)
             f, z = _figures(env, base, cand, kk[idx], dd[idx])
             take = score(f, z) < score(best_f, best_z)
-            for name in cand.__dataclass_fields__:
-                getattr(best_c, name)[take] = getattr(cand, name)[take]
+            best_c.put(take, cand.take(take))
             best_f[take], best_z[take] = f[take], z[take]
-        for name in c.__dataclass_fields__:
-            getattr(c, name)[idx] = getattr(best_c, name)
+        c.put(idx, best_c)
         valid[idx] |= best_c.ok
         fig_s[fl], zeta_s[fl] = best_f, best_z
         dup = np.flatnonzero(first[pos_v] != everything)  # repeated values: the first one's design
-        for name in c.__dataclass_fields__:
-            getattr(c, name)[dup] = getattr(c, name)[first[pos_v[dup]]]
+        c.put(dup, c.take(first[pos_v[dup]]))
         valid[dup] = valid[first[pos_v[dup]]]
     # the figures at anchors that are not samples (a sweep of more than VERIFY_POINTS points)
     extra = np.setdiff1d(keys, ranks)
@@ -1333,6 +1324,15 @@ def _jumps(variable: str, av, res) -> tuple[dict, ...]:
     return tuple(out)
 
 
+def _nearest_k(u: np.ndarray, k_guess: np.ndarray) -> np.ndarray:
+    """Of the roots ``u = 1/k`` (rows of :func:`rfob_cli.numerics.cubic.real_roots`), the positive
+    one whose ``k`` is nearest ``k_guess`` (in log); NaN where none is positive."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        k = np.where(u > 0.0, 1.0 / u, np.nan)
+        dist = np.where(np.isfinite(k), np.abs(np.log(k / k_guess[:, None])), np.inf)
+    return k[np.arange(k.shape[0]), np.argmin(dist, axis=1)]
+
+
 def _alpha_g_root_nearest(base, xi, k_guess, alpha_g, kk, dd):
     """The root ``k`` at each ``(xi, environment)`` whose design has the given ``alpha g``, nearest ``k_guess``.
 
@@ -1355,7 +1355,7 @@ def _alpha_g_root_nearest(base, xi, k_guess, alpha_g, kk, dd):
         x2 = xi * xi
         c2, c1, c0 = -2.0 * a * x2, 4.0 * x2 - 1.0 + 2.0 * a * x2 * psi, -4.0 * x2 * psi
         u = 1.0 / k_guess
-        for _ in range(8):
+        for _ in range(8):  # plain Newton from a close guess; the test below decides, every root is the fallback
             f = ((u + c2) * u + c1) * u + c0
             u = u - f / ((3.0 * u + 2.0 * c2) * u + c1)
         f = ((u + c2) * u + c1) * u + c0
@@ -1364,11 +1364,7 @@ def _alpha_g_root_nearest(base, xi, k_guess, alpha_g, kk, dd):
         ok = (np.abs(f) <= 1e-12 * scale) & (u > 0.0) & (np.abs(np.log(k / k_guess)) < 0.05)
     rest = np.flatnonzero(~ok)
     if rest.size:
-        with np.errstate(invalid="ignore", divide="ignore"):
-            ur = real_roots(c2[rest], c1[rest], c0[rest])
-            kr = np.where(ur > 0.0, 1.0 / ur, np.nan)
-            dist = np.where(np.isfinite(kr), np.abs(np.log(kr / k_guess[rest, None])), np.inf)
-        k[rest] = kr[np.arange(rest.size), np.argmin(dist, axis=1)]
+        k[rest] = _nearest_k(real_roots(c2[rest], c1[rest], c0[rest]), k_guess[rest])
     return k
 
 
@@ -1379,12 +1375,7 @@ def _eta_root_nearest(base, xi, k_guess, kk, dd):
     eta = base.eta
     d = np.nan_to_num(dd, nan=0.0)
     delta = d / np.sqrt(kk * base.mass)
-    u = real_roots(0.0, -(1.0 + 2.0 * eta * xi**2), eta * xi * delta)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        k = np.where(u > 0.0, 1.0 / u, np.nan)
-    dist = np.where(np.isfinite(k), np.abs(np.log(k / k_guess[:, None])), np.inf)
-    best = np.argmin(dist, axis=1)
-    return k[np.arange(k.shape[0]), best]
+    return _nearest_k(real_roots(0.0, -(1.0 + 2.0 * eta * xi**2), eta * xi * delta), k_guess)
 
 
 def _rule_of(d) -> int:
