@@ -926,3 +926,55 @@ def test_design_through_the_entry_point_says_why_it_cannot_be_run_on_stderr():
     r = run_main(*_UNRUNNABLE)
     assert r.returncode == 1
     assert r.stderr.strip().splitlines()[-1].startswith("rfob: the design meets the paper's constraints but")
+
+
+# --- simulate: a run over the memory budget is streamed (issue 12, item 3) ---------------------------
+
+@pytest.mark.parametrize("args, pattern", [
+    (["--duration", "10000", "--plot", "x.png"],
+     r"^rfob: error: --plot: needs the run's traces in memory: 1e\+08 samples \(Ts = 0.0001 s\) need about 14.4 GB "
+     r"in memory, over the budget of 450 MB \(at most 3.12e\+06, --duration 312.5 s\); plot a shorter run, or write "
+     r"this one with --csv \(streamed\)$"),
+    (["--duration", "400", "--csv", "x.csv", "--plot", "x.png"], r"^rfob: error: --plot: .* 576 MB in memory, over"),
+    (["--duration", "400", "--csv", "x.csv", "--max-overshoot", "-1"], r"^rfob: error: --max-overshoot: -1.0 is invalid"),
+    (["--duration", "10000", "--substeps", "200", "--csv", "x.csv"], r"^rfob: error: --substeps: 2e\+10 plant sub-steps"),
+])
+def test_simulate_streamed_refusals(tmp_path, monkeypatch, args, pattern):
+    """What a streamed run cannot do is refused up front, one line, exit 2, and nothing is written:
+    a plot (it needs the traces; the message names the memory, the budget and what works), a bad spec
+    limit (checked before the CSV is), the work limit."""
+    from helpers import one_error
+
+    monkeypatch.chdir(tmp_path)
+    one_error(run("simulate", *args), pattern, stream="stderr")
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_simulate_streamed_prints_what_the_in_memory_run_prints(tmp_path, monkeypatch):
+    """With the budget lowered so that a 0.2 s run is streamed (the in-memory simulate then must not
+    run), rfob simulate prints the same table, the same JSON (but the wall time) and writes the same
+    CSV as without streaming, with an approach, noise and a spec."""
+    import rfob_cli
+    from rfob_cli.simulation import stream
+
+    args = ["simulate", "--duration", "0.2", "--gap", "1e-3", "--noise-std", "1e-7", "--seed", "5",
+            "--max-overshoot", "50"]
+    plain_txt = run(*args, "--csv", str(tmp_path / "plain.csv"))
+    plain_json = run(*args, "--json")
+    assert plain_txt.exit_code == plain_json.exit_code == 0, plain_txt.output
+
+    def refuse(*a, **k):
+        raise AssertionError("the in-memory simulate ran")
+
+    monkeypatch.setattr(stream, "MEMORY_BUDGET_BYTES", 10_000)
+    monkeypatch.setattr(rfob_cli, "simulate", refuse, raising=False)
+    streamed_txt = run(*args, "--csv", str(tmp_path / "streamed.csv"))
+    streamed_json = run(*args, "--json")
+    assert streamed_txt.exit_code == streamed_json.exit_code == 0, streamed_txt.output
+    assert streamed_txt.stdout == plain_txt.stdout
+    assert (tmp_path / "streamed.csv").read_bytes() == (tmp_path / "plain.csv").read_bytes()
+    a, b = json.loads(plain_json.stdout), json.loads(streamed_json.stdout)
+    assert a["result"]["run"].pop("wall_time_s") >= 0 and b["result"]["run"].pop("wall_time_s") >= 0
+    assert a == b
+    one_line = run("simulate", "--duration", "0.2", "--plot", str(tmp_path / "x.png"))
+    assert one_line.exit_code == 2 and one_line.stderr.count("\n") == 1

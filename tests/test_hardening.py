@@ -172,9 +172,9 @@ def test_kernel_loads_only_the_shipped_library(tmp_path):
 # ---------------------------------------------------------------- memory and work bounded up front
 
 @pytest.mark.parametrize("args, message", [
-    (["simulate", "--duration", "10000", "--csv", "out.csv"],
-     r"^rfob: error: --duration: 1e\+08 samples \(Ts = 0\.0001 s\) need about 14\.4 GB in memory, "
-     r"over the budget of 450 MB \(at most 3\.12e\+06\)$"),
+    (["simulate", "--duration", "10000", "--csv", "out.csv", "--plot", "out.png"],  # --csv alone streams
+     r"^rfob: error: --plot: needs the run's traces in memory: 1e\+08 samples \(Ts = 0\.0001 s\) need about "
+     r"14\.4 GB in memory, over the budget of 450 MB \(at most 3\.12e\+06, --duration 312\.5 s\)"),
     (["sweep", "--points", "10000000", "--csv", "out.csv"],
      r"^rfob: error: --points: 1e\+07 points of a sweep need about 4\.4 GB in memory, over the budget of 450 MB"),
     (["sweep", "--points", "3000000", "--objective", "paper", "--json"],

@@ -37,9 +37,9 @@ def _temporaries(directory):
     return sorted(p.name for p in directory.iterdir() if p.name.endswith(".tmp"))
 
 
-def _interrupt(tmp_path, sig, started):
+def _interrupt(tmp_path, sig, started, args=LONG_RUN):
     assert SCRIPT, "the rfob console script is not installed: run `pip install .` first"
-    proc = subprocess.Popen([SCRIPT, *LONG_RUN], cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+    proc = subprocess.Popen([SCRIPT, *args], cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                             text=True)
     try:
         assert wait_for(lambda: started(proc) or proc.poll() is not None), "the run did not start"
@@ -81,3 +81,43 @@ def test_signal_while_the_csv_is_written_removes_the_temporary(tmp_path, sig, co
     assert elapsed < EXIT_BOUND_S
     assert _temporaries(tmp_path) == []
     assert (tmp_path / "out.csv").read_text() == "old\n"  # the target is left as it was
+
+
+# 4e6 samples: over the memory budget (3.1e6), so streamed: a first pass (the summary), then the
+# CSV written chunk by chunk into its temporary file (seconds)
+STREAMED_RUN = ["simulate", "--duration", "400", "--gap", "1e-3", "--csv", "out.csv"]
+
+
+@pytest.mark.parametrize("sig, code", [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
+def test_signal_while_a_streamed_csv_is_written_removes_the_temporary(tmp_path, sig, code):
+    """A streamed run interrupted while its CSV grows (rows already in the temporary file): one
+    line, exit 130 / 143, no temporary file, the old file intact."""
+    (tmp_path / "out.csv").write_text("old\n")
+
+    def writing(proc):
+        tmps = _temporaries(tmp_path)
+        return bool(tmps) and (tmp_path / tmps[0]).stat().st_size > 1_000_000
+
+    rc, out, err, elapsed = _interrupt(tmp_path, sig, writing, STREAMED_RUN)
+    assert rc == code, err
+    assert len(err.splitlines()) == 1 and err.startswith("rfob: "), err
+    assert out == ""
+    assert elapsed < EXIT_BOUND_S
+    assert _temporaries(tmp_path) == []
+    assert (tmp_path / "out.csv").read_text() == "old\n"
+
+
+@pytest.mark.skipif(not Path("/proc/self/maps").exists(), reason="needs /proc to see the kernel loaded")
+def test_signal_during_a_streamed_first_pass_writes_nothing(tmp_path):
+    """Interrupted in its first pass (the kernel running, no file yet): nothing is written."""
+    def started(proc):
+        if not _kernel_loaded(proc.pid):
+            return False
+        time.sleep(0.3)
+        return True
+
+    rc, out, err, elapsed = _interrupt(tmp_path, signal.SIGTERM, started, STREAMED_RUN)
+    assert rc == 143, err
+    assert err.splitlines() == ["rfob: terminated (SIGTERM)"]
+    assert elapsed < EXIT_BOUND_S
+    assert list(tmp_path.iterdir()) == []

@@ -815,3 +815,234 @@ def test_bulk_screen_of_the_draws_refuses_exactly_what_each_run_s_validation_ref
     assert (want is None) == (spec.seed == 3)  # each case exercises what its id says
     if spec.seed == 7:
         assert int(want.split()[2].rstrip(":")) > 1000  # refused in a later chunk
+
+
+# --------------------------------------------------------------------------
+# streamed runs (rfob_cli.simulation.stream): the in-memory numbers and CSV in bounded memory
+# --------------------------------------------------------------------------
+
+from rfob_cli.io.csvfiles import write_csv_atomic  # noqa: E402
+from rfob_cli.io.document import dumps, simulation_document, to_jsonable  # noqa: E402
+from rfob_cli.simulation.stream import PairwiseSum, simulate_streamed  # noqa: E402
+
+needs_kernel = pytest.mark.skipif(not simkernel.kernel_available(), reason="a streamed run needs the C kernel")
+
+
+def _in_memory_and_streamed(tmp_path, chunk, loop, plant=None, env=None, ref=None, settings=None, sensor=None,
+                            model=None):
+    """(result, report, CSV bytes) of simulate + validate, and (streamed run, CSV bytes)."""
+    result = simulate(loop, plant, env, ref, settings, sensor)
+    report = validate(result, model)
+    write_csv_atomic(tmp_path / "memory.csv", result.columns(report.model_force_n))
+    run = simulate_streamed(loop, plant, env, ref, settings, sensor, model=model, csv_path=tmp_path / "streamed.csv",
+                            chunk_samples=chunk)
+    return result, report, (tmp_path / "memory.csv").read_bytes(), run, (tmp_path / "streamed.csv").read_bytes()
+
+
+def _assert_same(result, report, run):
+    """Every printed number of the streamed run equals the in-memory run's, bit for bit."""
+    a, b = result.summary(), run.result.summary()
+    a.pop("wall_time_s"), b.pop("wall_time_s")
+    assert a == b or dumps(to_jsonable(a)) == dumps(to_jsonable(b))  # nan != nan: the JSON text then
+    ma, mb = report.summary(), run.report.summary()
+    assert dumps(to_jsonable(ma)) == dumps(to_jsonable(mb))
+    for key in ("rms_deviation_estimate_n", "max_deviation_estimate_n", "rms_deviation_true_n",
+                "max_deviation_true_n", "steady_state_error_n"):
+        assert_allclose(mb[key], ma[key], rtol=0, atol=0, equal_nan=True, err_msg=key)
+    for which in ("estimate_info", "true_info", "model_info"):
+        ia, ib = getattr(report, which), getattr(run.report, which)
+        assert (ia is None) == (ib is None)
+        if ia is not None:
+            assert_allclose([float(v) for v in ib.__dict__.values()], [float(v) for v in ia.__dict__.values()],
+                            rtol=0, atol=0, equal_nan=True, err_msg=which)
+    assert (report.validated, report.reasons) == (run.report.validated, run.report.reasons)
+    da, db = simulation_document(result, report), simulation_document(run.result, run.report)
+    da["result"]["run"].pop("wall_time_s"), db["result"]["run"].pop("wall_time_s")
+    assert dumps(da) == dumps(db)
+
+
+GAP = SimulationSettings(duration_s=0.3, initial_gap_m=1e-3)
+
+
+def _gap_loop():
+    from rfob_cli import design
+
+    return design().loop  # the default design (g_v = 1000 rad/s): contact at 57 ms, impact 6 ms later
+
+
+def _gap_events():
+    """Contact sample, impact sample and settling sample of the true force of the gap run."""
+    r = simulate(_gap_loop(), settings=GAP)
+    rep = validate(r)
+    kc = r.contact_index
+    settle = kc + int(round(rep.true_info.settling_time_s / TS_LOOP))
+    return kc, int(round(r.impact_time_s / TS_LOOP)), settle
+
+
+@needs_kernel
+@pytest.mark.parametrize("case", ["contact", "contact+1", "impact", "settling", "settling-1", "one", "whole"])
+def test_streamed_gap_run_equals_in_memory(tmp_path, case):
+    """An approach and impact, a chunk boundary on the contact sample, the impact sample and the
+    settling instant of the true force (and chunks of 1 sample, and one chunk): the same CSV bytes
+    and the same numbers, eq. (28) and the sampled-loop model."""
+    kc, kimp, ksettle = _gap_events()
+    assert 0 < kc < kimp < ksettle < 3000
+    chunk = {"contact": kc, "contact+1": kc + 1, "impact": kimp, "settling": ksettle, "settling-1": ksettle - 1,
+             "one": 1, "whole": 10 ** 6}[case]
+    loop = _gap_loop()
+    for model in (None, SampledLoopModel.from_loop(loop, substeps=GAP.substeps)):
+        if case == "one" and model is not None:
+            continue  # 3000 kernel calls once is enough
+        result, report, mem, run, streamed = _in_memory_and_streamed(tmp_path, chunk, loop, settings=GAP,
+                                                                     model=model)
+        assert result.contact_index == kc and run.result.contact_index == kc
+        assert streamed == mem
+        _assert_same(result, report, run)
+        assert run.report.time_s.size == 0 and run.report.model_force_n.size == 0  # no trace kept
+
+
+@needs_kernel
+@pytest.mark.parametrize("chunk", [97, 1024])
+def test_streamed_noisy_run_equals_in_memory(tmp_path, chunk):
+    """Seeded sensor noise (drawn a chunk at a time), encoder quantisation, friction and a ramp: the same
+    numbers and file as in memory; another seed gives another file."""
+    plant = Plant(M, KF, coulomb_friction_n=0.05)
+    sensor = Sensor(encoder_resolution_m=1e-7, noise_std_m=2e-7, seed=11)
+    st = SimulationSettings(duration_s=0.3, initial_gap_m=5e-4)
+    ref = Reference(kind="ramp", ramp_time_s=0.02)
+    result, report, mem, run, streamed = _in_memory_and_streamed(tmp_path, chunk, GV1000, plant, Environment(K, D),
+                                                                 ref, st, sensor)
+    assert streamed == mem
+    _assert_same(result, report, run)
+    other = simulate_streamed(GV1000, plant, Environment(K, D), ref, st, replace(sensor, seed=12),
+                              csv_path=tmp_path / "other.csv", chunk_samples=chunk)
+    assert (tmp_path / "other.csv").read_bytes() != mem
+    assert other.report.rms_deviation_estimate_n != run.report.rms_deviation_estimate_n
+
+
+@needs_kernel
+@pytest.mark.parametrize("chunk", [1, 50, 861, 862, 4096])
+def test_streamed_diverging_run_equals_in_memory(tmp_path, chunk):
+    """A run that diverges (alpha > beta, Fig. 11c): the same divergence (time, signal, value, growth
+    rate found by running one chunk again), the model column nan throughout, the same file; a
+    chunk boundary just before and on the last sample."""
+    st = SimulationSettings(duration_s=1.0)
+    result, report, mem, run, streamed = _in_memory_and_streamed(tmp_path, chunk, heavy_ctrl(2.0), HEAVY, HARD,
+                                                                 settings=st)
+    assert result.diverged and run.result.diverged and result.time_s.size == 862
+    assert run.result.divergence == result.divergence
+    assert streamed == mem
+    _assert_same(result, report, run)
+    assert not run.report.validated
+
+
+@needs_kernel
+def test_streamed_nonfinite_divergence_equals_in_memory(tmp_path):
+    """A loop that overflows (position non-finite): growth rate from the finite samples only."""
+    st = SimulationSettings(duration_s=0.5, force_bound_n=math.inf, position_bound_m=math.inf,
+                            velocity_bound_m_s=math.inf, current_bound_a=math.inf)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        result, report, mem, run, streamed = _in_memory_and_streamed(
+            tmp_path, 64, replace(IDEAL, c_f_per_kg=1e6), PLANT, ENV_BI, settings=st)
+    assert run.result.divergence.nonfinite and math.isfinite(run.result.divergence.growth_rate_per_s)
+    assert streamed == mem
+    _assert_same(result, report, run)
+
+
+@needs_kernel
+@pytest.mark.parametrize("ref", [Reference(kind="square", period_s=0.05), Reference(amplitude_n=-2.0, delay_s=0.01),
+                                 Reference(kind="profile", profile_time_s=(0.0, 0.1, 0.2),
+                                           profile_force_n=(0.0, 1.0, 0.0))])
+def test_streamed_references_equal_in_memory(tmp_path, ref):
+    """A square wave (no step metrics), a negative delayed step, a profile back to 0 (no step size)."""
+    st = SimulationSettings(duration_s=0.25)
+    result, report, mem, run, streamed = _in_memory_and_streamed(tmp_path, 333, IDEAL, PLANT, ENV_BI, ref, st)
+    assert streamed == mem
+    _assert_same(result, report, run)
+
+
+@needs_kernel
+def test_streamed_run_without_contact(tmp_path):
+    """A gap never closed: no contact, no model column, not validated, as in memory."""
+    st = SimulationSettings(duration_s=0.01, initial_gap_m=0.5)
+    result, report, mem, run, streamed = _in_memory_and_streamed(tmp_path, 30, IDEAL, PLANT, Environment(K, D),
+                                                                 settings=st)
+    assert result.contact_index == -1 and run.result.contact_index == -1
+    assert streamed == mem
+    _assert_same(result, report, run)
+
+
+def test_pairwise_sum_is_numpys():
+    """PairwiseSum over pieces equals np.add.reduce of the whole array bit for bit (numpy's pairwise
+    tree), for lengths around the tree's splits and pieces of every size; a plain running sum does not."""
+    rng = np.random.default_rng(7)
+    differs = 0
+    for n in (1, 7, 8, 9, 127, 128, 129, 136, 1000, 8192, 8193, 65537, 300001):
+        x = rng.standard_normal(n) * np.exp(5 * rng.standard_normal(n))
+        for piece in (1, 5, 128, 1000, n):
+            if piece == 1 and n > 10000:
+                continue
+            s = PairwiseSum(n)
+            for a in range(0, n, piece):
+                s.add(x[a:a + piece])
+            assert s.result() == np.add.reduce(x), (n, piece)
+            assert float(s.result() / n) == float(np.mean(x))
+        differs += float(np.cumsum(x)[-1]) != float(np.add.reduce(x))
+    assert differs  # the order matters: the test can tell
+
+
+@needs_kernel
+def test_streamed_memory_does_not_grow_with_duration():
+    """The peak traced memory of a streamed run of 2e6 samples is that of a run of 2e5 (the same
+    chunks), far below its in-memory traces (2e6 x 144 B = 288 MB)."""
+    import tracemalloc
+
+    def peak(duration):
+        tracemalloc.start()
+        try:
+            run = simulate_streamed(IDEAL, PLANT, ENV_BI, settings=SimulationSettings(duration_s=duration),
+                                    chunk_samples=50_000)
+            return tracemalloc.get_traced_memory()[1], run
+        finally:
+            tracemalloc.stop()
+
+    short, _ = peak(20.0)
+    long_, run = peak(200.0)
+    assert run.result.samples == 2_000_000 and run.report.validated
+    assert long_ < 1.3 * short + 2e6, (short, long_)
+    assert long_ < 60e6, long_
+
+
+@needs_kernel
+def test_streamed_csv_memory_does_not_grow_with_duration(tmp_path):
+    """Writing the CSV, too: 1e5 samples peak like 2.5e4 (the same chunks)."""
+    import tracemalloc
+
+    def peak(duration):
+        tracemalloc.start()
+        try:
+            simulate_streamed(IDEAL, PLANT, ENV_BI, settings=SimulationSettings(duration_s=duration),
+                              csv_path=tmp_path / "out.csv", chunk_samples=5_000)
+            return tracemalloc.get_traced_memory()[1]
+        finally:
+            tracemalloc.stop()
+
+    short, long_ = peak(2.5), peak(10.0)
+    assert (tmp_path / "out.csv").read_bytes().count(b"\n") == 100_001
+    assert long_ < 1.3 * short + 2e6, (short, long_)
+
+
+@needs_kernel
+def test_streamed_run_beyond_the_memory_budget():
+    """simulate refuses a run over the memory budget and names it; the streamed run accepts it (the
+    work limit still applies), and a bad value is named as simulate names it."""
+    st = SimulationSettings(duration_s=400.0)  # 4e6 samples, 576 MB of traces
+    with pytest.raises(InvalidInputError, match="over the budget of 450 MB"):
+        simulate(IDEAL, PLANT, ENV_BI, settings=st)
+    with pytest.raises(InvalidInputError, match="settings.substeps"):
+        simulate_streamed(IDEAL, PLANT, ENV_BI, settings=replace(st, substeps=0))
+    with pytest.raises(InvalidInputError, match="chunk_samples"):
+        simulate_streamed(IDEAL, PLANT, ENV_BI, settings=SimulationSettings(duration_s=0.1), chunk_samples=0)
+    with pytest.raises(InvalidInputError, match="over the limit"):
+        simulate_streamed(IDEAL, PLANT, ENV_BI, settings=SimulationSettings(duration_s=9000.0, substeps=200))

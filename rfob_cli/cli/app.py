@@ -1011,7 +1011,8 @@ def simulate(
         # design plant (sampled), or the paper's eq. (28)
         if model_kind == "sampled":
             # the simulator's own limits first, so that a bad value is named as the user gave it
-            api.validate_inputs(loop, plant, environment, ref, sensor, settings, ideal_velocity)
+            api.validate_inputs(loop, plant, environment, ref, sensor, settings, ideal_velocity,
+                                streamed=api.exceeds_memory(loop, settings))
             model = api.SampledLoopModel.from_loop(loop, substeps=substeps, ideal_velocity=ideal_velocity)
         elif model_kind == "eq28":
             model = api.ClosedLoopModel.from_loop(designed_loop)
@@ -1021,16 +1022,22 @@ def simulate(
             return _simulate_batch(api, loop, plant, environment, ref, settings, sensor, model)
         if scheduler is not None:
             _fail("--scheduler distributes a Monte Carlo campaign; give --runs N")
-        result = _with_elapsed_bar(
-            _samples(settings) * substeps / 10,
-            lambda: api.simulate(loop, plant, environment, ref, settings, sensor, ideal_velocity=ideal_velocity),
-        )
-        report = api.validate(result, model)
-        spec = None
+        limits = None
         if max_overshoot is not None or max_settling is not None:
-            spec = api.check_spec(report, api.Spec(max_overshoot_percent=max_overshoot,
-                                                   max_settling_time_s=max_settling))
-        if csv is not None:
+            limits = api.Spec(max_overshoot_percent=max_overshoot, max_settling_time_s=max_settling)
+        streamed = api.exceeds_memory(loop, settings)
+        if streamed:  # traces over the memory budget: summary and CSV in chunks
+            if limits is not None:
+                api.check_spec_limits(limits)  # before the CSV is written
+            result, report = _simulate_streamed(api, loop, plant, environment, ref, settings, sensor, model)
+        else:
+            result = _with_elapsed_bar(
+                _samples(settings) * substeps / 10,
+                lambda: api.simulate(loop, plant, environment, ref, settings, sensor, ideal_velocity=ideal_velocity),
+            )
+            report = api.validate(result, model)
+        spec = None if limits is None else api.check_spec(report, limits)
+        if csv is not None and not streamed:
             _write_traces(csv, result, report)
         if plot is not None:
             from rfob_cli.plots.simulation import plot_simulation
@@ -1048,6 +1055,18 @@ def simulate(
             source = str(design_file) if design_file is not None else ("loop as given" if c_f is not None else "design")
             render_simulation(Console(emoji=False), source, result, report, spec)
         return EXIT_OK if report.validated and (spec is None or spec.met) else EXIT_FINDING
+
+    def _simulate_streamed(api, loop, plant, environment, ref, settings, sensor, model) -> tuple[Any, Any]:
+        # a run whose traces exceed the memory budget: streamed (api.simulate_streamed), and refused
+        # up front for what needs its traces in memory
+        if plot is not None:
+            _fail(f"--plot: needs the run's traces in memory: {api.memory_refusal(loop, settings)}; plot a shorter "
+                  "run, or write this one with --csv (streamed)")
+        samples = settings.duration_s / loop.sample_time_s * (2 if csv is not None else 1)  # both passes
+        with _progress(int(samples), samples * substeps / 10) as advance:
+            run = api.simulate_streamed(loop, plant, environment, ref, settings, sensor, model=model,
+                                        ideal_velocity=ideal_velocity, csv_path=csv, progress=advance)
+        return run.result, run.report
 
     def _simulate_batch(api, loop, plant, environment, ref, settings, sensor, model) -> int:
         spec = api.MonteCarloSpec(

@@ -11,13 +11,14 @@ the target, then :func:`os.replace`; a FIFO or device is streamed to, see
 from __future__ import annotations
 
 import os
+from typing import Iterable
 
 import numpy as np
 
 from rfob_cli.errors import DataError
 from rfob_cli.io.files import atomic_write
 
-__all__ = ["write_csv_atomic", "TRACE", "ROUND_TRIP"]
+__all__ = ["write_csv_atomic", "write_csv_chunks_atomic", "TRACE", "ROUND_TRIP"]
 
 TRACE = "%.10g"
 """Cell format of time traces: 10 significant digits."""
@@ -54,28 +55,69 @@ def write_csv_atomic(path: str | os.PathLike, columns: dict[str, np.ndarray],
         The file cannot be written (:func:`rfob_cli.io.files.atomic_write`:
         the temporary file is removed, an existing file is left intact).
     """
-    if not columns:
-        raise DataError(f"{path}: no columns to write")
-    names = list(columns)
-    for nm in names:
-        if any(ch in nm for ch in ",\n\r\""):
-            raise DataError(f"{path}: column name {nm!r} contains a comma, quote or newline")
+    names = _checked_names(path, columns)
     arrays = [np.asarray(columns[nm], dtype=np.float64).ravel() for nm in names]
     n = arrays[0].size
     for nm, a in zip(names, arrays):
         if a.size != n:
             raise DataError(f"{path}: column {nm!r} has {a.size} values, "
                             f"column {names[0]!r} has {n}")
+    write_csv_chunks_atomic(path, names, [arrays], fmt=fmt)
+
+
+def write_csv_chunks_atomic(path: str | os.PathLike, names, chunks: Iterable, *, fmt: str = TRACE) -> None:
+    """Write a table given a block of rows at a time as CSV, atomically: the
+    file :func:`write_csv_atomic` writes for the blocks joined, with only one
+    block in memory.
+
+    Parameters
+    ----------
+    path : str or path-like
+        Destination (:func:`rfob_cli.io.files.atomic_write`).
+    names : sequence of str
+        Header names.
+    chunks : iterable
+        Each item a sequence of ``len(names)`` equal-length arrays (the
+        columns of the next rows); consumed while the file is written, so a
+        generator may compute them (an exception it raises, or a signal,
+        removes the temporary file and leaves the target intact).
+    fmt : str
+        ``printf`` format of every cell.
+
+    Raises
+    ------
+    DataError
+        No columns, a name with a comma, quote or newline, or a block with
+        the wrong number of columns or of unequal lengths.
+    OutputError
+        As :func:`write_csv_atomic`.
+    """
+    names = _checked_names(path, names)
     header = (",".join(names) + "\n").encode("utf-8")
+    row = ",".join([fmt] * len(names)) + "\n"
 
     def write(handle) -> None:
         handle.write(header)
-        row = ",".join([fmt] * len(names)) + "\n"
-        chunk = 8192
-        for a in range(0, n, chunk):  # one C-level % per chunk
-            # stacked a chunk at a time: no copy of the whole table, and no
-            # single long C call that would hold a signal (Ctrl-C) back
-            block = np.column_stack([col[a:a + chunk] for col in arrays])
-            handle.write(((row * block.shape[0]) % tuple(block.ravel().tolist())).encode("utf-8"))
+        for columns in chunks:
+            arrays = [np.asarray(col, dtype=np.float64).ravel() for col in columns]
+            if len(arrays) != len(names) or any(a.size != arrays[0].size for a in arrays):
+                raise DataError(f"{path}: a block of rows does not have {len(names)} columns of equal length")
+            n = arrays[0].size
+            chunk = 8192
+            for a in range(0, n, chunk):  # one C-level % per chunk
+                # stacked a chunk at a time: no copy of the whole table, and no
+                # single long C call that would hold a signal (Ctrl-C) back
+                block = np.column_stack([col[a:a + chunk] for col in arrays])
+                handle.write(((row * block.shape[0]) % tuple(block.ravel().tolist())).encode("utf-8"))
 
     atomic_write(path, write)
+
+
+def _checked_names(path, names) -> list:
+    names = list(names)
+    if not names:
+        raise DataError(f"{path}: no columns to write")
+    for nm in names:
+        if any(ch in nm for ch in ",\n\r\""):
+            raise DataError(f"{path}: column name {nm!r} contains a comma, quote or newline")
+    return names

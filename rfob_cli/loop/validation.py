@@ -364,10 +364,21 @@ def within_memory(parameter: str, what: str, count: float, bytes_each: float) ->
     ...
     rfob_cli.errors.ParameterError: points: 1e+07 points of a sweep need about 4.3 GB in memory, over the budget of 450 MB (at most 1.05e+06)
     """
+    if float(count) * bytes_each > MEMORY_BUDGET_BYTES:
+        raise ParameterError(parameter, over_budget(what, count, bytes_each))
+
+
+def over_budget(what: str, count: float, bytes_each: float) -> str:
+    """Why ``count`` items of ``bytes_each`` do not fit: the text of :func:`within_memory`'s refusal.
+
+    Examples
+    --------
+    >>> over_budget("points of a sweep", 10**7, 430)
+    '1e+07 points of a sweep need about 4.3 GB in memory, over the budget of 450 MB (at most 1.05e+06)'
+    """
     need = float(count) * bytes_each
-    if need > MEMORY_BUDGET_BYTES:
-        raise ParameterError(parameter, f"{count:.3g} {what} need about {_bytes(need)} in memory, over the budget of "
-                                        f"{_bytes(MEMORY_BUDGET_BYTES)} (at most {MEMORY_BUDGET_BYTES // bytes_each:.3g})")
+    return (f"{count:.3g} {what} need about {_bytes(need)} in memory, over the budget of "
+            f"{_bytes(MEMORY_BUDGET_BYTES)} (at most {MEMORY_BUDGET_BYTES // bytes_each:.3g})")
 
 
 def within_work(parameter: str, what: str, substeps: float, limit: float) -> None:

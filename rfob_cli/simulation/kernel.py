@@ -56,6 +56,7 @@ __all__ = [
     "run_loop",
     "run_loop_python",
     "run_batch",
+    "run_stream",
     "lowpass_rows",
     "rls_rows",
     "lowpass_block_rows",
@@ -627,7 +628,8 @@ def run_loop(params, state, n, ref, noise=None, record=OUTPUT_NAMES,
 CHUNK_SUBSTEPS = 2_000_000
 
 
-def _run_chunked(lib, P, S, n, ref, noises, xr, bufs) -> np.ndarray:
+def _run_chunked(lib, P, S, n, ref, noises, xr, bufs, *, step=None, k_start=0, kc=None,
+                 on_chunk=None) -> np.ndarray:
     # m runs of n samples in kernel calls of at most CHUNK_SUBSTEPS sub-steps each.
     # P (m x P_COUNT), S (m x S_COUNT, updated in place), noises (m x n) or None,
     # bufs: per run, the recorded channel -> array of n.  Returns info (m x _N_INFO)
@@ -635,18 +637,26 @@ def _run_chunked(lib, P, S, n, ref, noises, xr, bufs) -> np.ndarray:
     # restarts with its contact sample at 0 and its impact peak at 0: the reference
     # is passed from the sample it has reached, the impact window shortened by the
     # samples already in contact, and the peaks merged (earliest of the largest).
+    # Streaming (run_stream): ref and noises need only answer slices in increasing
+    # order (ref[a:b], noises[rows, a:b]); with on_chunk the buffers hold one chunk
+    # (written from their start) and on_chunk(k0, info) is called after each, info's
+    # column 1 the contact sample so far; k_start and kc (contact sample, -1: none)
+    # resume a run at sample k_start from its state S there.
     m = P.shape[0]
     iw, its = _P["impact_samples"], _P["Ts"]
     window = P[:, iw].copy()
-    step = max(1, CHUNK_SUBSTEPS // max(1, int(P[:, _P["substeps"]].max())))
-    kc = np.where(S[:, _P_MODE] != 0.0, 0, -1)
+    if step is None:
+        step = max(1, CHUNK_SUBSTEPS // max(1, int(P[:, _P["substeps"]].max())))
+    kc = np.where(S[:, _P_MODE] != 0.0, 0, -1) if kc is None else np.array(kc, dtype=np.int64)
     info = np.zeros((m, _N_INFO), dtype=np.float64)
     info[:, 3], info[:, 4] = 0.0, -1.0
+    info[:, 0] = k_start
     active = list(range(m))
     n_out = len(OUTPUT_NAMES)
-    k0 = 0
+    k0 = int(k_start)
     while k0 < n and active:
         nn = min(step, n - k0)
+        at = 0 if on_chunk is not None else k0  # where the chunk goes in the buffers
         groups: dict[int, list[int]] = {}
         for i in active:  # runs that read the same stretch of the reference share a call
             groups.setdefault(k0 - kc[i] if kc[i] >= 0 else -1, []).append(i)
@@ -658,7 +668,7 @@ def _run_chunked(lib, P, S, n, ref, noises, xr, bufs) -> np.ndarray:
             for row, i in enumerate(idx):
                 for c, name in enumerate(OUTPUT_NAMES):
                     if name in bufs[i]:
-                        ptrs[row * n_out + c] = bufs[i][name].ctypes.data + 8 * k0
+                        ptrs[row * n_out + c] = bufs[i][name].ctypes.data + 8 * at
             local = np.zeros((len(idx), _N_INFO), dtype=np.float64)
             rg = np.ascontiguousarray(ref[max(offset, 0):max(offset, 0) + nn])
             ng = None if noises is None else np.ascontiguousarray(noises[idx, k0:k0 + nn])
@@ -678,11 +688,80 @@ def _run_chunked(lib, P, S, n, ref, noises, xr, bufs) -> np.ndarray:
                 if reason:
                     info[i, 2], info[i, 5], info[i, 6] = reason, local[row, 5], local[row, 6]
                 if k0 and "t" in bufs[i]:  # the kernel counts time from its own sample 0
-                    bufs[i]["t"][k0:k0 + int(done)] = np.arange(k0, k0 + int(done)) * P[i, its]
+                    bufs[i]["t"][at:at + int(done)] = np.arange(k0, k0 + int(done)) * P[i, its]
         active = [i for i in active if not info[i, 2]]
+        if on_chunk is not None:
+            info[:, 1] = kc
+            on_chunk(k0, info)
         k0 += nn
     info[:, 1] = kc
     return info
+
+
+def run_stream(params, state, n, ref, noise, chunk, on_chunk, *, position_ref=None,
+               k_start=0, k_contact=None, state_out=None) -> KernelRun:
+    """Run ``n`` controller samples of one loop in chunks, handing each to ``on_chunk``.
+
+    The same kernel calls as :func:`run_loop` (bit-identical traces and
+    events) with only one chunk of traces in memory: the C kernel only.
+
+    Parameters
+    ----------
+    params, state
+        As for :func:`run_loop` (``state`` copied).
+    n : int
+        Samples to run (the index after the last).
+    ref : object
+        ``ref[a:b]`` the force reference (indexed from contact) over
+        ``[a, b)``, asked for in increasing order.
+    noise : object or None
+        ``noise[0, a:b]`` the position noise of samples ``[a, b)``, asked for
+        in increasing order; None: no noise.
+    chunk : int
+        Samples per kernel call (>= 1).
+    on_chunk : callable
+        ``on_chunk(k0, outputs, info)`` after each call: ``outputs`` the
+        recorded channels of samples ``k0, k0 + 1, ...`` (views of buffers
+        reused by the next call), ``info`` the run's events so far (as
+        :class:`KernelRun` reads them; ``info[1]`` the contact sample).
+    position_ref : array_like, shape (n,), optional
+        As for :func:`run_loop`.
+    k_start : int
+        Resume at this sample (``state`` the state there).
+    k_contact : int, optional
+        With ``k_start``: the contact sample before it (-1: none yet).
+    state_out : dict, optional
+        Its ``"state"`` is the kernel's state after each chunk (a view,
+        valid during ``on_chunk``).
+
+    Returns
+    -------
+    KernelRun
+        Its ``outputs`` empty; events as :func:`run_loop` reports them.
+
+    Raises
+    ------
+    RuntimeError
+        The C kernel is not loaded.
+    """
+    lib = _load()
+    if lib is None:
+        raise RuntimeError("C simulation kernel not available")
+    p = np.ascontiguousarray(params, dtype=np.float64).reshape(1, -1)
+    S = np.array(state, dtype=np.float64).reshape(1, -1)
+    n, chunk = int(n), max(1, int(chunk))
+    xr = None if position_ref is None else np.ascontiguousarray(position_ref, dtype=np.float64)
+    bufs = {name: np.empty(min(chunk, max(n - int(k_start), 1)), dtype=np.float64) for name in OUTPUT_NAMES}
+
+    def handed(k0, info):
+        done = int(info[0, 0]) - k0
+        if state_out is not None:
+            state_out["state"] = S[0]
+        on_chunk(k0, {name: buf[:done] for name, buf in bufs.items()}, info[0])
+
+    info = _run_chunked(lib, p, S, n, ref, noise, xr, [bufs], step=chunk, k_start=k_start,
+                        kc=None if k_contact is None else [int(k_contact)], on_chunk=handed)
+    return KernelRun({}, S[0], info[0], "c")
 
 
 def run_batch(params, states, n, ref, noises=None, record=OUTPUT_NAMES,

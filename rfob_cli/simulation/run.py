@@ -444,27 +444,33 @@ class SimulationResult:
     def summary(self) -> dict:
         """Plain scalars (for JSON / tables): events, final values, alpha
         and beta; floats may be nan (e.g. no contact)."""
-        d = self.divergence
-        return {
-            "backend": self.backend,
-            "samples": int(self.time_s.size),
-            "duration_s": float(self.time_s.size
-                                * self.settings.sample_time_s),
-            "alpha": true_alpha(self.loop, self.plant),
-            "beta": self.loop.beta,
-            "contact_time_s": self.contact_time_s,
-            "impact_force_n": self.impact_force_n,
-            "impact_time_s": self.impact_time_s,
-            "final_force_load_n": float(self.force_load_n[-1]),
-            "final_force_load_hat_n": float(self.force_load_hat_n[-1]),
-            "diverged": d is not None,
-            "divergence": None if d is None else {
-                "time_s": d.time_s, "signal": d.signal, "value": d.value,
-                "bound": d.bound, "nonfinite": d.nonfinite,
-                "growth_rate_per_s": d.growth_rate_per_s,
-                "message": d.message},
-            "wall_time_s": self.wall_time_s,
-        }
+        return run_summary(self, int(self.time_s.size), float(self.force_load_n[-1]),
+                           float(self.force_load_hat_n[-1]))
+
+
+def run_summary(run, samples: int, final_force_load_n: float, final_force_load_hat_n: float) -> dict:
+    """The scalars of :meth:`SimulationResult.summary` of ``run`` (a result or a streamed run's
+    :class:`~rfob_cli.simulation.stream.SimulationSummary`), given its sample count and last forces."""
+    d = run.divergence
+    return {
+        "backend": run.backend,
+        "samples": samples,
+        "duration_s": float(samples * run.settings.sample_time_s),
+        "alpha": true_alpha(run.loop, run.plant),
+        "beta": run.loop.beta,
+        "contact_time_s": run.contact_time_s,
+        "impact_force_n": run.impact_force_n,
+        "impact_time_s": run.impact_time_s,
+        "final_force_load_n": final_force_load_n,
+        "final_force_load_hat_n": final_force_load_hat_n,
+        "diverged": d is not None,
+        "divergence": None if d is None else {
+            "time_s": d.time_s, "signal": d.signal, "value": d.value,
+            "bound": d.bound, "nonfinite": d.nonfinite,
+            "growth_rate_per_s": d.growth_rate_per_s,
+            "message": d.message},
+        "wall_time_s": run.wall_time_s,
+    }
 
 
 # --------------------------------------------------------------------------
@@ -478,8 +484,10 @@ def true_alpha(loop: Loop, plant: Plant) -> float:
 
 
 def validate_inputs(loop: Loop, plant: Plant, environment: Environment, reference: Reference,
-                    sensor: Sensor, settings: SimulationSettings, ideal_velocity: bool = False) -> None:
-    """Check the inputs of :func:`simulate` without running it.
+                    sensor: Sensor, settings: SimulationSettings, ideal_velocity: bool = False, *,
+                    streamed: bool = False) -> None:
+    """Check the inputs of :func:`simulate` without running it (with ``streamed``, those of
+    :func:`rfob_cli.simulation.stream.simulate_streamed`: no memory limit).
 
     Raises
     ------
@@ -498,7 +506,7 @@ def validate_inputs(loop: Loop, plant: Plant, environment: Environment, referenc
     """
     plant, environment, reference, settings, sensor = _defaults(
         loop, plant, environment, reference, settings, sensor)
-    _validate(plant, environment, loop, reference, sensor, settings, ideal_velocity)
+    _validate(plant, environment, loop, reference, sensor, settings, ideal_velocity, memory=not streamed)
 
 
 def _suspects(plant, st, mass, thrust, stiffness, damping, coulomb) -> np.ndarray:
@@ -530,7 +538,7 @@ def _rates(mass, stiffness, damping, coulomb, kv, vs):
             ("plant.coulomb_friction_n", coulomb, coulomb / (vs * mass), "k_clmb/(v_s M)"))
 
 
-def _validate(plant, env, ctrl, ref, sensor, st, ideal_velocity=False):
+def _validate(plant, env, ctrl, ref, sensor, st, ideal_velocity=False, memory=True):
     for t, typ in ((plant, Plant), (env, Environment), (ctrl, Loop),
                    (ref, Reference), (sensor, Sensor),
                    (st, SimulationSettings)):
@@ -577,7 +585,8 @@ def _validate(plant, env, ctrl, ref, sensor, st, ideal_velocity=False):
             st.substeps, (int, np.integer)) or not 1 <= st.substeps <= 100000:
         invalid("settings.substeps", st.substeps, "an integer in [1, 100000]")
     # the run's traces in memory, and its work, bounded before it starts
-    within_memory("settings.duration_s", f"samples (Ts = {ts:g} s)", dur / ts, TRACE_BYTES_PER_SAMPLE)
+    if memory:  # a streamed run (rfob_cli.simulation.stream) holds one chunk
+        within_memory("settings.duration_s", f"samples (Ts = {ts:g} s)", dur / ts, TRACE_BYTES_PER_SAMPLE)
     within_work("settings.substeps", "samples x sub-steps", dur / ts * st.substeps, MAX_RUN_SUBSTEPS)
     number("settings.initial_gap_m", st.initial_gap_m, lo=0)
     number("settings.approach_overtravel_m", st.approach_overtravel_m, lo=0,
@@ -833,18 +842,30 @@ def simulate(loop: Loop, plant: Optional[Plant] = None,
                            reference, sensor, settings, wall, ideal_velocity)
 
 
+def divergence_of(run, params, ts: float, growth_rate) -> Optional[Divergence]:
+    """The :class:`Divergence` of a kernel run (None: it did not diverge); ``growth_rate(signal)``
+    the growth rate of the signal that crossed its bound (:func:`_growth_rate` of its trace)."""
+    if not run.reason:
+        return None
+    signal = simkernel.REASONS[run.reason]
+    bound = params[simkernel.param_index(
+        {"position": "x_bound", "velocity": "v_bound",
+         "current": "I_bound"}.get(signal, "F_bound"))]
+    k_bad = run.n_done if signal in ("position", "velocity") else run.n_done - 1
+    return Divergence(time_s=k_bad * ts, signal=signal, value=run.bad_value, bound=float(bound),
+                      nonfinite=run.nonfinite, growth_rate_per_s=growth_rate(signal))
+
+
 def result_from_run(run, params, plant, env, ctrl, ref, sensor, st, wall,
                     ideal_velocity=False) -> SimulationResult:
     """A :class:`SimulationResult` from one kernel run (for batch runners)."""
     o = run.outputs
     ts = st.sample_time_s
-    div = None
-    if run.reason:
-        signal = simkernel.REASONS[run.reason]
-        bound = params[simkernel.param_index(
-            {"position": "x_bound", "velocity": "v_bound",
-             "current": "I_bound"}.get(signal, "F_bound"))]
+
+    def growth(signal):
         tr = o.get(_SIGNAL_TRACE[signal])
+        if tr is None:
+            return math.nan
         if signal in ("position", "velocity"):
             # the recorded traces hold the state at the start of each
             # sample; append the offending end-of-sample value
@@ -852,12 +873,9 @@ def result_from_run(run, params, plant, env, ctrl, ref, sensor, st, wall,
             tt = np.arange(tr.size) * ts
         else:
             tt = o["t"]
-        gr = _growth_rate(tt, tr) if tr is not None else math.nan
-        k_bad = run.n_done if signal in ("position", "velocity") \
-            else run.n_done - 1
-        div = Divergence(time_s=k_bad * ts, signal=signal,
-                         value=run.bad_value, bound=float(bound),
-                         nonfinite=run.nonfinite, growth_rate_per_s=gr)
+        return _growth_rate(tt, tr)
+
+    div = divergence_of(run, params, ts, growth)
     kc = run.k_contact
     return SimulationResult(
         time_s=o["t"], position_m=o["x"], velocity_m_s=o["v"],
@@ -1216,22 +1234,11 @@ def _validate_against(result, model, tol, ym_full, cache=None):
     poles = cache.get("poles")
     if poles is None:
         poles = cache["poles"] = model.poles()
-    reasons = []
+    reasons = _early_reasons(model, poles, result.divergence, result.contact_index)
     scale = result.reference.scale()
-    nan = math.nan
-    empty = np.empty(0)
-    if not np.all(poles.real < 0):
-        reasons.append(f"{model.unstable_name} is not stable: poles "
-                       + ", ".join(f"{p:.4g}" for p in poles))
-    if result.diverged:
-        reasons.append("unstable: " + result.divergence.message)
+    if result.diverged or result.contact_index < 0:
+        return _unjudged(reasons, model, poles, scale, tol, result.divergence)
     kc = result.contact_index
-    if kc < 0:
-        reasons.append("no contact: force control never started")
-    if result.diverged or kc < 0:
-        return ValidationReport(False, tuple(reasons), model, poles, empty,
-                                empty, None, None, None, nan, nan, nan, nan,
-                                nan, scale, tol, result.divergence)
     ts = result.settings.sample_time_s
     fr = result.force_ref_n[kc:]
     fh = result.force_load_hat_n[kc:]
@@ -1252,19 +1259,10 @@ def _validate_against(result, model, tol, ym_full, cache=None):
     dh, dt = fh - ym, ft - yt
     rms_h, max_h = float(np.sqrt(np.mean(dh * dh))), float(np.max(np.abs(dh)))
     rms_t, max_t = float(np.sqrt(np.mean(dt * dt))), float(np.max(np.abs(dt)))
-    for what, val, lim in (("RMS deviation of F_load_hat", rms_h,
-                            tol.rms_fraction),
-                           ("max deviation of F_load_hat", max_h,
-                            tol.max_fraction)):
-        if not val <= lim * scale:
-            reasons.append(f"deviates from {model.reason_name}: {what} = {val:.3g} N "
-                           f"> {lim:g} x {scale:.3g} N")
     final = result.reference.final_value()
-    info_h = info_t = info_m = None
-    sse = nan
+    steps = None
     if math.isfinite(final):
         tail = max(1, int(0.05 * fh.size))
-        sse = float(final - np.mean(fh[-tail:]))
         kw = dict(initial_value=0.0, final_value=final, reference=final,
                   settling_threshold=tol.settling_band,
                   settled_tail_fraction=tol.settled_tail_fraction)
@@ -1274,10 +1272,51 @@ def _validate_against(result, model, tol, ym_full, cache=None):
         info_m = cache.get(key)
         if info_m is None:
             info_m = cache[key] = _measured_final(step_info(tau, ym, **kw), ym, tail, final)
+        steps = (info_h, info_t, info_m)
+    return _judged(reasons, model, poles, scale, tol, tau, ym, (rms_h, max_h, rms_t, max_t), final, steps)
+
+
+def _early_reasons(model, poles, divergence, contact_index) -> list:
+    """The reasons of a :class:`ValidationReport` known before the traces are compared."""
+    reasons = []
+    if not np.all(poles.real < 0):
+        reasons.append(f"{model.unstable_name} is not stable: poles "
+                       + ", ".join(f"{p:.4g}" for p in poles))
+    if divergence is not None:
+        reasons.append("unstable: " + divergence.message)
+    if contact_index < 0:
+        reasons.append("no contact: force control never started")
+    return reasons
+
+
+def _unjudged(reasons, model, poles, scale, tol, divergence) -> "ValidationReport":
+    """The report of a run that diverged or never reached contact."""
+    nan, empty = math.nan, np.empty(0)
+    return ValidationReport(False, tuple(reasons), model, poles, empty, empty, None, None, None,
+                            nan, nan, nan, nan, nan, scale, tol, divergence)
+
+
+def _judged(reasons, model, poles, scale, tol, tau, ym, deviations, final, steps) -> "ValidationReport":
+    """The report of a run compared from contact: ``deviations`` (RMS, max of F_load_hat; RMS, max
+    of F_load) from the model, ``steps`` the step metrics (F_load_hat, F_load, model; their
+    steady-state values the means of the last 5 %) or None (no final reference)."""
+    rms_h, max_h, rms_t, max_t = deviations
+    for what, val, lim in (("RMS deviation of F_load_hat", rms_h,
+                            tol.rms_fraction),
+                           ("max deviation of F_load_hat", max_h,
+                            tol.max_fraction)):
+        if not val <= lim * scale:
+            reasons.append(f"deviates from {model.reason_name}: {what} = {val:.3g} N "
+                           f"> {lim:g} x {scale:.3g} N")
+    info_h = info_t = info_m = None
+    sse = math.nan
+    if steps is not None:
+        info_h, info_t, info_m = steps
+        sse = info_h.steady_state_error
         if not abs(sse) <= tol.steady_state_fraction * scale:
             reasons.append(f"steady-state error {sse:.3g} N exceeds "
                            f"{tol.steady_state_fraction:g} x {scale:.3g} N")
-        sse_t = float(final - np.mean(ft[-tail:]))
+        sse_t = info_t.steady_state_error
         if not abs(sse_t) <= tol.steady_state_fraction * scale:
             reasons.append(f"steady-state error of the true force "
                            f"{sse_t:.3g} N exceeds "

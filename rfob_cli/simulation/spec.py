@@ -14,7 +14,7 @@ import math
 from rfob_cli.loop.validation import number
 from rfob_cli.records import frozen
 
-__all__ = ["Spec", "SpecReport", "check_spec"]
+__all__ = ["Spec", "SpecReport", "check_spec", "check_spec_limits"]
 
 
 @frozen
@@ -77,10 +77,7 @@ def check_spec(report, spec: Spec) -> SpecReport:
     >>> check_spec(rep, Spec(max_settling_time_s=0.01)).met
     False
     """
-    if spec.max_overshoot_percent is not None:
-        number("max_overshoot", spec.max_overshoot_percent, lo=0.0)
-    if spec.max_settling_time_s is not None:
-        number("max_settling", spec.max_settling_time_s, lo=0.0, lo_open=True)
+    check_spec_limits(spec)
     info = report.true_info
     over = info.overshoot_percent if info is not None else math.nan
     settle = info.settling_time_s if info is not None and info.settled else math.nan
@@ -91,3 +88,24 @@ def check_spec(report, spec: Spec) -> SpecReport:
         what = "does not settle" if math.isnan(settle) else f"settles in {settle:.4g} s"
         reasons.append(f"the true force {what} (2 %), limit {spec.max_settling_time_s:g} s")
     return SpecReport(spec, not reasons, tuple(reasons), float(over), float(settle))
+
+
+def check_spec_limits(spec: Spec) -> None:
+    """Check the limits of ``spec`` before a run (what :func:`check_spec` checks first).
+
+    Raises
+    ------
+    rfob_cli.errors.ParameterError
+        A limit that is not a finite number >= 0 (a settling time > 0).
+
+    Examples
+    --------
+    >>> check_spec_limits(Spec(max_overshoot_percent=-1.0))
+    Traceback (most recent call last):
+    ...
+    rfob_cli.errors.ParameterError: max_overshoot: -1.0 is invalid: allowed >= 0
+    """
+    if spec.max_overshoot_percent is not None:
+        number("max_overshoot", spec.max_overshoot_percent, lo=0.0)
+    if spec.max_settling_time_s is not None:
+        number("max_settling", spec.max_settling_time_s, lo=0.0, lo_open=True)
