@@ -811,8 +811,8 @@ def test_filter_warm_up_removes_the_start_transient_of_the_noise(monkeypatch):
 # M -0.25 %, K_env -0.12 %, D_env +2.95 %, k_vsc -1.44 %, k_clmb +0.45 %
 # (README, "Coulomb friction and position noise").  Not in the grid, off target:
 # Table I with a Coulomb friction of 0.8-1 N (k_clmb/v_s 400-500 times D_env) at 1 um
-# of noise or quantisation, D_env +64 to +83 %, and noise added to an already
-# quantised position below half a quantum with 0.8-1 N (k_vsc to -19 %, D_env to +19 %).
+# of noise or quantisation, D_env +64 to +83 %.  Noise added to an already quantised
+# position (lattice=False): test_closed_loop_logs_with_noise_added_after_the_quantiser.
 PLANTS = {
     "issue11": dict(),                                                     # 0.5 kg, D 20, K 2e4
     "fast": dict(force_scale=3.0),
@@ -836,6 +836,91 @@ def test_closed_loop_logs_with_coulomb_friction(plant, kclmb, noise_quant):
     err = closed_loop_errors(closed_loop_values(identify(log, opt)), truth)
     tol = np.array([0.05, 0.10, 0.10 if kclmb > 0 else 0.01, 0.05, 0.05])
     assert np.all(np.abs(err) <= tol), err
+
+
+# Noise added after the quantiser (the simulation kernel's sensor model, Q(x) + noise,
+# lattice=False): below 0.41 of a quantum the lattice is found from the positions
+# (rfob_cli.identification.regressors.noisy_lattice), the window is sized for the
+# staircase and sigma corrected for the white part only.  Before (window and
+# correction for the fourth-difference estimate, which mixes the staircase into the
+# noise): k_vsc -12 % (fast), -77 % (Table I, M +4.5 %), D_env +8 % (issue 11) at
+# 0.1-0.3 um on a 1 um lattice, reported converged.  Measured now, seed 2: M within
+# 0.2 %, k_vsc 1.6 %, k_clmb 0.1 %, K_env 0.2 %, D_env 2.6 %, except D_env of Table I
+# with 1 N (+80 %, the off-target corner of the lattice grid), which is flagged.
+NOISE_AFTER_QUANTISER_CASES = [(p, kc, s) for p in PLANTS for kc in (0.05, 1.0) for s in (1e-7, 3e-7, 1e-6)]
+CLOSED_LOOP_SYMBOLS = ("M_m", "k_vsc", "k_clmb", "D_env", "K_env")
+
+
+def assert_within_or_flagged(res, err, tol):
+    """Each of ``[M, k_vsc, k_clmb, D_env, K_env]`` within its tolerance, or not
+    converged with a warning that names it (never outside and converged)."""
+    for i, sym in enumerate(CLOSED_LOOP_SYMBOLS):
+        if abs(err[i]) <= tol[i]:
+            continue
+        p = (res.free if i < 3 else res.contact)[sym]
+        said = [w for w in res.warnings if w.split(": ", 1)[-1].startswith(sym + " ")]
+        assert not p.converged and said and not res.converged, (sym, err[i], p, res.warnings)
+
+
+@pytest.mark.parametrize("plant, kclmb, noise", NOISE_AFTER_QUANTISER_CASES)
+def test_closed_loop_logs_with_noise_added_after_the_quantiser(plant, kclmb, noise):
+    case = dict(PLANTS[plant], kclmb=kclmb)
+    log, truth = closed_loop_log(noise=noise, quant=1e-6, lattice=False, **case)
+    res = identify(log, IdentificationOptions(thrust_n_per_a=case.get("kf", 5.0), nominal_mass_kg=truth[0]))
+    if noise < 0.4e-6:   # the lattice and the noise about it, from the positions
+        assert_allclose(res.position_quantum_m, 1e-6, rtol=1e-4)
+        assert_allclose(res.position_noise_m, noise, rtol=0.05)
+    else:                # noise of a quantum hides the lattice: a noisy log
+        assert res.position_quantum_m == 0.0
+        assert_allclose(res.position_noise_m, noise, rtol=0.05)
+    err = closed_loop_errors(closed_loop_values(res), truth)
+    assert_within_or_flagged(res, err, np.array([0.05, 0.10, 0.10, 0.05, 0.05]))
+    if not (plant == "table1" and kclmb == 1.0):
+        assert res.converged and np.all(np.abs(err) <= [0.05, 0.10, 0.10, 0.05, 0.05]), err
+
+
+def test_noise_after_the_quantiser_taken_for_white_noise_was_a_silent_wrong_answer(monkeypatch):
+    # without the lattice found under the noise, the window and the correction follow the
+    # fourth-difference estimate (0.28 um for 0.1 um of noise on a 1 um lattice): k_vsc
+    # -12 % (measured), "converged"
+    import rfob_cli.identification.identify as ident
+
+    case = dict(PLANTS["fast"], kclmb=1.0)
+    log, truth = closed_loop_log(noise=1e-7, quant=1e-6, lattice=False, **case)
+    opt = IdentificationOptions(thrust_n_per_a=5.0, nominal_mass_kg=truth[0])
+    assert abs(closed_loop_errors(closed_loop_values(identify(log, opt)), truth)[1]) < 0.01
+    monkeypatch.setattr(ident, "noisy_lattice", lambda *a, **k: (0.0, 0.0))
+    res = identify(log, opt)
+    assert closed_loop_errors(closed_loop_values(res), truth)[1] < -0.1 and res.free["k_vsc"].converged
+
+
+@pytest.mark.parametrize("q, s", [(1e-6, 1e-7), (1e-6, 3e-7), (1e-7, 2e-8)])
+def test_a_lattice_under_noise_is_found_from_the_positions(q, s):
+    from rfob_cli.identification.regressors import noisy_lattice, position_noise_std
+
+    t, x, _, _, _ = synthetic_log()
+    rng = np.random.default_rng(5)
+    y = q * np.floor((x + 0.3 * q) / q + 0.5) + s * rng.standard_normal(x.size)  # an offset lattice
+    s4 = position_noise_std(y)
+    assert s4 > 1.2 * s                   # the staircase is in the fourth differences
+    found_q, found_s = noisy_lattice(y, 1.5 * s4, 1.2 * s4)
+    assert_allclose(found_q, q, rtol=1e-4)
+    assert_allclose(found_s, s, rtol=0.05)
+
+
+@pytest.mark.parametrize("kind", ["continuous 0.1 um", "continuous 1 um", "0.6 q on a lattice"])
+def test_no_lattice_is_found_where_the_positions_show_none(kind):
+    # continuous positions with white noise, and a lattice under noise of 0.6 of a quantum
+    # (coherence exp(-2 pi^2 0.36) = 0.0008, below the background of 43000 samples: the
+    # documented limit, about 0.4 q for a log of this length)
+    from rfob_cli.identification.regressors import noisy_lattice, position_noise_std
+
+    t, x, _, _, _ = synthetic_log()
+    e = np.random.default_rng(6).standard_normal(x.size)
+    y = {"continuous 0.1 um": x + 1e-7 * e, "continuous 1 um": x + 1e-6 * e,
+         "0.6 q on a lattice": 1e-6 * np.round(x / 1e-6) + 6e-7 * e}[kind]
+    s4 = position_noise_std(y)
+    assert noisy_lattice(y, 1.5 * s4, 1.2 * s4) == (0.0, 0.0)
 
 
 def coverage(estimates, std_errors, truth):

@@ -240,6 +240,25 @@ all on by default:
   half a quantum ``q`` has a deterministic error, which the correction
   would not describe; the window is then chosen for a noise of ``q``
   (1 um: about 10 ms) and ``sigma`` is not corrected.
+* Noise added *after* the quantiser, ``Q(x) + e`` (the simulation's
+  sensor model, :mod:`rfob_cli.simulation.run`), takes the log off the
+  lattice's steps but not its staircase: the fourth differences then mix
+  the two (0.1 um of noise on a 1 um lattice reads as 0.25 um), and a
+  window and a correction for *white* noise of that size are both wrong --
+  the staircase's velocity error is a ripple at ``|x'|/q`` correlated with
+  the motion, which a window sized for 0.25 um passes near reversals, and
+  the white part is 0.1 um (k_vsc -12 % to -77 %, D_env +8 %, "converged").
+  The lattice is therefore also sought in the positions themselves
+  (:func:`~rfob_cli.identification.regressors.noisy_lattice`): the
+  path-weighted characteristic function of the positions at ``1/q`` is
+  ``exp(-2 pi^2 s^2/q^2)`` for Gaussian noise ``s`` about the lattice,
+  whatever the motion, against a background of ``~1/sqrt(n)`` off it;
+  found (6 times the background, consistent with the fourth differences),
+  the window is chosen for a noise of ``q`` and ``sigma`` corrected for
+  ``s`` only (:attr:`IdentificationResult.position_noise_m` is then ``s``).
+  The limit is statistical: beyond ``s ~ 0.4 q`` (43000 samples; about
+  ``0.5 q`` for 2e6) the lattice is invisible and the log is taken for a
+  noisy one (below).
 
 Measured on closed-loop logs of :mod:`rfob_cli.simulation.run` (DOB position
 control in free motion, then force control in contact; 0.5 kg / 20 N s/m /
@@ -257,10 +276,8 @@ velocity has features near reversals shorter than the window (jitter driven
 by the noise through the loop and the friction's own kinks, 0.2-0.3 ``v_s``
 rms), a resolution limit of a velocity estimated from the position alone
 (noise-free or at 0.1 um: within 2 %; a Gaussian-smoothing model of that
-jitter from the current was tried and changed D_env by 1-2 % only), and
-noise below half a quantum added *after* the quantiser (not a lattice; no
-sensor logs that) with 0.8-1 N: k_vsc to -19 %, D_env to +19 %.
-Such a contact estimate is not reported as converged: when the window was
+jitter from the current was tried and changed D_env by 1-2 % only).  Such
+a contact estimate is not reported as converged: when the window was
 widened for noise, the contact regression runs again with it
 ``WINDOW_CHECK_FACTOR`` = 1.5 times wider, and a parameter that moves by
 more than 3 standard errors and 10 % of its value (the offset: of the
@@ -269,7 +286,22 @@ larger of its value and its scale) depends on the velocity resolution of
 converged.  On the grid above: the largest such move of D_env is 1.7 %
 (K_env 0.07 %) where the estimates are within target, at least 104 % in
 the Table I corner, which is flagged on every log.  (The free-motion
-k_vsc of the noise-after-quantiser case is not checked.)
+estimates are not checked so; on the 24 logs of the next paragraph their
+largest move with the wider window is 0.7 % (1 standard error), 2.3 % in
+the Table I corner.)
+
+Noise added after a 1 um quantiser (``tests/test_identification.py::
+test_closed_loop_logs_with_noise_added_after_the_quantiser``; the four
+plants, Coulomb 0.05 and 1 N, noise 0.1, 0.3 and 1 um, 24 logs): worst M
+-0.31 %, k_vsc -1.14 %, k_clmb +0.47 %, D_env +2.64 %, K_env -0.11 %, but
+for the Table I corner with 1 N (D_env +80 to +82 %, flagged as above;
+there k_vsc -2.4 %).  Not resolved: noise of 0.42-0.7 of a quantum after the quantiser, where the lattice is
+below the background and its staircase still biases the window chosen for
+the noise (1 N of Coulomb friction, 2 seeds: D_env +5.5 to +8.1 % on the
+issue-11 plant, reported converged; k_vsc -4 to -20 % on Table I, whose
+D_env is flagged); no sensor logs that (an encoder's noise comes before
+its quantiser, a lattice that is found exactly).
+
 Excluding the rows near reversals was tried and rejected: the filter,
 restarted at rest on every short stretch, builds the signal up but not the
 differentiation noise, and the errors-in-variables attenuation that
@@ -323,7 +355,7 @@ from rfob_cli.errors import DataError, UndeterminedError
 from rfob_cli.identification.logs import MotionLog
 from rfob_cli.loop.model import TABLE_I
 from rfob_cli.identification.regressors import (CHANNELS, MAX_SIGMA_WINDOW_S, channels, noise_half_width,
-                                                position_noise_std, quantisation_step,
+                                                noisy_lattice, position_noise_std, quantisation_step,
                                                 sigma_half_width, velocity_noise_std)
 from rfob_cli.numerics.filters import recursive_filter_last
 from rfob_cli.loop.validation import ParameterError, in_range, positive
@@ -742,7 +774,9 @@ class IdentificationResult:
         count).
     position_noise_m : float
         Position noise estimated from the log (fourth differences,
-        :func:`~rfob_cli.identification.regressors.position_noise_std`) [m].
+        :func:`~rfob_cli.identification.regressors.position_noise_std`; on a
+        lattice found under noise, the noise about it,
+        :func:`~rfob_cli.identification.regressors.noisy_lattice`) [m].
     coulomb_velocity_window_used_s : float
         Span ``2 m Ts`` of the velocity inside ``sigma`` used [s] (module
         docstring, "Coulomb friction under noise").
@@ -751,8 +785,10 @@ class IdentificationResult:
         position noise) over ``v_s``, which ``sigma`` was corrected for (0:
         no correction).
     position_quantum_m : float
-        Quantum of a position logged on a lattice (encoder counts), 0 when
-        it is not (:func:`~rfob_cli.identification.regressors.quantisation_step`) [m].
+        Quantum of a position logged on a lattice (encoder counts), exactly
+        or under noise added after the quantiser, 0 when it is not
+        (:func:`~rfob_cli.identification.regressors.quantisation_step`,
+        :func:`~rfob_cli.identification.regressors.noisy_lattice`) [m].
     filter_warmup_s : float
         Time at the start of each segment of a phase that the filter runs
         over and the regression does not use [s] (module docstring,
@@ -1532,9 +1568,9 @@ def _segments(mask: np.ndarray) -> list[tuple[int, int]]:
 
 def _sigma_half_width(log: MotionLog, opt: IdentificationOptions) -> tuple[int, float, float, float]:
     """Half-width ``m`` of the velocity inside ``sigma``, the position noise
-    estimated from the log and the velocity noise over ``v_s`` that
-    ``sigma`` is corrected for (module docstring, "Coulomb friction under
-    noise")."""
+    estimated from the log, the velocity noise over ``v_s`` that ``sigma``
+    is corrected for and the quantum of a lattice (module docstring,
+    "Coulomb friction under noise")."""
     ts = log.sample_time_s
     n = log.position_m.size
     order = opt.coulomb_velocity_order
@@ -1545,12 +1581,22 @@ def _sigma_half_width(log: MotionLog, opt: IdentificationOptions) -> tuple[int, 
     # staircase, no random noise: nothing to correct for, averaged out only
     # over a wider window (module docstring, "Coulomb friction under noise")
     staircase = quantum > 0.0 and noise < 0.5 * quantum
+    white = 0.0 if staircase else noise  # the random part of the error
+    if quantum == 0.0 and noise > max(NOISE_FLOOR_M, 1e-9 * float(np.max(np.abs(log.position_m)))):
+        # noise added after the quantiser hides the lattice from the steps;
+        # the fourth differences then mix the staircase into the noise.  Its
+        # quantum is at least 1.5 times their estimate (the noise detected is
+        # below 0.41 q, the staircase adds at most ~q/sqrt(12)), the noise
+        # about it at most their estimate (20 % for the trimming and chance)
+        q, s = noisy_lattice(log.position_m, 1.5 * noise, 1.2 * noise, span=2 * m)
+        if q > 0.0:
+            quantum, noise, white, staircase = q, s, s, True
     if opt.coulomb_window_from_noise:
-        m = noise_half_width(m, quantum if staircase else noise, ts, opt.coulomb_smoothing_m_per_s, n,
-                             order)
+        m = noise_half_width(m, max(quantum, white) if staircase else noise, ts,
+                             opt.coulomb_smoothing_m_per_s, n, order)
     ratio = 0.0
-    if opt.coulomb_noise_correction and not staircase:
-        ratio = velocity_noise_std(noise, ts, m, order) / opt.coulomb_smoothing_m_per_s
+    if opt.coulomb_noise_correction and white > 0.0:
+        ratio = velocity_noise_std(white, ts, m, order) / opt.coulomb_smoothing_m_per_s
     return m, noise, ratio, quantum
 
 

@@ -15,8 +15,8 @@ import numpy as np
 
 __all__ = ["savgol_derivative_weights", "sigma_half_width", "savgol_velocity", "channels", "CHANNELS",
            "position_noise_std", "velocity_noise_std", "noise_half_width", "corrected_sigma",
-           "quantisation_step",
-           "SIGMA_NOISE_RATIO", "MAX_SIGMA_WINDOW_S"]
+           "quantisation_step", "noisy_lattice",
+           "SIGMA_NOISE_RATIO", "MAX_SIGMA_WINDOW_S", "LATTICE_SIGNIFICANCE"]
 
 #: Largest velocity noise inside ``sigma``, as a fraction of ``v_s``
 #: (:func:`noise_half_width`), with ``sigma`` corrected for it
@@ -24,6 +24,11 @@ __all__ = ["savgol_derivative_weights", "sigma_half_width", "savgol_velocity", "
 SIGMA_NOISE_RATIO = 0.15
 #: Longest Savitzky-Golay window ``2 m Ts`` :func:`noise_half_width` widens to [s].
 MAX_SIGMA_WINDOW_S = 0.05
+#: :func:`noisy_lattice`: the lattice's coherence must exceed this many times
+#: the median coherence over all candidate quanta (the background of a position
+#: on no lattice, about ``1.2/sqrt(n_eff)``: 6 times it is a false alarm below
+#: ``1e-10`` per candidate).
+LATTICE_SIGNIFICANCE = 6.0
 
 CHANNELS = ("u", "acceleration", "velocity", "sigma", "position", "one")
 """Columns of :func:`channels`."""
@@ -229,3 +234,95 @@ def quantisation_step(position_m: np.ndarray, rtol: float = 0.05) -> float:
     if float(np.max(np.abs(k - np.round(k)))) > rtol:
         return 0.0
     return q
+
+
+def noisy_lattice(position_m: np.ndarray, min_quantum_m: float, max_noise_m: float | None = None,
+                  span: int = 20, max_bins: int = 1 << 20) -> tuple[float, float]:
+    """Quantum ``q`` and noise ``s`` [m] of a position logged as a lattice
+    plus noise, ``y = Q(x) + e`` (``Q`` rounds to multiples of ``q`` plus an
+    offset, ``e`` white); ``(0, 0)`` when the log shows no such lattice.
+
+    :func:`quantisation_step` finds an exact lattice; noise added after the
+    quantiser (the simulation's sensor model) hides it from the steps, not
+    from the values: their characteristic function at the lattice frequency,
+    ``C(f) = |sum_k w_k exp(2 pi i f y_k)| / sum_k w_k``, is ``exp(-2 pi^2
+    s^2 f^2)`` at ``f = 1/q`` for Gaussian ``e`` whatever the motion, so
+    ``s = q sqrt(2 ln(1/C))/(2 pi)``; a position on no lattice has only a
+    background of order ``1/sqrt(n)``.  The weights ``w_k = |y_{k+L} -
+    y_{k-L}|`` (``L = span``; independent of ``e_k``) count the path
+    travelled, so a continuous motion contributes ``~1/(2 pi f)`` per
+    reversal only and a standstill (noise about one point, which looks like
+    one lattice point) next to nothing.  ``C`` is evaluated for every
+    ``q`` from ``min_quantum_m`` to the range over 200 at once, as the FFT of
+    the weighted histogram of the positions (bins of ``q_min/4``, at most
+    ``max_bins``), its largest peak refined (parabola) and re-evaluated
+    exactly on at most ``2^18`` samples.  Accepted when ``C(1/q)`` exceeds
+    :data:`LATTICE_SIGNIFICANCE` times the median over the candidates and
+    ``C(1/(2q))`` does not (a lattice has no coherence at half its
+    frequency; the low-frequency lobe of the position's own distribution,
+    which decays smoothly, has more), no stretch of the log holds more than
+    half of it (a stretch at constant speed is sampled evenly: a lattice of
+    ``v Ts`` there only), and ``s`` is at most ``max_noise_m`` (the noise
+    the fourth differences see, which include the noise about the lattice
+    in full).  Detects ``s`` up to about ``0.4 q`` on 43000 samples (``C =
+    0.04``, the background 0.006), ``0.5 q`` on 2e6; beyond, ``(0, 0)``.
+    """
+    x = np.asarray(position_m, dtype=np.float64)
+    n = x.size
+    L = max(1, int(span))
+    if n < 4 * L + 64 or not min_quantum_m > 0.0:
+        return 0.0, 0.0
+    lo = float(np.min(x))
+    width = float(np.max(x)) - lo
+    q_max = width / 200.0
+    h = max(0.25 * min_quantum_m, width / (max_bins - 1))
+    if not (math.isfinite(width) and 4.0 * h < q_max):
+        return 0.0, 0.0
+    xs = x[L:n - L]
+    w = np.abs(x[2 * L:] - x[:n - 2 * L])
+    total = float(np.sum(w))
+    if not total > 0.0:
+        return 0.0, 0.0
+    idx = xs - lo
+    idx /= h
+    hist = np.bincount(idx.astype(np.intp), weights=w)
+    del idx
+    nfft = 1 << int(math.ceil(math.log2(2 * hist.size)))
+    c = np.abs(np.fft.rfft(hist, nfft))
+    del hist
+    c /= total
+    df = 1.0 / (nfft * h)                          # frequency step [1/m]
+    k0, k1 = int(math.ceil(1.0 / (q_max * df))), int(1.0 / (4.0 * h * df))
+    if k1 - k0 < 16:
+        return 0.0, 0.0
+    band = c[k0:k1 + 1]
+    j = int(np.argmax(band))
+    background = float(np.median(band))
+    kk = k0 + j
+    if 0 < kk < c.size - 1:  # parabola through the peak and its neighbours
+        a, b, d = c[kk - 1], c[kk], c[kk + 1]
+        den = a - 2.0 * b + d
+        kk = kk + (0.5 * (a - d) / den if den < 0.0 else 0.0)
+    f = kk * df
+    step = max(1, xs.size >> 18)
+    xs, w = xs[::step], w[::step]
+    ws = float(np.sum(w))
+
+    def phasors(freq: float) -> np.ndarray:
+        return w * np.exp(2j * math.pi * freq * xs)
+
+    ph = phasors(f)
+    c1 = float(abs(np.sum(ph))) / ws
+    c_half = float(abs(np.sum(phasors(0.5 * f)))) / ws
+    # the share of the coherence from the largest of 16 stretches of the log:
+    # a lattice is everywhere the position moves, a stretch at constant speed
+    # (samples evenly spaced by v Ts) in one place only
+    chunk = max(float(abs(np.sum(part))) for part in np.array_split(ph, 16)) / ws
+    threshold = LATTICE_SIGNIFICANCE * background
+    if not (c1 > threshold and c_half < threshold and chunk <= 0.5 * c1):
+        return 0.0, 0.0
+    q = 1.0 / f
+    s = q * math.sqrt(2.0 * math.log(1.0 / min(c1, 1.0))) / (2.0 * math.pi)
+    if max_noise_m is not None and s > max_noise_m:
+        return 0.0, 0.0
+    return q, s
