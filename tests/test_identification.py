@@ -894,6 +894,19 @@ def test_noise_after_the_quantiser_taken_for_white_noise_was_a_silent_wrong_answ
     assert closed_loop_errors(closed_loop_values(res), truth)[1] < -0.1 and res.free["k_vsc"].converged
 
 
+@pytest.mark.xfail(strict=True, reason="not resolved: noise of half a quantum after the quantiser hides "
+                   "the lattice (coherence 0.007 against a background of 0.006) but not its staircase")
+def test_noise_of_half_a_quantum_after_the_quantiser_is_not_resolved():
+    # issue-11 plant, 1 N, 0.5 um after a 1 um quantiser, seed 3: D_env +7.6 % (measured),
+    # reported converged; with the window sized for the quantum +3.8 %
+    case = dict(PLANTS["issue11"], kclmb=1.0)
+    log, truth = closed_loop_log(noise=5e-7, quant=1e-6, lattice=False, seed=3, **case)
+    res = identify(log, IdentificationOptions(thrust_n_per_a=5.0, nominal_mass_kg=0.5))
+    assert res.position_quantum_m == 0.0
+    err = closed_loop_errors(closed_loop_values(res), truth)
+    assert_within_or_flagged(res, err, np.array([0.05, 0.10, 0.10, 0.05, 0.05]))
+
+
 @pytest.mark.parametrize("q, s", [(1e-6, 1e-7), (1e-6, 3e-7), (1e-7, 2e-8)])
 def test_a_lattice_under_noise_is_found_from_the_positions(q, s):
     from rfob_cli.identification.regressors import noisy_lattice, position_noise_std

@@ -295,12 +295,17 @@ test_closed_loop_logs_with_noise_added_after_the_quantiser``; the four
 plants, Coulomb 0.05 and 1 N, noise 0.1, 0.3 and 1 um, 24 logs): worst M
 -0.31 %, k_vsc -1.14 %, k_clmb +0.47 %, D_env +2.64 %, K_env -0.11 %, but
 for the Table I corner with 1 N (D_env +80 to +82 %, flagged as above;
-there k_vsc -2.4 %).  Not resolved: noise of 0.42-0.7 of a quantum after the quantiser, where the lattice is
-below the background and its staircase still biases the window chosen for
-the noise (1 N of Coulomb friction, 2 seeds: D_env +5.5 to +8.1 % on the
-issue-11 plant, reported converged; k_vsc -4 to -20 % on Table I, whose
-D_env is flagged); no sensor logs that (an encoder's noise comes before
-its quantiser, a lattice that is found exactly).
+there k_vsc -2.4 %).  Not resolved: noise of 0.42 to about 1 quantum
+after the quantiser, where the lattice is lost in the background of a
+43000-row log but its staircase still biases the window chosen for the
+noise -- 1 N of Coulomb friction on the issue-11 plant, reported
+converged: D_env +5.5 to +8.1 % at 0.42-0.7 um (2 seeds), +3.5 to +7.2 %
+at 1 um (5 seeds; +1.1 to +5.1 % with the same noise before the
+quantiser, whose standard error is 2.2-3.6 %); k_vsc -4 to -20 % on Table I
+with 1 N at 0.42-0.7 um, whose D_env is flagged.  No sensor logs that (an
+encoder's noise comes before its quantiser: a lattice found exactly);
+the simulation's sensor model does
+(``test_noise_of_half_a_quantum_after_the_quantiser_is_not_resolved``).
 
 Excluding the rows near reversals was tried and rejected: the filter,
 restarted at rest on every short stretch, builds the signal up but not the
