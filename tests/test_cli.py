@@ -626,6 +626,53 @@ def test_sweep_matches_design_at_a_point():
     assert doc["c_f"][0] == pytest.approx(design["c_f"], rel=1e-9)
 
 
+@pytest.mark.parametrize("args, code", [
+    (["--points", "20000"], 0),
+    (["--points", "20000", "--objective", "paper", "--env", "stiff"], 0),
+    (["--points", "9000", "--env", "damping", "--d-env", "1e-2:1e2"], 0),
+    (["--points", "9000", "--objective", "paper", "--xi", "0.9"], 1),  # infeasible beyond a stiffness
+])
+def test_sweep_over_the_memory_budget_streams_the_same_output(tmp_path, monkeypatch, args, code):
+    """Beyond the budget (lowered here) the sweep streams: the same terminal text, exit code and CSV bytes."""
+    import rfob_cli
+    import rfob_cli.synthesis.sweep as sw
+
+    monkeypatch.setattr(sw, "VERIFY_POINTS", 2000)
+    whole = run("sweep", *args, "--csv", str(tmp_path / "whole.csv"))
+    assert whole.exit_code == code, whole.output
+    streamed_calls = []
+
+    def spy(*a, **kw):
+        streamed_calls.append(kw.get("csv"))
+        return sw.stream_sweep(*a, **kw)
+
+    monkeypatch.setattr(sw, "MEMORY_BUDGET_BYTES", 1000)  # every sweep over it
+    monkeypatch.setattr(rfob_cli, "stream_sweep", spy, raising=False)
+    streamed = run("sweep", *args, "--csv", str(tmp_path / "streamed.csv"))
+    assert streamed_calls == [str(tmp_path / "streamed.csv")]  # the streamed path was taken
+    assert (streamed.exit_code, streamed.stdout, streamed.stderr) == (whole.exit_code, whole.stdout, whole.stderr)
+    assert (tmp_path / "streamed.csv").read_bytes() == (tmp_path / "whole.csv").read_bytes()
+    no_csv = run("sweep", *args)  # the summary alone streams too
+    assert (no_csv.exit_code, no_csv.stdout) == (whole.exit_code, whole.stdout)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["streamed.csv", "whole.csv"]
+
+
+@pytest.mark.parametrize("args, need", [
+    (["--points", "10000000", "--json"], r"4\.4 GB"),
+    (["--points", "10000000", "--csv", "{tmp}/s.csv", "--plot", "{tmp}/s.png"], r"4\.4 GB"),
+    (["--points", "3000000", "--objective", "paper", "--json", "--csv", "{tmp}/s.csv"], r"540 MB"),
+    (["--points", "5000000", "--objective", "paper", "--velocity-filter", "--plot", "{tmp}/s.png"], r"1\.45 GB"),
+])
+def test_sweep_too_large_for_json_or_plot_is_refused_up_front(tmp_path, args, need):
+    r = run("sweep", *(a.replace("{tmp}", str(tmp_path)) for a in args))
+    assert r.exit_code == 2 and r.stdout == ""
+    assert r.stderr.count("\n") == 1 and "Traceback" not in r.stderr, r.stderr
+    assert re.match(rf"^rfob: error: --points: \S+ points of a sweep need about {need} in memory, over the budget of "
+                    r"450 MB \(at most \S+\); --json and --plot need the whole sweep in memory, --csv alone streams$",
+                    r.stderr.strip()), r.stderr
+    assert list(tmp_path.iterdir()) == []  # nothing written
+
+
 @pytest.mark.parametrize("args, pattern", [
     (["stability", "--g-dob", "-1"], "--g-dob: must be a finite number > 0"),
     (["stability", "--vary", "mass"], "--vary: must be one of"),

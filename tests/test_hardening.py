@@ -175,7 +175,7 @@ def test_kernel_loads_only_the_shipped_library(tmp_path):
     (["simulate", "--duration", "10000", "--csv", "out.csv"],
      r"^rfob: error: --duration: 1e\+08 samples \(Ts = 0\.0001 s\) need about 14\.4 GB in memory, "
      r"over the budget of 450 MB \(at most 3\.12e\+06\)$"),
-    (["sweep", "--points", "10000000", "--csv", "out.csv"],
+    (["sweep", "--points", "10000000", "--csv", "out.csv", "--json"],  # --csv alone streams
      r"^rfob: error: --points: 1e\+07 points of a sweep need about 4\.4 GB in memory, over the budget of 450 MB"),
     (["sweep", "--points", "3000000", "--objective", "paper", "--json"],
      r"^rfob: error: --points: 3e\+06 points of a sweep need about 540 MB in memory"),

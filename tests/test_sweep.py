@@ -417,3 +417,218 @@ def test_sweep_across_the_sliver_keeps_interpolated_designs_admissible():
     r = _sweep("stiff-damping", v, variable="d_env")
     assert r.feasible.all()
     assert r.anchor.sum() < 150, r.anchor.sum()  # measured 85; 501 without the alpha g interpolation
+
+
+# ---------------------------------------------------------------- streamed sweeps (issue 12, item 3)
+
+import io
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+import tracemalloc
+from pathlib import Path
+
+from rich.console import Console
+
+from rfob_cli.cli.render import render_sweep
+
+STREAM_CASES = {
+    "stiff": ("stiff", "k_env", {}, (10.0, 1e6)),
+    "damping": ("damping", "d_env", {}, (1e-3, 1e3)),
+    "stiff-damping-k": ("stiff-damping", "k_env", {}, (10.0, 1e6)),
+    "stiff-damping-d": ("stiff-damping", "d_env", {}, (1e-3, 1e3)),
+}
+
+
+def _text(summary):
+    buf = io.StringIO()
+    render_sweep(Console(file=buf, width=140, emoji=False), summary)
+    return buf.getvalue()
+
+
+def _assert_streamed_equals_in_memory(tmp_path, env, values, span=8192, **kw):
+    """The streamed CSV is the in-memory one byte for byte; the summaries (and their text) are equal."""
+    r = _sweep(env, values, **kw)
+    write_csv(r, tmp_path / "memory.csv")
+    s = sw.stream_sweep(env, values, csv=tmp_path / "streamed.csv", span=span, **kw)
+    assert (tmp_path / "streamed.csv").read_bytes() == (tmp_path / "memory.csv").read_bytes()
+    expected = sw.sweep_summary(r)
+    assert s == expected
+    assert s.n_feasible == int(np.sum(r.feasible)) and s.points == values.size
+    # the rows shown, to the bit (rtol = atol = 0: the same arithmetic)
+    for name in ("alpha_g", "c_f", "xi", "wn", "p", "eta"):
+        assert_allclose(s.shown[name], getattr(r, name)[s.rows], rtol=0, atol=0, equal_nan=True)
+    if r.anchor is not None:
+        st = r.settling_time_s[r.anchor]
+        assert s.n_anchors == st.size
+        assert_allclose(s.figure_range, (np.nanmin(st), np.nanmax(st)), rtol=0, atol=0)
+    assert _text(s) == _text(expected)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["memory.csv", "streamed.csv"]  # no temporary left
+    return r, s
+
+
+@pytest.mark.parametrize("objective", ["paper", "fast"])
+@pytest.mark.parametrize("case", list(STREAM_CASES), ids=list(STREAM_CASES))
+def test_streamed_sweep_equals_the_in_memory_sweep(tmp_path, monkeypatch, case, objective):
+    # more points than verified samples (as a 1e7 sweep against VERIFY_POINTS), over two spans and a half
+    monkeypatch.setattr(sw, "VERIFY_POINTS", 2000)
+    env, variable, fixed, (lo, hi) = STREAM_CASES[case]
+    v = env_range(lo, hi, 20000, parameter=variable)
+    r, s = _assert_streamed_equals_in_memory(tmp_path, env, v, variable=variable, objective=objective, **fixed)
+    assert (r.anchor is None) == (objective == "paper")
+
+
+def test_streamed_sweep_with_replaced_designs_and_unresolved_points(tmp_path, monkeypatch):
+    # few anchors, no refinement: points whose interpolated design is not admissible (replaced by an
+    # anchor's, or unresolved), non-sample points among them
+    for name, value in (("MAX_ANCHORS", 4), ("MAX_SOLVES", 1), ("VERIFY_POINTS", 60)):
+        monkeypatch.setattr(sw, name, value)
+    v = env_range(10.0, 1e6, 12000)
+    r, _ = _assert_streamed_equals_in_memory(tmp_path, "stiff-damping", v, eta=1.0)
+    assert np.any(r.status == sw.UNRESOLVED) and np.any(r.status == sw.NO_DESIGN) and np.any(r.feasible)
+
+
+def test_streamed_sweep_of_unsorted_and_repeated_values(tmp_path, monkeypatch):
+    monkeypatch.setattr(sw, "VERIFY_POINTS", 500)
+    rng = np.random.default_rng(7)
+    v = env_range(10.0, 1e6, 6000)
+    shuffled = np.concatenate([v, v[rng.integers(0, v.size, 3000)]])
+    rng.shuffle(shuffled)
+    for sub, values in (("unsorted", shuffled), ("repeated", np.repeat(v[:4000], 3))):  # the second sorted
+        (tmp_path / sub).mkdir()
+        _assert_streamed_equals_in_memory(tmp_path / sub, "stiff-damping", values)
+
+
+def test_stream_span_boundary_at_an_anchor(tmp_path):
+    # 24577 points: anchors at round(j (n - 1) / 63), j = 21 and 42 at indices 8192 and 16384, where
+    # the 8192-point spans begin
+    v = env_range(10.0, 1e6, 24577)
+    r, _ = _assert_streamed_equals_in_memory(tmp_path, "stiff-damping", v)
+    assert r.anchor[8192] and r.anchor[16384] and not r.anchor[8191]
+
+
+def test_stream_span_boundary_at_a_feasibility_change_paper(tmp_path):
+    fixed = {"xi": 0.9, "objective": "paper"}  # feasible up to a stiffness, then not (point by point)
+    coarse = env_range(10.0, 1e6, 4000)
+    rc = _sweep("stiff-damping", coarse, **fixed)
+    flips = np.flatnonzero(rc.feasible[1:] != rc.feasible[:-1])
+    assert flips.size, "the case must change feasibility"
+    i = int(flips[0])
+    # the last value before the change ends the first span, the first after it begins the second
+    v = np.concatenate([np.geomspace(10.0, coarse[i], 8192), np.geomspace(coarse[i + 1], 1e6, 8000)])
+    r, _ = _assert_streamed_equals_in_memory(tmp_path, "stiff-damping", v, **fixed)
+    assert r.feasible[8191] and not r.feasible[8192]
+
+
+def test_stream_span_boundary_at_a_feasibility_change_fast(tmp_path, monkeypatch):
+    # eta = 1: no admissible design below K ~ 43 N/m.  Four anchors, at 0, 8192, 16384 and 24576: the
+    # first (10 N/m) has no design, the second (45 N/m) has one; between them no design either
+    for name, value in (("MAX_ANCHORS", 4), ("MAX_SOLVES", 8), ("VERIFY_POINTS", 60)):
+        monkeypatch.setattr(sw, name, value)
+    v = np.concatenate([np.geomspace(10.0, 40.0, 8192), np.geomspace(45.0, 1e6, 16385)])
+    r, _ = _assert_streamed_equals_in_memory(tmp_path, "stiff-damping", v, objective="fast", eta=1.0)
+    assert not r.feasible[8191] and r.feasible[8192] and r.anchor[8192]
+
+
+@pytest.mark.parametrize("objective", ["paper", "fast"])
+def test_streamed_sweep_with_the_velocity_filter(tmp_path, objective):
+    v = env_range(10.0, 1e6, 9000)
+    _assert_streamed_equals_in_memory(tmp_path, "stiff-damping", v, objective=objective, velocity_filter=True)
+
+
+def test_streamed_sweep_through_a_runner_that_returns_spans_out_of_order(tmp_path):
+    calls = []
+
+    def reversed_runner(fn, context, spans):  # a cluster's: results in any order
+        spans = list(spans)
+        calls.append(len(spans))
+        return [fn(context, *sp) for sp in reversed(spans)]
+
+    v = env_range(10.0, 1e6, 40000)
+    r = _sweep("stiff-damping", v, objective="paper", runner=reversed_runner)
+    write_csv(r, tmp_path / "memory.csv")
+    calls.clear()
+    s = sw.stream_sweep("stiff-damping", v, csv=tmp_path / "streamed.csv", span=8192, objective="paper",
+                        runner=reversed_runner)
+    assert (tmp_path / "streamed.csv").read_bytes() == (tmp_path / "memory.csv").read_bytes()
+    assert s == sw.sweep_summary(r)
+    assert calls == [sw.STREAM_WINDOW, 1]  # 5 spans, STREAM_WINDOW at a time in flight
+
+
+def _peak(fn):
+    tracemalloc.start()
+    try:
+        fn()
+        return tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+
+
+@pytest.mark.parametrize("objective", ["paper", "fast"])
+def test_streamed_sweep_memory_does_not_grow_with_points(monkeypatch, objective):
+    # a cheap plan (few anchors and samples): the points' stage is what is measured
+    for name, value in (("MAX_ANCHORS", 8), ("MAX_SOLVES", 20), ("VERIFY_POINTS", 500)):
+        monkeypatch.setattr(sw, name, value)
+    span = sw.STREAM_SPAN  # whole spans: the memory of a span is reached in both
+    small, large = env_range(10.0, 1e6, 2 * span), env_range(10.0, 1e6, 20 * span)
+    p_small = _peak(lambda: sw.stream_sweep("stiff-damping", small, objective=objective))
+    p_large = _peak(lambda: sw.stream_sweep("stiff-damping", large, objective=objective))
+    # ten times the points; held arrays of the sweep's size would take >= 8 bytes a point each
+    assert p_large <= 1.2 * p_small + 2e6, (p_small, p_large)
+
+
+def test_the_memory_measure_sees_an_in_memory_sweep_grow():
+    # the measure of the test above can fail: the in-memory sweep's peak grows with the points
+    p_small = _peak(lambda: sweep("stiff-damping", env_range(10.0, 1e6, 100_000)))
+    p_large = _peak(lambda: sweep("stiff-damping", env_range(10.0, 1e6, 1_000_000)))
+    assert p_large > 5 * p_small, (p_small, p_large)
+
+
+def test_sweep_fits_and_stream_inputs():
+    assert sw.sweep_fits(1_000_000) and not sw.sweep_fits(10_000_000)
+    assert sw.sweep_fits(2_000_000, objective="paper") and not sw.sweep_fits(2_000_000, objective="paper",
+                                                                              velocity_filter=True)
+    with pytest.raises(ParameterError, match="span"):
+        sw.stream_sweep("stiff", env_range(10.0, 1e3, 5), span=1000)
+    with pytest.raises(ParameterError, match="k_env"):
+        sw.stream_sweep("stiff", [1.0, -1.0])
+    # no memory budget on a streamed sweep: only the values' own limit
+    with pytest.raises(ParameterError, match=r"must have 1\.\.10000000 values"):
+        sw.stream_sweep("stiff", np.full(10_000_001, 100.0))
+
+
+SCRIPT = shutil.which("rfob", path=os.pathsep.join([str(Path(sys.executable).parent), os.environ.get("PATH", "")]))
+
+
+@pytest.mark.skipif(sys.platform == "win32", reason="POSIX signals")
+@pytest.mark.parametrize("sig, code", [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
+def test_signal_during_a_streamed_csv_removes_the_temporary(tmp_path, sig, code):
+    from helpers import wait_for
+
+    assert SCRIPT, "the rfob console script is not installed: run `pip install .` first"
+    assert not sw.sweep_fits(3_000_000, objective="paper")  # streamed: over the memory budget
+    (tmp_path / "out.csv").write_text("old\n")
+    proc = subprocess.Popen([SCRIPT, "sweep", "--points", "3000000", "--objective", "paper", "--csv", "out.csv"],
+                            cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        def writing():
+            tmp = [p for p in tmp_path.iterdir() if p.name.endswith(".tmp")]
+            return bool(tmp) and tmp[0].stat().st_size > 0  # rows streamed into the temporary file
+        assert wait_for(lambda: writing() or proc.poll() is not None), "the write did not start"
+        assert proc.poll() is None, f"the run ended before the signal: {proc.communicate()}"
+        sent = time.monotonic()
+        proc.send_signal(sig)
+        _, err = proc.communicate(timeout=60)
+        elapsed = time.monotonic() - sent
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert proc.returncode == code, err
+    assert len(err.splitlines()) == 1 and err.startswith("rfob: ")
+    assert elapsed < 5.0
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out.csv"]  # no temporary file
+    assert (tmp_path / "out.csv").read_text() == "old\n"  # the target as it was

@@ -1706,15 +1706,22 @@ def sweep(
         if d_env is not None and d_range is None:
             fixed["d_env"] = _floats("d_env", d_env)[0]
         plant = {k: v for k, v in dict(mass=mass, thrust=thrust, gv=gv).items() if v is not None}
+        # beyond the memory budget the sweep streams (its rows to --csv, the summary kept), unless
+        # --json or --plot need the whole of it (then sweep() refuses, naming the budget)
+        streamed = not as_json and plot is None and not sw.sweep_fits(
+            points, objective=objective, velocity_filter=velocity_filter)
         # ~1.5 M points a second: a bar beyond about a second, on a terminal.
         with _on_cluster(scheduler) as runner, _progress(points, points * 3.5, "designing") as advance:
             chosen = {k: v for k, v in dict(objective=objective, min_damping=min_damping,
                                              settling_time=settling_time, bandwidth=bandwidth).items()
                       if v is not None}
-            result = sw.sweep(environment, values, variable=variable, **plant, **fixed, alpha=alpha, xi=xi,
-                              eta=eta, gamma=gamma, velocity_filter=velocity_filter, progress=advance,
-                              runner=runner, **chosen)
-        if csv is not None:
+            kw = dict(variable=variable, **plant, **fixed, alpha=alpha, xi=xi, eta=eta, gamma=gamma,
+                      velocity_filter=velocity_filter, progress=advance, runner=runner, **chosen)
+            if streamed:
+                summary = sw.stream_sweep(environment, values, csv=csv, **kw)
+            else:
+                result = sw.sweep(environment, values, **kw)
+        if not streamed and csv is not None:
             sw.write_sweep_csv(result, csv)
         if plot is not None:
             from rfob_cli.plots.analysis import plot_sweep
@@ -1728,20 +1735,25 @@ def sweep(
                            result=result, defer_arrays=True)
             # the arrays in chunks (memory bounded in --points), their numbers by the C kernel
             write_document(doc, sys.stdout, format_rows=sw.json_number_rows)
-        else:
-            from rich.console import Console
+            return EXIT_OK if ok else EXIT_FINDING
+        from rich.console import Console
 
-            from rfob_cli.cli.render import render_sweep
+        from rfob_cli.cli.render import render_sweep
 
-            render_sweep(Console(emoji=False), result)
-        return EXIT_OK if bool(np.all(result.feasible)) else EXIT_FINDING
+        if not streamed:
+            summary = sw.sweep_summary(result)
+        render_sweep(Console(emoji=False), summary)
+        return EXIT_OK if summary.all_feasible else EXIT_FINDING
 
     _run(body, _sweep_error_text)
 
 
 def _sweep_error_text(exc: RfobError) -> str:
     # sweep() is given the values; the user gave their number
-    return f"--points: {exc.detail}" if getattr(exc, "parameter", None) == "values" else _error_text(exc)  # type: ignore[attr-defined]
+    # (its only error on "values" is the memory budget's, when --json or --plot need the whole sweep)
+    if getattr(exc, "parameter", None) == "values":
+        return f"--points: {exc.detail}; --json and --plot need the whole sweep in memory, --csv alone streams"  # type: ignore[attr-defined]
+    return _error_text(exc)
 
 
 # ---------------------------------------------------------------------------

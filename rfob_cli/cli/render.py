@@ -431,32 +431,31 @@ def render_sensitivity(console: Console, results: Any) -> None:
     console.print(table)
 
 
-def render_sweep(console: Console, result: Any) -> None:
-    """Print a sweep: a few rows spread over the range and the counts."""
-    import numpy as np
-
-    values = result.values
-    n = values.size
-    table = Table(title=f"Sweep of {result.variable} ({result.env.value} environment, {n} points)",
+def render_sweep(console: Console, summary: Any) -> None:
+    """Print a sweep (its :class:`~rfob_cli.synthesis.sweep.SweepSummary`): a few rows spread over the
+    range and the counts."""
+    n = summary.points
+    shown = summary.shown
+    table = Table(title=f"Sweep of {summary.variable} ({summary.env.value} environment, {n} points)",
                   title_justify="left")
-    for col in (result.variable, "feasible", "alpha*g", "C_f", "xi", "w_n", "p", "eta"):
+    for col in (summary.variable, "feasible", "alpha*g", "C_f", "xi", "w_n", "p", "eta"):
         table.add_column(col, justify="right")
-    for j in sorted(set(np.linspace(0, n - 1, min(n, 11)).astype(int).tolist())):
-        table.add_row(fmt(float(values[j])), "yes" if result.feasible[j] else "[red]no[/red]",
-                      *(_cell(getattr(result, f), j) for f in ("alpha_g", "c_f", "xi", "wn", "p", "eta")))
+    for j in range(summary.rows.size):
+        table.add_row(fmt(float(shown["values"][j])), "yes" if shown["feasible"][j] else "[red]no[/red]",
+                      *(_cell(shown[f], j) for f in ("alpha_g", "c_f", "xi", "wn", "p", "eta")))
     console.print(table)
-    nf = int(np.sum(result.feasible))
+    nf = summary.n_feasible
     console.print(f"{nf} of {n} points feasible" + ("" if nf == n else " [red](see --json/--csv for which)[/red]"),
                   highlight=False, soft_wrap=True)
-    obj = result.inputs.objective
+    obj = summary.inputs.objective
     lines = [f"objective: {_objective_text(obj)}"]
-    if result.anchor is not None:
+    if summary.n_anchors is not None:
         figure = "bandwidth [rad/s]" if obj.name == "bandwidth" else "2 % settling time of eq. (28) [s]"
-        st = result.settling_time_s[result.anchor]
-        if st.size:
-            lines.append(f"solved at {st.size} anchor points ({figure}: {fmt(float(np.nanmin(st)))} to "
-                         f"{fmt(float(np.nanmax(st)))}); between them interpolated, every constraint checked")
-        for j in result.jumps:
+        if summary.n_anchors:
+            lo, hi = summary.figure_range
+            lines.append(f"solved at {summary.n_anchors} anchor points ({figure}: {fmt(lo)} to "
+                         f"{fmt(hi)}); between them interpolated, every constraint checked")
+        for j in summary.jumps:
             keys = [k for k in j if k.endswith("_from") and k != "figure_from"]
             v = keys[0][: -len("_from")]
             span = f"{v} {fmt(j[v + '_from'])} -> {fmt(j[v + '_to'])}"

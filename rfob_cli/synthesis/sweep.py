@@ -63,6 +63,9 @@ only ~1e-8 accurate.
 
 from __future__ import annotations
 
+import collections
+import inspect
+import itertools
 import math
 import os
 from dataclasses import dataclass, field
@@ -76,7 +79,7 @@ from rfob_cli.loop.constraints import BOUND_RTOL, within
 from rfob_cli.loop.model import TABLE_I
 from rfob_cli.loop.polynomials import eq28_coefficients
 from rfob_cli.synthesis.rules import DEFAULT_ETA, DEFAULT_GAMMA, DEFAULT_XI_DAMPING, Env, make_inputs
-from rfob_cli.loop.validation import LIMITS, ParameterError, within_memory
+from rfob_cli.loop.validation import LIMITS, MEMORY_BUDGET_BYTES, ParameterError, within_memory
 from rfob_cli.numerics.cubic import close_roots, closed_form_roots, newton_step
 from rfob_cli.records import frozen
 
@@ -297,23 +300,7 @@ class SweepResult:
 
     def columns(self) -> dict[str, np.ndarray]:
         """Flat columns for a table (names with units; complex poles split into re/im)."""
-        cols = {
-            "k_env_n_per_m": self.k_env, "d_env_n_s_per_m": self.d_env, "status": self.status,
-            "feasible": self.feasible, "rule": self.rule, "alpha_g_rad_s": self.alpha_g,
-            "g_dob_rad_s": self.g_dob, "c_f_per_kg": self.c_f, "xi": self.xi, "wn_rad_s": self.wn,
-            "k": self.k, "p_rad_s": self.p, "eta": self.eta, "gamma": self.gamma, "stable": self.stable,
-        }
-        for j in range(self.poles.shape[1]):
-            cols[f"pole{j + 1}_re_rad_s"] = self.poles[:, j].real
-            cols[f"pole{j + 1}_im_rad_s"] = self.poles[:, j].imag
-        if self.stable_with_velocity_filter is not None:
-            cols["stable_with_velocity_filter"] = self.stable_with_velocity_filter
-        if self.anchor is not None:
-            cols["anchor"] = self.anchor
-            cols["settling_time_s" if self.inputs.objective.name != "bandwidth" else "bandwidth_rad_s"] = \
-                self.settling_time_s
-            cols["least_damping_with_velocity_filter"] = self.least_damping_with_velocity_filter
-        return cols
+        return _columns({name: getattr(self, name) for name in self.__dataclass_fields__}, self.inputs)
 
 
 def write_csv(result: SweepResult, path: str | os.PathLike) -> None:
@@ -692,6 +679,28 @@ def sweep(
     >>> r.feasible.tolist()
     [True, True, True]
     """
+    env, variable, v = _swept(env, values, variable)
+    within_memory("values", "points of a sweep", v.size, _bytes_per_point(objective, velocity_filter))
+    s = _setup(env, variable, v, velocity_filter, span, dict(
+        mass=mass, thrust=thrust, gv=gv, d_env=d_env, k_env=k_env, alpha=alpha, xi=xi, eta=eta, gamma=gamma,
+        objective=objective, min_damping=min_damping, settling_time=settling_time, bandwidth=bandwidth))
+    n = v.size
+    jumps, parts = _parts(s, progress, runner, window=None)
+    cols: dict = {}
+    fallbacks = []
+    for lo, part in parts:  # in any order (a runner's)
+        fallbacks.append(part.pop("fallback"))
+        m = part["status"].size
+        for name, a in part.items():
+            if name not in cols:
+                cols[name] = np.empty((n,) + a.shape[1:], a.dtype)
+            cols[name][lo:lo + m] = a
+    fb = np.sort(np.concatenate(fallbacks)).astype(np.int64)
+    return SweepResult(env=env, variable=variable, inputs=s.base, fallback=fb, jumps=jumps, **cols)
+
+
+def _swept(env, values, variable) -> tuple[Env, str, np.ndarray]:
+    """The environment, the swept variable and its values, validated."""
     try:
         env = Env(env)
     except ValueError:
@@ -707,68 +716,331 @@ def sweep(
         raise ParameterError("variable", "the damping environment has no k_env to sweep; use d_env")
     if values is None:
         values = env_range(parameter=variable)
-    v = check_values(variable, values, max_size=MAX_SWEEP_POINTS)
-    paper = objective == "paper"
-    within_memory("values", "points of a sweep", v.size,
-                  (BYTES_PER_POINT_PAPER if paper else BYTES_PER_POINT) + (BYTES_PER_POINT_VF if velocity_filter else 0))
-    fixed = dict(mass=mass, thrust=thrust, gv=gv, d_env=d_env, k_env=k_env, alpha=alpha, xi=xi, eta=eta, gamma=gamma,
-                 objective=objective, min_damping=min_damping, settling_time=settling_time, bandwidth=bandwidth)
+    return env, variable, check_values(variable, values, max_size=MAX_SWEEP_POINTS)
+
+
+def _bytes_per_point(objective, velocity_filter: bool) -> int:
+    return (BYTES_PER_POINT_PAPER if objective == "paper" else BYTES_PER_POINT) + \
+        (BYTES_PER_POINT_VF if velocity_filter else 0)
+
+
+def sweep_fits(points: int, *, objective: str | None = "fast", velocity_filter: bool = False) -> bool:
+    """Whether :func:`sweep` of ``points`` environments fits the memory budget
+    (:data:`rfob_cli.loop.validation.MEMORY_BUDGET_BYTES`); a larger one can be
+    streamed (:func:`stream_sweep`).
+
+    Examples
+    --------
+    >>> from rfob_cli import sweep_fits
+    >>> sweep_fits(10**6), sweep_fits(10**7), sweep_fits(2 * 10**6, objective="paper")
+    (True, False, True)
+    """
+    return points * _bytes_per_point(objective, velocity_filter) <= MEMORY_BUDGET_BYTES
+
+
+@dataclass
+class _Setup:
+    env: Env
+    variable: str
+    v: np.ndarray
+    base: dsg.DesignInputs
+    fixed: dict
+    velocity_filter: bool
+    span: int
+
+    def env_at(self, lo: int, m: int) -> tuple[np.ndarray, np.ndarray]:
+        """``K_env`` and ``D_env`` of the points ``lo .. lo + m`` (NaN where fixed and not given)."""
+        b = self.base
+        kk = self.v[lo:lo + m] if self.variable == "k_env" else \
+            np.full(m, b.k_env if b.k_env is not None else np.nan)
+        dd = self.v[lo:lo + m] if self.variable == "d_env" else \
+            np.full(m, b.d_env if b.d_env is not None else np.nan)
+        return kk, dd
+
+
+def _setup(env: Env, variable: str, v: np.ndarray, velocity_filter: bool, span, fixed: dict) -> _Setup:
     fixed[variable] = float(v[0])
     base = make_inputs(env, **fixed)  # validates every fixed input
-    n = v.size
-    kk = v if variable == "k_env" else np.full(n, base.k_env if base.k_env is not None else np.nan)
-    dd = v if variable == "d_env" else np.full(n, base.d_env if base.d_env is not None else np.nan)
     if isinstance(span, bool) or not isinstance(span, int) or span < _CHUNK or span % _CHUNK:
         raise ParameterError("span", f"must be a positive multiple of {_CHUNK}, got {span!r}")
+    return _Setup(env, variable, v, base, fixed, bool(velocity_filter), span)
+
+
+def _parts(s: _Setup, progress, runner, window: int | None):
+    """``(jumps, parts)``: the sweep's global stage done (the anchors of an objective), and an
+    iterator of ``(lo, columns)`` for the points from ``lo``, every point once: in any order
+    (``window`` None), or in order, ``window`` spans of a runner in flight."""
     run = runner if runner is not None else _local
-    out = {name: np.full(n, np.nan) for name in _FIELDS}
-    status = np.full(n, FEASIBLE, dtype=np.int8)
-    rule = np.full(n, RULE_NONE, dtype=np.int8)
-    poles = np.full((n, 3), np.nan + 0j)
-    stable = np.zeros(n, bool)
-    feas = np.zeros(n, bool)
-    extra: dict = {}
-    if base.objective.name != "paper":
-        extra = _objective_sweep(env, base, variable, v, kk, dd, out, status, rule, poles, stable, feas, progress)
-        fb = np.zeros(0, np.int64)
-    else:
+    n, v = s.v.size, s.v
+    if s.base.objective.name == "paper":
         # spans of whole cache-sized chunks: the same arithmetic however the spans are run
-        fallbacks = []
-        spans = ((lo, v[lo:lo + span]) for lo in range(0, n, span))
-        for lo, part in run(_paper_span, (env, base, fixed, variable), spans):
-            sl = slice(lo, lo + part["status"].size)
-            for name in _FIELDS:
-                out[name][sl] = part[name]
-            status[sl], rule[sl], poles[sl] = part["status"], part["rule"], part["poles"]
-            stable[sl], feas[sl] = part["stable"], part["feas"]
-            fallbacks.append(part["fallback"])
-            if progress is not None:
-                progress(sl.stop - sl.start)
-        fb = np.sort(np.concatenate(fallbacks)).astype(np.int64)
+        spans = ((lo, v[lo:lo + s.span]) for lo in range(0, n, s.span))
+        return (), _finished(s, _in_order(run, _paper_span, (s.env, s.base, s.fixed, s.variable), spans, window),
+                             progress, run)
+    plan = _objective_plan(s.env, s.base, s.variable, v, _Ranks(v))
+    step = min(s.span, 8 * _CHUNK)  # a point's design depends on the plan only: any grouping gives the same
+    return plan.jumps, _finished(s, ((lo, plan.points(np.arange(lo, min(n, lo + step))))
+                                     for lo in range(0, n, step)), progress, run)
 
-    for name in out:
-        out[name][status >= NO_DESIGN] = np.nan
-    g_dob = out["alpha_g"] / base.alpha
 
-    pv_gv = st_gv = None
-    if velocity_filter:
-        pv_gv = np.full((n, 6), np.nan + 0j)
-        st_gv = np.zeros(n, bool)
-        # one eigenproblem a point (~4000 points/s): spans of one chunk
-        c = _CHUNK
-        spans = ((lo, kk[lo:lo + c], dd[lo:lo + c], out["alpha_g"][lo:lo + c], out["c_f"][lo:lo + c],
-                  status[lo:lo + c]) for lo in range(0, n, c))
-        for lo, pl, st in run(_velocity_filter_span, base, spans):
-            pv_gv[lo:lo + pl.shape[0]], st_gv[lo:lo + pl.shape[0]] = pl, st
+def _in_order(run, fn, context, spans, window: int | None):
+    """``run(fn, context, spans)``; with a ``window``, that many spans at a time, yielded in order."""
+    if window is None:
+        yield from run(fn, context, spans)
+        return
+    spans = iter(spans)
+    while batch := list(itertools.islice(spans, window)):
+        done = dict(run(fn, context, batch))
+        for sp in batch:
+            yield sp[0], done.pop(sp[0])
 
-    return SweepResult(
-        env=env, variable=variable, inputs=base,
-        k_env=kk if env is not Env.DAMPING else np.full(n, np.nan),
-        d_env=dd if env is not Env.STIFF else np.full(n, np.nan),
-        status=status, feasible=feas, rule=rule, g_dob=g_dob, poles=poles, stable=stable,
-        fallback=fb, poles_with_velocity_filter=pv_gv, stable_with_velocity_filter=st_gv,
-        **extra, **out,
-    )
+
+def _finished(s: _Setup, designs, progress, run):
+    """The designs' columns completed: no parameter where no design, ``g``, the environment, the
+    poles with ``g_v``."""
+    for lo, part in designs:
+        m = part["status"].size
+        for name in _FIELDS:
+            part[name][part["status"] >= NO_DESIGN] = np.nan
+        part["g_dob"] = part["alpha_g"] / s.base.alpha
+        kk, dd = s.env_at(lo, m)
+        part["k_env"] = kk if s.env is not Env.DAMPING else np.full(m, np.nan)
+        part["d_env"] = dd if s.env is not Env.STIFF else np.full(m, np.nan)
+        if s.velocity_filter:
+            pv_gv = np.full((m, 6), np.nan + 0j)
+            st_gv = np.zeros(m, bool)
+            # one eigenproblem a point (~4000 points/s): spans of one chunk
+            c = _CHUNK
+            spans = ((lo + a, kk[a:a + c], dd[a:a + c], part["alpha_g"][a:a + c], part["c_f"][a:a + c],
+                      part["status"][a:a + c]) for a in range(0, m, c))
+            for at, pl, st in run(_velocity_filter_span, s.base, spans):
+                pv_gv[at - lo:at - lo + pl.shape[0]], st_gv[at - lo:at - lo + pl.shape[0]] = pl, st
+            part["poles_with_velocity_filter"], part["stable_with_velocity_filter"] = pv_gv, st_gv
+        if progress is not None:
+            progress(m)
+        yield lo, part
+        del part, kk, dd  # not held while the next span is designed
+
+
+_FIXED_INPUTS = ("mass", "thrust", "gv", "d_env", "k_env", "alpha", "xi", "eta", "gamma", "objective", "min_damping",
+                 "settling_time", "bandwidth")
+STREAM_SPAN = 8 * _CHUNK
+"""Points of one span of :func:`stream_sweep` (its memory: a few hundred bytes a point of a span)."""
+STREAM_WINDOW = 4
+"""Spans of :func:`stream_sweep` a runner has in flight."""
+
+
+def stream_sweep(env: Env | str = TABLE_I.env, values=None, *, csv: str | os.PathLike | None = None,
+                 span: int = STREAM_SPAN, **options) -> "SweepSummary":
+    """:func:`sweep` computed span by span, its rows written to ``csv`` as they are designed.
+
+    Memory does not grow with the number of points but for the values
+    themselves (8 bytes a point): what the global stage of an objective
+    decides (anchors, verified samples) is planned first over the whole
+    range, then the points are designed ``span`` at a time, written, and
+    dropped, keeping only :class:`SweepSummary`.  The numbers are those of
+    :func:`sweep` on the same values: the CSV is the one
+    :func:`write_csv` writes of its result, byte for byte, and the summary
+    the one :func:`sweep_summary` makes of it.
+
+    Parameters
+    ----------
+    env, values
+        As :func:`sweep`.
+    csv : str or path-like, optional
+        Where the rows go (:func:`rfob_cli.io.files.atomic_write`: a temporary
+        file beside the target until the last row, a FIFO or device streamed
+        to); None: the summary only.
+    span : int, optional
+        Points designed together (a multiple of the 8192-point cache chunk).
+    **options
+        The keyword arguments of :func:`sweep` (``variable``, the fixed
+        inputs, ``objective`` ..., ``velocity_filter``, ``progress``,
+        ``runner``), with its defaults.
+
+    Returns
+    -------
+    SweepSummary
+
+    Raises
+    ------
+    ParameterError
+        As :func:`sweep` (but for the memory budget, which does not apply).
+    OutputError
+        ``csv`` cannot be written (no file is left).
+
+    Examples
+    --------
+    >>> from rfob_cli import env_range, stream_sweep, sweep, sweep_summary
+    >>> v = env_range(1e3, 1e5, 3)
+    >>> s = stream_sweep('stiff', v, objective='paper')
+    >>> s.n_feasible, s == sweep_summary(sweep('stiff', v, objective='paper'))
+    (3, True)
+    """
+    bound = inspect.signature(sweep).bind(env, values, span=span, **options)  # a TypeError as sweep's
+    bound.apply_defaults()
+    a = bound.arguments
+    env, variable, v = _swept(env, values, a["variable"])
+    s = _setup(env, variable, v, a["velocity_filter"], span, {k: a[k] for k in _FIXED_INPUTS})
+    # a runner's spans in flight, in order; this process's one at a time
+    runner = a["runner"]
+    jumps, parts = _parts(s, a["progress"], runner, window=STREAM_WINDOW if runner is not None else 1)
+    totals = _Totals(v.size, s.variable)
+
+    def tables():
+        for lo, part in parts:
+            totals.add(lo, part)
+            yield _columns(part, s.base)
+            del part
+
+    rows = tables()
+    if csv is None:
+        collections.deque(rows, maxlen=0)
+    else:
+        from rfob_cli.io.csvfiles import ROUND_TRIP, write_csv_blocks
+
+        first = next(rows)  # the names are those of the first span's columns
+        write_csv_blocks(csv, list(first), (list(t.values()) for t in itertools.chain([first], rows)),
+                         fmt=ROUND_TRIP)
+    return totals.summary(env, variable, s.base, jumps)
+
+
+_SHOWN = ("feasible", "alpha_g", "c_f", "xi", "wn", "p", "eta")
+
+
+@frozen(eq=False)
+class SweepSummary:
+    """What the terminal summary of a sweep shows (:func:`sweep_summary` of a
+    :class:`SweepResult`, or :func:`stream_sweep`), without the arrays.
+
+    Attributes
+    ----------
+    env, variable, inputs
+        As :class:`SweepResult`.
+    points : int
+        Number of environments.
+    rows : numpy.ndarray of int
+        The points shown: up to 11 evenly spaced in index.
+    shown : dict of str to numpy.ndarray
+        At ``rows``: ``values`` (the swept variable) and the
+        :class:`SweepResult` columns ``feasible``, ``alpha_g``, ``c_f``,
+        ``xi``, ``wn``, ``p``, ``eta``.
+    n_feasible, n_fallback : int
+        Points feasible, points computed by the scalar design.
+    n_anchors : int or None
+        With an objective: the points where it was solved (None: ``paper``).
+    figure_range : tuple of float or None
+        With an objective: the least and largest of its figure at those
+        points (NaN ignored; NaN if every one is).
+    jumps : tuple of dict
+        As :class:`SweepResult`.
+    """
+
+    env: Env
+    variable: str
+    inputs: dsg.DesignInputs
+    points: int
+    rows: np.ndarray
+    shown: dict
+    n_feasible: int
+    n_fallback: int
+    n_anchors: int | None
+    figure_range: tuple | None
+    jumps: tuple = ()
+
+    @property
+    def all_feasible(self) -> bool:
+        """Every point feasible."""
+        return self.n_feasible == self.points
+
+    def __eq__(self, other) -> bool:
+        if not isinstance(other, SweepSummary):
+            return NotImplemented
+        same = lambda a, b: np.array_equal(a, b, equal_nan=True)  # noqa: E731
+        return (self.env is other.env and self.variable == other.variable and self.inputs == other.inputs
+                and self.points == other.points and same(self.rows, other.rows)
+                and self.shown.keys() == other.shown.keys()
+                and all(same(self.shown[k], other.shown[k]) for k in self.shown)
+                and (self.n_feasible, self.n_fallback, self.n_anchors) ==
+                (other.n_feasible, other.n_fallback, other.n_anchors)
+                and same(np.array(self.figure_range, float), np.array(other.figure_range, float))
+                and self.jumps == other.jumps)
+
+    __hash__ = None
+
+
+class _Totals:
+    """The aggregates of :class:`SweepSummary`, added span by span (in any order)."""
+
+    def __init__(self, n: int, variable: str):
+        self.n, self.variable = n, variable
+        self.rows = np.array(sorted(set(np.linspace(0, n - 1, min(n, 11)).astype(int).tolist())), np.int64)
+        self.shown = {"values": np.full(self.rows.size, np.nan)}
+        self.shown.update({name: np.full(self.rows.size, np.nan) for name in _SHOWN})
+        self.shown["feasible"] = np.zeros(self.rows.size, bool)
+        self.n_feasible = self.n_fallback = 0
+        self.n_anchors: int | None = None
+        self.lo_fig = self.hi_fig = np.nan
+
+    def add(self, lo: int, part: dict) -> None:
+        m = part["status"].size
+        at = np.flatnonzero((self.rows >= lo) & (self.rows < lo + m))
+        for name, column in self.shown.items():
+            column[at] = part[self.variable if name == "values" else name][self.rows[at] - lo]
+        self.n_feasible += int(np.count_nonzero(part["feasible"]))
+        self.n_fallback += int(part["fallback"].size) if "fallback" in part else 0
+        if part.get("anchor") is not None:
+            st = part["settling_time_s"][part["anchor"]]
+            self.n_anchors = (self.n_anchors or 0) + st.size
+            if st.size:  # fmin/fmax ignore NaN, as nanmin/nanmax
+                self.lo_fig = float(np.fmin(self.lo_fig, np.fmin.reduce(st)))
+                self.hi_fig = float(np.fmax(self.hi_fig, np.fmax.reduce(st)))
+
+    def summary(self, env, variable, inputs, jumps) -> SweepSummary:
+        return SweepSummary(env=env, variable=variable, inputs=inputs, points=self.n, rows=self.rows,
+                            shown=self.shown, n_feasible=self.n_feasible, n_fallback=self.n_fallback,
+                            n_anchors=self.n_anchors,
+                            figure_range=None if self.n_anchors is None else (self.lo_fig, self.hi_fig),
+                            jumps=jumps)
+
+
+def sweep_summary(result: SweepResult) -> SweepSummary:
+    """The :class:`SweepSummary` of a sweep held in memory (what ``rfob sweep`` prints).
+
+    Examples
+    --------
+    >>> from rfob_cli import env_range, sweep, sweep_summary
+    >>> s = sweep_summary(sweep('stiff', env_range(1e3, 1e5, 3), objective='paper'))
+    >>> s.points, s.n_feasible, s.rows.tolist()
+    (3, 3, [0, 1, 2])
+    """
+    totals = _Totals(result.values.size, result.variable)
+    part = {name: getattr(result, name) for name in (result.variable, "status", "anchor", "settling_time_s")
+            + _SHOWN}
+    totals.add(0, dict(part, fallback=result.fallback))
+    return totals.summary(result.env, result.variable, result.inputs, result.jumps)
+
+
+def _columns(c, inputs) -> dict:
+    """The flat columns of a table of sweep columns ``c`` (:meth:`SweepResult.columns`)."""
+    cols = {
+        "k_env_n_per_m": c["k_env"], "d_env_n_s_per_m": c["d_env"], "status": c["status"],
+        "feasible": c["feasible"], "rule": c["rule"], "alpha_g_rad_s": c["alpha_g"],
+        "g_dob_rad_s": c["g_dob"], "c_f_per_kg": c["c_f"], "xi": c["xi"], "wn_rad_s": c["wn"],
+        "k": c["k"], "p_rad_s": c["p"], "eta": c["eta"], "gamma": c["gamma"], "stable": c["stable"],
+    }
+    poles = c["poles"]
+    for j in range(poles.shape[1]):
+        cols[f"pole{j + 1}_re_rad_s"] = poles[:, j].real
+        cols[f"pole{j + 1}_im_rad_s"] = poles[:, j].imag
+    if c.get("stable_with_velocity_filter") is not None:
+        cols["stable_with_velocity_filter"] = c["stable_with_velocity_filter"]
+    if c.get("anchor") is not None:
+        cols["anchor"] = c["anchor"]
+        cols["settling_time_s" if inputs.objective.name != "bandwidth" else "bandwidth_rad_s"] = \
+            c["settling_time_s"]
+        cols["least_damping_with_velocity_filter"] = c["least_damping_with_velocity_filter"]
+    return cols
 
 
 def _local(fn, context, spans):
@@ -826,7 +1098,7 @@ def _paper_span(context, lo: int, v: np.ndarray) -> tuple:
         stable[i] = d.stable
         feas[i] = d.feasible
         status[i] = FEASIBLE if d.feasible else CONSTRAINT_FAILED
-    return lo, dict(out, status=status, rule=rule, poles=poles, stable=stable, feas=feas, fallback=lo + fb)
+    return lo, dict(out, status=status, rule=rule, poles=poles, stable=stable, feasible=feas, fallback=lo + fb)
 
 
 def _velocity_filter_span(base, lo, kk, dd, alpha_g, c_f, status) -> tuple:
@@ -901,8 +1173,90 @@ def _verdicts(env: Env, base, kk, dd, out, status, poles, stable, feas, idx) -> 
 
 
 
-def _objective_sweep(env: Env, base, variable, v, kk, dd, out, status, rule, poles, stable, feas, progress) -> dict:
-    """The sweep with an objective (``base.objective``, not ``paper``).
+class _Ranks:
+    """Each point's rank among the distinct values of the sweep (``np.unique``), and back.
+
+    For sorted values (every :func:`env_range`) nothing of the size of the
+    sweep is stored (distinct values: nothing at all; repeated values: the
+    first index of each distinct one); other values keep the arrays of
+    :func:`numpy.unique` (8 bytes a point each).
+    """
+
+    def __init__(self, v: np.ndarray):
+        self.v = v
+        n, c = v.size, 8 * _CHUNK
+        pieces = [v[lo:lo + c + 1] for lo in range(0, n, c)]  # overlapping by one point
+        self.sorted = all(bool(np.all(w[1:] >= w[:-1])) for w in pieces)
+        self._starts = self._first = self._pos = None
+        if self.sorted:
+            repeated = sum(int(np.count_nonzero(w[1:] == w[:-1])) for w in pieces)
+            if repeated:
+                change = np.ones(n, bool)
+                np.not_equal(v[1:], v[:-1], out=change[1:])
+                self._starts = np.flatnonzero(change)
+            self.nu = n - repeated
+        else:
+            uniq, self._first = np.unique(v, return_index=True)
+            self._pos = np.searchsorted(uniq, v)
+            self.nu = uniq.size
+
+    def first(self, r):
+        """The index of the first point of rank(s) ``r``."""
+        if self._first is not None:
+            return self._first[r]
+        return r if self._starts is None else self._starts[r]
+
+    def pos(self, idx):
+        """The ranks of the points ``idx``."""
+        if self._pos is not None:
+            return self._pos[idx]
+        return idx if self._starts is None else np.searchsorted(self._starts, idx, side="right") - 1
+
+    def uniq(self, r):
+        """The distinct value(s) of rank(s) ``r``."""
+        return self.v[self.first(r)]
+
+    def between(self, pairs, size: int):
+        """The points whose rank lies strictly between ``a`` and ``b`` of one of the disjoint ``pairs``
+        (ranks), as index arrays of ``size`` points (the last one shorter), in order."""
+        buf, m = [], 0
+        for piece in self._pieces(pairs, size):
+            while piece.size:
+                buf.append(piece[:size - m])
+                m += buf[-1].size
+                piece = piece[buf[-1].size:]
+                if m == size:
+                    yield np.concatenate(buf)
+                    buf, m = [], 0
+        if m:
+            yield np.concatenate(buf)
+
+    def _pieces(self, pairs, size):
+        if self._pos is None:  # sorted: the points of a pair are a run of indices
+            for a, b in pairs:
+                lo, hi = (int(self.first(a + 1)), int(self.first(b))) if b > a + 1 else (0, 0)
+                for s in range(lo, hi, size):
+                    yield np.arange(s, min(hi, s + size))
+            return
+        pairs = sorted(pairs)
+        lo_r, hi_r = np.array([a for a, _ in pairs], np.int64), np.array([b for _, b in pairs], np.int64)
+        for lo in range(0, self.v.size if pairs else 0, size):
+            r = self._pos[lo:lo + size]
+            j = np.maximum(np.searchsorted(lo_r, r, side="right") - 1, 0)
+            yield lo + np.flatnonzero((r > lo_r[j]) & (r < hi_r[j]))
+
+
+@dataclass
+class _Plan:
+    """What a sweep with an objective decides over the whole range (:func:`_objective_plan`):
+    ``points(idx)`` gives the design at any points, the same whichever points are asked together."""
+
+    points: Callable[[np.ndarray], dict]
+    jumps: tuple
+
+
+def _objective_plan(env: Env, base, variable: str, v: np.ndarray, ranks: _Ranks) -> _Plan:
+    """The sweep with an objective (``base.objective``, not ``paper``): its global stage.
 
     The objective is solved at up to :data:`MAX_ANCHORS` anchors, points of
     the sweep evenly spaced in rank (log-spaced for :func:`env_range`; every
@@ -938,21 +1292,37 @@ def _objective_sweep(env: Env, base, variable, v, kk, dd, out, status, rule, pol
     leaves a point failing, the better of its interpolated design and its two
     anchors' ``(xi, k)`` is taken.  Between the verified points of a sweep
     larger than :data:`VERIFY_POINTS` the design is interpolated, not verified.
+
+    Global (over the whole range, whatever the spans): the anchors and their
+    refinement, the verified samples, the points where the budget left a
+    design failing (their replacements), the figures at the samples and
+    anchors and the jumps between them.  Per point, given those
+    (``points``): the interpolated design, its constraints and poles.  The
+    check of every point for admissibility runs over the points of each
+    interval once (in pieces of 8 cache chunks), keeping only the ranks of
+    the points that fail, so that no array of the size of the sweep is held.
     """
     from dataclasses import replace as _replace
 
     from rfob_cli.synthesis import objective as ob
 
-    n = v.size
     obj = base.objective
     floor = obj.min_damping * (1.0 - 1e-9)
-    uniq, first = np.unique(v, return_index=True)
-    nu = uniq.size
+    nu = ranks.nu
+    piece = 8 * _CHUNK  # points interpolated together: the temporaries stay small (about 1.3x faster)
     # the margins where designs are interpolated; a sweep of anchors only is solved as design() solves
     interpolated = nu > MAX_ANCHORS
     margin = SWEEP_BAND_MARGIN if obj.name == "fast" and interpolated else ob._BAND_MARGIN
     ia = np.unique(np.round(np.linspace(0.0, nu - 1.0, min(nu, MAX_ANCHORS))).astype(np.int64))
     solves = [0]
+    k_fixed = base.k_env if base.k_env is not None else np.nan
+    d_fixed = base.d_env if base.d_env is not None else np.nan
+
+    def kk_at(idx):
+        return v[idx] if variable == "k_env" else np.full(np.size(idx), k_fixed)
+
+    def dd_at(idx):
+        return v[idx] if variable == "d_env" else np.full(np.size(idx), d_fixed)
 
     def at(x):
         return _replace(base, **{variable: float(x)})
@@ -991,7 +1361,7 @@ def _objective_sweep(env: Env, base, variable, v, kk, dd, out, status, rule, pol
     res: dict = {}
     prev = None
     for j, u in enumerate(ia):
-        inp = at(uniq[u])
+        inp = at(ranks.uniq(u))
         r = solve(inp, (prev.xi, prev.second)) if prev is not None else None
         if r is None or j % _GLOBAL_EVERY == 0 or j == ia.size - 1:
             r = better(r, solve(inp))  # design()'s own search
@@ -999,19 +1369,17 @@ def _objective_sweep(env: Env, base, variable, v, kk, dd, out, status, rule, pol
     for j in range(ia.size - 2, -1, -1):
         nxt = res[int(ia[j + 1])]
         if nxt is not None:
-            res[int(ia[j])] = better(res[int(ia[j])], continued(uniq[ia[j]], (nxt,)))
-
-    lv = np.log(v)
-    pos_v = np.searchsorted(uniq, v)  # each point's rank among the distinct values
+            res[int(ia[j])] = better(res[int(ia[j])], continued(ranks.uniq(ia[j]), (nxt,)))
 
     def interpolate(keys, sel):
         """The interpolated designs at the points ``sel`` (indices into v), anchors ``keys`` (ranks)."""
         rl = [res[int(k)] for k in keys]
         good = np.array([r is not None for r in rl])
         sol = np.array([[r.xi, r.second] if r is not None else [np.nan, np.nan] for r in rl])
-        la, n_a, ls_ = np.log(uniq[keys]), keys.size, lv[sel]
+        la, n_a, ls_ = np.log(ranks.uniq(keys)), keys.size, np.log(v[sel])
+        kk_s, dd_s = kk_at(sel), dd_at(sel)
         m = sel.size
-        j = np.clip(np.searchsorted(keys, pos_v[sel]), 1, max(n_a - 1, 1))
+        j = np.clip(np.searchsorted(keys, ranks.pos(sel)), 1, max(n_a - 1, 1))
         if n_a == 1:
             lx, ls, valid = np.full(m, np.log(sol[0, 0])), np.full(m, np.log(sol[0, 1])), np.full(m, good[0])
         else:
@@ -1029,8 +1397,8 @@ def _objective_sweep(env: Env, base, variable, v, kk, dd, out, status, rule, pol
         if env is Env.DAMPING and base.gamma is not None:
             second = np.full(m, base.gamma)
         if base.eta is not None and env is not Env.DAMPING:
-            second = _eta_root_nearest(base, xi, second, kk[sel], dd[sel])
-        envs = dict(k_env=None if env is Env.DAMPING else kk[sel], d_env=None if env is Env.STIFF else dd[sel])
+            second = _eta_root_nearest(base, xi, second, kk_s, dd_s)
+        envs = dict(k_env=None if env is Env.DAMPING else kk_s, d_env=None if env is Env.STIFF else dd_s)
         c = ob.candidates(base, xi, second, **envs)
         if env is not Env.DAMPING and base.eta is None and n_a > 1:
             # where (xi, k) interpolated leave the set (a sliver in k where D/M >> g_v), alpha g is
@@ -1041,10 +1409,9 @@ def _objective_sweep(env: Env, base, variable, v, kk, dd, out, status, rule, pol
                 jf, wf = j[fix], w[fix]
                 with np.errstate(invalid="ignore", divide="ignore"):
                     ag = np.exp((1 - wf) * np.log(ag_key[jf - 1]) + wf * np.log(ag_key[jf]))
-                at_f = sel[fix]
-                k_f = _alpha_g_root_nearest(base, xi[fix], second[fix], ag, kk[at_f], dd[at_f])
-                c_f = ob.candidates(base, xi[fix], k_f, k_env=kk[at_f],
-                                    d_env=None if env is Env.STIFF else dd[at_f])
+                k_f = _alpha_g_root_nearest(base, xi[fix], second[fix], ag, kk_s[fix], dd_s[fix])
+                c_f = ob.candidates(base, xi[fix], k_f, k_env=kk_s[fix],
+                                    d_env=None if env is Env.STIFF else dd_s[fix])
                 c.put(fix[c_f.ok], c_f.take(c_f.ok))
         return valid, c
 
@@ -1054,11 +1421,11 @@ def _objective_sweep(env: Env, base, variable, v, kk, dd, out, status, rule, pol
         """``alpha g`` of the anchors' designs at their own environments (NaN without one)."""
         new = [int(k) for k in keys if int(k) not in alpha_g_of]
         if new:
-            at_k = first[np.array(new, np.int64)]
+            at_k = ranks.first(np.array(new, np.int64))
             rl = [res[k] for k in new]
             xs = np.array([r.xi if r is not None else np.nan for r in rl])
             ss = np.array([r.second if r is not None else np.nan for r in rl])
-            ck = ob.candidates(base, xs, ss, k_env=kk[at_k], d_env=None if env is Env.STIFF else dd[at_k])
+            ck = ob.candidates(base, xs, ss, k_env=kk_at(at_k), d_env=None if env is Env.STIFF else dd_at(at_k))
             alpha_g_of.update(zip(new, np.where(ck.ok, ck.alpha_g, np.nan)))
         return np.array([alpha_g_of[int(k)] for k in keys])
 
@@ -1076,36 +1443,35 @@ def _objective_sweep(env: Env, base, variable, v, kk, dd, out, status, rule, pol
             cost = fig if obj.name == "fast" else np.abs(np.log(fig / obj.target))
             return np.where(np.isfinite(cost), np.where(zeta >= floor, cost, 1e6 - zeta), np.inf)
 
-    everything = np.arange(n)
-    ranks = np.arange(nu) if nu <= VERIFY_POINTS else np.unique(
+    ranks_s = np.arange(nu) if nu <= VERIFY_POINTS else np.unique(
         np.round(np.linspace(0.0, nu - 1.0, VERIFY_POINTS)).astype(np.int64))
-    sample = first[ranks]  # the points verified (indices into v)
+    sample = ranks.first(ranks_s)  # the points verified (indices into v)
     keys = np.array(sorted(res), np.int64)
     # the refinement works on the samples; every point is interpolated (and checked for designs that
     # are not admissible) once the samples pass, and after the last refinement
     valid_s, c_s = interpolate(keys, sample)
-    fig_s, zeta_s = _figures(env, base, c_s, kk[sample], dd[sample])
+    fig_s, zeta_s = _figures(env, base, c_s, kk_at(sample), dd_at(sample))
     every_point_checked = nu <= VERIFY_POINTS  # the samples are every distinct value
     at_key: dict = {}
 
     def key_figures(keys):
         new = [int(k) for k in keys if int(k) not in at_key]
         if new:
-            idx = first[np.array(new)]
+            idx = ranks.first(np.array(new, np.int64))
             _, c_k = interpolate(np.array(new, np.int64), idx)  # a key's design is its anchor's
-            f, z = _figures(env, base, c_k, kk[idx], dd[idx])
+            f, z = _figures(env, base, c_k, kk_at(idx), dd_at(idx))
             at_key.update({k: (fk, zk) for k, fk, zk in zip(new, f, z)})
         return (np.array([at_key[int(k)][0] for k in keys]), np.array([at_key[int(k)][1] for k in keys]))
 
     def flags(keys):
         if keys.size < 2:  # one distinct value: its anchor is every point
-            return np.ones(ranks.size, np.int64), np.zeros(ranks.size, bool), np.zeros(ranks.size)
+            return np.ones(ranks_s.size, np.int64), np.zeros(ranks_s.size, bool), np.zeros(ranks_s.size)
         fa, za = key_figures(keys)
-        j = np.clip(np.searchsorted(keys, ranks), 1, max(keys.size - 1, 1))
-        inside = (ranks > keys[j - 1]) & (ranks < keys[j])
-        la = np.log(uniq[keys])
+        j = np.clip(np.searchsorted(keys, ranks_s), 1, max(keys.size - 1, 1))
+        inside = (ranks_s > keys[j - 1]) & (ranks_s < keys[j])
+        la = np.log(ranks.uniq(keys))
         with np.errstate(invalid="ignore", divide="ignore"):
-            w = (np.log(uniq[ranks]) - la[j - 1]) / (la[j] - la[j - 1])
+            w = (np.log(ranks.uniq(ranks_s)) - la[j - 1]) / (la[j] - la[j - 1])
             ref = np.exp((1.0 - w) * np.log(fa[j - 1]) + w * np.log(fa[j]))
         floor_due = (za[j - 1] >= floor) | (za[j] >= floor)
         inadmissible = inside & valid_s & ~c_s.ok
@@ -1116,36 +1482,29 @@ def _objective_sweep(env: Env, base, variable, v, kk, dd, out, status, rule, pol
             excess = np.where(inadmissible | low, np.inf, np.where(slow, fig_s / ref, 0.0))
         return j, inadmissible | low | slow, excess
 
-    def lost_intervals(keys, valid, c):
-        """The intervals holding a point (not a sample only) whose interpolated design is not admissible."""
+    lost_in: dict = {}  # (a, b) anchors' ranks -> ranks of the points between whose design is not admissible
+
+    def check_every_point(keys):
+        """Interpolate at the points of the intervals of ``keys`` not checked yet (a point's design
+        depends only on its interval's anchors) and keep the ranks of those not admissible."""
+        new = [p for p in zip(keys[:-1].tolist(), keys[1:].tolist()) if p not in lost_in]
+        found = []
+        for sel in ranks.between(new, piece):
+            valid, c = interpolate(keys, sel)
+            found.append(ranks.pos(sel[valid & ~c.ok]))
+        found = np.concatenate(found) if found else np.zeros(0, np.int64)
+        j = np.searchsorted(keys, found)
+        for a, b in new:
+            lost_in[(a, b)] = np.unique(found[keys[j - 1] == a]) if found.size else found
+
+    def lost_intervals(keys):
+        """The intervals holding a point (not an anchor) whose interpolated design is not admissible."""
         if keys.size < 2:
             return np.zeros(0, np.int64)
-        is_key = np.zeros(nu, bool)
-        is_key[keys] = True
-        at = np.flatnonzero(valid & ~c.ok)
-        at = at[~is_key[pos_v[at]]]
-        return np.unique(np.clip(np.searchsorted(keys, pos_v[at]), 1, keys.size - 1))
+        check_every_point(keys)
+        return np.array([j for j in range(1, keys.size) if lost_in[(int(keys[j - 1]), int(keys[j]))].size],
+                        np.int64)
 
-    def every_point(keys, full):
-        """The interpolated designs at every point: ``(valid, c, keys)``, from ``full`` (the same at
-        earlier keys, or None) updated in the intervals split since."""
-        if full is None:
-            valid = np.zeros(n, bool)
-            c = ob.Candidates(*(np.empty(n, bool if f == "ok" else float) for f in ob.Candidates.__dataclass_fields__))
-            redo = everything
-        else:
-            valid, c, old = full
-            split = np.zeros(old.size + 1, bool)
-            split[np.searchsorted(old, np.setdiff1d(keys, old))] = True
-            redo = np.flatnonzero(split[np.searchsorted(old, pos_v)])
-        # in spans of 8 cache chunks: the temporaries stay small (about 1.3x faster at 1e6 points)
-        for lo in range(0, redo.size, 8 * _CHUNK):
-            at = redo[lo:lo + 8 * _CHUNK]
-            valid[at], c_r = interpolate(keys, at)
-            c.put(at, c_r)
-        return valid, c, keys
-
-    full = None
     while True:
         j, flagged, excess = flags(keys)
         bad = np.unique(j[flagged])
@@ -1154,10 +1513,8 @@ def _objective_sweep(env: Env, base, variable, v, kk, dd, out, status, rule, pol
         if bad.size == 0 and not every_point_checked:
             # the samples pass: every point, whose interpolated design must be admissible too
             # (interpolated again only in the intervals split since the last time)
-            valid, c, full_keys = every_point(keys, full)
-            full = (valid, c, full_keys)
             every_point_checked = True
-            lost = lost_intervals(keys, valid, c)
+            lost = lost_intervals(keys)
             lost = lost[keys[lost] - keys[lost - 1] >= 2]
             bad = lost
         if bad.size == 0 or solves[0] >= MAX_SOLVES:
@@ -1172,97 +1529,112 @@ def _objective_sweep(env: Env, base, variable, v, kk, dd, out, status, rule, pol
             a, b = int(keys[jb - 1]), int(keys[jb])
             mid = (a + b) // 2
             # continued from both anchors, and design()'s own search (the best kept)
-            res[mid] = better(continued(uniq[mid], (res[a], res[b])), solve(at(uniq[mid])))
+            res[mid] = better(continued(ranks.uniq(mid), (res[a], res[b])), solve(at(ranks.uniq(mid))))
             done.append(jb)
             if solves[0] >= MAX_SOLVES:
                 break
         changed = np.zeros(keys.size + 1, bool)
         changed[done] = True
-        is_key = np.zeros(nu, bool)
-        is_key[keys] = True
-        rs = np.flatnonzero(changed[np.searchsorted(keys, ranks)] & ~is_key[ranks])  # samples to redo
+        rs = np.flatnonzero(changed[np.searchsorted(keys, ranks_s)] & ~np.isin(ranks_s, keys))  # samples to redo
         keys = np.array(sorted(res), np.int64)
         valid_s[rs], c_r = interpolate(keys, sample[rs])
         c_s.put(rs, c_r)
-        fig_s[rs], zeta_s[rs] = _figures(env, base, c_r, kk[sample[rs]], dd[sample[rs]])
+        fig_s[rs], zeta_s[rs] = _figures(env, base, c_r, kk_at(sample[rs]), dd_at(sample[rs]))
         every_point_checked = nu <= VERIFY_POINTS
-    if nu <= VERIFY_POINTS or not every_point_checked:
-        valid, c, _ = every_point(keys, full)
+    # the ranks of every point whose interpolated design is not admissible (anchors too)
+    if keys.size > 1:
+        check_every_point(keys)
+        valid_k, c_k = interpolate(keys, ranks.first(keys))
+        lost = np.unique(np.concatenate([keys[valid_k & ~c_k.ok]] + [lost_in[p] for p in
+                                                                    zip(keys[:-1].tolist(), keys[1:].tolist())]))
+    else:
+        lost = np.zeros(0, np.int64)
     # what the solutions' budget left flagged: at those samples (and at every point whose interpolated
     # design is not admissible) the better of the interpolated design and its two anchors' (xi, k)
     # (gamma) at this environment
     j, flagged, _ = flags(keys)
-    lost = np.flatnonzero(valid & ~c.ok) if keys.size > 1 else np.zeros(0, np.int64)
-    fl = np.union1d(np.flatnonzero(flagged), np.flatnonzero(np.isin(sample, lost)))
-    extra_r = np.setdiff1d(np.unique(pos_v[lost]), ranks)
-    extra_idx = first[extra_r]
-    if extra_idx.size:  # not samples: appended to the samples
-        order = np.argsort(np.concatenate([ranks, extra_r]))
-        ranks = np.concatenate([ranks, extra_r])[order]
-        fig_x, zeta_x = _figures(env, base, c.take(extra_idx), kk[extra_idx], dd[extra_idx])
+    fl = np.union1d(np.flatnonzero(flagged), np.flatnonzero(np.isin(ranks_s, lost)))
+    extra_r = np.setdiff1d(lost, ranks_s)
+    if extra_r.size:  # not samples: appended to the samples
+        extra_idx = ranks.first(extra_r)
+        order = np.argsort(np.concatenate([ranks_s, extra_r]))
+        ranks_s = np.concatenate([ranks_s, extra_r])[order]
+        fig_x, zeta_x = _figures(env, base, interpolate(keys, extra_idx)[1], kk_at(extra_idx), dd_at(extra_idx))
         fig_s = np.concatenate([fig_s, fig_x])[order]
         zeta_s = np.concatenate([zeta_s, zeta_x])[order]
-        flagged = np.concatenate([flagged, np.ones(extra_idx.size, bool)])[order]
-        sample = first[ranks]
-        j = np.clip(np.searchsorted(keys, ranks), 1, max(keys.size - 1, 1))
-        fl = np.flatnonzero(flagged | np.isin(sample, lost))
+        flagged = np.concatenate([flagged, np.ones(extra_r.size, bool)])[order]
+        sample = ranks.first(ranks_s)
+        j = np.clip(np.searchsorted(keys, ranks_s), 1, max(keys.size - 1, 1))
+        fl = np.flatnonzero(flagged | np.isin(ranks_s, lost))
+    fix_r = ranks_s[fl]  # the ranks whose design is replaced (sorted), by fix_c; valid there: fix_valid
     if fl.size:
         idx = sample[fl]
+        fix_valid, fix_c = interpolate(keys, idx)
         rl = [res[int(k)] for k in keys]
         best_f, best_z = fig_s[fl].copy(), zeta_s[fl].copy()
-        best_c = c.take(idx)
+        kk_f, dd_f = kk_at(idx), dd_at(idx)
         for side in (j[fl] - 1, j[fl]):
             xs = np.array([rl[q].xi if rl[q] is not None else np.nan for q in side])
             ss = np.array([rl[q].second if rl[q] is not None else np.nan for q in side])
-            envs = dict(k_env=None if env is Env.DAMPING else kk[idx], d_env=None if env is Env.STIFF else dd[idx])
+            envs = dict(k_env=None if env is Env.DAMPING else kk_f, d_env=None if env is Env.STIFF else dd_f)
             cand = ob.candidates(base, xs, ss, **envs)
-            f, z = _figures(env, base, cand, kk[idx], dd[idx])
+            f, z = _figures(env, base, cand, kk_f, dd_f)
             take = score(f, z) < score(best_f, best_z)
-            best_c.put(take, cand.take(take))
+            fix_c.put(take, cand.take(take))
             best_f[take], best_z[take] = f[take], z[take]
-        c.put(idx, best_c)
-        valid[idx] |= best_c.ok
+        fix_valid |= fix_c.ok
         fig_s[fl], zeta_s[fl] = best_f, best_z
-        dup = np.flatnonzero(first[pos_v] != everything)  # repeated values: the first one's design
-        c.put(dup, c.take(first[pos_v[dup]]))
-        valid[dup] = valid[first[pos_v[dup]]]
+
+    def designs(sel):
+        """The designs at the points ``sel``: interpolated, or the replacement of their rank."""
+        valid, c = interpolate(keys, sel)
+        r = ranks.pos(sel)
+        if fix_r.size:
+            q = np.minimum(np.searchsorted(fix_r, r), fix_r.size - 1)
+            hit = np.flatnonzero(fix_r[q] == r)  # repeated values: the first one's design
+            c.put(hit, fix_c.take(q[hit]))
+            valid[hit] = fix_valid[q[hit]]
+        return r, valid & c.ok, valid & ~c.ok, c
+
     # the figures at anchors that are not samples (a sweep of more than VERIFY_POINTS points)
-    extra = np.setdiff1d(keys, ranks)
+    extra = np.setdiff1d(keys, ranks_s)
     fig_e, zeta_e = key_figures(extra)
-    ok = valid & c.ok
-    unresolved = valid & ~c.ok
-    status[:] = np.where(ok, FEASIBLE, np.where(unresolved, UNRESOLVED, NO_DESIGN))
-    for name in ("alpha_g", "c_f", "xi", "wn", "k", "p", "eta", "gamma"):
-        out[name][ok] = getattr(c, name)[ok]
-    if env is Env.DAMPING:
-        out["k"][:], out["p"][:], out["eta"][:] = np.nan, np.nan, np.nan
-    else:
-        out["gamma"][:] = np.nan
-    rule[ok] = RULE_OBJECTIVE
-    done = np.flatnonzero(ok)
-    for lo in range(0, done.size, 8 * _CHUNK):  # in chunks: the temporaries stay small (peak memory)
-        _verdicts(env, base, kk, dd, out, status, poles, stable, feas, done[lo:lo + 8 * _CHUNK])
     # the figures of the designs given at the samples and anchors, in order
-    ev_ranks = np.concatenate([ranks, extra])
+    ev_ranks = np.concatenate([ranks_s, extra])
     order = np.argsort(ev_ranks)
     ev_ranks = ev_ranks[order]
     ev_fig = np.concatenate([fig_s, fig_e])[order]
     ev_zeta = np.concatenate([zeta_s, zeta_e])[order]
-    evaluated = ok & np.isin(pos_v, ev_ranks)
-    at_rank = np.clip(np.searchsorted(ev_ranks, pos_v), 0, ev_ranks.size - 1)
-    settling = np.where(evaluated, ev_fig[at_rank], np.nan)
-    zeta = np.where(evaluated, ev_zeta[at_rank], np.nan)
-    seq = []
-    for u, fig, z in zip(ev_ranks, ev_fig, ev_zeta):
-        i = int(first[u])
-        seq.append(None if not (ok[i] and math.isfinite(fig)) else
-                   ob.Optimum(float(c.xi[i]), float(c.gamma[i] if env is Env.DAMPING else c.k[i]), fig, fig,
-                              float(z), bool(z >= floor)))
-    anchor = np.isin(pos_v, keys) & ok
-    if progress is not None:
-        progress(n)
-    return {"anchor": anchor, "settling_time_s": settling, "least_damping_with_velocity_filter": zeta,
-            "jumps": _jumps(variable, uniq[ev_ranks], seq)}
+    _, ok_ev, _, c_ev = designs(ranks.first(ev_ranks))
+    seq = [None if not (ok and math.isfinite(fig)) else
+           ob.Optimum(float(c_ev.xi[q]), float(c_ev.gamma[q] if env is Env.DAMPING else c_ev.k[q]), fig, fig,
+                      float(z), bool(z >= floor))
+           for q, (ok, fig, z) in enumerate(zip(ok_ev, ev_fig, ev_zeta))]
+
+    def points(sel):
+        """Every column of the sweep at the points ``sel`` (indices into v)."""
+        r, ok, unresolved, c = designs(sel)
+        m = sel.size
+        out = {name: np.full(m, np.nan) for name in _FIELDS}
+        for name in _FIELDS:
+            out[name][ok] = getattr(c, name)[ok]
+        if env is Env.DAMPING:
+            out["k"][:], out["p"][:], out["eta"][:] = np.nan, np.nan, np.nan
+        else:
+            out["gamma"][:] = np.nan
+        status = np.where(ok, FEASIBLE, np.where(unresolved, UNRESOLVED, NO_DESIGN)).astype(np.int8)
+        rule = np.where(ok, RULE_OBJECTIVE, RULE_NONE).astype(np.int8)
+        poles = np.full((m, 3), np.nan + 0j)
+        stable, feas = np.zeros(m, bool), np.zeros(m, bool)
+        _verdicts(env, base, kk_at(sel), dd_at(sel), out, status, poles, stable, feas, np.flatnonzero(ok))
+        evaluated = ok & np.isin(r, ev_ranks)
+        at_rank = np.clip(np.searchsorted(ev_ranks, r), 0, ev_ranks.size - 1)
+        return dict(out, status=status, rule=rule, poles=poles, stable=stable, feasible=feas,
+                    fallback=np.zeros(0, np.int64), anchor=np.isin(r, keys) & ok,
+                    settling_time_s=np.where(evaluated, ev_fig[at_rank], np.nan),
+                    least_damping_with_velocity_filter=np.where(evaluated, ev_zeta[at_rank], np.nan))
+
+    return _Plan(points, _jumps(variable, ranks.uniq(ev_ranks), seq))
 
 
 def _figures(env, base, c, kk, dd) -> tuple[np.ndarray, np.ndarray]:
