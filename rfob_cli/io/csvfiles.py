@@ -11,14 +11,14 @@ the target, then :func:`os.replace`; a FIFO or device is streamed to, see
 from __future__ import annotations
 
 import os
-from typing import Iterable
+from typing import Iterable, Sequence
 
 import numpy as np
 
 from rfob_cli.errors import DataError
 from rfob_cli.io.files import atomic_write
 
-__all__ = ["write_csv_atomic", "write_csv_chunks_atomic", "TRACE", "ROUND_TRIP"]
+__all__ = ["write_csv_atomic", "write_csv_blocks", "TRACE", "ROUND_TRIP"]
 
 TRACE = "%.10g"
 """Cell format of time traces: 10 significant digits."""
@@ -62,35 +62,43 @@ def write_csv_atomic(path: str | os.PathLike, columns: dict[str, np.ndarray],
         if a.size != n:
             raise DataError(f"{path}: column {nm!r} has {a.size} values, "
                             f"column {names[0]!r} has {n}")
-    write_csv_chunks_atomic(path, names, [arrays], fmt=fmt)
+    write_csv_blocks(path, names, [arrays], fmt=fmt)
 
 
-def write_csv_chunks_atomic(path: str | os.PathLike, names, chunks: Iterable, *, fmt: str = TRACE) -> None:
-    """Write a table given a block of rows at a time as CSV, atomically: the
-    file :func:`write_csv_atomic` writes for the blocks joined, with only one
-    block in memory.
+def write_csv_blocks(path: str | os.PathLike, names: list[str], blocks: Iterable[Sequence[np.ndarray]],
+                     *, fmt: str = TRACE) -> None:
+    """Write a CSV whose rows come in blocks, as they are computed (streaming), atomically.
+
+    The same file as :func:`write_csv_atomic` of the blocks' columns joined:
+    only one block (and 8192 formatted rows) is in memory at a time.
 
     Parameters
     ----------
     path : str or path-like
         Destination (:func:`rfob_cli.io.files.atomic_write`).
-    names : sequence of str
-        Header names.
-    chunks : iterable
-        Each item a sequence of ``len(names)`` equal-length arrays (the
-        columns of the next rows); consumed while the file is written, so a
-        generator may compute them (an exception it raises, or a signal,
-        removes the temporary file and leaves the target intact).
+    names : list of str
+        The header.
+    blocks : iterable of sequences of array_like
+        Each block: one column per name, of one length; consumed while the
+        temporary file is open (an error or a signal in a block removes it).
     fmt : str
         ``printf`` format of every cell.
 
     Raises
     ------
     DataError
-        No columns, a name with a comma, quote or newline, or a block with
-        the wrong number of columns or of unequal lengths.
+        No names, a name containing a comma, quote or newline, or a block
+        whose columns differ in number or length.
     OutputError
         As :func:`write_csv_atomic`.
+
+    Examples
+    --------
+    >>> import os, tempfile
+    >>> path = os.path.join(tempfile.mkdtemp(), 'rows.csv')
+    >>> write_csv_blocks(path, ['a', 'b'], ([np.arange(2.0), np.ones(2)] for _ in range(2)))
+    >>> open(path).read().splitlines()
+    ['a,b', '0,1', '1,1', '0,1', '1,1']
     """
     names = _checked_names(path, names)
     header = (",".join(names) + "\n").encode("utf-8")
@@ -98,17 +106,19 @@ def write_csv_chunks_atomic(path: str | os.PathLike, names, chunks: Iterable, *,
 
     def write(handle) -> None:
         handle.write(header)
-        for columns in chunks:
-            arrays = [np.asarray(col, dtype=np.float64).ravel() for col in columns]
-            if len(arrays) != len(names) or any(a.size != arrays[0].size for a in arrays):
-                raise DataError(f"{path}: a block of rows does not have {len(names)} columns of equal length")
-            n = arrays[0].size
+        for block in blocks:
+            arrays = [np.asarray(col, dtype=np.float64).ravel() for col in block]
+            n = arrays[0].size if arrays else 0
+            if len(arrays) != len(names) or any(a.size != n for a in arrays):
+                raise DataError(f"{path}: a block of {len(arrays)} columns of "
+                                f"{sorted({a.size for a in arrays})} values for {len(names)} names")
             chunk = 8192
             for a in range(0, n, chunk):  # one C-level % per chunk
                 # stacked a chunk at a time: no copy of the whole table, and no
                 # single long C call that would hold a signal (Ctrl-C) back
-                block = np.column_stack([col[a:a + chunk] for col in arrays])
-                handle.write(((row * block.shape[0]) % tuple(block.ravel().tolist())).encode("utf-8"))
+                stacked = np.column_stack([col[a:a + chunk] for col in arrays])
+                handle.write(((row * stacked.shape[0]) % tuple(stacked.ravel().tolist())).encode("utf-8"))
+            block = arrays = stacked = None  # not held while the next block is computed
 
     atomic_write(path, write)
 

@@ -35,7 +35,7 @@ drawn in pieces as at once).  Each chunk is folded into running aggregates:
 With a CSV file the run is made twice: the first pass gives the summary
 (the model column of a run that diverges is ``nan`` throughout, which is
 only known at its end); the second writes the file through
-:func:`rfob_cli.io.csvfiles.write_csv_chunks_atomic` (temporary file beside
+:func:`rfob_cli.io.csvfiles.write_csv_blocks` (temporary file beside
 the target, removed on an error or a signal; links, FIFOs and devices as
 every output).  Peak memory is a few chunks of traces (about 150 B a
 sample of a chunk: 40 MB at the default 2**18 samples) whatever the
@@ -643,10 +643,10 @@ def simulate_streamed(loop: Loop, plant: Optional[Plant] = None,
     else:
         report = first.judgement.report(reasons, model, poles, scale, tol)
     if csv_path is not None:
-        from rfob_cli.io.csvfiles import write_csv_chunks_atomic
+        from rfob_cli.io.csvfiles import write_csv_blocks
 
         with_model = div is None and kc >= 0
-        write_csv_chunks_atomic(csv_path, [name for name, _ in _COLUMNS], _csv_chunks(
+        write_csv_blocks(csv_path, [name for name, _ in _COLUMNS], _csv_chunks(
             params, x0, n, reference, ts, sensor, chunk, model if with_model else None, kc, progress))
     return StreamedSimulation(result, report, None if csv_path is None else str(csv_path))
 
