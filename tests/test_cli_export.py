@@ -5,7 +5,6 @@ import os
 import shutil
 import subprocess
 import sys
-from pathlib import Path
 
 import pytest
 from typer.testing import CliRunner
@@ -148,24 +147,11 @@ def test_bad_input_one_line_exit_2(args, pattern):
     assert r.stdout == ""
 
 
-def test_unwritable_out_is_exit_2(tmp_path):
-    # a directory no one may create files in: read-only for a user; /proc (Linux) for root
-    if os.geteuid() != 0:
-        ro = tmp_path / "ro"
-        ro.mkdir()
-        ro.chmod(0o500)
-    elif Path("/proc/self").is_dir():
-        ro = Path("/proc")
-    else:
-        pytest.skip("running as root without /proc: no unwritable directory to try")
-    try:
-        before = set(ro.iterdir())
-        r = run("export", "--format", "c", "--out", str(ro))
-        assert r.exit_code == 2 and "cannot write in" in r.stderr and r.stderr.count("\n") == 1
-        assert not {p for p in ro.iterdir() if p.name.startswith((".rfob_ctrl", "rfob_ctrl"))} - before
-    finally:
-        if ro != Path("/proc"):
-            ro.chmod(0o700)
+def test_unwritable_out_is_exit_2(unwritable_dir):
+    before = set(unwritable_dir.iterdir())
+    r = run("export", "--format", "c", "--out", str(unwritable_dir))
+    assert r.exit_code == 2 and "cannot write in" in r.stderr and r.stderr.count("\n") == 1
+    assert not {p for p in unwritable_dir.iterdir() if p.name.startswith((".rfob_ctrl", "rfob_ctrl"))} - before
 
 
 def test_a_failed_write_leaves_no_temporary_and_no_partial_set(tmp_path, monkeypatch):

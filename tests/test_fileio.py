@@ -178,3 +178,16 @@ def test_printable_escapes_control_characters():
     assert printable("a\x1b[31mb\nc\u202ed") == "a\\x1b[31mb\\nc\\u202ed"
     assert printable("plain é.csv") == "plain é.csv"
     assert printable("bad\udcff") == "bad\\udcff"
+
+
+def test_a_directory_that_cannot_take_a_file_is_found_before_the_work(tmp_path, unwritable_dir):
+    # check_target tries to create a file there (os.access cannot tell for root, e.g. /proc or /sys):
+    # the work of a streamed run is not done for an output that then cannot be written
+    from rfob_cli.io.files import check_target
+
+    before = set(unwritable_dir.iterdir())
+    with pytest.raises(OutputError, match=r"out\.csv: cannot write in"):
+        check_target(unwritable_dir / "out.csv")
+    assert set(unwritable_dir.iterdir()) == before
+    ok = check_target(tmp_path / "fine.csv")  # a writable directory: nothing left behind
+    assert ok == tmp_path / "fine.csv" and not [p for p in tmp_path.iterdir() if p.name.startswith(".fine")]

@@ -200,3 +200,24 @@ def test_the_largest_sweep_within_the_budget_is_accepted():
     within_memory("values", "points of a sweep", 1_000_000, BYTES_PER_POINT)  # the default objective at 1e6
     with pytest.raises(ParameterError, match=r"^values: 1\.02e\+06 points of a sweep need about 450 MB in memory, over the budget of 450 MB"):
         within_memory("values", "points of a sweep", MEMORY_BUDGET_BYTES // BYTES_PER_POINT + 1, BYTES_PER_POINT)
+
+
+# ---------------------------------------------------------------- one range for a loop's numbers
+
+# --beta and --g-rfob name an RFOB of the loop in every command that takes them; each refuses a value
+# outside the range rfob's numerics are tested on (simulate and export took any positive number: issue
+# 12, `simulate --beta 1e308` "validated")
+@pytest.mark.parametrize("command", [
+    ["check-bounds", "--alpha-g", "499.1", "--c-f", "2.1"],
+    ["simulate", "--duration", "0.05"],
+    ["export", "--format", "json", "--alpha-g", "499.1", "--c-f", "2.1"],
+])
+@pytest.mark.parametrize("option, value, allowed", [
+    ("--beta", "1e308", r"\[0\.001, 1000\]"), ("--beta", "1e4", r"\[0\.001, 1000\]"),
+    ("--g-rfob", "1e11", r"\[1e-06, 1e\+10\] rad/s"),
+])
+def test_loop_options_have_one_range_in_every_command(tmp_path, monkeypatch, command, option, value, allowed):
+    monkeypatch.chdir(tmp_path)
+    r = run(*command, option, value)
+    assert r.exit_code == 2, r.output
+    _one_error(r, rf"^rfob: error: {option}: must be in {allowed}")

@@ -701,9 +701,10 @@ def closed_loop_log(*, m=0.5, kf=5.0, kvsc=2.0, kclmb=0.8, d=20.0, k=2e4, noise=
     """DOB position control in free motion (multisine, 2 s), an approach,
     then force control in contact (2 s), from :func:`rfob_cli.simulation.run.simulate`
     on the design for the true plant and environment; the log holds the
-    position the controller measured (``Q(x) + noise``; ``lattice``: the
-    noisy position quantised, ``Q(x + noise)``, as an encoder or an ADC logs
-    it), the current and the controller's mode.  ``force_scale`` scales the
+    position measured with the noise after the quantiser (``Q(x) + noise``;
+    ``lattice``: the noisy position quantised, ``Q(x + noise)``, as an
+    encoder or an ADC logs it and as the kernel measures since its version 5),
+    the current and the controller's mode.  ``force_scale`` scales the
     contact multisine (1.5 N at 3 Hz, 1 N at 17 Hz, 0.5 N at 41 Hz around
     4 N; at 3 the mean is 12 N).  Sub-steps: 10, more where the Coulomb
     friction is stiff (``k_clmb/(v_s M) Ts/N <= 0.2``).
@@ -838,8 +839,8 @@ def test_closed_loop_logs_with_coulomb_friction(plant, kclmb, noise_quant):
     assert np.all(np.abs(err) <= tol), err
 
 
-# Noise added after the quantiser (the simulation kernel's sensor model, Q(x) + noise,
-# lattice=False): below 0.41 of a quantum the lattice is found from the positions
+# Noise added after the quantiser (Q(x) + noise, lattice=False; the kernel's sensor
+# model until its version 5): below 0.41 of a quantum the lattice is found from the positions
 # (rfob_cli.identification.regressors.noisy_lattice), the window is sized for the
 # staircase and sigma corrected for the white part only.  Before (window and
 # correction for the fourth-difference estimate, which mixes the staircase into the

@@ -385,6 +385,23 @@ def test_noise_is_seeded_and_quantisation_applies():
     assert np.max(np.abs(a.velocity_hat_m_s - clean.velocity_hat_m_s)) > 0
 
 
+def test_noise_comes_before_the_quantiser():
+    # y = Q(x + n), as an encoder or an ADC measures (kernel version 5): the position increments the
+    # velocity filter sees, recovered from its recursion v_k = a v_{k-1} + b (y_k - y_{k-1})/Ts, are
+    # whole encoder steps even with noise; measured as Q(x) + n (version 4) they are not.  The Python
+    # kernel measures as the C one (test_simkernel.py::test_c_equals_python_reference)
+    from rfob_cli.loop.discretization import controller_coefficients
+
+    q = 1e-6
+    sensor = Sensor(encoder_resolution_m=q, noise_std_m=0.3 * q, seed=5)
+    r = simulate(GV1000, PLANT, ENV_BI, settings=SimulationSettings(duration_s=0.05), sensor=sensor)
+    vel = controller_coefficients(replace(GV1000, sample_time_s=TS_LOOP)).velocity
+    vh = r.velocity_hat_m_s
+    steps = (vh[1:] - vel.pole * vh[:-1]) * TS_LOOP / vel.gain / q
+    assert np.count_nonzero(np.round(steps)) > 10  # the position moves by many steps
+    assert_allclose(steps, np.round(steps), rtol=0, atol=1e-6)
+
+
 @pytest.mark.parametrize("ref", [
     Reference("ramp", amplitude_n=2.0, ramp_time_s=0.05),
     Reference("square", amplitude_n=1.0, period_s=0.2),
@@ -973,6 +990,65 @@ def test_streamed_run_without_contact(tmp_path):
     _assert_same(result, report, run)
 
 
+@needs_kernel
+@pytest.mark.parametrize("after", [0, 1])
+def test_contact_on_the_last_sample_is_a_finding_not_a_crash(tmp_path, after):
+    # a run that reaches contact with fewer than two samples left was a ValueError traceback from
+    # step_info (`rfob simulate --duration 0.0572 --gap 1e-3`): now not validated, with the reason, in
+    # memory and streamed alike
+    from rfob_cli.simulation.run import MIN_CONTACT_SAMPLES
+
+    st = SimulationSettings(duration_s=0.2, initial_gap_m=1e-3)
+    kc = simulate(IDEAL, PLANT, Environment(K, D), settings=st).contact_index
+    assert kc > 10
+    st = replace(st, duration_s=(kc + 1 + after) * TS_LOOP)
+    result, report, mem, run, streamed = _in_memory_and_streamed(tmp_path, 7, IDEAL, PLANT, Environment(K, D),
+                                                                 settings=st)
+    assert result.contact_index == kc and result.time_s.size - kc == 1 + after
+    too_short = [r for r in report.reasons if r.startswith("contact at the last")]
+    if 1 + after < MIN_CONTACT_SAMPLES:  # not compared: the reason, no step metrics
+        assert not report.validated and report.estimate_info is None
+        assert too_short == ["contact at the last 1 sample(s): too little force control to compare with the "
+                             "model (at least 2); simulate longer"]
+    else:  # compared (and far from settled)
+        assert not too_short and report.estimate_info is not None
+    assert streamed == mem
+    _assert_same(result, report, run)
+
+
+@needs_kernel
+@pytest.mark.parametrize("substeps", [10, 3000])
+def test_streamed_kernel_calls_are_short_enough_for_a_signal(monkeypatch, substeps):
+    # a kernel call holds a signal back until it returns: a streamed run calls it with at most
+    # CHUNK_SUBSTEPS plant sub-steps, as simulate() does (2**18 samples at --substeps 3000 held
+    # Ctrl-C for 4.8 s)
+    calls = []
+    real = simkernel.run_stream
+
+    def spy(params, state, n, ref, noise, chunk, *args, **kw):
+        calls.append(chunk)
+        return real(params, state, n, ref, noise, chunk, *args, **kw)
+
+    monkeypatch.setattr(simkernel, "run_stream", spy)
+    st = SimulationSettings(duration_s=0.02, substeps=substeps)
+    run = simulate_streamed(IDEAL, PLANT, Environment(K, D), settings=st)
+    assert calls and all(c * substeps <= simkernel.CHUNK_SUBSTEPS for c in calls), calls
+    ref = validate(simulate(IDEAL, PLANT, Environment(K, D), settings=st))
+    assert dumps(to_jsonable(run.report.summary())) == dumps(to_jsonable(ref.summary()))
+
+
+def test_contact_on_the_last_sample_cli():
+    import json
+
+    from helpers import cli as run_cli
+
+    first = run_cli("simulate", "--duration", "0.2", "--gap", "1e-3", "--json")
+    kc = round(json.loads(first.stdout)["result"]["run"]["contact_time_s"] / TS_LOOP)
+    r = run_cli("simulate", "--duration", repr((kc + 1) * TS_LOOP), "--gap", "1e-3")
+    assert r.exit_code == 1 and (r.exception is None or isinstance(r.exception, SystemExit)), r.output
+    assert "contact at the last 1 sample(s)" in r.output
+
+
 def test_pairwise_sum_is_numpys():
     """PairwiseSum over pieces equals np.add.reduce of the whole array bit for bit (numpy's pairwise
     tree), for lengths around the tree's splits and pieces of every size; a plain running sum does not."""
@@ -1046,3 +1122,22 @@ def test_streamed_run_beyond_the_memory_budget():
         simulate_streamed(IDEAL, PLANT, ENV_BI, settings=SimulationSettings(duration_s=0.1), chunk_samples=0)
     with pytest.raises(InvalidInputError, match="over the limit"):
         simulate_streamed(IDEAL, PLANT, ENV_BI, settings=SimulationSettings(duration_s=9000.0, substeps=200))
+
+
+@needs_kernel
+def test_streamed_diverging_run_warns_no_more_than_in_memory(tmp_path):
+    # the streamed pass computes the model ahead of the run (up to its next block): for a run that then
+    # diverges its overflows warned on stderr, where the in-memory run never computes the model
+    import warnings
+
+    from rfob_cli import SampledLoopModel
+
+    loop = replace(GV1000, beta=0.01)
+    model = SampledLoopModel.from_loop(loop)
+    st = SimulationSettings(duration_s=0.5)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        result, report, mem, run, streamed = _in_memory_and_streamed(tmp_path, 64, loop, PLANT, Environment(K, D),
+                                                                     settings=st, model=model)
+    assert result.diverged or not report.validated
+    _assert_same(result, report, run)

@@ -1040,12 +1040,10 @@ class _Engine:
 
     # -- identification over a log -----------------------------------
     def _measured_range(self, x, s):
-        """Measured position ``y = Q(x) + noise`` of samples ``s..``."""
+        """Measured position ``y = Q(x + noise)`` of samples ``s..`` (as the kernel measures it)."""
         q = self.sc.sensor.encoder_resolution_m
-        y = np.floor(x / q + 0.5) * q if q > 0 else x.copy()
-        if self.noise is not None:
-            y = y + self.noise[s:s + x.size]
-        return y
+        y = x if self.noise is None else x + self.noise[s:s + x.size]
+        return np.floor(y / q + 0.5) * q if q > 0 else y.copy()
 
     def _phase(self, log, mode, md, s, e):
         """Regression over episode ``[s, e)`` of mode ``md`` (0: plant,

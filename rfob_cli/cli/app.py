@@ -598,7 +598,7 @@ def export(
                  coulomb_velocity_hat=coulomb_velocity_hat), config, _DESIGN_KEYS | _CHECK_KEYS | _EXPORT_EXTRA_KEYS,
             set()).get(k) for k in ("current_limit", "viscous_hat", "coulomb_hat", "coulomb_velocity_hat"))
         if g_rfob is not None and c_f is None:  # (a loop given directly has it already)
-            loop = replace(loop, g_rfob_rad_s=api.positive("g_rfob", g_rfob, "rad/s"))
+            loop = replace(loop, g_rfob_rad_s=api.limited("g_rfob", g_rfob))
         extras = {"current_limit_a": None if current_limit is None else api.positive("current_limit", current_limit, "A"),
                   "viscous_friction_hat_n_s_per_m": viscous_hat, "coulomb_friction_hat_n": coulomb_hat,
                   "coulomb_smoothing_hat_m_per_s": _coulomb_velocity("coulomb_velocity_hat", coulomb_velocity_hat)}
@@ -991,8 +991,8 @@ def simulate(
             contact="unilateral" if contact is None else contact,
         )
         # A flag overrides the loop's value (the design file's, or the Loop defaults).
-        overrides = {"beta": None if beta is None else positive("beta", beta),
-                     "g_rfob_rad_s": None if g_rfob is None else positive("g_rfob", g_rfob, "rad/s"),
+        overrides = {"beta": None if beta is None else api.limited("beta", beta),
+                     "g_rfob_rad_s": None if g_rfob is None else api.limited("g_rfob", g_rfob),
                      "sample_time_s": ts, "viscous_friction_hat_n_s_per_m": viscous_hat,
                      "coulomb_friction_hat_n": coulomb_hat, "current_limit_a": current_limit,
                      "coulomb_smoothing_hat_m_per_s": _coulomb_velocity("coulomb_velocity_hat", coulomb_velocity_hat),
@@ -1007,12 +1007,12 @@ def simulate(
             ref = api.Reference(kind=reference, amplitude_n=amplitude, ramp_time_s=ramp_time, period_s=period)
         sensor = api.Sensor(encoder_resolution_m=encoder_resolution, noise_std_m=noise_std, seed=seed)
         settings = api.SimulationSettings(duration_s=duration, substeps=substeps, initial_gap_m=gap)
+        streamed = api.exceeds_memory(loop, settings)  # traces over the memory budget: summary and CSV in chunks
         # Validation is against the *designed* model, whatever the true plant: the implemented loop on the
         # design plant (sampled), or the paper's eq. (28)
         if model_kind == "sampled":
             # the simulator's own limits first, so that a bad value is named as the user gave it
-            api.validate_inputs(loop, plant, environment, ref, sensor, settings, ideal_velocity,
-                                streamed=api.exceeds_memory(loop, settings))
+            api.validate_inputs(loop, plant, environment, ref, sensor, settings, ideal_velocity, streamed=streamed)
             model = api.SampledLoopModel.from_loop(loop, substeps=substeps, ideal_velocity=ideal_velocity)
         elif model_kind == "eq28":
             model = api.ClosedLoopModel.from_loop(designed_loop)
@@ -1025,8 +1025,7 @@ def simulate(
         limits = None
         if max_overshoot is not None or max_settling is not None:
             limits = api.Spec(max_overshoot_percent=max_overshoot, max_settling_time_s=max_settling)
-        streamed = api.exceeds_memory(loop, settings)
-        if streamed:  # traces over the memory budget: summary and CSV in chunks
+        if streamed:
             if limits is not None:
                 api.check_spec_limits(limits)  # before the CSV is written
             result, report = _simulate_streamed(api, loop, plant, environment, ref, settings, sensor, model)

@@ -240,8 +240,9 @@ all on by default:
   half a quantum ``q`` has a deterministic error, which the correction
   would not describe; the window is then chosen for a noise of ``q``
   (1 um: about 10 ms) and ``sigma`` is not corrected.
-* Noise added *after* the quantiser, ``Q(x) + e`` (the simulation's
-  sensor model, :mod:`rfob_cli.simulation.run`), takes the log off the
+* Noise added *after* the quantiser, ``Q(x) + e`` (a sensor whose
+  electronics add noise to its counts; the simulation's model until its
+  kernel version 5), takes the log off the
   lattice's steps but not its staircase: the fourth differences then mix
   the two (0.1 um of noise on a 1 um lattice reads as 0.25 um), and a
   window and a correction for *white* noise of that size are both wrong --

@@ -125,7 +125,7 @@ def check_target(path: Path | str) -> Path:
     ------
     OutputError
         The name is empty, ends in ``/`` or names a directory, or its
-        directory does not exist.
+        directory does not exist or cannot take a new file.
 
     Examples
     --------
@@ -153,6 +153,11 @@ def check_target(path: Path | str) -> Path:
         directory = real.parent if str(real.parent) else Path(".")
         if not directory.is_dir():
             raise OutputError(f"{text}: directory {directory} does not exist")
+        # a file can be created there: found before the work, not after it (a streamed run's first pass
+        # takes minutes); tried, as os.access cannot tell for root (/proc, /sys) or a read-only mount
+        tmp, fd = _create_temporary(target, real, directory)
+        os.close(fd)
+        _remove(tmp)
     return target
 
 

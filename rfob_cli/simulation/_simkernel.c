@@ -14,8 +14,9 @@
  * (zoh, tustin, backward-euler, forward-euler).
  *
  * One controller sample k (period Ts) does, in this order:
- *   1. measure position  y = Q(x) + noise[k]   (Q: rounding to the encoder
- *      resolution, floor(x/q + 0.5) q; q = 0: off)
+ *   1. measure position  y = Q(x + noise[k])   (Q: rounding to the encoder
+ *      resolution, floor(z/q + 0.5) q; q = 0: off; version 5: the noise
+ *      before the quantiser, as an encoder or an ADC sees it)
  *   2. velocity          ideal: vh = v (true, sampled)
  *                        else : vh = av vh + bv (y - y_prev) / Ts
  *      (zoh: av = exp(-g_v Ts), bv = 1 - av, the triangle-hold /
@@ -71,7 +72,7 @@
 #pragma GCC optimize("fp-contract=off")
 #endif
 
-#define RFOB_KERNEL_VERSION 4
+#define RFOB_KERNEL_VERSION 5
 #define RFOB_MAX_DELAY 8
 
 /* parameter vector layout (must match simkernel.py) */
@@ -212,8 +213,8 @@ static inline void run_pre(run_t *r, long k)
 {
     /* 1. measurement */
     double y = r->x;
-    if (r->q > 0.0) y = floor(r->x / r->q + 0.5) * r->q;
-    if (r->noise) y += r->noise[k];
+    if (r->noise) y += r->noise[k];  /* the noise is the sensor's, before its quantiser (version 5) */
+    if (r->q > 0.0) y = floor(y / r->q + 0.5) * r->q;
     /* 2. velocity */
     double vh;
     if (r->ideal) {

@@ -89,7 +89,9 @@ PARAM_NAMES = (
 #: numerators of :mod:`rfob_cli.loop.discretization`), solved the observers'
 #: feedthrough in closed form (``den_force``, ``den_approach``) and added a
 #: computation delay of ``delay`` samples (a delay line in the state).
-KERNEL_VERSION = 4
+#: Version 5 measures ``Q(x + noise)``: the sensor's noise before its quantiser
+#: (an encoder's or an ADC's), where version 4 added it after (``Q(x) + noise``).
+KERNEL_VERSION = 5
 #: Longest computation delay of the delay line (``RFOB_MAX_DELAY``).
 MAX_DELAY = 8
 _P = {name: i for i, name in enumerate(PARAM_NAMES)}
@@ -896,10 +898,10 @@ def run_loop_python(params, state, n, ref, noise=None,
     k = 0
     while k < n:
         y = x
-        if q > 0.0:
-            y = floor(x / q + 0.5) * q
         if noisel is not None:
             y += noisel[k]
+        if q > 0.0:
+            y = floor(y / q + 0.5) * q
         if ideal:
             vh = v
         else:

@@ -45,8 +45,9 @@ N = 10 differ from an N = 1000 run by at most 3e-4 N in the true force and
 difference scales like 1/N
 (``tests/test_simulation.py::test_integrator_error_bound``).
 
-Measurement: position ``y = Q(x) + n``, ``Q`` rounding to the encoder
-resolution (0: off), ``n`` seeded Gaussian noise (0: off).  Velocity is the
+Measurement: position ``y = Q(x + n)``, ``n`` seeded Gaussian noise (0:
+off) before ``Q``, rounding to the encoder resolution (0: off), as an
+encoder or an ADC measures (until kernel version 5, ``Q(x) + n``).  Velocity is the
 pseudo-derivative ``g_v s/(s + g_v)`` of ``y``, discretised with the
 triangle-hold (ramp-invariant) equivalent::
 
@@ -249,14 +250,19 @@ class Reference:
 
 @frozen
 class Sensor:
-    """Position measurement.
+    """Position measurement: the controller reads ``y = Q(x + n)``.
+
+    The noise ``n`` comes before the quantiser ``Q``, as in an encoder (its
+    counts are of a position that vibrates) or an ADC (the analog noise is
+    sampled with the signal): with noise below half a step the reading stays
+    on the encoder's lattice.
 
     Attributes
     ----------
     encoder_resolution_m : float
-        Quantisation step (0: off).
+        Quantisation step of ``Q``, rounding to the nearest multiple (0: off).
     noise_std_m : float
-        Standard deviation of additive Gaussian noise (0: off).
+        Standard deviation of the Gaussian noise ``n`` (0: off).
     seed : int
         Seed of ``numpy.random.default_rng`` for the noise.
     """
@@ -1234,9 +1240,9 @@ def _validate_against(result, model, tol, ym_full, cache=None):
     poles = cache.get("poles")
     if poles is None:
         poles = cache["poles"] = model.poles()
-    reasons = _early_reasons(model, poles, result.divergence, result.contact_index)
+    reasons = _early_reasons(model, poles, result.divergence, result.contact_index, result.time_s.size)
     scale = result.reference.scale()
-    if result.diverged or result.contact_index < 0:
+    if result.diverged or not _judgeable(result.contact_index, result.time_s.size):
         return _unjudged(reasons, model, poles, scale, tol, result.divergence)
     kc = result.contact_index
     ts = result.settings.sample_time_s
@@ -1276,7 +1282,16 @@ def _validate_against(result, model, tol, ym_full, cache=None):
     return _judged(reasons, model, poles, scale, tol, tau, ym, (rms_h, max_h, rms_t, max_t), final, steps)
 
 
-def _early_reasons(model, poles, divergence, contact_index) -> list:
+MIN_CONTACT_SAMPLES = 2
+"""Samples of force control (from contact on) a run needs to be compared with the model."""
+
+
+def _judgeable(contact_index: int, n_samples: int) -> bool:
+    """Whether the run reached contact with at least :data:`MIN_CONTACT_SAMPLES` samples left."""
+    return 0 <= contact_index <= n_samples - MIN_CONTACT_SAMPLES
+
+
+def _early_reasons(model, poles, divergence, contact_index, n_samples) -> list:
     """The reasons of a :class:`ValidationReport` known before the traces are compared."""
     reasons = []
     if not np.all(poles.real < 0):
@@ -1286,6 +1301,9 @@ def _early_reasons(model, poles, divergence, contact_index) -> list:
         reasons.append("unstable: " + divergence.message)
     if contact_index < 0:
         reasons.append("no contact: force control never started")
+    elif not _judgeable(contact_index, n_samples):
+        reasons.append(f"contact at the last {n_samples - contact_index} sample(s): too little force control "
+                       f"to compare with the model (at least {MIN_CONTACT_SAMPLES}); simulate longer")
     return reasons
 
 

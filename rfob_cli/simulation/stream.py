@@ -60,8 +60,8 @@ from rfob_cli.records import frozen
 from rfob_cli.simulation import kernel as simkernel
 from rfob_cli.simulation.run import (TRACE_BYTES_PER_SAMPLE, ClosedLoopModel, Divergence, Reference, Sensor,
                                      SimulationSettings, ValidationReport, ValidationTolerance, _defaults,
-                                     _discretise, _early_reasons, _judged, _SIGNAL_TRACE, _unjudged, _validate,
-                                     divergence_of, initial_state, kernel_parameters, run_summary)
+                                     _discretise, _early_reasons, _judgeable, _judged, _SIGNAL_TRACE, _unjudged,
+                                     _validate, divergence_of, initial_state, kernel_parameters, run_summary)
 
 __all__ = ["SimulationSummary", "StreamedSimulation", "simulate_streamed", "exceeds_memory",
            "trace_memory_bytes", "memory_refusal", "PairwiseSum", "DEFAULT_CHUNK_SAMPLES"]
@@ -521,10 +521,10 @@ class _Judgement:
             self.steps = tuple(_StepStream(n, self.final, ts, tol, tail) for _ in range(3))
 
     def add(self, fh: np.ndarray, ft: np.ndarray) -> None:
-        ym, yt = self.model_source.take(fh.size)
-        # computed before the run's end is known: a run that then diverges (whose overflows
-        # would warn here) is not judged on them
+        # computed before the run's end is known: a run that then diverges (whose model's overflows
+        # would warn here, where the in-memory run never computes it) is not judged on them
         with np.errstate(all="ignore"):
+            ym, yt = self.model_source.take(fh.size)
             self.dev_h.add(fh - ym)
             self.dev_t.add(ft - yt)
             if self.steps is not None:
@@ -603,14 +603,16 @@ def simulate_streamed(loop: Loop, plant: Optional[Plant] = None,
     if isinstance(chunk_samples, bool) or not isinstance(chunk_samples, (int, np.integer)) or chunk_samples < 1:
         invalid("chunk_samples", chunk_samples, "an integer >= 1")
     if not simkernel.kernel_available():
-        raise InvalidInputError("a streamed run needs the compiled C kernel (rfob_cli/simulation/_simkernel.c), "
-                                "which is not loaded: reinstall rfob with a C compiler, or run at most "
-                                f"{MEMORY_BUDGET_BYTES / TRACE_BYTES_PER_SAMPLE:.3g} samples")
+        raise InvalidInputError(f"{memory_refusal(loop, settings)}, and streaming the run needs the compiled C "
+                                "kernel (rfob_cli/simulation/_simkernel.c), which is not loaded: reinstall rfob "
+                                "with a C compiler")
     if model is None:
         model = ClosedLoopModel.from_loop(loop, plant, environment)
     tol = ValidationTolerance() if tolerance is None else tolerance
     ts, n = settings.sample_time_s, settings.n_samples
-    chunk = int(chunk_samples)
+    # a kernel call holds back a signal until it returns: at most CHUNK_SUBSTEPS plant sub-steps a call,
+    # as in simulate() (at --substeps 3000 a 2**18-sample call held Ctrl-C for 4.8 s)
+    chunk = min(int(chunk_samples), max(1, simkernel.CHUNK_SUBSTEPS // int(settings.substeps)))
     params = kernel_parameters(plant, environment, loop, settings, reference.scale(), sensor, ideal_velocity)
     x0 = initial_state(environment, settings)
 
@@ -636,16 +638,16 @@ def simulate_streamed(loop: Loop, plant: Optional[Plant] = None,
         reference=reference, sensor=sensor, settings=settings, backend=run.backend, wall_time_s=wall,
         chunk_samples=chunk)
     poles = model.poles()
-    reasons = _early_reasons(model, poles, div, kc)
+    reasons = _early_reasons(model, poles, div, kc, n)
     scale = reference.scale()
-    if div is not None or kc < 0:
+    if div is not None or not _judgeable(kc, n):
         report = _unjudged(reasons, model, poles, scale, tol, div)
     else:
         report = first.judgement.report(reasons, model, poles, scale, tol)
     if csv_path is not None:
         from rfob_cli.io.csvfiles import write_csv_blocks
 
-        with_model = div is None and kc >= 0
+        with_model = div is None and _judgeable(kc, n)  # the model column of a judged run only, as in memory
         write_csv_blocks(csv_path, [name for name, _ in _COLUMNS], _csv_chunks(
             params, x0, n, reference, ts, sensor, chunk, model if with_model else None, kc, progress))
     return StreamedSimulation(result, report, None if csv_path is None else str(csv_path))
