@@ -191,3 +191,21 @@ def test_a_directory_that_cannot_take_a_file_is_found_before_the_work(tmp_path, 
     assert set(unwritable_dir.iterdir()) == before
     ok = check_target(tmp_path / "fine.csv")  # a writable directory: nothing left behind
     assert ok == tmp_path / "fine.csv" and not [p for p in tmp_path.iterdir() if p.name.startswith(".fine")]
+
+
+@pytest.mark.skipif(not os.path.exists("/dev/stdout"), reason="no /dev/stdout")
+def test_dev_stdout_redirected_to_a_file_keeps_what_is_printed_after_it(tmp_path):
+    # `rfob simulate --csv /dev/stdout --json > out.txt`: the CSV was written through a second open
+    # of out.txt, and the JSON printed after it then overwrote its start from offset 0; written
+    # through descriptor 1 itself, the file holds the CSV, then the JSON
+    import json
+    import subprocess
+    import sys
+
+    out = tmp_path / "out.txt"
+    code = ("import sys; from rfob_cli.io.csvfiles import write_csv_atomic; print('before', flush=True); "
+            "write_csv_atomic('/dev/stdout', {'a': [1.0, 2.0]}); print(__import__('json').dumps({'after': 1}))")
+    with open(out, "wb") as handle:
+        subprocess.run([sys.executable, "-c", code], stdout=handle, check=True, cwd=tmp_path)
+    lines = out.read_text().splitlines()
+    assert lines[:4] == ["before", "a", "1", "2"] and json.loads(lines[4]) == {"after": 1}, lines

@@ -266,11 +266,42 @@ def _write_through(target: Path, write: Callable[[IO[bytes]], None]) -> None:
     # FIFOs and devices take the stream as it comes; O_APPEND so that /dev/stdout
     # redirected to a file adds to it instead of truncating what was printed
     try:
-        with open(os.open(target, os.O_WRONLY | os.O_APPEND), "wb") as handle:
+        own = _own_output(target)
+        if own is not None:  # this process's stdout or stderr redirected to a regular file
+            _flush_std(own)
+        with open(os.dup(own) if own is not None else os.open(target, os.O_WRONLY | os.O_APPEND), "wb") as handle:
             write(handle)
             handle.flush()
     except OSError as exc:
         raise OutputError(f"{target}: write failed: {exc.strerror or exc}") from None
+
+
+def _own_output(target: Path) -> int | None:
+    # the descriptor (1 or 2) whose regular file ``target`` is: written through that descriptor itself,
+    # sharing its offset, or what is printed after it (the JSON after `--csv /dev/stdout > out.txt`)
+    # would be written from the start of the file over the CSV
+    try:
+        st = os.stat(target)
+    except OSError:
+        return None
+    if not stat.S_ISREG(st.st_mode):
+        return None
+    for fd in (1, 2):
+        try:
+            own = os.fstat(fd)
+        except OSError:
+            continue
+        if (own.st_dev, own.st_ino) == (st.st_dev, st.st_ino):
+            return fd
+    return None
+
+
+def _flush_std(fd: int) -> None:
+    import sys
+
+    stream = sys.stdout if fd == 1 else sys.stderr
+    if stream is not None:
+        stream.flush()
 
 
 def _commit(staged: list[tuple[str | None, Path, Path]]) -> list[Path]:
