@@ -1025,3 +1025,12 @@ def test_simulate_streamed_prints_what_the_in_memory_run_prints(tmp_path, monkey
     assert a == b
     one_line = run("simulate", "--duration", "0.2", "--plot", str(tmp_path / "x.png"))
     assert one_line.exit_code == 2 and one_line.stderr.count("\n") == 1
+
+
+def test_sweep_text_keeps_the_units_in_brackets():
+    # rich read "[s]" in "2 % settling time of eq. (28) [s]" as a strike-through tag and dropped it
+    from helpers import cli
+
+    r = cli("sweep", "--points", "80")
+    assert r.exit_code in (0, 1), r.output
+    assert "2 % settling time of eq. (28) [s]: " in r.stdout, r.stdout

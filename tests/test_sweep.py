@@ -632,3 +632,49 @@ def test_signal_during_a_streamed_csv_removes_the_temporary(tmp_path, sig, code)
     assert elapsed < 5.0
     assert sorted(p.name for p in tmp_path.iterdir()) == ["out.csv"]  # no temporary file
     assert (tmp_path / "out.csv").read_text() == "old\n"  # the target as it was
+
+
+def test_a_sweep_whose_replaced_designs_exceed_the_budget_is_refused_before_writing(tmp_path, monkeypatch):
+    # with --eta fixed about 43 % of the interpolated designs are not admissible and are kept one by
+    # one (about 880 B each): a streamed 1e7-point sweep grew to ~3.4 GB.  The plan counts them and
+    # refuses, naming the memory and the size that works, before a row is written
+    v = env_range(10.0, 1e6, 20000)
+    r = _sweep("stiff-damping", v, eta=1.0)  # within the budget: runs
+    assert r.feasible.any()
+    monkeypatch.setattr(sw, "REPLACED_BUDGET_BYTES", 2_000_000)  # ~2200 replaced points
+    with pytest.raises(ParameterError, match=r"^values: 2e\+04 points of a sweep: the interpolated designs of "
+                                             r"4\d % of them are not admissible at these inputs and are kept one "
+                                             r"by one, about \d\.\d+ MB in memory, over the budget of 2 MB "
+                                             r"\(at most about [\d.e+]+ points here\)"):
+        sw.stream_sweep("stiff-damping", v, csv=tmp_path / "s.csv", eta=1.0)
+    assert list(tmp_path.iterdir()) == []
+    with pytest.raises(ParameterError, match="are kept one by one"):
+        _sweep("stiff-damping", v, eta=1.0)
+    # the defaults replace none: unaffected
+    s = sw.stream_sweep("stiff-damping", v, csv=tmp_path / "d.csv")
+    assert s == sw.sweep_summary(_sweep("stiff-damping", v))
+
+
+def test_replaced_designs_over_the_budget_cli(tmp_path, monkeypatch):
+    from helpers import cli, one_error
+
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setattr(sw, "REPLACED_BUDGET_BYTES", 2_000_000)
+    r = cli("sweep", "--points", "20000", "--eta", "1", "--csv", "s.csv")
+    line = one_error(r, r"^rfob: error: --points: 2e\+04 points of a sweep: the interpolated designs of 4\d % of them")
+    assert "--csv alone streams" not in line  # that hint is the whole sweep's budget's, not this one's
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_values_a_few_ulps_apart_sweep_without_warnings():
+    # `rfob sweep --k-env 1000:1000.00000000001 --points 2000`: anchors with one logarithm made the
+    # interpolation weight 0/0 (a RuntimeWarning on stderr and no design there); now the left anchor's
+    import warnings
+
+    v = env_range(1000.0, 1000.00000000001, 2000)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        r = _sweep("stiff-damping", v)
+    assert r.feasible.all()
+    d = design(_make_inputs("stiff-damping", k_env=1000.0))
+    assert_allclose(r.alpha_g, d.loop.alpha_g_rad_s, rtol=1e-6)

@@ -1767,10 +1767,12 @@ def sweep(
 
 
 def _sweep_error_text(exc: RfobError) -> str:
-    # sweep() is given the values; the user gave their number
-    # (its only error on "values" is the memory budget's, when --json or --plot need the whole sweep)
+    # sweep() is given the values; the user gave their number.  Its errors on "values": the memory budget
+    # of the whole sweep (--json, --plot; --csv alone streams) and that of the replaced designs (streamed too)
     if getattr(exc, "parameter", None) == "values":
-        return f"--points: {exc.detail}; --json and --plot need the whole sweep in memory, --csv alone streams"  # type: ignore[attr-defined]
+        detail = exc.detail  # type: ignore[attr-defined]
+        hint = "" if "kept one by one" in detail else "; --json and --plot need the whole sweep in memory, --csv alone streams"
+        return f"--points: {detail}{hint}"
     return _error_text(exc)
 
 

@@ -450,7 +450,9 @@ def render_sweep(console: Console, summary: Any) -> None:
     obj = summary.inputs.objective
     lines = [f"objective: {_objective_text(obj)}"]
     if summary.n_anchors is not None:
-        figure = "bandwidth [rad/s]" if obj.name == "bandwidth" else "2 % settling time of eq. (28) [s]"
+        # the unit in brackets escaped: the line is printed with markup (the jumps' colour), where "[s]" was
+        # read as a strike-through tag and dropped
+        figure = r"bandwidth \[rad/s]" if obj.name == "bandwidth" else r"2 % settling time of eq. (28) \[s]"
         if summary.n_anchors:
             lo, hi = summary.figure_range
             lines.append(f"solved at {summary.n_anchors} anchor points ({figure}: {fmt(lo)} to "

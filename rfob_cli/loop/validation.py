@@ -344,7 +344,8 @@ MAX_CAMPAIGN_SUBSTEPS = 10**12
 """Plant sub-steps of a Monte Carlo campaign (runs x samples x sub-steps): hours of a core, for a cluster."""
 
 
-def _bytes(n: float) -> str:
+def memory_text(n: float) -> str:
+    """``n`` bytes as MB or GB, 3 significant digits (the memory named in a refusal)."""
     return f"{n / 1e9:.3g} GB" if n >= 1e9 else f"{n / 1e6:.3g} MB"
 
 
@@ -377,8 +378,8 @@ def over_budget(what: str, count: float, bytes_each: float) -> str:
     '1e+07 points of a sweep need about 4.3 GB in memory, over the budget of 450 MB (at most 1.05e+06)'
     """
     need = float(count) * bytes_each
-    return (f"{count:.3g} {what} need about {_bytes(need)} in memory, over the budget of "
-            f"{_bytes(MEMORY_BUDGET_BYTES)} (at most {MEMORY_BUDGET_BYTES // bytes_each:.3g})")
+    return (f"{count:.3g} {what} need about {memory_text(need)} in memory, over the budget of "
+            f"{memory_text(MEMORY_BUDGET_BYTES)} (at most {MEMORY_BUDGET_BYTES // bytes_each:.3g})")
 
 
 def within_work(parameter: str, what: str, substeps: float, limit: float) -> None:

@@ -79,7 +79,7 @@ from rfob_cli.loop.constraints import BOUND_RTOL, within
 from rfob_cli.loop.model import TABLE_I
 from rfob_cli.loop.polynomials import eq28_coefficients
 from rfob_cli.synthesis.rules import DEFAULT_ETA, DEFAULT_GAMMA, DEFAULT_XI_DAMPING, Env, make_inputs
-from rfob_cli.loop.validation import LIMITS, MEMORY_BUDGET_BYTES, ParameterError, within_memory
+from rfob_cli.loop.validation import LIMITS, MEMORY_BUDGET_BYTES, ParameterError, memory_text, within_memory
 from rfob_cli.numerics.cubic import close_roots, closed_form_roots, newton_step
 from rfob_cli.records import frozen
 
@@ -91,6 +91,12 @@ BYTES_PER_POINT_PAPER = 180
 """Memory of a sweep per point with ``objective="paper"`` (measured 165 B)."""
 BYTES_PER_POINT_VF = 110
 """Extra memory per point with ``velocity_filter`` (six complex poles and a verdict)."""
+BYTES_PER_REPLACED = 900
+"""Memory per point whose interpolated design is not admissible, streamed or not: its replacement
+design, figures and place in the continuity report are kept until the sweep is written (measured
+about 880 B with ``--eta 1``, where 43 % of the points are replaced; none with the defaults)."""
+REPLACED_BUDGET_BYTES = MEMORY_BUDGET_BYTES
+"""The memory the replaced points of a sweep may take (:func:`_within_replacement_budget`)."""
 
 # status codes
 FEASIBLE = 0
@@ -1255,6 +1261,21 @@ class _Plan:
     jumps: tuple
 
 
+def _within_replacement_budget(n_points: int, n_replaced: int) -> None:
+    """Refuse a sweep whose replaced points (designs not admissible when interpolated, kept one by
+    one) would take more than :data:`REPLACED_BUDGET_BYTES`: found while the sweep is planned, before
+    anything is written, where an n-point budget cannot see it (with ``--eta`` fixed nearly half the
+    points are replaced; a streamed 1e7-point sweep would have needed about 3.4 GB)."""
+    need = n_replaced * BYTES_PER_REPLACED
+    if need > REPLACED_BUDGET_BYTES:
+        share = n_replaced / max(n_points, 1)
+        most = REPLACED_BUDGET_BYTES / BYTES_PER_REPLACED / share
+        raise ParameterError("values", f"{n_points:.3g} points of a sweep: the interpolated designs of {100 * share:.0f} % "
+                             f"of them are not admissible at these inputs and are kept one by one, about "
+                             f"{memory_text(need)} in memory, over the budget of {memory_text(REPLACED_BUDGET_BYTES)} "
+                             f"(at most about {most:.3g} points here)")
+
+
 def _objective_plan(env: Env, base, variable: str, v: np.ndarray, ranks: _Ranks) -> _Plan:
     """The sweep with an objective (``base.objective``, not ``paper``): its global stage.
 
@@ -1383,7 +1404,9 @@ def _objective_plan(env: Env, base, variable: str, v: np.ndarray, ranks: _Ranks)
         if n_a == 1:
             lx, ls, valid = np.full(m, np.log(sol[0, 0])), np.full(m, np.log(sol[0, 1])), np.full(m, good[0])
         else:
-            w = np.clip((ls_ - la[j - 1]) / (la[j] - la[j - 1]), 0.0, 1.0)
+            # anchors whose values have one logarithm (values a few ulps apart): the left one's design, not 0/0
+            dl = la[j] - la[j - 1]
+            w = np.clip(np.where(dl > 0, (ls_ - la[j - 1]) / np.where(dl > 0, dl, 1.0), 0.0), 0.0, 1.0)
             with np.errstate(invalid="ignore", divide="ignore"):
                 lx = (1 - w) * np.log(sol[j - 1, 0]) + w * np.log(sol[j, 0])
                 ls = (1 - w) * np.log(sol[j - 1, 1]) + w * np.log(sol[j, 1])
@@ -1496,6 +1519,8 @@ def _objective_plan(env: Env, base, variable: str, v: np.ndarray, ranks: _Ranks)
         j = np.searchsorted(keys, found)
         for a, b in new:
             lost_in[(a, b)] = np.unique(found[keys[j - 1] == a]) if found.size else found
+        # refused as soon as the points replaced so far are over the budget (a later refinement may replace fewer)
+        _within_replacement_budget(v.size, sum(lost_in[p].size for p in zip(keys[:-1].tolist(), keys[1:].tolist())))
 
     def lost_intervals(keys):
         """The intervals holding a point (not an anchor) whose interpolated design is not admissible."""
