@@ -1092,7 +1092,8 @@ def test_streamed_memory_does_not_grow_with_duration():
 
 @needs_kernel
 def test_streamed_csv_memory_does_not_grow_with_duration(tmp_path):
-    """Writing the CSV, too: 1e5 samples peak like 2.5e4 (the same chunks)."""
+    """Writing the CSV, too: 4e5 samples peak like 1e5 (the same chunks), within 1 MB: one column of the
+    longer run kept whole would be 3.2 MB."""
     import tracemalloc
 
     def peak(duration):
@@ -1104,9 +1105,10 @@ def test_streamed_csv_memory_does_not_grow_with_duration(tmp_path):
         finally:
             tracemalloc.stop()
 
-    short, long_ = peak(2.5), peak(10.0)
-    assert (tmp_path / "out.csv").read_bytes().count(b"\n") == 100_001
-    assert long_ < 1.3 * short + 2e6, (short, long_)
+    short, long_ = peak(10.0), peak(40.0)
+    with open(tmp_path / "out.csv", "rb") as handle:
+        assert sum(1 for _ in handle) == 400_001
+    assert long_ < short + 1e6, (short, long_)
 
 
 @needs_kernel

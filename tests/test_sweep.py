@@ -449,12 +449,24 @@ def _text(summary):
     return buf.getvalue()
 
 
+def _assert_same_file(a, b):
+    """Files ``a`` and ``b`` byte for byte; on a difference the first differing line, not a diff of
+    megabytes (which pytest would spend minutes on)."""
+    x, y = a.read_bytes(), b.read_bytes()
+    if x == y:
+        return
+    lx, ly = x.splitlines(), y.splitlines()
+    i = next((k for k, (p, q) in enumerate(zip(lx, ly)) if p != q), min(len(lx), len(ly)))
+    raise AssertionError(f"{a.name} ({len(lx)} lines) differs from {b.name} ({len(ly)} lines) at line {i + 1}: "
+                         f"{lx[i] if i < len(lx) else b'<end>'!r} against {ly[i] if i < len(ly) else b'<end>'!r}")
+
+
 def _assert_streamed_equals_in_memory(tmp_path, env, values, span=8192, **kw):
     """The streamed CSV is the in-memory one byte for byte; the summaries (and their text) are equal."""
     r = _sweep(env, values, **kw)
     write_csv(r, tmp_path / "memory.csv")
     s = sw.stream_sweep(env, values, csv=tmp_path / "streamed.csv", span=span, **kw)
-    assert (tmp_path / "streamed.csv").read_bytes() == (tmp_path / "memory.csv").read_bytes()
+    _assert_same_file(tmp_path / "streamed.csv", tmp_path / "memory.csv")
     expected = sw.sweep_summary(r)
     assert s == expected
     assert s.n_feasible == int(np.sum(r.feasible)) and s.points == values.size
@@ -553,7 +565,7 @@ def test_streamed_sweep_through_a_runner_that_returns_spans_out_of_order(tmp_pat
     calls.clear()
     s = sw.stream_sweep("stiff-damping", v, csv=tmp_path / "streamed.csv", span=8192, objective="paper",
                         runner=reversed_runner)
-    assert (tmp_path / "streamed.csv").read_bytes() == (tmp_path / "memory.csv").read_bytes()
+    _assert_same_file(tmp_path / "streamed.csv", tmp_path / "memory.csv")
     assert s == sw.sweep_summary(r)
     assert calls == [sw.STREAM_WINDOW, 1]  # 5 spans, STREAM_WINDOW at a time in flight
 
