@@ -113,8 +113,16 @@ def _uninterrupted() -> Iterator[None]:
                 signal.raise_signal(signum)
 
 
-def check_target(path: Path | str) -> Path:
+def check_target(path: Path | str, *, probe: bool = True) -> Path:
     """Check that ``path`` can name an output file, before the work that produces it.
+
+    Parameters
+    ----------
+    path : Path or str
+        The output file.
+    probe : bool
+        Create and remove a temporary file beside it, to know that one can be created
+        (default); False where the caller creates its own next (:func:`atomic_write`).
 
     Returns
     -------
@@ -155,9 +163,10 @@ def check_target(path: Path | str) -> Path:
             raise OutputError(f"{text}: directory {directory} does not exist")
         # a file can be created there: found before the work, not after it (a streamed run's first pass
         # takes minutes); tried, as os.access cannot tell for root (/proc, /sys) or a read-only mount
-        tmp, fd = _create_temporary(target, real, directory)
-        os.close(fd)
-        _remove(tmp)
+        if probe:
+            tmp, fd = _create_temporary(target, real, directory)
+            os.close(fd)
+            _remove(tmp)
     return target
 
 
@@ -206,7 +215,7 @@ def atomic_write(path: Path | str, write: Callable[[IO[bytes]], None]) -> Path:
 def _stage(path: Path | str, write: Callable[[IO[bytes]], None]) -> tuple[str | None, Path, Path]:
     # the content in full in a temporary file beside the file to replace:
     # (temporary path, that file, the target as given); no temporary when written directly
-    target = check_target(path)
+    target = check_target(path, probe=False)  # its own temporary, created below, is the probe
     if _streamed(target):
         _write_through(target, write)
         return None, target, target

@@ -178,6 +178,16 @@ MAX_G_TS = 0.5
 #: Largest allowed plant rate times sub-step, ``omega * Ts / N``.
 MAX_OMEGA_H = 0.2
 _MAX_SAMPLES = 100_000_000
+TRACE_COLUMNS = (("t_s", "time_s", "t"), ("position_m", "position_m", "x"),
+                 ("velocity_m_per_s", "velocity_m_s", "v"), ("force_ref_n", "force_ref_n", "F_ref"),
+                 ("force_load_n", "force_load_n", "F_load"), ("force_load_hat_n", "force_load_hat_n", "F_load_hat"),
+                 ("force_dis_hat_n", "force_dis_hat_n", "F_dis_hat"), ("current_a", "current_a", "I"),
+                 ("velocity_hat_m_per_s", "velocity_hat_m_s", "v_hat"))
+"""The recorded traces: CSV column, :class:`SimulationResult` field and kernel channel of each, in the
+CSV's order (:data:`CSV_COLUMNS`)."""
+CSV_COLUMNS = tuple(name for name, _, _ in TRACE_COLUMNS) + ("force_model_n", "phase")
+"""The columns of a run's CSV (:meth:`SimulationResult.columns`): the traces, then the model and the phase."""
+
 TRACE_BYTES_PER_SAMPLE = 144
 """Memory of a run per controller sample: the kernel's outputs and what is derived from them (measured 134 B)."""
 
@@ -439,13 +449,7 @@ class SimulationResult:
         phase = np.zeros(n)
         if self.contact_index >= 0:
             phase[self.contact_index:] = 1.0
-        return {
-            "t_s": self.time_s, "position_m": self.position_m, "velocity_m_per_s": self.velocity_m_s,
-            "force_ref_n": self.force_ref_n, "force_load_n": self.force_load_n,
-            "force_load_hat_n": self.force_load_hat_n, "force_dis_hat_n": self.force_dis_hat_n,
-            "current_a": self.current_a, "velocity_hat_m_per_s": self.velocity_hat_m_s,
-            "force_model_n": model, "phase": phase,
-        }
+        return dict(zip(CSV_COLUMNS, [getattr(self, trace) for _, trace, _ in TRACE_COLUMNS] + [model, phase]))
 
     def summary(self) -> dict:
         """Plain scalars (for JSON / tables): events, final values, alpha
@@ -884,10 +888,7 @@ def result_from_run(run, params, plant, env, ctrl, ref, sensor, st, wall,
     div = divergence_of(run, params, ts, growth)
     kc = run.k_contact
     return SimulationResult(
-        time_s=o["t"], position_m=o["x"], velocity_m_s=o["v"],
-        velocity_hat_m_s=o["v_hat"], force_ref_n=o["F_ref"],
-        force_load_n=o["F_load"], force_load_hat_n=o["F_load_hat"],
-        force_dis_hat_n=o["F_dis_hat"], current_a=o["I"],
+        **{trace: o[channel] for _, trace, channel in TRACE_COLUMNS},
         contact_index=kc, contact_time_s=kc * ts if kc >= 0 else math.nan,
         impact_force_n=run.impact_force if kc >= 0 else math.nan,
         impact_time_s=run.impact_k * ts if kc >= 0 and run.impact_k >= 0 else math.nan,

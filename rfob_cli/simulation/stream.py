@@ -58,10 +58,11 @@ from rfob_cli.numerics.linalg import ResponseStream
 from rfob_cli.numerics.stepinfo import StepInfo
 from rfob_cli.records import frozen
 from rfob_cli.simulation import kernel as simkernel
-from rfob_cli.simulation.run import (TRACE_BYTES_PER_SAMPLE, ClosedLoopModel, Divergence, Reference, Sensor,
-                                     SimulationSettings, ValidationReport, ValidationTolerance, _defaults,
-                                     _discretise, _early_reasons, _judgeable, _judged, _SIGNAL_TRACE, _unjudged,
-                                     _validate, divergence_of, initial_state, kernel_parameters, run_summary)
+from rfob_cli.simulation.run import (CSV_COLUMNS, TRACE_BYTES_PER_SAMPLE, TRACE_COLUMNS, ClosedLoopModel,
+                                     Divergence, Reference, Sensor, SimulationSettings, ValidationReport,
+                                     ValidationTolerance, _defaults, _discretise, _early_reasons, _judgeable,
+                                     _judged, _SIGNAL_TRACE, _unjudged, _validate, divergence_of, initial_state,
+                                     kernel_parameters, run_summary)
 
 __all__ = ["SimulationSummary", "StreamedSimulation", "simulate_streamed", "exceeds_memory",
            "trace_memory_bytes", "memory_refusal", "PairwiseSum", "DEFAULT_CHUNK_SAMPLES"]
@@ -69,10 +70,6 @@ __all__ = ["SimulationSummary", "StreamedSimulation", "simulate_streamed", "exce
 #: Samples a chunk of a streamed run (a multiple of the model response's 256-sample blocks).
 DEFAULT_CHUNK_SAMPLES = 1 << 18
 
-#: Columns of the CSV of a run (:meth:`SimulationResult.columns`), and the kernel channel of each.
-_COLUMNS = (("t_s", "t"), ("position_m", "x"), ("velocity_m_per_s", "v"), ("force_ref_n", "F_ref"),
-            ("force_load_n", "F_load"), ("force_load_hat_n", "F_load_hat"), ("force_dis_hat_n", "F_dis_hat"),
-            ("current_a", "I"), ("velocity_hat_m_per_s", "v_hat"), ("force_model_n", None), ("phase", None))
 
 
 @frozen
@@ -648,7 +645,7 @@ def simulate_streamed(loop: Loop, plant: Optional[Plant] = None,
         from rfob_cli.io.csvfiles import write_csv_blocks
 
         with_model = div is None and _judgeable(kc, n)  # the model column of a judged run only, as in memory
-        write_csv_blocks(csv_path, [name for name, _ in _COLUMNS], _csv_chunks(
+        write_csv_blocks(csv_path, list(CSV_COLUMNS), _csv_chunks(
             params, x0, n, reference, ts, sensor, chunk, model if with_model else None, kc, progress))
     return StreamedSimulation(result, report, None if csv_path is None else str(csv_path))
 
@@ -766,7 +763,7 @@ def _csv_chunks(params, x0, n, reference, ts, sensor, chunk, model, kc, progress
                 phase[a:] = 1.0
                 if source is not None:
                     model_col[a:] = source.take(m - a)[0]
-            got["columns"] = [o[ch] for _, ch in _COLUMNS[:-2]] + [model_col, phase]
+            got["columns"] = [o[ch] for _, _, ch in TRACE_COLUMNS] + [model_col, phase]
             got["state"], got["kc"], got["done"] = box["state"].copy(), int(info[1]), int(info[0])
             got["diverged"] = bool(info[2])
 

@@ -1270,10 +1270,10 @@ def _within_replacement_budget(n_points: int, n_replaced: int) -> None:
     if need > REPLACED_BUDGET_BYTES:
         share = n_replaced / max(n_points, 1)
         most = REPLACED_BUDGET_BYTES / BYTES_PER_REPLACED / share
-        raise ParameterError("values", f"{n_points:.3g} points of a sweep: the interpolated designs of {100 * share:.0f} % "
-                             f"of them are not admissible at these inputs and are kept one by one, about "
-                             f"{memory_text(need)} in memory, over the budget of {memory_text(REPLACED_BUDGET_BYTES)} "
-                             f"(at most about {most:.3g} points here)")
+        raise ParameterError("values", f"{n_points:.3g} points of a sweep: the interpolated designs of "
+                             f"{100 * share:.0f} % of them are not admissible at these inputs and are kept one "
+                             f"by one, about {memory_text(need)} in memory, over the budget of "
+                             f"{memory_text(REPLACED_BUDGET_BYTES)} (at most about {most:.3g} points here)")
 
 
 def _objective_plan(env: Env, base, variable: str, v: np.ndarray, ranks: _Ranks) -> _Plan:
