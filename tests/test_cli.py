@@ -186,6 +186,77 @@ def test_python_m_and_installed_script():
     assert r2.returncode == 0 and _flat_v1(r2.stdout) == _flat_v1(r.stdout)
 
 
+# A finished command's process (rfob_cli.cli.app.run): its exit handlers and its output.
+_EXIT_PROBE = """
+import atexit, os, sys
+atexit.register(lambda: os.write(2, b"exit handler\\n"))
+sys.argv = ["rfob", *{args}]
+from rfob_cli.cli import run
+run()
+"""
+
+
+@pytest.mark.parametrize("args, code", [(["design", "--json"], 0), (["design", "--k-env", "-1"], 2),
+                                        (["check-bounds", "--alpha-g", "900", "--c-f", "0.8", "--beta", "0.9",
+                                          "--env", "stiff", "--k-env", "3e4"], 1)])
+def test_the_console_script_keeps_exit_code_exit_handlers_and_output(args, code):
+    r = subprocess.run([sys.executable, "-c", _EXIT_PROBE.format(args=args)], capture_output=True, text=True)
+    assert r.returncode == code, r.stderr
+    assert r.stderr.endswith("exit handler\n")
+    if code == 0:
+        assert json.loads(r.stdout)["ok"] is True  # flushed whole
+    elif code == 1:
+        assert "FAIL" in r.stdout
+    else:
+        assert r.stderr.startswith("rfob: error: --k-env:")
+
+
+class _Exited(Exception):
+    pass
+
+
+@pytest.mark.parametrize("thread", [False, True], ids=["quick-exit", "thread-running"])
+def test_the_console_script_skips_the_teardown_unless_a_thread_runs(thread, monkeypatch, capsys):
+    """After the command: exit handlers, flush, then os._exit (the interpreter's teardown is about 55 M
+    instructions, 7 % of `rfob design`); with a thread still running, the normal exit that joins it."""
+    import atexit
+    import importlib
+    import threading
+    from unittest import mock
+
+    cli = importlib.import_module("rfob_cli.cli.app")  # the module (rfob_cli.cli.app is also the Typer app)
+
+    calls = []
+    monkeypatch.setattr(atexit, "_run_exitfuncs", lambda: calls.append("exit handlers"))
+
+    def fake_exit(code):
+        calls.append(("os._exit", code))
+        raise _Exited
+
+    monkeypatch.setattr(os, "_exit", fake_exit)
+    monkeypatch.setattr(cli, "_install_signal_handlers", lambda: None)
+    if not thread:  # this process as a fresh one: no other test's thread or pool
+        monkeypatch.setattr(threading, "active_count", lambda: 1)
+        for name in ("concurrent.futures.thread", "multiprocessing"):
+            monkeypatch.delitem(sys.modules, name, raising=False)
+    release = threading.Event()
+    worker = threading.Thread(target=release.wait) if thread else None
+    if worker:
+        worker.start()
+    try:
+        with mock.patch.object(sys, "argv", ["rfob", "design", "--json"]):
+            with pytest.raises(SystemExit if thread else _Exited) as exc:
+                cli.run()
+    finally:
+        release.set()
+    out = capsys.readouterr().out
+    assert json.loads(out)["ok"] is True
+    if thread:
+        assert exc.value.code == 0 and calls == []
+    else:
+        assert calls == ["exit handlers", ("os._exit", 0)]
+
+
 def test_version_and_shell_completion():
     import rfob_cli
 

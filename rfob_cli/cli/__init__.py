@@ -7,6 +7,6 @@ import os
 for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_var, "1")
 
-from rfob_cli.cli.app import app, main  # noqa: E402
+from rfob_cli.cli.app import app, main, run  # noqa: E402
 
-__all__ = ["app", "main"]
+__all__ = ["app", "main", "run"]

@@ -2244,6 +2244,48 @@ def main() -> None:
     sys.exit(code if isinstance(code, int) else EXIT_OK)
 
 
+def run() -> None:
+    """The ``rfob`` console script and ``python -m rfob_cli``: :func:`main`, then a quick exit.
+
+    Once a command has finished, tearing the interpreter down (freeing every
+    module and object, a last garbage collection) is about 55 M instructions,
+    7 % of ``rfob design`` (callgrind).  So the exit handlers run and the
+    standard streams are flushed as at a normal exit, and the process then
+    ends with :func:`os._exit`, skipping only that teardown.  Every file this
+    tool writes is closed before its command returns (:mod:`rfob_cli.io.files`).
+    The normal exit is kept where teardown can matter: a thread still running,
+    a thread or process pool that joins its workers at exit, a stream that
+    cannot be flushed, an exit status that is not a number.
+    """
+    try:
+        main()
+        code: object = EXIT_OK
+    except SystemExit as exc:
+        code = exc.code
+    _quick_exit(code)
+
+
+def _quick_exit(code: object) -> NoReturn:
+    import atexit
+    import os
+    import threading
+
+    if code is None:
+        code = EXIT_OK
+    run_exit_handlers = getattr(atexit, "_run_exitfuncs", None)
+    if (not isinstance(code, int) or run_exit_handlers is None or threading.active_count() > 1
+            or "concurrent.futures.thread" in sys.modules or "multiprocessing" in sys.modules):
+        sys.exit(code)
+    run_exit_handlers()
+    try:
+        for stream in (sys.stdout, sys.stderr):
+            if stream is not None:
+                stream.flush()
+    except (OSError, ValueError):  # a closed pipe: Python's own exit reports it
+        sys.exit(code)
+    os._exit(code)
+
+
 def _param_name(exc: Exception) -> str | None:
     param = getattr(exc, "param", None)
     opts = getattr(param, "opts", None)

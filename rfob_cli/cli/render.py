@@ -10,10 +10,11 @@ delay and modulus margins).
 from __future__ import annotations
 
 import math
-from typing import Any
+from typing import Any, Callable
 
+from rich.cells import cell_len
 from rich.console import Console
-from rich.table import Table
+from rich.markup import escape
 
 from rfob_cli import Constraint
 from rfob_cli.io.files import printable
@@ -65,6 +66,92 @@ def _key_values(console: Console, title: str, rows: list[tuple[str, str, str]]) 
     console.print("\n".join(lines), highlight=False, soft_wrap=True)
 
 
+# A cell: plain text (printed as it is) or (text, rich style) for the whole cell.
+Cell = Any
+
+# rich's default table box (HEAVY_HEAD), and the ASCII one for a terminal that cannot show it
+_BOX = {"top": "┏━┳┓", "head": "┃┃┃", "rule": "┡━╇┩", "row": "│││", "bottom": "└─┴┘"}
+_ASCII_BOX = {"top": "+-++", "head": "|||", "rule": "|-+|", "row": "|||", "bottom": "+-++"}
+
+
+def _widths(natural: list[int], stages: list[list[int]], room: int) -> list[int]:
+    # the widest column gives way first, down to the least width of each stage in turn: a number is
+    # never broken nor cut short (rich's ellipsis did), so a table that cannot fit is wider than the console
+    widths = list(natural)
+    for least in stages:
+        while sum(widths) > room:
+            over = [i for i, w in enumerate(widths) if w > least[i]]
+            if not over:
+                break
+            widths[max(over, key=lambda i: widths[i])] -= 1
+    return widths
+
+
+def _lines(text: str, width: int, header: bool = False) -> list[str]:
+    import textwrap
+
+    out = []
+    for part in text.split("\n"):
+        # only a header's word is broken (a narrow column of long numbers under it)
+        out += textwrap.wrap(part, width, break_long_words=header, break_on_hyphens=False) \
+            if cell_len(part) > width else [part]
+    return out
+
+
+def render_table(console: Console, title: str, columns: list[tuple[str, str]], rows: list[list[Cell]]) -> None:
+    """Print a table drawn as rich's default one (heavy-head box, bold header, italic title) and laid
+    out here in one pass: the cells are text, so rich's general layout (about 10 ms a table, most of
+    ``rfob design``'s rendering) has nothing to add.  ``columns``: (header, justify), justify "left",
+    "right" or "center".  When the console is too narrow, cells wrap at spaces, the widest column
+    first (:func:`_widths`); a word is never broken, only a header's as a last resort."""
+    cells = [[(c, "") if isinstance(c, str) else c for c in row] for row in rows]
+    heads = [h for h, _ in columns]
+
+    def longest(texts: list[list[str]], split: Callable[[str], list[str]]) -> list[int]:
+        return [max([1] + [cell_len(w) for t in column for w in split(t)]) for column in texts]
+
+    data = [[r[i][0] for r in cells] for i in range(len(heads))]
+    word, header_word = longest(data, str.split), longest([[h] for h in heads], str.split)
+    cell = longest(data, lambda t: t.split("\n"))
+    natural = [max(c, h) for c, h in zip(cell, longest([[h] for h in heads], lambda t: t.split("\n")))]
+    # first text columns wrap at spaces, then numbers with their units ("0.0132 s"), then header words break
+    whole = [max(c if justify != "left" else w, h) for c, w, h, (_, justify) in zip(cell, word, header_word, columns)]
+    stages = [whole, [max(w, h) for w, h in zip(word, header_word)], word]
+    widths = _widths(natural, stages, console.width - 3 * len(columns) - 1)
+    box = _BOX if (console.encoding or "").lower().startswith("utf") else _ASCII_BOX
+
+    def line(chars: str, fill: str) -> str:
+        return chars[0] + chars[2].join(fill * (w + 2) for w in widths) + chars[3]
+
+    def block(row: list[tuple[str, str]], edge: str, header: bool) -> list[str]:
+        wrapped = [_lines(text, w, header) for (text, _), w in zip(row, widths)]
+        height = max(len(w) for w in wrapped)
+        if header:  # headers at the bottom of their row, over their column (as rich)
+            wrapped = [[""] * (height - len(w)) + w for w in wrapped]
+        out = []
+        for k in range(height):
+            parts = []
+            for (_, style), lines, w, (_, justify) in zip(row, wrapped, widths, columns):
+                text = lines[k] if k < len(lines) else ""
+                pad = w - cell_len(text)
+                left = pad if justify == "right" else (pad // 2 if justify == "center" else 0)
+                shown = escape(text)
+                style = "bold" if header else style
+                if style and text:
+                    shown = f"[{style}]{shown}[/]"
+                parts.append(" " * (left + 1) + shown + " " * (pad - left + 1))
+            out.append(edge[0] + edge[1].join(parts) + edge[2])
+        return out
+
+    out = [f"[italic]{escape(title)}[/italic]", line(box["top"], box["top"][1])]
+    out += block([(h, "") for h in heads], box["head"], True)
+    out.append(line(box["rule"], box["rule"][1]))
+    for row in cells:
+        out += block(row, box["row"], False)
+    out.append(line(box["bottom"], box["bottom"][1]))
+    console.print("\n".join(out), highlight=False, soft_wrap=True)
+
+
 def _input_rows(values: dict[str, Any]) -> list[tuple[str, str, str]]:
     # option name -> value; None (a term the model does not have) is left out
     return [(name, _objective_text(value) if name == "objective" else fmt(value.value if hasattr(value, "value")
@@ -73,19 +160,15 @@ def _input_rows(values: dict[str, Any]) -> list[tuple[str, str, str]]:
 
 def render_performance(console: Console, perf: Any, loop: Any) -> None:
     """The predicted F_ref -> F step of the three models, and the control law with its numbers."""
-    table = Table(title="Predicted F_ref -> F step", title_justify="left")
-    table.add_column("metric")
     heads = {"eq. (28)": "eq. (28)", "ideal velocity": "ideal velocity (beta != alpha)", "with g_v": f"with g_v = {fmt(loop.g_v_rad_s)} rad/s",
              "sampled": f"sampled, Ts = {fmt(loop.sample_time_s)} s, delay {loop.delay_samples}"}
-    for m in perf.models:
-        table.add_column(heads[m.model], justify="right")
     rows = (("rise time 10-90 %", "rise_time_s", "s"), ("settling time 2 %", "settling_time_s", "s"),
             ("overshoot", "overshoot_percent", "%"), ("bandwidth -3 dB", "bandwidth_rad_s", "rad/s"))
-    for label, field, unit in rows:
-        cells = [("unstable" if not m.stable else ("-" if not math.isfinite(getattr(m, field))
-                  else f"{fmt(getattr(m, field))} {unit}")) for m in perf.models]
-        table.add_row(label, *cells)
-    console.print(table)
+    render_table(console, "Predicted F_ref -> F step",
+           [("metric", "left")] + [(heads[m.model], "right") for m in perf.models],
+           [[label] + [("unstable" if not m.stable else ("-" if not math.isfinite(getattr(m, field))
+                        else f"{fmt(getattr(m, field))} {unit}")) for m in perf.models]
+            for label, field, unit in rows])
     for title, m, stable in (("Margins at the plant input: loop with g_v", perf.margins_with_velocity_filter,
                               perf.with_velocity_filter.stable),
                              (f"Margins at the plant input: sampled loop (Ts = {fmt(loop.sample_time_s)} s, "
@@ -131,14 +214,9 @@ def _pole_rows(result: Any) -> list[tuple[str, str, str]]:
     return [(n, v, u) for n, v, u in rows]
 
 
-def constraints_table(items: tuple[Constraint, ...]) -> Table:
+def render_constraints(console: Console, items: tuple[Constraint, ...]) -> None:
     """Constraint findings: verdict, value, bounds and slack (signed relative distance to the bound)."""
-    table = Table(title="Constraints", title_justify="left")
-    table.add_column("check", overflow="fold")
-    table.add_column("value", justify="right")
-    table.add_column("bounds", justify="right")
-    table.add_column("slack", justify="right")
-    table.add_column("ok", justify="center")
+    rows = []
     for c in items:
         left = "-inf" if c.lower is None else fmt(c.lower)
         right = "inf" if c.upper is None else fmt(c.upper)
@@ -146,14 +224,15 @@ def constraints_table(items: tuple[Constraint, ...]) -> Table:
             f"{'[' if c.lower_inclusive else '('}{left}, {right}{']' if c.upper_inclusive else ')'}"
         )
         margin = c.margin
-        table.add_row(
+        rows.append([
             c.description,
             fmt(c.value),
             bounds + (f" {c.unit}" if c.unit else ""),
             "-" if margin is None else f"{margin:+.2%}",
-            "[green]pass[/green]" if c.ok else "[bold red]FAIL[/bold red]",
-        )
-    return table
+            ("pass", "green") if c.ok else ("FAIL", "bold red"),
+        ])
+    render_table(console, "Constraints", [("check", "left"), ("value", "right"), ("bounds", "right"), ("slack", "right"),
+                                    ("ok", "center")], rows)
 
 
 def render_result(console: Console, result: Any, *, title: str) -> None:
@@ -169,7 +248,7 @@ def render_result(console: Console, result: Any, *, title: str) -> None:
         console.print("\n".join(lines), highlight=False, soft_wrap=True)
     if result.constraints:
         console.print()
-        console.print(constraints_table(tuple(result.constraints) + tuple(getattr(result, "implementation_checks", ()))))
+        render_constraints(console, tuple(result.constraints) + tuple(getattr(result, "implementation_checks", ())))
     sampled = getattr(result, "sampled", None)
     if sampled is not None:
         console.print()
@@ -191,12 +270,7 @@ def render_result(console: Console, result: Any, *, title: str) -> None:
     console.print("\n".join(lines), highlight=False, soft_wrap=True)
 
 
-def _metric_table(report: Any) -> Table:
-    table = Table(title="Force step response", title_justify="left")
-    table.add_column("metric")
-    table.add_column("F_load_hat (RFOB)", justify="right")
-    table.add_column("F_load (true)", justify="right")
-    table.add_column(report.model.column, justify="right")
+def _metric_table(console: Console, report: Any) -> None:
     infos = (report.estimate_info, report.true_info, report.model_info)
     rows = (
         ("RiseTime (s)", "rise_time_s"),
@@ -207,14 +281,13 @@ def _metric_table(report: Any) -> Table:
         ("SteadyStateValue (N)", "steady_state_value"),
         ("SteadyStateError (N)", "steady_state_error"),
     )
-    for label, field in rows:
-        table.add_row(label, *(fmt(getattr(i, field)) if i is not None else "-" for i in infos))
-    return table
+    render_table(console, "Force step response",
+           [("metric", "left"), ("F_load_hat (RFOB)", "right"), ("F_load (true)", "right"), (report.model.column, "right")],
+           [[label, *(fmt(getattr(i, field)) if i is not None else "-" for i in infos)] for label, field in rows])
 
 
 def render_simulation(console: Console, source: str, result: Any, report: Any, spec: Any = None) -> None:
     """Print a simulation run and its validation (``source``: where the design came from)."""
-    from rich.markup import escape
 
     c = result.loop
     alpha = result.summary()["alpha"]
@@ -238,7 +311,7 @@ def render_simulation(console: Console, source: str, result: Any, report: Any, s
     if result.divergence is not None:
         console.print(f"[bold red]diverged[/bold red]: {result.divergence.message}", highlight=False, soft_wrap=True)
     else:
-        console.print(_metric_table(report))
+        _metric_table(console, report)
         _key_values(console, f"Deviation from the {report.model.label}", [
             ("RMS, max (F_load_hat)", f"{report.rms_deviation_estimate_n:.4g}, {report.max_deviation_estimate_n:.4g}", "N"),
             ("RMS, max (F_load)", f"{report.rms_deviation_true_n:.4g}, {report.max_deviation_true_n:.4g}", "N"),
@@ -287,18 +360,18 @@ def render_batch(console: Console, loop: Any, batch: Any) -> None:
 
 def render_identification(console: Console, result: Any, design: Any = None) -> None:
     """Print identified parameters, their convergence and the implied design."""
-    table = Table(title="Identified parameters (RLS with projection, eqs. (42)-(47))", title_justify="left")
-    for col, justify in (("phase", "left"), ("param.", "left"), ("value", "right"), ("std. err.", "right"),
-                         ("unit", "left"), ("converged", "right"), ("bounds", "right")):
-        table.add_column(col, justify=justify)
+    rows = []
     for phase in (result.free, result.contact):
         if phase is None:
             continue
         for p in phase.parameters:
-            when = f"{p.convergence_time_s:.4g} s" if p.converged else "[red]no[/red]"
-            bounds = f"{p.lower_bound:.3g}..{p.upper_bound:.3g}" + (" [yellow]at bound[/yellow]" if p.at_bound else "")
-            table.add_row(phase.phase, p.symbol, f"{p.value:.6g}", f"{p.std_error:.2g}", p.unit, when, bounds)
-    console.print(table)
+            when = f"{p.convergence_time_s:.4g} s" if p.converged else ("no", "red")
+            bounds = f"{p.lower_bound:.3g}..{p.upper_bound:.3g}"
+            rows.append([phase.phase, p.symbol, f"{p.value:.6g}", f"{p.std_error:.2g}", p.unit, when,
+                         (bounds + " at bound", "yellow") if p.at_bound else bounds])
+    render_table(console, "Identified parameters (RLS with projection, eqs. (42)-(47))",
+           [("phase", "left"), ("param.", "left"), ("value", "right"), ("std. err.", "right"), ("unit", "left"),
+            ("converged", "right"), ("bounds", "right")], rows)
     # markup off: header cells such as "t [ms]" are not rich tags
     console.print(f"estimates: {result.units_note}", highlight=False, soft_wrap=True, markup=False)
     for line in result.log_columns:
@@ -311,8 +384,6 @@ def render_identification(console: Console, result: Any, design: Any = None) -> 
     if result.rfob_error_rms_n is not None:
         rows.append(("RFOB vs force sensor, RMS / max", f"{result.rfob_error_rms_n:.4g} / {result.rfob_error_max_n:.4g}", "N"))
     _key_values(console, "Log", rows)
-    from rich.markup import escape
-
     for warning in result.warnings:
         console.print(f"[yellow]warning[/yellow] {escape(warning)}", highlight=False, soft_wrap=True)
     inp = result.design_inputs
@@ -416,19 +487,14 @@ def _margin_rows(m: Any, stable: bool = True) -> list:
 
 def render_sensitivity(console: Console, results: Any) -> None:
     """Print DOB sensitivity peaks, one row per alpha*g_DOB."""
-    table = Table(title="DOB sensitivity and co-sensitivity (eqs. (2)-(5))", title_justify="left")
-    for col in ("alpha*g_DOB (rad/s)", "xi (4)", "S peak (dB) @ rad/s", "T peak (dB) @ rad/s",
-                "T bandwidth (rad/s)", "(5)"):
-        table.add_column(col, justify="right")
-    for r in results:
-        table.add_row(
-            fmt(r.alpha_g), fmt(r.xi),
-            f"{r.sensitivity_peak_db:.3g} @ {fmt(r.sensitivity_peak_frequency)}",
-            f"{r.cosensitivity_peak_db:.3g} @ {fmt(r.cosensitivity_peak_frequency)}",
-            fmt(r.cosensitivity_bandwidth),
-            "[green]holds[/green]" if r.bound_5_holds else "[red]violated[/red]",
-        )
-    console.print(table)
+    heads = ("alpha*g_DOB (rad/s)", "xi (4)", "S peak (dB) @ rad/s", "T peak (dB) @ rad/s", "T bandwidth (rad/s)", "(5)")
+    render_table(console, "DOB sensitivity and co-sensitivity (eqs. (2)-(5))", [(h, "right") for h in heads], [[
+        fmt(r.alpha_g), fmt(r.xi),
+        f"{r.sensitivity_peak_db:.3g} @ {fmt(r.sensitivity_peak_frequency)}",
+        f"{r.cosensitivity_peak_db:.3g} @ {fmt(r.cosensitivity_peak_frequency)}",
+        fmt(r.cosensitivity_bandwidth),
+        ("holds", "green") if r.bound_5_holds else ("violated", "red"),
+    ] for r in results])
 
 
 def render_sweep(console: Console, summary: Any) -> None:
@@ -436,14 +502,10 @@ def render_sweep(console: Console, summary: Any) -> None:
     range and the counts."""
     n = summary.points
     shown = summary.shown
-    table = Table(title=f"Sweep of {summary.variable} ({summary.env.value} environment, {n} points)",
-                  title_justify="left")
-    for col in (summary.variable, "feasible", "alpha*g", "C_f", "xi", "w_n", "p", "eta"):
-        table.add_column(col, justify="right")
-    for j in range(summary.rows.size):
-        table.add_row(fmt(float(shown["values"][j])), "yes" if shown["feasible"][j] else "[red]no[/red]",
-                      *(_cell(shown[f], j) for f in ("alpha_g", "c_f", "xi", "wn", "p", "eta")))
-    console.print(table)
+    render_table(console, f"Sweep of {summary.variable} ({summary.env.value} environment, {n} points)",
+           [(h, "right") for h in (summary.variable, "feasible", "alpha*g", "C_f", "xi", "w_n", "p", "eta")],
+           [[fmt(float(shown["values"][j])), "yes" if shown["feasible"][j] else ("no", "red"),
+             *(_cell(shown[f], j) for f in ("alpha_g", "c_f", "xi", "wn", "p", "eta"))] for j in range(summary.rows.size)])
     nf = summary.n_feasible
     console.print(f"{nf} of {n} points feasible" + ("" if nf == n else " [red](see --json/--csv for which)[/red]"),
                   highlight=False, soft_wrap=True)
@@ -487,12 +549,9 @@ def render_adaptive(console: Console, adaptive: Any, fixed: Any, comparison: Any
         ("initial alpha, g, C_f", f"{sc.alpha:.4g}, {sc.g_rad_s:.5g}, {sc.force_gain_per_kg:.5g}", "-, rad/s, 1/kg"),
         ("duration, Ts, I_max", f"{sc.duration_s:g}, {sc.sample_time_s:g}, {sc.current_limit_a:g}", "s, s, A"),
     ])
-    table = Table(title="Updates (no update during the contact transition)", title_justify="left")
-    for col in ("time (s)", "kind", "what was identified and applied"):
-        table.add_column(col)
-    for u in adaptive.updates:
-        table.add_row(f"{u.time_s:.4g}", u.kind, u.note or "")
-    console.print(table)
+    render_table(console, "Updates (no update during the contact transition)",
+           [("time (s)", "left"), ("kind", "left"), ("what was identified and applied", "left")],
+           [[f"{u.time_s:.4g}", u.kind, u.note or ""] for u in adaptive.updates])
     # From the final controller, not summary(): that computes the estimate
     # traces (about 0.2 s) which the table does not show.
     fc = adaptive.final_controller
@@ -501,11 +560,6 @@ def render_adaptive(console: Console, adaptive: Any, fixed: Any, comparison: Any
         ("C_f", f"{fc.c_f_per_kg:.5g}", "1/kg"),
         ("M_mn, M_hat", f"{fc.nominal_mass_kg:.5g}, {fc.identified_mass_kg:.5g}", "kg"),
     ])
-    cmp_table = Table(title="Force response from the last contact (true force)", title_justify="left")
-    cmp_table.add_column("metric")
-    cmp_table.add_column("adaptive", justify="right")
-    if comparison is not None:
-        cmp_table.add_column("fixed", justify="right")
     rows = (("Overshoot (%) (incl. impact)", "overshoot_percent"), ("Peak (N)", "peak_force_n"),
             ("Oscillation p-p, last 2 s (N)", "oscillation_amplitude_n"),
             ("Envelope decay (1/s)", "oscillation_decay_per_s"), ("SettlingTime 2 % (s)", "settling_time_s"),
@@ -515,12 +569,10 @@ def render_adaptive(console: Console, adaptive: Any, fixed: Any, comparison: Any
             return "not settled"
         return fmt(getattr(m, field))
 
-    for label, field in rows:
-        cells = [cell(metrics, field)]
-        if comparison is not None:
-            cells.append(cell(comparison.fixed, field))
-        cmp_table.add_row(label, *cells)
-    console.print(cmp_table)
+    render_table(console, "Force response from the last contact (true force)",
+           [("metric", "left"), ("adaptive", "right")] + [("fixed", "right")] * (comparison is not None),
+           [[label, cell(metrics, field)] + ([] if comparison is None else [cell(comparison.fixed, field)])
+            for label, field in rows])
     if adaptive.diverged:
         console.print(f"[bold red]adaptive run diverged[/bold red]: {adaptive.divergence_message}", highlight=False, soft_wrap=True)
     elif metrics.settled:

@@ -660,8 +660,16 @@ def _largest_admissible_xi(ok_at, boundaries=None) -> float | None:
         return 1.0
     lo, hi = float(grid[i]), float(grid[i + 1])
     # Batched bisection: 64 sub-intervals a pass (one vectorised solve each),
-    # until the bracket is below 1e-12 relative (about 6 passes).
+    # until the bracket is below 1e-12 relative (about 6 passes), or until both
+    # ends round down to the same 3 significant figures: the end the full
+    # bisection would find lies in [lo, hi), so it rounds to that value too, and
+    # where that value is admissible it is the answer (1 or 2 passes).
+    tried_rounded = False
     while hi - lo > 1e-12 * hi:
+        if not tried_rounded and (rounded := _round_down_3sf(lo)) == _round_down_3sf(hi):
+            tried_rounded = True
+            if ok_at(np.array([rounded]))[0]:
+                return rounded
         points = np.linspace(lo, hi, 65)
         inside = ok_at(points[1:-1])
         last = int(np.flatnonzero(inside)[-1]) + 1 if inside.any() else 0
