@@ -2,12 +2,15 @@
 `python -c "import typer, rich, numpy"` measured in the same run, and of
 `rfob simulate` with no options.
 
-Run:  python benchmarks/bench_startup.py [--repeat 21]
+Run:  python benchmarks/bench_startup.py [--repeat 21] [--instructions]
 
 Prints the median of each and the ratio (targets: design, check-bounds and
 export <= 1.5x the baseline; simulate <= 0.4 s).  Both
 commands run in the same interpreter (sys.executable), interleaved so that
-drift of the machine affects them alike.
+drift of the machine affects them alike.  ``--instructions`` adds the
+instruction count of one run of each under valgrind's callgrind (one BLAS
+thread, a fixed hash seed): it does not move with the machine's load, as the
+wall time of a shared machine does by 30 %.
 """
 
 from __future__ import annotations
@@ -41,9 +44,31 @@ def wall(cmd: list[str]) -> tuple[float, float]:
     return t1 - t0, (r1.ru_utime - r0.ru_utime) + (r1.ru_stime - r0.ru_stime)
 
 
+def instructions(cmd: list[str]) -> int | None:
+    """Instructions executed by one run of ``cmd`` (callgrind), None without valgrind."""
+    import os
+    import re
+
+    valgrind = shutil.which("valgrind")
+    if valgrind is None:
+        return None
+    if cmd and cmd[0] == ONE_THREAD:
+        cmd = cmd[1:]
+    env = {**os.environ, "OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1",
+           "PYTHONHASHSEED": "0"}
+    with tempfile.TemporaryDirectory() as tmp:
+        # the console script is a Python file: run it by the interpreter, which valgrind follows
+        r = subprocess.run([valgrind, "--tool=callgrind", f"--callgrind-out-file={tmp}/out", *cmd],
+                           stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, env=env, check=False)
+    found = re.search(r"Collected : (\d+)", r.stderr)
+    return int(found.group(1)) if found else None
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeat", type=int, default=21)
+    parser.add_argument("--instructions", action="store_true",
+                        help="also count each command's instructions under callgrind (valgrind)")
     args = parser.parse_args()
     rfob = shutil.which("rfob")
     launcher = [rfob] if rfob else [sys.executable, "-m", "rfob_cli"]
@@ -82,6 +107,15 @@ def main() -> None:
         med, mc = statistics.median(times[name]), statistics.median(cpu[name])
         print(f"{name:<50s} wall {med * 1e3:7.1f} ms {med / base:5.2f}x ({med / one:4.2f}x 1-thread)   "
               f"cpu {mc * 1e3:7.1f} ms {mc / base_cpu:5.2f}x")
+    if args.instructions:
+        print("instructions (callgrind, one run each, 1 BLAS thread, PYTHONHASHSEED=0):")
+        counts = {name: instructions(cmd) for name, cmd in cases.items() if not name.startswith("baseline, 1")}
+        base_n = next(iter(counts.values()))
+        if base_n is None:
+            print("  valgrind not found")
+            return
+        for name, n in counts.items():
+            print(f"{name:<50s} {n / 1e6:9.1f} M {n / base_n:5.2f}x" if n else f"{name:<50s} failed")
 
 
 if __name__ == "__main__":
