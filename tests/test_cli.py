@@ -190,6 +190,7 @@ def test_python_m_and_installed_script():
 _EXIT_PROBE = """
 import atexit, os, sys
 atexit.register(lambda: os.write(2, b"exit handler\\n"))
+atexit.register(lambda: sys.stdout.write("written at exit\\n"))  # buffered: only a flush prints it
 sys.argv = ["rfob", *{args}]
 from rfob_cli.cli import run
 run()
@@ -200,15 +201,32 @@ run()
                                         (["check-bounds", "--alpha-g", "900", "--c-f", "0.8", "--beta", "0.9",
                                           "--env", "stiff", "--k-env", "3e4"], 1)])
 def test_the_console_script_keeps_exit_code_exit_handlers_and_output(args, code):
-    r = subprocess.run([sys.executable, "-c", _EXIT_PROBE.format(args=args)], capture_output=True, text=True)
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONUNBUFFERED"}  # stdout block-buffered, as a pipe is
+    r = subprocess.run([sys.executable, "-c", _EXIT_PROBE.format(args=args)], capture_output=True, text=True,
+                       env=env)
     assert r.returncode == code, r.stderr
     assert r.stderr.endswith("exit handler\n")
+    assert r.stdout.endswith("written at exit\n")  # the exit handlers, then the flush
     if code == 0:
-        assert json.loads(r.stdout)["ok"] is True  # flushed whole
+        assert json.loads(r.stdout.removesuffix("written at exit\n"))["ok"] is True
     elif code == 1:
         assert "FAIL" in r.stdout
     else:
         assert r.stderr.startswith("rfob: error: --k-env:")
+
+
+def test_a_profiler_or_a_caller_gets_control_back(tmp_path):
+    # the quick exit is the console script's alone: under cProfile the profile is written, and a
+    # caller that runs the module (runpy, IPython's %run) continues after it
+    out = tmp_path / "profile.out"
+    r = subprocess.run([sys.executable, "-m", "cProfile", "-o", str(out), "-m", "rfob_cli", "design", "--json"],
+                       capture_output=True, text=True)
+    assert r.returncode == 0 and out.stat().st_size > 0
+    code = ("import runpy, sys\nsys.argv = ['rfob', 'design', '--json']\n"
+            "try: runpy.run_module('rfob_cli', run_name='__main__')\n"
+            "except SystemExit as e: print('caller continues', e.code, file=sys.stderr)")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert r.returncode == 0 and r.stderr == "caller continues 0\n"
 
 
 class _Exited(Exception):
@@ -235,10 +253,13 @@ def test_the_console_script_skips_the_teardown_unless_a_thread_runs(thread, monk
 
     monkeypatch.setattr(os, "_exit", fake_exit)
     monkeypatch.setattr(cli, "_install_signal_handlers", lambda: None)
-    if not thread:  # this process as a fresh one: no other test's thread or pool
+    # this process as the console script's: its __main__ runs run(), no other test's pool is loaded,
+    # and no thread but the one this test starts
+    monkeypatch.setattr(sys.modules["__main__"], "run", cli.run, raising=False)
+    for name in ("concurrent.futures.thread", "multiprocessing", "pdb"):
+        monkeypatch.delitem(sys.modules, name, raising=False)
+    if not thread:
         monkeypatch.setattr(threading, "active_count", lambda: 1)
-        for name in ("concurrent.futures.thread", "multiprocessing"):
-            monkeypatch.delitem(sys.modules, name, raising=False)
     release = threading.Event()
     worker = threading.Thread(target=release.wait) if thread else None
     if worker:

@@ -105,6 +105,26 @@ def test_cells_are_text_not_markup():
     assert "[bold]x[/bold].csv" in text and "[counts]" in text
 
 
+@pytest.mark.parametrize("cell", ["C:\\dir\\", "x\\", "\\[bold]"], ids=["path", "trailing", "before-tag"])
+@pytest.mark.parametrize("style", ["", "red"])
+def test_a_backslash_is_printed_as_it_is(cell, style):
+    # rich's escape() doubles a final backslash (one that would escape a following tag): right before a
+    # style's closing tag, not before the padding
+    text = ours([("a", "left"), ("b", "right")], [[(cell, style) if style else cell, "1"]], 80)
+    row = next(line for line in text.splitlines() if line.startswith("│"))
+    assert row == f"│ {cell} │ 1 │"
+
+
+def test_wide_characters_and_tabs_keep_the_box_straight():
+    # a CJK character takes two terminal cells, a tab is expanded: every line of the box as wide
+    from rich.cells import cell_len
+
+    for width in (80, 16):
+        text = ours([("name", "left"), ("v", "right")], [["東京 東京東京", "1"], ["a\tb", "22"]], width)
+        assert len({cell_len(line) for line in text.splitlines()[1:]}) == 1, text
+    assert "東京東京" in ours([("name", "left"), ("v", "right")], [["東京 東京東京", "1"]], 16)
+
+
 def test_styled_cells_carry_their_style_and_their_width():
     out = io.StringIO()
     console = Console(file=out, width=80, force_terminal=True, color_system="standard", emoji=False)

@@ -2253,9 +2253,8 @@ def run() -> None:
     standard streams are flushed as at a normal exit, and the process then
     ends with :func:`os._exit`, skipping only that teardown.  Every file this
     tool writes is closed before its command returns (:mod:`rfob_cli.io.files`).
-    The normal exit is kept where teardown can matter: a thread still running,
-    a thread or process pool that joins its workers at exit, a stream that
-    cannot be flushed, an exit status that is not a number.
+    The normal exit is kept wherever teardown or the return can matter
+    (:func:`_normal_exit_needed`).
     """
     try:
         main()
@@ -2265,25 +2264,39 @@ def run() -> None:
     _quick_exit(code)
 
 
+def _normal_exit_needed(code: object) -> bool:
+    """Whether this process must end by the interpreter's normal exit: a status that is not a
+    number; a thread still running, or a thread or process pool that joins its workers at exit; a
+    profiler, tracer, coverage or debugger that reports when the program returns (``python -m
+    cProfile -m rfob_cli``); a caller that runs this module and continues (runpy, IPython's
+    ``%run``: the process's ``__main__`` is not the console script or ``rfob_cli.__main__``)."""
+    import atexit
+    import threading
+
+    monitoring = getattr(sys, "monitoring", None)  # Python 3.12+: coverage's tracer
+    watched = monitoring is not None and any(monitoring.get_tool(i) is not None for i in range(6))
+    entry = getattr(sys.modules.get("__main__"), "run", None)
+    return (not isinstance(code, int) or not hasattr(atexit, "_run_exitfuncs") or threading.active_count() > 1
+            or "concurrent.futures.thread" in sys.modules or "multiprocessing" in sys.modules
+            or sys.gettrace() is not None or sys.getprofile() is not None or watched or bool(sys.flags.inspect)
+            or "pdb" in sys.modules or entry is not run)
+
+
 def _quick_exit(code: object) -> NoReturn:
     import atexit
     import os
-    import threading
 
-    if code is None:
-        code = EXIT_OK
-    run_exit_handlers = getattr(atexit, "_run_exitfuncs", None)
-    if (not isinstance(code, int) or run_exit_handlers is None or threading.active_count() > 1
-            or "concurrent.futures.thread" in sys.modules or "multiprocessing" in sys.modules):
+    code = EXIT_OK if code is None else code
+    if _normal_exit_needed(code):
         sys.exit(code)
-    run_exit_handlers()
+    atexit._run_exitfuncs()
     try:
         for stream in (sys.stdout, sys.stderr):
             if stream is not None:
                 stream.flush()
     except (OSError, ValueError):  # a closed pipe: Python's own exit reports it
         sys.exit(code)
-    os._exit(code)
+    os._exit(code)  # type: ignore[arg-type]  # an int: _normal_exit_needed
 
 
 def _param_name(exc: Exception) -> str | None:

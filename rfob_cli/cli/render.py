@@ -87,24 +87,50 @@ def _widths(natural: list[int], stages: list[list[int]], room: int) -> list[int]
     return widths
 
 
-def _lines(text: str, width: int, header: bool = False) -> list[str]:
-    import textwrap
+def _wrap(text: str, width: int, break_words: bool) -> list[str]:
+    # greedy word wrap by terminal cells (a wide character counts 2, as rich counts it)
+    out: list[str] = []
+    line = ""
+    for word in text.split():
+        while break_words and cell_len(word) > width:  # a header's word, as the last resort
+            cut = max(1, max(i for i in range(1, len(word) + 1) if cell_len(word[:i]) <= width or i == 1))
+            if line:
+                out.append(line)
+                line = ""
+            out.append(word[:cut])
+            word = word[cut:]
+        joined = f"{line} {word}" if line else word
+        if line and cell_len(joined) > width:
+            out.append(line)
+            line = word
+        else:
+            line = joined
+    return out + [line] if line or not out else out
 
+
+def _lines(text: str, width: int, header: bool = False) -> list[str]:
     out = []
     for part in text.split("\n"):
         # only a header's word is broken (a narrow column of long numbers under it)
-        out += textwrap.wrap(part, width, break_long_words=header, break_on_hyphens=False) \
-            if cell_len(part) > width else [part]
+        out += _wrap(part, width, header) if cell_len(part) > width else [part]
     return out
+
+
+def _markup(text: str, style: str) -> str:
+    # the cell's text printed as it is: escape() doubles a final backslash (as one that would escape a
+    # tag after it), right before the closing tag of a style but not before the padding
+    return f"[{style}]{escape(text)}[/]" if style and text else escape(text + " ")[:-1]
 
 
 def render_table(console: Console, title: str, columns: list[tuple[str, str]], rows: list[list[Cell]]) -> None:
     """Print a table drawn as rich's default one (heavy-head box, bold header, italic title) and laid
     out here in one pass: the cells are text, so rich's general layout (about 10 ms a table, most of
     ``rfob design``'s rendering) has nothing to add.  ``columns``: (header, justify), justify "left",
-    "right" or "center".  When the console is too narrow, cells wrap at spaces, the widest column
-    first (:func:`_widths`); a word is never broken, only a header's as a last resort."""
-    cells = [[(c, "") if isinstance(c, str) else c for c in row] for row in rows]
+    "right" or "center".  When the console is too narrow, the headers of number columns wrap at
+    spaces, then text columns, then numbers with their units, the widest column first
+    (:func:`_widths`); a word is never broken, only a header's as a last resort.  Cells are text (``[bold]`` is printed as it is); tabs are
+    expanded, and a wide character counts two cells, as rich counts it."""
+    cells = [[(c.expandtabs(), "") if isinstance(c, str) else (c[0].expandtabs(), c[1]) for c in row] for row in rows]
     heads = [h for h, _ in columns]
 
     def longest(texts: list[list[str]], split: Callable[[str], list[str]]) -> list[int]:
@@ -114,9 +140,12 @@ def render_table(console: Console, title: str, columns: list[tuple[str, str]], r
     word, header_word = longest(data, str.split), longest([[h] for h in heads], str.split)
     cell = longest(data, lambda t: t.split("\n"))
     natural = [max(c, h) for c, h in zip(cell, longest([[h] for h in heads], lambda t: t.split("\n")))]
-    # first text columns wrap at spaces, then numbers with their units ("0.0132 s"), then header words break
-    whole = [max(c if justify != "left" else w, h) for c, w, h, (_, justify) in zip(cell, word, header_word, columns)]
-    stages = [whole, [max(w, h) for w, h in zip(word, header_word)], word]
+    # first the headers of number columns wrap at spaces, then text (left) columns, then numbers with
+    # their units ("0.0132 s"), then header words break
+    numeric = [justify != "left" for _, justify in columns]
+    stages = [[max(c, h) if q else n for c, h, n, q in zip(cell, header_word, natural, numeric)],
+              [max(c if q else w, h) for c, w, h, q in zip(cell, word, header_word, numeric)],
+              [max(w, h) for w, h in zip(word, header_word)], word]
     widths = _widths(natural, stages, console.width - 3 * len(columns) - 1)
     box = _BOX if (console.encoding or "").lower().startswith("utf") else _ASCII_BOX
 
@@ -135,10 +164,7 @@ def render_table(console: Console, title: str, columns: list[tuple[str, str]], r
                 text = lines[k] if k < len(lines) else ""
                 pad = w - cell_len(text)
                 left = pad if justify == "right" else (pad // 2 if justify == "center" else 0)
-                shown = escape(text)
-                style = "bold" if header else style
-                if style and text:
-                    shown = f"[{style}]{shown}[/]"
+                shown = _markup(text, "bold" if header else style)
                 parts.append(" " * (left + 1) + shown + " " * (pad - left + 1))
             out.append(edge[0] + edge[1].join(parts) + edge[2])
         return out
