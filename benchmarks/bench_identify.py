@@ -1,10 +1,11 @@
 """Speed of the identification core on a 150,000-row log (issue 4), and of
 the whole `rfob identify` command on a log of any size (issue 11, "Speed").
 
-Run:  python benchmarks/bench_identify.py [--repeat 7] [--rows 150000] [--cli-only]
+Run:  python benchmarks/bench_identify.py [--repeat 7] [--rows 150000] [--cli-only] [--staircase]
 
 Writes two logs to a temporary directory (closed-form multisine free motion
-then contact, Ts = 0.1 ms, 0.1 um noise and quantisation):
+then contact, Ts = 0.1 ms, 0.1 um noise and quantisation; ``--staircase``:
+the same noise before a 1 um quantiser, a staircase):
 
 * ``typical``: Table I plant with friction; the projection acts only in the
   first few samples;
@@ -54,7 +55,7 @@ from rfob_cli.identification.logs import read_log  # noqa: E402
 from rfob_cli.io.csvfiles import write_csv_atomic  # noqa: E402
 
 
-def make_log(path: Path, rows: int, friction: bool) -> None:
+def make_log(path: Path, rows: int, friction: bool, staircase: bool = False) -> None:
     ts = 1e-4
     n1 = (2 * rows) // 3
     t = np.arange(rows) * ts
@@ -77,7 +78,9 @@ def make_log(path: Path, rows: int, friction: bool) -> None:
     f_load = np.where(contact, 2.0 * v + 6500.0 * (x - 0.002), 0.0)
     force = 0.025 * a + kv * v + kc * np.tanh(v / 1e-3) + 0.1 + f_load
     rng = np.random.default_rng(0)
-    xm = 1e-7 * np.round((x + 1e-7 * rng.standard_normal(rows)) / 1e-7)
+    # a staircase: 0.1 um of noise before a 1 um quantiser (an encoder's counts)
+    q = 1e-6 if staircase else 1e-7
+    xm = q * np.round((x + 1e-7 * rng.standard_normal(rows)) / q)
     write_csv_atomic(path, {"t": t, "x": xm, "current": force / 0.5,
                             "phase": contact, "force": f_load}, fmt="%.10g")
 
@@ -151,6 +154,9 @@ def main() -> None:
     parser.add_argument("--rows", type=int, default=150_000)
     parser.add_argument("--cli-only", action="store_true",
                         help="measure only the whole `rfob identify` command and its baseline")
+    parser.add_argument("--staircase", action="store_true",
+                        help="log the position on a 1 um lattice (0.1 um of noise before the quantiser) "
+                             "instead of 0.1 um of noise on a 0.1 um lattice")
     args = parser.parse_args()
     from rfob_cli.simulation.kernel import kernel_available
 
@@ -163,7 +169,7 @@ def main() -> None:
         tmp = Path(tmp)
         for name, friction in (("typical", True), ("dense-events", False)):
             path = tmp / f"{name}.csv"
-            make_log(path, args.rows, friction)
+            make_log(path, args.rows, friction, args.staircase)
             t_cli, m_cli, t_base, m_base = bench_cli(path, args.repeat)
             print(f"{name} ({args.rows} rows, {path.stat().st_size / 1e6:.1f} MB of CSV, "
                   f"median of {args.repeat}):")

@@ -697,7 +697,8 @@ def test_import_does_not_pull_scipy_or_the_design():
 
 
 def closed_loop_log(*, m=0.5, kf=5.0, kvsc=2.0, kclmb=0.8, d=20.0, k=2e4, noise=0.0, quant=0.0,
-                    seed=2, force_scale=1.0, lattice=False):
+                    seed=2, force_scale=1.0, lattice=False, offset=0.0,
+                    substeps=None):
     """DOB position control in free motion (multisine, 2 s), an approach,
     then force control in contact (2 s), from :func:`rfob_cli.simulation.run.simulate`
     on the design for the true plant and environment; the log holds the
@@ -706,8 +707,11 @@ def closed_loop_log(*, m=0.5, kf=5.0, kvsc=2.0, kclmb=0.8, d=20.0, k=2e4, noise=
     encoder or an ADC logs it and as the kernel measures since its version 5),
     the current and the controller's mode.  ``force_scale`` scales the
     contact multisine (1.5 N at 3 Hz, 1 N at 17 Hz, 0.5 N at 41 Hz around
-    4 N; at 3 the mean is 12 N).  Sub-steps: 10, more where the Coulomb
-    friction is stiff (``k_clmb/(v_s M) Ts/N <= 0.2``).
+    4 N; at 3 the mean is 12 N).  ``offset``: the wall and the motion moved by
+    it (the encoder's zero relative to the wall: a sub-quantum offset changes
+    the staircase without noise; the contact offset is then ``-K offset``).
+    Sub-steps (``substeps`` None): 10, more where the Coulomb friction is stiff
+    (``k_clmb/(v_s M) Ts/N <= 0.2``).
     """
     from rfob_cli import design, make_inputs
     from rfob_cli.simulation.run import Environment, Plant, Reference, Sensor, SimulationSettings, simulate
@@ -723,11 +727,11 @@ def closed_loop_log(*, m=0.5, kf=5.0, kvsc=2.0, kclmb=0.8, d=20.0, k=2e4, noise=
           + 3e-4 * np.sin(2 * np.pi * 9.7 * t + 2))
     xe = np.where(t < 2.0, xe * (0.5 - 0.5 * np.cos(np.pi * fade)), 0.0)
     gap = 0.01
-    xref = -0.6 * gap + xe + np.clip((t - 2.0) / 0.3, 0.0, 1.0) * (0.6 * gap + 1e-3)
+    xref = offset - 0.6 * gap + xe + np.clip((t - 2.0) / 0.3, 0.0, 1.0) * (0.6 * gap + 1e-3)
     fref = 4.0 * max(1.0, force_scale) + force_scale * (
         1.5 * np.sin(2 * np.pi * 3 * t) + np.sin(2 * np.pi * 17 * t + 1) + 0.5 * np.sin(2 * np.pi * 41 * t + 2))
-    substeps = max(10, math.ceil(kclmb / (1e-3 * m) * ts / 0.2))
-    r = simulate(loop, plant, Environment(k, d),
+    substeps = substeps or max(10, math.ceil(kclmb / (1e-3 * m) * ts / 0.2))
+    r = simulate(loop, plant, Environment(k, d, position_m=offset),
                  Reference(kind="profile", profile_time_s=tuple(t), profile_force_n=tuple(fref)),
                  SimulationSettings(duration_s=n * ts, sample_time_s=ts, initial_gap_m=gap, substeps=substeps),
                  Sensor(encoder_resolution_m=quant, noise_std_m=noise, seed=seed), position_reference=xref)
@@ -976,6 +980,52 @@ def test_standard_errors_cover_the_truth_on_the_closed_loop_reproducer():
     full = np.array([truth[0], truth[1], truth[2], 0.0, truth[3], truth[4], 0.0])
     cov = coverage(np.array(est), np.array(se), full)
     assert np.all((cov >= 0.85) & (cov <= 0.99)), cov
+
+
+# Coverage on staircase logs (issue 11, item 2): the position Q(x + n), a 1 um quantiser
+# with noise 0, 0.1 and 0.3 um before it -- less than half a quantum, so the error is the
+# deterministic staircase, not white noise.  50 logs per case: the seed draws the noise
+# and a sub-quantum offset of the wall and the motion (the encoder's zero), which with
+# noise 0 is what changes the staircase; 100 sub-steps (the simulator's integration error,
+# e.g. D_env -1.35 % on Table I with 10, is a bias no standard error describes).  Measured
+# before the re-quantisation term (M, k_vsc, k_clmb, F_d, D_env, K_env, offset):
+# issue 11  0: 1.00 0.66 0.66 1.00 0.96 1.00 1.00   0.1 um: 0.92 0.68 0.62 0.98 0.90 1.00 1.00
+#         0.3 um: 0.94 0.80 0.76 0.96 0.82 0.92 0.96
+# Table I   0: 0.84 1.00 1.00 1.00 1.00 0.00 0.00   0.1 um: 0.88 1.00 1.00 1.00 1.00 0.00 0.00
+#         0.3 um: 0.92 0.96 0.92 0.96 1.00 0.00 0.00
+# (Table I: K_env -0.013 %, 4-5 standard errors, a bias of the 10 ms window of sigma the
+# staircase needs; the same with the simulator's true position).  Now (the staircase
+# re-quantised, rfob_cli.identification.identify, "Convergence and uncertainty"):
+# issue 11  0: 1.00 0.90 0.88 1.00 1.00 1.00 1.00   0.1 um: 0.94 1.00 1.00 1.00 1.00 1.00 1.00
+#         0.3 um: 0.94 0.98 0.98 0.98 1.00 0.96 0.98
+# Table I   0: 0.94 1.00 1.00 1.00 1.00 1.00 1.00   0.1 um: 0.90 1.00 1.00 1.00 1.00 1.00 1.00
+#         0.3 um: 0.92 1.00 1.00 0.96 1.00 1.00 1.00
+# The intervals are asserted not to be too narrow; many are wider than 95 % (coverage
+# 1.00): the staircase's error is bounded (a uniform offset through a deterministic map),
+# lighter-tailed than a Gaussian, and the sandwich alone already covered M, F_d, K_env and
+# the offset of the issue-11 plant in every log.
+STAIRCASE_PLANTS = {"issue11": dict(), "table1": dict(m=0.025, kf=0.5, kvsc=0.3, kclmb=0.05, d=2.0, k=6500.0)}
+
+
+@pytest.mark.parametrize("plant", STAIRCASE_PLANTS)
+@pytest.mark.parametrize("noise", [0.0, 1e-7, 3e-7])
+def test_standard_errors_cover_the_truth_on_staircase_logs(plant, noise):
+    case = STAIRCASE_PLANTS[plant]
+    est, se, truth, conv = [], [], [], []
+    for seed in range(1000, 1050):
+        offset = ((seed - 1000) * 0.6180339887) % 1.0 * 1e-6   # spread over the quantum
+        log, tr = closed_loop_log(noise=noise, quant=1e-6, lattice=True, seed=seed, offset=offset,
+                                  substeps=100, **case)
+        res = identify(log, IdentificationOptions(thrust_n_per_a=case.get("kf", 5.0), nominal_mass_kg=tr[0]))
+        assert_allclose(res.position_quantum_m, 1e-6, rtol=1e-6)
+        est.append(all_values(res))
+        se.append(std_errors(res))
+        truth.append([tr[0], tr[1], tr[2], 0.0, tr[3], tr[4], -tr[4] * offset])
+        conv.append([p.converged for ph in (res.free, res.contact) for p in ph.parameters])
+    cov = coverage(np.array(est), np.array(se), np.array(truth))
+    conv = np.array(conv).all(axis=0)
+    assert conv.all(), conv                       # well determined: every estimate converged
+    assert np.all(cov[conv] >= 0.85), cov
 
 
 @pytest.mark.parametrize("drift, noise, determined", [(0.017, 0.0, True), (0.017, 1e-7, False),

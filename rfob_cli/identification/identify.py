@@ -342,7 +342,43 @@ plant through ``u_c``; that plant's covariance is carried over, ``Cov_c +=
 J Cov_nc J^T`` with ``J = -P_c sum mu^(n-1-k) rho_c rho_nc^T``.  Coverage
 of the 95 % intervals (``tests/test_identification.py``, every parameter):
 0.89-0.96 on the reference log at 0.1 um (100 seeds), 0.90-0.96 on the
-closed-loop issue-11 log at 1 um (50 seeds).  The standard error describes
+closed-loop issue-11 log at 1 um (50 seeds).
+
+A staircase is not such noise.  On a lattice with less noise than half a
+quantum (``position_quantum_m`` found, the noise below ``q/2``) the
+position's error is a deterministic function of the motion, coloured far
+beyond the residuals' zero crossings and entering the regressors
+themselves (errors in variables): the sandwich alone covered k_vsc and
+k_clmb of the closed-loop issue-11 plant in 62-80 % of the logs at 0, 0.1
+and 0.3 um before a 1 um quantiser.  The staircase is therefore
+propagated (:func:`_requantised_covariance`): the motion, smoothed off
+the lattice (Savitzky-Golay over the window of ``sigma``), is quantised
+again at ``REQUANTISE_COPIES = 8`` offsets ``(b + 1/2) q/8`` of the
+lattice, and each copy's staircase changes the phase's estimate, to first
+order in the regressors' filtered channels and exactly through ``tanh``,
+by ``-P sum_k w_k rho_k F[a . d channels]_k`` over the last
+``REQUANTISE_MEMORIES/(1 - mu)`` rows (2 forgetting memories; O(1/(1 -
+mu)), whatever the log's length); the mean of their outer products is the
+staircase's covariance, with its colour through the differences, the
+window and the filter, and its bias from the offset included.  It and the
+sandwich are two estimates of the same position error (the sandwich sees
+only the residuals, which on a staircase both over- and under-state it;
+the copies do not see noise in the current or under the quantiser):
+the covariance is the larger of the two in every direction
+(:func:`_covariance_union`).  With a window widened for the quantum the
+window check's change of the contact estimate is a bias, not noise
+(deterministic input): its outer product is added (Table I: K_env
+-0.013 %, 4-5 standard errors, from the 10 ms window, would otherwise
+never be covered).  Coverage over 50 logs per case (seeded noise and a
+sub-quantum offset of the wall: the staircase itself changes;
+``test_standard_errors_cover_the_truth_on_staircase_logs``): issue-11 plant
+0.88-1.00, Table I 0.90-1.00 for every parameter.  Many intervals are wider
+than 95 %: a bounded staircase error is lighter-tailed than a Gaussian
+one, and the sandwich alone was conservative for M, F_d, K_env and the
+offset of the issue-11 plant (coverage 1.00 before).  A log with noise of
+half a quantum or more is dithered: the sandwich alone.
+
+The standard error describes
 the random error from noise, not a bias from an unmodelled effect (the
 simulator's own integration error, e.g. D_env -1.5 % with its default 10
 sub-steps on the Table I contact, is many standard errors at 0.1 um).
@@ -360,9 +396,10 @@ import numpy as np
 from rfob_cli.errors import DataError, UndeterminedError
 from rfob_cli.identification.logs import MotionLog
 from rfob_cli.loop.model import TABLE_I
-from rfob_cli.identification.regressors import (CHANNELS, MAX_SIGMA_WINDOW_S, channels, noise_half_width,
-                                                noisy_lattice, position_noise_std, quantisation_step,
-                                                sigma_half_width, velocity_noise_std)
+from rfob_cli.identification.regressors import (CHANNELS, MAX_SIGMA_WINDOW_S, _savgol_row, channels,
+                                                corrected_sigma, noise_half_width, noisy_lattice,
+                                                position_noise_std, quantisation_step, savgol_smooth,
+                                                savgol_velocity, sigma_half_width, velocity_noise_std)
 from rfob_cli.numerics.filters import recursive_filter_last
 from rfob_cli.loop.validation import ParameterError, in_range, positive
 from rfob_cli.records import frozen
@@ -1425,6 +1462,163 @@ def _covariance(run: RlsRun, rho: np.ndarray, y: np.ndarray, mu: float) -> tuple
     return dof * (P @ S @ P), rms
 
 
+def _covariance_union(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """The covariance ``L V max(Lambda, 1) V^T L^T`` (``a = L L^T``, ``L^-1 b L^-T
+    = V Lambda V^T``): at least ``a`` and at least ``b`` in every direction
+    (the larger of two estimates of the same error, module docstring,
+    "Convergence and uncertainty")."""
+    try:
+        chol = np.linalg.cholesky(a)
+    except np.linalg.LinAlgError:  # a singular sandwich: no direction to compare in
+        return a + b
+    m = np.linalg.solve(chol, np.linalg.solve(chol, b).T)
+    lam, vec = np.linalg.eigh(0.5 * (m + m.T))
+    lv = chol @ vec
+    return (lv * np.maximum(lam, 1.0)) @ lv.T
+
+
+#: Re-quantised copies of a staircase log (:func:`_requantised_covariance`),
+#: at the lattice offsets ``(b + 1/2) q/B``, ``b = 0..B-1``.
+REQUANTISE_COPIES = 8
+#: Rows re-quantised: the last ``REQUANTISE_MEMORIES/(1 - mu)`` of the phase
+#: (forgetting weights down to ``e^-2``, 98 % of the information), at most
+#: ``REQUANTISE_MAX_ROWS``.
+REQUANTISE_MEMORIES = 2.0
+REQUANTISE_MAX_ROWS = 1 << 16
+
+
+def _requantised_covariance(log: MotionLog, opt: IdentificationOptions, mask: np.ndarray, idx: np.ndarray,
+                            rho: np.ndarray, mu: float, quantum: float, half_width: int, noise_ratio: float,
+                            warm: int, coefficients) -> np.ndarray:
+    """Covariance of a phase's final estimate from the quantiser's
+    staircase (module docstring, "Convergence and uncertainty").
+
+    The motion is smoothed off the lattice (Savitzky-Golay, the window of
+    ``sigma``) and quantised again at :data:`REQUANTISE_COPIES` offsets of
+    the lattice; each copy's staircase ``dx`` changes the residual of the
+    regression by ``-F[a_acc dx'' + a_vel dx' + a_sig d sigma + a_pos dx]``
+    (``d sigma`` exact, through the ``tanh``) and the weighted
+    least-squares estimate, to first order, by ``P sum_k w_k rho_k
+    d_k``.  The covariance is the mean of the outer products of these
+    changes: the staircase's own colour, through the differences, the window
+    of ``sigma`` and the filter, without modelling it.
+
+    Parameters
+    ----------
+    log : MotionLog
+        The log (its positions on a lattice of ``quantum`` with less noise
+        than half of it).
+    opt : IdentificationOptions
+        The options of the identification.
+    mask, idx, rho : numpy.ndarray
+        The phase's usable rows (bool, the log's length), the rows its
+        regression used and its filtered regressors there.
+    mu : float
+        The phase's forgetting factor.
+    quantum : float
+        The lattice's step [m].
+    half_width : int
+        The window of ``sigma`` (chosen for the quantum).
+    noise_ratio : float
+        The correction of ``sigma`` (:func:`_sigma_half_width`).
+    warm : int
+        Rows of the filter's warm-up (:func:`_warmup_samples`).
+    coefficients : sequence of 4 floats
+        ``a_acc, a_vel, a_sig, a_pos``: free motion ``M, k_vsc, k_clmb, 0``;
+        contact ``M, k_vsc + D_env, k_clmb, K_env``.
+
+    Returns
+    -------
+    numpy.ndarray, shape (p, p)
+    """
+    from rfob_cli.simulation.kernel import lowpass_block_rows  # C, numpy fallback
+
+    n = log.n_samples
+    ts = log.sample_time_s
+    m = half_width
+    vs = opt.coulomb_smoothing_m_per_s
+    k = idx.size if mu >= 1.0 else min(idx.size, int(math.ceil(REQUANTISE_MEMORIES / (1.0 - mu))))
+    k = min(k, REQUANTISE_MAX_ROWS)
+    # the window's rows: from the filter's warm-up before its first row (the
+    # whole phase when it holds it all) to the phase's last, as a slice of the
+    # mask from ``first`` (no array of the log's length)
+    first = int(np.argmax(mask)) if k == idx.size else max(0, int(idx[idx.size - k]) - warm)
+    first = int(np.argmax(mask[first:int(idx[-1]) + 1])) + first
+    win = mask[first:int(idx[-1]) + 1]
+    pad = 2 * m + 2  # every stencil of the window, and the smoothing's margin
+    a0 = max(0, first - pad - m)
+    b0 = min(n, int(idx[-1]) + 1 + pad + m)
+    smooth = savgol_smooth(log.position_m[a0:b0], m, opt.coulomb_velocity_order)
+    c = (np.arange(REQUANTISE_COPIES) + 0.5) / REQUANTISE_COPIES * quantum
+    # row 0 the smoothed motion, then the staircases of the copies
+    dx = np.empty((REQUANTISE_COPIES + 1, smooth.size))
+    dx[0] = smooth
+    dx[1:] = quantum * np.floor((smooth[None, :] - c[:, None]) / quantum + 0.5) + c[:, None] - smooth[None, :]
+    # the velocity inside sigma (linear in the position: full stencils by
+    # convolution, within m of the log's own ends as savgol_velocity)
+    span = smooth.size
+    dv = np.zeros(dx.shape)
+    if span > 2 * m:
+        kern = _savgol_row(m, opt.coulomb_velocity_order, 1)[::-1] / ts
+        for i in range(dx.shape[0]):
+            dv[i, m:span - m] = np.convolve(dx[i], kern, mode="valid")
+    ends = ([(0, min(span, 3 * m + 1), 0, min(span, m))] if a0 == 0 else []) + (
+        [(max(0, span - 3 * m - 1), span, max(0, span - m), span)] if b0 == n else [])
+    for lo, hi, e0, e1 in ends:  # rows e0..e1-1 from a block lo..hi-1 that ends where the log does
+        for i in range(dx.shape[0]):
+            dv[i, e0:e1] = savgol_velocity(dx[i, lo:hi], ts, m, opt.coulomb_velocity_order)[e0 - lo:e1 - lo]
+    v0, dv, dx = dv[0], dv[1:], dx[1:]
+    # beyond 20 v_s (plus the largest change) tanh is 1 to working precision
+    near = np.abs(v0) <= 20.0 * vs + float(np.max(np.abs(dv)))
+    a_acc, a_vel, a_sig, a_pos = (float(v) for v in coefficients)
+    parts, kept = [], []
+    for a, b in _segments(win):
+        a, b = a + first, b + first
+        r0, r1 = a - a0, b - a0
+        # minus the change of the residual's raw channel (sample times, copies)
+        d = np.zeros((REQUANTISE_COPIES, b - a))
+        at = np.flatnonzero(near[r0:r1])
+        if at.size and a_sig != 0.0:
+            s0 = np.tanh(v0[r0 + at] / vs)
+            s1 = np.tanh((v0[r0 + at] + dv[:, r0 + at]) / vs)
+            if noise_ratio > 0.0:
+                s0 = corrected_sigma(s0, noise_ratio)
+                s1 = corrected_sigma(s1, noise_ratio)
+            d[:, at] = a_sig * (s1 - s0)
+        d += (a_acc / (ts * ts)) * (dx[:, r0 + 1:r1 + 1] - 2.0 * dx[:, r0:r1] + dx[:, r0 - 1:r1 - 1])
+        d += (a_vel / (2.0 * ts)) * (dx[:, r0 + 1:r1 + 1] - dx[:, r0 - 1:r1 - 1])
+        d += a_pos * dx[:, r0:r1]
+        skip = min(warm, (b - a) // 2)  # the regression's own warm-up
+        parts.append(lowpass_block_rows(np.ascontiguousarray(d.T), opt.filter_cutoff_rad_s, ts,
+                                        opt.filter_order)[skip:])
+        kept.append(np.arange(a + skip, b))
+    d = np.concatenate(parts) if len(parts) > 1 else parts[0]
+    kept = np.concatenate(kept) if len(kept) > 1 else kept[0]
+    del parts, dx, dv
+    phi = rho[np.searchsorted(idx, kept)]
+    # weighted least squares (rows weighted from the end, as the forgetting
+    # does) in centred, scaled columns: z = phi T, theta = T theta_z
+    w = np.exp(math.log(mu) * np.arange(kept.size - 1, -1, -1.0)) if mu < 1.0 else np.ones(kept.size)
+    centre = np.average(phi, axis=0, weights=w)
+    centre[-1] = 0.0  # the constant, the last column
+    scale = np.sqrt(np.average((phi - centre) ** 2, axis=0, weights=w))
+    scale = np.where(scale > 0, scale, 1.0)
+    T = np.diag(1.0 / scale)
+    T[-1, :-1] = -centre[:-1] / scale[:-1] / phi[:, -1].mean()
+    z = phi @ T
+    zw = z * w[:, None]
+    dev = -(T @ np.linalg.solve(zw.T @ z, zw.T @ d)).T   # (copies, p)
+    cov = dev.T @ dev / REQUANTISE_COPIES
+    if k < idx.size:
+        # a memory longer than the rows re-quantised: the ratio of the effective
+        # samples, the phase's (geometric sums, no array of its length) to these
+        big = idx.size
+        n_eff = (float(big) if mu >= 1.0 else
+                 (1.0 - mu ** big) ** 2 / (1.0 - mu) ** 2 / ((1.0 - mu ** (2 * big)) / (1.0 - mu * mu)))
+        cov *= (w.sum() ** 2 / (w * w).sum()) / n_eff
+    return cov
+
+
 def _coupling(run: RlsRun, rho: np.ndarray, other: np.ndarray, mu: float) -> np.ndarray:
     """``d delta_final / d theta_other`` of a regression whose output is
     ``u - other theta_other``: ``-P sum_k mu^(n-1-k) rho_k other_k^T``
@@ -1767,13 +1961,17 @@ def _determined(log, phase, idx, run, mu, spec, warnings):
 
 
 def _phase_result(phase, spec, log, idx, run, rho, y, mu, lo, hi, opt, t_used, cond, warnings,
-                  extra_cov=None, check=None):
+                  extra_cov=None, check=None, staircase_cov=None):
     """The :class:`PhaseIdentification` of a run and its covariance (plus
     ``extra_cov``, the propagated uncertainty of the free-motion plant for
     the contact phase; ``check``: ``(estimate, window_s, window2_s)`` of the
-    window check)."""
+    window check; ``staircase_cov``: :func:`_requantised_covariance` of a
+    staircase log, joined with the sandwich by :func:`_covariance_union`,
+    and the window check's change then counted as an uncertainty)."""
     _determined(log, phase, idx, run, mu, spec, warnings)
     cov, rms = _covariance(run, rho, y, mu)
+    if staircase_cov is not None:
+        cov = _covariance_union(cov, staircase_cov)
     if extra_cov is not None:
         cov = cov + extra_cov
     se = np.sqrt(np.maximum(np.diag(cov), 0.0))
@@ -1812,6 +2010,14 @@ def _phase_result(phase, spec, log, idx, run, rho, y, mu, lo, hi, opt, t_used, c
         ref = np.abs(final)
         ref[-1] = max(ref[-1], scale[-1])
         limited = (shift > WINDOW_CHECK_SE * se) & (shift > WINDOW_CHECK_REL * ref)
+    se_check = se
+    if check is not None and staircase_cov is not None:
+        # a staircase is deterministic: the change with the wider window is the
+        # window's bias, not noise the standard error holds -- counted in it
+        d = np.asarray(check[0]) - final
+        cov = cov + np.outer(d, d)
+        se = np.sqrt(np.maximum(np.diag(cov), 0.0))
+        determined = se <= np.maximum(np.abs(final), scale)
     for i, (name, sym, unit) in enumerate(spec):
         conv = bool(math.isfinite(tconv[i]) and t_end - tconv[i] >= opt.convergence_hold_s
                     and determined[i] and not limited[i])
@@ -1820,7 +2026,8 @@ def _phase_result(phase, spec, log, idx, run, rho, y, mu, lo, hi, opt, t_used, c
                 f"{phase}: {sym} depends on the velocity window inside tanh(x'/v_s): {final[i]:.4g} {unit} with "
                 f"{1e3 * check[1]:.3g} ms, {check[0][i]:.4g} {unit} with {1e3 * check[2]:.3g} ms "
                 f"({100 * abs(check[0][i] / final[i] - 1) if final[i] else math.inf:.3g} %, "
-                f"{abs(check[0][i] - final[i]) / se[i] if se[i] > 0 else math.inf:.3g} standard errors): the "
+                f"{abs(check[0][i] - final[i]) / se_check[i] if se_check[i] > 0 else math.inf:.3g} standard "
+                "errors): the "
                 "Coulomb regressor does not resolve the motion near reversals at this noise (a bias the "
                 "standard error does not include); not converged")
         at_b = bool(final[i] <= lo[i] or final[i] >= hi[i])
@@ -1904,6 +2111,10 @@ def _identify(log: MotionLog, opt: IdentificationOptions) -> IdentificationResul
     # noise above 0.1 nm (and the rounding of the position): not a smooth
     # closed-form or simulated log, whose fourth differences are ~1e-11 m
     noisy = max(noise_x, quantum) > max(NOISE_FLOOR_M, 1e-9 * float(np.max(np.abs(log.position_m))))
+    # a staircase: a lattice with less noise than half a quantum (its error
+    # is not white: "Convergence and uncertainty")
+    staircase = quantum > 0.0 and noise_x < 0.5 * quantum
+
     warm = _warmup_samples(opt, ts, noisy)
     lo_f_hi, lo_c_hi = _default_bounds(log, opt)
     min_len = max(1, int(round(opt.min_phase_s / ts)))
@@ -2028,9 +2239,12 @@ def _identify(log: MotionLog, opt: IdentificationOptions) -> IdentificationResul
     else:
         idx, phi, yv, run, cond = fr
         fr = None  # the filtered channels are not needed any more (memory)
+        stair = (_requantised_covariance(log, opt, free_mask, idx, phi, opt.forgetting_free, quantum, m_sigma,
+                                         sigma_ratio, warm, (*run.estimates[-1][:3], 0.0))
+                 if staircase else None)
         free_res, free_cov = _phase_result("free", FREE_PARAMETERS, log, idx, run, phi, yv,
                                            opt.forgetting_free, lo_f_hi[:, 0], lo_f_hi[:, 1], opt,
-                                           t[idx], cond, warnings)
+                                           t[idx], cond, warnings, staircase_cov=stair)
         del phi, yv
         plant = tuple(float(v) for v in run.estimates[-1])
         free_trace = (idx, run.estimates)
@@ -2067,6 +2281,11 @@ def _identify(log: MotionLog, opt: IdentificationOptions) -> IdentificationResul
             jac = _coupling(crun, phic, phinc, opt.forgetting_contact)
             extra = jac @ free_cov @ jac.T
         del phinc
+        stair = None
+        if staircase:
+            env = crun.estimates[-1]
+            stair = _requantised_covariance(log, opt, contact_mask, cidx, phic, opt.forgetting_contact, quantum,
+                                            m_sigma, sigma_ratio, warm, (pl[0], pl[1] + env[0], pl[2], env[1]))
         check = None
         win2 = _check_window(log, opt, m_sigma, noise_x, quantum, sigma_ratio)
         if win2 is not None:
@@ -2080,7 +2299,7 @@ def _identify(log: MotionLog, opt: IdentificationOptions) -> IdentificationResul
             check = (run2.estimates[-1], 2.0 * m_sigma * ts, 2.0 * win2[0] * ts)
         contact_res, _ = _phase_result("contact", CONTACT_PARAMETERS, log, cidx, crun, phic, yc,
                                        opt.forgetting_contact, lo, hi, opt, t[cidx], cond, warnings,
-                                       extra, check)
+                                       extra, check, stair)
         del phic, yc
     else:
         warnings.append("no contact samples: the environment is not identified")

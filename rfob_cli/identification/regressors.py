@@ -9,11 +9,13 @@ the constant.
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
 
-__all__ = ["savgol_derivative_weights", "sigma_half_width", "savgol_velocity", "channels", "CHANNELS",
+__all__ = ["savgol_derivative_weights", "savgol_smooth", "sigma_half_width", "savgol_velocity", "channels",
+           "CHANNELS",
            "position_noise_std", "velocity_noise_std", "noise_half_width", "corrected_sigma",
            "quantisation_step", "noisy_lattice",
            "SIGMA_NOISE_RATIO", "MAX_SIGMA_WINDOW_S", "LATTICE_SIGNIFICANCE"]
@@ -45,11 +47,36 @@ def savgol_derivative_weights(m: int, order: int = 3) -> np.ndarray:
     Ts)^2/6``); degree 5 is flat to ``O((omega m Ts)^6)``, with more noise
     than the cubic over the same span.
     """
+    return _savgol_row(m, order, 1)[m + 1:].copy()
+
+
+@functools.lru_cache(maxsize=64)
+def _savgol_row(m: int, order: int, derivative: int) -> np.ndarray:
+    """Weights on ``x_{k-m}..x_{k+m}`` of the ``derivative``-th coefficient of
+    the least-squares polynomial of degree ``min(order, 2m)`` (times ``Ts^d/d!``);
+    read-only (cached)."""
     j = np.arange(-m, m + 1, dtype=np.float64)
     order = min(int(order), 2 * m)
-    vander = np.vander(j, order + 1, increasing=True)
-    row = np.linalg.pinv(vander)[1]
-    return row[m + 1:]
+    row = np.linalg.pinv(np.vander(j, order + 1, increasing=True))[derivative]
+    row.flags.writeable = False
+    return row
+
+
+def savgol_smooth(position_m: np.ndarray, half_width: int, order: int = 5) -> np.ndarray:
+    """Savitzky-Golay smoothing of degree ``order`` over ``+-half_width``
+    samples (the centre value of the local polynomial); within
+    ``half_width`` of the ends the samples are kept as they are.
+
+    A position between the steps of a lattice, for re-quantising the motion
+    (:func:`rfob_cli.identification.identify.identify`, "Convergence and
+    uncertainty").
+    """
+    x = np.asarray(position_m, dtype=np.float64)
+    m = int(half_width)
+    out = x.copy()
+    if x.size > 2 * m and m > 0:
+        out[m:x.size - m] = np.convolve(x, _savgol_row(m, order, 0)[::-1], mode="valid")
+    return out
 
 
 def sigma_half_width(window_s: float | None, sample_time_s: float, n: int | None = None) -> int:
