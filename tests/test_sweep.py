@@ -294,12 +294,6 @@ def _reference_figures(env, m, d, k, gv, ag, cf):
     return float(settling(poles, num)[0]), float(ref_damping(vf_poles(m, dd, kk, gv, ag, cf))[0])
 
 
-SUBSAMPLED = pytest.mark.xfail(
-    reason="known gap: a point between two verified samples of a sweep larger than VERIFY_POINTS is only "
-           "interpolated; measured worst 1.39 x design() (Table I, K = 31.6 N/m, 301 points, 60 verified)",
-    strict=False)
-
-
 def _fidelity_id(c):
     return f"{c[0]}-{c[1]}-{c[2] or 'table1'}"
 
@@ -307,8 +301,9 @@ def _fidelity_id(c):
 # every sweep of the grid verified at every point; the first two also verified on 60 points only
 @pytest.mark.parametrize("case, verify", [
     *(pytest.param(c, None, id=f"{_fidelity_id(c)}-every-point-verified") for c in FIDELITY_GRID),
-    *(pytest.param(c, 60, marks=SUBSAMPLED, id=f"{_fidelity_id(c)}-verified-on-60-points")
-      for c in FIDELITY_GRID[:2])])
+    # a point between two verified samples was only interpolated: 1.39 x design() at K = 31.6 N/m (301
+    # points, 60 verified) until the narrow intervals had every point verified
+    *(pytest.param(c, 60, id=f"{_fidelity_id(c)}-verified-on-60-points") for c in FIDELITY_GRID[:2])])
 def test_objective_sweep_point_is_the_design_of_design(case, verify, fidelity_log, monkeypatch):
     """Each checked point of a fast-objective sweep against design() computed on its own there.
 
@@ -344,6 +339,32 @@ def test_objective_sweep_point_is_the_design_of_design(case, verify, fidelity_lo
             assert ts_s <= SETTLING_RATIO * ts_d, (where, ts_s, ts_d)
         else:
             assert z_s >= z_d - 0.005, (where, z_s, z_d)
+
+
+def test_objective_sweep_between_anchors_where_the_admissible_set_grows(fidelity_log):
+    """Regression (issue 9): between the anchors at D = 0.896 and 1.116 N s/m of a D sweep the set with
+    the floor grows; design() finds xi = 0.390 at 0.909 (settling 0.0227 s), the anchors' figures
+    cannot show it, and the interpolated design settled in 0.0252 s (1.11 x).  Now the
+    designs of the segment between the anchors' reveal it and the interval is refined.  Dense points
+    between those anchors of a sweep larger than its verified samples, against design() at each."""
+    from test_objective import FLOOR
+
+    v = env_range(1e-3, 1e3, 40_000, parameter="d_env")
+    r = _sweep("stiff-damping", v, variable="d_env")
+    m, k, gv = TABLE_I.mass_kg, TABLE_I.k_env_n_per_m, TABLE_I.g_v_rad_s
+    worst = (0.0, None)
+    for i in np.unique(np.round(np.linspace(*np.searchsorted(v, [0.9, 0.97]), 40)).astype(int)):
+        d = design(_make_inputs("stiff-damping", d_env=float(v[i])))
+        ts_d, z_d = _reference_figures("stiff-damping", m, float(v[i]), k, gv, d.loop.alpha_g_rad_s,
+                                       d.loop.c_f_per_kg)
+        if not (d.feasible and z_d >= FLOOR - 1e-6):
+            continue
+        assert r.feasible[i], v[i]
+        ts_s, z_s = _reference_figures("stiff-damping", m, float(v[i]), k, gv, r.alpha_g[i], r.c_f[i])
+        assert z_s >= FLOOR - 1e-6, (v[i], z_s)
+        worst = max(worst, (ts_s / ts_d, float(v[i])))
+    fidelity_log.append((worst[0], f"stiff-damping d_env = {worst[1]}"))
+    assert worst[0] <= SETTLING_RATIO, worst  # measured 1.046 (1.110 before, at D = 0.909)
 
 
 @pytest.mark.parametrize("case", [FIDELITY_GRID[1], FIDELITY_GRID[4]], ids=["table1-d_env", "motor-k_env"])
@@ -495,12 +516,15 @@ def test_streamed_sweep_equals_the_in_memory_sweep(tmp_path, monkeypatch, case, 
 
 def test_streamed_sweep_with_replaced_designs_and_unresolved_points(tmp_path, monkeypatch):
     # few anchors, no refinement: points whose interpolated design is not admissible (replaced by an
-    # anchor's, or unresolved), non-sample points among them
-    for name, value in (("MAX_ANCHORS", 4), ("MAX_SOLVES", 1), ("VERIFY_POINTS", 60)):
+    # anchor's, or unresolved), non-sample points among them; one design of the segment between the
+    # anchors' (the left one's), so that some replacements fail too
+    for name, value in (("MAX_ANCHORS", 4), ("MAX_SOLVES", 1), ("VERIFY_POINTS", 60), ("SEGMENT_STEPS", 1)):
         monkeypatch.setattr(sw, name, value)
     v = env_range(10.0, 1e6, 12000)
     r, _ = _assert_streamed_equals_in_memory(tmp_path, "stiff-damping", v, eta=1.0)
     assert np.any(r.status == sw.UNRESOLVED) and np.any(r.status == sw.NO_DESIGN) and np.any(r.feasible)
+    # a replacement keeps the given eta (it was the anchor's (xi, k) with eta from (36): 0.63 .. 11.5)
+    assert_allclose(r.eta[r.feasible], 1.0, rtol=1e-8)
 
 
 def test_streamed_sweep_of_unsorted_and_repeated_values(tmp_path, monkeypatch):

@@ -94,7 +94,8 @@ BYTES_PER_POINT_VF = 110
 BYTES_PER_REPLACED = 900
 """Memory per point whose interpolated design is not admissible, streamed or not: its replacement
 design, figures and place in the continuity report are kept until the sweep is written (measured
-about 880 B with ``--eta 1``, where 43 % of the points are replaced; none with the defaults)."""
+about 880 B with ``--eta 1``, where 43 % of the points are replaced; with the defaults at 1e6 points
+0 to 782, points of the narrow intervals of the refinement)."""
 REPLACED_BUDGET_BYTES = MEMORY_BUDGET_BYTES
 """The memory the replaced points of a sweep may take (:func:`_within_replacement_budget`)."""
 
@@ -144,6 +145,17 @@ VERIFY_POINTS = 16384
 """Points of a sweep at which the interpolated design is verified (every point of a smaller sweep)."""
 MAX_SOLVES = 1500
 """Solutions of the objective one sweep may compute (anchors and checks)."""
+SEGMENT_TOL = 0.03
+"""An interpolated design may settle this much (relative) slower than a design of the segment between
+its anchors' designs at its environment (:data:`SEGMENT_STEPS` of them) before its interval is refined."""
+SEGMENT_STEPS = 9
+"""Designs of that segment tried (evenly spaced in log, both anchors' own included)."""
+SEGMENT_SAMPLES = 16
+"""Verified samples of an interval at which the segment is tried (every one of a smaller interval)."""
+DENSE_SPACINGS = 2.0
+"""An interval of anchors at most this many sample spacings wide has every point verified."""
+SETTLING_BAND_SWEEP = 0.02 * (1.0 - SWEEP_BAND_MARGIN)
+"""The band the segment's designs are judged against: the anchors' (an anchor could be such a design)."""
 LOCAL_TOL = 1e-4
 """The continuation's zoom ends at this step (log coordinates); design()'s global search at 1e-5."""
 
@@ -258,8 +270,9 @@ class SweepResult:
         objective's figure; a bandwidth objective reports its bandwidth in
         rad/s here) and the least damping with ``g_v`` of the design given,
         at the points where the sweep verified it (every point of a sweep
-        of at most :data:`VERIFY_POINTS` distinct values; else the anchors
-        and that many points evenly spaced), NaN elsewhere.
+        of at most :data:`VERIFY_POINTS` distinct values; else the anchors,
+        that many points evenly spaced and every point of the narrow
+        intervals of the refinement), NaN elsewhere.
     jumps : tuple of dict
         With an objective: where its figure jumps by more than
         :data:`JUMP_RATIO` between neighbouring points of
@@ -1306,13 +1319,29 @@ def _objective_plan(env: Env, base, variable: str, v: np.ndarray, ranks: _Ranks)
     and, once those pass, at every point for admissibility): each must
     be admissible, meet the damping floor with ``g_v`` where an anchor of its
     interval does, and settle within :data:`CHECK_TOL` of its anchors' settling
-    times (interpolated in log).  An interval that fails gets an anchor in its
-    middle (continued from both ends, and the global search; the best kept),
-    the worst intervals first, down to intervals
-    without interior points or :data:`MAX_SOLVES` solutions; where the budget
-    leaves a point failing, the better of its interpolated design and its two
-    anchors' ``(xi, k)`` is taken.  Between the verified points of a sweep
-    larger than :data:`VERIFY_POINTS` the design is interpolated, not verified.
+    times (interpolated in log).  Those figures cannot show an optimum that
+    moves inside the interval (the set with the floor grows between two
+    anchors, and design() there finds designs neither anchor's neighbourhood
+    holds): with the fast objective, in an interval whose anchors' figures
+    differ by more than :data:`SEGMENT_TOL`, at up to :data:`SEGMENT_SAMPLES`
+    of its samples the interpolated design must also settle within
+    :data:`SEGMENT_TOL` of the best of :data:`SEGMENT_STEPS` designs of the
+    segment between the two anchors' designs (in log ``xi``, ``k``, at that
+    environment, judged with the anchors' margins).  An interval that fails
+    gets an anchor in its middle (continued from both ends, and the global
+    search; the best kept; where only the segment's designs failed it, one
+    search from the best of them at the middle, unless it misses the floor),
+    the worst intervals first, down to narrow intervals or :data:`MAX_SOLVES`
+    solutions.  An interval of at most
+    :data:`DENSE_SPACINGS` sample spacings (narrow: only the refinement makes
+    them, where the optimum changes) has every point verified, the segment
+    tried at each; a point there that fails takes the best of its interpolated
+    design and the segment's designs (the anchors' at its ends), and only
+    where that fails too is the interval split further (down to neighbouring
+    points).  Where the budget leaves a point failing, it takes that
+    replacement too.  Between the verified points of a wide interval of a
+    sweep larger than :data:`VERIFY_POINTS` the design is interpolated, not
+    verified.
 
     Global (over the whole range, whatever the spans): the anchors and their
     refinement, the verified samples, the points where the budget left a
@@ -1351,6 +1380,8 @@ def _objective_plan(env: Env, base, variable: str, v: np.ndarray, ranks: _Ranks)
     # a floor above the user's: the designs interpolated between anchors on the floor stay above it
     obj_m = _replace(obj, min_damping=min(obj.min_damping + SWEEP_FLOOR_MARGIN, 0.5 * (1.0 + obj.min_damping))) \
         if interpolated else obj
+
+    floor_m = obj_m.min_damping * (1.0 - 1e-9)
 
     def solve(inp, start=None):
         solves[0] += 1
@@ -1392,8 +1423,10 @@ def _objective_plan(env: Env, base, variable: str, v: np.ndarray, ranks: _Ranks)
         if nxt is not None:
             res[int(ia[j])] = better(res[int(ia[j])], continued(ranks.uniq(ia[j]), (nxt,)))
 
-    def interpolate(keys, sel):
-        """The interpolated designs at the points ``sel`` (indices into v), anchors ``keys`` (ranks)."""
+    def interpolate(keys, sel, at_w=None):
+        """The interpolated designs at the points ``sel`` (indices into v), anchors ``keys`` (ranks);
+        ``at_w``: the weight of the right anchor instead of the point's place between them (a design
+        of the segment between the anchors' designs, at the point's environment)."""
         rl = [res[int(k)] for k in keys]
         good = np.array([r is not None for r in rl])
         sol = np.array([[r.xi, r.second] if r is not None else [np.nan, np.nan] for r in rl])
@@ -1407,6 +1440,8 @@ def _objective_plan(env: Env, base, variable: str, v: np.ndarray, ranks: _Ranks)
             # anchors whose values have one logarithm (values a few ulps apart): the left one's design, not 0/0
             dl = la[j] - la[j - 1]
             w = np.clip(np.where(dl > 0, (ls_ - la[j - 1]) / np.where(dl > 0, dl, 1.0), 0.0), 0.0, 1.0)
+            if at_w is not None:
+                w = np.full(m, float(at_w))
             with np.errstate(invalid="ignore", divide="ignore"):
                 lx = (1 - w) * np.log(sol[j - 1, 0]) + w * np.log(sol[j, 0])
                 ls = (1 - w) * np.log(sol[j - 1, 1]) + w * np.log(sol[j, 1])
@@ -1497,13 +1532,126 @@ def _objective_plan(env: Env, base, variable: str, v: np.ndarray, ranks: _Ranks)
             w = (np.log(ranks.uniq(ranks_s)) - la[j - 1]) / (la[j] - la[j - 1])
             ref = np.exp((1.0 - w) * np.log(fa[j - 1]) + w * np.log(fa[j]))
         floor_due = (za[j - 1] >= floor) | (za[j] >= floor)
+        judged.update(ref=ref, lo=fa[j - 1], hi=fa[j], due=floor_due)
         inadmissible = inside & valid_s & ~c_s.ok
         low = inside & valid_s & c_s.ok & floor_due & ~(zeta_s >= floor)
         slow = (inside & valid_s & c_s.ok & np.isfinite(fa[j - 1]) & np.isfinite(fa[j])
                 & worse(fig_s, fa[j - 1], fa[j], ref))
         with np.errstate(invalid="ignore", divide="ignore"):
             excess = np.where(inadmissible | low, np.inf, np.where(slow, fig_s / ref, 0.0))
-        return j, inadmissible | low | slow, excess
+            # the anchors' figures cannot show an optimum that moves inside the interval (the set
+            # with the floor grows there): the designs of the segment between the anchors' can
+            # (where the anchors' figures differ: where they agree the optimum has not moved away)
+            differ = ~(np.abs(np.log(fa[j] / fa[j - 1])) <= math.log1p(SEGMENT_TOL))
+            beaten = segment_excess(keys, j, inside & valid_s & c_s.ok & (zeta_s >= floor) & differ)
+            missed = beaten > 1.0 + SEGMENT_TOL
+            excess = np.where(missed, np.maximum(excess, beaten), excess)
+        judged["missed_only"] = missed & ~(inadmissible | low | slow)
+        return j, inadmissible | low | slow | missed, excess
+
+    judged: dict = {}  # the last flags' references at the samples
+
+    def segment(keys, idx):
+        """The :data:`SEGMENT_STEPS` designs of the segment between the anchors' designs (log ``xi``,
+        ``k`` or ``gamma``, the anchors' own at its ends) at the points ``idx``, one batch a step
+        (``ok`` False where interpolation has no design)."""
+        for t in np.linspace(0.0, 1.0, SEGMENT_STEPS):
+            ok_t, c_t = interpolate(keys, idx, at_w=t)
+            c_t = c_t.take(np.arange(idx.size))  # a copy: the mask below writes into it
+            c_t.ok[:] &= ok_t
+            yield c_t
+
+    def replacements(keys, fl):
+        """At the samples ``fl`` (places in ``ranks_s``): the better of the interpolated design and
+        the designs of the segment between its anchors' (theirs at its ends) at this environment:
+        ``(valid, designs, figures, least dampings)``."""
+        idx = sample[fl]
+        fix_valid, fix_c = interpolate(keys, idx)
+        best_f, best_z = fig_s[fl].copy(), zeta_s[fl].copy()
+        kk_f, dd_f = kk_at(idx), dd_at(idx)
+        for cand in segment(keys, idx):
+            f, z = _figures(env, base, cand, kk_f, dd_f)
+            take = score(f, z) < score(best_f, best_z)
+            fix_c.put(take, cand.take(take))
+            best_f[take], best_z[take] = f[take], z[take]
+        return fix_valid | fix_c.ok, fix_c, best_f, best_z
+
+    unfixed: dict = {}  # (a, b, samples inside) of a narrow interval -> its replacements fail somewhere
+
+    def replaced_fail(keys, j, flagged, q):
+        """Of the narrow intervals ``q`` with flagged samples, those where a flagged sample's
+        replacement still fails the checks (then the interval is split after all)."""
+        counts = np.bincount(j, minlength=keys.size)
+        key = {int(p): (int(keys[p - 1]), int(keys[p]), int(counts[p])) for p in q}
+        new = [p for p in key if key[p] not in unfixed]
+        if new:
+            fl = np.flatnonzero(flagged & np.isin(j, new))
+            ok, c, f, z = replacements(keys, fl)
+            with np.errstate(invalid="ignore", divide="ignore"):
+                due, ref, lo, hi = (judged[n][fl] for n in ("due", "ref", "lo", "hi"))
+                slow = np.isfinite(lo) & np.isfinite(hi) & worse(f, lo, hi, ref)
+            fails = ~(ok & c.ok) | (due & ~(z >= floor)) | slow
+            for p in new:
+                unfixed[key[p]] = bool(np.any(fails[j[fl] == p]))
+        return np.array([p for p in q if unfixed[key[int(p)]]], np.int64)
+
+    def segment_starts(keys, mids):
+        """The best designs of the segment between the anchors' designs at the points of ranks
+        ``mids``, as ``{mid: (xi, k)}`` (``(xi, gamma)``); None where none is admissible and meets
+        the floor."""
+        at_mid = ranks.first(np.array(mids, np.int64))
+        best, start = np.full(at_mid.size, np.inf), [None] * at_mid.size
+        for c_t in segment(keys, at_mid):
+            f, z = _figures(env, base, c_t, kk_at(at_mid), dd_at(at_mid), band=SETTLING_BAND_SWEEP)
+            with np.errstate(invalid="ignore"):
+                take = np.flatnonzero(c_t.ok & (z >= floor_m) & (f < best))
+            best[take] = f[take]
+            for q in take.tolist():
+                start[q] = (float(c_t.xi[q]), float(c_t.gamma[q] if env is Env.DAMPING else c_t.k[q]))
+        return dict(zip(mids, start))
+
+    seg_best: dict = {}  # (a, b, samples inside) -> (ranks checked, their best figure on the segment)
+
+    def segment_excess(keys, j, inside):
+        """At up to :data:`SEGMENT_SAMPLES` samples of each interval: the interpolated design's figure
+        over the best of :data:`SEGMENT_STEPS` designs of the segment between its two anchors' (each
+        at the sample's environment, with the anchors' margins); 0 where not checked."""
+        out = np.zeros(ranks_s.size)
+        if obj.name != "fast" or keys.size < 2:
+            return out
+        at = np.flatnonzero(inside)
+        if at.size == 0:
+            return out
+        cut = np.flatnonzero(np.diff(j[at])) + 1
+        todo, known = [], []
+        for grp in np.split(at, cut):
+            q = int(j[grp[0]])
+            key = (int(keys[q - 1]), int(keys[q]), grp.size)
+            if key not in seg_best:
+                most = grp.size if is_narrow(keys, np.array([q]))[0] else SEGMENT_SAMPLES
+                pick = grp[np.unique(np.round(np.linspace(0.0, grp.size - 1.0, min(grp.size, most)))
+                                     .astype(np.int64))]
+                todo.append((key, pick))
+            known.append(key)
+        if todo:
+            pick = np.concatenate([p for _, p in todo])
+            sel = sample[pick]
+            best = np.full(pick.size, np.inf)
+            for c_t in segment(keys, sel):
+                f, z = _figures(env, base, c_t, kk_at(sel), dd_at(sel), band=SETTLING_BAND_SWEEP)
+                with np.errstate(invalid="ignore"):
+                    best = np.where((z >= floor_m) & (f < best), f, best)
+            at_r = ranks_s[pick]
+            lo = 0
+            for key, p in todo:
+                seg_best[key] = (at_r[lo:lo + p.size], best[lo:lo + p.size])
+                lo += p.size
+        for key in known:
+            r_k, b_k = seg_best[key]
+            q = np.searchsorted(ranks_s, r_k)
+            with np.errstate(invalid="ignore", divide="ignore"):
+                out[q] = np.where(np.isfinite(b_k), fig_s[q] / b_k, 0.0)
+        return out
 
     lost_in: dict = {}  # (a, b) anchors' ranks -> ranks of the points between whose design is not admissible
 
@@ -1530,11 +1678,56 @@ def _objective_plan(env: Env, base, variable: str, v: np.ndarray, ranks: _Ranks)
         return np.array([j for j in range(1, keys.size) if lost_in[(int(keys[j - 1]), int(keys[j]))].size],
                         np.int64)
 
+    def add_samples(more, c_m):
+        """Make the points of ranks ``more`` (not samples), whose designs are ``c_m``, samples: their
+        figures computed, the samples kept in order; returns that order (of old then new samples)."""
+        nonlocal ranks_s, sample, fig_s, zeta_s
+        at_m = ranks.first(more)
+        fig_m, zeta_m = _figures(env, base, c_m, kk_at(at_m), dd_at(at_m))
+        order = np.argsort(np.concatenate([ranks_s, more]), kind="stable")
+        ranks_s = np.concatenate([ranks_s, more])[order]
+        sample = ranks.first(ranks_s)
+        fig_s, zeta_s = np.concatenate([fig_s, fig_m])[order], np.concatenate([zeta_s, zeta_m])[order]
+        return order
+
+    dense_done: set = set()  # intervals whose every point is a sample
+
+    def is_narrow(keys, q):
+        """Whether the intervals ``q`` (right anchors' places in ``keys``) are narrow: at most
+        :data:`DENSE_SPACINGS` sample spacings wide, in a sweep of more points than samples."""
+        width = keys[q] - keys[q - 1]
+        return (width >= 2) & (width <= DENSE_SPACINGS * nu / VERIFY_POINTS) if nu > VERIFY_POINTS else \
+            np.zeros(np.size(q), bool)
+
+    def narrow_points(keys):
+        """The points (ranks, not samples yet) of the intervals of ``keys`` at most
+        :data:`DENSE_SPACINGS` sample spacings wide: the refinement made them, where the optimum
+        changes, and a change between two samples is seen only at the points between them."""
+        if nu <= VERIFY_POINTS or keys.size < 2:
+            return np.zeros(0, np.int64)
+        narrow = np.flatnonzero(is_narrow(keys, np.arange(1, keys.size)))
+        new = [np.arange(keys[q] + 1, keys[q + 1]) for q in narrow.tolist()
+               if (int(keys[q]), int(keys[q + 1])) not in dense_done]
+        dense_done.update((int(keys[q]), int(keys[q + 1])) for q in narrow.tolist())
+        return np.setdiff1d(np.concatenate(new), ranks_s) if new else np.zeros(0, np.int64)
+
     while True:
         j, flagged, excess = flags(keys)
         bad = np.unique(j[flagged])
         bad = bad[keys[bad] - keys[bad - 1] >= 2]
+        # a narrow interval has every point verified: those that fail are replaced (below), a
+        # bisection down to neighbouring points would cost a dozen solutions for each
+        narrow = is_narrow(keys, bad)
+        bad = np.union1d(bad[~narrow], replaced_fail(keys, j, flagged, bad[narrow]))
         lost = np.zeros(0, np.int64)
+        if bad.size == 0 and (more := narrow_points(keys)).size:
+            # the samples pass: the points of the narrow intervals become samples, and are verified
+            valid_m, c_m = interpolate(keys, ranks.first(more))
+            order = add_samples(more, c_m)
+            valid_s = np.concatenate([valid_s, valid_m])[order]
+            c_s = ob.Candidates(*(np.concatenate([getattr(c_s, f), getattr(c_m, f)])[order]
+                                  for f in c_s.__dataclass_fields__))
+            continue
         if bad.size == 0 and not every_point_checked:
             # the samples pass: every point, whose interpolated design must be admissible too
             # (interpolated again only in the intervals split since the last time)
@@ -1549,12 +1742,18 @@ def _objective_plan(env: Env, base, variable: str, v: np.ndarray, ranks: _Ranks)
         np.maximum.at(worst, j[flagged], excess[flagged])
         worst[lost] = np.inf
         bad = bad[np.argsort(-worst[bad], kind="stable")]
+        # intervals flagged only by the segment's designs: the best of them is where to search from
+        segment_only = set(np.unique(j[flagged]).tolist()) - set(j[flagged & ~judged["missed_only"]].tolist())
+        starts = segment_starts(keys, [(int(keys[q - 1]) + int(keys[q])) // 2 for q in bad.tolist()
+                                       if q in segment_only]) if segment_only else {}
         done = []
         for jb in bad:
             a, b = int(keys[jb - 1]), int(keys[jb])
             mid = (a + b) // 2
-            # continued from both anchors, and design()'s own search (the best kept)
-            res[mid] = better(continued(ranks.uniq(mid), (res[a], res[b])), solve(at(ranks.uniq(mid))))
+            r = solve(at(ranks.uniq(mid)), starts[mid]) if int(jb) in segment_only else None
+            # else continued from both anchors, and design()'s own search (the best kept)
+            res[mid] = r if r is not None and r.floor_met else \
+                better(r, better(continued(ranks.uniq(mid), (res[a], res[b])), solve(at(ranks.uniq(mid)))))
             done.append(jb)
             if solves[0] >= MAX_SOLVES:
                 break
@@ -1581,34 +1780,13 @@ def _objective_plan(env: Env, base, variable: str, v: np.ndarray, ranks: _Ranks)
     fl = np.union1d(np.flatnonzero(flagged), np.flatnonzero(np.isin(ranks_s, lost)))
     extra_r = np.setdiff1d(lost, ranks_s)
     if extra_r.size:  # not samples: appended to the samples
-        extra_idx = ranks.first(extra_r)
-        order = np.argsort(np.concatenate([ranks_s, extra_r]))
-        ranks_s = np.concatenate([ranks_s, extra_r])[order]
-        fig_x, zeta_x = _figures(env, base, interpolate(keys, extra_idx)[1], kk_at(extra_idx), dd_at(extra_idx))
-        fig_s = np.concatenate([fig_s, fig_x])[order]
-        zeta_s = np.concatenate([zeta_s, zeta_x])[order]
+        order = add_samples(extra_r, interpolate(keys, ranks.first(extra_r))[1])
         flagged = np.concatenate([flagged, np.ones(extra_r.size, bool)])[order]
-        sample = ranks.first(ranks_s)
         j = np.clip(np.searchsorted(keys, ranks_s), 1, max(keys.size - 1, 1))
         fl = np.flatnonzero(flagged | np.isin(ranks_s, lost))
     fix_r = ranks_s[fl]  # the ranks whose design is replaced (sorted), by fix_c; valid there: fix_valid
     if fl.size:
-        idx = sample[fl]
-        fix_valid, fix_c = interpolate(keys, idx)
-        rl = [res[int(k)] for k in keys]
-        best_f, best_z = fig_s[fl].copy(), zeta_s[fl].copy()
-        kk_f, dd_f = kk_at(idx), dd_at(idx)
-        for side in (j[fl] - 1, j[fl]):
-            xs = np.array([rl[q].xi if rl[q] is not None else np.nan for q in side])
-            ss = np.array([rl[q].second if rl[q] is not None else np.nan for q in side])
-            envs = dict(k_env=None if env is Env.DAMPING else kk_f, d_env=None if env is Env.STIFF else dd_f)
-            cand = ob.candidates(base, xs, ss, **envs)
-            f, z = _figures(env, base, cand, kk_f, dd_f)
-            take = score(f, z) < score(best_f, best_z)
-            fix_c.put(take, cand.take(take))
-            best_f[take], best_z[take] = f[take], z[take]
-        fix_valid |= fix_c.ok
-        fig_s[fl], zeta_s[fl] = best_f, best_z
+        fix_valid, fix_c, fig_s[fl], zeta_s[fl] = replacements(keys, fl)
 
     def designs(sel):
         """The designs at the points ``sel``: interpolated, or the replacement of their rank."""
@@ -1662,9 +1840,10 @@ def _objective_plan(env: Env, base, variable: str, v: np.ndarray, ranks: _Ranks)
     return _Plan(points, _jumps(variable, ranks.uniq(ev_ranks), seq))
 
 
-def _figures(env, base, c, kk, dd) -> tuple[np.ndarray, np.ndarray]:
+def _figures(env, base, c, kk, dd, band: float | None = None) -> tuple[np.ndarray, np.ndarray]:
     """The objective's figure (2 % settling time of eq. (28), or its bandwidth) and the least damping
-    with ``g_v`` of the designs ``c`` at the environments ``kk``, ``dd`` (NaN where not admissible)."""
+    with ``g_v`` of the designs ``c`` at the environments ``kk``, ``dd`` (NaN where not admissible);
+    ``band``: the settling band instead of 2 %."""
     from rfob_cli.synthesis import objective as ob
 
     n = c.xi.size
@@ -1678,7 +1857,8 @@ def _figures(env, base, c, kk, dd) -> tuple[np.ndarray, np.ndarray]:
     zeta[idx] = ob.loop_least_damping(base.mass, base.thrust, base.gv, base.alpha, sub.alpha_g / base.alpha,
                                       sub.c_f, d, k)
     poles, z = ob.model_poles(base, sub, k_env=None if env is Env.DAMPING else kk[idx], d_env=d)
-    fig[idx] = ob.bandwidths(poles, z) if base.objective.name == "bandwidth" else ob.fast_settling_times(poles, z)
+    fig[idx] = ob.bandwidths(poles, z) if base.objective.name == "bandwidth" else \
+        ob.fast_settling_times(poles, z, *(() if band is None else (band,)))
     return fig, zeta
 
 
