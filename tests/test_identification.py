@@ -1067,3 +1067,30 @@ def test_a_contact_estimate_limited_by_the_velocity_window_is_not_converged():
     res = identify(log, IdentificationOptions(thrust_n_per_a=0.5, nominal_mass_kg=0.025))
     assert_allclose(res.contact["D_env"].value, truth[3], rtol=0.015)
     assert res.converged and not any("depends on the velocity window" in w for w in res.warnings)
+
+
+@pytest.mark.parametrize("total_s", [6.0, 12.0], ids=["3-s-hold", "9-s-hold"])
+def test_a_staircase_log_that_ends_on_a_hold_keeps_its_residual_standard_errors(total_s):
+    # free motion that stops smoothly at 3 s and holds on one encoder count: the last 2/(1 - mu) rows
+    # (2 s) hold no motion, while the estimator remembers the motion before them.  The staircase's
+    # covariance, computed on those rows alone, came out 1e72 times the estimate ("not determined")
+    # with a 3 s hold and raised LinAlgError (a traceback) with 9 s; now it is not propagated, said
+    t = np.arange(int(round(total_s / TS))) * TS
+    stop = 3.0
+    u = np.clip((t - (stop - 0.5)) / 0.5, 0.0, 1.0)
+    tau = np.where(t < stop - 0.5, t, stop - 0.5 + 0.5 * (u - u ** 3 + u ** 4 / 2))
+    d1 = np.where(t < stop - 0.5, 1.0, 1 - 3 * u ** 2 + 2 * u ** 3)
+    d2 = np.where(t < stop - 0.5, 0.0, (-6 * u + 6 * u ** 2) / 0.5)
+    comps = [(5e-3, 1.0, 0.3), (1e-3, 3.7, 1.1), (3e-4, 7.3, 2.0)]
+    x = sum(a * np.sin(2 * np.pi * f * tau + p) for a, f, p in comps)
+    xs = sum(a * 2 * np.pi * f * np.cos(2 * np.pi * f * tau + p) for a, f, p in comps)
+    xss = sum(-a * (2 * np.pi * f) ** 2 * np.sin(2 * np.pi * f * tau + p) for a, f, p in comps)
+    v, acc = xs * d1, xss * d1 ** 2 + xs * d2
+    cur = (M * acc + KVSC * v + KCLMB * np.tanh(v / VS) + FD) / KF
+    xm = 1e-6 * np.round(x / 1e-6)
+    res = identify(log_from_arrays(t, xm, cur, contact=np.zeros(t.size, bool)), REF_OPT)
+    said = [w for w in res.warnings if w.startswith("free: a staircase log, but the rows the forgetting factor keeps")]
+    assert len(said) == 1, res.warnings
+    for p in res.free.parameters:
+        assert math.isfinite(p.std_error) and p.std_error <= abs(p.value), p
+    assert_allclose([res.free["M_m"].value], [M], rtol=0.01)

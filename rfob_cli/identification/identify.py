@@ -1477,6 +1477,11 @@ def _covariance_union(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return (lv * np.maximum(lam, 1.0)) @ lv.T
 
 
+#: Largest condition number of the (centred, scaled) normal matrix of the rows the staircase's
+#: covariance is computed on (:func:`_requantised_covariance`); above, those rows hold too little
+#: motion (a log that ends on a hold) and the standard errors are the residuals' alone, said.
+REQUANTISE_MAX_COND = 1e8
+
 #: Re-quantised copies of a staircase log (:func:`_requantised_covariance`),
 #: at the lattice offsets ``(b + 1/2) q/B``, ``b = 0..B-1``.
 REQUANTISE_COPIES = 8
@@ -1487,11 +1492,17 @@ REQUANTISE_MEMORIES = 2.0
 REQUANTISE_MAX_ROWS = 1 << 16
 
 
+_NOT_PROPAGATED = ("{phase}: a staircase log, but the rows the forgetting factor keeps hold too little motion "
+                   "(the log ends on a hold?) to propagate the quantiser's error: the standard errors are the "
+                   "residuals' alone and can understate it")
+
+
 def _requantised_covariance(log: MotionLog, opt: IdentificationOptions, mask: np.ndarray, idx: np.ndarray,
                             rho: np.ndarray, mu: float, quantum: float, half_width: int, noise_ratio: float,
-                            warm: int, coefficients) -> np.ndarray:
+                            warm: int, coefficients) -> np.ndarray | None:
     """Covariance of a phase's final estimate from the quantiser's
-    staircase (module docstring, "Convergence and uncertainty").
+    staircase (module docstring, "Convergence and uncertainty"); None where
+    the rows it is computed on cannot carry it (:data:`REQUANTISE_MAX_COND`).
 
     The motion is smoothed off the lattice (Savitzky-Golay, the window of
     ``sigma``) and quantised again at :data:`REQUANTISE_COPIES` offsets of
@@ -1607,7 +1618,15 @@ def _requantised_covariance(log: MotionLog, opt: IdentificationOptions, mask: np
     T[-1, :-1] = -centre[:-1] / scale[:-1] / phi[:, -1].mean()
     z = phi @ T
     zw = z * w[:, None]
-    dev = -(T @ np.linalg.solve(zw.T @ z, zw.T @ d)).T   # (copies, p)
+    normal = zw.T @ z
+    # the rows kept (the last 2/(1 - mu)) can hold no motion, a log ending on a hold, while the
+    # estimator, which remembers the rows before them, is well determined: no propagation on them
+    with np.errstate(all="ignore"):
+        if not (np.isfinite(normal).all() and np.linalg.cond(normal) < REQUANTISE_MAX_COND):
+            return None
+        dev = -(T @ np.linalg.solve(normal, zw.T @ d)).T   # (copies, p)
+    if not np.isfinite(dev).all():
+        return None
     cov = dev.T @ dev / REQUANTISE_COPIES
     if k < idx.size:
         # a memory longer than the rows re-quantised: the ratio of the effective
@@ -2011,13 +2030,22 @@ def _phase_result(phase, spec, log, idx, run, rho, y, mu, lo, hi, opt, t_used, c
         ref[-1] = max(ref[-1], scale[-1])
         limited = (shift > WINDOW_CHECK_SE * se) & (shift > WINDOW_CHECK_REL * ref)
     se_check = se
-    if check is not None and staircase_cov is not None:
+    with_bias = check is not None and staircase_cov is not None
+    if with_bias:
         # a staircase is deterministic: the change with the wider window is the
-        # window's bias, not noise the standard error holds -- counted in it
+        # window's bias, not noise the standard error holds -- counted in the
+        # reported standard error (and said); "determined" and "limited" are
+        # judged on the standard error without it
         d = np.asarray(check[0]) - final
         cov = cov + np.outer(d, d)
         se = np.sqrt(np.maximum(np.diag(cov), 0.0))
-        determined = se <= np.maximum(np.abs(final), scale)
+        if not np.isfinite(se).all():
+            bad = [spec[i][1] for i in range(se.size) if not math.isfinite(se[i])]
+            raise UndeterminedError(
+                f"{log.source}: phase {phase} ({_phase_lines(log, idx)}): the velocity window's change of "
+                f"{', '.join(bad)} is not finite; nothing is reported")
+        warnings.append(f"{phase}: a staircase log: the standard errors include the change of the estimates "
+                        "with a wider velocity window inside tanh(x'/v_s) (a bias, not noise)")
     for i, (name, sym, unit) in enumerate(spec):
         conv = bool(math.isfinite(tconv[i]) and t_end - tconv[i] >= opt.convergence_hold_s
                     and determined[i] and not limited[i])
@@ -2028,8 +2056,9 @@ def _phase_result(phase, spec, log, idx, run, rho, y, mu, lo, hi, opt, t_used, c
                 f"({100 * abs(check[0][i] / final[i] - 1) if final[i] else math.inf:.3g} %, "
                 f"{abs(check[0][i] - final[i]) / se_check[i] if se_check[i] > 0 else math.inf:.3g} standard "
                 "errors): the "
-                "Coulomb regressor does not resolve the motion near reversals at this noise (a bias the "
-                "standard error does not include); not converged")
+                "Coulomb regressor does not resolve the motion near reversals at this noise ("
+                + ("a bias, included in the standard error on this staircase log" if with_bias else
+                   "a bias the standard error does not include") + "); not converged")
         at_b = bool(final[i] <= lo[i] or final[i] >= hi[i])
         params.append(ParameterEstimate(
             name=name, symbol=sym, unit=unit, value=float(final[i]), std_error=float(se[i]),
@@ -2038,7 +2067,7 @@ def _phase_result(phase, spec, log, idx, run, rho, y, mu, lo, hi, opt, t_used, c
             at_bound=at_b, projection_events=int(run.events[:, i].sum())))
         if not determined[i]:
             warnings.append(f"{phase}: {sym} is not determined by the data: standard error "
-                            f"{se[i]:.3g} {unit} > max(|value|, {scale[i]:.3g} {unit})")
+                            f"{se_check[i]:.3g} {unit} > max(|value|, {scale[i]:.3g} {unit})")
         elif too_short or limited[i]:
             pass  # said once for the phase, or above, not as "did not converge"
         elif not conv:
@@ -2242,6 +2271,8 @@ def _identify(log: MotionLog, opt: IdentificationOptions) -> IdentificationResul
         stair = (_requantised_covariance(log, opt, free_mask, idx, phi, opt.forgetting_free, quantum, m_sigma,
                                          sigma_ratio, warm, (*run.estimates[-1][:3], 0.0))
                  if staircase else None)
+        if staircase and stair is None:
+            warnings.append(_NOT_PROPAGATED.format(phase="free"))
         free_res, free_cov = _phase_result("free", FREE_PARAMETERS, log, idx, run, phi, yv,
                                            opt.forgetting_free, lo_f_hi[:, 0], lo_f_hi[:, 1], opt,
                                            t[idx], cond, warnings, staircase_cov=stair)
@@ -2286,6 +2317,8 @@ def _identify(log: MotionLog, opt: IdentificationOptions) -> IdentificationResul
             env = crun.estimates[-1]
             stair = _requantised_covariance(log, opt, contact_mask, cidx, phic, opt.forgetting_contact, quantum,
                                             m_sigma, sigma_ratio, warm, (pl[0], pl[1] + env[0], pl[2], env[1]))
+            if stair is None:
+                warnings.append(_NOT_PROPAGATED.format(phase="contact"))
         check = None
         win2 = _check_window(log, opt, m_sigma, noise_x, quantum, sigma_ratio)
         if win2 is not None:
