@@ -87,17 +87,19 @@ def main() -> None:
         "rfob --help": launcher + ["--help"],
         "rfob --version": launcher + ["--version"],
     }
-    tmp = tempfile.mkdtemp(prefix="rfob-bench-")
-    cases = {name: [a.replace("{tmp}", tmp) for a in cmd] for name, cmd in cases.items()}
-    for cmd in cases.values():  # warm the file cache
-        wall(cmd)
-    times: dict[str, list[float]] = {name: [] for name in cases}
-    cpu: dict[str, list[float]] = {name: [] for name in cases}
-    for _ in range(args.repeat):
-        for name, cmd in cases.items():
-            w, c = wall(cmd)
-            times[name].append(w)
-            cpu[name].append(c)
+    with tempfile.TemporaryDirectory(prefix="rfob-bench-") as tmp:  # export --out writes here
+        cases = {name: [a.replace("{tmp}", tmp) for a in cmd] for name, cmd in cases.items()}
+        for cmd in cases.values():  # warm the file cache
+            wall(cmd)
+        times: dict[str, list[float]] = {name: [] for name in cases}
+        cpu: dict[str, list[float]] = {name: [] for name in cases}
+        for _ in range(args.repeat):
+            for name, cmd in cases.items():
+                w, c = wall(cmd)
+                times[name].append(w)
+                cpu[name].append(c)
+        counts = ({name: instructions(cmd) for name, cmd in cases.items() if not name.startswith("baseline, 1")}
+                  if args.instructions else {})
     base = statistics.median(next(iter(times.values())))
     base_cpu = statistics.median(next(iter(cpu.values())))
     one = statistics.median(times["baseline, 1 BLAS thread (as rfob)"])
@@ -109,7 +111,6 @@ def main() -> None:
               f"cpu {mc * 1e3:7.1f} ms {mc / base_cpu:5.2f}x")
     if args.instructions:
         print("instructions (callgrind, one run each, 1 BLAS thread, PYTHONHASHSEED=0):")
-        counts = {name: instructions(cmd) for name, cmd in cases.items() if not name.startswith("baseline, 1")}
         base_n = next(iter(counts.values()))
         if base_n is None:
             print("  valgrind not found")
