@@ -69,9 +69,10 @@ def _key_values(console: Console, title: str, rows: list[tuple[str, str, str]]) 
 # A cell: plain text (printed as it is) or (text, rich style) for the whole cell.
 Cell = Any
 
-# rich's default table box (HEAVY_HEAD), and the ASCII one for a terminal that cannot show it
-_BOX = {"top": "┏━┳┓", "head": "┃┃┃", "rule": "┡━╇┩", "row": "│││", "bottom": "└─┴┘"}
-_ASCII_BOX = {"top": "+-++", "head": "|||", "rule": "|-+|", "row": "|||", "bottom": "+-++"}
+# rich's default table box (HEAVY_HEAD), and the ASCII one for a terminal that cannot show it:
+# rules as (left, fill, joint, right), the header's and the rows' vertical edge
+_BOX = {"top": "┏━┳┓", "head": "┃", "rule": "┡━╇┩", "row": "│", "bottom": "└─┴┘"}
+_ASCII_BOX = {"top": "+-++", "head": "|", "rule": "|-+|", "row": "|", "bottom": "+-++"}
 
 
 def _widths(natural: list[int], stages: list[list[int]], room: int) -> list[int]:
@@ -93,7 +94,9 @@ def _wrap(text: str, width: int, break_words: bool) -> list[str]:
     line = ""
     for word in text.split():
         while break_words and cell_len(word) > width:  # a header's word, as the last resort
-            cut = max(1, max(i for i in range(1, len(word) + 1) if cell_len(word[:i]) <= width or i == 1))
+            cut = 1  # the longest start that fits, at least one character
+            while cell_len(word[:cut + 1]) <= width:
+                cut += 1
             if line:
                 out.append(line)
                 line = ""
@@ -128,8 +131,9 @@ def render_table(console: Console, title: str, columns: list[tuple[str, str]], r
     ``rfob design``'s rendering) has nothing to add.  ``columns``: (header, justify), justify "left",
     "right" or "center".  When the console is too narrow, the headers of number columns wrap at
     spaces, then text columns, then numbers with their units, the widest column first
-    (:func:`_widths`); a word is never broken, only a header's as a last resort.  Cells are text (``[bold]`` is printed as it is); tabs are
-    expanded, and a wide character counts two cells, as rich counts it."""
+    (:func:`_widths`); a word is never broken, only a header's as a last resort.  Cells are text
+    (``[bold]`` is printed as it is); tabs are expanded, and a wide character counts two cells, as
+    rich counts it."""
     cells = [[(c.expandtabs(), "") if isinstance(c, str) else (c[0].expandtabs(), c[1]) for c in row] for row in rows]
     heads = [h for h, _ in columns]
 
@@ -149,8 +153,8 @@ def render_table(console: Console, title: str, columns: list[tuple[str, str]], r
     widths = _widths(natural, stages, console.width - 3 * len(columns) - 1)
     box = _BOX if (console.encoding or "").lower().startswith("utf") else _ASCII_BOX
 
-    def line(chars: str, fill: str) -> str:
-        return chars[0] + chars[2].join(fill * (w + 2) for w in widths) + chars[3]
+    def rule(chars: str) -> str:
+        return chars[0] + chars[2].join(chars[1] * (w + 2) for w in widths) + chars[3]
 
     def block(row: list[tuple[str, str]], edge: str, header: bool) -> list[str]:
         wrapped = [_lines(text, w, header) for (text, _), w in zip(row, widths)]
@@ -166,15 +170,15 @@ def render_table(console: Console, title: str, columns: list[tuple[str, str]], r
                 left = pad if justify == "right" else (pad // 2 if justify == "center" else 0)
                 shown = _markup(text, "bold" if header else style)
                 parts.append(" " * (left + 1) + shown + " " * (pad - left + 1))
-            out.append(edge[0] + edge[1].join(parts) + edge[2])
+            out.append(edge + edge.join(parts) + edge)
         return out
 
-    out = [f"[italic]{escape(title)}[/italic]", line(box["top"], box["top"][1])]
+    out = [f"[italic]{escape(title)}[/italic]", rule(box["top"])]
     out += block([(h, "") for h in heads], box["head"], True)
-    out.append(line(box["rule"], box["rule"][1]))
+    out.append(rule(box["rule"]))
     for row in cells:
         out += block(row, box["row"], False)
-    out.append(line(box["bottom"], box["bottom"][1]))
+    out.append(rule(box["bottom"]))
     console.print("\n".join(out), highlight=False, soft_wrap=True)
 
 
