@@ -1000,32 +1000,80 @@ def test_standard_errors_cover_the_truth_on_the_closed_loop_reproducer():
 #         0.3 um: 0.94 0.98 0.98 0.98 1.00 0.96 0.98
 # Table I   0: 0.94 1.00 1.00 1.00 1.00 1.00 1.00   0.1 um: 0.90 1.00 1.00 1.00 1.00 1.00 1.00
 #         0.3 um: 0.92 1.00 1.00 0.96 1.00 1.00 1.00
-# The intervals are asserted not to be too narrow; many are wider than 95 % (coverage
-# 1.00): the staircase's error is bounded (a uniform offset through a deterministic map),
-# lighter-tailed than a Gaussian, and the sandwich alone already covered M, F_d, K_env and
-# the offset of the issue-11 plant in every log.
+# and the RMS over the 50 logs of z = (estimate - truth)/(standard error), 1 for a standard
+# error that means what it says, 0.5 for one twice the actual RMS error:
+# issue 11  0: 0.63 1.14 1.19 0.61 0.76 0.37 0.25   0.1 um: 0.96 0.86 0.87 0.81 0.62 0.53 0.40
+#         0.3 um: 1.11 0.84 0.82 0.93 0.56 0.93 0.87
+# Table I   0: 1.20 0.25 0.27 0.23 0.10 1.24 1.23   0.1 um: 1.17 0.41 0.40 0.72 0.10 1.18 1.16
+#         0.3 um: 1.05 0.78 0.81 0.93 0.18 1.11 1.10
+# The intervals are not too narrow (coverage >= 0.85, asserted), but the upper end of the
+# issue's 85-99 % is not met: STAIRCASE_OVER_WIDE lists the standard errors more than twice
+# the actual RMS error (z < 0.5), up to 10x (Table I D_env; the causes measured are in the
+# module docstring).  The first test pins that list -- a parameter that becomes over-wide,
+# or one that stops being so, fails it -- and the second asserts the requirement, an
+# expected failure (strict) in every case where the list is not empty.
 STAIRCASE_PLANTS = {"issue11": dict(), "table1": dict(m=0.025, kf=0.5, kvsc=0.3, kclmb=0.05, d=2.0, k=6500.0)}
+STAIRCASE_NOISES = (0.0, 1e-7, 3e-7)
+STAIRCASE_SYMBOLS = ("M", "k_vsc", "k_clmb", "F_d", "D_env", "K_env", "offset")
+STAIRCASE_OVER_WIDE = {("issue11", 0.0): {"K_env", "offset"}, ("issue11", 1e-7): {"offset"},
+                       ("issue11", 3e-7): set(), ("table1", 0.0): {"k_vsc", "k_clmb", "F_d", "D_env"},
+                       ("table1", 1e-7): {"k_vsc", "k_clmb", "D_env"}, ("table1", 3e-7): {"D_env"}}
+_STAIRCASE_RUNS: dict = {}
+
+
+def staircase_runs(plant, noise):
+    """Estimates, standard errors, truths (50 logs x 7) and the converged flags (7) of a
+    staircase case, computed once for the tests that read them (about 13 s a case)."""
+    key = (plant, noise)
+    if key not in _STAIRCASE_RUNS:
+        case = STAIRCASE_PLANTS[plant]
+        est, se, truth, conv = [], [], [], []
+        for seed in range(1000, 1050):
+            offset = ((seed - 1000) * 0.6180339887) % 1.0 * 1e-6   # spread over the quantum
+            log, tr = closed_loop_log(noise=noise, quant=1e-6, lattice=True, seed=seed, offset=offset,
+                                      substeps=100, **case)
+            res = identify(log, IdentificationOptions(thrust_n_per_a=case.get("kf", 5.0), nominal_mass_kg=tr[0]))
+            assert_allclose(res.position_quantum_m, 1e-6, rtol=1e-6)
+            est.append(all_values(res))
+            se.append(std_errors(res))
+            truth.append([tr[0], tr[1], tr[2], 0.0, tr[3], tr[4], -tr[4] * offset])
+            conv.append([p.converged for ph in (res.free, res.contact) for p in ph.parameters])
+        _STAIRCASE_RUNS[key] = (np.array(est), np.array(se), np.array(truth), np.array(conv).all(axis=0))
+    return _STAIRCASE_RUNS[key]
+
+
+def rms_z(estimates, std_errors, truth):
+    """RMS of ``(estimate - truth)/se`` over the logs, per parameter (1: calibrated)."""
+    return np.sqrt(np.mean(((estimates - truth) / std_errors) ** 2, axis=0))
 
 
 @pytest.mark.parametrize("plant", STAIRCASE_PLANTS)
-@pytest.mark.parametrize("noise", [0.0, 1e-7, 3e-7])
+@pytest.mark.parametrize("noise", STAIRCASE_NOISES)
 def test_standard_errors_cover_the_truth_on_staircase_logs(plant, noise):
-    case = STAIRCASE_PLANTS[plant]
-    est, se, truth, conv = [], [], [], []
-    for seed in range(1000, 1050):
-        offset = ((seed - 1000) * 0.6180339887) % 1.0 * 1e-6   # spread over the quantum
-        log, tr = closed_loop_log(noise=noise, quant=1e-6, lattice=True, seed=seed, offset=offset,
-                                  substeps=100, **case)
-        res = identify(log, IdentificationOptions(thrust_n_per_a=case.get("kf", 5.0), nominal_mass_kg=tr[0]))
-        assert_allclose(res.position_quantum_m, 1e-6, rtol=1e-6)
-        est.append(all_values(res))
-        se.append(std_errors(res))
-        truth.append([tr[0], tr[1], tr[2], 0.0, tr[3], tr[4], -tr[4] * offset])
-        conv.append([p.converged for ph in (res.free, res.contact) for p in ph.parameters])
-    cov = coverage(np.array(est), np.array(se), np.array(truth))
-    conv = np.array(conv).all(axis=0)
+    est, se, truth, conv = staircase_runs(plant, noise)
+    cov = coverage(est, se, truth)
     assert conv.all(), conv                       # well determined: every estimate converged
     assert np.all(cov[conv] >= 0.85), cov
+    z = rms_z(est, se, truth)
+    wide = {s for s, v in zip(STAIRCASE_SYMBOLS, z) if v < 0.5}
+    assert wide == STAIRCASE_OVER_WIDE[(plant, noise)], (wide, z)   # the others at most twice too wide
+
+
+@pytest.mark.parametrize("plant, noise", [
+    pytest.param(p, n, marks=[pytest.mark.xfail(
+        strict=True, raises=AssertionError,
+        reason=f"not resolved: standard errors of {', '.join(sorted(STAIRCASE_OVER_WIDE[(p, n)]))} more than "
+               "twice the actual RMS error")] if STAIRCASE_OVER_WIDE[(p, n)] else [])
+    for p in STAIRCASE_PLANTS for n in STAIRCASE_NOISES])
+def test_standard_errors_on_staircase_logs_are_not_too_wide(plant, noise):
+    # the upper end of issue 11's 85-99 %: coverage 1.00 of one parameter in 50 logs is no
+    # proof (0.95^50 = 7.7 % for a calibrated interval); the 350 intervals of a case pooled
+    # at most 0.99, and every standard error at most twice the actual RMS error (z >= 0.5;
+    # 1 +- 0.1 for a calibrated one over 50 Gaussian errors)
+    est, se, truth, _ = staircase_runs(plant, noise)
+    z = rms_z(est, se, truth)
+    assert np.all(z >= 0.5), z
+    assert coverage(est, se, truth).mean() <= 0.99, coverage(est, se, truth)
 
 
 @pytest.mark.parametrize("drift, noise, determined", [(0.017, 0.0, True), (0.017, 1e-7, False),

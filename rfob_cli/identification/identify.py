@@ -372,11 +372,44 @@ window check's change of the contact estimate is a bias, not noise
 never be covered).  Coverage over 50 logs per case (seeded noise and a
 sub-quantum offset of the wall: the staircase itself changes;
 ``test_standard_errors_cover_the_truth_on_staircase_logs``): issue-11 plant
-0.88-1.00, Table I 0.90-1.00 for every parameter.  Many intervals are wider
-than 95 %: a bounded staircase error is lighter-tailed than a Gaussian
-one, and the sandwich alone was conservative for M, F_d, K_env and the
-offset of the issue-11 plant (coverage 1.00 before).  A log with noise of
-half a quantum or more is dithered: the sandwich alone.
+0.88-1.00, Table I 0.90-1.00 for every parameter.  The intervals are not
+too narrow, but many are too wide, and the upper end of issue 11's 85-99 %
+is not met (``test_standard_errors_on_staircase_logs_are_not_too_wide``, an
+expected failure in 5 of the 6 cases): the median standard error over the
+actual RMS error is 0.8-1.9 for most parameters, 2.5-3.9 for k_vsc and
+k_clmb of Table I at 0 and 0.1 um, F_d of Table I at 0 (4.2) and K_env
+and the offset of the issue-11 plant at 0 (2.7, 3.8; the offset 2.5 at 0.1
+um), and 5.5-10 for D_env of Table I.  The causes, measured on those logs:
+
+* Table I D_env: the window check's outer product.  Its change of D_env
+  (+0.67 % with 1.5 times the window) is ten times the actual error, while
+  the same term for K_env is 0.83 of the bias it has to cover; the change
+  is no power of the window (+0.29, +0.67, +0.87, -2.7 % at 1.25, 1.5, 2
+  and 3 times it), so no extrapolation gives the chosen window's own bias.
+  The sandwich there is 2.4 times the actual error too (0 and 0.1 um): at
+  0 the part of the contact residual common to every log (a deterministic
+  mismatch, a bias the sandwich counts as noise) holds 97 % of its RMS;
+  without it, 0.86.
+* Table I k_vsc and k_clmb at 0 and 0.1 um, F_d at 0: both estimates are
+  too wide (the sandwich 2.2-4.1 times, the copies 2.2-2.7 times for k_vsc
+  and k_clmb).  Without noise the staircase's error is one function of
+  one random number, the lattice's offset, not a stationary process of the
+  sandwich's kind; the copies' smoothed motion keeps ripple of the lattice
+  (copies of the simulator's true motion spread 0.62 times as much), and
+  in closed loop the motion follows its own lattice (the 50 logs' k_vsc
+  spreads 0.43 times as much as one simulated motion re-quantised at 50
+  offsets).
+* The issue-11 plant's K_env at 0 and its offset at 0 and 0.1 um: the
+  sandwich 2.6 and 1.9-3.1, the offset's copies 1.9-2.7 times.
+
+Tried and rejected: each standard error the larger of the two marginals
+instead of :func:`_covariance_union` (issue-11 k_clmb covered 0.84 at 0),
+a HAC bandwidth of 16 or 64 zero crossings on a staircase log (M covered
+0.86 and 0.80 at the worst, its standard error up to 1.35 and 1.6 times
+too small; Table I k_vsc still 3.7-4.0 times too wide), the motion
+smoothed over 2 or 3 windows for the copies (their Table I k_vsc 2.5 and
+2.2 times, the union's unchanged).  A log with noise of half a quantum
+or more is dithered: the sandwich alone.
 
 The standard error describes
 the random error from noise, not a bias from an unmodelled effect (the
