@@ -516,7 +516,16 @@ CASES = [(m, d, k, gv) for m in MASSES for gv in GVS for d, k in ENVS]
 # The 11 cases of the first run (chosen/best 1.13 .. 1.78, a peak touching the band by 6e-8 .. 2e-6) pass since
 # the search uses a band 0.5 % narrower and scans 48 samples a period (objective.evaluate).
 KNOWN_MISSES: set = set()
-BRUTE_CASES = list(CASES)
+# Table I's plant (M 0.025 kg, g_v 1000 rad/s) where the optimum lies on the bound (35), alpha g = g_v/2,
+# in a dip of the settling time 2 % wide in xi, narrower than the first grid's spacing (found by a
+# 1e6-point sweep that beat design() there, then 400 random K against this brute force): 1.975 x and
+# 1.974 x before the search was seeded on the bound.
+BOUND_CASES = [(0.025, 2.0, 5288.57, 1000.0), (0.025, 2.0, 5238.28, 1000.0)]
+# and inside the set, K 6500 N/m: D = 13.089 and 17.7365 N s/m, valleys of the settling time about a cell
+# of the first grid wide (1.166 x and 1.278 x, and 1.10-1.97 x in 18 of 120 random D in [1e-3, 100] N s/m,
+# before the search also started from a finer grid over the designs meeting the floor)
+VALLEY_CASES = [(0.025, 13.089, 6500.0, 1000.0), (0.025, 17.7365, 6500.0, 1000.0)]
+BRUTE_CASES = list(CASES) + BOUND_CASES + VALLEY_CASES
 
 
 @pytest.fixture(scope="module")
@@ -542,9 +551,10 @@ def test_fast_design_against_brute_force(case, ratio_log):
     grid's best damped design.
 
     Measured (72 cases: M 0.025/0.35/3 kg, g_v 1000/2000 rad/s; stiff K 100/1500/3e4; stiff-damping
-    K 100/1500/3e4 x D 2/20; damping D 0.5/5/20): in 61 cases the ratio is <= 1.0442 (M 3, D 20, K 1500, g_v 1000; the worst
-    of the passing cases is printed by the -s summary line).  11 cases of the first run were 1.13 .. 1.78
-    (a peak touching the band; fixed, see test_reported_settling_time_is_true).
+    K 100/1500/3e4 x D 2/20; damping D 0.5/5/20; and the 2 BOUND_CASES and 2 VALLEY_CASES): in the 72 cases where the
+    brute force meets the floor the ratio is <= 1.0518 (M 0.35, D 2, K 100, g_v 2000; the worst is
+    printed by the -s summary line); the BOUND_CASES and VALLEY_CASES 0.99-1.01.  11 cases of the first run were
+    1.13 .. 1.78 (a peak touching the band; fixed, see test_reported_settling_time_is_true).
     """
     m, d, k, gv = case
     dsg = rfob.design(**env_kwargs(case))
@@ -567,6 +577,17 @@ def test_fast_design_against_brute_force(case, ratio_log):
     elif zeta < FLOOR - 1e-6:
         assert floor_warning
         assert zeta >= best.zeta_max - 1e-3, f"best damped: {zeta} < brute force {best.zeta_max}"
+
+
+@pytest.mark.xfail(strict=True, reason="not resolved: where D/M >> g_v the eq. (28) optimum is a design on the "
+                   "bound (35) with psi k > 1 and w_n far above g_v (Table I, D = 766 N s/m: 0.18 ms, w_n 2e4 rad/s) "
+                   "whose sampled loop overshoots by thousands of percent; the objective judges eq. (28) and the "
+                   "loop with g_v, not the sampled loop, so the search does not seek it and stays on the other "
+                   "branch (0.35 s, 1952 x the brute force)")
+def test_fast_design_in_the_sliver_against_the_eq28_brute_force():
+    case = (0.025, 766.34, 6500.0, 1000.0)
+    ts, _ = chosen(case, rfob.design(**env_kwargs(case)))
+    assert ts <= 1.10 * brute_force(case).ts
 
 
 @pytest.mark.parametrize("case", [(0.025, 5.0, 0.0, 2000.0), (0.025, 0.0, 1500.0, 1000.0),
@@ -861,16 +882,19 @@ def test_validation_errors(kwargs, match):
 
 
 def test_sweep_continuity():
-    """sweep('stiff-damping', env_range(10, 1e6, 64)) with objective fast (Table I plant, D = 2).
+    """sweep('stiff-damping', env_range(10, 1e6, MAX_ANCHORS)) with objective fast (Table I plant, D = 2).
 
     What holds today: every point is an anchor and feasible; every design is admissible by the
     paper's formulas here; the reported least damping is the reference's; the settling time it
     reports is never below the global design's at that K by more than the evaluator's error
     (continuation is no worse than design()).  The jumps of the design parameters between
-    neighbouring anchors (|log ratio| > 0.25 for a 1.2x step in K) and of the settling time are
+    neighbouring anchors (|log ratio| > 0.25; a 1.45x step in K) and of the settling time are
     printed (-s): the sweep does not report them yet.
     """
-    r = rfob.sweep("stiff-damping", rfob.env_range(10, 1e6, 64))
+    from rfob_cli.synthesis.sweep import MAX_ANCHORS
+
+    n = MAX_ANCHORS  # every point an anchor
+    r = rfob.sweep("stiff-damping", rfob.env_range(10, 1e6, n))
     m, d, gv = 0.025, 2.0, 1000.0
     assert r.anchor.all() and r.feasible.all()
     jumps = []
@@ -891,7 +915,7 @@ def test_sweep_continuity():
                      f"jumped: {', '.join(names) or 'no design parameter'}")
     print("\nsweep jumps:\n  " + "\n  ".join(jumps))
     # continuation against the global search, at a few K (independent settling times)
-    for i in (0, 13, 26, 40, 63):
+    for i in np.unique(np.round(np.linspace(0, n - 1, 5)).astype(int)).tolist():
         dsg = rfob.design(env="stiff-damping", k_env=float(r.k_env[i]))
         case = (m, d, float(r.k_env[i]), gv)
         mine = settling(*model(m, d, case[2], r.alpha_g[i], r.c_f[i]))[0]

@@ -539,9 +539,9 @@ def test_streamed_sweep_of_unsorted_and_repeated_values(tmp_path, monkeypatch):
 
 
 def test_stream_span_boundary_at_an_anchor(tmp_path):
-    # 24577 points: anchors at round(j (n - 1) / 63), j = 21 and 42 at indices 8192 and 16384, where
-    # the 8192-point spans begin
-    v = env_range(10.0, 1e6, 24577)
+    # (MAX_ANCHORS - 1) 1024 + 1 points: anchors at round(j (n - 1) / (MAX_ANCHORS - 1)) = 1024 j, j = 8
+    # and 16 at indices 8192 and 16384, where the 8192-point spans begin
+    v = env_range(10.0, 1e6, (sw.MAX_ANCHORS - 1) * 1024 + 1)
     r, _ = _assert_streamed_equals_in_memory(tmp_path, "stiff-damping", v)
     assert r.anchor[8192] and r.anchor[16384] and not r.anchor[8191]
 

@@ -28,10 +28,16 @@ the paper is a point of it.  An objective picks one point:
 ``paper``
     the rules of :mod:`rfob_cli.synthesis.rules` (not handled here).
 
-The search: a coarse grid over the set, then a pattern search (compass
-search in log coordinates, step halved when no neighbour improves) from
-the best few grid points.  Its result is compared in the tests with a dense
-brute-force search evaluated by an independent library.
+The search: a coarse grid over the set, then a zoom (7 x 7 grids in log
+coordinates, shrinking by 2.5) from the best few grid points and from two
+more starts: the best design on the bound (35) ``alpha g = g_v/2`` (192
+values of ``xi``, ``k`` from the cubic of :func:`alpha_g_cubic`) and the best
+of a grid as fine again over the box of the designs meeting the floor.  The
+best designs of the fast objective lie in valleys about a cell of the first
+grid wide, where a peak of the tail just stays in the band, often on the
+bound; from the first grid alone the search missed them (Table I, ``K =
+5289 N/m``: 1.97 x the brute force).  Its result is compared in the tests
+with a dense brute-force search evaluated by an independent library.
 
 The settling time used in the search is computed from the partial-fraction
 expansion of the step response (``y = 1 + sum r_i exp(p_i t)``): an upper
@@ -74,6 +80,7 @@ __all__ = [
     "least_damping",
     "loop_least_damping",
     "fast_settling_times",
+    "alpha_g_cubic",
     "metric_of",
 ]
 
@@ -264,6 +271,51 @@ def candidates(inp, xi, second, *, k_env=None, d_env=None) -> Candidates:
     if inp.env is Env.DAMPING:
         return _damping_candidates(inp, xi, second, d_env)
     return _stiff_candidates(inp, xi, second, k_env, d_env)
+
+
+def alpha_g_cubic(mass, xi, alpha_g, k_env, d_env):
+    """Coefficients ``(c2, c1, c0)`` of the cubic in ``u = 1/k`` whose roots are the designs of
+    the set with a given ``alpha g`` at ``xi``.
+
+    ``alpha g + D/M = (2 + eta) xi k w0`` ((30), (21) for D = 0) with ``eta`` from (36) is
+    ``u^3 - 2 A xi^2 u^2 + (4 xi^2 - 1 + 2 A xi^2 psi) u - 4 xi^2 psi = 0``, ``A = (alpha g +
+    D/M)/(xi w0)``, ``psi = delta/(2 xi)``; arrays broadcast.
+    """
+    with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+        w0 = np.sqrt(k_env / mass)
+        psi = d_env / np.sqrt(k_env * mass) / (2.0 * xi)
+        a = (alpha_g + d_env / mass) / (xi * w0)
+        x2 = xi * xi
+        return -2.0 * a * x2, 4.0 * x2 - 1.0 + 2.0 * a * x2 * psi, -4.0 * x2 * psi
+
+
+_ON_BOUND = 1.0 - 1e-6  # alpha g of the seeds on (35), just inside it
+_N_BOUND = 192  # their xi values
+
+
+def _bound_seeds(inp, xs: np.ndarray) -> np.ndarray:
+    """Designs on the bound (23)/(35), ``alpha g = g_v/2`` (just inside), at the log ``xi`` of
+    ``xs``: every positive root ``k``, in log coordinates, shape ``(N, 2)``.
+
+    The fast objective's optimum often uses all the bandwidth (35) allows, and there it can be
+    narrower than the first grid's spacing: a dip of the settling time 2 % wide in ``xi`` along the
+    bound (Table I, ``K = 5332 N/m``: 0.0119 s there, 0.0229 s from the grid alone).  The best of
+    these seeds that meets the floor is one more start of the search.  Only roots with ``psi k <
+    1`` (the branch of (36) where ``1 - psi k > 0``).
+    """
+    xi = np.exp(xs)
+    d = inp.d_env or 0.0
+    c2, c1, c0 = alpha_g_cubic(inp.mass, xi, _ON_BOUND * inp.gv / 2.0, inp.k_env, d)
+    u = real_roots(c2, c1, c0)
+    psi = d / math.sqrt(inp.k_env * inp.mass) / (2.0 * xi)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        # the branch psi k < 1 of (36) only: on the other, where D/M >> g_v, the bound holds designs
+        # with w_n far above g_v that eq. (28) settles in a fraction of a millisecond and the sampled
+        # loop overshoots by thousands of percent (Table I, D = 766 N s/m: w_n = 2e4 rad/s, 2382 %
+        # at Ts = 1e-4 s); eq. (28) alone cannot tell, and the search does not seek them there
+        k = np.where((u > 0.0) & (psi[:, None] < u), 1.0 / u, np.nan)
+    xk = np.stack([np.repeat(xs[:, None], 3, axis=1), np.log(k)], axis=-1).reshape(-1, 2)
+    return xk[np.isfinite(xk[:, 1])]
 
 
 def _eta_roots(inp, xi: np.ndarray, eta: float) -> tuple[np.ndarray, np.ndarray]:
@@ -590,6 +642,15 @@ def optimise(inp, objective: Objective, start: tuple[float, float] | None = None
         cc, _, _ = run(np.exp(centres[:, 0]), np.exp(centres[:, 1]))
         h = np.where(free, start_step, 0.0)
     else:
+        # the best design on the bound (35) meeting the floor, a start besides the grid's (evaluated
+        # on its own: where none meets the floor the search is the grid's alone)
+        on_bound = None
+        if inp.env is not Env.DAMPING and free.all() and state["obj"].name != "max-damping":
+            bu = _bound_seeds(inp, np.linspace(lo[0], hi[0], _N_BOUND))
+            bc = evaluate(inp, candidates(inp, np.exp(bu[:, 0]), np.exp(bu[:, 1])), state["obj"], band_margin)[0]
+            if np.isfinite(bc).any():
+                b = int(np.argmin(bc))
+                on_bound = (bu[b], bc[b])
         uu = _coarse(inp, lo, hi, free, fix, 1)
         if seeds:
             uu = np.concatenate([uu, np.log(np.asarray(seeds, float).reshape(-1, 2))])
@@ -598,12 +659,15 @@ def optimise(inp, objective: Objective, start: tuple[float, float] | None = None
             # nothing admissible on the grid: a finer one before giving up (the set can be a sliver)
             uu = _coarse(inp, lo, hi, free, fix, 4)
             cost, metric, zeta = run(np.exp(uu[:, 0]), np.exp(uu[:, 1]))
-            if not np.isfinite(zeta).any():
+            if not np.isfinite(zeta).any() and on_bound is None:
                 return None
         n0 = (_N_XI if free[0] else 1, _N_SECOND if free[1] else 1)
         h = np.where(free, (hi - lo) / np.maximum(np.array(n0) - 1, 1), 0.0)
         finite = np.isfinite(cost)
-        if not finite.any():
+        if not finite.any() and on_bound is not None:
+            # none on the grid meets the floor, a design on the bound does: the search starts there
+            uu, cost, on_bound = on_bound[0][None, :], np.array([on_bound[1]]), None
+        elif not finite.any():
             # admissible designs, none on the grid meets the floor: climb the
             # damping from the best-damped points; where that reaches the
             # floor (a sliver the grid missed) the objective resumes there
@@ -623,6 +687,23 @@ def optimise(inp, objective: Objective, start: tuple[float, float] | None = None
                 uu, cost = centres, zc_top
             finite = np.isfinite(cost)
         centres, cc = _starts(uu, cost, h)
+        if on_bound is not None:
+            centres, cc = np.vstack([centres, on_bound[0]]), np.append(cc, on_bound[1])
+        if free.all() and state["obj"].name != "max-damping" and np.isfinite(cc).any():
+            # the designs meeting the floor can fill a few cells of the first grid, and the best of
+            # them lie in valleys a cell wide (where a peak of the tail just stays in the band): a grid
+            # as fine again over their box, one cell around; its best is one more start
+            meets = uu[np.isfinite(cost)]
+            if meets.shape[0]:
+                b_lo, b_hi = np.maximum(meets.min(axis=0) - h, lo), np.minimum(meets.max(axis=0) + h, hi)
+                fine = np.stack(np.meshgrid(np.linspace(b_lo[0], b_hi[0], _N_XI),
+                                            np.linspace(b_lo[1], b_hi[1], _N_SECOND), indexing="ij"),
+                                axis=-1).reshape(-1, 2)
+                fc = evaluate(inp, candidates(inp, np.exp(fine[:, 0]), np.exp(fine[:, 1])), state["obj"],
+                              band_margin)[0]
+                if np.isfinite(fc).any():
+                    b = int(np.argmin(fc))
+                    centres, cc = np.vstack([centres, fine[b]]), np.append(cc, fc[b])
     centres, cc = _zoom(run, centres, cc, h, lo, hi, free, tol)
     if not np.isfinite(cc).any() and state["obj"].name != "max-damping" and state["at"] is not None:
         state["obj"] = Objective("max-damping", objective.min_damping)

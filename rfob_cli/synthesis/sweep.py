@@ -131,10 +131,16 @@ RULE_TEXT = {
                      "between anchors xi and k (gamma for damping) interpolated in log of the swept variable; "
                      "every constraint evaluated at every point"),
 }
-MAX_ANCHORS = 64
+MAX_ANCHORS = 32
 """Environments at which a sweep with an objective solves it first (all points when there are fewer)."""
 _GLOBAL_EVERY = 1
 """The anchors at which design()'s own (global) search runs besides the continuation: every one."""
+GLOBAL_MIN_SPAN = 1.0 / 8.0
+"""A refinement's new anchor in an interval narrower than this share of the first anchors' spacing
+is continued from both ends only (when that meets the floor): design()'s global search has run at
+every anchor down to that width, so near it the set's every branch is already one of the ends'."""
+SAME_BASIN = 0.01
+"""Designs closer than this in log ``xi`` and log ``k`` (``gamma``) are taken as one local optimum's."""
 SWEEP_BAND_MARGIN = 0.02
 """The fast objective's anchors are solved against the 2 % band narrowed by this fraction."""
 SWEEP_FLOOR_MARGIN = 0.002
@@ -1295,7 +1301,8 @@ def _objective_plan(env: Env, base, variable: str, v: np.ndarray, ranks: _Ranks)
     The objective is solved at up to :data:`MAX_ANCHORS` anchors, points of
     the sweep evenly spaced in rank (log-spaced for :func:`env_range`; every
     point when there are fewer): a continuation, each anchor's search
-    started from its neighbour's solution (forward, then backward), and the
+    started from its neighbour's solution (forward, then backward where the next anchor's
+    design is not its forward one's, within :data:`SAME_BASIN`), and the
     global search of :func:`rfob_cli.synthesis.rules.design` at every anchor,
     the best kept, so that no anchor is worse than
     :func:`~rfob_cli.synthesis.rules.design` there (but for the margins).
@@ -1329,7 +1336,8 @@ def _objective_plan(env: Env, base, variable: str, v: np.ndarray, ranks: _Ranks)
     segment between the two anchors' designs (in log ``xi``, ``k``, at that
     environment, judged with the anchors' margins).  An interval that fails
     gets an anchor in its middle (continued from both ends, and the global
-    search; the best kept; where only the segment's designs failed it, one
+    search while the interval is wider than :data:`GLOBAL_MIN_SPAN` of the first spacing or the
+    continuations miss the floor; the best kept; where only the segment's designs failed it, one
     search from the best of them at the middle, unless it misses the floor),
     the worst intervals first, down to narrow intervals or :data:`MAX_SOLVES`
     solutions.  An interval of at most
@@ -1364,6 +1372,7 @@ def _objective_plan(env: Env, base, variable: str, v: np.ndarray, ranks: _Ranks)
     interpolated = nu > MAX_ANCHORS
     margin = SWEEP_BAND_MARGIN if obj.name == "fast" and interpolated else ob._BAND_MARGIN
     ia = np.unique(np.round(np.linspace(0.0, nu - 1.0, min(nu, MAX_ANCHORS))).astype(np.int64))
+    global_span = GLOBAL_MIN_SPAN * (nu - 1.0) / max(min(nu, MAX_ANCHORS) - 1, 1)
     solves = [0]
     k_fixed = base.k_env if base.k_env is not None else np.nan
     d_fixed = base.d_env if base.d_env is not None else np.nan
@@ -1412,15 +1421,22 @@ def _objective_plan(env: Env, base, variable: str, v: np.ndarray, ranks: _Ranks)
 
     res: dict = {}
     prev = None
+    followed = set()  # anchors whose design is (near) the forward continuation of the previous one's
     for j, u in enumerate(ia):
         inp = at(ranks.uniq(u))
         r = solve(inp, (prev.xi, prev.second)) if prev is not None else None
+        fwd = r
         if r is None or j % _GLOBAL_EVERY == 0 or j == ia.size - 1:
             r = better(r, solve(inp))  # design()'s own search
+        if r is not None and fwd is not None and r.floor_met == fwd.floor_met and \
+                max(abs(math.log(r.xi / fwd.xi)), abs(math.log(r.second / fwd.second))) < SAME_BASIN:
+            followed.add(j)
         res[int(u)] = prev = r
     for j in range(ia.size - 2, -1, -1):
         nxt = res[int(ia[j + 1])]
-        if nxt is not None:
+        # continued back from the next anchor, unless that is this one's own design continued forward
+        # (and so in this design's basin: the way back leads to it)
+        if nxt is not None and j + 1 not in followed:
             res[int(ia[j])] = better(res[int(ia[j])], continued(ranks.uniq(ia[j]), (nxt,)))
 
     def interpolate(keys, sel, at_w=None):
@@ -1747,13 +1763,17 @@ def _objective_plan(env: Env, base, variable: str, v: np.ndarray, ranks: _Ranks)
         starts = segment_starts(keys, [(int(keys[q - 1]) + int(keys[q])) // 2 for q in bad.tolist()
                                        if q in segment_only]) if segment_only else {}
         done = []
-        for jb in bad:
+        for jb in bad.tolist():
             a, b = int(keys[jb - 1]), int(keys[jb])
             mid = (a + b) // 2
-            r = solve(at(ranks.uniq(mid)), starts[mid]) if int(jb) in segment_only else None
-            # else continued from both anchors, and design()'s own search (the best kept)
-            res[mid] = r if r is not None and r.floor_met else \
-                better(r, better(continued(ranks.uniq(mid), (res[a], res[b])), solve(at(ranks.uniq(mid)))))
+            r = solve(at(ranks.uniq(mid)), starts[mid]) if jb in segment_only else None
+            # else continued from both anchors, and design()'s own search (the best kept), that one
+            # only while the interval is wide
+            if r is None or not r.floor_met:
+                r = better(r, continued(ranks.uniq(mid), (res[a], res[b])))
+                if r is None or not r.floor_met or b - a >= global_span:
+                    r = better(r, solve(at(ranks.uniq(mid))))
+            res[mid] = r
             done.append(jb)
             if solves[0] >= MAX_SOLVES:
                 break
@@ -1830,10 +1850,12 @@ def _objective_plan(env: Env, base, variable: str, v: np.ndarray, ranks: _Ranks)
         poles = np.full((m, 3), np.nan + 0j)
         stable, feas = np.zeros(m, bool), np.zeros(m, bool)
         _verdicts(env, base, kk_at(sel), dd_at(sel), out, status, poles, stable, feas, np.flatnonzero(ok))
-        evaluated = ok & np.isin(r, ev_ranks)
+        # membership by search in the sorted rank lists (np.isin sorts them again)
         at_rank = np.clip(np.searchsorted(ev_ranks, r), 0, ev_ranks.size - 1)
+        evaluated = ok & (ev_ranks[at_rank] == r)
+        at_key = np.clip(np.searchsorted(keys, r), 0, keys.size - 1)
         return dict(out, status=status, rule=rule, poles=poles, stable=stable, feasible=feas,
-                    fallback=np.zeros(0, np.int64), anchor=np.isin(r, keys) & ok,
+                    fallback=np.zeros(0, np.int64), anchor=(keys[at_key] == r) & ok,
                     settling_time_s=np.where(evaluated, ev_fig[at_rank], np.nan),
                     least_damping_with_velocity_filter=np.where(evaluated, ev_zeta[at_rank], np.nan))
 
@@ -1913,24 +1935,17 @@ def _nearest_k(u: np.ndarray, k_guess: np.ndarray) -> np.ndarray:
 def _alpha_g_root_nearest(base, xi, k_guess, alpha_g, kk, dd):
     """The root ``k`` at each ``(xi, environment)`` whose design has the given ``alpha g``, nearest ``k_guess``.
 
-    ``alpha g + D/M = (2 + eta) xi k w0`` ((30), (21) for D = 0) with ``eta``
-    from (36) is, in ``u = 1/k``, the cubic ``u^3 - 2 A xi^2 u^2 + (4 xi^2 - 1
-    + 2 A xi^2 psi) u - 4 xi^2 psi = 0`` with ``A = (alpha g + D/M)/(xi w0)``
-    and ``psi = delta/(2 xi)``.  Newton's iteration from ``1/k_guess`` (the
+    The roots of :func:`rfob_cli.synthesis.objective.alpha_g_cubic` (in ``u =
+    1/k``; (30), (21) for D = 0, with ``eta`` from (36)).  Newton's iteration from ``1/k_guess`` (the
     interpolated ``k`` is close to the root: a few steps); where it does not
     settle on a root within 5 % of the guess, every real root and the nearest.
     NaN where no root is positive.
     """
     from rfob_cli.numerics.cubic import real_roots
+    from rfob_cli.synthesis.objective import alpha_g_cubic
 
-    m = base.mass
-    d = np.nan_to_num(dd, nan=0.0)
+    c2, c1, c0 = alpha_g_cubic(base.mass, xi, alpha_g, kk, np.nan_to_num(dd, nan=0.0))
     with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
-        w0 = np.sqrt(kk / m)
-        psi = d / np.sqrt(kk * m) / (2.0 * xi)
-        a = (alpha_g + d / m) / (xi * w0)
-        x2 = xi * xi
-        c2, c1, c0 = -2.0 * a * x2, 4.0 * x2 - 1.0 + 2.0 * a * x2 * psi, -4.0 * x2 * psi
         u = 1.0 / k_guess
         for _ in range(8):  # plain Newton from a close guess; the test below decides, every root is the fallback
             f = ((u + c2) * u + c1) * u + c0
