@@ -643,10 +643,12 @@ def optimise(inp, objective: Objective, start: tuple[float, float] | None = None
         h = np.where(free, start_step, 0.0)
     else:
         # the best design on the bound (35) meeting the floor, a start besides the grid's (evaluated
-        # on its own: where none meets the floor the search is the grid's alone)
+        # on its own: where none meets the floor the search is the grid's alone; where it is the only
+        # design meeting the floor, the search starts from it instead of climbing the damping)
         on_bound = None
         if inp.env is not Env.DAMPING and free.all() and state["obj"].name != "max-damping":
             bu = _bound_seeds(inp, np.linspace(lo[0], hi[0], _N_BOUND))
+            bu = bu[(bu[:, 1] >= lo[1]) & (bu[:, 1] <= hi[1])]  # in the search's box
             bc = evaluate(inp, candidates(inp, np.exp(bu[:, 0]), np.exp(bu[:, 1])), state["obj"], band_margin)[0]
             if np.isfinite(bc).any():
                 b = int(np.argmin(bc))

@@ -139,8 +139,6 @@ GLOBAL_MIN_SPAN = 1.0 / 8.0
 """A refinement's new anchor in an interval narrower than this share of the first anchors' spacing
 is continued from both ends only (when that meets the floor): design()'s global search has run at
 every anchor down to that width, so near it the set's every branch is already one of the ends'."""
-SAME_BASIN = 0.01
-"""Designs closer than this in log ``xi`` and log ``k`` (``gamma``) are taken as one local optimum's."""
 SWEEP_BAND_MARGIN = 0.02
 """The fast objective's anchors are solved against the 2 % band narrowed by this fraction."""
 SWEEP_FLOOR_MARGIN = 0.002
@@ -1301,8 +1299,7 @@ def _objective_plan(env: Env, base, variable: str, v: np.ndarray, ranks: _Ranks)
     The objective is solved at up to :data:`MAX_ANCHORS` anchors, points of
     the sweep evenly spaced in rank (log-spaced for :func:`env_range`; every
     point when there are fewer): a continuation, each anchor's search
-    started from its neighbour's solution (forward, then backward where the next anchor's
-    design is not its forward one's, within :data:`SAME_BASIN`), and the
+    started from its neighbour's solution (forward, then backward), and the
     global search of :func:`rfob_cli.synthesis.rules.design` at every anchor,
     the best kept, so that no anchor is worse than
     :func:`~rfob_cli.synthesis.rules.design` there (but for the margins).
@@ -1421,22 +1418,15 @@ def _objective_plan(env: Env, base, variable: str, v: np.ndarray, ranks: _Ranks)
 
     res: dict = {}
     prev = None
-    followed = set()  # anchors whose design is (near) the forward continuation of the previous one's
     for j, u in enumerate(ia):
         inp = at(ranks.uniq(u))
         r = solve(inp, (prev.xi, prev.second)) if prev is not None else None
-        fwd = r
         if r is None or j % _GLOBAL_EVERY == 0 or j == ia.size - 1:
             r = better(r, solve(inp))  # design()'s own search
-        if r is not None and fwd is not None and r.floor_met == fwd.floor_met and \
-                max(abs(math.log(r.xi / fwd.xi)), abs(math.log(r.second / fwd.second))) < SAME_BASIN:
-            followed.add(j)
         res[int(u)] = prev = r
     for j in range(ia.size - 2, -1, -1):
         nxt = res[int(ia[j + 1])]
-        # continued back from the next anchor, unless that is this one's own design continued forward
-        # (and so in this design's basin: the way back leads to it)
-        if nxt is not None and j + 1 not in followed:
+        if nxt is not None:
             res[int(ia[j])] = better(res[int(ia[j])], continued(ranks.uniq(ia[j]), (nxt,)))
 
     def interpolate(keys, sel, at_w=None):
