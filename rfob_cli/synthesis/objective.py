@@ -645,14 +645,19 @@ def optimise(inp, objective: Objective, start: tuple[float, float] | None = None
         # the best design on the bound (35) meeting the floor, a start besides the grid's (evaluated
         # on its own: where none meets the floor the search is the grid's alone; where it is the only
         # design meeting the floor, the search starts from it instead of climbing the damping)
+        def best_of(pts):
+            """The best of designs ``pts`` (log coordinates) meeting the floor and its cost, or None
+            (evaluated outside ``run``: the best-damped record stays the grid's)."""
+            c = evaluate(inp, candidates(inp, np.exp(pts[:, 0]), np.exp(pts[:, 1])), state["obj"], band_margin)[0]
+            if not np.isfinite(c).any():
+                return None
+            b = int(np.argmin(c))
+            return pts[b], c[b]
+
         on_bound = None
         if inp.env is not Env.DAMPING and free.all() and state["obj"].name != "max-damping":
             bu = _bound_seeds(inp, np.linspace(lo[0], hi[0], _N_BOUND))
-            bu = bu[(bu[:, 1] >= lo[1]) & (bu[:, 1] <= hi[1])]  # in the search's box
-            bc = evaluate(inp, candidates(inp, np.exp(bu[:, 0]), np.exp(bu[:, 1])), state["obj"], band_margin)[0]
-            if np.isfinite(bc).any():
-                b = int(np.argmin(bc))
-                on_bound = (bu[b], bc[b])
+            on_bound = best_of(bu[(bu[:, 1] >= lo[1]) & (bu[:, 1] <= hi[1])])  # in the search's box
         uu = _coarse(inp, lo, hi, free, fix, 1)
         if seeds:
             uu = np.concatenate([uu, np.log(np.asarray(seeds, float).reshape(-1, 2))])
@@ -698,14 +703,11 @@ def optimise(inp, objective: Objective, start: tuple[float, float] | None = None
             meets = uu[np.isfinite(cost)]
             if meets.shape[0]:
                 b_lo, b_hi = np.maximum(meets.min(axis=0) - h, lo), np.minimum(meets.max(axis=0) + h, hi)
-                fine = np.stack(np.meshgrid(np.linspace(b_lo[0], b_hi[0], _N_XI),
-                                            np.linspace(b_lo[1], b_hi[1], _N_SECOND), indexing="ij"),
-                                axis=-1).reshape(-1, 2)
-                fc = evaluate(inp, candidates(inp, np.exp(fine[:, 0]), np.exp(fine[:, 1])), state["obj"],
-                              band_margin)[0]
-                if np.isfinite(fc).any():
-                    b = int(np.argmin(fc))
-                    centres, cc = np.vstack([centres, fine[b]]), np.append(cc, fc[b])
+                fine = best_of(np.stack(np.meshgrid(np.linspace(b_lo[0], b_hi[0], _N_XI),
+                                                    np.linspace(b_lo[1], b_hi[1], _N_SECOND), indexing="ij"),
+                                        axis=-1).reshape(-1, 2))
+                if fine is not None:
+                    centres, cc = np.vstack([centres, fine[0]]), np.append(cc, fine[1])
     centres, cc = _zoom(run, centres, cc, h, lo, hi, free, tol)
     if not np.isfinite(cc).any() and state["obj"].name != "max-damping" and state["at"] is not None:
         state["obj"] = Objective("max-damping", objective.min_damping)

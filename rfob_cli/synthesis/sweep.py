@@ -1601,20 +1601,25 @@ def _objective_plan(env: Env, base, variable: str, v: np.ndarray, ranks: _Ranks)
                 unfixed[key[p]] = bool(np.any(fails[j[fl] == p]))
         return np.array([p for p in q if unfixed[key[int(p)]]], np.int64)
 
+    def segment_best(keys, idx):
+        """At the points ``idx``: the best figure of the :data:`SEGMENT_STEPS` designs of the segment
+        between the anchors' designs that meet the raised floor (judged with the anchors' band; inf
+        where none does), and that design's ``xi`` and ``k`` (``gamma``), NaN where none."""
+        best, xs, ss = np.full(idx.size, np.inf), np.full(idx.size, np.nan), np.full(idx.size, np.nan)
+        for c_t in segment(keys, idx):
+            f, z = _figures(env, base, c_t, kk_at(idx), dd_at(idx), band=SETTLING_BAND_SWEEP)
+            with np.errstate(invalid="ignore"):
+                take = c_t.ok & (z >= floor_m) & (f < best)
+            best[take], xs[take] = f[take], c_t.xi[take]
+            ss[take] = (c_t.gamma if env is Env.DAMPING else c_t.k)[take]
+        return best, xs, ss
+
     def segment_starts(keys, mids):
         """The best designs of the segment between the anchors' designs at the points of ranks
         ``mids``, as ``{mid: (xi, k)}`` (``(xi, gamma)``); None where none is admissible and meets
         the floor."""
-        at_mid = ranks.first(np.array(mids, np.int64))
-        best, start = np.full(at_mid.size, np.inf), [None] * at_mid.size
-        for c_t in segment(keys, at_mid):
-            f, z = _figures(env, base, c_t, kk_at(at_mid), dd_at(at_mid), band=SETTLING_BAND_SWEEP)
-            with np.errstate(invalid="ignore"):
-                take = np.flatnonzero(c_t.ok & (z >= floor_m) & (f < best))
-            best[take] = f[take]
-            for q in take.tolist():
-                start[q] = (float(c_t.xi[q]), float(c_t.gamma[q] if env is Env.DAMPING else c_t.k[q]))
-        return dict(zip(mids, start))
+        best, xs, ss = segment_best(keys, ranks.first(np.array(mids, np.int64)))
+        return {mid: (float(x), float(s2)) if np.isfinite(b) else None for mid, b, x, s2 in zip(mids, best, xs, ss)}
 
     seg_best: dict = {}  # (a, b, samples inside) -> (ranks checked, their best figure on the segment)
 
@@ -1641,12 +1646,7 @@ def _objective_plan(env: Env, base, variable: str, v: np.ndarray, ranks: _Ranks)
             known.append(key)
         if todo:
             pick = np.concatenate([p for _, p in todo])
-            sel = sample[pick]
-            best = np.full(pick.size, np.inf)
-            for c_t in segment(keys, sel):
-                f, z = _figures(env, base, c_t, kk_at(sel), dd_at(sel), band=SETTLING_BAND_SWEEP)
-                with np.errstate(invalid="ignore"):
-                    best = np.where((z >= floor_m) & (f < best), f, best)
+            best = segment_best(keys, sample[pick])[0]
             at_r = ranks_s[pick]
             lo = 0
             for key, p in todo:
