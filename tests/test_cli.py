@@ -56,6 +56,15 @@ def test_design_defaults_table():
         assert text in r.output
 
 
+def test_design_warns_where_the_sampled_loop_does_not_follow_eq28():
+    # Table I at D = 61.1 N s/m: eq. (28) overshoots 16 %, the sampled loop 170 %; still a design (exit 0)
+    r = run("design", "--d-env", "61.1")
+    assert r.exit_code == 0, r.output
+    flat = " ".join(r.output.split())
+    assert "the sampled loop does not follow eq. (28): it overshoots 170 % (16.2 % predicted)" in flat
+    assert "the sampled loop does not follow" not in " ".join(run("design").output.split())
+
+
 def test_design_default_objective_prints_prediction_margins_and_control_law():
     r = run("design")
     assert r.exit_code == 0, r.output

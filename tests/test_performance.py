@@ -115,3 +115,54 @@ def test_sampled_step_is_the_kernel_run():
     assert_allclose(perf.sampled.overshoot_percent, info.overshoot_percent, rtol=2e-3)
     assert_allclose(perf.sampled.settling_time_s, info.settling_time_s, rtol=0, atol=1.5 * loop.sample_time_s)
     assert math.isclose(perf.sampled.dc_gain, 1.0, rel_tol=1e-9)
+
+
+# ---------------------------------------------------------------- the sampled loop against eq. (28): a warning
+
+MISMATCH_CASES = {  # design() inputs, and whether the sampled loop strays from eq. (28)
+    "table1": ({}, False),
+    "table1-damping": (dict(env="damping"), True),      # settles 3.2 x slower
+    "foam": (dict(env="stiff-damping", mass=0.35, thrust=12, gv=2000, k_env=800, d_env=15), True),
+    "table1-d61": (dict(d_env=61.1), True),             # overshoots 170 % against 16 %
+    "table1-d61-paper": (dict(d_env=61.1, objective="paper"), False),
+    "stiff-035": (dict(env="stiff", mass=0.35, thrust=12, gv=2000, k_env=3e4), False),
+}
+
+
+def _step_figures(sys, t):
+    y = np.squeeze(ct.step_response(sys, T=t).outputs)
+    info = ct.step_info(y, T=t, SettlingTimeThreshold=0.02)
+    return info["Overshoot"], info["SettlingTime"]
+
+
+@pytest.mark.parametrize("name", sorted(MISMATCH_CASES))
+def test_sampled_loop_that_does_not_follow_eq28_is_warned(name):
+    """The verdict re-evaluated from its definition on python-control's steps: eq. (28) as a transfer
+    function, the sampled loop as a discrete state space (its matrices); a warning iff the sampled
+    loop overshoots more than MAX_EXTRA_OVERSHOOT points beyond eq. (28) or settles more than
+    MAX_SETTLING_RATIO times slower; the hint only for an objective other than paper."""
+    from rfob_cli.analysis import performance as pf
+
+    kw, expected = MISMATCH_CASES[name]
+    d = rfob.design(**kw)
+    perf = predict_performance(d.loop)
+    sys28 = _eq28_tf(d.loop)
+    t_end = 15.0 / float(np.min(-ct.poles(sys28).real))
+    os_i, ts_i = _step_figures(sys28, np.linspace(0.0, t_end, 200_001))
+    sl = rfob.sampled_loop(d.loop, margins=False)
+    dt = sl.sample_time_s
+    n = int(round(max(t_end, 10 * perf.sampled.settling_time_s) / dt))
+    os_s, ts_s = _step_figures(ct.ss(sl.a, sl.b, sl.c, sl.d, dt), np.arange(n + 1) * dt)
+    extra, slower = os_s - os_i, ts_s / ts_i
+    # away from the thresholds, so that the grids' errors cannot flip the verdict
+    assert abs(extra - pf.MAX_EXTRA_OVERSHOOT) > 2.0 and abs(slower - pf.MAX_SETTLING_RATIO) > 0.1, (extra, slower)
+    fires = extra > pf.MAX_EXTRA_OVERSHOOT or slower > pf.MAX_SETTLING_RATIO
+    assert fires == expected, (extra, slower)
+    found = [w for w in rfob.robustness_warnings(perf, objective=d.inputs.objective.name)
+             if w.startswith("the sampled loop does not follow")]
+    assert len(found) == int(fires), found
+    if fires:
+        assert f"overshoots {perf.sampled.overshoot_percent:.3g} %" in found[0]
+        assert ("--objective paper may help" in found[0]) == (d.inputs.objective.name != "paper")
+        plain = [w for w in rfob.robustness_warnings(perf) if w.startswith("the sampled loop does not follow")]
+        assert plain and "may help" not in plain[0]

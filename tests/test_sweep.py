@@ -1,4 +1,5 @@
 import csv
+import functools
 import math
 
 import numpy as np
@@ -399,6 +400,65 @@ def test_objective_sweep_reports_every_jump_between_neighbours(case):
             if floor_changes:
                 assert "admissible set with the floor changes" in reported[(a, b)]["cause"]
     assert r.jumps, "these sweeps jump (the figure is not continuous where the optimum changes branch)"
+
+
+# the strips: a jump of the figure, moved by the sweep's margins (issue 9)
+STRIP = (20.4, 21.2, 201)
+"""Table I, K swept: design()'s optimum keeps a peak of the tail just inside the 2 % band up to K =
+20.82 N/m (0.0151 s), the sweep's, solved with its margins, only up to 20.68 N/m (then 0.0253 s)."""
+
+
+@functools.lru_cache(maxsize=1)
+def _strip_figures():
+    """Per checked point of a K sweep across :data:`STRIP`: the value, and the eq. (28) settling times
+    of the sweep's design, of design()'s and of the optimum of the sweep's own (margined) objective."""
+    from dataclasses import replace
+
+    from rfob_cli.synthesis import objective as ob
+
+    v = env_range(*STRIP)
+    r = _sweep("stiff-damping", v, variable="k_env")
+    args = lambda k: ("stiff-damping", TABLE_I.mass_kg, TABLE_I.d_env_n_s_per_m, k, TABLE_I.g_v_rad_s)  # noqa: E731
+    rows = []
+    for i in range(0, v.size, 5):
+        d = design(_make_inputs("stiff-damping", k_env=float(v[i])))
+        inp = d.inputs
+        obj_m = replace(inp.objective, min_damping=inp.objective.min_damping + sw.SWEEP_FLOOR_MARGIN)
+        om = ob.optimise(inp, obj_m, band_margin=sw.SWEEP_BAND_MARGIN, seeds=dsg.paper_seed(inp))
+        c = ob.candidates(inp, [om.xi], [om.second])
+        ts_s, z_s = _reference_figures(*args(float(v[i])), r.alpha_g[i], r.c_f[i])
+        ts_d, _ = _reference_figures(*args(float(v[i])), d.loop.alpha_g_rad_s, d.loop.c_f_per_kg)
+        ts_m, _ = _reference_figures(*args(float(v[i])), float(c.alpha_g[0]), float(c.c_f[0]))
+        rows.append((float(v[i]), ts_s, ts_d, ts_m, z_s))
+    return r, np.array(rows)
+
+
+def test_objective_sweep_strips_are_jumps_moved_by_its_margins():
+    """The sweep's anchors solve the fast objective against the band narrowed by SWEEP_BAND_MARGIN and
+    with the floor raised by SWEEP_FLOOR_MARGIN, so that the designs interpolated between them stay
+    in the true band and above the floor.  Where design()'s optimum sits within those margins of a
+    jump of the figure (a peak of the tail crossing the band), the sweep's figure jumps first: a
+    strip where the sweep is up to 1.72 x design() (measured 20.68-20.82 N/m).  Pinned here: at
+    every checked point the sweep's design is its margined objective's optimum (within 1 %, and above
+    the floor), and every point slower than design() by more than JUMP_RATIO lies within 1 % in K
+    above a jump the sweep reports."""
+    from test_objective import FLOOR
+
+    r, rows = _strip_figures()
+    k, ts_s, ts_d, ts_m, z_s = rows.T
+    assert np.all(z_s >= FLOOR - 1e-6), z_s
+    assert_allclose(ts_s, ts_m, rtol=0.01)
+    starts = np.array([j["k_env_from"] for j in r.jumps])
+    for kk in k[ts_s > sw.JUMP_RATIO * ts_d]:
+        below = starts[starts <= kk]
+        assert below.size and kk <= 1.01 * below.max(), (kk, starts)
+
+
+@pytest.mark.xfail(strict=True, reason="not resolved: the strips (above): the sweep's margins move the jump of "
+                   "the figure by 0.7 % in K, and there the sweep is up to 1.72 x design()")
+def test_objective_sweep_across_a_strip_is_within_10_percent_of_design():
+    _, rows = _strip_figures()
+    assert np.all(rows[:, 1] <= SETTLING_RATIO * rows[:, 2]), rows
 
 
 # ---------------------------------------------------------------- alpha g interpolated where (xi, k) leave the set

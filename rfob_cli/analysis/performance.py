@@ -43,6 +43,10 @@ __all__ = ["StepMetrics", "Performance", "predict_performance", "robustness_warn
 MIN_GAIN_MARGIN = 2.0
 """Below it (6 dB) the margins are worth a warning, as the modulus margin below ``MIN_MODULUS_MARGIN``."""
 MIN_MODULUS_MARGIN = 0.5
+MAX_EXTRA_OVERSHOOT = 20.0
+"""Percentage points by which the sampled loop may overshoot more than eq. (28) before a warning."""
+MAX_SETTLING_RATIO = 1.5
+"""How much slower than eq. (28) the sampled loop may settle (2 %) before a warning."""
 
 _SAMPLES = 4000  # over 15 time constants of the slowest pole: 0.4 % of a time constant a sample
 
@@ -265,8 +269,16 @@ def implementation_findings(perf: Performance) -> tuple[str, ...]:
     return tuple(out)
 
 
-def robustness_warnings(perf: Performance) -> tuple[str, ...]:
-    """Warnings on the predicted loops: unstable, or margins below 6 dB gain / 0.5 modulus margin.
+def robustness_warnings(perf: Performance, *, objective: str | None = None) -> tuple[str, ...]:
+    """Warnings on the predicted loops: unstable, margins below 6 dB gain / 0.5 modulus margin, or a
+    sampled loop that does not follow eq. (28).
+
+    The objective judges eq. (28) (ideal velocity); the sampled loop, with the velocity filter,
+    can overshoot far more or settle far slower (zeros the damping floor on the poles does not
+    see): a warning when it overshoots more than :data:`MAX_EXTRA_OVERSHOOT` percentage points
+    beyond eq. (28) or settles more than :data:`MAX_SETTLING_RATIO` times slower.  ``objective``:
+    the name of the design's objective (a hint on what may help is given for the others than
+    ``paper``).
 
     Examples
     --------
@@ -275,7 +287,8 @@ def robustness_warnings(perf: Performance) -> tuple[str, ...]:
     ()
     >>> foam = design(env='stiff-damping', mass=0.35, thrust=12, gv=2000, k_env=800, d_env=15)
     >>> [w.split(':')[0] for w in robustness_warnings(predict_performance(foam.loop))]
-    ['the loop with g_v is fragile at the plant input', 'the sampled loop is fragile at the plant input']
+    ['the loop with g_v is fragile at the plant input', 'the sampled loop is fragile at the plant input', \
+'the sampled loop does not follow eq. (28)']
     """
     out = []
     for name, metrics, m in (("the loop with g_v", perf.with_velocity_filter, perf.margins_with_velocity_filter),
@@ -290,4 +303,15 @@ def robustness_warnings(perf: Performance) -> tuple[str, ...]:
             out.append(f"{name} is fragile at the plant input: gain margin {g:.3g} ({20 * math.log10(g):.2g} dB), "
                        f"modulus margin {m.modulus_margin:.2g} (a plant gain K_F/M_m {100 * (g - 1):.0f} % higher "
                        f"destabilises it); a higher --min-damping or another environment model may help")
+    ideal, run = perf.ideal, perf.sampled
+    if ideal.stable and run.stable:
+        extra = run.overshoot_percent - ideal.overshoot_percent
+        slower = run.settling_time_s / ideal.settling_time_s if ideal.settling_time_s > 0 else 1.0
+        if extra > MAX_EXTRA_OVERSHOOT or slower > MAX_SETTLING_RATIO:
+            hint = "" if objective in (None, "paper") else \
+                f", whose figure the objective judges (a higher --min-damping or --objective paper may help)"
+            out.append(f"the sampled loop does not follow {ideal.model}: it overshoots {run.overshoot_percent:.3g} % "
+                       f"({ideal.overshoot_percent:.3g} % predicted) and settles (2 %) in {run.settling_time_s:.3g} s "
+                       f"({ideal.settling_time_s:.3g} s predicted); the velocity filter and the sampling are not in "
+                       f"{ideal.model}{hint}")
     return tuple(out)

@@ -328,7 +328,8 @@ def design(
 
             loop = _implementation(result.loop, ts, discretization, delay)
             perf = api.predict_performance(loop)
-            result = replace(result, loop=loop, warnings=result.warnings + api.robustness_warnings(perf))
+            result = replace(result, loop=loop, warnings=result.warnings + api.robustness_warnings(
+                perf, objective=result.inputs.objective.name))
             if result.feasible and not ideal:
                 unusable = api.implementation_findings(perf)
         verdict = None

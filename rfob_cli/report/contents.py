@@ -146,7 +146,8 @@ def gather_report(subject: Any, *, command: str = "", source: str = "design",
     checked = check(loop)
     perf = predict_performance(loop, sampled=checked.sampled,
                                margins_with_velocity_filter=checked.margins_continuous)
-    warnings = tuple(getattr(design, "warnings", ())) + tuple(robustness_warnings(perf))
+    warnings = tuple(getattr(design, "warnings", ())) + tuple(robustness_warnings(
+        perf, objective=design.inputs.objective.name if design is not None else None))
     if duration_s is None:  # a few settling times of the sampled loop: the step, not a flat line
         settle = perf.sampled.settling_time_s
         duration_s = min(MAX_DURATION_S, max(MIN_DURATION_S, 5.0 * settle)) if math.isfinite(settle) else 0.5

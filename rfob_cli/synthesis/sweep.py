@@ -1306,8 +1306,10 @@ def _objective_plan(env: Env, base, variable: str, v: np.ndarray, ranks: _Ranks)
     The fast objective is solved against a 2 % band narrowed by
     :data:`SWEEP_BAND_MARGIN`: its optimum sits where a peak of the
     response's tail touches the band, and with the margin the designs
-    interpolated between anchors stay inside the true band (it costs at most
-    about the margin in settling time); for the same reason the damping
+    interpolated between anchors stay inside the true band (it costs little
+    where the optimum moves smoothly; near a jump of the figure, where design()'s optimum keeps a
+    peak of the tail inside the band by less than the margin, the sweep's figure jumps earlier: Table
+    I, K = 20.68-20.82 N/m, 1.72 x design()); for the same reason the damping
     floor is raised by :data:`SWEEP_FLOOR_MARGIN` (the user's floor where the
     raised one cannot be met).  A sweep of at most :data:`MAX_ANCHORS` distinct
     values is all anchors, solved without the margins (as design() solves).
