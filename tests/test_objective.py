@@ -524,8 +524,12 @@ KNOWN_MISSES: set = set()
 BOUND_CASES = [(0.025, 2.0, 5288.57, 1000.0), (0.025, 2.0, 5238.28, 1000.0)]
 # and inside the set, K 6500 N/m: D = 13.089 and 17.7365 N s/m, valleys of the settling time about a cell
 # of the first grid wide (1.166 x and 1.278 x, and 1.10-1.97 x in 18 of 120 random D in [1e-3, 100] N s/m,
-# before the search also started from a finer grid over the designs meeting the floor)
-VALLEY_CASES = [(0.025, 13.089, 6500.0, 1000.0), (0.025, 17.7365, 6500.0, 1000.0)]
+# before the search also started from a finer grid over the designs meeting the floor); D = 16.4404,
+# 14.2925 and 72.1547 N s/m, valleys narrower still (16.44: 0.005 wide in log k), 1.171 x, 1.149 x and
+# 1.105 x with that grid as fine as the first and one start from it (8 of 304 random D below 100 N s/m
+# above 1.10 x, three draws; none with the grid twice as fine and its three best separated points)
+VALLEY_CASES = [(0.025, 13.089, 6500.0, 1000.0), (0.025, 17.7365, 6500.0, 1000.0),
+                (0.025, 16.4404, 6500.0, 1000.0), (0.025, 14.2925, 6500.0, 1000.0), (0.025, 72.1547, 6500.0, 1000.0)]
 BRUTE_CASES = list(CASES) + BOUND_CASES + VALLEY_CASES
 
 
@@ -552,9 +556,10 @@ def test_fast_design_against_brute_force(case, ratio_log):
     grid's best damped design.
 
     Measured (72 cases: M 0.025/0.35/3 kg, g_v 1000/2000 rad/s; stiff K 100/1500/3e4; stiff-damping
-    K 100/1500/3e4 x D 2/20; damping D 0.5/5/20; and the 2 BOUND_CASES and 2 VALLEY_CASES): in the 72 cases where the
-    brute force meets the floor the ratio is <= 1.0518 (M 0.35, D 2, K 100, g_v 2000; the worst is
-    printed by the -s summary line); the BOUND_CASES and VALLEY_CASES 0.99-1.01.  11 cases of the first run were
+    K 100/1500/3e4 x D 2/20; damping D 0.5/5/20; and the 2 BOUND_CASES and 5 VALLEY_CASES): in the 75 cases where the
+    brute force meets the floor the ratio is <= 1.0802 (Table I, D 14.2925; the worst is printed by the
+    -s summary line; 1.0518 among the 72 before the last three VALLEY_CASES, now 1.0331); the
+    BOUND_CASES and VALLEY_CASES 0.99-1.08.  11 cases of the first run were
     1.13 .. 1.78 (a peak touching the band; fixed, see test_reported_settling_time_is_true).
     """
     m, d, k, gv = case
@@ -629,7 +634,9 @@ def test_reported_settling_time_is_true(case):
     m, d, k, gv = case
     dsg = rfob.design(**env_kwargs(case))
     opt = ob.optimise(dsg.inputs, dsg.inputs.objective)
-    sys = model_tf(m, d, k, dsg.loop.alpha_g_rad_s, dsg.loop.c_f_per_kg)
+    # optimise's own design (design() also starts from the paper's design and can end elsewhere)
+    c = ob.candidates(dsg.inputs, [opt.xi], [opt.second])
+    sys = model_tf(m, d, k, float(c.alpha_g[0]), float(c.c_f[0]))
     ref = step_settling_control(sys, 4 * opt.metric + 1e-3)
     assert_allclose(opt.metric, ref, rtol=1e-3)
 

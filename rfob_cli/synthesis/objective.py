@@ -29,14 +29,16 @@ the paper is a point of it.  An objective picks one point:
     the rules of :mod:`rfob_cli.synthesis.rules` (not handled here).
 
 The search: a coarse grid over the set, then a zoom (7 x 7 grids in log
-coordinates, shrinking by 2.5) from the best few grid points and from two
-more starts: the best design on the bound (35) ``alpha g = g_v/2`` (192
-values of ``xi``, ``k`` from the cubic of :func:`alpha_g_cubic`) and the best
-of a grid as fine again over the box of the designs meeting the floor.  The
-best designs of the fast objective lie in valleys about a cell of the first
-grid wide, where a peak of the tail just stays in the band, often on the
-bound; from the first grid alone the search missed them (Table I, ``K =
-5289 N/m``: 1.97 x the brute force).  Its result is compared in the tests
+coordinates, shrinking by 2.5) from the best few grid points and from more
+starts: the best design on the bound (35) ``alpha g = g_v/2`` (192 values of
+``xi``, ``k`` from the cubic of :func:`alpha_g_cubic`) and the three best
+separated points of a grid twice as fine in each parameter (47 x 79) over the
+box of the designs meeting the floor.  The best designs of the fast objective
+lie in valleys a cell of the first grid wide or less, where a peak of the
+tail just stays in the band, often on the bound; from the first grid alone
+the search missed them (Table I, ``K = 5289 N/m``: 1.97 x the brute force;
+``D = 16.44 N s/m``, a valley 0.005 wide in ``log k``: 1.17 x with one start
+of a grid as fine as the first).  Its result is compared in the tests
 with a dense brute-force search evaluated by an independent library.
 
 The settling time used in the search is computed from the partial-fraction
@@ -645,12 +647,16 @@ def optimise(inp, objective: Objective, start: tuple[float, float] | None = None
         # the best design on the bound (35) meeting the floor, a start besides the grid's (evaluated
         # on its own: where none meets the floor the search is the grid's alone; where it is the only
         # design meeting the floor, the search starts from it instead of climbing the damping)
-        def best_of(pts):
+        def best_of(pts, spacing=None):
             """The best of designs ``pts`` (log coordinates) meeting the floor and its cost, or None
-            (evaluated outside ``run``: the best-damped record stays the grid's)."""
+            (evaluated outside ``run``: the best-damped record stays the grid's); with ``spacing``
+            (the grid's steps) the best of up to :data:`_N_FINE_STARTS` separated basins
+            (:func:`_starts`), as arrays."""
             c = evaluate(inp, candidates(inp, np.exp(pts[:, 0]), np.exp(pts[:, 1])), state["obj"], band_margin)[0]
             if not np.isfinite(c).any():
                 return None
+            if spacing is not None:
+                return _starts(pts, c, spacing, _N_FINE_STARTS)
             b = int(np.argmin(c))
             return pts[b], c[b]
 
@@ -698,14 +704,17 @@ def optimise(inp, objective: Objective, start: tuple[float, float] | None = None
             centres, cc = np.vstack([centres, on_bound[0]]), np.append(cc, on_bound[1])
         if free.all() and state["obj"].name != "max-damping" and np.isfinite(cc).any():
             # the designs meeting the floor can fill a few cells of the first grid, and the best of
-            # them lie in valleys a cell wide (where a peak of the tail just stays in the band): a grid
-            # as fine again over their box, one cell around; its best is one more start
+            # them lie in valleys a cell wide or less (where a peak of the tail just stays in the
+            # band): a grid twice as fine in each parameter over their box, one cell around; its best
+            # separated points are more starts (Table I, D = 16.44 N s/m: a valley 0.005 wide in
+            # log k, 1.17 x the brute force with one start of a grid half as fine)
             meets = uu[np.isfinite(cost)]
             if meets.shape[0]:
                 b_lo, b_hi = np.maximum(meets.min(axis=0) - h, lo), np.minimum(meets.max(axis=0) + h, hi)
-                fine = best_of(np.stack(np.meshgrid(np.linspace(b_lo[0], b_hi[0], _N_XI),
-                                                    np.linspace(b_lo[1], b_hi[1], _N_SECOND), indexing="ij"),
-                                        axis=-1).reshape(-1, 2))
+                n_f = (_FINE * (_N_XI - 1) + 1, _FINE * (_N_SECOND - 1) + 1)  # holds the grid of the first grid's size
+                fine = best_of(np.stack(np.meshgrid(np.linspace(b_lo[0], b_hi[0], n_f[0]),
+                                                    np.linspace(b_lo[1], b_hi[1], n_f[1]), indexing="ij"),
+                                        axis=-1).reshape(-1, 2), spacing=(b_hi - b_lo) / (np.array(n_f) - 1))
                 if fine is not None:
                     centres, cc = np.vstack([centres, fine[0]]), np.append(cc, fine[1])
     centres, cc = _zoom(run, centres, cc, h, lo, hi, free, tol)
@@ -736,10 +745,12 @@ def metric_of(inp, xs, ss, objective: Objective) -> np.ndarray:
 
 
 _N_STARTS = 5
+_FINE = 2  # the valleys' grid: this many times finer than the first grid in each parameter
+_N_FINE_STARTS = 3  # and its starts
 
 
-def _starts(uu, cost, h):
-    """Up to :data:`_N_STARTS` starting points for the zoom: the best grid point, then the best ones
+def _starts(uu, cost, h, most: int = _N_STARTS):
+    """Up to ``most`` starting points for the zoom: the best grid point, then the best ones
     more than 3 grid steps (in either parameter) from every point already taken, so that separate
     basins of a multimodal objective each get a search."""
     order = np.argsort(cost)
@@ -749,7 +760,7 @@ def _starts(uu, cost, h):
     for i in order:
         if all(np.any(np.abs(uu[i] - uu[j]) > reach) for j in taken):
             taken.append(int(i))
-            if len(taken) == _N_STARTS:
+            if len(taken) == most:
                 break
     return uu[taken].copy(), cost[taken].copy()
 
