@@ -51,3 +51,35 @@ def test_json_number_rows_is_json_dumps():
     template = "[[{}, {}], [{}, {}], [{}, {}]]"
     items = iter(json.dumps(rows.reshape(-1).tolist())[1:-1].split(", "))
     assert json_number_rows(rows.reshape(500, 6), template.split("{}")) == ", ".join(map(template.format, *[items] * 6))
+
+
+def test_arrays_of_many_chunks_are_formatted_in_order_by_two_threads():
+    """Arrays over several stream chunks are formatted two chunks ahead on a pool: the same bytes as
+    the plain writer, a formatter's exception reaches the caller and no thread is left behind."""
+    import io
+    import threading
+
+    import rfob_cli
+    from rfob_cli.io import document as dm
+
+    rng = np.random.default_rng(3)
+    n = 3 * dm._STREAM_CHUNK + 1234
+    result = {"x": rng.lognormal(size=n) * np.where(np.arange(n) % 97, 1.0, np.nan),
+              "poles": (rng.normal(size=(n, 3)) + 1j * rng.normal(size=(n, 3))), "k": np.arange(n)}
+    doc = dm.document("sweep", ok=True, result=result, defer_arrays=True)
+    before = threading.active_count()
+    fast, plain = io.StringIO(), io.StringIO()
+    dm.write_document(doc, fast, format_rows=rfob_cli.json_number_rows)
+    dm.write_document(doc, plain)
+    assert fast.getvalue() == plain.getvalue()
+    calls = []
+
+    def failing(values, pieces):  # the third chunk fails; None (json.dumps) for the first
+        calls.append(values.shape)
+        if len(calls) == 3:
+            raise RuntimeError("formatter failed")
+        return None if len(calls) == 1 else rfob_cli.json_number_rows(values, pieces)
+
+    with pytest.raises(RuntimeError, match="formatter failed"):
+        dm.write_document(doc, io.StringIO(), format_rows=failing)
+    assert threading.active_count() == before

@@ -20,6 +20,7 @@ import dataclasses
 import enum
 import json
 import math
+import os
 from typing import Any, Iterable
 
 from rfob_cli.records import frozen
@@ -167,14 +168,42 @@ def write_document(doc: dict[str, Any], stream: Any, *, format_rows: Any = None)
 
     text = dumps(swap(doc))
     placeholders = [json.dumps(_TOKEN.format(i)) for i in range(len(arrays))]
-    for i, placeholder in enumerate(placeholders):
-        head, text = text.split(placeholder, 1)
-        stream.write(head)
-        _write_array(arrays[i], stream, format_rows)
+    pool = None
+    if format_rows is not None and (os.cpu_count() or 1) > 1 and any(
+            getattr(a, "size", 0) > _STREAM_CHUNK for a in arrays):
+        from concurrent.futures import ThreadPoolExecutor
+
+        pool = ThreadPoolExecutor(max_workers=2, thread_name_prefix="rfob-json")
+    try:
+        for i, placeholder in enumerate(placeholders):
+            head, text = text.split(placeholder, 1)
+            stream.write(head)
+            _write_array(arrays[i], stream, format_rows, pool)
+    finally:
+        if pool is not None:
+            pool.shutdown(wait=True, cancel_futures=True)
     stream.write(text + "\n")
 
 
-def _write_array(array: Any, stream: Any, format_rows: Any = None) -> None:
+def _in_order(pool: Any, fn: Any, items: Iterable) -> Iterable:
+    """``fn(item)`` for each item, in order; with ``pool``, two ahead of the one being consumed (the
+    C formatter releases the GIL: chunks are formatted on two cores while one is written, and at
+    most three chunks' text is held)."""
+    if pool is None:
+        yield from map(fn, items)
+        return
+    from collections import deque
+
+    ahead: deque = deque()
+    for item in items:
+        ahead.append(pool.submit(fn, item))
+        if len(ahead) > 2:
+            yield ahead.popleft().result()
+    while ahead:
+        yield ahead.popleft().result()
+
+
+def _write_array(array: Any, stream: Any, format_rows: Any = None, pool: Any = None) -> None:
     import numpy as np
 
     a = np.asarray(array)
@@ -186,9 +215,14 @@ def _write_array(array: Any, stream: Any, format_rows: Any = None) -> None:
     fast = format_rows if a.dtype.kind == "f" and per_row > 0 else None
     pieces = template.split("{}") if template is not None else ["", ""]
     stream.write("[")
-    for lo in range(0, a.shape[0], _STREAM_CHUNK):
+
+    def formatted(lo: int) -> Any:
         chunk = a[lo:lo + _STREAM_CHUNK]
-        part = fast(chunk.reshape(chunk.shape[0], per_row), pieces) if fast is not None and chunk.size else None
+        return fast(chunk.reshape(chunk.shape[0], per_row), pieces) if fast is not None and chunk.size else None
+
+    starts = range(0, a.shape[0], _STREAM_CHUNK)
+    for lo, part in zip(starts, _in_order(pool if fast is not None else None, formatted, starts)):
+        chunk = a[lo:lo + _STREAM_CHUNK]
         if part is not None:
             stream.write(", " + part if lo else part)
             continue
