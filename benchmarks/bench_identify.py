@@ -18,10 +18,12 @@ Prints the median of ``--repeat`` runs of: ``read_log``, ``identify``
 make the DesignInputs"`` (and the same plus the export of the traces with
 ``write_csv_atomic``) next to ``python -c "import numpy"``; then the whole
 ``rfob identify LOG --thrust 0.5 --nominal-mass 0.025 --current-hold
-sampled`` command -- median wall time and median peak RSS (``wait4``'s
-``ru_maxrss`` of that child) -- next to ``python -c "import typer, rich,
+sampled`` command -- median wall time and median peak RSS (GNU time's
+``%M``, else ``wait4``'s ``ru_maxrss``, of that child) -- next to ``python -c "import typer, rich,
 numpy"`` measured in the same run, interleaved (issue 11's target for
-``--rows 2000000``, about 77 MB of CSV: <= 3 s and <= 400 MB).
+``--rows 2000000``, about 77 MB of CSV: <= 3 s and <= 400 MB; ``--rows
+2600000`` writes about 100 MB of CSV).  Peak RSS is printed in MiB (2^20
+bytes; ``%M`` and ``ru_maxrss`` count KiB).
 ``--cli-only`` measures only the command and its baseline.
 
 The package imported (and run as ``rfob``) is the installed one when there
@@ -105,7 +107,7 @@ TIME = "/usr/bin/time"  # GNU time: the child's own peak RSS (%M), as issue 11 m
 
 
 def wall_rss(cmd, check=True) -> tuple[float, float]:
-    """Wall time [s] and peak resident set size [MB] of one run of ``cmd``
+    """Wall time [s] and peak resident set size [MiB] of one run of ``cmd``
     (run from a temporary directory: the checkout is not on its path).
 
     The peak is GNU time's ``%M`` when /usr/bin/time exists; else ``wait4``'s
@@ -174,9 +176,9 @@ def main() -> None:
             print(f"{name} ({args.rows} rows, {path.stat().st_size / 1e6:.1f} MB of CSV, "
                   f"median of {args.repeat}):")
             print(f"  rfob identify (whole process)     {med(t_cli) * 1e3:7.1f} ms "
-                  f"{med(m_cli):7.1f} MB peak RSS")
+                  f"{med(m_cli):7.1f} MiB peak RSS")
             print(f"  python -c 'import typer, rich, numpy' {med(t_base) * 1e3:7.1f} ms "
-                  f"{med(m_base):7.1f} MB peak RSS")
+                  f"{med(m_base):7.1f} MiB peak RSS")
             print(f"  ratio                             {med(t_cli) / med(t_base):7.2f} x    "
                   f"{med(m_cli) / med(m_base):7.2f} x")
             if args.cli_only:

@@ -104,6 +104,7 @@ _API: dict[str, str] = {
     "SimulationSummary": "rfob_cli.simulation.stream:SimulationSummary",
     "monte_carlo": "rfob_cli.simulation.montecarlo:monte_carlo",
     "json_number_rows": "rfob_cli.simulation.kernel:json_number_rows",
+    "unmap_large_blocks_when_freed": "rfob_cli.simulation.kernel:unmap_large_blocks_when_freed",
     "Spec": "rfob_cli.simulation.spec:Spec",
     "check_spec": "rfob_cli.simulation.spec:check_spec",
     "check_spec_limits": "rfob_cli.simulation.spec:check_spec_limits",

@@ -181,7 +181,8 @@ def test_rls_backend_c_needs_the_kernel(no_kernel):
 @pytest.mark.parametrize("hold, window", [("zoh", 2e-3), ("sampled", None), ("zoh", 5e-4)])
 def test_channels_of_a_segment_equal_those_of_the_whole_log(hold, window):
     """_raw_channels over a padded slice gives, bit for bit, the rows of the
-    whole log's channels (so no (n, 6) array of the whole log is held)."""
+    whole log's channels (so no (n, 6) array of the whole log is held), and
+    with sigma_only their sigma column (the window check computes only it)."""
     log = _log("typical", rows=3000)
     opt = IdentificationOptions(current_hold=hold, coulomb_velocity_window_s=window)
     m, _, ratio, _ = ident._sigma_half_width(log, opt)
@@ -191,6 +192,26 @@ def test_channels_of_a_segment_equal_those_of_the_whole_log(hold, window):
     for a, b in [(0, 5), (1, 2), (1, 100), (50, 60), (n - 30, n), (n - 1, n), (1500, 1501), (0, n),
                  (3, n - 3)]:
         assert_array_equal(ident._raw_channels(log, opt, m, a, b, ratio), full[a:b])
+        assert_array_equal(ident._raw_channels(log, opt, m, a, b, ratio, sigma_only=True), full[a:b, 3])
+
+
+def test_identify_peak_memory_per_row():
+    """Issue 11, "Speed": identify() holds few arrays of the log's length at a time --
+    its tracemalloc peak beyond the log itself, 71 bytes a row on this log (forgetting
+    0.999: the window is a small part of each phase, as on a long log), was 119 before
+    the memory work; the bound is generous (numpy's temporaries differ between versions)."""
+    import tracemalloc
+
+    log = _log("typical", rows=300000)
+    opt = IdentificationOptions(current_hold="sampled", forgetting_free=0.999, forgetting_contact=0.999)
+    tracemalloc.start()
+    try:
+        before = tracemalloc.get_traced_memory()[0]
+        identify(log, opt)
+        peak = tracemalloc.get_traced_memory()[1] - before
+    finally:
+        tracemalloc.stop()
+    assert peak < 95 * log.n_samples, f"{peak / log.n_samples:.0f} bytes a row"
 
 
 def test_traces_are_formed_on_demand_and_equal_the_running_estimates():

@@ -1964,7 +1964,7 @@ def identify(
     """
 
     def body() -> int:
-        from rfob_cli import ParameterError, limited, read_log
+        from rfob_cli import ParameterError, limited, read_log, unmap_large_blocks_when_freed
         from rfob_cli import identify as run_identify
 
         design = _identify_design_file(design_file, design_file_old)
@@ -2005,6 +2005,7 @@ def identify(
         units = {role: st[key] for role, key in (("t", "time_unit"), ("x", "position_unit"),
                                                  ("current", "current_unit"), ("force", "force_unit"))
                  if st[key] is not None}
+        unmap_large_blocks_when_freed()  # this command's process: the log's arrays returned when freed
         result = run_identify(read_log(log, columns=roles, units=units, counts_per_m=st["counts_per_m"]), options)
         designed = None
         if run_design and result.design_inputs is not None:

@@ -432,7 +432,8 @@ from rfob_cli.loop.model import TABLE_I
 from rfob_cli.identification.regressors import (CHANNELS, MAX_SIGMA_WINDOW_S, _savgol_row, channels,
                                                 corrected_sigma, noise_half_width, noisy_lattice,
                                                 position_noise_std, quantisation_step, savgol_smooth,
-                                                savgol_velocity, sigma_half_width, velocity_noise_std)
+                                                savgol_velocity, sigma_channel, sigma_half_width,
+                                                velocity_noise_std)
 from rfob_cli.numerics.filters import recursive_filter_last
 from rfob_cli.loop.validation import ParameterError, in_range, positive
 from rfob_cli.records import frozen
@@ -1162,13 +1163,14 @@ def recursive_least_squares(regressors, outputs, *, forgetting: float, lower, up
     if backend != "python":
         from rfob_cli.simulation import kernel  # lazy: ctypes only where the recursion runs
 
+        # the window's second moment before the recursion: its temporaries are
+        # gone when the kernel's trajectories are allocated (memory)
+        R2p = _second_moment(_normalised(rho[_window_start(n, mu):], Gi), mu)
         c_run = kernel.rls_rows(rho, y, forgetting=mu, r_prior=r_prior, b0=b0, G=G, Gi=Gi,
                                 lower=lo, upper=hi, initial=theta0, projection=projection)
         if c_run is not None:
             est, events, pivot, Rp, Pp, seq_steps = c_run
-            return _rls_result(est, events, pivot, Rp, Pp, seq_steps,
-                               _normalised(rho[_window_start(n, mu):], Gi), G, Gi, mu,
-                               initial_covariance)
+            return _rls_result(est, events, pivot, Rp, Pp, seq_steps, R2p, G, Gi, initial_covariance)
         if backend == "c":
             raise RuntimeError("the C kernel (rfob_rls) is not available")
     # time-last layout: every matrix entry is one contiguous array over t
@@ -1255,7 +1257,7 @@ def recursive_least_squares(regressors, outputs, *, forgetting: float, lower, up
         delta = np.array(_matvec(mat(Rd, s).tolist(), _matvec(Gl, theta_s.tolist()))) - Bt[:, s]
         block = 64
     return _rls_result(est, events, pivots[0], mat(Rd, n - 1), mat(Pd, n - 1), seq_steps,
-                       rt[:, _window_start(n, mu):], G, Gi, mu, initial_covariance)
+                       _second_moment(rt[:, _window_start(n, mu):], mu), G, Gi, initial_covariance)
 
 
 def _times(A: np.ndarray, V: np.ndarray) -> np.ndarray:
@@ -1313,15 +1315,20 @@ def _normalised(rho: np.ndarray, Gi: np.ndarray) -> np.ndarray:
     return out
 
 
-def _rls_result(est, events, pivot, Rp, Pp, seq_steps, rt_window, G, Gi, mu,
-                initial_covariance) -> RlsRun:
-    """The :class:`RlsRun` of a trajectory, from the final ``R_t``, ``P_t``
-    in normalised coordinates and the normalised regressors of the
-    forgetting window (:func:`_window_start`): final covariance and weighted
-    second moment in theta coordinates."""
-    p, m = rt_window.shape
+def _second_moment(rt_window: np.ndarray, mu: float) -> np.ndarray:
+    """``sum_k mu^(2(t-k)) rho'_k rho'_k^T`` of the normalised regressors
+    ``rt_window`` (p, m) of the forgetting window (:func:`_window_start`)."""
+    m = rt_window.shape[1]
     w2 = np.exp(2.0 * math.log(mu) * np.arange(m - 1, -1, -1.0)) if mu < 1 else 1.0
-    R2p = (rt_window * w2) @ rt_window.T
+    return (rt_window * w2) @ rt_window.T
+
+
+def _rls_result(est, events, pivot, Rp, Pp, seq_steps, R2p, G, Gi, initial_covariance) -> RlsRun:
+    """The :class:`RlsRun` of a trajectory, from the final ``R_t``, ``P_t``
+    and the window's weighted second moment ``R2p`` (:func:`_second_moment`)
+    in normalised coordinates: final covariance and weighted second moment
+    in theta coordinates."""
+    p = Rp.shape[0]
     P = Gi @ Pp @ Gi.T
     R = G.T @ Rp @ G
     R2 = G.T @ R2p @ G
@@ -1415,12 +1422,15 @@ def _sequential(mode, start, est, events, gains, rho, y, lo, hi, info):
 # convergence and uncertainty
 
 
-def convergence_times(time_s: np.ndarray, estimates: np.ndarray, tolerance: np.ndarray) -> np.ndarray:
+def convergence_times(time_s: np.ndarray, estimates: np.ndarray, tolerance: np.ndarray,
+                      rows: np.ndarray | None = None) -> np.ndarray:
     """Time from which each column stays within ``tolerance`` of its final value.
 
     Returns nan for a column whose last sample is outside its band (cannot
     happen: the final value is inside) -- and the time of the first sample
-    when the estimate never leaves the band.
+    when the estimate never leaves the band.  ``rows``: the index into
+    ``time_s`` of each row of ``estimates`` (default: row ``k`` at
+    ``time_s[k]``).
     """
     est = np.asarray(estimates)
     tol = np.asarray(tolerance)
@@ -1430,7 +1440,7 @@ def convergence_times(time_s: np.ndarray, estimates: np.ndarray, tolerance: np.n
         out = np.abs(col - col[-1]) > tol[i]
         last = out.size - 1 - int(np.argmax(out[::-1]))  # last sample outside the band
         k = last + 1 if out[last] else 0
-        res[i] = time_s[k] if k < est.shape[0] else math.nan
+        res[i] = time_s[k if rows is None else rows[k]] if k < est.shape[0] else math.nan
     return res
 
 
@@ -1671,14 +1681,16 @@ def _requantised_covariance(log: MotionLog, opt: IdentificationOptions, mask: np
     return cov
 
 
-def _coupling(run: RlsRun, rho: np.ndarray, other: np.ndarray, mu: float) -> np.ndarray:
-    """``d delta_final / d theta_other`` of a regression whose output is
-    ``u - other theta_other``: ``-P sum_k mu^(n-1-k) rho_k other_k^T``
-    (the contact estimate's dependence on the free-motion plant)."""
+def _cross_moment(rho: np.ndarray, other: np.ndarray, mu: float) -> np.ndarray:
+    """``sum_k mu^(n-1-k) rho_k other_k^T``: times ``-P`` (the final covariance
+    of the regression on ``rho``), ``d delta_final / d theta_other`` of a
+    regression whose output is ``u - other theta_other`` (the contact
+    estimate's dependence on the free-motion plant); it needs no run, so
+    ``other`` need not be held during one."""
     k0 = _window_start(rho.shape[0], mu)
     n = rho.shape[0] - k0
     w = np.exp(math.log(mu) * np.arange(n - 1, -1, -1.0)) if mu < 1 else np.ones(n)
-    return -run.covariance @ ((rho[k0:] * w[:, None]).T @ other[k0:])
+    return (rho[k0:] * w[:, None]).T @ other[k0:]
 
 
 # --------------------------------------------------------------------------
@@ -1707,17 +1719,31 @@ def rfob_estimate(time_s, position_m, current_a, *, thrust_n_per_a: float, mass_
     er = math.exp(-g_rfob_rad_s * ts)
     from rfob_cli.simulation.kernel import recursive_filter_rows  # recursive_filter, in C
 
-    dx = np.empty(n)
-    dx[0] = 0.0
-    dx[1:] = np.diff(x) / ts
-    vh = recursive_filter_rows((1.0 - ev) * dx, ev, 0.0)
-    uin = thrust_n_per_a * cur + g_rfob_rad_s * mass_kg * vh
-    q = np.empty(n)
-    q[0] = uin[0]
+    # three arrays of the log's length, each step in place (the same operations,
+    # in the same order, as the expressions in the comments: the same numbers)
+    gm = g_rfob_rad_s * mass_kg
+    vh = np.empty(n)
+    vh[0] = 0.0
+    np.subtract(x[1:], x[:-1], out=vh[1:])
+    vh[1:] /= ts                                       # dx = diff(x)/Ts
+    vh *= 1.0 - ev
+    recursive_filter_rows(vh, ev, 0.0, out=vh)         # vh = filter((1 - e_v) dx)
+    q = np.multiply(thrust_n_per_a, cur)
+    tmp = np.multiply(gm, vh)
+    q += tmp                                           # uin = K I + g_R M vh
     if n > 1:
-        q[1:] = recursive_filter_rows((1.0 - er) * uin[:-1], er, uin[0])
-    frc = viscous_friction_n_s_per_m * vh + coulomb_friction_n * np.tanh(vh / coulomb_smoothing_m_per_s)
-    return q - g_rfob_rad_s * mass_kg * vh - frc - disturbance_n
+        np.multiply(1.0 - er, q[:-1], out=tmp[1:])
+        recursive_filter_rows(tmp[1:], er, q[0], out=q[1:])  # q[1:] = filter((1 - e_R) uin[:-1]); q[0] = uin[0]
+    np.multiply(gm, vh, out=tmp)
+    q -= tmp                                           # q - g_R M vh
+    np.divide(vh, coulomb_smoothing_m_per_s, out=tmp)
+    np.tanh(tmp, out=tmp)
+    tmp *= coulomb_friction_n
+    vh *= viscous_friction_n_s_per_m
+    vh += tmp                                          # frc = k_vsc vh + k_clmb tanh(vh/v_s)
+    q -= vh
+    q -= disturbance_n
+    return q
 
 
 def _debounce(flag: np.ndarray, min_len: int) -> np.ndarray:
@@ -1889,9 +1915,10 @@ def _warmup_samples(opt: IdentificationOptions, sample_time_s: float, noisy: boo
 
 
 def _raw_channels(log: MotionLog, opt: IdentificationOptions, m: int, a: int = 0,
-                  b: int | None = None, noise_ratio: float = 0.0):
+                  b: int | None = None, noise_ratio: float = 0.0, sigma_only: bool = False):
     """u, x'', x', sigma, x, 1 at the samples ``a`` to ``b - 1`` (invalid at
-    the log's ends).
+    the log's ends); ``sigma_only``: the ``sigma`` column alone (1-D), the
+    only one that depends on ``m`` and ``noise_ratio``.
 
     Computed on the rows ``a - 2m - 2`` to ``b + 2m + 1`` only (clipped to
     the log): every stencil of a row of ``[a, b)`` lies inside them, and the
@@ -1905,9 +1932,13 @@ def _raw_channels(log: MotionLog, opt: IdentificationOptions, m: int, a: int = 0
     b = n if b is None else b
     pad = 2 * m + 2
     a0, b0 = max(0, a - pad), min(n, b + pad)
-    raw = channels(log.position_m[a0:b0], log.current_a[a0:b0], log.sample_time_s,
-                   opt.thrust_n_per_a, m, opt.coulomb_smoothing_m_per_s, opt.current_hold,
-                   opt.coulomb_velocity_order, noise_ratio)
+    if sigma_only:
+        raw = sigma_channel(log.position_m[a0:b0], log.sample_time_s, m, opt.coulomb_smoothing_m_per_s,
+                            opt.coulomb_velocity_order, noise_ratio)
+    else:
+        raw = channels(log.position_m[a0:b0], log.current_a[a0:b0], log.sample_time_s,
+                       opt.thrust_n_per_a, m, opt.coulomb_smoothing_m_per_s, opt.current_hold,
+                       opt.coulomb_velocity_order, noise_ratio)
     return raw[a - a0:b - a0]
 
 
@@ -2012,16 +2043,32 @@ def _determined(log, phase, idx, run, mu, spec, warnings):
                         "undetermined (the forgetting window held too little excitation)")
 
 
-def _phase_result(phase, spec, log, idx, run, rho, y, mu, lo, hi, opt, t_used, cond, warnings,
+def _window_data(rho: np.ndarray, y: np.ndarray, mu: float):
+    """All that :func:`_phase_result` reads of a phase's regressors ``rho``
+    and outputs ``y``: those of the forgetting window (:func:`_window_start`;
+    copies, column-major as ``rho``) and the RMS of ``y`` and of each column
+    of ``rho`` over all rows -- so that the phase's own arrays need not be
+    held there (memory)."""
+    y_rms = math.sqrt(float(np.mean(y * y)))
+    # column by column, no (n, p) square: the same sums as np.mean(rho * rho, axis=0)
+    # of the column-major regressors (each column's pairwise sum)
+    col_rms = np.sqrt(np.array([np.mean(rho[:, j] * rho[:, j]) for j in range(rho.shape[1])]))
+    k0 = _window_start(rho.shape[0], mu)
+    return np.asfortranarray(rho[k0:]), y[k0:].copy() if k0 else y, y_rms, col_rms
+
+
+def _phase_result(phase, spec, log, idx, run, window, mu, lo, hi, opt, cond, warnings,
                   extra_cov=None, check=None, staircase_cov=None):
-    """The :class:`PhaseIdentification` of a run and its covariance (plus
+    """The :class:`PhaseIdentification` of a run and its covariance, from
+    the :func:`_window_data` of its regressors and outputs (plus
     ``extra_cov``, the propagated uncertainty of the free-motion plant for
     the contact phase; ``check``: ``(estimate, window_s, window2_s)`` of the
     window check; ``staircase_cov``: :func:`_requantised_covariance` of a
     staircase log, joined with the sandwich by :func:`_covariance_union`,
     and the window check's change then counted as an uncertainty)."""
     _determined(log, phase, idx, run, mu, spec, warnings)
-    cov, rms = _covariance(run, rho, y, mu)
+    rho, y, y_rms, col_rms = window
+    cov, rms = _covariance(run, rho, y, mu)  # the window's rows: all that it reads
     if staircase_cov is not None:
         cov = _covariance_union(cov, staircase_cov)
     if extra_cov is not None:
@@ -2034,13 +2081,11 @@ def _phase_result(phase, spec, log, idx, run, rho, y, mu, lo, hi, opt, t_used, c
             f"standard error of {', '.join(bad)} is not finite (residual RMS {rms!r}): the covariance "
             "overflows (values near the float limits?); nothing is reported")
     final = run.estimates[-1]
-    y_rms = math.sqrt(float(np.mean(y * y)))
-    col_rms = np.sqrt(np.mean(rho * rho, axis=0))
     with np.errstate(divide="ignore"):
         scale = np.where(col_rms > 0, y_rms / np.where(col_rms > 0, col_rms, 1.0), 0.0)
     tol = opt.convergence_rtol * np.maximum(np.abs(final), scale)
-    tconv = convergence_times(t_used, run.estimates, tol)
-    t_end = float(t_used[-1])
+    tconv = convergence_times(log.time_s, run.estimates, tol, rows=idx)
+    t_start, t_end = float(log.time_s[idx[0]]), float(log.time_s[idx[-1]])
     params = []
     # a parameter is determined when its standard error is below the
     # larger of its size and the change that moves the predicted force by
@@ -2049,9 +2094,9 @@ def _phase_result(phase, spec, log, idx, run, rho, y, mu, lo, hi, opt, t_used, c
     determined = se <= np.maximum(np.abs(final), scale)
     # a phase shorter than the hold cannot show convergence: say that, not
     # "did not converge" for every parameter
-    too_short = t_end - float(t_used[0]) < opt.convergence_hold_s
+    too_short = t_end - t_start < opt.convergence_hold_s
     if too_short:
-        warnings.append(f"{phase}: phase too short: {t_end - float(t_used[0]):.4g} s of usable samples "
+        warnings.append(f"{phase}: phase too short: {t_end - t_start:.4g} s of usable samples "
                         f"({_phase_lines(log, idx)}), an estimate must stay in its band for "
                         f"{opt.convergence_hold_s:g} s to count as converged")
     limited = np.zeros(len(spec), dtype=bool)
@@ -2110,7 +2155,7 @@ def _phase_result(phase, spec, log, idx, run, rho, y, mu, lo, hi, opt, t_used, c
             warnings.append(f"{phase}: {sym} = {final[i]:.6g} {unit} is on its bound "
                             f"[{lo[i]:.6g}, {hi[i]:.6g}]")
     return PhaseIdentification(phase=phase, parameters=tuple(params), n_samples=int(idx.size),
-                               start_time_s=float(t_used[0]), end_time_s=t_end,
+                               start_time_s=t_start, end_time_s=t_end,
                                forgetting_factor=mu, residual_rms_n=rms, output_rms_n=y_rms,
                                condition_number=cond), cov
 
@@ -2195,7 +2240,7 @@ def _identify(log: MotionLog, opt: IdentificationOptions) -> IdentificationResul
         contact = t >= opt.contact_after_s
         source = "time"
     elif log.contact is not None:
-        contact = log.contact.astype(bool)
+        contact = log.contact.astype(bool, copy=False)
         source = "column"
     elif log.force_n is not None:
         signal = log.force_n
@@ -2220,30 +2265,36 @@ def _identify(log: MotionLog, opt: IdentificationOptions) -> IdentificationResul
         ok[0] = ok[-1] = False
         return ok & ~contact, ok & contact
 
-    def filtered(mask, phase, m=None, ratio=None):
+    def filtered(mask, phase, m=None, ratio=None, sigma_only=False):
         """The filtered channels at the rows of ``mask`` (each segment's
         filter started at rest) that the regression uses and those rows
         (the warm-up of each segment left out); ``sigma`` of half-width
-        ``m`` and noise ratio ``ratio`` (default: those chosen)."""
+        ``m`` and noise ratio ``ratio`` (default: those chosen), alone with
+        ``sigma_only``."""
         m = m_sigma if m is None else m
         ratio = sigma_ratio if ratio is None else ratio
         from rfob_cli.simulation.kernel import lowpass_block_rows  # C, numpy fallback
 
-        idx = np.flatnonzero(mask)
-        out = np.empty((idx.size, len(CHANNELS)))
-        keep = np.ones(idx.size, dtype=bool)
-        pos = 0
-        for a, b in _segments(mask):
-            lowpass_block_rows(_raw_channels(log, opt, m, a, b, ratio), opt.filter_cutoff_rad_s,
-                               ts, opt.filter_order, out=out[pos:pos + b - a])
-            keep[pos:pos + min(warm, (b - a) // 2)] = False  # at most half of a short segment
-            pos += b - a
-        if not keep.all():
-            out, idx = out[keep], idx[keep]
+        # the rows each segment's regression uses: after its filter's warm-up (at most half of a short segment)
+        segs = [(a, b, min(warm, (b - a) // 2)) for a, b in _segments(mask)]
+        idx = np.concatenate([np.arange(a + s, b, dtype=np.intp) for a, b, s in segs])
         if idx.size < MIN_PHASE_SAMPLES:
             raise DataError(f"{log.source}: phase {phase} ({_phase_lines(log, np.flatnonzero(mask))}): too few "
                             f"samples: {idx.size} usable after the filter warm-up of {warm * ts:g} s per "
                             f"segment, at least {MIN_PHASE_SAMPLES} needed")
+        out = None if len(segs) == 1 else np.empty((idx.size,) if sigma_only else (idx.size, len(CHANNELS)))
+        pos = 0
+        for a, b, s in segs:
+            # filtered in place (the filter reads each value before it writes it); one
+            # segment's rows are used where they are, no second array of the channels
+            raw = _raw_channels(log, opt, m, a, b, ratio, sigma_only)
+            lowpass_block_rows(raw, opt.filter_cutoff_rad_s, ts, opt.filter_order, out=raw)
+            if out is None:
+                out = raw[s:]
+            else:
+                out[pos:pos + b - a - s] = raw[s:]
+                pos += b - a - s
+            del raw
         return out, idx
 
     def run_free(mask):
@@ -2286,10 +2337,13 @@ def _identify(log: MotionLog, opt: IdentificationOptions) -> IdentificationResul
         if not np.array_equal(contact2, contact):
             contact = contact2
             free_mask, contact_mask = usable_masks(contact)
+            fr = None  # the first pass's regression, not held during the second (memory)
             fr = run_free(free_mask)
+        del sig2, contact2
     phase_rule = "phase column" if source == "column" else (
         f"contact from t >= {opt.contact_after_s:g} s (--contact-after)" if source == "time" else
         _check_phases(log, signal, contact, threshold, source, opt))
+    signal = None  # an RFOB estimate of the log's length, not needed any more (memory)
     phase_runs = _phase_runs(log, contact)
     free_res = None
     free_cov = None
@@ -2306,16 +2360,18 @@ def _identify(log: MotionLog, opt: IdentificationOptions) -> IdentificationResul
                  if staircase else None)
         if staircase and stair is None:
             warnings.append(_NOT_PROPAGATED.format(phase="free"))
-        free_res, free_cov = _phase_result("free", FREE_PARAMETERS, log, idx, run, phi, yv,
+        window = _window_data(phi, yv, opt.forgetting_free)
+        del phi, yv  # the window's rows are all that is read of them now (memory)
+        free_res, free_cov = _phase_result("free", FREE_PARAMETERS, log, idx, run, window,
                                            opt.forgetting_free, lo_f_hi[:, 0], lo_f_hi[:, 1], opt,
-                                           t[idx], cond, warnings, staircase_cov=stair)
-        del phi, yv
+                                           cond, warnings, staircase_cov=stair)
         plant = tuple(float(v) for v in run.estimates[-1])
         free_trace = (idx, run.estimates)
+        del window, run  # of the run only its running estimates are kept, for the traces (memory)
 
     contact_res = None
+    contact_trace = None
     cidx = np.flatnonzero(contact_mask)
-    crun = None
     if cidx.size:
         if cidx.size < MIN_PHASE_SAMPLES:
             raise DataError(f"{log.source}: phase contact ({_phase_lines(log, cidx)}): too few "
@@ -2325,7 +2381,19 @@ def _identify(log: MotionLog, opt: IdentificationOptions) -> IdentificationResul
         phinc = fs[:, [1, 2, 3, 5]]
         yc = fs[:, 0] - phinc @ pl
         phic = fs[:, [2, 4, 5]]
-        del fs  # only phic, phinc and yc are needed (memory)
+        win2 = _check_window(log, opt, m_sigma, noise_x, quantum, sigma_ratio)
+        u = fs[:, 0].copy() if win2 is not None else None
+        del fs  # only phic, phinc and yc are needed (and u for the window check; memory)
+        # the plant's own uncertainty, carried into contact with it (the moment
+        # taken here, so that phinc is not held during the regressions)
+        moment = None if free_cov is None else _cross_moment(phic, phinc, opt.forgetting_contact)
+        y2 = None
+        if win2 is not None:
+            # the window check: the same regression with a wider window inside sigma.  Only
+            # sigma depends on the window: the regressors are phic's, the output differs
+            phinc[:, 2] = filtered(contact_mask, "contact", *win2, sigma_only=True)[0]
+            y2 = u - phinc @ pl
+        del phinc, u
         cond = _check_excitation(log, "contact", cidx, phic,
                                  [s for _, s, _ in CONTACT_PARAMETERS], 2)
         lo, hi = lo_c_hi[:, 0], lo_c_hi[:, 1]
@@ -2335,16 +2403,21 @@ def _identify(log: MotionLog, opt: IdentificationOptions) -> IdentificationResul
         elif np.any(th0 < lo) or np.any(th0 > hi):
             raise ParameterError("initial_contact", f"{tuple(th0)} is outside the bounds "
                                  f"{[tuple(b) for b in lo_c_hi]}")
+        check = None
+        if y2 is not None:  # run first, one regression's trajectories held at a time (memory)
+            run2 = recursive_least_squares(phic, y2, forgetting=opt.forgetting_contact, lower=lo, upper=hi,
+                                           initial=th0, projection=opt.projection,
+                                           initial_covariance=opt.initial_covariance, constant_column=2)
+            check = (run2.estimates[-1].copy(), 2.0 * m_sigma * ts, 2.0 * win2[0] * ts)
+            del run2, y2
         crun = recursive_least_squares(phic, yc, forgetting=opt.forgetting_contact, lower=lo,
                                        upper=hi, initial=th0, projection=opt.projection,
                                        initial_covariance=opt.initial_covariance,
                                        constant_column=2)
-        # the plant's own uncertainty, carried into contact with it
         extra = None
-        if free_cov is not None:
-            jac = _coupling(crun, phic, phinc, opt.forgetting_contact)
+        if moment is not None:
+            jac = -crun.covariance @ moment
             extra = jac @ free_cov @ jac.T
-        del phinc
         stair = None
         if staircase:
             env = crun.estimates[-1]
@@ -2352,21 +2425,13 @@ def _identify(log: MotionLog, opt: IdentificationOptions) -> IdentificationResul
                                             m_sigma, sigma_ratio, warm, (pl[0], pl[1] + env[0], pl[2], env[1]))
             if stair is None:
                 warnings.append(_NOT_PROPAGATED.format(phase="contact"))
-        check = None
-        win2 = _check_window(log, opt, m_sigma, noise_x, quantum, sigma_ratio)
-        if win2 is not None:
-            # the window check: the same regression with a wider window inside sigma
-            fs2, _ = filtered(contact_mask, "contact", *win2)
-            run2 = recursive_least_squares(fs2[:, [2, 4, 5]], fs2[:, 0] - fs2[:, [1, 2, 3, 5]] @ pl,
-                                           forgetting=opt.forgetting_contact, lower=lo, upper=hi,
-                                           initial=th0, projection=opt.projection,
-                                           initial_covariance=opt.initial_covariance, constant_column=2)
-            del fs2
-            check = (run2.estimates[-1], 2.0 * m_sigma * ts, 2.0 * win2[0] * ts)
-        contact_res, _ = _phase_result("contact", CONTACT_PARAMETERS, log, cidx, crun, phic, yc,
-                                       opt.forgetting_contact, lo, hi, opt, t[cidx], cond, warnings,
+        window = _window_data(phic, yc, opt.forgetting_contact)
+        del phic, yc  # the window's rows are all that is read of them now (memory)
+        contact_res, _ = _phase_result("contact", CONTACT_PARAMETERS, log, cidx, crun, window,
+                                       opt.forgetting_contact, lo, hi, opt, cond, warnings,
                                        extra, check, stair)
-        del phic, yc
+        contact_trace = (cidx, crun.estimates)
+        del window, crun  # of the run only its running estimates are kept, for the traces (memory)
     else:
         warnings.append("no contact samples: the environment is not identified")
     fhat = rfob(plant)
@@ -2374,8 +2439,7 @@ def _identify(log: MotionLog, opt: IdentificationOptions) -> IdentificationResul
         r = int(np.argmax(~np.isfinite(fhat)))
         raise UndeterminedError(f"{log.where(r)}: the RFOB estimate with the identified plant is not "
                                 "finite (values near the float limits?); nothing is reported")
-    traces = _Traces(t, contact, free_trace, None if crun is None else (cidx, crun.estimates), fhat,
-                     log.force_n)
+    traces = _Traces(t, contact, free_trace, contact_trace, fhat, log.force_n)
     err_rms = err_max = None
     if log.force_n is not None:
         if contact.any():

@@ -15,6 +15,7 @@ import math
 import numpy as np
 
 __all__ = ["savgol_derivative_weights", "savgol_smooth", "sigma_half_width", "savgol_velocity", "channels",
+           "sigma_channel",
            "CHANNELS",
            "position_noise_std", "velocity_noise_std", "noise_half_width", "corrected_sigma",
            "quantisation_step", "noisy_lattice",
@@ -119,12 +120,25 @@ def channels(position_m: np.ndarray, current_a: np.ndarray, sample_time_s: float
     vel[[0, -1]] = 0.0
     acc[1:-1] = (x[2:] - 2.0 * x[1:-1] + x[:-2]) / (ts * ts)
     vel[1:-1] = (x[2:] - x[:-2]) / (2.0 * ts)
-    vw = savgol_velocity(x, ts, half_width, sigma_order)
-    np.tanh(vw / coulomb_smoothing_m_per_s, out=sig)
-    if sigma_noise_ratio > 0.0:
-        corrected_sigma(sig, sigma_noise_ratio, out=sig)
+    sigma_channel(x, ts, half_width, coulomb_smoothing_m_per_s, sigma_order, sigma_noise_ratio, out=sig)
     out[:, 4] = x
     out[:, 5] = 1.0
+    return out
+
+
+def sigma_channel(position_m: np.ndarray, sample_time_s: float, half_width: int,
+                  coulomb_smoothing_m_per_s: float, sigma_order: int = 3, sigma_noise_ratio: float = 0.0,
+                  out: np.ndarray | None = None) -> np.ndarray:
+    """The ``sigma`` column of :func:`channels`: ``tanh(x'_w/v_s)`` of the
+    Savitzky-Golay velocity (:func:`savgol_velocity`), corrected for a
+    velocity noise of ``sigma_noise_ratio`` times ``v_s``
+    (:func:`corrected_sigma`; 0: the plain ``tanh``).  ``out``: an array of
+    the position's length to write it to (returned)."""
+    vw = savgol_velocity(position_m, sample_time_s, half_width, sigma_order)
+    vw /= coulomb_smoothing_m_per_s
+    out = np.tanh(vw, out=vw if out is None else out)
+    if sigma_noise_ratio > 0.0:
+        corrected_sigma(out, sigma_noise_ratio, out=out)
     return out
 
 

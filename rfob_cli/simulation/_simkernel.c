@@ -72,7 +72,7 @@
 #pragma GCC optimize("fp-contract=off")
 #endif
 
-#define RFOB_KERNEL_VERSION 5
+#define RFOB_KERNEL_VERSION 6
 #define RFOB_MAX_DELAY 8
 
 /* parameter vector layout (must match simkernel.py) */
@@ -603,7 +603,8 @@ int rfob_lowpass_block(const double *x, double *y, long n, long c, double e, int
  *                    event-free steps.
  *
  * mode: 0 conditional, 1 freeze, 2 clip, 3 none, 4 literal
- * (identify.PROJECTIONS).  rho: n x p, est: n x p,
+ * (identify.PROJECTIONS).  rho: n x p, entry (t, j) at rho[t * rs + j * cs] (a
+ * column-major matrix is read where it is, without a copy), est: n x p,
  * events: n x p (0/1).  Rfin, Pfin: the final R_t and P_t (p x p, primed).
  * Returns the number of sequential steps, -1 for p outside 1..RFOB_RLS_MAXP.
  */
@@ -815,8 +816,8 @@ static int project(int mode, const double *prev, double *cand, const double *lo,
     return act;
 }
 
-long rfob_rls(long n, int p, const double *rho, const double *y, double mu, double r_prior,
-              const double *b0, const double *G, const double *Gi, const double *lo,
+long rfob_rls(long n, int p, const double *rho, long rs, long cs, const double *y, double mu,
+              double r_prior, const double *b0, const double *G, const double *Gi, const double *lo,
               const double *hi, const double *theta0, int mode, long L, const double *up,
               const double *down, double aL, const double *powtab, double *est,
               unsigned char *events, double *pivot, double *Rfin, double *Pfin)
@@ -842,14 +843,14 @@ long rfob_rls(long n, int p, const double *rho, const double *y, double mu, doub
     }
     a1 = n < block ? n : block;            /* the first block [0, a1) */
     for (t = 0; t < n; ++t) {
-        const double *rh = rho + t * p;
+        const double *rh = rho + t * rs;
         double *e = est + t * p;
         unsigned char *ev = events + t * p;
         for (i = 0; i < p; ++i) {          /* r = rho_t G^-1 (identify._normalised) */
             double acc = 0.0;
             for (j = 0; j < p; ++j)
                 if (Gi[j * p + i] != 0.0)
-                    acc += rh[j] * Gi[j * p + i];
+                    acc += rh[j * cs] * Gi[j * p + i];
             r[i] = acc;
         }
         for (i = 0; i < p; ++i) {
@@ -904,7 +905,7 @@ long rfob_rls(long n, int p, const double *rho, const double *y, double mu, doub
             matvec(P, r, tmp, p);
             matvec(Gi, tmp, W, p);      /* the gain K_t */
             for (i = 0; i < p; ++i)
-                err -= rh[i] * theta[i];
+                err -= rh[i * cs] * theta[i];
             for (i = 0; i < p; ++i)
                 cand[i] = theta[i] + W[i] * err;
             quiet = project(mode, theta, cand, lo, hi, G, R, ev, p) ? 0 : quiet + 1;

@@ -64,6 +64,7 @@ __all__ = [
     "parse_csv_rows",
     "RLS_MODES",
     "json_number_rows",
+    "unmap_large_blocks_when_freed",
 ]
 
 #: Layout of the parameter vector (order is the C enum of _simkernel.c).
@@ -91,7 +92,9 @@ PARAM_NAMES = (
 #: computation delay of ``delay`` samples (a delay line in the state).
 #: Version 5 measures ``Q(x + noise)``: the sensor's noise before its quantiser
 #: (an encoder's or an ADC's), where version 4 added it after (``Q(x) + noise``).
-KERNEL_VERSION = 5
+#: Version 6: ``rfob_rls`` reads the regressors through their strides (no copy
+#: of a column-major matrix).
+KERNEL_VERSION = 6
 #: Longest computation delay of the delay line (``RFOB_MAX_DELAY``).
 MAX_DELAY = 8
 _P = {name: i for i, name in enumerate(PARAM_NAMES)}
@@ -238,8 +241,9 @@ def _load():
         rls = getattr(lib, "rfob_rls", None)
         if rls is not None:
             rls.restype = ctypes.c_long
-            rls.argtypes = [ctypes.c_long, ctypes.c_int, *[ctypes.c_void_p] * 2, ctypes.c_double,
-                            ctypes.c_double, *[ctypes.c_void_p] * 6, ctypes.c_int, ctypes.c_long,
+            rls.argtypes = [ctypes.c_long, ctypes.c_int, ctypes.c_void_p, ctypes.c_long, ctypes.c_long,
+                            ctypes.c_void_p, ctypes.c_double, ctypes.c_double, *[ctypes.c_void_p] * 6,
+                            ctypes.c_int, ctypes.c_long,
                             ctypes.c_void_p, ctypes.c_void_p, ctypes.c_double,
                             *[ctypes.c_void_p] * 6]
         rb = getattr(lib, "rfob_recursive_block", None)
@@ -346,7 +350,7 @@ def rls_rows(rho, y, *, forgetting: float, r_prior: float, b0, G, Gi, lower, upp
     Python evaluation runs no BLAS/LAPACK, see ``tests/test_identify.py``).
 
     ``rho`` (n, p) are the regressors (normalised in C as ``rho G^-1``, the
-    ``Gi``), ``y`` (n,) the outputs; ``b0`` the primed prior ``r_prior G
+    ``Gi``; any layout, read through its strides), ``y`` (n,) the outputs; ``b0`` the primed prior ``r_prior G
     delta(0)``.  Returns ``(estimates (n, p),
     events (n, p) bool, relative_pivot (n,), R (p, p), P (p, p), sequential
     steps)``, ``R``/``P`` the final information matrix and its inverse in
@@ -357,7 +361,11 @@ def rls_rows(rho, y, *, forgetting: float, r_prior: float, b0, G, Gi, lower, upp
     fn = getattr(lib, "rfob_rls", None) if lib is not None else None
     if fn is None:
         return None
-    rho = np.ascontiguousarray(rho, dtype=np.float64)
+    rho = np.asarray(rho, dtype=np.float64)
+    if rho.ndim != 2 or any(st <= 0 or st % rho.itemsize for st in rho.strides):
+        rho = np.ascontiguousarray(rho)
+    # read through its strides: the identification's regressors are column-major, not copied
+    rs, cs = (st // rho.itemsize for st in rho.strides)
     y = np.ascontiguousarray(y, dtype=np.float64)
     n, p = rho.shape
     if y.shape != (n,):
@@ -376,7 +384,7 @@ def rls_rows(rho, y, *, forgetting: float, r_prior: float, b0, G, Gi, lower, upp
     pivot = np.empty(n)
     R = np.empty((p, p))
     P = np.empty((p, p))
-    steps = fn(n, p, rho.ctypes.data, y.ctypes.data, mu,
+    steps = fn(n, p, rho.ctypes.data, rs, cs, y.ctypes.data, mu,
                float(r_prior), *(v.ctypes.data for v in vec), RLS_MODES.index(projection),
                L, up.ctypes.data, down.ctypes.data, aL, powtab.ctypes.data, est.ctypes.data, events.ctypes.data, pivot.ctypes.data, R.ctypes.data, P.ctypes.data)
     if steps < 0:
@@ -454,20 +462,27 @@ def lowpass_block_rows(x, cutoff_rad_s: float, sample_time_s: float, order: int,
     return res
 
 
-def recursive_filter_rows(x, a: float, y_init: float = 0.0) -> np.ndarray:
+def recursive_filter_rows(x, a: float, y_init: float = 0.0, out: np.ndarray | None = None) -> np.ndarray:
     """:func:`rfob_cli.numerics.filters.recursive_filter` of a 1-D ``x``
     (``y_k = a y_{k-1} + x_k``, ``y_{-1} = y_init``) in C, bit for bit: its
     block evaluation one sample at a time (``rfob_recursive_block``; the
-    numpy function itself without the kernel or for ``a`` outside (0, 1])."""
+    numpy function itself without the kernel or for ``a`` outside (0, 1]).
+    ``out``: a C-contiguous float64 array of ``x``'s shape to write the
+    result to (returned; it may be ``x`` itself)."""
     from rfob_cli.numerics.filters import block_plan, recursive_filter
 
     x = np.ascontiguousarray(x, dtype=np.float64)
     lib = _load()
     fn = getattr(lib, "rfob_recursive_block", None) if lib is not None else None
+    if out is not None and (out.shape != x.shape or out.dtype != np.float64 or not out.flags.c_contiguous):
+        raise ValueError("recursive_filter_rows: out must be a C-contiguous float64 array of x's shape")
     if fn is None or x.ndim != 1 or x.size == 0 or not 0.0 < a <= 1.0:
-        return recursive_filter(x, a, y_init)
+        if out is None:
+            return recursive_filter(x, a, y_init)
+        out[...] = recursive_filter(x, a, y_init)
+        return out
     L, up, down, aL = block_plan(x.size, a) if a < 1.0 else (1, np.ones(1), np.ones(1), 1.0)
-    y = np.empty(x.size)
+    y = np.empty(x.size) if out is None else out  # the C loop reads x[i] before it writes y[i]
     fn(x.ctypes.data, y.ctypes.data, x.size, float(a), float(y_init), L, up.ctypes.data,
        down.ctypes.data, aL)
     return y
@@ -525,6 +540,30 @@ def json_number_rows(values, pieces) -> str | None:
         pieces_ = text.split("\x01")
         text = "".join(part + repr(float(flat[i])) for part, i in zip(pieces_, fail[:nfail.value])) + pieces_[-1]
     return text
+
+
+def unmap_large_blocks_when_freed(threshold_bytes: int = 1 << 20) -> bool:
+    """Let glibc's malloc put every block of ``threshold_bytes`` or more in its own
+    mapping, returned to the system when freed (``mallopt(M_MMAP_THRESHOLD)``, which
+    also fixes the threshold).  By default it raises the threshold to the size of each
+    such block freed, up to 32 MiB, and the arrays below it then come from a heap that
+    cannot shrink past a live block: ``rfob identify`` on a 2e6-row log peaked ~25 MiB
+    higher, at the same speed.  Process-wide, so for a command's own process (the CLI),
+    not a library call.  Returns whether it was set (False beyond glibc).
+
+    Examples
+    --------
+    >>> from rfob_cli import unmap_large_blocks_when_freed
+    >>> unmap_large_blocks_when_freed() in (True, False)
+    True
+    """
+    try:
+        libc = ctypes.CDLL(None)
+        if not hasattr(libc, "gnu_get_libc_version"):
+            return False
+        return bool(libc.mallopt(-3, int(threshold_bytes)))  # -3: M_MMAP_THRESHOLD
+    except (OSError, TypeError, AttributeError):  # no C library to ask (Windows)
+        return False
 
 
 def kernel_available() -> bool:
