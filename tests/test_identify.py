@@ -1,4 +1,4 @@
-"""rfob_cli/identification/identify.py: the C recursion (``rfob_rls`` of the
+"""rfob_cli/identification/identify.py: the C recursion (``rfob_rls_strided`` of the
 simulation kernel) against the numpy evaluation it replaces.
 
 The C path repeats the numpy block evaluation operation for operation (the
@@ -170,7 +170,7 @@ def test_rls_backends_equal(projection, forgetting):
 def test_rls_backend_c_needs_the_kernel(no_kernel):
     no_kernel()
     rho = np.ones((10, 1))
-    with pytest.raises(RuntimeError, match="rfob_rls"):
+    with pytest.raises(RuntimeError, match="rfob_rls_strided"):
         recursive_least_squares(rho, np.ones(10), forgetting=1.0, lower=[-1], upper=[2], initial=[0],
                                 backend="c")
     with pytest.raises(ValueError, match="backend"):
@@ -204,13 +204,17 @@ def test_identify_peak_memory_per_row():
 
     log = _log("typical", rows=300000)
     opt = IdentificationOptions(current_hold="sampled", forgetting_free=0.999, forgetting_contact=0.999)
-    tracemalloc.start()
+    tracing = tracemalloc.is_tracing()  # e.g. PYTHONTRACEMALLOC=1: its peak would include the log
+    if not tracing:
+        tracemalloc.start()
     try:
         before = tracemalloc.get_traced_memory()[0]
+        tracemalloc.reset_peak()
         identify(log, opt)
         peak = tracemalloc.get_traced_memory()[1] - before
     finally:
-        tracemalloc.stop()
+        if not tracing:
+            tracemalloc.stop()
     assert peak < 95 * log.n_samples, f"{peak / log.n_samples:.0f} bytes a row"
 
 
@@ -251,3 +255,19 @@ def test_forgetting_one_means_no_forgetting(tmp_path):
               "sampled", "--forgetting", "1")
     assert out.exit_code in (0, 1), out.output
     assert "Traceback" not in out.output and "M_m" in out.output
+
+
+def test_contact_trace_is_a_copy_of_the_logs_column():
+    log = _log("typical", rows=3000)
+    r = identify(log, IdentificationOptions(current_hold="sampled"))
+    before = r.traces["contact"].copy()
+    log.contact[:] = ~log.contact
+    assert_array_equal(r.traces["contact"], before)
+
+
+@pytest.mark.parametrize("bad", [0, -1, 1 << 32, (32 << 20) + 1, 2.5, True])
+def test_unmap_threshold_outside_its_range_is_refused(bad):
+    from rfob_cli import unmap_large_blocks_when_freed
+
+    with pytest.raises(ValueError, match=r"threshold_bytes must be an integer in \[1, 33554432\]"):
+        unmap_large_blocks_when_freed(bad)

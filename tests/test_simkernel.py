@@ -297,9 +297,11 @@ def _v3_case(gap=5e-3, fext=0.0, fdh=0.0, excite=True, n=3000, imax=5.0):
 
 
 @needs_c
-def test_kernel_version_5_layout():
+def test_kernel_version_6_layout():
     lib = ctypes.CDLL(str(simkernel.kernel_path()))
     assert lib.rfob_kernel_version() >= simkernel.KERNEL_VERSION == 6
+    # version 5's rfob_rls took other arguments: under its old name an older package would call it
+    assert hasattr(lib, "rfob_rls_strided") and not hasattr(lib, "rfob_rls")
     assert simkernel.PARAM_NAMES[-10:-8] == ("F_ext", "Fd_hat")
     assert simkernel.PARAM_NAMES[-8:] == ("b0_D", "b1_D", "b0_R", "b1_R", "b_v", "den_force",
                                           "den_approach", "delay")

@@ -1172,7 +1172,7 @@ def recursive_least_squares(regressors, outputs, *, forgetting: float, lower, up
             est, events, pivot, Rp, Pp, seq_steps = c_run
             return _rls_result(est, events, pivot, Rp, Pp, seq_steps, R2p, G, Gi, initial_covariance)
         if backend == "c":
-            raise RuntimeError("the C kernel (rfob_rls) is not available")
+            raise RuntimeError("the C kernel (rfob_rls_strided) is not available")
     # time-last layout: every matrix entry is one contiguous array over t
     rt = _normalised(rho, Gi)                                   # rho', (p, n)
     pairs = [(i, j) for i in range(p) for j in range(i + 1)]
@@ -1262,7 +1262,7 @@ def recursive_least_squares(regressors, outputs, *, forgetting: float, lower, up
 
 def _times(A: np.ndarray, V: np.ndarray) -> np.ndarray:
     """``(A V)^T`` for a small ``A`` (p, p) and ``V`` (p, m), each entry
-    summed in the order of the C recursion (``rfob_rls``'s ``matvec``)."""
+    summed in the order of the C recursion (``rfob_rls_strided``'s ``matvec``)."""
     p = A.shape[0]
     out = np.empty((V.shape[1], p))
     for i in range(p):
@@ -1304,7 +1304,7 @@ def _info_theta(G: list, R: list) -> list:
 
 def _normalised(rho: np.ndarray, Gi: np.ndarray) -> np.ndarray:
     """``(rho G^-1)^T``, shape (p, n): each entry summed in the order of the
-    C recursion (``rfob_rls``), so both evaluations start from the same
+    C recursion (``rfob_rls_strided``), so both evaluations start from the same
     numbers."""
     n, p = rho.shape
     out = np.zeros((p, n))
@@ -2240,7 +2240,7 @@ def _identify(log: MotionLog, opt: IdentificationOptions) -> IdentificationResul
         contact = t >= opt.contact_after_s
         source = "time"
     elif log.contact is not None:
-        contact = log.contact.astype(bool, copy=False)
+        contact = log.contact.astype(bool)  # a copy: the traces do not change with the caller's log
         source = "column"
     elif log.force_n is not None:
         signal = log.force_n

@@ -48,7 +48,7 @@ def block_plan(n: int, a: float) -> tuple[int, np.ndarray, np.ndarray, float]:
     samples and ``0 < a < 1``: ``(L, a^-k, a^k, a^L)``, ``k < L``.
 
     The C twins of the block evaluation (``rfob_lowpass_block``,
-    ``rfob_rls`` in the simulation kernel) take these very numbers, so
+    ``rfob_rls_strided`` in the simulation kernel) take these very numbers, so
     that they repeat its arithmetic exactly.
     """
     la = -math.log(a)

@@ -816,7 +816,7 @@ static int project(int mode, const double *prev, double *cand, const double *lo,
     return act;
 }
 
-long rfob_rls(long n, int p, const double *rho, long rs, long cs, const double *y, double mu,
+long rfob_rls_strided(long n, int p, const double *rho, long rs, long cs, const double *y, double mu,
               double r_prior, const double *b0, const double *G, const double *Gi, const double *lo,
               const double *hi, const double *theta0, int mode, long L, const double *up,
               const double *down, double aL, const double *powtab, double *est,

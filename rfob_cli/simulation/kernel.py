@@ -92,8 +92,11 @@ PARAM_NAMES = (
 #: computation delay of ``delay`` samples (a delay line in the state).
 #: Version 5 measures ``Q(x + noise)``: the sensor's noise before its quantiser
 #: (an encoder's or an ADC's), where version 4 added it after (``Q(x) + noise``).
-#: Version 6: ``rfob_rls`` reads the regressors through their strides (no copy
-#: of a column-major matrix).
+#: Version 6: ``rfob_rls_strided`` reads the regressors through their strides (no copy
+#: of a column-major matrix); it replaces version 5's ``rfob_rls`` under a new name, so
+#: that an older package beside a newer shared object finds no ``rfob_rls`` and falls back
+#: to numpy instead of calling it with the old arguments (the loader refuses only older
+#: kernels).
 KERNEL_VERSION = 6
 #: Longest computation delay of the delay line (``RFOB_MAX_DELAY``).
 MAX_DELAY = 8
@@ -238,7 +241,7 @@ def _load():
             lp.restype = None
             lp.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_long,
                            ctypes.c_long, ctypes.c_double, ctypes.c_int]
-        rls = getattr(lib, "rfob_rls", None)
+        rls = getattr(lib, "rfob_rls_strided", None)
         if rls is not None:
             rls.restype = ctypes.c_long
             rls.argtypes = [ctypes.c_long, ctypes.c_int, ctypes.c_void_p, ctypes.c_long, ctypes.c_long,
@@ -345,7 +348,7 @@ def rls_rows(rho, y, *, forgetting: float, r_prior: float, b0, G, Gi, lower, upp
              initial, projection: str):
     """One pass of the RLS recursion of
     :func:`rfob_cli.identification.identify.recursive_least_squares` in C
-    (``rfob_rls``: its block evaluation sample by sample, with the same
+    (``rfob_rls_strided``: its block evaluation sample by sample, with the same
     operations in the same order: the same numbers bit for bit where the
     Python evaluation runs no BLAS/LAPACK, see ``tests/test_identify.py``).
 
@@ -358,7 +361,7 @@ def rls_rows(rho, y, *, forgetting: float, r_prior: float, b0, G, Gi, lower, upp
     it) is not loaded -- the caller's numpy evaluation is the fallback.
     """
     lib = _load()
-    fn = getattr(lib, "rfob_rls", None) if lib is not None else None
+    fn = getattr(lib, "rfob_rls_strided", None) if lib is not None else None
     if fn is None:
         return None
     rho = np.asarray(rho, dtype=np.float64)
@@ -542,21 +545,37 @@ def json_number_rows(values, pieces) -> str | None:
     return text
 
 
-def unmap_large_blocks_when_freed(threshold_bytes: int = 1 << 20) -> bool:
+_MMAP_THRESHOLD_MAX = 32 << 20  # glibc's own ceiling for M_MMAP_THRESHOLD (DEFAULT_MMAP_THRESHOLD_MAX, 64-bit)
+
+
+def unmap_large_blocks_when_freed(threshold_bytes: int = 8 << 20) -> bool:
     """Let glibc's malloc put every block of ``threshold_bytes`` or more in its own
     mapping, returned to the system when freed (``mallopt(M_MMAP_THRESHOLD)``, which
     also fixes the threshold).  By default it raises the threshold to the size of each
     such block freed, up to 32 MiB, and the arrays below it then come from a heap that
     cannot shrink past a live block: ``rfob identify`` on a 2e6-row log peaked ~25 MiB
-    higher, at the same speed.  Process-wide, so for a command's own process (the CLI),
-    not a library call.  Returns whether it was set (False beyond glibc).
+    higher.  8 MiB by default: a log column of 1e6 rows and more; below, fresh pages for
+    every block cost system time for little memory (1 MiB: 1e6 rows 1.2 -> 1.4 s CPU for
+    2 MiB less).  Process-wide, so for a command's own process (the CLI), not a library
+    call.  Returns whether it was set (False beyond glibc).
+
+    Raises
+    ------
+    ValueError
+        ``threshold_bytes`` not an integer in ``[1, 32 MiB]`` (a C ``int`` beyond it would
+        wrap: ``1 << 32`` set 0, every allocation mapped).
 
     Examples
     --------
     >>> from rfob_cli import unmap_large_blocks_when_freed
-    >>> unmap_large_blocks_when_freed() in (True, False)
-    True
+    >>> unmap_large_blocks_when_freed(1 << 40)
+    Traceback (most recent call last):
+    ...
+    ValueError: threshold_bytes must be an integer in [1, 33554432], got 1099511627776
     """
+    if isinstance(threshold_bytes, bool) or not isinstance(threshold_bytes, int) \
+            or not 1 <= threshold_bytes <= _MMAP_THRESHOLD_MAX:
+        raise ValueError(f"threshold_bytes must be an integer in [1, {_MMAP_THRESHOLD_MAX}], got {threshold_bytes!r}")
     try:
         libc = ctypes.CDLL(None)
         if not hasattr(libc, "gnu_get_libc_version"):
