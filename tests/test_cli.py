@@ -61,7 +61,7 @@ def test_design_warns_where_the_sampled_loop_does_not_follow_eq28():
     r = run("design", "--d-env", "61.1")
     assert r.exit_code == 0, r.output
     flat = " ".join(r.output.split())
-    assert "the sampled loop does not follow eq. (28): it overshoots 170 % (16.2 % predicted)" in flat
+    assert "the sampled loop does not follow eq. (28): its force overshoots 170 % (16.2 % predicted)" in flat
     assert "the sampled loop does not follow" not in " ".join(run("design").output.split())
 
 

@@ -555,7 +555,7 @@ def test_fast_design_against_brute_force(case, ratio_log):
     where nothing on the grid meets it, the design is flagged and at least as damped as the
     grid's best damped design.
 
-    Measured (72 cases: M 0.025/0.35/3 kg, g_v 1000/2000 rad/s; stiff K 100/1500/3e4; stiff-damping
+    Measured (79 cases: M 0.025/0.35/3 kg, g_v 1000/2000 rad/s; stiff K 100/1500/3e4; stiff-damping
     K 100/1500/3e4 x D 2/20; damping D 0.5/5/20; and the 2 BOUND_CASES and 5 VALLEY_CASES): in the 75 cases where the
     brute force meets the floor the ratio is <= 1.0802 (Table I, D 14.2925; the worst is printed by the
     -s summary line; 1.0518 among the 72 before the last three VALLEY_CASES, now 1.0331); the
@@ -589,8 +589,9 @@ def test_fast_design_against_brute_force(case, ratio_log):
                    "bound (35) with psi k > 1 and w_n far above g_v (Table I, D = 766 N s/m: 0.18 ms, w_n 2e4 rad/s) "
                    "whose sampled loop overshoots by thousands of percent; the objective judges eq. (28) and the "
                    "loop with g_v, not the sampled loop, so the search does not seek it and stays on the other "
-                   "branch (0.35 s, 1952 x the brute force); eq. (28) misjudges the sampled loop here both ways (a design it "
-                   "calls 0.46 s, xi = 1, alpha g = 8.5 rad/s, settles in 0.2 ms sampled)")
+                   "branch (0.35 s, 1952 x the brute force); eq. (28), the estimate F_hat, misjudges the true force here "
+                   "both ways (a design it calls 0.46 s, xi = 1, alpha g = 8.5 rad/s, settles in 0.2 ms sampled: "
+                   "F = (1 + s/g) F_hat)")
 def test_fast_design_in_the_sliver_against_the_eq28_brute_force():
     case = (0.025, 766.34, 6500.0, 1000.0)
     ts, _ = chosen(case, rfob.design(**env_kwargs(case)))
@@ -600,8 +601,9 @@ def test_fast_design_in_the_sliver_against_the_eq28_brute_force():
 def test_in_the_sliver_eq28_misjudges_the_sampled_loop():
     """Where D/M >> g_v the objective's model is not the loop the drive runs (the README's numbers):
     design()'s choice settles in about 0.35 s in eq. (28) and sampled; a design eq. (28) calls slower
-    (xi = 1, w_n = 8.488 rad/s: its slow pole nearly cancels the zero 1 + (D/K) s) settles in 0.2 ms
-    in the sampled loop (Ts = 1e-4 s) without overshoot, for K and D each 0.8-1.25 x."""
+    (xi = 1, w_n = 8.488 rad/s, alpha g = 8.5 rad/s) settles in 0.2 ms in the sampled loop (Ts = 1e-4
+    s) without overshoot, for K and D each 0.8-1.25 x: eq. (28) is the estimate F_hat, and in the true
+    force F = (1 + s/g) F_hat the zero at -g cancels eq. (28)'s slow pole near -K/D."""
     from dataclasses import replace
 
     case = (0.025, 766.34, 6500.0, 1000.0)
@@ -610,8 +612,8 @@ def test_in_the_sliver_eq28_misjudges_the_sampled_loop():
     assert 0.3 < mine.ideal.settling_time_s < 0.4 and 0.3 < mine.sampled.settling_time_s < 0.4
     c = ob.candidates(dsg.inputs, [1.0], [8.488 / math.sqrt(case[2] / case[0])])
     assert c.ok[0]
-    other = replace(dsg.loop, g_dob_rad_s=float(c.alpha_g[0]), g_rfob_rad_s=float(c.alpha_g[0]),
-                    c_f_per_kg=float(c.c_f[0]))
+    g = float(c.alpha_g[0]) / dsg.loop.alpha
+    other = replace(dsg.loop, g_dob_rad_s=g, g_rfob_rad_s=g, c_f_per_kg=float(c.c_f[0]))
     for fk, fd in itertools.product((0.8, 1.0, 1.25), repeat=2):
         perf = rfob.predict_performance(replace(other, k_env_n_per_m=fk * case[2], d_env_n_s_per_m=fd * case[1]))
         assert perf.ideal.settling_time_s > 0.4, (fk, fd)

@@ -162,7 +162,32 @@ def test_sampled_loop_that_does_not_follow_eq28_is_warned(name):
              if w.startswith("the sampled loop does not follow")]
     assert len(found) == int(fires), found
     if fires:
-        assert f"overshoots {perf.sampled.overshoot_percent:.3g} %" in found[0]
-        assert ("--objective paper may help" in found[0]) == (d.inputs.objective.name != "paper")
+        assert f"its force overshoots {perf.sampled.overshoot_percent:.3g} %" in found[0]
+        assert "the true force is (1 + s/g) F_hat" in found[0]
+        assert ("--objective paper" in found[0]) == (d.inputs.objective.name != "paper")
         plain = [w for w in rfob.robustness_warnings(perf) if w.startswith("the sampled loop does not follow")]
-        assert plain and "may help" not in plain[0]
+        assert plain and "--objective paper" not in plain[0]
+
+
+def test_eq28_is_the_estimate_and_the_true_force_has_the_zero_at_minus_g():
+    """What the warning says: with ideal velocity the true force is (1 + s/g) times eq. (28)'s F_hat
+    (Table I, D = 61.1 N s/m: 16 % overshoot for F_hat, 253 % for F), by python-control against the
+    block diagram with ideal velocity (the module's "ideal velocity" model)."""
+    from rfob_cli.analysis.performance import _with_gv
+
+    loop = rfob.design(d_env=61.1).loop
+    true = _eq28_tf(loop) * ct.tf([1.0 / loop.g_dob_rad_s, 1.0], [1.0])
+    info = ct.step_info(true, SettlingTimeThreshold=0.02)
+    block = _with_gv(loop, ideal_velocity=True)
+    assert_allclose(block.overshoot_percent, info["Overshoot"], rtol=0.01)
+    assert block.overshoot_percent > 200.0 > 20.0 > predict_performance(loop).ideal.overshoot_percent
+
+
+def test_a_sampled_loop_that_does_not_settle_in_its_record_is_warned():
+    from dataclasses import replace
+
+    perf = predict_performance(rfob.design().loop)
+    assert not [w for w in rfob.robustness_warnings(perf) if "does not follow" in w]
+    stuck = replace(perf, sampled=replace(perf.sampled, settling_time_s=math.nan))
+    found = [w for w in rfob.robustness_warnings(stuck) if "does not follow" in w]
+    assert len(found) == 1 and "does not settle (2 %) within its record" in found[0]

@@ -273,10 +273,12 @@ def robustness_warnings(perf: Performance, *, objective: str | None = None) -> t
     """Warnings on the predicted loops: unstable, margins below 6 dB gain / 0.5 modulus margin, or a
     sampled loop that does not follow eq. (28).
 
-    The objective judges eq. (28) (ideal velocity); the sampled loop, with the velocity filter,
-    can overshoot far more or settle far slower (zeros the damping floor on the poles does not
-    see): a warning when it overshoots more than :data:`MAX_EXTRA_OVERSHOOT` percentage points
-    beyond eq. (28) or settles more than :data:`MAX_SETTLING_RATIO` times slower.  ``objective``:
+    The objective judges eq. (28), the paper's ``F_ref -> F_hat`` (the RFOB's estimate, ideal
+    velocity); the sampled loop's true force can overshoot far more or settle far slower: ``F =
+    (1 + s/g) F_hat`` even with ideal velocity (a zero the damping floor on the poles does not
+    see), and the velocity filter, the sampling and the delay change it again.  A warning when it
+    overshoots more than :data:`MAX_EXTRA_OVERSHOOT` percentage points beyond eq. (28), settles
+    more than :data:`MAX_SETTLING_RATIO` times slower, or does not settle within its record.  ``objective``:
     the name of the design's objective (a hint on what may help is given for the others than
     ``paper``).
 
@@ -306,12 +308,22 @@ def robustness_warnings(perf: Performance, *, objective: str | None = None) -> t
     ideal, run = perf.ideal, perf.sampled
     if ideal.stable and run.stable:
         extra = run.overshoot_percent - ideal.overshoot_percent
-        slower = run.settling_time_s / ideal.settling_time_s if ideal.settling_time_s > 0 else 1.0
-        if extra > MAX_EXTRA_OVERSHOOT or slower > MAX_SETTLING_RATIO:
+        settles = math.isfinite(run.settling_time_s)
+        slower = run.settling_time_s / ideal.settling_time_s if settles and ideal.settling_time_s > 0 else 1.0
+        if extra > MAX_EXTRA_OVERSHOOT or slower > MAX_SETTLING_RATIO or not settles:
+            settling = (f"settles (2 %) in {run.settling_time_s:.3g} s" if settles else
+                        "does not settle (2 %) within its record") + f" ({ideal.settling_time_s:.3g} s predicted)"
+            # eq. (28) is the RFOB's estimate F_hat / F_ref; the true force is F = (1 + s/g) F_hat even
+            # with ideal velocity (a zero at -g), the cause of most of the difference (Table I, D = 61.1
+            # N s/m: 16 % for F_hat, 253 % for F with ideal velocity, 170 % sampled)
+            why = ("eq. (28) is the observer's estimate F_hat; the true force is (1 + s/g) F_hat even with "
+                   "ideal velocity, and the velocity filter, the sampling and the delay change it again"
+                   if ideal.model == "eq. (28)" else
+                   f"the velocity filter, the sampling and the delay are not in the {ideal.model} model")
             hint = "" if objective in (None, "paper") else \
-                f", whose figure the objective judges (a higher --min-damping or --objective paper may help)"
-            out.append(f"the sampled loop does not follow {ideal.model}: it overshoots {run.overshoot_percent:.3g} % "
-                       f"({ideal.overshoot_percent:.3g} % predicted) and settles (2 %) in {run.settling_time_s:.3g} s "
-                       f"({ideal.settling_time_s:.3g} s predicted); the velocity filter and the sampling are not in "
-                       f"{ideal.model}{hint}")
+                ("; the objective judges eq. (28) (--objective paper, or a --min-damping above this design's "
+                 "least damping with g_v, gives another design)")
+            out.append(f"the sampled loop does not follow {ideal.model}: its force overshoots "
+                       f"{run.overshoot_percent:.3g} % ({ideal.overshoot_percent:.3g} % predicted) and {settling}; "
+                       f"{why}{hint}")
     return tuple(out)

@@ -33,7 +33,9 @@ coordinates, shrinking by 2.5) from the best few grid points and from more
 starts: the best design on the bound (35) ``alpha g = g_v/2`` (192 values of
 ``xi``, ``k`` from the cubic of :func:`alpha_g_cubic`) and the three best
 separated points of a grid twice as fine in each parameter (47 x 79) over the
-box of the designs meeting the floor.  The best designs of the fast objective
+box of the designs meeting the floor, with the best of its every other point
+(a start of its own, so that the search is never worse than with that grid
+alone).  The best designs of the fast objective
 lie in valleys a cell of the first grid wide or less, where a peak of the
 tail just stays in the band, often on the bound; from the first grid alone
 the search missed them (Table I, ``K = 5289 N/m``: 1.97 x the brute force;
@@ -647,16 +649,17 @@ def optimise(inp, objective: Objective, start: tuple[float, float] | None = None
         # the best design on the bound (35) meeting the floor, a start besides the grid's (evaluated
         # on its own: where none meets the floor the search is the grid's alone; where it is the only
         # design meeting the floor, the search starts from it instead of climbing the damping)
-        def best_of(pts, spacing=None):
-            """The best of designs ``pts`` (log coordinates) meeting the floor and its cost, or None
-            (evaluated outside ``run``: the best-damped record stays the grid's); with ``spacing``
-            (the grid's steps) the best of up to :data:`_N_FINE_STARTS` separated basins
-            (:func:`_starts`), as arrays."""
-            c = evaluate(inp, candidates(inp, np.exp(pts[:, 0]), np.exp(pts[:, 1])), state["obj"], band_margin)[0]
+        def costs_of(pts):
+            """The costs of designs ``pts`` (log coordinates), evaluated outside ``run`` (the
+            best-damped record stays the grid's)."""
+            return evaluate(inp, candidates(inp, np.exp(pts[:, 0]), np.exp(pts[:, 1])), state["obj"], band_margin)[0]
+
+        def best_of(pts, c=None):
+            """The best of designs ``pts`` meeting the floor and its cost (``c``: their costs, when
+            known), or None."""
+            c = costs_of(pts) if c is None else c
             if not np.isfinite(c).any():
                 return None
-            if spacing is not None:
-                return _starts(pts, c, spacing, _N_FINE_STARTS)
             b = int(np.argmin(c))
             return pts[b], c[b]
 
@@ -711,12 +714,22 @@ def optimise(inp, objective: Objective, start: tuple[float, float] | None = None
             meets = uu[np.isfinite(cost)]
             if meets.shape[0]:
                 b_lo, b_hi = np.maximum(meets.min(axis=0) - h, lo), np.minimum(meets.max(axis=0) + h, hi)
-                n_f = (_FINE * (_N_XI - 1) + 1, _FINE * (_N_SECOND - 1) + 1)  # holds the grid of the first grid's size
-                fine = best_of(np.stack(np.meshgrid(np.linspace(b_lo[0], b_hi[0], n_f[0]),
-                                                    np.linspace(b_lo[1], b_hi[1], n_f[1]), indexing="ij"),
-                                        axis=-1).reshape(-1, 2), spacing=(b_hi - b_lo) / (np.array(n_f) - 1))
-                if fine is not None:
-                    centres, cc = np.vstack([centres, fine[0]]), np.append(cc, fine[1])
+                n_f = (_FINE * (_N_XI - 1) + 1, _FINE * (_N_SECOND - 1) + 1)
+                grid = np.stack(np.meshgrid(np.linspace(b_lo[0], b_hi[0], n_f[0]),
+                                            np.linspace(b_lo[1], b_hi[1], n_f[1]), indexing="ij"), axis=-1)
+                c_f = costs_of(grid.reshape(-1, 2))
+                if np.isfinite(c_f).any():
+                    starts, costs = _starts(grid.reshape(-1, 2), c_f, (b_hi - b_lo) / (np.array(n_f) - 1),
+                                            _N_FINE_STARTS)
+                    # and the best of its every _FINE-th point, the grid of the first grid's size (the same
+                    # points to the bit): the start the search had before the finer grid, so that its
+                    # result is never worse (each start is zoomed on its own); a better point of the
+                    # finer grid near it would otherwise take its place among the separated starts
+                    coarse = best_of(grid[::_FINE, ::_FINE].reshape(-1, 2),
+                                     c_f.reshape(n_f)[::_FINE, ::_FINE].reshape(-1))
+                    if coarse is not None and not (starts == coarse[0]).all(axis=1).any():
+                        starts, costs = np.vstack([starts, coarse[0]]), np.append(costs, coarse[1])
+                    centres, cc = np.vstack([centres, starts]), np.append(cc, costs)
     centres, cc = _zoom(run, centres, cc, h, lo, hi, free, tol)
     if not np.isfinite(cc).any() and state["obj"].name != "max-damping" and state["at"] is not None:
         state["obj"] = Objective("max-damping", objective.min_damping)
