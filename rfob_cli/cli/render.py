@@ -190,7 +190,7 @@ def _input_rows(values: dict[str, Any]) -> list[tuple[str, str, str]]:
 
 def render_performance(console: Console, perf: Any, loop: Any) -> None:
     """The predicted F_ref -> F step of the three models, and the control law with its numbers."""
-    heads = {"eq. (28)": "eq. (28)", "ideal velocity": "ideal velocity (beta != alpha)", "with g_v": f"with g_v = {fmt(loop.g_v_rad_s)} rad/s",
+    heads = {"eq. (28)": "eq. (28), F_hat", "ideal velocity": "ideal velocity (beta != alpha)", "with g_v": f"with g_v = {fmt(loop.g_v_rad_s)} rad/s",
              "sampled": f"sampled, Ts = {fmt(loop.sample_time_s)} s, delay {loop.delay_samples}"}
     rows = (("rise time 10-90 %", "rise_time_s", "s"), ("settling time 2 %", "settling_time_s", "s"),
             ("overshoot", "overshoot_percent", "%"), ("bandwidth -3 dB", "bandwidth_rad_s", "rad/s"))
