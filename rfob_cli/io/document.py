@@ -173,6 +173,9 @@ def write_document(doc: dict[str, Any], stream: Any, *, format_rows: Any = None)
             getattr(a, "size", 0) > _STREAM_CHUNK for a in arrays):
         from concurrent.futures import ThreadPoolExecutor
 
+        import numpy as np
+
+        format_rows(np.zeros((1, 1)), ["", ""])  # its first call (loading a kernel) here, not in two threads at once
         pool = ThreadPoolExecutor(max_workers=2, thread_name_prefix="rfob-json")
     try:
         for i, placeholder in enumerate(placeholders):
