@@ -646,9 +646,6 @@ def optimise(inp, objective: Objective, start: tuple[float, float] | None = None
         cc, _, _ = run(np.exp(centres[:, 0]), np.exp(centres[:, 1]))
         h = np.where(free, start_step, 0.0)
     else:
-        # the best design on the bound (35) meeting the floor, a start besides the grid's (evaluated
-        # on its own: where none meets the floor the search is the grid's alone; where it is the only
-        # design meeting the floor, the search starts from it instead of climbing the damping)
         def costs_of(pts):
             """The costs of designs ``pts`` (log coordinates), evaluated outside ``run`` (the
             best-damped record stays the grid's)."""
@@ -663,6 +660,9 @@ def optimise(inp, objective: Objective, start: tuple[float, float] | None = None
             b = int(np.argmin(c))
             return pts[b], c[b]
 
+        # the best design on the bound (35) meeting the floor, a start besides the grid's (evaluated
+        # on its own: where none meets the floor the search is the grid's alone; where it is the only
+        # design meeting the floor, the search starts from it instead of climbing the damping)
         on_bound = None
         if inp.env is not Env.DAMPING and free.all() and state["obj"].name != "max-damping":
             bu = _bound_seeds(inp, np.linspace(lo[0], hi[0], _N_BOUND))
@@ -717,10 +717,10 @@ def optimise(inp, objective: Objective, start: tuple[float, float] | None = None
                 n_f = (_FINE * (_N_XI - 1) + 1, _FINE * (_N_SECOND - 1) + 1)
                 grid = np.stack(np.meshgrid(np.linspace(b_lo[0], b_hi[0], n_f[0]),
                                             np.linspace(b_lo[1], b_hi[1], n_f[1]), indexing="ij"), axis=-1)
-                c_f = costs_of(grid.reshape(-1, 2))
+                pts = grid.reshape(-1, 2)
+                c_f = costs_of(pts)
                 if np.isfinite(c_f).any():
-                    starts, costs = _starts(grid.reshape(-1, 2), c_f, (b_hi - b_lo) / (np.array(n_f) - 1),
-                                            _N_FINE_STARTS)
+                    starts, costs = _starts(pts, c_f, (b_hi - b_lo) / (np.array(n_f) - 1), _N_FINE_STARTS)
                     # and the best of its every _FINE-th point, the grid of the first grid's size (the same
                     # points to the bit): the start the search had before the finer grid, so that its
                     # result is never worse (each start is zoomed on its own); a better point of the
