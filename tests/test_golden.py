@@ -27,6 +27,17 @@ from cases import CASES, write_log  # noqa: E402
 from capture import thin_csv  # noqa: E402
 
 RTOL, ATOL = 1e-9, 1e-12
+# identify, and adapt (which identifies on line), sum a log's products in the order the platform's BLAS
+# and numpy's SIMD kernels choose: on another x86 machine (AMD EPYC, numpy 2.4.6) identify_log's M_m
+# moved by 1.1e-8 relative and adapt's by up to 3e-8.  Those kinds compare to the fast cases' 1e-6
+# (FAST_RTOL), still far below any deliberate change; a repeated pole (adapt's final design, a triple
+# root at -6.749 rad/s) splits by sqrt(eps) of its size, so pole parts there also to 1e-6 absolute.
+PLATFORM_KINDS = {"identify", "adapt"}
+PLATFORM_RTOL = 1e-6
+# adapt's trace (CSV): in the vertical scenario k_clmb and F_d are nearly collinear (the velocity
+# seldom reverses), and the estimates' rounding grows with that conditioning: k_clmb 1.7e-5 and F_d
+# 1.5e-6 relative on that machine, every other column below 7e-9
+PLATFORM_CSV_RTOL = 1e-4
 
 # Deliberate changes since version 1, each with the check that replaces equality (path -> check(old, new)).
 # The impact force is the peak true force over the whole contact phase (issue 9: the 10 ms window
@@ -153,10 +164,12 @@ def _map_path(kind, path):
     raise AssertionError(f"unknown kind {kind}")
 
 
-def _equal(a, b):
+def _equal(a, b, kind=None, path=""):
     if isinstance(a, bool) or isinstance(b, bool) or not isinstance(a, (int, float)) \
             or not isinstance(b, (int, float)):
         return a == b
+    if kind in PLATFORM_KINDS:
+        return math.isclose(a, b, rel_tol=PLATFORM_RTOL, abs_tol=PLATFORM_RTOL if "poles" in path else ATOL)
     return math.isclose(a, b, rel_tol=RTOL, abs_tol=ATOL)
 
 
@@ -202,7 +215,7 @@ CSV_V1 = {
 }
 
 
-def _compare_csv(old_text, new_text):
+def _compare_csv(old_text, new_text, rtol=2e-9):
     old = list(csv.reader(io.StringIO(old_text)))
     new = list(csv.reader(io.StringIO(thin_csv(new_text))))
     assert [CSV_V1.get(c, c) for c in old[0]] == new[0], "CSV header changed beyond the renames"
@@ -216,7 +229,7 @@ def _compare_csv(old_text, new_text):
                 assert math.isnan(fa) and math.isnan(fb), (r, name, a, b)
             else:
                 # cells are printed to 10 significant digits
-                assert math.isclose(fa, fb, rel_tol=2e-9, abs_tol=1e-12), (r, name, a, b)
+                assert math.isclose(fa, fb, rel_tol=rtol, abs_tol=1e-12), (r, name, a, b)
 
 
 @pytest.mark.parametrize("name, argv, files", CASES, ids=[c[0] for c in CASES])
@@ -252,12 +265,13 @@ def test_golden(name, argv, files):
             elif path in CHANGED:
                 if not CHANGED[path](value, new[target]):
                     different.append(f"{path} -> {target}: {value!r} -> {new[target]!r} is not the named change")
-            elif not _equal(value, new[target]):
+            elif not _equal(value, new[target], kind, path):
                 different.append(f"{path} -> {target}: {value!r} != {new[target]!r}")
         assert not missing, f"version-1 values with no version-2 place: {missing[:20]}"
         assert not different, "values changed:\n" + "\n".join(different[:20])
         for f in files:
-            _compare_csv((GOLDEN / "v1" / f"{name}.{f}").read_text(), (Path(tmp) / f).read_text())
+            _compare_csv((GOLDEN / "v1" / f"{name}.{f}").read_text(), (Path(tmp) / f).read_text(),
+                         rtol=PLATFORM_CSV_RTOL if kind in PLATFORM_KINDS else 2e-9)
 
 
 from fast_cases import FAST_CASES  # noqa: E402

@@ -238,11 +238,11 @@ def _emit(kind: str, result: Any, as_json: bool, title: str, predicted: Any = _N
             doc["result"]["predicted"] = None if predicted is None else to_jsonable(predicted)
         sys.stdout.write(dumps(doc) + "\n")
         return
-    from rich.console import Console
+    from rfob_cli.cli.console import make_console
 
     from rfob_cli.cli.render import render_performance, render_result
 
-    console = Console(emoji=False)
+    console = make_console()
     render_result(console, result, title=title)
     if predicted is not _NO_PREDICTION and predicted is not None:
         console.print()
@@ -1048,12 +1048,12 @@ def simulate(
 
             sys.stdout.write(dumps(simulation_document(result, report, spec)) + "\n")
         else:
-            from rich.console import Console
+            from rfob_cli.cli.console import make_console
 
             from rfob_cli.cli.render import render_simulation
 
             source = str(design_file) if design_file is not None else ("loop as given" if c_f is not None else "design")
-            render_simulation(Console(emoji=False), source, result, report, spec)
+            render_simulation(make_console(), source, result, report, spec)
         return EXIT_OK if report.validated and (spec is None or spec.met) else EXIT_FINDING
 
     def _simulate_streamed(api, loop, plant, environment, ref, settings, sensor, model) -> tuple[Any, Any]:
@@ -1085,11 +1085,11 @@ def simulate(
 
             sys.stdout.write(dumps(batch_document(loop, batch)) + "\n")
         else:
-            from rich.console import Console
+            from rfob_cli.cli.console import make_console
 
             from rfob_cli.cli.render import render_batch
 
-            render_batch(Console(emoji=False), loop, batch)
+            render_batch(make_console(), loop, batch)
         return EXIT_OK if batch.n_validated == batch.n_runs else EXIT_FINDING
 
     _run(body, _sim_error_text)
@@ -1392,11 +1392,11 @@ def adapt(
             sys.stdout.write(dumps(adaptive_document(adaptive, fixed, comparison, metrics,
                                                      scenario=about, limit_cycle=cycle)) + "\n")
         else:
-            from rich.console import Console
+            from rfob_cli.cli.console import make_console
 
             from rfob_cli.cli.render import render_adaptive
 
-            render_adaptive(Console(emoji=False), adaptive, fixed, comparison, metrics, scenario=about,
+            render_adaptive(make_console(), adaptive, fixed, comparison, metrics, scenario=about,
                             limit_cycle=cycle)
         ok = metrics.settled and not adaptive.diverged
         return EXIT_OK if ok else EXIT_FINDING
@@ -1578,11 +1578,11 @@ def stability(
                            loop=report.loop if sampled is None else sampled.loop, result=data)
             sys.stdout.write(dumps(doc) + "\n")
         else:
-            from rich.console import Console
+            from rfob_cli.cli.console import make_console
 
             from rfob_cli.cli.render import render_stability
 
-            render_stability(Console(emoji=False), report, locus, sampled=sampled, margins=margins,
+            render_stability(make_console(), report, locus, sampled=sampled, margins=margins,
                              ideal=ideal)
         return EXIT_FINDING if verdict is False else EXIT_OK
 
@@ -1633,11 +1633,11 @@ def sensitivity(
                            result={"results": summaries})
             sys.stdout.write(dumps(doc) + "\n")
         else:
-            from rich.console import Console
+            from rfob_cli.cli.console import make_console
 
             from rfob_cli.cli.render import render_sensitivity
 
-            render_sensitivity(Console(emoji=False), results)
+            render_sensitivity(make_console(), results)
         return EXIT_OK if all(r.bound_5_holds for r in results) else EXIT_FINDING
 
     _run(body)
@@ -1755,13 +1755,13 @@ def sweep(
             # the arrays in chunks (memory bounded in --points), their numbers by the C kernel
             write_document(doc, sys.stdout, format_rows=sw.json_number_rows)
             return EXIT_OK if ok else EXIT_FINDING
-        from rich.console import Console
+        from rfob_cli.cli.console import make_console
 
         from rfob_cli.cli.render import render_sweep
 
         if not streamed:
             summary = sw.sweep_summary(result)
-        render_sweep(Console(emoji=False), summary)
+        render_sweep(make_console(), summary)
         return EXIT_OK if summary.all_feasible else EXIT_FINDING
 
     _run(body, _sweep_error_text)
@@ -2036,11 +2036,11 @@ def identify(
         if as_json:
             sys.stdout.write(dumps(doc) + "\n")
         else:
-            from rich.console import Console
+            from rfob_cli.cli.console import make_console
 
             from rfob_cli.cli.render import render_identification
 
-            render_identification(Console(emoji=False), result, designed)
+            render_identification(make_console(), result, designed)
         return EXIT_OK if doc["ok"] else EXIT_FINDING
 
     _run(body)

@@ -10,16 +10,18 @@ delay and modulus margins).
 from __future__ import annotations
 
 import math
-from typing import Any, Callable
+from typing import TYPE_CHECKING, Any, Callable
 
 from rich.cells import cell_len
-from rich.console import Console
-from rich.markup import escape
 
 from rfob_cli import Constraint
+from rfob_cli.cli.console import escape
 from rfob_cli.io.files import printable
 from rfob_cli.io.text import fmt
 from rfob_cli.io.text import objective_text as _objective_text
+
+if TYPE_CHECKING:  # rich's Console or rfob_cli.cli.console.PlainConsole (imported where it styles)
+    from rich.console import Console
 
 # (where, field, label, unit): where "loop" reads the result's Loop
 _DESIGN_ROWS = (
