@@ -11,7 +11,7 @@ Examples
 >>> import rfob_cli as rfob
 >>> d = rfob.design(env="stiff", mass=0.35, thrust=12, gv=2000, k_env=3e4)  # objective fast
 >>> d.feasible, round(d.loop.alpha_g_rad_s, 1), round(d.loop.c_f_per_kg, 4)
-(True, 357.8, 0.7366)
+(True, 363.8, 0.691)
 >>> p = rfob.design(env="stiff", mass=0.35, thrust=12, gv=2000, k_env=3e4, objective="paper")
 >>> round(p.loop.alpha_g_rad_s, 1), round(p.loop.c_f_per_kg, 4)  # the paper's rules (Sec. IV-B)
 (561.2, 0.1134)

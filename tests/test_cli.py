@@ -56,23 +56,28 @@ def test_design_defaults_table():
         assert text in r.output
 
 
-def test_design_warns_where_the_sampled_loop_does_not_follow_eq28():
-    # Table I at D = 61.1 N s/m: eq. (28) overshoots 16 %, the sampled loop 170 %; still a design (exit 0)
-    r = run("design", "--d-env", "61.1")
+def test_design_warns_where_the_sampled_loop_does_not_follow_the_designed_force():
+    # Table I's damping environment: the designed force settles in 7.7 ms, the sampled loop's in 22.9 ms
+    # (the velocity filter's pair at the floor); still a design (exit 0).  Table I at D = 61.1 N s/m,
+    # where the design judging eq. (28)'s F_hat overshot 170 % sampled, is not warned now (2 %)
+    r = run("design", "--env", "damping")
     assert r.exit_code == 0, r.output
     flat = " ".join(r.output.split())
-    assert "the sampled loop does not follow eq. (28): its force overshoots 170 % (16.2 % predicted)" in flat
-    assert "the sampled loop does not follow" not in " ".join(run("design").output.split())
+    assert ("the sampled loop does not follow the designed force (F, ideal velocity): its force overshoots "
+            "13.4 % (2 % predicted) and settles (2 %) in 0.0229 s (0.00773 s predicted)") in flat
+    for quiet in ([], ["--d-env", "61.1"]):
+        assert "the sampled loop does not follow" not in " ".join(run("design", *quiet).output.split())
 
 
 def test_design_default_objective_prints_prediction_margins_and_control_law():
     r = run("design")
     assert r.exit_code == 0, r.output
-    for text in ("objective  fast, least damping with g_v >= 0.4", "Predicted F_ref -> F step", "eq. (28)",
-                 "with g_v = 1000", "settling time 2 %",
+    flat = " ".join(r.output.split())  # headers wrap in a table of four models at 80 columns
+    for text in ("objective fast, least damping with g_v >= 0.4", "Predicted F_ref -> F step", "eq. (28)",
+                 "F, ideal", "with g_v =", "settling time 2",
                  "Margins at the plant input: sampled loop", "modulus margin", "control law: a_des = C_f",
                  "objective fast: smallest 2 % settling time"):
-        assert text in r.output, text
+        assert text in flat, text
 
 
 @pytest.mark.parametrize("args, message", [
@@ -374,8 +379,8 @@ def test_simulate_alpha_greater_than_beta_diverges_exit_1():
     doc = _flat_v1(r.stdout)
     assert r.exit_code == 1 and doc["validated"] is False
     assert doc["run"]["diverged"] is True and "unstable" in " ".join(doc["reasons"])
-    # check-bounds agrees: the loop as given is unstable
-    design = _flat_v1(run("design", "--k-env", "1000", "--d-env", "20", "--json").stdout)
+    # check-bounds agrees: the loop as given is unstable (the same paper design as simulated)
+    design = _flat_v1(run("design", "--k-env", "1000", "--d-env", "20", "--objective", "paper", "--json").stdout)
     chk = run("check-bounds", "--k-env", "1000", "--d-env", "20", "--alpha-g", repr(design["alpha_g"]),
               "--c-f", repr(design["c_f"]), "--beta", "0.1", "--json")
     assert chk.exit_code == 1 and _flat_v1(chk.stdout)["stable"] is False
@@ -1129,9 +1134,9 @@ def test_simulate_streamed_prints_what_the_in_memory_run_prints(tmp_path, monkey
 
 
 def test_sweep_text_keeps_the_units_in_brackets():
-    # rich read "[s]" in "2 % settling time of eq. (28) [s]" as a strike-through tag and dropped it
+    # rich read "[s]" in "2 % settling time of ... [s]" as a strike-through tag and dropped it
     from helpers import cli
 
     r = cli("sweep", "--points", "80")
     assert r.exit_code in (0, 1), r.output
-    assert "2 % settling time of eq. (28) [s]: " in r.stdout, r.stdout
+    assert "2 % settling time of F = (1 + s/g) F_hat [s]: " in r.stdout, r.stdout

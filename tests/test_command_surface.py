@@ -435,7 +435,7 @@ def test_the_example_config_runs_and_the_readme_shows_it():
     assert r.exit_code == 0, r.stderr
     res = json.loads(r.stdout)["result"]
     assert res["scenario"]["name"] == "custom" and res["scenario"]["parameters"]["plant"]["mass_kg"] == 1.2
-    assert res["metrics"]["settling_time_s"] == pytest.approx(0.66, abs=0.01)
+    assert res["metrics"]["settling_time_s"] == pytest.approx(0.735, abs=0.01)  # README: 0.74 s
     assert not res["comparison"]["fixed"]["settled"]
     readme = (root / "README.md").read_text(encoding="utf-8")
     assert "rfob adapt --config examples/adapt_own_axis.toml" in readme

@@ -60,7 +60,7 @@ def test_readme_python_api_example_runs(tmp_path, monkeypatch):
     assert d.feasible and rep.validated
     assert abs(d.loop.alpha_g_rad_s - 561.2486) < 1e-3 and abs(d.loop.c_f_per_kg - 0.11338) < 1e-5
     p = scope["p"]  # the numbers the README states for the default objective
-    assert (round(p.ideal.settling_time_s, 4), round(p.sampled.settling_time_s, 4)) == (0.0194, 0.0167)
+    assert (round(p.force.settling_time_s, 4), round(p.sampled.settling_time_s, 4)) == (0.0168, 0.0189)
     assert (tmp_path / "run.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     s, e = scope["s"], scope["e"]
     assert s.stable and round(s.margins.phase_margin_deg, 1) == 68.5  # the number the README states

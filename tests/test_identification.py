@@ -25,6 +25,7 @@ from rfob_cli.identification.identify import (
 from rfob_cli.identification.logs import log_from_arrays, read_log
 from rfob_cli.numerics.filters import lowpass, recursive_filter
 from rfob_cli.io.csvfiles import write_csv_atomic
+from rfob_cli.loop.model import Loop
 from rfob_cli.loop.validation import ParameterError
 
 # --------------------------------------------------------------------------
@@ -696,12 +697,24 @@ def test_import_does_not_pull_scipy_or_the_design():
 # closed-loop logs with Coulomb friction and position noise (issue 11, item 1)
 
 
+# The lab's controller in closed_loop_log: the design rfob chose for the true plant and environment
+# when the figures of this file were measured (commit 9dfa64a, its objective then judging eq. (28)'s
+# F_hat), fixed here so that a change of the design objective does not change these logs (issue 9's
+# objective now judges the force and moves these gains by 2-9 %).  (M, K_F, D, K) -> (g_DOB, C_f).
+LOG_CONTROLLERS = {
+    (0.5, 5.0, 20.0, 2e4): (213.9502120936648, 0.6489359355889273),
+    (2.0, 10.0, 50.0, 5e4): (173.92274599085872, 0.15454996933519283),
+    (0.025, 0.5, 2.0, 6500.0): (486.91694392881266, 16.588128510705673),
+}
+
+
 def closed_loop_log(*, m=0.5, kf=5.0, kvsc=2.0, kclmb=0.8, d=20.0, k=2e4, noise=0.0, quant=0.0,
                     seed=2, force_scale=1.0, lattice=False, offset=0.0,
                     substeps=None):
     """DOB position control in free motion (multisine, 2 s), an approach,
     then force control in contact (2 s), from :func:`rfob_cli.simulation.run.simulate`
-    on the design for the true plant and environment; the log holds the
+    with the controller of :data:`LOG_CONTROLLERS` (the design for the true plant and environment
+    where it has none); the log holds the
     position measured with the noise after the quantiser (``Q(x) + noise``;
     ``lattice``: the noisy position quantised, ``Q(x + noise)``, as an
     encoder or an ADC logs it and as the kernel measures since its version 5),
@@ -718,7 +731,10 @@ def closed_loop_log(*, m=0.5, kf=5.0, kvsc=2.0, kclmb=0.8, d=20.0, k=2e4, noise=
 
     ts = 1e-4
     plant = Plant(m, kf, viscous_friction_n_s_per_m=kvsc, coulomb_friction_n=kclmb)
-    loop = design(make_inputs("stiff-damping", mass=m, thrust=kf, d_env=d, k_env=k, alpha=1.0)).loop
+    gains = LOG_CONTROLLERS.get((m, kf, d, k))
+    loop = design(make_inputs("stiff-damping", mass=m, thrust=kf, d_env=d, k_env=k, alpha=1.0)).loop \
+        if gains is None else Loop.from_gains(mass_kg=m, thrust_n_per_a=kf, g_v_rad_s=1000.0, d_env_n_s_per_m=d,
+                                              k_env_n_per_m=k, g_dob_rad_s=gains[0], c_f_per_kg=gains[1])
     n1, n_app, n2 = 20000, 3000, 20000
     n = n1 + n_app + n2
     t = np.arange(n) * ts

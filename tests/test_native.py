@@ -183,6 +183,22 @@ def test_settling_times_equal_the_numpy_scan(env, kw, band):
     assert_allclose(got[fin], ref[fin], rtol=1e-11)
 
 
+@needs_c
+@pytest.mark.parametrize("env, kw", ENVS)
+@pytest.mark.parametrize("band", [0.02, 0.02 * (1 - 1e-3), 0.02 * (1 - 0.02)])
+def test_settling_times_of_the_force_equal_the_numpy_scan(env, kw, band):
+    # the objective's model: the second zero w = 1/g (force_model)
+    inp, c = _designs(env, **kw)
+    poles, z, w = ob.force_model(inp, c)
+    ref = ob.settling_times(poles, z, band, w)
+    got = native.settling_times(poles, z, band, w)
+    assert np.array_equal(np.isfinite(got), np.isfinite(ref))
+    fin = np.isfinite(ref)
+    assert fin.sum() > 10
+    assert_allclose(got[fin], ref[fin], rtol=1e-11)
+    assert not np.allclose(got[fin], ob.settling_times(poles, z, band)[fin], rtol=1e-3)  # w matters
+
+
 @settings(max_examples=300, deadline=None)
 @given(sigma=st.floats(0.1, 1e4), ratio=st.floats(0.01, 20.0), zeta=st.floats(0.05, 0.999),
        real=st.floats(0.05, 50.0), z=st.floats(0.0, 1.0))

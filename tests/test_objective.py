@@ -3,9 +3,12 @@
 Nothing here trusts the module's own evaluator.  The references are written
 from the paper and the block equations of Fig. 4 in this file:
 
-* eq. (28) (misprint 1 of docs NOTES fixed: numerator ``C_f M alpha g (D s + K)``)
-  and eq. (12), their poles from the characteristic polynomial built from
-  ``alpha g`` and ``C_f`` (companion-matrix eigenvalues);
+* the force the objective judges, ``F = (1 + s/g) F_hat`` with ``F_hat / F_ref``
+  of eq. (28) (misprint 1 of docs NOTES fixed: numerator ``C_f M alpha g (D s +
+  K)``) or eq. (12), their poles from the characteristic polynomial built from
+  ``alpha g`` and ``C_f`` (companion-matrix eigenvalues); the factor ``(1 +
+  s/g)`` is checked against a python-control interconnection of the blocks of
+  Fig. 4 whose output is the force ``D x' + K x`` itself;
 * the full loop of Fig. 4 *with* the velocity filter, as an ``A`` matrix
   written here from the block equations (checked against
   ``force_loop`` and python-control below);
@@ -59,8 +62,9 @@ def _roots_monic(c):
     return np.linalg.eigvals(a)
 
 
-def model(m, d, k, ag, cf):
-    """Eq. (28) (eq. (12) for k = 0), normalised by M: poles (N, n) and numerator [s, 1] coefficients (N, 2)."""
+def model(m, d, k, ag, cf, alpha=1.0):
+    """The force ``F_ref -> F = (1 + s/g) F_hat``, ``F_hat`` of eq. (28) (eq. (12) for k = 0), normalised by
+    M: poles (N, n) and numerator coefficients, highest power first (N, 3)."""
     ag = np.atleast_1d(np.asarray(ag, float))
     cf = np.atleast_1d(np.asarray(cf, float))
     one = np.ones_like(ag)
@@ -70,6 +74,8 @@ def model(m, d, k, ag, cf):
     else:
         den = np.stack([one, ag + d / m, k / m + cf * ag * d, cf * ag * k], axis=1)
         num = np.stack([cf * ag * d, cf * ag * k], axis=1)
+    w = alpha / ag  # 1/g
+    num = np.stack([w * num[:, 0], num[:, 0] + w * num[:, 1], num[:, 1]], axis=1)  # times (1 + w s)
     poles = _roots_monic(den)
     # a coinciding pair (xi = 1 exactly): split by 1e-7 relative so that the partial fractions exist
     for i in range(poles.shape[1]):
@@ -79,11 +85,16 @@ def model(m, d, k, ag, cf):
     return poles, num
 
 
-def model_tf(m, d, k, ag, cf):
-    """The same transfer function in python-control."""
+def eq28_tf(m, d, k, ag, cf):
+    """Eq. (28) (eq. (12) for k = 0), ``F_ref -> F_hat``, in python-control."""
     if k == 0.0:
         return control.tf([cf * ag * d], [1.0, ag + d / m, cf * ag * d])
     return control.tf([cf * ag * d, cf * ag * k], [1.0, ag + d / m, k / m + cf * ag * d, cf * ag * k])
+
+
+def model_tf(m, d, k, ag, cf, alpha=1.0):
+    """The force of :func:`model` in python-control."""
+    return control.tf([alpha / ag, 1.0], [1.0]) * eq28_tf(m, d, k, ag, cf)
 
 
 def _residues(poles, num):
@@ -94,7 +105,7 @@ def _residues(poles, num):
         for j in range(poles.shape[1]):
             if j != i:
                 den = den * (pi - poles[:, j])
-        r[:, i] = (num[:, 0] * pi + num[:, 1]) / den
+        r[:, i] = (num[:, 0] * pi**2 + num[:, 1] * pi + num[:, 2]) / den
     return r
 
 
@@ -408,6 +419,42 @@ def test_reference_block_diagram_matches_force_loop_and_python_control():
         assert_allclose(np.sort_complex(np.delete(p_ctrl, spare)), np.sort_complex(mine), rtol=1e-6)
 
 
+@pytest.mark.parametrize("kw", [dict(env="stiff-damping", d_env=61.1), dict(env="stiff-damping", alpha=2.0),
+                                dict(env="stiff", alpha=0.5, k_env=3e4), dict(env="damping", mass=0.35, gv=2000),
+                                dict(env="stiff-damping", mass=0.35, thrust=12, gv=2000, k_env=800, d_env=15)],
+                         ids=["D61", "alpha2", "stiff-alpha05", "damping", "foam"])
+def test_the_force_is_1_plus_s_over_g_times_eq28(kw):
+    """F_ref -> F, the force D x' + K x itself, from a python-control interconnection of the blocks of
+    Fig. 4 with ideal velocity and perfect identification (M_hat = M, K_F_hat = K_F, beta = alpha;
+    M_mn = alpha M, K_Fn = K_F): equal to (1 + s/g) times eq. (28), g = alpha g / alpha, at 9
+    frequencies to 1e-8, and its DC gain 1.  This is the model the objective judges."""
+    dsg = rfob.design(**kw)
+    lp = dsg.loop
+    m, d, k = lp.mass_kg, lp.d_env_n_s_per_m, lp.k_env_n_per_m
+    g, mn, cf, alpha = lp.g_dob_rad_s, lp.nominal_mass_kg, lp.c_f_per_kg, lp.alpha
+    assert_allclose(mn, alpha * m, rtol=1e-12)
+    den = [m, d, k] if k else [m, d]
+    plant_v = control.tf([1.0, 0.0] if k else [1.0], den, inputs="kfi", outputs="v")   # K_F I -> x'
+    plant_f = control.tf([d, k] if k else [d], den, inputs="kfi", outputs="F")          # K_F I -> F
+    a1 = control.tf([g], [1.0, g], inputs="kfi", outputs="a1")
+    a2 = control.tf([-g * mn, 0.0], [1.0, g], inputs="v", outputs="a2")   # the DOB's velocity part
+    b2 = control.tf([-g * m, 0.0], [1.0, g], inputs="v", outputs="b2")    # the RFOB's (M_hat = M)
+    ctrl = control.ss(np.zeros((0, 0)), np.zeros((0, 4)), np.zeros((1, 0)), [[mn * cf, 1.0 - mn * cf, 1.0, -mn * cf]],
+                      inputs=["Fref", "a1", "a2", "b2"], outputs="kfi")
+    closed = control.interconnect([plant_v, plant_f, a1, a2, b2, ctrl], inplist="Fref", outlist="F")
+    ref = model_tf(m, d, k, lp.alpha_g_rad_s, cf, alpha=alpha)
+    w = np.geomspace(1e-2, 1e2, 9) * g
+    assert_allclose(closed(1j * w), ref(1j * w), rtol=1e-8)
+    assert_allclose(control.dcgain(closed), 1.0, rtol=1e-9)
+    # the module's model of the same design: its zero at -g, and its settling time python-control's
+    c = ob.candidates(dsg.inputs, [dsg.xi], [dsg.gamma if k == 0 else dsg.k])
+    assert c.ok[0]
+    poles, z, wz = ob.force_model(dsg.inputs, c)
+    assert_allclose(wz[0], 1.0 / g, rtol=1e-9)
+    ts = ob.settling_times(poles, z, w=wz)[0]
+    assert_allclose(ts, step_settling_control(closed, 3 * ts + 0.01, n=40_001), rtol=1e-3)
+
+
 def test_reference_settling_against_python_control():
     """The reference settling time here against python-control's step response (fine grid)."""
     cases = [(0.35, 15.0, 800.0, 258.84, 13.991), (0.025, 2.0, 6500.0, 342.896, 2.29006),
@@ -530,7 +577,11 @@ BOUND_CASES = [(0.025, 2.0, 5288.57, 1000.0), (0.025, 2.0, 5238.28, 1000.0)]
 # above 1.10 x, three draws; none with the grid twice as fine and its three best separated points)
 VALLEY_CASES = [(0.025, 13.089, 6500.0, 1000.0), (0.025, 17.7365, 6500.0, 1000.0),
                 (0.025, 16.4404, 6500.0, 1000.0), (0.025, 14.2925, 6500.0, 1000.0), (0.025, 72.1547, 6500.0, 1000.0)]
-BRUTE_CASES = list(CASES) + BOUND_CASES + VALLEY_CASES
+# where the force's late hump (the near-cancelled pair at xi = 1) passed between the scan's samples
+# and the search chose a design whose true peak is 2.0005 %: 2.41 x the brute force before optimise
+# verified its result (test_a_late_hump_between_the_scans_samples_is_verified)
+HUMP_CASES = [(0.025, 78.546, 6500.0, 1000.0)]
+BRUTE_CASES = list(CASES) + BOUND_CASES + VALLEY_CASES + HUMP_CASES
 
 
 @pytest.fixture(scope="module")
@@ -585,39 +636,87 @@ def test_fast_design_against_brute_force(case, ratio_log):
         assert zeta >= best.zeta_max - 1e-3, f"best damped: {zeta} < brute force {best.zeta_max}"
 
 
-@pytest.mark.xfail(strict=True, reason="not resolved: where D/M >> g_v the eq. (28) optimum is a design on the "
-                   "bound (35) with psi k > 1 and w_n far above g_v (Table I, D = 766 N s/m: 0.18 ms, w_n 2e4 rad/s) "
-                   "whose sampled loop overshoots by thousands of percent; the objective judges eq. (28) and the "
-                   "loop with g_v, not the sampled loop, so the search does not seek it and stays on the other "
-                   "branch (0.35 s, 1952 x the brute force); eq. (28), the estimate F_hat, misjudges the true force here "
-                   "both ways (a design it calls 0.46 s, xi = 1, alpha g = 8.5 rad/s, settles in 0.2 ms sampled: "
-                   "F = (1 + s/g) F_hat)")
-def test_fast_design_in_the_sliver_against_the_eq28_brute_force():
+def test_fast_design_in_the_sliver_against_the_brute_force():
+    """Where D/M >> g_v (Table I, D = 766 N s/m) the admissible set is a sliver in k.  Judged on eq.
+    (28)'s F_hat the search stayed on the branch of alpha g = g_v/2 (0.35 s, 1952 x the brute force of
+    F_hat, whose optimum overshot by thousands of percent sampled); judged on the force it is within
+    10 % of the brute force of the force."""
     case = (0.025, 766.34, 6500.0, 1000.0)
     ts, _ = chosen(case, rfob.design(**env_kwargs(case)))
     assert ts <= 1.10 * brute_force(case).ts
 
 
-def test_in_the_sliver_eq28_misjudges_the_sampled_loop():
-    """Where D/M >> g_v the objective's model is not the loop the drive runs (the README's numbers):
-    design()'s choice settles in about 0.35 s in eq. (28) and sampled; a design eq. (28) calls slower
-    (xi = 1, w_n = 8.488 rad/s, alpha g = 8.5 rad/s) settles in 0.2 ms in the sampled loop (Ts = 1e-4
-    s) without overshoot, for K and D each 0.8-1.25 x: eq. (28) is the estimate F_hat, and in the true
-    force F = (1 + s/g) F_hat the zero at -g cancels eq. (28)'s slow pole near -K/D."""
+def test_in_the_sliver_eq28_misjudges_the_force_and_the_force_is_what_the_drive_gets():
+    """Where D/M >> g_v eq. (28)'s F_hat is not the force (the README's numbers): the design judged
+    on the force (xi = 1, alpha g about 8.5 rad/s) settles in 0.2 ms in the sampled loop (Ts = 1e-4 s)
+    with under 0.1 % overshoot, for K and D each 0.8-1.25 x, where eq. (28) calls it slower than 0.4 s: in F =
+    (1 + s/g) F_hat the zero at -g cancels eq. (28)'s slow pole near -K/D.  The paper's design there (on
+    the bound alpha g = g_v/2, where the search judging F_hat stayed) settles in about 0.35 s in every
+    model."""
     from dataclasses import replace
 
     case = (0.025, 766.34, 6500.0, 1000.0)
     dsg = rfob.design(**env_kwargs(case))
-    mine = rfob.predict_performance(dsg.loop)
-    assert 0.3 < mine.ideal.settling_time_s < 0.4 and 0.3 < mine.sampled.settling_time_s < 0.4
-    c = ob.candidates(dsg.inputs, [1.0], [8.488 / math.sqrt(case[2] / case[0])])
-    assert c.ok[0]
-    g = float(c.alpha_g[0]) / dsg.loop.alpha
-    other = replace(dsg.loop, g_dob_rad_s=g, g_rfob_rad_s=g, c_f_per_kg=float(c.c_f[0]))
+    assert dsg.loop.alpha_g_rad_s < 20.0
     for fk, fd in itertools.product((0.8, 1.0, 1.25), repeat=2):
-        perf = rfob.predict_performance(replace(other, k_env_n_per_m=fk * case[2], d_env_n_s_per_m=fd * case[1]))
+        perf = rfob.predict_performance(replace(dsg.loop, k_env_n_per_m=fk * case[2], d_env_n_s_per_m=fd * case[1]))
         assert perf.ideal.settling_time_s > 0.4, (fk, fd)
-        assert perf.sampled.settling_time_s <= 3e-4 and perf.sampled.overshoot_percent < 0.01, (fk, fd)
+        assert perf.sampled.settling_time_s <= 3e-4 and perf.sampled.overshoot_percent < 0.1, (fk, fd)
+    paper = rfob.predict_performance(rfob.design(**env_kwargs(case), objective="paper").loop)
+    assert paper.ideal.settling_time_s > 0.3 and paper.sampled.settling_time_s > 0.3
+
+
+def test_a_late_hump_between_the_scans_samples_is_verified():
+    """The search's scan (steps of t_up/256) can step over a late excursion narrower than a step; at
+    the design it chose on Table I with D = 78.546 N s/m (xi = 1, k = 0.168385) the force's hump
+    peaks at 2.0005 % about 2.4 ms after the step: the scan reports 1.036 ms, python-control 2.50 ms,
+    the scan 16 times finer 2.50 ms.  optimise checks its result that way and widens its margin:
+    its design settles as it says (python-control, rtol 1e-3)."""
+    case = (0.025, 78.546, 6500.0, 1000.0)
+    dsg = rfob.design(**env_kwargs(case))
+    inp = dsg.inputs
+    c = ob.candidates(inp, [1.0], [0.1683854124486655])
+    poles, z, w = ob.force_model(inp, c)
+    band = ob.SETTLING_BAND * (1.0 - ob._BAND_MARGIN)  # the search's band
+    sys_f = model_tf(*case[:3], float(c.alpha_g[0]), float(c.c_f[0]))
+    truth = step_settling_control(sys_f, 0.01, n=200_001, bands=(band, ob.SETTLING_BAND))
+    assert truth[1] > 2e-3                                                   # 2.50 ms at 2 %
+    assert ob.settling_times(poles, z, band, w)[0] < 0.5 * truth[0]         # stepped over
+    assert_allclose(ob.settling_times(poles, z, band, w, resolution=16)[0], truth[0], rtol=1e-3)
+    opt = ob.optimise(inp, inp.objective)
+    c = ob.candidates(inp, [opt.xi], [opt.second])
+    got = step_settling_control(model_tf(*case[:3], float(c.alpha_g[0]), float(c.c_f[0])), 0.01, n=200_001)
+    assert_allclose(opt.metric, got, rtol=1e-3)
+    assert_allclose(chosen(case, dsg)[0], got, rtol=1e-3)
+
+
+def test_a_result_its_fine_check_never_passes_is_returned_with_its_true_figure(monkeypatch):
+    """optimise's check of its result, its loop: a fine scan that always finds the force later (a
+    stand-in) makes it search 4 times (margins 1e-3, 4e-3, 1.6e-2, 6.4e-2) and return the design whose
+    fine figure is best, with that figure; a margin of the sweep's size (>= 1e-2) is not checked."""
+    inp = rfob.design().inputs
+    calls = []
+    real_search, real_settling = ob._search, ob.settling_times
+
+    def search(*a):
+        calls.append(a[-1])
+        return real_search(*a)
+
+    def settling(poles, z, band=ob.SETTLING_BAND, w=None, resolution=1):
+        out = real_settling(poles, z, band, w, resolution)
+        return 2.0 * out if resolution > 1 else out
+
+    monkeypatch.setattr(ob, "_search", search)
+    monkeypatch.setattr(ob, "settling_times", settling)
+    got = ob.optimise(inp, inp.objective)
+    assert_allclose(calls, [1e-3, 4e-3, 1.6e-2, 6.4e-2])
+    c = ob.candidates(inp, [got.xi], [got.second])
+    poles, z, w = ob.force_model(inp, c)
+    assert_allclose(got.metric, settling(poles, z, ob.SETTLING_BAND, w, resolution=16)[0], rtol=1e-12)
+    assert got.cost == got.metric and got.floor_met
+    calls.clear()
+    ob.optimise(inp, inp.objective, band_margin=0.02)
+    assert calls == [0.02]
 
 
 @pytest.mark.parametrize("case", [(0.025, 5.0, 0.0, 2000.0), (0.025, 0.0, 1500.0, 1000.0),
@@ -640,7 +739,7 @@ def test_reported_settling_time_is_true(case):
     c = ob.candidates(dsg.inputs, [opt.xi], [opt.second])
     sys = model_tf(m, d, k, float(c.alpha_g[0]), float(c.c_f[0]))
     ref = step_settling_control(sys, 4 * opt.metric + 1e-3)
-    assert_allclose(opt.metric, ref, rtol=1e-3)
+    assert_allclose(opt.metric, ref, rtol=1e-3)  # optimise's figure is its check's, at the 2 % band
 
 
 # ======================================================================

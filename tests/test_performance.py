@@ -68,23 +68,30 @@ def _check_metrics(metrics, sys, rtol_time):
 
 @pytest.mark.parametrize("name", sorted(LOOPS))
 def test_eq28_and_loop_with_gv_match_python_control(name):
-    """Both continuous models against python-control (the two step grids differ: rise agrees to 0.1 %,
-    settling to one step of the module's grid; bandwidth to 1e-6)."""
+    """The continuous models against python-control (the two step grids differ: rise agrees to 0.1 %,
+    settling to one step of the module's grid; bandwidth to 1e-6): eq. (28) (F_hat), the force with
+    ideal velocity as (1 + s/g) times eq. (28) and as the block diagram's D x' + K x, and the force of
+    the loop with g_v."""
     loop = LOOPS[name]
     perf = predict_performance(loop)
-    assert perf.ideal.model == "eq. (28)"
+    assert perf.ideal.model == "eq. (28)" and perf.force.model == "F, ideal velocity"
     _check_metrics(perf.ideal, _eq28_tf(loop), rtol_time=1e-3)
+    g = loop.g_rfob_rad_s
+    _check_metrics(perf.force, ct.tf([1.0 / g, 1.0], [1.0]) * _eq28_tf(loop), rtol_time=1e-3)
+    _check_metrics(perf.force, _true_force_ss(loop, ideal_velocity=True), rtol_time=1e-3)
     _check_metrics(perf.with_velocity_filter, _true_force_ss(loop, ideal_velocity=False), rtol_time=1e-3)
 
 
 def test_beta_not_alpha_is_judged_on_the_ideal_velocity_loop_not_eq28():
     """eq. (28) assumes beta = alpha and g_RFOB = g_DOB (Sec. III).  For the colleague's design
-    (beta = 0.9 alpha) the first model is the block diagram with ideal velocity, against
-    python-control on that state space; eq. (28) would predict another response."""
+    (beta = 0.9 alpha) the first model is the block diagram with ideal velocity (its F_hat), the
+    second its true force, against python-control on that state space; eq. (28) would predict
+    another response."""
     perf = predict_performance(COLLEAGUE)
     assert perf.ideal.model == "ideal velocity"
-    ideal = _true_force_ss(COLLEAGUE, ideal_velocity=True)
-    _check_metrics(perf.ideal, ideal, rtol_time=1e-3)
+    ss = force_loop(COLLEAGUE, ideal_velocity=True)  # output F_hat, as eq. (28)
+    _check_metrics(perf.ideal, ct.ss(ss.A, ss.B, ss.C, ss.D), rtol_time=1e-3)
+    _check_metrics(perf.force, _true_force_ss(COLLEAGUE, ideal_velocity=True), rtol_time=1e-3)
     # ... whose poles are not eq. (28)'s: beta != alpha moves them
     poles = np.linalg.eigvals(force_loop(COLLEAGUE, ideal_velocity=True).A)
     eq28 = np.roots(_eq28_tf(COLLEAGUE).den[0][0])
@@ -117,15 +124,23 @@ def test_sampled_step_is_the_kernel_run():
     assert math.isclose(perf.sampled.dc_gain, 1.0, rel_tol=1e-9)
 
 
-# ---------------------------------------------------------------- the sampled loop against eq. (28): a warning
+# ---------------------------------------------------------------- the sampled loop against the designed force
 
-MISMATCH_CASES = {  # design() inputs, and whether the sampled loop strays from eq. (28)
+# the design the objective chose when it judged eq. (28) itself (F_hat), Table I with D = 61.1 N s/m:
+# eq. (28) 2.1 ms and 16 % overshoot, its force 253 % (170 % sampled)
+EQ28_FASTEST_D61 = Loop.from_gains(mass_kg=0.025, thrust_n_per_a=0.5, g_v_rad_s=1000.0, d_env_n_s_per_m=61.1,
+                                   k_env_n_per_m=6500.0, g_dob_rad_s=499.9867743518662,
+                                   c_f_per_kg=255.2267353136641)
+
+MISMATCH_CASES = {  # design() inputs (or a loop), and whether the sampled loop strays from the designed force
     "table1": ({}, False),
-    "table1-damping": (dict(env="damping"), True),      # settles 3.2 x slower
+    "table1-damping": (dict(env="damping"), True),
     "foam": (dict(env="stiff-damping", mass=0.35, thrust=12, gv=2000, k_env=800, d_env=15), True),
-    "table1-d61": (dict(d_env=61.1), True),             # overshoots 170 % against 16 %
+    "table1-d61": (dict(d_env=61.1), False),
     "table1-d61-paper": (dict(d_env=61.1, objective="paper"), False),
+    "table1-d61-eq28-fastest": (EQ28_FASTEST_D61, False),   # follows its force, itself 253 % overshoot
     "stiff-035": (dict(env="stiff", mass=0.35, thrust=12, gv=2000, k_env=3e4), False),
+    "table1-d766": (dict(d_env=766.34), False),   # 0.2 ms sampled, 0.133 ms: within one sample
 }
 
 
@@ -136,51 +151,57 @@ def _step_figures(sys, t):
 
 
 @pytest.mark.parametrize("name", sorted(MISMATCH_CASES))
-def test_sampled_loop_that_does_not_follow_eq28_is_warned(name):
-    """The verdict re-evaluated from its definition on python-control's steps: eq. (28) as a transfer
-    function, the sampled loop as a discrete state space (its matrices); a warning iff the sampled
-    loop overshoots more than MAX_EXTRA_OVERSHOOT points beyond eq. (28) or settles more than
-    MAX_SETTLING_RATIO times slower; the hint only for an objective other than paper."""
+def test_sampled_loop_that_does_not_follow_the_designed_force_is_warned(name):
+    """The verdict re-evaluated from its definition on python-control's steps: the designed force
+    (1 + s/g) times eq. (28) as a transfer function, the sampled loop as a discrete state space (its
+    matrices); a warning iff the sampled loop overshoots more than MAX_EXTRA_OVERSHOOT points beyond
+    it or settles more than MAX_SETTLING_RATIO times slower (less one sample); the hint only for an objective other
+    than paper."""
     from rfob_cli.analysis import performance as pf
 
     kw, expected = MISMATCH_CASES[name]
-    d = rfob.design(**kw)
-    perf = predict_performance(d.loop)
-    sys28 = _eq28_tf(d.loop)
-    t_end = 15.0 / float(np.min(-ct.poles(sys28).real))
-    os_i, ts_i = _step_figures(sys28, np.linspace(0.0, t_end, 200_001))
-    sl = rfob.sampled_loop(d.loop, margins=False)
+    loop = kw if isinstance(kw, Loop) else rfob.design(**kw).loop
+    objective = None if isinstance(kw, Loop) else rfob.design(**kw).inputs.objective.name
+    perf = predict_performance(loop)
+    sys_f = ct.tf([1.0 / loop.g_rfob_rad_s, 1.0], [1.0]) * _eq28_tf(loop)
+    t_end = 15.0 / float(np.min(-ct.poles(sys_f).real))
+    os_i, ts_i = _step_figures(sys_f, np.linspace(0.0, t_end, 200_001))
+    sl = rfob.sampled_loop(loop, margins=False)
     dt = sl.sample_time_s
     n = int(round(max(t_end, 10 * perf.sampled.settling_time_s) / dt))
     os_s, ts_s = _step_figures(ct.ss(sl.a, sl.b, sl.c, sl.d, dt), np.arange(n + 1) * dt)
-    extra, slower = os_s - os_i, ts_s / ts_i
+    extra, slower = os_s - os_i, max(ts_s - dt, 0.0) / ts_i  # less one sample, the figure's resolution
     # away from the thresholds, so that the grids' errors cannot flip the verdict
     assert abs(extra - pf.MAX_EXTRA_OVERSHOOT) > 2.0 and abs(slower - pf.MAX_SETTLING_RATIO) > 0.1, (extra, slower)
     fires = extra > pf.MAX_EXTRA_OVERSHOOT or slower > pf.MAX_SETTLING_RATIO
     assert fires == expected, (extra, slower)
-    found = [w for w in rfob.robustness_warnings(perf, objective=d.inputs.objective.name)
+    found = [w for w in rfob.robustness_warnings(perf, objective=objective)
              if w.startswith("the sampled loop does not follow")]
     assert len(found) == int(fires), found
     if fires:
         assert f"its force overshoots {perf.sampled.overshoot_percent:.3g} %" in found[0]
-        assert "the true force is (1 + s/g) F_hat" in found[0]
-        assert ("--objective paper" in found[0]) == (d.inputs.objective.name != "paper")
+        assert "the designed force (F, ideal velocity)" in found[0]
+        assert ("--min-damping" in found[0]) == (objective not in (None, "paper"))
         plain = [w for w in rfob.robustness_warnings(perf) if w.startswith("the sampled loop does not follow")]
-        assert plain and "--objective paper" not in plain[0]
+        assert plain and "--min-damping" not in plain[0]
 
 
 def test_eq28_is_the_estimate_and_the_true_force_has_the_zero_at_minus_g():
-    """What the warning says: with ideal velocity the true force is (1 + s/g) times eq. (28)'s F_hat
-    (Table I, D = 61.1 N s/m: 16 % overshoot for F_hat, 253 % for F), by python-control against the
-    block diagram with ideal velocity (the module's "ideal velocity" model)."""
-    from rfob_cli.analysis.performance import _with_gv
-
-    loop = rfob.design(d_env=61.1).loop
+    """Why the objective judges the force: with ideal velocity the true force is (1 + s/g) times eq.
+    (28)'s F_hat.  The design fastest by eq. (28) on Table I with D = 61.1 N s/m: 16 % overshoot for
+    F_hat, 253 % for F (python-control against the block diagram's force), 170 % sampled; the
+    design judged on the force: at most 3 % in each model and faster sampled."""
+    loop = EQ28_FASTEST_D61
     true = _eq28_tf(loop) * ct.tf([1.0 / loop.g_dob_rad_s, 1.0], [1.0])
     info = ct.step_info(true, SettlingTimeThreshold=0.02)
-    block = _with_gv(loop, ideal_velocity=True)
-    assert_allclose(block.overshoot_percent, info["Overshoot"], rtol=0.01)
-    assert block.overshoot_percent > 200.0 > 20.0 > predict_performance(loop).ideal.overshoot_percent
+    perf = predict_performance(loop)
+    assert_allclose(perf.force.overshoot_percent, info["Overshoot"], rtol=0.01)
+    assert perf.force.overshoot_percent > 200.0 and perf.sampled.overshoot_percent > 150.0
+    assert perf.ideal.overshoot_percent < 20.0
+    mine = predict_performance(rfob.design(d_env=61.1).loop)
+    assert max(mine.force.overshoot_percent, mine.with_velocity_filter.overshoot_percent,
+               mine.sampled.overshoot_percent) < 3.0
+    assert mine.sampled.settling_time_s < 0.5 * perf.sampled.settling_time_s
 
 
 def test_a_sampled_loop_that_does_not_settle_in_its_record_is_warned():

@@ -272,10 +272,11 @@ def test_root_locus_names_the_off_frame_filter_mode():
 def test_report_names_cancelled_and_filter_modes():
     import rfob_cli as rfob
 
-    rep = rfob.stability(rfob.design().loop)  # alpha = beta, g_RFOB = g_DOB: -g_RFOB cancels
+    # alpha = beta, g_RFOB = g_DOB: -g_RFOB cancels; the paper's design: every real pole within g_v/2
+    rep = rfob.stability(rfob.design(objective="paper").loop)
     g = rep.inputs.g_rfob
     assert [round(-p.real, 6) for p in rep.cancelled_modes] == [round(g, 6)]
-    assert rep.filter_modes == ()  # every real pole within g_v/2
+    assert rep.filter_modes == ()
     fast = rfob.stability(rfob.design(make_inputs(mass=0.35, gv=2e4)).loop)
     assert fast.filter_modes and all(p.real <= -fast.inputs.gv / 2 and p.imag == 0 for p in fast.filter_modes)
     from rfob_cli.io.document import to_jsonable

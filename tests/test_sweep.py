@@ -403,9 +403,11 @@ def test_objective_sweep_reports_every_jump_between_neighbours(case):
 
 
 # the strips: a jump of the figure, moved by the sweep's margins (issue 9)
-STRIP = (20.4, 21.2, 201)
-"""Table I, K swept: design()'s optimum keeps a peak of the tail just inside the 2 % band up to K =
-20.82 N/m (0.0151 s), the sweep's, solved with its margins, only up to 20.68 N/m (then 0.0253 s)."""
+STRIP = (19.5, 20.3, 201)
+"""Table I, K swept: design()'s optimum keeps a peak of the tail just inside the 2 % band up to K of
+about 19.94 N/m, the sweep's, solved with its margins, only up to about 19.87 N/m (then 1.9 x
+design()'s settling time; measured by a 20,000-point sweep over 10..1e6 N/m; with eq. (28)'s F_hat
+as the figure the strip was 20.68-20.82 N/m, 1.72 x)."""
 
 
 @functools.lru_cache(maxsize=1)
@@ -438,7 +440,8 @@ def test_objective_sweep_strips_are_jumps_moved_by_its_margins():
     with the floor raised by SWEEP_FLOOR_MARGIN, so that the designs interpolated between them stay
     in the true band and above the floor.  Where design()'s optimum sits within those margins of a
     jump of the figure (a peak of the tail crossing the band), the sweep's figure jumps first: a
-    strip where the sweep is up to 1.72 x design() (measured 20.68-20.82 N/m).  Pinned here: at
+    strip where the sweep is up to 1.93 x design() (measured 19.876-19.936 N/m; 20.68-20.82 N/m and
+    1.72 x with eq. (28)'s F_hat as the figure).  Pinned here: at
     every checked point the sweep's design is its margined objective's optimum (within 1 %, and above
     the floor), and every point slower than design() by more than JUMP_RATIO lies within 1 % in K
     above a jump the sweep reports."""
@@ -455,7 +458,7 @@ def test_objective_sweep_strips_are_jumps_moved_by_its_margins():
 
 
 @pytest.mark.xfail(strict=True, reason="not resolved: the strips (above): the sweep's margins move the jump of "
-                   "the figure by 0.7 % in K, and there the sweep is up to 1.72 x design()")
+                   "the figure by 0.4 % in K, and there the sweep is up to 1.93 x design()")
 def test_objective_sweep_across_a_strip_is_within_10_percent_of_design():
     _, rows = _strip_figures()
     assert np.all(rows[:, 1] <= SETTLING_RATIO * rows[:, 2]), rows
@@ -731,7 +734,8 @@ def test_signal_during_a_streamed_csv_removes_the_temporary(tmp_path, sig, code)
 
 
 def test_a_sweep_whose_replaced_designs_exceed_the_budget_is_refused_before_writing(tmp_path, monkeypatch):
-    # with --eta fixed about 43 % of the interpolated designs are not admissible and are kept one by
+    # with --eta fixed about 40 % of the interpolated designs (39 %, 43 % with eq. (28)'s F_hat as the
+    # objective's figure) are not admissible and are kept one by
     # one (about 880 B each): a streamed 1e7-point sweep grew to ~3.4 GB.  The plan counts them and
     # refuses, naming the memory and the size that works, before a row is written
     v = env_range(10.0, 1e6, 20000)
@@ -739,7 +743,7 @@ def test_a_sweep_whose_replaced_designs_exceed_the_budget_is_refused_before_writ
     assert r.feasible.any()
     monkeypatch.setattr(sw, "REPLACED_BUDGET_BYTES", 2_000_000)  # ~2200 replaced points
     with pytest.raises(ParameterError, match=r"^values: 2e\+04 points of a sweep: the interpolated designs of "
-                                             r"4\d % of them are not admissible at these inputs and are kept one "
+                                             r"[34]\d % of them are not admissible at these inputs and are kept one "
                                              r"by one, about \d\.\d+ MB in memory, over the budget of 2 MB "
                                              r"\(at most about [\d.e+]+ points here\)"):
         sw.stream_sweep("stiff-damping", v, csv=tmp_path / "s.csv", eta=1.0)
@@ -757,7 +761,7 @@ def test_replaced_designs_over_the_budget_cli(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     monkeypatch.setattr(sw, "REPLACED_BUDGET_BYTES", 2_000_000)
     r = cli("sweep", "--points", "20000", "--eta", "1", "--csv", "s.csv")
-    line = one_error(r, r"^rfob: error: --points: 2e\+04 points of a sweep: the interpolated designs of 4\d % of them")
+    line = one_error(r, r"^rfob: error: --points: 2e\+04 points of a sweep: the interpolated designs of [34]\d % of them")
     assert "--csv alone streams" not in line  # that hint is the whole sweep's budget's, not this one's
     assert list(tmp_path.iterdir()) == []
 
@@ -773,4 +777,7 @@ def test_values_a_few_ulps_apart_sweep_without_warnings():
         r = _sweep("stiff-damping", v)
     assert r.feasible.all()
     d = design(_make_inputs("stiff-damping", k_env=1000.0))
-    assert_allclose(r.alpha_g, d.loop.alpha_g_rad_s, rtol=1e-6)
+    # one design at every point (the values are one number to 1e-14), design()'s but for the anchors'
+    # margins (0.35 % in alpha g here: the force's optimum keeps a peak of the tail at the band)
+    assert np.ptp(r.alpha_g) <= 1e-9 * r.alpha_g[0]
+    assert_allclose(r.alpha_g, d.loop.alpha_g_rad_s, rtol=1e-2)

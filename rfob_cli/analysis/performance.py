@@ -1,10 +1,15 @@
-"""Predicted step performance of ``F_ref -> F`` for three models of one loop.
+"""Predicted step performance of ``F_ref -> F`` for four models of one loop.
 
 * **eq. (28)**: the paper's closed loop (ideal velocity, ``alpha = beta``,
   ``g_DOB = g_RFOB``), numerator ``C_f alpha g (D s + K)`` (NOTES, misprint
-  1); eq. (12) for the damping environment.  For a loop with ``beta !=
-  alpha`` or ``g_RFOB != g_DOB``, where eq. (28) does not hold, this model is
-  **ideal velocity** instead: the block diagram of Fig. 4 with ``v_m = x'``;
+  1); eq. (12) for the damping environment.  Its output is ``F_hat``, the
+  RFOB's estimate of the force.  For a loop with ``beta != alpha`` or
+  ``g_RFOB != g_DOB``, where eq. (28) does not hold, this model is **ideal
+  velocity** instead: the block diagram of Fig. 4 with ``v_m = x'``;
+* **F, ideal velocity**: the same block diagram with ``v_m = x'``, output
+  the true force ``F = D x' + K x``.  Where eq. (28) holds this is ``(1 +
+  s/g) F_hat`` (:func:`rfob_cli.synthesis.objective.force_model`), the model
+  the objective judges;
 * **with g_v**: the full block diagram of Fig. 4 with the velocity filter
   (:func:`rfob_cli.loop.blockdiagram.force_loop`), output the true force
   ``F = D x' + K x``;
@@ -44,11 +49,14 @@ MIN_GAIN_MARGIN = 2.0
 """Below it (6 dB) the margins are worth a warning, as the modulus margin below ``MIN_MODULUS_MARGIN``."""
 MIN_MODULUS_MARGIN = 0.5
 MAX_EXTRA_OVERSHOOT = 20.0
-"""Percentage points by which the sampled loop may overshoot more than eq. (28) before a warning."""
+"""Percentage points by which the sampled loop may overshoot more than the designed force (F, ideal
+velocity) before a warning."""
 MAX_SETTLING_RATIO = 1.5
-"""How much slower than eq. (28) the sampled loop may settle (2 %) before a warning."""
+"""How much slower than the designed force (F, ideal velocity) the sampled loop may settle (2 %) before
+a warning."""
 
 _SAMPLES = 4000  # over 15 time constants of the slowest pole: 0.4 % of a time constant a sample
+_FINE_BELOW = 100  # a response settled within this many samples is read again on a finer grid
 
 
 @frozen
@@ -58,8 +66,8 @@ class StepMetrics:
     Attributes
     ----------
     model : str
-        ``"eq. (28)"`` (or ``"ideal velocity"`` where eq. (28) does not hold), ``"with g_v"`` or
-        ``"sampled"``.
+        ``"eq. (28)"`` (or ``"ideal velocity"`` where eq. (28) does not hold; both ``F_hat``),
+        ``"F, ideal velocity"``, ``"with g_v"`` or ``"sampled"``.
     stable : bool
         All poles in the open left half plane (inside the unit circle).
     rise_time_s, settling_time_s : float
@@ -84,11 +92,16 @@ class StepMetrics:
 
 @frozen
 class Performance:
-    """Predicted performance of a loop: :class:`StepMetrics` of three models, and the margins of the
+    """Predicted performance of a loop: :class:`StepMetrics` of four models, and the margins of the
     loop with ``g_v`` (continuous) and of the sampled loop, broken at the plant input
-    (:func:`rfob_cli.analysis.sampled.continuous_margins`, :attr:`SampledLoop.margins`)."""
+    (:func:`rfob_cli.analysis.sampled.continuous_margins`, :attr:`SampledLoop.margins`).
+
+    ``ideal`` is eq. (28), the estimate ``F_hat``; ``force`` the true force with ideal velocity
+    (the objective's model); ``with_velocity_filter`` and ``sampled`` the true force of the loop
+    as the drive runs it."""
 
     ideal: StepMetrics
+    force: StepMetrics
     with_velocity_filter: StepMetrics
     sampled: StepMetrics
     sample_time_s: float
@@ -98,7 +111,7 @@ class Performance:
 
     @property
     def models(self) -> tuple[StepMetrics, ...]:
-        return (self.ideal, self.with_velocity_filter, self.sampled)
+        return (self.ideal, self.force, self.with_velocity_filter, self.sampled)
 
 
 def _unstable(model: str) -> StepMetrics:
@@ -135,7 +148,22 @@ def _continuous(model: str, a: np.ndarray, b: np.ndarray, c: np.ndarray, d: floa
         nan = math.nan
         return StepMetrics(model, True, nan, nan, nan, nan, dc if math.isfinite(dc) else nan)
     t = np.arange(_SAMPLES + 1) * h
-    return _metrics(model, t, y, dc, _bandwidth(frequency_evaluator(a, b, c[None, :], [[d]]), dc, poles, None))
+    m = _metrics(model, t, y, dc, _bandwidth(frequency_evaluator(a, b, c[None, :], [[d]]), dc, poles, None))
+    if math.isfinite(m.settling_time_s) and m.settling_time_s < _FINE_BELOW * h:
+        # settled within its first samples: a slow pole cancelled by a zero (the force of the designs
+        # where D/M >> g_v, F = (1 + s/g) F_hat) leaves the grid of the slowest pole too coarse (Table
+        # I, D = 766 N s/m: 0.442 ms, one step, for 0.127 ms); read again over 40 settling times
+        t2 = 40.0 * (m.settling_time_s + h)
+        with np.errstate(all="ignore"):
+            phi2, gam2 = zoh(a, b, t2 / _SAMPLES)
+            y2 = discrete_response(phi2, gam2[:, 0], c, np.ones(_SAMPLES + 1)) + d
+        if np.all(np.isfinite(y2)):
+            fine = step_info(np.arange(_SAMPLES + 1) * (t2 / _SAMPLES), y2, initial_value=0.0, final_value=dc)
+            if math.isfinite(fine.settling_time_s) and fine.settling_time_s < 0.5 * t2:
+                # the overshoot of the whole horizon (a slow creep can peak after the fine window)
+                m = StepMetrics(model, True, fine.rise_time_s, fine.settling_time_s,
+                                max(fine.overshoot_percent, m.overshoot_percent), m.bandwidth_rad_s, dc)
+    return m
 
 
 def _bandwidth(response, dc: float, poles: np.ndarray, ts: float | None) -> float:
@@ -190,7 +218,7 @@ def _with_gv(loop: Loop, ideal_velocity: bool = False) -> StepMetrics:
     for name, gain in (("x", loop.k_env_n_per_m), ("v", loop.d_env_n_s_per_m)):
         if name in ss.states:
             c[ss.states.index(name)] = gain
-    return _continuous("ideal velocity" if ideal_velocity else "with g_v", ss.A, ss.B, c, 0.0)
+    return _continuous("F, ideal velocity" if ideal_velocity else "with g_v", ss.A, ss.B, c, 0.0)
 
 
 def _ideal(loop: Loop) -> StepMetrics:
@@ -198,7 +226,8 @@ def _ideal(loop: Loop) -> StepMetrics:
     # check-bounds --beta, --g-rfob) is described by its block diagram with the ideal velocity instead
     if loop.beta == loop.alpha and loop.g_rfob_rad_s == loop.g_dob_rad_s:
         return _eq28(loop)
-    return _with_gv(loop, ideal_velocity=True)
+    ss = force_loop(loop, ideal_velocity=True)
+    return _continuous("ideal velocity", ss.A, ss.B, ss.C[0], float(ss.D[0, 0]))
 
 
 def _sampled(sl) -> StepMetrics:
@@ -216,7 +245,8 @@ def _sampled(sl) -> StepMetrics:
 
 def predict_performance(loop: Loop, *, sampled: Any = None,
                         margins_with_velocity_filter: Margins | None = None) -> Performance:
-    """Step metrics of ``F_ref -> F`` for eq. (28), the loop with ``g_v`` and the sampled loop.
+    """Step metrics of ``F_ref -> F`` for eq. (28) (``F_hat``), the true force with ideal velocity, the
+    loop with ``g_v`` and the sampled loop.
 
     Parameters
     ----------
@@ -243,7 +273,8 @@ def predict_performance(loop: Loop, *, sampled: Any = None,
     gv = _with_gv(loop)
     if gv.stable and margins_with_velocity_filter is None:
         margins_with_velocity_filter = continuous_margins(loop)
-    return Performance(_ideal(loop), gv, _sampled(sl), loop.sample_time_s, loop.delay_samples,
+    return Performance(_ideal(loop), _with_gv(loop, ideal_velocity=True), gv, _sampled(sl), loop.sample_time_s,
+                       loop.delay_samples,
                        margins_with_velocity_filter=margins_with_velocity_filter if gv.stable else None,
                        margins_sampled=sl.margins if sl.stable else None)
 
@@ -271,16 +302,16 @@ def implementation_findings(perf: Performance) -> tuple[str, ...]:
 
 def robustness_warnings(perf: Performance, *, objective: str | None = None) -> tuple[str, ...]:
     """Warnings on the predicted loops: unstable, margins below 6 dB gain / 0.5 modulus margin, or a
-    sampled loop that does not follow eq. (28).
+    sampled loop whose force does not follow the designed force.
 
-    The objective judges eq. (28), the paper's ``F_ref -> F_hat`` (the RFOB's estimate, ideal
-    velocity); the sampled loop's true force can overshoot far more or settle far slower: ``F =
-    (1 + s/g) F_hat`` even with ideal velocity (a zero the damping floor on the poles does not
-    see), and the velocity filter, the sampling and the delay change it again.  A warning when it
-    overshoots more than :data:`MAX_EXTRA_OVERSHOOT` percentage points beyond eq. (28), settles
-    more than :data:`MAX_SETTLING_RATIO` times slower, or does not settle within its record.  ``objective``:
-    the name of the design's objective (a hint on what may help is given for the others than
-    ``paper``).
+    The objective judges the designed force ``F = (1 + s/g) F_hat`` with ideal velocity
+    (:attr:`Performance.force`); the sampled loop's force can overshoot more or settle slower (the
+    velocity filter, the sampling and the delay are not in that model; the damping floor bounds the
+    poles of the loop with ``g_v``, not its zeros).  A warning when it overshoots more than
+    :data:`MAX_EXTRA_OVERSHOOT` percentage points beyond the designed force, settles more than
+    :data:`MAX_SETTLING_RATIO` times slower (less one sample, its figure's resolution), or does not
+    settle within its record.  ``objective``: the
+    name of the design's objective (a hint on what may help is given for the others than ``paper``).
 
     Examples
     --------
@@ -290,7 +321,7 @@ def robustness_warnings(perf: Performance, *, objective: str | None = None) -> t
     >>> foam = design(env='stiff-damping', mass=0.35, thrust=12, gv=2000, k_env=800, d_env=15)
     >>> [w.split(':')[0] for w in robustness_warnings(predict_performance(foam.loop))]
     ['the loop with g_v is fragile at the plant input', 'the sampled loop is fragile at the plant input', \
-'the sampled loop does not follow eq. (28)']
+'the sampled loop does not follow the designed force (F, ideal velocity)']
     """
     out = []
     for name, metrics, m in (("the loop with g_v", perf.with_velocity_filter, perf.margins_with_velocity_filter),
@@ -305,25 +336,20 @@ def robustness_warnings(perf: Performance, *, objective: str | None = None) -> t
             out.append(f"{name} is fragile at the plant input: gain margin {g:.3g} ({20 * math.log10(g):.2g} dB), "
                        f"modulus margin {m.modulus_margin:.2g} (a plant gain K_F/M_m {100 * (g - 1):.0f} % higher "
                        f"destabilises it); a higher --min-damping or another environment model may help")
-    ideal, run = perf.ideal, perf.sampled
-    if ideal.stable and run.stable:
-        extra = run.overshoot_percent - ideal.overshoot_percent
+    model, run = perf.force, perf.sampled
+    if model.stable and run.stable:
+        extra = run.overshoot_percent - model.overshoot_percent
         settles = math.isfinite(run.settling_time_s)
-        slower = run.settling_time_s / ideal.settling_time_s if settles and ideal.settling_time_s > 0 else 1.0
+        # the sampled figure is a whole number of samples: one sample is no sign of slowness (Table I,
+        # D = 766 N s/m: 0.2 ms sampled against 0.133 ms)
+        late = max(run.settling_time_s - perf.sample_time_s, 0.0)
+        slower = late / model.settling_time_s if settles and model.settling_time_s > 0 else 1.0
         if extra > MAX_EXTRA_OVERSHOOT or slower > MAX_SETTLING_RATIO or not settles:
             settling = (f"settles (2 %) in {run.settling_time_s:.3g} s" if settles else
-                        "does not settle (2 %) within its record") + f" ({ideal.settling_time_s:.3g} s predicted)"
-            # eq. (28) is the RFOB's estimate F_hat / F_ref; the true force is F = (1 + s/g) F_hat even
-            # with ideal velocity (a zero at -g), the cause of most of the difference (Table I, D = 61.1
-            # N s/m: 16 % for F_hat, 253 % for F with ideal velocity, 170 % sampled)
-            why = ("eq. (28) is the observer's estimate F_hat; the true force is (1 + s/g) F_hat even with "
-                   "ideal velocity, and the velocity filter, the sampling and the delay change it again"
-                   if ideal.model == "eq. (28)" else
-                   f"the velocity filter, the sampling and the delay are not in the {ideal.model} model")
+                        "does not settle (2 %) within its record") + f" ({model.settling_time_s:.3g} s predicted)"
             hint = "" if objective in (None, "paper") else \
-                ("; the objective judges eq. (28) (--objective paper, or a --min-damping above this design's "
-                 "least damping with g_v, gives another design)")
-            out.append(f"the sampled loop does not follow {ideal.model}: its force overshoots "
-                       f"{run.overshoot_percent:.3g} % ({ideal.overshoot_percent:.3g} % predicted) and {settling}; "
-                       f"{why}{hint}")
+                "; a --min-damping above this design's least damping with g_v gives another design"
+            out.append(f"the sampled loop does not follow the designed force (F, ideal velocity): its force "
+                       f"overshoots {run.overshoot_percent:.3g} % ({model.overshoot_percent:.3g} % predicted) and "
+                       f"{settling}; the velocity filter, the sampling and the delay are not in that model{hint}")
     return tuple(out)

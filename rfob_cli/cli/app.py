@@ -257,15 +257,15 @@ _DESIGN_KEYS = {"env", "mass", "thrust", "gv", "d_env", "k_env", "alpha", "xi", 
 # how the free parameters of a design are chosen (every command that designs)
 ObjectiveOpt = Annotated[Optional[str], typer.Option("--objective", help=(
     "How the paper's free parameters (xi, eta, gamma, the root k) are chosen: fast (smallest 2 % settling "
-    "time of eq. (28) with the damping floor on the loop with g_v) or paper (the paper's rules, Sec. IV). "
+    "time of the force F = (1 + s/g) F_hat of eq. (28) with the damping floor on the loop with g_v) or paper (the paper's rules, Sec. IV). "
     "[default: fast]"))]
 MinDampingOpt = Annotated[Optional[float], typer.Option("--min-damping", help=(
     "Floor on the damping ratio of the least-damped pole pair of the loop with the velocity filter, "
     "in (0, 1). [default: 0.4]"))]
 SettlingTimeOpt = Annotated[Optional[float], typer.Option("--settling-time", help=(
-    "Target 2 % settling time of eq. (28) [s]: the admissible design closest to it."))]
+    "Target 2 % settling time of the force F = (1 + s/g) F_hat of eq. (28) [s]: the admissible design closest to it."))]
 BandwidthOpt = Annotated[Optional[float], typer.Option("--bandwidth", help=(
-    "Target -3 dB bandwidth of F_ref -> F of eq. (28) [rad/s]: the admissible design closest to it."))]
+    "Target -3 dB bandwidth of the force F = (1 + s/g) F_hat of eq. (28) [rad/s]: the admissible design closest to it."))]
 
 
 @app.command()

@@ -191,8 +191,10 @@ def _input_rows(values: dict[str, Any]) -> list[tuple[str, str, str]]:
 
 
 def render_performance(console: Console, perf: Any, loop: Any) -> None:
-    """The predicted F_ref -> F step of the three models, and the control law with its numbers."""
-    heads = {"eq. (28)": "eq. (28), F_hat", "ideal velocity": "ideal velocity (beta != alpha)", "with g_v": f"with g_v = {fmt(loop.g_v_rad_s)} rad/s",
+    """The predicted step of the four models (eq. (28)'s F_hat, then the force F), and the control law
+    with its numbers."""
+    heads = {"eq. (28)": "eq. (28), F_hat", "ideal velocity": "F_hat, ideal velocity (beta != alpha)",
+             "F, ideal velocity": "F, ideal velocity", "with g_v": f"with g_v = {fmt(loop.g_v_rad_s)} rad/s",
              "sampled": f"sampled, Ts = {fmt(loop.sample_time_s)} s, delay {loop.delay_samples}"}
     rows = (("rise time 10-90 %", "rise_time_s", "s"), ("settling time 2 %", "settling_time_s", "s"),
             ("overshoot", "overshoot_percent", "%"), ("bandwidth -3 dB", "bandwidth_rad_s", "rad/s"))
@@ -546,7 +548,7 @@ def render_sweep(console: Console, summary: Any) -> None:
     if summary.n_anchors is not None:
         # the unit in brackets escaped: the line is printed with markup (the jumps' colour), where "[s]" was
         # read as a strike-through tag and dropped
-        figure = r"bandwidth \[rad/s]" if obj.name == "bandwidth" else r"2 % settling time of eq. (28) \[s]"
+        figure = r"bandwidth \[rad/s]" if obj.name == "bandwidth" else r"2 % settling time of F = (1 + s/g) F_hat \[s]"
         if summary.n_anchors:
             lo, hi = summary.figure_range
             lines.append(f"solved at {summary.n_anchors} anchor points ({figure}: {fmt(lo)} to "

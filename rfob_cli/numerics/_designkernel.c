@@ -9,7 +9,7 @@
  *                          balancing, Hessenberg reduction and the Francis
  *                          double-shift QR iteration);
  *   rfob_settling_times    the 2 % settling time of
- *                          H(s) = prod(-p) (1 + z s) / prod(s - p) from its
+ *                          H(s) = prod(-p) (1 + z s)(1 + w s) / prod(s - p) from its
  *                          partial fractions (the algorithm of
  *                          objective.settling_times, step by step).
  *
@@ -25,7 +25,7 @@
 
 #include <math.h>
 
-#define RFOB_DESIGN_KERNEL_VERSION 1
+#define RFOB_DESIGN_KERNEL_VERSION 2  /* 2: the second zero w (the force, F = (1 + s/g) F_hat) */
 #define NMAX 8
 
 int rfob_design_kernel_version(void) { return RFOB_DESIGN_KERNEL_VERSION; }
@@ -354,13 +354,13 @@ long rfob_least_damping_gv(long n, double mass, double thrust, double gv, double
 }
 
 /*
- * 2 % settling time of H(s) = prod(-p) (1 + z s) / prod(s - p) for a batch
- * (objective.settling_times, step by step): np poles a row (re, im arrays,
- * row-major n x np), distinct, in the open left half plane.  out[i] = inf
- * where the response could not be resolved.
+ * 2 % settling time of H(s) = prod(-p) (1 + z s)(1 + w s) / prod(s - p) for
+ * a batch (objective.settling_times, step by step): np poles a row (re, im
+ * arrays, row-major n x np), distinct, in the open left half plane; ww NULL
+ * for w = 0.  out[i] = inf where the response could not be resolved.
  */
 void rfob_settling_times(long n, int np_, const double *pre, const double *pim, const double *zz,
-                         double band, double *out)
+                         const double *ww, double band, double *out)
 {
     const double pi = 3.14159265358979323846;
     if (np_ < 1 || np_ > NMAX) {
@@ -391,8 +391,14 @@ void rfob_settling_times(long n, int np_, const double *pre, const double *pim, 
             }
             /* den = p_i * prod */
             double denr = re[i] * dr - im[i] * di, deni = re[i] * di + im[i] * dr;
-            /* num = gain * (1 + z p_i) */
+            /* num = gain * (1 + z p_i) (1 + w p_i) */
             double fr = 1.0 + zz[c] * re[i], fi = zz[c] * im[i];
+            if (ww) {
+                double hr = 1.0 + ww[c] * re[i], hi_ = ww[c] * im[i];
+                double t = fr * hr - fi * hi_;
+                fi = fr * hi_ + fi * hr;
+                fr = t;
+            }
             double numr = gr * fr - gi * fi, numi = gr * fi + gi * fr;
             double dd = denr * denr + deni * deni;
             rr[i] = (numr * denr + numi * deni) / dd;

@@ -3,7 +3,7 @@
 The objective's search (:mod:`rfob_cli.synthesis.objective`) evaluates tens
 of thousands of candidate designs per sweep: the least damping of each loop
 with the velocity filter (one 4 x 4 or 5 x 5 eigenproblem) and the 2 %
-settling time of eq. (28).  In numpy each batch costs some thirty array
+settling time of the force of eq. (28)'s loop.  In numpy each batch costs some thirty array
 operations of Python overhead and LAPACK's general ``dgeev`` per small
 matrix; in C a candidate costs about a microsecond.
 
@@ -23,7 +23,7 @@ import numpy as np
 
 __all__ = ["available", "least_damping_gv", "settling_times", "eigenvalues", "shipped_library_paths"]
 
-KERNEL_VERSION = 1
+KERNEL_VERSION = 2
 MAX_ORDER = 8  # NMAX of the C file
 
 _LIB = None
@@ -61,7 +61,7 @@ def _load():
         ld.restype = c_l
         ld.argtypes = [c_l, c_d, c_d, c_d, c_d, c_p, c_p, c_p, c_l, c_p, c_l, ctypes.c_int, c_p]
         st.restype = None
-        st.argtypes = [c_l, ctypes.c_int, c_p, c_p, c_p, c_d, c_p]
+        st.argtypes = [c_l, ctypes.c_int, c_p, c_p, c_p, c_p, c_d, c_p]
         eig.restype = ctypes.c_int
         eig.argtypes = [c_p, ctypes.c_int, c_p, c_p]
         _LIB = lib
@@ -104,7 +104,7 @@ def least_damping_gv(mass: float, thrust: float, gv: float, alpha: float, g, c_f
     return out
 
 
-def settling_times(poles: np.ndarray, z: np.ndarray, band: float) -> np.ndarray | None:
+def settling_times(poles: np.ndarray, z: np.ndarray, band: float, w: np.ndarray | None = None) -> np.ndarray | None:
     """:func:`rfob_cli.synthesis.objective.settling_times` in C; None without the kernel."""
     lib = _load()
     if lib is None or poles.ndim != 2 or poles.shape[1] > MAX_ORDER:
@@ -114,9 +114,14 @@ def settling_times(poles: np.ndarray, z: np.ndarray, band: float) -> np.ndarray 
     z = _f64(z).ravel()
     if z.size != n:  # the C loop reads one z a row
         raise ValueError(f"settling_times: {n} rows of poles, {z.size} values of z")
+    if w is not None:
+        w = _f64(w).ravel()
+        if w.size != n:
+            raise ValueError(f"settling_times: {n} rows of poles, {w.size} values of w")
     out = np.empty(n)
     if n:
-        lib.rfob_settling_times(n, m, re.ctypes.data, im.ctypes.data, z.ctypes.data, float(band), out.ctypes.data)
+        lib.rfob_settling_times(n, m, re.ctypes.data, im.ctypes.data, z.ctypes.data,
+                                None if w is None else w.ctypes.data, float(band), out.ctypes.data)
     return out
 
 

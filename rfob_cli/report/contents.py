@@ -46,7 +46,8 @@ class DesignReport:
     check : BoundsCheck or None
         The paper's constraints on the loop and the loop as implemented (with ``g_v``, sampled).
     performance : Performance or None
-        Predicted ``F_ref -> F`` step of eq. (28), the loop with ``g_v`` and the sampled loop.
+        Predicted step of eq. (28) (``F_hat``), the force with ideal velocity, the loop with ``g_v`` and the
+        sampled loop.
     warnings : tuple of str
         The design's warnings and the robustness warnings of the prediction.
     stability : StabilityReport or None

@@ -268,7 +268,8 @@ def _predicted(r: DesignReport) -> str:
     if r.performance is None:
         return _nothing("no loop: nothing to predict")
     p = r.performance
-    heads = {"eq. (28)": "eq. (28), F_hat", "ideal velocity": "ideal velocity (beta != alpha)",
+    heads = {"eq. (28)": "eq. (28), F_hat", "ideal velocity": "F_hat, ideal velocity (beta != alpha)",
+             "F, ideal velocity": "F, ideal velocity",
              "with g_v": f"with g_v = {_text(r.loop.g_v_rad_s)} rad/s",
              "sampled": f"sampled, Ts = {_text(p.sample_time_s)} s, delay {p.delay_samples}"}
     rows = []

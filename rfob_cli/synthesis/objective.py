@@ -17,14 +17,16 @@ Every point of the set is one of the paper's designs, and every design of
 the paper is a point of it.  An objective picks one point:
 
 ``fast``
-    the smallest 2 % settling time of ``F_ref -> F`` of eq. (28) (eq. (12)
-    for damping), subject to a floor on the damping ratio of the
-    least-damped pole pair of the loop *with the velocity filter* (the loop
-    the drive runs, not eq. (28)'s ideal-velocity loop);
+    the smallest 2 % settling time of the force ``F_ref -> F`` of the
+    designed loop, ``F = (1 + s/g) F_hat`` with ``F_hat / F_ref`` of eq. (28)
+    (eq. (12) for damping; :func:`force_model`), subject to a floor on the
+    damping ratio of the least-damped pole pair of the loop *with the
+    velocity filter* (the loop the drive runs, not eq. (28)'s ideal-velocity
+    loop);
 ``settling-time`` / ``bandwidth``
-    the design whose settling time [s] / -3 dB bandwidth [rad/s] is closest
-    (in ratio) to a target, same floor; among designs within 0.1 % of the
-    target the best damped;
+    the design whose settling time [s] / -3 dB bandwidth [rad/s] of the same
+    force is closest (in ratio) to a target, same floor; among designs within
+    0.1 % of the target the best damped;
 ``paper``
     the rules of :mod:`rfob_cli.synthesis.rules` (not handled here).
 
@@ -43,12 +45,26 @@ the search missed them (Table I, ``K = 5289 N/m``: 1.97 x the brute force;
 of a grid as fine as the first).  Its result is compared in the tests
 with a dense brute-force search evaluated by an independent library.
 
+Why the force and not eq. (28) itself: eq. (28) is ``F_ref -> F_hat``, the
+RFOB's estimate, which lags the force by ``g/(s + g)`` even with ideal
+velocity and perfect identification.  Judged on ``F_hat`` the search chose,
+on Table I with ``D_env`` 20-140 N s/m, designs whose force overshoots
+85-330 % sampled (98 %, 170 %, 230 % at 20, 61.1, 140 N s/m); at
+``D = 766 N s/m`` it settled in 0.36 s
+where a design whose force settles in 0.2 ms sampled is admissible.  Judged
+on the force those designs overshoot at most 2 % sampled and settle 4-1800
+times sooner (README, "The force, not eq. (28) itself").  The zero ``-g`` is
+``-alpha g / alpha``: unlike the paper's rules, which design the product
+``alpha g`` only, the objective's choice depends on ``alpha``.
+
 The settling time used in the search is computed from the partial-fraction
 expansion of the step response (``y = 1 + sum r_i exp(p_i t)``): an upper
 envelope gives the time after which the response is surely settled, a
 backward scan (steps of 1/96 of the fastest oscillation period, at most
 1/256 of that time) finds the last excursion, and the band crossing after
-it is interpolated between 33 finer samples.  Coinciding poles (``xi = 1``) are
+it is interpolated between 33 finer samples (:func:`optimise` checks its
+result by a scan 16 times finer: a late hump narrower than a step can pass
+between two samples).  Coinciding poles (``xi = 1``) are
 split by ``1e-8`` in ``xi`` for this evaluation only (the error is far below
 the 2 % band); the reported metrics of the chosen design are computed by the
 exact state-space route elsewhere.
@@ -84,6 +100,7 @@ __all__ = [
     "least_damping",
     "loop_least_damping",
     "fast_settling_times",
+    "force_model",
     "alpha_g_cubic",
     "metric_of",
 ]
@@ -130,11 +147,13 @@ class Objective:
         """One line for the design's choices."""
         floor = f"least damping of the loop with g_v >= {self.min_damping:g}"
         if self.name == "fast":
-            return f"objective fast: smallest 2 % settling time of eq. (28) with {floor}"
+            return f"objective fast: smallest 2 % settling time of the force F = (1 + s/g) F_hat of eq. (28) with {floor}"
         if self.name == "settling-time":
-            return f"objective settling-time: 2 % settling time of eq. (28) closest to {self.target:g} s with {floor}"
+            return (f"objective settling-time: 2 % settling time of the force F = (1 + s/g) F_hat of eq. (28) closest "
+                    f"to {self.target:g} s with {floor}")
         if self.name == "bandwidth":
-            return f"objective bandwidth: -3 dB bandwidth of eq. (28) closest to {self.target:g} rad/s with {floor}"
+            return (f"objective bandwidth: -3 dB bandwidth of the force F = (1 + s/g) F_hat of eq. (28) closest to "
+                    f"{self.target:g} rad/s with {floor}")
         if self.name == "max-damping":
             return ("no admissible design reaches the damping floor "
                     f"{self.min_damping:g} with g_v: the best-damped admissible design")
@@ -314,9 +333,10 @@ def _bound_seeds(inp, xs: np.ndarray) -> np.ndarray:
     psi = d / math.sqrt(inp.k_env * inp.mass) / (2.0 * xi)
     with np.errstate(divide="ignore", invalid="ignore"):
         # the branch psi k < 1 of (36) only: on the other, where D/M >> g_v, the bound holds designs
-        # with w_n far above g_v that eq. (28) settles in a fraction of a millisecond and the sampled
-        # loop overshoots by thousands of percent (Table I, D = 766 N s/m: w_n = 2e4 rad/s, 2382 %
-        # at Ts = 1e-4 s); eq. (28) alone cannot tell, and the search does not seek them there
+        # with w_n far above g_v whose eq. (28) settles in a fraction of a millisecond and whose
+        # sampled loop overshoots by thousands of percent (Table I, D = 766 N s/m: w_n = 2e4 rad/s,
+        # 2382 % at Ts = 1e-4 s); the search does not seek them there (judged on the force they
+        # are not the best either: there the best has xi = 1 and alpha g far below the bound)
         k = np.where((u > 0.0) & (psi[:, None] < u), 1.0 / u, np.nan)
     xk = np.stack([np.repeat(xs[:, None], 3, axis=1), np.log(k)], axis=-1).reshape(-1, 2)
     return xk[np.isfinite(xk[:, 1])]
@@ -335,7 +355,7 @@ def _eta_roots(inp, xi: np.ndarray, eta: float) -> tuple[np.ndarray, np.ndarray]
 
 
 # --------------------------------------------------------------------------
-# metrics of eq. (28), batched
+# metrics of eq. (28) and of its force, batched
 
 
 def model_poles(inp, c: Candidates, *, k_env=None, d_env=None) -> tuple[np.ndarray, np.ndarray]:
@@ -358,16 +378,38 @@ def model_poles(inp, c: Candidates, *, k_env=None, d_env=None) -> tuple[np.ndarr
     return poles, np.broadcast_to(z, c.xi.shape).copy()
 
 
-def _residues(poles: np.ndarray, z: np.ndarray) -> np.ndarray:
+def force_model(inp, c: Candidates, *, k_env=None, d_env=None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The designed loop's ``F_ref -> F``: the poles and ``z`` of :func:`model_poles` and ``w =
+    1/g_RFOB = alpha/(alpha g)``, numerator ``(1 + z s)(1 + w s)`` at DC gain 1.
+
+    Eq. (28) is ``F_ref -> F_hat``, the RFOB's estimate.  With ideal velocity
+    and perfect identification the RFOB gives ``F_hat = g/(s + g) F`` exactly
+    (``K_F I = M s v + F`` in Fig. 3), so the force on the environment is ``F
+    = (1 + s/g) F_hat``: the same poles and a zero at ``-g``.  Where ``g`` is
+    comparable to eq. (28)'s poles that zero is no detail: Table I with ``D =
+    61.1 N s/m``, the design fastest by eq. (28) (2.1 ms, 16 % overshoot)
+    gives a force that overshoots 253 % (170 % sampled).
+    """
+    poles, z = model_poles(inp, c, k_env=k_env, d_env=d_env)
+    with np.errstate(divide="ignore"):
+        w = inp.alpha / np.asarray(c.alpha_g, float)
+    return poles, z, np.broadcast_to(w, z.shape).copy()
+
+
+def _residues(poles: np.ndarray, z: np.ndarray, w: np.ndarray | None = None) -> np.ndarray:
     n = poles.shape[1]
     diff = poles[:, :, None] - poles[:, None, :]
     diff[:, np.arange(n), np.arange(n)] = 1.0
     gain = np.prod(-poles, axis=1)
-    return gain[:, None] * (1.0 + z[:, None] * poles) / (poles * np.prod(diff, axis=2))
+    num = 1.0 + z[:, None] * poles
+    if w is not None:
+        num = num * (1.0 + w[:, None] * poles)
+    return gain[:, None] * num / (poles * np.prod(diff, axis=2))
 
 
-def settling_times(poles: np.ndarray, z: np.ndarray, band: float = SETTLING_BAND) -> np.ndarray:
-    """2 % settling time [s] of ``H(s) = prod(-p) (1 + z s) / prod(s - p)``, batched.
+def settling_times(poles: np.ndarray, z: np.ndarray, band: float = SETTLING_BAND,
+                   w: np.ndarray | None = None, resolution: int = 1) -> np.ndarray:
+    """2 % settling time [s] of ``H(s) = prod(-p) (1 + z s)(1 + w s) / prod(s - p)``, batched.
 
     Parameters
     ----------
@@ -375,6 +417,14 @@ def settling_times(poles: np.ndarray, z: np.ndarray, band: float = SETTLING_BAND
         Distinct poles in the open left half plane (conjugate pairs complete).
     z : ndarray, shape (N,)
         Numerator coefficient; ``H(0) = 1``.
+    band : float
+        Half-width of the settling band.
+    w : ndarray, shape (N,), optional
+        Second numerator coefficient (None: 0, eq. (28) itself; ``1/g`` for the force,
+        :func:`force_model`).
+    resolution : int, optional
+        The scan's steps this many times finer (1: the search's, which the compiled twin runs;
+        :func:`optimise` verifies its result with 16).
 
     Returns
     -------
@@ -387,7 +437,7 @@ def settling_times(poles: np.ndarray, z: np.ndarray, band: float = SETTLING_BAND
     if n_c == 0:
         return out
     with np.errstate(all="ignore"):
-        r = _residues(poles, z)
+        r = _residues(poles, z, w)
         sig = poles.real
         mag = np.abs(r)
 
@@ -406,13 +456,13 @@ def settling_times(poles: np.ndarray, z: np.ndarray, band: float = SETTLING_BAND
         t_up = hi
         w_max = np.max(np.abs(poles.imag), axis=1)
         # 96 samples a period: a sampled peak is within 1 - cos(pi/96) = 5e-4 of the true one
-        dt = np.minimum(t_up / 256.0, np.where(w_max > 0, np.pi / (48.0 * w_max), np.inf))
+        dt = np.minimum(t_up / 256.0, np.where(w_max > 0, np.pi / (48.0 * w_max), np.inf)) / resolution
         ok = np.isfinite(t_up) & (t_up > 0) & np.isfinite(dt) & (dt > 0)
         active = np.flatnonzero(ok)
         t_out = np.full(n_c, np.nan)
         steps = np.arange(1, 33, dtype=float)
         start = t_up.copy()
-        for _ in range(100):
+        for _ in range(100 * resolution):
             if active.size == 0:
                 break
             t = np.maximum(start[active, None] - dt[active, None] * steps[None, :], 0.0)
@@ -434,16 +484,17 @@ def settling_times(poles: np.ndarray, z: np.ndarray, band: float = SETTLING_BAND
         last = np.minimum(last, 32)
         rows = np.arange(done.size)
         e0, e1 = e[rows, last - 1], e[rows, last]
-        w = np.where(e0 != e1, e0 / (e0 - e1), 1.0)
-        b = t[rows, last - 1] + np.clip(w, 0.0, 1.0) * (t[rows, last] - t[rows, last - 1])
+        frac_in = np.where(e0 != e1, e0 / (e0 - e1), 1.0)
+        b = t[rows, last - 1] + np.clip(frac_in, 0.0, 1.0) * (t[rows, last] - t[rows, last - 1])
         # none outside (t_out within rounding of the band): t_out, as the C twin
         out[done] = np.where(outside.any(axis=1), b, t[:, 0])
     return out
 
 
-def bandwidths(poles: np.ndarray, z: np.ndarray) -> np.ndarray:
+def bandwidths(poles: np.ndarray, z: np.ndarray, w: np.ndarray | None = None) -> np.ndarray:
     """-3 dB bandwidth [rad/s] of the same ``H``: the first frequency where
     ``|H(j w)|`` falls 3 dB below its DC value 1 (python-control's ``bandwidth``)."""
+    z2 = np.zeros(poles.shape[0]) if w is None else w
     n_c = poles.shape[0]
     out = np.full(n_c, np.nan)
     if n_c == 0:
@@ -452,7 +503,8 @@ def bandwidths(poles: np.ndarray, z: np.ndarray) -> np.ndarray:
 
     def mag2(idx, w):
         s = 1j * w
-        h = gain[idx, None] * (1.0 + z[idx, None] * s) / np.prod(s[:, None, :] - poles[idx][:, :, None], axis=1)
+        h = gain[idx, None] * (1.0 + z[idx, None] * s) * (1.0 + z2[idx, None] * s) / np.prod(
+            s[:, None, :] - poles[idx][:, :, None], axis=1)
         return np.abs(h) ** 2
 
     a = np.abs(poles)
@@ -507,12 +559,13 @@ def loop_least_damping(mass, thrust, gv, alpha, g, c_f, d_env, k_env) -> np.ndar
     return zeta
 
 
-def fast_settling_times(poles: np.ndarray, z: np.ndarray, band: float = SETTLING_BAND) -> np.ndarray:
+def fast_settling_times(poles: np.ndarray, z: np.ndarray, band: float = SETTLING_BAND,
+                        w: np.ndarray | None = None) -> np.ndarray:
     """:func:`settling_times` by the compiled kernel when it is there (the same
     algorithm step by step; equal to about 1e-15, 1e-10 where the poles nearly
     coincide and their residues cancel), else by numpy."""
-    out = native.settling_times(poles, z, band)
-    return settling_times(poles, z, band) if out is None else out
+    out = native.settling_times(poles, z, band, w)
+    return settling_times(poles, z, band, w) if out is None else out
 
 
 def evaluate(inp, c: Candidates, objective: Objective,
@@ -536,18 +589,18 @@ def evaluate(inp, c: Candidates, objective: Objective,
                             inp.d_env or 0.0, inp.k_env or 0.0)
     zeta[idx] = zv
     keep = zv >= objective.min_damping
-    poles, z = model_poles(inp, sub)
+    poles, z, w = force_model(inp, sub)
     m = np.full(idx.size, np.nan)
     sel = np.flatnonzero(keep)
     if objective.name == "max-damping":
         pass
     elif objective.name == "bandwidth":
-        m[sel] = bandwidths(poles[sel], z[sel])
+        m[sel] = bandwidths(poles[sel], z[sel], w[sel])
     else:
         # The best settling time sits where a peak of the tail touches the band; searched against a band
         # 0.1 % narrower, the chosen design's peaks stay inside the true 2 % band (the scan's 5e-4
         # error on a peak is below that margin), so the settling time it reports is the true one.
-        m[sel] = fast_settling_times(poles[sel], z[sel], band=SETTLING_BAND * (1.0 - band_margin))
+        m[sel] = fast_settling_times(poles[sel], z[sel], band=SETTLING_BAND * (1.0 - band_margin), w=w[sel])
     metric[idx] = m
     with np.errstate(all="ignore"):
         if objective.name == "max-damping":
@@ -577,7 +630,7 @@ class Optimum:
     xi: float
     second: float  # k (stiff environments) or gamma (damping)
     cost: float
-    metric: float  # settling time [s] or bandwidth [rad/s] of eq. (28)
+    metric: float  # settling time [s] or bandwidth [rad/s] of the force F = (1 + s/g) F_hat (force_model)
     least_damping: float  # with the velocity filter
     floor_met: bool  # False: no admissible design meets the floor; this is the best damped
 
@@ -594,9 +647,54 @@ def _bounds(inp):
     return (1e-3, 1.0), (0.25 / max(rho, 1e-12), 2.0 * rho / 1e-3)
 
 
+_VERIFY_RESOLUTION = 16
+_VERIFY_MARGIN_MAX = 1e-2
+"""Band margins from this one up cover the scan's error (the sweep's 2 %): no verification."""
+_VERIFY_RETRIES = 3
+
+
 def optimise(inp, objective: Objective, start: tuple[float, float] | None = None,
              start_step: float = 0.05, tol: float = 1e-5, seeds: tuple = (),
              band_margin: float = _BAND_MARGIN) -> Optimum | None:
+    """The admissible design best for ``objective``; None when the set is empty.
+
+    The search (:func:`_search`, whose docstring follows) evaluates settling times by a scan of
+    ``t_up/256`` steps (:func:`settling_times`).  A late excursion of the force narrower than a
+    step can pass between two samples, and a search that pushes a peak of the tail to the band
+    finds exactly such designs (Table I, ``D = 78.546 N s/m``: 1.036 ms by the scan, 2.50 ms by
+    python-control; the peak 2.0005 %, a hump of the near-cancelled pole pair at ``xi = 1``).
+    So the result is checked by a scan 16 times finer against the 2 % band; where its true figure is
+    later than the search's, the search is run again with the band margin 4 times wider (at most
+    3 times), and where none passes, the design whose true figure is best is returned with that
+    figure.  The figure returned is that check's, at the 2 % band.  Margins of
+    :data:`_VERIFY_MARGIN_MAX` and more (the sweep's) are not checked: they are 30 times the error
+    measured there, and the figure is the search's, at the band they narrow.
+    """
+    from dataclasses import replace
+
+    found = _search(inp, objective, start, start_step, tol, seeds, band_margin)
+    if objective.name not in ("fast", "settling-time") or band_margin >= _VERIFY_MARGIN_MAX:
+        return found
+    fallback = None
+    for attempt in range(_VERIFY_RETRIES + 1):
+        if found is None or not found.floor_met:
+            return found if fallback is None else fallback
+        poles, z, w = force_model(inp, candidates(inp, np.array([found.xi]), np.array([found.second])))
+        true = float(settling_times(poles, z, SETTLING_BAND, w, resolution=_VERIFY_RESOLUTION)[0])
+        cost = true if objective.name == "fast" else max(abs(math.log(true / objective.target)), _TARGET_TIE)
+        if true <= found.metric * (1.0 + 1e-3):  # no excursion beyond 2 % the search's scan missed
+            return replace(found, metric=true, cost=cost)  # the figure at 2 %, not at the narrowed band
+        if fallback is None or true < fallback.metric:
+            fallback = replace(found, metric=true, cost=cost)  # its true figure
+        if attempt < _VERIFY_RETRIES:
+            band_margin *= 4.0
+            found = _search(inp, objective, start, start_step, tol, seeds, band_margin)
+    return fallback
+
+
+def _search(inp, objective: Objective, start: tuple[float, float] | None = None,
+            start_step: float = 0.05, tol: float = 1e-5, seeds: tuple = (),
+            band_margin: float = _BAND_MARGIN) -> Optimum | None:
     """The admissible design best for ``objective``; None when the set is empty.
 
     ``inp.xi``, ``inp.eta`` and ``inp.gamma`` (when given) are held fixed.
@@ -752,9 +850,9 @@ def optimise(inp, objective: Objective, start: tuple[float, float] | None = None
 
 
 def metric_of(inp, xs, ss, objective: Objective) -> np.ndarray:
-    """The objective's figure (settling time or bandwidth of eq. (28)) at given designs."""
-    poles, z = model_poles(inp, candidates(inp, xs, ss))
-    return bandwidths(poles, z) if objective.name == "bandwidth" else fast_settling_times(poles, z)
+    """The objective's figure (settling time or bandwidth of the force, :func:`force_model`) at given designs."""
+    poles, z, w = force_model(inp, candidates(inp, xs, ss))
+    return bandwidths(poles, z, w) if objective.name == "bandwidth" else fast_settling_times(poles, z, w=w)
 
 
 _N_STARTS = 5

@@ -928,7 +928,7 @@ def _performance_warnings(inp: DesignInputs, core: _Core, least_damping: float) 
         poles, _ = ob.model_poles(inp, ob.candidates(inp, xs, ss))
         slow = float(np.min(-poles.real))
         out.append(
-            f"slow: eq. (28) settles in {mine:.3g} s (dominant pole at {-slow:.3g} rad/s); the admissible best "
+            f"slow: its force settles in {mine:.3g} s (dominant pole at {-slow:.3g} rad/s); the admissible best "
             f"settles in {best.metric:.3g} s (--objective fast, least damping >= {obj.min_damping:g} with g_v)"
         )
     return out

@@ -270,7 +270,7 @@ class SweepResult:
         With an objective (not ``paper``): the points where it was solved
         (every point of a sweep of at most :data:`MAX_ANCHORS`).
     settling_time_s, least_damping_with_velocity_filter : numpy.ndarray or None
-        With an objective: the 2 % settling time of eq. (28) [s] (the
+        With an objective: the 2 % settling time of the force ``(1 + s/g) F_hat`` of eq. (28) [s] (the
         objective's figure; a bandwidth objective reports its bandwidth in
         rad/s here) and the least damping with ``g_v`` of the design given,
         at the points where the sweep verified it (every point of a sweep
@@ -1309,7 +1309,7 @@ def _objective_plan(env: Env, base, variable: str, v: np.ndarray, ranks: _Ranks)
     interpolated between anchors stay inside the true band (it costs little
     where the optimum moves smoothly; near a jump of the figure, where design()'s optimum keeps a
     peak of the tail inside the band by less than the margin, the sweep's figure jumps earlier: Table
-    I, K = 20.68-20.82 N/m, 1.72 x design()); for the same reason the damping
+    I, K = 19.876-19.936 N/m, 1.93 x design()); for the same reason the damping
     floor is raised by :data:`SWEEP_FLOOR_MARGIN` (the user's floor where the
     raised one cannot be met).  A sweep of at most :data:`MAX_ANCHORS` distinct
     values is all anchors, solved without the margins (as design() solves).
@@ -1855,7 +1855,8 @@ def _objective_plan(env: Env, base, variable: str, v: np.ndarray, ranks: _Ranks)
 
 
 def _figures(env, base, c, kk, dd, band: float | None = None) -> tuple[np.ndarray, np.ndarray]:
-    """The objective's figure (2 % settling time of eq. (28), or its bandwidth) and the least damping
+    """The objective's figure (2 % settling time of the force F = (1 + s/g) F_hat of eq. (28), or its
+    bandwidth; :func:`rfob_cli.synthesis.objective.force_model`) and the least damping
     with ``g_v`` of the designs ``c`` at the environments ``kk``, ``dd`` (NaN where not admissible);
     ``band``: the settling band instead of 2 %."""
     from rfob_cli.synthesis import objective as ob
@@ -1870,9 +1871,9 @@ def _figures(env, base, c, kk, dd, band: float | None = None) -> tuple[np.ndarra
     k = kk[idx] if env is not Env.DAMPING else 0.0
     zeta[idx] = ob.loop_least_damping(base.mass, base.thrust, base.gv, base.alpha, sub.alpha_g / base.alpha,
                                       sub.c_f, d, k)
-    poles, z = ob.model_poles(base, sub, k_env=None if env is Env.DAMPING else kk[idx], d_env=d)
-    fig[idx] = ob.bandwidths(poles, z) if base.objective.name == "bandwidth" else \
-        ob.fast_settling_times(poles, z, *(() if band is None else (band,)))
+    poles, z, w = ob.force_model(base, sub, k_env=None if env is Env.DAMPING else kk[idx], d_env=d)
+    fig[idx] = ob.bandwidths(poles, z, w) if base.objective.name == "bandwidth" else \
+        ob.fast_settling_times(poles, z, *(() if band is None else (band,)), w=w)
     return fig, zeta
 
 
