@@ -129,6 +129,15 @@ def _horizon(poles: np.ndarray) -> float:
     return 15.0 / float(np.min(-poles.real))
 
 
+def _step(a: np.ndarray, b: np.ndarray, c: np.ndarray, d: float, t_end: float) -> tuple[np.ndarray, np.ndarray]:
+    """The step response of ``(a, b, c, d)`` at ``_SAMPLES + 1`` instants over ``[0, t_end]`` (ZOH: exact)."""
+    h = t_end / _SAMPLES
+    with np.errstate(all="ignore"):
+        phi, gam = zoh(a, b, h)
+        y = discrete_response(phi, gam[:, 0], c, np.ones(_SAMPLES + 1)) + d
+    return np.arange(_SAMPLES + 1) * h, y
+
+
 def _continuous(model: str, a: np.ndarray, b: np.ndarray, c: np.ndarray, d: float) -> StepMetrics:
     poles = np.linalg.eigvals(a)
     if not np.all(poles.real < 0.0):
@@ -138,28 +147,22 @@ def _continuous(model: str, a: np.ndarray, b: np.ndarray, c: np.ndarray, d: floa
             dc = float(d - c @ np.linalg.solve(a, b[:, 0]))
         except np.linalg.LinAlgError:  # a pole at the origin to working precision: no steady state
             return _unstable(model)
-        t_end = _horizon(poles)
-        h = t_end / _SAMPLES
-        phi, gam = zoh(a, b, h)
-        y = discrete_response(phi, gam[:, 0], c, np.ones(_SAMPLES + 1)) + d
+    t, y = _step(a, b, c, d, _horizon(poles))
+    h = t[1]
     if not (math.isfinite(dc) and np.all(np.isfinite(y))):
         # poles spread over more decades than the step's horizon resolves (e.g. -1e-6 beside -1e5 rad/s):
         # no number rather than a wrong one
         nan = math.nan
         return StepMetrics(model, True, nan, nan, nan, nan, dc if math.isfinite(dc) else nan)
-    t = np.arange(_SAMPLES + 1) * h
     m = _metrics(model, t, y, dc, _bandwidth(frequency_evaluator(a, b, c[None, :], [[d]]), dc, poles, None))
     if math.isfinite(m.settling_time_s) and m.settling_time_s < _FINE_BELOW * h:
         # settled within its first samples: a slow pole cancelled by a zero (the force of the designs
         # where D/M >> g_v, F = (1 + s/g) F_hat) leaves the grid of the slowest pole too coarse (Table
         # I, D = 766 N s/m: 0.442 ms, one step, for 0.127 ms); read again over 40 settling times
-        t2 = 40.0 * (m.settling_time_s + h)
-        with np.errstate(all="ignore"):
-            phi2, gam2 = zoh(a, b, t2 / _SAMPLES)
-            y2 = discrete_response(phi2, gam2[:, 0], c, np.ones(_SAMPLES + 1)) + d
+        t2, y2 = _step(a, b, c, d, 40.0 * (m.settling_time_s + h))
         if np.all(np.isfinite(y2)):
-            fine = step_info(np.arange(_SAMPLES + 1) * (t2 / _SAMPLES), y2, initial_value=0.0, final_value=dc)
-            if math.isfinite(fine.settling_time_s) and fine.settling_time_s < 0.5 * t2:
+            fine = step_info(t2, y2, initial_value=0.0, final_value=dc)
+            if math.isfinite(fine.settling_time_s) and fine.settling_time_s < 0.5 * t2[-1]:
                 # the overshoot of the whole horizon (a slow creep can peak after the fine window)
                 m = StepMetrics(model, True, fine.rise_time_s, fine.settling_time_s,
                                 max(fine.overshoot_percent, m.overshoot_percent), m.bandwidth_rad_s, dc)

@@ -599,24 +599,30 @@ def evaluate(inp, c: Candidates, objective: Objective,
     else:
         # The best settling time sits where a peak of the tail touches the band; searched against a band
         # 0.1 % narrower, the chosen design's peaks stay inside the true 2 % band (the scan's 5e-4
-        # error on a peak is below that margin), so the settling time it reports is the true one.
+        # error on an oscillation's peak is below that margin; a late hump between two samples is
+        # what optimise checks for).
         m[sel] = fast_settling_times(poles[sel], z[sel], band=SETTLING_BAND * (1.0 - band_margin), w=w[sel])
     metric[idx] = m
-    with np.errstate(all="ignore"):
-        if objective.name == "max-damping":
-            keep = zv > 0.0
-            m = zv
-            cc = -zv
-        elif objective.name == "fast":
-            cc = m
-        else:
-            miss = np.abs(np.log(m / objective.target))
-            # within 0.1 % of the target: the best damped (the bonus, below half the tolerance,
-            # never lets a design outside it beat one inside)
-            cc = np.maximum(miss, _TARGET_TIE) + 0.5 * _TARGET_TIE * (1.0 - np.clip(zv, 0.0, 1.0))
+    if objective.name == "max-damping":
+        keep = zv > 0.0
+    cc = _cost(objective, m, zv)
     cc = np.where(keep & np.isfinite(cc), cc, np.inf)
     cost[idx] = cc
     return cost, metric, zeta
+
+
+def _cost(objective: Objective, metric, zeta):
+    """Lower is better: the objective's cost of designs with figure ``metric`` and least damping with
+    ``g_v`` ``zeta`` (arrays or floats; the floor and admissibility are :func:`evaluate`'s)."""
+    with np.errstate(all="ignore"):
+        if objective.name == "max-damping":
+            return -zeta
+        if objective.name == "fast":
+            return metric
+        miss = np.abs(np.log(metric / objective.target))
+        # within 0.1 % of the target: the best damped (the bonus, below half the tolerance,
+        # never lets a design outside it beat one inside)
+        return np.maximum(miss, _TARGET_TIE) + 0.5 * _TARGET_TIE * (1.0 - np.clip(zeta, 0.0, 1.0))
 
 
 # --------------------------------------------------------------------------
@@ -681,11 +687,11 @@ def optimise(inp, objective: Objective, start: tuple[float, float] | None = None
             return found if fallback is None else fallback
         poles, z, w = force_model(inp, candidates(inp, np.array([found.xi]), np.array([found.second])))
         true = float(settling_times(poles, z, SETTLING_BAND, w, resolution=_VERIFY_RESOLUTION)[0])
-        cost = true if objective.name == "fast" else max(abs(math.log(true / objective.target)), _TARGET_TIE)
+        checked = replace(found, metric=true, cost=float(_cost(objective, true, found.least_damping)))
         if true <= found.metric * (1.0 + 1e-3):  # no excursion beyond 2 % the search's scan missed
-            return replace(found, metric=true, cost=cost)  # the figure at 2 %, not at the narrowed band
-        if fallback is None or true < fallback.metric:
-            fallback = replace(found, metric=true, cost=cost)  # its true figure
+            return checked  # the figure at 2 %, not at the narrowed band
+        if fallback is None or checked.cost < fallback.cost:
+            fallback = checked  # its true figure
         if attempt < _VERIFY_RETRIES:
             band_margin *= 4.0
             found = _search(inp, objective, start, start_step, tol, seeds, band_margin)
