@@ -140,7 +140,7 @@ MISMATCH_CASES = {  # design() inputs (or a loop), and whether the sampled loop 
     "table1-d61-paper": (dict(d_env=61.1, objective="paper"), False),
     "table1-d61-eq28-fastest": (EQ28_FASTEST_D61, False),   # follows its force, itself 253 % overshoot
     "stiff-035": (dict(env="stiff", mass=0.35, thrust=12, gv=2000, k_env=3e4), False),
-    "table1-d766": (dict(d_env=766.34), False),   # 0.2 ms sampled, 0.133 ms: within one sample
+    "table1-d766": (dict(d_env=766.34), False),   # 0.2 ms sampled, 0.128 ms: within one sample
 }
 
 
@@ -184,6 +184,28 @@ def test_sampled_loop_that_does_not_follow_the_designed_force_is_warned(name):
         assert ("--min-damping" in found[0]) == (objective not in (None, "paper"))
         plain = [w for w in rfob.robustness_warnings(perf) if w.startswith("the sampled loop does not follow")]
         assert plain and "--min-damping" not in plain[0]
+
+
+@pytest.mark.parametrize("d_env, t_end, truth", [(766.34, 2e-3, (1.2e-4, 1.4e-4)), (2e3, 5e-4, (3e-5, 7e-5)),
+                                                  (3e4, 2e-5, (2e-6, 5e-6))])
+def test_a_settling_time_far_below_the_slow_poles_is_resolved(d_env, t_end, truth):
+    """Regression: on Table I with large D the fast design cancels the slow poles with the zeros -K/D
+    and -g, and the force settles by the fast pole (D = 3e4 N s/m: poles -0.2167 and -1.2e6 rad/s).
+    One finer reading of the step (over 40 coarse settling times) left the figure a step of its grid:
+    0.346 ms for 3.26 us (rise time 0.277 ms) at 3e4, 69.2 us for 49 us at 2e3, 0.1326 ms for 0.1277
+    ms at 766.34.  Now read again until the settling time spans 50 samples or more (a step of the
+    grid is 1-2 % of it); against python-control's step of (1 + s/g) eq. (28) on a grid of 20,000
+    steps over ``t_end``, rtol 2e-2 (measured 0.3 %, 0.01 %, 0.8 %)."""
+    loop = rfob.design(d_env=d_env).loop
+    perf = predict_performance(loop)
+    sys_f = ct.tf([1.0 / loop.g_rfob_rad_s, 1.0], [1.0]) * _eq28_tf(loop)
+    t = np.linspace(0.0, t_end, 20001)
+    y = np.squeeze(ct.step_response(sys_f, T=t).outputs)
+    info = ct.step_info(y, T=t, SettlingTimeThreshold=0.02)
+    assert truth[0] < info["SettlingTime"] < truth[1]
+    for m in (perf.force, perf.with_velocity_filter):
+        assert_allclose(m.settling_time_s, info["SettlingTime"], rtol=2e-2)
+        assert_allclose(m.rise_time_s, info["RiseTime"], rtol=2e-2)
 
 
 def test_eq28_is_the_estimate_and_the_true_force_has_the_zero_at_minus_g():

@@ -57,6 +57,7 @@ a warning."""
 
 _SAMPLES = 4000  # over 15 time constants of the slowest pole: 0.4 % of a time constant a sample
 _FINE_BELOW = 100  # a response settled within this many samples is read again on a finer grid
+_MAX_REREADS = 8  # readings of 40 settling times, each until the figure spans 50 samples of its grid
 
 
 @frozen
@@ -155,17 +156,28 @@ def _continuous(model: str, a: np.ndarray, b: np.ndarray, c: np.ndarray, d: floa
         nan = math.nan
         return StepMetrics(model, True, nan, nan, nan, nan, dc if math.isfinite(dc) else nan)
     m = _metrics(model, t, y, dc, _bandwidth(frequency_evaluator(a, b, c[None, :], [[d]]), dc, poles, None))
-    if math.isfinite(m.settling_time_s) and m.settling_time_s < _FINE_BELOW * h:
+    need = _FINE_BELOW
+    for _ in range(_MAX_REREADS):
+        if not (math.isfinite(m.settling_time_s) and m.settling_time_s < need * h):
+            break
         # settled within its first samples: a slow pole cancelled by a zero (the force of the designs
         # where D/M >> g_v, F = (1 + s/g) F_hat) leaves the grid of the slowest pole too coarse (Table
-        # I, D = 766 N s/m: 0.442 ms, one step, for 0.127 ms); read again over 40 settling times
+        # I, D = 766 N s/m: 0.442 ms, one step, for 0.127 ms); read again over 40 settling times, until
+        # the settling time spans half as many samples of the finer grid (D = 3e4 N s/m: poles from
+        # -0.22 to -1.2e6 rad/s, 0.346 ms after one reading, one step of it, for 3.26 us)
         t2, y2 = _step(a, b, c, d, 40.0 * (m.settling_time_s + h))
-        if np.all(np.isfinite(y2)):
-            fine = step_info(t2, y2, initial_value=0.0, final_value=dc)
-            if math.isfinite(fine.settling_time_s) and fine.settling_time_s < 0.5 * t2[-1]:
-                # the overshoot of the whole horizon (a slow creep can peak after the fine window)
-                m = StepMetrics(model, True, fine.rise_time_s, fine.settling_time_s,
-                                max(fine.overshoot_percent, m.overshoot_percent), m.bandwidth_rad_s, dc)
+        if not np.all(np.isfinite(y2)):
+            break
+        fine = step_info(t2, y2, initial_value=0.0, final_value=dc)
+        if not (math.isfinite(fine.settling_time_s) and fine.settling_time_s < 0.5 * t2[-1]):
+            break
+        # the overshoot of the whole horizon (a slow creep can peak after the fine window)
+        m = StepMetrics(model, True, fine.rise_time_s, fine.settling_time_s,
+                        max(fine.overshoot_percent, m.overshoot_percent), m.bandwidth_rad_s, dc)
+        h = t2[1]
+        # a reading over 40 settling times has about 100 samples in one; under 50 the figure has
+        # moved by more than half its window since the last reading: read again
+        need = _FINE_BELOW / 2
     return m
 
 
@@ -344,7 +356,7 @@ def robustness_warnings(perf: Performance, *, objective: str | None = None) -> t
         extra = run.overshoot_percent - model.overshoot_percent
         settles = math.isfinite(run.settling_time_s)
         # the sampled figure is a whole number of samples: one sample is no sign of slowness (Table I,
-        # D = 766 N s/m: 0.2 ms sampled against 0.133 ms)
+        # D = 766 N s/m: 0.2 ms sampled against 0.128 ms)
         late = max(run.settling_time_s - perf.sample_time_s, 0.0)
         slower = late / model.settling_time_s if settles and model.settling_time_s > 0 else 1.0
         if extra > MAX_EXTRA_OVERSHOOT or slower > MAX_SETTLING_RATIO or not settles:
