@@ -27,6 +27,7 @@ summary line.
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import math
 
@@ -717,6 +718,108 @@ def test_a_result_its_fine_check_never_passes_is_returned_with_its_true_figure(m
     calls.clear()
     ob.optimise(inp, inp.objective, band_margin=0.02)
     assert calls == [0.02]
+
+
+# (env, swept variable, fixed inputs, the band margin); the starts are the designs at neighbours
+LOCAL_CASES = [
+    ("stiff-damping", "k_env", {}, 0.02),
+    ("stiff-damping", "d_env", {}, 0.02),
+    ("stiff", "k_env", {}, 0.02),
+    ("damping", "d_env", {}, 0.02),
+    ("stiff-damping", "k_env", dict(mass=0.35, thrust=12.0, gv=2000.0, d_env=15.0), 0.02),
+    ("stiff-damping", "k_env", dict(xi=0.8), 0.02),
+    ("damping", "d_env", dict(gamma=0.6), 0.02),
+    ("stiff-damping", "k_env", dict(eta=1.0), 0.02),  # eta given: each by optimise
+    ("stiff-damping", "d_env", {}, ob._BAND_MARGIN),  # design()'s margin: each result checked
+    ("stiff-damping", "k_env", dict(objective="settling-time", settling_time=0.01), ob._BAND_MARGIN),
+]
+
+
+@pytest.mark.parametrize("case", LOCAL_CASES, ids=lambda c: f"{c[0]}-{c[1]}-{c[2]}-{c[3]}")
+def test_optimise_local_is_optimise_one_by_one_to_the_bit(case):
+    """optimise_local (the sweep's batched continuations) returns exactly what optimise returns from
+    each start at its own environment: 12 environments over 4 decades, each started from the design
+    of a neighbour (1.5x and 1/1.5x away), from one far off (the other end of the range) and from
+    one outside the set (k = 1e6, gamma at its lower limit: nothing admissible seen, None); where
+    the floor is out of reach, the damping climbed from the best damped the zoom saw."""
+    from dataclasses import replace
+
+    env, variable, fixed, margin = case
+    values = np.geomspace(20.0, 2e5, 12) if variable == "k_env" else np.geomspace(0.05, 500.0, 12)
+    from rfob_cli.synthesis.rules import make_inputs
+
+    base = make_inputs(env, **fixed)
+    obj = base.objective
+    at = [replace(base, **{variable: float(x)}) for x in values]
+    own = [ob.optimise(inp, obj, band_margin=margin) for inp in at]
+    starts, xs = [], []
+    for i in range(values.size):
+        for j in (i - 1, i + 1, values.size - 1 - i):
+            if 0 <= j < values.size and own[j] is not None:
+                starts.append((own[j].xi, own[j].second))
+                xs.append(float(values[i]))
+        starts.append((0.5, 1e-9) if env == "damping" else (0.5, 1e6))
+        xs.append(float(values[i]))
+    alone = []
+    real = ob.optimise
+
+    def spy(inp, *a, **kw):
+        alone.append(inp)
+        return real(inp, *a, **kw)
+
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(ob, "optimise", spy)
+        got = ob.optimise_local(base, obj, starts, **{variable: xs}, start_step=0.02, tol=1e-4,
+                                band_margin=margin)
+    want = [ob.optimise(replace(base, **{variable: x}), obj, start, 0.02, 1e-4, (), margin)
+            for x, start in zip(xs, starts)]
+    assert len(got) == len(want) == len(starts)
+    for g, w in zip(got, want):  # every field to the bit (NaN equal to NaN)
+        assert (g is None) == (w is None), (g, w)
+        if g is not None:
+            assert all(np.array_equal(a, b, equal_nan=True) for a, b in zip(dataclasses.astuple(g),
+                                                                             dataclasses.astuple(w))), (g, w)
+    # in one batch, but with eta given (each by optimise alone)
+    assert len(alone) == (0 if base.eta is None else len(starts))
+    assert sum(r is not None and r.floor_met for r in got) >= 5  # not an empty case
+    if variable == "d_env" and env == "stiff-damping":  # the damping climbed where the floor is out of reach
+        assert any(r is not None and not r.floor_met for r in got)
+
+
+def test_optimise_local_below_the_box_and_max_damping_as_optimise():
+    """Two corners of optimise_local's equality with optimise: a given xi below the search box (1e-3;
+    the input allows 1e-6), where the final design is not one the zoom saw (it must not feed the
+    best-damped record before the climb is decided: it returned a climbed design where optimise
+    returns None); and the max-damping objective (optimise's own path)."""
+    from dataclasses import replace
+
+    from rfob_cli.synthesis.rules import make_inputs
+
+    base = make_inputs("stiff-damping", xi=3e-4)
+    starts, ds = [(1e-3, 1194.94), (1e-3, 50.0)], [16.1877, 16.1877]
+    want = [ob.optimise(replace(base, d_env=d), base.objective, st, 0.02, 1e-4, (), 0.02) for d, st in zip(ds, starts)]
+    assert ob.optimise_local(base, base.objective, starts, d_env=ds, start_step=0.02, tol=1e-4,
+                             band_margin=0.02) == want
+    damp = ob.Objective("max-damping", ob.DEFAULT_MIN_DAMPING)
+    base = make_inputs("stiff-damping")
+    want = [ob.optimise(replace(base, d_env=d), damp, (0.5, 0.9), 0.02, 1e-4) for d in (2.0, 20.0)]
+    assert ob.optimise_local(base, damp, [(0.5, 0.9)] * 2, d_env=[2.0, 20.0], start_step=0.02, tol=1e-4) == want
+
+
+def test_a_given_gamma_outside_the_set_is_no_design_not_an_inadmissible_optimum():
+    """Regression: with gamma given below its bound 2D/(M g_v + 2D) (16), the local search clipped it
+    into its box, zoomed there, and returned the design at the given gamma anyway: an Optimum with
+    cost inf, no figure and floor_met True (the sweep then called 5,162 of 20,000 points of a D sweep
+    with gamma = 0.6 'unresolved' where none is admissible).  Now None, as the global search gives."""
+    from rfob_cli.synthesis.rules import make_inputs
+
+    inp = make_inputs("damping", d_env=500.0, gamma=0.6)  # the bound: 0.976
+    assert ob.optimise(inp, inp.objective) is None
+    assert ob.optimise(inp, inp.objective, start=(0.8, 0.6), start_step=0.02, tol=1e-4) is None
+    assert ob.optimise_local(make_inputs("damping", gamma=0.6), inp.objective, [(0.8, 0.6)], d_env=[500.0],
+                             start_step=0.02, tol=1e-4) == [None]
+    ok = ob.optimise(make_inputs("damping", d_env=5.0, gamma=0.6), inp.objective, start=(0.8, 0.6))
+    assert ok is not None and ok.second == 0.6 and math.isfinite(ok.cost) and ok.floor_met
 
 
 @pytest.mark.parametrize("case", [(0.025, 5.0, 0.0, 2000.0), (0.025, 0.0, 1500.0, 1000.0),

@@ -402,6 +402,88 @@ def test_objective_sweep_reports_every_jump_between_neighbours(case):
     assert r.jumps, "these sweeps jump (the figure is not continuous where the optimum changes branch)"
 
 
+@pytest.mark.parametrize("case, budget", [
+    (FIDELITY_GRID[1], None), (FIDELITY_GRID[0], None), (FIDELITY_GRID[3], None), (FIDELITY_GRID[4], None),
+    (FIDELITY_GRID[1], 100), (FIDELITY_GRID[4], 104)], ids=lambda c: str(c) if not isinstance(c, tuple) else
+    _fidelity_id(c))
+def test_refinement_in_batches_is_the_refinement_one_by_one(case, budget, monkeypatch):
+    """The refinement's local searches of a round run in one batch (REFINE_IN_BATCHES): every column
+    and every jump equals the sweep whose refinement solves the intervals one by one, in order, to
+    the bit; also where the solutions' budget MAX_SOLVES stops a round part way (the first anchors
+    take about 94 solutions; with 100 or 104 the refinement's first round is cut: the batches ran,
+    and the sweep differs from the one with the whole budget)."""
+    from rfob_cli.synthesis import objective as ob
+
+    env, variable, fixed, (lo, hi) = case
+    v = env_range(lo, hi, 3000, parameter=variable)
+    batches = []
+    real = ob.optimise_local
+
+    def spy(*a, **kw):
+        batches.append(len(a[2]))
+        return real(*a, **kw)
+
+    monkeypatch.setattr(ob, "optimise_local", spy)
+
+    def run(batched, limit=budget):
+        monkeypatch.setattr(sw, "REFINE_IN_BATCHES", batched)
+        if limit is not None:
+            monkeypatch.setattr(sw, "MAX_SOLVES", limit)
+        r = _sweep(env, v, variable=variable, **fixed)
+        return r.columns(), r.jumps
+
+    (c1, j1) = run(True)
+    assert batches and max(batches) > 1, batches  # the refinement ran, in batches
+    (c0, j0) = run(False)
+    assert j1 == j0
+    assert c1.keys() == c0.keys()
+    for name in c1:
+        np.testing.assert_array_equal(c1[name], c0[name], err_msg=name)
+    if budget is not None:
+        whole = run(True, 10 * sw.MAX_SOLVES)[0]
+        assert any(not np.array_equal(whole[n], c1[n], equal_nan=True) for n in c1)
+
+
+@pytest.mark.parametrize("objective", ["fast", "paper"])
+def test_a_given_gamma_outside_the_set_is_not_admissible_in_the_sweep(objective):
+    """A D sweep with gamma = 0.6 given: from D = 18.75 N s/m (where 0.6 reaches the bound (16)) no
+    design is admissible, and every point there says the given gamma is not (the fast sweep said
+    'unresolved' at 5,162 of 20,000 points, its anchors there designs outside the set); below it,
+    every point is designed, as design() designs it (the fast sweep had no design from 18.12 N s/m:
+    the interval whose one anchor had no design was not refined)."""
+    v = env_range(1e-3, 1e3, 2000, parameter="d_env")
+    r = _sweep("damping", v, variable="d_env", gamma=0.6, objective=objective)
+    g_low = 2 * v / (TABLE_I.mass_kg * TABLE_I.g_v_rad_s + 2 * v)
+    assert np.all(r.status[g_low >= 0.6] == sw.INADMISSIBLE_PARAMETER)
+    assert np.all(r.feasible[g_low < 0.6])
+    assert (g_low < 0.6).sum() > 1000 and (g_low >= 0.6).sum() > 500
+
+
+@pytest.mark.parametrize("env, variable, fixed, span", [
+    ("stiff-damping", "d_env", dict(xi=0.8), (1.0, 100.0)),
+    ("stiff", "k_env", dict(xi=0.5), (1e3, 1e5)),
+    ("stiff-damping", "k_env", dict(eta=1.0), (10.0, 200.0))], ids=["xi-D", "xi-K", "eta-K"])
+def test_where_the_set_becomes_empty_the_sweep_follows_design_to_neighbouring_points(env, variable, fixed, span):
+    """Regression: an interval whose one anchor had a design and the other none was not refined, so
+    the sweep said 'no design' up to an anchor spacing before design() does (20,000 points: 557 with
+    xi = 0.8 given over D = 7.90-11.59 N s/m, 215 with xi = 0.5 over K = 5523-6247 N/m, 170 with eta
+    = 1 over K = 40.0-44.2 N/m).  Now the sweep's feasibility equals design()'s at each of the 12
+    points either side of every change of the sweep's, and on a stride of the rest."""
+    v = env_range(*span, 1500, parameter=variable)
+    r = _sweep(env, v, variable=variable, **fixed)
+    change = np.flatnonzero(np.diff(r.feasible.astype(int)))
+    assert change.size, "the set becomes empty somewhere in this span"
+    near = np.unique(np.clip(np.concatenate([change + o for o in range(-11, 13)]), 0, v.size - 1))
+    for i in np.union1d(near, np.arange(0, v.size, 100)):
+        try:  # design() refuses a given value that is not admissible, with the admissible range
+            feasible = design(_make_inputs(env, **fixed, **{variable: float(v[i])})).feasible
+        except ParameterError as err:
+            assert str(err).startswith(tuple(fixed)), err
+            feasible = False
+        assert r.feasible[i] == feasible, (v[i], r.status[i], feasible)
+        assert r.feasible[i] or r.status[i] == sw.INADMISSIBLE_PARAMETER, (v[i], r.status[i])
+
+
 # the strips: a jump of the figure, moved by the sweep's margins (issue 9)
 STRIP = (19.5, 20.3, 201)
 """Table I, K swept: design()'s optimum keeps a peak of the tail just inside the 2 % band up to K of
@@ -585,7 +667,8 @@ def test_streamed_sweep_with_replaced_designs_and_unresolved_points(tmp_path, mo
         monkeypatch.setattr(sw, name, value)
     v = env_range(10.0, 1e6, 12000)
     r, _ = _assert_streamed_equals_in_memory(tmp_path, "stiff-damping", v, eta=1.0)
-    assert np.any(r.status == sw.UNRESOLVED) and np.any(r.status == sw.NO_DESIGN) and np.any(r.feasible)
+    # no design with eta given: the given eta is what is not admissible there
+    assert np.any(r.status == sw.UNRESOLVED) and np.any(r.status == sw.INADMISSIBLE_PARAMETER) and np.any(r.feasible)
     # a replacement keeps the given eta (it was the anchor's (xi, k) with eta from (36): 0.63 .. 11.5)
     assert_allclose(r.eta[r.feasible], 1.0, rtol=1e-8)
 

@@ -95,6 +95,7 @@ __all__ = [
     "candidates",
     "evaluate",
     "optimise",
+    "optimise_local",
     "settling_times",
     "bandwidths",
     "least_damping",
@@ -568,15 +569,18 @@ def fast_settling_times(poles: np.ndarray, z: np.ndarray, band: float = SETTLING
     return settling_times(poles, z, band, w) if out is None else out
 
 
-def evaluate(inp, c: Candidates, objective: Objective,
-             band_margin: float = _BAND_MARGIN) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def evaluate(inp, c: Candidates, objective: Objective, band_margin: float = _BAND_MARGIN, *,
+             k_env=None, d_env=None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Cost (lower is better, ``inf`` outside the set), the objective's metric
     and the least damping with the velocity filter, for a batch.
 
     The settling time is searched against the band ``2 % x (1 - band_margin)``
     (the metric returned is that one); :func:`rfob_cli.synthesis.sweep.sweep`
     solves its anchors with a wider margin so that the designs it interpolates
-    between them stay inside the true band."""
+    between them stay inside the true band.  ``k_env``/``d_env`` (arrays like
+    ``c.xi``, the environments ``c`` was computed at) replace the inputs'
+    environment point by point, as in :func:`candidates`; each point's figures are
+    the same to the bit as with its environment in ``inp``."""
     n = c.xi.size
     cost = np.full(n, np.inf)
     metric = np.full(n, np.nan)
@@ -585,11 +589,12 @@ def evaluate(inp, c: Candidates, objective: Objective,
     if idx.size == 0:
         return cost, metric, zeta
     sub = c.take(idx)
-    zv = loop_least_damping(inp.mass, inp.thrust, inp.gv, inp.alpha, sub.alpha_g / inp.alpha, sub.c_f,
-                            inp.d_env or 0.0, inp.k_env or 0.0)
+    kk = (inp.k_env or 0.0) if k_env is None else np.asarray(k_env, float)[idx]
+    dd = (inp.d_env or 0.0) if d_env is None else np.asarray(d_env, float)[idx]
+    zv = loop_least_damping(inp.mass, inp.thrust, inp.gv, inp.alpha, sub.alpha_g / inp.alpha, sub.c_f, dd, kk)
     zeta[idx] = zv
     keep = zv >= objective.min_damping
-    poles, z, w = force_model(inp, sub)
+    poles, z, w = force_model(inp, sub, k_env=None if k_env is None else kk, d_env=None if d_env is None else dd)
     m = np.full(idx.size, np.nan)
     sel = np.flatnonzero(keep)
     if objective.name == "max-damping":
@@ -676,9 +681,16 @@ def optimise(inp, objective: Objective, start: tuple[float, float] | None = None
     :data:`_VERIFY_MARGIN_MAX` and more (the sweep's) are not checked: they are 30 times the error
     measured there, and the figure is the search's, at the band they narrow.
     """
+    found = _search(inp, objective, start, start_step, tol, seeds, band_margin)
+    return _verified(inp, objective, found, band_margin,
+                     lambda margin: _search(inp, objective, start, start_step, tol, seeds, margin))
+
+
+def _verified(inp, objective: Objective, found: Optimum | None, band_margin: float, search) -> Optimum | None:
+    """:func:`optimise`'s check of the search's result ``found`` (``search(margin)``: the search again
+    with a wider band margin)."""
     from dataclasses import replace
 
-    found = _search(inp, objective, start, start_step, tol, seeds, band_margin)
     if objective.name not in ("fast", "settling-time") or band_margin >= _VERIFY_MARGIN_MAX:
         return found
     fallback = None
@@ -694,8 +706,97 @@ def optimise(inp, objective: Objective, start: tuple[float, float] | None = None
             fallback = checked  # its true figure
         if attempt < _VERIFY_RETRIES:
             band_margin *= 4.0
-            found = _search(inp, objective, start, start_step, tol, seeds, band_margin)
+            found = search(band_margin)
     return fallback
+
+
+def optimise_local(base, objective: Objective, starts, *, k_env=None, d_env=None, start_step: float = 0.05,
+                   tol: float = 1e-5, band_margin: float = _BAND_MARGIN) -> list[Optimum | None]:
+    """:func:`optimise` from each of ``starts`` (``(xi, k)`` or ``(xi, gamma)``), each at its own
+    environment (``k_env``/``d_env``: sequences like ``starts`` replacing ``base``'s, None to keep
+    it), the zooms of every start in one batch per step.
+
+    The result is ``[optimise(replace(base, k_env=k, d_env=d), objective, start, ...) for ...]``
+    to the bit: the zoom is the same for every start (the same step and offsets), each point's
+    figures do not depend on the others in its batch (:func:`evaluate`), and each start keeps its
+    own record of the best-damped design it has seen, from which, where its zoom ends with no
+    design meeting the floor, the damping is climbed as :func:`_search` climbs it (those starts
+    in one batch too).  With ``eta`` given every start is solved by :func:`optimise` alone (its
+    own search).  The sweep's refinement solves a few dozen starts a round this way: one batch of
+    a few thousand designs costs about a fifth of a few dozen batches of 49 each.
+    """
+    from dataclasses import replace
+
+    n = len(starts)
+    envs = [dict(**({} if k_env is None else {"k_env": float(k_env[i])}),
+                 **({} if d_env is None else {"d_env": float(d_env[i])})) for i in range(n)]
+    inputs = [replace(base, **e) if e else base for e in envs]
+    if n == 0 or (base.env is not Env.DAMPING and base.eta is not None) or objective.name == "max-damping":
+        return [optimise(inp, objective, st, start_step, tol, (), band_margin) for inp, st in zip(inputs, starts)]
+    fixed_gamma = base.gamma if base.env is Env.DAMPING else None
+    free = np.array([base.xi is None, fixed_gamma is None])
+    fix = np.log([base.xi or 1.0, fixed_gamma or 1.0])
+    box = np.array([_bounds(inp) for inp in inputs])  # (n, 2 parameters, lo/hi)
+    lo, hi = np.log(box[:, :, 0]), np.log(box[:, :, 1])
+    kk = np.array([inp.k_env if inp.k_env is not None else np.nan for inp in inputs])
+    dd = np.array([inp.d_env if inp.d_env is not None else np.nan for inp in inputs])
+    best_zeta, best_at = np.full(n, -np.inf), np.full((n, 2), np.nan)  # each start's best damped (_search's)
+    damp = Objective("max-damping", objective.min_damping)
+
+    def runner(jobs, obj):
+        def run(xs, ss):
+            per = xs.size // jobs.size
+            rows = np.repeat(jobs, per)  # the zoom's points, start by start
+            env = dict(k_env=None if base.env is Env.DAMPING else kk[rows],
+                       d_env=None if base.env is Env.STIFF else dd[rows])
+            out = evaluate(base, candidates(base, xs, ss, **env), obj, band_margin, **env)
+            z = np.where(np.isfinite(out[2]), out[2], -np.inf).reshape(jobs.size, per)
+            top = np.argmax(z, axis=1)  # the first of the most damped, as nanargmax
+            zt = z[np.arange(jobs.size), top]
+            up = zt > best_zeta[jobs]
+            pick = np.arange(jobs.size)[up] * per + top[up]
+            best_zeta[jobs[up]], best_at[jobs[up]] = zt[up], np.stack([xs[pick], ss[pick]], axis=1)
+            return out
+        return run
+
+    def zoomed(jobs, centres, obj):
+        run = runner(jobs, obj)
+        cc, _, _ = run(np.exp(centres[:, 0]), np.exp(centres[:, 1]))
+        return _zoom(run, centres, cc, np.where(free, start_step, 0.0), lo[jobs][:, None, :],
+                     hi[jobs][:, None, :], free, tol)
+
+    def final(jobs, centres, obj):
+        if jobs.size == 0:
+            return (np.zeros(0),) * 5
+        xs, ss = np.exp(centres[:, 0]), np.exp(centres[:, 1])
+        if base.xi is not None:
+            xs = np.full(jobs.size, base.xi)
+        if fixed_gamma is not None:
+            ss = np.full(jobs.size, fixed_gamma)
+        return (xs, ss, *runner(jobs, obj)(xs, ss))
+
+    centres, cc = zoomed(np.arange(n), np.clip(np.where(free, np.log(np.asarray(starts, float)), fix), lo, hi),
+                         objective)
+    # no design meeting the floor: the damping climbed from the best damped the zoom saw (None where it
+    # saw none), decided before the final evaluations below, which _search makes after it
+    climb = np.flatnonzero(~np.isfinite(cc) & np.isfinite(best_at[:, 0]))
+    out: list = [None] * n
+    done = np.flatnonzero(np.isfinite(cc))
+    xs, ss, cost, metric, zeta = final(done, centres[done], objective)
+    for q, i in enumerate(done.tolist()):
+        if np.isfinite(cost[q]):
+            found = Optimum(float(xs[q]), float(ss[q]), float(cost[q]), float(metric[q]), float(zeta[q]), True)
+            out[i] = _verified(inputs[i], objective, found, band_margin,
+                               lambda margin, i=i: _search(inputs[i], objective, starts[i], start_step, tol, (),
+                                                           margin))
+    if climb.size:
+        c_centres, c_cc = zoomed(climb, np.log(best_at[climb]), damp)
+        xs, ss, cost, _, zeta = final(climb, c_centres, damp)
+        for q, i in enumerate(climb.tolist()):
+            if np.isfinite(c_cc[q]) and np.isfinite(cost[q]):
+                m = metric_of(inputs[i], xs[q:q + 1], ss[q:q + 1], objective)
+                out[i] = Optimum(float(xs[q]), float(ss[q]), float(cost[q]), float(m[0]), float(zeta[q]), False)
+    return out
 
 
 def _search(inp, objective: Objective, start: tuple[float, float] | None = None,
@@ -849,6 +950,8 @@ def _search(inp, objective: Objective, start: tuple[float, float] | None = None,
     if fixed_gamma is not None:
         ss = np.array([fixed_gamma])
     cost, metric, zeta = run(xs, ss)
+    if not np.isfinite(cost[0]):
+        return None  # a fixed xi or gamma the box clipped (outside the set at this environment)
     if state["obj"].name == "max-damping":
         metric = metric_of(inp, xs, ss, objective)
     return Optimum(float(xs[0]), float(ss[0]), float(cost[0]), float(metric[0]), float(zeta[0]),
