@@ -796,9 +796,15 @@ def test_signal_during_a_streamed_csv_removes_the_temporary(tmp_path, sig, code)
     proc = subprocess.Popen([SCRIPT, "sweep", "--points", "3000000", "--objective", "paper", "--csv", "out.csv"],
                             cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
-        def writing():
-            tmp = [p for p in tmp_path.iterdir() if p.name.endswith(".tmp")]
-            return bool(tmp) and tmp[0].stat().st_size > 0  # rows streamed into the temporary file
+        def writing():  # rows streamed into the temporary file
+            for p in tmp_path.iterdir():
+                if p.name.endswith(".tmp"):
+                    try:
+                        if p.stat().st_size > 0:
+                            return True
+                    except FileNotFoundError:  # the output path's probe: created and removed at once
+                        pass
+            return False
         assert wait_for(lambda: writing() or proc.poll() is not None), "the write did not start"
         assert proc.poll() is None, f"the run ended before the signal: {proc.communicate()}"
         sent = time.monotonic()
