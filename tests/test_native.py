@@ -244,6 +244,27 @@ def test_objective_falls_back_to_numpy_without_the_kernel(monkeypatch):
 
 
 @needs_c
+def test_settling_times_where_a_fast_mode_underflows_equal_the_numpy_scan():
+    # D/M >> g_v (Table I, D = 1e5 N s/m): the optimum's neighbourhood, a pole near -D/M = -4e6 rad/s
+    # beside a near-cancelled slow pair (xi = 1, split by 1e-8), scanned over tens of seconds: its
+    # exp(p t) is far below the least subnormal there, where the kernel skips exp (exp_or_zero)
+    inp = make_inputs("stiff-damping", d_env=1e5)
+    best = ob.optimise(inp, inp.objective)
+    rng = np.random.default_rng(4)
+    xi = np.minimum(best.xi * np.exp(rng.uniform(-0.02, 0.02, 3000)), 1.0)
+    c = ob.candidates(inp, xi, best.second * np.exp(rng.uniform(-0.02, 0.02, 3000)))
+    c = c.take(np.flatnonzero(c.ok))
+    poles, z, w = ob.force_model(inp, c)
+    assert np.all(poles.real.min(axis=1) < -1e6) and np.all(-poles.real.max(axis=1) < 1.0)
+    ref = ob.settling_times(poles, z, 0.02, w)
+    got = native.settling_times(poles, z, 0.02, w)
+    fin = np.isfinite(ref)
+    assert np.array_equal(np.isfinite(got), fin) and fin.sum() > 500
+    assert np.all(ref[fin] > 1.0)  # a scan of seconds, not microseconds
+    assert_allclose(got[fin], ref[fin], rtol=1e-10)  # the pair's residues cancel (module docstring)
+
+
+@needs_c
 def test_rows_the_kernel_could_not_solve_are_computed_by_numpy(monkeypatch):
     inp, c = _designs("stiff-damping")
     g = c.alpha_g / inp.alpha

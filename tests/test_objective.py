@@ -697,7 +697,7 @@ def test_a_result_its_fine_check_never_passes_is_returned_with_its_true_figure(m
     fine figure is best, with that figure; a margin of the sweep's size (>= 1e-2) is not checked."""
     inp = rfob.design().inputs
     calls = []
-    real_search, real_settling = ob._search, ob.settling_times
+    real_search, real_settling = ob._search_steps, ob.settling_times
 
     def search(*a):
         calls.append(a[-1])
@@ -707,7 +707,7 @@ def test_a_result_its_fine_check_never_passes_is_returned_with_its_true_figure(m
         out = real_settling(poles, z, band, w, resolution)
         return 2.0 * out if resolution > 1 else out
 
-    monkeypatch.setattr(ob, "_search", search)
+    monkeypatch.setattr(ob, "_search_steps", search)
     monkeypatch.setattr(ob, "settling_times", settling)
     got = ob.optimise(inp, inp.objective)
     assert_allclose(calls, [1e-3, 4e-3, 1.6e-2, 6.4e-2])
@@ -729,29 +729,33 @@ LOCAL_CASES = [
     ("stiff-damping", "k_env", dict(mass=0.35, thrust=12.0, gv=2000.0, d_env=15.0), 0.02),
     ("stiff-damping", "k_env", dict(xi=0.8), 0.02),
     ("damping", "d_env", dict(gamma=0.6), 0.02),
-    ("stiff-damping", "k_env", dict(eta=1.0), 0.02),  # eta given: each by optimise
+    ("stiff-damping", "k_env", dict(eta=1.0), 0.02),  # eta given: the search over the roots of (A3)
     ("stiff-damping", "d_env", {}, ob._BAND_MARGIN),  # design()'s margin: each result checked
     ("stiff-damping", "k_env", dict(objective="settling-time", settling_time=0.01), ob._BAND_MARGIN),
 ]
 
 
 @pytest.mark.parametrize("case", LOCAL_CASES, ids=lambda c: f"{c[0]}-{c[1]}-{c[2]}-{c[3]}")
-def test_optimise_local_is_optimise_one_by_one_to_the_bit(case):
-    """optimise_local (the sweep's batched continuations) returns exactly what optimise returns from
-    each start at its own environment: 12 environments over 4 decades, each started from the design
-    of a neighbour (1.5x and 1/1.5x away), from one far off (the other end of the range) and from
-    one outside the set (k = 1e6, gamma at its lower limit: nothing admissible seen, None); where
-    the floor is out of reach, the damping climbed from the best damped the zoom saw."""
+def test_optimise_batch_is_optimise_one_by_one_to_the_bit(case):
+    """optimise_batch (the sweep's anchors and refinement) returns exactly what optimise returns for
+    each search at its own environment: the global search (the paper's design a seed) at 12
+    environments over 4 decades; and local searches there, each started from the design of a
+    neighbour (1.5x and 1/1.5x away), from one far off (the other end of the range) and from one
+    outside the set (k = 1e6, gamma at its lower limit: nothing admissible seen, None); where the
+    floor is out of reach, the damping climbed from the best damped the zoom saw."""
     from dataclasses import replace
+
+    from rfob_cli.synthesis import rules as dsg
+    from rfob_cli.synthesis.rules import make_inputs
 
     env, variable, fixed, margin = case
     values = np.geomspace(20.0, 2e5, 12) if variable == "k_env" else np.geomspace(0.05, 500.0, 12)
-    from rfob_cli.synthesis.rules import make_inputs
-
     base = make_inputs(env, **fixed)
     obj = base.objective
     at = [replace(base, **{variable: float(x)}) for x in values]
-    own = [ob.optimise(inp, obj, band_margin=margin) for inp in at]
+    seeds = [dsg.paper_seed(inp) for inp in at]
+    own = ob.optimise_batch(base, obj, [None] * values.size, **{variable: values}, seeds=seeds, band_margin=margin)
+    assert_same_optima(own, [ob.optimise(inp, obj, seeds=sd, band_margin=margin) for inp, sd in zip(at, seeds)])
     starts, xs = [], []
     for i in range(values.size):
         for j in (i - 1, i + 1, values.size - 1 - i):
@@ -760,34 +764,59 @@ def test_optimise_local_is_optimise_one_by_one_to_the_bit(case):
                 xs.append(float(values[i]))
         starts.append((0.5, 1e-9) if env == "damping" else (0.5, 1e6))
         xs.append(float(values[i]))
-    alone = []
-    real = ob.optimise
-
-    def spy(inp, *a, **kw):
-        alone.append(inp)
-        return real(inp, *a, **kw)
-
-    with pytest.MonkeyPatch.context() as mp:
-        mp.setattr(ob, "optimise", spy)
-        got = ob.optimise_local(base, obj, starts, **{variable: xs}, start_step=0.02, tol=1e-4,
-                                band_margin=margin)
-    want = [ob.optimise(replace(base, **{variable: x}), obj, start, 0.02, 1e-4, (), margin)
-            for x, start in zip(xs, starts)]
-    assert len(got) == len(want) == len(starts)
-    for g, w in zip(got, want):  # every field to the bit (NaN equal to NaN)
-        assert (g is None) == (w is None), (g, w)
-        if g is not None:
-            assert all(np.array_equal(a, b, equal_nan=True) for a, b in zip(dataclasses.astuple(g),
-                                                                             dataclasses.astuple(w))), (g, w)
-    # in one batch, but with eta given (each by optimise alone)
-    assert len(alone) == (0 if base.eta is None else len(starts))
+    got = ob.optimise_batch(base, obj, starts, **{variable: xs}, start_step=0.02, tol=1e-4, band_margin=margin)
+    assert_same_optima(got, [ob.optimise(replace(base, **{variable: x}), obj, start, 0.02, 1e-4, (), margin)
+                             for x, start in zip(xs, starts)])
     assert sum(r is not None and r.floor_met for r in got) >= 5  # not an empty case
     if variable == "d_env" and env == "stiff-damping":  # the damping climbed where the floor is out of reach
         assert any(r is not None and not r.floor_met for r in got)
 
 
-def test_optimise_local_below_the_box_and_max_damping_as_optimise():
-    """Two corners of optimise_local's equality with optimise: a given xi below the search box (1e-3;
+def test_optimise_batch_retries_its_checks_as_optimise(monkeypatch):
+    """optimise's check of its result in a batch: with a stand-in fine scan that always finds the force
+    later (as test_a_result_its_fine_check_never_passes_is_returned_with_its_true_figure), every
+    search is run again with wider margins, global and local searches mixed in one batch, each
+    result the same to the bit as optimise one by one; and a stiff base given a damping per search
+    (a field its shared evaluation must carry too) as one by one."""
+    from dataclasses import replace
+
+    from rfob_cli.synthesis import rules as dsg
+    from rfob_cli.synthesis.rules import make_inputs
+
+    real_settling = ob.settling_times
+
+    def settling(poles, z, band=ob.SETTLING_BAND, w=None, resolution=1):
+        out = real_settling(poles, z, band, w, resolution)
+        return 2.0 * out if resolution > 1 else out
+
+    monkeypatch.setattr(ob, "settling_times", settling)
+    base = make_inputs("stiff-damping")
+    ks = [300.0, 1000.0, 3000.0, 6500.0]
+    at = [replace(base, k_env=k) for k in ks]
+    seeds = [dsg.paper_seed(inp) for inp in at]
+    own = [ob.optimise(inp, base.objective, seeds=sd) for inp, sd in zip(at, seeds)]
+    starts = [None, (own[0].xi, own[0].second), None, (own[2].xi, own[2].second)]
+    got = ob.optimise_batch(base, base.objective, starts, k_env=ks, seeds=seeds)
+    assert_same_optima(got, [ob.optimise(inp, base.objective, st, seeds=sd) for inp, st, sd in zip(at, starts, seeds)])
+    assert all(g is not None and g.floor_met for g in got)
+    monkeypatch.setattr(ob, "settling_times", real_settling)
+    stiff = make_inputs("stiff")
+    got = ob.optimise_batch(stiff, stiff.objective, [None, None], d_env=[5.0, 50.0])
+    assert_same_optima(got, [ob.optimise(replace(stiff, d_env=d), stiff.objective) for d in (5.0, 50.0)])
+
+
+def assert_same_optima(got, want):
+    """Every field of every Optimum to the bit (NaN equal to NaN), None where None."""
+    assert len(got) == len(want)
+    for g, w in zip(got, want):
+        assert (g is None) == (w is None), (g, w)
+        if g is not None:
+            assert all(np.array_equal(a, b, equal_nan=True) for a, b in zip(dataclasses.astuple(g),
+                                                                             dataclasses.astuple(w))), (g, w)
+
+
+def test_optimise_batch_below_the_box_and_max_damping_as_optimise():
+    """Two corners of optimise_batch's equality with optimise: a given xi below the search box (1e-3;
     the input allows 1e-6), where the final design is not one the zoom saw (it must not feed the
     best-damped record before the climb is decided: it returned a climbed design where optimise
     returns None); and the max-damping objective (optimise's own path)."""
@@ -798,12 +827,12 @@ def test_optimise_local_below_the_box_and_max_damping_as_optimise():
     base = make_inputs("stiff-damping", xi=3e-4)
     starts, ds = [(1e-3, 1194.94), (1e-3, 50.0)], [16.1877, 16.1877]
     want = [ob.optimise(replace(base, d_env=d), base.objective, st, 0.02, 1e-4, (), 0.02) for d, st in zip(ds, starts)]
-    assert ob.optimise_local(base, base.objective, starts, d_env=ds, start_step=0.02, tol=1e-4,
+    assert ob.optimise_batch(base, base.objective, starts, d_env=ds, start_step=0.02, tol=1e-4,
                              band_margin=0.02) == want
     damp = ob.Objective("max-damping", ob.DEFAULT_MIN_DAMPING)
     base = make_inputs("stiff-damping")
     want = [ob.optimise(replace(base, d_env=d), damp, (0.5, 0.9), 0.02, 1e-4) for d in (2.0, 20.0)]
-    assert ob.optimise_local(base, damp, [(0.5, 0.9)] * 2, d_env=[2.0, 20.0], start_step=0.02, tol=1e-4) == want
+    assert ob.optimise_batch(base, damp, [(0.5, 0.9)] * 2, d_env=[2.0, 20.0], start_step=0.02, tol=1e-4) == want
 
 
 def test_a_given_gamma_outside_the_set_is_no_design_not_an_inadmissible_optimum():
@@ -816,7 +845,7 @@ def test_a_given_gamma_outside_the_set_is_no_design_not_an_inadmissible_optimum(
     inp = make_inputs("damping", d_env=500.0, gamma=0.6)  # the bound: 0.976
     assert ob.optimise(inp, inp.objective) is None
     assert ob.optimise(inp, inp.objective, start=(0.8, 0.6), start_step=0.02, tol=1e-4) is None
-    assert ob.optimise_local(make_inputs("damping", gamma=0.6), inp.objective, [(0.8, 0.6)], d_env=[500.0],
+    assert ob.optimise_batch(make_inputs("damping", gamma=0.6), inp.objective, [(0.8, 0.6)], d_env=[500.0],
                              start_step=0.02, tol=1e-4) == [None]
     ok = ob.optimise(make_inputs("damping", d_env=5.0, gamma=0.6), inp.objective, start=(0.8, 0.6))
     assert ok is not None and ok.second == 0.6 and math.isfinite(ok.cost) and ok.floor_met

@@ -406,35 +406,40 @@ def test_objective_sweep_reports_every_jump_between_neighbours(case):
     (FIDELITY_GRID[1], None), (FIDELITY_GRID[0], None), (FIDELITY_GRID[3], None), (FIDELITY_GRID[4], None),
     (FIDELITY_GRID[1], 100), (FIDELITY_GRID[4], 104)], ids=lambda c: str(c) if not isinstance(c, tuple) else
     _fidelity_id(c))
-def test_refinement_in_batches_is_the_refinement_one_by_one(case, budget, monkeypatch):
-    """The refinement's local searches of a round run in one batch (REFINE_IN_BATCHES): every column
-    and every jump equals the sweep whose refinement solves the intervals one by one, in order, to
-    the bit; also where the solutions' budget MAX_SOLVES stops a round part way (the first anchors
-    take about 94 solutions; with 100 or 104 the refinement's first round is cut: the batches ran,
-    and the sweep differs from the one with the whole budget)."""
+def test_searches_in_batches_are_the_searches_one_by_one(case, budget, monkeypatch):
+    """design()'s search at the first anchors runs in one batch, and the refinement's searches of a
+    round in batches (SOLVE_IN_BATCHES): every column and every jump equals the sweep that solves
+    every search one by one, the intervals in order, to the bit; also where the solutions' budget
+    MAX_SOLVES stops a round part way (the first anchors take about 94 solutions; with 100 or 104
+    the refinement's first round is cut: the batches ran, and the sweep differs from the one with
+    the whole budget)."""
     from rfob_cli.synthesis import objective as ob
 
     env, variable, fixed, (lo, hi) = case
     v = env_range(lo, hi, 3000, parameter=variable)
     batches = []
-    real = ob.optimise_local
+    real = ob.optimise_batch
 
     def spy(*a, **kw):
-        batches.append(len(a[2]))
+        starts = a[2]
+        batches.append((len(starts), sum(st is not None for st in starts)))  # searches, local ones
         return real(*a, **kw)
 
-    monkeypatch.setattr(ob, "optimise_local", spy)
+    monkeypatch.setattr(ob, "optimise_batch", spy)
 
     def run(batched, limit=budget):
-        monkeypatch.setattr(sw, "REFINE_IN_BATCHES", batched)
+        monkeypatch.setattr(sw, "SOLVE_IN_BATCHES", batched)
         if limit is not None:
             monkeypatch.setattr(sw, "MAX_SOLVES", limit)
+        batches.clear()
         r = _sweep(env, v, variable=variable, **fixed)
         return r.columns(), r.jumps
 
     (c1, j1) = run(True)
-    assert batches and max(batches) > 1, batches  # the refinement ran, in batches
+    assert batches[0] == (sw.MAX_ANCHORS, 0), batches  # the anchors' global searches
+    assert max(n for n, local in batches[1:] if local) > 1, batches  # the refinement ran, in batches
     (c0, j0) = run(False)
+    assert max(n for n, _ in batches) == 1, batches  # the reference: one by one
     assert j1 == j0
     assert c1.keys() == c0.keys()
     for name in c1:

@@ -353,6 +353,11 @@ long rfob_least_damping_gv(long n, double mass, double thrust, double gv, double
     return failed;
 }
 
+/* exp(x), without calling exp where it underflows to +0 (x < -746: exp is below half the least
+ * subnormal there, so this is the same value): glibc's exp takes a slow path (errno, the underflow
+ * flag) for such arguments, and the fast modes of a long, slow scan hit it at every sample */
+static inline double exp_or_zero(double x) { return x < -746.0 ? 0.0 : exp(x); }
+
 /*
  * 2 % settling time of H(s) = prod(-p) (1 + z s)(1 + w s) / prod(s - p) for
  * a batch (objective.settling_times, step by step): np poles a row (re, im
@@ -420,7 +425,7 @@ void rfob_settling_times(long n, int np_, const double *pre, const double *pim, 
         for (int it = 0; it < 12; it++) {
             double mid = 0.5 * (lo + hi), env = 0.0;
             for (int i = 0; i < np_; i++)
-                env += mag[i] * exp(re[i] * mid);
+                env += mag[i] * exp_or_zero(re[i] * mid);
             if (env > band)
                 lo = mid;
             else
@@ -435,7 +440,7 @@ void rfob_settling_times(long n, int np_, const double *pre, const double *pim, 
 #define ERR(T, OUT) do {                                                        \
             double s_ = 0.0;                                                    \
             for (int i_ = 0; i_ < np_; i_++) {                                  \
-                double e_ = exp(re[i_] * (T)), cr_ = cos(im[i_] * (T)), si_ = sin(im[i_] * (T)); \
+                double e_ = exp_or_zero(re[i_] * (T)), cr_ = cos(im[i_] * (T)), si_ = sin(im[i_] * (T)); \
                 s_ += rr[i_] * (e_ * cr_) - ri[i_] * (e_ * si_);                \
             }                                                                   \
             (OUT) = fabs(s_);                                                   \
@@ -457,9 +462,9 @@ void rfob_settling_times(long n, int np_, const double *pre, const double *pim, 
         for (int blk = 0; blk < 100; blk++) {
             double er[NMAX], ei[NMAX];
             for (int i = 0; i < np_; i++) {
-                double e = exp(re[i] * start);
-                er[i] = e * cos(im[i] * start);
-                ei[i] = e * sin(im[i] * start);
+                double e = exp_or_zero(re[i] * start);
+                er[i] = e == 0.0 ? 0.0 : e * cos(im[i] * start);  /* +-0 either way: the same sums */
+                ei[i] = e == 0.0 ? 0.0 : e * sin(im[i] * start);
             }
             double t = start;
             for (int s = 1; s <= 32; s++) {
@@ -472,9 +477,9 @@ void rfob_settling_times(long n, int np_, const double *pre, const double *pim, 
                     double acc = 0.0;
                     for (int i = 0; i < np_; i++) {
                         if (direct[i]) {
-                            double x = exp(re[i] * t);
-                            er[i] = x * cos(im[i] * t);
-                            ei[i] = x * sin(im[i] * t);
+                            double x = exp_or_zero(re[i] * t);
+                            er[i] = x == 0.0 ? 0.0 : x * cos(im[i] * t);
+                            ei[i] = x == 0.0 ? 0.0 : x * sin(im[i] * t);
                         } else {
                             double xr = er[i] * br[i] - ei[i] * bi[i];
                             ei[i] = er[i] * bi[i] + ei[i] * br[i];
@@ -503,7 +508,7 @@ void rfob_settling_times(long n, int np_, const double *pre, const double *pim, 
         {
             double er[NMAX], ei[NMAX], fr_[NMAX], fi_[NMAX];  /* exp(p t), exp(p dt / 32) */
             for (int i = 0; i < np_; i++) {
-                double e = exp(re[i] * t_out), f = exp(re[i] * dt / 32.0);
+                double e = exp_or_zero(re[i] * t_out), f = exp_or_zero(re[i] * dt / 32.0);
                 er[i] = e * cos(im[i] * t_out);
                 ei[i] = e * sin(im[i] * t_out);
                 fr_[i] = f * cos(im[i] * dt / 32.0);

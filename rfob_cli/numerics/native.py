@@ -5,7 +5,12 @@ of thousands of candidate designs per sweep: the least damping of each loop
 with the velocity filter (one 4 x 4 or 5 x 5 eigenproblem) and the 2 %
 settling time of the force of eq. (28)'s loop.  In numpy each batch costs some thirty array
 operations of Python overhead and LAPACK's general ``dgeev`` per small
-matrix; in C a candidate costs about a microsecond.
+matrix; in C a candidate costs 1-2 us for each figure (the settling time up
+to about 5 us on the near-cancelled designs of large D; measured on 1e4-3e4
+designs near the optimum, Table I's plant).  Splitting a batch over two
+threads (``ctypes`` releases the GIL) made the 1e6-point D sweep 5 % slower
+on a 2-core VM (12.4 s against 13.1 s, medians of 3), so the batches run in
+the calling thread.
 
 Both functions return None when the shared object is not there (the package
 installs without a compiler); the caller then runs its numpy twin.  The

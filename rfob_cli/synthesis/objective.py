@@ -95,7 +95,7 @@ __all__ = [
     "candidates",
     "evaluate",
     "optimise",
-    "optimise_local",
+    "optimise_batch",
     "settling_times",
     "bandwidths",
     "least_damping",
@@ -669,7 +669,7 @@ def optimise(inp, objective: Objective, start: tuple[float, float] | None = None
              band_margin: float = _BAND_MARGIN) -> Optimum | None:
     """The admissible design best for ``objective``; None when the set is empty.
 
-    The search (:func:`_search`, whose docstring follows) evaluates settling times by a scan of
+    The search (:func:`_search_steps`, whose docstring follows) evaluates settling times by a scan of
     ``t_up/256`` steps (:func:`settling_times`).  A late excursion of the force narrower than a
     step can pass between two samples, and a search that pushes a peak of the tail to the band
     finds exactly such designs (Table I, ``D = 78.546 N s/m``: 1.036 ms by the scan, 2.50 ms by
@@ -681,14 +681,112 @@ def optimise(inp, objective: Objective, start: tuple[float, float] | None = None
     :data:`_VERIFY_MARGIN_MAX` and more (the sweep's) are not checked: they are 30 times the error
     measured there, and the figure is the search's, at the band they narrow.
     """
-    found = _search(inp, objective, start, start_step, tol, seeds, band_margin)
-    return _verified(inp, objective, found, band_margin,
-                     lambda margin: _search(inp, objective, start, start_step, tol, seeds, margin))
+    return _drive([_optimise_steps(inp, objective, start, start_step, tol, seeds, band_margin)], [inp])[0]
 
 
-def _verified(inp, objective: Objective, found: Optimum | None, band_margin: float, search) -> Optimum | None:
+def optimise_batch(base, objective: Objective, starts, *, k_env=None, d_env=None, seeds=None,
+                   start_step: float = 0.05, tol: float = 1e-5,
+                   band_margin: float = _BAND_MARGIN) -> list[Optimum | None]:
+    """:func:`optimise` for many environments at once, the searches' evaluations in shared batches.
+
+    Parameters
+    ----------
+    base : DesignInputs
+        The inputs common to every search.
+    objective : Objective
+    starts : sequence
+        Per search: ``(xi, k)`` (``(xi, gamma)`` for damping), a local search from there, or None,
+        the global search.
+    k_env, d_env : sequence of float, optional
+        Per search, replacing ``base``'s environment (None: keep it).
+    seeds : sequence of tuple, optional
+        Per search, :func:`optimise`'s ``seeds`` (None: none).
+    start_step, tol, band_margin : float
+        As :func:`optimise`, for every search.
+
+    Returns
+    -------
+    list of Optimum or None
+        ``[optimise(replace(base, k_env=k, d_env=d), objective, start, start_step, tol, seed,
+        band_margin) for ...]`` to the bit: every search is the same generator as :func:`optimise`
+        runs (:func:`_optimise_steps`), and each design's figures do not depend on the others in
+        its batch (:func:`evaluate` with per-point environments).  The sweep solves its anchors and
+        its refinement's rounds this way: a batch of a few thousand designs costs about a fifth of
+        a few dozen batches of 49 each.
+    """
+    from dataclasses import replace
+
+    n = len(starts)
+    inputs = []
+    for i in range(n):
+        env = dict(**({} if k_env is None else {"k_env": float(k_env[i])}),
+                   **({} if d_env is None else {"d_env": float(d_env[i])}))
+        inputs.append(replace(base, **env) if env else base)
+    searches = [_optimise_steps(inputs[i], objective, starts[i], start_step, tol,
+                                () if seeds is None else seeds[i], band_margin) for i in range(n)]
+    return _drive(searches, inputs, base)
+
+
+def _drive(searches, inputs, base=None) -> list:
+    """Run the generator searches ``searches`` (at ``inputs``, which differ from ``base`` in their
+    environment only) to their ends, and return what each returns.
+
+    Each search yields a batch of designs to evaluate, ``(xi, second, objective, band_margin)``,
+    and is sent :func:`evaluate`'s ``(cost, metric, zeta)`` of it at its own inputs.  The batches
+    asked for at once with the same objective and margin are evaluated together, with per-point
+    environments; a batch alone is evaluated at its own inputs (so :func:`optimise` is the search
+    of one).
+    """
+    out: list = [None] * len(searches)
+    asked: dict = {}
+
+    def answer(i, value):
+        try:
+            asked[i] = searches[i].send(value)
+        except StopIteration as done:
+            asked.pop(i, None)
+            out[i] = done.value
+
+    for i in range(len(searches)):
+        answer(i, None)
+    while asked:
+        groups: dict = {}
+        for i, (_, _, obj, margin) in asked.items():
+            groups.setdefault((obj.name, obj.min_damping, obj.target, margin), []).append(i)
+        answers = {}
+        for ids in groups.values():
+            xs, ss, obj, margin = asked[ids[0]]
+            if len(ids) == 1:
+                inp = inputs[ids[0]]
+                answers[ids[0]] = evaluate(inp, candidates(inp, xs, ss), obj, margin)
+                continue
+            parts = [(np.asarray(asked[i][0], float).ravel(), np.asarray(asked[i][1], float).ravel()) for i in ids]
+            sizes = [p[0].size for p in parts]
+            xs, ss = np.concatenate([p[0] for p in parts]), np.concatenate([p[1] for p in parts])
+            # both environments point by point, as each search's own evaluation reads them (an
+            # absent one is 0; the model of the environment ignores the term it has not)
+            env = {name: np.repeat([float(getattr(inputs[i], name) or 0.0) for i in ids], sizes)
+                   for name in ("k_env", "d_env")}
+            cuts = np.cumsum(sizes)[:-1]
+            figures = [np.split(f, cuts) for f in evaluate(base, candidates(base, xs, ss, **env), obj, margin, **env)]
+            for q, i in enumerate(ids):
+                answers[i] = (figures[0][q], figures[1][q], figures[2][q])
+        for i, value in answers.items():
+            answer(i, value)
+    return out
+
+
+def _optimise_steps(inp, objective: Objective, start, start_step, tol, seeds, band_margin):
+    """:func:`optimise` as a generator (:func:`_drive`): the search, then its check."""
+    found = yield from _search_steps(inp, objective, start, start_step, tol, seeds, band_margin)
+    return (yield from _verified_steps(
+        inp, objective, found, band_margin,
+        lambda margin: _search_steps(inp, objective, start, start_step, tol, seeds, margin)))
+
+
+def _verified_steps(inp, objective: Objective, found: Optimum | None, band_margin: float, search):
     """:func:`optimise`'s check of the search's result ``found`` (``search(margin)``: the search again
-    with a wider band margin)."""
+    with a wider band margin, a generator); a generator returning the Optimum or None."""
     from dataclasses import replace
 
     if objective.name not in ("fast", "settling-time") or band_margin >= _VERIFY_MARGIN_MAX:
@@ -706,102 +804,13 @@ def _verified(inp, objective: Objective, found: Optimum | None, band_margin: flo
             fallback = checked  # its true figure
         if attempt < _VERIFY_RETRIES:
             band_margin *= 4.0
-            found = search(band_margin)
+            found = yield from search(band_margin)
     return fallback
 
 
-def optimise_local(base, objective: Objective, starts, *, k_env=None, d_env=None, start_step: float = 0.05,
-                   tol: float = 1e-5, band_margin: float = _BAND_MARGIN) -> list[Optimum | None]:
-    """:func:`optimise` from each of ``starts`` (``(xi, k)`` or ``(xi, gamma)``), each at its own
-    environment (``k_env``/``d_env``: sequences like ``starts`` replacing ``base``'s, None to keep
-    it), the zooms of every start in one batch per step.
-
-    The result is ``[optimise(replace(base, k_env=k, d_env=d), objective, start, ...) for ...]``
-    to the bit: the zoom is the same for every start (the same step and offsets), each point's
-    figures do not depend on the others in its batch (:func:`evaluate`), and each start keeps its
-    own record of the best-damped design it has seen, from which, where its zoom ends with no
-    design meeting the floor, the damping is climbed as :func:`_search` climbs it (those starts
-    in one batch too).  With ``eta`` given every start is solved by :func:`optimise` alone (its
-    own search).  The sweep's refinement solves a few dozen starts a round this way: one batch of
-    a few thousand designs costs about a fifth of a few dozen batches of 49 each.
-    """
-    from dataclasses import replace
-
-    n = len(starts)
-    envs = [dict(**({} if k_env is None else {"k_env": float(k_env[i])}),
-                 **({} if d_env is None else {"d_env": float(d_env[i])})) for i in range(n)]
-    inputs = [replace(base, **e) if e else base for e in envs]
-    if n == 0 or (base.env is not Env.DAMPING and base.eta is not None) or objective.name == "max-damping":
-        return [optimise(inp, objective, st, start_step, tol, (), band_margin) for inp, st in zip(inputs, starts)]
-    fixed_gamma = base.gamma if base.env is Env.DAMPING else None
-    free = np.array([base.xi is None, fixed_gamma is None])
-    fix = np.log([base.xi or 1.0, fixed_gamma or 1.0])
-    box = np.array([_bounds(inp) for inp in inputs])  # (n, 2 parameters, lo/hi)
-    lo, hi = np.log(box[:, :, 0]), np.log(box[:, :, 1])
-    kk = np.array([inp.k_env if inp.k_env is not None else np.nan for inp in inputs])
-    dd = np.array([inp.d_env if inp.d_env is not None else np.nan for inp in inputs])
-    best_zeta, best_at = np.full(n, -np.inf), np.full((n, 2), np.nan)  # each start's best damped (_search's)
-    damp = Objective("max-damping", objective.min_damping)
-
-    def runner(jobs, obj):
-        def run(xs, ss):
-            per = xs.size // jobs.size
-            rows = np.repeat(jobs, per)  # the zoom's points, start by start
-            env = dict(k_env=None if base.env is Env.DAMPING else kk[rows],
-                       d_env=None if base.env is Env.STIFF else dd[rows])
-            out = evaluate(base, candidates(base, xs, ss, **env), obj, band_margin, **env)
-            z = np.where(np.isfinite(out[2]), out[2], -np.inf).reshape(jobs.size, per)
-            top = np.argmax(z, axis=1)  # the first of the most damped, as nanargmax
-            zt = z[np.arange(jobs.size), top]
-            up = zt > best_zeta[jobs]
-            pick = np.arange(jobs.size)[up] * per + top[up]
-            best_zeta[jobs[up]], best_at[jobs[up]] = zt[up], np.stack([xs[pick], ss[pick]], axis=1)
-            return out
-        return run
-
-    def zoomed(jobs, centres, obj):
-        run = runner(jobs, obj)
-        cc, _, _ = run(np.exp(centres[:, 0]), np.exp(centres[:, 1]))
-        return _zoom(run, centres, cc, np.where(free, start_step, 0.0), lo[jobs][:, None, :],
-                     hi[jobs][:, None, :], free, tol)
-
-    def final(jobs, centres, obj):
-        if jobs.size == 0:
-            return (np.zeros(0),) * 5
-        xs, ss = np.exp(centres[:, 0]), np.exp(centres[:, 1])
-        if base.xi is not None:
-            xs = np.full(jobs.size, base.xi)
-        if fixed_gamma is not None:
-            ss = np.full(jobs.size, fixed_gamma)
-        return (xs, ss, *runner(jobs, obj)(xs, ss))
-
-    centres, cc = zoomed(np.arange(n), np.clip(np.where(free, np.log(np.asarray(starts, float)), fix), lo, hi),
-                         objective)
-    # no design meeting the floor: the damping climbed from the best damped the zoom saw (None where it
-    # saw none), decided before the final evaluations below, which _search makes after it
-    climb = np.flatnonzero(~np.isfinite(cc) & np.isfinite(best_at[:, 0]))
-    out: list = [None] * n
-    done = np.flatnonzero(np.isfinite(cc))
-    xs, ss, cost, metric, zeta = final(done, centres[done], objective)
-    for q, i in enumerate(done.tolist()):
-        if np.isfinite(cost[q]):
-            found = Optimum(float(xs[q]), float(ss[q]), float(cost[q]), float(metric[q]), float(zeta[q]), True)
-            out[i] = _verified(inputs[i], objective, found, band_margin,
-                               lambda margin, i=i: _search(inputs[i], objective, starts[i], start_step, tol, (),
-                                                           margin))
-    if climb.size:
-        c_centres, c_cc = zoomed(climb, np.log(best_at[climb]), damp)
-        xs, ss, cost, _, zeta = final(climb, c_centres, damp)
-        for q, i in enumerate(climb.tolist()):
-            if np.isfinite(c_cc[q]) and np.isfinite(cost[q]):
-                m = metric_of(inputs[i], xs[q:q + 1], ss[q:q + 1], objective)
-                out[i] = Optimum(float(xs[q]), float(ss[q]), float(cost[q]), float(m[0]), float(zeta[q]), False)
-    return out
-
-
-def _search(inp, objective: Objective, start: tuple[float, float] | None = None,
-            start_step: float = 0.05, tol: float = 1e-5, seeds: tuple = (),
-            band_margin: float = _BAND_MARGIN) -> Optimum | None:
+def _search_steps(inp, objective: Objective, start: tuple[float, float] | None = None,
+                  start_step: float = 0.05, tol: float = 1e-5, seeds: tuple = (),
+                  band_margin: float = _BAND_MARGIN):
     """The admissible design best for ``objective``; None when the set is empty.
 
     ``inp.xi``, ``inp.eta`` and ``inp.gamma`` (when given) are held fixed.
@@ -815,6 +824,10 @@ def _search(inp, objective: Objective, start: tuple[float, float] | None = None,
     grid, e.g. the paper's own design: the set can be a sliver no grid meets (``D/M >> g_v``
     makes ``0 < alpha g <= g_v/2`` a band of relative width ``g_v M / (2 D)`` in ``k``), and with
     it as a start the result is never worse than it.  ``band_margin``: as :func:`evaluate`.
+
+    A generator (run by :func:`_drive`): it yields each batch of designs to evaluate, ``(xi,
+    second, objective, band_margin)``, is sent :func:`evaluate`'s figures of it at ``inp``, and
+    returns the Optimum or None.
     """
     (x_lo, x_hi), (s_lo, s_hi) = _bounds(inp)
     fixed_xi = inp.xi
@@ -823,8 +836,7 @@ def _search(inp, objective: Objective, start: tuple[float, float] | None = None,
     state = {"obj": objective, "zeta": -np.inf, "at": None}
 
     def run(xs, ss):
-        c = candidates(inp, xs, ss)
-        cost, metric, zeta = evaluate(inp, c, state["obj"], band_margin)
+        cost, metric, zeta = yield xs, ss, state["obj"], band_margin
         if np.isfinite(zeta).any():
             i = int(np.nanargmax(zeta))
             if zeta[i] > state["zeta"]:
@@ -832,10 +844,10 @@ def _search(inp, objective: Objective, start: tuple[float, float] | None = None,
         return cost, metric, zeta
 
     if fixed_eta is not None:
-        found = _optimise_fixed_eta(inp, fixed_eta, (x_lo, x_hi), run)
+        found = yield from _optimise_fixed_eta(inp, fixed_eta, (x_lo, x_hi), run)
         if found is None and state["at"] is not None:
             state["obj"] = Objective("max-damping", objective.min_damping)
-            found = _optimise_fixed_eta(inp, fixed_eta, (x_lo, x_hi), run)
+            found = yield from _optimise_fixed_eta(inp, fixed_eta, (x_lo, x_hi), run)
             if found is not None:
                 m = metric_of(inp, np.array([found.xi]), np.array([found.second]), objective)
                 found = Optimum(found.xi, found.second, found.cost, float(m[0]), found.least_damping, False)
@@ -848,18 +860,19 @@ def _search(inp, objective: Objective, start: tuple[float, float] | None = None,
     fix = np.log([fixed_xi or 1.0, fixed_gamma or 1.0])
     if start is not None:
         centres = np.clip(np.where(free, np.log(start), fix), lo, hi)[None, :]
-        cc, _, _ = run(np.exp(centres[:, 0]), np.exp(centres[:, 1]))
+        cc, _, _ = yield from run(np.exp(centres[:, 0]), np.exp(centres[:, 1]))
         h = np.where(free, start_step, 0.0)
     else:
         def costs_of(pts):
             """The costs of designs ``pts`` (log coordinates), evaluated outside ``run`` (the
             best-damped record stays the grid's)."""
-            return evaluate(inp, candidates(inp, np.exp(pts[:, 0]), np.exp(pts[:, 1])), state["obj"], band_margin)[0]
+            return (yield np.exp(pts[:, 0]), np.exp(pts[:, 1]), state["obj"], band_margin)[0]
 
         def best_of(pts, c=None):
             """The best of designs ``pts`` meeting the floor and its cost (``c``: their costs, when
             known), or None."""
-            c = costs_of(pts) if c is None else c
+            if c is None:
+                c = yield from costs_of(pts)
             if not np.isfinite(c).any():
                 return None
             b = int(np.argmin(c))
@@ -871,15 +884,15 @@ def _search(inp, objective: Objective, start: tuple[float, float] | None = None,
         on_bound = None
         if inp.env is not Env.DAMPING and free.all() and state["obj"].name != "max-damping":
             bu = _bound_seeds(inp, np.linspace(lo[0], hi[0], _N_BOUND))
-            on_bound = best_of(bu[(bu[:, 1] >= lo[1]) & (bu[:, 1] <= hi[1])])  # in the search's box
+            on_bound = yield from best_of(bu[(bu[:, 1] >= lo[1]) & (bu[:, 1] <= hi[1])])  # in the search's box
         uu = _coarse(inp, lo, hi, free, fix, 1)
         if seeds:
             uu = np.concatenate([uu, np.log(np.asarray(seeds, float).reshape(-1, 2))])
-        cost, metric, zeta = run(np.exp(uu[:, 0]), np.exp(uu[:, 1]))
+        cost, metric, zeta = yield from run(np.exp(uu[:, 0]), np.exp(uu[:, 1]))
         if not np.isfinite(zeta).any():
             # nothing admissible on the grid: a finer one before giving up (the set can be a sliver)
             uu = _coarse(inp, lo, hi, free, fix, 4)
-            cost, metric, zeta = run(np.exp(uu[:, 0]), np.exp(uu[:, 1]))
+            cost, metric, zeta = yield from run(np.exp(uu[:, 0]), np.exp(uu[:, 1]))
             if not np.isfinite(zeta).any() and on_bound is None:
                 return None
         n0 = (_N_XI if free[0] else 1, _N_SECOND if free[1] else 1)
@@ -898,9 +911,9 @@ def _search(inp, objective: Objective, start: tuple[float, float] | None = None,
                 return None
             top = np.argsort(zc)[:3]
             state["obj"] = damp
-            centres, zc_top = _zoom(run, uu[top].copy(), zc[top], h.copy(), lo, hi, free, 1e-3)
+            centres, zc_top = yield from _zoom(run, uu[top].copy(), zc[top], h.copy(), lo, hi, free, 1e-3)
             state["obj"] = objective
-            cost_top, _, _ = run(np.exp(centres[:, 0]), np.exp(centres[:, 1]))
+            cost_top, _, _ = yield from run(np.exp(centres[:, 0]), np.exp(centres[:, 1]))
             if np.isfinite(cost_top).any():
                 uu, cost = centres, cost_top
             else:
@@ -923,24 +936,24 @@ def _search(inp, objective: Objective, start: tuple[float, float] | None = None,
                 grid = np.stack(np.meshgrid(np.linspace(b_lo[0], b_hi[0], n_f[0]),
                                             np.linspace(b_lo[1], b_hi[1], n_f[1]), indexing="ij"), axis=-1)
                 pts = grid.reshape(-1, 2)
-                c_f = costs_of(pts)
+                c_f = yield from costs_of(pts)
                 if np.isfinite(c_f).any():
                     starts, costs = _starts(pts, c_f, (b_hi - b_lo) / (np.array(n_f) - 1), _N_FINE_STARTS)
                     # and the best of its every _FINE-th point, the grid of the first grid's size (the same
                     # points to the bit): the start the search had before the finer grid, so that its
                     # result is never worse (each start is zoomed on its own); a better point of the
                     # finer grid near it would otherwise take its place among the separated starts
-                    coarse = best_of(grid[::_FINE, ::_FINE].reshape(-1, 2),
-                                     c_f.reshape(n_f)[::_FINE, ::_FINE].reshape(-1))
+                    coarse = yield from best_of(grid[::_FINE, ::_FINE].reshape(-1, 2),
+                                                c_f.reshape(n_f)[::_FINE, ::_FINE].reshape(-1))
                     if coarse is not None and not (starts == coarse[0]).all(axis=1).any():
                         starts, costs = np.vstack([starts, coarse[0]]), np.append(costs, coarse[1])
                     centres, cc = np.vstack([centres, starts]), np.append(cc, costs)
-    centres, cc = _zoom(run, centres, cc, h, lo, hi, free, tol)
+    centres, cc = yield from _zoom(run, centres, cc, h, lo, hi, free, tol)
     if not np.isfinite(cc).any() and state["obj"].name != "max-damping" and state["at"] is not None:
         state["obj"] = Objective("max-damping", objective.min_damping)
         centres = np.log(np.array([state["at"]]))
-        cc, _, _ = run(np.exp(centres[:, 0]), np.exp(centres[:, 1]))
-        centres, cc = _zoom(run, centres, cc, np.where(free, start_step, 0.0), lo, hi, free, tol)
+        cc, _, _ = yield from run(np.exp(centres[:, 0]), np.exp(centres[:, 1]))
+        centres, cc = yield from _zoom(run, centres, cc, np.where(free, start_step, 0.0), lo, hi, free, tol)
     i = int(np.argmin(cc))
     if not np.isfinite(cc[i]):
         return None
@@ -949,7 +962,7 @@ def _search(inp, objective: Objective, start: tuple[float, float] | None = None,
         xs = np.array([fixed_xi])
     if fixed_gamma is not None:
         ss = np.array([fixed_gamma])
-    cost, metric, zeta = run(xs, ss)
+    cost, metric, zeta = yield from run(xs, ss)
     if not np.isfinite(cost[0]):
         return None  # a fixed xi or gamma the box clipped (outside the set at this environment)
     if state["obj"].name == "max-damping":
@@ -989,7 +1002,7 @@ def _zoom(run, centres, cc, h, lo, hi, free, tol):
     """Zoom: a 7 x 7 grid (13 points when one parameter is fixed) of spacing
     ``h`` around each centre, then ``h / 2.5`` (the grid spans +-3h, so
     successive grids overlap), down to ``tol`` in log coordinates: a few
-    large batches rather than many small ones."""
+    large batches rather than many small ones.  A generator, as ``run`` (:func:`_search_steps`)."""
     n_start = centres.shape[0]
     steps = np.arange(-3.0, 4.0) if free.all() else np.arange(-6.0, 7.0)
     offsets = np.stack(np.meshgrid(steps if free[0] else [0.0], steps if free[1] else [0.0],
@@ -997,7 +1010,7 @@ def _zoom(run, centres, cc, h, lo, hi, free, tol):
     rows = np.arange(n_start)
     while h.max() > tol:
         trial = np.clip(centres[:, None, :] + offsets[None, :, :] * h, lo, hi)
-        tc, _, _ = run(np.exp(trial[..., 0].ravel()), np.exp(trial[..., 1].ravel()))
+        tc, _, _ = yield from run(np.exp(trial[..., 0].ravel()), np.exp(trial[..., 1].ravel()))
         tc = tc.reshape(n_start, -1)
         j = np.argmin(tc, axis=1)
         better = tc[rows, j] < cc
@@ -1007,15 +1020,16 @@ def _zoom(run, centres, cc, h, lo, hi, free, tol):
     return centres, cc
 
 
-def _optimise_fixed_eta(inp, eta: float, xi_box, run) -> Optimum | None:
-    """``eta`` given: the free parameter is ``xi`` (none when it is given too), over every root k of (A3)."""
+def _optimise_fixed_eta(inp, eta: float, xi_box, run):
+    """``eta`` given: the free parameter is ``xi`` (none when it is given too), over every root k of
+    (A3).  A generator, as ``run``."""
     if inp.xi is not None:
         xs, ks = _eta_roots(inp, np.array([inp.xi]), eta)
-        return _best(xs, ks, *run(xs, ks))
+        return _best(xs, ks, *(yield from run(xs, ks)))
     x_lo, x_hi = xi_box
     grid = np.geomspace(x_lo, x_hi, 400)
     xs, ks = _eta_roots(inp, grid, eta)
-    best = _best(xs, ks, *run(xs, ks))
+    best = _best(xs, ks, *(yield from run(xs, ks)))
     if best is None:
         return None
     step = math.log(grid[1] / grid[0])
@@ -1024,7 +1038,7 @@ def _optimise_fixed_eta(inp, eta: float, xi_box, run) -> Optimum | None:
         trial = np.exp(u + step * np.array([-3.0, -2.0, -1.0, 1.0, 2.0, 3.0]))
         trial = trial[(trial >= x_lo) & (trial <= x_hi)]
         xs2, ks2 = _eta_roots(inp, trial, eta)
-        cand = _best(xs2, ks2, *run(xs2, ks2))
+        cand = _best(xs2, ks2, *(yield from run(xs2, ks2)))
         if cand is not None and cand.cost < best.cost:
             best, u = cand, math.log(cand.xi)
         step /= 2.5

@@ -133,8 +133,6 @@ RULE_TEXT = {
 }
 MAX_ANCHORS = 32
 """Environments at which a sweep with an objective solves it first (all points when there are fewer)."""
-_GLOBAL_EVERY = 1
-"""The anchors at which design()'s own (global) search runs besides the continuation: every one."""
 GLOBAL_MIN_SPAN = 1.0 / 8.0
 """A refinement's new anchor in an interval narrower than this share of the first anchors' spacing
 is continued from both ends only (when that meets the floor): design()'s global search has run at
@@ -162,9 +160,10 @@ SETTLING_BAND_SWEEP = 0.02 * (1.0 - SWEEP_BAND_MARGIN)
 """The band the segment's designs are judged against: the anchors' (an anchor could be such a design)."""
 LOCAL_TOL = 1e-4
 """The continuation's zoom ends at this step (log coordinates); design()'s global search at 1e-5."""
-REFINE_IN_BATCHES = True
-"""The refinement's local searches of a round in one batch (the same result as one by one, about
-1.5 x faster on Table I's 1e6-point D sweep); False: one by one, the reference (tests)."""
+SOLVE_IN_BATCHES = True
+"""design()'s search at every first anchor in one batch, and each round of the refinement's local
+and global searches in batches (the same result as one by one); False: every search one by one, the
+reference (tests)."""
 
 _UNITS = {"k_env": "N/m", "d_env": "N s/m"}
 _FIELDS = ("alpha_g", "c_f", "xi", "wn", "k", "p", "eta", "gamma")
@@ -1396,15 +1395,36 @@ def _objective_plan(env: Env, base, variable: str, v: np.ndarray, ranks: _Ranks)
 
     floor_m = obj_m.min_damping * (1.0 - 1e-9)
 
-    def solve(inp, start=None):
-        solves[0] += 1
-        kw = dict(start=start, start_step=0.02, tol=LOCAL_TOL) if start is not None else \
-            dict(seeds=dsg.paper_seed(inp))
-        r = ob.optimise(inp, obj_m, band_margin=margin, **kw)
-        if obj_m is not obj and (r is None or (not r.floor_met and r.least_damping >= floor)):
-            # the raised floor out of reach, the user's not (the best damped meets it): the user's
-            r = better(r, ob.optimise(inp, obj, band_margin=margin, **kw))
-        return r
+    def solve_many(xs, starts):
+        """The solutions at the values ``xs`` of the swept variable: from ``starts[i]`` (a local
+        search, step 0.02, zoomed to :data:`LOCAL_TOL`), or, where it is None, design()'s own search
+        (the paper's design a seed); with the raised floor, and where that is out of reach but the
+        user's is not (the best damped meets it), the better with the user's.  In batches
+        (:func:`rfob_cli.synthesis.objective.optimise_batch`): the same to the bit as one by one."""
+        solves[0] += len(xs)
+        out: list = [None] * len(xs)
+        seeds = {i: dsg.paper_seed(at(xs[i])) for i, st in enumerate(starts) if st is None}  # once a point
+        for local in (True, False):
+            ids = [i for i, st in enumerate(starts) if (st is not None) == local]
+            if not ids:
+                continue
+
+            def batch(objective, ids):
+                kw = dict(start_step=0.02, tol=LOCAL_TOL) if local else dict(seeds=[seeds[i] for i in ids])
+                return ob.optimise_batch(base, objective, [starts[i] for i in ids],
+                                         **{variable: [float(xs[i]) for i in ids]}, band_margin=margin, **kw)
+
+            rs = batch(obj_m, ids)
+            if obj_m is not obj:
+                again = [q for q, r in enumerate(rs) if r is None or (not r.floor_met and r.least_damping >= floor)]
+                for q, r in zip(again, batch(obj, [ids[q] for q in again]) if again else ()):
+                    rs[q] = better(rs[q], r)
+            for i, r in zip(ids, rs):
+                out[i] = r
+        return out
+
+    def solve(x, start=None):
+        return solve_many([x], [start])[0]
 
     def better(a, b):
         if a is None:
@@ -1420,20 +1440,8 @@ def _objective_plan(env: Env, base, variable: str, v: np.ndarray, ranks: _Ranks)
         r = None
         for side in sides:
             if side is not None:
-                r = better(r, solve(at(x), (side.xi, side.second)))
+                r = better(r, solve(x, (side.xi, side.second)))
         return r
-
-    def solve_local(xs, starts):
-        """``[solve(at(x), start) for x, start in zip(xs, starts)]``, the same to the bit, the local
-        searches in one batch (:func:`rfob_cli.synthesis.objective.optimise_local`)."""
-        solves[0] += len(xs)
-        rs = ob.optimise_local(base, obj_m, starts, **{variable: xs}, start_step=0.02, tol=LOCAL_TOL,
-                               band_margin=margin)
-        for i, r in enumerate(rs):
-            if obj_m is not obj and (r is None or (not r.floor_met and r.least_damping >= floor)):
-                rs[i] = better(r, ob.optimise(at(xs[i]), obj, band_margin=margin, start=starts[i], start_step=0.02,
-                                              tol=LOCAL_TOL))
-        return rs
 
     def refine(keys, bad, segment_only, starts):
         """Solve at the middles of the intervals ``bad`` (right anchors' places in ``keys``, worst
@@ -1443,19 +1451,19 @@ def _objective_plan(env: Env, base, variable: str, v: np.ndarray, ranks: _Ranks)
         (``starts``) where only those designs flagged the interval; then, unless that met the floor,
         continued from both anchors, and design()'s own search (the best kept), that one only while
         the interval is wide or the floor is missed.  The budget :data:`MAX_SOLVES` stops the round
-        after the interval that reaches it.  The local searches of a round run in batches
-        (:func:`solve_local`); the result is that of solving the intervals one by one in order."""
+        after the interval that reaches it.  The searches of a round run in batches
+        (:func:`solve_many`); the result is that of solving the intervals one by one in order."""
         mids = {jb: (int(keys[jb - 1]) + int(keys[jb])) // 2 for jb in bad}
         x_of = {jb: ranks.uniq(mids[jb]) for jb in bad}
-        if not REFINE_IN_BATCHES:  # one by one: the reference of the batches (tests)
+        if not SOLVE_IN_BATCHES:  # one by one: the reference of the batches (tests)
             done = []
             for jb in bad:
                 a, b = int(keys[jb - 1]), int(keys[jb])
-                r = solve(at(x_of[jb]), starts[mids[jb]]) if jb in segment_only else None
+                r = solve(x_of[jb], starts[mids[jb]]) if jb in segment_only else None
                 if r is None or not r.floor_met:
                     r = better(r, continued(x_of[jb], (res[a], res[b])))
                     if r is None or not r.floor_met or b - a >= global_span:
-                        r = better(r, solve(at(x_of[jb])))
+                        r = better(r, solve(x_of[jb]))
                 res[mids[jb]] = r
                 done.append(jb)
                 if solves[0] >= MAX_SOLVES:
@@ -1464,17 +1472,13 @@ def _objective_plan(env: Env, base, variable: str, v: np.ndarray, ranks: _Ranks)
         r_of = dict.fromkeys(bad)
         count = dict.fromkeys(bad, 0)
         first = [jb for jb in bad if jb in segment_only]
-        local = [jb for jb in first if starts[mids[jb]] is not None]
-        for jb, r in zip(local, solve_local([x_of[jb] for jb in local], [starts[mids[jb]] for jb in local])):
+        for jb, r in zip(first, solve_many([x_of[jb] for jb in first], [starts[mids[jb]] for jb in first])):
             r_of[jb] = r
-        for jb in first:
             count[jb] += 1
-            if starts[mids[jb]] is None:
-                r_of[jb] = solve(at(x_of[jb]))
         second = [jb for jb in bad if r_of[jb] is None or not r_of[jb].floor_met]
         jobs = [(jb, side) for jb in second for side in (res[int(keys[jb - 1])], res[int(keys[jb])])
                 if side is not None]
-        found = solve_local([x_of[jb] for jb, _ in jobs], [(side.xi, side.second) for _, side in jobs])
+        found = solve_many([x_of[jb] for jb, _ in jobs], [(side.xi, side.second) for _, side in jobs])
         cont = dict.fromkeys(second)
         for (jb, _), r in zip(jobs, found):
             cont[jb] = better(cont[jb], r)
@@ -1492,20 +1496,21 @@ def _objective_plan(env: Env, base, variable: str, v: np.ndarray, ranks: _Ranks)
             if total >= MAX_SOLVES:
                 break
         solves[0] = total - sum(jb in wide for jb in done)
+        glob = [jb for jb in done if jb in wide]
+        for jb, r in zip(glob, solve_many([x_of[jb] for jb in glob], [None] * len(glob))):
+            r_of[jb] = better(r_of[jb], r)
         for jb in done:
-            if jb in wide:
-                r_of[jb] = better(r_of[jb], solve(at(x_of[jb])))
             res[mids[jb]] = r_of[jb]
         return done
 
     res: dict = {}
+    xa = [ranks.uniq(u) for u in ia]
+    # design()'s own search at every anchor, in one batch
+    own = solve_many(xa, [None] * len(xa)) if SOLVE_IN_BATCHES else [solve(x) for x in xa]
     prev = None
     for j, u in enumerate(ia):
-        inp = at(ranks.uniq(u))
-        r = solve(inp, (prev.xi, prev.second)) if prev is not None else None
-        if r is None or j % _GLOBAL_EVERY == 0 or j == ia.size - 1:
-            r = better(r, solve(inp))  # design()'s own search
-        res[int(u)] = prev = r
+        r = solve(xa[j], (prev.xi, prev.second)) if prev is not None else None
+        res[int(u)] = prev = better(r, own[j])
     for j in range(ia.size - 2, -1, -1):
         nxt = res[int(ia[j + 1])]
         if nxt is not None:
