@@ -681,7 +681,7 @@ def optimise(inp, objective: Objective, start: tuple[float, float] | None = None
     :data:`_VERIFY_MARGIN_MAX` and more (the sweep's) are not checked: they are 30 times the error
     measured there, and the figure is the search's, at the band they narrow.
     """
-    return _drive([_optimise_steps(inp, objective, start, start_step, tol, seeds, band_margin)], [inp])[0]
+    return _drive([_optimise_steps(inp, objective, start, start_step, tol, seeds, band_margin)], [inp], inp)[0]
 
 
 def optimise_batch(base, objective: Objective, starts, *, k_env=None, d_env=None, seeds=None,
@@ -727,7 +727,7 @@ def optimise_batch(base, objective: Objective, starts, *, k_env=None, d_env=None
     return _drive(searches, inputs, base)
 
 
-def _drive(searches, inputs, base=None) -> list:
+def _drive(searches, inputs, base) -> list:
     """Run the generator searches ``searches`` (at ``inputs``, which differ from ``base`` in their
     environment only) to their ends, and return what each returns.
 
@@ -777,18 +777,11 @@ def _drive(searches, inputs, base=None) -> list:
 
 
 def _optimise_steps(inp, objective: Objective, start, start_step, tol, seeds, band_margin):
-    """:func:`optimise` as a generator (:func:`_drive`): the search, then its check."""
-    found = yield from _search_steps(inp, objective, start, start_step, tol, seeds, band_margin)
-    return (yield from _verified_steps(
-        inp, objective, found, band_margin,
-        lambda margin: _search_steps(inp, objective, start, start_step, tol, seeds, margin)))
-
-
-def _verified_steps(inp, objective: Objective, found: Optimum | None, band_margin: float, search):
-    """:func:`optimise`'s check of the search's result ``found`` (``search(margin)``: the search again
-    with a wider band margin, a generator); a generator returning the Optimum or None."""
+    """:func:`optimise` as a generator (:func:`_drive`): the search, then its check of the result
+    (the search again with a wider band margin where the fine scan finds the force later)."""
     from dataclasses import replace
 
+    found = yield from _search_steps(inp, objective, start, start_step, tol, seeds, band_margin)
     if objective.name not in ("fast", "settling-time") or band_margin >= _VERIFY_MARGIN_MAX:
         return found
     fallback = None
@@ -804,7 +797,7 @@ def _verified_steps(inp, objective: Objective, found: Optimum | None, band_margi
             fallback = checked  # its true figure
         if attempt < _VERIFY_RETRIES:
             band_margin *= 4.0
-            found = yield from search(band_margin)
+            found = yield from _search_steps(inp, objective, start, start_step, tol, seeds, band_margin)
     return fallback
 
 
