@@ -1189,3 +1189,26 @@ def test_sweep_continuity():
             assert mine <= 1.10 * glob, (r.k_env[i], mine, glob)
         else:
             assert z_sweep >= z_glob - 1e-3
+
+
+@pytest.mark.xfail(strict=True, reason="not resolved: design()'s global search (and the brute force above) miss "
+                   "the narrow end of a fast branch that the sweep's strips follow: 1.68 x (issue 9)")
+def test_design_finds_the_end_of_a_fast_branch():
+    # 0.35 kg, D = 15 N s/m, g_v = 2000 rad/s: design() settles in 6.2 ms at K = 94.5 N/m and in 10.6 ms
+    # at 94.9071 N/m (the brute force 10.63 ms); continued from K = 94.5 N/m (a local search, first step
+    # 0.002, as the sweep's strips), an admissible design settles in 6.31 ms there at a least damping of
+    # 0.466 (both by this file's references), so design() there is 1.68 x an admissible design
+    near = rfob.design(**env_kwargs((0.35, 15.0, 94.5, 2000.0)))
+    case = (0.35, 15.0, 94.9071, 2000.0)
+    dsg = rfob.design(**env_kwargs(case))
+    inp = dsg.inputs
+    found = ob.optimise(inp, inp.objective, start=(near.xi, near.k), start_step=0.002, tol=1e-4)
+    c = ob.candidates(inp, [found.xi], [found.second])
+    assert c.ok[0] and found.floor_met
+    m, d, k, gv = case
+    poles, num = model(m, d, k, float(c.alpha_g[0]), float(c.c_f[0]))
+    ts_cont = float(settling(poles, num)[0])
+    z_cont = float(least_damping(vf_poles(m, d, k, gv, float(c.alpha_g[0]), float(c.c_f[0])))[0])
+    assert z_cont >= FLOOR and ts_cont < 0.0065, (ts_cont, z_cont)  # the continued design: admissible, fast
+    ts, _ = chosen(case, dsg)
+    assert ts <= 1.10 * ts_cont, (ts, ts_cont)

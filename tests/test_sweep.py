@@ -489,32 +489,38 @@ def test_where_the_set_becomes_empty_the_sweep_follows_design_to_neighbouring_po
         assert r.feasible[i] or r.status[i] == sw.INADMISSIBLE_PARAMETER, (v[i], r.status[i])
 
 
-# the strips: a jump of the figure, moved by the sweep's margins (issue 9)
+# the strips: a jump of the figure, moved by the sweep's margins, and solved point by point (issue 9)
 STRIP = (19.5, 20.3, 201)
 """Table I, K swept: design()'s optimum keeps a peak of the tail just inside the 2 % band up to K of
-about 19.94 N/m, the sweep's, solved with its margins, only up to about 19.87 N/m (then 1.9 x
-design()'s settling time; measured by a 20,000-point sweep over 10..1e6 N/m; with eq. (28)'s F_hat
-as the figure the strip was 20.68-20.82 N/m, 1.72 x)."""
+about 19.94 N/m, the optimum of the sweep's margined objective only up to about 19.87 N/m (then 1.9 x
+design()'s settling time; measured by a 20,000-point sweep over 10..1e6 N/m; with eq. (28)'s F_hat as
+the figure the strip was 20.68-20.82 N/m, 1.72 x).  The sweep solves design()'s objective at the
+points beyond the jump it finds first (sweep.strip), so its jump is design()'s."""
 
 
-@functools.lru_cache(maxsize=1)
-def _strip_figures():
-    """Per checked point of a K sweep across :data:`STRIP`: the value, and the eq. (28) settling times
-    of the sweep's design, of design()'s and of the optimum of the sweep's own (margined) objective."""
+def _margined_optimum(inp):
+    """The optimum of the sweep's anchors' objective (raised floor, narrowed band) at ``inp``."""
     from dataclasses import replace
 
     from rfob_cli.synthesis import objective as ob
 
+    obj_m = replace(inp.objective, min_damping=inp.objective.min_damping + sw.SWEEP_FLOOR_MARGIN)
+    om = ob.optimise(inp, obj_m, band_margin=sw.SWEEP_BAND_MARGIN, seeds=dsg.paper_seed(inp))
+    return ob.candidates(inp, [om.xi], [om.second])
+
+
+@functools.lru_cache(maxsize=1)
+def _strip_figures():
+    """Per checked point of a K sweep across :data:`STRIP`: the value, the eq. (28) settling times of
+    the sweep's design, of design()'s and of the optimum of the sweep's own (margined) objective, and
+    the sweep's design's least damping with g_v."""
     v = env_range(*STRIP)
     r = _sweep("stiff-damping", v, variable="k_env")
     args = lambda k: ("stiff-damping", TABLE_I.mass_kg, TABLE_I.d_env_n_s_per_m, k, TABLE_I.g_v_rad_s)  # noqa: E731
     rows = []
     for i in range(0, v.size, 5):
         d = design(_make_inputs("stiff-damping", k_env=float(v[i])))
-        inp = d.inputs
-        obj_m = replace(inp.objective, min_damping=inp.objective.min_damping + sw.SWEEP_FLOOR_MARGIN)
-        om = ob.optimise(inp, obj_m, band_margin=sw.SWEEP_BAND_MARGIN, seeds=dsg.paper_seed(inp))
-        c = ob.candidates(inp, [om.xi], [om.second])
+        c = _margined_optimum(d.inputs)
         ts_s, z_s = _reference_figures(*args(float(v[i])), r.alpha_g[i], r.c_f[i])
         ts_d, _ = _reference_figures(*args(float(v[i])), d.loop.alpha_g_rad_s, d.loop.c_f_per_kg)
         ts_m, _ = _reference_figures(*args(float(v[i])), float(c.alpha_g[0]), float(c.c_f[0]))
@@ -522,33 +528,86 @@ def _strip_figures():
     return r, np.array(rows)
 
 
-def test_objective_sweep_strips_are_jumps_moved_by_its_margins():
+def test_objective_sweep_solves_design_s_objective_in_a_strip():
     """The sweep's anchors solve the fast objective against the band narrowed by SWEEP_BAND_MARGIN and
     with the floor raised by SWEEP_FLOOR_MARGIN, so that the designs interpolated between them stay
     in the true band and above the floor.  Where design()'s optimum sits within those margins of a
-    jump of the figure (a peak of the tail crossing the band), the sweep's figure jumps first: a
-    strip where the sweep is up to 1.93 x design() (measured 19.876-19.936 N/m; 20.68-20.82 N/m and
-    1.72 x with eq. (28)'s F_hat as the figure).  Pinned here: at
-    every checked point the sweep's design is its margined objective's optimum (within 1 %, and above
-    the floor), and every point slower than design() by more than JUMP_RATIO lies within 1 % in K
-    above a jump the sweep reports."""
+    jump of the figure (a peak of the tail crossing the band), the margined objective's figure jumps
+    first (measured 19.876-19.936 N/m, up to 1.93 x design()): there the sweep solves design()'s
+    objective point by point.  Pinned here: at every checked point outside that strip the sweep's
+    design is its margined objective's optimum (within 1 %, above the raised floor); in the strip
+    (4 checked points, the margined optimum 1.9 x slower) it is design()'s figure within 1 %, above
+    the user's floor; the jump the sweep reports is design()'s (19.94-19.96 N/m)."""
     from test_objective import FLOOR
 
     r, rows = _strip_figures()
     k, ts_s, ts_d, ts_m, z_s = rows.T
-    assert np.all(z_s >= FLOOR - 1e-6), z_s
-    assert_allclose(ts_s, ts_m, rtol=0.01)
-    starts = np.array([j["k_env_from"] for j in r.jumps])
-    for kk in k[ts_s > sw.JUMP_RATIO * ts_d]:
-        below = starts[starts <= kk]
-        assert below.size and kk <= 1.01 * below.max(), (kk, starts)
+    in_strip = ts_m > sw.JUMP_RATIO * ts_s
+    assert_allclose(k[in_strip], [19.87599, 19.89598, 19.91599, 19.93602], rtol=1e-5)
+    assert_allclose(ts_s[~in_strip], ts_m[~in_strip], rtol=0.01)
+    assert np.all(z_s[~in_strip] >= FLOOR + sw.SWEEP_FLOOR_MARGIN - 1e-6), z_s
+    assert_allclose(ts_s[in_strip], ts_d[in_strip], rtol=0.01)
+    assert np.all(z_s[in_strip] >= FLOOR - 1e-6), z_s
+    assert len(r.jumps) == 1 and 19.936 < r.jumps[0]["k_env_from"] < r.jumps[0]["k_env_to"] < 19.956, r.jumps
 
 
-@pytest.mark.xfail(strict=True, reason="not resolved: the strips (above): the sweep's margins move the jump of "
-                   "the figure by 0.4 % in K, and there the sweep is up to 1.93 x design()")
 def test_objective_sweep_across_a_strip_is_within_10_percent_of_design():
     _, rows = _strip_figures()
     assert np.all(rows[:, 1] <= SETTLING_RATIO * rows[:, 2]), rows
+
+
+def test_a_strip_between_verified_samples_is_solved_at_every_point():
+    # 100,000 points over 10..1e3 N/m: the samples (VERIFY_POINTS) 6 points apart, so the margined
+    # jump lies between two of them, among interpolated designs; every point from the fast side on
+    # is solved (about 90 in the strip), and the sweep's figure follows design()'s across it
+    v = env_range(10.0, 1e3, 100_000)
+    r = _sweep("stiff-damping", v, variable="k_env")
+    assert v.size > 5 * sw.VERIFY_POINTS
+    near = [j for j in r.jumps if 19.0 < j["k_env_from"] < 21.0]
+    assert len(near) == 1 and 19.936 < near[0]["k_env_from"] < 19.956, r.jumps
+    lo, hi = np.searchsorted(v, [19.80, 20.05])
+    args = lambda k: ("stiff-damping", TABLE_I.mass_kg, TABLE_I.d_env_n_s_per_m, k, TABLE_I.g_v_rad_s)  # noqa: E731
+    fast = 0
+    for i in np.linspace(lo, hi, 26).astype(int):
+        d = design(_make_inputs("stiff-damping", k_env=float(v[i])))
+        ts_s, _ = _reference_figures(*args(float(v[i])), r.alpha_g[i], r.c_f[i])
+        ts_d, _ = _reference_figures(*args(float(v[i])), d.loop.alpha_g_rad_s, d.loop.c_f_per_kg)
+        assert ts_s <= SETTLING_RATIO * ts_d, (v[i], ts_s, ts_d)
+        fast += ts_d < 0.015  # design()'s fast side of its jump
+    assert fast >= 15, fast
+
+
+@pytest.mark.parametrize("budget", [2, 0])
+def test_a_strip_the_budget_cuts_is_reported_at_its_jump(budget, monkeypatch):
+    # two points of the strip's four solved, or none (the jump's strip left unsolved): the jump left
+    # after them is one the margins may have moved, and says so
+    monkeypatch.setattr(sw, "MAX_STRIP_POINTS", budget)
+    r = _sweep("stiff-damping", env_range(*STRIP), variable="k_env")
+    assert len(r.jumps) == 1 and r.jumps[0]["cause"] == sw.STRIP_CUT_CAUSE, r.jumps
+    assert (19.86 if budget else 19.85) < r.jumps[0]["k_env_from"] < (19.88 if budget else 19.86), r.jumps
+    # the strip's designs, past the margined jump (19.856-19.860 N/m) at design()'s figure
+    solved = np.flatnonzero((r.k_env > 19.858) & (r.settling_time_s < 0.0121))
+    assert solved.size == budget, r.settling_time_s[(r.k_env > 19.8) & (r.k_env < 20.0)]
+
+
+def test_a_strip_left_of_a_jump_is_solved():
+    # Table I, D swept over 1e-3..1e3 N s/m (20,000 points): the figure jumps down (fast on the right)
+    # near D = 4.47 N s/m; the margined anchors' fast side is at 4.5038, design()'s jump at 4.4728-4.4759:
+    # the strip's points are solved leftwards (d = -1), and the sweep there is within 10 % of design()
+    # (or faster: at 4.4728 and 4.4759 the continued branch outlasts design()'s search, 0.47 x)
+    v = env_range(1e-3, 1e3, 20000, parameter="d_env")
+    r = _sweep("stiff-damping", v, variable="d_env")
+    near = [j for j in r.jumps if 4.4 < j["d_env_from"] < 4.6]
+    assert len(near) == 1 and near[0]["figure_to"] < near[0]["figure_from"] / sw.JUMP_RATIO, r.jumps
+    assert 4.46 < near[0]["d_env_to"] < 4.48, near
+    args = lambda d: ("stiff-damping", TABLE_I.mass_kg, d, TABLE_I.k_env_n_per_m, TABLE_I.g_v_rad_s)  # noqa: E731
+    idx = np.flatnonzero((v >= near[0]["d_env_to"]) & (v <= 4.51))
+    assert idx.size >= 10
+    for i in idx:
+        d = design(_make_inputs("stiff-damping", d_env=float(v[i])))
+        ts_s, z_s = _reference_figures(*args(float(v[i])), r.alpha_g[i], r.c_f[i])
+        ts_d, _ = _reference_figures(*args(float(v[i])), d.loop.alpha_g_rad_s, d.loop.c_f_per_kg)
+        assert ts_s <= SETTLING_RATIO * ts_d and ts_s < 0.0085 and z_s >= 0.4 - 1e-6, (v[i], ts_s, ts_d, z_s)
 
 
 # ---------------------------------------------------------------- alpha g interpolated where (xi, k) leave the set

@@ -686,7 +686,7 @@ def optimise(inp, objective: Objective, start: tuple[float, float] | None = None
 
 def optimise_batch(base, objective: Objective, starts, *, k_env=None, d_env=None, seeds=None,
                    start_step: float = 0.05, tol: float = 1e-5,
-                   band_margin: float = _BAND_MARGIN) -> list[Optimum | None]:
+                   band_margin: float = _BAND_MARGIN, verify: bool = True) -> list[Optimum | None]:
     """:func:`optimise` for many environments at once, the searches' evaluations in shared batches.
 
     Parameters
@@ -703,6 +703,9 @@ def optimise_batch(base, objective: Objective, starts, *, k_env=None, d_env=None
         Per search, :func:`optimise`'s ``seeds`` (None: none).
     start_step, tol, band_margin : float
         As :func:`optimise`, for every search.
+    verify : bool, optional
+        False: no check of the results by the finer scan (the caller checks them, in one batch);
+        each result is then the search's, its figure at the narrowed band.
 
     Returns
     -------
@@ -723,7 +726,7 @@ def optimise_batch(base, objective: Objective, starts, *, k_env=None, d_env=None
                    **({} if d_env is None else {"d_env": float(d_env[i])}))
         inputs.append(replace(base, **env) if env else base)
     searches = [_optimise_steps(inputs[i], objective, starts[i], start_step, tol,
-                                () if seeds is None else seeds[i], band_margin) for i in range(n)]
+                                () if seeds is None else seeds[i], band_margin, verify) for i in range(n)]
     return _drive(searches, inputs, base)
 
 
@@ -776,13 +779,13 @@ def _drive(searches, inputs, base) -> list:
     return out
 
 
-def _optimise_steps(inp, objective: Objective, start, start_step, tol, seeds, band_margin):
+def _optimise_steps(inp, objective: Objective, start, start_step, tol, seeds, band_margin, verify=True):
     """:func:`optimise` as a generator (:func:`_drive`): the search, then its check of the result
     (the search again with a wider band margin where the fine scan finds the force later)."""
     from dataclasses import replace
 
     found = yield from _search_steps(inp, objective, start, start_step, tol, seeds, band_margin)
-    if objective.name not in ("fast", "settling-time") or band_margin >= _VERIFY_MARGIN_MAX:
+    if not verify or objective.name not in ("fast", "settling-time") or band_margin >= _VERIFY_MARGIN_MAX:
         return found
     fallback = None
     for attempt in range(_VERIFY_RETRIES + 1):
@@ -831,7 +834,7 @@ def _search_steps(inp, objective: Objective, start: tuple[float, float] | None =
     def run(xs, ss):
         cost, metric, zeta = yield xs, ss, state["obj"], band_margin
         if np.isfinite(zeta).any():
-            i = int(np.nanargmax(zeta))
+            i = int(np.argmax(np.where(np.isnan(zeta), -np.inf, zeta)))  # np.nanargmax, without its checks
             if zeta[i] > state["zeta"]:
                 state["zeta"], state["at"] = float(zeta[i]), (float(xs[i]), float(ss[i]))
         return cost, metric, zeta
@@ -1002,7 +1005,7 @@ def _zoom(run, centres, cc, h, lo, hi, free, tol):
                                    indexing="ij"), axis=-1).reshape(-1, 2)
     rows = np.arange(n_start)
     while h.max() > tol:
-        trial = np.clip(centres[:, None, :] + offsets[None, :, :] * h, lo, hi)
+        trial = np.minimum(np.maximum(centres[:, None, :] + offsets[None, :, :] * h, lo), hi)  # np.clip's values
         tc, _, _ = yield from run(np.exp(trial[..., 0].ravel()), np.exp(trial[..., 1].ravel()))
         tc = tc.reshape(n_start, -1)
         j = np.argmin(tc, axis=1)

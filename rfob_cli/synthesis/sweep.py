@@ -128,7 +128,8 @@ RULE_TEXT = {
     RULE_A: "Sec. IV-C Rule A: eta fixed, k the root of (A3) nearest 1",
     RULE_B: "Sec. IV-C Rule B: (35) upper bound met with equality, k from (39), eta from (36)",
     RULE_OBJECTIVE: ("the objective of the inputs (rfob design --objective), solved at the anchor points; "
-                     "between anchors xi and k (gamma for damping) interpolated in log of the swept variable; "
+                     "between anchors xi and k (gamma for damping) interpolated in log of the swept variable "
+                     "(beyond a jump of the figure that the anchors' margins moved, solved at every point); "
                      "every constraint evaluated at every point"),
 }
 MAX_ANCHORS = 32
@@ -158,6 +159,29 @@ DENSE_SPACINGS = 2.0
 """An interval of anchors at most this many sample spacings wide has every point verified."""
 SETTLING_BAND_SWEEP = 0.02 * (1.0 - SWEEP_BAND_MARGIN)
 """The band the segment's designs are judged against: the anchors' (an anchor could be such a design)."""
+STRIP_FIRST = 8
+"""Points beyond a jump of the figure solved first with design()'s objective (doubled while the last is faster)."""
+MAX_STRIP_POINTS = 4096
+"""Points of one sweep its strips may solve (design()'s objective, one search a point)."""
+STRIP_SMOOTH = 1.1
+STRIP_CALM = 3
+"""A jump's strip is solved where the :data:`STRIP_CALM` steps between evaluated points on each side of
+it change the figure by at most :data:`STRIP_SMOOTH` (a jump between two smooth branches)."""
+STRIP_WINDOW = 512
+"""At most this many points of a strip solved together (the memory of their searches' batches)."""
+STRIP_STEP = 0.002
+"""The first step (log coordinates) of a strip's local searches, each from a neighbour's solution: the
+fast branch's valley narrows near its end, and a wider step leaves it for the slow one."""
+STRIP_GLOBAL_COST = 16
+"""design()'s search at the end of a strip, counted as this many points of :data:`MAX_STRIP_POINTS`."""
+STRIP_CUT_CAUSE = ("the sweep's margins may have moved design()'s jump: design()'s objective was not solved "
+                   "beyond it, or at as many points as the budget allows (MAX_STRIP_POINTS), all of them faster: "
+                   "sweep fewer points here")
+"""The cause of a jump where :data:`MAX_STRIP_POINTS` stopped a strip, or left it unsolved."""
+STRIP_MAX_RATIO = 10.0
+"""A jump of the figure by more than this is no peak of the tail crossing the band (whose settling time
+moves to a neighbouring peak's); its strip is not solved (the near-cancelled designs of D/M >> g_v
+jump by 1e6)."""
 LOCAL_TOL = 1e-4
 """The continuation's zoom ends at this step (log coordinates); design()'s global search at 1e-5."""
 SOLVE_IN_BATCHES = True
@@ -1310,8 +1334,8 @@ def _objective_plan(env: Env, base, variable: str, v: np.ndarray, ranks: _Ranks)
     response's tail touches the band, and with the margin the designs
     interpolated between anchors stay inside the true band (it costs little
     where the optimum moves smoothly; near a jump of the figure, where design()'s optimum keeps a
-    peak of the tail inside the band by less than the margin, the sweep's figure jumps earlier: Table
-    I, K = 19.876-19.936 N/m, 1.93 x design()); for the same reason the damping
+    peak of the tail inside the band by less than the margin, the margined figure jumps earlier: Table
+    I, K = 19.876-19.936 N/m, 1.93 x design(); the strips, below); for the same reason the damping
     floor is raised by :data:`SWEEP_FLOOR_MARGIN` (the user's floor where the
     raised one cannot be met).  A sweep of at most :data:`MAX_ANCHORS` distinct
     values is all anchors, solved without the margins (as design() solves).
@@ -1353,6 +1377,17 @@ def _objective_plan(env: Env, base, variable: str, v: np.ndarray, ranks: _Ranks)
     replacement too.  Between the verified points of a wide interval of a
     sweep larger than :data:`VERIFY_POINTS` the design is interpolated, not
     verified.
+
+    The strips (with the fast objective, no ``eta`` given): beyond the fast side of each jump of the
+    figure by :data:`JUMP_RATIO` to :data:`STRIP_MAX_RATIO` between two smooth branches (the
+    :data:`STRIP_CALM` steps between evaluated points on each side within :data:`STRIP_SMOOTH`),
+    design()'s own objective (the user's floor, its band, its finer check) is solved point by point
+    (:func:`strip`, up to :data:`MAX_STRIP_POINTS`), and where it settles more than
+    :data:`JUMP_RATIO` times faster than the sweep's design its design replaces it: the jump reported
+    is then design()'s (or later, where the continued branch outlasts what design()'s global search
+    finds).  A jump whose strip the budget stopped or left unsolved says so
+    (:data:`STRIP_CUT_CAUSE`).  At those points ``settling_time_s`` is the larger of the search's scan
+    and the finer one (design()'s figure); elsewhere the scan's.
 
     Global (over the whole range, whatever the spans): the anchors and their
     refinement, the verified samples, the points where the budget left a
@@ -1516,14 +1551,26 @@ def _objective_plan(env: Env, base, variable: str, v: np.ndarray, ranks: _Ranks)
         if nxt is not None:
             res[int(ia[j])] = better(res[int(ia[j])], continued(ranks.uniq(ia[j]), (nxt,)))
 
+    last_keys: list = [None, None]  # the keys of the last anchor_arrays, and its arrays
+
+    def anchor_arrays(keys):
+        """Whether each anchor of ``keys`` has a design, its ``(xi, k)`` (``(xi, gamma)``; NaN without
+        one) and the log of its value; kept for the last ``keys`` (an anchor's design never changes once
+        it is interpolated from: the refinement adds anchors, the interpolation reads them)."""
+        tag = keys.tobytes()
+        if last_keys[0] != tag:
+            rl = [res[k] for k in keys.tolist()]
+            good = np.array([r is not None for r in rl])
+            sol = np.array([[r.xi, r.second] if r is not None else [np.nan, np.nan] for r in rl]).reshape(-1, 2)
+            last_keys[:] = [tag, (good, sol, np.log(ranks.uniq(keys)))]
+        return last_keys[1]
+
     def interpolate(keys, sel, at_w=None):
         """The interpolated designs at the points ``sel`` (indices into v), anchors ``keys`` (ranks);
         ``at_w``: the weight of the right anchor instead of the point's place between them (a design
         of the segment between the anchors' designs, at the point's environment)."""
-        rl = [res[int(k)] for k in keys]
-        good = np.array([r is not None for r in rl])
-        sol = np.array([[r.xi, r.second] if r is not None else [np.nan, np.nan] for r in rl])
-        la, n_a, ls_ = np.log(ranks.uniq(keys)), keys.size, np.log(v[sel])
+        good, sol, la = anchor_arrays(keys)
+        n_a, ls_ = keys.size, np.log(v[sel])
         kk_s, dd_s = kk_at(sel), dd_at(sel)
         m = sel.size
         j = np.clip(np.searchsorted(keys, ranks.pos(sel)), 1, max(n_a - 1, 1))
@@ -1874,6 +1921,8 @@ def _objective_plan(env: Env, base, variable: str, v: np.ndarray, ranks: _Ranks)
     fix_r = ranks_s[fl]  # the ranks whose design is replaced (sorted), by fix_c; valid there: fix_valid
     if fl.size:
         fix_valid, fix_c, fig_s[fl], zeta_s[fl] = replacements(keys, fl)
+    else:
+        fix_valid, fix_c = np.zeros(0, bool), None
 
     def designs(sel):
         """The designs at the points ``sel``: interpolated, or the replacement of their rank."""
@@ -1886,20 +1935,191 @@ def _objective_plan(env: Env, base, variable: str, v: np.ndarray, ranks: _Ranks)
             valid[hit] = fix_valid[q[hit]]
         return r, valid & c.ok, valid & ~c.ok, c
 
-    # the figures at anchors that are not samples (a sweep of more than VERIFY_POINTS points)
-    extra = np.setdiff1d(keys, ranks_s)
-    fig_e, zeta_e = key_figures(extra)
+    def evaluated_points():
+        """The ranks of the samples and anchors, in order, and their figures and least dampings."""
+        extra = np.setdiff1d(keys, ranks_s)  # anchors that are not samples (a sweep of more than VERIFY_POINTS)
+        fig_e, zeta_e = key_figures(extra)
+        ev = np.concatenate([ranks_s, extra])
+        order = np.argsort(ev)
+        return ev[order], np.concatenate([fig_s, fig_e])[order], np.concatenate([zeta_s, zeta_e])[order]
+
+    def fine_figures(c, kk, dd, metric):
+        """The 2 % settling times of the designs ``c`` by :func:`optimise`'s check (the scan 16 times
+        finer), where that is within 0.1 % of the search's ``metric``; inf where it is later."""
+        out = np.full(c.xi.size, np.nan)
+        idx = np.flatnonzero(c.ok)
+        if idx.size:
+            sub = c.take(idx)
+            poles, z, w = ob.force_model(base, sub, k_env=None if env is Env.DAMPING else kk[idx],
+                                         d_env=np.nan_to_num(dd[idx], nan=0.0) if env is not Env.STIFF else 0.0)
+            true = ob.settling_times(poles, z, ob.SETTLING_BAND, w, resolution=ob._VERIFY_RESOLUTION)
+            out[idx] = np.where(true <= metric[idx] * (1.0 + 1e-3), true, np.inf)
+        return out
+
+    def judged_strip(pts, found):
+        """The solutions ``found`` (Optimum or None) at the points of ranks ``pts``: their designs,
+        figures (design()'s check by its finer scan included), least dampings, and where each settles
+        more than :data:`JUMP_RATIO` times faster than the sweep's design there (or that one is not
+        admissible or misses the floor)."""
+        sel = ranks.first(pts)
+        kk_p, dd_p = kk_at(sel), dd_at(sel)
+        _, ok_p, _, c_p = designs(sel)
+        c_p.ok[:] &= ok_p
+        f_p, z_p = _figures(env, base, c_p, kk_p, dd_p)
+        xs = np.array([r.xi if r is not None else np.nan for r in found])
+        ss = np.array([r.second if r is not None else np.nan for r in found])
+        c_n = ob.candidates(base, xs, ss, k_env=None if env is Env.DAMPING else kk_p,
+                            d_env=None if env is Env.STIFF else dd_p)
+        c_n.ok[:] &= np.array([r is not None and r.floor_met for r in found])
+        f_n, z_n = _figures(env, base, c_n, kk_p, dd_p)
+        # design()'s check, in one batch: the scan 16 times finer, at the 2 % band; a design whose force
+        # leaves the band later than the search found (a hump between its samples) is not taken
+        f_n = np.fmax(f_n, fine_figures(c_n, kk_p, dd_p, np.array([r.metric if r is not None else np.nan
+                                                                   for r in found])))
+        with np.errstate(invalid="ignore"):
+            faster = c_n.ok & (z_n >= floor) & np.isfinite(f_n) & (
+                ~(c_p.ok & (z_p >= floor) & np.isfinite(f_p)) | (f_p > JUMP_RATIO * f_n))
+        return c_n, f_n, z_n, faster
+
+    def strip(rf, rs, d, f_fast, left):
+        """design()'s objective (the user's floor, its band) solved at the points beyond the fast side
+        ``rf`` (rank, figure ``f_fast``) of a jump, in direction ``d``, from the fast side's design: where
+        its solution settles more than :data:`JUMP_RATIO` times faster than the sweep's design there (or
+        where that one is not admissible), its design replaces the sweep's.  The strip starts at the
+        first point up to the slow side ``rs`` (the next evaluated rank) whose design is slower than the
+        fast side's by that ratio; :data:`STRIP_FIRST` points, doubled (up to :data:`STRIP_WINDOW`) while
+        the last of them is faster, each from the last solution before them.  At the first that is not,
+        design()'s own search decides: faster, the strip goes on from its design; else it ends there.
+        ``left``: the points the budget allows (design()'s search counts :data:`STRIP_GLOBAL_COST`).
+        Returns the ranks replaced, their designs, figures, least dampings, the budget used and whether
+        it stopped the strip."""
+        if abs(rs - rf) > 1:
+            # the points between (interpolated, not verified): the strip starts at the first whose design
+            # is not as fast as the fast side's (within JUMP_RATIO), or misses the floor
+            pts = rf + d * np.arange(1, abs(rs - rf))
+            sel = ranks.first(pts)
+            _, ok_p, _, c_p = designs(sel)
+            c_p.ok[:] &= ok_p
+            f_p, z_p = _figures(env, base, c_p, kk_at(sel), dd_at(sel))
+            with np.errstate(invalid="ignore"):
+                slow = np.flatnonzero(~(c_p.ok & (z_p >= floor) & (f_p <= JUMP_RATIO * f_fast)))
+            rf = int(pts[slow[0]]) - d if slow.size else rs - d
+        _, _, _, c_f = designs(ranks.first(np.array([rf])))
+        start = (float(c_f.xi[0]), float((c_f.gamma if env is Env.DAMPING else c_f.k)[0]))
+        got_r, got_c, got_f, got_z = [], [], [], []
+        pos, n, budget, cut = rf, STRIP_FIRST, left, False
+
+        def keep(pts, c, f, z, take):
+            got_r.append(pts[take])
+            got_c.append(c.take(np.flatnonzero(take)))
+            got_f.append(f[take])
+            got_z.append(z[take])
+
+        while True:
+            if left <= 0:
+                cut = 0 <= pos + d < nu  # the last window was faster to its end, and the sweep goes on
+                break
+            want = min(n, left)
+            pts = pos + d * np.arange(1, want + 1)
+            pts = pts[(pts >= 0) & (pts < nu)]
+            if pts.size == 0:
+                break
+            left -= pts.size
+            xv = v[ranks.first(pts)].tolist()
+            found = [r for part in ([xv] if SOLVE_IN_BATCHES else [[x] for x in xv])
+                     for r in ob.optimise_batch(base, obj, [start] * len(part), **{variable: part},
+                                                start_step=STRIP_STEP, tol=LOCAL_TOL, verify=False)]
+            c_n, f_n, z_n, faster = judged_strip(pts, found)
+            stop = np.flatnonzero(~faster)
+            i = int(stop[0]) if stop.size else pts.size
+            keep(pts, c_n, f_n, z_n, faster & (np.arange(pts.size) < i))
+            if stop.size:
+                # near the end of the fast branch its valley narrows and a local search can miss it:
+                # design()'s own search there decides (unless the budget is spent)
+                if left < STRIP_GLOBAL_COST:
+                    cut = True
+                    pos = int(pts[i]) - d
+                    break
+                left -= STRIP_GLOBAL_COST
+                x = float(v[ranks.first(pts[i])])
+                g = ob.optimise_batch(base, obj, [None], **{variable: [x]}, seeds=[dsg.paper_seed(at(x))])
+                c_g, f_g, z_g, faster_g = judged_strip(pts[i:i + 1], g)
+                if not faster_g[0]:
+                    break
+                keep(pts[i:i + 1], c_g, f_g, z_g, faster_g)
+                pos, n, start = int(pts[i]), STRIP_FIRST, (g[0].xi, g[0].second)
+                continue
+            if pts.size < want:  # the sweep ends
+                break
+            pos, n = int(pts[-1]), min(2 * n, STRIP_WINDOW)
+            start = (float(c_n.xi[-1]), float((c_n.gamma if env is Env.DAMPING else c_n.k)[-1]))
+        if not sum(r.size for r in got_r):
+            return np.zeros(0, np.int64), None, np.zeros(0), np.zeros(0), budget - left, cut
+        return (np.concatenate(got_r), ob.Candidates(*(np.concatenate([getattr(c, f) for c in got_c])
+                                                       for f in got_c[0].__dataclass_fields__)),
+                np.concatenate(got_f), np.concatenate(got_z), budget - left, cut)
+
+    cuts: list = []  # (value, direction) of the last point of a strip the budget cut
+    if obj.name == "fast" and interpolated and keys.size > 1 and base.eta is None:
+        # the strips: where design()'s optimum keeps a peak of the tail inside the band (or its least
+        # damping above the floor) by less than the anchors' margins, the sweep's figure jumps first
+        # (Table I, K = 19.876-19.936 N/m: 1.9 x design()); beyond the fast side of each jump between
+        # two smooth branches, design()'s objective solved point by point, where it is that much faster
+        ev, f_ev, z_ev = evaluated_points()
+        with np.errstate(invalid="ignore", divide="ignore"):
+            good = np.isfinite(f_ev) & (z_ev >= floor) & (f_ev > 0.0)
+            step = np.abs(np.diff(np.log(np.where(good, f_ev, 1.0))))
+            jump = good[:-1] & good[1:] & (step > math.log(JUMP_RATIO)) & (step <= math.log(STRIP_MAX_RATIO))
+            # consecutive evaluated points on one branch: both good, figures within STRIP_SMOOTH
+            calm = good[:-1] & good[1:] & (step <= math.log(STRIP_SMOOTH))
+        w = STRIP_CALM
+        calm_c = np.concatenate([[0], np.cumsum(calm)])
+
+        def calm_run(lo, hi):  # steps lo..hi-1 (indices into calm) all calm, and inside the array
+            return lo >= 0 and hi <= calm.size and calm_c[hi] - calm_c[lo] == hi - lo
+
+        jobs = []
+        for i in np.flatnonzero(jump).tolist():
+            if not (calm_run(i - w, i) and calm_run(i + 1, i + 1 + w)):
+                continue  # not between two smooth branches (e.g. near-cancelled designs at D/M >> g_v)
+            if f_ev[i + 1] > f_ev[i]:
+                jobs.append((int(ev[i]), int(ev[i + 1]), 1, float(f_ev[i])))
+            else:
+                jobs.append((int(ev[i + 1]), int(ev[i]), -1, float(f_ev[i + 1])))
+        left = MAX_STRIP_POINTS
+        for rf, rs, d, f_fast in jobs:
+            if left <= 0:  # a jump whose strip the budget left unsolved: its fast side
+                cuts.append((float(ranks.uniq(rf)), d))
+                continue
+            s_r, s_c, s_f, s_z, used, cut = strip(rf, rs, d, f_fast, left)
+            left -= used
+            if cut:  # the last point solved, or the fast side where none was
+                cuts.append((float(ranks.uniq(s_r[-1] if s_r.size else rf)), d))
+            if s_r.size == 0:
+                continue
+            # the strip's designs replace the points' (kept by rank, as the replacements), and the
+            # points become samples with their figures
+            old = ~np.isin(fix_r, s_r)
+            order = np.argsort(np.concatenate([fix_r[old], s_r]), kind="stable")
+            fix_r = np.concatenate([fix_r[old], s_r])[order]
+            fix_valid = np.concatenate([fix_valid[old], np.ones(s_r.size, bool)])[order]
+            parts = [s_c] if fix_c is None else [fix_c.take(np.flatnonzero(old)), s_c]
+            fix_c = ob.Candidates(*(np.concatenate([getattr(c, f) for c in parts])[order]
+                                    for f in s_c.__dataclass_fields__))
+            more = np.setdiff1d(s_r, ranks_s)
+            if more.size:
+                add_samples(more, designs(ranks.first(more))[3])
+            q = np.searchsorted(ranks_s, s_r)
+            fig_s[q], zeta_s[q] = s_f, s_z
+            _within_replacement_budget(v.size, fix_r.size)
+
     # the figures of the designs given at the samples and anchors, in order
-    ev_ranks = np.concatenate([ranks_s, extra])
-    order = np.argsort(ev_ranks)
-    ev_ranks = ev_ranks[order]
-    ev_fig = np.concatenate([fig_s, fig_e])[order]
-    ev_zeta = np.concatenate([zeta_s, zeta_e])[order]
+    ev_ranks, ev_fig, ev_zeta = evaluated_points()
     _, ok_ev, _, c_ev = designs(ranks.first(ev_ranks))
-    seq = [None if not (ok and math.isfinite(fig)) else
-           ob.Optimum(float(c_ev.xi[q]), float(c_ev.gamma[q] if env is Env.DAMPING else c_ev.k[q]), fig, fig,
-                      float(z), bool(z >= floor))
-           for q, (ok, fig, z) in enumerate(zip(ok_ev, ev_fig, ev_zeta))]
+    second_ev = c_ev.gamma if env is Env.DAMPING else c_ev.k
+    seq = [None if not (ok and math.isfinite(fig)) else _Figure(x, s2, fig, z >= floor)
+           for ok, fig, z, x, s2 in zip(ok_ev.tolist(), ev_fig.tolist(), ev_zeta.tolist(), c_ev.xi.tolist(),
+                                        second_ev.tolist())]
 
     given = base.xi is not None or base.eta is not None or base.gamma is not None
 
@@ -1930,7 +2150,12 @@ def _objective_plan(env: Env, base, variable: str, v: np.ndarray, ranks: _Ranks)
                     settling_time_s=np.where(evaluated, ev_fig[at_rank], np.nan),
                     least_damping_with_velocity_filter=np.where(evaluated, ev_zeta[at_rank], np.nan))
 
-    return _Plan(points, _jumps(variable, ranks.uniq(ev_ranks), seq))
+    jumps = _jumps(variable, ranks.uniq(ev_ranks), seq)
+    if cuts:  # the jump where a strip's budget ran out: not design()'s
+        end = {(x, d) for x, d in cuts}
+        jumps = tuple(dict(j, cause=STRIP_CUT_CAUSE) if (j[f"{variable}_from"], 1) in end
+                      or (j[f"{variable}_to"], -1) in end else j for j in jumps)
+    return _Plan(points, jumps)
 
 
 def _figures(env, base, c, kk, dd, band: float | None = None) -> tuple[np.ndarray, np.ndarray]:
@@ -1955,6 +2180,9 @@ def _figures(env, base, c, kk, dd, band: float | None = None) -> tuple[np.ndarra
         ob.fast_settling_times(poles, z, *(() if band is None else (band,)), w=w)
     return fig, zeta
 
+
+_Figure = collections.namedtuple("_Figure", "xi second metric floor_met")
+"""An evaluated point's design and figure, as :func:`_jumps` reads it (an Optimum's fields)."""
 
 JUMP_RATIO = 1.25
 """A step of the objective's figure between neighbouring anchors larger than this ratio is reported."""
