@@ -236,6 +236,11 @@ class Candidates:
     def take(self, idx) -> "Candidates":
         return Candidates(*(getattr(self, f)[idx] for f in self.__dataclass_fields__))
 
+    @classmethod
+    def joined(cls, parts) -> "Candidates":
+        """The batches ``parts`` one after the other."""
+        return cls(*(np.concatenate([getattr(c, f) for c in parts]) for f in cls.__dataclass_fields__))
+
     def put(self, idx, other: "Candidates") -> None:
         """Write ``other``'s designs into this batch at ``idx`` (the inverse of :meth:`take`)."""
         for f in self.__dataclass_fields__:

@@ -1749,7 +1749,7 @@ def _objective_plan(env: Env, base, variable: str, v: np.ndarray, ranks: _Ranks)
             with np.errstate(invalid="ignore"):
                 take = c_t.ok & (z >= floor_m) & (f < best)
             best[take], xs[take] = f[take], c_t.xi[take]
-            ss[take] = (c_t.gamma if env is Env.DAMPING else c_t.k)[take]
+            ss[take] = _second(env, c_t)[take]
         return best, xs, ss
 
     def segment_starts(keys, mids):
@@ -1869,8 +1869,7 @@ def _objective_plan(env: Env, base, variable: str, v: np.ndarray, ranks: _Ranks)
             valid_m, c_m = interpolate(keys, ranks.first(more))
             order = add_samples(more, c_m)
             valid_s = np.concatenate([valid_s, valid_m])[order]
-            c_s = ob.Candidates(*(np.concatenate([getattr(c_s, f), getattr(c_m, f)])[order]
-                                  for f in c_s.__dataclass_fields__))
+            c_s = ob.Candidates.joined([c_s, c_m]).take(order)
             continue
         if bad.size == 0 and not every_point_checked:
             # the samples pass: every point, whose interpolated design must be admissible too
@@ -1922,7 +1921,7 @@ def _objective_plan(env: Env, base, variable: str, v: np.ndarray, ranks: _Ranks)
     if fl.size:
         fix_valid, fix_c, fig_s[fl], zeta_s[fl] = replacements(keys, fl)
     else:
-        fix_valid, fix_c = np.zeros(0, bool), None
+        fix_valid, fix_c = np.zeros(0, bool), ob.candidates(base, np.zeros(0), np.zeros(0))
 
     def designs(sel):
         """The designs at the points ``sel``: interpolated, or the replacement of their rank."""
@@ -1949,12 +1948,18 @@ def _objective_plan(env: Env, base, variable: str, v: np.ndarray, ranks: _Ranks)
         out = np.full(c.xi.size, np.nan)
         idx = np.flatnonzero(c.ok)
         if idx.size:
-            sub = c.take(idx)
-            poles, z, w = ob.force_model(base, sub, k_env=None if env is Env.DAMPING else kk[idx],
-                                         d_env=np.nan_to_num(dd[idx], nan=0.0) if env is not Env.STIFF else 0.0)
+            poles, z, w = _force_model_at(env, base, c.take(idx), kk[idx], dd[idx])
             true = ob.settling_times(poles, z, ob.SETTLING_BAND, w, resolution=ob._VERIFY_RESOLUTION)
             out[idx] = np.where(true <= metric[idx] * (1.0 + 1e-3), true, np.inf)
         return out
+
+    def sweep_figures(pts):
+        """The sweep's designs at the points of ranks ``pts`` (``ok`` False where not admissible), their
+        figures and least dampings."""
+        sel = ranks.first(pts)
+        _, ok_p, _, c_p = designs(sel)
+        c_p.ok[:] &= ok_p
+        return (c_p, *_figures(env, base, c_p, kk_at(sel), dd_at(sel)))
 
     def judged_strip(pts, found):
         """The solutions ``found`` (Optimum or None) at the points of ranks ``pts``: their designs,
@@ -1963,9 +1968,7 @@ def _objective_plan(env: Env, base, variable: str, v: np.ndarray, ranks: _Ranks)
         admissible or misses the floor)."""
         sel = ranks.first(pts)
         kk_p, dd_p = kk_at(sel), dd_at(sel)
-        _, ok_p, _, c_p = designs(sel)
-        c_p.ok[:] &= ok_p
-        f_p, z_p = _figures(env, base, c_p, kk_p, dd_p)
+        c_p, f_p, z_p = sweep_figures(pts)
         xs = np.array([r.xi if r is not None else np.nan for r in found])
         ss = np.array([r.second if r is not None else np.nan for r in found])
         c_n = ob.candidates(base, xs, ss, k_env=None if env is Env.DAMPING else kk_p,
@@ -1997,15 +2000,12 @@ def _objective_plan(env: Env, base, variable: str, v: np.ndarray, ranks: _Ranks)
             # the points between (interpolated, not verified): the strip starts at the first whose design
             # is not as fast as the fast side's (within JUMP_RATIO), or misses the floor
             pts = rf + d * np.arange(1, abs(rs - rf))
-            sel = ranks.first(pts)
-            _, ok_p, _, c_p = designs(sel)
-            c_p.ok[:] &= ok_p
-            f_p, z_p = _figures(env, base, c_p, kk_at(sel), dd_at(sel))
+            c_p, f_p, z_p = sweep_figures(pts)
             with np.errstate(invalid="ignore"):
                 slow = np.flatnonzero(~(c_p.ok & (z_p >= floor) & (f_p <= JUMP_RATIO * f_fast)))
             rf = int(pts[slow[0]]) - d if slow.size else rs - d
-        _, _, _, c_f = designs(ranks.first(np.array([rf])))
-        start = (float(c_f.xi[0]), float((c_f.gamma if env is Env.DAMPING else c_f.k)[0]))
+        c_f = designs(ranks.first(np.array([rf])))[3]
+        start = (float(c_f.xi[0]), float(_second(env, c_f)[0]))
         got_r, got_c, got_f, got_z = [], [], [], []
         pos, n, budget, cut = rf, STRIP_FIRST, left, False
 
@@ -2052,12 +2052,11 @@ def _objective_plan(env: Env, base, variable: str, v: np.ndarray, ranks: _Ranks)
             if pts.size < want:  # the sweep ends
                 break
             pos, n = int(pts[-1]), min(2 * n, STRIP_WINDOW)
-            start = (float(c_n.xi[-1]), float((c_n.gamma if env is Env.DAMPING else c_n.k)[-1]))
+            start = (float(c_n.xi[-1]), float(_second(env, c_n)[-1]))
         if not sum(r.size for r in got_r):
             return np.zeros(0, np.int64), None, np.zeros(0), np.zeros(0), budget - left, cut
-        return (np.concatenate(got_r), ob.Candidates(*(np.concatenate([getattr(c, f) for c in got_c])
-                                                       for f in got_c[0].__dataclass_fields__)),
-                np.concatenate(got_f), np.concatenate(got_z), budget - left, cut)
+        return (np.concatenate(got_r), ob.Candidates.joined(got_c), np.concatenate(got_f),
+                np.concatenate(got_z), budget - left, cut)
 
     cuts: list = []  # (value, direction) of the last point of a strip the budget cut
     if obj.name == "fast" and interpolated and keys.size > 1 and base.eta is None:
@@ -2103,9 +2102,7 @@ def _objective_plan(env: Env, base, variable: str, v: np.ndarray, ranks: _Ranks)
             order = np.argsort(np.concatenate([fix_r[old], s_r]), kind="stable")
             fix_r = np.concatenate([fix_r[old], s_r])[order]
             fix_valid = np.concatenate([fix_valid[old], np.ones(s_r.size, bool)])[order]
-            parts = [s_c] if fix_c is None else [fix_c.take(np.flatnonzero(old)), s_c]
-            fix_c = ob.Candidates(*(np.concatenate([getattr(c, f) for c in parts])[order]
-                                    for f in s_c.__dataclass_fields__))
+            fix_c = ob.Candidates.joined([fix_c.take(np.flatnonzero(old)), s_c]).take(order)
             more = np.setdiff1d(s_r, ranks_s)
             if more.size:
                 add_samples(more, designs(ranks.first(more))[3])
@@ -2116,7 +2113,7 @@ def _objective_plan(env: Env, base, variable: str, v: np.ndarray, ranks: _Ranks)
     # the figures of the designs given at the samples and anchors, in order
     ev_ranks, ev_fig, ev_zeta = evaluated_points()
     _, ok_ev, _, c_ev = designs(ranks.first(ev_ranks))
-    second_ev = c_ev.gamma if env is Env.DAMPING else c_ev.k
+    second_ev = _second(env, c_ev)
     seq = [None if not (ok and math.isfinite(fig)) else _Figure(x, s2, fig, z >= floor)
            for ok, fig, z, x, s2 in zip(ok_ev.tolist(), ev_fig.tolist(), ev_zeta.tolist(), c_ev.xi.tolist(),
                                         second_ev.tolist())]
@@ -2175,10 +2172,24 @@ def _figures(env, base, c, kk, dd, band: float | None = None) -> tuple[np.ndarra
     k = kk[idx] if env is not Env.DAMPING else 0.0
     zeta[idx] = ob.loop_least_damping(base.mass, base.thrust, base.gv, base.alpha, sub.alpha_g / base.alpha,
                                       sub.c_f, d, k)
-    poles, z, w = ob.force_model(base, sub, k_env=None if env is Env.DAMPING else kk[idx], d_env=d)
+    poles, z, w = _force_model_at(env, base, sub, kk[idx], dd[idx])
     fig[idx] = ob.bandwidths(poles, z, w) if base.objective.name == "bandwidth" else \
         ob.fast_settling_times(poles, z, *(() if band is None else (band,)), w=w)
     return fig, zeta
+
+
+def _force_model_at(env, base, c, kk, dd):
+    """:func:`rfob_cli.synthesis.objective.force_model` of the designs ``c`` at the environments ``kk``,
+    ``dd`` (arrays like ``c.xi``; the one the environment has not is ignored, a NaN damping is 0)."""
+    from rfob_cli.synthesis import objective as ob
+
+    return ob.force_model(base, c, k_env=None if env is Env.DAMPING else kk,
+                          d_env=np.nan_to_num(dd, nan=0.0) if env is not Env.STIFF else 0.0)
+
+
+def _second(env, c):
+    """The second free parameter of the designs ``c``: ``gamma`` for damping, else ``k``."""
+    return c.gamma if env is Env.DAMPING else c.k
 
 
 _Figure = collections.namedtuple("_Figure", "xi second metric floor_met")
