@@ -1191,13 +1191,12 @@ def test_sweep_continuity():
             assert z_sweep >= z_glob - 1e-3
 
 
-@pytest.mark.xfail(strict=True, reason="not resolved: design()'s global search (and the brute force above) miss "
-                   "the narrow end of a fast branch that the sweep's strips follow: 1.68 x (issue 9)")
 def test_design_finds_the_end_of_a_fast_branch():
-    # 0.35 kg, D = 15 N s/m, g_v = 2000 rad/s: design() settles in 6.2 ms at K = 94.5 N/m and in 10.6 ms
-    # at 94.9071 N/m (the brute force 10.63 ms); continued from K = 94.5 N/m (a local search, first step
+    # 0.35 kg, D = 15 N s/m, g_v = 2000 rad/s: design() settles in 6.2 ms at K = 94.5 N/m; at 94.9071 N/m
+    # the brute force finds 10.63 ms, and so did design() before its seeds on the bound (35) took the
+    # branch psi k > 1 (objective._bound_seeds); continued from K = 94.5 N/m (a local search, first step
     # 0.002, as the sweep's strips), an admissible design settles in 6.31 ms there at a least damping of
-    # 0.466 (both by this file's references), so design() there is 1.68 x an admissible design
+    # 0.466 (both by this file's references), and design() now settles within 2 % of it
     near = rfob.design(**env_kwargs((0.35, 15.0, 94.5, 2000.0)))
     case = (0.35, 15.0, 94.9071, 2000.0)
     dsg = rfob.design(**env_kwargs(case))
@@ -1211,4 +1210,4 @@ def test_design_finds_the_end_of_a_fast_branch():
     z_cont = float(least_damping(vf_poles(m, d, k, gv, float(c.alpha_g[0]), float(c.c_f[0])))[0])
     assert z_cont >= FLOOR and ts_cont < 0.0065, (ts_cont, z_cont)  # the continued design: admissible, fast
     ts, _ = chosen(case, dsg)
-    assert ts <= 1.10 * ts_cont, (ts, ts_cont)
+    assert ts <= 1.02 * ts_cont, (ts, ts_cont)

@@ -322,30 +322,40 @@ _ON_BOUND = 1.0 - 1e-6  # alpha g of the seeds on (35), just inside it
 _N_BOUND = 192  # their xi values
 
 
-def _bound_seeds(inp, xs: np.ndarray) -> np.ndarray:
+def _bound_seeds(inp, xs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Designs on the bound (23)/(35), ``alpha g = g_v/2`` (just inside), at the log ``xi`` of
-    ``xs``: every positive root ``k``, in log coordinates, shape ``(N, 2)``.
+    ``xs``: every positive root ``k`` of the branch ``psi k < 1`` of (36) (where ``1 - psi k >
+    0``), and those of the branch ``psi k > 1`` with ``w_n = k w0 <= g_v/2``; in log coordinates,
+    shape ``(N, 2)``, and for each whether it is on the branch ``psi k > 1`` (N,).
 
     The fast objective's optimum often uses all the bandwidth (35) allows, and there it can be
     narrower than the first grid's spacing: a dip of the settling time 2 % wide in ``xi`` along the
     bound (Table I, ``K = 5332 N/m``: 0.0119 s there, 0.0229 s from the grid alone).  The best of
-    these seeds that meets the floor is one more start of the search.  Only roots with ``psi k <
-    1`` (the branch of (36) where ``1 - psi k > 0``).
+    these seeds that meets the floor, on each branch, is one more start of the search.  The same on the other branch
+    (0.35 kg motor, ``g_v = 2000 rad/s``, ``D = 15 N s/m``, ``K = 94.9071 N/m``: a dip 3.5 % wide in
+    ``xi``, 6.31 ms there against 10.6 ms from the grid alone; the fast branch the grid finds at
+    ``K <= 94.5 N/m`` goes on there, on the bound, up to ``K = 95.7 N/m``).  On that branch only
+    designs with ``w_n <= g_v/2``, a rule of the seeding, not a constraint (the number borrowed from
+    (5), which bounds ``alpha g``): where ``D/M >> g_v`` the bound also holds designs with ``w_n`` far
+    above ``g_v`` whose eq. (28) settles in a fraction of a millisecond, whose force overshoots by
+    hundreds to thousands of percent and whose sampled loop can be unstable (Table I, ``D = 766 N
+    s/m``: ``w_n = 2e4 rad/s``, 2382 % at ``Ts = 1e-4 s``; 0.0265 kg, ``g_v = 427 rad/s``, ``D =
+    5310 N s/m``, ``K = 9.45 N/m``: ``w_n = 1e5 rad/s``, the sampled loop unstable).  The search
+    does not seek them (its grid still covers that branch).
     """
     xi = np.exp(xs)
     d = inp.d_env or 0.0
     c2, c1, c0 = alpha_g_cubic(inp.mass, xi, _ON_BOUND * inp.gv / 2.0, inp.k_env, d)
     u = real_roots(c2, c1, c0)
     psi = d / math.sqrt(inp.k_env * inp.mass) / (2.0 * xi)
+    w0 = math.sqrt(inp.k_env / inp.mass)
     with np.errstate(divide="ignore", invalid="ignore"):
-        # the branch psi k < 1 of (36) only: on the other, where D/M >> g_v, the bound holds designs
-        # with w_n far above g_v whose eq. (28) settles in a fraction of a millisecond and whose
-        # sampled loop overshoots by thousands of percent (Table I, D = 766 N s/m: w_n = 2e4 rad/s,
-        # 2382 % at Ts = 1e-4 s); the search does not seek them there (judged on the force they
-        # are not the best either: there the best has xi = 1 and alpha g far below the bound)
-        k = np.where((u > 0.0) & (psi[:, None] < u), 1.0 / u, np.nan)
+        # u = 1/k: psi k < 1 is psi < u, and w_n = w0/u <= g_v/2 is w0 <= u g_v/2
+        upper = psi[:, None] >= u
+        k = np.where((u > 0.0) & (~upper | (w0 <= u * (inp.gv / 2.0))), 1.0 / u, np.nan)
     xk = np.stack([np.repeat(xs[:, None], 3, axis=1), np.log(k)], axis=-1).reshape(-1, 2)
-    return xk[np.isfinite(xk[:, 1])]
+    keep = np.isfinite(xk[:, 1])
+    return xk[keep], upper.reshape(-1)[keep]
 
 
 def _eta_roots(inp, xi: np.ndarray, eta: float) -> tuple[np.ndarray, np.ndarray]:
@@ -879,13 +889,20 @@ def _search_steps(inp, objective: Objective, start: tuple[float, float] | None =
             b = int(np.argmin(c))
             return pts[b], c[b]
 
-        # the best design on the bound (35) meeting the floor, a start besides the grid's (evaluated
-        # on its own: where none meets the floor the search is the grid's alone; where it is the only
-        # design meeting the floor, the search starts from it instead of climbing the damping)
-        on_bound = None
+        # the best design on the bound (35) meeting the floor, of each branch of (36), starts besides
+        # the grid's (evaluated on their own: where none meets the floor the search is the grid's
+        # alone; where they are the only designs meeting the floor, the search starts from them
+        # instead of climbing the damping)
+        on_bound = []
         if inp.env is not Env.DAMPING and free.all() and state["obj"].name != "max-damping":
-            bu = _bound_seeds(inp, np.linspace(lo[0], hi[0], _N_BOUND))
-            on_bound = yield from best_of(bu[(bu[:, 1] >= lo[1]) & (bu[:, 1] <= hi[1])])  # in the search's box
+            bu, upper = _bound_seeds(inp, np.linspace(lo[0], hi[0], _N_BOUND))
+            box = (bu[:, 1] >= lo[1]) & (bu[:, 1] <= hi[1])  # in the search's box
+            bu, upper = bu[box], upper[box]
+            cb = yield from costs_of(bu)
+            for branch in (~upper, upper):
+                best = yield from best_of(bu[branch], cb[branch])
+                if best is not None:
+                    on_bound.append(best)
         uu = _coarse(inp, lo, hi, free, fix, 1)
         if seeds:
             uu = np.concatenate([uu, np.log(np.asarray(seeds, float).reshape(-1, 2))])
@@ -894,14 +911,17 @@ def _search_steps(inp, objective: Objective, start: tuple[float, float] | None =
             # nothing admissible on the grid: a finer one before giving up (the set can be a sliver)
             uu = _coarse(inp, lo, hi, free, fix, 4)
             cost, metric, zeta = yield from run(np.exp(uu[:, 0]), np.exp(uu[:, 1]))
-            if not np.isfinite(zeta).any() and on_bound is None:
+            if not np.isfinite(zeta).any() and not on_bound:
                 return None
         n0 = (_N_XI if free[0] else 1, _N_SECOND if free[1] else 1)
         h = np.where(free, (hi - lo) / np.maximum(np.array(n0) - 1, 1), 0.0)
         finite = np.isfinite(cost)
-        if not finite.any() and on_bound is not None:
-            # none on the grid meets the floor, a design on the bound does: the search starts there
-            uu, cost, on_bound = on_bound[0][None, :], np.array([on_bound[1]]), None
+        if not finite.any() and on_bound:
+            # none on the grid meets the floor, designs on the bound do: the search starts there, the
+            # first branch's seed as the grid's best (its finer grid around it), the other's a start
+            # of its own (as where the grid meets the floor)
+            first = on_bound.pop(0)
+            uu, cost = first[0][None, :], np.array([first[1]])
         elif not finite.any():
             # admissible designs, none on the grid meets the floor: climb the
             # damping from the best-damped points; where that reaches the
@@ -922,8 +942,8 @@ def _search_steps(inp, objective: Objective, start: tuple[float, float] | None =
                 uu, cost = centres, zc_top
             finite = np.isfinite(cost)
         centres, cc = _starts(uu, cost, h)
-        if on_bound is not None:
-            centres, cc = np.vstack([centres, on_bound[0]]), np.append(cc, on_bound[1])
+        for b in on_bound:
+            centres, cc = np.vstack([centres, b[0]]), np.append(cc, b[1])
         if free.all() and state["obj"].name != "max-damping" and np.isfinite(cc).any():
             # the designs meeting the floor can fill a few cells of the first grid, and the best of
             # them lie in valleys a cell wide or less (where a peak of the tail just stays in the
