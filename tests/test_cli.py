@@ -1075,6 +1075,32 @@ def test_design_whose_sampled_loop_is_unstable_is_a_finding_not_a_result():
     assert paper.exit_code == 0 and json.loads(paper.stdout)["ok"] is True
 
 
+# g_v Ts = 0.60: the fast design at the default floor (0.4 with g_v) is unstable sampled at Ts = 0.1 ms
+_FLOOR_TOO_LOW = ("design", "--mass", "0.1199", "--thrust", "1", "--gv", "6015.8", "--k-env", "796.44",
+                  "--d-env", "4.0972")
+
+
+def test_a_design_the_drive_cannot_run_suggests_a_higher_floor_that_works():
+    import rfob_cli as api
+
+    r = run(*_FLOOR_TOO_LOW, "--json")
+    assert r.exit_code == 1, r.output
+    doc = json.loads(r.stdout)
+    assert any("sampled loop (Ts = 0.0001 s, delay 0) is unstable" in x for x in doc["reasons"])
+    assert "a higher --min-damping" in doc["reasons"][-1]
+    assert np.max(np.abs(np.linalg.eigvals(api.sampled_loop(api.loop_from_dict(doc["loop"])).a))) > 1.0
+    # the hint followed: a floor of 0.6 gives a design whose sampled loop is stable (checked independently)
+    ok = run(*_FLOOR_TOO_LOW, "--min-damping", "0.6", "--json")
+    assert ok.exit_code == 0, ok.output
+    loop = api.loop_from_dict(json.loads(ok.stdout)["loop"])
+    assert np.max(np.abs(np.linalg.eigvals(api.sampled_loop(loop).a))) < 1.0
+    # the paper's rules have no floor to raise: not suggested there (its design unstable sampled at 1 ms)
+    paper = run(*_FLOOR_TOO_LOW, "--objective", "paper", "--ts", "1e-3", "--json")
+    assert paper.exit_code == 1, paper.output
+    reasons = json.loads(paper.stdout)["reasons"]
+    assert "drive cannot run it" in reasons[-1] and "--min-damping" not in reasons[-1]
+
+
 def test_design_through_the_entry_point_says_why_it_cannot_be_run_on_stderr():
     r = run_main(*_UNRUNNABLE)
     assert r.returncode == 1

@@ -334,8 +334,12 @@ def design(
                 unusable = api.implementation_findings(perf)
         verdict = None
         if unusable:
+            # the objective's floor bounds the loop with g_v, not the sampled loop: a higher one often
+            # gives a design the drive can run (16 of 300 random environments unstable sampled at the
+            # default floor 0.4, all at g_v Ts = 0.49-0.86; every one stable at 0.6; README)
+            floor = "" if result.inputs.objective.name == "paper" else "a higher --min-damping, "
             verdict = ("the design meets the paper's constraints but the drive cannot run it: " + "; ".join(unusable)
-                       + " (a shorter --ts, another --discretization or environment model; --ideal for the "
+                       + f" ({floor}a shorter --ts, another --discretization or environment model; --ideal for the "
                        "paper's verdict)")
         _emit("design", result, as_json, f"Design ({result.inputs.env.value} environment)", predicted=perf,
               verdict=verdict)
