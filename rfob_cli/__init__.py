@@ -62,6 +62,9 @@ _API: dict[str, str] = {
     "StepMetrics": "rfob_cli.analysis.performance:StepMetrics",
     "robustness_warnings": "rfob_cli.analysis.performance:robustness_warnings",
     "implementation_findings": "rfob_cli.analysis.performance:implementation_findings",
+    "design_to_run": "rfob_cli.analysis.drive:design_to_run",
+    "RAISED_FLOORS": "rfob_cli.analysis.drive:RAISED_FLOORS",
+    "RAISED_FLOOR_WARNING": "rfob_cli.analysis.drive:RAISED_FLOOR_WARNING",
     "frequency_response": "rfob_cli.analysis.frequency:frequency_response",
     "FrequencyResponse": "rfob_cli.analysis.frequency:FrequencyResponse",
     # analysis

@@ -1080,25 +1080,50 @@ _FLOOR_TOO_LOW = ("design", "--mass", "0.1199", "--thrust", "1", "--gv", "6015.8
                   "--d-env", "4.0972")
 
 
-def test_a_design_the_drive_cannot_run_suggests_a_higher_floor_that_works():
+def _spectral_radius(api, loop):
+    return float(np.max(np.abs(np.linalg.eigvals(api.sampled_loop(loop, margins=False).a))))
+
+
+def test_a_floor_not_given_is_raised_until_the_drive_can_run_the_design():
     import rfob_cli as api
 
     r = run(*_FLOOR_TOO_LOW, "--json")
+    assert r.exit_code == 0, r.output
+    doc = json.loads(r.stdout)
+    assert doc["result"]["inputs"]["objective"]["min_damping"] == 0.5
+    assert doc["result"]["warnings"][0].startswith("the damping floor is raised from 0.4 to 0.5 (--min-damping not given)")
+    assert _spectral_radius(api, api.loop_from_dict(doc["loop"])) < 1.0   # independently: stable sampled
+    text = run(*_FLOOR_TOO_LOW)
+    assert text.exit_code == 0 and "the damping floor is raised from 0.4 to 0.5" in text.stdout
+    # export designs the same loop, and says so on stderr
+    ex = run_main("export", *_FLOOR_TOO_LOW[1:])
+    assert ex.returncode == 0, ex.stderr
+    assert "rfob: the damping floor is raised from 0.4 to 0.5" in ex.stderr
+    np.testing.assert_allclose(json.loads(ex.stdout)["loop"]["c_f_per_kg"], doc["loop"]["c_f_per_kg"], rtol=1e-12)
+
+
+def test_a_floor_the_user_gives_is_kept_and_a_higher_one_suggested():
+    import rfob_cli as api
+
+    r = run(*_FLOOR_TOO_LOW, "--min-damping", "0.4", "--json")
     assert r.exit_code == 1, r.output
     doc = json.loads(r.stdout)
     assert any("sampled loop (Ts = 0.0001 s, delay 0) is unstable" in x for x in doc["reasons"])
     assert "a higher --min-damping" in doc["reasons"][-1]
-    assert np.max(np.abs(np.linalg.eigvals(api.sampled_loop(api.loop_from_dict(doc["loop"])).a))) > 1.0
+    assert _spectral_radius(api, api.loop_from_dict(doc["loop"])) > 1.0
     # the hint followed: a floor of 0.6 gives a design whose sampled loop is stable (checked independently)
     ok = run(*_FLOOR_TOO_LOW, "--min-damping", "0.6", "--json")
     assert ok.exit_code == 0, ok.output
-    loop = api.loop_from_dict(json.loads(ok.stdout)["loop"])
-    assert np.max(np.abs(np.linalg.eigvals(api.sampled_loop(loop).a))) < 1.0
+    assert _spectral_radius(api, api.loop_from_dict(json.loads(ok.stdout)["loop"])) < 1.0
     # the paper's rules have no floor to raise: not suggested there (its design unstable sampled at 1 ms)
     paper = run(*_FLOOR_TOO_LOW, "--objective", "paper", "--ts", "1e-3", "--json")
     assert paper.exit_code == 1, paper.output
     reasons = json.loads(paper.stdout)["reasons"]
     assert "drive cannot run it" in reasons[-1] and "--min-damping" not in reasons[-1]
+    # a floor not given was raised as far as it helps: not suggested either
+    none = json.loads(run(*_UNRUNNABLE, "--json").stdout)
+    assert "--min-damping" not in none["reasons"][-1]
+    assert any(w.startswith("no damping floor of 0.5-0.9") for w in none["result"]["warnings"])
 
 
 def test_design_through_the_entry_point_says_why_it_cannot_be_run_on_stderr():

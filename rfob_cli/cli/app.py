@@ -320,13 +320,14 @@ def design(
         import rfob_cli as api
 
         params = _merge(given, config, _DESIGN_KEYS, _DESIGN_KEYS)
-        result = api.design(**params)
+        # the design's loop as the drive runs it (the floor raised where it cannot run it)
+        result = api.design_to_run(_implementation_changes(ts, discretization, delay), **params)
         perf = None
         unusable: tuple[str, ...] = ()
         if result.loop is not None:
             from dataclasses import replace
 
-            loop = _implementation(result.loop, ts, discretization, delay)
+            loop = result.loop
             perf = api.predict_performance(loop)
             result = replace(result, loop=loop, warnings=result.warnings + api.robustness_warnings(
                 perf, objective=result.inputs.objective.name))
@@ -335,9 +336,10 @@ def design(
         verdict = None
         if unusable:
             # the objective's floor bounds the loop with g_v, not the sampled loop: a higher one often
-            # gives a design the drive can run (16 of 300 random environments unstable sampled at the
-            # default floor 0.4, all at g_v Ts = 0.49-0.86; every one stable at 0.6; README)
-            floor = "" if result.inputs.objective.name == "paper" else "a higher --min-damping, "
+            # gives a design the drive can run (rfob_cli.analysis.drive); a floor not given has been
+            # raised already as far as it helps
+            floor = "a higher --min-damping, " if result.inputs.objective.name != "paper" \
+                and params.get("min_damping") is not None else ""
             verdict = ("the design meets the paper's constraints but the drive cannot run it: " + "; ".join(unusable)
                        + f" ({floor}a shorter --ts, another --discretization or environment model; --ideal for the "
                        "paper's verdict)")
@@ -471,6 +473,11 @@ def _implementation(loop: Any, ts: Optional[float], discretization: Optional[str
     """``loop`` with the sample time, discretisation and delay the flags ask for (validated)."""
     from dataclasses import replace
 
+    return replace(loop, **_implementation_changes(ts, discretization, delay))
+
+
+def _implementation_changes(ts: Optional[float], discretization: Optional[str], delay: Optional[int]) -> dict:
+    """The Loop fields of the sample time, discretisation and delay the flags ask for (validated)."""
     import rfob_cli as api
 
     changes: dict[str, Any] = {}
@@ -482,13 +489,13 @@ def _implementation(loop: Any, ts: Optional[float], discretization: Optional[str
         if isinstance(delay, bool) or not isinstance(delay, int) or not 0 <= delay <= 8:
             _fail(f"{_where('delay')}: {delay!r} is invalid: allowed an integer from 0 to 8 samples")
         changes["delay_samples"] = delay
-    return replace(loop, **changes)
+    return changes
 
 
 def _given_loop(api: Any, what: str, design_file: Optional[Path], config: Optional[Path],
                 design_given: dict[str, Any], loop_given: dict[str, Any], *,
                 file_conflicts: tuple[str, ...], needs_c_f: tuple[str, ...],
-                extra: frozenset[str] = frozenset()) -> Any:
+                extra: frozenset[str] = frozenset(), implementation: Optional[dict] = None) -> Any:
     """The loop a command runs: from ``--design FILE``, given directly (``--c-f``, as check-bounds), or
     designed from the design options.  None: no feasible design (said on stderr, the caller exits 1).
 
@@ -513,10 +520,14 @@ def _given_loop(api: Any, what: str, design_file: Optional[Path], config: Option
     if any(loop_given[k] is not None for k in needs_c_f):
         _fail("/".join(_option_name(k) for k in needs_c_f) + " give a loop directly: add --c-f")
     params = _merge(design_given, config, _DESIGN_KEYS | extra, _DESIGN_KEYS)
-    designed = api.design(**{k: v for k, v in params.items() if k in _DESIGN_KEYS})
+    # designed as `rfob design` designs for the drive (``implementation``: its Ts, delay, discretisation)
+    designed = api.design_to_run(implementation, **{k: v for k, v in params.items() if k in _DESIGN_KEYS})
     if not designed.feasible:
         _say(f"rfob: no feasible design to {what}: {designed.reason}")
         return None
+    for w in designed.warnings:
+        if w.startswith(api.RAISED_FLOOR_WARNING):
+            _say(f"rfob: {w}")
     return designed.loop
 
 
@@ -594,7 +605,8 @@ def export(
             _fail(f"--out: {out} is not an existing directory")
         loop = _given_loop(api, "export", design_file, config, design_given, loop_given,
                            file_conflicts=("c_f", "alpha_g", "g_dob", "beta"),
-                           needs_c_f=("alpha_g", "g_dob", "beta"), extra=_EXPORT_EXTRA_KEYS)
+                           needs_c_f=("alpha_g", "g_dob", "beta"), extra=_EXPORT_EXTRA_KEYS,
+                           implementation=_implementation_changes(ts, discretization, delay))
         if loop is None:
             return EXIT_FINDING
         nonlocal current_limit, viscous_hat, coulomb_hat, coulomb_velocity_hat  # flags over --config
@@ -740,10 +752,10 @@ def report(
             subject: Any = _implementation(loop, ts, discretization, delay)
             source = f"design file {design_file}"
         else:
-            subject = api.design(**_merge(given, config, _DESIGN_KEYS, _DESIGN_KEYS))
+            # designed as `rfob design` designs for the drive (the floor raised where it cannot run it)
+            subject = api.design_to_run(_implementation_changes(ts, discretization, delay),
+                                        **_merge(given, config, _DESIGN_KEYS, _DESIGN_KEYS))
             source = "design"
-            if subject.loop is not None:
-                subject = replace(subject, loop=_implementation(subject.loop, ts, discretization, delay))
         result = api.gather_report(subject, command=command, source=source, duration_s=duration)
         page = api.render_report_html(result)
         from rfob_cli.io.files import atomic_write_text, printable
@@ -963,10 +975,12 @@ def simulate(
 
         import rfob_cli as api
 
+        # the drive's Ts as given (validated with the other overrides below; not judged here if invalid)
+        drive = {**_implementation_changes(None, discretization, delay), **({} if ts is None else {"sample_time_s": ts})}
         designed_loop = _given_loop(api, "simulate", design_file, config, given,
                                     dict(c_f=c_f, alpha_g=alpha_g, g_dob=g_dob, beta=beta, g_rfob=g_rfob),
                                     file_conflicts=("c_f", "alpha_g", "g_dob"), needs_c_f=("alpha_g", "g_dob"),
-                                    extra=_SIM_EXTRA_KEYS)
+                                    extra=_SIM_EXTRA_KEYS, implementation=drive)
         if designed_loop is None:
             return EXIT_FINDING
         # the true plant, environment and friction models: flags over --config
