@@ -1095,6 +1095,13 @@ def test_a_floor_not_given_is_raised_until_the_drive_can_run_the_design():
     assert _spectral_radius(api, api.loop_from_dict(doc["loop"])) < 1.0   # independently: stable sampled
     text = run(*_FLOOR_TOO_LOW)
     assert text.exit_code == 0 and "the damping floor is raised from 0.4 to 0.5" in text.stdout
+    # stability designs the same loop (C_f), and says so on stderr
+    st = run_main("stability", *_FLOOR_TOO_LOW[1:], "--json")
+    assert st.returncode == 0, st.stderr
+    assert "rfob: the damping floor is raised from 0.4 to 0.5" in st.stderr
+    # --ideal: the paper's verdict, which does not judge the implemented loop: nothing raised
+    ideal = json.loads(run(*_FLOOR_TOO_LOW, "--ideal", "--json").stdout)
+    assert ideal["ok"] is True and ideal["result"]["inputs"]["objective"]["min_damping"] == 0.4
     # export designs the same loop, and says so on stderr
     ex = run_main("export", *_FLOOR_TOO_LOW[1:])
     assert ex.returncode == 0, ex.stderr
@@ -1120,10 +1127,10 @@ def test_a_floor_the_user_gives_is_kept_and_a_higher_one_suggested():
     assert paper.exit_code == 1, paper.output
     reasons = json.loads(paper.stdout)["reasons"]
     assert "drive cannot run it" in reasons[-1] and "--min-damping" not in reasons[-1]
-    # a floor not given was raised as far as it helps: not suggested either
+    # a floor not given is raised where it helps (here g_v Ts = 100: a shorter Ts is the remedy): not suggested
     none = json.loads(run(*_UNRUNNABLE, "--json").stdout)
-    assert "--min-damping" not in none["reasons"][-1]
-    assert any(w.startswith("no damping floor of 0.5-0.9") for w in none["result"]["warnings"])
+    assert "--min-damping" not in none["reasons"][-1] and "a shorter --ts" in none["reasons"][-1]
+    assert none["result"]["inputs"]["objective"]["min_damping"] == 0.4
 
 
 def test_design_through_the_entry_point_says_why_it_cannot_be_run_on_stderr():

@@ -38,6 +38,11 @@ def test_a_floor_not_given_is_raised_to_the_first_the_drive_can_run():
     assert d.warnings[1:] == own.warnings
 
 
+def test_no_floor_is_raised_when_asked_not_to():
+    d = rfob.design_to_run(DRIVE, raise_floor=False, **CASE)
+    assert d.loop == replace(rfob.design(**CASE).loop, **DRIVE) and spectral_radius(d.loop) > 1.0
+
+
 def test_a_floor_the_user_gives_is_kept():
     d = rfob.design_to_run(DRIVE, **CASE, min_damping=0.4)
     assert d.inputs.objective.min_damping == 0.4 and spectral_radius(d.loop) > 1.0
@@ -60,10 +65,24 @@ def test_a_design_the_drive_can_run_is_design_s_own():
         assert d.loop == replace(own.loop, **DRIVE) and d.warnings == own.warnings
 
 
-def test_where_no_floor_helps_the_design_is_returned_with_the_floors_tried():
-    # the loop with g_v has a gain margin of 1.001 at the plant input (tests/test_cli.py: _UNRUNNABLE)
-    kw = dict(gv=1e6, mass=1.0, thrust=1.0, k_env=1.0, d_env=1.0)
-    d, own = rfob.design_to_run(DRIVE, **kw), rfob.design(**kw)
-    assert d.loop == replace(own.loop, **DRIVE) and spectral_radius(d.loop) > 1.0
-    assert d.warnings[:-1] == own.warnings
+def test_where_no_floor_helps_the_design_is_returned_with_the_floors_tried(monkeypatch):
+    from rfob_cli.analysis import drive
+
+    tried = []
+
+    def never(loop):
+        tried.append(loop.c_f_per_kg)
+        return False
+
+    monkeypatch.setattr(drive, "runnable", never)   # the drive runs none of them
+    d, own = rfob.design_to_run(DRIVE, **CASE), rfob.design(**CASE)
+    assert len(tried) == 1 + len(rfob.RAISED_FLOORS)                  # the design, then each floor
+    assert d.loop == replace(own.loop, **DRIVE) and d.warnings[:-1] == own.warnings
     assert d.warnings[-1] == "no damping floor of 0.5-0.9 (--min-damping) gives a design the drive can run either"
+
+
+def test_no_floor_is_tried_where_it_cannot_help():
+    # g_v Ts = 6 (the velocity filter above the Nyquist frequency): a shorter Ts is the remedy
+    d = rfob.design_to_run({"sample_time_s": 1e-3}, **CASE)
+    assert d.inputs.objective.min_damping == 0.4 and spectral_radius(d.loop) > 1.0
+    assert d.warnings == rfob.design(**CASE).warnings

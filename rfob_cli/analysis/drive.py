@@ -9,11 +9,14 @@ were unstable at ``Ts = 0.1 ms``, all at ``g_v Ts`` = 0.49-0.86, and every one w
 of 0.6 (14 at 0.5).  :func:`design_to_run` therefore raises a floor the user did not give, in steps of
 0.1 (:data:`RAISED_FLOORS`), to the first whose design the drive can run, and says so in the
 design's warnings.  A floor the user gave is kept (the verdict then suggests a higher one), and the
-paper's rules have no floor to raise.
+paper's rules have no floor to raise.  ``rfob design`` (not with ``--ideal``), and ``export``,
+``report``, ``simulate`` and ``stability`` where they design from options, design through it;
+``rfob sweep`` and ``rfob adapt``'s re-design do not judge the sampled loop.
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from dataclasses import replace
 from typing import Any
@@ -42,7 +45,7 @@ def runnable(loop) -> bool:
         return True  # not judged here: the command's own check of the sample time says what is wrong
 
 
-def design_to_run(implementation: Mapping[str, Any] | None = None, **options: Any):
+def design_to_run(implementation: Mapping[str, Any] | None = None, *, raise_floor: bool = True, **options: Any):
     """:func:`rfob_cli.design` with the loop as the drive runs it, its damping floor raised where needed.
 
     Parameters
@@ -50,6 +53,9 @@ def design_to_run(implementation: Mapping[str, Any] | None = None, **options: An
     implementation : mapping, optional
         :class:`~rfob_cli.loop.model.Loop` fields of the drive (``sample_time_s``, ``delay_samples``,
         the discretisations), validated by the caller; the Loop's defaults where absent.
+    raise_floor : bool, optional
+        False: the design with ``implementation`` applied, never re-designed (``rfob design
+        --ideal``, whose verdict does not judge the implemented loop).
     **options
         :func:`rfob_cli.design`'s keywords.
 
@@ -57,7 +63,8 @@ def design_to_run(implementation: Mapping[str, Any] | None = None, **options: An
     -------
     Design
         ``design(**options)`` with ``implementation`` applied to its loop; where that loop cannot be
-        run (:func:`runnable`), the objective is not ``paper`` and ``min_damping`` is not given, the
+        run (:func:`runnable`), the objective is not ``paper``, ``min_damping`` is not given, a
+        parameter is left to choose and ``g_v Ts < pi`` (below it the floor cannot help), the
         design at the first floor of :data:`RAISED_FLOORS` above the default whose loop can be run,
         with a warning that says so (its inputs carry that floor); where none can, the design as it
         is, with a warning that the floors were tried.  Otherwise the design as it is (the caller's
@@ -78,7 +85,13 @@ def design_to_run(implementation: Mapping[str, Any] | None = None, **options: An
         return first
     first = replace(first, loop=replace(first.loop, **changes))
     obj = first.inputs.objective
-    if not first.feasible or obj.name == "paper" or options.get("min_damping") is not None or runnable(first.loop):
+    if not raise_floor or not first.feasible or obj.name == "paper" or options.get("min_damping") is not None \
+            or runnable(first.loop):
+        return first
+    loop = first.loop
+    if loop.g_v_rad_s * loop.sample_time_s >= math.pi or all(c.rule == "given" for c in first.choices):
+        # no floor helps: the velocity filter at or above the Nyquist frequency (a shorter Ts is the
+        # remedy, as the verdict says), or every free parameter given (the floor chooses nothing)
         return first
     for floor in RAISED_FLOORS:
         if floor <= obj.min_damping:

@@ -321,7 +321,7 @@ def design(
 
         params = _merge(given, config, _DESIGN_KEYS, _DESIGN_KEYS)
         # the design's loop as the drive runs it (the floor raised where it cannot run it)
-        result = api.design_to_run(_implementation_changes(ts, discretization, delay), **params)
+        result = api.design_to_run(_implementation_changes(ts, discretization, delay), raise_floor=not ideal, **params)
         perf = None
         unusable: tuple[str, ...] = ()
         if result.loop is not None:
@@ -527,7 +527,7 @@ def _given_loop(api: Any, what: str, design_file: Optional[Path], config: Option
         return None
     for w in designed.warnings:
         if w.startswith(api.RAISED_FLOOR_WARNING):
-            _say(f"rfob: {w}")
+            _warn_later(f"rfob: {w}")  # held back where the command then refuses its input (exit 2)
     return designed.loop
 
 
@@ -1523,7 +1523,12 @@ def stability(
         a = 1.0 if alpha is None else alpha
         if g_dob is None:
             chosen = {k: v for k, v in dict(objective=objective, min_damping=min_damping).items() if v is not None}
-            designed = stab.design(**params, alpha=a, **chosen)
+            # designed as `rfob design` designs for the drive (the floor raised where it cannot run it)
+            designed = stab.design_to_run(_implementation_changes(ts, discretization, delay), raise_floor=not ideal,
+                                          **params, alpha=a, **chosen)
+            for w in designed.warnings:
+                if w.startswith(stab.RAISED_FLOOR_WARNING):
+                    _warn_later(f"rfob: {w}")
             if not designed.feasible:
                 _fail(f"--g-dob: not given and no feasible design to take it from: {designed.reason}", EXIT_FINDING)
             base = designed.loop
