@@ -28,17 +28,13 @@ RAISED_FLOOR_WARNING = "the damping floor is raised"
 
 
 def runnable(loop) -> bool:
-    """Whether the drive can run ``loop``: its loop with ``g_v`` and its sampled loop (at the loop's
-    sample time, discretisations and delay) are stable, as
-    :func:`rfob_cli.analysis.performance.implementation_findings` judges them."""
-    import numpy as np
-
+    """Whether the drive can run the sampled loop of ``loop`` (at its sample time, discretisations and
+    delay): stable, as :func:`rfob_cli.analysis.performance.implementation_findings` judges it.  (The
+    loop with ``g_v``, the other half of that verdict, is the design's own
+    ``stable_with_velocity_filter``: it does not depend on the sampling.)"""
     from rfob_cli.analysis.sampled import sampled_loop
     from rfob_cli.errors import ParameterError
-    from rfob_cli.loop.blockdiagram import force_loop
 
-    if not bool(np.all(force_loop(loop).poles().real < 0.0)):
-        return False
     try:
         return bool(sampled_loop(loop, margins=False).stable)
     except ParameterError:
@@ -86,7 +82,7 @@ def design_to_run(implementation: Mapping[str, Any] | None = None, *, raise_floo
     first = replace(first, loop=replace(first.loop, **changes))
     obj = first.inputs.objective
     if not raise_floor or not first.feasible or obj.name == "paper" or options.get("min_damping") is not None \
-            or runnable(first.loop):
+            or (first.stable_with_velocity_filter and runnable(first.loop)):
         return first
     loop = first.loop
     if loop.g_v_rad_s * loop.sample_time_s >= math.pi or all(c.rule == "given" for c in first.choices):
@@ -100,7 +96,7 @@ def design_to_run(implementation: Mapping[str, Any] | None = None, *, raise_floo
         if d.loop is None or not d.feasible:
             continue
         d = replace(d, loop=replace(d.loop, **changes))
-        if runnable(d.loop):
+        if d.stable_with_velocity_filter and runnable(d.loop):
             loop = d.loop
             why = (f"{RAISED_FLOOR_WARNING} from {obj.min_damping:g} to {floor:g} (--min-damping not given): "
                    f"at {obj.min_damping:g} the loop the drive runs (Ts = {loop.sample_time_s:g} s, delay "

@@ -327,9 +327,8 @@ def design(
         if result.loop is not None:
             from dataclasses import replace
 
-            loop = result.loop
-            perf = api.predict_performance(loop)
-            result = replace(result, loop=loop, warnings=result.warnings + api.robustness_warnings(
+            perf = api.predict_performance(result.loop)
+            result = replace(result, warnings=result.warnings + api.robustness_warnings(
                 perf, objective=result.inputs.objective.name))
             if result.feasible and not ideal:
                 unusable = api.implementation_findings(perf)
@@ -525,10 +524,16 @@ def _given_loop(api: Any, what: str, design_file: Optional[Path], config: Option
     if not designed.feasible:
         _say(f"rfob: no feasible design to {what}: {designed.reason}")
         return None
+    _say_raised_floor(api, designed)
+    return designed.loop
+
+
+def _say_raised_floor(api: Any, designed: Any) -> None:
+    """On stderr, for a command that prints no design: the floor :func:`rfob_cli.design_to_run` raised
+    (held back where the command then refuses its input, exit 2)."""
     for w in designed.warnings:
         if w.startswith(api.RAISED_FLOOR_WARNING):
-            _warn_later(f"rfob: {w}")  # held back where the command then refuses its input (exit 2)
-    return designed.loop
+            _warn_later(f"rfob: {w}")
 
 
 _EXPORT_OPTIONS = {"sample_time_s": "--ts", "precision": "--precision", "delay_samples": "--delay",
@@ -1526,9 +1531,7 @@ def stability(
             # designed as `rfob design` designs for the drive (the floor raised where it cannot run it)
             designed = stab.design_to_run(_implementation_changes(ts, discretization, delay), raise_floor=not ideal,
                                           **params, alpha=a, **chosen)
-            for w in designed.warnings:
-                if w.startswith(stab.RAISED_FLOOR_WARNING):
-                    _warn_later(f"rfob: {w}")
+            _say_raised_floor(stab, designed)
             if not designed.feasible:
                 _fail(f"--g-dob: not given and no feasible design to take it from: {designed.reason}", EXIT_FINDING)
             base = designed.loop
