@@ -303,7 +303,19 @@ noise -- 1 N of Coulomb friction on the issue-11 plant, reported
 converged: D_env +5.5 to +8.1 % at 0.42-0.7 um (2 seeds), +3.5 to +7.2 %
 at 1 um (5 seeds; +1.1 to +5.1 % with the same noise before the
 quantiser, whose standard error is 2.2-3.6 %); k_vsc -4 to -20 % on Table I
-with 1 N at 0.42-0.7 um, whose D_env is flagged.  No sensor logs that (an
+with 1 N at 0.42-0.7 um, whose D_env is flagged.  A survey of 960 logs
+(the four plants; Coulomb 0, 0.05, 0.8, 1 N; noise 0.1, 0.3, 0.5, 0.7, 1 um
+before a 1 um quantiser, after it, and without one; seeds 0-3) found 14
+estimates outside the target and reported converged: 7 are this corner
+(D_env +5.0 to +9.9 % at 0.5 um, +5.6 to +7.3 % at 0.7 um, +6.2 % at 1 um;
+there the window check moves D_env by 0-2.7 standard errors and 0-6 %, so
+no threshold of it separates these from the logs within target, whose
+largest move is 3.1 standard errors), and 7 are k_vsc of the Table I
+plant with 0.8-1 N (-13.6 to +10.4 %, against the 10 % target), within
+2.13 of their standard errors of 2.4-6.9 %: over the 96 logs of that
+corner (0.3-1 um, the three sensor models) k_vsc's 95 % intervals cover
+the truth in 98 % (RMS of error/standard error 0.92) -- noise the
+standard error states, not a bias.  No sensor logs that (an
 encoder's noise comes before its quantiser: a lattice found exactly);
 the simulation's sensor model does
 (``test_noise_of_half_a_quantum_after_the_quantiser_is_not_resolved``).
