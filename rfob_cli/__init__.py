@@ -65,6 +65,8 @@ _API: dict[str, str] = {
     "design_to_run": "rfob_cli.analysis.drive:design_to_run",
     "RAISED_FLOORS": "rfob_cli.analysis.drive:RAISED_FLOORS",
     "RAISED_FLOOR_WARNING": "rfob_cli.analysis.drive:RAISED_FLOOR_WARNING",
+    "sweep_on_drive": "rfob_cli.analysis.drive:sweep_on_drive",
+    "SweepDriveCheck": "rfob_cli.analysis.drive:SweepDriveCheck",
     "frequency_response": "rfob_cli.analysis.frequency:frequency_response",
     "FrequencyResponse": "rfob_cli.analysis.frequency:FrequencyResponse",
     # analysis

@@ -717,8 +717,10 @@ def test_sensitivity_list_and_exit_code(tmp_path):
 
 def test_sweep_damping_alpha_g_is_gv_over_2_and_csv(tmp_path):
     out = tmp_path / "sweep.csv"
+    # --ideal: the paper's verdict (its designs below D = 0.15 N s/m are unstable sampled at 0.1 ms, as
+    # rfob design says at each of them)
     r = run("sweep", "--env", "damping", "--d-env", "1e-2:1e2", "--points", "25", "--csv", str(out), "--json",
-            "--objective", "paper")
+            "--objective", "paper", "--ideal")
     assert r.exit_code == 0, r.output
     doc = _flat_v1(r.stdout)
     assert all(a == pytest.approx(500.0, rel=1e-12) for a in doc["alpha_g"])  # Fig. 8
@@ -734,7 +736,8 @@ def test_sweep_matches_design_at_a_point():
 
 @pytest.mark.parametrize("args, code", [
     (["--points", "20000"], 0),
-    (["--points", "20000", "--objective", "paper", "--env", "stiff"], 0),
+    # the paper's stiff designs near 1e6 N/m are unstable sampled at 0.1 ms (judged on the streamed path too)
+    (["--points", "20000", "--objective", "paper", "--env", "stiff"], 1),
     (["--points", "9000", "--env", "damping", "--d-env", "1e-2:1e2"], 0),
     (["--points", "9000", "--objective", "paper", "--xi", "0.9"], 1),  # infeasible beyond a stiffness
 ])
@@ -1092,9 +1095,12 @@ def test_a_floor_not_given_is_raised_until_the_drive_can_run_the_design():
     doc = json.loads(r.stdout)
     assert doc["result"]["inputs"]["objective"]["min_damping"] == 0.5
     assert doc["result"]["warnings"][0].startswith("the damping floor is raised from 0.4 to 0.5 (--min-damping not given)")
+    raised = doc["result"]["choices"][-1]                  # the raise, a field a script reads
+    assert (raised["parameter"], raised["value"]) == ("min_damping", 0.5)
     assert _spectral_radius(api, api.loop_from_dict(doc["loop"])) < 1.0   # independently: stable sampled
     text = run(*_FLOOR_TOO_LOW)
     assert text.exit_code == 0 and "the damping floor is raised from 0.4 to 0.5" in text.stdout
+    assert "choice min_damping = 0.5: raised from the default 0.4" in text.stdout
     # stability designs the same loop (C_f), and says so on stderr
     st = run_main("stability", *_FLOOR_TOO_LOW[1:], "--json")
     assert st.returncode == 0, st.stderr
@@ -1198,3 +1204,46 @@ def test_sweep_text_keeps_the_units_in_brackets():
     r = cli("sweep", "--points", "80")
     assert r.exit_code in (0, 1), r.output
     assert "2 % settling time of F = (1 + s/g) F_hat [s]: " in r.stdout, r.stdout
+
+
+_SWEEP_ON_DRIVE = ("sweep", "--mass", "0.1199", "--thrust", "1", "--gv", "6015.8", "--d-env", "4.0972",
+                   "--k-env", "10:1e4", "--points", "12")
+
+
+def test_sweep_judges_its_designs_on_the_drive_and_exits_1_where_it_cannot_run_them():
+    import rfob_cli as api
+
+    r = run(*_SWEEP_ON_DRIVE, "--json")
+    assert r.exit_code == 1, r.output
+    doc = json.loads(r.stdout)
+    drive = doc["result"]["drive"]
+    assert doc["ok"] is False and doc["reasons"][0].startswith("the drive cannot run the sampled loop (Ts = 0.0001 s")
+    assert drive["checked_index"] == list(range(12)) and 0 < len(drive["unstable_index"]) < 12
+    # independently: the loop of each point, sampled, by the eigenvalues of its A
+    res = doc["result"]
+    for i in range(12):
+        loop = api.Loop.from_gains(mass_kg=0.1199, thrust_n_per_a=1.0, g_v_rad_s=6015.8, d_env_n_s_per_m=4.0972,
+                                   k_env_n_per_m=res["k_env"][i], g_dob_rad_s=res["g_dob"][i], c_f_per_kg=res["c_f"][i],
+                                   sample_time_s=1e-4)
+        assert (_spectral_radius(api, loop) >= 1.0) is (i in drive["unstable_index"]), i
+    text = run(*_SWEEP_ON_DRIVE)
+    assert text.exit_code == 1 and "not usable as implemented: the drive cannot run the sampled loop" in text.stdout
+    assert "a higher --min-damping" in text.stdout
+    # --ideal: the design constraints only, nothing judged
+    ideal = run(*_SWEEP_ON_DRIVE, "--ideal", "--json")
+    assert ideal.exit_code == 0 and json.loads(ideal.stdout)["result"]["drive"] is None
+    # a shorter Ts: every point runnable, exit 0, said
+    short = run(*_SWEEP_ON_DRIVE, "--ts", "2e-5")
+    assert short.exit_code == 0 and "sampled loop (Ts = 2e-05 s, delay 0, zoh): stable at all 12 points" in short.stdout
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--ts", "0"], "--ts: must be a finite number > 0 s, got 0"),
+    (["--ts", "nan"], "--ts: must be a finite number, got nan"),
+    (["--delay", "9"], "--delay: 9 is invalid: allowed an integer from 0 to 8 samples"),
+    (["--discretization", "euler"], "--discretization"),
+])
+def test_sweep_s_drive_options_refuse_bad_values_in_one_line(args, message):
+    r = run_main("sweep", "--points", "5", *args)
+    assert r.returncode == 2 and r.stdout == ""
+    assert len(r.stderr.strip().splitlines()) == 1 and message in r.stderr, r.stderr

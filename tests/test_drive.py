@@ -36,6 +36,10 @@ def test_a_floor_not_given_is_raised_to_the_first_the_drive_can_run():
     assert d.loop.sample_time_s == 1e-4
     assert d.warnings[0].startswith(rfob.RAISED_FLOOR_WARNING + " from 0.4 to 0.5 (--min-damping not given)")
     assert d.warnings[1:] == own.warnings
+    # the raise as a record of the design's choices (the JSON's), after design()'s own
+    assert d.choices[:-1] == own.choices
+    assert (d.choices[-1].parameter, d.choices[-1].value) == ("min_damping", 0.5)
+    assert d.choices[-1].rule.startswith("raised from the default 0.4")
 
 
 def test_no_floor_is_raised_when_asked_not_to():
@@ -47,6 +51,7 @@ def test_a_floor_the_user_gives_is_kept():
     d = rfob.design_to_run(DRIVE, **CASE, min_damping=0.4)
     assert d.inputs.objective.min_damping == 0.4 and spectral_radius(d.loop) > 1.0
     assert not any(w.startswith(rfob.RAISED_FLOOR_WARNING) for w in d.warnings)
+    assert "min_damping" not in [c.parameter for c in d.choices]
 
 
 def test_the_paper_s_rules_have_no_floor_to_raise():
@@ -86,3 +91,57 @@ def test_no_floor_is_tried_where_it_cannot_help():
     d = rfob.design_to_run({"sample_time_s": 1e-3}, **CASE)
     assert d.inputs.objective.min_damping == 0.4 and spectral_radius(d.loop) > 1.0
     assert d.warnings == rfob.design(**CASE).warnings
+
+
+# ---------------------------------------------------------------- a sweep judged on the drive
+
+SWEEP_FIXED = {k: v for k, v in CASE.items() if k not in ("env", "k_env")}
+
+
+def test_a_sweep_is_judged_where_design_judges_each_point():
+    # 12 points, all anchors (solved as design() solves): each point's verdict is that of design()'s
+    # loop there, run sampled, by the eigenvalues of its A (some runnable, some not: the test can fail)
+    values = rfob.env_range(10.0, 1e4, 12)
+    r = rfob.sweep("stiff-damping", values, **SWEEP_FIXED)
+    check = rfob.sweep_on_drive(rfob.sweep_summary(r), DRIVE)
+    assert check.checked_index == tuple(range(12)) and check.every_point_checked
+    want = [i for i, k in enumerate(values)
+            if spectral_radius(replace(rfob.design(**{**CASE, "k_env": float(k)}).loop, **DRIVE)) >= 1.0]
+    assert 0 < len(want) < 12
+    assert check.unstable_index == tuple(want) and not check.runnable
+    assert_allclose(check.unstable_values, values[want], rtol=1e-15)
+    assert (check.sample_time_s, check.delay_samples, check.velocity_discretization) == (1e-4, 0, "zoh")
+
+
+def test_a_sweep_s_drive_settings_reach_every_judged_loop():
+    # a delay of 2 samples at 0.2 ms: Table I's designs over K, runnable or not, judged as the loops
+    # design() builds with those settings
+    values = rfob.env_range(10.0, 1e6, 9)
+    drive = {"sample_time_s": 2e-4, "delay_samples": 2, "velocity_discretization": "tustin"}
+    check = rfob.sweep_on_drive(rfob.sweep_summary(rfob.sweep("stiff-damping", values, objective="paper")), drive)
+    want = tuple(i for i, k in enumerate(values) if spectral_radius(
+        replace(rfob.design(k_env=float(k), objective="paper").loop, **drive)) >= 1.0)
+    assert check.unstable_index == want and len(check.checked_index) == 9
+    assert (check.sample_time_s, check.delay_samples, check.velocity_discretization) == (2e-4, 2, "tustin")
+
+
+def test_a_large_sweep_is_judged_at_evenly_spaced_points_its_streamed_summary_keeps_too():
+    from rfob_cli.synthesis.sweep import JUDGED_POINTS
+
+    values = rfob.env_range(10.0, 1e6, 5000)
+    whole = rfob.sweep_summary(rfob.sweep("stiff", values, objective="paper"))
+    streamed = rfob.stream_sweep("stiff", values, objective="paper")
+    assert whole == streamed
+    check = rfob.sweep_on_drive(streamed, DRIVE)
+    rows = np.round(np.linspace(0, 4999, JUDGED_POINTS)).astype(int)
+    assert check.checked_index == tuple(rows.tolist()) and not check.every_point_checked
+    assert check.points == 5000
+
+
+def test_infeasible_points_of_a_sweep_are_not_judged():
+    # xi = 0.9 given: beyond a stiffness no design meets (35)
+    values = rfob.env_range(10.0, 1e6, 40)
+    r = rfob.sweep("stiff-damping", values, xi=0.9, objective="paper")
+    assert 0 < np.count_nonzero(r.feasible) < 40
+    check = rfob.sweep_on_drive(rfob.sweep_summary(r), DRIVE)
+    assert check.checked_index == tuple(np.flatnonzero(r.feasible).tolist())

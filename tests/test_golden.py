@@ -192,7 +192,9 @@ def _paper(argv):
     # version 1's design verdict was the paper's (its constraints); the default now also needs the loop
     # with g_v and the sampled loop stable (issue 9; design_very_stiff, K = 1e9, is not: exit 1 without
     # --ideal, tests/test_schemas.py and tests/test_cli.py)
-    return [*argv, "--ideal"] if argv[0] == "design" else argv
+    # (the sweep's too: it judges its designs on the sampled loop since then, and Table I's stiff sweep to
+    # 1e6 N/m and damping sweep from 1e-3 N s/m hold designs the drive cannot run, as rfob design says there)
+    return [*argv, "--ideal"] if argv[0] in ("design", "sweep") else argv
 
 
 def _run(argv, tmp):

@@ -10,8 +10,11 @@ of 0.6 (14 at 0.5).  :func:`design_to_run` therefore raises a floor the user did
 0.1 (:data:`RAISED_FLOORS`), to the first whose design the drive can run, and says so in the
 design's warnings.  A floor the user gave is kept (the verdict then suggests a higher one), and the
 paper's rules have no floor to raise.  ``rfob design`` (not with ``--ideal``), and ``export``,
-``report``, ``simulate`` and ``stability`` where they design from options, design through it;
-``rfob sweep`` and ``rfob adapt``'s re-design do not judge the sampled loop.
+``report``, ``simulate`` and ``stability`` where they design from options, design through it.
+``rfob sweep`` keeps its designs (the design of ``rfob design`` with the floor given, a point at a
+time) and judges them on the drive with :func:`sweep_on_drive`: the sampled loop at up to
+:data:`~rfob_cli.synthesis.sweep.JUDGED_POINTS` of its points; ``rfob adapt``'s re-design does not
+judge the sampled loop.
 """
 
 from __future__ import annotations
@@ -20,6 +23,8 @@ import math
 from collections.abc import Mapping
 from dataclasses import replace
 from typing import Any
+
+from rfob_cli.records import frozen
 
 #: The floors tried in turn, above the default, where the design at the default cannot be run.
 RAISED_FLOORS = (0.5, 0.6, 0.7, 0.8, 0.9)
@@ -62,7 +67,8 @@ def design_to_run(implementation: Mapping[str, Any] | None = None, *, raise_floo
         run (:func:`runnable`), the objective is not ``paper``, ``min_damping`` is not given, a
         parameter is left to choose and ``g_v Ts < pi`` (below it the floor cannot help), the
         design at the first floor of :data:`RAISED_FLOORS` above the default whose loop can be run,
-        with a warning that says so (its inputs carry that floor); where none can, the design as it
+        with a warning that says so, its inputs carry that floor and its ``choices`` end with
+        ``Choice("min_damping", floor, "raised from the default ...")``; where none can, the design as it
         is, with a warning that the floors were tried.  Otherwise the design as it is (the caller's
         verdict says whether it can be run).
 
@@ -72,8 +78,10 @@ def design_to_run(implementation: Mapping[str, Any] | None = None, *, raise_floo
     >>> d = design_to_run({"sample_time_s": 1e-4}, mass=0.1199, thrust=1, gv=6015.8, k_env=796.44, d_env=4.0972)
     >>> d.inputs.objective.min_damping, d.warnings[0].split(':')[0]
     (0.5, 'the damping floor is raised from 0.4 to 0.5 (--min-damping not given)')
+    >>> d.choices[-1].parameter, d.choices[-1].value
+    ('min_damping', 0.5)
     """
-    from rfob_cli.synthesis.rules import design
+    from rfob_cli.synthesis.rules import Choice, design
 
     changes = dict(implementation or {})
     first = design(**options)
@@ -101,7 +109,112 @@ def design_to_run(implementation: Mapping[str, Any] | None = None, *, raise_floo
             why = (f"{RAISED_FLOOR_WARNING} from {obj.min_damping:g} to {floor:g} (--min-damping not given): "
                    f"at {obj.min_damping:g} the loop the drive runs (Ts = {loop.sample_time_s:g} s, delay "
                    f"{loop.delay_samples}) is unstable; give --min-damping to keep a floor")
-            return replace(d, warnings=(why,) + d.warnings)
+            # the structured record of the raise (the choices of the JSON), beside the warning
+            raised = Choice("min_damping", floor, f"raised from the default {obj.min_damping:g}: the loop the "
+                            f"drive runs is unstable at {obj.min_damping:g} (--min-damping not given)")
+            return replace(d, warnings=(why,) + d.warnings, choices=d.choices + (raised,))
     return replace(first, warnings=first.warnings + (
         f"no damping floor of {RAISED_FLOORS[0]:g}-{RAISED_FLOORS[-1]:g} (--min-damping) gives a design the drive "
         "can run either",))
+
+
+@frozen
+class SweepDriveCheck:
+    """:func:`sweep_on_drive` result: a sweep's designs judged on the loop the drive runs.
+
+    Attributes
+    ----------
+    sample_time_s : float
+        Sample time of the drive [s].
+    delay_samples : int
+        Computation delay [samples].
+    velocity_discretization, dob_discretization, rfob_discretization : str
+        How the pseudo-derivative and the two observers are discretised.
+    variable : str
+        The swept input, ``"k_env"`` or ``"d_env"``.
+    points : int
+        Points of the sweep.
+    checked_index : tuple of int
+        The points judged: the feasible ones of the summary's
+        :data:`~rfob_cli.synthesis.sweep.JUDGED_POINTS` evenly spaced in index (every feasible
+        point of a sweep with at most that many; the points between are not judged).
+    unstable_index : tuple of int
+        Those whose sampled loop is unstable (:func:`runnable` False).
+    unstable_values : tuple of float
+        The swept variable there [N/m or N s/m].
+    """
+
+    sample_time_s: float
+    delay_samples: int
+    velocity_discretization: str
+    dob_discretization: str
+    rfob_discretization: str
+    variable: str
+    points: int
+    checked_index: tuple[int, ...]
+    unstable_index: tuple[int, ...]
+    unstable_values: tuple[float, ...]
+
+    @property
+    def runnable(self) -> bool:
+        """Whether the drive can run every design judged."""
+        return not self.unstable_index
+
+    @property
+    def every_point_checked(self) -> bool:
+        """Whether the judged points are all the sweep's (else the points between are not judged)."""
+        return len(self.checked_index) == self.points
+
+
+def sweep_on_drive(summary, implementation: Mapping[str, Any] | None = None) -> SweepDriveCheck:
+    """A sweep's designs judged on the loop the drive runs (:func:`runnable`).
+
+    Parameters
+    ----------
+    summary : SweepSummary
+        :func:`rfob_cli.sweep_summary` of a sweep, or :func:`rfob_cli.stream_sweep`'s (the same):
+        its ``judged`` points.
+    implementation : mapping, optional
+        :class:`~rfob_cli.loop.model.Loop` fields of the drive (``sample_time_s``, ``delay_samples``,
+        the discretisations), validated by the caller; the Loop's defaults where absent.
+
+    Returns
+    -------
+    SweepDriveCheck
+        Each judged point's loop is the one ``rfob design`` builds from the sweep's ``g_DOB`` and
+        ``C_f`` there (``beta = alpha``, ``g_RFOB = g_DOB``), with ``implementation`` applied.
+
+    Examples
+    --------
+    >>> from rfob_cli import env_range, sweep, sweep_on_drive, sweep_summary
+    >>> r = sweep("stiff-damping", env_range(10, 1e4, 12), mass=0.1199, thrust=1, gv=6015.8, d_env=4.0972)
+    >>> c = sweep_on_drive(sweep_summary(r), {"sample_time_s": 1e-4})
+    >>> len(c.checked_index), c.runnable
+    (12, False)
+    """
+    from rfob_cli.loop.model import Loop
+
+    changes = dict(implementation or {})
+    inp, judged = summary.inputs, summary.judged
+    checked, unstable, values = [], [], []
+    for q in range(judged["rows"].size):
+        if not judged["feasible"][q]:
+            continue
+        i = int(judged["rows"][q])
+        k, d = float(judged["k_env"][q]), float(judged["d_env"][q])
+        loop = Loop.from_gains(mass_kg=inp.mass, thrust_n_per_a=inp.thrust, g_v_rad_s=inp.gv,
+                               d_env_n_s_per_m=0.0 if math.isnan(d) else d,
+                               k_env_n_per_m=0.0 if math.isnan(k) else k, g_dob_rad_s=float(judged["g_dob"][q]),
+                               c_f_per_kg=float(judged["c_f"][q]), alpha=inp.alpha, env=summary.env, **changes)
+        checked.append(i)
+        if not runnable(loop):
+            unstable.append(i)
+            values.append(k if summary.variable == "k_env" else d)
+    # the drive's settings: the Loop's defaults with the changes (the same for every point)
+    drive = Loop.from_gains(mass_kg=inp.mass, thrust_n_per_a=inp.thrust, g_v_rad_s=inp.gv, d_env_n_s_per_m=0.0,
+                            k_env_n_per_m=1.0, g_dob_rad_s=1.0, c_f_per_kg=1.0, alpha=inp.alpha, **changes)
+    return SweepDriveCheck(sample_time_s=drive.sample_time_s, delay_samples=drive.delay_samples,
+                           velocity_discretization=drive.velocity_discretization,
+                           dob_discretization=drive.dob_discretization, rfob_discretization=drive.rfob_discretization,
+                           variable=summary.variable, points=int(summary.points), checked_index=tuple(checked),
+                           unstable_index=tuple(unstable), unstable_values=tuple(values))

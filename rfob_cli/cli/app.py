@@ -1693,6 +1693,13 @@ def sweep(
     velocity_filter: Annotated[
         bool, typer.Option("--velocity-filter", help="Also the full-loop poles with g_v (slow for big sweeps).")
     ] = False,
+    ts: Annotated[Optional[float], typer.Option(
+        "--ts", help="Sample time of the drive whose sampled loop judges the designs [s]. [default: 0.0001]")] = None,
+    delay: DelayOpt = None,
+    discretization: DiscretizationOpt = None,
+    ideal: Annotated[bool, typer.Option("--ideal", help=(
+        "The paper's verdict: the exit code follows the design constraints only, the sampled loop is not "
+        "judged."))] = False,
     csv: Annotated[Optional[str], _out_option("--csv", help="Write one row per environment to this CSV.")] = None,
     plot: Annotated[Optional[str], _out_option("--plot", help="Write design parameters and poles against the environment (Fig. 8).")] = None,
     scheduler: SchedulerOpt = None,
@@ -1701,13 +1708,17 @@ def sweep(
 ) -> None:
     """The design of `rfob design` over a range of environments (Fig. 8), vectorised.
 
-    Exit code 0: every point feasible; 1: some point infeasible; 2: bad input.
+    Exit code 0: every point feasible and, at the points judged (up to 200 evenly spaced), a sampled
+    loop the drive can run (with --ideal: every point feasible); 1: some point infeasible or not
+    runnable; 2: bad input.
     """
 
     def body() -> int:
         import numpy as np
 
         import rfob_cli as sw
+
+        changes = _implementation_changes(ts, discretization, delay)  # validated before the sweep runs
 
         # the options, as merged with --config (flags override the file; k-env/d-env: a number or "LO:HI")
         nonlocal env, k_env, d_env, points, mass, thrust, gv, alpha, xi, eta, gamma, objective, min_damping, \
@@ -1766,31 +1777,70 @@ def sweep(
                 summary = sw.stream_sweep(environment, values, csv=csv, **kw)
             else:
                 result = sw.sweep(environment, values, **kw)
+        if not streamed:
+            summary = sw.sweep_summary(result)
+        drive = None
+        if not ideal:
+            # the designs on the loop the drive runs, at the summary's judged points (streamed or not)
+            drive = sw.sweep_on_drive(summary, changes)
+            if not streamed:
+                from dataclasses import replace
+
+                result = replace(result, drive=drive)
         if not streamed and csv is not None:
             sw.write_sweep_csv(result, csv)
         if plot is not None:
             from rfob_cli.plots.analysis import plot_sweep
 
             plot_sweep(result, plot)
+        runs = drive is None or drive.runnable
         if as_json:
             from rfob_cli.io.document import document, write_document
 
-            ok = bool(np.all(result.feasible))
-            doc = document("sweep", ok=ok, reasons=[] if ok else ["some environments have no feasible design"],
-                           result=result, defer_arrays=True)
+            feasible = bool(np.all(result.feasible))
+            reasons = ([] if feasible else ["some environments have no feasible design"]) + \
+                ([] if runs else [_sweep_drive_text(drive, summary.inputs.objective.name)])
+            doc = document("sweep", ok=feasible and runs, reasons=reasons, result=result, defer_arrays=True)
             # the arrays in chunks (memory bounded in --points), their numbers by the C kernel
             write_document(doc, sys.stdout, format_rows=sw.json_number_rows)
-            return EXIT_OK if ok else EXIT_FINDING
+            return EXIT_OK if feasible and runs else EXIT_FINDING
         from rfob_cli.cli.console import make_console
 
-        from rfob_cli.cli.render import render_sweep
+        from rfob_cli.cli.render import render_sweep, render_sweep_drive
 
-        if not streamed:
-            summary = sw.sweep_summary(result)
-        render_sweep(make_console(), summary)
-        return EXIT_OK if summary.all_feasible else EXIT_FINDING
+        console = make_console()
+        render_sweep(console, summary)
+        if drive is not None:
+            render_sweep_drive(console, drive,
+                               None if runs else _sweep_drive_text(drive, summary.inputs.objective.name))
+        return EXIT_OK if summary.all_feasible and runs else EXIT_FINDING
 
     _run(body, _sweep_error_text)
+
+
+def _sweep_drive_text(drive: Any, objective: str) -> str:
+    """Where the drive cannot run a sweep's designs, and what may help (JSON reason and text line), as
+    ``rfob design``'s verdict says it (a floor only for an objective's designs)."""
+    from rfob_cli.io.text import fmt
+
+    name, unit = ("K_env", "N/m") if drive.variable == "k_env" else ("D_env", "N s/m")
+    # the unstable points as runs of neighbouring points judged (a range says every judged point in it)
+    position = {i: q for q, i in enumerate(drive.checked_index)}
+    runs: list[list[float]] = []
+    last = None
+    for i, value in zip(drive.unstable_index, drive.unstable_values):
+        if last is not None and position[i] == position[last] + 1:
+            runs[-1][1] = value
+        else:
+            runs.append([value, value])
+        last = i
+    spans = [fmt(a) if a == b else f"{fmt(min(a, b))}-{fmt(max(a, b))}" for a, b in runs]
+    where = ", ".join(spans[:3]) + (f" and {len(spans) - 3} more ranges" if len(spans) > 3 else "")
+    return (f"the drive cannot run the sampled loop (Ts = {drive.sample_time_s:g} s, delay {drive.delay_samples}) "
+            f"at {len(drive.unstable_index)} of {len(drive.checked_index)} points judged, {name} = {where} {unit} ("
+            + ("a higher --min-damping, " if objective != "paper" else "")
+            + "a shorter --ts, another --discretization or environment model may help; rfob design at such a "
+            "point says more; --ideal for the paper's verdict)")
 
 
 def _sweep_error_text(exc: RfobError) -> str:

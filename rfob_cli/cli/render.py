@@ -562,6 +562,22 @@ def render_sweep(console: Console, summary: Any) -> None:
     console.print("\n".join(lines), highlight=False, soft_wrap=True)
 
 
+def render_sweep_drive(console: Console, drive: Any, problem: str | None) -> None:
+    """The sweep's designs judged on the sampled loop the drive runs (a
+    :class:`~rfob_cli.analysis.drive.SweepDriveCheck`); ``problem``: where it cannot run them."""
+    if problem is not None:
+        console.print(f"[red]not usable as implemented:[/red] {problem}", highlight=False, soft_wrap=True)
+        return
+    n = len(drive.checked_index)
+    where = (f"at all {n} points" if drive.every_point_checked else
+             f"at the {n} of {drive.points} points judged (evenly spaced; the points between not judged)")
+    methods = {drive.velocity_discretization, drive.dob_discretization, drive.rfob_discretization}
+    how = methods.pop() if len(methods) == 1 else (f"velocity {drive.velocity_discretization}, DOB "
+                                                   f"{drive.dob_discretization}, RFOB {drive.rfob_discretization}")
+    console.print(f"sampled loop (Ts = {drive.sample_time_s:g} s, delay {drive.delay_samples}, {how}): "
+                  f"stable {where}", highlight=False, soft_wrap=True)
+
+
 def _cell(column: Any, j: int) -> str:
     if column is None:
         return "-"

@@ -307,6 +307,10 @@ class SweepResult:
         With an objective: where its figure jumps by more than
         :data:`JUMP_RATIO` between neighbouring points of
         ``settling_time_s``, with the cause (:func:`_jumps`).
+    drive : SweepDriveCheck or None
+        The designs judged on the sampled loop the drive runs
+        (:func:`rfob_cli.analysis.drive.sweep_on_drive`, which ``rfob sweep`` applies); None from
+        :func:`sweep` itself, which judges the designed loop only.
     """
 
     env: Env
@@ -336,6 +340,7 @@ class SweepResult:
     least_damping_with_velocity_filter: np.ndarray | None = None
     jumps: tuple = ()
     legend: dict = field(default_factory=lambda: {"status": STATUS_TEXT, "rule": RULE_TEXT})
+    drive: object = None
 
     @property
     def values(self) -> np.ndarray:
@@ -955,6 +960,10 @@ def stream_sweep(env: Env | str = TABLE_I.env, values=None, *, csv: str | os.Pat
 
 
 _SHOWN = ("feasible", "alpha_g", "c_f", "xi", "wn", "p", "eta")
+_JUDGED = ("k_env", "d_env", "g_dob", "c_f")
+JUDGED_POINTS = 200
+"""Points of a sweep its summary keeps for the drive's sampled loop to judge (evenly spaced in index;
+:func:`rfob_cli.analysis.drive.sweep_on_drive`, about 1.3 ms a point)."""
 
 
 @frozen(eq=False)
@@ -983,6 +992,10 @@ class SweepSummary:
         points (NaN ignored; NaN if every one is).
     jumps : tuple of dict
         As :class:`SweepResult`.
+    judged : dict of str to numpy.ndarray
+        The points a drive's sampled loop judges (:func:`rfob_cli.analysis.drive.sweep_on_drive`):
+        ``rows`` (up to :data:`JUDGED_POINTS` evenly spaced in index) and there the
+        :class:`SweepResult` columns ``feasible``, ``k_env``, ``d_env``, ``g_dob``, ``c_f``.
     """
 
     env: Env
@@ -996,6 +1009,7 @@ class SweepSummary:
     n_anchors: int | None
     figure_range: tuple | None
     jumps: tuple = ()
+    judged: dict = field(default_factory=dict)
 
     @property
     def all_feasible(self) -> bool:
@@ -1013,7 +1027,9 @@ class SweepSummary:
                 and (self.n_feasible, self.n_fallback, self.n_anchors) ==
                 (other.n_feasible, other.n_fallback, other.n_anchors)
                 and same(np.array(self.figure_range, float), np.array(other.figure_range, float))
-                and self.jumps == other.jumps)
+                and self.jumps == other.jumps
+                and self.judged.keys() == other.judged.keys()
+                and all(same(self.judged[k], other.judged[k]) for k in self.judged))
 
     __hash__ = None
 
@@ -1027,6 +1043,9 @@ class _Totals:
         self.shown = {"values": np.full(self.rows.size, np.nan)}
         self.shown.update({name: np.full(self.rows.size, np.nan) for name in _SHOWN})
         self.shown["feasible"] = np.zeros(self.rows.size, bool)
+        rows = np.unique(np.round(np.linspace(0.0, n - 1.0, min(n, JUDGED_POINTS))).astype(np.int64))
+        self.judged = {"rows": rows, **{name: np.full(rows.size, np.nan) for name in _JUDGED}}
+        self.judged["feasible"] = np.zeros(rows.size, bool)
         self.n_feasible = self.n_fallback = 0
         self.n_anchors: int | None = None
         self.lo_fig = self.hi_fig = np.nan
@@ -1036,6 +1055,10 @@ class _Totals:
         at = np.flatnonzero((self.rows >= lo) & (self.rows < lo + m))
         for name, column in self.shown.items():
             column[at] = part[self.variable if name == "values" else name][self.rows[at] - lo]
+        rows = self.judged["rows"]
+        at = np.flatnonzero((rows >= lo) & (rows < lo + m))
+        for name in ("feasible", *_JUDGED):
+            self.judged[name][at] = part[name][rows[at] - lo]
         self.n_feasible += int(np.count_nonzero(part["feasible"]))
         self.n_fallback += int(part["fallback"].size) if "fallback" in part else 0
         if part.get("anchor") is not None:
@@ -1050,7 +1073,7 @@ class _Totals:
                             shown=self.shown, n_feasible=self.n_feasible, n_fallback=self.n_fallback,
                             n_anchors=self.n_anchors,
                             figure_range=None if self.n_anchors is None else (self.lo_fig, self.hi_fig),
-                            jumps=jumps)
+                            jumps=jumps, judged=self.judged)
 
 
 def sweep_summary(result: SweepResult) -> SweepSummary:
@@ -1064,8 +1087,8 @@ def sweep_summary(result: SweepResult) -> SweepSummary:
     (3, 3, [0, 1, 2])
     """
     totals = _Totals(result.values.size, result.variable)
-    part = {name: getattr(result, name) for name in (result.variable, "status", "anchor", "settling_time_s")
-            + _SHOWN}
+    part = {name: getattr(result, name) for name in {result.variable, "status", "anchor", "settling_time_s",
+                                                        *_SHOWN, *_JUDGED}}
     totals.add(0, dict(part, fallback=result.fallback))
     return totals.summary(result.env, result.variable, result.inputs, result.jumps)
 
