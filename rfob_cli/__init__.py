@@ -66,6 +66,7 @@ _API: dict[str, str] = {
     "RAISED_FLOORS": "rfob_cli.analysis.drive:RAISED_FLOORS",
     "RAISED_FLOOR_WARNING": "rfob_cli.analysis.drive:RAISED_FLOOR_WARNING",
     "sweep_on_drive": "rfob_cli.analysis.drive:sweep_on_drive",
+    "drive_settings": "rfob_cli.analysis.drive:drive_settings",
     "SweepDriveCheck": "rfob_cli.analysis.drive:SweepDriveCheck",
     "frequency_response": "rfob_cli.analysis.frequency:frequency_response",
     "FrequencyResponse": "rfob_cli.analysis.frequency:FrequencyResponse",

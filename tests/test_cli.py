@@ -1228,7 +1228,9 @@ def test_sweep_judges_its_designs_on_the_drive_and_exits_1_where_it_cannot_run_t
         assert (_spectral_radius(api, loop) >= 1.0) is (i in drive["unstable_index"]), i
     text = run(*_SWEEP_ON_DRIVE)
     assert text.exit_code == 1 and "not usable as implemented: the drive cannot run the sampled loop" in text.stdout
-    assert "a higher --min-damping" in text.stdout
+    assert "rfob design raises the damping floor there, --min-damping not given" in text.stdout
+    given = run(*_SWEEP_ON_DRIVE, "--min-damping", "0.4")   # a floor given: a higher one may help
+    assert given.exit_code == 1 and "(a higher --min-damping, a shorter --ts" in given.stdout
     # --ideal: the design constraints only, nothing judged
     ideal = run(*_SWEEP_ON_DRIVE, "--ideal", "--json")
     assert ideal.exit_code == 0 and json.loads(ideal.stdout)["result"]["drive"] is None
@@ -1240,6 +1242,9 @@ def test_sweep_judges_its_designs_on_the_drive_and_exits_1_where_it_cannot_run_t
 @pytest.mark.parametrize("args, message", [
     (["--ts", "0"], "--ts: must be a finite number > 0 s, got 0"),
     (["--ts", "nan"], "--ts: must be a finite number, got nan"),
+    # outside the sampled model's range, refused before the sweep runs (it was judged "stable")
+    (["--ts", "1e-9"], "--ts: 1e-09 is invalid: allowed >= 1e-07"),
+    (["--ts", "2", "--ideal"], "--ts: 2.0 is invalid: allowed <= 1"),
     (["--delay", "9"], "--delay: 9 is invalid: allowed an integer from 0 to 8 samples"),
     (["--discretization", "euler"], "--discretization"),
 ])

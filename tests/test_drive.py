@@ -9,6 +9,7 @@ from __future__ import annotations
 from dataclasses import replace
 
 import numpy as np
+import pytest
 from numpy.testing import assert_allclose
 
 import rfob_cli as rfob
@@ -18,8 +19,12 @@ CASE = dict(env="stiff-damping", mass=0.1199, thrust=1.0, gv=6015.8, k_env=796.4
 DRIVE = {"sample_time_s": 1e-4}
 
 
-def spectral_radius(loop) -> float:
-    return float(np.max(np.abs(np.linalg.eigvals(rfob.sampled_loop(loop, margins=False).a))))
+def spectral_radius(loop, damping: bool = False) -> float:
+    z = np.linalg.eigvals(rfob.sampled_loop(loop, margins=False).a)
+    if damping:  # with damping alone the position is a mode of its own at z = 1 (to rounding), outside
+        j = int(np.argmin(np.abs(z - 1.0)))  # the force loop: not the loop's stability
+        z = np.delete(z, j) if abs(z[j] - 1.0) < 1e-9 else z
+    return float(np.max(np.abs(z)))
 
 
 def test_a_floor_not_given_is_raised_to_the_first_the_drive_can_run():
@@ -104,7 +109,7 @@ def test_a_sweep_is_judged_where_design_judges_each_point():
     values = rfob.env_range(10.0, 1e4, 12)
     r = rfob.sweep("stiff-damping", values, **SWEEP_FIXED)
     check = rfob.sweep_on_drive(rfob.sweep_summary(r), DRIVE)
-    assert check.checked_index == tuple(range(12)) and check.every_point_checked
+    assert check.checked_index == check.judged_index == tuple(range(12)) and check.every_point_judged
     want = [i for i, k in enumerate(values)
             if spectral_radius(replace(rfob.design(**{**CASE, "k_env": float(k)}).loop, **DRIVE)) >= 1.0]
     assert 0 < len(want) < 12
@@ -134,7 +139,7 @@ def test_a_large_sweep_is_judged_at_evenly_spaced_points_its_streamed_summary_ke
     assert whole == streamed
     check = rfob.sweep_on_drive(streamed, DRIVE)
     rows = np.round(np.linspace(0, 4999, JUDGED_POINTS)).astype(int)
-    assert check.checked_index == tuple(rows.tolist()) and not check.every_point_checked
+    assert check.checked_index == check.judged_index == tuple(rows.tolist()) and not check.every_point_judged
     assert check.points == 5000
 
 
@@ -145,3 +150,23 @@ def test_infeasible_points_of_a_sweep_are_not_judged():
     assert 0 < np.count_nonzero(r.feasible) < 40
     check = rfob.sweep_on_drive(rfob.sweep_summary(r), DRIVE)
     assert check.checked_index == tuple(np.flatnonzero(r.feasible).tolist())
+    assert check.judged_index == tuple(range(40)) and check.every_point_judged
+
+
+@pytest.mark.parametrize("env, variable, lohi, alpha, fixed", [
+    ("damping", "d_env", (1e-3, 1e3), 2.0, dict(objective="paper")),
+    ("stiff", "k_env", (10.0, 1e6), 2.0, dict(objective="paper")),
+    # the fast objective: 9 anchors, each solved as design() solves
+    ("stiff-damping", "k_env", (10.0, 1e4), 0.5, SWEEP_FIXED),
+])
+def test_a_sweep_is_judged_as_design_judges_each_point_in_every_environment(env, variable, lohi, alpha, fixed):
+    # alpha != 1 (g_DOB = alpha g / alpha) and the NaN of the term a model has not; each point's design
+    # is design()'s there; at 0.5 ms (0.1 ms for the fast motor) some are unstable sampled, some not
+    drive = {"sample_time_s": 5e-4 if env != "stiff-damping" else 1e-4}
+    values = rfob.env_range(*lohi, 9)
+    r = rfob.sweep(env, values, variable=variable, alpha=alpha, **fixed)
+    check = rfob.sweep_on_drive(rfob.sweep_summary(r), drive)
+    want = tuple(i for i, x in enumerate(values) if spectral_radius(replace(rfob.design(
+        env=env, alpha=alpha, **fixed, **{variable: float(x)}).loop, **drive), damping=env == "damping") >= 1.0)
+    assert check.checked_index == tuple(range(9)) and 0 < len(want) < 9, want
+    assert check.unstable_index == want

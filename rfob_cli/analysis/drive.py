@@ -32,6 +32,32 @@ RAISED_FLOORS = (0.5, 0.6, 0.7, 0.8, 0.9)
 RAISED_FLOOR_WARNING = "the damping floor is raised"
 
 
+def drive_settings(implementation: Mapping[str, Any] | None = None) -> dict:
+    """The drive's :class:`~rfob_cli.loop.model.Loop` fields, the sample time checked as the sampled
+    loop's model needs it (``[1e-7, 1]`` s, :data:`rfob_cli.analysis.sampled.MIN_SAMPLE_TIME_S`):
+    a caller can refuse it before the work that leads to the judgement.
+
+    Raises
+    ------
+    rfob_cli.errors.ParameterError
+        ``sample_time_s`` outside that range.
+
+    Examples
+    --------
+    >>> from rfob_cli import drive_settings
+    >>> drive_settings({"sample_time_s": 2e-4, "delay_samples": 1})
+    {'sample_time_s': 0.0002, 'delay_samples': 1}
+    """
+    from rfob_cli.analysis.sampled import MAX_SAMPLE_TIME_S, MIN_SAMPLE_TIME_S
+    from rfob_cli.loop.validation import number
+
+    changes = dict(implementation or {})
+    if "sample_time_s" in changes:
+        changes["sample_time_s"] = number("sample_time_s", changes["sample_time_s"], lo=MIN_SAMPLE_TIME_S,
+                                          hi=MAX_SAMPLE_TIME_S)
+    return changes
+
+
 def runnable(loop) -> bool:
     """Whether the drive can run the sampled loop of ``loop`` (at its sample time, discretisations and
     delay): stable, as :func:`rfob_cli.analysis.performance.implementation_findings` judges it.  (The
@@ -134,12 +160,13 @@ class SweepDriveCheck:
         The swept input, ``"k_env"`` or ``"d_env"``.
     points : int
         Points of the sweep.
+    judged_index : tuple of int
+        The summary's rows to judge: :data:`~rfob_cli.synthesis.sweep.JUDGED_POINTS` evenly spaced
+        in index (every point of a sweep with at most that many; the points between are not judged).
     checked_index : tuple of int
-        The points judged: the feasible ones of the summary's
-        :data:`~rfob_cli.synthesis.sweep.JUDGED_POINTS` evenly spaced in index (every feasible
-        point of a sweep with at most that many; the points between are not judged).
+        Those with a design (feasible): the loops judged.
     unstable_index : tuple of int
-        Those whose sampled loop is unstable (:func:`runnable` False).
+        Those whose sampled loop is unstable (as :func:`runnable` judges it).
     unstable_values : tuple of float
         The swept variable there [N/m or N s/m].
     """
@@ -151,6 +178,7 @@ class SweepDriveCheck:
     rfob_discretization: str
     variable: str
     points: int
+    judged_index: tuple[int, ...]
     checked_index: tuple[int, ...]
     unstable_index: tuple[int, ...]
     unstable_values: tuple[float, ...]
@@ -161,13 +189,15 @@ class SweepDriveCheck:
         return not self.unstable_index
 
     @property
-    def every_point_checked(self) -> bool:
-        """Whether the judged points are all the sweep's (else the points between are not judged)."""
-        return len(self.checked_index) == self.points
+    def every_point_judged(self) -> bool:
+        """Whether the judged rows are every point of the sweep (those without a design have no loop
+        to judge); else the points between them are not judged."""
+        return len(self.judged_index) == self.points
 
 
 def sweep_on_drive(summary, implementation: Mapping[str, Any] | None = None) -> SweepDriveCheck:
-    """A sweep's designs judged on the loop the drive runs (:func:`runnable`).
+    """A sweep's designs judged on the loop the drive runs (as :func:`runnable`, but a sample time
+    outside the model's range is refused, :func:`drive_settings`, not passed over).
 
     Parameters
     ----------
@@ -192,9 +222,10 @@ def sweep_on_drive(summary, implementation: Mapping[str, Any] | None = None) -> 
     >>> len(c.checked_index), c.runnable
     (12, False)
     """
+    from rfob_cli.analysis.sampled import sampled_loop
     from rfob_cli.loop.model import Loop
 
-    changes = dict(implementation or {})
+    changes = drive_settings(implementation)
     inp, judged = summary.inputs, summary.judged
     checked, unstable, values = [], [], []
     for q in range(judged["rows"].size):
@@ -207,7 +238,7 @@ def sweep_on_drive(summary, implementation: Mapping[str, Any] | None = None) -> 
                                k_env_n_per_m=0.0 if math.isnan(k) else k, g_dob_rad_s=float(judged["g_dob"][q]),
                                c_f_per_kg=float(judged["c_f"][q]), alpha=inp.alpha, env=summary.env, **changes)
         checked.append(i)
-        if not runnable(loop):
+        if not sampled_loop(loop, margins=False).stable:  # (drive_settings has checked the sample time)
             unstable.append(i)
             values.append(k if summary.variable == "k_env" else d)
     # the drive's settings: the Loop's defaults with the changes (the same for every point)
@@ -216,5 +247,6 @@ def sweep_on_drive(summary, implementation: Mapping[str, Any] | None = None) -> 
     return SweepDriveCheck(sample_time_s=drive.sample_time_s, delay_samples=drive.delay_samples,
                            velocity_discretization=drive.velocity_discretization,
                            dob_discretization=drive.dob_discretization, rfob_discretization=drive.rfob_discretization,
-                           variable=summary.variable, points=int(summary.points), checked_index=tuple(checked),
+                           variable=summary.variable, points=int(summary.points),
+                           judged_index=tuple(int(i) for i in judged["rows"]), checked_index=tuple(checked),
                            unstable_index=tuple(unstable), unstable_values=tuple(values))

@@ -1695,8 +1695,11 @@ def sweep(
     ] = False,
     ts: Annotated[Optional[float], typer.Option(
         "--ts", help="Sample time of the drive whose sampled loop judges the designs [s]. [default: 0.0001]")] = None,
-    delay: DelayOpt = None,
-    discretization: DiscretizationOpt = None,
+    delay: Annotated[Optional[int], typer.Option("--delay", help=(
+        "Computation delay of the drive [samples, 0-8]. [default: 0]"))] = None,
+    discretization: Annotated[Optional[str], typer.Option("--discretization", help=(
+        "The drive's filter discretisation: zoh, tustin, backward-euler or forward-euler for all three "
+        "filters, or per filter as velocity=M,dob=M,rfob=M (the rest zoh). [default: zoh]"))] = None,
     ideal: Annotated[bool, typer.Option("--ideal", help=(
         "The paper's verdict: the exit code follows the design constraints only, the sampled loop is not "
         "judged."))] = False,
@@ -1718,7 +1721,8 @@ def sweep(
 
         import rfob_cli as sw
 
-        changes = _implementation_changes(ts, discretization, delay)  # validated before the sweep runs
+        # the drive's settings, refused before the sweep runs (the sampled loop's sample-time range too)
+        changes = sw.drive_settings(_implementation_changes(ts, discretization, delay))
 
         # the options, as merged with --config (flags override the file; k-env/d-env: a number or "LO:HI")
         nonlocal env, k_env, d_env, points, mass, thrust, gv, alpha, xi, eta, gamma, objective, min_damping, \
@@ -1799,7 +1803,7 @@ def sweep(
 
             feasible = bool(np.all(result.feasible))
             reasons = ([] if feasible else ["some environments have no feasible design"]) + \
-                ([] if runs else [_sweep_drive_text(drive, summary.inputs.objective.name)])
+                ([] if runs else [_sweep_drive_text(drive, summary.inputs.objective.name, min_damping is not None)])
             doc = document("sweep", ok=feasible and runs, reasons=reasons, result=result, defer_arrays=True)
             # the arrays in chunks (memory bounded in --points), their numbers by the C kernel
             write_document(doc, sys.stdout, format_rows=sw.json_number_rows)
@@ -1812,20 +1816,23 @@ def sweep(
         render_sweep(console, summary)
         if drive is not None:
             render_sweep_drive(console, drive,
-                               None if runs else _sweep_drive_text(drive, summary.inputs.objective.name))
+                               None if runs else _sweep_drive_text(drive, summary.inputs.objective.name,
+                                                                    min_damping is not None))
         return EXIT_OK if summary.all_feasible and runs else EXIT_FINDING
 
     _run(body, _sweep_error_text)
 
 
-def _sweep_drive_text(drive: Any, objective: str) -> str:
+def _sweep_drive_text(drive: Any, objective: str, floor_given: bool) -> str:
     """Where the drive cannot run a sweep's designs, and what may help (JSON reason and text line), as
     ``rfob design``'s verdict says it (a floor only for an objective's designs)."""
+    from rfob_cli.cli.render import sweep_drive_settings
     from rfob_cli.io.text import fmt
 
     name, unit = ("K_env", "N/m") if drive.variable == "k_env" else ("D_env", "N s/m")
-    # the unstable points as runs of neighbouring points judged (a range says every judged point in it)
-    position = {i: q for q, i in enumerate(drive.checked_index)}
+    # the unstable points as runs of neighbouring rows judged (a range: every judged row in it unstable;
+    # a row without a design between two unstable ones ends the run)
+    position = {i: q for q, i in enumerate(drive.judged_index)}
     runs: list[list[float]] = []
     last = None
     for i, value in zip(drive.unstable_index, drive.unstable_values):
@@ -1834,13 +1841,20 @@ def _sweep_drive_text(drive: Any, objective: str) -> str:
         else:
             runs.append([value, value])
         last = i
-    spans = [fmt(a) if a == b else f"{fmt(min(a, b))}-{fmt(max(a, b))}" for a, b in runs]
-    where = ", ".join(spans[:3]) + (f" and {len(spans) - 3} more ranges" if len(spans) > 3 else "")
-    return (f"the drive cannot run the sampled loop (Ts = {drive.sample_time_s:g} s, delay {drive.delay_samples}) "
-            f"at {len(drive.unstable_index)} of {len(drive.checked_index)} points judged, {name} = {where} {unit} ("
-            + ("a higher --min-damping, " if objective != "paper" else "")
-            + "a shorter --ts, another --discretization or environment model may help; rfob design at such a "
-            "point says more; --ideal for the paper's verdict)")
+    spans = [fmt(a) if a == b else f"{fmt(a)}-{fmt(b)}" for a, b in runs]
+    more = len(spans) - 3
+    where = ", ".join(spans[:3]) + (f" and {more} more range{'s' if more > 1 else ''}" if more > 0 else "")
+    n, m = len(drive.unstable_index), len(drive.checked_index)
+    of = f"{m} point{'s' if m > 1 else ''} judged" + ("" if drive.every_point_judged else f" of {drive.points}")
+    if objective == "paper":
+        helps = "a shorter --ts, another --discretization or environment model may help"
+    elif floor_given:
+        helps = "a higher --min-damping, a shorter --ts, another --discretization or environment model may help"
+    else:
+        helps = ("rfob design raises the damping floor there, --min-damping not given, to the first of 0.5-0.9 "
+                 "the drive can run; give --min-damping to sweep at a higher floor, or a shorter --ts")
+    return (f"the drive cannot run the sampled loop ({sweep_drive_settings(drive)}) at {n} of the {of}, "
+            f"{name} = {where} {unit} ({helps}; --ideal for the paper's verdict)")
 
 
 def _sweep_error_text(exc: RfobError) -> str:

@@ -568,14 +568,24 @@ def render_sweep_drive(console: Console, drive: Any, problem: str | None) -> Non
     if problem is not None:
         console.print(f"[red]not usable as implemented:[/red] {problem}", highlight=False, soft_wrap=True)
         return
-    n = len(drive.checked_index)
-    where = (f"at all {n} points" if drive.every_point_checked else
-             f"at the {n} of {drive.points} points judged (evenly spaced; the points between not judged)")
+    n, m = len(drive.checked_index), len(drive.judged_index)
+    head = f"sampled loop ({sweep_drive_settings(drive)})"
+    if n == 0:
+        console.print(f"{head}: not judged, no point judged has a design", highlight=False, soft_wrap=True)
+        return
+    points = f"point{'s' if n > 1 else ''}"
+    designs = "" if n == m else f" with a design ({m - n} without)"
+    where = (f"at {'all ' if n > 1 else 'the '}{n} {points}{designs}" if drive.every_point_judged else
+             f"at the {n} {points} judged{designs} of {drive.points} (evenly spaced; the points between not judged)")
+    console.print(f"{head}: stable {where}", highlight=False, soft_wrap=True)
+
+
+def sweep_drive_settings(drive: Any) -> str:
+    """``Ts = ... s, delay ..., <discretisation>`` of a :class:`~rfob_cli.analysis.drive.SweepDriveCheck`."""
     methods = {drive.velocity_discretization, drive.dob_discretization, drive.rfob_discretization}
     how = methods.pop() if len(methods) == 1 else (f"velocity {drive.velocity_discretization}, DOB "
                                                    f"{drive.dob_discretization}, RFOB {drive.rfob_discretization}")
-    console.print(f"sampled loop (Ts = {drive.sample_time_s:g} s, delay {drive.delay_samples}, {how}): "
-                  f"stable {where}", highlight=False, soft_wrap=True)
+    return f"Ts = {drive.sample_time_s:g} s, delay {drive.delay_samples}, {how}"
 
 
 def _cell(column: Any, j: int) -> str:
