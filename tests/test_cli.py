@@ -1228,7 +1228,7 @@ def test_sweep_judges_its_designs_on_the_drive_and_exits_1_where_it_cannot_run_t
         assert (_spectral_radius(api, loop) >= 1.0) is (i in drive["unstable_index"]), i
     text = run(*_SWEEP_ON_DRIVE)
     assert text.exit_code == 1 and "not usable as implemented: the drive cannot run the sampled loop" in text.stdout
-    assert "rfob design raises the damping floor there, --min-damping not given" in text.stdout
+    assert "rfob design at such a point tries damping floors of 0.5-0.9 (--min-damping not given)" in text.stdout
     given = run(*_SWEEP_ON_DRIVE, "--min-damping", "0.4")   # a floor given: a higher one may help
     assert given.exit_code == 1 and "(a higher --min-damping, a shorter --ts" in given.stdout
     # --ideal: the design constraints only, nothing judged
@@ -1252,3 +1252,28 @@ def test_sweep_s_drive_options_refuse_bad_values_in_one_line(args, message):
     r = run_main("sweep", "--points", "5", *args)
     assert r.returncode == 2 and r.stdout == ""
     assert len(r.stderr.strip().splitlines()) == 1 and message in r.stderr, r.stderr
+
+
+def test_sweep_on_the_drive_says_what_was_judged_and_what_may_help(tmp_path):
+    # no point with a design: nothing is claimed stable
+    none = run("sweep", "--points", "12", "--k-env", "1e5:1e6", "--xi", "0.3", "--eta", "5", "--objective", "paper")
+    assert none.exit_code == 1 and "not judged, no point judged has a design" in none.stdout
+    # some without a design: counted apart
+    some = run("sweep", "--points", "12", "--k-env", "10:1e6", "--xi", "0.5", "--eta", "0.5", "--objective", "paper")
+    assert some.exit_code == 1 and re.search(r"stable at all \d+ points with a design \(\d+ without\)", some.stdout)
+    # Table I's stiff designs near 1e6 N/m: no floor of 0.5-0.9 lets the drive run them (rfob design says
+    # so there), so the hint claims no raise, it says what rfob design tries
+    stiff = run("sweep", "--env", "stiff", "--points", "25")
+    assert stiff.exit_code == 1 and "tries damping floors of 0.5-0.9 (--min-damping not given)" in stiff.stdout
+    design = run("design", "--env", "stiff", "--k-env", "1e6")
+    assert design.exit_code == 1 and "no damping floor of 0.5-0.9 (--min-damping) gives a design" in design.stdout
+    # g_v Ts >= pi: no floor helps, said
+    nyquist = run("sweep", "--points", "5", "--ts", "1")
+    assert nyquist.exit_code == 1 and "g_v Ts = 1e+03 >= pi: no damping floor helps" in nyquist.stdout
+    # a floor from --config counts as given: a higher one may help; 0.9 or more: not suggested
+    cfg = tmp_path / "floor.toml"
+    cfg.write_text("min-damping = 0.45\n")
+    given = run(*_SWEEP_ON_DRIVE, "--config", str(cfg))
+    assert given.exit_code == 1 and "(a higher --min-damping, a shorter --ts" in given.stdout
+    high = run(*_SWEEP_ON_DRIVE, "--min-damping", "0.95")
+    assert "--min-damping," not in high.stdout

@@ -170,3 +170,25 @@ def test_a_sweep_is_judged_as_design_judges_each_point_in_every_environment(env,
         env=env, alpha=alpha, **fixed, **{variable: float(x)}).loop, **drive), damping=env == "damping") >= 1.0)
     assert check.checked_index == tuple(range(9)) and 0 < len(want) < 9, want
     assert check.unstable_index == want
+    # and each loop's largest pole modulus (alpha, g_DOB and the environment all move it)
+    radii = [spectral_radius(replace(rfob.design(env=env, alpha=alpha, **fixed, **{variable: float(x)}).loop, **drive),
+                             damping=env == "damping") for x in values]
+    # (the fast sweep's anchors keep the better of design()'s search and the continuation: a design
+    # within 3e-5 of design()'s there, measured)
+    assert_allclose(check.spectral_radius, radii, rtol=1e-9 if fixed.get("objective") == "paper" else 1e-3)
+
+
+def test_the_drive_settings_are_checked_before_any_loop_is_judged():
+    import pytest as _pytest
+
+    from rfob_cli.errors import ParameterError
+
+    assert rfob.drive_settings({"delay_samples": 2.0, "dob_discretization": "tustin"}) == \
+        {"delay_samples": 2, "dob_discretization": "tustin"}
+    for bad, match in [({"sample_time_s": 1e-9}, "sample_time_s: 1e-09 is invalid: allowed >= 1e-07"),
+                       ({"delay_samples": 9}, "delay_samples: 9 is invalid: allowed an integer from 0 to 8"),
+                       ({"delay_samples": -1}, "delay_samples: -1 is invalid"),
+                       ({"rfob_discretization": "euler"}, "rfob_discretization: 'euler' is invalid"),
+                       ({"c_f_per_kg": 1.0}, "c_f_per_kg: 1.0 is invalid: allowed sample_time_s")]:
+        with _pytest.raises(ParameterError, match=match):
+            rfob.drive_settings(bad)

@@ -33,14 +33,16 @@ RAISED_FLOOR_WARNING = "the damping floor is raised"
 
 
 def drive_settings(implementation: Mapping[str, Any] | None = None) -> dict:
-    """The drive's :class:`~rfob_cli.loop.model.Loop` fields, the sample time checked as the sampled
-    loop's model needs it (``[1e-7, 1]`` s, :data:`rfob_cli.analysis.sampled.MIN_SAMPLE_TIME_S`):
-    a caller can refuse it before the work that leads to the judgement.
+    """The drive's :class:`~rfob_cli.loop.model.Loop` fields, checked as the sampled loop's model needs
+    them, so that a caller can refuse them before the work that leads to the judgement: the sample
+    time in ``[1e-7, 1]`` s (:data:`rfob_cli.analysis.sampled.MIN_SAMPLE_TIME_S`), the delay an
+    integer of 0-8 samples, each discretisation a method of
+    :data:`rfob_cli.loop.discretization.METHODS`.
 
     Raises
     ------
     rfob_cli.errors.ParameterError
-        ``sample_time_s`` outside that range.
+        A value outside its range, or a field that is not one of these.
 
     Examples
     --------
@@ -49,12 +51,18 @@ def drive_settings(implementation: Mapping[str, Any] | None = None) -> dict:
     {'sample_time_s': 0.0002, 'delay_samples': 1}
     """
     from rfob_cli.analysis.sampled import MAX_SAMPLE_TIME_S, MIN_SAMPLE_TIME_S
-    from rfob_cli.loop.validation import number
+    from rfob_cli.loop.validation import delay_samples, discretization, invalid, number
 
     changes = dict(implementation or {})
-    if "sample_time_s" in changes:
-        changes["sample_time_s"] = number("sample_time_s", changes["sample_time_s"], lo=MIN_SAMPLE_TIME_S,
-                                          hi=MAX_SAMPLE_TIME_S)
+    for name, value in changes.items():
+        if name == "sample_time_s":
+            changes[name] = number(name, value, lo=MIN_SAMPLE_TIME_S, hi=MAX_SAMPLE_TIME_S)
+        elif name == "delay_samples":
+            changes[name] = delay_samples(name, value)
+        elif name in ("velocity_discretization", "dob_discretization", "rfob_discretization"):
+            changes[name] = discretization(name, value)
+        else:
+            invalid(name, value, "sample_time_s, delay_samples or a *_discretization field of the drive")
     return changes
 
 
@@ -91,7 +99,7 @@ def design_to_run(implementation: Mapping[str, Any] | None = None, *, raise_floo
     Design
         ``design(**options)`` with ``implementation`` applied to its loop; where that loop cannot be
         run (:func:`runnable`), the objective is not ``paper``, ``min_damping`` is not given, a
-        parameter is left to choose and ``g_v Ts < pi`` (below it the floor cannot help), the
+        parameter is left to choose and ``g_v Ts < pi`` (at or above it the floor cannot help), the
         design at the first floor of :data:`RAISED_FLOORS` above the default whose loop can be run,
         with a warning that says so, its inputs carry that floor and its ``choices`` end with
         ``Choice("min_damping", floor, "raised from the default ...")``; where none can, the design as it
@@ -169,6 +177,9 @@ class SweepDriveCheck:
         Those whose sampled loop is unstable (as :func:`runnable` judges it).
     unstable_values : tuple of float
         The swept variable there [N/m or N s/m].
+    spectral_radius : tuple of float
+        The largest pole modulus of each loop of ``checked_index`` (below 1: stable; how near 1
+        says how near the drive is to not running it).
     """
 
     sample_time_s: float
@@ -182,6 +193,7 @@ class SweepDriveCheck:
     checked_index: tuple[int, ...]
     unstable_index: tuple[int, ...]
     unstable_values: tuple[float, ...]
+    spectral_radius: tuple[float, ...]
 
     @property
     def runnable(self) -> bool:
@@ -227,7 +239,7 @@ def sweep_on_drive(summary, implementation: Mapping[str, Any] | None = None) -> 
 
     changes = drive_settings(implementation)
     inp, judged = summary.inputs, summary.judged
-    checked, unstable, values = [], [], []
+    checked, unstable, values, radius = [], [], [], []
     for q in range(judged["rows"].size):
         if not judged["feasible"][q]:
             continue
@@ -237,8 +249,10 @@ def sweep_on_drive(summary, implementation: Mapping[str, Any] | None = None) -> 
                                d_env_n_s_per_m=0.0 if math.isnan(d) else d,
                                k_env_n_per_m=0.0 if math.isnan(k) else k, g_dob_rad_s=float(judged["g_dob"][q]),
                                c_f_per_kg=float(judged["c_f"][q]), alpha=inp.alpha, env=summary.env, **changes)
+        model = sampled_loop(loop, margins=False)  # (drive_settings has checked the sample time)
         checked.append(i)
-        if not sampled_loop(loop, margins=False).stable:  # (drive_settings has checked the sample time)
+        radius.append(float(model.spectral_radius))
+        if not model.stable:
             unstable.append(i)
             values.append(k if summary.variable == "k_env" else d)
     # the drive's settings: the Loop's defaults with the changes (the same for every point)
@@ -249,4 +263,5 @@ def sweep_on_drive(summary, implementation: Mapping[str, Any] | None = None) -> 
                            dob_discretization=drive.dob_discretization, rfob_discretization=drive.rfob_discretization,
                            variable=summary.variable, points=int(summary.points),
                            judged_index=tuple(int(i) for i in judged["rows"]), checked_index=tuple(checked),
-                           unstable_index=tuple(unstable), unstable_values=tuple(values))
+                           unstable_index=tuple(unstable), unstable_values=tuple(values),
+                           spectral_radius=tuple(radius))

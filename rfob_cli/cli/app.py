@@ -1803,7 +1803,7 @@ def sweep(
 
             feasible = bool(np.all(result.feasible))
             reasons = ([] if feasible else ["some environments have no feasible design"]) + \
-                ([] if runs else [_sweep_drive_text(drive, summary.inputs.objective.name, min_damping is not None)])
+                ([] if runs else [_sweep_drive_text(drive, summary.inputs, min_damping)])
             doc = document("sweep", ok=feasible and runs, reasons=reasons, result=result, defer_arrays=True)
             # the arrays in chunks (memory bounded in --points), their numbers by the C kernel
             write_document(doc, sys.stdout, format_rows=sw.json_number_rows)
@@ -1816,19 +1816,24 @@ def sweep(
         render_sweep(console, summary)
         if drive is not None:
             render_sweep_drive(console, drive,
-                               None if runs else _sweep_drive_text(drive, summary.inputs.objective.name,
-                                                                    min_damping is not None))
+                               None if runs else _sweep_drive_text(drive, summary.inputs, min_damping))
         return EXIT_OK if summary.all_feasible and runs else EXIT_FINDING
 
     _run(body, _sweep_error_text)
 
 
-def _sweep_drive_text(drive: Any, objective: str, floor_given: bool) -> str:
+def _sweep_drive_text(drive: Any, inputs: Any, floor: Optional[float]) -> str:
     """Where the drive cannot run a sweep's designs, and what may help (JSON reason and text line), as
-    ``rfob design``'s verdict says it (a floor only for an objective's designs)."""
+    ``rfob design``'s verdict says it: a floor only for an objective's designs, and where the floor is
+    not given (``floor`` None) what ``rfob_cli.design_to_run`` does at such a point (no floor tried at
+    ``g_v Ts >= pi`` or with every free parameter given)."""
+    import math
+
     from rfob_cli.cli.render import sweep_drive_settings
     from rfob_cli.io.text import fmt
 
+    objective, gv = inputs.objective.name, inputs.gv
+    fixed = inputs.xi is not None and inputs.gamma is not None  # damping's two choices (stiff: k stays free)
     name, unit = ("K_env", "N/m") if drive.variable == "k_env" else ("D_env", "N s/m")
     # the unstable points as runs of neighbouring rows judged (a range: every judged row in it unstable;
     # a row without a design between two unstable ones ends the run)
@@ -1844,15 +1849,24 @@ def _sweep_drive_text(drive: Any, objective: str, floor_given: bool) -> str:
     spans = [fmt(a) if a == b else f"{fmt(a)}-{fmt(b)}" for a, b in runs]
     more = len(spans) - 3
     where = ", ".join(spans[:3]) + (f" and {more} more range{'s' if more > 1 else ''}" if more > 0 else "")
-    n, m = len(drive.unstable_index), len(drive.checked_index)
-    of = f"{m} point{'s' if m > 1 else ''} judged" + ("" if drive.every_point_judged else f" of {drive.points}")
+    n, m, judged = len(drive.unstable_index), len(drive.checked_index), len(drive.judged_index)
+    of = f"{m} point{'s' if m > 1 else ''}"
+    if m < judged:
+        of += f" with a design of the {judged} judged"
+    if not drive.every_point_judged:
+        of += f" (of {drive.points}, evenly spaced)"
+    other = "a shorter --ts, another --discretization or environment model may help"
     if objective == "paper":
-        helps = "a shorter --ts, another --discretization or environment model may help"
-    elif floor_given:
-        helps = "a higher --min-damping, a shorter --ts, another --discretization or environment model may help"
+        helps = other
+    elif floor is not None:  # the floor given: a higher one, below 1, may help
+        helps = ("a higher --min-damping, " if floor < 0.9 else "") + other
+    elif gv * drive.sample_time_s >= math.pi:
+        helps = f"g_v Ts = {gv * drive.sample_time_s:.3g} >= pi: no damping floor helps; " + other
+    elif fixed:  # every free parameter given: the floor chooses nothing
+        helps = other
     else:
-        helps = ("rfob design raises the damping floor there, --min-damping not given, to the first of 0.5-0.9 "
-                 "the drive can run; give --min-damping to sweep at a higher floor, or a shorter --ts")
+        helps = ("rfob design at such a point tries damping floors of 0.5-0.9 (--min-damping not given) and "
+                 "says whether one lets the drive run it; " + other)
     return (f"the drive cannot run the sampled loop ({sweep_drive_settings(drive)}) at {n} of the {of}, "
             f"{name} = {where} {unit} ({helps}; --ideal for the paper's verdict)")
 

@@ -551,7 +551,8 @@ def render_sweep(console: Console, summary: Any) -> None:
         figure = r"bandwidth \[rad/s]" if obj.name == "bandwidth" else r"2 % settling time of F = (1 + s/g) F_hat \[s]"
         if summary.n_anchors:
             lo, hi = summary.figure_range
-            lines.append(f"solved at {summary.n_anchors} anchor points ({figure}: {fmt(lo)} to "
+            lines.append(f"solved at {summary.n_anchors} anchor point{'s' if summary.n_anchors > 1 else ''} "
+                         f"({figure}: {fmt(lo)} to "
                          f"{fmt(hi)}); between them interpolated, every constraint checked")
         for j in summary.jumps:
             keys = [k for k in j if k.endswith("_from") and k != "figure_from"]
@@ -574,9 +575,11 @@ def render_sweep_drive(console: Console, drive: Any, problem: str | None) -> Non
         console.print(f"{head}: not judged, no point judged has a design", highlight=False, soft_wrap=True)
         return
     points = f"point{'s' if n > 1 else ''}"
-    designs = "" if n == m else f" with a design ({m - n} without)"
-    where = (f"at {'all ' if n > 1 else 'the '}{n} {points}{designs}" if drive.every_point_judged else
-             f"at the {n} {points} judged{designs} of {drive.points} (evenly spaced; the points between not judged)")
+    if drive.every_point_judged:
+        where = f"at {'all ' if n > 1 else 'the '}{n} {points}" + ("" if n == m else f" with a design ({m - n} without)")
+    else:
+        where = (f"at the {n} {points}" + ("" if n == m else f" with a design of the {m}") + " judged"
+                 f" (of {drive.points}, evenly spaced; the points between not judged)")
     console.print(f"{head}: stable {where}", highlight=False, soft_wrap=True)
 
 
