@@ -1113,6 +1113,12 @@ def test_a_floor_not_given_is_raised_until_the_drive_can_run_the_design():
     assert ex.returncode == 0, ex.stderr
     assert "rfob: the damping floor is raised from 0.4 to 0.5" in ex.stderr
     np.testing.assert_allclose(json.loads(ex.stdout)["loop"]["c_f_per_kg"], doc["loop"]["c_f_per_kg"], rtol=1e-12)
+    # and the exported file carries it (a note of the design, after the checks' own findings)
+    note = json.loads(ex.stdout)["result"]["findings"][-1]
+    assert (note["severity"], note["check"]) == ("note", "design")
+    assert note["message"].startswith("the damping floor is raised from 0.4 to 0.5")
+    kept = json.loads(run_main("export", *_FLOOR_TOO_LOW[1:], "--min-damping", "0.5").stdout)
+    assert not any(f["check"] == "design" for f in kept["result"]["findings"])
 
 
 def test_a_floor_the_user_gives_is_kept_and_a_higher_one_suggested():

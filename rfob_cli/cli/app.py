@@ -492,7 +492,7 @@ def _implementation_changes(ts: Optional[float], discretization: Optional[str], 
 
 
 def _given_loop(api: Any, what: str, design_file: Optional[Path], config: Optional[Path],
-                design_given: dict[str, Any], loop_given: dict[str, Any], *,
+                design_given: dict[str, Any], loop_given: dict[str, Any], *, notes: Optional[list] = None,
                 file_conflicts: tuple[str, ...], needs_c_f: tuple[str, ...],
                 extra: frozenset[str] = frozenset(), implementation: Optional[dict] = None) -> Any:
     """The loop a command runs: from ``--design FILE``, given directly (``--c-f``, as check-bounds), or
@@ -501,7 +501,8 @@ def _given_loop(api: Any, what: str, design_file: Optional[Path], config: Option
     ``file_conflicts``: the loop options that cannot come with a design file; ``needs_c_f``: those that
     give a loop directly and so need ``--c-f``; ``extra``: the command's other config keys (the true
     plant of simulate, ...), which the caller reads with :func:`_merge` and which may come with a
-    design file.
+    design file; ``notes``: a list the raised floor's warning is appended to, where the design raised
+    it (besides its line on stderr).
     """
     if design_file is not None:
         in_file = set() if config is None else set(_merge({}, config, _DESIGN_KEYS | _CHECK_KEYS | extra, set()))
@@ -525,6 +526,8 @@ def _given_loop(api: Any, what: str, design_file: Optional[Path], config: Option
         _say(f"rfob: no feasible design to {what}: {designed.reason}")
         return None
     _say_raised_floor(api, designed)
+    if notes is not None:  # the caller carries the raise in its own result too (export's findings)
+        notes.extend(w for w in designed.warnings if w.startswith(api.RAISED_FLOOR_WARNING))
     return designed.loop
 
 
@@ -608,7 +611,8 @@ def export(
             _fail("--format c writes two files (rfob_ctrl.h, rfob_ctrl.c): give --out DIR")
         if out is not None and not out.is_dir():
             _fail(f"--out: {out} is not an existing directory")
-        loop = _given_loop(api, "export", design_file, config, design_given, loop_given,
+        raised: list[str] = []
+        loop = _given_loop(api, "export", design_file, config, design_given, loop_given, notes=raised,
                            file_conflicts=("c_f", "alpha_g", "g_dob", "beta"),
                            needs_c_f=("alpha_g", "g_dob", "beta"), extra=_EXPORT_EXTRA_KEYS,
                            implementation=_implementation_changes(ts, discretization, delay))
@@ -630,7 +634,7 @@ def export(
         loop = replace(loop, **{k: v for k, v in extras.items() if v is not None})
         loop = _implementation(loop, ts, discretization, delay)
         try:
-            result = api.export_controller(loop, precision=precision)
+            result = api.export_controller(loop, precision=precision, notes=tuple(raised))
         except RfobError as exc:
             name = getattr(exc, "parameter", None)
             if name == "sample_time_s" and ts is None:  # the design's sample time, not a flag

@@ -255,7 +255,7 @@ def _check_finite(co: ControllerCoefficients, precision: str) -> None:
                                  "allowed: a loop whose numbers fit the precision")
 
 
-def export_controller(loop: Loop, *, precision: str = "float64") -> ControllerExport:
+def export_controller(loop: Loop, *, precision: str = "float64", notes: tuple[str, ...] = ()) -> ControllerExport:
     """Check and package the sampled controller of ``loop`` for export.
 
     Parameters
@@ -265,6 +265,10 @@ def export_controller(loop: Loop, *, precision: str = "float64") -> ControllerEx
         and ``delay_samples``.
     precision : {"float64", "float32"}
         Arithmetic of the exported C code.
+    notes : tuple of str, optional
+        What the design that gave ``loop`` says of it and the export should carry (e.g. the damping
+        floor :func:`rfob_cli.design_to_run` raised): findings of severity ``"note"``, check
+        ``"design"``, after the checks' own.
 
     Raises
     ------
@@ -294,5 +298,6 @@ def export_controller(loop: Loop, *, precision: str = "float64") -> ControllerEx
         if not s32.stable:
             findings += _loop_findings(s32, "the sampled closed loop with float32 coefficients",
                                        "sampled_loop_float32")
+    findings += [Finding("note", "design", str(n)) for n in notes]
     return ControllerExport(loop=loop, precision=precision, coefficients=co, sampled=s,
                             sampled_float32=s32, findings=tuple(findings))
