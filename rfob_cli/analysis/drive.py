@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from dataclasses import replace
+from dataclasses import fields, replace
 from typing import Any
 
 from rfob_cli.records import frozen
@@ -30,6 +30,9 @@ from rfob_cli.records import frozen
 RAISED_FLOORS = (0.5, 0.6, 0.7, 0.8, 0.9)
 #: How the warning of a raised floor begins (the commands that print only a loop say it on stderr).
 RAISED_FLOOR_WARNING = "the damping floor is raised"
+#: The :class:`~rfob_cli.loop.model.Loop` fields that say how the drive runs a loop.
+DRIVE_FIELDS = ("sample_time_s", "delay_samples", "velocity_discretization", "dob_discretization",
+                "rfob_discretization")
 
 
 def drive_settings(implementation: Mapping[str, Any] | None = None) -> dict:
@@ -59,7 +62,7 @@ def drive_settings(implementation: Mapping[str, Any] | None = None) -> dict:
             changes[name] = number(name, value, lo=MIN_SAMPLE_TIME_S, hi=MAX_SAMPLE_TIME_S)
         elif name == "delay_samples":
             changes[name] = delay_samples(name, value)
-        elif name in ("velocity_discretization", "dob_discretization", "rfob_discretization"):
+        elif name in DRIVE_FIELDS:  # the three discretisations
             changes[name] = discretization(name, value)
         else:
             invalid(name, value, "sample_time_s, delay_samples or a *_discretization field of the drive")
@@ -256,12 +259,8 @@ def sweep_on_drive(summary, implementation: Mapping[str, Any] | None = None) -> 
             unstable.append(i)
             values.append(k if summary.variable == "k_env" else d)
     # the drive's settings: the Loop's defaults with the changes (the same for every point)
-    drive = Loop.from_gains(mass_kg=inp.mass, thrust_n_per_a=inp.thrust, g_v_rad_s=inp.gv, d_env_n_s_per_m=0.0,
-                            k_env_n_per_m=1.0, g_dob_rad_s=1.0, c_f_per_kg=1.0, alpha=inp.alpha, **changes)
-    return SweepDriveCheck(sample_time_s=drive.sample_time_s, delay_samples=drive.delay_samples,
-                           velocity_discretization=drive.velocity_discretization,
-                           dob_discretization=drive.dob_discretization, rfob_discretization=drive.rfob_discretization,
-                           variable=summary.variable, points=int(summary.points),
+    defaults = {f.name: f.default for f in fields(Loop) if f.name in DRIVE_FIELDS}
+    return SweepDriveCheck(**{**defaults, **changes}, variable=summary.variable, points=int(summary.points),
                            judged_index=tuple(int(i) for i in judged["rows"]), checked_index=tuple(checked),
                            unstable_index=tuple(unstable), unstable_values=tuple(values),
                            spectral_radius=tuple(radius))

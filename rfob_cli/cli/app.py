@@ -525,18 +525,19 @@ def _given_loop(api: Any, what: str, design_file: Optional[Path], config: Option
     if not designed.feasible:
         _say(f"rfob: no feasible design to {what}: {designed.reason}")
         return None
-    _say_raised_floor(api, designed)
+    said = _say_raised_floor(api, designed)
     if notes is not None:  # the caller carries the raise in its own result too (export's findings)
-        notes.extend(w for w in designed.warnings if w.startswith(api.RAISED_FLOOR_WARNING))
+        notes.extend(said)
     return designed.loop
 
 
-def _say_raised_floor(api: Any, designed: Any) -> None:
+def _say_raised_floor(api: Any, designed: Any) -> list[str]:
     """On stderr, for a command that prints no design: the floor :func:`rfob_cli.design_to_run` raised
-    (held back where the command then refuses its input, exit 2)."""
-    for w in designed.warnings:
-        if w.startswith(api.RAISED_FLOOR_WARNING):
-            _warn_later(f"rfob: {w}")
+    (held back where the command then refuses its input, exit 2).  Returns the warnings said."""
+    said = [w for w in designed.warnings if w.startswith(api.RAISED_FLOOR_WARNING)]
+    for w in said:
+        _warn_later(f"rfob: {w}")
+    return said
 
 
 _EXPORT_OPTIONS = {"sample_time_s": "--ts", "precision": "--precision", "delay_samples": "--delay",
