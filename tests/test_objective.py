@@ -582,7 +582,17 @@ VALLEY_CASES = [(0.025, 13.089, 6500.0, 1000.0), (0.025, 17.7365, 6500.0, 1000.0
 # and the search chose a design whose true peak is 2.0005 %: 2.41 x the brute force before optimise
 # verified its result (test_a_late_hump_between_the_scans_samples_is_verified)
 HUMP_CASES = [(0.025, 78.546, 6500.0, 1000.0)]
-BRUTE_CASES = list(CASES) + BOUND_CASES + VALLEY_CASES + HUMP_CASES
+# D/M >> g_v, where the branch psi k > 1 of (36) is a sliver in k narrower than the first grid's spacing
+# (w_n about D/(2M)): 6046 x and 11815 x the brute force (14.0 s and 15.3 s against 2.3 ms and 1.3 ms)
+# while the seeds on the bound (35) of that branch were kept to w_n <= g_v/2 (objective._bound_seeds);
+# found by a random brute force of 1000 draws (M 0.01-10 kg, g_v 300-1e4 rad/s, K 10-1e6 N/m, D
+# 0.01-1e3 N s/m, log-uniform, a third each stiff, stiff-damping, damping): 5 draws at 6046-141234 x
+# with the old seeds; now 2 at 1.26-1.27 x (a valley narrower than the grids at 0.0634 kg, D 39.6
+# N s/m, K 20537 N/m, g_v 491 rad/s, the same before; 0.0142 kg, D 397 N s/m, K 17.6 N/m, g_v 3893
+# rad/s on that sliver, 1.4e5 x before), every other within 1.07 x
+SLIVER_BRANCH_CASES = [(0.07808326057045215, 226.99026533698353, 23.716780355274363, 1166.3268750260424),
+                       (0.08369229763690501, 627.7049047321776, 89.61724921530359, 1014.3686836639498)]
+BRUTE_CASES = list(CASES) + BOUND_CASES + VALLEY_CASES + HUMP_CASES + SLIVER_BRANCH_CASES
 
 
 @pytest.fixture(scope="module")

@@ -320,13 +320,14 @@ def alpha_g_cubic(mass, xi, alpha_g, k_env, d_env):
 
 _ON_BOUND = 1.0 - 1e-6  # alpha g of the seeds on (35), just inside it
 _N_BOUND = 192  # their xi values
+_SEED_WN_GV = 10.0  # on the branch psi k > 1, the seeds' w_n up to this many times g_v
 
 
 def _bound_seeds(inp, xs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Designs on the bound (23)/(35), ``alpha g = g_v/2`` (just inside), at the log ``xi`` of
     ``xs``: every positive root ``k`` of the branch ``psi k < 1`` of (36) (where ``1 - psi k >
-    0``), and those of the branch ``psi k > 1`` with ``w_n = k w0 <= g_v/2``; in log coordinates,
-    shape ``(N, 2)``, and for each whether it is on the branch ``psi k > 1`` (N,).
+    0``), and those of the branch ``psi k > 1`` with ``w_n = k w0 <=`` :data:`_SEED_WN_GV` ``g_v``; in
+    log coordinates, shape ``(N, 2)``, and for each whether it is on the branch ``psi k > 1`` (N,).
 
     The fast objective's optimum often uses all the bandwidth (35) allows, and there it can be
     narrower than the first grid's spacing: a dip of the settling time 2 % wide in ``xi`` along the
@@ -334,14 +335,22 @@ def _bound_seeds(inp, xs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     these seeds that meets the floor, on each branch, is one more start of the search.  The same on the other branch
     (0.35 kg motor, ``g_v = 2000 rad/s``, ``D = 15 N s/m``, ``K = 94.9071 N/m``: a dip 3.5 % wide in
     ``xi``, 6.31 ms there against 10.6 ms from the grid alone; the fast branch the grid finds at
-    ``K <= 94.5 N/m`` goes on there, on the bound, up to ``K = 95.7 N/m``).  On that branch only
-    designs with ``w_n <= g_v/2``, a rule of the seeding, not a constraint (the number borrowed from
-    (5), which bounds ``alpha g``): where ``D/M >> g_v`` the bound also holds designs with ``w_n`` far
-    above ``g_v`` whose eq. (28) settles in a fraction of a millisecond, whose force overshoots by
-    hundreds to thousands of percent and whose sampled loop can be unstable (Table I, ``D = 766 N
-    s/m``: ``w_n = 2e4 rad/s``, 2382 % at ``Ts = 1e-4 s``; 0.0265 kg, ``g_v = 427 rad/s``, ``D =
-    5310 N s/m``, ``K = 9.45 N/m``: ``w_n = 1e5 rad/s``, the sampled loop unstable).  The search
-    does not seek them (its grid still covers that branch).
+    ``K <= 94.5 N/m`` goes on there, on the bound, up to ``K = 95.7 N/m``).  Where ``D/M >> g_v``
+    the branch ``psi k > 1`` is a sliver: ``2 xi w_n + p = alpha g + D/M`` with ``0 < alpha g <=
+    g_v/2`` and ``p`` about ``K/D`` there, a band of relative width about ``g_v M/(2 D)`` in ``k``
+    (and ``w_n`` about ``D/(2 M)`` or more), narrower than the grid's spacing: its seeds on the
+    bound are then the search's only way in.  They were once kept to ``w_n <= g_v/2``, which on that branch left it to
+    the grid, and a random brute force (1000 plants and environments, ``tests/test_objective.py``)
+    found the search 6046 to 141234 times slower than the best in 5 of them, whose fast designs have
+    ``w_n`` of 1.75-6.35 ``g_v`` (0.078 kg, ``g_v = 1166 rad/s``, ``D = 227 N s/m``, ``K = 23.7
+    N/m``: 14.0 s against 2.3 ms, ``w_n = 2.2e3 rad/s``, the sampled loop at ``Ts = 1e-4 s`` with
+    a gain margin of 6.85 and a modulus margin of 0.85; its force overshoots 104 %, 83 % sampled:
+    ``F = K x + D v`` of a fast motion into a strong damper, which the predicted step reports).  Up to
+    ten times ``g_v``, a rule of the seeding, not a constraint (the grid still covers the branch):
+    beyond it lie designs whose pair is far faster than the velocity the loop measures and than
+    the drive's sampling resolves (Table I, ``D = 5e4 N s/m``: ``w_n = 1e6 rad/s``, the force
+    overshooting 73700 %, the sampled loop unstable), and seeding them turned Table I's D sweep
+    over 10..1e6 N s/m unrunnable from 1.6e4 N s/m and twice as slow.
     """
     xi = np.exp(xs)
     d = inp.d_env or 0.0
@@ -350,9 +359,9 @@ def _bound_seeds(inp, xs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     psi = d / math.sqrt(inp.k_env * inp.mass) / (2.0 * xi)
     w0 = math.sqrt(inp.k_env / inp.mass)
     with np.errstate(divide="ignore", invalid="ignore"):
-        # u = 1/k: psi k < 1 is psi < u, and w_n = w0/u <= g_v/2 is w0 <= u g_v/2
+        # u = 1/k: psi k < 1 is psi < u, and w_n = w0/u <= c g_v is w0 <= u c g_v
         upper = psi[:, None] >= u
-        k = np.where((u > 0.0) & (~upper | (w0 <= u * (inp.gv / 2.0))), 1.0 / u, np.nan)
+        k = np.where((u > 0.0) & (~upper | (w0 <= u * (_SEED_WN_GV * inp.gv))), 1.0 / u, np.nan)
     xk = np.stack([np.repeat(xs[:, None], 3, axis=1), np.log(k)], axis=-1).reshape(-1, 2)
     keep = np.isfinite(xk[:, 1])
     return xk[keep], upper.reshape(-1)[keep]
