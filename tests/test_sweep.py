@@ -270,6 +270,10 @@ FIDELITY_GRID = [
     ("stiff-damping", "k_env", dict(MOTOR, d_env=15.0), (10.0, 1e6)),
     ("stiff", "k_env", MOTOR, (10.0, 1e6)),
     ("damping", "d_env", MOTOR, (1e-2, 1e3)),
+    # the floor reachable at one anchor (K = 3.29e5 N/m) and not at the next (4.82e5): in between
+    # design()'s optimum sits on the floor at xi 0.33, the designs interpolated between the anchors' at
+    # xi 0.42-0.48 settled up to 1.22 x slower (K = 4.64e5) until such intervals were refined
+    ("stiff", "k_env", dict(mass=7.78, thrust=1.0, gv=508.57), (10.0, 1e6)),
 ]
 FIDELITY_POINTS, FIDELITY_STRIDE = 301, 10
 SETTLING_RATIO = 1.10

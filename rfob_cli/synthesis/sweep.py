@@ -1384,7 +1384,9 @@ def _objective_plan(env: Env, base, variable: str, v: np.ndarray, ranks: _Ranks)
     segment between the two anchors' designs (in log ``xi``, ``k``, at that
     environment, judged with the anchors' margins).  An interval with a design
     at one anchor and none at the other fails too (the set becomes empty between
-    them: found to neighbouring points).  An interval that fails
+    them: found to neighbouring points), and so does, once, an interval between two of
+    the first anchors that differ in whether they meet the floor (in between, design()'s
+    optimum can hold the floor where neither anchor's neighbourhood reaches).  An interval that fails
     gets an anchor in its middle (continued from both ends, and the global
     search while the interval is wider than :data:`GLOBAL_MIN_SPAN` of the first spacing or the
     continuations miss the floor; the best kept; where only the segment's designs failed it, one
@@ -1410,7 +1412,8 @@ def _objective_plan(env: Env, base, variable: str, v: np.ndarray, ranks: _Ranks)
     is then design()'s (or later, where the continued branch outlasts what design()'s global search
     finds).  A jump whose strip the budget stopped or left unsolved says so
     (:data:`STRIP_CUT_CAUSE`).  At those points ``settling_time_s`` is the larger of the search's scan
-    and the finer one (design()'s figure); elsewhere the scan's.
+    and the finer one (design()'s figure); elsewhere the scan's, or the finer one's where the scan
+    against a band 0.1 % narrower settles more than :data:`CHECK_TOL` later (:func:`_figures`).
 
     Global (over the whole range, whatever the spans): the anchors and their
     refinement, the verified samples, the points where the budget left a
@@ -1702,10 +1705,18 @@ def _objective_plan(env: Env, base, variable: str, v: np.ndarray, ranks: _Ranks)
         has = np.array([res[int(k)] is not None for k in keys])
         inadmissible |= inside & (has[j - 1] != has[j])
         low = inside & valid_s & c_s.ok & floor_due & ~(zeta_s >= floor)
+        # the floor met at one anchor and not at the other: in between design()'s optimum can hold the
+        # floor in a part of the set neither anchor's neighbourhood reaches, which the interpolated
+        # designs' figures cannot show (7.78 kg, g_v = 508.6 rad/s, K = 3.3e5-4.8e5 N/m: design()'s xi
+        # 0.33 on the floor, the interpolated xi 0.42-0.48 up to 1.22 x slower): split once, an interval
+        # between two of the first anchors (its middle solved as any refined anchor's, design()'s global
+        # search included; its halves as far as the other checks ask)
+        first = np.isin(keys, ia)
+        edge = inside & ((za[j - 1] >= floor) != (za[j] >= floor)) & first[j - 1] & first[j]
         slow = (inside & valid_s & c_s.ok & np.isfinite(fa[j - 1]) & np.isfinite(fa[j])
                 & worse(fig_s, fa[j - 1], fa[j], ref))
         with np.errstate(invalid="ignore", divide="ignore"):
-            excess = np.where(inadmissible | low, np.inf, np.where(slow, fig_s / ref, 0.0))
+            excess = np.where(inadmissible | low | edge, np.inf, np.where(slow, fig_s / ref, 0.0))
             # the anchors' figures cannot show an optimum that moves inside the interval (the set
             # with the floor grows there): the designs of the segment between the anchors' can
             # (where the anchors' figures differ: where they agree the optimum has not moved away)
@@ -1713,8 +1724,8 @@ def _objective_plan(env: Env, base, variable: str, v: np.ndarray, ranks: _Ranks)
             beaten = segment_excess(keys, j, inside & valid_s & c_s.ok & (zeta_s >= floor) & differ)
             missed = beaten > 1.0 + SEGMENT_TOL
             excess = np.where(missed, np.maximum(excess, beaten), excess)
-        judged["missed_only"] = missed & ~(inadmissible | low | slow)
-        return j, inadmissible | low | slow | missed, excess
+        judged["missed_only"] = missed & ~(inadmissible | low | slow | edge)
+        return j, inadmissible | low | slow | missed | edge, excess
 
     judged: dict = {}  # the last flags' references at the samples
 
@@ -2182,7 +2193,20 @@ def _figures(env, base, c, kk, dd, band: float | None = None) -> tuple[np.ndarra
     """The objective's figure (2 % settling time of the force F = (1 + s/g) F_hat of eq. (28), or its
     bandwidth; :func:`rfob_cli.synthesis.objective.force_model`) and the least damping
     with ``g_v`` of the designs ``c`` at the environments ``kk``, ``dd`` (NaN where not admissible);
-    ``band``: the settling band instead of 2 %."""
+    ``band``: the settling band instead of 2 %.
+
+    The 2 % figure is the scan's, and where the scan against a band 0.1 % narrower settles more than
+    :data:`CHECK_TOL` later (a peak of the tail whose samples come within 0.1 % of the band: the
+    peak itself, between two of them, can be outside it) the later of it and
+    :func:`~rfob_cli.synthesis.objective.optimise`'s finer check: a design interpolated between
+    anchors can put a peak of its tail right at the band (7.78 kg, ``g_v = 508.57 rad/s``, ``K =
+    3.16e5 N/m``: the scan 24.8 ms, the force outside 2 % (by 0.005 % of the band) until 47.8 ms),
+    and the verification, the jumps and the strips read these figures.  Less than that later, the
+    true figure lies between the two scans' (the narrower band's is the later), within the
+    verification's own tolerance; a slow tail alone moves it by about 0.1 % of its time constant,
+    and a check at 0.1 % took 11,919 fine scans (7 s) on Table I's 1e6-point D sweep, 300 at 5 %.
+    A hump narrower than a step whose samples all stay 0.1 % inside the band is not seen (Table I,
+    ``D = 78.546 N s/m``, the search's own design: 1.036 ms, 2.50 ms in truth)."""
     from rfob_cli.synthesis import objective as ob
 
     n = c.xi.size
@@ -2196,8 +2220,19 @@ def _figures(env, base, c, kk, dd, band: float | None = None) -> tuple[np.ndarra
     zeta[idx] = ob.loop_least_damping(base.mass, base.thrust, base.gv, base.alpha, sub.alpha_g / base.alpha,
                                       sub.c_f, d, k)
     poles, z, w = _force_model_at(env, base, sub, kk[idx], dd[idx])
-    fig[idx] = ob.bandwidths(poles, z, w) if base.objective.name == "bandwidth" else \
-        ob.fast_settling_times(poles, z, *(() if band is None else (band,)), w=w)
+    if base.objective.name == "bandwidth":
+        fig[idx] = ob.bandwidths(poles, z, w)
+        return fig, zeta
+    if band is not None:
+        fig[idx] = ob.fast_settling_times(poles, z, band, w=w)
+        return fig, zeta
+    f = ob.fast_settling_times(poles, z, w=w)
+    near = np.flatnonzero(ob.fast_settling_times(poles, z, ob.SETTLING_BAND * (1.0 - ob._BAND_MARGIN), w=w)
+                          > f * (1.0 + CHECK_TOL))
+    if near.size:
+        f[near] = np.fmax(f[near], ob.settling_times(poles[near], z[near], ob.SETTLING_BAND, w[near],
+                                                      resolution=ob._VERIFY_RESOLUTION))
+    fig[idx] = f
     return fig, zeta
 
 
